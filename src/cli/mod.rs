@@ -1,0 +1,127 @@
+//! The command line: one `Cli` struct, one enum of subcommands, each documented. Each command
+//! is a thin layer over the library: parse, call the stage, print.
+
+mod db;
+mod music_cmd;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+
+use crate::config::Config;
+
+/// choreo: choreographic authoring of character dance animation from a motion database.
+///
+/// Build a segment database from BVH dances, analyse music, search candidates with relevance
+/// feedback, synthesize whole dances, render them with their music, and run config-driven
+/// experiments with simulated users.
+#[derive(Debug, Parser)]
+#[command(name = "choreo", version, about, long_about)]
+pub struct Cli {
+    #[command(flatten)]
+    pub global: GlobalArgs,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options every command takes.
+#[derive(Debug, Args)]
+pub struct GlobalArgs {
+    /// More log output (-v info, -vv debug). `RUST_LOG` overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    /// A configuration file (TOML); unset keys take their defaults.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Folder for caches (overrides the config's `paths.cache_dir`).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub cache_dir: Option<PathBuf>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Show configurations: the resolved form of a file, or the defaults.
+    #[command(subcommand)]
+    Config(ConfigCommand),
+    /// Build, inspect and export motion databases.
+    #[command(subcommand)]
+    Db(db::DbCommand),
+    /// Analyse music: beats, bars and the RMS of every bar.
+    #[command(subcommand)]
+    Music(music_cmd::MusicCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ConfigCommand {
+    /// Print the resolved configuration of FILE (every default filled in) as TOML; without
+    /// FILE, print the defaults.
+    Show {
+        /// The configuration file.
+        file: Option<PathBuf>,
+    },
+}
+
+/// Loads the configuration named by `--config` (or the defaults) and applies global overrides.
+pub fn load_config(global: &GlobalArgs) -> Result<Config> {
+    let mut config = match &global.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    if let Some(dir) = &global.cache_dir {
+        config.paths.cache_dir = dir.clone();
+    }
+    Ok(config)
+}
+
+fn init_logging(verbose: u8) {
+    use tracing_subscriber::EnvFilter;
+    let default = match verbose {
+        0 => "warn",
+        1 => "info,choreo=info",
+        _ => "debug,choreo=debug",
+    };
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+}
+
+/// Runs the command line; the binary's whole `main`.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging(cli.global.verbose);
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            for cause in e.chain().skip(1) {
+                eprintln!("  caused by: {cause}");
+            }
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Dispatches a parsed command line. Returns the exit code for commands that report failure
+/// without an error (a regression check that finds a drop).
+pub fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Command::Config(ConfigCommand::Show { file }) => {
+            let config = match file {
+                Some(p) => Config::load(&p)?,
+                None => load_config(&cli.global)?,
+            };
+            print!("{}", config.to_toml());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Db(cmd) => db::run(cmd, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::Music(cmd) => music_cmd::run(cmd, &cli.global).map(|_| ExitCode::SUCCESS),
+    }
+}
+
+/// Prints a value as pretty JSON on stdout.
+pub(crate) fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).context("cannot format JSON")?;
+    println!("{text}");
+    Ok(())
+}

@@ -1,0 +1,195 @@
+//! Segment features: the numbers search and synthesis stand on (METHOD.md sections 3-5).
+//!
+//! 1. [`body`]: per frame, facing-normalised root-relative joint positions and link vectors.
+//! 2. [`eigen`]: per segment, the top-k eigenpairs of the covariance of those positions; the
+//!    eigen-based D and Sim (after Eros, Yang & Shahabi 2004, standing in for Wang et al. 2014).
+//! 3. [`kinetic`]: kinetic features (Onuma et al. 2008), a second measure and feedback space.
+//! 4. [`measure`]: the [`measure::SegmentMeasure`] trait that D and Sim sit behind.
+//! 5. [`connectivity`]: S_seg = S_pose + S_move between the end of any segment and the start
+//!    of any other (Shiratori et al. 2006), dense or sparse top-k.
+//! 6. [`rel`]: music fit of a segment to a bar, by percentiles.
+
+pub mod body;
+pub mod connectivity;
+pub mod eigen;
+pub mod kinetic;
+pub mod measure;
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::motion::MotionDatabase;
+use crate::util::pod::PodVec;
+
+pub use connectivity::{Connectivity, LinkStates};
+pub use measure::{EigenMeasure, KineticMeasure, MeasureKind, SegmentMeasure};
+
+/// Which vectors relevance feedback (Rocchio) works on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeedbackSpace {
+    /// The eigenvectors, each scaled by the square root of its weight, concatenated.
+    Eigen,
+    /// The kinetic features.
+    Kinetic,
+}
+
+/// Settings of the feature stage (`[features]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FeatureSettings {
+    /// Eigenpairs kept per segment (k). Default 8.
+    pub eigen_k: usize,
+    /// The measure behind D and Sim: `"eigen"` (default) or `"kinetic"`.
+    pub measure: MeasureKind,
+    /// The space of the feedback vectors: `"eigen"` (default) or `"kinetic"`.
+    pub feedback_space: FeedbackSpace,
+    /// Link weights beta by child joint name (normalised to sum 1). Links not listed get
+    /// `default_link_weight`. Default: none listed.
+    pub link_weights: BTreeMap<String, f64>,
+    /// Weight of links not in `link_weights`. Default 1.0.
+    pub default_link_weight: f64,
+    /// Pose changes smaller than this (metres, per link) count as none in S_move. Default 1e-3.
+    pub move_epsilon_m: f64,
+    /// Databases with more segments than this keep only the top-k connectivity of each
+    /// segment. Default 4000.
+    pub dense_limit: usize,
+    /// k of the sparse connectivity form. Default 64.
+    pub sparse_k: usize,
+}
+
+impl Default for FeatureSettings {
+    fn default() -> Self {
+        Self {
+            eigen_k: 8,
+            measure: MeasureKind::Eigen,
+            feedback_space: FeedbackSpace::Eigen,
+            link_weights: BTreeMap::new(),
+            default_link_weight: 1.0,
+            move_epsilon_m: 1e-3,
+            dense_limit: 4000,
+            sparse_k: 64,
+        }
+    }
+}
+
+/// Everything computed per segment and per pair, stored with the database.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FeatureTables {
+    /// Joint names whose root-relative positions enter the eigen features.
+    pub feature_joints: Vec<String>,
+    /// Links (parent name, child name) with their normalised weights beta.
+    pub links: Vec<(String, String, f64)>,
+    pub eigen: eigen::EigenTable,
+    pub kinetic: kinetic::KineticTable,
+    /// Z-scored feedback vectors, `segments x feedback_dim`, row-major.
+    pub feedback: PodVec<f32>,
+    pub feedback_dim: usize,
+    /// Percentile (0..1) of each segment's mean intensity among all segments.
+    pub intensity_percentile: Vec<f64>,
+    /// Link states at each segment's last frame (ends) and first frame (starts).
+    pub ends: LinkStates,
+    pub starts: LinkStates,
+    /// S_seg(a -> b) for every pair, or the top k per segment.
+    pub connectivity: Connectivity,
+    pub measure: MeasureKind,
+    pub settings: FeatureSettings,
+}
+
+impl FeatureTables {
+    /// The D/Sim measure the settings chose.
+    pub fn measure(&self) -> Box<dyn SegmentMeasure + '_> {
+        match self.measure {
+            MeasureKind::Eigen => Box::new(EigenMeasure::new(&self.eigen)),
+            MeasureKind::Kinetic => Box::new(KineticMeasure::new(&self.kinetic)),
+        }
+    }
+    pub fn feedback_vector(&self, seg: usize) -> &[f32] {
+        &self.feedback[seg * self.feedback_dim..(seg + 1) * self.feedback_dim]
+    }
+    /// S_seg(a -> b), from the table or computed on demand when the sparse form lacks it.
+    pub fn s_seg(&self, a: usize, b: usize) -> f64 {
+        match self.connectivity.get(a, b) {
+            Some(v) => v as f64,
+            None => connectivity::s_seg_pair(&self.ends, a, &self.starts, b, self.settings.move_epsilon_m as f32) as f64,
+        }
+    }
+}
+
+/// Percentile ranks in [0, 1]: the average rank of each value (ties share it) over n - 1.
+pub fn percentiles(values: &[f64]) -> Vec<f64> {
+    let n = values.len();
+    if n == 0 {
+        return vec![];
+    }
+    if n == 1 {
+        return vec![0.5];
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
+    let mut out = vec![0.0; n];
+    let mut i = 0;
+    while i < n {
+        let mut j = i;
+        while j + 1 < n && values[order[j + 1]] == values[order[i]] {
+            j += 1;
+        }
+        let rank = (i + j) as f64 / 2.0;
+        for k in i..=j {
+            out[order[k]] = rank / (n - 1) as f64;
+        }
+        i = j + 1;
+    }
+    out
+}
+
+/// `rel(q, m) = 1 - |P_music(q) - P_motion(m)|` (METHOD.md section 4), in [0, 1].
+pub fn rel(music_percentile: f64, motion_percentile: f64) -> f64 {
+    1.0 - (music_percentile - motion_percentile).abs()
+}
+
+/// Computes every feature table of a database.
+pub fn compute_tables(db: &MotionDatabase, settings: &FeatureSettings) -> FeatureTables {
+    let frames = body::BodyFrames::new(db, settings);
+    let eigen = eigen::EigenTable::compute(db, &frames, settings.eigen_k);
+    let kinetic = kinetic::KineticTable::compute(db, &frames);
+    let (feedback, feedback_dim) = match settings.feedback_space {
+        FeedbackSpace::Eigen => eigen.feedback_vectors(),
+        FeedbackSpace::Kinetic => kinetic.feedback_vectors(),
+    };
+    let intensity: Vec<f64> = db.segments.iter().map(|s| s.mean_intensity).collect();
+    let (ends, starts) = frames.link_states(db);
+    let eps = settings.move_epsilon_m as f32;
+    let connectivity = if db.segments.len() > settings.dense_limit {
+        Connectivity::sparse(&ends, &starts, settings.sparse_k, eps)
+    } else {
+        Connectivity::dense(&ends, &starts, eps)
+    };
+    FeatureTables {
+        feature_joints: frames.joint_names.clone(),
+        links: frames.links.iter().map(|l| (l.parent_name.clone(), l.child_name.clone(), l.beta)).collect(),
+        eigen,
+        kinetic,
+        feedback: PodVec(feedback),
+        feedback_dim,
+        intensity_percentile: percentiles(&intensity),
+        ends,
+        starts,
+        connectivity,
+        measure: settings.measure,
+        settings: settings.clone(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_with_ties() {
+        let p = percentiles(&[3.0, 1.0, 2.0, 2.0, 5.0]);
+        assert_eq!(p, vec![0.75, 0.0, 0.375, 0.375, 1.0]);
+        assert_eq!(rel(0.2, 0.7), 0.5);
+    }
+}

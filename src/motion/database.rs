@@ -1,0 +1,735 @@
+//! The motion database: every BVH take under a folder, cut into 4-count segments.
+//!
+//! Building it: list the files, read each (bad files are skipped and reported), apply the
+//! manifest (frame time, trim, scale, up axis, labels), forward kinematics, intensity W(f), beats
+//! (sidecar, or detected; partners share one grid), then segments of 4 counts. The result is
+//! cached in one postcard file with a format version and a key over the inputs' content and all
+//! settings; a stale cache is rebuilt.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::beats::{self, BeatSource, MotionBeatSettings};
+use super::bvh::{self, BvhError};
+use super::intensity::{self, IntensitySettings};
+use super::manifest::{self, Manifest};
+use super::skeleton::{self, Skeleton, UpAxis};
+use crate::util::pod::PodVec;
+
+/// Bump when the stored layout or any computed quantity changes meaning.
+pub const FORMAT_VERSION: u32 = 3;
+
+/// Settings of the motion stage (`[motion]`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotionSettings {
+    /// Joint weights alpha of W(f).
+    pub intensity: IntensitySettings,
+    /// Motion beat detection.
+    pub beats: MotionBeatSettings,
+    /// Segment length and hop in counts. Default 4 and 4 (non-overlapping 4-count segments).
+    pub segment: SegmentSettings,
+}
+
+/// How takes are cut into segments.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentSettings {
+    /// Counts (beats) per segment. Default 4 (the paper's).
+    pub counts: usize,
+    /// Counts between the starts of consecutive segments. Default 4 (no overlap).
+    pub hop_counts: usize,
+}
+
+impl Default for SegmentSettings {
+    fn default() -> Self {
+        Self { counts: 4, hop_counts: 4 }
+    }
+}
+
+/// One take (one BVH file) after import.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Take {
+    /// Path relative to the motion folder, `/`-separated.
+    pub path: String,
+    pub content_hash: String,
+    pub labels: BTreeMap<String, String>,
+    /// Index into [`MotionDatabase::skeletons`].
+    pub skeleton: usize,
+    /// The frame time used (after the manifest's override), seconds.
+    pub frame_time_s: f64,
+    /// The frame time the file states.
+    pub file_frame_time_s: f64,
+    /// Frames dropped at the start.
+    pub trimmed_frames: usize,
+    /// Frames kept.
+    pub frames: usize,
+    /// File units to metres.
+    pub unit_scale: f64,
+    pub up_axis: UpAxis,
+    /// Channel values of the kept frames (file units, degrees), frame-major.
+    pub channels: PodVec<f32>,
+    /// World joint positions, metres, Y up, frame-major (`frames * joints`).
+    pub positions: PodVec<Vec3>,
+    /// W(f) per frame.
+    pub intensity: PodVec<f32>,
+    /// Tempo of the take, BPM.
+    pub tempo_bpm: f64,
+    /// Beat times, seconds from the first kept frame.
+    pub beats_s: Vec<f64>,
+    pub beat_source: BeatSource,
+    /// Other takes danced together with this one.
+    pub partners: Vec<usize>,
+    /// The tempo band the detector searched, BPM.
+    pub tempo_band_bpm: [f64; 2],
+}
+
+impl Take {
+    pub fn joints(&self) -> usize {
+        if self.frames == 0 { 0 } else { self.positions.len() / self.frames }
+    }
+    /// World positions of frame `f`.
+    pub fn frame_positions(&self, f: usize) -> &[Vec3] {
+        let j = self.joints();
+        &self.positions[f * j..(f + 1) * j]
+    }
+    /// Channel values of frame `f`.
+    pub fn frame_channels(&self, f: usize, num_channels: usize) -> &[f32] {
+        &self.channels[f * num_channels..(f + 1) * num_channels]
+    }
+    pub fn role(&self) -> Option<&str> {
+        self.labels.get("role").map(String::as_str)
+    }
+    pub fn name(&self) -> &str {
+        self.path.rsplit('/').next().unwrap_or(&self.path)
+    }
+}
+
+/// A 4-count segment of a take.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Segment {
+    pub id: usize,
+    pub take: usize,
+    /// First frame (inclusive) and end frame (exclusive) within the take's kept frames.
+    pub start_frame: usize,
+    pub end_frame: usize,
+    /// The segment's beat times (counts + 1 values: its first beat to the next segment's first).
+    pub beats_s: Vec<f64>,
+    /// Index of the first beat within the take's beats.
+    pub first_beat: usize,
+    /// Mean W(f) over the segment's frames.
+    pub mean_intensity: f64,
+}
+
+/// A file that could not be used, and why.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Skipped {
+    pub path: String,
+    pub error: String,
+}
+
+/// Everything the later stages need about the motion.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct MotionDatabase {
+    pub format_version: u32,
+    /// Hash over the inputs' content and every setting that shaped this database.
+    pub key: String,
+    pub name: String,
+    pub motion_dir: String,
+    pub skeletons: Vec<Skeleton>,
+    /// Per skeleton, the joint weights alpha used for W(f).
+    pub alpha: Vec<Vec<f64>>,
+    pub takes: Vec<Take>,
+    pub segments: Vec<Segment>,
+    pub skipped: Vec<Skipped>,
+    /// Partner names in the manifest that matched no file.
+    pub missing_partners: Vec<String>,
+    /// Per input file: (relative path, size, mtime ns, content hash), for cheap cache checks.
+    pub inputs: Vec<InputStamp>,
+    /// Per-stage wall time of the build, seconds.
+    pub timings_s: BTreeMap<String, f64>,
+    /// Segment features (search and synthesis), computed with the database.
+    pub features: Option<crate::features::FeatureTables>,
+}
+
+/// A cheap fingerprint of an input file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputStamp {
+    pub path: String,
+    pub size: u64,
+    pub mtime_ns: u128,
+    pub content_hash: String,
+}
+
+/// Why the database could not be built at all.
+#[derive(Debug, thiserror::Error)]
+pub enum DatabaseError {
+    #[error("{}: cannot list the motion folder: {source}", path.display())]
+    ListFolder { path: PathBuf, source: std::io::Error },
+    #[error("{}: no BVH files (.bvh or .bvh.gz) found", path.display())]
+    NoFiles { path: PathBuf },
+    #[error("{}: none of the {count} BVH files could be used (first error: {first})", path.display())]
+    NothingUsable { path: PathBuf, count: usize, first: String },
+    #[error(transparent)]
+    Manifest(#[from] manifest::ManifestError),
+    #[error("{}: cannot read the database: {message}", path.display())]
+    ReadDb { path: PathBuf, message: String },
+    #[error("{}: cannot write the database: {source}", path.display())]
+    WriteDb { path: PathBuf, source: std::io::Error },
+}
+
+/// Lists `.bvh` and `.bvh.gz` files under `dir`, recursively, sorted by relative path.
+pub fn list_bvh_files(dir: &Path) -> Result<Vec<(PathBuf, String)>, DatabaseError> {
+    let mut out = Vec::new();
+    fn walk(base: &Path, dir: &Path, out: &mut Vec<(PathBuf, String)>) -> std::io::Result<()> {
+        let mut entries: Vec<_> = std::fs::read_dir(dir)?.filter_map(|e| e.ok()).collect();
+        entries.sort_by_key(|e| e.file_name());
+        for e in entries {
+            let p = e.path();
+            if p.is_dir() {
+                walk(base, &p, out)?;
+            } else {
+                let name = p.file_name().map(|n| n.to_string_lossy().to_lowercase()).unwrap_or_default();
+                if name.ends_with(".bvh") || name.ends_with(".bvh.gz") {
+                    let rel = p.strip_prefix(base).unwrap_or(&p).to_string_lossy().replace('\\', "/");
+                    out.push((p.clone(), rel));
+                }
+            }
+        }
+        Ok(())
+    }
+    walk(dir, dir, &mut out).map_err(|source| DatabaseError::ListFolder { path: dir.to_owned(), source })?;
+    out.sort_by(|a, b| a.1.cmp(&b.1));
+    Ok(out)
+}
+
+/// Inputs to a database build.
+#[derive(Clone, Debug)]
+pub struct BuildInputs {
+    pub motion_dir: PathBuf,
+    pub manifest: Manifest,
+    /// The manifest's file, for resolving relative sidecar paths and for messages.
+    pub manifest_path: Option<PathBuf>,
+    pub settings: MotionSettings,
+    pub features: crate::features::FeatureSettings,
+    /// Ignore partner declarations: every file's tempo is its own estimate.
+    pub independent: bool,
+}
+
+/// Finds the manifest for a motion folder: the given file, else `manifest.toml` in the folder,
+/// else an empty manifest.
+pub fn resolve_manifest(motion_dir: &Path, manifest: Option<&Path>) -> Result<(Manifest, Option<PathBuf>), DatabaseError> {
+    if let Some(p) = manifest {
+        return Ok((Manifest::load(p)?, Some(p.to_owned())));
+    }
+    let beside = motion_dir.join("manifest.toml");
+    if beside.is_file() {
+        return Ok((Manifest::load(&beside)?, Some(beside)));
+    }
+    Ok((Manifest::default(), None))
+}
+
+fn stamp(path: &Path, rel: &str, previous: Option<&InputStamp>) -> std::io::Result<(InputStamp, Option<Vec<u8>>)> {
+    let meta = std::fs::metadata(path)?;
+    let size = meta.len();
+    let mtime_ns = meta.modified().ok().and_then(|m| m.duration_since(std::time::UNIX_EPOCH).ok()).map(|d| d.as_nanos()).unwrap_or(0);
+    if let Some(prev) = previous {
+        if prev.size == size && prev.mtime_ns == mtime_ns && prev.path == rel {
+            return Ok((prev.clone(), None));
+        }
+    }
+    let bytes = std::fs::read(path)?;
+    let content_hash = crate::util::content_hash(&bytes);
+    Ok((InputStamp { path: rel.to_string(), size, mtime_ns, content_hash }, Some(bytes)))
+}
+
+/// The cache key: format version, every input's content hash, the manifest and all settings.
+fn build_key(stamps: &[InputStamp], inputs: &BuildInputs, sidecars: &[(String, String)]) -> String {
+    let mut h = crate::util::KeyHasher::new();
+    h.add("format", &FORMAT_VERSION.to_le_bytes());
+    for s in stamps {
+        h.add("file", s.path.as_bytes());
+        h.add("hash", s.content_hash.as_bytes());
+    }
+    for (p, c) in sidecars {
+        h.add("sidecar", p.as_bytes());
+        h.add("sidecar-hash", c.as_bytes());
+    }
+    h.add("manifest", toml::to_string(&inputs.manifest).unwrap_or_default().as_bytes());
+    h.add("motion", serde_json::to_string(&inputs.settings).unwrap_or_default().as_bytes());
+    h.add("features", serde_json::to_string(&inputs.features).unwrap_or_default().as_bytes());
+    h.add("independent", &[inputs.independent as u8]);
+    h.finish()
+}
+
+/// Outcome of [`build_or_load`].
+pub struct Built {
+    pub db: MotionDatabase,
+    pub cache_hit: bool,
+}
+
+/// Loads the database at `db_path` if it is current for `inputs`, else builds and stores it.
+pub fn build_or_load(inputs: &BuildInputs, db_path: &Path) -> Result<Built, DatabaseError> {
+    let t0 = Instant::now();
+    let files = list_bvh_files(&inputs.motion_dir)?;
+    if files.is_empty() {
+        return Err(DatabaseError::NoFiles { path: inputs.motion_dir.clone() });
+    }
+    let previous = read_header_stamps(db_path);
+    let mut stamps = Vec::with_capacity(files.len());
+    let mut contents: Vec<Option<Vec<u8>>> = Vec::with_capacity(files.len());
+    let mut unreadable: Vec<Skipped> = Vec::new();
+    for (abs, rel) in &files {
+        let prev = previous.as_ref().and_then(|p| p.iter().find(|s| &s.path == rel));
+        match stamp(abs, rel, prev) {
+            Ok((s, bytes)) => {
+                stamps.push(s);
+                contents.push(bytes);
+            }
+            Err(e) => {
+                unreadable.push(Skipped { path: rel.clone(), error: format!("{}: cannot read: {e}", abs.display()) });
+                stamps.push(InputStamp { path: rel.clone(), size: 0, mtime_ns: 0, content_hash: format!("unreadable: {e}") });
+                contents.push(None);
+            }
+        }
+    }
+    let sidecars = sidecar_hashes(inputs, &files);
+    let key = build_key(&stamps, inputs, &sidecars);
+    if let Ok(db) = read_db(db_path) {
+        if db.key == key && db.format_version == FORMAT_VERSION {
+            tracing::info!("motion database cache hit: {} ({:.0} ms)", db_path.display(), t0.elapsed().as_secs_f64() * 1e3);
+            return Ok(Built { db, cache_hit: true });
+        }
+        tracing::info!("motion database {} is stale: rebuilding", db_path.display());
+    }
+    let mut db = build(inputs, &files, stamps, contents, key)?;
+    let fresh: Vec<Skipped> = unreadable.into_iter().filter(|u| !db.skipped.iter().any(|s| s.path == u.path)).collect();
+    db.skipped.extend(fresh);
+    db.skipped.sort_by(|a, b| a.path.cmp(&b.path));
+    write_db(db_path, &db)?;
+    Ok(Built { db, cache_hit: false })
+}
+
+fn sidecar_hashes(inputs: &BuildInputs, files: &[(PathBuf, String)]) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for (abs, rel) in files {
+        if let Some(p) = inputs.manifest.settings_for(rel).beats_file {
+            let full = abs.parent().map(|d| d.join(&p)).unwrap_or(p);
+            let hash = std::fs::read(&full).map(|b| crate::util::content_hash(&b)).unwrap_or_else(|e| format!("missing: {e}"));
+            out.push((full.display().to_string(), hash));
+        }
+    }
+    out
+}
+
+/// Per-file import result before beats.
+struct Imported {
+    rel: String,
+    content_hash: String,
+    settings: manifest::FileSettings,
+    bvh: bvh::BvhFile,
+    frame_time_s: f64,
+    trimmed: usize,
+    unit_scale: f64,
+    up: UpAxis,
+    channels: Vec<f32>,
+    frames: usize,
+    positions: Vec<Vec3>,
+    beats_file: Option<PathBuf>,
+}
+
+fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str, manifest: &Manifest) -> Result<Imported, String> {
+    let file = match bytes {
+        Some(b) => {
+            let b = if b.starts_with(&[0x1f, 0x8b]) {
+                use std::io::Read;
+                let mut out = Vec::new();
+                flate2::read::MultiGzDecoder::new(&b[..]).read_to_end(&mut out).map_err(|e| format!("{}: not a valid gzip file: {e}", abs.display()))?;
+                out
+            } else {
+                b
+            };
+            bvh::parse_bvh(&b, abs)
+        }
+        None => bvh::read_bvh(abs),
+    }
+    .map_err(|e: BvhError| e.to_string())?;
+    let settings = manifest.settings_for(rel);
+    let frame_time_s = settings.frame_time_s.unwrap_or(file.frame_time_s);
+    let trim = settings.trim_start_frames.unwrap_or(0);
+    if trim >= file.frames {
+        return Err(format!("{}: trimming {trim} frames leaves none of its {}", abs.display(), file.frames));
+    }
+    let up = settings.up_axis.unwrap_or_default();
+    let unit_scale = match settings.height_m {
+        Some(h) => {
+            let rest = file.skeleton.rest_height(up);
+            if rest <= 0.0 {
+                return Err(format!("{}: the rest pose has no height, cannot scale to height_m = {h}", abs.display()));
+            }
+            h / rest
+        }
+        None => settings.unit_scale.unwrap_or(1.0),
+    };
+    let nc = file.skeleton.num_channels;
+    let frames = file.frames - trim;
+    let channels = file.channels[trim * nc..].to_vec();
+    let positions = skeleton::forward_kinematics(&file.skeleton, &channels, frames, unit_scale, up);
+    let beats_file = settings.beats_file.as_ref().map(|p| abs.parent().map(|d| d.join(p)).unwrap_or(p.clone()));
+    Ok(Imported {
+        rel: rel.to_string(),
+        content_hash: content_hash.to_string(),
+        settings,
+        bvh: file,
+        frame_time_s,
+        trimmed: trim,
+        unit_scale,
+        up,
+        channels,
+        frames,
+        positions,
+        beats_file,
+    })
+}
+
+/// Builds the database from scratch.
+fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputStamp>, contents: Vec<Option<Vec<u8>>>, key: String) -> Result<MotionDatabase, DatabaseError> {
+    let mut timings = BTreeMap::new();
+    let t = Instant::now();
+    let bar = crate::util::progress_bar(files.len() as u64, "import");
+    let jobs: Vec<_> = files.iter().zip(stamps.iter()).zip(contents).collect();
+    let results: Vec<Result<Imported, String>> = jobs
+        .into_par_iter()
+        .map(|(((abs, rel), st), bytes)| {
+            let r = if st.content_hash.starts_with("unreadable") {
+                Err(format!("{}: cannot read", abs.display()))
+            } else {
+                import_one(abs, rel, bytes, &st.content_hash, &inputs.manifest)
+            };
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    timings.insert("import_fk".to_string(), t.elapsed().as_secs_f64());
+
+    let mut skipped = Vec::new();
+    let mut imported = Vec::new();
+    for (r, (_, rel)) in results.into_iter().zip(files) {
+        match r {
+            Ok(i) => imported.push(i),
+            Err(error) => {
+                tracing::warn!("skipping {rel}: {error}");
+                skipped.push(Skipped { path: rel.clone(), error });
+            }
+        }
+    }
+    if imported.is_empty() {
+        return Err(DatabaseError::NothingUsable {
+            path: inputs.motion_dir.clone(),
+            count: files.len(),
+            first: skipped.first().map(|s| s.error.clone()).unwrap_or_default(),
+        });
+    }
+
+    // Skeletons, deduplicated.
+    let mut skeletons: Vec<Skeleton> = Vec::new();
+    let take_skeleton: Vec<usize> = imported
+        .iter()
+        .map(|i| match skeletons.iter().position(|s| *s == i.bvh.skeleton) {
+            Some(k) => k,
+            None => {
+                skeletons.push(i.bvh.skeleton.clone());
+                skeletons.len() - 1
+            }
+        })
+        .collect();
+    // A joint "moves" if its channels change in any take of its skeleton.
+    let mut moving: Vec<Vec<bool>> = skeletons.iter().map(|s| vec![false; s.num_joints()]).collect();
+    for (i, imp) in imported.iter().enumerate() {
+        let k = take_skeleton[i];
+        let m = skeletons[k].moving_joints(&imp.channels, imp.frames);
+        for (a, b) in moving[k].iter_mut().zip(m) {
+            *a |= b;
+        }
+    }
+    let alpha: Vec<Vec<f64>> = skeletons.iter().zip(&moving).map(|(s, m)| inputs.settings.intensity.weights(s, m)).collect();
+
+    // Intensity and beat novelty per take.
+    let t = Instant::now();
+    let intensities: Vec<Vec<f32>> = imported
+        .par_iter()
+        .enumerate()
+        .map(|(i, imp)| intensity::intensity(&imp.positions, imp.bvh.skeleton.num_joints(), imp.frame_time_s, &alpha[take_skeleton[i]]))
+        .collect();
+    timings.insert("intensity".to_string(), t.elapsed().as_secs_f64());
+
+    // Partner groups (ignored with --independent).
+    let rels: Vec<String> = imported.iter().map(|i| i.rel.clone()).collect();
+    let (mut groups, missing_partners) = inputs.manifest.partner_groups(&rels);
+    if inputs.independent {
+        groups.clear();
+    }
+    let mut partners: Vec<Vec<usize>> = vec![Vec::new(); imported.len()];
+    let mut group_of: Vec<Option<usize>> = vec![None; imported.len()];
+    let mut valid_groups = Vec::new();
+    for g in groups {
+        let ft = imported[g[0]].frame_time_s;
+        if g.iter().any(|&i| (imported[i].frame_time_s - ft).abs() > 1e-9) {
+            tracing::warn!("partners {:?} have different frame times: estimating their beats separately", g.iter().map(|&i| &rels[i]).collect::<Vec<_>>());
+            continue;
+        }
+        if g.iter().any(|&i| group_of[i].is_some()) {
+            tracing::warn!("a file is in two partner groups: {:?}; keeping the first", g.iter().map(|&i| &rels[i]).collect::<Vec<_>>());
+            continue;
+        }
+        for &i in &g {
+            group_of[i] = Some(valid_groups.len());
+            partners[i] = g.iter().cloned().filter(|&k| k != i).collect();
+        }
+        valid_groups.push(g);
+    }
+
+    // Beats: sidecar files first, then partner groups, then single takes.
+    let t = Instant::now();
+    let band_of = |imp: &Imported| -> [f64; 2] { imp.settings.tempo_hint_bpm.unwrap_or(inputs.settings.beats.default_band_bpm) };
+    let mut beat_results: Vec<Option<Result<beats::BeatResult, String>>> = (0..imported.len()).map(|_| None).collect();
+    for (i, imp) in imported.iter().enumerate() {
+        if let Some(p) = &imp.beats_file {
+            beat_results[i] = Some(manifest::read_beats_file(p).and_then(|b| beats::from_sidecar(b, imp.frames, imp.frame_time_s)).map_err(|e| format!("{}: {e}", imp.rel)));
+        }
+    }
+    let units: Vec<Vec<usize>> = {
+        let mut u: Vec<Vec<usize>> = valid_groups.iter().map(|g| g.iter().cloned().filter(|&i| beat_results[i].is_none()).collect::<Vec<_>>()).filter(|g: &Vec<usize>| !g.is_empty()).collect();
+        for i in 0..imported.len() {
+            if group_of[i].is_none() && beat_results[i].is_none() {
+                u.push(vec![i]);
+            }
+        }
+        u.sort();
+        u
+    };
+    let detected: Vec<(Vec<usize>, Result<beats::BeatResult, String>)> = units
+        .into_par_iter()
+        .map(|unit| {
+            let dancers: Vec<beats::Dancer> = unit
+                .iter()
+                .map(|&i| beats::Dancer {
+                    skeleton: &imported[i].bvh.skeleton,
+                    positions: &imported[i].positions,
+                    frames: imported[i].frames,
+                    intensity: &intensities[i],
+                })
+                .collect();
+            let imp = &imported[unit[0]];
+            let band = band_of(imp);
+            let r = beats::detect(&dancers, imp.frame_time_s, band, &inputs.settings.beats).map_err(|e| format!("{}: {e}", imp.rel));
+            (unit, r)
+        })
+        .collect();
+    for (unit, r) in detected {
+        for &i in &unit {
+            beat_results[i] = Some(r.clone());
+        }
+    }
+    timings.insert("beats".to_string(), t.elapsed().as_secs_f64());
+
+    // Takes and segments.
+    let t = Instant::now();
+    let mut takes = Vec::new();
+    let mut segments = Vec::new();
+    let mut index_of: Vec<Option<usize>> = vec![None; imported.len()];
+    for (i, imp) in imported.into_iter().enumerate() {
+        let result = match beat_results[i].take() {
+            Some(Ok(r)) => r,
+            Some(Err(e)) => {
+                skipped.push(Skipped { path: imp.rel.clone(), error: e });
+                continue;
+            }
+            None => {
+                skipped.push(Skipped { path: imp.rel.clone(), error: "no beats".into() });
+                continue;
+            }
+        };
+        let take_index = takes.len();
+        index_of[i] = Some(take_index);
+        let band = band_of(&imp);
+        let intensity = std::mem::take(&mut intensities.get(i).cloned().unwrap_or_default());
+        let take = Take {
+            path: imp.rel.clone(),
+            content_hash: imp.content_hash.clone(),
+            labels: imp.settings.labels.clone(),
+            skeleton: take_skeleton[i],
+            frame_time_s: imp.frame_time_s,
+            file_frame_time_s: imp.bvh.frame_time_s,
+            trimmed_frames: imp.trimmed,
+            frames: imp.frames,
+            unit_scale: imp.unit_scale,
+            up_axis: imp.up,
+            channels: PodVec(imp.channels),
+            positions: PodVec(imp.positions),
+            intensity: PodVec(intensity),
+            tempo_bpm: result.tempo_bpm,
+            beats_s: result.beats_s.clone(),
+            beat_source: result.source,
+            partners: partners[i].clone(),
+            tempo_band_bpm: band,
+        };
+        cut_segments(&take, take_index, &inputs.settings.segment, &mut segments);
+        takes.push(take);
+    }
+    // Partner indices refer to imported order: map them to take indices.
+    for take in &mut takes {
+        take.partners = take.partners.iter().filter_map(|&p| index_of[p]).collect();
+    }
+    timings.insert("segments".to_string(), t.elapsed().as_secs_f64());
+    skipped.sort_by(|a, b| a.path.cmp(&b.path));
+
+    let name = inputs
+        .manifest
+        .dataset
+        .name
+        .clone()
+        .unwrap_or_else(|| inputs.motion_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "motion".into()));
+    let mut db = MotionDatabase {
+        format_version: FORMAT_VERSION,
+        key,
+        name,
+        motion_dir: inputs.motion_dir.display().to_string(),
+        skeletons,
+        alpha,
+        takes,
+        segments,
+        skipped,
+        missing_partners,
+        inputs: stamps,
+        timings_s: timings,
+        features: None,
+    };
+    let t = Instant::now();
+    db.features = Some(crate::features::compute_tables(&db, &inputs.features));
+    db.timings_s.insert("features".to_string(), t.elapsed().as_secs_f64());
+    Ok(db)
+}
+
+/// Cuts a take into segments of `counts` beats every `hop_counts` beats.
+pub fn cut_segments(take: &Take, take_index: usize, settings: &SegmentSettings, out: &mut Vec<Segment>) {
+    let counts = settings.counts.max(1);
+    let hop = settings.hop_counts.max(1);
+    let b = &take.beats_s;
+    let mut k = 0;
+    while k + counts < b.len() {
+        let start_frame = (b[k] / take.frame_time_s).round() as usize;
+        let end_frame = ((b[k + counts] / take.frame_time_s).round() as usize).min(take.frames);
+        if end_frame > start_frame + 1 {
+            let w = &take.intensity[start_frame..end_frame];
+            let mean_intensity = w.iter().map(|&v| v as f64).sum::<f64>() / w.len() as f64;
+            out.push(Segment {
+                id: out.len(),
+                take: take_index,
+                start_frame,
+                end_frame,
+                beats_s: b[k..=k + counts].to_vec(),
+                first_beat: k,
+                mean_intensity,
+            });
+        }
+        k += hop;
+    }
+}
+
+/// Magic bytes at the start of a database file.
+const MAGIC: &[u8; 8] = b"CHOREODB";
+
+/// The small header stored before the body, so that a cache check does not read the body.
+#[derive(Serialize, Deserialize)]
+struct Header {
+    format_version: u32,
+    key: String,
+    inputs: Vec<InputStamp>,
+}
+
+/// Writes the database atomically: magic, header length, header, body.
+pub fn write_db(path: &Path, db: &MotionDatabase) -> Result<(), DatabaseError> {
+    let header = Header { format_version: db.format_version, key: db.key.clone(), inputs: db.inputs.clone() };
+    let h = postcard::to_allocvec(&header).map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
+    let body = postcard::to_allocvec(db).map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
+    let mut bytes = Vec::with_capacity(16 + h.len() + body.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&(h.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&h);
+    bytes.extend_from_slice(&body);
+    crate::util::write_atomic(path, &bytes).map_err(|source| DatabaseError::WriteDb { path: path.to_owned(), source })
+}
+
+fn split_file(bytes: &[u8]) -> Option<(&[u8], &[u8])> {
+    if bytes.len() < 16 || &bytes[..8] != MAGIC {
+        return None;
+    }
+    let hl = u64::from_le_bytes(bytes[8..16].try_into().ok()?) as usize;
+    if bytes.len() < 16 + hl {
+        return None;
+    }
+    Some((&bytes[16..16 + hl], &bytes[16 + hl..]))
+}
+
+fn read_header_stamps(path: &Path) -> Option<Vec<InputStamp>> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(path).ok()?;
+    let mut head = [0u8; 16];
+    f.read_exact(&mut head).ok()?;
+    if &head[..8] != MAGIC {
+        return None;
+    }
+    let hl = u64::from_le_bytes(head[8..16].try_into().ok()?) as usize;
+    if hl > 64 << 20 {
+        return None;
+    }
+    let mut h = vec![0u8; hl];
+    f.read_exact(&mut h).ok()?;
+    let header: Header = postcard::from_bytes(&h).ok()?;
+    (header.format_version == FORMAT_VERSION).then_some(header.inputs)
+}
+
+/// Reads a database file written by [`write_db`].
+pub fn read_db(path: &Path) -> Result<MotionDatabase, DatabaseError> {
+    let bytes = std::fs::read(path).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: e.to_string() })?;
+    let (h, body) = split_file(&bytes).ok_or_else(|| DatabaseError::ReadDb { path: path.to_owned(), message: "not a choreo motion database".into() })?;
+    let header: Header = postcard::from_bytes(h).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: format!("bad header: {e}") })?;
+    if header.format_version != FORMAT_VERSION {
+        return Err(DatabaseError::ReadDb {
+            path: path.to_owned(),
+            message: format!("format version {} (this build reads {FORMAT_VERSION}): rebuild it with `choreo db build`", header.format_version),
+        });
+    }
+    postcard::from_bytes(body).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: format!("damaged body: {e}") })
+}
+
+impl MotionDatabase {
+    pub fn skeleton_of(&self, take: usize) -> &Skeleton {
+        &self.skeletons[self.takes[take].skeleton]
+    }
+    pub fn segment_take(&self, seg: usize) -> &Take {
+        &self.takes[self.segments[seg].take]
+    }
+    pub fn features(&self) -> &crate::features::FeatureTables {
+        self.features.as_ref().expect("features are computed with every database")
+    }
+    /// Positions of a segment's frames (frame-major).
+    pub fn segment_positions(&self, seg: usize) -> &[Vec3] {
+        let s = &self.segments[seg];
+        let t = &self.takes[s.take];
+        let j = t.joints();
+        &t.positions[s.start_frame * j..s.end_frame * j]
+    }
+    /// The successor of a segment in its take (the next segment starting where it ends), if any.
+    pub fn true_successor(&self, seg: usize) -> Option<usize> {
+        let s = &self.segments[seg];
+        self.segments.get(seg + 1).filter(|n| n.take == s.take && n.start_frame == s.end_frame).map(|n| n.id)
+    }
+}

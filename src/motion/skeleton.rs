@@ -1,0 +1,448 @@
+//! The skeleton of a BVH take, local poses, and forward kinematics to world joint positions.
+//!
+//! Conventions (the BVH ones, as Blender and MotionBuilder read them):
+//! - A joint's local rotation is the product of its rotation channels *in the order listed*:
+//!   `CHANNELS 3 Zrotation Xrotation Yrotation` means `R = Rz * Rx * Ry` acting on column vectors.
+//! - A joint's local translation is its `OFFSET` plus its position channels (if it has any).
+//! - `world(j) = world(parent) * T(translation_j) * R_j`.
+//!
+//! Positions come out in metres: file units times the dataset's unit scale, turned so that Y is up.
+
+use glam::{DQuat, DVec3, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// A coordinate axis.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Axis {
+    X,
+    Y,
+    Z,
+}
+
+impl Axis {
+    pub fn unit(self) -> DVec3 {
+        match self {
+            Axis::X => DVec3::X,
+            Axis::Y => DVec3::Y,
+            Axis::Z => DVec3::Z,
+        }
+    }
+    pub fn letter(self) -> char {
+        match self {
+            Axis::X => 'X',
+            Axis::Y => 'Y',
+            Axis::Z => 'Z',
+        }
+    }
+}
+
+/// One degree of freedom of a joint, as a BVH `CHANNELS` entry names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Channel {
+    /// `Xposition` etc., in file units.
+    Position(Axis),
+    /// `Xrotation` etc., in degrees.
+    Rotation(Axis),
+}
+
+impl Channel {
+    /// The BVH spelling (`Zrotation`, `Xposition`).
+    pub fn bvh_name(self) -> String {
+        match self {
+            Channel::Position(a) => format!("{}position", a.letter()),
+            Channel::Rotation(a) => format!("{}rotation", a.letter()),
+        }
+    }
+}
+
+/// One joint of the hierarchy. Joints are stored parents-first (depth-first file order).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Joint {
+    pub name: String,
+    pub parent: Option<usize>,
+    /// Offset from the parent joint, in file units.
+    pub offset: [f64; 3],
+    pub channels: Vec<Channel>,
+    /// Index of this joint's first channel within a frame's channel values.
+    pub first_channel: usize,
+    /// The `End Site` offset, if the joint has one (file units).
+    pub end_site: Option<[f64; 3]>,
+}
+
+/// Which world axis is up in the source file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UpAxis {
+    #[default]
+    Y,
+    Z,
+}
+
+impl UpAxis {
+    /// The rotation that turns this up axis into +Y.
+    pub fn to_y_up(self) -> DQuat {
+        match self {
+            UpAxis::Y => DQuat::IDENTITY,
+            UpAxis::Z => DQuat::from_rotation_x(-std::f64::consts::FRAC_PI_2),
+        }
+    }
+}
+
+/// A joint hierarchy with its channel layout.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Skeleton {
+    pub joints: Vec<Joint>,
+    pub num_channels: usize,
+}
+
+/// A local pose: per joint, translation (file units) and rotation.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Pose {
+    pub translations: Vec<DVec3>,
+    pub rotations: Vec<DQuat>,
+}
+
+impl Skeleton {
+    pub fn num_joints(&self) -> usize {
+        self.joints.len()
+    }
+
+    pub fn joint_index(&self, name: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.name == name)
+    }
+
+    /// The local pose of one frame, given that frame's channel values.
+    pub fn pose_from_channels(&self, frame: &[f32]) -> Pose {
+        let mut pose = Pose {
+            translations: Vec::with_capacity(self.joints.len()),
+            rotations: Vec::with_capacity(self.joints.len()),
+        };
+        for joint in &self.joints {
+            let (t, r) = local_transform(joint, frame);
+            pose.translations.push(t);
+            pose.rotations.push(r);
+        }
+        pose
+    }
+
+    /// Channel values for a pose, in this skeleton's channel layout. Rotations are decomposed
+    /// into the joint's channel order; a joint with fewer than three rotation channels keeps
+    /// only the part of its rotation those axes can express.
+    pub fn channels_from_pose(&self, pose: &Pose, out: &mut Vec<f32>) {
+        for (j, joint) in self.joints.iter().enumerate() {
+            let offset = DVec3::from_array(joint.offset);
+            let delta = pose.translations[j] - offset;
+            let rot_axes: Vec<Axis> = joint
+                .channels
+                .iter()
+                .filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None })
+                .collect();
+            let angles = euler_angles_deg(pose.rotations[j], &rot_axes);
+            let mut k = 0;
+            for c in &joint.channels {
+                match c {
+                    Channel::Position(a) => out.push(delta.dot(a.unit()) as f32),
+                    Channel::Rotation(_) => {
+                        out.push(angles[k] as f32);
+                        k += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    /// World positions of every joint for one local pose (file units, source axes).
+    pub fn world_positions_of_pose(&self, pose: &Pose, out: &mut Vec<DVec3>) {
+        out.clear();
+        let mut world_rot: Vec<DQuat> = Vec::with_capacity(self.joints.len());
+        for (j, joint) in self.joints.iter().enumerate() {
+            let (pos, rot) = match joint.parent {
+                None => (pose.translations[j], pose.rotations[j]),
+                Some(p) => {
+                    let pr = world_rot[p];
+                    (out[p] + pr * pose.translations[j], pr * pose.rotations[j])
+                }
+            };
+            out.push(pos);
+            world_rot.push(rot);
+        }
+    }
+
+    /// Height of the rest pose (all channels zero), in file units: the vertical span of joints
+    /// and end sites along `up`.
+    pub fn rest_height(&self, up: UpAxis) -> f64 {
+        let zero = vec![0.0f32; self.num_channels];
+        let pose = self.pose_from_channels(&zero);
+        let mut world = Vec::new();
+        self.world_positions_of_pose(&pose, &mut world);
+        let to_y = up.to_y_up();
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        let mut world_rot = Vec::with_capacity(self.joints.len());
+        for (j, joint) in self.joints.iter().enumerate() {
+            let r = match joint.parent {
+                None => pose.rotations[j],
+                Some(p) => world_rot[p] * pose.rotations[j],
+            };
+            world_rot.push(r);
+            let mut pts = vec![world[j]];
+            if let Some(e) = joint.end_site {
+                pts.push(world[j] + r * DVec3::from_array(e));
+            }
+            for p in pts {
+                let y = (to_y * p).y;
+                lo = lo.min(y);
+                hi = hi.max(y);
+            }
+        }
+        if hi > lo { hi - lo } else { 0.0 }
+    }
+
+    /// Indices of joints whose channels change at some frame (the "moving" joints).
+    pub fn moving_joints(&self, channels: &[f32], frames: usize) -> Vec<bool> {
+        let nc = self.num_channels;
+        let mut varies = vec![false; nc];
+        if frames > 0 {
+            let first = &channels[..nc];
+            for f in 1..frames {
+                let row = &channels[f * nc..(f + 1) * nc];
+                for c in 0..nc {
+                    if !varies[c] && (row[c] - first[c]).abs() > 1e-6 {
+                        varies[c] = true;
+                    }
+                }
+            }
+        }
+        self.joints
+            .iter()
+            .map(|j| (j.first_channel..j.first_channel + j.channels.len()).any(|c| varies[c]))
+            .collect()
+    }
+}
+
+/// Local translation (file units) and rotation of one joint from one frame's channels.
+#[inline]
+pub fn local_transform(joint: &Joint, frame: &[f32]) -> (DVec3, DQuat) {
+    let mut t = DVec3::from_array(joint.offset);
+    let mut r = DQuat::IDENTITY;
+    for (k, c) in joint.channels.iter().enumerate() {
+        let v = frame[joint.first_channel + k] as f64;
+        match c {
+            Channel::Position(a) => t += a.unit() * v,
+            Channel::Rotation(a) => r *= DQuat::from_axis_angle(a.unit(), v.to_radians()),
+        }
+    }
+    (t, r.normalize())
+}
+
+/// Decomposes `q` into angles (degrees) about `axes`, applied in the listed order
+/// (`q = R(axes[0]) * R(axes[1]) * R(axes[2])`). Handles 0 to 3 axes; three distinct axes are
+/// exact (away from gimbal lock), fewer keep the best single/twin-axis approximation.
+pub fn euler_angles_deg(q: DQuat, axes: &[Axis]) -> Vec<f64> {
+    match axes {
+        [] => vec![],
+        [a] => vec![twist_angle(q, a.unit()).to_degrees()],
+        [a, b] => {
+            // Take the swing-twist: first angle about a, then the rest about b.
+            let first = twist_angle(q, a.unit());
+            let rest = DQuat::from_axis_angle(a.unit(), -first) * q;
+            vec![first.to_degrees(), twist_angle(rest, b.unit()).to_degrees()]
+        }
+        [a, b, c] if a != b && b != c && a != c => {
+            let (x, y, z) = tait_bryan(q, *a, *b, *c);
+            vec![x.to_degrees(), y.to_degrees(), z.to_degrees()]
+        }
+        _ => {
+            // Repeated axes (rare): fall back to successive twists.
+            let mut rest = q;
+            let mut out = Vec::with_capacity(axes.len());
+            for a in axes {
+                let ang = twist_angle(rest, a.unit());
+                out.push(ang.to_degrees());
+                rest = DQuat::from_axis_angle(a.unit(), -ang) * rest;
+            }
+            out
+        }
+    }
+}
+
+/// Angle of the twist of `q` about `axis` (radians, in (-pi, pi]).
+fn twist_angle(q: DQuat, axis: DVec3) -> f64 {
+    let v = DVec3::new(q.x, q.y, q.z);
+    let p = axis * v.dot(axis);
+    2.0 * p.dot(axis).atan2(q.w)
+}
+
+/// Tait-Bryan decomposition `q = R(a, t1) * R(b, t2) * R(c, t3)` for distinct axes.
+fn tait_bryan(q: DQuat, a: Axis, b: Axis, c: Axis) -> (f64, f64, f64) {
+    let m = glam::DMat3::from_quat(q);
+    let idx = |ax: Axis| match ax {
+        Axis::X => 0usize,
+        Axis::Y => 1,
+        Axis::Z => 2,
+    };
+    let (i, j, k) = (idx(a), idx(b), idx(c));
+    // Parity: +1 for cyclic (XYZ, YZX, ZXY), -1 otherwise.
+    let sign = if (j + 3 - i) % 3 == 1 { 1.0 } else { -1.0 };
+    // m.col(col).row -> element (row, col).
+    let e = |row: usize, col: usize| m.col(col)[row];
+    // For R = Ra(t1) Rb(t2) Rc(t3): element (i,k) = sign * sin(t2).
+    let s2 = (sign * e(i, k)).clamp(-1.0, 1.0);
+    let t2 = s2.asin();
+    if s2.abs() < 1.0 - 1e-9 {
+        let t1 = (-sign * e(j, k)).atan2(e(k, k));
+        let t3 = (-sign * e(i, j)).atan2(e(i, i));
+        (t1, t2, t3)
+    } else {
+        // Gimbal lock: put everything into t1.
+        let t1 = (sign * e(k, j)).atan2(e(j, j));
+        (t1, t2, 0.0)
+    }
+}
+
+/// Forward kinematics over many frames: world positions (metres, Y up) of every joint.
+///
+/// `channels` holds `frames * skeleton.num_channels` values. The output holds
+/// `frames * skeleton.num_joints()` positions, frame-major.
+pub fn forward_kinematics(
+    skeleton: &Skeleton,
+    channels: &[f32],
+    frames: usize,
+    unit_scale: f64,
+    up: UpAxis,
+) -> Vec<Vec3> {
+    let nj = skeleton.joints.len();
+    let nc = skeleton.num_channels;
+    let mut out = Vec::with_capacity(frames * nj);
+    let base = up.to_y_up();
+    let mut world_rot = vec![DQuat::IDENTITY; nj];
+    let mut world_pos = vec![DVec3::ZERO; nj];
+    for f in 0..frames {
+        let frame = &channels[f * nc..(f + 1) * nc];
+        for (j, joint) in skeleton.joints.iter().enumerate() {
+            let (t, r) = local_transform(joint, frame);
+            let t = t * unit_scale;
+            match joint.parent {
+                None => {
+                    world_pos[j] = base * t;
+                    world_rot[j] = base * r;
+                }
+                Some(p) => {
+                    world_pos[j] = world_pos[p] + world_rot[p] * t;
+                    world_rot[j] = world_rot[p] * r;
+                }
+            }
+            out.push(world_pos[j].as_vec3());
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn axis_of(i: usize) -> Axis {
+        [Axis::X, Axis::Y, Axis::Z][i % 3]
+    }
+
+    /// Rotation matrix about one axis, written out by hand (no quaternions involved).
+    fn rot_matrix(axis: Axis, deg: f64) -> [[f64; 3]; 3] {
+        let (s, c) = deg.to_radians().sin_cos();
+        match axis {
+            Axis::X => [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]],
+            Axis::Y => [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]],
+            Axis::Z => [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]],
+        }
+    }
+
+    fn matmul(a: [[f64; 3]; 3], b: [[f64; 3]; 3]) -> [[f64; 3]; 3] {
+        let mut m = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                m[i][j] = (0..3).map(|k| a[i][k] * b[k][j]).sum();
+            }
+        }
+        m
+    }
+
+    fn matvec(a: [[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
+        [0, 1, 2].map(|i| (0..3).map(|k| a[i][k] * v[k]).sum())
+    }
+
+    fn joint(name: &str, parent: Option<usize>, offset: [f64; 3], channels: Vec<Channel>, first: usize) -> Joint {
+        Joint { name: name.into(), parent, offset, channels, first_channel: first, end_site: None }
+    }
+
+    #[test]
+    fn two_joint_chain_matches_hand_computation() {
+        // Root at (1,2,3) rotated 90 deg about Z; child offset (0,1,0) rotated 90 deg about X;
+        // grandchild offset (0,0,2).
+        use Channel::*;
+        let skel = Skeleton {
+            joints: vec![
+                joint(
+                    "root",
+                    None,
+                    [0.0, 0.0, 0.0],
+                    vec![Position(Axis::X), Position(Axis::Y), Position(Axis::Z), Rotation(Axis::Z), Rotation(Axis::X), Rotation(Axis::Y)],
+                    0,
+                ),
+                joint("a", Some(0), [0.0, 1.0, 0.0], vec![Rotation(Axis::Z), Rotation(Axis::X), Rotation(Axis::Y)], 6),
+                joint("b", Some(1), [0.0, 0.0, 2.0], vec![], 9),
+            ],
+            num_channels: 9,
+        };
+        let frame = [1.0f32, 2.0, 3.0, 90.0, 0.0, 0.0, 0.0, 90.0, 0.0];
+        let p = forward_kinematics(&skel, &frame, 1, 1.0, UpAxis::Y);
+        // Root: (1,2,3). Joint a: root + Rz(90)*(0,1,0) = (1,2,3) + (-1,0,0) = (0,2,3).
+        // Joint b: a + Rz(90)*Rx(90)*(0,0,2). Rx(90)*(0,0,2) = (0,-2,0); Rz(90)*(0,-2,0) = (2,0,0).
+        let expect = [[1.0, 2.0, 3.0], [0.0, 2.0, 3.0], [2.0, 2.0, 3.0]];
+        for (got, want) in p.iter().zip(expect) {
+            for k in 0..3 {
+                assert!((got[k] as f64 - want[k]).abs() < 1e-5, "{got:?} vs {want:?}");
+            }
+        }
+        // Scale 2 doubles every position; Z-up turns (x,y,z) into (x,z,-y).
+        let p2 = forward_kinematics(&skel, &frame, 1, 2.0, UpAxis::Z);
+        assert!((p2[2] - Vec3::new(4.0, 6.0, -4.0)).length() < 1e-4, "{:?}", p2[2]);
+    }
+
+    proptest! {
+        #[test]
+        fn channel_order_composes_like_matrices(
+            order in prop::sample::select(vec![[0usize,1,2],[0,2,1],[1,0,2],[1,2,0],[2,0,1],[2,1,0]]),
+            angles in prop::array::uniform3(-179.0f64..179.0),
+            v in prop::array::uniform3(-2.0f64..2.0),
+        ) {
+            let axes: Vec<Axis> = order.iter().map(|&i| axis_of(i)).collect();
+            let channels: Vec<Channel> = axes.iter().map(|&a| Channel::Rotation(a)).collect();
+            let j = joint("j", None, [0.0; 3], channels, 0);
+            let frame: Vec<f32> = angles.iter().map(|&a| a as f32).collect();
+            let (_, q) = local_transform(&j, &frame);
+            let m = matmul(matmul(rot_matrix(axes[0], frame[0] as f64), rot_matrix(axes[1], frame[1] as f64)), rot_matrix(axes[2], frame[2] as f64));
+            let want = matvec(m, v);
+            let got = q * DVec3::from_array(v);
+            for k in 0..3 {
+                prop_assert!((got[k] - want[k]).abs() < 1e-9, "{:?} {:?}", got, want);
+            }
+        }
+
+        #[test]
+        fn euler_decomposition_recomposes(
+            order in prop::sample::select(vec![[0usize,1,2],[0,2,1],[1,0,2],[1,2,0],[2,0,1],[2,1,0]]),
+            angles in prop::array::uniform3(-170.0f64..170.0),
+        ) {
+            let axes: Vec<Axis> = order.iter().map(|&i| axis_of(i)).collect();
+            let q = DQuat::from_axis_angle(axes[0].unit(), angles[0].to_radians())
+                * DQuat::from_axis_angle(axes[1].unit(), angles[1].to_radians())
+                * DQuat::from_axis_angle(axes[2].unit(), angles[2].to_radians());
+            let back = euler_angles_deg(q, &axes);
+            let q2 = DQuat::from_axis_angle(axes[0].unit(), back[0].to_radians())
+                * DQuat::from_axis_angle(axes[1].unit(), back[1].to_radians())
+                * DQuat::from_axis_angle(axes[2].unit(), back[2].to_radians());
+            prop_assert!(q.dot(q2).abs() > 1.0 - 1e-9, "{:?} -> {:?}", angles, back);
+        }
+    }
+}

@@ -1,0 +1,283 @@
+//! Decoding any common audio file to mono f32 at 22050 Hz: symphonia for the codecs, rubato for
+//! the resampling.
+//!
+//! Mixing to mono is the channel mean (librosa's `to_mono`); resampling is an FFT-domain
+//! (synchronous) resampler whose filter sits in the same transition band as soxr's HQ preset,
+//! which librosa 0.11 uses by default. Output length is `ceil(n * out / in)`, as librosa's.
+
+use std::path::{Path, PathBuf};
+
+use rubato::{FftFixedIn, Resampler};
+use symphonia::core::codecs::audio::AudioDecoderOptions;
+use symphonia::core::codecs::audio::well_known::CODEC_ID_MP3;
+use symphonia::core::errors::Error as SymError;
+use symphonia::core::formats::probe::Hint;
+use symphonia::core::formats::{FormatOptions, TrackType};
+use symphonia::core::io::{MediaSourceStream, MediaSourceStreamOptions};
+use symphonia::core::meta::MetadataOptions;
+
+/// The analysis sample rate (librosa's default).
+pub const ANALYSIS_RATE_HZ: u32 = 22050;
+
+/// Why an audio file could not be decoded.
+#[derive(Debug, thiserror::Error)]
+pub enum DecodeError {
+    #[error("{}: cannot read: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{}: not a recognised audio file ({reason})", path.display())]
+    NotAudio { path: PathBuf, reason: String },
+    #[error("{}: {message}", path.display())]
+    Unsupported { path: PathBuf, message: String },
+    #[error("{}: decoding failed: {message}", path.display())]
+    Decode { path: PathBuf, message: String },
+    #[error("{}: the file holds no audio samples", path.display())]
+    Empty { path: PathBuf },
+}
+
+/// Decoded audio, before mixing and resampling.
+#[derive(Clone, Debug)]
+pub struct DecodedAudio {
+    pub sample_rate_hz: u32,
+    pub channels: usize,
+    /// One vector per channel.
+    pub planes: Vec<Vec<f32>>,
+    /// True if the stream ended early (a truncated file); what was decoded is kept.
+    pub truncated: bool,
+    /// Packets that failed to decode and were skipped.
+    pub skipped_packets: usize,
+}
+
+/// Mono audio at the analysis rate.
+#[derive(Clone, Debug)]
+pub struct MonoAudio {
+    pub samples: Vec<f32>,
+    pub sample_rate_hz: u32,
+    /// The file's own rate and channel count, for reports.
+    pub source_rate_hz: u32,
+    pub source_channels: usize,
+    pub truncated: bool,
+}
+
+/// Decodes a whole file.
+pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
+    let file = std::fs::File::open(path).map_err(|source| DecodeError::Io { path: path.to_owned(), source })?;
+    let mss = MediaSourceStream::new(Box::new(file), MediaSourceStreamOptions::default());
+    let mut hint = Hint::new();
+    if let Some(ext) = path.extension().and_then(|e| e.to_str()) {
+        hint.with_extension(ext);
+    }
+    let mut format = symphonia::default::get_probe()
+        .probe(&hint, mss, FormatOptions::default(), MetadataOptions::default())
+        .map_err(|e| DecodeError::NotAudio { path: path.to_owned(), reason: e.to_string() })?;
+    let track = format
+        .default_track(TrackType::Audio)
+        .ok_or_else(|| DecodeError::NotAudio { path: path.to_owned(), reason: "no audio track".into() })?;
+    let track_id = track.id;
+    let params = track
+        .codec_params
+        .as_ref()
+        .and_then(|p| p.audio())
+        .ok_or_else(|| DecodeError::Unsupported { path: path.to_owned(), message: "the audio track has no codec parameters".into() })?
+        .clone();
+    // An MP3 without a LAME/Info tag has no encoder delay to remove, and its length is only an
+    // estimate: gapless trimming would cut real audio at the end.
+    let gapless = !(params.codec == CODEC_ID_MP3 && track.delay.is_none());
+    let mut decoder = symphonia::default::get_codecs()
+        .make_audio_decoder(&params, &AudioDecoderOptions::default().gapless(gapless))
+        .map_err(|e| DecodeError::Unsupported { path: path.to_owned(), message: format!("unsupported codec: {e}") })?;
+    let mut sample_rate_hz = params.sample_rate.unwrap_or(0);
+    let mut channels = params.channels.as_ref().map(|c| c.count()).unwrap_or(0);
+    let mut planes: Vec<Vec<f32>> = Vec::new();
+    let mut tmp: Vec<Vec<f32>> = Vec::new();
+    let mut truncated = false;
+    let mut skipped_packets = 0usize;
+    let mut decoded_any = false;
+    loop {
+        let packet = match format.next_packet() {
+            Ok(Some(p)) => p,
+            Ok(None) => break,
+            Err(SymError::ResetRequired) => break,
+            Err(SymError::IoError(e)) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
+                truncated = true;
+                break;
+            }
+            Err(e) => {
+                if decoded_any {
+                    // A damaged tail: keep what was decoded.
+                    truncated = true;
+                    break;
+                }
+                return Err(DecodeError::Decode { path: path.to_owned(), message: e.to_string() });
+            }
+        };
+        if packet.track_id != track_id {
+            continue;
+        }
+        let buf = match decoder.decode(&packet) {
+            Ok(b) => b,
+            Err(SymError::DecodeError(_)) | Err(SymError::IoError(_)) => {
+                skipped_packets += 1;
+                continue;
+            }
+            Err(e) => return Err(DecodeError::Decode { path: path.to_owned(), message: e.to_string() }),
+        };
+        if buf.frames() == 0 {
+            continue;
+        }
+        let rate = buf.spec().rate();
+        let ch = buf.spec().channels().count();
+        if decoded_any && (rate != sample_rate_hz || ch != channels) {
+            // A chained stream with a different format: stop at the change.
+            break;
+        }
+        sample_rate_hz = rate;
+        channels = ch;
+        buf.copy_to_vecs_planar::<f32>(&mut tmp);
+        planes.resize_with(tmp.len(), Vec::new);
+        for (d, s) in planes.iter_mut().zip(&tmp) {
+            d.extend_from_slice(s);
+        }
+        decoded_any = true;
+    }
+    if planes.is_empty() || planes[0].is_empty() || sample_rate_hz == 0 {
+        return Err(DecodeError::Empty { path: path.to_owned() });
+    }
+    Ok(DecodedAudio { sample_rate_hz, channels, planes, truncated, skipped_packets })
+}
+
+/// Channel mean (librosa's `to_mono`).
+pub fn to_mono(planes: &[Vec<f32>]) -> Vec<f32> {
+    let n = planes.len().max(1) as f32;
+    let len = planes.iter().map(|p| p.len()).min().unwrap_or(0);
+    (0..len).map(|i| planes.iter().map(|p| p[i]).sum::<f32>() / n).collect()
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 { a } else { gcd(b, a % b) }
+}
+
+/// Resamples mono audio from `rate_in` to `rate_out` with rubato's FFT resampler.
+///
+/// The filter is about 320 output samples long (a Blackman-Harris windowed sinc, flat to about
+/// 0.91 of the output Nyquist frequency, like soxr HQ); the resampler's delay is removed so that
+/// output sample `n` is the input at time `n / rate_out`.
+pub fn resample(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, String> {
+    if rate_in == rate_out || x.is_empty() {
+        return Ok(x.to_vec());
+    }
+    let (si, so) = (rate_in as usize, rate_out as usize);
+    let n_out = ((x.len() as u64 * so as u64).div_ceil(si as u64)) as usize;
+    let g = gcd(si, so);
+    let (min_in, min_out) = (si / g, so / g);
+    let mut k = 320usize.div_ceil(min_out);
+    if (k * min_out) % 2 == 1 {
+        k += 1;
+    }
+    let chunk = k * min_in;
+    let mut rs = FftFixedIn::<f32>::new(si, so, chunk, 1, 1).map_err(|e| format!("resampler: {e}"))?;
+    let delay = rs.output_delay();
+    let mut out = Vec::with_capacity(n_out + delay + 2 * k * min_out);
+    let mut pos = 0;
+    while pos + chunk <= x.len() {
+        let block: [&[f32]; 1] = [&x[pos..pos + chunk]];
+        let y = rs.process(&block[..], None).map_err(|e| format!("resampler: {e}"))?;
+        out.extend_from_slice(&y[0]);
+        pos += chunk;
+    }
+    if pos < x.len() {
+        let block: [&[f32]; 1] = [&x[pos..]];
+        let y = rs.process_partial(Some(&block[..]), None).map_err(|e| format!("resampler: {e}"))?;
+        out.extend_from_slice(&y[0]);
+    }
+    while out.len() < delay + n_out {
+        let y = rs.process_partial(None::<&[Vec<f32>]>, None).map_err(|e| format!("resampler: {e}"))?;
+        if y[0].is_empty() {
+            break;
+        }
+        out.extend_from_slice(&y[0]);
+    }
+    out.resize(delay + n_out, 0.0);
+    Ok(out[delay..delay + n_out].to_vec())
+}
+
+/// Decodes, mixes to mono and resamples to [`ANALYSIS_RATE_HZ`].
+pub fn load_mono(path: &Path) -> Result<MonoAudio, DecodeError> {
+    let decoded = decode_file(path)?;
+    let mono = to_mono(&decoded.planes);
+    let samples = resample(&mono, decoded.sample_rate_hz, ANALYSIS_RATE_HZ)
+        .map_err(|message| DecodeError::Decode { path: path.to_owned(), message })?;
+    if samples.iter().any(|v| !v.is_finite()) {
+        return Err(DecodeError::Decode { path: path.to_owned(), message: "decoded samples are not finite".into() });
+    }
+    Ok(MonoAudio {
+        samples,
+        sample_rate_hz: ANALYSIS_RATE_HZ,
+        source_rate_hz: decoded.sample_rate_hz,
+        source_channels: decoded.channels,
+        truncated: decoded.truncated,
+    })
+}
+
+/// Writes mono f32 samples as a 16-bit PCM WAV file (atomically). Used for test fixtures and for
+/// cutting the music of a clip.
+pub fn write_wav_i16(path: &Path, samples: &[f32], rate_hz: u32, channels: u16) -> std::io::Result<()> {
+    let data_len = (samples.len() * 2) as u32;
+    let mut bytes = Vec::with_capacity(44 + data_len as usize);
+    bytes.extend_from_slice(b"RIFF");
+    bytes.extend_from_slice(&(36 + data_len).to_le_bytes());
+    bytes.extend_from_slice(b"WAVEfmt ");
+    bytes.extend_from_slice(&16u32.to_le_bytes());
+    bytes.extend_from_slice(&1u16.to_le_bytes());
+    bytes.extend_from_slice(&channels.to_le_bytes());
+    bytes.extend_from_slice(&rate_hz.to_le_bytes());
+    bytes.extend_from_slice(&(rate_hz * 2 * channels as u32).to_le_bytes());
+    bytes.extend_from_slice(&(2 * channels).to_le_bytes());
+    bytes.extend_from_slice(&16u16.to_le_bytes());
+    bytes.extend_from_slice(b"data");
+    bytes.extend_from_slice(&data_len.to_le_bytes());
+    for &s in samples {
+        let v = (s.clamp(-1.0, 1.0) * 32767.0).round() as i16;
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    crate::util::write_atomic(path, &bytes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resampler_keeps_time_alignment_and_length() {
+        // A Gaussian pulse at 1.0 s must stay at 1.0 s after 44100 -> 22050 and 48000 -> 22050.
+        for rate in [44100u32, 48000, 8000, 96000] {
+            let n = rate as usize * 2 + 7;
+            let x: Vec<f32> = (0..n)
+                .map(|i| {
+                    let t = i as f64 / rate as f64 - 1.0;
+                    (-(t / 0.002).powi(2)).exp() as f32
+                })
+                .collect();
+            let y = resample(&x, rate, 22050).unwrap();
+            assert_eq!(y.len(), (n as u64 * 22050).div_ceil(rate as u64) as usize);
+            let peak = y.iter().enumerate().fold((0, f32::MIN), |b, (i, &v)| if v > b.1 { (i, v) } else { b }).0;
+            let centroid: f64 = {
+                let lo = peak.saturating_sub(200);
+                let hi = (peak + 200).min(y.len());
+                let w: f64 = y[lo..hi].iter().map(|&v| v.max(0.0) as f64).sum();
+                y[lo..hi].iter().enumerate().map(|(k, &v)| (lo + k) as f64 * v.max(0.0) as f64).sum::<f64>() / w
+            };
+            let t = centroid / 22050.0;
+            assert!((t - 1.0).abs() < 0.5 / 22050.0 + 1e-5, "rate {rate}: pulse at {t}");
+        }
+    }
+
+    #[test]
+    fn resampler_passes_a_tone_at_unit_gain() {
+        let rate = 44100;
+        let x: Vec<f32> = (0..rate).map(|i| (2.0 * std::f64::consts::PI * 1000.0 * i as f64 / rate as f64).sin() as f32).collect();
+        let y = resample(&x, rate, 22050).unwrap();
+        let mid = &y[2000..20000];
+        let rms = (mid.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / mid.len() as f64).sqrt();
+        assert!((rms - 0.5f64.sqrt()).abs() < 1e-3, "{rms}");
+    }
+}

@@ -1,0 +1,227 @@
+//! Frame-level music features on librosa's grid: hop 512 samples, centred frames.
+//!
+//! - onset strength: log-power mel spectrogram (n_fft 2048, 128 Slaney mels, `power_to_db` with
+//!   top_db 80), first difference over time, half-wave rectified, mean over bands, shifted by
+//!   `1 + n_fft / (2 hop)` frames (librosa's `onset_strength`);
+//! - frame RMS (frame 2048, hop 512, zero-padded centred frames: librosa's `feature.rms`);
+//! - a low-frequency energy curve (mel bands below 200 Hz) for choosing the downbeat phase.
+
+use realfft::RealFftPlanner;
+
+pub const N_FFT: usize = 2048;
+pub const HOP: usize = 512;
+pub const N_MELS: usize = 128;
+/// Mel bands whose centre lies below this count as "low frequency" for downbeats.
+pub const LOW_FREQ_HZ: f64 = 200.0;
+
+/// Number of centred frames for `n` samples.
+pub fn frame_count(n: usize) -> usize {
+    1 + n / HOP
+}
+
+/// Time of frame `i` in seconds (librosa's `frames_to_time`).
+pub fn frame_time_s(i: usize, rate_hz: u32) -> f64 {
+    (i * HOP) as f64 / rate_hz as f64
+}
+
+fn hz_to_mel(f: f64) -> f64 {
+    let f_sp = 200.0 / 3.0;
+    let min_log_hz = 1000.0;
+    let min_log_mel = min_log_hz / f_sp;
+    let logstep = 6.4f64.ln() / 27.0;
+    if f >= min_log_hz { min_log_mel + (f / min_log_hz).ln() / logstep } else { f / f_sp }
+}
+
+fn mel_to_hz(m: f64) -> f64 {
+    let f_sp = 200.0 / 3.0;
+    let min_log_hz = 1000.0;
+    let min_log_mel = min_log_hz / f_sp;
+    let logstep = 6.4f64.ln() / 27.0;
+    if m >= min_log_mel { min_log_hz * (logstep * (m - min_log_mel)).exp() } else { f_sp * m }
+}
+
+/// A sparse mel filter: the first FFT bin it covers and its weights.
+pub struct MelFilter {
+    pub start_bin: usize,
+    pub weights: Vec<f32>,
+    pub centre_hz: f64,
+}
+
+/// librosa's `filters.mel(sr, n_fft, n_mels, fmin=0, fmax=sr/2, htk=False, norm='slaney')`.
+pub fn mel_filterbank(rate_hz: u32, n_fft: usize, n_mels: usize) -> Vec<MelFilter> {
+    let sr = rate_hz as f64;
+    let n_bins = n_fft / 2 + 1;
+    let fftfreqs: Vec<f64> = (0..n_bins).map(|k| k as f64 * sr / n_fft as f64).collect();
+    let min_mel = hz_to_mel(0.0);
+    let max_mel = hz_to_mel(sr / 2.0);
+    let mel_f: Vec<f64> = (0..n_mels + 2)
+        .map(|i| mel_to_hz(min_mel + (max_mel - min_mel) * i as f64 / (n_mels + 1) as f64))
+        .collect();
+    (0..n_mels)
+        .map(|i| {
+            let fdiff_lo = mel_f[i + 1] - mel_f[i];
+            let fdiff_hi = mel_f[i + 2] - mel_f[i + 1];
+            let enorm = 2.0 / (mel_f[i + 2] - mel_f[i]);
+            let w: Vec<f64> = fftfreqs
+                .iter()
+                .map(|&f| {
+                    let lower = -(mel_f[i] - f) / fdiff_lo;
+                    let upper = (mel_f[i + 2] - f) / fdiff_hi;
+                    lower.min(upper).max(0.0) * enorm
+                })
+                .collect();
+            let start = w.iter().position(|&v| v > 0.0).unwrap_or(0);
+            let end = w.iter().rposition(|&v| v > 0.0).map(|e| e + 1).unwrap_or(start);
+            MelFilter { start_bin: start, weights: w[start..end].iter().map(|&v| v as f32).collect(), centre_hz: mel_f[i + 1] }
+        })
+        .collect()
+}
+
+/// Frame-level features of one track.
+#[derive(Clone, Debug)]
+pub struct FrameFeatures {
+    /// Onset strength per frame (librosa's `onset_strength`).
+    pub onset: Vec<f32>,
+    /// RMS per frame (librosa's `feature.rms`).
+    pub rms: Vec<f32>,
+    /// Low-frequency energy per frame: mean dB over mel bands below [`LOW_FREQ_HZ`].
+    pub low_db: Vec<f32>,
+}
+
+/// Computes onset strength, low-frequency energy and RMS for mono audio.
+pub fn frame_features(y: &[f32], rate_hz: u32) -> FrameFeatures {
+    let n_frames = frame_count(y.len());
+    let mels = mel_filterbank(rate_hz, N_FFT, N_MELS);
+    let low_bands: Vec<usize> = (0..N_MELS).filter(|&m| mels[m].centre_hz < LOW_FREQ_HZ).collect();
+
+    // Zero-padded, centred frames.
+    let pad = N_FFT / 2;
+    let mut padded = vec![0.0f32; y.len() + 2 * pad];
+    padded[pad..pad + y.len()].copy_from_slice(y);
+    let window: Vec<f32> = (0..N_FFT)
+        .map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / N_FFT as f64).cos()) as f32)
+        .collect();
+    let mut planner = RealFftPlanner::<f32>::new();
+    let fft = planner.plan_fft_forward(N_FFT);
+    let mut input = fft.make_input_vec();
+    let mut spec = fft.make_output_vec();
+    let mut scratch = fft.make_scratch_vec();
+    let mut power = vec![0.0f32; N_FFT / 2 + 1];
+    // Mel power in dB, frame-major.
+    let mut mel_db = vec![0.0f32; n_frames * N_MELS];
+    let mut global_max = f32::NEG_INFINITY;
+    for t in 0..n_frames {
+        let frame = &padded[t * HOP..t * HOP + N_FFT];
+        for i in 0..N_FFT {
+            input[i] = frame[i] * window[i];
+        }
+        if fft.process_with_scratch(&mut input, &mut spec, &mut scratch).is_err() {
+            continue;
+        }
+        for (p, c) in power.iter_mut().zip(&spec) {
+            *p = c.norm_sqr();
+        }
+        let row = &mut mel_db[t * N_MELS..(t + 1) * N_MELS];
+        for (m, filt) in mels.iter().enumerate() {
+            let bins = &power[filt.start_bin..filt.start_bin + filt.weights.len()];
+            let e: f32 = bins.iter().zip(&filt.weights).map(|(a, b)| a * b).sum();
+            let db = 10.0 * e.max(1e-10).log10();
+            row[m] = db;
+            global_max = global_max.max(db);
+        }
+    }
+    let floor = global_max - 80.0;
+    for v in mel_db.iter_mut() {
+        if *v < floor {
+            *v = floor;
+        }
+    }
+    // Spectral flux, mean over bands, shifted right by lag + n_fft / (2 hop) = 3 frames.
+    let shift = 1 + N_FFT / (2 * HOP);
+    let mut onset = vec![0.0f32; n_frames];
+    for t in shift..n_frames {
+        let u = t - shift; // flux between frames u and u + 1
+        if u + 1 >= n_frames {
+            break;
+        }
+        let a = &mel_db[u * N_MELS..(u + 1) * N_MELS];
+        let b = &mel_db[(u + 1) * N_MELS..(u + 2) * N_MELS];
+        let s: f32 = a.iter().zip(b).map(|(x, y)| (y - x).max(0.0)).sum();
+        onset[t] = s / N_MELS as f32;
+    }
+    let low_db: Vec<f32> = (0..n_frames)
+        .map(|t| {
+            if low_bands.is_empty() {
+                0.0
+            } else {
+                low_bands.iter().map(|&m| mel_db[t * N_MELS + m]).sum::<f32>() / low_bands.len() as f32
+            }
+        })
+        .collect();
+    FrameFeatures { onset, rms: frame_rms(y, N_FFT, HOP), low_db }
+}
+
+/// RMS of centred, zero-padded frames (librosa's `feature.rms(center=True, pad_mode='constant')`).
+pub fn frame_rms(y: &[f32], frame_length: usize, hop: usize) -> Vec<f32> {
+    let n_frames = 1 + y.len() / hop;
+    let pad = frame_length / 2;
+    // Prefix sums of squares in f64 over the padded signal.
+    let total = y.len() + 2 * pad;
+    let mut prefix = vec![0.0f64; total + 1];
+    for i in 0..total {
+        let v = if i >= pad && i < pad + y.len() { y[i - pad] as f64 } else { 0.0 };
+        prefix[i + 1] = prefix[i] + v * v;
+    }
+    (0..n_frames)
+        .map(|t| {
+            let a = t * hop;
+            let b = (a + frame_length).min(total);
+            (((prefix[b] - prefix[a]) / frame_length as f64).max(0.0)).sqrt() as f32
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mel_scale_round_trips() {
+        for f in [0.0, 100.0, 999.0, 1000.0, 4000.0, 11025.0] {
+            assert!((mel_to_hz(hz_to_mel(f)) - f).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn slaney_filters_have_unit_area_in_hz() {
+        // Slaney normalisation makes each triangle's area (in Hz) equal to 1.
+        let mels = mel_filterbank(22050, 2048, 128);
+        let df = 22050.0 / 2048.0;
+        for m in mels.iter().skip(10) {
+            let area: f64 = m.weights.iter().map(|&w| w as f64 * df).sum();
+            assert!((area - 1.0).abs() < 0.05, "{area}");
+        }
+    }
+
+    #[test]
+    fn rms_of_a_constant() {
+        let y = vec![0.5f32; 22050];
+        let r = frame_rms(&y, 2048, 512);
+        assert_eq!(r.len(), 1 + 22050 / 512);
+        assert!((r[10] - 0.5).abs() < 1e-6);
+        // The first frame is half padding.
+        assert!((r[0] - 0.5 * 0.5f32.sqrt()).abs() < 1e-3, "{}", r[0]);
+    }
+
+    #[test]
+    fn onset_peaks_at_a_click() {
+        let mut y = vec![0.0f32; 22050 * 2];
+        for v in &mut y[22050..22050 + 200] {
+            *v = 0.8;
+        }
+        let f = frame_features(&y, 22050);
+        let peak = f.onset.iter().enumerate().fold((0, f32::MIN), |b, (i, &v)| if v > b.1 { (i, v) } else { b }).0;
+        let t = frame_time_s(peak, 22050);
+        assert!((t - 1.0).abs() < 0.06, "{t}");
+    }
+}

@@ -1,0 +1,38 @@
+//! Tempo of a MIDI chart (the Frets-on-Fire `notes.mid` files): a ground truth for tempo tests.
+
+use std::path::Path;
+
+/// The tempo map of a MIDI file: (tick, microseconds per quarter note), sorted by tick.
+pub fn tempo_map(path: &Path) -> Result<Vec<(u64, u32)>, String> {
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let smf = midly::Smf::parse(&bytes).map_err(|e| format!("{}: not a MIDI file: {e}", path.display()))?;
+    let mut tempos = Vec::new();
+    for track in &smf.tracks {
+        let mut tick = 0u64;
+        for ev in track {
+            tick += ev.delta.as_int() as u64;
+            if let midly::TrackEventKind::Meta(midly::MetaMessage::Tempo(us)) = ev.kind {
+                tempos.push((tick, us.as_int()));
+            }
+        }
+    }
+    tempos.sort_by_key(|t| t.0);
+    if tempos.is_empty() {
+        tempos.push((0, 500_000));
+    }
+    Ok(tempos)
+}
+
+/// The tempo in BPM that holds for the longest span of ticks.
+pub fn dominant_bpm(path: &Path) -> Result<f64, String> {
+    let map = tempo_map(path)?;
+    let mut best = (0u64, map[0].1);
+    for (i, &(tick, us)) in map.iter().enumerate() {
+        let next = map.get(i + 1).map(|t| t.0).unwrap_or(tick + 1);
+        let span = next.saturating_sub(tick);
+        if span > best.0 {
+            best = (span, us);
+        }
+    }
+    Ok(60e6 / best.1 as f64)
+}

@@ -1,0 +1,288 @@
+//! From a segment per bar to a continuous dance (METHOD.md section 5):
+//!
+//! 1. Time warping: each segment's 5 source beat times map piecewise-linearly onto its bar's 5
+//!    music beat times; output frames are sampled at the output rate, joint rotations by
+//!    quaternion slerp between source frames, translations linearly.
+//! 2. Root placement: each segment is moved and turned about the vertical so that its root
+//!    starts where, and facing where, the previous segment's root is at the junction.
+//! 3. Joining: around each junction, over a window (default 0.2 s), the outgoing segment (played
+//!    on past its end) and the incoming one (started before its beginning) are cross-blended
+//!    with the cubic Hermite weight `3u^2 - 2u^3`, which is C1: root translation linearly, joint
+//!    rotations in the tangent (log) space of the junction pose.
+
+use glam::{DQuat, DVec3, Vec3};
+
+use crate::features::body::facing_yaw_of;
+use crate::motion::skeleton::{Pose, Skeleton};
+use crate::motion::MotionDatabase;
+
+/// A segment placed on a bar of music.
+#[derive(Clone, Debug)]
+pub struct Placement {
+    pub segment: usize,
+    /// The bar's beat times in music time, seconds (5 for 4 counts).
+    pub bar_beats_s: Vec<f64>,
+}
+
+/// A synthesized dance, in the source skeleton's units and channel layout.
+#[derive(Clone, Debug)]
+pub struct Dance {
+    pub skeleton: Skeleton,
+    pub frame_time_s: f64,
+    /// Music time of frame 0, seconds.
+    pub start_s: f64,
+    pub frames: usize,
+    /// `frames * num_channels`.
+    pub channels: Vec<f32>,
+    /// World joint positions (metres, Y up), `frames * joints`.
+    pub positions: Vec<Vec3>,
+    /// Output frame index of each junction (the first frame of bars 2..K).
+    pub junction_frames: Vec<usize>,
+    /// Output frame of each bar start.
+    pub bar_frames: Vec<usize>,
+    pub unit_scale: f64,
+    pub up_axis: crate::motion::skeleton::UpAxis,
+}
+
+/// Piecewise-linear map from music time to source time given matching beat lists; linear
+/// extrapolation with the first and last pieces outside the span.
+pub fn warp_time(music_beats: &[f64], source_beats: &[f64], t: f64) -> f64 {
+    let n = music_beats.len().min(source_beats.len());
+    if n < 2 {
+        return source_beats.first().copied().unwrap_or(0.0) + (t - music_beats.first().copied().unwrap_or(0.0));
+    }
+    let piece = if t < music_beats[0] { 0 } else { (music_beats[..n].partition_point(|&b| b <= t)).clamp(1, n - 1) - 1 };
+    let (m0, m1) = (music_beats[piece], music_beats[piece + 1]);
+    let (s0, s1) = (source_beats[piece], source_beats[piece + 1]);
+    let rate = if m1 > m0 { (s1 - s0) / (m1 - m0) } else { 1.0 };
+    s0 + (t - m0) * rate
+}
+
+/// Samples a take's local pose at a source time (seconds from its first kept frame), clamped
+/// to the take: slerp for rotations, linear for translations.
+pub fn sample_pose(db: &MotionDatabase, take: usize, t_s: f64) -> Pose {
+    let t = &db.takes[take];
+    let skel = &db.skeletons[t.skeleton];
+    let nc = skel.num_channels;
+    let f = (t_s / t.frame_time_s).clamp(0.0, (t.frames - 1) as f64);
+    let f0 = f.floor() as usize;
+    let f1 = (f0 + 1).min(t.frames - 1);
+    let u = f - f0 as f64;
+    let a = skel.pose_from_channels(t.frame_channels(f0, nc));
+    if f1 == f0 || u < 1e-9 {
+        return a;
+    }
+    let b = skel.pose_from_channels(t.frame_channels(f1, nc));
+    Pose {
+        translations: a.translations.iter().zip(&b.translations).map(|(x, y)| x.lerp(*y, u)).collect(),
+        rotations: a.rotations.iter().zip(&b.rotations).map(|(x, y)| x.slerp(*y, u)).collect(),
+    }
+}
+
+/// A rigid motion about the vertical applied to a root (in the file's axes).
+#[derive(Clone, Copy, Debug)]
+struct Align {
+    /// World (Y-up) yaw applied, radians.
+    yaw: f64,
+    /// World translation applied after the yaw (horizontal only).
+    shift: DVec3,
+    /// File -> world rotation (the up-axis change).
+    base: DQuat,
+}
+
+impl Align {
+    fn apply(&self, pose: &mut Pose) {
+        let r = DQuat::from_rotation_y(self.yaw);
+        let world_t = self.base * pose.translations[0];
+        let world_r = self.base * pose.rotations[0];
+        let t = r * world_t + self.shift;
+        let q = r * world_r;
+        pose.translations[0] = self.base.inverse() * t;
+        pose.rotations[0] = (self.base.inverse() * q).normalize();
+    }
+}
+
+fn root_world(base: DQuat, pose: &Pose) -> (DVec3, f64) {
+    (base * pose.translations[0], facing_yaw_of(base * pose.rotations[0]))
+}
+
+/// Smoothstep, the cubic Hermite weight `3u^2 - 2u^3` (C1, zero slope at both ends).
+pub fn smoothstep(u: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    u * u * (3.0 - 2.0 * u)
+}
+
+fn log_q(q: DQuat) -> DVec3 {
+    let q = if q.w < 0.0 { -q } else { q };
+    let v = DVec3::new(q.x, q.y, q.z);
+    let s = v.length();
+    if s < 1e-12 {
+        return v;
+    }
+    v * (2.0 * s.atan2(q.w) / s)
+}
+
+fn exp_q(v: DVec3) -> DQuat {
+    let a = v.length();
+    if a < 1e-12 {
+        return DQuat::from_xyzw(v.x * 0.5, v.y * 0.5, v.z * 0.5, 1.0).normalize();
+    }
+    DQuat::from_axis_angle(v / a, a)
+}
+
+/// Blends two poses with weight `w` of `b`: translations linearly, rotations in the tangent
+/// space of `reference` (the junction pose).
+fn blend_pose(a: &Pose, b: &Pose, w: f64, reference: &[DQuat]) -> Pose {
+    Pose {
+        translations: a.translations.iter().zip(&b.translations).map(|(x, y)| x.lerp(*y, w)).collect(),
+        rotations: a
+            .rotations
+            .iter()
+            .zip(&b.rotations)
+            .zip(reference)
+            .map(|((qa, qb), qr)| {
+                let inv = qr.inverse();
+                let va = log_q(inv * *qa);
+                let vb = log_q(inv * *qb);
+                (*qr * exp_q(va.lerp(vb, w))).normalize()
+            })
+            .collect(),
+    }
+}
+
+/// Builds the dance for a sequence of placements. All segments must share one skeleton.
+pub fn assemble(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64) -> Result<Dance, String> {
+    if placements.is_empty() {
+        return Err("nothing to assemble: no bars".into());
+    }
+    let take0 = db.segments[placements[0].segment].take;
+    let skel_index = db.takes[take0].skeleton;
+    if placements.iter().any(|p| db.takes[db.segments[p.segment].take].skeleton != skel_index) {
+        return Err("the chosen segments do not share one skeleton".into());
+    }
+    let skel = db.skeletons[skel_index].clone();
+    let base = db.takes[take0].up_axis.to_y_up();
+    let unit_scale = db.takes[take0].unit_scale;
+    let start_s = placements[0].bar_beats_s[0];
+    let end_s = *placements.last().and_then(|p| p.bar_beats_s.last()).ok_or("a bar has no beats")?;
+    let frame_time_s = 1.0 / fps;
+    let frames = ((end_s - start_s) * fps).round().max(1.0) as usize;
+
+    // Source time of music time t for placement k.
+    let src_time = |k: usize, t: f64| {
+        let p = &placements[k];
+        warp_time(&p.bar_beats_s, &db.segments[p.segment].beats_s, t)
+    };
+    let take_of = |k: usize| db.segments[placements[k].segment].take;
+    let raw_pose = |k: usize, t: f64| sample_pose(db, take_of(k), src_time(k, t));
+
+    // Alignment of each placement: start where (and facing where) the previous one is at the
+    // junction. The first starts at the origin, facing as in its source.
+    let mut aligns: Vec<Align> = Vec::with_capacity(placements.len());
+    for k in 0..placements.len() {
+        let t_j = placements[k].bar_beats_s[0];
+        let (p_src, yaw_src) = root_world(base, &raw_pose(k, t_j));
+        let (target, target_yaw) = if k == 0 {
+            (DVec3::new(0.0, 0.0, 0.0), yaw_src)
+        } else {
+            let mut prev = raw_pose(k - 1, t_j);
+            aligns[k - 1].apply(&mut prev);
+            root_world(base, &prev)
+        };
+        let yaw = target_yaw - yaw_src;
+        let r = DQuat::from_rotation_y(yaw);
+        let rotated = r * p_src;
+        let shift = DVec3::new(target.x - rotated.x, 0.0, target.z - rotated.z);
+        aligns.push(Align { yaw, shift, base });
+    }
+    let placed_pose = |k: usize, t: f64| {
+        let mut p = raw_pose(k, t);
+        aligns[k].apply(&mut p);
+        p
+    };
+
+    // Half-window of each junction, kept inside both bars.
+    let bar_len = |k: usize| placements[k].bar_beats_s.last().copied().unwrap_or(0.0) - placements[k].bar_beats_s[0];
+    let half: Vec<f64> = (0..placements.len()).map(|k| if k == 0 { 0.0 } else { (0.5 * blend_window_s).min(0.45 * bar_len(k - 1)).min(0.45 * bar_len(k)).max(0.0) }).collect();
+    // Junction reference poses (the slerp midpoint of both sides at the junction).
+    let refs: Vec<Vec<DQuat>> = (0..placements.len())
+        .map(|k| {
+            if k == 0 {
+                return vec![];
+            }
+            let t_j = placements[k].bar_beats_s[0];
+            let a = placed_pose(k - 1, t_j);
+            let b = placed_pose(k, t_j);
+            a.rotations.iter().zip(&b.rotations).map(|(x, y)| x.slerp(*y, 0.5)).collect()
+        })
+        .collect();
+    let bar_starts: Vec<f64> = placements.iter().map(|p| p.bar_beats_s[0]).collect();
+
+    let nc = skel.num_channels;
+    let mut channels = Vec::with_capacity(frames * nc);
+    for n in 0..frames {
+        let t = start_s + n as f64 * frame_time_s;
+        let k = (bar_starts.partition_point(|&s| s <= t + 1e-12)).saturating_sub(1).min(placements.len() - 1);
+        let pose = if k > 0 && t < bar_starts[k] + half[k] {
+            // Just after junction k.
+            let w = smoothstep((t - (bar_starts[k] - half[k])) / (2.0 * half[k]).max(1e-12));
+            blend_pose(&placed_pose(k - 1, t), &placed_pose(k, t), w, &refs[k])
+        } else if k + 1 < placements.len() && t >= bar_starts[k + 1] - half[k + 1] {
+            // Just before junction k + 1.
+            let j = k + 1;
+            let w = smoothstep((t - (bar_starts[j] - half[j])) / (2.0 * half[j]).max(1e-12));
+            blend_pose(&placed_pose(k, t), &placed_pose(j, t), w, &refs[j])
+        } else {
+            placed_pose(k, t)
+        };
+        skel.channels_from_pose(&pose, &mut channels);
+    }
+    let positions = crate::motion::skeleton::forward_kinematics(&skel, &channels, frames, unit_scale, db.takes[take0].up_axis);
+    let to_frame = |t: f64| (((t - start_s) * fps).round().max(0.0) as usize).min(frames.saturating_sub(1));
+    let bar_frames: Vec<usize> = bar_starts.iter().map(|&t| to_frame(t)).collect();
+    Ok(Dance {
+        skeleton: skel,
+        frame_time_s,
+        start_s,
+        frames,
+        channels,
+        positions,
+        junction_frames: bar_frames[1..].to_vec(),
+        bar_frames,
+        unit_scale,
+        up_axis: db.takes[take0].up_axis,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn warp_maps_beats_onto_beats() {
+        let music = [10.0, 10.5, 11.0, 11.5, 12.0];
+        let source = [1.0, 1.4, 1.9, 2.3, 2.8];
+        for (m, s) in music.iter().zip(&source) {
+            assert!((warp_time(&music, &source, *m) - s).abs() < 1e-12);
+        }
+        assert!((warp_time(&music, &source, 10.25) - 1.2).abs() < 1e-12);
+        // Extrapolation continues the end pieces.
+        assert!((warp_time(&music, &source, 12.5) - 3.3).abs() < 1e-12);
+        assert!((warp_time(&music, &source, 9.5) - 0.6).abs() < 1e-12);
+    }
+
+    #[test]
+    fn smoothstep_is_c1() {
+        assert_eq!(smoothstep(0.0), 0.0);
+        assert_eq!(smoothstep(1.0), 1.0);
+        let d = |u: f64| (smoothstep(u + 1e-6) - smoothstep(u - 1e-6)) / 2e-6;
+        assert!(d(1e-5).abs() < 1e-3 && d(1.0 - 1e-5).abs() < 1e-3);
+    }
+
+    #[test]
+    fn log_exp_round_trip() {
+        let q = DQuat::from_euler(glam::EulerRot::ZXY, 0.3, -1.1, 2.0);
+        let back = exp_q(log_q(q));
+        assert!(q.dot(back).abs() > 1.0 - 1e-12);
+    }
+}

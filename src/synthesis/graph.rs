@@ -1,0 +1,251 @@
+//! The layered segment graph and the search for the sequence of least total `1 / S_seg`.
+//!
+//! Layers: source -> slot 1 -> ... -> slot K -> sink. A fixed slot holds one node (the user's
+//! segment); a free slot holds every allowed segment. An edge from segment a in slot k to
+//! segment b in slot k+1 costs `1 / max(S_seg(a -> b), eps)` (plus `w (1 - rel(q_{k+1}, b))`
+//! when music fit is weighted in). Edges leave each node towards its `graph_k` best successors
+//! (by S_seg), and always towards fixed nodes, so the graph stays small on large databases;
+//! `graph_k = 0` keeps every edge. Dijkstra (petgraph's A* with a zero heuristic, on a
+//! compressed-sparse-row graph) finds the path; an exact dynamic programme over the same layers
+//! and edges is the test oracle, and the two agree on cost.
+//!
+//! Forbidding the same segment in adjacent slots removes edges, which keeps the search exact. A
+//! limit on how often one segment is used anywhere makes the problem path-dependent (a
+//! resource-constrained shortest path); it is handled by repair: find the best path, and while
+//! a segment is used too often, keep its cheapest uses and remove it from the other free slots,
+//! then search again. That is a heuristic: the result obeys the limit but may not be optimal.
+
+use petgraph::csr::Csr;
+use serde::{Deserialize, Serialize};
+
+use crate::features::FeatureTables;
+
+/// One slot of the dance (one music bar).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Slot {
+    /// The user fixed this segment here.
+    Fixed(usize),
+    /// Any of these segments may go here.
+    Free(Vec<usize>),
+}
+
+/// Costs and constraints of the search.
+#[derive(Clone, Debug)]
+pub struct SearchProblem<'a> {
+    pub tables: &'a FeatureTables,
+    pub slots: Vec<Slot>,
+    /// Per slot, per segment id: music fit rel in [0, 1] (only read when `rel_weight > 0`).
+    pub rel: Option<Vec<Vec<f64>>>,
+    pub rel_weight: f64,
+    pub s_seg_floor: f64,
+    pub forbid_adjacent_repeat: bool,
+    /// Out-edges kept per node (0 = all).
+    pub graph_k: usize,
+}
+
+/// The chosen sequence and its cost.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Path {
+    pub segments: Vec<usize>,
+    pub cost: f64,
+}
+
+impl SearchProblem<'_> {
+    fn candidates(&self, k: usize) -> &[usize] {
+        match &self.slots[k] {
+            Slot::Fixed(s) => std::slice::from_ref(s),
+            Slot::Free(v) => v,
+        }
+    }
+
+    /// Cost of entering segment `b` in slot `k` from `a` (None for the source).
+    pub fn edge_cost(&self, a: Option<usize>, k: usize, b: usize) -> f64 {
+        let mut c = match a {
+            Some(a) => 1.0 / self.tables.s_seg(a, b).max(self.s_seg_floor),
+            None => 0.0,
+        };
+        if self.rel_weight > 0.0 {
+            if let Some(rel) = &self.rel {
+                c += self.rel_weight * (1.0 - rel[k][b]);
+            }
+        }
+        c
+    }
+
+    /// The edges from slot k to slot k+1 as (index in slot k, index in slot k+1, cost).
+    fn layer_edges(&self, k: usize) -> Vec<(usize, usize, f64)> {
+        let from = self.candidates(k);
+        let to = self.candidates(k + 1);
+        let to_fixed = matches!(self.slots[k + 1], Slot::Fixed(_));
+        let mut pos = std::collections::HashMap::with_capacity(to.len());
+        for (j, &b) in to.iter().enumerate() {
+            pos.insert(b, j);
+        }
+        let mut edges = Vec::new();
+        for (i, &a) in from.iter().enumerate() {
+            let mut add = |j: usize, b: usize| {
+                if !(self.forbid_adjacent_repeat && a == b) {
+                    edges.push((i, j, self.edge_cost(Some(a), k + 1, b)));
+                }
+            };
+            if self.graph_k == 0 || to_fixed || to.len() <= self.graph_k {
+                for (j, &b) in to.iter().enumerate() {
+                    add(j, b);
+                }
+            } else {
+                // The graph_k best successors of a among the slot's candidates, by S_seg.
+                let mut best: Vec<(usize, f64)> = to.iter().enumerate().map(|(j, &b)| (j, self.tables.s_seg(a, b))).collect();
+                let kk = self.graph_k.min(best.len());
+                let cmp = |x: &(usize, f64), y: &(usize, f64)| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0));
+                best.select_nth_unstable_by(kk - 1, cmp);
+                best.truncate(kk);
+                best.sort_by(cmp);
+                for (j, _) in best {
+                    add(j, to[j]);
+                }
+            }
+        }
+        edges
+    }
+
+    /// Node numbering: 0 = source, then each slot's candidates, then the sink.
+    fn offsets(&self) -> Vec<usize> {
+        let mut off = Vec::with_capacity(self.slots.len() + 1);
+        let mut o = 1;
+        for k in 0..self.slots.len() {
+            off.push(o);
+            o += self.candidates(k).len();
+        }
+        off.push(o);
+        off
+    }
+
+    /// All edges of the graph, for both solvers.
+    fn all_edges(&self) -> Vec<Vec<(usize, usize, f64)>> {
+        use rayon::prelude::*;
+        (0..self.slots.len().saturating_sub(1)).into_par_iter().map(|k| self.layer_edges(k)).collect()
+    }
+
+    /// Dijkstra over the layered graph (petgraph). None if no path exists.
+    pub fn dijkstra(&self) -> Option<Path> {
+        let k_slots = self.slots.len();
+        if k_slots == 0 {
+            return Some(Path { segments: vec![], cost: 0.0 });
+        }
+        let off = self.offsets();
+        let sink = off[k_slots];
+        let layers = self.all_edges();
+        let mut edges: Vec<(u32, u32, f64)> = Vec::new();
+        for (j, &b) in self.candidates(0).iter().enumerate() {
+            edges.push((0, (off[0] + j) as u32, self.edge_cost(None, 0, b)));
+        }
+        for (k, layer) in layers.iter().enumerate() {
+            for &(i, j, c) in layer {
+                edges.push(((off[k] + i) as u32, (off[k + 1] + j) as u32, c));
+            }
+        }
+        for i in 0..self.candidates(k_slots - 1).len() {
+            edges.push(((off[k_slots - 1] + i) as u32, sink as u32, 0.0));
+        }
+        edges.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        let graph: Csr<(), f64, petgraph::Directed, u32> = Csr::from_sorted_edges(&edges).ok()?;
+        let (cost, nodes) = petgraph::algo::astar(&graph, 0u32, |n| n as usize == sink, |e| *e.weight(), |_| 0.0)?;
+        let mut segments = Vec::with_capacity(k_slots);
+        for &n in &nodes[1..nodes.len() - 1] {
+            let n = n as usize;
+            let k = off.partition_point(|&o| o <= n) - 1;
+            segments.push(self.candidates(k)[n - off[k]]);
+        }
+        Some(Path { segments, cost })
+    }
+
+    /// The exact dynamic programme over the same layers and edges (the oracle).
+    pub fn dynamic_programme(&self) -> Option<Path> {
+        let k_slots = self.slots.len();
+        if k_slots == 0 {
+            return Some(Path { segments: vec![], cost: 0.0 });
+        }
+        let layers = self.all_edges();
+        let mut best: Vec<f64> = self.candidates(0).iter().map(|&b| self.edge_cost(None, 0, b)).collect();
+        let mut back: Vec<Vec<usize>> = Vec::with_capacity(k_slots);
+        back.push(vec![usize::MAX; best.len()]);
+        for (k, layer) in layers.iter().enumerate() {
+            let n_next = self.candidates(k + 1).len();
+            let mut next = vec![f64::INFINITY; n_next];
+            let mut bk = vec![usize::MAX; n_next];
+            for &(i, j, c) in layer {
+                let v = best[i] + c;
+                if v < next[j] || (v == next[j] && i < bk[j]) {
+                    next[j] = v;
+                    bk[j] = i;
+                }
+            }
+            best = next;
+            back.push(bk);
+        }
+        let (mut j, cost) = best.iter().enumerate().filter(|(_, v)| v.is_finite()).min_by(|a, b| a.1.total_cmp(b.1).then(a.0.cmp(&b.0))).map(|(j, &v)| (j, v))?;
+        let mut idx = vec![0usize; k_slots];
+        for k in (0..k_slots).rev() {
+            idx[k] = j;
+            if k > 0 {
+                j = back[k][j];
+                if j == usize::MAX {
+                    return None;
+                }
+            }
+        }
+        let segments = idx.iter().enumerate().map(|(k, &i)| self.candidates(k)[i]).collect();
+        Some(Path { segments, cost })
+    }
+
+    /// The cost of a given sequence under this problem's edge costs.
+    pub fn path_cost(&self, segments: &[usize]) -> f64 {
+        let mut c = 0.0;
+        for (k, &b) in segments.iter().enumerate() {
+            c += self.edge_cost(if k == 0 { None } else { Some(segments[k - 1]) }, k, b);
+        }
+        c
+    }
+}
+
+/// Searches, then repairs the path until no segment is used more than `max_uses` times
+/// (0 = no limit). See the module doc: exact without the limit, a heuristic with it.
+pub fn solve(problem: &SearchProblem, max_uses: usize) -> Option<Path> {
+    let mut p = problem.clone();
+    loop {
+        let path = p.dijkstra()?;
+        if max_uses == 0 {
+            return Some(path);
+        }
+        let mut counts = std::collections::BTreeMap::<usize, Vec<usize>>::new();
+        for (k, &s) in path.segments.iter().enumerate() {
+            counts.entry(s).or_default().push(k);
+        }
+        let Some((&seg, slots)) = counts.iter().find(|(_, v)| v.len() > max_uses) else {
+            return Some(path);
+        };
+        // Keep the uses whose incoming edge is cheapest (fixed uses always stay).
+        let mut uses: Vec<(bool, f64, usize)> = slots
+            .iter()
+            .map(|&k| {
+                let fixed = matches!(p.slots[k], Slot::Fixed(_));
+                let prev = if k == 0 { None } else { Some(path.segments[k - 1]) };
+                (!fixed, p.edge_cost(prev, k, seg), k)
+            })
+            .collect();
+        uses.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut removed = false;
+        for &(free, _, k) in uses.iter().skip(max_uses) {
+            if free {
+                if let Slot::Free(v) = &mut p.slots[k] {
+                    v.retain(|&s| s != seg);
+                    removed = true;
+                }
+            }
+        }
+        if !removed {
+            // Only fixed uses exceed the limit: the user asked for them.
+            return Some(path);
+        }
+    }
+}

@@ -1,0 +1,253 @@
+//! Automatic synthesis of a whole dance (paper section 1.2; METHOD.md section 5).
+//!
+//! 1. [`plan`]: every bar of the music gets a segment; fixed bars keep the user's; the rest
+//!    minimise the sum of `1 / S_seg` over junctions ([`graph`]: Dijkstra, DP oracle).
+//! 2. [`assemble::assemble`]: time-warp each segment onto its bar's beats, place the roots,
+//!    blend the junctions.
+//! 3. [`edit::EditSession`]: the paper's Fig. 1 loop (assign, fix, change, re-synthesize).
+
+pub mod assemble;
+pub mod edit;
+pub mod graph;
+
+use std::collections::BTreeMap;
+
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+use crate::motion::MotionDatabase;
+use crate::music::MusicAnalysis;
+pub use assemble::Dance;
+pub use graph::{Path, SearchProblem, Slot};
+
+/// Settings of synthesis (`[synthesis]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SynthesisSettings {
+    /// Frame rate of the synthesized dance, frames per second. Default 60.
+    pub output_fps: f64,
+    /// Length of the cubic blend window around each junction, seconds. Default 0.2.
+    pub blend_window_s: f64,
+    /// Never put the same segment in two adjacent bars. Default true.
+    pub forbid_adjacent_repeat: bool,
+    /// Use one segment at most this many times in a dance (0 = no limit). Default 0.
+    pub max_uses: usize,
+    /// Weight of music fit in the edge cost: `1/S_seg + w * (1 - rel)`. Default 0 (the paper's).
+    pub rel_weight: f64,
+    /// Floor of S_seg in the edge cost `1 / max(S_seg, eps)`. Default 1e-3.
+    pub s_seg_floor: f64,
+    /// Random sequences drawn for the random baseline. Default 200.
+    pub random_baseline: usize,
+    /// Out-edges kept per node of the layered graph: each segment's best successors by S_seg
+    /// (0 keeps every edge). Default 48.
+    pub graph_k: usize,
+    /// Seed of the random baseline. Default 0.
+    pub seed: u64,
+}
+
+impl Default for SynthesisSettings {
+    fn default() -> Self {
+        Self { output_fps: 60.0, blend_window_s: 0.2, forbid_adjacent_repeat: true, max_uses: 0, rel_weight: 0.0, s_seg_floor: 1e-3, random_baseline: 200, graph_k: 48, seed: 0 }
+    }
+}
+
+impl SynthesisSettings {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.output_fps > 0.0 && self.output_fps <= 1000.0) {
+            return Err(format!("synthesis.output_fps must lie in (0, 1000], got {}", self.output_fps));
+        }
+        if !(self.blend_window_s >= 0.0) {
+            return Err("synthesis.blend_window_s must not be negative".into());
+        }
+        if !(self.s_seg_floor > 0.0) {
+            return Err("synthesis.s_seg_floor must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// A problem with the request (bad bar, unknown segment, unusable music).
+#[derive(Debug, thiserror::Error)]
+pub enum SynthesisError {
+    #[error("the music has no full bar of beats to dance to")]
+    NoBars,
+    #[error("bar {bar} does not exist: the music has {bars} bars (0-based)")]
+    NoSuchBar { bar: usize, bars: usize },
+    #[error("segment {segment} does not exist: the database has {segments}")]
+    NoSuchSegment { segment: usize, segments: usize },
+    #[error("segments have {segment_counts} counts but bars have {bar_beats} beats")]
+    CountMismatch { segment_counts: usize, bar_beats: usize },
+    #[error("fixed segments {a} and {b} come from different skeletons: a dance needs one")]
+    MixedSkeletons { a: usize, b: usize },
+    #[error("no sequence satisfies the constraints (is every free bar left with a candidate?)")]
+    NoPath,
+    #[error("{0}")]
+    Assemble(String),
+}
+
+/// What went where.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BarAssignment {
+    pub bar: usize,
+    pub segment: usize,
+    pub fixed: bool,
+    pub source_file: String,
+    pub start_s: f64,
+    pub end_s: f64,
+    /// S_seg from the previous bar's segment into this one (None for the first bar).
+    pub s_seg: Option<f64>,
+    /// The edge cost into this bar.
+    pub cost: f64,
+}
+
+/// A synthesis plan: the sequence, before motion is assembled.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    pub bars: Vec<BarAssignment>,
+    pub total_cost: f64,
+    /// Mean S_seg over the junctions.
+    pub mean_s_seg: f64,
+    /// Mean junction S_seg of random sequences over the same bars (same fixed bars).
+    pub random_mean_s_seg: f64,
+    pub random_sequences: usize,
+}
+
+/// Segments a dance may use: those with the fixed segments' skeleton (or the most common one),
+/// and the right number of counts.
+pub fn allowed_segments(db: &MotionDatabase, fixed: &BTreeMap<usize, usize>) -> Result<Vec<bool>, SynthesisError> {
+    let n = db.segments.len();
+    for &s in fixed.values() {
+        if s >= n {
+            return Err(SynthesisError::NoSuchSegment { segment: s, segments: n });
+        }
+    }
+    let skel_of = |s: usize| db.takes[db.segments[s].take].skeleton;
+    let mut fixed_iter = fixed.values();
+    let skeleton = match fixed_iter.next() {
+        Some(&first) => {
+            for &other in fixed_iter {
+                if skel_of(other) != skel_of(first) {
+                    return Err(SynthesisError::MixedSkeletons { a: first, b: other });
+                }
+            }
+            skel_of(first)
+        }
+        None => {
+            let mut counts = vec![0usize; db.skeletons.len()];
+            for s in 0..n {
+                counts[skel_of(s)] += 1;
+            }
+            counts.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map(|(i, _)| i).unwrap_or(0)
+        }
+    };
+    Ok((0..n).map(|s| skel_of(s) == skeleton).collect())
+}
+
+/// Chooses a segment for every bar: fixed bars keep theirs, the rest minimise the sum of
+/// `1 / S_seg` (plus the optional music-fit term).
+pub fn plan(db: &MotionDatabase, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<Plan, SynthesisError> {
+    let bars = music.bars.len();
+    if bars == 0 {
+        return Err(SynthesisError::NoBars);
+    }
+    if let Some((&bar, _)) = fixed.iter().find(|(b, _)| **b >= bars) {
+        return Err(SynthesisError::NoSuchBar { bar, bars });
+    }
+    let counts = db.segments.first().map(|s| s.beats_s.len() - 1).unwrap_or(0);
+    let bar_beats = music.bars[0].beats_s.len() - 1;
+    if counts != bar_beats {
+        return Err(SynthesisError::CountMismatch { segment_counts: counts, bar_beats });
+    }
+    let allowed = allowed_segments(db, fixed)?;
+    let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
+    let slots: Vec<Slot> = (0..bars).map(|b| match fixed.get(&b) { Some(&s) => Slot::Fixed(s), None => Slot::Free(free.clone()) }).collect();
+    let tables = db.features();
+    let rel = (settings.rel_weight > 0.0).then(|| {
+        let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
+        let pm = crate::features::percentiles(&rms);
+        pm.iter().map(|&q| tables.intensity_percentile.iter().map(|&p| crate::features::rel(q, p)).collect()).collect()
+    });
+    let problem = SearchProblem {
+        tables,
+        slots: slots.clone(),
+        rel,
+        rel_weight: settings.rel_weight,
+        s_seg_floor: settings.s_seg_floor,
+        forbid_adjacent_repeat: settings.forbid_adjacent_repeat,
+        graph_k: settings.graph_k,
+    };
+    let path = graph::solve(&problem, settings.max_uses).ok_or(SynthesisError::NoPath)?;
+    let assignments: Vec<BarAssignment> = path
+        .segments
+        .iter()
+        .enumerate()
+        .map(|(k, &s)| {
+            let prev = if k == 0 { None } else { Some(path.segments[k - 1]) };
+            BarAssignment {
+                bar: k,
+                segment: s,
+                fixed: fixed.contains_key(&k),
+                source_file: db.segment_take(s).path.clone(),
+                start_s: music.bars[k].start_s,
+                end_s: music.bars[k].end_s,
+                s_seg: prev.map(|a| tables.s_seg(a, s)),
+                cost: problem.edge_cost(prev, k, s),
+            }
+        })
+        .collect();
+    let mean_s_seg = mean_junction_s_seg(db, &path.segments);
+    let (random_mean_s_seg, random_sequences) = random_baseline(db, &slots, settings);
+    Ok(Plan { bars: assignments, total_cost: path.cost, mean_s_seg, random_mean_s_seg, random_sequences })
+}
+
+/// Mean S_seg over the junctions of a sequence (0 for fewer than two bars).
+pub fn mean_junction_s_seg(db: &MotionDatabase, segments: &[usize]) -> f64 {
+    let tables = db.features();
+    let v: Vec<f64> = segments.windows(2).map(|w| tables.s_seg(w[0], w[1])).collect();
+    crate::util::mean(&v).unwrap_or(0.0)
+}
+
+/// Mean junction S_seg of random sequences over the same slots (fixed bars kept, no segment
+/// twice in a row when that is forbidden), with the settings' seed.
+pub fn random_baseline(db: &MotionDatabase, slots: &[Slot], settings: &SynthesisSettings) -> (f64, usize) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ 0x5EED_0F_BA5E);
+    let n = settings.random_baseline.max(1);
+    let mut means = Vec::with_capacity(n);
+    for _ in 0..n {
+        means.push(mean_junction_s_seg(db, &random_sequence(slots, settings.forbid_adjacent_repeat, &mut rng)));
+    }
+    (crate::util::mean(&means).unwrap_or(0.0), n)
+}
+
+/// One random sequence over the slots.
+pub fn random_sequence(slots: &[Slot], forbid_adjacent_repeat: bool, rng: &mut impl Rng) -> Vec<usize> {
+    let mut seq: Vec<usize> = Vec::with_capacity(slots.len());
+    for slot in slots {
+        let s = match slot {
+            Slot::Fixed(s) => *s,
+            Slot::Free(c) => {
+                let mut s = c[rng.random_range(0..c.len())];
+                if forbid_adjacent_repeat && c.len() > 1 {
+                    while Some(&s) == seq.last() {
+                        s = c[rng.random_range(0..c.len())];
+                    }
+                }
+                s
+            }
+        };
+        seq.push(s);
+    }
+    seq
+}
+
+/// The placements of a plan on its music.
+pub fn placements(plan: &Plan, music: &MusicAnalysis) -> Vec<assemble::Placement> {
+    plan.bars.iter().map(|b| assemble::Placement { segment: b.segment, bar_beats_s: music.bars[b.bar].beats_s.clone() }).collect()
+}
+
+/// Plans and assembles a whole dance.
+pub fn synthesize(db: &MotionDatabase, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<(Plan, Dance), SynthesisError> {
+    let p = plan(db, music, fixed, settings)?;
+    let dance = assemble::assemble(db, &placements(&p, music), settings.output_fps, settings.blend_window_s).map_err(SynthesisError::Assemble)?;
+    Ok((p, dance))
+}
