@@ -30,6 +30,23 @@ pub enum DbCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Report on a database's features: S_seg histogram, true-successor ranks, D between and
+    /// within roles.
+    Inspect {
+        /// The database file (from `choreo db build`).
+        db: PathBuf,
+        /// Print JSON (at least `segments` and `successor_median_rank`).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Export the segment table, per-segment features and pairwise tables (Parquet and CSV).
+    Export {
+        /// The database file.
+        db: PathBuf,
+        /// Output folder.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
 }
 
 /// The default database path for a motion folder.
@@ -177,6 +194,24 @@ pub fn run(cmd: DbCommand, global: &GlobalArgs) -> Result<()> {
                 print_json(&s)?;
             } else {
                 print_table(&s);
+            }
+            Ok(())
+        }
+        DbCommand::Inspect { db, json } => {
+            let d = database::read_db(&db)?;
+            let r = crate::features::inspect::inspect(&d);
+            if json {
+                print_json(&r)?;
+            } else {
+                print!("{}", crate::features::inspect::render_text(&r));
+            }
+            Ok(())
+        }
+        DbCommand::Export { db, out } => {
+            let d = database::read_db(&db)?;
+            let files = crate::report::tables::export_database(&d, &out)?;
+            for f in files {
+                println!("{}", f.display());
             }
             Ok(())
         }

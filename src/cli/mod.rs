@@ -3,6 +3,8 @@
 
 mod db;
 mod music_cmd;
+mod search_cmd;
+mod synth_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -51,6 +53,12 @@ pub enum Command {
     /// Analyse music: beats, bars and the RMS of every bar.
     #[command(subcommand)]
     Music(music_cmd::MusicCommand),
+    /// Run one candidate search session (rounds of 6 with relevance feedback) for one music
+    /// part, with a simulated user.
+    Search(search_cmd::SearchArgs),
+    /// Synthesize a whole dance for a track: fixed bars keep their segment, the rest join most
+    /// naturally (Dijkstra over the segment graph), time-warped onto the beats and blended.
+    Synth(synth_cmd::SynthArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -116,6 +124,8 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Db(cmd) => db::run(cmd, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Music(cmd) => music_cmd::run(cmd, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::Search(args) => search_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::Synth(args) => synth_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
     }
 }
 

@@ -12,6 +12,7 @@
 pub mod body;
 pub mod connectivity;
 pub mod eigen;
+pub mod inspect;
 pub mod kinetic;
 pub mod measure;
 

@@ -11,6 +11,7 @@
 //!   clip, with FID and Div against the database's own dances.
 
 pub mod body;
+pub mod evaluate;
 pub mod fid;
 
 use glam::Vec3;
@@ -27,8 +28,8 @@ pub struct MetricsSettings {
     /// Gaussian smoothing of the mean joint speed before finding motion beats, seconds.
     /// Default 0.083 (5 frames at 60 fps, Bailando's).
     pub motion_beat_smoothing_s: f64,
-    /// A foot is down when it is within this height of the clip's lowest foot height, metres.
-    /// Default 0.05.
+    /// A foot is down when it is within this height of the floor (the 5th percentile of the
+    /// clip's foot heights), metres. Default 0.05.
     pub contact_height_m: f64,
     /// A foot that is down slides when its horizontal speed exceeds this, m/s. Default 0.5.
     pub skate_speed_m_s: f64,
@@ -153,7 +154,9 @@ pub fn foot_skating_ratio(positions: &[Vec3], joints: usize, frame_time_s: f64, 
     if feet.is_empty() || frames < 3 {
         return None;
     }
-    let floor = feet.iter().flat_map(|&j| (0..frames).map(move |f| positions[f * joints + j].y)).fold(f32::INFINITY, f32::min);
+    // The floor: a low percentile of foot heights (robust to a stray frame).
+    let mut heights: Vec<f64> = feet.iter().flat_map(|&j| (0..frames).map(move |f| positions[f * joints + j].y as f64)).collect();
+    let floor = percentile(&mut heights, 0.05) as f32;
     let mut down = 0usize;
     let mut sliding = 0usize;
     for &j in &feet {
@@ -198,5 +201,63 @@ mod tests {
         for w in mb.windows(2) {
             assert!((w[1] - w[0] - 0.5).abs() < 0.05, "{:?}", w);
         }
+    }
+}
+
+/// Joint speed and acceleration near junctions against inside segments: a jump at a junction
+/// shows as a spike there.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Continuity {
+    /// Frames within this many of a junction count as "around" it.
+    pub window_frames: usize,
+    pub junction_max_speed_m_s: f64,
+    pub inside_max_speed_m_s: f64,
+    pub junction_max_accel_m_s2: f64,
+    pub inside_max_accel_m_s2: f64,
+    pub junction_p99_accel_m_s2: f64,
+    pub inside_p99_accel_m_s2: f64,
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Largest per-joint speed and acceleration per frame, split by distance to a junction.
+pub fn continuity(positions: &[Vec3], joints: usize, frame_time_s: f64, junction_frames: &[usize], window_frames: usize) -> Continuity {
+    let frames = positions.len() / joints.max(1);
+    let dt = frame_time_s as f32;
+    let near = |f: usize| junction_frames.iter().any(|&j| f + window_frames >= j && f <= j + window_frames);
+    let (mut js, mut is, mut ja, mut ia) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for f in 1..frames.saturating_sub(1) {
+        let mut vmax = 0.0f32;
+        let mut amax = 0.0f32;
+        for j in 0..joints {
+            let p0 = positions[(f - 1) * joints + j];
+            let p1 = positions[f * joints + j];
+            let p2 = positions[(f + 1) * joints + j];
+            vmax = vmax.max(((p2 - p0) / (2.0 * dt)).length());
+            amax = amax.max(((p2 - 2.0 * p1 + p0) / (dt * dt)).length());
+        }
+        if near(f) {
+            js.push(vmax as f64);
+            ja.push(amax as f64);
+        } else {
+            is.push(vmax as f64);
+            ia.push(amax as f64);
+        }
+    }
+    let max = |v: &[f64]| v.iter().cloned().fold(f64::NAN, f64::max);
+    Continuity {
+        window_frames,
+        junction_max_speed_m_s: max(&js),
+        inside_max_speed_m_s: max(&is),
+        junction_max_accel_m_s2: max(&ja),
+        inside_max_accel_m_s2: max(&ia),
+        junction_p99_accel_m_s2: percentile(&mut ja, 0.99),
+        inside_p99_accel_m_s2: percentile(&mut ia, 0.99),
     }
 }

@@ -47,6 +47,17 @@ pub struct MotionBeatSettings {
     pub tempo: TempoSettings,
     /// Beat tracking. Default: as the music's.
     pub tracker: BeatSettings,
+    /// Where beats sit: `"stillness"` (default: when the feet come to rest, the landings) or
+    /// `"motion"` (at the peaks of foot motion).
+    pub phase: BeatPhase,
+}
+
+/// The phase of motion beats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BeatPhase {
+    Stillness,
+    Motion,
 }
 
 impl Default for MotionBeatSettings {
@@ -59,6 +70,7 @@ impl Default for MotionBeatSettings {
             novelty_rate_hz: 100.0,
             tempo: TempoSettings { comb: vec![1, 2, 4, 8], ..TempoSettings::default() },
             tracker: BeatSettings::default(),
+            phase: BeatPhase::Stillness,
         }
     }
 }
@@ -155,9 +167,11 @@ fn resample_linear(x: &[f64], rate_in: f64, rate_out: f64) -> Vec<f64> {
         .collect()
 }
 
-/// The motion novelty of one dancer at the motion's frame rate: summed smoothed foot speed
-/// above its local (1 s) level. Falls back to all joints when no foot joint is found.
-pub fn novelty(d: &Dancer, frame_time_s: f64, settings: &MotionBeatSettings) -> Vec<f64> {
+/// The two novelty curves of one dancer at the motion's frame rate, from the summed smoothed
+/// foot speed s and its local (1 s) mean b: `motion = max(0, s - b)` (bursts of foot motion,
+/// for the tempo) and `stillness = max(0, b - s)` (the feet at rest: landings, for the beat
+/// phase). Falls back to all joints when no foot joint is found.
+pub fn novelty(d: &Dancer, frame_time_s: f64, settings: &MotionBeatSettings) -> (Vec<f64>, Vec<f64>) {
     let nj = d.skeleton.num_joints();
     let frames = d.frames;
     let sigma = settings.smoothing_s / frame_time_s;
@@ -187,7 +201,9 @@ pub fn novelty(d: &Dancer, frame_time_s: f64, settings: &MotionBeatSettings) -> 
     }
     let w = ((settings.baseline_s / frame_time_s).round() as usize).max(1);
     let base = moving_average(&speed, w);
-    speed.iter().zip(&base).map(|(s, b)| (s - b).max(0.0)).collect()
+    let motion = speed.iter().zip(&base).map(|(s, b)| (s - b).max(0.0)).collect();
+    let stillness = speed.iter().zip(&base).map(|(s, b)| (b - s).max(0.0)).collect();
+    (motion, stillness)
 }
 
 /// Detects tempo and beats for one take or a group of partners (same frame time and world).
@@ -197,24 +213,33 @@ pub fn detect(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], setting
     if (frames as f64) * frame_time_s < min_s {
         return Err(format!("too short for beat detection: {:.2} s (at least {min_s:.1} s, two bars at the slowest tempo)", frames as f64 * frame_time_s));
     }
-    let mut curve = vec![0.0f64; frames];
-    for d in dancers {
-        let nov = novelty(d, frame_time_s, settings);
-        let sd = crate::util::std_dev(&nov[..frames]);
+    let mut motion = vec![0.0f64; frames];
+    let mut still = vec![0.0f64; frames];
+    let add = |acc: &mut [f64], v: &[f64]| {
+        let sd = crate::util::std_dev(&v[..frames]);
         if sd > 0.0 {
-            for (c, v) in curve.iter_mut().zip(&nov) {
-                *c += v / sd;
+            for (c, x) in acc.iter_mut().zip(v) {
+                *c += x / sd;
             }
         }
+    };
+    for d in dancers {
+        let (m, s) = novelty(d, frame_time_s, settings);
+        add(&mut motion, &m);
+        add(&mut still, &s);
     }
-    if !curve.iter().any(|&v| v > 0.0) {
+    if !motion.iter().any(|&v| v > 0.0) {
         return Err("the feet never move: no beats to find".into());
     }
     let rate = settings.novelty_rate_hz;
-    let curve = resample_linear(&curve, 1.0 / frame_time_s, rate);
+    let motion = resample_linear(&motion, 1.0 / frame_time_s, rate);
     let tempo = TempoSettings { start_bpm: (band_bpm[0] * band_bpm[1]).sqrt(), ..settings.tempo.clone() };
-    let est = rhythm::estimate_tempo(&curve, rate, &tempo, Some((band_bpm[0], band_bpm[1])));
-    let beats = rhythm::track_beats(&curve, rate, est.bpm, &settings.tracker);
+    let est = rhythm::estimate_tempo(&motion, rate, &tempo, Some((band_bpm[0], band_bpm[1])));
+    let phase_curve = match settings.phase {
+        BeatPhase::Stillness => resample_linear(&still, 1.0 / frame_time_s, rate),
+        BeatPhase::Motion => motion,
+    };
+    let beats = rhythm::track_beats(&phase_curve, rate, est.bpm, &settings.tracker);
     if beats.len() < 2 {
         return Err("fewer than two beats found".into());
     }

@@ -55,3 +55,72 @@ impl RenderSettings {
         Ok(())
     }
 }
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+
+/// One dancer to draw: world joint positions (metres, Y up) per frame.
+#[derive(Clone, Debug)]
+pub struct Actor<'a> {
+    /// `frames * joints` positions, frame-major.
+    pub positions: &'a [Vec3],
+    pub joints: usize,
+    /// Parent of each joint (None for the root): the limbs drawn.
+    pub parents: Vec<Option<usize>>,
+    /// Joints drawn as feet (coloured when in contact with the floor).
+    pub feet: Vec<usize>,
+    /// Joints not drawn (fingers, eyes), for a clean figure.
+    pub hidden: Vec<bool>,
+    pub frame_time_s: f64,
+    pub label: Option<String>,
+}
+
+/// A clip to render: one or more dancers over a stretch of music.
+#[derive(Clone, Debug)]
+pub struct Clip<'a> {
+    pub actors: Vec<Actor<'a>>,
+    /// Music time of the clip's first frame, seconds (where the audio starts).
+    pub start_s: f64,
+    /// Length of the clip, seconds (the video is exactly this long).
+    pub duration_s: f64,
+    /// Bar starts and beats in music time, for the counter overlay.
+    pub bars_s: Vec<f64>,
+    pub beats_s: Vec<f64>,
+    pub title: Option<String>,
+}
+
+/// What a render produced.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RenderReport {
+    pub path: PathBuf,
+    pub frames: usize,
+    pub fps: f64,
+    pub width: u32,
+    pub height: u32,
+    /// The adapter used ("llvmpipe (LLVM ...), Vulkan, Cpu", or a GPU's name).
+    pub adapter: String,
+    pub wall_s: f64,
+}
+
+/// Why rendering failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error("no graphics adapter found: {0}. On a CPU machine install Mesa's Vulkan drivers (apt-get install mesa-vulkan-drivers) so that lavapipe is available")]
+    NoAdapter(String),
+    #[error("graphics device: {0}")]
+    Device(String),
+    #[error("ffmpeg: {0}")]
+    Ffmpeg(String),
+    #[error("{}: {message}", path.display())]
+    Output { path: PathBuf, message: String },
+    #[error("nothing to render: {0}")]
+    Empty(String),
+}
+
+/// Renders a clip to `out`: `.mp4` (H.264 yuv420p + AAC of the music), `.gif`, or a folder of
+/// PNG frames (any other path).
+pub fn render_clip(clip: &Clip, music: Option<&Path>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
+    let _ = (clip, music, settings);
+    Err(RenderError::Output { path: out.to_owned(), message: "the renderer is being built".into() })
+}

@@ -2,3 +2,5 @@
 //! the experiment index, and regression checks.
 
 pub mod figures;
+pub mod runs;
+pub mod tables;

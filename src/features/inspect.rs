@@ -1,0 +1,161 @@
+//! A short report on a database's features: the distribution of S_seg, the rank of each
+//! segment's true successor, and D between roles.
+
+use serde::{Deserialize, Serialize};
+
+use crate::motion::MotionDatabase;
+
+/// A histogram over fixed-width bins.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Histogram {
+    pub lo: f64,
+    pub hi: f64,
+    pub counts: Vec<u64>,
+}
+
+impl Histogram {
+    pub fn new(lo: f64, hi: f64, bins: usize, values: impl Iterator<Item = f64>) -> Histogram {
+        let mut counts = vec![0u64; bins.max(1)];
+        let w = (hi - lo) / counts.len() as f64;
+        for v in values {
+            if v.is_finite() {
+                let i = (((v - lo) / w).floor().max(0.0) as usize).min(counts.len() - 1);
+                counts[i] += 1;
+            }
+        }
+        Histogram { lo, hi, counts }
+    }
+}
+
+/// Summary statistics of a set of values.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    pub n: usize,
+    pub mean: f64,
+    pub median: f64,
+    pub std: f64,
+}
+
+impl Stats {
+    pub fn of(v: &[f64]) -> Stats {
+        Stats { n: v.len(), mean: crate::util::mean(v).unwrap_or(f64::NAN), median: crate::util::median(v).unwrap_or(f64::NAN), std: crate::util::std_dev(v) }
+    }
+}
+
+/// The `db inspect` report.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InspectReport {
+    pub name: String,
+    pub takes: usize,
+    pub segments: usize,
+    pub feature_joints: usize,
+    pub links: usize,
+    pub measure: String,
+    pub eigen_k: usize,
+    pub eigen_explained: f64,
+    pub connectivity: String,
+    /// S_seg over all stored pairs (a != b).
+    pub s_seg: Stats,
+    pub s_seg_histogram: Histogram,
+    /// For each segment with a true successor in its take: the rank of that successor's S_seg
+    /// among all segments (1 = best); the median over segments.
+    pub successor_median_rank: f64,
+    pub successor_ranks: Stats,
+    pub successors: usize,
+    /// Share of true successors ranked in the top 5.
+    pub successor_top5: f64,
+    /// D between segments of different roles and of the same role.
+    pub d_between_roles: Option<Stats>,
+    pub d_within_role: Option<Stats>,
+}
+
+/// Builds the report.
+pub fn inspect(db: &MotionDatabase) -> InspectReport {
+    let t = db.features();
+    let n = db.segments.len();
+    let mut all = Vec::new();
+    for a in 0..n {
+        for (b, v) in t.connectivity.row(a) {
+            if a != b {
+                all.push(v as f64);
+            }
+        }
+    }
+    let mut ranks = Vec::new();
+    for a in 0..n {
+        if let Some(succ) = db.true_successor(a) {
+            let target = t.s_seg(a, succ);
+            // Rank among all segments (the successor itself included): 1 + how many beat it.
+            let better = (0..n).filter(|&b| b != succ && t.s_seg(a, b) > target).count();
+            ranks.push((better + 1) as f64);
+        }
+    }
+    let measure = t.measure();
+    let mut between = Vec::new();
+    let mut within = Vec::new();
+    let step = (n * n / 200_000).max(1);
+    let mut k = 0usize;
+    for a in 0..n {
+        for b in a + 1..n {
+            k += 1;
+            if k % step != 0 {
+                continue;
+            }
+            let (ra, rb) = (db.segment_take(a).role(), db.segment_take(b).role());
+            if let (Some(ra), Some(rb)) = (ra, rb) {
+                let d = measure.dist(a, b);
+                if ra == rb { within.push(d) } else { between.push(d) }
+            }
+        }
+    }
+    InspectReport {
+        name: db.name.clone(),
+        takes: db.takes.len(),
+        segments: n,
+        feature_joints: t.feature_joints.len(),
+        links: t.links.len(),
+        measure: measure.name().to_string(),
+        eigen_k: t.eigen.k,
+        eigen_explained: t.eigen.explained,
+        connectivity: if t.connectivity.is_dense() { "dense".into() } else { format!("sparse top-{}", t.settings.sparse_k) },
+        s_seg: Stats::of(&all),
+        s_seg_histogram: Histogram::new(-1.0, 2.0, 30, all.iter().copied()),
+        successor_median_rank: crate::util::median(&ranks).unwrap_or(f64::NAN),
+        successor_top5: if ranks.is_empty() { f64::NAN } else { ranks.iter().filter(|&&r| r <= 5.0).count() as f64 / ranks.len() as f64 },
+        successor_ranks: Stats::of(&ranks),
+        successors: ranks.len(),
+        d_between_roles: (!between.is_empty()).then(|| Stats::of(&between)),
+        d_within_role: (!within.is_empty()).then(|| Stats::of(&within)),
+    }
+}
+
+/// The report as text, with a bar chart of the S_seg histogram.
+pub fn render_text(r: &InspectReport) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(s, "database {}: {} takes, {} segments", r.name, r.takes, r.segments);
+    let _ = writeln!(s, "features: {} joints, {} links, measure {}, top {} eigenpairs explain {:.1}% of the variance", r.feature_joints, r.links, r.measure, r.eigen_k, 100.0 * r.eigen_explained);
+    let _ = writeln!(s, "connectivity: {}; S_seg over {} pairs: mean {:.3}, median {:.3}, sd {:.3}", r.connectivity, r.s_seg.n, r.s_seg.mean, r.s_seg.median, r.s_seg.std);
+    let max = r.s_seg_histogram.counts.iter().copied().max().unwrap_or(1).max(1);
+    let w = (r.s_seg_histogram.hi - r.s_seg_histogram.lo) / r.s_seg_histogram.counts.len() as f64;
+    for (i, &c) in r.s_seg_histogram.counts.iter().enumerate() {
+        if c == 0 {
+            continue;
+        }
+        let lo = r.s_seg_histogram.lo + i as f64 * w;
+        let bar = "#".repeat(((c as f64 / max as f64) * 50.0).ceil() as usize);
+        let _ = writeln!(s, "  [{lo:>5.2}, {:>5.2}) {c:>7} {bar}", lo + w);
+    }
+    let _ = writeln!(
+        s,
+        "true successors: {} segments; median rank {:.1} (mean {:.1}); {:.0}% in the top 5",
+        r.successors,
+        r.successor_median_rank,
+        r.successor_ranks.mean,
+        100.0 * r.successor_top5
+    );
+    if let (Some(b), Some(w)) = (&r.d_between_roles, &r.d_within_role) {
+        let _ = writeln!(s, "D between roles: mean {:.3} (n {}); within a role: mean {:.3} (n {})", b.mean, b.n, w.mean, w.n);
+    }
+    s
+}
