@@ -124,3 +124,29 @@ pub fn render_clip(clip: &Clip, music: Option<&Path>, out: &Path, settings: &Ren
     let _ = (clip, music, settings);
     Err(RenderError::Output { path: out.to_owned(), message: "the renderer is being built".into() })
 }
+
+/// The actor for a synthesized dance (fingers and eyes hidden, feet found by name).
+pub fn dance_actor<'a>(dance: &'a crate::synthesis::Dance, label: Option<String>) -> Actor<'a> {
+    skeleton_actor(&dance.skeleton, &dance.positions, dance.frame_time_s, label)
+}
+
+/// An actor for positions of a skeleton.
+pub fn skeleton_actor<'a>(skeleton: &crate::motion::skeleton::Skeleton, positions: &'a [Vec3], frame_time_s: f64, label: Option<String>) -> Actor<'a> {
+    let hide = crate::motion::intensity::IntensitySettings::default();
+    let hidden = skeleton.joints.iter().map(|j| hide.zero_weight_joints.iter().any(|p| crate::motion::manifest::glob_match(p, &j.name))).collect();
+    let roles = crate::metrics::BodyRoles::find(skeleton, &crate::metrics::RoleNames::default());
+    let feet = [roles.l_ankle, roles.r_ankle, roles.l_toe, roles.r_toe].into_iter().flatten().collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    Actor { positions, joints: skeleton.num_joints(), parents: skeleton.joints.iter().map(|j| j.parent).collect(), feet, hidden, frame_time_s, label }
+}
+
+/// The clip of a synthesized dance over its music (bars and beats for the counter).
+pub fn dance_clip<'a>(dance: &'a crate::synthesis::Dance, music: &crate::music::MusicAnalysis, title: Option<String>) -> Clip<'a> {
+    Clip {
+        actors: vec![dance_actor(dance, None)],
+        start_s: dance.start_s,
+        duration_s: dance.frames as f64 * dance.frame_time_s,
+        bars_s: music.bars.iter().map(|b| b.start_s).collect(),
+        beats_s: music.beats_s.clone(),
+        title,
+    }
+}
