@@ -25,6 +25,7 @@
 
 pub mod cli;
 pub mod config;
+pub mod experiment;
 pub mod features;
 pub mod metrics;
 pub mod motion;

@@ -1,8 +1,12 @@
 //! The command line: one `Cli` struct, one enum of subcommands, each documented. Each command
 //! is a thin layer over the library: parse, call the stage, print.
 
+mod check_cmd;
 mod db;
 mod music_cmd;
+mod render_cmd;
+mod report_cmd;
+mod run_cmd;
 mod search_cmd;
 mod synth_cmd;
 
@@ -59,6 +63,22 @@ pub enum Command {
     /// Synthesize a whole dance for a track: fixed bars keep their segment, the rest join most
     /// naturally (Dijkstra over the segment graph), time-warped onto the beats and blended.
     Synth(synth_cmd::SynthArgs),
+    /// Render a dance (BVH) to a video with its music (MP4), a GIF, or PNG frames, headless
+    /// (wgpu on whatever adapter exists: a GPU, or Mesa's lavapipe on a CPU).
+    Render(render_cmd::RenderArgs),
+    /// Render up to 6 candidates of a search round side by side (2 x 3) over the same bar of
+    /// music, labelled: the preview of the paper's Fig. 2.
+    RenderCandidates(render_cmd::CandidatesArgs),
+    /// Run (or resume) an experiment: every point of the config's grid of schedules, rho values,
+    /// users, tracks and seeds, in parallel; then merge the tables, draw the figures and write
+    /// `index.md` and `manifest.json` under `reports/<name>/` (or `--out`).
+    Run(run_cmd::RunArgs),
+    /// Merge the finished runs of an experiment folder (every shard), redraw its figures and
+    /// rewrite its index and manifest.
+    Report(report_cmd::ReportArgs),
+    /// Compare an experiment folder's headline measures with a baseline folder's; exit code 1,
+    /// with a table naming each measure that dropped past its `[check]` tolerance.
+    Check(check_cmd::CheckArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -83,6 +103,18 @@ pub fn load_config(global: &GlobalArgs) -> Result<Config> {
     Ok(config)
 }
 
+/// Headless runs have no display: point the Wayland client at an empty runtime folder so that
+/// Mesa's window-system probe fails quietly instead of printing "XDG_RUNTIME_DIR is invalid".
+fn quiet_display_probes() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
+        let dir = std::env::temp_dir().join("choreo-xdg-runtime");
+        if std::fs::create_dir_all(&dir).is_ok() {
+            // SAFETY: called first thing in main, before any other thread exists.
+            unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+        }
+    }
+}
+
 fn init_logging(verbose: u8) {
     use tracing_subscriber::EnvFilter;
     let default = match verbose {
@@ -96,6 +128,7 @@ fn init_logging(verbose: u8) {
 
 /// Runs the command line; the binary's whole `main`.
 pub fn main() -> ExitCode {
+    quiet_display_probes();
     let cli = Cli::parse();
     init_logging(cli.global.verbose);
     match run(cli) {
@@ -126,6 +159,11 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Music(cmd) => music_cmd::run(cmd, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Search(args) => search_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Synth(args) => synth_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::Render(args) => render_cmd::run_render(args, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::RenderCandidates(args) => render_cmd::run_candidates(args, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::Run(args) => run_cmd::run(args, &cli.global),
+        Command::Report(args) => report_cmd::run(args).map(|_| ExitCode::SUCCESS),
+        Command::Check(args) => check_cmd::run(args),
     }
 }
 

@@ -338,6 +338,44 @@ pub fn forward_kinematics(
     out
 }
 
+/// Forward kinematics that also places every `End Site` (toes, head top, finger tips) as an
+/// extra point after the joints. Returns positions (`frames * points`, metres, Y up) and the
+/// parent of each point (end sites hang from their joint).
+pub fn forward_kinematics_with_end_sites(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis) -> (Vec<Vec3>, Vec<Option<usize>>) {
+    let nj = skeleton.joints.len();
+    let ends: Vec<(usize, DVec3)> = skeleton.joints.iter().enumerate().filter_map(|(j, joint)| joint.end_site.map(|e| (j, DVec3::from_array(e)))).collect();
+    let points = nj + ends.len();
+    let nc = skeleton.num_channels;
+    let base = up.to_y_up();
+    let mut out = Vec::with_capacity(frames * points);
+    let mut world_rot = vec![DQuat::IDENTITY; nj];
+    let mut world_pos = vec![DVec3::ZERO; nj];
+    for f in 0..frames {
+        let frame = &channels[f * nc..(f + 1) * nc];
+        for (j, joint) in skeleton.joints.iter().enumerate() {
+            let (t, r) = local_transform(joint, frame);
+            let t = t * unit_scale;
+            match joint.parent {
+                None => {
+                    world_pos[j] = base * t;
+                    world_rot[j] = base * r;
+                }
+                Some(p) => {
+                    world_pos[j] = world_pos[p] + world_rot[p] * t;
+                    world_rot[j] = world_rot[p] * r;
+                }
+            }
+            out.push(world_pos[j].as_vec3());
+        }
+        for &(j, e) in &ends {
+            out.push((world_pos[j] + world_rot[j] * (e * unit_scale)).as_vec3());
+        }
+    }
+    let mut parents: Vec<Option<usize>> = skeleton.joints.iter().map(|j| j.parent).collect();
+    parents.extend(ends.iter().map(|&(j, _)| Some(j)));
+    (out, parents)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

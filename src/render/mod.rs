@@ -1,4 +1,18 @@
 //! Headless rendering: dance videos with their music, GIFs, PNG frames, the candidate grid.
+//!
+//! 1. [`scene::prepare`]: resample each dancer at the video rate, floor under the feet.
+//! 2. [`scene::camera_path`]: a camera that keeps every visible point in frame on every frame.
+//! 3. [`gpu::SceneRenderer`]: wgpu on whatever adapter exists (a GPU, or Mesa's lavapipe on a
+//!    CPU machine), no window or surface; capsule limbs, joints, a grid floor with soft blob
+//!    shadows; frames read back through a ring of buffers while later frames render.
+//! 4. [`text`]: the bar/beat counter and labels, drawn on the CPU.
+//! 5. [`video`]: ffmpeg (H.264 yuv420p, AAC of the music cut to the clip), GIF, or PNGs, on
+//!    their own thread, so rendering, readback and encoding overlap.
+
+pub mod gpu;
+pub mod scene;
+pub mod text;
+pub mod video;
 
 use serde::{Deserialize, Serialize};
 
@@ -31,13 +45,13 @@ pub struct RenderSettings {
     pub msaa: u32,
     /// x264 constant rate factor. Default 20.
     pub crf: u32,
-    /// x264 preset. Default "veryfast".
+    /// x264 preset. Default "superfast" (about 2 Mbit/s at 720p for these scenes).
     pub preset: String,
 }
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        Self { width: 640, height: 360, fps: 30.0, camera: CameraMode::Follow, foot_contact: true, overlay: true, msaa: 4, crf: 20, preset: "veryfast".into() }
+        Self { width: 640, height: 360, fps: 30.0, camera: CameraMode::Follow, foot_contact: true, overlay: true, msaa: 4, crf: 20, preset: "superfast".into() }
     }
 }
 
@@ -52,25 +66,32 @@ impl RenderSettings {
         if self.msaa != 1 && self.msaa != 4 {
             return Err(format!("render.msaa must be 1 or 4, got {}", self.msaa));
         }
+        if self.width % 2 == 1 || self.height % 2 == 1 {
+            return Err(format!("render size {}x{} must be even (H.264 yuv420p)", self.width, self.height));
+        }
         Ok(())
     }
 }
 
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use glam::Vec3;
 
-/// One dancer to draw: world joint positions (metres, Y up) per frame.
+use video::{AudioSpan, FrameSink, OutputKind};
+
+/// One dancer to draw: world positions (metres, Y up) of its points per frame.
 #[derive(Clone, Debug)]
 pub struct Actor<'a> {
-    /// `frames * joints` positions, frame-major.
-    pub positions: &'a [Vec3],
+    /// `frames * joints` positions, frame-major (joints and end sites).
+    pub positions: Cow<'a, [Vec3]>,
     pub joints: usize,
-    /// Parent of each joint (None for the root): the limbs drawn.
+    /// Parent of each point (None for the root): the limbs drawn.
     pub parents: Vec<Option<usize>>,
-    /// Joints drawn as feet (coloured when in contact with the floor).
+    /// Points drawn as feet (coloured when in contact with the floor).
     pub feet: Vec<usize>,
-    /// Joints not drawn (fingers, eyes), for a clean figure.
+    /// Points not drawn (fingers, eyes), for a clean figure.
     pub hidden: Vec<bool>,
     pub frame_time_s: f64,
     pub label: Option<String>,
@@ -82,7 +103,7 @@ pub struct Clip<'a> {
     pub actors: Vec<Actor<'a>>,
     /// Music time of the clip's first frame, seconds (where the audio starts).
     pub start_s: f64,
-    /// Length of the clip, seconds (the video is exactly this long).
+    /// Length of the clip, seconds (the video is exactly this long, to the frame).
     pub duration_s: f64,
     /// Bar starts and beats in music time, for the counter overlay.
     pub bars_s: Vec<f64>,
@@ -98,7 +119,7 @@ pub struct RenderReport {
     pub fps: f64,
     pub width: u32,
     pub height: u32,
-    /// The adapter used ("llvmpipe (LLVM ...), Vulkan, Cpu", or a GPU's name).
+    /// The adapter used, e.g. "llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan, Cpu)".
     pub adapter: String,
     pub wall_s: f64,
 }
@@ -118,25 +139,38 @@ pub enum RenderError {
     Empty(String),
 }
 
-/// Renders a clip to `out`: `.mp4` (H.264 yuv420p + AAC of the music), `.gif`, or a folder of
-/// PNG frames (any other path).
-pub fn render_clip(clip: &Clip, music: Option<&Path>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
-    let _ = (clip, music, settings);
-    Err(RenderError::Output { path: out.to_owned(), message: "the renderer is being built".into() })
-}
-
-/// The actor for a synthesized dance (fingers and eyes hidden, feet found by name).
-pub fn dance_actor<'a>(dance: &'a crate::synthesis::Dance, label: Option<String>) -> Actor<'a> {
-    skeleton_actor(&dance.skeleton, &dance.positions, dance.frame_time_s, label)
-}
-
-/// An actor for positions of a skeleton.
-pub fn skeleton_actor<'a>(skeleton: &crate::motion::skeleton::Skeleton, positions: &'a [Vec3], frame_time_s: f64, label: Option<String>) -> Actor<'a> {
+/// Hidden points (fingers, eyes, and end sites below them) and feet of a skeleton's points.
+fn point_flags(skeleton: &crate::motion::skeleton::Skeleton, parents: &[Option<usize>]) -> (Vec<bool>, Vec<usize>) {
     let hide = crate::motion::intensity::IntensitySettings::default();
-    let hidden = skeleton.joints.iter().map(|j| hide.zero_weight_joints.iter().any(|p| crate::motion::manifest::glob_match(p, &j.name))).collect();
+    let nj = skeleton.num_joints();
+    let mut hidden: Vec<bool> = skeleton.joints.iter().map(|j| hide.zero_weight_joints.iter().any(|p| crate::motion::manifest::glob_match(p, &j.name))).collect();
+    for p in parents.iter().skip(nj) {
+        hidden.push(p.is_some_and(|pj| hidden[pj]));
+    }
     let roles = crate::metrics::BodyRoles::find(skeleton, &crate::metrics::RoleNames::default());
     let feet = [roles.l_ankle, roles.r_ankle, roles.l_toe, roles.r_toe].into_iter().flatten().collect::<std::collections::BTreeSet<_>>().into_iter().collect();
-    Actor { positions, joints: skeleton.num_joints(), parents: skeleton.joints.iter().map(|j| j.parent).collect(), feet, hidden, frame_time_s, label }
+    (hidden, feet)
+}
+
+/// An actor from a skeleton's channel values (joints and end sites placed by FK).
+pub fn channels_actor(skeleton: &crate::motion::skeleton::Skeleton, channels: &[f32], frames: usize, frame_time_s: f64, unit_scale: f64, up: crate::motion::skeleton::UpAxis, label: Option<String>) -> Actor<'static> {
+    let (positions, parents) = crate::motion::skeleton::forward_kinematics_with_end_sites(skeleton, channels, frames, unit_scale, up);
+    let (hidden, feet) = point_flags(skeleton, &parents);
+    Actor { joints: parents.len(), positions: Cow::Owned(positions), parents, feet, hidden, frame_time_s, label }
+}
+
+/// The actor for a synthesized dance.
+pub fn dance_actor(dance: &crate::synthesis::Dance, label: Option<String>) -> Actor<'static> {
+    channels_actor(&dance.skeleton, &dance.channels, dance.frames, dance.frame_time_s, dance.unit_scale, dance.up_axis, label)
+}
+
+/// The actor for a database take (optionally a frame range of it).
+pub fn take_actor(db: &crate::motion::MotionDatabase, take: usize, frames: std::ops::Range<usize>, label: Option<String>) -> Actor<'static> {
+    let t = &db.takes[take];
+    let skel = &db.skeletons[t.skeleton];
+    let nc = skel.num_channels;
+    let ch = &t.channels[frames.start * nc..frames.end * nc];
+    channels_actor(skel, ch, frames.len(), t.frame_time_s, t.unit_scale, t.up_axis, label)
 }
 
 /// The clip of a synthesized dance over its music (bars and beats for the counter).
@@ -149,4 +183,224 @@ pub fn dance_clip<'a>(dance: &'a crate::synthesis::Dance, music: &crate::music::
         beats_s: music.beats_s.clone(),
         title,
     }
+}
+
+/// Everything the overlay needs, owned, for the encoding thread.
+#[derive(Clone)]
+struct Overlay {
+    width: u32,
+    height: u32,
+    fps: f64,
+    start_s: f64,
+    bars_s: Vec<f64>,
+    beats_s: Vec<f64>,
+    counter: bool,
+    /// Per cell: region and label.
+    labels: Vec<([u32; 4], String)>,
+    title: Option<String>,
+}
+
+impl Overlay {
+    fn apply(&self, painter: &text::TextPainter, f: usize, img: &mut [u8]) {
+        let (w, h) = (self.width, self.height);
+        let t = self.start_s + f as f64 / self.fps;
+        if self.counter && !self.bars_s.is_empty() {
+            let bar = self.bars_s.partition_point(|&b| b <= t + 1e-9);
+            if bar > 0 {
+                let bar_start = self.bars_s[bar - 1];
+                let i0 = self.beats_s.partition_point(|&b| b < bar_start - 1e-6);
+                let cur = self.beats_s.partition_point(|&b| b <= t + 1e-9);
+                let beat_in_bar = cur.saturating_sub(i0 + 1).min(3);
+                let since = cur.checked_sub(1).map(|i| t - self.beats_s[i]).unwrap_or(1.0);
+                let pulse = (-(since / 0.12)).exp() as f32;
+                text::draw_counter(painter, img, w, h, [0, 0, w, h], bar - 1, beat_in_bar, 4, pulse);
+            }
+        }
+        for (region, label) in &self.labels {
+            let s = (region[3] as f32 / 14.0).clamp(10.0, 22.0);
+            let x = region[0] as f32 + s * 0.6;
+            let y = (region[1] + region[3]) as f32 - s * 0.7;
+            let lw = painter.width(label, s);
+            text::shade_rect(img, w, h, (x - s * 0.3) as i32, (y - s * 1.05) as i32, (x + lw + s * 0.3) as i32, (y + s * 0.35) as i32, 0.4);
+            painter.draw(img, w, h, x, y, s, label, [255, 255, 255]);
+        }
+        if let Some(title) = &self.title {
+            let s = (h as f32 / 24.0).clamp(10.0, 26.0);
+            let tw = painter.width(title, s);
+            let x = w as f32 - tw - s * 0.8;
+            let y = h as f32 - s * 0.8;
+            text::shade_rect(img, w, h, (x - s * 0.3) as i32, (y - s * 1.05) as i32, (x + tw + s * 0.3) as i32, (y + s * 0.35) as i32, 0.35);
+            painter.draw(img, w, h, x, y, s, title, [255, 255, 255]);
+        }
+    }
+}
+
+/// A cell of a render: dancers and their camera, drawn into one viewport.
+struct Cell {
+    actors: Vec<scene::PreparedActor>,
+    path: scene::CameraPath,
+    viewport: [u32; 4],
+}
+
+fn open_sink(out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio: Option<&AudioSpan>, settings: &RenderSettings, samples: &[Vec<u8>]) -> Result<Box<dyn FrameSink>, RenderError> {
+    Ok(match OutputKind::of(out) {
+        OutputKind::Mp4 => Box::new(video::FfmpegSink::start(out, width, height, fps, frames, audio, settings)?),
+        OutputKind::Gif => Box::new(video::GifSink::start(out, width, height, fps, samples)?),
+        OutputKind::PngFrames => Box::new(video::PngSink::start(out, width, height)?),
+        OutputKind::Discard => Box::new(video::DiscardSink),
+    })
+}
+
+/// Renders cells frame by frame into a sink: GPU frames in flight while the encoder thread
+/// draws overlays and encodes.
+fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<AudioSpan>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
+    let t0 = Instant::now();
+    let gpu = gpu::Gpu::new()?;
+    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa)?;
+    let adapter = renderer.adapter_name().to_string();
+    let views = |f: usize| -> Vec<gpu::ViewDraw> { cells.iter().map(|c| scene::build_view(&c.actors, &c.path, f, c.viewport, settings.foot_contact)).collect() };
+    // A GIF needs its palette first: sample a few frames.
+    let mut samples = Vec::new();
+    if OutputKind::of(out) == OutputKind::Gif {
+        let painter = text::TextPainter::new();
+        for k in 0..8.min(frames) {
+            let f = k * frames / 8.min(frames);
+            let ticket = renderer.submit(&views(f))?;
+            let mut img = Vec::new();
+            renderer.read(ticket, &mut img)?;
+            if let Some(p) = &painter {
+                overlay.apply(p, f, &mut img);
+            }
+            samples.push(img);
+        }
+    }
+    let sink = open_sink(out, settings.width, settings.height, settings.fps, frames, audio.as_ref(), settings, &samples)?;
+    let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Vec<u8>)>(4);
+    let (back_tx, back_rx) = std::sync::mpsc::channel::<Vec<u8>>();
+    let encoder = std::thread::spawn(move || -> Result<PathBuf, RenderError> {
+        let mut sink = sink;
+        let painter = text::TextPainter::new();
+        for (f, mut img) in rx {
+            if let Some(p) = &painter {
+                overlay.apply(p, f, &mut img);
+            }
+            sink.push(&img)?;
+            let _ = back_tx.send(img);
+        }
+        sink.finish()
+    });
+    let mut in_flight = std::collections::VecDeque::new();
+    let mut send_err = None;
+    let result = (|| -> Result<(), RenderError> {
+        for f in 0..frames {
+            if in_flight.len() + 1 >= renderer.ring_len() {
+                let (fi, ticket) = in_flight.pop_front().expect("in flight");
+                let mut img = back_rx.try_recv().unwrap_or_default();
+                renderer.read(ticket, &mut img)?;
+                if tx.send((fi, img)).is_err() {
+                    send_err = Some(());
+                    return Ok(());
+                }
+            }
+            in_flight.push_back((f, renderer.submit(&views(f))?));
+        }
+        while let Some((fi, ticket)) = in_flight.pop_front() {
+            let mut img = back_rx.try_recv().unwrap_or_default();
+            renderer.read(ticket, &mut img)?;
+            if tx.send((fi, img)).is_err() {
+                send_err = Some(());
+                return Ok(());
+            }
+        }
+        Ok(())
+    })();
+    drop(tx);
+    let written = encoder.join().map_err(|_| RenderError::Device("the encoding thread panicked".into()))?;
+    result?;
+    let path = written?;
+    let _ = send_err;
+    Ok(RenderReport { path, frames, fps: settings.fps, width: settings.width, height: settings.height, adapter, wall_s: t0.elapsed().as_secs_f64() })
+}
+
+fn frame_count(duration_s: f64, fps: f64) -> usize {
+    (duration_s * fps).round().max(1.0) as usize
+}
+
+/// Renders a clip to `out`: `.mp4` (H.264 yuv420p + AAC of the music), `.gif`, or a folder of
+/// PNG frames (any other path). The video is `round(duration * fps)` frames long and its audio
+/// is the music from `clip.start_s` for exactly that long.
+pub fn render_clip(clip: &Clip, music: Option<&Path>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
+    settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m })?;
+    if clip.actors.is_empty() {
+        return Err(RenderError::Empty("no dancers".into()));
+    }
+    if !(clip.duration_s > 0.0) {
+        return Err(RenderError::Empty("the clip has no length".into()));
+    }
+    let frames = frame_count(clip.duration_s, settings.fps);
+    let actors = scene::prepare(&clip.actors, settings.fps, frames);
+    let path = scene::camera_path(&actors, settings.width as f32 / settings.height as f32, settings.camera);
+    let cells = vec![Cell { actors, path, viewport: [0, 0, settings.width, settings.height] }];
+    let labels = clip.actors.iter().filter_map(|a| a.label.clone()).collect::<Vec<_>>();
+    let overlay = Overlay {
+        width: settings.width,
+        height: settings.height,
+        fps: settings.fps,
+        start_s: clip.start_s,
+        bars_s: clip.bars_s.clone(),
+        beats_s: clip.beats_s.clone(),
+        counter: settings.overlay,
+        labels: if labels.is_empty() || !settings.overlay { vec![] } else { vec![([0, 0, settings.width, settings.height], labels.join(" + "))] },
+        title: clip.title.clone().filter(|_| settings.overlay),
+    };
+    let audio = music.map(|p| AudioSpan { path: p.to_owned(), start_s: clip.start_s, duration_s: frames as f64 / settings.fps });
+    render_cells(&cells, frames, overlay, audio, out, settings)
+}
+
+/// Renders up to 6 clips side by side (2 rows x 3 columns) over the same music, each labelled:
+/// the candidate preview of the paper's Fig. 2. All clips share the first clip's timing.
+pub fn render_grid(clips: &[(Clip, String)], music: Option<&Path>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
+    settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m })?;
+    let Some((first, _)) = clips.first() else { return Err(RenderError::Empty("no candidates".into())) };
+    let frames = frame_count(first.duration_s, settings.fps);
+    let (cols, rows) = (3u32, 2u32);
+    let cw = settings.width / cols;
+    let ch = settings.height / rows;
+    let mut cells = Vec::new();
+    let mut labels = Vec::new();
+    for (i, (clip, label)) in clips.iter().take(6).enumerate() {
+        let (c, r) = (i as u32 % cols, i as u32 / cols);
+        let viewport = [c * cw, r * ch, cw, ch];
+        let actors = scene::prepare(&clip.actors, settings.fps, frames);
+        let path = scene::camera_path(&actors, cw as f32 / ch as f32, settings.camera);
+        cells.push(Cell { actors, path, viewport });
+        labels.push((viewport, label.clone()));
+    }
+    let overlay = Overlay {
+        width: settings.width,
+        height: settings.height,
+        fps: settings.fps,
+        start_s: first.start_s,
+        bars_s: first.bars_s.clone(),
+        beats_s: first.beats_s.clone(),
+        counter: settings.overlay,
+        labels,
+        title: first.title.clone().filter(|_| settings.overlay),
+    };
+    let audio = music.map(|p| AudioSpan { path: p.to_owned(), start_s: first.start_s, duration_s: frames as f64 / settings.fps });
+    render_cells(&cells, frames, overlay, audio, out, settings)
+}
+
+/// Renders one frame of a clip to RGBA (for image tests and previews).
+pub fn render_still(clip: &Clip, frame: usize, settings: &RenderSettings) -> Result<(Vec<u8>, String), RenderError> {
+    let frames = frame_count(clip.duration_s, settings.fps);
+    let actors = scene::prepare(&clip.actors, settings.fps, frames);
+    let path = scene::camera_path(&actors, settings.width as f32 / settings.height as f32, settings.camera);
+    let gpu = gpu::Gpu::new()?;
+    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa)?;
+    let view = scene::build_view(&actors, &path, frame.min(frames - 1), [0, 0, settings.width, settings.height], settings.foot_contact);
+    let ticket = renderer.submit(&[view])?;
+    let mut img = Vec::new();
+    renderer.read(ticket, &mut img)?;
+    Ok((img, renderer.adapter_name().to_string()))
 }

@@ -1,6 +1,9 @@
 //! Reports: tables (Parquet and CSV through polars), figures (PNG and SVG through plotters),
 //! the experiment index, and regression checks.
 
+pub mod check;
+pub mod experiment;
 pub mod figures;
 pub mod runs;
+pub mod sweep_figures;
 pub mod tables;

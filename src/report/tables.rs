@@ -17,6 +17,7 @@ pub enum Col {
     Str(Vec<String>),
     Bool(Vec<bool>),
     OptF64(Vec<Option<f64>>),
+    OptBool(Vec<Option<bool>>),
     ListF64(Vec<Vec<f64>>),
     ListU32(Vec<Vec<u32>>),
 }
@@ -30,6 +31,7 @@ impl Col {
             Col::Str(v) => v.len(),
             Col::Bool(v) => v.len(),
             Col::OptF64(v) => v.len(),
+            Col::OptBool(v) => v.len(),
             Col::ListF64(v) => v.len(),
             Col::ListU32(v) => v.len(),
         }
@@ -49,6 +51,7 @@ impl Col {
             Col::Str(v) => Column::new(n, v),
             Col::Bool(v) => Column::new(n, v),
             Col::OptF64(v) => Column::new(n, v),
+            Col::OptBool(v) => Column::new(n, v),
             Col::ListF64(rows) if flatten_lists => Column::new(n, rows.iter().map(|r| join(&r.iter().map(|x| format!("{x}")).collect::<Vec<_>>())).collect::<Vec<_>>()),
             Col::ListU32(rows) if flatten_lists => Column::new(n, rows.iter().map(|r| join(&r.iter().map(|x| x.to_string()).collect::<Vec<_>>())).collect::<Vec<_>>()),
             Col::ListF64(rows) => {

@@ -1,0 +1,385 @@
+//! The experiment config: the stage tables of [`Config`] plus `[experiment]` (what to sweep),
+//! `[[users]]` (the simulated choreographers) and `[check]` (regression tolerances). Raw TOML is
+//! parsed with every unknown key rejected by name, then [`ExperimentConfig::resolve`] fills the
+//! defaults that depend on other tables, and the resolved form is written beside the results.
+//!
+//! ```toml
+//! [experiment]
+//! name = "quickstart"
+//! motion = "data/motion/cmu-salsa-sample"
+//! music = ["data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"]
+//! seeds = [0, 1, 2]
+//! parts = [4, 9]
+//! rounds = 6
+//! rho = [0.3, 0.6]
+//! users = ["seeker"]
+//! fix = "last_liked"
+//! render = "first"
+//!
+//! [[experiment.schedules]]
+//! name = "exp"
+//! tau = { kind = "exponential", start = 0.9, gamma = 0.7, min = 0.05 }
+//!
+//! [[experiment.schedules]]
+//! name = "const"
+//! tau = { kind = "constant", value = 0.5 }
+//!
+//! [[users]]
+//! name = "seeker"
+//! kind = "target"
+//! target = { kind = "random" }
+//!
+//! [check]
+//! mean_s_seg = { max_drop = 0.05 }
+//! ```
+//!
+//! Relative paths (motion, manifest, music, cache) are taken from the current folder, as
+//! everywhere else in choreo.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Config, ConfigError, PathSettings};
+use crate::features::FeatureSettings;
+use crate::motion::MotionSettings;
+use crate::music::MusicSettings;
+use crate::report::check::CheckSettings;
+use crate::search::{Schedule, SearchSettings, UserSpec};
+
+/// A whole experiment: the stage settings every run shares, the sweep, the users, the check.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    #[serde(default)]
+    pub paths: PathSettings,
+    #[serde(default)]
+    pub motion: MotionSettings,
+    #[serde(default)]
+    pub music: MusicSettings,
+    #[serde(default)]
+    pub features: FeatureSettings,
+    /// Search settings; each run replaces `tau`, `rho` and `rounds` by its grid point.
+    #[serde(default)]
+    pub search: SearchSettings,
+    #[serde(default)]
+    pub synthesis: crate::synthesis::SynthesisSettings,
+    #[serde(default)]
+    pub render: crate::render::RenderSettings,
+    #[serde(default)]
+    pub metrics: crate::metrics::MetricsSettings,
+    pub experiment: ExperimentSection,
+    /// The simulated users (see [`crate::search::users`]). At least one is needed.
+    #[serde(default)]
+    pub users: Vec<UserSpec>,
+    /// Regression tolerances for `choreo check` (see [`CheckSettings`]).
+    #[serde(default)]
+    pub check: CheckSettings,
+}
+
+/// `[experiment]`: what one sweep runs. The grid is schedules x rho x users x music x seeds,
+/// in the order written here.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentSection {
+    /// Name of the experiment: the output folder is `reports/<name>/` unless `--out` is given.
+    /// Required; letters, digits, `-`, `_` and `.` only.
+    pub name: String,
+    /// Folder of BVH takes (`.bvh` / `.bvh.gz`, searched recursively). Required.
+    pub motion: PathBuf,
+    /// Dataset manifest (TOML). Default: `manifest.toml` in the motion folder, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub manifest: Option<PathBuf>,
+    /// Ignore partner declarations: every take's tempo is its own estimate. Default false.
+    #[serde(default)]
+    pub independent: bool,
+    /// Music tracks. Required, at least one. A file that cannot be read or analysed is
+    /// reported and its runs skipped; the others go on.
+    pub music: Vec<PathBuf>,
+    /// Seeds: one run per seed at every grid point. Default `[0]`.
+    #[serde(default = "default_seeds")]
+    pub seeds: Vec<u64>,
+    /// Music parts (bar indices, 0-based) the user searches, each in its own session. Required,
+    /// at least one. A part past the end of a song is skipped for that song with a warning,
+    /// and recorded in the runs table and the manifest.
+    pub parts: Vec<usize>,
+    /// Feedback rounds of every session. Default: `search.rounds` (8).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rounds: Option<usize>,
+    /// tau schedules (each with an optional rho schedule of its own). Default: one schedule
+    /// named `default` with `search.tau`.
+    #[serde(default)]
+    pub schedules: Vec<ScheduleSpec>,
+    /// Grid of constant rho values, used by every schedule without its own rho. Default: empty,
+    /// meaning `search.rho` alone.
+    #[serde(default)]
+    pub rho: Vec<f64>,
+    /// Names of the `[[users]]` entries to run. Default: every entry, in order.
+    #[serde(default)]
+    pub users: Vec<String>,
+    /// Which segments of the search are fixed before synthesis. Default `"last_liked"`.
+    #[serde(default)]
+    pub fix: FixRule,
+    /// Which runs get a video. Default `"first"`.
+    #[serde(default)]
+    pub render: RenderSelection,
+}
+
+fn default_seeds() -> Vec<u64> {
+    vec![0]
+}
+
+/// One tau schedule of the sweep.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleSpec {
+    /// Name in run ids, tables and legends (letters, digits, `-`, `_`, `.`).
+    pub name: String,
+    /// tau by round.
+    pub tau: Schedule,
+    /// rho by round for this schedule; when given, the `rho` grid does not apply to it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rho: Option<Schedule>,
+}
+
+/// What is fixed on the searched bars before the rest of the dance is synthesized.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FixRule {
+    /// For each searched part, the user's latest like: its first choice in the last round in
+    /// which it liked anything. Parts with no like stay free.
+    #[default]
+    LastLiked,
+    /// Nothing is fixed: the whole dance is synthesized (a baseline).
+    None,
+}
+
+/// Which runs are rendered to video.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum RenderSelection {
+    /// Exactly one video: the first run of the grid (index 0), in whichever shard holds it.
+    #[default]
+    First,
+    /// No video.
+    None,
+    /// These runs, by id (`0003-exp-rho0.5-seeker-vibe_ace-s3`, or the same without the
+    /// index prefix).
+    Runs(Vec<String>),
+}
+
+impl Serialize for RenderSelection {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            RenderSelection::First => s.serialize_str("first"),
+            RenderSelection::None => s.serialize_str("none"),
+            RenderSelection::Runs(ids) => ids.serialize(s),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for RenderSelection {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = RenderSelection;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("\"first\", \"none\" or a list of run ids")
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<RenderSelection, E> {
+                match v {
+                    "first" => Ok(RenderSelection::First),
+                    "none" => Ok(RenderSelection::None),
+                    other => Err(E::custom(format!("render must be \"first\", \"none\" or a list of run ids, got {other:?}"))),
+                }
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<RenderSelection, A::Error> {
+                let mut ids = Vec::new();
+                while let Some(id) = seq.next_element::<String>()? {
+                    ids.push(id);
+                }
+                Ok(RenderSelection::Runs(ids))
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// A name usable in file names and run ids.
+fn check_name(what: &str, name: &str) -> Result<(), String> {
+    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')) || name.starts_with('.') {
+        return Err(format!("{what} {name:?} must be non-empty and use only letters, digits, '-', '_' and '.' (not first)"));
+    }
+    Ok(())
+}
+
+impl ExperimentConfig {
+    /// Reads an experiment config. Unknown keys are errors that name the key and its line.
+    pub fn load(path: &Path) -> Result<ExperimentConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_owned(), source })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses, resolves and validates; `path` is only for messages.
+    pub fn parse(text: &str, path: &Path) -> Result<ExperimentConfig, ConfigError> {
+        let raw: ExperimentConfig = toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
+        let resolved = raw.resolve();
+        resolved.validate().map_err(|message| ConfigError::Parse { path: path.to_owned(), message })?;
+        Ok(resolved)
+    }
+
+    /// Fills the defaults that depend on other tables: `rounds` from `search.rounds`, one
+    /// `default` schedule from `search.tau`, every user when none is named. Idempotent.
+    pub fn resolve(mut self) -> ExperimentConfig {
+        let rounds = self.experiment.rounds.unwrap_or(self.search.rounds);
+        self.experiment.rounds = Some(rounds);
+        self.search.rounds = rounds;
+        if self.experiment.schedules.is_empty() {
+            self.experiment.schedules.push(ScheduleSpec { name: "default".into(), tau: self.search.tau.clone(), rho: None });
+        }
+        if self.experiment.users.is_empty() {
+            self.experiment.users = self.users.iter().map(|u| u.name.clone()).collect();
+        }
+        self
+    }
+
+    /// Checks what serde cannot: names, ranges, references between tables.
+    pub fn validate(&self) -> Result<(), String> {
+        self.base().validate()?;
+        let e = &self.experiment;
+        check_name("experiment.name", &e.name)?;
+        if e.music.is_empty() {
+            return Err("experiment.music must list at least one track".into());
+        }
+        if e.seeds.is_empty() {
+            return Err("experiment.seeds must list at least one seed".into());
+        }
+        if e.parts.is_empty() {
+            return Err("experiment.parts must list at least one bar index".into());
+        }
+        if e.rounds == Some(0) {
+            return Err("experiment.rounds must be at least 1".into());
+        }
+        let mut names = BTreeSet::new();
+        for s in &e.schedules {
+            check_name("experiment.schedules: name", &s.name)?;
+            if !names.insert(s.name.as_str()) {
+                return Err(format!("experiment.schedules: the name {:?} is used twice", s.name));
+            }
+            s.tau.validate(&format!("experiment.schedules {:?}: tau", s.name))?;
+            if let Some(r) = &s.rho {
+                r.validate(&format!("experiment.schedules {:?}: rho", s.name))?;
+            }
+        }
+        for &r in &e.rho {
+            if !(0.0..=1.0).contains(&r) {
+                return Err(format!("experiment.rho: {r} does not lie in [0, 1]"));
+            }
+        }
+        let mut user_names = BTreeSet::new();
+        for u in &self.users {
+            check_name("users: name", &u.name)?;
+            if !user_names.insert(u.name.as_str()) {
+                return Err(format!("users: the name {:?} is used twice", u.name));
+            }
+            u.policy.validate().map_err(|m| format!("users {:?}: {m}", u.name))?;
+        }
+        if self.users.is_empty() {
+            return Err("no simulated user: add at least one [[users]] entry".into());
+        }
+        for n in &e.users {
+            if !user_names.contains(n.as_str()) {
+                let have: Vec<&str> = user_names.iter().copied().collect();
+                return Err(format!("experiment.users: no [[users]] entry is named {n:?} (have: {})", have.join(", ")));
+            }
+        }
+        if let RenderSelection::Runs(ids) = &e.render {
+            let grid = super::grid::grid(self);
+            for id in ids {
+                if !grid.iter().any(|r| r.matches_id(id)) {
+                    return Err(format!("experiment.render: no run has the id {id:?} (the first is {:?})", grid.first().map(|r| r.id.as_str()).unwrap_or("")));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The stage configuration every run shares (before a run sets tau, rho and rounds).
+    pub fn base(&self) -> Config {
+        Config {
+            paths: self.paths.clone(),
+            motion: self.motion.clone(),
+            music: self.music.clone(),
+            features: self.features.clone(),
+            search: self.search.clone(),
+            synthesis: self.synthesis.clone(),
+            render: self.render.clone(),
+            metrics: self.metrics.clone(),
+        }
+    }
+
+    /// The rounds of every session (resolved).
+    pub fn rounds(&self) -> usize {
+        self.experiment.rounds.unwrap_or(self.search.rounds)
+    }
+
+    /// The resolved configuration as TOML.
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot print the configuration: {e}\n"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINIMAL: &str = r#"
+[experiment]
+name = "t"
+motion = "data/motion/cmu-salsa-sample"
+music = ["a.ogg"]
+parts = [1]
+
+[[users]]
+name = "seeker"
+kind = "target"
+target = { kind = "random" }
+"#;
+
+    #[test]
+    fn minimal_config_resolves_defaults() {
+        let c = ExperimentConfig::parse(MINIMAL, Path::new("e.toml")).unwrap();
+        assert_eq!(c.experiment.schedules.len(), 1);
+        assert_eq!(c.experiment.users, vec!["seeker".to_string()]);
+        assert_eq!(c.rounds(), SearchSettings::default().rounds);
+        assert_eq!(c.experiment.render, RenderSelection::First);
+        assert_eq!(c.experiment.fix, FixRule::LastLiked);
+    }
+
+    #[test]
+    fn resolved_config_round_trips() {
+        let c = ExperimentConfig::parse(MINIMAL, Path::new("e.toml")).unwrap();
+        let back = ExperimentConfig::parse(&c.to_toml(), Path::new("resolved.toml")).unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn render_selection_parses() {
+        for (text, want) in [("\"none\"", RenderSelection::None), ("\"first\"", RenderSelection::First)] {
+            let c = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", &format!("parts = [1]\nrender = {text}")), Path::new("e.toml")).unwrap();
+            assert_eq!(c.experiment.render, want);
+        }
+        let err = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nrender = \"all\""), Path::new("e.toml")).unwrap_err().to_string();
+        assert!(err.contains("render must be"), "{err}");
+        let err = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nrender = [\"nope\"]"), Path::new("e.toml")).unwrap_err().to_string();
+        assert!(err.contains("nope"), "{err}");
+    }
+
+    #[test]
+    fn bad_references_are_named() {
+        let err = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nusers = [\"ghost\"]"), Path::new("e.toml")).unwrap_err().to_string();
+        assert!(err.contains("ghost") && err.contains("seeker"), "{err}");
+        let err = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nrho = [1.5]"), Path::new("e.toml")).unwrap_err().to_string();
+        assert!(err.contains("1.5"), "{err}");
+    }
+}

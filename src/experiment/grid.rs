@@ -1,0 +1,215 @@
+//! The grid of runs: schedules x rho x users x music x seeds, in config order, each with a
+//! stable readable id; shards; and the seeds each run derives (from what it is, never from the
+//! thread or shard that runs it).
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use super::config::ExperimentConfig;
+use crate::search::{Policy, Schedule};
+
+/// One point of the grid with one seed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// Position in the grid (0-based); the tables are sorted by it.
+    pub index: usize,
+    /// `<index:04>-<schedule>-<rho>-<user>-<music>-s<seed>`, also the run's folder name.
+    pub id: String,
+    pub schedule: String,
+    pub tau: Schedule,
+    /// `0.5` for a grid value, the schedule's label for a schedule's own rho.
+    pub rho_label: String,
+    pub rho: Schedule,
+    pub user: String,
+    pub policy: Policy,
+    pub music: PathBuf,
+    /// The track's short name (sanitized file stem, unique within the experiment).
+    pub music_label: String,
+    pub seed: u64,
+}
+
+impl RunSpec {
+    /// Whether `id` names this run: the full id, or the id without its index prefix.
+    pub fn matches_id(&self, id: &str) -> bool {
+        self.id == id || self.id.split_once('-').is_some_and(|(_, rest)| rest == id)
+    }
+}
+
+/// Lower-case letters, digits, `.` and `_`; anything else becomes `_`, runs of `_` collapse.
+pub fn sanitize(s: &str) -> String {
+    let mut out = String::new();
+    for c in s.chars() {
+        let c = c.to_ascii_lowercase();
+        let c = if c.is_ascii_alphanumeric() || c == '.' { c } else { '_' };
+        if c == '_' && out.ends_with('_') {
+            continue;
+        }
+        out.push(c);
+    }
+    let t = out.trim_matches(|c| c == '_' || c == '.').to_string();
+    if t.is_empty() { "x".into() } else { t }
+}
+
+/// Short unique names of the music files: sanitized stems (`.hq`, `.ogg` dropped), with
+/// `-2`, `-3`, ... where two files share one.
+pub fn music_labels(music: &[PathBuf]) -> Vec<String> {
+    let mut labels: Vec<String> = Vec::with_capacity(music.len());
+    for m in music {
+        let name = m.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let stem = name.split('.').next().unwrap_or("").to_string();
+        let base = sanitize(if stem.is_empty() { &name } else { &stem });
+        let mut label = base.clone();
+        let mut k = 2;
+        while labels.contains(&label) {
+            label = format!("{base}-{k}");
+            k += 1;
+        }
+        labels.push(label);
+    }
+    labels
+}
+
+fn rho_id(label: &str, own: bool) -> String {
+    if own { "rhosched".into() } else { format!("rho{label}") }
+}
+
+/// The whole grid, in order. Pure: the same config gives the same runs and ids.
+pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
+    let e = &config.experiment;
+    let labels = music_labels(&e.music);
+    let users: Vec<&crate::search::UserSpec> = e.users.iter().filter_map(|n| config.users.iter().find(|u| &u.name == n)).collect();
+    let mut out = Vec::new();
+    for s in &e.schedules {
+        let rhos: Vec<(String, Schedule, bool)> = match &s.rho {
+            Some(r) => vec![(r.label(), r.clone(), true)],
+            None if e.rho.is_empty() => {
+                let r = config.search.rho.clone();
+                match r {
+                    Schedule::Constant { value } => vec![(format!("{value}"), r, false)],
+                    other => vec![(other.label(), other, true)],
+                }
+            }
+            None => e.rho.iter().map(|&v| (format!("{v}"), Schedule::Constant { value: v }, false)).collect(),
+        };
+        for (rho_label, rho, own) in &rhos {
+            for u in &users {
+                for (m, label) in e.music.iter().zip(&labels) {
+                    for &seed in &e.seeds {
+                        let index = out.len();
+                        let id = format!("{index:04}-{}-{}-{}-{label}-s{seed}", sanitize(&s.name), rho_id(rho_label, *own), sanitize(&u.name));
+                        out.push(RunSpec {
+                            index,
+                            id,
+                            schedule: s.name.clone(),
+                            tau: s.tau.clone(),
+                            rho_label: rho_label.clone(),
+                            rho: rho.clone(),
+                            user: u.name.clone(),
+                            policy: u.policy.clone(),
+                            music: m.clone(),
+                            music_label: label.clone(),
+                            seed,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// One slice of the grid: the runs whose index % count == index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Default for Shard {
+    fn default() -> Self {
+        Shard { index: 0, count: 1 }
+    }
+}
+
+impl Shard {
+    pub fn contains(&self, run_index: usize) -> bool {
+        run_index % self.count == self.index
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    /// `i/N` with `0 <= i < N`.
+    fn from_str(s: &str) -> Result<Shard, String> {
+        let (i, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: expected i/N, for example 0/4"))?;
+        let index: usize = i.trim().parse().map_err(|_| format!("`{i}` is not a shard number"))?;
+        let count: usize = n.trim().parse().map_err(|_| format!("`{n}` is not a shard count"))?;
+        if count == 0 || index >= count {
+            return Err(format!("shard {index}/{count}: need 0 <= i < N"));
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+/// A 64-bit seed from labelled parts (BLAKE3, so that neighbouring inputs give unrelated seeds).
+pub fn derive_seed(parts: &[(&str, &[u8])]) -> u64 {
+    let mut h = crate::util::KeyHasher::new();
+    for (label, bytes) in parts {
+        h.add(label, bytes);
+    }
+    let hex = h.finish();
+    u64::from_str_radix(&hex[..16], 16).unwrap_or(0)
+}
+
+/// The seed of one search session: from the run's seed, user, track and part. Schedules and
+/// rho values are left out on purpose: every schedule meets the same hidden targets for a seed
+/// (a paired comparison), and no seed depends on the thread, the shard or the grid position.
+pub fn session_seed(spec: &RunSpec, part: usize) -> u64 {
+    derive_seed(&[
+        ("seed", &spec.seed.to_le_bytes()),
+        ("user", spec.user.as_bytes()),
+        ("music", spec.music_label.as_bytes()),
+        ("part", &(part as u64).to_le_bytes()),
+    ])
+}
+
+/// The seed of a run's synthesis baselines: from the configured synthesis seed and the run's
+/// seed (again the same for every schedule).
+pub fn synthesis_seed(spec: &RunSpec, configured: u64) -> u64 {
+    derive_seed(&[("synthesis", &configured.to_le_bytes()), ("seed", &spec.seed.to_le_bytes()), ("music", spec.music_label.as_bytes())])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_parse_and_partition() {
+        let s: Shard = "1/3".parse().unwrap();
+        assert_eq!((s.index, s.count), (1, 3));
+        assert!(s.contains(4) && !s.contains(3));
+        assert!("3/3".parse::<Shard>().is_err());
+        assert!("x".parse::<Shard>().is_err());
+    }
+
+    #[test]
+    fn labels_are_short_and_unique() {
+        let l = music_labels(&[PathBuf::from("a/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"), PathBuf::from("b/Kevin_MacLeod_-_Vibe_Ace.ogg"), PathBuf::from("song.ogg")]);
+        assert_eq!(l, vec!["kevin_macleod_vibe_ace", "kevin_macleod_vibe_ace-2", "song"]);
+        assert_eq!(sanitize("Hello World!"), "hello_world");
+    }
+
+    #[test]
+    fn seeds_are_stable() {
+        let a = derive_seed(&[("seed", &1u64.to_le_bytes())]);
+        assert_eq!(a, derive_seed(&[("seed", &1u64.to_le_bytes())]));
+        assert_ne!(a, derive_seed(&[("seed", &2u64.to_le_bytes())]));
+    }
+}

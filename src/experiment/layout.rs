@@ -1,0 +1,211 @@
+//! The output folder of an experiment, and the records written into it.
+//!
+//! ```text
+//! reports/<name>/
+//!   config.toml                 the resolved config (what `choreo report` and `check` read)
+//!   manifest.json               versions, revision, host, seeds, timings, skips, render errors
+//!   index.md                    figures, headline table, videos
+//!   rounds|runs|junctions.{parquet,csv}   merged tables, sorted by run (and part, round / bar)
+//!   figures/*.png, *.svg
+//!   videos/<run id>.mp4
+//!   runs/<run id>/{rounds,run,junctions}.parquet, done.json (written last)
+//!   invocations/<shard>-<time>-<pid>.json   one per `choreo run`: inputs, host, threads, timings
+//! ```
+//!
+//! A run is complete when its `done.json` exists and its key matches the config; everything
+//! else in its folder is rewritten when it runs again. Timings live only in `done.json`, the
+//! invocations and the manifest, never in the tables.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// Version of the records below; a change makes old runs rerun.
+pub const RECORD_VERSION: u32 = 1;
+
+pub fn config_path(dir: &Path) -> PathBuf {
+    dir.join("config.toml")
+}
+pub fn runs_dir(dir: &Path) -> PathBuf {
+    dir.join("runs")
+}
+pub fn run_dir(dir: &Path, id: &str) -> PathBuf {
+    runs_dir(dir).join(id)
+}
+pub fn done_path(dir: &Path, id: &str) -> PathBuf {
+    run_dir(dir, id).join("done.json")
+}
+pub fn figures_dir(dir: &Path) -> PathBuf {
+    dir.join("figures")
+}
+pub fn videos_dir(dir: &Path) -> PathBuf {
+    dir.join("videos")
+}
+pub fn invocations_dir(dir: &Path) -> PathBuf {
+    dir.join("invocations")
+}
+/// The video of a run, relative to the experiment folder (as the tables and index write it).
+pub fn video_rel(id: &str) -> String {
+    format!("videos/{id}.mp4")
+}
+
+/// What rendering a run gave.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RenderOutcome {
+    /// The video, relative to the experiment folder, when it was written.
+    pub video: Option<String>,
+    pub error: Option<String>,
+    pub adapter: Option<String>,
+    pub frames: Option<usize>,
+}
+
+/// A part that could not be searched.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SkippedPart {
+    pub music: String,
+    pub part: usize,
+    pub bars: usize,
+}
+
+/// `runs/<id>/done.json`: written last; its presence (with a matching key) marks the run done.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    pub version: u32,
+    pub index: usize,
+    pub id: String,
+    /// Hash of everything that shapes the run's results (spec, settings, input contents).
+    pub key: String,
+    pub seed: u64,
+    /// Wall time per stage of this run, seconds.
+    pub timings_s: BTreeMap<String, f64>,
+    pub skipped_parts: Vec<SkippedPart>,
+    /// Present when the run was selected for rendering.
+    pub render: Option<RenderOutcome>,
+}
+
+impl RunRecord {
+    /// Reads `done.json` of a run; None when absent or unreadable (the run then counts as not
+    /// done).
+    pub fn read(dir: &Path, id: &str) -> Option<RunRecord> {
+        let text = std::fs::read_to_string(done_path(dir, id)).ok()?;
+        let r: RunRecord = serde_json::from_str(&text).ok()?;
+        (r.version == RECORD_VERSION && r.id == id).then_some(r)
+    }
+}
+
+/// An input file with its content hash.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputFile {
+    pub path: String,
+    pub content_hash: String,
+}
+
+/// The motion database an invocation used.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatabaseInfo {
+    pub path: String,
+    pub name: String,
+    pub key: String,
+    pub motion_dir: String,
+    pub manifest: Option<String>,
+    pub segments: usize,
+    pub cache_hit: bool,
+    pub files: Vec<InputFile>,
+    /// Files that could not be used, with the reason.
+    pub skipped: Vec<crate::motion::database::Skipped>,
+}
+
+/// One music track an invocation analysed (or could not).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MusicInfo {
+    pub path: String,
+    pub label: String,
+    pub content_hash: Option<String>,
+    pub tempo_bpm: Option<f64>,
+    pub bars: Option<usize>,
+    pub duration_s: Option<f64>,
+    /// Why the track was skipped (its runs with it).
+    pub error: Option<String>,
+}
+
+/// A run that failed (its folder has no `done.json`; the next invocation retries it).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FailedRun {
+    pub id: String,
+    pub error: String,
+}
+
+/// `invocations/<...>.json`: one `choreo run`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Invocation {
+    pub version: u32,
+    pub started_unix_s: f64,
+    pub command: Vec<String>,
+    pub crate_version: String,
+    pub git_revision: String,
+    pub host: String,
+    pub threads: usize,
+    pub shard: super::grid::Shard,
+    pub database: DatabaseInfo,
+    pub music: Vec<MusicInfo>,
+    pub runs_in_shard: usize,
+    /// Runs already done (skipped) and run now.
+    pub runs_skipped_done: usize,
+    pub runs_executed: usize,
+    pub runs_skipped_music: usize,
+    pub failed: Vec<FailedRun>,
+    /// Wall time per stage of this invocation, seconds (runs: wall time of the parallel part).
+    pub timings_s: BTreeMap<String, f64>,
+}
+
+impl Invocation {
+    /// Every invocation record in the folder, oldest first.
+    pub fn read_all(dir: &Path) -> Vec<Invocation> {
+        let Ok(entries) = std::fs::read_dir(invocations_dir(dir)) else { return vec![] };
+        let mut v: Vec<Invocation> = entries
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+            .filter_map(|e| std::fs::read_to_string(e.path()).ok())
+            .filter_map(|t| serde_json::from_str(&t).ok())
+            .collect();
+        v.sort_by(|a, b| a.started_unix_s.total_cmp(&b.started_unix_s).then(a.shard.index.cmp(&b.shard.index)));
+        v
+    }
+}
+
+/// Seconds since the Unix epoch.
+pub fn now_unix_s() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+}
+
+/// The host's name: `/proc/sys/kernel/hostname`, `$HOSTNAME`, or "unknown".
+pub fn host_name() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok().filter(|s| !s.is_empty()))
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// `git rev-parse HEAD` of the source tree this binary was built from (or of the current
+/// folder), with `-dirty` when it has uncommitted changes; "unknown" without git.
+pub fn git_revision() -> String {
+    let try_in = |dir: &Path| -> Option<String> {
+        let out = std::process::Command::new("git").arg("-C").arg(dir).args(["rev-parse", "HEAD"]).output().ok()?;
+        if !out.status.success() {
+            return None;
+        }
+        let rev = String::from_utf8_lossy(&out.stdout).trim().to_string();
+        let dirty = std::process::Command::new("git")
+            .arg("-C")
+            .arg(dir)
+            .args(["status", "--porcelain", "--untracked-files=no"])
+            .output()
+            .ok()
+            .is_some_and(|o| o.status.success() && !o.stdout.is_empty());
+        Some(if dirty { format!("{rev}-dirty") } else { rev })
+    };
+    try_in(Path::new(env!("CARGO_MANIFEST_DIR"))).or_else(|| try_in(Path::new("."))).unwrap_or_else(|| "unknown".into())
+}

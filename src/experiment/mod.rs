@@ -1,0 +1,282 @@
+//! Experiments: config-driven sweeps of simulated users over the whole pipeline.
+//!
+//! How `choreo run CONFIG` works ([`run_experiment`]):
+//!
+//! 1. [`config::ExperimentConfig`]: the TOML is parsed (unknown keys rejected by name) and
+//!    resolved; the resolved form goes to `config.toml` in the output folder.
+//! 2. The motion database is built or loaded from the cache, and every track analysed (a track
+//!    that fails is reported, its runs skipped).
+//! 3. [`grid::grid`]: schedules x rho x users x music x seeds, in config order, each run with a
+//!    stable id and seeds derived from what it is ([`grid::session_seed`]), never from the
+//!    thread that runs it. `--shard i/N` keeps the runs with index % N == i.
+//! 4. Runs whose `done.json` matches their key are skipped (resume); the others run in
+//!    parallel on a pool of `--threads` threads ([`run::compute`], [`run::write`]). Each writes
+//!    its own tables and `done.json` last, so an interrupted sweep loses only the runs in
+//!    flight.
+//! 5. [`crate::report::experiment::build`] merges every finished run's tables (polars), draws
+//!    the figures, and writes `index.md` and `manifest.json`; `choreo report DIR` redoes this
+//!    step alone (after shards), and `choreo check` compares two folders.
+
+pub mod config;
+pub mod grid;
+pub mod layout;
+pub mod run;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use rayon::prelude::*;
+
+pub use config::{ExperimentConfig, FixRule, RenderSelection, ScheduleSpec};
+pub use grid::{RunSpec, Shard};
+pub use layout::{Invocation, RunRecord};
+
+use crate::motion::database::{self, BuildInputs};
+
+/// How to run an experiment (the command line's part).
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Output folder. Default (when None): `reports/<experiment name>/`.
+    pub out: Option<PathBuf>,
+    /// Worker threads for the runs. Default (None): the machine's available parallelism.
+    pub threads: Option<usize>,
+    pub shard: Shard,
+    /// The command line, for the record.
+    pub command: Vec<String>,
+}
+
+/// What an invocation did.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    pub out: PathBuf,
+    pub runs_in_grid: usize,
+    pub runs_in_shard: usize,
+    pub skipped_done: usize,
+    pub executed: usize,
+    pub skipped_music: usize,
+    pub failed: Vec<layout::FailedRun>,
+    pub report: crate::report::experiment::ReportSummary,
+}
+
+/// The default output folder of an experiment.
+pub fn default_out(config: &ExperimentConfig) -> PathBuf {
+    PathBuf::from("reports").join(&config.experiment.name)
+}
+
+/// Whether a run of the grid is to be rendered.
+pub fn selected_for_render(config: &ExperimentConfig, spec: &RunSpec) -> bool {
+    match &config.experiment.render {
+        RenderSelection::First => spec.index == 0,
+        RenderSelection::None => false,
+        RenderSelection::Runs(ids) => ids.iter().any(|id| spec.matches_id(id)),
+    }
+}
+
+/// The default database path for the experiment's motion folder (as `choreo db build` uses).
+pub fn db_path(config: &ExperimentConfig) -> PathBuf {
+    let motion = &config.experiment.motion;
+    let name = motion.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).unwrap_or_else(|| "motion".into());
+    let suffix = if config.experiment.independent { "-independent" } else { "" };
+    config.paths.cache_dir.join("db").join(format!("{name}{suffix}.choreodb"))
+}
+
+fn timed<T>(timings: &mut BTreeMap<String, f64>, name: &str, f: impl FnOnce() -> T) -> T {
+    let t0 = Instant::now();
+    let v = f();
+    *timings.entry(name.to_string()).or_insert(0.0) += t0.elapsed().as_secs_f64();
+    v
+}
+
+/// Runs (or resumes) an experiment and writes its report. Runs that fail are listed in the
+/// summary (and the manifest) and retried by the next invocation; the caller decides the exit
+/// code.
+pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result<RunSummary> {
+    let started = layout::now_unix_s();
+    let t_all = Instant::now();
+    let out = options.out.clone().unwrap_or_else(|| default_out(config));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    crate::util::write_atomic(&layout::config_path(&out), config.to_toml().as_bytes()).with_context(|| format!("writing {}", layout::config_path(&out).display()))?;
+    let threads = options.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).thread_name(|i| format!("choreo-run-{i}")).build().context("starting the worker threads")?;
+    let mut timings = BTreeMap::new();
+
+    // Inputs: the database and the music, inside the pool so that --threads holds everywhere.
+    let e = &config.experiment;
+    let (manifest, manifest_path) = database::resolve_manifest(&e.motion, e.manifest.as_deref()).with_context(|| format!("reading the manifest for {}", e.motion.display()))?;
+    let inputs = BuildInputs {
+        motion_dir: e.motion.clone(),
+        manifest,
+        manifest_path: manifest_path.clone(),
+        settings: config.motion.clone(),
+        features: config.features.clone(),
+        independent: e.independent,
+    };
+    let db_file = db_path(config);
+    let built = timed(&mut timings, "prepare.database", || pool.install(|| database::build_or_load(&inputs, &db_file)))
+        .with_context(|| format!("building the motion database from {}", e.motion.display()))?;
+    let db = built.db;
+    let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new()).context("choosing the segments a dance may use")?;
+    let db_info = layout::DatabaseInfo {
+        path: db_file.display().to_string(),
+        name: db.name.clone(),
+        key: db.key.clone(),
+        motion_dir: e.motion.display().to_string(),
+        manifest: manifest_path.map(|p| p.display().to_string()),
+        segments: db.segments.len(),
+        cache_hit: built.cache_hit,
+        files: db.inputs.iter().map(|s| layout::InputFile { path: s.path.clone(), content_hash: s.content_hash.clone() }).collect(),
+        skipped: db.skipped.clone(),
+    };
+    let labels = grid::music_labels(&e.music);
+    let analysed: Vec<(PathBuf, String, Result<crate::music::MusicAnalysis, String>)> = timed(&mut timings, "prepare.music", || {
+        pool.install(|| {
+            e.music
+                .par_iter()
+                .zip(labels.par_iter())
+                .map(|(p, l)| (p.clone(), l.clone(), crate::music::cache::analyze_cached(p, &config.music, Some(&config.paths.cache_dir)).map_err(|err| err.to_string())))
+                .collect()
+        })
+    });
+    let mut music = BTreeMap::new();
+    let mut music_info = Vec::new();
+    for (path, label, a) in analysed {
+        match a {
+            Ok(a) => {
+                music_info.push(layout::MusicInfo {
+                    path: path.display().to_string(),
+                    label,
+                    content_hash: Some(a.content_hash.clone()),
+                    tempo_bpm: Some(a.tempo_bpm),
+                    bars: Some(a.bars.len()),
+                    duration_s: Some(a.duration_s),
+                    error: None,
+                });
+                for &p in &e.parts {
+                    if p >= a.bars.len() {
+                        tracing::warn!("{}: part {p} does not exist (the song has {} bars): skipped for this track", path.display(), a.bars.len());
+                    }
+                }
+                music.insert(path, a);
+            }
+            Err(err) => {
+                tracing::warn!("music skipped with its runs: {err}");
+                music_info.push(layout::MusicInfo { path: path.display().to_string(), label, content_hash: None, tempo_bpm: None, bars: None, duration_s: None, error: Some(err) });
+            }
+        }
+    }
+
+    if music.is_empty() {
+        let errors: Vec<&str> = music_info.iter().filter_map(|m| m.error.as_deref()).collect();
+        anyhow::bail!("no music track could be analysed: {}", errors.join("; "));
+    }
+
+    // The grid, this shard, and what is left to do.
+    let all = grid::grid(config);
+    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out };
+    let in_shard: Vec<&RunSpec> = all.iter().filter(|r| options.shard.contains(r.index)).collect();
+    let mut pending = Vec::new();
+    let (mut skipped_done, mut skipped_music) = (0, 0);
+    for spec in &in_shard {
+        if !music.contains_key(&spec.music) {
+            skipped_music += 1;
+            continue;
+        }
+        let render = selected_for_render(config, spec);
+        let key = run::run_key(&shared, spec, render);
+        match RunRecord::read(&out, &spec.id) {
+            Some(r) if r.key == key => skipped_done += 1,
+            _ => pending.push((*spec, render)),
+        }
+    }
+    if skipped_done > 0 {
+        tracing::info!("{skipped_done} runs already done: skipped");
+    }
+
+    // The runs, in parallel on the pool; their tables are written by one writer thread outside
+    // the pool (polars runs its own pool, and a rayon worker that waits on another pool steals
+    // work meanwhile, which would nest runs inside each other's writes).
+    let bar = crate::util::progress_bar(pending.len() as u64, "runs");
+    let t0 = Instant::now();
+    let mut results: Vec<(String, Result<RunRecord, String>)> = std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::channel::<(String, Result<run::RunResult, String>)>();
+        let out = &out;
+        let bar = &bar;
+        let writer = scope.spawn(move || {
+            let mut done = Vec::new();
+            for (id, r) in rx {
+                let r = r.and_then(|res| run::write(out, res).map_err(|e| format!("{e:#}")));
+                if let Err(e) = &r {
+                    tracing::error!("run {id} failed: {e}");
+                }
+                bar.inc(1);
+                done.push((id, r));
+            }
+            done
+        });
+        pool.install(|| {
+            pending.par_iter().for_each_with(tx, |tx, (spec, render)| {
+                // A stale record must not survive a failed rerun.
+                let _ = std::fs::remove_file(layout::done_path(out, &spec.id));
+                let _ = tx.send((spec.id.clone(), run::compute(&shared, spec, *render)));
+            })
+        });
+        writer.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    });
+    results.sort_by(|a, b| a.0.cmp(&b.0));
+    bar.finish_and_clear();
+    timings.insert("runs.wall".into(), t0.elapsed().as_secs_f64());
+    for (_, r) in &results {
+        if let Ok(rec) = r {
+            for (stage, s) in &rec.timings_s {
+                *timings.entry(format!("runs.{stage}")).or_insert(0.0) += s;
+            }
+        }
+    }
+    let failed: Vec<layout::FailedRun> = results.iter().filter_map(|(id, r)| r.as_ref().err().map(|e| layout::FailedRun { id: id.clone(), error: e.clone() })).collect();
+    let executed = results.len() - failed.len();
+    timings.insert("total".into(), t_all.elapsed().as_secs_f64());
+
+    // The record of this invocation, then the report over everything done so far.
+    let inv = Invocation {
+        version: layout::RECORD_VERSION,
+        started_unix_s: started,
+        command: options.command.clone(),
+        crate_version: env!("CARGO_PKG_VERSION").to_string(),
+        git_revision: layout::git_revision(),
+        host: layout::host_name(),
+        threads,
+        shard: options.shard,
+        database: db_info,
+        music: music_info,
+        runs_in_shard: in_shard.len(),
+        runs_skipped_done: skipped_done,
+        runs_executed: executed,
+        runs_skipped_music: skipped_music,
+        failed: failed.clone(),
+        timings_s: timings,
+    };
+    let inv_path = layout::invocations_dir(&out).join(format!("shard{}of{}-{}-{}.json", options.shard.index, options.shard.count, (started * 1000.0) as u64, std::process::id()));
+    crate::util::write_atomic(&inv_path, serde_json::to_string_pretty(&inv)?.as_bytes()).with_context(|| format!("writing {}", inv_path.display()))?;
+    let report = crate::report::experiment::build(&out, config)?;
+    Ok(RunSummary {
+        out,
+        runs_in_grid: all.len(),
+        runs_in_shard: in_shard.len(),
+        skipped_done,
+        executed,
+        skipped_music,
+        failed,
+        report,
+    })
+}
+
+/// Loads the resolved config an experiment folder holds.
+pub fn load_folder_config(dir: &Path) -> Result<ExperimentConfig> {
+    let p = layout::config_path(dir);
+    if !p.is_file() {
+        anyhow::bail!("{} has no config.toml: is it the output folder of `choreo run`?", dir.display());
+    }
+    Ok(ExperimentConfig::load(&p)?)
+}

@@ -1,0 +1,276 @@
+//! One run of the grid, the paper's loop end to end: for each part the simulated user searches
+//! and likes; the liked segments are fixed; the rest of the dance is synthesized; the dance is
+//! measured and (if selected) rendered; the run's tables are written, then `done.json`.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Instant;
+
+use super::config::{ExperimentConfig, FixRule};
+use super::grid::{self, RunSpec};
+use super::layout::{self, RenderOutcome, RunRecord, SkippedPart};
+use crate::motion::MotionDatabase;
+use crate::music::MusicAnalysis;
+use crate::report::runs::{junctions_table, rounds_table, runs_table, JunctionRow, RoundRow, RunRow};
+use crate::search::{self, Round};
+
+/// What every run shares: the resolved config, the database, the analysed music.
+pub struct Shared<'a> {
+    pub config: &'a ExperimentConfig,
+    pub db: &'a MotionDatabase,
+    /// Segments the search may show (one skeleton, as synthesis needs).
+    pub allowed: &'a [bool],
+    /// Analyses by music path (only the tracks that could be analysed).
+    pub music: &'a BTreeMap<std::path::PathBuf, MusicAnalysis>,
+    /// The experiment folder.
+    pub out: &'a Path,
+}
+
+/// Everything one run computed, before it is written.
+pub struct RunResult {
+    pub rounds: Vec<RoundRow>,
+    pub run: RunRow,
+    pub junctions: Vec<JunctionRow>,
+    pub record: RunRecord,
+}
+
+/// The key of a run: a hash of everything that shapes its results. A `done.json` with another
+/// key (the config or an input changed) does not count as done.
+pub fn run_key(shared: &Shared, spec: &RunSpec, render: bool) -> String {
+    let c = shared.config;
+    let mut h = crate::util::KeyHasher::new();
+    h.add("record", &layout::RECORD_VERSION.to_le_bytes());
+    h.add("spec", serde_json::to_string(spec).unwrap_or_default().as_bytes());
+    for (name, value) in [
+        ("motion", serde_json::to_string(&c.motion)),
+        ("music", serde_json::to_string(&c.music)),
+        ("features", serde_json::to_string(&c.features)),
+        ("search", serde_json::to_string(&c.search)),
+        ("synthesis", serde_json::to_string(&c.synthesis)),
+        ("metrics", serde_json::to_string(&c.metrics)),
+        ("parts", serde_json::to_string(&c.experiment.parts)),
+        ("fix", serde_json::to_string(&c.experiment.fix)),
+    ] {
+        h.add(name, value.unwrap_or_default().as_bytes());
+    }
+    h.add("db", shared.db.key.as_bytes());
+    h.add("music-content", shared.music.get(&spec.music).map(|m| m.content_hash.as_str()).unwrap_or("").as_bytes());
+    h.add("render", &[render as u8]);
+    if render {
+        h.add("render-settings", serde_json::to_string(&c.render).unwrap_or_default().as_bytes());
+    }
+    h.finish()
+}
+
+/// The search settings of one run: the shared ones with the run's tau, rho and rounds.
+pub fn search_settings(config: &ExperimentConfig, spec: &RunSpec) -> search::SearchSettings {
+    let mut s = config.search.clone();
+    s.tau = spec.tau.clone();
+    s.rho = spec.rho.clone();
+    s.rounds = config.rounds();
+    s
+}
+
+/// The segment fixed for a searched part under `rule`, if any.
+pub fn fixed_segment(rounds: &[Round], rule: FixRule) -> Option<usize> {
+    match rule {
+        FixRule::None => None,
+        FixRule::LastLiked => rounds.iter().rev().find_map(|r| r.liked.first().copied()),
+    }
+}
+
+/// Rounds-to-target of one session: first round index + 1 at which the target was found.
+fn rounds_to_target(rounds: &[Round]) -> Option<f64> {
+    rounds.iter().position(|r| r.target_found == Some(true)).map(|i| (i + 1) as f64)
+}
+
+fn mean(v: &[f64]) -> f64 {
+    crate::util::mean(v).unwrap_or(f64::NAN)
+}
+
+/// Computes one run (no files written except the video, when `render` is set).
+pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResult, String> {
+    let config = shared.config;
+    let db = shared.db;
+    let mut timings = BTreeMap::new();
+    let music = shared.music.get(&spec.music).ok_or_else(|| format!("{}: the music was not analysed", spec.music.display()))?;
+    let bars = music.bars.len();
+    let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
+    let pct = crate::features::percentiles(&rms);
+    let settings = search_settings(config, spec);
+    let run = spec.index as u32;
+
+    // 1. Search each part; fix what the user liked.
+    let t0 = Instant::now();
+    let mut round_rows = Vec::new();
+    let mut skipped = Vec::new();
+    let mut searched = Vec::new();
+    let mut fixed = BTreeMap::new();
+    let mut to_target = Vec::new();
+    let mut final_div = Vec::new();
+    let mut all_div = Vec::new();
+    let mut final_best = Vec::new();
+    let mut has_target = false;
+    let mut parts: Vec<usize> = config.experiment.parts.clone();
+    parts.sort_unstable();
+    parts.dedup();
+    for &part in &parts {
+        if part >= bars {
+            skipped.push(SkippedPart { music: spec.music.display().to_string(), part, bars });
+            continue;
+        }
+        searched.push(part);
+        let rounds = search::run_session(db, &settings, pct[part], &spec.policy, grid::session_seed(spec, part), Some(shared.allowed))
+            .map_err(|e| format!("part {part}: search: {e}"))?;
+        if let Some(s) = fixed_segment(&rounds, config.experiment.fix) {
+            fixed.insert(part, s);
+        }
+        if rounds.iter().any(|r| r.target_found.is_some()) {
+            has_target = true;
+            to_target.push(rounds_to_target(&rounds).unwrap_or(f64::NAN));
+            if let Some(d) = rounds.last().and_then(|r| r.best_target_d) {
+                final_best.push(d);
+            }
+        }
+        if let Some(last) = rounds.last() {
+            final_div.push(last.diversity);
+        }
+        all_div.extend(rounds.iter().map(|r| r.diversity));
+        let u32s = |v: &[usize]| v.iter().map(|&x| x as u32).collect::<Vec<u32>>();
+        round_rows.extend(rounds.iter().map(|r| RoundRow {
+            run,
+            part: part as u32,
+            round: r.round as u32,
+            tau: r.tau,
+            rho: r.rho,
+            diversity: r.diversity,
+            mean_rel: r.mean_rel,
+            candidates: u32s(&r.candidates),
+            liked: u32s(&r.liked),
+            rejected: u32s(&r.rejected),
+            best_target_d: r.best_target_d,
+            target_found: r.target_found,
+        }));
+    }
+    timings.insert("search".to_string(), t0.elapsed().as_secs_f64());
+
+    // 2. Synthesize the rest.
+    let t0 = Instant::now();
+    let mut synth = config.synthesis.clone();
+    synth.seed = grid::synthesis_seed(spec, config.synthesis.seed);
+    let (plan, dance) = crate::synthesis::synthesize(db, music, &fixed, &synth).map_err(|e| format!("synthesis: {e}"))?;
+    timings.insert("synthesis".to_string(), t0.elapsed().as_secs_f64());
+
+    // 3. Measure it.
+    let t0 = Instant::now();
+    let eval = crate::metrics::evaluate::evaluate_synthesis(db, music, &plan, &dance, &synth, &config.metrics);
+    timings.insert("metrics".to_string(), t0.elapsed().as_secs_f64());
+
+    // 4. Render it (a failure is recorded, never fatal).
+    let render_outcome = render.then(|| {
+        let t0 = Instant::now();
+        let rel = layout::video_rel(&spec.id);
+        let out = shared.out.join(&rel);
+        let title = format!("{} | tau {} | rho {} | {} | seed {}", spec.schedule, spec.tau.label(), spec.rho_label, spec.user, spec.seed);
+        let outcome = match std::fs::create_dir_all(layout::videos_dir(shared.out)).map_err(|e| format!("{}: {e}", layout::videos_dir(shared.out).display())).and_then(|_| {
+            let clip = crate::render::dance_clip(&dance, music, Some(title));
+            crate::render::render_clip(&clip, Some(&spec.music), &out, &config.render).map_err(|e| e.to_string())
+        }) {
+            Ok(report) => RenderOutcome { video: Some(rel), error: None, adapter: Some(report.adapter), frames: Some(report.frames) },
+            Err(e) => {
+                tracing::warn!("run {}: rendering failed (the results are kept): {e}", spec.id);
+                RenderOutcome { video: None, error: Some(e), adapter: None, frames: None }
+            }
+        };
+        timings.insert("render".to_string(), t0.elapsed().as_secs_f64());
+        outcome
+    });
+
+    let junctions: Vec<JunctionRow> = plan
+        .bars
+        .iter()
+        .map(|b| JunctionRow {
+            run,
+            bar: b.bar as u32,
+            segment: b.segment as u32,
+            fixed: b.fixed,
+            searched: searched.contains(&b.bar),
+            source_file: b.source_file.clone(),
+            s_seg: b.s_seg,
+            cost: b.cost,
+        })
+        .collect();
+    let s_segs: Vec<f64> = plan.bars.iter().filter_map(|b| b.s_seg).collect();
+    let rounds_n = config.rounds() as f64;
+    let found = to_target.iter().filter(|x| x.is_finite()).count();
+    let dist = eval.distributions.as_ref();
+    let ba = &eval.beat_alignment;
+    let row = RunRow {
+        run,
+        run_id: spec.id.clone(),
+        schedule: spec.schedule.clone(),
+        tau: spec.tau.label(),
+        rho: spec.rho_label.clone(),
+        user: spec.user.clone(),
+        music: spec.music_label.clone(),
+        seed: spec.seed as i64,
+        parts: searched.iter().map(|&p| p as u32).collect(),
+        parts_skipped: skipped.iter().map(|s| s.part as u32).collect(),
+        rounds: config.rounds() as u32,
+        rounds_to_target: to_target.clone(),
+        targets_found: found as u32,
+        target_found_fraction: (has_target && !to_target.is_empty()).then(|| found as f64 / to_target.len() as f64),
+        mean_rounds_to_target: (has_target && !to_target.is_empty()).then(|| mean(&to_target.iter().map(|&x| if x.is_finite() { x } else { rounds_n + 1.0 }).collect::<Vec<_>>())),
+        final_diversity: mean(&final_div),
+        mean_diversity: mean(&all_div),
+        final_best_target_d: (!final_best.is_empty()).then(|| mean(&final_best)),
+        bars: plan.bars.len() as u32,
+        fixed_bars: plan.bars.iter().filter(|b| b.fixed).count() as u32,
+        mean_s_seg: plan.mean_s_seg,
+        min_s_seg: s_segs.iter().copied().fold(f64::NAN, f64::min),
+        random_mean_s_seg: plan.random_mean_s_seg,
+        total_cost: plan.total_cost,
+        bas_sigma_s: ba.sigma_s,
+        bas_music_to_motion: ba.music_to_motion,
+        bas_motion_to_music: ba.motion_to_music,
+        random_bas_music_to_motion: eval.random_beat_alignment.as_ref().map(|b| b.music_to_motion),
+        random_bas_motion_to_music: eval.random_beat_alignment.as_ref().map(|b| b.motion_to_music),
+        original_bas_music_to_motion: eval.original_beat_alignment.as_ref().map(|b| b.music_to_motion),
+        original_bas_motion_to_music: eval.original_beat_alignment.as_ref().map(|b| b.motion_to_music),
+        physical_foot_contact: eval.physical_foot_contact,
+        foot_skating_ratio: eval.foot_skating_ratio,
+        junction_max_speed_m_s: eval.continuity.junction_max_speed_m_s,
+        inside_max_speed_m_s: eval.continuity.inside_max_speed_m_s,
+        fid_k: dist.and_then(|d| d.kinetic.as_ref()).map(|k| k.fid),
+        div_k: dist.and_then(|d| d.kinetic.as_ref()).map(|k| k.div),
+        fid_g: dist.and_then(|d| d.geometric.as_ref()).map(|k| k.fid),
+        div_g: dist.and_then(|d| d.geometric.as_ref()).map(|k| k.div),
+        video: render_outcome.as_ref().and_then(|r| r.video.clone()).unwrap_or_default(),
+    };
+    let record = RunRecord {
+        version: layout::RECORD_VERSION,
+        index: spec.index,
+        id: spec.id.clone(),
+        key: run_key(shared, spec, render),
+        seed: spec.seed,
+        timings_s: timings,
+        skipped_parts: skipped,
+        render: render_outcome,
+    };
+    Ok(RunResult { rounds: round_rows, run: row, junctions, record })
+}
+
+/// Writes a run's tables, then its `done.json` (last, atomically).
+pub fn write(out: &Path, mut result: RunResult) -> anyhow::Result<RunRecord> {
+    let dir = layout::run_dir(out, &result.record.id);
+    let t0 = Instant::now();
+    for (table, stem) in [(rounds_table(&result.rounds), "rounds"), (runs_table(std::slice::from_ref(&result.run)), "run"), (junctions_table(&result.junctions), "junctions")] {
+        let mut df = table.to_frame(false)?;
+        crate::report::tables::write_parquet(&mut df, &dir.join(format!("{stem}.parquet")))?;
+    }
+    result.record.timings_s.insert("write".to_string(), t0.elapsed().as_secs_f64());
+    let json = serde_json::to_string_pretty(&result.record)?;
+    let done = layout::done_path(out, &result.record.id);
+    crate::util::write_atomic(&done, json.as_bytes()).map_err(|e| anyhow::anyhow!("writing {}: {e}", done.display()))?;
+    Ok(result.record)
+}

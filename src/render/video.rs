@@ -1,0 +1,231 @@
+//! Where frames go: an ffmpeg process fed raw RGBA through a pipe (H.264 yuv420p + AAC of the
+//! music, cut to the clip exactly), an animated GIF with one shared palette, or PNG files.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+use super::{RenderError, RenderSettings};
+
+/// The kind of output a path asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputKind {
+    Mp4,
+    Gif,
+    PngFrames,
+    /// `/dev/null`: frames are rendered and read back, then dropped (for benchmarks).
+    Discard,
+}
+
+impl OutputKind {
+    pub fn of(path: &Path) -> OutputKind {
+        if path == Path::new("/dev/null") {
+            return OutputKind::Discard;
+        }
+        match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+            Some("mp4") | Some("m4v") | Some("mov") => OutputKind::Mp4,
+            Some("gif") => OutputKind::Gif,
+            _ => OutputKind::PngFrames,
+        }
+    }
+}
+
+/// A destination for frames.
+pub trait FrameSink: Send {
+    fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError>;
+    /// Finishes and moves the result into place.
+    fn finish(self: Box<Self>) -> Result<PathBuf, RenderError>;
+}
+
+/// The music to mux: a file and the span of it the clip covers.
+#[derive(Clone, Debug)]
+pub struct AudioSpan {
+    pub path: PathBuf,
+    pub start_s: f64,
+    pub duration_s: f64,
+}
+
+/// ffmpeg, fed raw frames on stdin.
+pub struct FfmpegSink {
+    child: Child,
+    tmp: PathBuf,
+    out: PathBuf,
+}
+
+/// The frame rate as ffmpeg reads it (a fraction for non-integers).
+fn rate_arg(fps: f64) -> String {
+    if (fps - fps.round()).abs() < 1e-9 { format!("{}", fps.round() as u64) } else { format!("{}/1000", (fps * 1000.0).round() as u64) }
+}
+
+impl FfmpegSink {
+    pub fn start(out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio: Option<&AudioSpan>, settings: &RenderSettings) -> Result<FfmpegSink, RenderError> {
+        if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| RenderError::Output { path: out.to_owned(), message: e.to_string() })?;
+        }
+        let tmp = crate::util::temp_sibling(out).with_extension("mp4");
+        let duration = frames as f64 / fps;
+        let mut cmd = Command::new(std::env::var_os("CHOREO_FFMPEG").unwrap_or_else(|| "ffmpeg".into()));
+        cmd.args(["-hide_banner", "-loglevel", "error", "-nostdin", "-y"]);
+        cmd.args(["-f", "rawvideo", "-pix_fmt", "rgba", "-s", &format!("{width}x{height}"), "-framerate", &rate_arg(fps), "-i", "pipe:0"]);
+        if let Some(a) = audio {
+            cmd.arg("-i").arg(&a.path);
+            // Cut the music exactly (sample-accurate in the filter graph, not by seeking).
+            cmd.args(["-filter:a", &format!("atrim=start={:.6}:duration={:.6},asetpts=PTS-STARTPTS,apad", a.start_s.max(0.0), duration)]);
+            cmd.args(["-map", "0:v:0", "-map", "1:a:0", "-c:a", "aac", "-b:a", "160k"]);
+        }
+        cmd.args(["-c:v", "libx264", "-preset", &settings.preset, "-crf", &settings.crf.to_string(), "-pix_fmt", "yuv420p", "-r", &rate_arg(fps)]);
+        cmd.args(["-t", &format!("{duration:.6}"), "-movflags", "+faststart", "-f", "mp4"]);
+        cmd.arg(&tmp);
+        cmd.stdin(Stdio::piped()).stdout(Stdio::null()).stderr(Stdio::piped());
+        let child = cmd.spawn().map_err(|e| RenderError::Ffmpeg(format!("cannot start ffmpeg ({e}); install it (apt-get install ffmpeg) or set CHOREO_FFMPEG")))?;
+        Ok(FfmpegSink { child, tmp, out: out.to_owned() })
+    }
+}
+
+impl FrameSink for FfmpegSink {
+    fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
+        let stdin = self.child.stdin.as_mut().ok_or_else(|| RenderError::Ffmpeg("ffmpeg closed its input".into()))?;
+        stdin.write_all(rgba).map_err(|e| RenderError::Ffmpeg(format!("writing a frame: {e}")))
+    }
+
+    fn finish(mut self: Box<Self>) -> Result<PathBuf, RenderError> {
+        drop(self.child.stdin.take());
+        let out = self.child.wait_with_output().map_err(|e| RenderError::Ffmpeg(e.to_string()))?;
+        if !out.status.success() {
+            let _ = std::fs::remove_file(&self.tmp);
+            return Err(RenderError::Ffmpeg(format!("exited with {}: {}", out.status, String::from_utf8_lossy(&out.stderr).trim())));
+        }
+        std::fs::rename(&self.tmp, &self.out).map_err(|e| RenderError::Output { path: self.out.clone(), message: e.to_string() })?;
+        Ok(self.out.clone())
+    }
+}
+
+/// An animated GIF with one palette for the whole clip (built from sample frames with
+/// NeuQuant, then a 32768-entry colour lookup table maps every pixel).
+pub struct GifSink {
+    encoder: gif::Encoder<std::io::BufWriter<std::fs::File>>,
+    lut: Vec<u8>,
+    width: u16,
+    height: u16,
+    fps: f64,
+    frames: usize,
+    tmp: PathBuf,
+    out: PathBuf,
+    /// Elapsed centiseconds written so far (delays are rounded so the total stays exact).
+    written_cs: u64,
+}
+
+impl GifSink {
+    pub fn start(out: &Path, width: u32, height: u32, fps: f64, samples: &[Vec<u8>]) -> Result<GifSink, RenderError> {
+        let err = |m: String| RenderError::Output { path: out.to_owned(), message: m };
+        if width > u16::MAX as u32 || height > u16::MAX as u32 {
+            return Err(err("too large for a GIF".into()));
+        }
+        if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
+        }
+        let mut pixels = Vec::new();
+        for s in samples {
+            // Every 7th pixel of each sample frame is plenty for a 256-colour palette.
+            for px in s.chunks_exact(4).step_by(7) {
+                pixels.extend_from_slice(px);
+            }
+        }
+        if pixels.is_empty() {
+            pixels.extend_from_slice(&[0, 0, 0, 255]);
+        }
+        let nq = color_quant::NeuQuant::new(10, 256, &pixels);
+        let palette = nq.color_map_rgb();
+        let mut lut = vec![0u8; 32 * 32 * 32];
+        for r in 0..32u32 {
+            for g in 0..32u32 {
+                for b in 0..32u32 {
+                    let px = [(r * 8 + 4) as u8, (g * 8 + 4) as u8, (b * 8 + 4) as u8, 255];
+                    lut[((r << 10) | (g << 5) | b) as usize] = nq.index_of(&px) as u8;
+                }
+            }
+        }
+        let tmp = crate::util::temp_sibling(out).with_extension("gif");
+        let file = std::fs::File::create(&tmp).map_err(|e| err(e.to_string()))?;
+        let mut encoder = gif::Encoder::new(std::io::BufWriter::new(file), width as u16, height as u16, &palette).map_err(|e| err(e.to_string()))?;
+        encoder.set_repeat(gif::Repeat::Infinite).map_err(|e| err(e.to_string()))?;
+        Ok(GifSink { encoder, lut, width: width as u16, height: height as u16, fps, frames: 0, tmp, out: out.to_owned(), written_cs: 0 })
+    }
+}
+
+impl FrameSink for GifSink {
+    fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
+        let indices: Vec<u8> = rgba.chunks_exact(4).map(|p| self.lut[(((p[0] as usize) >> 3) << 10) | (((p[1] as usize) >> 3) << 5) | ((p[2] as usize) >> 3)]).collect();
+        self.frames += 1;
+        let target_cs = (self.frames as f64 * 100.0 / self.fps).round() as u64;
+        let delay = (target_cs - self.written_cs).max(1);
+        self.written_cs += delay;
+        let frame = gif::Frame { width: self.width, height: self.height, delay: delay as u16, buffer: std::borrow::Cow::Owned(indices), ..Default::default() };
+        self.encoder.write_frame(&frame).map_err(|e| RenderError::Output { path: self.out.clone(), message: e.to_string() })
+    }
+
+    fn finish(self: Box<Self>) -> Result<PathBuf, RenderError> {
+        let out = self.out.clone();
+        let tmp = self.tmp.clone();
+        let writer = self.encoder.into_inner().map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
+        let file = writer.into_inner().map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
+        file.sync_data().map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
+        std::fs::rename(&tmp, &out).map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
+        Ok(out)
+    }
+}
+
+/// PNG frames `frame_00000.png`, ... in a folder, each written atomically.
+pub struct PngSink {
+    dir: PathBuf,
+    width: u32,
+    height: u32,
+    next: usize,
+}
+
+impl PngSink {
+    pub fn start(dir: &Path, width: u32, height: u32) -> Result<PngSink, RenderError> {
+        std::fs::create_dir_all(dir).map_err(|e| RenderError::Output { path: dir.to_owned(), message: e.to_string() })?;
+        Ok(PngSink { dir: dir.to_owned(), width, height, next: 0 })
+    }
+}
+
+/// Encodes RGBA as PNG bytes.
+pub fn encode_png(rgba: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, width, height);
+        enc.set_color(png::ColorType::Rgba);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Fast);
+        let mut w = enc.write_header().map_err(|e| e.to_string())?;
+        w.write_image_data(rgba).map_err(|e| e.to_string())?;
+        w.finish().map_err(|e| e.to_string())?;
+    }
+    Ok(bytes)
+}
+
+impl FrameSink for PngSink {
+    fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
+        let path = self.dir.join(format!("frame_{:05}.png", self.next));
+        self.next += 1;
+        let bytes = encode_png(rgba, self.width, self.height).map_err(|message| RenderError::Output { path: path.clone(), message })?;
+        crate::util::write_atomic(&path, &bytes).map_err(|e| RenderError::Output { path, message: e.to_string() })
+    }
+
+    fn finish(self: Box<Self>) -> Result<PathBuf, RenderError> {
+        Ok(self.dir.clone())
+    }
+}
+
+/// Drops frames (render and readback only).
+pub struct DiscardSink;
+
+impl FrameSink for DiscardSink {
+    fn push(&mut self, _rgba: &[u8]) -> Result<(), RenderError> {
+        Ok(())
+    }
+    fn finish(self: Box<Self>) -> Result<PathBuf, RenderError> {
+        Ok(PathBuf::from("/dev/null"))
+    }
+}

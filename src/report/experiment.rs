@@ -1,0 +1,473 @@
+//! The report of an experiment folder: merge every finished run's tables (polars, sorted by
+//! run and then part/round or bar), draw the figures, write `index.md` and `manifest.json`.
+//! Reads only the folder (no motion or music), so that `choreo report DIR` works anywhere the
+//! folder is, for example after the shards of a batch job.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use polars::prelude::DataFrame;
+use serde::Serialize;
+
+use super::sweep_figures::{Histograms, Line, LinePanel, LinePanels, Point, RoundsToTarget};
+use super::tables::{self, column_f64, column_str};
+use crate::experiment::layout::{self, Invocation, RunRecord, SkippedPart};
+use crate::experiment::{grid, ExperimentConfig, RunSpec};
+
+/// The merged tables of an experiment folder.
+pub struct Merged {
+    pub rounds: DataFrame,
+    pub runs: DataFrame,
+    pub junctions: DataFrame,
+    /// Records of the runs merged, in grid order.
+    pub records: Vec<RunRecord>,
+    /// Grid runs with no (readable) results.
+    pub missing: Vec<String>,
+}
+
+/// Reads every finished run of the grid and stacks its tables.
+pub fn merge(dir: &Path, grid: &[RunSpec]) -> Result<Merged> {
+    let (mut rounds, mut runs, mut junctions, mut records, mut missing) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for spec in grid {
+        let Some(rec) = RunRecord::read(dir, &spec.id) else {
+            missing.push(spec.id.clone());
+            continue;
+        };
+        let rd = layout::run_dir(dir, &spec.id);
+        let read = |stem: &str| tables::read_parquet(&rd.join(format!("{stem}.parquet")));
+        match (read("rounds"), read("run"), read("junctions")) {
+            (Ok(a), Ok(b), Ok(c)) => {
+                rounds.push(a);
+                runs.push(b);
+                junctions.push(c);
+                records.push(rec);
+            }
+            (a, b, c) => {
+                let err = a.err().or(b.err()).or(c.err()).map(|e| format!("{e:#}")).unwrap_or_default();
+                tracing::warn!("run {}: its tables cannot be read ({err}); left out", spec.id);
+                missing.push(spec.id.clone());
+            }
+        }
+    }
+    Ok(Merged {
+        rounds: tables::concat_sorted(rounds, &["run", "part", "round"])?,
+        runs: tables::concat_sorted(runs, &["run"])?,
+        junctions: tables::concat_sorted(junctions, &["run", "bar"])?,
+        records,
+        missing,
+    })
+}
+
+/// What [`build`] wrote.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ReportSummary {
+    pub runs_in_grid: usize,
+    pub runs_done: usize,
+    pub missing: Vec<String>,
+    pub tables: Vec<PathBuf>,
+    pub figures: Vec<PathBuf>,
+    pub figure_errors: Vec<String>,
+    pub render_errors: Vec<(String, String)>,
+    pub videos: Vec<String>,
+    pub index: PathBuf,
+    pub manifest: PathBuf,
+}
+
+/// Merges, draws and indexes an experiment folder whose resolved config is `config`.
+pub fn build(dir: &Path, config: &ExperimentConfig) -> Result<ReportSummary> {
+    let mut timings = BTreeMap::new();
+    let grid = grid::grid(config);
+    let t0 = Instant::now();
+    let mut merged = merge(dir, &grid)?;
+    let mut summary = ReportSummary { runs_in_grid: grid.len(), runs_done: merged.records.len(), missing: merged.missing.clone(), ..Default::default() };
+    if merged.runs.height() > 0 {
+        for (df, stem) in [(&mut merged.rounds, "rounds"), (&mut merged.runs, "runs"), (&mut merged.junctions, "junctions")] {
+            let pq = dir.join(format!("{stem}.parquet"));
+            let csv = dir.join(format!("{stem}.csv"));
+            tables::write_parquet(df, &pq)?;
+            tables::write_csv(&mut tables::flatten_lists(df)?, &csv)?;
+            summary.tables.extend([pq, csv]);
+        }
+    }
+    timings.insert("report.merge".to_string(), t0.elapsed().as_secs_f64());
+    let t0 = Instant::now();
+    if merged.runs.height() > 0 {
+        let (files, errors) = draw_figures(dir, config, &merged)?;
+        summary.figures = files;
+        summary.figure_errors = errors;
+    }
+    timings.insert("report.figures".to_string(), t0.elapsed().as_secs_f64());
+    for r in &merged.records {
+        if let Some(out) = &r.render {
+            if let Some(v) = &out.video {
+                summary.videos.push(v.clone());
+            }
+            if let Some(e) = &out.error {
+                summary.render_errors.push((r.id.clone(), e.clone()));
+            }
+        }
+    }
+    let invocations = Invocation::read_all(dir);
+    summary.index = dir.join("index.md");
+    let index = index_md(config, &merged, &summary, &invocations)?;
+    crate::util::write_atomic(&summary.index, index.as_bytes()).with_context(|| format!("writing {}", summary.index.display()))?;
+    summary.manifest = dir.join("manifest.json");
+    let manifest = manifest_json(config, &merged, &summary, &invocations, timings);
+    crate::util::write_atomic(&summary.manifest, serde_json::to_string_pretty(&manifest)?.as_bytes()).with_context(|| format!("writing {}", summary.manifest.display()))?;
+    Ok(summary)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Grouping
+
+/// (schedule, rho label) of every run, and the groups in grid order.
+struct Groups {
+    of_run: BTreeMap<u32, (String, String)>,
+    schedules: Vec<String>,
+    rhos: Vec<String>,
+}
+
+fn groups(config: &ExperimentConfig, runs: &DataFrame) -> Result<Groups> {
+    let run = column_f64(runs, "run")?;
+    let sched = column_str(runs, "schedule")?;
+    let rho = column_str(runs, "rho")?;
+    let of_run = run.iter().zip(sched.iter().zip(&rho)).map(|(&r, (s, p))| (r as u32, (s.clone(), p.clone()))).collect();
+    let mut schedules: Vec<String> = Vec::new();
+    let mut rhos: Vec<String> = Vec::new();
+    for spec in grid::grid(config) {
+        if !schedules.contains(&spec.schedule) {
+            schedules.push(spec.schedule.clone());
+        }
+        if !rhos.contains(&spec.rho_label) {
+            rhos.push(spec.rho_label.clone());
+        }
+    }
+    Ok(Groups { of_run, schedules, rhos })
+}
+
+fn mean_sd(v: &[f64]) -> (f64, f64, usize) {
+    let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if f.is_empty() {
+        return (f64::NAN, f64::NAN, 0);
+    }
+    let m = f.iter().sum::<f64>() / f.len() as f64;
+    let sd = if f.len() > 1 { (f.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (f.len() - 1) as f64).sqrt() } else { 0.0 };
+    (m, sd, f.len())
+}
+
+/// Per (schedule, rho) and round: mean and sd over runs of the run's mean (over parts) of a
+/// rounds-table column.
+fn per_round(g: &Groups, rounds: &DataFrame, column: &str) -> Result<BTreeMap<(String, String), Vec<Point>>> {
+    let run = column_f64(rounds, "run")?;
+    let round = column_f64(rounds, "round")?;
+    let value = column_f64(rounds, column)?;
+    // (group, round) -> run -> values over parts
+    type Group = (String, String);
+    let mut acc: BTreeMap<(Group, u32), BTreeMap<u32, Vec<f64>>> = BTreeMap::new();
+    for i in 0..run.len() {
+        let Some(key) = g.of_run.get(&(run[i] as u32)) else { continue };
+        acc.entry((key.clone(), round[i] as u32)).or_default().entry(run[i] as u32).or_default().push(value[i]);
+    }
+    let mut out: BTreeMap<(String, String), Vec<Point>> = BTreeMap::new();
+    for ((key, r), by_run) in acc {
+        let per_run: Vec<f64> = by_run.values().map(|v| mean_sd(v).0).collect();
+        let (mean, sd, n) = mean_sd(&per_run);
+        out.entry(key).or_default().push(Point { x: r as f64, mean, sd, n });
+    }
+    Ok(out)
+}
+
+fn line_panels(title: &str, y_desc: &str, g: &Groups, data: &BTreeMap<(String, String), Vec<Point>>) -> LinePanels {
+    let panels = g
+        .rhos
+        .iter()
+        .map(|rho| LinePanel {
+            title: format!("rho = {rho}"),
+            x_desc: "feedback round".into(),
+            y_desc: y_desc.into(),
+            lines: g
+                .schedules
+                .iter()
+                .filter_map(|s| data.get(&(s.clone(), rho.clone())).map(|pts| Line { label: s.clone(), points: pts.clone() }))
+                .collect(),
+        })
+        .filter(|p| !p.lines.is_empty())
+        .collect();
+    LinePanels { title: title.into(), panels }
+}
+
+fn draw_figures(dir: &Path, config: &ExperimentConfig, m: &Merged) -> Result<(Vec<PathBuf>, Vec<String>)> {
+    let fig_dir = layout::figures_dir(dir);
+    std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
+    let g = groups(config, &m.runs)?;
+    let mut files = Vec::new();
+    let mut errors = Vec::new();
+    let mut save = |name: &str, r: Result<(), super::figures::BoxErr>| {
+        let png = fig_dir.join(format!("{name}.png"));
+        match r {
+            Ok(()) => files.extend([png.clone(), png.with_extension("svg")]),
+            Err(e) => {
+                tracing::warn!("figure {name} could not be drawn: {e}");
+                errors.push(format!("{name}: {e}"));
+            }
+        }
+    };
+    let n_runs = m.runs.height();
+    // Fig. 4: diversity against round.
+    let div = per_round(&g, &m.rounds, "diversity")?;
+    let fig = line_panels(&format!("Fig. 4: diversity of the candidates by feedback round (mean +- sd over {n_runs} runs)"), "mean pairwise D of the 6 candidates", &g, &div);
+    save("fig4_diversity", super::figures::save(&fig, &fig_dir.join("fig4_diversity.png")));
+    let rel = per_round(&g, &m.rounds, "mean_rel")?;
+    let fig = line_panels("Music fit of the candidates by feedback round (mean +- sd over runs)", "mean rel(q, m)", &g, &rel);
+    save("mean_rel", super::figures::save(&fig, &fig_dir.join("mean_rel.png")));
+    // Target seekers: best D and rounds to the target.
+    let has_target = column_f64(&m.runs, "mean_rounds_to_target").map(|v| v.iter().any(|x| x.is_finite())).unwrap_or(false);
+    if has_target {
+        let best = per_round(&g, &m.rounds, "best_target_d")?;
+        let fig = line_panels("Smallest D to the hidden target shown so far, by round (mean +- sd over runs)", "best D to target", &g, &best);
+        save("best_target_d", super::figures::save(&fig, &fig_dir.join("best_target_d.png")));
+        let rtt = column_f64(&m.runs, "mean_rounds_to_target")?;
+        let found = column_f64(&m.runs, "target_found_fraction")?;
+        let run = column_f64(&m.runs, "run")?;
+        let mut schedules = Vec::new();
+        for s in &g.schedules {
+            let mut rt = Vec::new();
+            let mut fr = Vec::new();
+            for rho in &g.rhos {
+                let idx: Vec<usize> = (0..run.len()).filter(|&i| g.of_run.get(&(run[i] as u32)) == Some(&(s.clone(), rho.clone()))).collect();
+                let (m1, sd1, n1) = mean_sd(&idx.iter().map(|&i| rtt[i]).collect::<Vec<_>>());
+                let (m2, _, n2) = mean_sd(&idx.iter().map(|&i| found[i]).collect::<Vec<_>>());
+                rt.push((n1 > 0).then_some((m1, sd1)));
+                fr.push((n2 > 0).then_some(m2));
+            }
+            schedules.push((s.clone(), rt, fr));
+        }
+        let fig = RoundsToTarget { title: "Rounds until the hidden target is shown, per tau schedule and rho".into(), rho_labels: g.rhos.clone(), schedules, rounds: config.rounds() };
+        save("rounds_to_target", super::figures::save(&fig, &fig_dir.join("rounds_to_target.png")));
+    }
+    // Junction S_seg: free junctions, junctions touching a fixed bar, random-sequence means.
+    let jr = column_f64(&m.junctions, "run")?;
+    let js = column_f64(&m.junctions, "s_seg")?;
+    let jfixed: Vec<bool> = m.junctions.column("fixed").ok().and_then(|c| c.bool().ok().map(|b| b.iter().map(|x| x.unwrap_or(false)).collect())).unwrap_or_else(|| vec![false; jr.len()]);
+    let (mut free, mut touching) = (Vec::new(), Vec::new());
+    for i in 1..jr.len() {
+        if jr[i] != jr[i - 1] || !js[i].is_finite() {
+            continue;
+        }
+        if jfixed[i] || jfixed[i - 1] { touching.push(js[i]) } else { free.push(js[i]) }
+    }
+    let random = column_f64(&m.runs, "random_mean_s_seg")?;
+    let mut samples = vec![("junctions between free bars".to_string(), free)];
+    if !touching.is_empty() {
+        samples.push(("junctions into or out of a fixed bar".to_string(), touching));
+    }
+    let markers = vec![("random sequences over the same bars: mean junction S_seg per run".to_string(), random)];
+    let fig = Histograms { title: format!("Junction S_seg of the synthesized dances ({n_runs} runs) against random sequences"), x_desc: "S_seg".into(), samples, markers, bins: 40 };
+    save("junction_s_seg", super::figures::save(&fig, &fig_dir.join("junction_s_seg.png")));
+    Ok((files, errors))
+}
+
+// ---------------------------------------------------------------------------------------------
+// index.md
+
+fn fmt_ms(v: &[f64]) -> String {
+    let (m, sd, n) = mean_sd(v);
+    if n == 0 { "n/a".into() } else { format!("{m:.3} ± {sd:.3}") }
+}
+
+fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocations: &[Invocation]) -> Result<String> {
+    let e = &config.experiment;
+    let mut md = String::new();
+    md.push_str(&format!("# Experiment `{}`\n\n", e.name));
+    md.push_str(&format!(
+        "{} of {} runs done: {} tau schedules x {} rho x {} users x {} tracks x {} seeds; parts {:?}, {} rounds each; fix = `{}`.\n\n",
+        s.runs_done,
+        s.runs_in_grid,
+        e.schedules.len(),
+        grid_rho_count(config),
+        e.users.len(),
+        e.music.len(),
+        e.seeds.len(),
+        e.parts,
+        config.rounds(),
+        match e.fix {
+            crate::experiment::FixRule::LastLiked => "last_liked",
+            crate::experiment::FixRule::None => "none",
+        }
+    ));
+    if let Some(inv) = invocations.last() {
+        md.push_str(&format!("choreo {} (revision `{}`), database `{}` ({} segments), last run on {} with {} threads.\n\n", inv.crate_version, inv.git_revision, inv.database.name, inv.database.segments, inv.host, inv.threads));
+    }
+    if m.runs.height() > 0 {
+        md.push_str("## Headline measures (mean ± sd over runs)\n\n");
+        md.push_str("| schedule | rho | runs | final diversity | rounds to target | target found | mean S_seg (random) | BAS music→motion | BAS motion→music |\n|---|---|---|---|---|---|---|---|---|\n");
+        let g = groups(config, &m.runs)?;
+        let run = column_f64(&m.runs, "run")?;
+        let col = |name: &str| column_f64(&m.runs, name).unwrap_or_else(|_| vec![f64::NAN; run.len()]);
+        let (div, rtt, found, sseg, rnd, b1, b2) = (col("final_diversity"), col("mean_rounds_to_target"), col("target_found_fraction"), col("mean_s_seg"), col("random_mean_s_seg"), col("bas_music_to_motion"), col("bas_motion_to_music"));
+        for sch in &g.schedules {
+            for rho in &g.rhos {
+                let idx: Vec<usize> = (0..run.len()).filter(|&i| g.of_run.get(&(run[i] as u32)) == Some(&(sch.clone(), rho.clone()))).collect();
+                if idx.is_empty() {
+                    continue;
+                }
+                let pick = |v: &[f64]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+                md.push_str(&format!(
+                    "| {sch} | {rho} | {} | {} | {} | {} | {} ({}) | {} | {} |\n",
+                    idx.len(),
+                    fmt_ms(&pick(&div)),
+                    fmt_ms(&pick(&rtt)),
+                    fmt_ms(&pick(&found)),
+                    fmt_ms(&pick(&sseg)),
+                    fmt_ms(&pick(&rnd)).split(' ').next().unwrap_or(""),
+                    fmt_ms(&pick(&b1)),
+                    fmt_ms(&pick(&b2)),
+                ));
+            }
+        }
+        let sigma = column_f64(&m.runs, "bas_sigma_s").ok().and_then(|v| v.first().copied()).unwrap_or(f64::NAN);
+        md.push_str(&format!(
+            "\nRounds to target: first round (1-based) whose candidates include the target or a segment within D {} of it; never found counts as {}. BAS with sigma {sigma} s. Schedules: {}.\n\n",
+            config.search.target_radius_d,
+            config.rounds() + 1,
+            e.schedules.iter().map(|s| format!("`{}` = {}", s.name, s.tau.label())).collect::<Vec<_>>().join(", ")
+        ));
+    } else {
+        md.push_str("No run has finished yet.\n\n");
+    }
+    if !s.figures.is_empty() {
+        md.push_str("## Figures\n\n");
+        for f in s.figures.iter().filter(|f| f.extension().is_some_and(|x| x == "png")) {
+            let name = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let stem = name.trim_end_matches(".png");
+            md.push_str(&format!("### {stem}\n\n![{stem}](figures/{name})\n\n[SVG](figures/{stem}.svg)\n\n"));
+        }
+    }
+    for e in &s.figure_errors {
+        md.push_str(&format!("- figure not drawn: {e}\n"));
+    }
+    md.push_str("## Videos\n\n");
+    if s.videos.is_empty() && s.render_errors.is_empty() {
+        md.push_str("No run was rendered (`experiment.render`).\n\n");
+    }
+    for v in &s.videos {
+        md.push_str(&format!("- [{v}]({v})\n"));
+    }
+    for (id, err) in &s.render_errors {
+        md.push_str(&format!("- run `{id}`: rendering failed (its results are kept): {}\n", err.replace('\n', " ")));
+    }
+    md.push('\n');
+    let skipped: Vec<&SkippedPart> = skipped_parts(m);
+    let skipped_music: Vec<(&str, &str)> = invocations.last().map(|i| i.music.iter().filter_map(|mi| mi.error.as_deref().map(|e| (mi.path.as_str(), e))).collect()).unwrap_or_default();
+    let failed: Vec<&layout::FailedRun> = invocations.iter().flat_map(|i| i.failed.iter()).filter(|f| s.missing.contains(&f.id)).collect();
+    if !skipped.is_empty() || !skipped_music.is_empty() || !failed.is_empty() || !s.missing.is_empty() {
+        md.push_str("## Skipped and missing\n\n");
+        for p in skipped {
+            md.push_str(&format!("- part {} of {} skipped: the song has {} bars\n", p.part, p.music, p.bars));
+        }
+        for (p, e) in skipped_music {
+            md.push_str(&format!("- music {p} skipped with its runs: {e}\n"));
+        }
+        for f in failed {
+            md.push_str(&format!("- run `{}` failed: {}\n", f.id, f.error));
+        }
+        if !s.missing.is_empty() {
+            md.push_str(&format!("- {} runs have no results yet (first: `{}`); run `choreo run` again to resume\n", s.missing.len(), s.missing[0]));
+        }
+        md.push('\n');
+    }
+    md.push_str("## Tables\n\n");
+    for t in ["runs", "rounds", "junctions"] {
+        md.push_str(&format!("- `{t}`: [Parquet]({t}.parquet), [CSV]({t}.csv)\n"));
+    }
+    md.push_str("\nThe resolved configuration is [config.toml](config.toml); versions, seeds, inputs and timings are in [manifest.json](manifest.json).\n");
+    Ok(md)
+}
+
+fn grid_rho_count(config: &ExperimentConfig) -> usize {
+    let mut v: Vec<String> = grid::grid(config).into_iter().map(|r| r.rho_label).collect();
+    v.sort();
+    v.dedup();
+    v.len()
+}
+
+/// Skipped parts over the merged runs, one per (music, part).
+fn skipped_parts(m: &Merged) -> Vec<&SkippedPart> {
+    let mut v: Vec<&SkippedPart> = m.records.iter().flat_map(|r| r.skipped_parts.iter()).collect();
+    v.sort_by(|a, b| (&a.music, a.part).cmp(&(&b.music, b.part)));
+    v.dedup();
+    v
+}
+
+// ---------------------------------------------------------------------------------------------
+// manifest.json
+
+#[derive(Serialize)]
+struct Manifest<'a> {
+    experiment: &'a str,
+    crate_version: &'static str,
+    git_revision: String,
+    host: String,
+    /// Worker threads of the latest `choreo run` (each invocation records its own).
+    threads: Option<usize>,
+    written_unix_s: f64,
+    seeds: &'a [u64],
+    runs_in_grid: usize,
+    runs_done: usize,
+    missing_runs: &'a [String],
+    /// Summed over runs and invocations, plus this report's own stages.
+    timings_s: BTreeMap<String, f64>,
+    skipped_parts: Vec<&'a SkippedPart>,
+    skipped_music: Vec<&'a layout::MusicInfo>,
+    failed_runs: Vec<&'a layout::FailedRun>,
+    render: Vec<RenderEntry<'a>>,
+    database: Option<&'a layout::DatabaseInfo>,
+    music: Vec<&'a layout::MusicInfo>,
+    invocations: &'a [Invocation],
+}
+
+#[derive(Serialize)]
+struct RenderEntry<'a> {
+    run: &'a str,
+    #[serde(flatten)]
+    outcome: &'a layout::RenderOutcome,
+    render_s: Option<f64>,
+}
+
+fn manifest_json<'a>(config: &'a ExperimentConfig, m: &'a Merged, s: &'a ReportSummary, invocations: &'a [Invocation], report_timings: BTreeMap<String, f64>) -> Manifest<'a> {
+    let mut timings = BTreeMap::new();
+    for r in &m.records {
+        for (stage, t) in &r.timings_s {
+            *timings.entry(format!("runs.{stage}")).or_insert(0.0) += t;
+        }
+    }
+    for inv in invocations {
+        for (stage, t) in inv.timings_s.iter().filter(|(k, _)| !k.starts_with("runs.") || k.as_str() == "runs.wall") {
+            *timings.entry(format!("invocations.{stage}")).or_insert(0.0) += t;
+        }
+    }
+    timings.extend(report_timings);
+    let last = invocations.last();
+    Manifest {
+        experiment: &config.experiment.name,
+        crate_version: env!("CARGO_PKG_VERSION"),
+        git_revision: layout::git_revision(),
+        host: layout::host_name(),
+        threads: last.map(|i| i.threads),
+        written_unix_s: layout::now_unix_s(),
+        seeds: &config.experiment.seeds,
+        runs_in_grid: s.runs_in_grid,
+        runs_done: s.runs_done,
+        missing_runs: &s.missing,
+        timings_s: timings,
+        skipped_parts: skipped_parts(m),
+        skipped_music: last.map(|i| i.music.iter().filter(|x| x.error.is_some()).collect()).unwrap_or_default(),
+        failed_runs: invocations.iter().flat_map(|i| i.failed.iter()).filter(|f| s.missing.contains(&f.id)).collect(),
+        render: m.records.iter().filter_map(|r| r.render.as_ref().map(|o| RenderEntry { run: &r.id, outcome: o, render_s: r.timings_s.get("render").copied() })).collect(),
+        database: last.map(|i| &i.database),
+        music: last.map(|i| i.music.iter().collect()).unwrap_or_default(),
+        invocations,
+    }
+}

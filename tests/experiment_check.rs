@@ -1,0 +1,78 @@
+//! `choreo check`: passes against its own output, fails with a readable table (exit code 1,
+//! naming the measure) when the current folder was made with a setting that lowers quality.
+
+use std::path::Path;
+use std::process::Command;
+
+fn repo(p: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p).display().to_string()
+}
+
+fn write_config(dir: &Path, name: &str, extra: &str) -> std::path::PathBuf {
+    let text = format!(
+        r#"
+[paths]
+cache_dir = "{cache}"
+
+[experiment]
+name = "{name}"
+motion = "{motion}"
+music = ["{music}"]
+seeds = [0, 1]
+parts = [3]
+rounds = 3
+render = "none"
+
+[[users]]
+name = "seeker"
+kind = "target"
+target = {{ kind = "random" }}
+
+[synthesis]
+random_baseline = 10
+{extra}
+"#,
+        cache = dir.join("cache").display(),
+        motion = repo("data/motion/cmu-salsa-sample"),
+        music = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
+    );
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn choreo(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_choreo")).args(args).output().expect("the binary runs")
+}
+
+#[test]
+fn check_passes_against_itself_and_fails_against_a_better_baseline() {
+    let tmp = tempfile::tempdir().unwrap();
+    let good = write_config(tmp.path(), "good", "");
+    // Weighting music fit heavily in the synthesis cost trades away connectivity: the mean
+    // junction S_seg falls by far more than its tolerance (0.05).
+    let worse = write_config(tmp.path(), "worse", "rel_weight = 5.0");
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    for (cfg, out) in [(&good, &a), (&worse, &b)] {
+        let o = choreo(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--threads", "2"]);
+        assert!(o.status.success(), "choreo run failed: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    let same = choreo(&["check", a.to_str().unwrap(), "--baseline", a.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&same.stdout);
+    assert_eq!(same.status.code(), Some(0), "{text}");
+    assert!(text.contains("PASS"), "{text}");
+
+    let dropped = choreo(&["check", b.to_str().unwrap(), "--baseline", a.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&dropped.stdout);
+    assert_eq!(dropped.status.code(), Some(1), "{text}");
+    let line = text.lines().find(|l| l.starts_with("mean_s_seg")).unwrap_or_else(|| panic!("no mean_s_seg line in\n{text}"));
+    assert!(line.contains("DROP"), "{text}");
+    assert!(text.contains("FAIL: quality dropped in mean_s_seg"), "{text}");
+
+    // A folder without results is an error that names it.
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = choreo(&["check", empty.to_str().unwrap(), "--baseline", a.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("empty"), "{}", String::from_utf8_lossy(&o.stderr));
+}

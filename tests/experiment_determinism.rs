@@ -1,0 +1,143 @@
+//! The experiment harness's promises about its tables: the same config and seeds give the same
+//! bytes whatever the thread count, and a sweep that is interrupted (runs lost) or split into
+//! shards ends with the same tables as one uninterrupted run.
+
+use std::path::{Path, PathBuf};
+
+use choreo::experiment::{run_experiment, ExperimentConfig, RunOptions, Shard};
+
+const TABLES: [&str; 6] = ["runs.parquet", "runs.csv", "rounds.parquet", "rounds.csv", "junctions.parquet", "junctions.csv"];
+
+fn repo(p: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p).display().to_string()
+}
+
+/// A small sweep on the bundled data: 2 schedules x 2 rho x 1 user x 1 track x 2 seeds.
+fn config(cache: &Path) -> ExperimentConfig {
+    let text = format!(
+        r#"
+[paths]
+cache_dir = "{cache}"
+
+[experiment]
+name = "determinism"
+motion = "{motion}"
+music = ["{music}"]
+seeds = [0, 1]
+parts = [2, 6]
+rounds = 4
+rho = [0.3, 0.7]
+users = ["seeker"]
+render = "none"
+
+[[experiment.schedules]]
+name = "exp"
+tau = {{ kind = "exponential", start = 0.9, gamma = 0.7, min = 0.05 }}
+
+[[experiment.schedules]]
+name = "const"
+tau = {{ kind = "constant", value = 0.5 }}
+
+[[users]]
+name = "seeker"
+kind = "target"
+target = {{ kind = "random" }}
+
+[search]
+target_radius_d = 0.5
+
+[synthesis]
+random_baseline = 20
+"#,
+        cache = cache.display(),
+        motion = repo("data/motion/cmu-salsa-sample"),
+        music = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
+    );
+    ExperimentConfig::parse(&text, Path::new("determinism.toml")).expect("the test config parses")
+}
+
+fn run(config: &ExperimentConfig, out: &Path, threads: usize, shard: Shard) -> choreo::experiment::RunSummary {
+    let opts = RunOptions { out: Some(out.to_path_buf()), threads: Some(threads), shard, command: vec!["test".into()] };
+    let s = run_experiment(config, &opts).expect("the sweep runs");
+    assert!(s.failed.is_empty(), "failed runs: {:?}", s.failed);
+    s
+}
+
+fn assert_same_tables(a: &Path, b: &Path) {
+    for t in TABLES {
+        let x = std::fs::read(a.join(t)).unwrap_or_else(|e| panic!("{}: {e}", a.join(t).display()));
+        let y = std::fs::read(b.join(t)).unwrap_or_else(|e| panic!("{}: {e}", b.join(t).display()));
+        assert!(x == y, "{t} differs between {} and {}", a.display(), b.display());
+    }
+}
+
+fn run_dirs(out: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(out.join("runs")).unwrap().map(|e| e.unwrap().path()).collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn one_and_two_threads_give_identical_tables() {
+    let tmp = tempfile::tempdir().unwrap();
+    let c = config(&tmp.path().join("cache"));
+    let one = tmp.path().join("one");
+    let two = tmp.path().join("two");
+    let s = run(&c, &one, 1, Shard::default());
+    assert_eq!((s.runs_in_grid, s.executed), (8, 8));
+    run(&c, &two, 2, Shard::default());
+    assert_same_tables(&one, &two);
+    // The tables hold what the issue asks for.
+    let runs = choreo::report::tables::read_parquet(&one.join("runs.parquet")).unwrap();
+    assert_eq!(runs.height(), 8);
+    for col in ["run", "run_id", "schedule", "rho", "user", "music", "seed", "rounds_to_target", "final_diversity", "mean_s_seg", "random_mean_s_seg", "total_cost", "bas_music_to_motion", "bas_motion_to_music", "video"] {
+        assert!(runs.column(col).is_ok(), "runs has no column {col}");
+    }
+    let rounds = choreo::report::tables::read_parquet(&one.join("rounds.parquet")).unwrap();
+    assert_eq!(rounds.height(), 8 * 2 * 4, "8 runs x 2 parts x 4 rounds");
+    // Figures and the index exist.
+    for f in ["figures/fig4_diversity.png", "figures/fig4_diversity.svg", "figures/rounds_to_target.png", "figures/junction_s_seg.png", "index.md", "manifest.json", "config.toml"] {
+        assert!(one.join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
+fn interrupted_and_sharded_sweeps_end_with_the_same_tables() {
+    let tmp = tempfile::tempdir().unwrap();
+    let c = config(&tmp.path().join("cache"));
+    let whole = tmp.path().join("whole");
+    run(&c, &whole, 2, Shard::default());
+
+    // Shards into one folder, then merged.
+    let sharded = tmp.path().join("sharded");
+    let s0 = run(&c, &sharded, 1, "0/2".parse().unwrap());
+    assert_eq!(s0.executed, 4);
+    let s1 = run(&c, &sharded, 1, "1/2".parse().unwrap());
+    assert_eq!((s1.executed, s1.report.runs_done), (4, 8));
+    assert_same_tables(&whole, &sharded);
+    // `choreo report DIR` rebuilds the merged tables from the runs alone.
+    for t in TABLES {
+        std::fs::remove_file(sharded.join(t)).unwrap();
+    }
+    let folder = choreo::experiment::load_folder_config(&sharded).unwrap();
+    let r = choreo::report::experiment::build(&sharded, &folder).unwrap();
+    assert_eq!((r.runs_done, r.runs_in_grid), (8, 8));
+    assert_same_tables(&whole, &sharded);
+
+    // "Kill" it: lose every other run's folder and one run's done.json, leave a half-written
+    // temporary file; a restart redoes exactly those and ends with the same tables.
+    let dirs = run_dirs(&sharded);
+    for d in dirs.iter().step_by(2) {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+    std::fs::remove_file(dirs[1].join("done.json")).unwrap();
+    std::fs::write(dirs[3].join(".run.parquet.123.456.tmp"), b"half").unwrap();
+    let again = run(&c, &sharded, 2, Shard::default());
+    assert_eq!((again.executed, again.skipped_done), (5, 3));
+    assert_same_tables(&whole, &sharded);
+
+    // Nothing left to do: a rerun skips every run and keeps the tables.
+    let idle = run(&c, &sharded, 2, Shard::default());
+    assert_eq!((idle.executed, idle.skipped_done), (0, 8));
+    assert_same_tables(&whole, &sharded);
+}
