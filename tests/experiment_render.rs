@@ -55,10 +55,12 @@ msaa = 1
     if let Some(v) = s.report.videos.first() {
         assert!(out.join(v).is_file(), "{v} missing");
         assert!(index.contains(v.as_str()), "the index links the video");
+        eprintln!("rendered {v}");
     } else {
         let (id, err) = &s.report.render_errors[0];
         assert!(index.contains(id.as_str()) && index.contains("rendering failed"), "{index}");
         assert!(manifest.contains(&err[..err.len().min(20)]), "the manifest records the render error");
+        eprintln!("render failed as recorded: {err}");
     }
     // Only the first run is selected; the other has no render record.
     let second = &choreo::experiment::grid::grid(&c)[1].id;

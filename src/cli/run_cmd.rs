@@ -26,6 +26,9 @@ pub struct RunArgs {
 }
 
 pub fn run(args: RunArgs, global: &GlobalArgs) -> Result<ExitCode> {
+    if let Some(c) = &global.config {
+        anyhow::bail!("`choreo run` takes the experiment config as its argument; --config {} does not apply (put stage settings into the experiment config)", c.display());
+    }
     let mut config = ExperimentConfig::load(&args.config)?;
     if let Some(dir) = &global.cache_dir {
         config.paths.cache_dir = dir.clone();
