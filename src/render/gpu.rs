@@ -187,13 +187,21 @@ pub struct SceneRenderer {
     padded_row: u32,
     ring: Vec<Slot>,
     next: usize,
+    /// With FXAA the scene renders into its own texture and a post pass writes `color`.
+    post: Option<Post>,
+}
+
+struct Post {
+    pipeline: wgpu::RenderPipeline,
+    bind: wgpu::BindGroup,
+    scene_view: wgpu::TextureView,
 }
 
 /// A frame in flight.
 pub struct Ticket(usize);
 
 impl SceneRenderer {
-    pub fn new(gpu: Gpu, width: u32, height: u32, msaa: u32) -> Result<SceneRenderer, RenderError> {
+    pub fn new(gpu: Gpu, width: u32, height: u32, msaa: u32, fxaa: bool) -> Result<SceneRenderer, RenderError> {
         let device = &gpu.device;
         let samples = if msaa > 1 { 4 } else { 1 };
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("scene"), source: wgpu::ShaderSource::Wgsl(include_str!("shaders.wgsl").into()) });
@@ -274,6 +282,48 @@ impl SceneRenderer {
             device.create_texture(&wgpu::TextureDescriptor { label: Some(label), size, mip_level_count: 1, sample_count: samples, dimension: wgpu::TextureDimension::D2, format, usage, view_formats: &[] })
         };
         let color = tex("color", COLOR_FORMAT, 1, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
+        let post = fxaa.then(|| {
+            let scene = tex("scene", COLOR_FORMAT, 1, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING);
+            let scene_view = scene.create_view(&Default::default());
+            let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+                label: Some("fxaa"),
+                address_mode_u: wgpu::AddressMode::ClampToEdge,
+                address_mode_v: wgpu::AddressMode::ClampToEdge,
+                mag_filter: wgpu::FilterMode::Linear,
+                min_filter: wgpu::FilterMode::Linear,
+                ..Default::default()
+            });
+            let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("fxaa"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: true }, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false },
+                        count: None,
+                    },
+                    wgpu::BindGroupLayoutEntry { binding: 1, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering), count: None },
+                ],
+            });
+            let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("fxaa"),
+                layout: &layout,
+                entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&scene_view) }, wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&sampler) }],
+            });
+            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("fxaa"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
+            let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("fxaa"),
+                layout: Some(&pl),
+                vertex: wgpu::VertexState { module: &shader, entry_point: Some("vs_post"), compilation_options: Default::default(), buffers: &[] },
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: None,
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(wgpu::FragmentState { module: &shader, entry_point: Some("fs_fxaa"), compilation_options: Default::default(), targets: &[Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL })] }),
+                multiview_mask: None,
+                cache: None,
+            });
+            Post { pipeline, bind, scene_view }
+        });
         let color_view = color.create_view(&Default::default());
         let msaa_view = (samples > 1).then(|| tex("msaa", COLOR_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default()));
         let depth_view = tex("depth", DEPTH_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default());
@@ -284,7 +334,7 @@ impl SceneRenderer {
                 pending: None,
             })
             .collect();
-        Ok(SceneRenderer { gpu, width, height, samples, sky, floor, shadow, body, bind_layout, cylinder, sphere, color, color_view, msaa_view, depth_view, padded_row, ring, next: 0 })
+        Ok(SceneRenderer { gpu, width, height, samples, sky, floor, shadow, body, bind_layout, cylinder, sphere, color, color_view, msaa_view, depth_view, padded_row, ring, next: 0, post })
     }
 
     pub fn adapter_name(&self) -> &str {
@@ -336,9 +386,10 @@ impl SceneRenderer {
 
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
+            let target = self.post.as_ref().map(|p| &p.scene_view).unwrap_or(&self.color_view);
             let (view, resolve) = match &self.msaa_view {
-                Some(m) => (m, Some(&self.color_view)),
-                None => (&self.color_view, None),
+                Some(m) => (m, Some(target)),
+                None => (target, None),
             };
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene"),
@@ -357,7 +408,6 @@ impl SceneRenderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            let dbg = std::env::var("CHOREO_DEBUG_PASSES").unwrap_or_default();
             let (mut c0, mut s0, mut h0) = (0u32, 0u32, 0u32);
             for (i, v) in views.iter().enumerate() {
                 let [x, y, w, h] = v.viewport;
@@ -368,7 +418,7 @@ impl SceneRenderer {
                 // the floor, the shadows on it, and the sky only where nothing else is.
                 pass.set_pipeline(&self.body);
                 if let Some(b) = &cyl_buf {
-                    if !v.cylinders.is_empty() && !dbg.contains("nobody") {
+                    if !v.cylinders.is_empty() {
                         pass.set_vertex_buffer(0, self.cylinder.vertices.slice(..));
                         pass.set_vertex_buffer(1, b.slice(..));
                         pass.set_index_buffer(self.cylinder.indices.slice(..), wgpu::IndexFormat::Uint32);
@@ -376,32 +426,46 @@ impl SceneRenderer {
                     }
                 }
                 if let Some(b) = &sph_buf {
-                    if !v.spheres.is_empty() && !dbg.contains("nobody") {
+                    if !v.spheres.is_empty() {
                         pass.set_vertex_buffer(0, self.sphere.vertices.slice(..));
                         pass.set_vertex_buffer(1, b.slice(..));
                         pass.set_index_buffer(self.sphere.indices.slice(..), wgpu::IndexFormat::Uint32);
                         pass.draw_indexed(0..self.sphere.count, 0, s0..s0 + v.spheres.len() as u32);
                     }
                 }
-                if !dbg.contains("nofloor") {
                 pass.set_pipeline(&self.floor);
                 pass.draw(0..6, 0..1);
-                }
                 if let Some(b) = &sha_buf {
-                    if !v.shadows.is_empty() && !dbg.contains("noshadow") {
+                    if !v.shadows.is_empty() {
                         pass.set_pipeline(&self.shadow);
                         pass.set_vertex_buffer(0, b.slice(..));
                         pass.draw(0..6, h0..h0 + v.shadows.len() as u32);
                     }
                 }
-                if !dbg.contains("nosky") {
                 pass.set_pipeline(&self.sky);
                 pass.draw(0..6, 0..1);
-                }
                 c0 += v.cylinders.len() as u32;
                 s0 += v.spheres.len() as u32;
                 h0 += v.shadows.len() as u32;
             }
+        }
+        if let Some(post) = &self.post {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("fxaa"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.color_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&post.pipeline);
+            pass.set_bind_group(0, &post.bind, &[]);
+            pass.draw(0..3, 0..1);
         }
         encoder.copy_texture_to_buffer(
             self.color.as_image_copy(),

@@ -41,8 +41,11 @@ pub struct RenderSettings {
     pub foot_contact: bool,
     /// Draw the bar/beat counter. Default true.
     pub overlay: bool,
-    /// Multisample anti-aliasing samples (1 or 4). Default 4.
+    /// Multisample anti-aliasing samples (1 or 4). Default 1: on a CPU rasterizer 4x MSAA costs
+    /// about twice the frame time; FXAA is far cheaper.
     pub msaa: u32,
+    /// Anti-alias edges with one FXAA post pass. Default true.
+    pub fxaa: bool,
     /// x264 constant rate factor. Default 20.
     pub crf: u32,
     /// x264 preset. Default "superfast" (about 2 Mbit/s at 720p for these scenes).
@@ -51,7 +54,7 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        Self { width: 640, height: 360, fps: 30.0, camera: CameraMode::Follow, foot_contact: true, overlay: true, msaa: 4, crf: 20, preset: "superfast".into() }
+        Self { width: 640, height: 360, fps: 30.0, camera: CameraMode::Follow, foot_contact: true, overlay: true, msaa: 1, fxaa: true, crf: 20, preset: "superfast".into() }
     }
 }
 
@@ -256,7 +259,7 @@ fn open_sink(out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio
 fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<AudioSpan>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
     let t0 = Instant::now();
     let gpu = gpu::Gpu::new()?;
-    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa)?;
+    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa, settings.fxaa)?;
     let adapter = renderer.adapter_name().to_string();
     let views = |f: usize| -> Vec<gpu::ViewDraw> { cells.iter().map(|c| scene::build_view(&c.actors, &c.path, f, c.viewport, settings.foot_contact)).collect() };
     // A GIF needs its palette first: sample a few frames.
@@ -397,7 +400,7 @@ pub fn render_still(clip: &Clip, frame: usize, settings: &RenderSettings) -> Res
     let actors = scene::prepare(&clip.actors, settings.fps, frames);
     let path = scene::camera_path(&actors, settings.width as f32 / settings.height as f32, settings.camera);
     let gpu = gpu::Gpu::new()?;
-    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa)?;
+    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa, settings.fxaa)?;
     let view = scene::build_view(&actors, &path, frame.min(frames - 1), [0, 0, settings.width, settings.height], settings.foot_contact);
     let ticket = renderer.submit(&[view])?;
     let mut img = Vec::new();

@@ -193,3 +193,56 @@ fn fs_body(i: BodyOut) -> @location(0) vec4<f32> {
     c = mix(c, cam.sky_horizon.rgb, smoothstep(cam.light.w * 0.6, cam.light.w, d) * 0.6);
     return vec4<f32>(encode(c), 1.0);
 }
+
+// ---------- FXAA: one post pass over the finished frame (cheaper than MSAA on a CPU rasterizer) ----------
+@group(0) @binding(0) var post_src: texture_2d<f32>;
+@group(0) @binding(1) var post_sampler: sampler;
+
+struct PostOut {
+    @builtin(position) pos: vec4<f32>,
+    @location(0) uv: vec2<f32>,
+};
+
+@vertex
+fn vs_post(@builtin(vertex_index) i: u32) -> PostOut {
+    var p = array<vec2<f32>, 3>(vec2<f32>(-1.0, -1.0), vec2<f32>(3.0, -1.0), vec2<f32>(-1.0, 3.0));
+    var o: PostOut;
+    o.pos = vec4<f32>(p[i], 0.0, 1.0);
+    o.uv = vec2<f32>(p[i].x * 0.5 + 0.5, 0.5 - p[i].y * 0.5);
+    return o;
+}
+
+fn luma(c: vec3<f32>) -> f32 {
+    return dot(c, vec3<f32>(0.299, 0.587, 0.114));
+}
+
+fn tap(uv: vec2<f32>) -> vec3<f32> {
+    return textureSampleLevel(post_src, post_sampler, uv, 0.0).rgb;
+}
+
+@fragment
+fn fs_fxaa(i: PostOut) -> @location(0) vec4<f32> {
+    let px = 1.0 / vec2<f32>(textureDimensions(post_src));
+    let uv = i.uv;
+    let m = tap(uv);
+    let l_nw = luma(tap(uv + vec2<f32>(-1.0, -1.0) * px));
+    let l_ne = luma(tap(uv + vec2<f32>(1.0, -1.0) * px));
+    let l_sw = luma(tap(uv + vec2<f32>(-1.0, 1.0) * px));
+    let l_se = luma(tap(uv + vec2<f32>(1.0, 1.0) * px));
+    let l_m = luma(m);
+    let l_min = min(l_m, min(min(l_nw, l_ne), min(l_sw, l_se)));
+    let l_max = max(l_m, max(max(l_nw, l_ne), max(l_sw, l_se)));
+    // Flat regions (most of the frame) keep their colour.
+    if (l_max - l_min < max(0.0312, l_max * 0.125)) {
+        return vec4<f32>(m, 1.0);
+    }
+    var dir = vec2<f32>(-((l_nw + l_ne) - (l_sw + l_se)), (l_nw + l_sw) - (l_ne + l_se));
+    let reduce = max((l_nw + l_ne + l_sw + l_se) * (0.25 / 8.0), 1.0 / 128.0);
+    let rcp = 1.0 / (min(abs(dir.x), abs(dir.y)) + reduce);
+    dir = clamp(dir * rcp, vec2<f32>(-8.0, -8.0), vec2<f32>(8.0, 8.0)) * px;
+    let a = 0.5 * (tap(uv + dir * (1.0 / 3.0 - 0.5)) + tap(uv + dir * (2.0 / 3.0 - 0.5)));
+    let b = a * 0.5 + 0.25 * (tap(uv - dir * 0.5) + tap(uv + dir * 0.5));
+    let l_b = luma(b);
+    let c = select(b, a, l_b < l_min || l_b > l_max);
+    return vec4<f32>(c, 1.0);
+}
