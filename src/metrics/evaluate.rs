@@ -29,6 +29,15 @@ pub struct SynthesisEval {
     pub random_beat_alignment: Option<BeatAlignment>,
     /// The database's takes against their own beats (mean over takes).
     pub original_beat_alignment: Option<BeatAlignment>,
+    /// The dance's counts found again by the motion beat detector (in a one-octave band around
+    /// the music's tempo), against the music's beats: F-measure with a 70 ms window.
+    pub count_beat_f: f64,
+    /// The same against the music's off-beats (each beat moved half a beat later): what a dance
+    /// that ignores the beat would score.
+    pub count_beat_f_offbeat: f64,
+    pub count_beats: usize,
+    /// Beat Align Score against the off-beats (the same control).
+    pub offbeat_beat_alignment: BeatAlignment,
     pub continuity: Continuity,
     pub physical_foot_contact: Option<f64>,
     pub foot_skating_ratio: Option<f64>,
@@ -119,7 +128,13 @@ pub fn evaluate_synthesis(db: &MotionDatabase, music: &MusicAnalysis, plan: &Pla
     });
     let roles = BodyRoles::find(&dance.skeleton, &settings.roles);
     let window = ((0.5 * synth.blend_window_s / dance.frame_time_s).ceil() as usize).max(1) + 1;
+    let (count_beat_f, count_beat_f_offbeat, count_beats) = count_beats_vs_music(dance, music);
+    let off = offbeats(&music.beats_s);
     SynthesisEval {
+        count_beat_f,
+        count_beat_f_offbeat,
+        count_beats,
+        offbeat_beat_alignment: beat_alignment(&dance.positions, joints, dance.frame_time_s, dance.start_s, &off, settings),
         beat_alignment: ba,
         random_beat_alignment: random_ba,
         original_beat_alignment: original_alignment(db, settings),
@@ -127,6 +142,32 @@ pub fn evaluate_synthesis(db: &MotionDatabase, music: &MusicAnalysis, plan: &Pla
         physical_foot_contact: physical_foot_contact(&dance.positions, joints, dance.frame_time_s, &roles),
         foot_skating_ratio: foot_skating_ratio(&dance.positions, joints, dance.frame_time_s, &roles, settings),
         distributions: distributions(db, dance, settings),
+    }
+}
+
+/// Beats moved half a beat later (the off-beats).
+pub fn offbeats(beats: &[f64]) -> Vec<f64> {
+    beats.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect()
+}
+
+/// Runs the motion beat detector on a dance and compares its beats with the music's beats and
+/// off-beats: (F on the beats, F on the off-beats, beats found).
+pub fn count_beats_vs_music(dance: &Dance, music: &MusicAnalysis) -> (f64, f64, usize) {
+    if !(music.tempo_bpm > 0.0) {
+        return (0.0, 0.0, 0);
+    }
+    let band = [music.tempo_bpm / std::f64::consts::SQRT_2, music.tempo_bpm * std::f64::consts::SQRT_2];
+    let dancer = crate::motion::beats::Dancer { skeleton: &dance.skeleton, positions: &dance.positions, frames: dance.frames, intensity: &[] };
+    match crate::motion::beats::detect(&[dancer], dance.frame_time_s, band, &Default::default()) {
+        Ok(r) => {
+            let est: Vec<f64> = r.beats_s.iter().map(|t| t + dance.start_s).collect();
+            let end = dance.start_s + dance.frames as f64 * dance.frame_time_s;
+            let inside = |v: &[f64]| v.iter().copied().filter(|&t| t >= dance.start_s && t < end).collect::<Vec<_>>();
+            let on = inside(&music.beats_s);
+            let off = inside(&offbeats(&music.beats_s));
+            (crate::rhythm::beat_f_measure(&on, &est, 0.07, 0.0), crate::rhythm::beat_f_measure(&off, &est, 0.07, 0.0), est.len())
+        }
+        Err(_) => (0.0, 0.0, 0),
     }
 }
 

@@ -1,0 +1,59 @@
+//! Shared helpers for the integration tests: the bundled data and databases built from it.
+
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use choreo::motion::database::{self, BuildInputs, MotionDatabase};
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn sample_motion() -> PathBuf {
+    root().join("data/motion/cmu-salsa-sample")
+}
+
+pub fn vibe_ace() -> PathBuf {
+    root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg")
+}
+
+pub fn caribbean() -> PathBuf {
+    root().join("data/music/hr-savino-caribbean.ogg")
+}
+
+/// `../shared` when it exists (the full data), for the larger checks.
+pub fn shared() -> Option<PathBuf> {
+    let p = root().join("../shared/data");
+    p.is_dir().then_some(p)
+}
+
+/// Builds a database from a motion folder into `dir` with default settings.
+pub fn build_db(motion: &Path, manifest: Option<&Path>, dir: &Path, independent: bool) -> MotionDatabase {
+    let (manifest, manifest_path) = database::resolve_manifest(motion, manifest).expect("manifest");
+    let inputs = BuildInputs {
+        motion_dir: motion.to_owned(),
+        manifest,
+        manifest_path,
+        settings: Default::default(),
+        features: Default::default(),
+        independent,
+    };
+    database::build_or_load(&inputs, &dir.join("test.choreodb")).expect("build").db
+}
+
+/// The bundled sample database (built once per test binary).
+pub fn sample_db() -> &'static MotionDatabase {
+    static DB: std::sync::OnceLock<MotionDatabase> = std::sync::OnceLock::new();
+    DB.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let db = build_db(&sample_motion(), None, dir.path(), false);
+        std::mem::forget(dir);
+        db
+    })
+}
+
+/// The analysis of a bundled track (no cache).
+pub fn analysis(path: &Path) -> choreo::music::MusicAnalysis {
+    choreo::music::analyze_file(path, &Default::default()).expect("analysis")
+}

@@ -1,0 +1,203 @@
+//! Synthesis on real data: Dijkstra against the exact dynamic programme, whole dances on the
+//! bundled (and, when present, all shipped) tracks, beat sync, continuity, BVH round trip, the
+//! editing loop.
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use choreo::synthesis::{self, edit::EditSession, SearchProblem, Slot, SynthesisSettings};
+use rand::{Rng, SeedableRng};
+
+#[test]
+fn dijkstra_and_the_dynamic_programme_agree() {
+    let db = common::sample_db();
+    let t = db.features();
+    let n = db.segments.len();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for case in 0..30 {
+        let k = rng.random_range(1..12);
+        let slots: Vec<Slot> = (0..k)
+            .map(|_| {
+                if rng.random_bool(0.2) {
+                    Slot::Fixed(rng.random_range(0..n))
+                } else {
+                    let m = rng.random_range(1..n.min(40));
+                    let mut c: Vec<usize> = (0..m).map(|_| rng.random_range(0..n)).collect();
+                    c.sort_unstable();
+                    c.dedup();
+                    Slot::Free(c)
+                }
+            })
+            .collect();
+        let rel = Some((0..k).map(|_| (0..n).map(|_| rng.random::<f64>()).collect()).collect());
+        let problem = SearchProblem {
+            tables: t,
+            slots,
+            rel,
+            rel_weight: if case % 3 == 0 { 0.5 } else { 0.0 },
+            s_seg_floor: 1e-3,
+            forbid_adjacent_repeat: case % 2 == 0,
+            graph_k: [0, 4, 48][case % 3],
+        };
+        let a = problem.dijkstra();
+        let b = problem.dynamic_programme();
+        match (a, b) {
+            (Some(a), Some(b)) => {
+                assert!((a.cost - b.cost).abs() < 1e-9 * b.cost.max(1.0), "case {case}: Dijkstra {} vs DP {}", a.cost, b.cost);
+                assert!((problem.path_cost(&a.segments) - a.cost).abs() < 1e-9 * a.cost.max(1.0));
+                assert!((problem.path_cost(&b.segments) - b.cost).abs() < 1e-9 * b.cost.max(1.0));
+            }
+            (None, None) => {}
+            (a, b) => panic!("case {case}: one solver found a path and the other did not: {a:?} {b:?}"),
+        }
+    }
+}
+
+#[test]
+fn the_pruned_graph_finds_the_full_graph_optimum_on_real_music() {
+    // The graph keeps each segment's 48 best successors; on the salsa sample the optimum is the
+    // same as with every edge kept.
+    let db = common::sample_db();
+    let music = common::analysis(&common::vibe_ace());
+    let pruned = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings::default()).unwrap();
+    let full = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { graph_k: 0, ..Default::default() }).unwrap();
+    assert!((pruned.total_cost - full.total_cost).abs() < 1e-9, "pruned {} vs full {}", pruned.total_cost, full.total_cost);
+}
+
+fn check_dance(db: &choreo::motion::MotionDatabase, music: &choreo::music::MusicAnalysis, name: &str) {
+    let n = db.segments.len();
+    let bars = music.bars.len();
+    // Fix three bars to arbitrary segments.
+    let mut fixed = BTreeMap::new();
+    for (i, bar) in [0, bars / 2, bars - 1].into_iter().enumerate() {
+        fixed.insert(bar, (17 + 31 * i) % n);
+    }
+    let settings = SynthesisSettings::default();
+    let (plan, dance) = synthesis::synthesize(db, music, &fixed, &settings).unwrap();
+    assert_eq!(plan.bars.len(), bars);
+    for (&bar, &seg) in &fixed {
+        assert_eq!(plan.bars[bar].segment, seg, "{name}: bar {bar} must hold segment {seg}");
+        assert!(plan.bars[bar].fixed);
+    }
+    // As long as the music's beat span (first bar start to last bar end), to the frame.
+    let span = music.bars.last().unwrap().end_s - music.bars[0].start_s;
+    assert_eq!(dance.frames, (span * settings.output_fps).round() as usize, "{name}");
+    assert!((dance.start_s - music.bars[0].start_s).abs() < 1e-9);
+    for b in &plan.bars[1..] {
+        let s = b.s_seg.expect("every junction reports its S_seg");
+        assert!((-1.0..=2.0 + 1e-6).contains(&s));
+    }
+    assert!(plan.mean_s_seg > plan.random_mean_s_seg, "{name}: synthesized {:.3} vs random {:.3}", plan.mean_s_seg, plan.random_mean_s_seg);
+    println!("{name:50} bars {bars:3}  mean S_seg {:.3}  random {:.3}", plan.mean_s_seg, plan.random_mean_s_seg);
+}
+
+#[test]
+fn whole_dances_on_the_bundled_tracks() {
+    let db = common::sample_db();
+    for path in [common::vibe_ace(), common::caribbean()] {
+        let music = common::analysis(&path);
+        check_dance(db, &music, &path.file_name().unwrap().to_string_lossy());
+    }
+}
+
+#[test]
+fn whole_dances_on_every_shipped_track_with_the_salsa_database() {
+    let Some(shared) = common::shared() else {
+        eprintln!("../shared is absent: skipping the full-data check");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let db = common::build_db(&shared.join("motion/cmu-salsa"), Some(&common::root().join("configs/datasets/cmu-salsa.toml")), dir.path(), false);
+    let mut tracks: Vec<_> = walk(&shared.join("music")).into_iter().filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("ogg") | Some("mp3"))).collect();
+    tracks.sort();
+    assert_eq!(tracks.len(), 8);
+    for t in tracks {
+        let music = common::analysis(&t);
+        check_dance(&db, &music, &t.strip_prefix(&shared).unwrap().display().to_string());
+    }
+}
+
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() { out.extend(walk(&p)) } else { out.push(p) }
+    }
+    out
+}
+
+#[test]
+fn beats_land_on_the_music_and_junctions_do_not_jump() {
+    let db = common::sample_db();
+    let music = common::analysis(&common::vibe_ace());
+    let settings = SynthesisSettings::default();
+    let metrics = choreo::metrics::MetricsSettings::default();
+    let (plan, dance) = synthesis::synthesize(db, &music, &BTreeMap::new(), &settings).unwrap();
+    let eval = choreo::metrics::evaluate::evaluate_synthesis(db, &music, &plan, &dance, &settings, &metrics);
+    let ba = &eval.beat_alignment;
+    let rnd = eval.random_beat_alignment.as_ref().unwrap();
+    let org = eval.original_beat_alignment.as_ref().unwrap();
+    println!("BAS (sigma {} s) music->motion / motion->music: synthesized {:.3} / {:.3}, random {:.3} / {:.3}, originals {:.3} / {:.3}", ba.sigma_s, ba.music_to_motion, ba.motion_to_music, rnd.music_to_motion, rnd.motion_to_music, org.music_to_motion, org.motion_to_music);
+    let off = &eval.offbeat_beat_alignment;
+    println!("BAS against the off-beats (control): {:.3} / {:.3}", off.music_to_motion, off.motion_to_music);
+    println!("count beats found again in the dance: F = {:.3} on the music's beats, {:.3} on its off-beats ({} beats)", eval.count_beat_f, eval.count_beat_f_offbeat, eval.count_beats);
+    // The dance's own counts, found again by the motion beat detector, fall on the music's beats
+    // rather than between them.
+    assert!(eval.count_beat_f > eval.count_beat_f_offbeat + 0.2, "on-beat F {} vs off-beat F {}", eval.count_beat_f, eval.count_beat_f_offbeat);
+    let c = &eval.continuity;
+    println!("continuity: p99 accel around junctions {:.1} m/s^2 vs inside {:.1}; max speed {:.2} vs {:.2} m/s", c.junction_p99_accel_m_s2, c.inside_p99_accel_m_s2, c.junction_max_speed_m_s, c.inside_max_speed_m_s);
+    assert!(c.junction_max_speed_m_s <= 1.25 * c.inside_max_speed_m_s, "a speed spike at a junction");
+    assert!(c.junction_p99_accel_m_s2 <= 2.0 * c.inside_p99_accel_m_s2, "an acceleration spike at junctions");
+}
+
+#[test]
+fn the_exported_bvh_reads_back_to_the_same_dance() {
+    let db = common::sample_db();
+    let music = common::analysis(&common::caribbean());
+    let (_, dance) = synthesis::synthesize(db, &music, &BTreeMap::new(), &SynthesisSettings::default()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("dance.bvh");
+    choreo::motion::bvh::write_bvh(&path, &dance.skeleton, dance.frame_time_s, &dance.channels).unwrap();
+    let back = choreo::motion::bvh::read_bvh(&path).unwrap();
+    assert_eq!(back.frames, dance.frames);
+    assert!((back.frame_time_s - dance.frame_time_s).abs() < 1e-9);
+    assert_eq!(back.skeleton.joints.len(), dance.skeleton.joints.len());
+    let p = choreo::motion::skeleton::forward_kinematics(&back.skeleton, &back.channels, back.frames, dance.unit_scale, dance.up_axis);
+    let worst = p.iter().zip(&dance.positions).map(|(a, b)| (*a - *b).length()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-4, "largest joint difference after the round trip: {worst} m");
+}
+
+#[test]
+fn the_editing_loop_keeps_fixed_bars() {
+    let db = common::sample_db();
+    let music = common::analysis(&common::vibe_ace());
+    let mut s = EditSession::new(db, &music, SynthesisSettings::default());
+    s.assign(4, 10).unwrap();
+    let first = s.resynthesize().unwrap().clone();
+    assert_eq!(first.bars[4].segment, 10);
+    // Fix what synthesis put on bar 9, change bar 4, re-synthesize: bar 9 stays, bar 4 changes.
+    s.fix(9).unwrap();
+    let kept = first.bars[9].segment;
+    s.change(4, 20).unwrap();
+    let second = s.resynthesize().unwrap().clone();
+    assert_eq!(second.bars[4].segment, 20);
+    assert_eq!(second.bars[9].segment, kept);
+    s.unfix(4).unwrap();
+    assert!(!s.fixed().contains_key(&4));
+    assert!(s.assign(10_000, 1).is_err());
+    assert!(s.assign(1, 1_000_000).is_err());
+}
+
+#[test]
+fn a_use_limit_is_respected() {
+    let db = common::sample_db();
+    let music = common::analysis(&common::vibe_ace());
+    let settings = SynthesisSettings { max_uses: 1, ..Default::default() };
+    let plan = synthesis::plan(db, &music, &BTreeMap::new(), &settings).unwrap();
+    let mut counts = BTreeMap::new();
+    for b in &plan.bars {
+        *counts.entry(b.segment).or_insert(0) += 1;
+    }
+    assert!(counts.values().all(|&c| c <= 1), "{counts:?}");
+}
