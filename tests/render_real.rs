@@ -1,0 +1,198 @@
+//! The headless renderer on CPU (lavapipe here and in CI): a known pose against a stored
+//! reference, the dancer framed on every frame of a whole take, the floor visible, and the
+//! outputs (MP4 with audio in sync, GIF, PNG frames, the candidate grid) checked from outside.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use choreo::render::{self, Clip, RenderSettings};
+
+fn take_clip(frames: std::ops::Range<usize>) -> Clip<'static> {
+    let db = common::sample_db();
+    let t = &db.takes[0];
+    let actor = render::take_actor(db, 0, frames.clone(), None);
+    Clip { actors: vec![actor], start_s: 0.0, duration_s: frames.len() as f64 * t.frame_time_s, bars_s: vec![], beats_s: vec![], title: None }
+}
+
+fn small() -> RenderSettings {
+    RenderSettings { width: 320, height: 180, fps: 30.0, overlay: false, ..Default::default() }
+}
+
+fn luminance(px: &[u8]) -> f64 {
+    0.299 * px[0] as f64 + 0.587 * px[1] as f64 + 0.114 * px[2] as f64
+}
+
+#[test]
+fn a_known_pose_matches_the_stored_reference() {
+    let clip = take_clip(300..301);
+    let s = small();
+    let (img, adapter) = render::render_still(&clip, 0, &s).expect("render");
+    let reference = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/render_reference.png");
+    if std::env::var_os("CHOREO_UPDATE_REFERENCE").is_some() {
+        std::fs::write(&reference, render::video::encode_png(&img, s.width, s.height).unwrap()).unwrap();
+    }
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&reference).expect("reference image")));
+    let mut reader = decoder.read_info().unwrap();
+    let mut want = vec![0u8; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut want).unwrap();
+    assert_eq!((info.width, info.height), (s.width, s.height));
+    // Tolerances, not bytes: adapters round and rasterize slightly differently.
+    let diffs: Vec<u32> = img.iter().zip(&want).enumerate().filter(|(i, _)| i % 4 != 3).map(|(_, (a, b))| (*a as i32 - *b as i32).unsigned_abs()).collect();
+    let mean = diffs.iter().sum::<u32>() as f64 / diffs.len() as f64;
+    let mut sorted = diffs.clone();
+    sorted.sort_unstable();
+    let p99 = sorted[sorted.len() * 99 / 100];
+    println!("rendered on {adapter}: mean channel difference {mean:.2}, 99th percentile {p99}");
+    assert!(mean < 2.0 && p99 < 48, "the frame differs from the reference: mean {mean:.2}, p99 {p99}");
+}
+
+#[test]
+fn the_dancer_stays_in_frame_on_every_frame_of_a_whole_take() {
+    let db = common::sample_db();
+    for take in [0usize, 3] {
+        let frames = db.takes[take].frames;
+        let actor = render::take_actor(db, take, 0..frames, None);
+        let ft = db.takes[take].frame_time_s;
+        for (w, h) in [(640u32, 360u32), (360, 640)] {
+            for camera in [render::CameraMode::Follow, render::CameraMode::Fixed] {
+                let out_frames = (frames as f64 * ft * 30.0).round() as usize;
+                let prepared = render::scene::prepare(std::slice::from_ref(&actor), 30.0, out_frames);
+                let path = render::scene::camera_path(&prepared, w as f32 / h as f32, camera);
+                let a = &prepared[0];
+                let mut min_height = f32::INFINITY;
+                for f in 0..out_frames {
+                    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                    for j in (0..a.points).filter(|&j| !a.hidden[j]) {
+                        let p = a.positions[f * a.points + j];
+                        let (x, y) = render::scene::project(&path, f, p, [0, 0, w, h]).expect("in front of the camera");
+                        assert!(x >= 0.0 && x <= w as f32 && y >= 0.0 && y <= h as f32, "take {take} {w}x{h} {camera:?}: point {j} at ({x:.0}, {y:.0}) leaves the frame at frame {f}");
+                        lo = lo.min(y);
+                        hi = hi.max(y);
+                    }
+                    min_height = min_height.min((hi - lo) / h as f32);
+                }
+                // Large, too: in follow mode the dancer spans a good part of the frame height.
+                if camera == render::CameraMode::Follow && h < w {
+                    assert!(min_height > 0.35, "take {take}: the dancer is small ({:.0}% of the height)", 100.0 * min_height);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_floor_is_visible_below_the_dancer() {
+    let clip = take_clip(100..101);
+    let s = small();
+    let (img, _) = render::render_still(&clip, 0, &s).expect("render");
+    let (w, h) = (s.width as usize, s.height as usize);
+    // Bottom tenth of the image: floor tones with grid lines (light, but not flat).
+    let rows: Vec<f64> = (h * 9 / 10..h).flat_map(|y| (0..w).map(move |x| (y, x))).map(|(y, x)| luminance(&img[(y * w + x) * 4..])).collect();
+    let mean = rows.iter().sum::<f64>() / rows.len() as f64;
+    let sd = (rows.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / rows.len() as f64).sqrt();
+    println!("floor rows: mean luminance {mean:.1}, sd {sd:.1}");
+    assert!(mean > 120.0 && mean < 240.0, "the floor is not where it should be (mean {mean:.1})");
+    assert!(sd > 4.0, "no grid visible on the floor (sd {sd:.1})");
+    // And the dancer is there: a blue-ish figure in the middle third.
+    let blue = (0..h).flat_map(|y| (w / 3..2 * w / 3).map(move |x| (y, x))).filter(|&(y, x)| {
+        let p = &img[(y * w + x) * 4..];
+        p[2] as i32 > p[0] as i32 + 40
+    }).count();
+    assert!(blue > 200, "no dancer pixels found ({blue})");
+}
+
+fn ffprobe(path: &Path, args: &[&str]) -> String {
+    let out = Command::new("ffprobe").args(["-v", "error"]).args(args).arg(path).output().expect("ffprobe (install ffmpeg)");
+    assert!(out.status.success(), "ffprobe failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+#[test]
+fn the_mp4_is_in_sync_with_its_music() {
+    let db = common::sample_db();
+    let music_path = common::vibe_ace();
+    let music = common::analysis(&music_path);
+    // Two bars of a dance starting at bar 3 of the song (not at 0: the audio must be cut there).
+    let seg = 5;
+    let placements: Vec<_> = (3..5).map(|b| choreo::synthesis::assemble::Placement { segment: seg + b, bar_beats_s: music.bars[b].beats_s.clone() }).collect();
+    let dance = choreo::synthesis::assemble::assemble(db, &placements, 60.0, 0.2).unwrap();
+    let clip = render::dance_clip(&dance, &music, Some("sync test".into()));
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("clip.mp4");
+    let s = RenderSettings { fps: 25.0, ..small() };
+    let report = render::render_clip(&clip, Some(&music_path), &out, &s).expect("render");
+    let length = dance.frames as f64 * dance.frame_time_s;
+    assert_eq!(report.frames, (length * 25.0).round() as usize);
+    let v = ffprobe(&out, &["-select_streams", "v:0", "-show_entries", "stream=codec_name,pix_fmt,r_frame_rate,nb_frames,duration", "-of", "default=nw=1"]);
+    let a = ffprobe(&out, &["-select_streams", "a:0", "-show_entries", "stream=codec_name,duration", "-of", "default=nw=1"]);
+    println!("video: {v}\naudio: {a}");
+    let field = |s: &str, k: &str| s.lines().find_map(|l| l.strip_prefix(&format!("{k}="))).unwrap_or_else(|| panic!("no {k} in {s}")).to_string();
+    assert_eq!(field(&v, "codec_name"), "h264");
+    assert_eq!(field(&v, "pix_fmt"), "yuv420p");
+    assert_eq!(field(&v, "r_frame_rate"), "25/1");
+    assert_eq!(field(&v, "nb_frames").parse::<usize>().unwrap(), report.frames);
+    let vd: f64 = field(&v, "duration").parse().unwrap();
+    assert!((vd - length).abs() <= 1.0 / 25.0 + 1e-6, "video {vd} s vs dance {length} s");
+    assert_eq!(field(&a, "codec_name"), "aac");
+    let ad: f64 = field(&a, "duration").parse().unwrap();
+    assert!((ad - vd).abs() <= 1.0 / 25.0 + 0.03, "audio {ad} s vs video {vd} s");
+}
+
+#[test]
+fn gif_and_png_outputs() {
+    let clip = take_clip(0..60);
+    let s = RenderSettings { fps: 15.0, ..small() };
+    let dir = tempfile::tempdir().unwrap();
+    let gif_path = dir.path().join("take.gif");
+    let r = render::render_clip(&clip, None, &gif_path, &s).unwrap();
+    assert_eq!(r.frames, 15);
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::Indexed);
+    let mut d = opts.read_info(std::fs::File::open(&gif_path).unwrap()).unwrap();
+    let mut n = 0;
+    let mut cs = 0u32;
+    while let Some(f) = d.read_next_frame().unwrap() {
+        n += 1;
+        cs += f.delay as u32;
+    }
+    assert_eq!(n, 15);
+    assert_eq!(cs, 100, "15 frames at 15 fps last one second");
+    let png_dir = dir.path().join("frames");
+    let r = render::render_clip(&clip, None, &png_dir, &s).unwrap();
+    let files = std::fs::read_dir(&png_dir).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png")).count();
+    assert_eq!(files, r.frames);
+}
+
+#[test]
+fn the_candidate_grid_renders_six_labelled_cells() {
+    let db = common::sample_db();
+    let music_path = common::vibe_ace();
+    let music = common::analysis(&music_path);
+    let bar = &music.bars[6];
+    let dances: Vec<_> = (0..6).map(|i| choreo::synthesis::assemble::assemble(db, &[choreo::synthesis::assemble::Placement { segment: 3 + 11 * i, bar_beats_s: bar.beats_s.clone() }], 60.0, 0.0).unwrap()).collect();
+    let clips: Vec<(Clip, String)> = dances.iter().enumerate().map(|(i, d)| (render::dance_clip(d, &music, None), format!("candidate {}", i + 1))).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("grid.mp4");
+    let s = RenderSettings { width: 480, height: 270, ..small() };
+    let r = render::render_grid(&clips, Some(&music_path), &out, &s).unwrap();
+    assert_eq!(r.frames, ((bar.end_s - bar.start_s) * 30.0).round() as usize);
+    let v = ffprobe(&out, &["-select_streams", "v:0", "-show_entries", "stream=width,height", "-of", "csv=p=0"]);
+    assert_eq!(v, "480,270");
+    // Each cell shows a dancer: render one frame of the grid to PNG and look for figure pixels.
+    let frames_dir = dir.path().join("grid_frames");
+    render::render_grid(&clips, None, &frames_dir, &s).unwrap();
+    let f = std::fs::File::open(frames_dir.join("frame_00010.png")).unwrap();
+    let mut reader = png::Decoder::new(std::io::BufReader::new(f)).read_info().unwrap();
+    let mut img = vec![0u8; reader.output_buffer_size()];
+    reader.next_frame(&mut img).unwrap();
+    for cell in 0..6u32 {
+        let (cx, cy) = (cell % 3 * 160, cell / 3 * 135);
+        let blue = (cy..cy + 135).flat_map(|y| (cx..cx + 160).map(move |x| (y, x))).filter(|&(y, x)| {
+            let p = &img[((y * 480 + x) * 4) as usize..];
+            p[2] as i32 > p[0] as i32 + 40
+        }).count();
+        assert!(blue > 50, "cell {cell} shows no dancer ({blue} pixels)");
+    }
+}
