@@ -5,9 +5,11 @@
 //! segment b in slot k+1 costs `1 / max(S_seg(a -> b), eps)` (plus `w (1 - rel(q_{k+1}, b))`
 //! when music fit is weighted in). Edges leave each node towards its `graph_k` best successors
 //! (by S_seg), and always towards fixed nodes, so the graph stays small on large databases;
-//! `graph_k = 0` keeps every edge. Dijkstra (petgraph's A* with a zero heuristic, on a
-//! compressed-sparse-row graph) finds the path; an exact dynamic programme over the same layers
-//! and edges is the test oracle, and the two agree on cost.
+//! `graph_k = 0` keeps every edge; on a sparse (top-k) connectivity table the stored successors
+//! are used directly. Dijkstra (petgraph's A* with a zero heuristic, on a compressed-sparse-row
+//! graph) finds the path; an exact dynamic programme over the same layers and edges is the test
+//! oracle, and the two agree on cost. Graphs too large to materialise (over
+//! [`MAX_DIJKSTRA_EDGES`]) are solved by that DP, which on a layered DAG is the same optimum.
 //!
 //! Forbidding the same segment in adjacent slots removes edges, which keeps the search exact. A
 //! limit on how often one segment is used anywhere makes the problem path-dependent (a
@@ -19,6 +21,10 @@ use petgraph::csr::Csr;
 use serde::{Deserialize, Serialize};
 
 use crate::features::FeatureTables;
+
+/// Graphs with more edges than this are solved by the layer DP instead of materialising them
+/// for Dijkstra (about 24 bytes an edge).
+pub const MAX_DIJKSTRA_EDGES: usize = 20_000_000;
 
 /// One slot of the dance (one music bar).
 #[derive(Clone, Debug, PartialEq)]
@@ -72,36 +78,48 @@ impl SearchProblem<'_> {
         c
     }
 
-    /// The edges from slot k to slot k+1 as (index in slot k, index in slot k+1, cost).
-    fn layer_edges(&self, k: usize) -> Vec<(usize, usize, f64)> {
+    /// The edges from slot k to slot k+1 as (index in slot k, index in slot k+1, cost), grouped
+    /// by source and sorted by target index within each source (CSR order).
+    fn layer_edges(&self, k: usize) -> Vec<(u32, u32, f64)> {
         let from = self.candidates(k);
         let to = self.candidates(k + 1);
         let to_fixed = matches!(self.slots[k + 1], Slot::Fixed(_));
-        let mut pos = std::collections::HashMap::with_capacity(to.len());
+        let n_all = self.tables.connectivity.len();
+        // Segment id -> index in the next slot (u32::MAX when absent).
+        let mut pos = vec![u32::MAX; n_all];
         for (j, &b) in to.iter().enumerate() {
-            pos.insert(b, j);
+            pos[b] = j as u32;
         }
-        let mut edges = Vec::new();
+        let sparse = !self.tables.connectivity.is_dense();
+        let mut edges = Vec::with_capacity(from.len() * self.graph_k.max(1).min(to.len()));
+        let mut row: Vec<(u32, f64)> = Vec::new();
         for (i, &a) in from.iter().enumerate() {
-            let mut add = |j: usize, b: usize| {
-                if !(self.forbid_adjacent_repeat && a == b) {
-                    edges.push((i, j, self.edge_cost(Some(a), k + 1, b)));
-                }
-            };
+            row.clear();
             if self.graph_k == 0 || to_fixed || to.len() <= self.graph_k {
-                for (j, &b) in to.iter().enumerate() {
-                    add(j, b);
+                row.extend(to.iter().enumerate().map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
+            } else if sparse {
+                // The stored top-k successors, best first: keep those allowed in the next slot.
+                for (b, v) in self.tables.connectivity.row(a) {
+                    if pos[b] != u32::MAX {
+                        row.push((pos[b], v as f64));
+                        if row.len() == self.graph_k {
+                            break;
+                        }
+                    }
                 }
             } else {
                 // The graph_k best successors of a among the slot's candidates, by S_seg.
-                let mut best: Vec<(usize, f64)> = to.iter().enumerate().map(|(j, &b)| (j, self.tables.s_seg(a, b))).collect();
-                let kk = self.graph_k.min(best.len());
-                let cmp = |x: &(usize, f64), y: &(usize, f64)| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0));
-                best.select_nth_unstable_by(kk - 1, cmp);
-                best.truncate(kk);
-                best.sort_by(cmp);
-                for (j, _) in best {
-                    add(j, to[j]);
+                row.extend(to.iter().enumerate().map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
+                let kk = self.graph_k.min(row.len());
+                let cmp = |x: &(u32, f64), y: &(u32, f64)| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0));
+                row.select_nth_unstable_by(kk - 1, cmp);
+                row.truncate(kk);
+            }
+            row.sort_by_key(|e| e.0);
+            for &(j, _) in &row {
+                let b = to[j as usize];
+                if !(self.forbid_adjacent_repeat && a == b) {
+                    edges.push((i as u32, j, self.edge_cost(Some(a), k + 1, b)));
                 }
             }
         }
@@ -120,35 +138,42 @@ impl SearchProblem<'_> {
         off
     }
 
-    /// All edges of the graph, for both solvers.
-    fn all_edges(&self) -> Vec<Vec<(usize, usize, f64)>> {
-        use rayon::prelude::*;
-        (0..self.slots.len().saturating_sub(1)).into_par_iter().map(|k| self.layer_edges(k)).collect()
+    /// Number of edges the graph would have (for choosing a solver).
+    pub fn edge_estimate(&self) -> usize {
+        (0..self.slots.len().saturating_sub(1))
+            .map(|k| {
+                let (a, b) = (self.candidates(k).len(), self.candidates(k + 1).len());
+                a * if self.graph_k == 0 { b } else { b.min(self.graph_k) }
+            })
+            .sum()
     }
 
-    /// Dijkstra over the layered graph (petgraph). None if no path exists.
+    /// Dijkstra over the layered graph (petgraph's A* with a zero heuristic on a CSR graph).
+    /// None if no path exists.
     pub fn dijkstra(&self) -> Option<Path> {
+        use rayon::prelude::*;
         let k_slots = self.slots.len();
         if k_slots == 0 {
             return Some(Path { segments: vec![], cost: 0.0 });
         }
         let off = self.offsets();
         let sink = off[k_slots];
-        let layers = self.all_edges();
-        let mut edges: Vec<(u32, u32, f64)> = Vec::new();
+        let layers: Vec<Vec<(u32, u32, f64)>> = (0..k_slots.saturating_sub(1)).into_par_iter().map(|k| self.layer_edges(k)).collect();
+        let total = self.candidates(0).len() + layers.iter().map(Vec::len).sum::<usize>() + self.candidates(k_slots - 1).len();
+        let mut edges: Vec<(u32, u32, f64)> = Vec::with_capacity(total);
         for (j, &b) in self.candidates(0).iter().enumerate() {
             edges.push((0, (off[0] + j) as u32, self.edge_cost(None, 0, b)));
         }
+        // Layers are in node order and each source's edges are sorted: CSR order as generated.
         for (k, layer) in layers.iter().enumerate() {
-            for &(i, j, c) in layer {
-                edges.push(((off[k] + i) as u32, (off[k + 1] + j) as u32, c));
-            }
+            edges.extend(layer.iter().map(|&(i, j, c)| ((off[k] + i as usize) as u32, (off[k + 1] + j as usize) as u32, c)));
         }
         for i in 0..self.candidates(k_slots - 1).len() {
             edges.push(((off[k_slots - 1] + i) as u32, sink as u32, 0.0));
         }
-        edges.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+        drop(layers);
         let graph: Csr<(), f64, petgraph::Directed, u32> = Csr::from_sorted_edges(&edges).ok()?;
+        drop(edges);
         let (cost, nodes) = petgraph::algo::astar(&graph, 0u32, |n| n as usize == sink, |e| *e.weight(), |_| 0.0)?;
         let mut segments = Vec::with_capacity(k_slots);
         for &n in &nodes[1..nodes.len() - 1] {
@@ -159,22 +184,24 @@ impl SearchProblem<'_> {
         Some(Path { segments, cost })
     }
 
-    /// The exact dynamic programme over the same layers and edges (the oracle).
+    /// The exact dynamic programme over the same layers and edges (the oracle), one layer at a
+    /// time (memory: one back-pointer per node).
     pub fn dynamic_programme(&self) -> Option<Path> {
         let k_slots = self.slots.len();
         if k_slots == 0 {
             return Some(Path { segments: vec![], cost: 0.0 });
         }
-        let layers = self.all_edges();
         let mut best: Vec<f64> = self.candidates(0).iter().map(|&b| self.edge_cost(None, 0, b)).collect();
-        let mut back: Vec<Vec<usize>> = Vec::with_capacity(k_slots);
-        back.push(vec![usize::MAX; best.len()]);
-        for (k, layer) in layers.iter().enumerate() {
+        let mut back: Vec<Vec<u32>> = Vec::with_capacity(k_slots);
+        back.push(vec![u32::MAX; best.len()]);
+        for k in 0..k_slots - 1 {
+            let layer = self.layer_edges(k);
             let n_next = self.candidates(k + 1).len();
             let mut next = vec![f64::INFINITY; n_next];
-            let mut bk = vec![usize::MAX; n_next];
-            for &(i, j, c) in layer {
-                let v = best[i] + c;
+            let mut bk = vec![u32::MAX; n_next];
+            for &(i, j, c) in &layer {
+                let v = best[i as usize] + c;
+                let j = j as usize;
                 if v < next[j] || (v == next[j] && i < bk[j]) {
                     next[j] = v;
                     bk[j] = i;
@@ -188,14 +215,22 @@ impl SearchProblem<'_> {
         for k in (0..k_slots).rev() {
             idx[k] = j;
             if k > 0 {
-                j = back[k][j];
-                if j == usize::MAX {
+                let b = back[k][j];
+                if b == u32::MAX {
                     return None;
                 }
+                j = b as usize;
             }
         }
         let segments = idx.iter().enumerate().map(|(k, &i)| self.candidates(k)[i]).collect();
         Some(Path { segments, cost })
+    }
+
+    /// Dijkstra where the graph fits comfortably in memory; beyond `MAX_DIJKSTRA_EDGES` the
+    /// exact layer DP over the same graph (on a layered DAG both find the same optimum, which
+    /// the tests check).
+    pub fn shortest_path(&self) -> Option<Path> {
+        if self.edge_estimate() <= MAX_DIJKSTRA_EDGES { self.dijkstra() } else { self.dynamic_programme() }
     }
 
     /// The cost of a given sequence under this problem's edge costs.
@@ -213,7 +248,7 @@ impl SearchProblem<'_> {
 pub fn solve(problem: &SearchProblem, max_uses: usize) -> Option<Path> {
     let mut p = problem.clone();
     loop {
-        let path = p.dijkstra()?;
+        let path = p.shortest_path()?;
         if max_uses == 0 {
             return Some(path);
         }
