@@ -53,6 +53,8 @@ fn check_passes_against_itself_and_fails_against_a_better_baseline() {
     // junction S_seg falls by far more than its tolerance (0.05).
     let worse = write_config(tmp.path(), "worse", "rel_weight = 5.0");
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    // Through the binary: `choreo run CONFIG` once failed because its positional shared clap's
+    // id `config` with the global `--config` option.
     for (cfg, out) in [(&good, &a), (&worse, &b)] {
         let o = choreo(&["run", cfg.to_str().unwrap(), "--out", out.to_str().unwrap(), "--threads", "2"]);
         assert!(o.status.success(), "choreo run failed: {}", String::from_utf8_lossy(&o.stderr));

@@ -49,16 +49,7 @@ pub enum DbCommand {
     },
 }
 
-/// The default database path for a motion folder.
-pub fn default_db_path(cache_dir: &Path, motion: &Path, independent: bool) -> PathBuf {
-    let name = motion
-        .canonicalize()
-        .ok()
-        .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
-        .unwrap_or_else(|| "motion".into());
-    let suffix = if independent { "-independent" } else { "" };
-    cache_dir.join("db").join(format!("{name}{suffix}.choreodb"))
-}
+pub use crate::motion::database::default_db_path;
 
 #[derive(Serialize)]
 struct FileRow {

@@ -12,7 +12,9 @@ use crate::experiment::{self, ExperimentConfig, RunOptions, Shard};
 #[derive(Debug, Args)]
 pub struct RunArgs {
     /// The experiment config (TOML, see `configs/quickstart.toml`).
-    pub config: PathBuf,
+    // Not named `config`: that id belongs to the global `--config`, and clap would merge them.
+    #[arg(value_name = "CONFIG")]
+    pub experiment: PathBuf,
     /// Output folder. Default: `reports/<experiment name>/`.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -29,7 +31,7 @@ pub fn run(args: RunArgs, global: &GlobalArgs) -> Result<ExitCode> {
     if let Some(c) = &global.config {
         anyhow::bail!("`choreo run` takes the experiment config as its argument; --config {} does not apply (put stage settings into the experiment config)", c.display());
     }
-    let mut config = ExperimentConfig::load(&args.config)?;
+    let mut config = ExperimentConfig::load(&args.experiment)?;
     if let Some(dir) = &global.cache_dir {
         config.paths.cache_dir = dir.clone();
     }

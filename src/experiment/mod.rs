@@ -76,10 +76,7 @@ pub fn selected_for_render(config: &ExperimentConfig, spec: &RunSpec) -> bool {
 
 /// The default database path for the experiment's motion folder (as `choreo db build` uses).
 pub fn db_path(config: &ExperimentConfig) -> PathBuf {
-    let motion = &config.experiment.motion;
-    let name = motion.canonicalize().ok().and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).unwrap_or_else(|| "motion".into());
-    let suffix = if config.experiment.independent { "-independent" } else { "" };
-    config.paths.cache_dir.join("db").join(format!("{name}{suffix}.choreodb"))
+    crate::motion::database::default_db_path(&config.paths.cache_dir, &config.experiment.motion, config.experiment.independent)
 }
 
 fn timed<T>(timings: &mut BTreeMap<String, f64>, name: &str, f: impl FnOnce() -> T) -> T {
@@ -174,7 +171,8 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
 
     // The grid, this shard, and what is left to do.
     let all = grid::grid(config);
-    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out };
+    let reference = timed(&mut timings, "metrics_reference", || crate::metrics::evaluate::Reference::of(&db, &config.metrics));
+    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out, reference: &reference };
     let in_shard: Vec<&RunSpec> = all.iter().filter(|r| options.shard.contains(r.index)).collect();
     let mut pending = Vec::new();
     let (mut skipped_done, mut skipped_music) = (0, 0);

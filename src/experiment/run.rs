@@ -24,6 +24,8 @@ pub struct Shared<'a> {
     pub music: &'a BTreeMap<std::path::PathBuf, MusicAnalysis>,
     /// The experiment folder.
     pub out: &'a Path,
+    /// What dances are measured against (computed once for the database).
+    pub reference: &'a crate::metrics::evaluate::Reference,
 }
 
 /// Everything one run computed, before it is written.
@@ -163,7 +165,7 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
 
     // 3. Measure it.
     let t0 = Instant::now();
-    let eval = crate::metrics::evaluate::evaluate_synthesis(db, music, &plan, &dance, &synth, &config.metrics);
+    let eval = crate::metrics::evaluate::evaluate_synthesis_with(db, shared.reference, music, &plan, &dance, &synth, &config.metrics);
     timings.insert("metrics".to_string(), t0.elapsed().as_secs_f64());
 
     // 4. Render it (a failure is recorded, never fatal).

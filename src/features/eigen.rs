@@ -5,6 +5,8 @@
 //! eigenvalue (descending), each eigenvector's sign fixed so that its largest-magnitude
 //! component is positive; the top k kept. `Sim(a,b) = sum_i w_i |<u_i(a), u_i(b)>|` with w_i the
 //! database mean of `lambda_i / sum(lambda)`, renormalised over the top k; `D = sqrt(2 - 2 Sim)`.
+//! One refinement over the stand-in's plain formula: eigenvectors of nearly tied eigenvalues
+//! are compared as the subspace they span (see [`EigenTable::sim`]).
 
 use glam::Vec3;
 use nalgebra::DMatrix;
@@ -14,6 +16,10 @@ use serde::{Deserialize, Serialize};
 use super::body::BodyFrames;
 use crate::motion::MotionDatabase;
 use crate::util::pod::PodVec;
+
+/// Eigenvalues closer than this ratio count as tied (their eigenvectors are compared as a
+/// subspace).
+pub const TIE_RATIO: f32 = 1.1;
 
 /// The eigen features of every segment.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -174,12 +180,41 @@ impl EigenTable {
         &self.vectors[o..o + self.dim]
     }
 
-    /// Sim(a, b) in [0, 1].
+    /// Whether eigenvalues i and i+1 of segment s nearly tie (ratio below [`TIE_RATIO`]).
+    fn tied(&self, s: usize, i: usize) -> bool {
+        let (hi, lo) = (self.values[s * self.k + i], self.values[s * self.k + i + 1]);
+        lo > 0.0 && hi < TIE_RATIO * lo
+    }
+
+    fn dot(&self, a: usize, i: usize, b: usize, j: usize) -> f32 {
+        self.vector(a, i).iter().zip(self.vector(b, j)).map(|(x, y)| x * y).sum()
+    }
+
+    /// Sim(a, b) in [0, 1]: `sum_i w_i |<u_i(a), u_i(b)>|`.
+    ///
+    /// Where eigenvalues nearly tie (in either segment), their eigenvectors are not defined one
+    /// by one, only the plane (or space) they span: a 1% change of the motion can turn them
+    /// by 20 degrees within it. For such a group the term of each i is the length of `u_i`'s
+    /// projection onto the other segment's group subspace, averaged both ways. It equals the
+    /// plain term when nothing ties, is never smaller, and keeps Sim(a, a) = 1 and symmetry.
     pub fn sim(&self, a: usize, b: usize) -> f64 {
         let mut s = 0.0;
-        for i in 0..self.k {
-            let dot: f32 = self.vector(a, i).iter().zip(self.vector(b, i)).map(|(x, y)| x * y).sum();
-            s += self.weights[i] * (dot.abs() as f64).min(1.0);
+        let mut i = 0;
+        while i < self.k {
+            let mut end = i + 1;
+            while end < self.k && (self.tied(a, end - 1) || self.tied(b, end - 1)) {
+                end += 1;
+            }
+            if end == i + 1 {
+                s += self.weights[i] * (self.dot(a, i, b, i).abs() as f64).min(1.0);
+            } else {
+                for g in i..end {
+                    let ab: f64 = (i..end).map(|h| (self.dot(a, g, b, h) as f64).powi(2)).sum::<f64>().sqrt();
+                    let ba: f64 = (i..end).map(|h| (self.dot(b, g, a, h) as f64).powi(2)).sum::<f64>().sqrt();
+                    s += self.weights[g] * (0.5 * (ab + ba)).min(1.0);
+                }
+            }
+            i = end;
         }
         s.clamp(0.0, 1.0)
     }

@@ -82,32 +82,61 @@ pub fn clip_features(positions: &[glam::Vec3], joints: usize, frame_time_s: f64,
     (kin, geo)
 }
 
-/// FID and Div of a dance's clips against clips of the database's takes (same skeleton).
-pub fn distributions(db: &MotionDatabase, dance: &Dance, settings: &MetricsSettings) -> Option<DistributionScores> {
+/// What a dance is compared with, computed once per database: the takes' own beat alignment
+/// and the clip features of the takes of each skeleton.
+pub struct Reference {
+    pub original_alignment: Option<BeatAlignment>,
+    /// Per skeleton: kinetic and geometric features of the takes' clips.
+    pub clips: Vec<(Vec<Vec<f32>>, Vec<Vec<f32>>)>,
+    pub takes: usize,
+    pub name: String,
+}
+
+impl Reference {
+    pub fn of(db: &MotionDatabase, settings: &MetricsSettings) -> Reference {
+        let clips = (0..db.skeletons.len())
+            .map(|k| {
+                let roles = BodyRoles::find(&db.skeletons[k], &settings.roles);
+                let mut rk = Vec::new();
+                let mut rg = Vec::new();
+                for t in db.takes.iter().filter(|t| t.skeleton == k) {
+                    let (kf, gf) = clip_features(&t.positions, t.joints(), t.frame_time_s, settings.clip_s, &roles);
+                    rk.extend(kf);
+                    rg.extend(gf);
+                }
+                (rk, rg)
+            })
+            .collect();
+        Reference { original_alignment: original_alignment(db, settings), clips, takes: db.takes.len(), name: db.name.clone() }
+    }
+}
+
+/// FID and Div of a dance's clips against the reference clips of its skeleton.
+pub fn distributions(db: &MotionDatabase, reference: &Reference, dance: &Dance, settings: &MetricsSettings) -> Option<DistributionScores> {
+    let skel = db.skeletons.iter().position(|s| *s == dance.skeleton)?;
     let roles = BodyRoles::find(&dance.skeleton, &settings.roles);
     let joints = dance.skeleton.num_joints();
     let (kin, geo) = clip_features(&dance.positions, joints, dance.frame_time_s, settings.clip_s, &roles);
-    let mut rk = Vec::new();
-    let mut rg = Vec::new();
-    for t in db.takes.iter().filter(|t| db.skeletons[t.skeleton] == dance.skeleton) {
-        let (k, g) = clip_features(&t.positions, t.joints(), t.frame_time_s, settings.clip_s, &roles);
-        rk.extend(k);
-        rg.extend(g);
-    }
+    let (rk, rg) = &reference.clips[skel];
     if kin.is_empty() || rk.len() < 2 {
         return None;
     }
     Some(DistributionScores {
         clip_s: settings.clip_s,
         fps: 1.0 / dance.frame_time_s,
-        reference: format!("{} takes of {} ({} clips)", db.takes.len(), db.name, rk.len()),
-        kinetic: fid::score(&kin, &rk),
-        geometric: if geo.is_empty() { None } else { fid::score(&geo, &rg) },
+        reference: format!("{} takes of {} ({} clips)", reference.takes, reference.name, rk.len()),
+        kinetic: fid::score(&kin, rk),
+        geometric: if geo.is_empty() { None } else { fid::score(&geo, rg) },
     })
 }
 
 /// Measures a synthesized dance.
 pub fn evaluate_synthesis(db: &MotionDatabase, music: &MusicAnalysis, plan: &Plan, dance: &Dance, synth: &SynthesisSettings, settings: &MetricsSettings) -> SynthesisEval {
+    evaluate_synthesis_with(db, &Reference::of(db, settings), music, plan, dance, synth, settings)
+}
+
+/// [`evaluate_synthesis`] with the database's reference computed beforehand (for sweeps).
+pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music: &MusicAnalysis, plan: &Plan, dance: &Dance, synth: &SynthesisSettings, settings: &MetricsSettings) -> SynthesisEval {
     let joints = dance.skeleton.num_joints();
     let ba = beat_alignment(&dance.positions, joints, dance.frame_time_s, dance.start_s, &music.beats_s, settings);
     // Random sequences over the same bars, assembled the same way.
@@ -137,11 +166,11 @@ pub fn evaluate_synthesis(db: &MotionDatabase, music: &MusicAnalysis, plan: &Pla
         offbeat_beat_alignment: beat_alignment(&dance.positions, joints, dance.frame_time_s, dance.start_s, &off, settings),
         beat_alignment: ba,
         random_beat_alignment: random_ba,
-        original_beat_alignment: original_alignment(db, settings),
+        original_beat_alignment: reference.original_alignment.clone(),
         continuity: continuity(&dance.positions, joints, dance.frame_time_s, &dance.junction_frames, window),
         physical_foot_contact: physical_foot_contact(&dance.positions, joints, dance.frame_time_s, &roles),
         foot_skating_ratio: foot_skating_ratio(&dance.positions, joints, dance.frame_time_s, &roles, settings),
-        distributions: distributions(db, dance, settings),
+        distributions: distributions(db, reference, dance, settings),
     }
 }
 

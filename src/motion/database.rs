@@ -208,6 +208,18 @@ pub fn list_bvh_files(dir: &Path) -> Result<Vec<(PathBuf, String)>, DatabaseErro
     Ok(out)
 }
 
+/// The default database file for a motion folder: `<cache_dir>/db/<folder name>.choreodb`
+/// (`-independent` added when partners are ignored).
+pub fn default_db_path(cache_dir: &Path, motion: &Path, independent: bool) -> PathBuf {
+    let name = motion
+        .canonicalize()
+        .ok()
+        .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+        .unwrap_or_else(|| "motion".into());
+    let suffix = if independent { "-independent" } else { "" };
+    cache_dir.join("db").join(format!("{name}{suffix}.choreodb"))
+}
+
 /// Inputs to a database build.
 #[derive(Clone, Debug)]
 pub struct BuildInputs {

@@ -66,7 +66,11 @@ pub struct MusicAnalysis {
     pub source_rate_hz: u32,
     pub source_channels: usize,
     pub truncated: bool,
+    /// The tempo of the tracked beats: `60 (n - 1) / (last - first)` over n beats (at least 8),
+    /// free of the lag grid's quantisation (about 2.5% at 140 BPM).
     pub tempo_bpm: f64,
+    /// The tempo the beat tracker was given: librosa's integer-lag estimate.
+    pub tempo_lag_bpm: f64,
     pub beats_s: Vec<f64>,
     /// Index of the first beat of the first bar.
     pub downbeat_phase: usize,
@@ -108,7 +112,7 @@ pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: Str
     let frames = features::frame_features(y, rate);
     let frame_rate = rate as f64 / features::HOP as f64;
     let onset: Vec<f64> = frames.onset.iter().map(|&v| v as f64).collect();
-    let (tempo_bpm, beat_frames) = if onset.iter().any(|&v| v > 0.0) {
+    let (tempo_lag_bpm, beat_frames) = if onset.iter().any(|&v| v > 0.0) {
         let est = rhythm::estimate_tempo(&onset, frame_rate, &settings.tempo, None);
         let beats = rhythm::track_beats(&onset, frame_rate, est.bpm, &settings.beats);
         (est.bpm, beats)
@@ -116,6 +120,7 @@ pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: Str
         (0.0, Vec::new())
     };
     let beats_s: Vec<f64> = beat_frames.iter().map(|&b| features::frame_time_s(b, rate)).collect();
+    let tempo_bpm = beat_grid_tempo(&beats_s).unwrap_or(tempo_lag_bpm);
     let per_bar = settings.beats_per_bar.max(1);
     let downbeat_phase = match settings.downbeat {
         DownbeatRule::FirstBeat => 0,
@@ -131,6 +136,7 @@ pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: Str
         source_channels: audio.source_channels,
         truncated: audio.truncated,
         tempo_bpm,
+        tempo_lag_bpm,
         beats_s,
         downbeat_phase,
         bars,
@@ -140,6 +146,16 @@ pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: Str
         waveform_min,
         waveform_max,
     })
+}
+
+/// The mean rate of a beat sequence, BPM, when it has at least 8 beats.
+pub fn beat_grid_tempo(beats_s: &[f64]) -> Option<f64> {
+    let n = beats_s.len();
+    if n < 8 {
+        return None;
+    }
+    let span = beats_s[n - 1] - beats_s[0];
+    (span > 0.0).then(|| 60.0 * (n - 1) as f64 / span)
 }
 
 fn envelope(y: &[f32], hop: usize) -> (Vec<f32>, Vec<f32>) {
@@ -215,7 +231,7 @@ pub fn bar_rms_mean(rms: &[f32], rate_hz: u32, start_s: f64, end_s: f64) -> f64 
 pub mod cache {
     use super::*;
 
-    const FORMAT_VERSION: u32 = 1;
+    const FORMAT_VERSION: u32 = 2;
 
     pub fn key(content_hash: &str, settings: &MusicSettings) -> String {
         let mut h = crate::util::KeyHasher::new();

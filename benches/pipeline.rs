@@ -1,0 +1,324 @@
+//! The pipeline benchmark: every speed target of the issues, measured on the real data once
+//! each (`cargo bench --bench pipeline`), printed as a table and written to
+//! `target/bench-pipeline.json`. Uses `../shared/data` when present, else the bundled sample.
+//! Run it on a quiet machine: numbers are wall times.
+//!
+//! `cargo bench --bench pipeline -- render` (or `db`, `music`, `features`, `search`, `synth`)
+//! runs one group.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use choreo::features::{self, Connectivity, FeatureTables, LinkStates};
+use choreo::motion::database::{self, BuildInputs, MotionDatabase};
+use glam::Vec3;
+use rand::{Rng, SeedableRng};
+
+struct Row {
+    group: &'static str,
+    what: String,
+    value: f64,
+    unit: &'static str,
+    target: String,
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn shared() -> Option<PathBuf> {
+    let p = root().join("../shared/data");
+    p.is_dir().then_some(p)
+}
+
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse::<f64>().ok()))
+        .map(|kb| kb / 1024.0)
+        .unwrap_or(f64::NAN)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn time<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t = Instant::now();
+    let r = f();
+    (r, t.elapsed().as_secs_f64())
+}
+
+fn one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool").install(f)
+}
+
+fn motion_inputs() -> (PathBuf, Option<PathBuf>) {
+    match shared() {
+        Some(s) => (s.join("motion/cmu-salsa"), Some(root().join("configs/datasets/cmu-salsa.toml"))),
+        None => (root().join("data/motion/cmu-salsa-sample"), None),
+    }
+}
+
+fn build(motion: &Path, manifest: Option<&Path>, db_path: &Path) -> (MotionDatabase, bool) {
+    let (m, mp) = database::resolve_manifest(motion, manifest).expect("manifest");
+    let inputs = BuildInputs { motion_dir: motion.to_owned(), manifest: m, manifest_path: mp, settings: Default::default(), features: Default::default(), independent: false };
+    let b = database::build_or_load(&inputs, db_path).expect("build");
+    (b.db, b.cache_hit)
+}
+
+fn bench_db(rows: &mut Vec<Row>, dir: &Path) -> MotionDatabase {
+    let (motion, manifest) = motion_inputs();
+    let files = database::list_bvh_files(&motion).expect("list");
+    // Parse + forward kinematics of every file, one core.
+    let ((), parse_fk) = time(|| {
+        one_thread(|| {
+            for (p, _) in &files {
+                let b = choreo::motion::bvh::read_bvh(p).expect("bvh");
+                let _ = choreo::motion::skeleton::forward_kinematics(&b.skeleton, &b.channels, b.frames, 1.0, Default::default());
+            }
+        })
+    });
+    let frames: usize = files.iter().map(|(p, _)| choreo::motion::bvh::read_bvh(p).map(|b| b.frames).unwrap_or(0)).sum();
+    rows.push(Row { group: "db", what: format!("parse + FK, {} files, {frames} frames (1 core)", files.len()), value: parse_fk, unit: "s", target: "bvhio 3.4 s/file, numpy 0.08 s/file".into() });
+    let db_path = dir.join("bench.choreodb");
+    let ((db, hit), full) = time(|| one_thread(|| build(&motion, manifest.as_deref(), &db_path)));
+    assert!(!hit);
+    let stages = &db.timings_s;
+    let motion_part = stages.get("import_fk").copied().unwrap_or(0.0) + stages.get("intensity").copied().unwrap_or(0.0) + stages.get("beats").copied().unwrap_or(0.0) + stages.get("segments").copied().unwrap_or(0.0);
+    rows.push(Row { group: "db", what: "database build: parse, FK, beats, segments (1 core)".into(), value: motion_part, unit: "s", target: "< 1 s".into() });
+    rows.push(Row { group: "db", what: "database build including features and caching (1 core)".into(), value: full, unit: "s", target: String::new() });
+    let cache = median((0..5).map(|_| time(|| build(&motion, manifest.as_deref(), &db_path)).1).collect());
+    rows.push(Row { group: "db", what: "database cache hit".into(), value: cache * 1e3, unit: "ms", target: "< 50 ms".into() });
+    db
+}
+
+fn bench_music(rows: &mut Vec<Row>) {
+    let tracks: Vec<PathBuf> = match shared() {
+        Some(s) => {
+            let mut v = Vec::new();
+            for e in walk(&s.join("music")) {
+                if matches!(e.extension().and_then(|x| x.to_str()), Some("ogg") | Some("mp3")) {
+                    v.push(e);
+                }
+            }
+            v.sort();
+            v
+        }
+        None => vec![root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"), root().join("data/music/hr-savino-caribbean.ogg")],
+    };
+    let mut times = Vec::new();
+    for t in &tracks {
+        // Warm once (page cache), then the median of three, single-threaded.
+        let _ = choreo::music::analyze_file(t, &Default::default());
+        let s = median((0..3).map(|_| time(|| one_thread(|| choreo::music::analyze_file(t, &Default::default()).expect("analysis"))).1).collect());
+        rows.push(Row { group: "music", what: format!("analyze {}", t.file_name().unwrap().to_string_lossy()), value: s, unit: "s", target: String::new() });
+        times.push(s);
+    }
+    let m = median(times);
+    rows.push(Row { group: "music", what: format!("median per track over {} tracks (1 core)", tracks.len()), value: m, unit: "s", target: format!("<= 0.076 s (librosa 0.76 s warm): {:.1}x faster", 0.76 / m) });
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() { out.extend(walk(&p)) } else { out.push(p) }
+        }
+    }
+    out
+}
+
+/// A synthetic database of `n` segments: the real ones replicated with small perturbations.
+fn synthetic_tables(t: &FeatureTables, n: usize, seed: u64) -> FeatureTables {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let real = t.ends.n;
+    let links = t.ends.links();
+    let mut noise = |s: f32| (rng.random::<f32>() - 0.5) * 2.0 * s;
+    let mut ends = LinkStates::new(n, t.ends.beta.clone());
+    let mut starts = LinkStates::new(n, t.starts.beta.clone());
+    for k in 0..n {
+        let src = k % real;
+        for (from, to) in [(&t.ends, &mut ends), (&t.starts, &mut starts)] {
+            let (v, w): (Vec<Vec3>, Vec<Vec3>) = (0..links)
+                .map(|l| {
+                    let (v, w) = from.get(src, l);
+                    (v + Vec3::new(noise(0.01), noise(0.01), noise(0.01)), w + Vec3::new(noise(0.05), noise(0.05), noise(0.05)))
+                })
+                .unzip();
+            to.set(k, &v, &w);
+        }
+    }
+    let k = t.eigen.k;
+    let dim = t.eigen.dim;
+    let mut pairs = Vec::with_capacity(n);
+    for s in 0..n {
+        let src = s % real;
+        let values: Vec<f64> = (0..k).map(|i| t.eigen.values[src * k + i] as f64).collect();
+        let vectors: Vec<Vec<f64>> = (0..k)
+            .map(|i| {
+                let mut v: Vec<f64> = t.eigen.vector(src, i).iter().map(|&x| x as f64 + noise(0.02) as f64).collect();
+                let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+                v.iter_mut().for_each(|a| *a /= norm);
+                v
+            })
+            .collect();
+        let total = values.iter().sum::<f64>() / t.eigen.explained.max(1e-9);
+        pairs.push((values, vectors, total));
+    }
+    let eigen = features::eigen::EigenTable::from_pairs(pairs, k, dim);
+    let kin_raw: Vec<f32> = (0..n).flat_map(|s| t.kinetic.raw[(s % real) * t.kinetic.dim..(s % real + 1) * t.kinetic.dim].to_vec()).collect();
+    let kinetic = features::kinetic::KineticTable::from_raw(kin_raw, t.kinetic.dim);
+    let (feedback, feedback_dim) = eigen.feedback_vectors();
+    let intensity: Vec<f64> = (0..n).map(|s| t.intensity_percentile[s % real] + noise(0.01) as f64).collect();
+    FeatureTables {
+        feature_joints: t.feature_joints.clone(),
+        links: t.links.clone(),
+        eigen,
+        kinetic,
+        feedback: feedback.into(),
+        feedback_dim,
+        intensity_percentile: features::percentiles(&intensity),
+        connectivity: Connectivity::Dense { n: 0, values: Vec::new().into() },
+        ends,
+        starts,
+        measure: t.measure,
+        settings: t.settings.clone(),
+    }
+}
+
+fn bench_features(rows: &mut Vec<Row>, db: &MotionDatabase) -> FeatureTables {
+    let t = db.features();
+    let eps = t.settings.move_epsilon_m as f32;
+    let (_, dense) = time(|| Connectivity::dense(&t.ends, &t.starts, eps));
+    rows.push(Row { group: "features", what: format!("S_seg full table, {} segments ({} threads)", db.segments.len(), rayon::current_num_threads()), value: dense, unit: "s", target: "< 0.5 s on 2 cores".into() });
+    let (_, all) = time(|| features::compute_tables(db, &t.settings));
+    rows.push(Row { group: "features", what: "all feature tables (eigen, kinetic, S_seg)".into(), value: all, unit: "s", target: String::new() });
+    let mut big = synthetic_tables(t, 20_000, 1);
+    let before = peak_rss_mb();
+    let (c, sparse) = time(|| Connectivity::sparse(&big.ends, &big.starts, 64, eps));
+    let after = peak_rss_mb();
+    big.connectivity = c;
+    rows.push(Row { group: "features", what: format!("S_seg top-64, 20,000 synthetic segments ({} threads)", rayon::current_num_threads()), value: sparse, unit: "s", target: "< 60 s".into() });
+    rows.push(Row { group: "features", what: "peak memory of the process during it".into(), value: after.max(before), unit: "MB", target: "< 2 GB".into() });
+    big
+}
+
+fn bench_search(rows: &mut Vec<Row>, db: &MotionDatabase, big: &FeatureTables) {
+    use choreo::search::{SearchSettings, Session};
+    let settings = SearchSettings::default();
+    for (name, tables) in [("salsa", db.features()), ("20,000 synthetic", big)] {
+        let n = tables.intensity_percentile.len();
+        let mut per_round = Vec::new();
+        let reps = if n > 5000 { 20 } else { 200 };
+        for r in 0..reps {
+            let mut s = Session::new(tables, &settings, (r as f64 * 0.13) % 1.0);
+            // Round 3 of a session with likes (the full Eq. 1 + 3 with L non-empty).
+            for _ in 0..3 {
+                let c = s.propose();
+                s.record(&c, &c[..1], &c[1..]);
+            }
+            let (_, dt) = time(|| s.propose());
+            per_round.push(dt);
+        }
+        rows.push(Row { group: "search", what: format!("one round of 6, {name} ({n} segments)"), value: median(per_round) * 1e3, unit: "ms", target: if n > 5000 { "< 20 ms".into() } else { "< 1 ms".into() } });
+    }
+}
+
+fn bench_synth(rows: &mut Vec<Row>, db: &MotionDatabase, big: &FeatureTables, dir: &Path) {
+    use choreo::synthesis::{self, SearchProblem, Slot, SynthesisSettings};
+    let track = match shared() {
+        Some(s) => s.join("music/fretsonfire-songs-sectoid/war_of_freedom/song.ogg"),
+        None => root().join("data/music/hr-savino-caribbean.ogg"),
+    };
+    let music = choreo::music::analyze_file(&track, &Default::default()).expect("music");
+    let settings = SynthesisSettings::default();
+    let fixed = BTreeMap::new();
+    let secs = music.bars.last().map(|b| b.end_s - music.bars[0].start_s).unwrap_or(0.0);
+    let search = median((0..5).map(|_| time(|| synthesis::plan(db, &music, &fixed, &settings).expect("plan")).1).collect());
+    rows.push(Row { group: "synth", what: format!("search, {:.0} s song ({} bars), salsa database", secs, music.bars.len()), value: search * 1e3, unit: "ms", target: "< 50 ms (fairmotion: 127 s for 3 min)".into() });
+    let whole = median(
+        (0..3)
+            .map(|_| {
+                time(|| {
+                    let (_, d) = synthesis::synthesize(db, &music, &fixed, &settings).expect("synth");
+                    choreo::motion::bvh::write_bvh(&dir.join("bench.bvh"), &d.skeleton, d.frame_time_s, &d.channels).expect("bvh");
+                })
+                .1
+            })
+            .collect(),
+    );
+    rows.push(Row { group: "synth", what: "search + warping + blending + BVH writing".into(), value: whole, unit: "s", target: "< 0.5 s".into() });
+    let n = big.intensity_percentile.len();
+    let slots: Vec<Slot> = (0..music.bars.len()).map(|_| Slot::Free((0..n).collect())).collect();
+    let problem = SearchProblem { tables: big, slots, rel: None, rel_weight: 0.0, s_seg_floor: settings.s_seg_floor, forbid_adjacent_repeat: true, graph_k: settings.graph_k };
+    let (p, t20k) = time(|| problem.shortest_path().expect("path"));
+    rows.push(Row { group: "synth", what: format!("search, {} bars, 20,000 synthetic segments (top-k), {} edges", music.bars.len(), problem.edge_estimate()), value: t20k, unit: "s", target: "< 2 s".into() });
+    let _ = p;
+}
+
+fn bench_render(rows: &mut Vec<Row>, db: &MotionDatabase, dir: &Path) {
+    use choreo::render::{self, RenderSettings};
+    let music_path = root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
+    let music = choreo::music::analyze_file(&music_path, &Default::default()).expect("music");
+    let (_, dance) = choreo::synthesis::synthesize(db, &music, &BTreeMap::new(), &Default::default()).expect("synth");
+    let mut clip = render::dance_clip(&dance, &music, Some("bench".into()));
+    clip.duration_s = 10.0;
+    let mut adapter = String::new();
+    for (w, h) in [(640u32, 360u32), (1280, 720)] {
+        let s = RenderSettings { width: w, height: h, ..Default::default() };
+        let r = render::render_clip(&clip, None, Path::new("/dev/null"), &s).expect("render");
+        adapter = r.adapter.clone();
+        rows.push(Row { group: "render", what: format!("render + readback {w}x{h}, {} frames", r.frames), value: r.frames as f64 / r.wall_s, unit: "fps", target: String::new() });
+        let out = dir.join(format!("bench_{w}x{h}.mp4"));
+        let r = render::render_clip(&clip, Some(&music_path), &out, &s).expect("mp4");
+        let matplotlib = if h == 360 { 11.0 } else { 25.0 };
+        rows.push(Row { group: "render", what: format!("whole MP4 export {w}x{h}, 10 s, 300 frames"), value: r.wall_s, unit: "s", target: format!("matplotlib {matplotlib} s: {:.1}x faster (target 5x)", matplotlib / r.wall_s) });
+        let s4 = RenderSettings { msaa: 4, fxaa: false, ..s.clone() };
+        let r = render::render_clip(&clip, Some(&music_path), &out, &s4).expect("mp4");
+        rows.push(Row { group: "render", what: format!("whole MP4 export {w}x{h} with 4x MSAA instead of FXAA"), value: r.wall_s, unit: "s", target: String::new() });
+    }
+    rows.push(Row { group: "render", what: format!("adapter: {adapter}"), value: f64::NAN, unit: "", target: String::new() });
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
+    let want = |g: &str| args.is_empty() || args.iter().any(|a| a == g);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let mut rows = Vec::new();
+    let db = if want("db") {
+        bench_db(&mut rows, dir.path())
+    } else {
+        let (motion, manifest) = motion_inputs();
+        build(&motion, manifest.as_deref(), &dir.path().join("bench.choreodb")).0
+    };
+    if want("music") {
+        bench_music(&mut rows);
+    }
+    let big = if want("features") || want("search") || want("synth") { Some(bench_features(&mut rows, &db)) } else { None };
+    if let Some(big) = &big {
+        if want("search") {
+            bench_search(&mut rows, &db, big);
+        }
+        if want("synth") {
+            bench_synth(&mut rows, &db, big, dir.path());
+        }
+    }
+    if want("render") {
+        bench_render(&mut rows, &db, dir.path());
+    }
+    println!("\n| group | measurement | value | target |\n|---|---|---|---|");
+    for r in &rows {
+        let v = if r.value.is_nan() { String::new() } else if r.value >= 100.0 { format!("{:.0} {}", r.value, r.unit) } else { format!("{:.3} {}", r.value, r.unit) };
+        println!("| {} | {} | {} | {} |", r.group, r.what, v, r.target);
+    }
+    let json: Vec<serde_json::Value> = rows.iter().map(|r| serde_json::json!({"group": r.group, "what": r.what, "value": r.value, "unit": r.unit, "target": r.target})).collect();
+    let host = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())).unwrap_or_default();
+    let doc = serde_json::json!({"cpu": host, "threads": rayon::current_num_threads(), "data": if shared().is_some() { "../shared" } else { "bundled" }, "rows": json});
+    let out = root().join("target/bench-pipeline.json");
+    let _ = choreo::util::write_atomic(&out, serde_json::to_string_pretty(&doc).unwrap_or_default().as_bytes());
+    println!("\nwritten to {}", out.display());
+}

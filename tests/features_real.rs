@@ -1,0 +1,336 @@
+//! Segment features on the real shipped takes: the eigen measure's axioms (Sim(a,a) = 1,
+//! symmetry, ranges, D = sqrt(2 - 2 Sim)), S_seg's range, invariance of D and Sim to moving and
+//! turning a dancer on the floor and to playing it at another tempo (built end to end through
+//! BVH files and the database), and the rank of each segment's true successor.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use choreo::features::body::BodyFrames;
+use choreo::features::eigen::{segment_matrix, top_eigenpairs};
+use choreo::features::inspect::inspect;
+use choreo::features::FeatureSettings;
+use choreo::motion::bvh::{bvh_text, read_bvh};
+use choreo::motion::database::{build_or_load, resolve_manifest, BuildInputs, MotionDatabase, MotionSettings};
+use choreo::motion::skeleton::{euler_angles_deg, local_transform, Channel, Pose};
+use glam::{DQuat, DVec3};
+
+fn repo(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+fn build(dir: &Path, manifest: Option<&Path>, db_path: &Path) -> MotionDatabase {
+    let (manifest, manifest_path) = resolve_manifest(dir, manifest).unwrap();
+    let inputs = BuildInputs {
+        motion_dir: dir.to_owned(),
+        manifest,
+        manifest_path,
+        settings: MotionSettings::default(),
+        features: FeatureSettings::default(),
+        independent: false,
+    };
+    build_or_load(&inputs, db_path).unwrap_or_else(|e| panic!("{e}")).db
+}
+
+/// The bundled sample's database, built once for every test in this file.
+fn bundled() -> &'static MotionDatabase {
+    static DB: OnceLock<MotionDatabase> = OnceLock::new();
+    DB.get_or_init(|| {
+        // Kept in memory; the file (and its folder) go when `tmp` drops.
+        let tmp = tempfile::tempdir().unwrap();
+        build(&repo("data/motion/cmu-salsa-sample"), None, &tmp.path().join("sample.choreodb"))
+    })
+}
+
+#[test]
+fn eigen_sim_and_d_obey_their_axioms_on_the_bundled_database() {
+    let db = bundled();
+    let t = db.features();
+    let m = t.measure();
+    let n = db.segments.len();
+    assert!(n > 100, "{n} segments");
+    assert_eq!(m.name(), "eigen");
+    assert_eq!(m.dist_bound(), Some(std::f64::consts::SQRT_2));
+    let w: f64 = t.eigen.weights.iter().sum();
+    assert!((w - 1.0).abs() < 1e-9, "weights sum to {w}");
+    let mut sims = Vec::new();
+    for a in 0..n {
+        assert_eq!(m.sim(a, a), 1.0);
+        assert_eq!(m.dist(a, a), 0.0);
+        // The table itself (not the a == b shortcut) gives 1 for a segment with itself.
+        assert!((t.eigen.sim(a, a) - 1.0).abs() < 1e-5, "segment {a}: table Sim(a,a) = {}", t.eigen.sim(a, a));
+        for b in 0..n {
+            let s = m.sim(a, b);
+            let d = m.dist(a, b);
+            assert!((0.0..=1.0).contains(&s), "Sim({a},{b}) = {s}");
+            assert_eq!(s, m.sim(b, a), "Sim({a},{b}) is not symmetric");
+            assert_eq!(d, m.dist(b, a), "D({a},{b}) is not symmetric");
+            assert!((d - (2.0 - 2.0 * s).max(0.0).sqrt()).abs() < 1e-12, "D({a},{b}) = {d}, Sim {s}");
+            assert!((0.0..=std::f64::consts::SQRT_2 + 1e-12).contains(&d), "D({a},{b}) = {d}");
+            if a < b {
+                sims.push(s);
+            }
+        }
+    }
+    // The measure discriminates: Sim is spread out, not constant.
+    let mean = sims.iter().sum::<f64>() / sims.len() as f64;
+    let sd = (sims.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / sims.len() as f64).sqrt();
+    let lo = sims.iter().cloned().fold(1.0, f64::min);
+    eprintln!("Sim over {} pairs: mean {mean:.3}, sd {sd:.3}, min {lo:.3}", sims.len());
+    assert!(sd > 0.02 && lo < 0.8, "Sim hardly varies: mean {mean}, sd {sd}, min {lo}");
+}
+
+#[test]
+fn stored_eigenpairs_are_those_of_the_segment_matrices() {
+    let db = bundled();
+    let t = db.features();
+    let body = BodyFrames::new(db, &t.settings);
+    assert_eq!(body.joint_names, t.feature_joints);
+    let dim = 3 * body.joint_names.len();
+    assert_eq!(t.eigen.dim, dim);
+    for seg in (0..db.segments.len()).step_by(13) {
+        let (x, rows) = segment_matrix(db, &body, seg);
+        let s = &db.segments[seg];
+        assert_eq!(rows, s.end_frame - s.start_frame);
+        let (vals, vecs, total) = top_eigenpairs(&x, rows, dim, t.eigen.k);
+        assert!(total > 0.0);
+        for i in 0..t.eigen.k {
+            assert!((vals[i] as f32 - t.eigen.values[seg * t.eigen.k + i]).abs() <= 1e-5 * vals[0] as f32, "segment {seg} eigenvalue {i}");
+            let stored = t.eigen.vector(seg, i);
+            let dot: f64 = stored.iter().zip(&vecs[i]).map(|(a, b)| *a as f64 * b).sum();
+            assert!(dot > 1.0 - 1e-4, "segment {seg} eigenvector {i}: dot {dot}");
+            if i > 0 {
+                assert!(vals[i] <= vals[i - 1]);
+            }
+        }
+    }
+}
+
+#[test]
+fn connectivity_lies_in_its_range_and_favours_true_successors() {
+    let db = bundled();
+    let t = db.features();
+    let n = db.segments.len();
+    assert!(t.connectivity.is_dense());
+    let mut all = Vec::with_capacity(n * n);
+    for a in 0..n {
+        let row = t.connectivity.row(a);
+        assert_eq!(row.len(), n);
+        for (b, v) in row {
+            assert!(v.is_finite() && (-1.0..=2.0).contains(&v), "S_seg({a},{b}) = {v}");
+            assert_eq!(t.s_seg(a, b), v as f64);
+            all.push(v as f64);
+        }
+    }
+    all.sort_by(f64::total_cmp);
+    let median = all[all.len() / 2];
+    let succ: Vec<f64> = (0..n).filter_map(|a| db.true_successor(a).map(|b| t.s_seg(a, b))).collect();
+    assert!(succ.len() > 100);
+    let succ_mean = succ.iter().sum::<f64>() / succ.len() as f64;
+    eprintln!("S_seg: min {:.3}, median {median:.3}, max {:.3}; true successors mean {succ_mean:.3}", all[0], all[all.len() - 1]);
+    assert!(all[all.len() - 1] - all[0] > 0.5, "S_seg hardly varies");
+    assert!(succ_mean > median, "true successors ({succ_mean}) should join better than the median pair ({median})");
+}
+
+#[test]
+fn true_successors_rank_high_on_the_bundled_database() {
+    let r = inspect(bundled());
+    println!("bundled: successor median rank {:.1} over {} segments ({:.0}% in the top 5)", r.successor_median_rank, r.successors, 100.0 * r.successor_top5);
+    assert_eq!(r.segments, bundled().segments.len());
+    assert!(r.successors > 100);
+    assert!(r.successor_median_rank <= 5.0, "median rank {}", r.successor_median_rank);
+}
+
+#[test]
+fn true_successors_rank_high_on_the_full_salsa_database() {
+    let dir = repo("../shared/data/motion/cmu-salsa");
+    if !dir.is_dir() {
+        eprintln!("note: {} is missing: skipping", dir.display());
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let db = build(&dir, Some(&repo("configs/datasets/cmu-salsa.toml")), &tmp.path().join("full.choreodb"));
+    assert_eq!(db.takes.len(), 22);
+    let r = inspect(&db);
+    println!("full salsa: successor median rank {:.1} over {} segments of {} ({:.0}% in the top 5)", r.successor_median_rank, r.successors, r.segments, 100.0 * r.successor_top5);
+    assert!(r.successors > 300);
+    assert!(r.successor_median_rank <= 5.0, "median rank {}", r.successor_median_rank);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Invariance, end to end
+// ---------------------------------------------------------------------------------------------
+
+const YAW_DEG: f64 = 40.0;
+const SHIFT: [f64; 3] = [1.5, 0.0, -0.8];
+const SLOW: f64 = 1.25;
+
+/// The root's channels with its world transform moved: `T' = Ry T + shift`, `R' = Ry R`.
+fn move_and_turn(skel: &choreo::motion::skeleton::Skeleton, channels: &[f32]) -> Vec<f32> {
+    let nc = skel.num_channels;
+    let root = &skel.joints[0];
+    let ry = DQuat::from_rotation_y(YAW_DEG.to_radians());
+    let rot_axes: Vec<_> = root.channels.iter().filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None }).collect();
+    assert_eq!(rot_axes.len(), 3);
+    let offset = DVec3::from_array(root.offset);
+    let mut out = channels.to_vec();
+    for f in 0..channels.len() / nc {
+        let frame = &channels[f * nc..(f + 1) * nc];
+        let (t, r) = local_transform(root, frame);
+        let t2 = ry * t + DVec3::from_array(SHIFT) - offset;
+        let angles = euler_angles_deg(ry * r, &rot_axes);
+        let mut k = 0;
+        for (i, c) in root.channels.iter().enumerate() {
+            out[f * nc + root.first_channel + i] = match c {
+                Channel::Position(a) => t2.dot(a.unit()) as f32,
+                Channel::Rotation(_) => {
+                    k += 1;
+                    angles[k - 1] as f32
+                }
+            };
+        }
+    }
+    out
+}
+
+/// The take played `SLOW` times slower: frame i' samples source frame i' / SLOW, rotations by
+/// slerp, translations linearly.
+fn time_stretch(skel: &choreo::motion::skeleton::Skeleton, channels: &[f32]) -> Vec<f32> {
+    let nc = skel.num_channels;
+    let n = channels.len() / nc;
+    let m = ((n - 1) as f64 * SLOW).floor() as usize + 1;
+    let pose = |f: usize| skel.pose_from_channels(&channels[f * nc..(f + 1) * nc]);
+    let mut out = Vec::with_capacity(m * nc);
+    for i in 0..m {
+        let s = i as f64 / SLOW;
+        let f0 = (s.floor() as usize).min(n - 2);
+        let u = s - f0 as f64;
+        let (a, b) = (pose(f0), pose(f0 + 1));
+        let p = Pose {
+            translations: a.translations.iter().zip(&b.translations).map(|(x, y)| x.lerp(*y, u)).collect(),
+            rotations: a.rotations.iter().zip(&b.rotations).map(|(x, y)| x.slerp(*y, u).normalize()).collect(),
+        };
+        skel.channels_from_pose(&p, &mut out);
+    }
+    out
+}
+
+fn write_beats(path: &Path, beats: &[f64]) {
+    let text: String = beats.iter().map(|b| format!("{b:.6}\n")).collect();
+    std::fs::write(path, format!("# beats, seconds from frame 0\n{text}")).unwrap();
+}
+
+#[test]
+fn d_and_sim_ignore_where_and_how_fast_a_segment_is_danced() {
+    let sample = bundled();
+    let source = sample.takes.iter().find(|t| t.name() == "60_01_scaled.bvh.gz").unwrap();
+    let file = read_bvh(&repo("data/motion/cmu-salsa-sample/60_01_scaled.bvh.gz")).unwrap();
+    let skel = &file.skeleton;
+    let nc = skel.num_channels;
+    // Drop the start-up frames here, as the sample's manifest does, so that the bundled take's
+    // detected beats (seconds from its first kept frame) hold for the copies' frame 0.
+    let trim = source.trimmed_frames;
+    let base = file.channels[trim * nc..].to_vec();
+    assert_eq!(base.len() / nc, source.frames);
+    assert_eq!(base[..], source.channels[..]);
+    let ft = source.frame_time_s;
+    let beats = source.beats_s.clone();
+
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("motion");
+    std::fs::create_dir(&dir).unwrap();
+    let moved = move_and_turn(skel, &base);
+    let slow = time_stretch(skel, &base);
+    for (name, ch) in [("orig", &base), ("moved", &moved), ("slow", &slow)] {
+        std::fs::write(dir.join(format!("{name}.bvh")), bvh_text(skel, ft, ch)).unwrap();
+    }
+    write_beats(&dir.join("orig.beats.txt"), &beats);
+    write_beats(&dir.join("moved.beats.txt"), &beats);
+    write_beats(&dir.join("slow.beats.txt"), &beats.iter().map(|b| b * SLOW).collect::<Vec<_>>());
+    std::fs::write(
+        dir.join("manifest.toml"),
+        "[dataset]\nname = \"invariance\"\nheight_m = 1.70\ntrim_start_frames = 0\ntempo_hint_bpm = [100.0, 220.0]\n\
+         [[file]]\nmatch = \"orig.bvh\"\nbeats_file = \"orig.beats.txt\"\n\
+         [[file]]\nmatch = \"moved.bvh\"\nbeats_file = \"moved.beats.txt\"\n\
+         [[file]]\nmatch = \"slow.bvh\"\nbeats_file = \"slow.beats.txt\"\n",
+    )
+    .unwrap();
+
+    let db = build(&dir, None, &tmp.path().join("inv.choreodb"));
+    assert!(db.skipped.is_empty(), "{:?}", db.skipped);
+    let take = |name: &str| db.takes.iter().position(|t| t.path == name).unwrap();
+    let (o, mv, sl) = (take("orig.bvh"), take("moved.bvh"), take("slow.bvh"));
+    for i in [o, mv, sl] {
+        assert_eq!(db.takes[i].beat_source, choreo::motion::beats::BeatSource::Sidecar);
+    }
+    // The copies really differ: the moved root is elsewhere, the slow one longer and slower.
+    let nj = db.takes[o].joints();
+    let root_o = db.takes[o].frame_positions(0)[0];
+    let root_m = db.takes[mv].frame_positions(0)[0];
+    assert!((root_o - root_m).length() > 1.0, "the moved copy's root is at {root_m}, the original's at {root_o}");
+    assert_eq!(db.takes[o].positions.len(), source.positions.len());
+    assert_eq!(db.takes[sl].frames, ((source.frames - 1) as f64 * SLOW).floor() as usize + 1);
+    assert!((db.takes[sl].tempo_bpm * SLOW - db.takes[o].tempo_bpm).abs() < 0.5, "slow {} vs {}", db.takes[sl].tempo_bpm, db.takes[o].tempo_bpm);
+    // The moved copy is the original, rigidly moved: every joint, every frame (f32 text precision).
+    let ry = glam::Quat::from_rotation_y(YAW_DEG.to_radians() as f32);
+    let scale = db.takes[mv].unit_scale as f32;
+    let shift = glam::Vec3::new(SHIFT[0] as f32, SHIFT[1] as f32, SHIFT[2] as f32) * scale;
+    let mut worst = 0.0f32;
+    for f in (0..db.takes[o].frames).step_by(97) {
+        for j in 0..nj {
+            let want = ry * db.takes[o].frame_positions(f)[j] + shift;
+            worst = worst.max((db.takes[mv].frame_positions(f)[j] - want).length());
+        }
+    }
+    assert!(worst < 1e-3, "moved copy off a rigid motion by {worst} m");
+    // The slowed copy is the original on a 1.25x timeline: frame 5m is source frame 4m exactly
+    // (no interpolation there), and halfway frames lie between their neighbours.
+    let mut worst = 0.0f32;
+    for m4 in (0..db.takes[o].frames).step_by(4 * 23) {
+        for j in 0..nj {
+            worst = worst.max((db.takes[sl].frame_positions(m4 / 4 * 5)[j] - db.takes[o].frame_positions(m4)[j]).length());
+        }
+    }
+    assert!(worst < 1e-3, "slowed copy off the original by {worst} m at shared instants");
+
+    let segs_of = |take: usize| -> Vec<&choreo::motion::Segment> { db.segments.iter().filter(|s| s.take == take).collect() };
+    let (so, sm, ss) = (segs_of(o), segs_of(mv), segs_of(sl));
+    assert!(so.len() >= 15, "{} segments", so.len());
+    assert_eq!(so.len(), sm.len());
+    assert_eq!(so.len(), ss.len());
+    let m = db.features().measure();
+    let mut worst_sim: f64 = 1.0;
+    let mut worst_d: f64 = 0.0;
+    let mut other_d = Vec::new();
+    println!("segment  Sim(moved)  D(moved)  Sim(slow)  D(slow)");
+    for k in 0..so.len() {
+        let (a, b, c) = (so[k], sm[k], ss[k]);
+        assert_eq!(a.first_beat, b.first_beat);
+        assert_eq!(a.first_beat, c.first_beat);
+        assert_eq!((a.start_frame, a.end_frame), (b.start_frame, b.end_frame));
+        let len_ratio = (c.end_frame - c.start_frame) as f64 / (a.end_frame - a.start_frame) as f64;
+        assert!((len_ratio - SLOW).abs() < 0.05, "segment {k}: slow copy has {len_ratio}x the frames");
+        let (s1, d1, s2, d2) = (m.sim(a.id, b.id), m.dist(a.id, b.id), m.sim(a.id, c.id), m.dist(a.id, c.id));
+        println!("{k:>7}  {s1:>10.5}  {d1:>8.5}  {s2:>9.5}  {d2:>7.5}");
+        worst_sim = worst_sim.min(s1).min(s2);
+        worst_d = worst_d.max(d1).max(d2);
+        for j in [k + 1, k + 3] {
+            if j < so.len() {
+                other_d.push(m.dist(a.id, so[j].id));
+            }
+        }
+    }
+    // Where a copy fell short, show why: each eigenvector of the original against the copy's.
+    let e = &db.features().eigen;
+    let k = (0..so.len()).max_by(|&x, &y| m.dist(so[x].id, ss[x].id).total_cmp(&m.dist(so[y].id, ss[y].id))).unwrap();
+    let (a, c) = (so[k].id, ss[k].id);
+    let show = |seg: usize| (0..e.k).map(|i| format!("{:.4}", e.values[seg * e.k + i])).collect::<Vec<_>>().join(" ");
+    let dots = (0..e.k).map(|i| format!("{:.3}", e.vector(a, i).iter().zip(e.vector(c, i)).map(|(x, y)| x * y).sum::<f32>())).collect::<Vec<_>>().join(" ");
+    println!("worst slowed segment {k}: eigenvalues {} (original) vs {} (slowed); <u_i, u_i'> {dots}; weights {:?}", show(a), show(c), e.weights.iter().map(|w| (w * 1000.0).round() / 1000.0).collect::<Vec<_>>());
+    let other_mean = other_d.iter().sum::<f64>() / other_d.len() as f64;
+    println!("worst Sim {worst_sim:.5}, worst D {worst_d:.5}; D between different segments of the take: mean {other_mean:.3}");
+    assert!(worst_sim > 0.99, "Sim of a segment and its moved or slowed copy fell to {worst_sim}");
+    assert!(worst_d < 0.1, "D of a segment and its moved or slowed copy rose to {worst_d}");
+    // And the measure still tells different segments apart.
+    assert!(other_mean > 3.0 * worst_d, "D between different segments ({other_mean}) is not well above copies' ({worst_d})");
+}
