@@ -277,9 +277,11 @@ fn bench_render(rows: &mut Vec<Row>, db: &MotionDatabase, dir: &Path) {
         let r = render::render_clip(&clip, Some(&music_path), &out, &s).expect("mp4");
         let matplotlib = if h == 360 { 11.0 } else { 25.0 };
         rows.push(Row { group: "render", what: format!("whole MP4 export {w}x{h}, 10 s, 300 frames"), value: r.wall_s, unit: "s", target: format!("matplotlib {matplotlib} s: {:.1}x faster (target 5x)", matplotlib / r.wall_s) });
-        let s4 = RenderSettings { msaa: 4, fxaa: false, ..s.clone() };
-        let r = render::render_clip(&clip, Some(&music_path), &out, &s4).expect("mp4");
-        rows.push(Row { group: "render", what: format!("whole MP4 export {w}x{h} with 4x MSAA instead of FXAA"), value: r.wall_s, unit: "s", target: String::new() });
+        for (aa, name) in [(render::Antialias::None, "no anti-aliasing"), (render::Antialias::Fxaa, "FXAA"), (render::Antialias::Msaa4, "4x MSAA")] {
+            let s2 = RenderSettings { antialias: aa, ..s.clone() };
+            let r = render::render_clip(&clip, Some(&music_path), &out, &s2).expect("mp4");
+            rows.push(Row { group: "render", what: format!("whole MP4 export {w}x{h} with {name}"), value: r.wall_s, unit: "s", target: format!("{:.1}x", matplotlib / r.wall_s) });
+        }
     }
     rows.push(Row { group: "render", what: format!("adapter: {adapter}"), value: f64::NAN, unit: "", target: String::new() });
 }

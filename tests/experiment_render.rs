@@ -38,7 +38,7 @@ random_baseline = 5
 width = 64
 height = 48
 fps = 4.0
-msaa = 1
+antialias = "none"
 "#,
         cache = tmp.join("cache").display(),
         motion = repo("data/motion/cmu-salsa-sample"),

@@ -187,7 +187,7 @@ impl EigenTable {
     }
 
     fn dot(&self, a: usize, i: usize, b: usize, j: usize) -> f32 {
-        self.vector(a, i).iter().zip(self.vector(b, j)).map(|(x, y)| x * y).sum()
+        crate::util::dot_f32(self.vector(a, i), self.vector(b, j))
     }
 
     /// Sim(a, b) in [0, 1]: `sum_i w_i |<u_i(a), u_i(b)>|`.

@@ -34,13 +34,13 @@ pub enum DecodeError {
     Empty { path: PathBuf },
 }
 
-/// Decoded audio, before mixing and resampling.
+/// Decoded audio mixed to mono (the channel mean, librosa's `to_mono`), before resampling.
 #[derive(Clone, Debug)]
 pub struct DecodedAudio {
     pub sample_rate_hz: u32,
     pub channels: usize,
-    /// One vector per channel.
-    pub planes: Vec<Vec<f32>>,
+    /// The channel mean of every sample frame.
+    pub mono: Vec<f32>,
     /// True if the stream ended early (a truncated file); what was decoded is kept.
     pub truncated: bool,
     /// Packets that failed to decode and were skipped.
@@ -58,7 +58,7 @@ pub struct MonoAudio {
     pub truncated: bool,
 }
 
-/// Decodes a whole file.
+/// Decodes a whole file, mixing to mono as it goes (no per-channel copy of the track is kept).
 pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
     let file = std::fs::File::open(path).map_err(|source| DecodeError::Io { path: path.to_owned(), source })?;
     let mss = MediaSourceStream::new(Box::new(file), MediaSourceStreamOptions::default());
@@ -87,7 +87,7 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
         .map_err(|e| DecodeError::Unsupported { path: path.to_owned(), message: format!("unsupported codec: {e}") })?;
     let mut sample_rate_hz = params.sample_rate.unwrap_or(0);
     let mut channels = params.channels.as_ref().map(|c| c.count()).unwrap_or(0);
-    let mut planes: Vec<Vec<f32>> = Vec::new();
+    let mut mono: Vec<f32> = Vec::new();
     let mut tmp: Vec<Vec<f32>> = Vec::new();
     let mut truncated = false;
     let mut skipped_packets = 0usize;
@@ -133,23 +133,28 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
         sample_rate_hz = rate;
         channels = ch;
         buf.copy_to_vecs_planar::<f32>(&mut tmp);
-        planes.resize_with(tmp.len(), Vec::new);
-        for (d, s) in planes.iter_mut().zip(&tmp) {
-            d.extend_from_slice(s);
-        }
+        mix_into(&mut mono, &tmp);
         decoded_any = true;
     }
-    if planes.is_empty() || planes[0].is_empty() || sample_rate_hz == 0 {
+    if mono.is_empty() || sample_rate_hz == 0 {
         return Err(DecodeError::Empty { path: path.to_owned() });
     }
-    Ok(DecodedAudio { sample_rate_hz, channels, planes, truncated, skipped_packets })
+    Ok(DecodedAudio { sample_rate_hz, channels, mono, truncated, skipped_packets })
 }
 
-/// Channel mean (librosa's `to_mono`).
-pub fn to_mono(planes: &[Vec<f32>]) -> Vec<f32> {
-    let n = planes.len().max(1) as f32;
+/// Appends the channel mean (librosa's `to_mono`: the sum in channel order over n) of planar
+/// channels to `out`.
+pub fn mix_into(out: &mut Vec<f32>, planes: &[Vec<f32>]) {
     let len = planes.iter().map(|p| p.len()).min().unwrap_or(0);
-    (0..len).map(|i| planes.iter().map(|p| p[i]).sum::<f32>() / n).collect()
+    match planes {
+        [] => {}
+        [a] => out.extend_from_slice(&a[..len]),
+        [a, b] => out.extend(a[..len].iter().zip(&b[..len]).map(|(x, y)| (x + y) / 2.0)),
+        _ => {
+            let n = planes.len() as f32;
+            out.extend((0..len).map(|i| planes.iter().map(|p| p[i]).sum::<f32>() / n));
+        }
+    }
 }
 
 fn gcd(a: usize, b: usize) -> usize {
@@ -165,6 +170,10 @@ pub fn resample(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, Stri
     if rate_in == rate_out || x.is_empty() {
         return Ok(x.to_vec());
     }
+    resample_into(x, rate_in, rate_out)
+}
+
+fn resample_into(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, String> {
     let (si, so) = (rate_in as usize, rate_out as usize);
     let n_out = ((x.len() as u64 * so as u64).div_ceil(si as u64)) as usize;
     let g = gcd(si, so);
@@ -173,15 +182,19 @@ pub fn resample(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, Stri
     if (k * min_out) % 2 == 1 {
         k += 1;
     }
-    let chunk = k * min_in;
-    let mut rs = FftFixedIn::<f32>::new(si, so, chunk, 1, 1).map_err(|e| format!("resampler: {e}"))?;
+    // The FFT (and filter) length is `k * min_in` input samples; blocks of many sub-chunks
+    // keep the per-call overhead low without changing the filter.
+    let sub = (16384 / (k * min_in)).max(1);
+    let chunk = k * min_in * sub;
+    let mut rs = FftFixedIn::<f32>::new(si, so, chunk, sub, 1).map_err(|e| format!("resampler: {e}"))?;
     let delay = rs.output_delay();
-    let mut out = Vec::with_capacity(n_out + delay + 2 * k * min_out);
+    let mut out = Vec::with_capacity(n_out + delay + 2 * chunk);
+    let mut buf = rs.output_buffer_allocate(true);
     let mut pos = 0;
     while pos + chunk <= x.len() {
         let block: [&[f32]; 1] = [&x[pos..pos + chunk]];
-        let y = rs.process(&block[..], None).map_err(|e| format!("resampler: {e}"))?;
-        out.extend_from_slice(&y[0]);
+        let (_, written) = rs.process_into_buffer(&block[..], &mut buf, None).map_err(|e| format!("resampler: {e}"))?;
+        out.extend_from_slice(&buf[0][..written]);
         pos += chunk;
     }
     if pos < x.len() {
@@ -197,15 +210,18 @@ pub fn resample(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, Stri
         out.extend_from_slice(&y[0]);
     }
     out.resize(delay + n_out, 0.0);
-    Ok(out[delay..delay + n_out].to_vec())
+    out.drain(..delay);
+    Ok(out)
 }
 
 /// Decodes, mixes to mono and resamples to [`ANALYSIS_RATE_HZ`].
 pub fn load_mono(path: &Path) -> Result<MonoAudio, DecodeError> {
+    let t0 = std::time::Instant::now();
     let decoded = decode_file(path)?;
-    let mono = to_mono(&decoded.planes);
-    let samples = resample(&mono, decoded.sample_rate_hz, ANALYSIS_RATE_HZ)
+    let t1 = std::time::Instant::now();
+    let samples = resample(&decoded.mono, decoded.sample_rate_hz, ANALYSIS_RATE_HZ)
         .map_err(|message| DecodeError::Decode { path: path.to_owned(), message })?;
+    tracing::debug!("{}: decode {:.1} ms, resample {:.1} ms", path.display(), (t1 - t0).as_secs_f64() * 1e3, t1.elapsed().as_secs_f64() * 1e3);
     if samples.iter().any(|v| !v.is_finite()) {
         return Err(DecodeError::Decode { path: path.to_owned(), message: "decoded samples are not finite".into() });
     }

@@ -94,10 +94,8 @@ pub fn frame_features(y: &[f32], rate_hz: u32) -> FrameFeatures {
     let mels = mel_filterbank(rate_hz, N_FFT, N_MELS);
     let low_bands: Vec<usize> = (0..N_MELS).filter(|&m| mels[m].centre_hz < LOW_FREQ_HZ).collect();
 
-    // Zero-padded, centred frames.
+    // Zero-padded, centred frames (the padding is implicit: samples outside y are 0).
     let pad = N_FFT / 2;
-    let mut padded = vec![0.0f32; y.len() + 2 * pad];
-    padded[pad..pad + y.len()].copy_from_slice(y);
     let window: Vec<f32> = (0..N_FFT)
         .map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / N_FFT as f64).cos()) as f32)
         .collect();
@@ -111,9 +109,19 @@ pub fn frame_features(y: &[f32], rate_hz: u32) -> FrameFeatures {
     let mut mel_db = vec![0.0f32; n_frames * N_MELS];
     let mut global_max = f32::NEG_INFINITY;
     for t in 0..n_frames {
-        let frame = &padded[t * HOP..t * HOP + N_FFT];
-        for i in 0..N_FFT {
-            input[i] = frame[i] * window[i];
+        // Frame t covers samples [t*HOP - pad, t*HOP - pad + N_FFT) of y.
+        let start = (t * HOP) as i64 - pad as i64;
+        if start >= 0 && start as usize + N_FFT <= y.len() {
+            let frame = &y[start as usize..start as usize + N_FFT];
+            for i in 0..N_FFT {
+                input[i] = frame[i] * window[i];
+            }
+        } else {
+            for i in 0..N_FFT {
+                let k = start + i as i64;
+                let v = if k >= 0 && (k as usize) < y.len() { y[k as usize] } else { 0.0 };
+                input[i] = v * window[i];
+            }
         }
         if fft.process_with_scratch(&mut input, &mut spec, &mut scratch).is_err() {
             continue;
@@ -162,23 +170,44 @@ pub fn frame_features(y: &[f32], rate_hz: u32) -> FrameFeatures {
 }
 
 /// RMS of centred, zero-padded frames (librosa's `feature.rms(center=True, pad_mode='constant')`).
+///
+/// When the frame length is a multiple of the hop, each frame's sum of squares is the sum of
+/// whole hop-sized blocks (exact, no running subtraction); otherwise frames are summed directly.
 pub fn frame_rms(y: &[f32], frame_length: usize, hop: usize) -> Vec<f32> {
     let n_frames = 1 + y.len() / hop;
     let pad = frame_length / 2;
-    // Prefix sums of squares in f64 over the padded signal.
-    let total = y.len() + 2 * pad;
-    let mut prefix = vec![0.0f64; total + 1];
-    for i in 0..total {
-        let v = if i >= pad && i < pad + y.len() { y[i - pad] as f64 } else { 0.0 };
-        prefix[i + 1] = prefix[i] + v * v;
+    let sq = |k: i64| -> f64 {
+        if k >= 0 && (k as usize) < y.len() {
+            let v = y[k as usize] as f64;
+            v * v
+        } else {
+            0.0
+        }
+    };
+    if frame_length % hop == 0 && pad % hop == 0 {
+        // Block b covers padded samples [b*hop, (b+1)*hop), i.e. y[b*hop - pad ..].
+        let per = frame_length / hop;
+        let blocks = n_frames + per;
+        let block_sums: Vec<f64> = (0..blocks)
+            .map(|b| {
+                let start = (b * hop) as i64 - pad as i64;
+                if start >= 0 && start as usize + hop <= y.len() {
+                    y[start as usize..start as usize + hop].iter().map(|&v| (v as f64) * (v as f64)).sum()
+                } else {
+                    (start..start + hop as i64).map(sq).sum()
+                }
+            })
+            .collect();
+        (0..n_frames).map(|t| ((block_sums[t..t + per].iter().sum::<f64>() / frame_length as f64).max(0.0)).sqrt() as f32).collect()
+    } else {
+        (0..n_frames)
+            .map(|t| {
+                let start = (t * hop) as i64 - pad as i64;
+                let s: f64 = (start..start + frame_length as i64).map(sq).sum();
+                ((s / frame_length as f64).max(0.0)).sqrt() as f32
+            })
+            .collect()
     }
-    (0..n_frames)
-        .map(|t| {
-            let a = t * hop;
-            let b = (a + frame_length).min(total);
-            (((prefix[b] - prefix[a]) / frame_length as f64).max(0.0)).sqrt() as f32
-        })
-        .collect()
 }
 
 #[cfg(test)]

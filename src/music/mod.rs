@@ -109,7 +109,9 @@ pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: Str
     if y.is_empty() {
         return Err(MusicError::Analysis { path: path.to_owned(), message: "no samples".into() });
     }
+    let t0 = std::time::Instant::now();
     let frames = features::frame_features(y, rate);
+    let t1 = std::time::Instant::now();
     let frame_rate = rate as f64 / features::HOP as f64;
     let onset: Vec<f64> = frames.onset.iter().map(|&v| v as f64).collect();
     let (tempo_lag_bpm, beat_frames) = if onset.iter().any(|&v| v > 0.0) {
@@ -119,6 +121,7 @@ pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: Str
     } else {
         (0.0, Vec::new())
     };
+    tracing::debug!("{}: features {:.1} ms, tempo and beats {:.1} ms", path.display(), (t1 - t0).as_secs_f64() * 1e3, t1.elapsed().as_secs_f64() * 1e3);
     let beats_s: Vec<f64> = beat_frames.iter().map(|&b| features::frame_time_s(b, rate)).collect();
     let tempo_bpm = beat_grid_tempo(&beats_s).unwrap_or(tempo_lag_bpm);
     let per_bar = settings.beats_per_bar.max(1);

@@ -26,6 +26,28 @@ pub enum CameraMode {
     Fixed,
 }
 
+/// How edges are anti-aliased.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Antialias {
+    Auto,
+    Fxaa,
+    Msaa4,
+    None,
+}
+
+impl RenderSettings {
+    /// (MSAA samples, FXAA pass) for this frame size.
+    pub fn aa_passes(&self) -> (u32, bool) {
+        match self.antialias {
+            Antialias::Auto => (1, self.height < 720),
+            Antialias::Fxaa => (1, true),
+            Antialias::Msaa4 => (4, false),
+            Antialias::None => (1, false),
+        }
+    }
+}
+
 /// Settings of the renderer (`[render]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -41,11 +63,10 @@ pub struct RenderSettings {
     pub foot_contact: bool,
     /// Draw the bar/beat counter. Default true.
     pub overlay: bool,
-    /// Multisample anti-aliasing samples (1 or 4). Default 1: on a CPU rasterizer 4x MSAA costs
-    /// about twice the frame time; FXAA is far cheaper.
-    pub msaa: u32,
-    /// Anti-alias edges with one FXAA post pass. Default true.
-    pub fxaa: bool,
+    /// Edge anti-aliasing: `"auto"` (default: FXAA below 720 lines, none from 720 lines up,
+    /// where pixels are small), `"fxaa"` (one post pass), `"msaa4"` (4x multisampling, the
+    /// sharpest), or `"none"`. On a CPU rasterizer FXAA or MSAA about doubles the frame time.
+    pub antialias: Antialias,
     /// x264 constant rate factor. Default 20.
     pub crf: u32,
     /// x264 preset. Default "superfast" (about 2 Mbit/s at 720p for these scenes).
@@ -54,7 +75,7 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        Self { width: 640, height: 360, fps: 30.0, camera: CameraMode::Follow, foot_contact: true, overlay: true, msaa: 1, fxaa: true, crf: 20, preset: "superfast".into() }
+        Self { width: 640, height: 360, fps: 30.0, camera: CameraMode::Follow, foot_contact: true, overlay: true, antialias: Antialias::Auto, crf: 20, preset: "superfast".into() }
     }
 }
 
@@ -66,9 +87,7 @@ impl RenderSettings {
         if !(self.fps > 0.0 && self.fps <= 240.0) {
             return Err(format!("render.fps must lie in (0, 240], got {}", self.fps));
         }
-        if self.msaa != 1 && self.msaa != 4 {
-            return Err(format!("render.msaa must be 1 or 4, got {}", self.msaa));
-        }
+
         if self.width % 2 == 1 || self.height % 2 == 1 {
             return Err(format!("render size {}x{} must be even (H.264 yuv420p)", self.width, self.height));
         }
@@ -259,7 +278,7 @@ fn open_sink(out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio
 fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<AudioSpan>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
     let t0 = Instant::now();
     let gpu = gpu::Gpu::new()?;
-    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa, settings.fxaa)?;
+    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.aa_passes().0, settings.aa_passes().1)?;
     let adapter = renderer.adapter_name().to_string();
     let views = |f: usize| -> Vec<gpu::ViewDraw> { cells.iter().map(|c| scene::build_view(&c.actors, &c.path, f, c.viewport, settings.foot_contact)).collect() };
     // A GIF needs its palette first: sample a few frames.
@@ -400,7 +419,7 @@ pub fn render_still(clip: &Clip, frame: usize, settings: &RenderSettings) -> Res
     let actors = scene::prepare(&clip.actors, settings.fps, frames);
     let path = scene::camera_path(&actors, settings.width as f32 / settings.height as f32, settings.camera);
     let gpu = gpu::Gpu::new()?;
-    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa, settings.fxaa)?;
+    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.aa_passes().0, settings.aa_passes().1)?;
     let view = scene::build_view(&actors, &path, frame.min(frames - 1), [0, 0, settings.width, settings.height], settings.foot_contact);
     let ticket = renderer.submit(&[view])?;
     let mut img = Vec::new();

@@ -220,15 +220,23 @@ fn tap(uv: vec2<f32>) -> vec3<f32> {
     return textureSampleLevel(post_src, post_sampler, uv, 0.0).rgb;
 }
 
+fn load(p: vec2<i32>, size: vec2<i32>) -> vec3<f32> {
+    return textureLoad(post_src, clamp(p, vec2<i32>(0, 0), size - vec2<i32>(1, 1)), 0).rgb;
+}
+
 @fragment
 fn fs_fxaa(i: PostOut) -> @location(0) vec4<f32> {
-    let px = 1.0 / vec2<f32>(textureDimensions(post_src));
+    let size = vec2<i32>(textureDimensions(post_src));
+    let px = 1.0 / vec2<f32>(size);
     let uv = i.uv;
-    let m = tap(uv);
-    let l_nw = luma(tap(uv + vec2<f32>(-1.0, -1.0) * px));
-    let l_ne = luma(tap(uv + vec2<f32>(1.0, -1.0) * px));
-    let l_sw = luma(tap(uv + vec2<f32>(-1.0, 1.0) * px));
-    let l_se = luma(tap(uv + vec2<f32>(1.0, 1.0) * px));
+    // The edge test reads texels directly (cheap on a CPU rasterizer); only pixels on an edge
+    // pay for the filtered taps below.
+    let p = vec2<i32>(i.pos.xy);
+    let m = load(p, size);
+    let l_nw = luma(load(p + vec2<i32>(-1, -1), size));
+    let l_ne = luma(load(p + vec2<i32>(1, -1), size));
+    let l_sw = luma(load(p + vec2<i32>(-1, 1), size));
+    let l_se = luma(load(p + vec2<i32>(1, 1), size));
     let l_m = luma(m);
     let l_min = min(l_m, min(min(l_nw, l_ne), min(l_sw, l_se)));
     let l_max = max(l_m, max(max(l_nw, l_ne), max(l_sw, l_se)));

@@ -49,22 +49,17 @@ pub struct Session<'a> {
     shown: Vec<bool>,
     liked: Vec<usize>,
     rejected: Vec<usize>,
-    query: Option<Vec<f64>>,
+    /// The Rocchio query (f32, like the feedback vectors it is compared with).
+    query: Option<Vec<f32>>,
     round: usize,
 }
 
 /// cos01(a, b) = (1 + cos(a, b)) / 2, in [0, 1]; 0.5 when either vector is zero.
-pub fn cos01(a: &[f64], b: &[f32]) -> f64 {
-    let mut dot = 0.0;
-    let mut na = 0.0;
-    let mut nb = 0.0;
-    for (x, &y) in a.iter().zip(b) {
-        let y = y as f64;
-        dot += x * y;
-        na += x * x;
-        nb += y * y;
-    }
-    if na <= 1e-300 || nb <= 1e-300 { 0.5 } else { 0.5 * (1.0 + dot / (na.sqrt() * nb.sqrt())) }
+pub fn cos01(a: &[f32], b: &[f32]) -> f64 {
+    let dot = crate::util::dot_f32(a, b) as f64;
+    let na = crate::util::dot_f32(a, a) as f64;
+    let nb = crate::util::dot_f32(b, b) as f64;
+    if na <= 1e-30 || nb <= 1e-30 { 0.5 } else { (0.5 * (1.0 + dot / (na.sqrt() * nb.sqrt()))).clamp(0.0, 1.0) }
 }
 
 impl<'a> Session<'a> {
@@ -91,12 +86,17 @@ impl<'a> Session<'a> {
         self.round
     }
 
-    /// rel'(m): music fit blended with the feedback query once there is one.
-    fn rel_prime(&self, m: usize) -> f64 {
+    /// rel'(m): music fit blended with the feedback query once there is one (`qq` is the
+    /// query's squared norm).
+    fn rel_prime(&self, m: usize, qq: f64) -> f64 {
         match &self.query {
             Some(q) if !self.settings.rocchio.disabled => {
                 let lambda = self.settings.feedback_lambda;
-                lambda * self.rel[m] + (1.0 - lambda) * cos01(q, self.tables.feedback_vector(m))
+                let f = self.tables.feedback_vector(m);
+                let dot = crate::util::dot_f32(q, f) as f64;
+                let ff = crate::util::dot_f32(f, f) as f64;
+                let c = if qq <= 1e-30 || ff <= 1e-30 { 0.5 } else { (0.5 * (1.0 + dot / (qq.sqrt() * ff.sqrt()))).clamp(0.0, 1.0) };
+                lambda * self.rel[m] + (1.0 - lambda) * c
             }
             _ => self.rel[m],
         }
@@ -114,7 +114,8 @@ impl<'a> Session<'a> {
             return Vec::new();
         }
         // Per pool member: rel', the best Sim to a liked segment, and the running min D to picks.
-        let rel_p: Vec<f64> = pool.par_iter().map(|&m| self.rel_prime(m)).collect();
+        let qq = self.query.as_ref().map(|q| crate::util::dot_f32(q, q) as f64).unwrap_or(0.0);
+        let rel_p: Vec<f64> = pool.par_iter().map(|&m| self.rel_prime(m, qq)).collect();
         let like_sim: Vec<f64> = if self.liked.is_empty() || tau >= 1.0 {
             vec![0.0; pool.len()]
         } else {
@@ -179,7 +180,7 @@ impl<'a> Session<'a> {
         if !self.settings.rocchio.disabled && (!liked.is_empty() || !rejected.is_empty()) {
             let dim = self.tables.feedback_dim;
             let r = &self.settings.rocchio;
-            let mut q = self.query.take().unwrap_or_else(|| vec![0.0; dim]);
+            let mut q: Vec<f64> = self.query.take().map(|q| q.iter().map(|&v| v as f64).collect()).unwrap_or_else(|| vec![0.0; dim]);
             for v in q.iter_mut() {
                 *v *= r.a;
             }
@@ -196,7 +197,7 @@ impl<'a> Session<'a> {
             };
             add(liked, r.b);
             add(rejected, -r.c);
-            self.query = Some(q);
+            self.query = Some(q.iter().map(|&v| v as f32).collect());
         }
         self.round += 1;
     }

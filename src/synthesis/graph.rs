@@ -6,8 +6,8 @@
 //! when music fit is weighted in). Edges leave each node towards its `graph_k` best successors
 //! (by S_seg), and always towards fixed nodes, so the graph stays small on large databases;
 //! `graph_k = 0` keeps every edge; on a sparse (top-k) connectivity table the stored successors
-//! are used directly. Dijkstra (petgraph's A* with a zero heuristic, on a compressed-sparse-row
-//! graph) finds the path; an exact dynamic programme over the same layers and edges is the test
+//! are used directly. Dijkstra (petgraph's A* with a consistent lower-bound heuristic, on a
+//! compressed-sparse-row graph) finds the path; an exact dynamic programme over the same layers and edges is the test
 //! oracle, and the two agree on cost. Graphs too large to materialise (over
 //! [`MAX_DIJKSTRA_EDGES`]) are solved by that DP, which on a layered DAG is the same optimum.
 //!
@@ -78,12 +78,11 @@ impl SearchProblem<'_> {
         c
     }
 
-    /// The edges from slot k to slot k+1 as (index in slot k, index in slot k+1, cost), grouped
-    /// by source and sorted by target index within each source (CSR order).
-    fn layer_edges(&self, k: usize) -> Vec<(u32, u32, f64)> {
-        let from = self.candidates(k);
-        let to = self.candidates(k + 1);
-        let to_fixed = matches!(self.slots[k + 1], Slot::Fixed(_));
+    /// For each candidate of `from`, its successors among `to` with the S_seg part of the edge
+    /// cost, `1 / max(S_seg, eps)`, sorted by index in `to` (CSR order): every successor, or the
+    /// `graph_k` best by S_seg (the stored top-k when the table is sparse).
+    fn successor_lists(&self, from: &[usize], to: &[usize], to_fixed: bool) -> Vec<Vec<(u32, f64)>> {
+        use rayon::prelude::*;
         let n_all = self.tables.connectivity.len();
         // Segment id -> index in the next slot (u32::MAX when absent).
         let mut pos = vec![u32::MAX; n_all];
@@ -91,39 +90,65 @@ impl SearchProblem<'_> {
             pos[b] = j as u32;
         }
         let sparse = !self.tables.connectivity.is_dense();
-        let mut edges = Vec::with_capacity(from.len() * self.graph_k.max(1).min(to.len()));
-        let mut row: Vec<(u32, f64)> = Vec::new();
-        for (i, &a) in from.iter().enumerate() {
-            row.clear();
-            if self.graph_k == 0 || to_fixed || to.len() <= self.graph_k {
-                row.extend(to.iter().enumerate().map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
-            } else if sparse {
-                // The stored top-k successors, best first: keep those allowed in the next slot.
-                for (b, v) in self.tables.connectivity.row(a) {
-                    if pos[b] != u32::MAX {
-                        row.push((pos[b], v as f64));
-                        if row.len() == self.graph_k {
-                            break;
+        let keep_all = self.graph_k == 0 || to_fixed || to.len() <= self.graph_k;
+        from.par_iter()
+            .map(|&a| {
+                let mut row: Vec<(u32, f64)> = Vec::new();
+                if keep_all {
+                    row.extend(to.iter().enumerate().map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
+                } else if sparse {
+                    // The stored top-k successors, best first: keep those allowed in the next slot.
+                    for (b, v) in self.tables.connectivity.row(a) {
+                        if pos[b] != u32::MAX && !(self.forbid_adjacent_repeat && a == b) {
+                            row.push((pos[b], v as f64));
+                            if row.len() == self.graph_k {
+                                break;
+                            }
                         }
                     }
+                } else {
+                    row.extend(to.iter().enumerate().filter(|(_, b)| !(self.forbid_adjacent_repeat && a == **b)).map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
+                    let kk = self.graph_k.min(row.len());
+                    if kk > 0 {
+                        let cmp = |x: &(u32, f64), y: &(u32, f64)| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0));
+                        row.select_nth_unstable_by(kk - 1, cmp);
+                        row.truncate(kk);
+                    }
                 }
-            } else {
-                // The graph_k best successors of a among the slot's candidates, by S_seg.
-                row.extend(to.iter().enumerate().map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
-                let kk = self.graph_k.min(row.len());
-                let cmp = |x: &(u32, f64), y: &(u32, f64)| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0));
-                row.select_nth_unstable_by(kk - 1, cmp);
-                row.truncate(kk);
-            }
-            row.sort_by_key(|e| e.0);
-            for &(j, _) in &row {
-                let b = to[j as usize];
-                if !(self.forbid_adjacent_repeat && a == b) {
-                    edges.push((i as u32, j, self.edge_cost(Some(a), k + 1, b)));
+                row.retain(|&(j, _)| !(self.forbid_adjacent_repeat && a == to[j as usize]));
+                row.sort_by_key(|e| e.0);
+                for e in row.iter_mut() {
+                    e.1 = 1.0 / e.1.max(self.s_seg_floor);
                 }
+                row
+            })
+            .collect()
+    }
+
+    /// The music-fit part of entering segment `b` in slot `k`.
+    fn rel_cost(&self, k: usize, b: usize) -> Option<f64> {
+        if self.rel_weight > 0.0 { self.rel.as_ref().map(|rel| self.rel_weight * (1.0 - rel[k][b])) } else { None }
+    }
+
+    /// Calls `f(k, lists)` for each layer k -> k+1 with the successor lists of slot k, computing
+    /// them once for every run of layers that share the same candidate sets (all free bars).
+    fn for_each_layer(&self, mut f: impl FnMut(usize, &[Vec<(u32, f64)>])) {
+        let mut cache: Option<(usize, usize, Vec<Vec<(u32, f64)>>)> = None;
+        for k in 0..self.slots.len().saturating_sub(1) {
+            let (from, to) = (self.candidates(k), self.candidates(k + 1));
+            let to_fixed = matches!(self.slots[k + 1], Slot::Fixed(_));
+            let reuse = match &cache {
+                Some((pk, _, _)) => {
+                    let (pf, pt) = (self.candidates(*pk), self.candidates(*pk + 1));
+                    !to_fixed && matches!(self.slots[*pk + 1], Slot::Free(_)) && pf == from && pt == to
+                }
+                None => false,
+            };
+            if !reuse {
+                cache = Some((k, k + 1, self.successor_lists(from, to, to_fixed)));
             }
+            f(k, &cache.as_ref().expect("set above").2);
         }
-        edges
     }
 
     /// Node numbering: 0 = source, then each slot's candidates, then the sink.
@@ -148,33 +173,58 @@ impl SearchProblem<'_> {
             .sum()
     }
 
-    /// Dijkstra over the layered graph (petgraph's A* with a zero heuristic on a CSR graph).
+    /// Dijkstra over the layered graph: petgraph's A* on a CSR graph, with the admissible,
+    /// consistent heuristic "the cheapest edge of every remaining layer" (exact like Dijkstra).
     /// None if no path exists.
     pub fn dijkstra(&self) -> Option<Path> {
-        use rayon::prelude::*;
         let k_slots = self.slots.len();
         if k_slots == 0 {
             return Some(Path { segments: vec![], cost: 0.0 });
         }
         let off = self.offsets();
         let sink = off[k_slots];
-        let layers: Vec<Vec<(u32, u32, f64)>> = (0..k_slots.saturating_sub(1)).into_par_iter().map(|k| self.layer_edges(k)).collect();
-        let total = self.candidates(0).len() + layers.iter().map(Vec::len).sum::<usize>() + self.candidates(k_slots - 1).len();
-        let mut edges: Vec<(u32, u32, f64)> = Vec::with_capacity(total);
+        let mut edges: Vec<(u32, u32, f64)> = Vec::with_capacity(self.edge_estimate() + self.candidates(0).len() + self.candidates(k_slots - 1).len());
         for (j, &b) in self.candidates(0).iter().enumerate() {
             edges.push((0, (off[0] + j) as u32, self.edge_cost(None, 0, b)));
         }
-        // Layers are in node order and each source's edges are sorted: CSR order as generated.
-        for (k, layer) in layers.iter().enumerate() {
-            edges.extend(layer.iter().map(|&(i, j, c)| ((off[k] + i as usize) as u32, (off[k + 1] + j as usize) as u32, c)));
+        // Layers are in node order and each source's successors are sorted: CSR order.
+        // The cheapest edge of each layer gives A* a consistent heuristic: the cost still to
+        // come from layer k is at least the sum of the remaining layers' cheapest edges. The
+        // optimum is the same as plain Dijkstra's; fewer nodes are settled.
+        let mut layer_min = vec![f64::INFINITY; k_slots];
+        self.for_each_layer(|k, lists| {
+            let to = self.candidates(k + 1);
+            for (i, list) in lists.iter().enumerate() {
+                let src = (off[k] + i) as u32;
+                for &(j, c) in list {
+                    let cost = match self.rel_cost(k + 1, to[j as usize]) {
+                        Some(r) => c + r,
+                        None => c,
+                    };
+                    layer_min[k] = layer_min[k].min(cost);
+                    edges.push((src, (off[k + 1] + j as usize) as u32, cost));
+                }
+            }
+        });
+        // remaining[k]: lower bound of the cost from a node of slot k to the sink.
+        let mut remaining = vec![0.0f64; k_slots + 1];
+        for k in (0..k_slots.saturating_sub(1)).rev() {
+            let m = if layer_min[k].is_finite() { layer_min[k] } else { 0.0 };
+            remaining[k] = remaining[k + 1] + m;
         }
         for i in 0..self.candidates(k_slots - 1).len() {
             edges.push(((off[k_slots - 1] + i) as u32, sink as u32, 0.0));
         }
-        drop(layers);
         let graph: Csr<(), f64, petgraph::Directed, u32> = Csr::from_sorted_edges(&edges).ok()?;
         drop(edges);
-        let (cost, nodes) = petgraph::algo::astar(&graph, 0u32, |n| n as usize == sink, |e| *e.weight(), |_| 0.0)?;
+        let estimate = |n: u32| -> f64 {
+            let n = n as usize;
+            if n == 0 || n >= sink {
+                return 0.0;
+            }
+            remaining[off.partition_point(|&o| o <= n) - 1]
+        };
+        let (cost, nodes) = petgraph::algo::astar(&graph, 0u32, |n| n as usize == sink, |e| *e.weight(), estimate)?;
         let mut segments = Vec::with_capacity(k_slots);
         for &n in &nodes[1..nodes.len() - 1] {
             let n = n as usize;
@@ -194,22 +244,31 @@ impl SearchProblem<'_> {
         let mut best: Vec<f64> = self.candidates(0).iter().map(|&b| self.edge_cost(None, 0, b)).collect();
         let mut back: Vec<Vec<u32>> = Vec::with_capacity(k_slots);
         back.push(vec![u32::MAX; best.len()]);
-        for k in 0..k_slots - 1 {
-            let layer = self.layer_edges(k);
-            let n_next = self.candidates(k + 1).len();
-            let mut next = vec![f64::INFINITY; n_next];
-            let mut bk = vec![u32::MAX; n_next];
-            for &(i, j, c) in &layer {
-                let v = best[i as usize] + c;
-                let j = j as usize;
-                if v < next[j] || (v == next[j] && i < bk[j]) {
-                    next[j] = v;
-                    bk[j] = i;
+        self.for_each_layer(|k, lists| {
+            let to = self.candidates(k + 1);
+            let mut next = vec![f64::INFINITY; to.len()];
+            let mut bk = vec![u32::MAX; to.len()];
+            for (i, list) in lists.iter().enumerate() {
+                let bi = best[i];
+                if !bi.is_finite() {
+                    continue;
+                }
+                for &(j, c) in list {
+                    let c = match self.rel_cost(k + 1, to[j as usize]) {
+                        Some(r) => c + r,
+                        None => c,
+                    };
+                    let v = bi + c;
+                    let j = j as usize;
+                    if v < next[j] || (v == next[j] && (i as u32) < bk[j]) {
+                        next[j] = v;
+                        bk[j] = i as u32;
+                    }
                 }
             }
             best = next;
             back.push(bk);
-        }
+        });
         let (mut j, cost) = best.iter().enumerate().filter(|(_, v)| v.is_finite()).min_by(|a, b| a.1.total_cmp(b.1).then(a.0.cmp(&b.0))).map(|(j, &v)| (j, v))?;
         let mut idx = vec![0usize; k_slots];
         for k in (0..k_slots).rev() {
