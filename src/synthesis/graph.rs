@@ -6,8 +6,8 @@
 //! when music fit is weighted in). Edges leave each node towards its `graph_k` best successors
 //! (by S_seg), and always towards fixed nodes, so the graph stays small on large databases;
 //! `graph_k = 0` keeps every edge; on a sparse (top-k) connectivity table the stored successors
-//! are used directly. Dijkstra (petgraph's A* with a consistent lower-bound heuristic, on a
-//! compressed-sparse-row graph) finds the path; an exact dynamic programme over the same layers and edges is the test
+//! are used directly. Dijkstra (petgraph's A* with a zero heuristic, walking a graph view whose
+//! edges are generated on demand, so nothing is materialised) finds the path; an exact dynamic programme over the same layers and edges is the test
 //! oracle, and the two agree on cost. Graphs too large to materialise (over
 //! [`MAX_DIJKSTRA_EDGES`]) are solved by that DP, which on a layered DAG is the same optimum.
 //!
@@ -17,13 +17,13 @@
 //! a segment is used too often, keep its cheapest uses and remove it from the other free slots,
 //! then search again. That is a heuristic: the result obeys the limit but may not be optimal.
 
-use petgraph::csr::Csr;
 use serde::{Deserialize, Serialize};
 
 use crate::features::FeatureTables;
 
-/// Graphs with more edges than this are solved by the layer DP instead of materialising them
-/// for Dijkstra (about 24 bytes an edge).
+/// Graphs with more edges than this are solved by the layer DP: petgraph's Dijkstra keeps a
+/// hash map entry per reached node and a heap entry per relaxed edge, which for tens of millions
+/// of edges is seconds; the DP over the same edges is exact and far faster there.
 pub const MAX_DIJKSTRA_EDGES: usize = 20_000_000;
 
 /// One slot of the dance (one music bar).
@@ -173,63 +173,42 @@ impl SearchProblem<'_> {
             .sum()
     }
 
-    /// Dijkstra over the layered graph: petgraph's A* on a CSR graph, with the admissible,
-    /// consistent heuristic "the cheapest edge of every remaining layer" (exact like Dijkstra).
-    /// None if no path exists.
+    /// The successor lists of every layer, shared between layers with the same candidate sets.
+    fn layer_lists(&self) -> Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> {
+        let mut out: Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> = Vec::new();
+        let mut last: Option<(usize, std::sync::Arc<Vec<Vec<(u32, f64)>>>)> = None;
+        for k in 0..self.slots.len().saturating_sub(1) {
+            let (from, to) = (self.candidates(k), self.candidates(k + 1));
+            let to_fixed = matches!(self.slots[k + 1], Slot::Fixed(_));
+            let reuse = last.as_ref().filter(|(pk, _)| {
+                !to_fixed && matches!(self.slots[*pk + 1], Slot::Free(_)) && self.candidates(*pk) == from && self.candidates(*pk + 1) == to
+            });
+            let lists = match reuse {
+                Some((_, l)) => l.clone(),
+                None => std::sync::Arc::new(self.successor_lists(from, to, to_fixed)),
+            };
+            last = Some((k, lists.clone()));
+            out.push(lists);
+        }
+        out
+    }
+
+    /// Dijkstra over the layered graph (petgraph's A* with a zero heuristic). The graph is not
+    /// materialised: petgraph walks a [`LayeredGraph`] view whose edges come from the shared
+    /// successor lists.
     pub fn dijkstra(&self) -> Option<Path> {
         let k_slots = self.slots.len();
         if k_slots == 0 {
             return Some(Path { segments: vec![], cost: 0.0 });
         }
         let off = self.offsets();
-        let sink = off[k_slots];
-        let mut edges: Vec<(u32, u32, f64)> = Vec::with_capacity(self.edge_estimate() + self.candidates(0).len() + self.candidates(k_slots - 1).len());
-        for (j, &b) in self.candidates(0).iter().enumerate() {
-            edges.push((0, (off[0] + j) as u32, self.edge_cost(None, 0, b)));
-        }
-        // Layers are in node order and each source's successors are sorted: CSR order.
-        // The cheapest edge of each layer gives A* a consistent heuristic: the cost still to
-        // come from layer k is at least the sum of the remaining layers' cheapest edges. The
-        // optimum is the same as plain Dijkstra's; fewer nodes are settled.
-        let mut layer_min = vec![f64::INFINITY; k_slots];
-        self.for_each_layer(|k, lists| {
-            let to = self.candidates(k + 1);
-            for (i, list) in lists.iter().enumerate() {
-                let src = (off[k] + i) as u32;
-                for &(j, c) in list {
-                    let cost = match self.rel_cost(k + 1, to[j as usize]) {
-                        Some(r) => c + r,
-                        None => c,
-                    };
-                    layer_min[k] = layer_min[k].min(cost);
-                    edges.push((src, (off[k + 1] + j as usize) as u32, cost));
-                }
-            }
-        });
-        // remaining[k]: lower bound of the cost from a node of slot k to the sink.
-        let mut remaining = vec![0.0f64; k_slots + 1];
-        for k in (0..k_slots.saturating_sub(1)).rev() {
-            let m = if layer_min[k].is_finite() { layer_min[k] } else { 0.0 };
-            remaining[k] = remaining[k + 1] + m;
-        }
-        for i in 0..self.candidates(k_slots - 1).len() {
-            edges.push(((off[k_slots - 1] + i) as u32, sink as u32, 0.0));
-        }
-        let graph: Csr<(), f64, petgraph::Directed, u32> = Csr::from_sorted_edges(&edges).ok()?;
-        drop(edges);
-        let estimate = |n: u32| -> f64 {
-            let n = n as usize;
-            if n == 0 || n >= sink {
-                return 0.0;
-            }
-            remaining[off.partition_point(|&o| o <= n) - 1]
-        };
-        let (cost, nodes) = petgraph::algo::astar(&graph, 0u32, |n| n as usize == sink, |e| *e.weight(), estimate)?;
+        let sink = off[k_slots] as u32;
+        let graph = LayeredGraph { problem: self, layers: self.layer_lists(), off };
+        let (cost, nodes) = petgraph::algo::astar(&graph, 0u32, |n| n == sink, |e| e.w, |_| 0.0)?;
         let mut segments = Vec::with_capacity(k_slots);
         for &n in &nodes[1..nodes.len() - 1] {
-            let n = n as usize;
-            let k = off.partition_point(|&o| o <= n) - 1;
-            segments.push(self.candidates(k)[n - off[k]]);
+            let (k, i) = graph.locate(n);
+            segments.push(self.candidates(k)[i]);
         }
         Some(Path { segments, cost })
     }
@@ -341,5 +320,122 @@ pub fn solve(problem: &SearchProblem, max_uses: usize) -> Option<Path> {
             // Only fixed uses exceed the limit: the user asked for them.
             return Some(path);
         }
+    }
+}
+
+/// The layered graph as petgraph sees it: node 0 is the source, then each slot's candidates,
+/// then the sink; edges are generated on demand from the successor lists.
+pub struct LayeredGraph<'p> {
+    problem: &'p SearchProblem<'p>,
+    layers: Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>>,
+    off: Vec<usize>,
+}
+
+/// An edge of the layered graph (source, target, cost).
+#[derive(Clone, Copy, Debug)]
+pub struct LayeredEdge {
+    pub s: u32,
+    pub t: u32,
+    pub w: f64,
+}
+
+impl petgraph::visit::EdgeRef for LayeredEdge {
+    type NodeId = u32;
+    type EdgeId = (u32, u32);
+    type Weight = f64;
+    fn source(&self) -> u32 {
+        self.s
+    }
+    fn target(&self) -> u32 {
+        self.t
+    }
+    fn weight(&self) -> &f64 {
+        &self.w
+    }
+    fn id(&self) -> (u32, u32) {
+        (self.s, self.t)
+    }
+}
+
+impl LayeredGraph<'_> {
+    fn slots(&self) -> usize {
+        self.off.len() - 1
+    }
+
+    /// (slot, index in the slot) of a candidate node.
+    fn locate(&self, n: u32) -> (usize, usize) {
+        let n = n as usize;
+        let k = self.off.partition_point(|&o| o <= n) - 1;
+        (k, n - self.off[k])
+    }
+
+    fn out_edges(&self, n: u32) -> Vec<LayeredEdge> {
+        let p = self.problem;
+        let k_slots = self.slots();
+        let sink = self.off[k_slots] as u32;
+        if n == 0 {
+            return p.candidates(0).iter().enumerate().map(|(j, &b)| LayeredEdge { s: 0, t: (self.off[0] + j) as u32, w: p.edge_cost(None, 0, b) }).collect();
+        }
+        if n >= sink {
+            return Vec::new();
+        }
+        let (k, i) = self.locate(n);
+        if k + 1 == k_slots {
+            return vec![LayeredEdge { s: n, t: sink, w: 0.0 }];
+        }
+        let to = p.candidates(k + 1);
+        self.layers[k][i]
+            .iter()
+            .map(|&(j, c)| {
+                let w = match p.rel_cost(k + 1, to[j as usize]) {
+                    Some(r) => c + r,
+                    None => c,
+                };
+                LayeredEdge { s: n, t: (self.off[k + 1] + j as usize) as u32, w }
+            })
+            .collect()
+    }
+}
+
+impl petgraph::visit::GraphBase for LayeredGraph<'_> {
+    type NodeId = u32;
+    type EdgeId = (u32, u32);
+}
+
+impl petgraph::visit::Data for LayeredGraph<'_> {
+    type NodeWeight = ();
+    type EdgeWeight = f64;
+}
+
+impl<'a, 'p> petgraph::visit::IntoNeighbors for &'a LayeredGraph<'p> {
+    type Neighbors = std::vec::IntoIter<u32>;
+    fn neighbors(self, n: u32) -> Self::Neighbors {
+        self.out_edges(n).into_iter().map(|e| e.t).collect::<Vec<_>>().into_iter()
+    }
+}
+
+impl<'a, 'p> petgraph::visit::IntoEdgeReferences for &'a LayeredGraph<'p> {
+    type EdgeRef = LayeredEdge;
+    type EdgeReferences = std::vec::IntoIter<LayeredEdge>;
+    fn edge_references(self) -> Self::EdgeReferences {
+        let last = self.off[self.slots()] as u32;
+        (0..last).flat_map(|n| self.out_edges(n)).collect::<Vec<_>>().into_iter()
+    }
+}
+
+impl<'a, 'p> petgraph::visit::IntoEdges for &'a LayeredGraph<'p> {
+    type Edges = std::vec::IntoIter<LayeredEdge>;
+    fn edges(self, n: u32) -> Self::Edges {
+        self.out_edges(n).into_iter()
+    }
+}
+
+impl petgraph::visit::Visitable for LayeredGraph<'_> {
+    type Map = std::collections::HashSet<u32>;
+    fn visit_map(&self) -> Self::Map {
+        std::collections::HashSet::new()
+    }
+    fn reset_map(&self, map: &mut Self::Map) {
+        map.clear();
     }
 }
