@@ -300,20 +300,11 @@ fn tait_bryan(q: DQuat, a: Axis, b: Axis, c: Axis) -> (f64, f64, f64) {
     }
 }
 
-/// Forward kinematics over many frames: world positions (metres, Y up) of every joint.
-///
-/// `channels` holds `frames * skeleton.num_channels` values. The output holds
-/// `frames * skeleton.num_joints()` positions, frame-major.
-pub fn forward_kinematics(
-    skeleton: &Skeleton,
-    channels: &[f32],
-    frames: usize,
-    unit_scale: f64,
-    up: UpAxis,
-) -> Vec<Vec3> {
+/// Walks frames of channel values and calls `visit` with every joint's world position and
+/// rotation (metres, Y up) for each frame.
+fn for_each_world_pose(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis, mut visit: impl FnMut(&[DVec3], &[DQuat])) {
     let nj = skeleton.joints.len();
     let nc = skeleton.num_channels;
-    let mut out = Vec::with_capacity(frames * nj);
     let base = up.to_y_up();
     let mut world_rot = vec![DQuat::IDENTITY; nj];
     let mut world_pos = vec![DVec3::ZERO; nj];
@@ -332,9 +323,18 @@ pub fn forward_kinematics(
                     world_rot[j] = world_rot[p] * r;
                 }
             }
-            out.push(world_pos[j].as_vec3());
         }
+        visit(&world_pos, &world_rot);
     }
+}
+
+/// Forward kinematics over many frames: world positions (metres, Y up) of every joint.
+///
+/// `channels` holds `frames * skeleton.num_channels` values. The output holds
+/// `frames * skeleton.num_joints()` positions, frame-major.
+pub fn forward_kinematics(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis) -> Vec<Vec3> {
+    let mut out = Vec::with_capacity(frames * skeleton.joints.len());
+    for_each_world_pose(skeleton, channels, frames, unit_scale, up, |pos, _| out.extend(pos.iter().map(|p| p.as_vec3())));
     out
 }
 
@@ -342,35 +342,12 @@ pub fn forward_kinematics(
 /// extra point after the joints. Returns positions (`frames * points`, metres, Y up) and the
 /// parent of each point (end sites hang from their joint).
 pub fn forward_kinematics_with_end_sites(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis) -> (Vec<Vec3>, Vec<Option<usize>>) {
-    let nj = skeleton.joints.len();
-    let ends: Vec<(usize, DVec3)> = skeleton.joints.iter().enumerate().filter_map(|(j, joint)| joint.end_site.map(|e| (j, DVec3::from_array(e)))).collect();
-    let points = nj + ends.len();
-    let nc = skeleton.num_channels;
-    let base = up.to_y_up();
-    let mut out = Vec::with_capacity(frames * points);
-    let mut world_rot = vec![DQuat::IDENTITY; nj];
-    let mut world_pos = vec![DVec3::ZERO; nj];
-    for f in 0..frames {
-        let frame = &channels[f * nc..(f + 1) * nc];
-        for (j, joint) in skeleton.joints.iter().enumerate() {
-            let (t, r) = local_transform(joint, frame);
-            let t = t * unit_scale;
-            match joint.parent {
-                None => {
-                    world_pos[j] = base * t;
-                    world_rot[j] = base * r;
-                }
-                Some(p) => {
-                    world_pos[j] = world_pos[p] + world_rot[p] * t;
-                    world_rot[j] = world_rot[p] * r;
-                }
-            }
-            out.push(world_pos[j].as_vec3());
-        }
-        for &(j, e) in &ends {
-            out.push((world_pos[j] + world_rot[j] * (e * unit_scale)).as_vec3());
-        }
-    }
+    let ends: Vec<(usize, DVec3)> = skeleton.joints.iter().enumerate().filter_map(|(j, joint)| joint.end_site.map(|e| (j, DVec3::from_array(e) * unit_scale))).collect();
+    let mut out = Vec::with_capacity(frames * (skeleton.joints.len() + ends.len()));
+    for_each_world_pose(skeleton, channels, frames, unit_scale, up, |pos, rot| {
+        out.extend(pos.iter().map(|p| p.as_vec3()));
+        out.extend(ends.iter().map(|&(j, e)| (pos[j] + rot[j] * e).as_vec3()));
+    });
     let mut parents: Vec<Option<usize>> = skeleton.joints.iter().map(|j| j.parent).collect();
     parents.extend(ends.iter().map(|&(j, _)| Some(j)));
     (out, parents)
