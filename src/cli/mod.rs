@@ -3,6 +3,7 @@
 
 mod check_cmd;
 mod db;
+mod metrics_cmd;
 mod music_cmd;
 mod render_cmd;
 mod report_cmd;
@@ -63,6 +64,9 @@ pub enum Command {
     /// Synthesize a whole dance for a track: fixed bars keep their segment, the rest join most
     /// naturally (Dijkstra over the segment graph), time-warped onto the beats and blended.
     Synth(synth_cmd::SynthArgs),
+    /// Every dance measure of the field for one dance (BVH): Beat Align Scores both ways, PFC,
+    /// foot skating, kinetic and geometric features (and FID/Div with `--reference`).
+    Metrics(metrics_cmd::MetricsArgs),
     /// Render a dance (BVH) to a video with its music (MP4), a GIF, or PNG frames, headless
     /// (wgpu on whatever adapter exists: a GPU, or Mesa's lavapipe on a CPU).
     Render(render_cmd::RenderArgs),
@@ -159,6 +163,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Music(cmd) => music_cmd::run(cmd, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Search(args) => search_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Synth(args) => synth_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::Metrics(args) => metrics_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Render(args) => render_cmd::run_render(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::RenderCandidates(args) => render_cmd::run_candidates(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Run(args) => run_cmd::run(args, &cli.global),

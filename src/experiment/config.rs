@@ -124,6 +124,15 @@ pub struct ExperimentSection {
     /// Which runs get a video. Default `"first"`.
     #[serde(default)]
     pub render: RenderSelection,
+    /// Random segment sequences per track in the measures table (`measures.md`: the field's
+    /// measures for the database's own dances, a synthesized dance per track and random
+    /// sequences); 0 leaves the table out. Written by the shard that holds run 0. Default 5.
+    #[serde(default = "default_measures_random")]
+    pub measures_random: usize,
+}
+
+fn default_measures_random() -> usize {
+    5
 }
 
 fn default_seeds() -> Vec<u64> {

@@ -195,6 +195,14 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     // The runs, in parallel on the pool; their tables are written by one writer thread outside
     // the pool (polars runs its own pool, and a rayon worker that waits on another pool steals
     // work meanwhile, which would nest runs inside each other's writes).
+    // The field's measures over the data (database, synthesized, random), once per experiment.
+    if e.measures_random > 0 && options.shard.contains(0) {
+        let tracks: BTreeMap<PathBuf, (String, crate::music::MusicAnalysis)> =
+            e.music.iter().zip(labels.iter()).filter_map(|(p, l)| music.get(p).map(|a| (p.clone(), (l.clone(), a.clone())))).collect();
+        let table = timed(&mut timings, "measures_table", || pool.install(|| crate::report::measures::compute(&db, &reference, &tracks, &config.synthesis, &config.metrics, e.measures_random)));
+        table.write(&out, &config.metrics).context("writing the measures table")?;
+    }
+
     let bar = crate::util::progress_bar(pending.len() as u64, "runs");
     let t0 = Instant::now();
     let mut results: Vec<(String, Result<RunRecord, String>)> = std::thread::scope(|scope| {

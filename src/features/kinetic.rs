@@ -21,27 +21,58 @@ pub struct KineticTable {
     pub scale: f64,
 }
 
-/// Kinetic features of a motion given as world positions (`frames x joints`), metres.
+/// Kinetic features of a motion given as world positions (`frames x joints`), metres, Y up:
+/// per joint the mean squared horizontal speed, the mean squared vertical speed and the mean
+/// acceleration magnitude, exactly as the public AIST++/Bailando code computes them (speeds
+/// averaged over a window of 2 frames each side, no factor 1/2 on the energies). See
+/// [`kinetic_features_with`] for the upstream acceleration quirk.
 pub fn kinetic_features(positions: &[Vec3], joints: usize, frame_time_s: f64) -> Vec<f32> {
-    let frames = if joints == 0 { 0 } else { positions.len() / joints };
+    kinetic_features_with(positions, joints, frame_time_s, false)
+}
+
+/// Half-width of the public code's averaging window, frames.
+const WINDOW: i64 = 2;
+
+/// [`kinetic_features`]; with `upstream_quirk` the acceleration term reproduces the public
+/// code's operator-precedence bug, `v1 = p[k] - p[k-1] / dt` (which makes it depend on where the
+/// body stands: the public code first moves the first frame's root to the origin, so callers
+/// who want its numbers must do the same).
+pub fn kinetic_features_with(positions: &[Vec3], joints: usize, frame_time_s: f64, upstream_quirk: bool) -> Vec<f32> {
+    let frames = if joints == 0 { 0 } else { positions.len() / joints } as i64;
     let mut out = vec![0.0f32; 3 * joints];
     if frames < 3 {
         return out;
     }
-    let dt = frame_time_s as f32;
+    let dt = frame_time_s;
     for j in 0..joints {
-        let p = |f: usize| positions[f * joints + j];
-        let mut ke_h = 0.0f64;
-        let mut ke_v = 0.0f64;
-        let mut acc = 0.0f64;
-        for f in 1..frames - 1 {
-            let v = (p(f + 1) - p(f - 1)) / (2.0 * dt);
-            let a = (p(f + 1) - 2.0 * p(f) + p(f - 1)) / (dt * dt);
-            ke_h += 0.5 * (v.x * v.x + v.z * v.z) as f64;
-            ke_v += 0.5 * (v.y * v.y) as f64;
-            acc += a.length() as f64;
+        let p = |f: i64| positions[f as usize * joints + j].as_dvec3();
+        let (mut ke_h, mut ke_v, mut acc) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 1..frames {
+            let (mut v, mut nv) = (glam::DVec3::ZERO, 0);
+            let (mut a, mut na) = (glam::DVec3::ZERO, 0);
+            for k in i - WINDOW..=i + WINDOW {
+                if k - 1 < 0 {
+                    continue;
+                }
+                if k < frames {
+                    v += p(k) - p(k - 1);
+                    nv += 1;
+                }
+                if k + 1 < frames {
+                    let v2 = (p(k + 1) - p(k)) / dt;
+                    let v1 = if upstream_quirk { p(k) - p(k - 1) / dt } else { (p(k) - p(k - 1)) / dt };
+                    a += (v2 - v1) / dt;
+                    na += 1;
+                }
+            }
+            let v = v / (nv as f64 * dt);
+            ke_h += v.x * v.x + v.z * v.z;
+            ke_v += v.y * v.y;
+            if na > 0 {
+                acc += (a / na as f64).length();
+            }
         }
-        let n = (frames - 2) as f64;
+        let n = (frames - 1) as f64;
         out[3 * j] = (ke_h / n) as f32;
         out[3 * j + 1] = (ke_v / n) as f32;
         out[3 * j + 2] = (acc / n) as f32;
@@ -121,10 +152,27 @@ mod tests {
 
     #[test]
     fn uniform_motion_has_known_energy() {
-        // One joint moving at 2 m/s horizontally and 1 m/s vertically: KE_h = 2, KE_v = 0.5, a = 0.
+        // One joint moving at 2 m/s horizontally and 1 m/s vertically: the public code's
+        // "energies" are squared speeds (no 1/2), so KE_h = 4, KE_v = 1; no acceleration.
         let dt = 0.01;
         let pts: Vec<Vec3> = (0..20).map(|f| Vec3::new(2.0 * f as f32 * dt as f32, 1.0 * f as f32 * dt as f32, 0.0)).collect();
         let k = kinetic_features(&pts, 1, dt);
-        assert!((k[0] - 2.0).abs() < 1e-3 && (k[1] - 0.5).abs() < 1e-3 && k[2].abs() < 1e-2, "{k:?}");
+        assert!((k[0] - 4.0).abs() < 1e-3 && (k[1] - 1.0).abs() < 1e-3 && k[2].abs() < 1e-2, "{k:?}");
+    }
+
+    #[test]
+    fn constant_acceleration_and_the_upstream_quirk() {
+        // x = t^2 / 2 at 60 fps: acceleration 1 m/s^2 everywhere (window edges included).
+        let dt = 1.0 / 60.0;
+        let pts: Vec<Vec3> = (0..120).map(|f| Vec3::new((0.5 * (f as f64 * dt).powi(2)) as f32, 0.0, 0.0)).collect();
+        let k = kinetic_features(&pts, 1, dt);
+        assert!((k[2] - 1.0).abs() < 0.02, "{k:?}");
+        // The quirk divides only p[k-1] by dt: a standing joint away from the origin then shows
+        // a huge "acceleration" of about |p| (1/dt - 1) / dt.
+        let still = vec![Vec3::new(1.0, 0.0, 0.0); 30];
+        assert!(kinetic_features(&still, 1, dt)[2].abs() < 1e-6);
+        let q = kinetic_features_with(&still, 1, dt, true)[2] as f64;
+        let expect = (1.0 / dt - 1.0) / dt;
+        assert!((q / expect - 1.0).abs() < 1e-3, "{q} vs {expect}");
     }
 }

@@ -5,9 +5,8 @@
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use super::{beat_alignment, continuity, fid, foot_skating_ratio, physical_foot_contact, BeatAlignment, BodyRoles, Continuity, MetricsSettings};
-use crate::features::kinetic::kinetic_features;
-use crate::motion::MotionDatabase;
+use super::{body_beat_alignment, clip_features, continuity, fid, geometric::BodyScale, Body, BeatAlignment, Continuity, DanceMeasures, JointMap, MetricsSettings};
+use crate::motion::{MotionDatabase, Take};
 use crate::music::MusicAnalysis;
 use crate::synthesis::{self, assemble, Dance, Plan, SynthesisSettings};
 
@@ -17,6 +16,7 @@ pub struct DistributionScores {
     pub clip_s: f64,
     pub fps: f64,
     pub reference: String,
+    pub upstream_quirks: bool,
     pub kinetic: Option<fid::FeatureScores>,
     pub geometric: Option<fid::FeatureScores>,
 }
@@ -39,8 +39,11 @@ pub struct SynthesisEval {
     /// Beat Align Score against the off-beats (the same control).
     pub offbeat_beat_alignment: BeatAlignment,
     pub continuity: Continuity,
+    /// EDGE's PFC (x 10000, at `measures.pfc_fps` on `measures.pfc_clip_s` clips).
     pub physical_foot_contact: Option<f64>,
     pub foot_skating_ratio: Option<f64>,
+    /// Every measure of the dance (None when the joint map does not fit its skeleton).
+    pub measures: Option<DanceMeasures>,
     pub distributions: Option<DistributionScores>,
 }
 
@@ -55,79 +58,72 @@ fn mean_alignment(v: &[BeatAlignment]) -> Option<BeatAlignment> {
         sigma_s: v[0].sigma_s,
         music_beats: v.iter().map(|b| b.music_beats).sum::<usize>() / v.len(),
         motion_beats: v.iter().map(|b| b.motion_beats).sum::<usize>() / v.len(),
+        motion_beats_bailando: v.iter().map(|b| b.motion_beats_bailando).sum::<usize>() / v.len(),
     })
 }
 
-/// Beat alignment of every take against its own beats, averaged.
-pub fn original_alignment(db: &MotionDatabase, settings: &MetricsSettings) -> Option<BeatAlignment> {
-    let v: Vec<BeatAlignment> = db.takes.iter().map(|t| beat_alignment(&t.positions, t.joints(), t.frame_time_s, 0.0, &t.beats_s, settings)).collect();
-    mean_alignment(&v)
+/// The joint map the measures use for a database: its manifest's, else the settings'.
+pub fn joint_map<'a>(db: &'a MotionDatabase, settings: &'a MetricsSettings) -> &'a JointMap {
+    db.joint_map.as_ref().unwrap_or(&settings.joint_map)
 }
 
-/// Features of clips of `clip_s` seconds cut from a motion (non-overlapping).
-pub fn clip_features(positions: &[glam::Vec3], joints: usize, frame_time_s: f64, clip_s: f64, roles: &BodyRoles) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
-    let frames = positions.len() / joints.max(1);
-    let len = ((clip_s / frame_time_s).round() as usize).max(3);
-    let mut kin = Vec::new();
-    let mut geo = Vec::new();
-    let mut start = 0;
-    while start + len <= frames {
-        let clip = &positions[start * joints..(start + len) * joints];
-        kin.push(kinetic_features(clip, joints, frame_time_s));
-        if let Some(g) = super::body::geometric_features(clip, joints, frame_time_s, roles) {
-            geo.push(g);
-        }
-        start += len;
-    }
-    (kin, geo)
+/// A take as the measures read it.
+pub fn take_body(db: &MotionDatabase, take: &Take, map: &JointMap) -> Result<Body, String> {
+    Body::from_channels(&db.skeletons[take.skeleton], &take.channels, take.frames, take.frame_time_s, take.unit_scale, take.up_axis, map).map_err(|e| format!("{}: {e}", take.path))
+}
+
+/// A synthesized dance as the measures read it.
+pub fn dance_body(dance: &Dance, map: &JointMap) -> Result<Body, String> {
+    Body::from_channels(&dance.skeleton, &dance.channels, dance.frames, dance.frame_time_s, dance.unit_scale, dance.up_axis, map)
 }
 
 /// What a dance is compared with, computed once per database: the takes' own beat alignment
-/// and the clip features of the takes of each skeleton.
+/// and the clip features of every take (on the joint map's parts, so skeletons mix).
 pub struct Reference {
     pub original_alignment: Option<BeatAlignment>,
-    /// Per skeleton: kinetic and geometric features of the takes' clips.
-    pub clips: Vec<(Vec<Vec<f32>>, Vec<Vec<f32>>)>,
+    pub kinetic: Vec<Vec<f32>>,
+    pub geometric: Vec<Vec<f32>>,
     pub takes: usize,
     pub name: String,
+    /// Takes the joint map did not fit (left out of the reference), with the reason.
+    pub skipped: Vec<String>,
 }
 
 impl Reference {
     pub fn of(db: &MotionDatabase, settings: &MetricsSettings) -> Reference {
-        let clips = (0..db.skeletons.len())
-            .map(|k| {
-                let roles = BodyRoles::find(&db.skeletons[k], &settings.roles);
-                let mut rk = Vec::new();
-                let mut rg = Vec::new();
-                for t in db.takes.iter().filter(|t| t.skeleton == k) {
-                    let (kf, gf) = clip_features(&t.positions, t.joints(), t.frame_time_s, settings.clip_s, &roles);
-                    rk.extend(kf);
-                    rg.extend(gf);
+        let map = joint_map(db, settings);
+        let (mut kinetic, mut geometric, mut aligned, mut skipped) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for t in &db.takes {
+            match take_body(db, t, map) {
+                Ok(body) => {
+                    aligned.push(body_beat_alignment(&body, 0.0, &t.beats_s, settings));
+                    let (k, g) = clip_features(&body, &BodyScale::of(&body), settings.clip_s, settings.upstream_quirks);
+                    kinetic.extend(k);
+                    geometric.extend(g);
                 }
-                (rk, rg)
-            })
-            .collect();
-        Reference { original_alignment: original_alignment(db, settings), clips, takes: db.takes.len(), name: db.name.clone() }
+                Err(e) => skipped.push(e),
+            }
+        }
+        if !skipped.is_empty() {
+            tracing::warn!("measures: {} takes left out of the reference: {}", skipped.len(), skipped.join("; "));
+        }
+        Reference { original_alignment: mean_alignment(&aligned), kinetic, geometric, takes: db.takes.len() - skipped.len(), name: db.name.clone(), skipped }
     }
-}
 
-/// FID and Div of a dance's clips against the reference clips of its skeleton.
-pub fn distributions(db: &MotionDatabase, reference: &Reference, dance: &Dance, settings: &MetricsSettings) -> Option<DistributionScores> {
-    let skel = db.skeletons.iter().position(|s| *s == dance.skeleton)?;
-    let roles = BodyRoles::find(&dance.skeleton, &settings.roles);
-    let joints = dance.skeleton.num_joints();
-    let (kin, geo) = clip_features(&dance.positions, joints, dance.frame_time_s, settings.clip_s, &roles);
-    let (rk, rg) = &reference.clips[skel];
-    if kin.is_empty() || rk.len() < 2 {
-        return None;
+    /// FID and Div of feature clips against this reference.
+    pub fn score(&self, kinetic: &[Vec<f32>], geometric: &[Vec<f32>], fps: f64, settings: &MetricsSettings) -> Option<DistributionScores> {
+        if kinetic.is_empty() || self.kinetic.len() < 2 {
+            return None;
+        }
+        Some(DistributionScores {
+            clip_s: settings.clip_s,
+            fps,
+            reference: format!("{} takes of {} ({} clips of {} s)", self.takes, self.name, self.kinetic.len(), settings.clip_s),
+            upstream_quirks: settings.upstream_quirks,
+            kinetic: fid::score(kinetic, &self.kinetic),
+            geometric: if geometric.is_empty() { None } else { fid::score(geometric, &self.geometric) },
+        })
     }
-    Some(DistributionScores {
-        clip_s: settings.clip_s,
-        fps: 1.0 / dance.frame_time_s,
-        reference: format!("{} takes of {} ({} clips)", reference.takes, reference.name, rk.len()),
-        kinetic: fid::score(&kin, rk),
-        geometric: if geo.is_empty() { None } else { fid::score(&geo, rg) },
-    })
 }
 
 /// Measures a synthesized dance.
@@ -137,40 +133,50 @@ pub fn evaluate_synthesis(db: &MotionDatabase, music: &MusicAnalysis, plan: &Pla
 
 /// [`evaluate_synthesis`] with the database's reference computed beforehand (for sweeps).
 pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music: &MusicAnalysis, plan: &Plan, dance: &Dance, synth: &SynthesisSettings, settings: &MetricsSettings) -> SynthesisEval {
-    let joints = dance.skeleton.num_joints();
-    let ba = beat_alignment(&dance.positions, joints, dance.frame_time_s, dance.start_s, &music.beats_s, settings);
+    let map = joint_map(db, settings);
+    let body = dance_body(dance, map).map_err(|e| tracing::warn!("measures: {e}")).ok();
+    let measures = body.as_ref().map(|b| {
+        let mut m = super::measure(b, dance.start_s, &music.beats_s, "music", settings);
+        let (k, g) = clip_features(b, &BodyScale::of(b), settings.clip_s, settings.upstream_quirks);
+        m.distributions = reference.score(&k, &g, 1.0 / dance.frame_time_s, settings);
+        m
+    });
+    let align = |d: &Dance, beats: &[f64]| dance_body(d, map).ok().map(|b| body_beat_alignment(&b, d.start_s, beats, settings));
+    let empty = BeatAlignment { music_to_motion: 0.0, motion_to_music: 0.0, sigma_s: settings.bas_sigma_s, music_beats: 0, motion_beats: 0, motion_beats_bailando: 0 };
+    let ba = body.as_ref().map(|b| body_beat_alignment(b, dance.start_s, &music.beats_s, settings)).unwrap_or_else(|| empty.clone());
+    let off = offbeats(&music.beats_s);
+    let offbeat_ba = body.as_ref().map(|b| body_beat_alignment(b, dance.start_s, &off, settings)).unwrap_or(empty);
     // Random sequences over the same bars, assembled the same way.
     let fixed: std::collections::BTreeMap<usize, usize> = plan.bars.iter().filter(|b| b.fixed).map(|b| (b.bar, b.segment)).collect();
     let random_ba = synthesis::allowed_segments(db, &fixed).ok().and_then(|allowed| {
         let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
         let slots: Vec<synthesis::Slot> = (0..plan.bars.len()).map(|b| match fixed.get(&b) { Some(&s) => synthesis::Slot::Fixed(s), None => synthesis::Slot::Free(free.clone()) }).collect();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(synth.seed ^ 0xBA5);
-        let v: Vec<BeatAlignment> = (0..3)
+        let v: Vec<BeatAlignment> = (0..settings.random_baselines)
             .filter_map(|_| {
                 let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
                 let pl: Vec<assemble::Placement> = seq.iter().enumerate().map(|(k, &s)| assemble::Placement { segment: s, bar_beats_s: music.bars[plan.bars[k].bar].beats_s.clone() }).collect();
                 let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s).ok()?;
-                Some(beat_alignment(&d.positions, joints, d.frame_time_s, d.start_s, &music.beats_s, settings))
+                align(&d, &music.beats_s)
             })
             .collect();
         mean_alignment(&v)
     });
-    let roles = BodyRoles::find(&dance.skeleton, &settings.roles);
     let window = ((0.5 * synth.blend_window_s / dance.frame_time_s).ceil() as usize).max(1) + 1;
     let (count_beat_f, count_beat_f_offbeat, count_beats) = count_beats_vs_music(dance, music);
-    let off = offbeats(&music.beats_s);
     SynthesisEval {
         count_beat_f,
         count_beat_f_offbeat,
         count_beats,
-        offbeat_beat_alignment: beat_alignment(&dance.positions, joints, dance.frame_time_s, dance.start_s, &off, settings),
+        offbeat_beat_alignment: offbeat_ba,
         beat_alignment: ba,
         random_beat_alignment: random_ba,
         original_beat_alignment: reference.original_alignment.clone(),
-        continuity: continuity(&dance.positions, joints, dance.frame_time_s, &dance.junction_frames, window),
-        physical_foot_contact: physical_foot_contact(&dance.positions, joints, dance.frame_time_s, &roles),
-        foot_skating_ratio: foot_skating_ratio(&dance.positions, joints, dance.frame_time_s, &roles, settings),
-        distributions: distributions(db, reference, dance, settings),
+        continuity: continuity(&dance.positions, dance.skeleton.num_joints(), dance.frame_time_s, &dance.junction_frames, window),
+        physical_foot_contact: measures.as_ref().map(|m| m.pfc),
+        foot_skating_ratio: measures.as_ref().map(|m| m.foot_skating_ratio),
+        distributions: measures.as_ref().and_then(|m| m.distributions.clone()),
+        measures,
     }
 }
 

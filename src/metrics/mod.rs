@@ -2,22 +2,32 @@
 //! on (fps, clip length, number of clips, reference set): published numbers are not comparable
 //! without them.
 //!
-//! - Beat Align Score in both directions: music beats to the nearest motion beat (Bailando,
-//!   Li et al. 2022) and motion beats to the nearest music beat (AIST++/FACT, Li et al. 2021);
-//!   motion beats are local minima of the Gaussian-smoothed mean joint speed.
-//! - Physical Foot Contact (EDGE, Tseng et al. 2023).
-//! - Foot-skating ratio: frames where a foot is down yet slides.
-//! - Kinetic (Onuma et al. 2008) and geometric (Mueller et al. 2005, relational) features per
-//!   clip, with FID and Div against the database's own dances.
+//! - Beat Align Score in both directions ([`beat_align`]): motion beats to the nearest music
+//!   beat (AIST++/FACT) and music beats to the nearest motion beat (Bailando), each with its
+//!   own motion-beat detector; sigma in seconds.
+//! - Physical Foot Contact (EDGE, Tseng et al. 2023) and the foot-skating ratio ([`foot`]).
+//! - Kinetic (Onuma et al. 2008) and geometric (Mueller et al. 2005) features per clip
+//!   ([`crate::features::kinetic`], [`geometric`]), with FID and Div against the database's
+//!   own dances ([`fid`]).
+//!
+//! Every measure reads a [`Body`]: the skeleton's points placed by forward kinematics and the
+//! parts found by the [`JointMap`]. `upstream_quirks` reproduces the two known bugs of the
+//! common public code (the kinetic acceleration's operator precedence, 120 fps assumed in the
+//! geometric velocities); it is off by default and printed beside every number.
 
-pub mod body;
+pub mod beat_align;
 pub mod evaluate;
 pub mod fid;
+pub mod foot;
+pub mod geometric;
+pub mod joints;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-pub use body::{BodyRoles, RoleNames};
+pub use beat_align::{align_score, beat_alignment, BeatAlignSettings, BeatAlignment};
+pub use foot::{Pfc, Skating, SkatingSettings};
+pub use joints::{Body, JointMap, Parts};
 
 /// Settings of the measures (`[metrics]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -25,182 +35,163 @@ pub use body::{BodyRoles, RoleNames};
 pub struct MetricsSettings {
     /// sigma of the Beat Align Score, seconds. Default 0.05 (3 frames at 60 fps, as published).
     pub bas_sigma_s: f64,
-    /// Gaussian smoothing of the mean joint speed before finding motion beats, seconds.
-    /// Default 0.083 (5 frames at 60 fps, Bailando's).
-    pub motion_beat_smoothing_s: f64,
-    /// A foot is down when it is within this height of the floor (the 5th percentile of the
-    /// clip's foot heights), metres. Default 0.05.
-    pub contact_height_m: f64,
-    /// A foot that is down slides when its horizontal speed exceeds this, m/s. Default 0.5.
-    pub skate_speed_m_s: f64,
-    /// Clip length for feature distributions (FID, Div), seconds. Default 5.0.
+    /// FACT's motion beats are minima over this much motion on each side, seconds. Default
+    /// 0.1667 (their `order=10` at 60 fps).
+    pub fact_extrema_order_s: f64,
+    /// Bailando's Gaussian smoothing of the joint speed, seconds. Default 0.0833 (their 5
+    /// frames at 60 fps).
+    pub bailando_smoothing_s: f64,
+    /// PFC is computed at this frame rate, fps. Default 30 (EDGE's).
+    pub pfc_fps: f64,
+    /// ... on consecutive clips of this length, seconds. Default 5 (EDGE's).
+    pub pfc_clip_s: f64,
+    /// Foot-skating thresholds.
+    pub skating: SkatingSettings,
+    /// Clip length of the feature distributions (FID, Div), seconds. Default 5.
     pub clip_s: f64,
-    /// Joint names of the body roles geometric features and foot measures use.
-    pub roles: RoleNames,
+    /// Reproduce the common public code's two bugs (kinetic acceleration precedence; 1/120 s
+    /// frame time in the geometric velocities). Default false.
+    pub upstream_quirks: bool,
+    /// Random segment sequences assembled per synthesized dance for the random baseline of
+    /// the beat alignment. Default 3.
+    pub random_baselines: usize,
+    /// The joint map (a dataset manifest's `[joint_map]` takes precedence for its files).
+    pub joint_map: JointMap,
 }
 
 impl Default for MetricsSettings {
     fn default() -> Self {
-        Self { bas_sigma_s: 0.05, motion_beat_smoothing_s: 5.0 / 60.0, contact_height_m: 0.05, skate_speed_m_s: 0.5, clip_s: 5.0, roles: RoleNames::default() }
-    }
-}
-
-/// Motion beats: local minima of the smoothed mean joint speed, seconds from frame 0.
-pub fn motion_beats(positions: &[Vec3], joints: usize, frame_time_s: f64, smoothing_s: f64) -> Vec<f64> {
-    let frames = if joints == 0 { 0 } else { positions.len() / joints };
-    if frames < 3 {
-        return vec![];
-    }
-    let mut speed = vec![0.0f64; frames - 1];
-    for f in 0..frames - 1 {
-        let mut s = 0.0;
-        for j in 0..joints {
-            s += (positions[(f + 1) * joints + j] - positions[f * joints + j]).length() as f64;
+        Self {
+            bas_sigma_s: 0.05,
+            fact_extrema_order_s: 10.0 / 60.0,
+            bailando_smoothing_s: 5.0 / 60.0,
+            pfc_fps: 30.0,
+            pfc_clip_s: 5.0,
+            skating: SkatingSettings::default(),
+            clip_s: 5.0,
+            upstream_quirks: false,
+            random_baselines: 3,
+            joint_map: JointMap::default(),
         }
-        speed[f] = s / joints as f64 / frame_time_s;
     }
-    let s = crate::motion::beats::gaussian_smooth(&speed, smoothing_s / frame_time_s);
-    (1..s.len() - 1).filter(|&i| s[i] < s[i - 1] && s[i] < s[i + 1]).map(|i| i as f64 * frame_time_s).collect()
 }
 
-/// Mean over `from` of exp(-d^2 / (2 sigma^2)), d = distance to the nearest time in `to`.
-pub fn align_score(from: &[f64], to: &[f64], sigma_s: f64) -> f64 {
-    if from.is_empty() || to.is_empty() {
-        return 0.0;
+impl MetricsSettings {
+    pub fn beat_align(&self) -> BeatAlignSettings {
+        BeatAlignSettings { sigma_s: self.bas_sigma_s, fact_extrema_order_s: self.fact_extrema_order_s, bailando_smoothing_s: self.bailando_smoothing_s }
     }
-    let mut sorted = to.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    let total: f64 = from
-        .iter()
-        .map(|&t| {
-            let i = sorted.partition_point(|&x| x < t);
-            let mut d = f64::INFINITY;
-            if i < sorted.len() {
-                d = d.min((sorted[i] - t).abs());
-            }
-            if i > 0 {
-                d = d.min((t - sorted[i - 1]).abs());
-            }
-            (-d * d / (2.0 * sigma_s * sigma_s)).exp()
-        })
-        .sum();
-    total / from.len() as f64
 }
 
-/// Beat alignment of a dance with its music, both directions.
+/// Beat Align Scores of a body (frame 0 at music time `start_s`) against beats (music time).
+pub fn body_beat_alignment(body: &Body, start_s: f64, beats_s: &[f64], settings: &MetricsSettings) -> BeatAlignment {
+    beat_alignment(&body.part_positions(), joints::PARTS.len(), body.frame_time_s, start_s, beats_s, &settings.beat_align())
+}
+
+/// Kinetic (57 = 19 parts x 3) and geometric (32) features of consecutive clips of `clip_s`
+/// (a motion shorter than one clip is one clip).
+pub fn clip_features(body: &Body, scale: &geometric::BodyScale, clip_s: f64, quirks: bool) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
+    let len = ((clip_s / body.frame_time_s).round() as usize).max(3);
+    let mut spans: Vec<(usize, usize)> = (0..).map(|k| (k * len, (k + 1) * len)).take_while(|&(_, e)| e <= body.frames).collect();
+    if spans.is_empty() && body.frames >= 3 {
+        spans.push((0, body.frames));
+    }
+    let mut kin = Vec::with_capacity(spans.len());
+    let mut geo = Vec::with_capacity(spans.len());
+    for (a, b) in spans {
+        let clip = body.slice(a, b);
+        kin.push(kinetic_of(&clip, quirks));
+        if let Some(g) = geometric::geometric_features(&clip, scale, quirks) {
+            geo.push(g);
+        }
+    }
+    (kin, geo)
+}
+
+/// Kinetic features of a body's parts; with the quirks, after moving the first frame's root to
+/// the origin, as the public code does (its buggy term depends on position).
+pub fn kinetic_of(body: &Body, quirks: bool) -> Vec<f32> {
+    let mut pts = body.part_positions();
+    if quirks && !pts.is_empty() {
+        let r = pts[0];
+        pts.iter_mut().for_each(|p| *p -= r);
+    }
+    crate::features::kinetic::kinetic_features_with(&pts, joints::PARTS.len(), body.frame_time_s, quirks)
+}
+
+/// Every measure of one dance, with what it was measured on (`choreo metrics --json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct BeatAlignment {
-    /// Music beats to the nearest motion beat (Bailando's BAS).
-    pub music_to_motion: f64,
-    /// Motion beats to the nearest music beat (AIST++/FACT's Beat Align Score).
-    pub motion_to_music: f64,
-    pub sigma_s: f64,
+pub struct DanceMeasures {
+    pub fps: f64,
+    /// Length of the dance, seconds (the clip the beat scores and skating cover).
+    pub clip_s: f64,
+    pub frames: usize,
+    /// Whose beats the scores use: "music" or "motion" (the dance's own detected beats).
+    pub beats_source: String,
+    pub bas_motion_to_music: f64,
+    pub bas_music_to_motion: f64,
+    pub bas_sigma_s: f64,
     pub music_beats: usize,
-    pub motion_beats: usize,
+    pub motion_beats_fact: usize,
+    pub motion_beats_bailando: usize,
+    pub pfc: f64,
+    pub pfc_fps: f64,
+    pub pfc_clip_s: f64,
+    pub pfc_clips: usize,
+    pub foot_skating_ratio: f64,
+    pub skating: Skating,
+    pub skating_settings: SkatingSettings,
+    /// Mean over the dance's feature clips (`feature_clip_s`) of the kinetic features: per part
+    /// ([`joints::PARTS`] order) horizontal and vertical squared speed and acceleration.
+    pub kinetic: Vec<f32>,
+    /// Mean over the feature clips of the 32 geometric relations.
+    pub geometric: Vec<f32>,
+    pub feature_clip_s: f64,
+    pub feature_clips: usize,
+    pub upstream_quirks: bool,
+    /// FID and Div against a reference set, when one was given.
+    pub distributions: Option<evaluate::DistributionScores>,
 }
 
-/// Beat Align Scores of a motion (positions from time `start_s` in music time) against music
-/// beats (music time); music beats outside the motion's span are left out.
-pub fn beat_alignment(positions: &[Vec3], joints: usize, frame_time_s: f64, start_s: f64, music_beats_s: &[f64], settings: &MetricsSettings) -> BeatAlignment {
-    let frames = positions.len() / joints.max(1);
-    let end_s = start_s + frames as f64 * frame_time_s;
-    let mb: Vec<f64> = motion_beats(positions, joints, frame_time_s, settings.motion_beat_smoothing_s).iter().map(|t| t + start_s).collect();
-    let music: Vec<f64> = music_beats_s.iter().copied().filter(|&t| t >= start_s && t < end_s).collect();
-    BeatAlignment {
-        music_to_motion: align_score(&music, &mb, settings.bas_sigma_s),
-        motion_to_music: align_score(&mb, &music, settings.bas_sigma_s),
-        sigma_s: settings.bas_sigma_s,
-        music_beats: music.len(),
-        motion_beats: mb.len(),
+fn mean_rows(rows: &[Vec<f32>]) -> Vec<f32> {
+    let Some(first) = rows.first() else { return vec![] };
+    let mut m = vec![0.0f64; first.len()];
+    for r in rows {
+        m.iter_mut().zip(r).for_each(|(a, &b)| *a += b as f64);
     }
+    m.into_iter().map(|v| (v / rows.len() as f64) as f32).collect()
 }
 
-/// EDGE's Physical Foot Contact score: mean over frames of
-/// `min(v_left ankle, v_left foot) * min(v_right ankle, v_right foot) * a_root / max a_root`, with
-/// v the horizontal foot displacement per frame and the root's upward acceleration clamped at 0.
-/// Lower is better. Needs the ankle (or foot) and toe (or foot end) of each side.
-pub fn physical_foot_contact(positions: &[Vec3], joints: usize, frame_time_s: f64, roles: &BodyRoles) -> Option<f64> {
-    let frames = positions.len() / joints.max(1);
-    if frames < 4 {
-        return None;
-    }
-    let (la, lf, ra, rf) = (roles.l_ankle?, roles.l_toe?, roles.r_ankle?, roles.r_toe?);
-    let dt = frame_time_s as f32;
-    let p = |f: usize, j: usize| positions[f * joints + j];
-    let mut root_a = Vec::with_capacity(frames - 2);
-    for f in 0..frames - 2 {
-        let v0 = (p(f + 1, 0) - p(f, 0)) / dt;
-        let v1 = (p(f + 2, 0) - p(f + 1, 0)) / dt;
-        let mut a = (v1 - v0) / dt;
-        a.y = a.y.max(0.0);
-        root_a.push(a.length() as f64);
-    }
-    let amax = root_a.iter().cloned().fold(0.0, f64::max);
-    if amax <= 0.0 {
-        return Some(0.0);
-    }
-    let hv = |f: usize, j: usize| {
-        let d = p(f + 2, j) - p(f + 1, j);
-        (d.x * d.x + d.z * d.z).sqrt() as f64
-    };
-    let total: f64 = (0..frames - 2).map(|f| hv(f, la).min(hv(f, lf)) * hv(f, ra).min(hv(f, rf)) * root_a[f] / amax).sum();
-    Some(total / (frames - 2) as f64)
-}
-
-/// Fraction of foot-down frames in which the foot slides (see [`MetricsSettings`]).
-pub fn foot_skating_ratio(positions: &[Vec3], joints: usize, frame_time_s: f64, roles: &BodyRoles, settings: &MetricsSettings) -> Option<f64> {
-    let frames = positions.len() / joints.max(1);
-    let feet: Vec<usize> = [roles.l_toe, roles.r_toe].into_iter().flatten().collect();
-    if feet.is_empty() || frames < 3 {
-        return None;
-    }
-    // The floor: a low percentile of foot heights (robust to a stray frame).
-    let mut heights: Vec<f64> = feet.iter().flat_map(|&j| (0..frames).map(move |f| positions[f * joints + j].y as f64)).collect();
-    let floor = percentile(&mut heights, 0.05) as f32;
-    let mut down = 0usize;
-    let mut sliding = 0usize;
-    for &j in &feet {
-        for f in 1..frames - 1 {
-            let y = positions[f * joints + j].y;
-            if (y - floor) as f64 <= settings.contact_height_m {
-                down += 1;
-                let d = positions[(f + 1) * joints + j] - positions[(f - 1) * joints + j];
-                let v = ((d.x * d.x + d.z * d.z).sqrt() / (2.0 * frame_time_s as f32)) as f64;
-                if v > settings.skate_speed_m_s {
-                    sliding += 1;
-                }
-            }
-        }
-    }
-    Some(if down == 0 { 0.0 } else { sliding as f64 / down as f64 })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn align_score_perfect_and_off() {
-        let beats: Vec<f64> = (0..20).map(|i| i as f64 * 0.5).collect();
-        assert!((align_score(&beats, &beats, 0.05) - 1.0).abs() < 1e-12);
-        let off: Vec<f64> = beats.iter().map(|t| t + 0.05).collect();
-        assert!((align_score(&beats, &off, 0.05) - (-0.5f64).exp()).abs() < 1e-9);
-        assert_eq!(align_score(&[], &beats, 0.05), 0.0);
-    }
-
-    #[test]
-    fn motion_beats_of_a_bouncing_joint() {
-        // Speed |sin| with minima every 0.5 s.
-        let dt = 1.0 / 60.0;
-        let pos: Vec<Vec3> = (0..600).map(|f| {
-            let t = f as f64 * dt;
-            Vec3::new(0.0, (0.1 * (2.0 * std::f64::consts::PI * t).cos()) as f32, 0.0)
-        }).collect();
-        let mb = motion_beats(&pos, 1, dt, 0.05);
-        assert!(mb.len() >= 18, "{}", mb.len());
-        for w in mb.windows(2) {
-            assert!((w[1] - w[0] - 0.5).abs() < 0.05, "{:?}", w);
-        }
+/// Measures one dance against beats (music time; frame 0 at `start_s`).
+pub fn measure(body: &Body, start_s: f64, beats_s: &[f64], beats_source: &str, settings: &MetricsSettings) -> DanceMeasures {
+    let ba = body_beat_alignment(body, start_s, beats_s, settings);
+    let pfc = foot::physical_foot_contact(body, settings.pfc_fps, settings.pfc_clip_s);
+    let skating = foot::foot_skating(body, &settings.skating);
+    let scale = geometric::BodyScale::of(body);
+    let (kin, geo) = clip_features(body, &scale, settings.clip_s, settings.upstream_quirks);
+    DanceMeasures {
+        fps: 1.0 / body.frame_time_s,
+        clip_s: body.frames as f64 * body.frame_time_s,
+        frames: body.frames,
+        beats_source: beats_source.to_string(),
+        bas_motion_to_music: ba.motion_to_music,
+        bas_music_to_motion: ba.music_to_motion,
+        bas_sigma_s: ba.sigma_s,
+        music_beats: ba.music_beats,
+        motion_beats_fact: ba.motion_beats,
+        motion_beats_bailando: ba.motion_beats_bailando,
+        pfc: pfc.pfc,
+        pfc_fps: pfc.fps,
+        pfc_clip_s: pfc.clip_s,
+        pfc_clips: pfc.clips,
+        foot_skating_ratio: skating.ratio,
+        skating,
+        skating_settings: settings.skating.clone(),
+        kinetic: mean_rows(&kin),
+        geometric: mean_rows(&geo),
+        feature_clip_s: settings.clip_s,
+        feature_clips: kin.len(),
+        upstream_quirks: settings.upstream_quirks,
+        distributions: None,
     }
 }
 
@@ -259,5 +250,191 @@ pub fn continuity(positions: &[Vec3], joints: usize, frame_time_s: f64, junction
         inside_max_accel_m_s2: max(&ia),
         junction_p99_accel_m_s2: percentile(&mut ja, 0.99),
         inside_p99_accel_m_s2: percentile(&mut ia, 0.99),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! Each measure on constructed motions with known answers.
+    use super::*;
+    use glam::Vec3;
+
+    /// A standing body (metres, Y up, facing +z, left = +x), the 19 parts as its points.
+    fn standing() -> Vec<Vec3> {
+        [
+            (0.0, 0.95, 0.0),
+            (0.0, 1.05, 0.0),
+            (0.0, 1.25, 0.0),
+            (0.0, 1.45, 0.0),
+            (0.0, 1.60, 0.0),
+            (0.18, 1.42, 0.0),
+            (-0.18, 1.42, 0.0),
+            (0.20, 1.15, 0.0),
+            (-0.20, 1.15, 0.0),
+            (0.20, 0.90, 0.05),
+            (-0.20, 0.90, 0.05),
+            (0.10, 0.92, 0.0),
+            (-0.10, 0.92, 0.0),
+            (0.10, 0.50, 0.02),
+            (-0.10, 0.50, 0.02),
+            (0.10, 0.08, 0.0),
+            (-0.10, 0.08, 0.0),
+            (0.10, 0.02, 0.15),
+            (-0.10, 0.02, 0.15),
+        ]
+        .iter()
+        .map(|&(x, y, z)| Vec3::new(x, y, z))
+        .collect()
+    }
+
+    fn parts() -> Parts {
+        Parts {
+            root: 0,
+            belly: 1,
+            chest: 2,
+            neck: 3,
+            head: 4,
+            l_shoulder: 5,
+            r_shoulder: 6,
+            l_elbow: 7,
+            r_elbow: 8,
+            l_wrist: 9,
+            r_wrist: 10,
+            l_hip: 11,
+            r_hip: 12,
+            l_knee: 13,
+            r_knee: 14,
+            l_ankle: 15,
+            r_ankle: 16,
+            l_toe: 17,
+            r_toe: 18,
+        }
+    }
+
+    /// A body of `frames` frames at `fps`: frame `f` is the standing pose moved by `motion(f, t)`
+    /// per point (`(point, t) -> offset`).
+    fn body(frames: usize, fps: f64, motion: impl Fn(usize, f64) -> Vec3) -> Body {
+        let pose = standing();
+        let points = (0..frames).flat_map(|f| pose.iter().enumerate().map(move |(i, &p)| (i, f, p))).map(|(i, f, p)| p + motion(i, f as f64 / fps)).collect();
+        Body { points, stride: 19, joints: 19, frames, frame_time_s: 1.0 / fps, parts: parts() }
+    }
+
+    #[test]
+    fn a_dancer_standing_still() {
+        let b = body(600, 60.0, |_, _| Vec3::ZERO);
+        let s = MetricsSettings::default();
+        let m = measure(&b, 0.0, &[0.5, 1.0, 1.5], "music", &s);
+        assert_eq!(m.pfc, 0.0);
+        assert_eq!(m.foot_skating_ratio, 0.0);
+        assert!(m.skating.contact_frames > 0, "both feet stand on the ground");
+        assert!(m.kinetic.iter().all(|&k| k.abs() < 1e-9), "{:?}", m.kinetic);
+        assert_eq!((m.motion_beats_fact, m.motion_beats_bailando), (0, 0), "no speed minima in a still body");
+        assert_eq!((m.bas_motion_to_music, m.bas_music_to_motion), (0.0, 0.0));
+        assert_eq!(m.pfc_clips, 2, "10 s at EDGE's 5 s clips");
+        // Standing, nothing is fast, the hands hang below the neck: every velocity relation is 0.
+        for i in [0, 1, 4, 5, 9, 10, 11, 12, 13, 21, 22, 31] {
+            assert_eq!(m.geometric[i], 0.0, "relation {i}");
+        }
+        // The trunk is upright (neck-root at 90 degrees to the floor plane's normal... no: 0
+        // degrees to Y, outside (70, 110)); knees straight (180 degrees, outside (0, 110)).
+        assert_eq!(m.geometric[28], 0.0);
+        assert_eq!((m.geometric[19], m.geometric[20]), (0.0, 0.0));
+    }
+
+    #[test]
+    fn a_foot_sliding_at_a_known_speed() {
+        // The left foot (ankle and toe) slides along x on the floor; the right stands.
+        let slide = |v: f32| move |i: usize, t: f64| if i == 15 || i == 17 { Vec3::new(v * t as f32, 0.0, 0.0) } else { Vec3::ZERO };
+        let s = MetricsSettings::default();
+        let fast = foot::foot_skating(&body(300, 60.0, slide(0.5)), &s.skating);
+        assert!((fast.ratio - 0.5).abs() < 1e-9, "left slides in every contact frame, right never: {fast:?}");
+        let slow = foot::foot_skating(&body(300, 60.0, slide(0.2)), &s.skating);
+        assert_eq!(slow.ratio, 0.0, "0.2 m/s is under the 0.3 m/s threshold");
+        // Its kinetic features: horizontal squared speed v^2, nothing vertical, no acceleration.
+        let k = kinetic_of(&body(300, 60.0, slide(0.5)), false);
+        let toe = 17 * 3;
+        assert!((k[toe] - 0.25).abs() < 1e-4 && k[toe + 1].abs() < 1e-9 && k[toe + 2].abs() < 1e-3, "{:?}", &k[toe..toe + 3]);
+    }
+
+    #[test]
+    fn pfc_of_known_foot_speeds_and_root_acceleration() {
+        // At 30 fps (EDGE's rate, no resampling): every ankle and toe moves u m per frame
+        // horizontally and the root accelerates upward at a constant rate, so a / max a = 1
+        // and each clip scores u * u.
+        let u = 0.01f32;
+        let b = body(300, 30.0, |i, t| {
+            let f = (t * 30.0) as f32;
+            match i {
+                0 => Vec3::new(0.0, (0.5 * 2.0 * t * t) as f32, 0.0),
+                15..=18 => Vec3::new(u * f, 0.0, 0.0),
+                _ => Vec3::ZERO,
+            }
+        });
+        let p = foot::physical_foot_contact(&b, 30.0, 5.0);
+        assert_eq!(p.clips, 2);
+        // (f32 positions leave the second differences of the root a part in 1000 apart.)
+        assert!((p.pfc / (10000.0 * (u * u) as f64) - 1.0).abs() < 0.005, "{p:?}");
+        // Planted feet score 0 whatever the root does.
+        let planted = body(300, 30.0, |i, t| if i == 0 { Vec3::new(0.0, (t * t) as f32, 0.0) } else { Vec3::ZERO });
+        assert_eq!(foot::physical_foot_contact(&planted, 30.0, 5.0).pfc, 0.0);
+    }
+
+    /// A bouncing body (every point together) turning around every half period, the first
+    /// time at `phase_s`.
+    fn bouncing(period_s: f64, phase_s: f64) -> Body {
+        body(1200, 60.0, move |_, t| Vec3::new(0.0, (0.05 * (2.0 * std::f64::consts::PI * (t - phase_s) / period_s).cos()) as f32, 0.0))
+    }
+
+    #[test]
+    fn motion_beats_on_the_music_beats_and_a_shifted_copy() {
+        // The public detectors read speed a frame apart: FACT's speed at frame f is the step
+        // f-1 -> f, Bailando's the step f -> f+1. A turnaround half a frame before a beat puts
+        // FACT's minimum on the beat and Bailando's one frame (16.7 ms) before it.
+        let s = MetricsSettings::default();
+        let half = 1.0 / 120.0;
+        let beats: Vec<f64> = (1..40).map(|k| k as f64 * 0.5).collect();
+        let score = |d: f64| (-(d * d) / (2.0 * 0.05 * 0.05)).exp();
+        let on = body_beat_alignment(&bouncing(1.0, -half), 0.0, &beats, &s);
+        assert!(on.motion_beats >= 38 && on.motion_beats_bailando >= 38, "{on:?}");
+        assert!(on.motion_to_music > 0.999, "{on:?}");
+        assert!((on.music_to_motion - score(1.0 / 60.0)).abs() < 0.01, "{on:?}");
+        // The same dance 3 frames (50 ms) late: each score falls to exp(-d^2 / 2 sigma^2) of its
+        // distance (beats are whole frames, so the shift is too).
+        let late = body_beat_alignment(&bouncing(1.0, 0.05 - half), 0.0, &beats, &s);
+        assert!((late.motion_to_music - score(0.05)).abs() < 0.01, "{} vs {}", late.motion_to_music, score(0.05));
+        assert!((late.music_to_motion - score(0.05 - 1.0 / 60.0)).abs() < 0.01, "{} vs {}", late.music_to_motion, score(0.05 - 1.0 / 60.0));
+        // Half a beat late (on the off-beats): nothing.
+        let off = body_beat_alignment(&bouncing(1.0, 0.25 - half), 0.0, &beats, &s);
+        assert!(off.motion_to_music < 0.01 && off.music_to_motion < 0.01, "{off:?}");
+        // The dance's own start time moves its beats into music time.
+        let started = body_beat_alignment(&bouncing(1.0, -half), 0.05, &beats, &s);
+        assert!((started.motion_to_music - score(0.05)).abs() < 0.01);
+    }
+
+    #[test]
+    fn geometric_velocity_relations_and_the_120_fps_quirk() {
+        // The whole body drifts forward at 1.5 humerus lengths per second: under the root's
+        // "fast" threshold (2.3), unless velocities assume 120 fps on 60 fps data (doubled: 3.0).
+        let b0 = body(2, 60.0, |_, _| Vec3::ZERO);
+        let scale = geometric::BodyScale::of(&b0);
+        let hl = scale.humerus;
+        assert!((hl - (0.02f32 * 0.02 + 0.27 * 0.27).sqrt()).abs() < 1e-5);
+        let b = body(120, 60.0, move |_, t| Vec3::new(0.0, 0.0, 1.5 * hl * t as f32));
+        let right = geometric::geometric_features(&b, &scale, false).unwrap();
+        let quirk = geometric::geometric_features(&b, &scale, true).unwrap();
+        assert_eq!(right[31], 0.0);
+        assert_eq!(quirk[31], 1.0);
+        // Lifting the right ankle above 1.2 humerus lengths over the lowest point.
+        let lifted = body(10, 60.0, move |i, _| if i == 16 { Vec3::new(0.0, 1.3 * hl, 0.0) } else { Vec3::ZERO });
+        let g = geometric::geometric_features(&lifted, &scale, false).unwrap();
+        assert_eq!((g[16], g[17]), (1.0, 0.0));
+    }
+
+    #[test]
+    fn resampling_keeps_the_motion() {
+        let b = body(121, 60.0, |_, t| Vec3::new(t as f32, 0.0, 0.0));
+        let r = b.resampled(30.0);
+        assert_eq!(r.frames, 61);
+        assert!((r.at(60, 0).x - 2.0).abs() < 1e-5 && (r.at(31, 0).x - 31.0 / 30.0).abs() < 1e-5);
     }
 }

@@ -22,7 +22,7 @@ use super::skeleton::{self, Skeleton, UpAxis};
 use crate::util::pod::PodVec;
 
 /// Bump when the stored layout or any computed quantity changes meaning.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 
 /// Settings of the motion stage (`[motion]`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -155,6 +155,8 @@ pub struct MotionDatabase {
     pub timings_s: BTreeMap<String, f64>,
     /// Segment features (search and synthesis), computed with the database.
     pub features: Option<crate::features::FeatureTables>,
+    /// The manifest's joint map, when it sets one (else the measures use `[metrics.joint_map]`).
+    pub joint_map: Option<crate::metrics::JointMap>,
 }
 
 /// A cheap fingerprint of an input file.
@@ -622,6 +624,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         inputs: stamps,
         timings_s: timings,
         features: None,
+        joint_map: inputs.manifest.joint_map.clone(),
     };
     let t = Instant::now();
     db.features = Some(crate::features::compute_tables(&db, &inputs.features));

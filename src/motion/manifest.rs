@@ -106,6 +106,10 @@ pub struct Manifest {
     pub files: Vec<FileSettings>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub partners: Vec<PartnerEntry>,
+    /// Which joint plays each part the measures name (feet, ankles, toes, wrists, hips...);
+    /// unset parts keep the defaults (`[metrics.joint_map]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint_map: Option<crate::metrics::JointMap>,
 }
 
 /// A manifest problem, naming the manifest file.

@@ -169,8 +169,18 @@ fn point_flags(skeleton: &crate::motion::skeleton::Skeleton, parents: &[Option<u
     for p in parents.iter().skip(nj) {
         hidden.push(p.is_some_and(|pj| hidden[pj]));
     }
-    let roles = crate::metrics::BodyRoles::find(skeleton, &crate::metrics::RoleNames::default());
-    let feet = [roles.l_ankle, roles.r_ankle, roles.l_toe, roles.r_toe].into_iter().flatten().collect::<std::collections::BTreeSet<_>>().into_iter().collect();
+    // Feet by the default joint map (each part alone, so a skeleton missing other parts keeps
+    // its feet); points past this actor's own (end sites it does not carry) are dropped.
+    let names = crate::metrics::joints::point_names(skeleton);
+    let map = crate::metrics::JointMap::default();
+    let find = |cands: &[String]| cands.iter().find_map(|c| names.iter().position(|n| n == c));
+    let feet = [&map.l_ankle, &map.r_ankle, &map.l_toe, &map.r_toe]
+        .into_iter()
+        .filter_map(|c| find(c))
+        .filter(|&p| p < parents.len())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .collect();
     (hidden, feet)
 }
 

@@ -337,6 +337,11 @@ fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocation
     } else {
         md.push_str("No run has finished yet.\n\n");
     }
+    if let Ok(measures) = std::fs::read_to_string(s.index.with_file_name("measures.md")) {
+        md.push_str("## The field's measures: the database, synthesized and random dances\n\n");
+        md.push_str(&measures);
+        md.push_str("\nOne row per dance: [Parquet](measures.parquet), [CSV](measures.csv).\n\n");
+    }
     if !s.figures.is_empty() {
         md.push_str("## Figures\n\n");
         for f in s.figures.iter().filter(|f| f.extension().is_some_and(|x| x == "png")) {

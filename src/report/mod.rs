@@ -4,6 +4,7 @@
 pub mod check;
 pub mod experiment;
 pub mod figures;
+pub mod measures;
 pub mod runs;
 pub mod sweep_figures;
 pub mod tables;
