@@ -11,7 +11,6 @@ import argparse
 import json
 import os
 import platform
-import shutil
 import statistics
 import subprocess
 import sys
@@ -60,7 +59,6 @@ class Context:
     repeats: int
     quick: bool
     fairmotion_status: str
-    music_durations: dict = field(default_factory=dict)  # track -> seconds (from choreo)
 
     def fresh_dir(self, prefix):
         return Path(tempfile.mkdtemp(prefix=prefix, dir=self.tmp))
@@ -95,8 +93,21 @@ def version(package):
 # --- inputs -----------------------------------------------------------------------------------
 
 
+def duration_s(path):
+    out = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "format=duration", "-of", "csv=p=0", str(path)],
+                         capture_output=True, text=True, check=True)
+    return float(out.stdout)
+
+
 def music_tracks(data):
+    """Every audio file under data/music, by name."""
     return sorted(p for p in (data / "music").rglob("*") if p.suffix.lower() in AUDIO_EXTENSIONS)
+
+
+def shortest_tracks(data, n):
+    """The `n` shortest tracks (the render, synthesis and quick runs use them, to keep the slow
+    peers' work small)."""
+    return sorted(music_tracks(data), key=duration_s)[:n]
 
 
 def motion_folder(data):
@@ -133,12 +144,22 @@ def subset_folder(ctx, folder, manifest, names):
     for n in names:
         (dest / n).symlink_to(folder / n)
     if manifest is not None:
-        text = manifest.read_text()
-        head = text.split("[[partners]]")[0].rstrip()
         groups = [g for g in partner_groups(folder, manifest) if all(f in names for f in g)]
-        parts = [head] + [f"[[partners]]\nfiles = {json.dumps(g)}" for g in groups]
+        parts = [without_partners(manifest.read_text())] + [f"[[partners]]\nfiles = {json.dumps(g)}" for g in groups]
         (dest / "manifest.toml").write_text("\n\n".join(parts) + "\n")
     return dest
+
+
+def without_partners(text):
+    """The manifest's text less its [[partners]] tables (every other table kept as written)."""
+    kept, in_partners = [], False
+    for line in text.splitlines():
+        header = line.strip()
+        if header.startswith("["):
+            in_partners = header == "[[partners]]"
+        if not in_partners:
+            kept.append(line)
+    return "\n".join(kept).rstrip()
 
 
 def plain_bvh(ctx, path):
@@ -164,18 +185,24 @@ def dataset_facts(manifest):
 
 
 def compare_music(ctx):
-    tracks = music_tracks(ctx.data)[: 2 if ctx.quick else None]
+    tracks = shortest_tracks(ctx.data, 2) if ctx.quick else music_tracks(ctx.data)
     rows = []
     librosa_tag = f"librosa {version('librosa')}"
 
     # Cold: a fresh process each side, on the first track.
     first = tracks[0]
     choreo_cold, _, _ = timed(lambda _: ctx.choreo_run("music", "analyze", "--no-cache", "--json", first), 1)
+    cached = librosa_peer.numba_cache_files()
     t = time.perf_counter()
-    subprocess.run([sys.executable, str(HERE / "librosa_peer.py"), str(first)], check=True, capture_output=True)
+    proc = subprocess.run([sys.executable, str(HERE / "librosa_peer.py"), str(first)], check=True, capture_output=True, text=True)
     librosa_cold = time.perf_counter() - t
+    inner = json.loads(proc.stdout)
+    jit = (f"numba's cache held {cached} librosa functions (compiled code loaded from disk)" if cached
+           else "numba's cache was empty: this run compiled librosa's JIT functions (first run in this venv; later runs load them)")
     rows.append(Row("music analysis, cold", first.name, choreo_cold, librosa_cold, librosa_tag, [
-        "fresh process each side: Python start, `import librosa`, numba JIT (numba's on-disk cache may hold code from an earlier run) and the analysis",
+        "a fresh process each side, wall time: Python start, `import librosa` "
+        f"({inner['import_s']:.2f} s), first analysis with numba JIT ({inner['first_call_s']:.2f} s)",
+        jit,
     ]))
 
     # Warm librosa up in this process: import and one call (numba compiles here).
@@ -189,7 +216,6 @@ def compare_music(ctx):
         c_s, c_all, c_out = timed(lambda _: ctx.choreo_run("music", "analyze", "--no-cache", "--json", track), ctx.repeats)
         l_s, l_all, l_out = timed(lambda _: librosa_peer.analyze(track), ctx.repeats)
         ours = json.loads(c_out)
-        ctx.music_durations[track] = ours["duration_s"]
         f = librosa_peer.beat_f_measure(l_out["beats_s"], ours["beats_s"])
         rows.append(Row("music analysis, warm", f"{track.relative_to(ctx.data / 'music')} ({ours['duration_s']:.0f} s)", c_s, l_s, librosa_tag, [
             f"tempo librosa {l_out['tempo_bpm']:.2f} vs choreo {ours['tempo_lag_bpm']:.2f} (lag) / {ours['tempo_bpm']:.2f} (beat grid) BPM; "
@@ -207,7 +233,7 @@ def compare_music(ctx):
 
 def bvhio_load_all(paths):
     """bvhio: read each file as a hierarchy, then world positions of every joint in every frame.
-    Returns (parse s, FK s, frames, positions of the first file's frames 0 and last)."""
+    Returns (parse s, FK s, frames, the first file's positions, for the cross-check)."""
     import bvhio
 
     parse_s = fk_s = 0.0
@@ -285,19 +311,13 @@ def probe_video(path):
     return f"{s['nb_read_packets']} frames {s['width']}x{s['height']}"
 
 
-def shortest_track(ctx):
-    if ctx.music_durations:
-        return min(ctx.music_durations, key=ctx.music_durations.get)
-    return music_tracks(ctx.data)[0]
-
-
 def compare_render(ctx):
     folder = motion_folder(ctx.data)
     manifest = manifest_for(folder, ctx.repo)
     frame_time, trim = dataset_facts(manifest)
     source = sorted(folder.glob("*.bvh*"))[0]
     bvh = plain_bvh(ctx, source)
-    music = shortest_track(ctx)
+    music = shortest_tracks(ctx.data, 1)[0]
     size = f"{RENDER_SIZE[0]}x{RENDER_SIZE[1]}"
     frame_time = frame_time or bvh_numpy.load(bvh).frame_time_s
 
@@ -326,7 +346,7 @@ def compare_motion_graph(ctx):
     manifest = manifest_for(folder, ctx.repo)
     frame_time, _ = dataset_facts(manifest)
     names = partner_groups(folder, manifest)[0]
-    music = shortest_track(ctx)
+    music = shortest_tracks(ctx.data, 1)[0]
     tag = f"fairmotion {version('fairmotion')}"
     label = f"{' + '.join(names)}"
     if ctx.fairmotion_status.startswith("not installed"):
@@ -335,9 +355,15 @@ def compare_motion_graph(ctx):
                 Row("graph search + motion", f"{label}, {music.name}", None, None, "fairmotion", [f"did not run: {reason}"])]
 
     takes = subset_folder(ctx, folder, manifest, names)
-    db = ctx.tmp / "mg.choreodb"
-    b_s, b_all, summary = timed(lambda cache: json.loads(ctx.choreo_run("db", "build", "--motion", takes, "--out", db, "--json", cache_dir=cache)),
-                                ctx.repeats, lambda: ctx.fresh_dir("mg-"))
+
+    def build(cache):
+        summary = json.loads(ctx.choreo_run("db", "build", "--motion", takes, "--out", cache / "db.choreodb", "--json", cache_dir=cache))
+        if summary["cache_hit"]:
+            raise RuntimeError("choreo db build hit its cache")
+        return summary
+
+    b_s, b_all, summary = timed(build, ctx.repeats, lambda: ctx.fresh_dir("mg-"))
+    db = summary["database"]
     music_cache = ctx.fresh_dir("music-")
     ctx.choreo_run("music", "analyze", music, cache_dir=music_cache)  # so synth reads the analysis from its cache
     s_s, s_all, synth = timed(lambda _: json.loads(ctx.choreo_run("synth", "--db", db, "--music", music, "--json", cache_dir=music_cache)), ctx.repeats)
@@ -439,13 +465,14 @@ def main():
                 rows.append(Row(name, "-", None, None, "-", [f"did not run: {type(e).__name__}: {e}"]))
             print(f"   {time.perf_counter() - t:.1f} s", flush=True)
 
+    env["load_average_end"] = os.getloadavg()
     text = table_lines(rows, markdown=False) + [""] + notes_lines(rows)
     print("\n" + "\n".join(text))
     report = {"environment": env, "rows": [dict(asdict(r), ratio=r.ratio) for r in rows]}
     write_atomic(args.out / "peers.json", json.dumps(report, indent=2, default=str) + "\n")
     md = ["# choreo vs peers", "",
           f"{env['date']}; {env['choreo']}; {env['mode']} mode, median of {ctx.repeats} (fairmotion: one run); "
-          f"{env['cpus']} CPUs, load {env['load_average'][0]:.2f} at start; data `{env['data']}`.", "",
+          f"{env['cpus']} CPUs, load average {env['load_average'][0]:.2f} at start, {env['load_average_end'][0]:.2f} at the end; data `{env['data']}`.", "",
           "Ratio = peer seconds / choreo seconds (above 1: choreo is faster). Generated by `scripts/compare-peers`.", ""]
     md += table_lines(rows, markdown=True) + [""] + [f"{line}  " for line in notes_lines(rows)] + ["", "Packages: " + ", ".join(f"{k} {v}" for k, v in env["packages"].items())]
     write_atomic(args.out / "peers.md", "\n".join(md) + "\n")

@@ -58,7 +58,7 @@ def render(bvh_path, music_path, out_path, frame_time_s, trim=0, seconds=10.0, f
     """Renders the clip to `out_path` (MP4 with the music). Returns the number of frames."""
     bvh = bvh_numpy.load(bvh_path)
     joints, feet = clip_positions(bvh, frame_time_s, trim, seconds, fps, height_m)
-    parents = [j.parent for j in bvh.joints]
+    bones = [(j, joint.parent) for j, joint in enumerate(bvh.joints) if joint.parent >= 0]
     speed = np.zeros(feet.shape[:2])
     speed[:-1] = np.linalg.norm(feet[1:] - feet[:-1], axis=-1)
     contact = speed < CONTACT_M_PER_FRAME
@@ -72,12 +72,12 @@ def render(bvh_path, music_path, out_path, frame_time_s, trim=0, seconds=10.0, f
     ax.set_xlim(-half, half)
     ax.set_ylim(-half, half)
     ax.set_zlim(0.0, AXIS_RANGE_M)
-    lines = [ax.plot([], [], [], zorder=10, linewidth=1.5)[0] for p in parents if p >= 0]
+    lines = [ax.plot([], [], [], zorder=10, linewidth=1.5)[0] for _ in bones]
     markers = [ax.scatter([], [], [], zorder=10, s=10) for _ in range(feet.shape[1])]
 
     def draw(frame):
         pose = joints[frame]
-        for line, (j, p) in zip(lines, [(j, p) for j, p in enumerate(parents) if p >= 0]):
+        for line, (j, p) in zip(lines, bones):
             seg = pose[[j, p]]
             line.set_data(seg[:, :2].T)
             line.set_3d_properties(seg[:, 2])

@@ -4,7 +4,11 @@ beat tracking (tempo and beats), RMS (frame 2048, hop 512).
 Run alone (used for the cold, fresh-process timing): python librosa_peer.py TRACK
 """
 
+import importlib.util
+import json
 import sys
+import time
+from pathlib import Path
 
 import numpy as np
 
@@ -44,6 +48,16 @@ def beat_f_measure(reference, estimated, window_s=0.07):
     return 0.0 if hits == 0 else 2 * precision * recall / (precision + recall)
 
 
+def numba_cache_files():
+    """How many compiled-function index files numba has cached for librosa (0: it will compile)."""
+    spec = importlib.util.find_spec("librosa")
+    return sum(len(list(Path(d).rglob("*.nbi"))) for d in spec.submodule_search_locations)
+
+
 if __name__ == "__main__":
+    t = time.perf_counter()
+    import librosa  # noqa: F401  (lazy: most of the cost comes with the first call)
+
+    t1 = time.perf_counter()
     result = analyze(sys.argv[1])
-    print(f"{result['tempo_bpm']:.2f} BPM, {len(result['beats_s'])} beats")
+    print(json.dumps({"import_s": t1 - t, "first_call_s": time.perf_counter() - t1, "tempo_bpm": result["tempo_bpm"]}))

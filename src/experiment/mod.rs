@@ -172,7 +172,16 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     // The grid, this shard, and what is left to do.
     let all = grid::grid(config);
     let reference = timed(&mut timings, "metrics_reference", || crate::metrics::evaluate::Reference::of(&db, &config.metrics));
-    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out, reference: &reference };
+    let random_alignment: BTreeMap<PathBuf, crate::metrics::BeatAlignment> = timed(&mut timings, "random_baseline", || {
+        pool.install(|| {
+            e.music
+                .par_iter()
+                .zip(labels.par_iter())
+                .filter_map(|(p, l)| music.get(p).and_then(|a| crate::report::measures::random_alignment(&db, l, a, &config.synthesis, &config.metrics)).map(|b| (p.clone(), b)))
+                .collect()
+        })
+    });
+    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out, reference: &reference, random_alignment: &random_alignment };
     let in_shard: Vec<&RunSpec> = all.iter().filter(|r| options.shard.contains(r.index)).collect();
     let mut pending = Vec::new();
     let (mut skipped_done, mut skipped_music) = (0, 0);

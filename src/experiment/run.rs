@@ -3,7 +3,7 @@
 //! measured and (if selected) rendered; the run's tables are written, then `done.json`.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::config::{ExperimentConfig, FixRule};
@@ -26,6 +26,8 @@ pub struct Shared<'a> {
     pub out: &'a Path,
     /// What dances are measured against (computed once for the database).
     pub reference: &'a crate::metrics::evaluate::Reference,
+    /// Per track, the Beat Align Scores of random sequences (the runs' random baseline).
+    pub random_alignment: &'a BTreeMap<PathBuf, crate::metrics::BeatAlignment>,
 }
 
 /// Everything one run computed, before it is written.
@@ -165,7 +167,8 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
 
     // 3. Measure it.
     let t0 = Instant::now();
-    let eval = crate::metrics::evaluate::evaluate_synthesis_with(db, shared.reference, music, &plan, &dance, &synth, &config.metrics);
+    let random = crate::metrics::evaluate::RandomBaseline::Given(shared.random_alignment.get(&spec.music));
+    let eval = crate::metrics::evaluate::evaluate_synthesis_with(db, shared.reference, music, &plan, &dance, &synth, &config.metrics, random);
     timings.insert("metrics".to_string(), t0.elapsed().as_secs_f64());
 
     // 4. Render it (a failure is recorded, never fatal).

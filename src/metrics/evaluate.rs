@@ -47,7 +47,8 @@ pub struct SynthesisEval {
     pub distributions: Option<DistributionScores>,
 }
 
-fn mean_alignment(v: &[BeatAlignment]) -> Option<BeatAlignment> {
+/// The mean of several alignments (counts averaged too).
+pub fn mean_alignment(v: &[BeatAlignment]) -> Option<BeatAlignment> {
     if v.is_empty() {
         return None;
     }
@@ -126,13 +127,24 @@ impl Reference {
     }
 }
 
+/// Where a dance's random baseline comes from.
+#[derive(Clone, Copy, Debug)]
+pub enum RandomBaseline<'a> {
+    /// Assemble `random_baselines` random sequences over the dance's bars, keeping its fixed
+    /// bars (one dance alone).
+    Assemble,
+    /// Computed beforehand, once per track (sweeps: the baseline does not depend on the run).
+    Given(Option<&'a BeatAlignment>),
+}
+
 /// Measures a synthesized dance.
 pub fn evaluate_synthesis(db: &MotionDatabase, music: &MusicAnalysis, plan: &Plan, dance: &Dance, synth: &SynthesisSettings, settings: &MetricsSettings) -> SynthesisEval {
-    evaluate_synthesis_with(db, &Reference::of(db, settings), music, plan, dance, synth, settings)
+    evaluate_synthesis_with(db, &Reference::of(db, settings), music, plan, dance, synth, settings, RandomBaseline::Assemble)
 }
 
 /// [`evaluate_synthesis`] with the database's reference computed beforehand (for sweeps).
-pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music: &MusicAnalysis, plan: &Plan, dance: &Dance, synth: &SynthesisSettings, settings: &MetricsSettings) -> SynthesisEval {
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music: &MusicAnalysis, plan: &Plan, dance: &Dance, synth: &SynthesisSettings, settings: &MetricsSettings, random: RandomBaseline) -> SynthesisEval {
     let map = joint_map(db, settings);
     let body = dance_body(dance, map).map_err(|e| tracing::warn!("measures: {e}")).ok();
     let measures = body.as_ref().map(|b| {
@@ -146,22 +158,27 @@ pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music
     let ba = body.as_ref().map(|b| body_beat_alignment(b, dance.start_s, &music.beats_s, settings)).unwrap_or_else(|| empty.clone());
     let off = offbeats(&music.beats_s);
     let offbeat_ba = body.as_ref().map(|b| body_beat_alignment(b, dance.start_s, &off, settings)).unwrap_or(empty);
-    // Random sequences over the same bars, assembled the same way.
-    let fixed: std::collections::BTreeMap<usize, usize> = plan.bars.iter().filter(|b| b.fixed).map(|b| (b.bar, b.segment)).collect();
-    let random_ba = synthesis::allowed_segments(db, &fixed).ok().and_then(|allowed| {
-        let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
-        let slots: Vec<synthesis::Slot> = (0..plan.bars.len()).map(|b| match fixed.get(&b) { Some(&s) => synthesis::Slot::Fixed(s), None => synthesis::Slot::Free(free.clone()) }).collect();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(synth.seed ^ 0xBA5);
-        let v: Vec<BeatAlignment> = (0..settings.random_baselines)
-            .filter_map(|_| {
-                let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
-                let pl: Vec<assemble::Placement> = seq.iter().enumerate().map(|(k, &s)| assemble::Placement { segment: s, bar_beats_s: music.bars[plan.bars[k].bar].beats_s.clone() }).collect();
-                let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s).ok()?;
-                align(&d, &music.beats_s)
+    let random_ba = match random {
+        RandomBaseline::Given(b) => b.cloned(),
+        RandomBaseline::Assemble => {
+            // Random sequences over the same bars (fixed bars kept), assembled the same way.
+            let fixed: std::collections::BTreeMap<usize, usize> = plan.bars.iter().filter(|b| b.fixed).map(|b| (b.bar, b.segment)).collect();
+            synthesis::allowed_segments(db, &fixed).ok().and_then(|allowed| {
+                let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
+                let slots: Vec<synthesis::Slot> = (0..plan.bars.len()).map(|b| match fixed.get(&b) { Some(&s) => synthesis::Slot::Fixed(s), None => synthesis::Slot::Free(free.clone()) }).collect();
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(synth.seed ^ 0xBA5);
+                let v: Vec<BeatAlignment> = (0..settings.random_baselines)
+                    .filter_map(|_| {
+                        let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
+                        let pl: Vec<assemble::Placement> = seq.iter().enumerate().map(|(k, &s)| assemble::Placement { segment: s, bar_beats_s: music.bars[plan.bars[k].bar].beats_s.clone() }).collect();
+                        let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s).ok()?;
+                        align(&d, &music.beats_s)
+                    })
+                    .collect();
+                mean_alignment(&v)
             })
-            .collect();
-        mean_alignment(&v)
-    });
+        }
+    };
     let window = ((0.5 * synth.blend_window_s / dance.frame_time_s).ceil() as usize).max(1) + 1;
     let (count_beat_f, count_beat_f_offbeat, count_beats) = count_beats_vs_music(dance, music);
     SynthesisEval {
@@ -185,15 +202,15 @@ pub fn offbeats(beats: &[f64]) -> Vec<f64> {
     beats.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect()
 }
 
-/// Runs the motion beat detector on a dance and compares its beats with the music's beats and
-/// off-beats: (F on the beats, F on the off-beats, beats found).
+/// Runs the motion beat detector on a dance, at the music's tempo (the dance is warped onto
+/// it, so only the phase is the dance's own), and compares its beats with the music's beats
+/// and off-beats: (F on the beats, F on the off-beats, beats found).
 pub fn count_beats_vs_music(dance: &Dance, music: &MusicAnalysis) -> (f64, f64, usize) {
     if !(music.tempo_bpm > 0.0) {
         return (0.0, 0.0, 0);
     }
-    let band = [music.tempo_bpm / std::f64::consts::SQRT_2, music.tempo_bpm * std::f64::consts::SQRT_2];
     let dancer = crate::motion::beats::Dancer { skeleton: &dance.skeleton, positions: &dance.positions, frames: dance.frames, intensity: &[] };
-    match crate::motion::beats::detect(&[dancer], dance.frame_time_s, band, &Default::default()) {
+    match crate::motion::beats::detect_at_tempo(&[dancer], dance.frame_time_s, music.tempo_bpm, &Default::default()) {
         Ok(r) => {
             let est: Vec<f64> = r.beats_s.iter().map(|t| t + dance.start_s).collect();
             let end = dance.start_s + dance.frames as f64 * dance.frame_time_s;

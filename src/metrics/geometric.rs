@@ -1,5 +1,6 @@
 //! Geometric (relational) features of Mueller, Roeder & Clausen (2005) as AIST++ and Bailando
-//! compute them: 32 boolean relations between body parts per frame, averaged over a clip.
+//! compute them: 32 boolean relations between body parts per frame, averaged over a clip. The
+//! lowest point of a frame (`y_min`) is the lowest of the 19 parts (SMPL's 24 joints there).
 //! Thresholds are multiples of the body's own humerus length, shoulder width and hip width
 //! (the public code uses fixed SMPL values); velocities use the motion's real frame time (the
 //! public code assumes 1/120 s whatever the data: `upstream_quirk` reproduces that). Everything

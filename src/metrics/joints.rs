@@ -1,6 +1,6 @@
 //! The joint map: which joint of a skeleton plays each part the measures name (root, hips,
-//! knees, ankles, toes, shoulders, elbows, wrists...), and the body points the measures read
-//! (the skeleton's joints, then its end sites, placed by forward kinematics).
+//! knees, ankles, toes, shoulders, elbows, wrists...), and the body the measures read (those
+//! 19 parts placed by forward kinematics).
 //!
 //! A name in the map is a joint name, or `NAME.end` for the end site below joint `NAME` (the
 //! CMU salsa skeleton has no toe joint: its toes are the end site under `lFoot`). Each part
@@ -11,7 +11,7 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::motion::skeleton::{forward_kinematics_with_end_sites, Skeleton, UpAxis};
+use crate::motion::skeleton::{forward_kinematics_points, PointRef, Skeleton, UpAxis};
 
 /// Candidate names of each part (`[metrics.joint_map]`, or a manifest's `[joint_map]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -101,6 +101,31 @@ pub struct Parts {
 }
 
 impl Parts {
+    /// The parts as a [`Body`] holds them: point `i` is part `i` of [`PARTS`].
+    pub fn in_order() -> Parts {
+        Parts {
+            root: 0,
+            belly: 1,
+            chest: 2,
+            neck: 3,
+            head: 4,
+            l_shoulder: 5,
+            r_shoulder: 6,
+            l_elbow: 7,
+            r_elbow: 8,
+            l_wrist: 9,
+            r_wrist: 10,
+            l_hip: 11,
+            r_hip: 12,
+            l_knee: 13,
+            r_knee: 14,
+            l_ankle: 15,
+            r_ankle: 16,
+            l_toe: 17,
+            r_toe: 18,
+        }
+    }
+
     /// The parts' point indices in [`PARTS`] order.
     pub fn all(&self) -> [usize; 19] {
         [
@@ -159,26 +184,28 @@ impl JointMap {
     }
 }
 
-/// A motion as the measures read it: every body point (joints, then end sites) per frame,
-/// world metres, Y up, and the parts found by the joint map.
+/// A motion as the measures read it: the joint map's 19 parts per frame ([`PARTS`] order),
+/// world metres, Y up.
 #[derive(Clone, Debug)]
 pub struct Body {
-    /// `frames * points`.
+    /// `frames * stride`.
     pub points: Vec<Vec3>,
     pub stride: usize,
-    /// Joints of the skeleton (the first `joints` points; end sites follow).
-    pub joints: usize,
     pub frames: usize,
     pub frame_time_s: f64,
     pub parts: Parts,
 }
 
 impl Body {
-    /// Places every point by forward kinematics from channel values (file units, degrees).
+    /// Places the parts by forward kinematics from channel values (file units, degrees),
+    /// walking only the joints they hang from.
     pub fn from_channels(skeleton: &Skeleton, channels: &[f32], frames: usize, frame_time_s: f64, unit_scale: f64, up: UpAxis, map: &JointMap) -> Result<Body, String> {
-        let parts = map.resolve(skeleton)?;
-        let (points, parents) = forward_kinematics_with_end_sites(skeleton, channels, frames, unit_scale, up);
-        Ok(Body { stride: parents.len(), points, joints: skeleton.num_joints(), frames, frame_time_s, parts })
+        let found = map.resolve(skeleton)?;
+        let nj = skeleton.num_joints();
+        let ends: Vec<usize> = (0..nj).filter(|&j| skeleton.joints[j].end_site.is_some()).collect();
+        let refs: Vec<PointRef> = found.all().iter().map(|&p| if p < nj { PointRef::Joint(p) } else { PointRef::EndSite(ends[p - nj]) }).collect();
+        let points = forward_kinematics_points(skeleton, channels, frames, unit_scale, up, &refs);
+        Ok(Body { points, stride: PARTS.len(), frames, frame_time_s, parts: Parts::in_order() })
     }
 
     #[inline]
@@ -194,7 +221,7 @@ impl Body {
 
     /// Frames `[start, end)` as a body of their own.
     pub fn slice(&self, start: usize, end: usize) -> Body {
-        Body { points: self.points[start * self.stride..end * self.stride].to_vec(), stride: self.stride, joints: self.joints, frames: end - start, frame_time_s: self.frame_time_s, parts: self.parts.clone() }
+        Body { points: self.points[start * self.stride..end * self.stride].to_vec(), stride: self.stride, frames: end - start, frame_time_s: self.frame_time_s, parts: self.parts.clone() }
     }
 
     /// The same motion sampled at `fps` (linear interpolation between frames).
@@ -202,7 +229,7 @@ impl Body {
         if self.frames < 2 || (fps * self.frame_time_s - 1.0).abs() < 1e-9 {
             return self.clone();
         }
-        let duration = (self.frames.max(1) - 1) as f64 * self.frame_time_s;
+        let duration = (self.frames - 1) as f64 * self.frame_time_s;
         let n = (duration * fps).floor() as usize + 1;
         let mut points = Vec::with_capacity(n * self.stride);
         for k in 0..n {
@@ -214,6 +241,6 @@ impl Body {
                 points.push(self.at(f0, p).lerp(self.at(f1, p), w));
             }
         }
-        Body { points, stride: self.stride, joints: self.joints, frames: n, frame_time_s: 1.0 / fps, parts: self.parts.clone() }
+        Body { points, stride: self.stride, frames: n, frame_time_s: 1.0 / fps, parts: self.parts.clone() }
     }
 }

@@ -316,7 +316,7 @@ mod tests {
     fn body(frames: usize, fps: f64, motion: impl Fn(usize, f64) -> Vec3) -> Body {
         let pose = standing();
         let points = (0..frames).flat_map(|f| pose.iter().enumerate().map(move |(i, &p)| (i, f, p))).map(|(i, f, p)| p + motion(i, f as f64 / fps)).collect();
-        Body { points, stride: 19, joints: 19, frames, frame_time_s: 1.0 / fps, parts: parts() }
+        Body { points, stride: 19, frames, frame_time_s: 1.0 / fps, parts: parts() }
     }
 
     #[test]

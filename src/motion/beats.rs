@@ -208,6 +208,16 @@ pub fn novelty(d: &Dancer, frame_time_s: f64, settings: &MotionBeatSettings) -> 
 
 /// Detects tempo and beats for one take or a group of partners (same frame time and world).
 pub fn detect(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], settings: &MotionBeatSettings) -> Result<BeatResult, String> {
+    detect_with(dancers, frame_time_s, band_bpm, None, settings)
+}
+
+/// [`detect`] at a tempo known beforehand (a dance warped onto music of that tempo): only the
+/// beats' phase comes from the motion, and the tempogram is skipped.
+pub fn detect_at_tempo(dancers: &[Dancer], frame_time_s: f64, bpm: f64, settings: &MotionBeatSettings) -> Result<BeatResult, String> {
+    detect_with(dancers, frame_time_s, [bpm, bpm], Some(bpm), settings)
+}
+
+fn detect_with(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], known_bpm: Option<f64>, settings: &MotionBeatSettings) -> Result<BeatResult, String> {
     let frames = dancers.iter().map(|d| d.frames).min().unwrap_or(0);
     let min_s = 2.0 * 4.0 * 60.0 / band_bpm[0];
     if (frames as f64) * frame_time_s < min_s {
@@ -233,18 +243,20 @@ pub fn detect(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], setting
     }
     let rate = settings.novelty_rate_hz;
     let motion = resample_linear(&motion, 1.0 / frame_time_s, rate);
-    let tempo = TempoSettings { start_bpm: (band_bpm[0] * band_bpm[1]).sqrt(), ..settings.tempo.clone() };
-    let est = rhythm::estimate_tempo(&motion, rate, &tempo, Some((band_bpm[0], band_bpm[1])));
+    let bpm = known_bpm.unwrap_or_else(|| {
+        let tempo = TempoSettings { start_bpm: (band_bpm[0] * band_bpm[1]).sqrt(), ..settings.tempo.clone() };
+        rhythm::estimate_tempo(&motion, rate, &tempo, Some((band_bpm[0], band_bpm[1]))).bpm
+    });
     let phase_curve = match settings.phase {
         BeatPhase::Stillness => resample_linear(&still, 1.0 / frame_time_s, rate),
         BeatPhase::Motion => motion,
     };
-    let beats = rhythm::track_beats(&phase_curve, rate, est.bpm, &settings.tracker);
+    let beats = rhythm::track_beats(&phase_curve, rate, bpm, &settings.tracker);
     if beats.len() < 2 {
         return Err("fewer than two beats found".into());
     }
     Ok(BeatResult {
-        tempo_bpm: est.bpm,
+        tempo_bpm: bpm,
         beats_s: beats.iter().map(|&b| b as f64 / rate).collect(),
         source: if dancers.len() > 1 { BeatSource::Partners } else { BeatSource::Detected },
     })

@@ -302,7 +302,13 @@ fn tait_bryan(q: DQuat, a: Axis, b: Axis, c: Axis) -> (f64, f64, f64) {
 
 /// Walks frames of channel values and calls `visit` with every joint's world position and
 /// rotation (metres, Y up) for each frame.
-fn for_each_world_pose(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis, mut visit: impl FnMut(&[DVec3], &[DQuat])) {
+fn for_each_world_pose(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis, visit: impl FnMut(&[DVec3], &[DQuat])) {
+    for_each_world_pose_of(skeleton, channels, frames, unit_scale, up, None, visit)
+}
+
+/// [`for_each_world_pose`] for the joints `needed` marks only (with all their ancestors marked
+/// too); the others keep stale values.
+fn for_each_world_pose_of(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis, needed: Option<&[bool]>, mut visit: impl FnMut(&[DVec3], &[DQuat])) {
     let nj = skeleton.joints.len();
     let nc = skeleton.num_channels;
     let base = up.to_y_up();
@@ -311,6 +317,9 @@ fn for_each_world_pose(skeleton: &Skeleton, channels: &[f32], frames: usize, uni
     for f in 0..frames {
         let frame = &channels[f * nc..(f + 1) * nc];
         for (j, joint) in skeleton.joints.iter().enumerate() {
+            if needed.is_some_and(|n| !n[j]) {
+                continue;
+            }
             let (t, r) = local_transform(joint, frame);
             let t = t * unit_scale;
             match joint.parent {
@@ -335,6 +344,46 @@ fn for_each_world_pose(skeleton: &Skeleton, channels: &[f32], frames: usize, uni
 pub fn forward_kinematics(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis) -> Vec<Vec3> {
     let mut out = Vec::with_capacity(frames * skeleton.joints.len());
     for_each_world_pose(skeleton, channels, frames, unit_scale, up, |pos, _| out.extend(pos.iter().map(|p| p.as_vec3())));
+    out
+}
+
+/// A point of a skeleton: a joint, or the end site below a joint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PointRef {
+    Joint(usize),
+    EndSite(usize),
+}
+
+/// Forward kinematics of a few points only (joints or end sites), walking just the joints they
+/// hang from: `frames * points.len()` positions, metres, Y up, frame-major.
+pub fn forward_kinematics_points(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis, points: &[PointRef]) -> Vec<Vec3> {
+    let mut needed = vec![false; skeleton.joints.len()];
+    for p in points {
+        let mut j = Some(match *p {
+            PointRef::Joint(j) | PointRef::EndSite(j) => j,
+        });
+        while let Some(k) = j {
+            if needed[k] {
+                break;
+            }
+            needed[k] = true;
+            j = skeleton.joints[k].parent;
+        }
+    }
+    let ends: Vec<DVec3> = points
+        .iter()
+        .map(|p| match *p {
+            PointRef::EndSite(j) => skeleton.joints[j].end_site.map(|e| DVec3::from_array(e) * unit_scale).unwrap_or(DVec3::ZERO),
+            PointRef::Joint(_) => DVec3::ZERO,
+        })
+        .collect();
+    let mut out = Vec::with_capacity(frames * points.len());
+    for_each_world_pose_of(skeleton, channels, frames, unit_scale, up, Some(&needed), |pos, rot| {
+        out.extend(points.iter().zip(&ends).map(|(p, e)| match *p {
+            PointRef::Joint(j) => pos[j].as_vec3(),
+            PointRef::EndSite(j) => (pos[j] + rot[j] * *e).as_vec3(),
+        }))
+    });
     out
 }
 

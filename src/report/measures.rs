@@ -67,20 +67,8 @@ pub fn compute(db: &MotionDatabase, reference: &evaluate::Reference, music: &BTr
             Ok((d, b)) => add(&mut rows, "synthesized", label.clone(), label.clone(), &b, d.start_s, &a.beats_s, "music"),
             Err(e) => skipped.push(format!("synthesis for {label}: {e}")),
         }
-        let allowed = match synthesis::allowed_segments(db, &BTreeMap::new()) {
-            Ok(a) => a,
-            Err(e) => {
-                skipped.push(format!("random sequences for {label}: {e}"));
-                continue;
-            }
-        };
-        let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
-        let slots: Vec<synthesis::Slot> = a.bars.iter().map(|_| synthesis::Slot::Free(free.clone())).collect();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(synth.seed ^ fnv1a(label));
-        for k in 0..random_per_track {
-            let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
-            let pl: Vec<assemble::Placement> = seq.iter().enumerate().map(|(i, &s)| assemble::Placement { segment: s, bar_beats_s: a.bars[i].beats_s.clone() }).collect();
-            match assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s).map_err(|e| e.to_string()).and_then(|d| evaluate::dance_body(&d, map).map(|b| (d, b))) {
+        for (k, r) in random_dances(db, map, label, a, synth, random_per_track).into_iter().enumerate() {
+            match r {
                 Ok((d, b)) => add(&mut rows, "random", format!("{label} #{k}"), label.clone(), &b, d.start_s, &a.beats_s, "music"),
                 Err(e) => skipped.push(format!("random sequence {k} for {label}: {e}")),
             }
@@ -95,6 +83,39 @@ pub fn compute(db: &MotionDatabase, reference: &evaluate::Reference, music: &BTr
         })
         .collect();
     MeasuresTable { rows, groups, random_per_track, skipped }
+}
+
+/// `n` random segment sequences over every bar of a track (no segment repeated on adjacent
+/// bars when the synthesis forbids it), assembled like a synthesized dance; seeded by the
+/// synthesis seed and the track's label.
+pub fn random_dances(db: &MotionDatabase, map: &metrics::JointMap, label: &str, music: &MusicAnalysis, synth: &synthesis::SynthesisSettings, n: usize) -> Vec<Result<(synthesis::Dance, metrics::Body), String>> {
+    let allowed = match synthesis::allowed_segments(db, &BTreeMap::new()) {
+        Ok(a) => a,
+        Err(e) => return vec![Err(e.to_string())],
+    };
+    let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
+    let slots: Vec<synthesis::Slot> = music.bars.iter().map(|_| synthesis::Slot::Free(free.clone())).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(synth.seed ^ fnv1a(label));
+    (0..n)
+        .map(|_| {
+            let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
+            let pl: Vec<assemble::Placement> = seq.iter().enumerate().map(|(i, &s)| assemble::Placement { segment: s, bar_beats_s: music.bars[i].beats_s.clone() }).collect();
+            let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s).map_err(|e| e.to_string())?;
+            let b = evaluate::dance_body(&d, map)?;
+            Ok((d, b))
+        })
+        .collect()
+}
+
+/// The mean Beat Align Scores of a track's random dances (the runs' random baseline).
+pub fn random_alignment(db: &MotionDatabase, label: &str, music: &MusicAnalysis, synth: &synthesis::SynthesisSettings, settings: &metrics::MetricsSettings) -> Option<metrics::BeatAlignment> {
+    let map = evaluate::joint_map(db, settings);
+    let v: Vec<metrics::BeatAlignment> = random_dances(db, map, label, music, synth, settings.random_baselines)
+        .into_iter()
+        .filter_map(Result::ok)
+        .map(|(d, b)| metrics::body_beat_alignment(&b, d.start_s, &music.beats_s, settings))
+        .collect();
+    evaluate::mean_alignment(&v)
 }
 
 /// A stable 64-bit hash of a label (a per-track seed that does not depend on the track order).
