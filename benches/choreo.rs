@@ -1,83 +1,188 @@
-//! Criterion benchmarks of the pipeline's inner steps, one module per stage, on the bundled
-//! data (seeded, deterministic inputs). The whole-pipeline targets are in `benches/pipeline.rs`.
+//! The criterion harness: one module per stage of the pipeline (music analysis, database
+//! build, the S_seg table, a search round, synthesis, rendering, the measures), on the real
+//! data (`../shared/data` when present, else the bundled sample), with seeded inputs.
+//!
+//!   cargo bench --bench choreo                 # everything
+//!   cargo bench --bench choreo -- metrics/     # one stage
+//!
+//! The issues' whole-pipeline targets, each with its peer, are in `benches/pipeline.rs`.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use choreo::motion::database::{self, BuildInputs, MotionDatabase};
+use choreo::music::MusicAnalysis;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn sample_db() -> choreo::motion::MotionDatabase {
-    let motion = root().join("data/motion/cmu-salsa-sample");
-    let (m, mp) = choreo::motion::database::resolve_manifest(&motion, None).unwrap();
-    let inputs = choreo::motion::database::BuildInputs { motion_dir: motion, manifest: m, manifest_path: mp, settings: Default::default(), features: Default::default(), independent: false };
-    let dir = tempfile::tempdir().unwrap();
-    choreo::motion::database::build_or_load(&inputs, &dir.path().join("b.choreodb")).unwrap().db
+fn shared() -> Option<PathBuf> {
+    let p = root().join("../shared/data");
+    p.is_dir().then_some(p)
 }
 
-mod motion {
-    use super::*;
-    pub fn bench(c: &mut Criterion) {
-        let path = root().join("data/motion/cmu-salsa-sample/60_01_scaled.bvh.gz");
-        c.bench_function("motion/read_bvh_gz+fk", |b| {
-            b.iter(|| {
-                let f = choreo::motion::bvh::read_bvh(&path).unwrap();
-                choreo::motion::skeleton::forward_kinematics(&f.skeleton, &f.channels, f.frames, 1.0, Default::default())
-            })
-        });
+/// The motion folder and its manifest: the full salsa set when present, else the sample.
+fn motion_inputs() -> BuildInputs {
+    let (motion, manifest) = match shared() {
+        Some(s) => (s.join("motion/cmu-salsa"), Some(root().join("configs/datasets/cmu-salsa.toml"))),
+        None => (root().join("data/motion/cmu-salsa-sample"), None),
+    };
+    let (m, mp) = database::resolve_manifest(&motion, manifest.as_deref()).expect("manifest");
+    BuildInputs { motion_dir: motion, manifest: m, manifest_path: mp, settings: Default::default(), features: Default::default(), independent: false }
+}
+
+fn db() -> &'static MotionDatabase {
+    static DB: OnceLock<MotionDatabase> = OnceLock::new();
+    DB.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        database::build_or_load(&motion_inputs(), &dir.path().join("bench.choreodb")).expect("database").db
+    })
+}
+
+/// A 3-minute song: war_of_freedom when `../shared` is there, else the bundled Caribbean track.
+fn song_path() -> PathBuf {
+    match shared() {
+        Some(s) => s.join("music/fretsonfire-songs-sectoid/war_of_freedom/song.ogg"),
+        None => root().join("data/music/hr-savino-caribbean.ogg"),
     }
+}
+
+fn song() -> &'static MusicAnalysis {
+    static SONG: OnceLock<MusicAnalysis> = OnceLock::new();
+    SONG.get_or_init(|| choreo::music::analyze_file(&song_path(), &Default::default()).expect("music"))
 }
 
 mod music {
     use super::*;
     pub fn bench(c: &mut Criterion) {
-        let path = root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
         let mut g = c.benchmark_group("music");
         g.sample_size(10);
-        g.bench_function("analyze_vibe_ace", |b| b.iter(|| choreo::music::analyze_file(&path, &Default::default()).unwrap()));
+        let path = root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
+        g.bench_function("decode_resample_vibe_ace", |b| b.iter(|| choreo::music::decode::load_mono(&path).expect("decode")));
+        let audio = choreo::music::decode::load_mono(&path).expect("decode");
+        g.bench_function("analysis_vibe_ace_decoded", |b| b.iter(|| choreo::music::analyze_samples(&audio, &path, String::new(), &Default::default()).expect("analysis")));
+        g.bench_function("analyze_file_vibe_ace", |b| b.iter(|| choreo::music::analyze_file(&path, &Default::default()).expect("analysis")));
         g.finish();
     }
 }
 
-mod features {
+mod database_build {
     use super::*;
     pub fn bench(c: &mut Criterion) {
-        let db = sample_db();
-        let t = db.features();
-        c.bench_function("features/s_seg_dense_sample", |b| b.iter(|| choreo::features::Connectivity::dense(&t.ends, &t.starts, 1e-3)));
+        let mut g = c.benchmark_group("database");
+        g.sample_size(10);
+        let inputs = motion_inputs();
+        g.bench_function("build_no_cache", |b| {
+            b.iter(|| {
+                let dir = tempfile::tempdir().expect("tempdir");
+                database::build_or_load(&inputs, &dir.path().join("b.choreodb")).expect("build").db.segments.len()
+            })
+        });
+        let one = inputs.motion_dir.read_dir().expect("motion dir").filter_map(|e| e.ok()).map(|e| e.path()).find(|p| p.to_string_lossy().contains(".bvh")).expect("a BVH file");
+        g.bench_function("read_bvh+fk_one_take", |b| {
+            b.iter(|| {
+                let f = choreo::motion::bvh::read_bvh(&one).expect("bvh");
+                choreo::motion::skeleton::forward_kinematics(&f.skeleton, &f.channels, f.frames, 1.0, Default::default()).len()
+            })
+        });
+        g.finish();
+    }
+}
+
+mod s_seg {
+    use super::*;
+    pub fn bench(c: &mut Criterion) {
+        let t = db().features();
+        let mut g = c.benchmark_group("s_seg");
+        g.sample_size(20);
+        g.bench_function(format!("dense_{}_segments", db().segments.len()), |b| b.iter(|| choreo::features::Connectivity::dense(&t.ends, &t.starts, 1e-3)));
+        g.bench_function(format!("top64_{}_segments", db().segments.len()), |b| b.iter(|| choreo::features::Connectivity::sparse(&t.ends, &t.starts, 64, 1e-3)));
+        let big = choreo::features::synthetic::synthetic_tables(t, 5000, 7);
+        g.sample_size(10);
+        g.bench_function("top64_5000_synthetic", |b| b.iter(|| choreo::features::Connectivity::sparse(&big.ends, &big.starts, 64, 1e-3)));
+        g.finish();
     }
 }
 
 mod search {
     use super::*;
     pub fn bench(c: &mut Criterion) {
-        let db = sample_db();
         let settings = choreo::search::SearchSettings::default();
-        c.bench_function("search/one_round_sample", |b| {
-            b.iter(|| {
-                let s = choreo::search::Session::new(db.features(), &settings, 0.4);
-                s.propose()
-            })
-        });
+        let t = db().features();
+        // Round 3 of a seeded session with likes (Eq. 1 and 3 with a non-empty L).
+        let session = || {
+            let mut s = choreo::search::Session::new(t, &settings, 0.4);
+            for _ in 0..2 {
+                let c = s.propose();
+                s.record(&c, &c[..1], &c[1..]);
+            }
+            s
+        };
+        let s = session();
+        c.bench_function("search/round3_salsa", |b| b.iter(|| s.propose()));
+        let big = choreo::features::synthetic::synthetic_tables(t, 20_000, 3);
+        let mut s = choreo::search::Session::new(&big, &settings, 0.4);
+        for _ in 0..2 {
+            let c = s.propose();
+            s.record(&c, &c[..1], &c[1..]);
+        }
+        c.bench_function("search/round3_20000_synthetic", |b| b.iter(|| s.propose()));
     }
 }
 
 mod synthesis {
     use super::*;
     pub fn bench(c: &mut Criterion) {
-        let db = sample_db();
-        let music = choreo::music::analyze_file(&root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"), &Default::default()).unwrap();
         let settings = choreo::synthesis::SynthesisSettings::default();
         let mut g = c.benchmark_group("synthesis");
-        g.sample_size(20);
-        g.bench_function("plan_vibe_ace", |b| b.iter(|| choreo::synthesis::plan(&db, &music, &BTreeMap::new(), &settings).unwrap()));
-        g.bench_function("synthesize_vibe_ace", |b| b.iter(|| choreo::synthesis::synthesize(&db, &music, &BTreeMap::new(), &settings).unwrap()));
+        g.sample_size(10);
+        g.bench_function("plan_3min", |b| b.iter(|| choreo::synthesis::plan(db(), song(), &BTreeMap::new(), &settings).expect("plan")));
+        g.bench_function("synthesize_3min", |b| b.iter(|| choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &settings).expect("synthesize")));
         g.finish();
     }
 }
 
-criterion_group!(benches, motion::bench, music::bench, features::bench, search::bench, synthesis::bench);
+mod render {
+    use super::*;
+    pub fn bench(c: &mut Criterion) {
+        let (_, dance) = choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &Default::default()).expect("synthesize");
+        let mut clip = choreo::render::dance_clip(&dance, song(), Some("bench".into()));
+        clip.duration_s = 2.0;
+        let settings = choreo::render::RenderSettings { width: 640, height: 360, ..Default::default() };
+        let mut g = c.benchmark_group("render");
+        g.sample_size(10);
+        g.bench_function("60_frames_640x360_discarded", |b| b.iter(|| choreo::render::render_clip(&clip, None, Path::new("/dev/null"), &settings).expect("render").frames));
+        g.finish();
+    }
+}
+
+mod metrics {
+    use super::*;
+    use choreo::metrics::{self, evaluate, geometric::BodyScale};
+    pub fn bench(c: &mut Criterion) {
+        let settings = metrics::MetricsSettings::default();
+        let (_, dance) = choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &Default::default()).expect("synthesize");
+        let reference = evaluate::Reference::of(db(), &settings);
+        let map = evaluate::joint_map(db(), &settings);
+        let mut g = c.benchmark_group("metrics");
+        g.sample_size(20);
+        // Every measure of a 3-minute dance: its body by FK, both Beat Align Scores, PFC, foot
+        // skating, kinetic and geometric features, FID and Div against the database.
+        g.bench_function("all_measures_3min_dance", |b| {
+            b.iter(|| {
+                let body = evaluate::dance_body(&dance, map).expect("body");
+                let mut m = metrics::measure(&body, dance.start_s, &song().beats_s, "music", &settings);
+                let (k, geo) = metrics::clip_features(&body, &BodyScale::of(&body), settings.clip_s, false);
+                m.distributions = reference.score(&k, &geo, m.fps, &settings);
+                m
+            })
+        });
+        g.finish();
+    }
+}
+
+criterion_group!(benches, music::bench, database_build::bench, s_seg::bench, search::bench, synthesis::bench, render::bench, metrics::bench);
 criterion_main!(benches);

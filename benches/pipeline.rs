@@ -10,10 +10,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use choreo::features::{self, Connectivity, FeatureTables, LinkStates};
+use choreo::features::{self, Connectivity, FeatureTables};
 use choreo::motion::database::{self, BuildInputs, MotionDatabase};
-use glam::Vec3;
-use rand::{Rng, SeedableRng};
 
 struct Row {
     group: &'static str,
@@ -132,64 +130,6 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
     out
 }
 
-/// A synthetic database of `n` segments: the real ones replicated with small perturbations.
-fn synthetic_tables(t: &FeatureTables, n: usize, seed: u64) -> FeatureTables {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let real = t.ends.n;
-    let links = t.ends.links();
-    let mut noise = |s: f32| (rng.random::<f32>() - 0.5) * 2.0 * s;
-    let mut ends = LinkStates::new(n, t.ends.beta.clone());
-    let mut starts = LinkStates::new(n, t.starts.beta.clone());
-    for k in 0..n {
-        let src = k % real;
-        for (from, to) in [(&t.ends, &mut ends), (&t.starts, &mut starts)] {
-            let (v, w): (Vec<Vec3>, Vec<Vec3>) = (0..links)
-                .map(|l| {
-                    let (v, w) = from.get(src, l);
-                    (v + Vec3::new(noise(0.01), noise(0.01), noise(0.01)), w + Vec3::new(noise(0.05), noise(0.05), noise(0.05)))
-                })
-                .unzip();
-            to.set(k, &v, &w);
-        }
-    }
-    let k = t.eigen.k;
-    let dim = t.eigen.dim;
-    let mut pairs = Vec::with_capacity(n);
-    for s in 0..n {
-        let src = s % real;
-        let values: Vec<f64> = (0..k).map(|i| t.eigen.values[src * k + i] as f64).collect();
-        let vectors: Vec<Vec<f64>> = (0..k)
-            .map(|i| {
-                let mut v: Vec<f64> = t.eigen.vector(src, i).iter().map(|&x| x as f64 + noise(0.02) as f64).collect();
-                let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
-                v.iter_mut().for_each(|a| *a /= norm);
-                v
-            })
-            .collect();
-        let total = values.iter().sum::<f64>() / t.eigen.explained.max(1e-9);
-        pairs.push((values, vectors, total));
-    }
-    let eigen = features::eigen::EigenTable::from_pairs(pairs, k, dim);
-    let kin_raw: Vec<f32> = (0..n).flat_map(|s| t.kinetic.raw[(s % real) * t.kinetic.dim..(s % real + 1) * t.kinetic.dim].to_vec()).collect();
-    let kinetic = features::kinetic::KineticTable::from_raw(kin_raw, t.kinetic.dim);
-    let (feedback, feedback_dim) = eigen.feedback_vectors();
-    let intensity: Vec<f64> = (0..n).map(|s| t.intensity_percentile[s % real] + noise(0.01) as f64).collect();
-    FeatureTables {
-        feature_joints: t.feature_joints.clone(),
-        links: t.links.clone(),
-        eigen,
-        kinetic,
-        feedback: feedback.into(),
-        feedback_dim,
-        intensity_percentile: features::percentiles(&intensity),
-        connectivity: Connectivity::Dense { n: 0, values: Vec::new().into() },
-        ends,
-        starts,
-        measure: t.measure,
-        settings: t.settings.clone(),
-    }
-}
-
 fn bench_features(rows: &mut Vec<Row>, db: &MotionDatabase) -> FeatureTables {
     let t = db.features();
     let eps = t.settings.move_epsilon_m as f32;
@@ -197,7 +137,7 @@ fn bench_features(rows: &mut Vec<Row>, db: &MotionDatabase) -> FeatureTables {
     rows.push(Row { group: "features", what: format!("S_seg full table, {} segments ({} threads)", db.segments.len(), rayon::current_num_threads()), value: dense, unit: "s", target: "< 0.5 s on 2 cores".into() });
     let (_, all) = time(|| features::compute_tables(db, &t.settings));
     rows.push(Row { group: "features", what: "all feature tables (eigen, kinetic, S_seg)".into(), value: all, unit: "s", target: String::new() });
-    let mut big = synthetic_tables(t, 20_000, 1);
+    let mut big = features::synthetic::synthetic_tables(t, 20_000, 1);
     let before = peak_rss_mb();
     let (c, sparse) = time(|| Connectivity::sparse(&big.ends, &big.starts, 64, eps));
     let after = peak_rss_mb();

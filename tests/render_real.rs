@@ -111,8 +111,18 @@ fn ffprobe(path: &Path, args: &[&str]) -> String {
 
 #[test]
 fn the_mp4_is_in_sync_with_its_music() {
+    mp4_in_sync_with(common::vibe_ace());
+}
+
+/// ffmpeg 5.1's demuxer rejects this track's Ogg header; the video still gets its music
+/// (decoded by symphonia), cut at the same place and in sync.
+#[test]
+fn music_that_ffmpeg_cannot_read_still_reaches_the_video() {
+    mp4_in_sync_with(common::caribbean());
+}
+
+fn mp4_in_sync_with(music_path: std::path::PathBuf) {
     let db = common::sample_db();
-    let music_path = common::vibe_ace();
     let music = common::analysis(&music_path);
     // Two bars of a dance starting at bar 3 of the song (not at 0: the audio must be cut there).
     let seg = 5;

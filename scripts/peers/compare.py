@@ -31,6 +31,7 @@ import librosa_peer  # noqa: E402
 
 AUDIO_EXTENSIONS = (".ogg", ".mp3", ".flac", ".wav", ".m4a", ".aac")
 RENDER_SECONDS, RENDER_FPS, RENDER_SIZE = 10.0, 30, (640, 360)
+FAIRMOTION_TIMEOUT_S = 900  # about 90 s for one partner pair here
 
 
 @dataclass
@@ -94,9 +95,10 @@ def version(package):
 
 
 def duration_s(path):
-    out = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "format=duration", "-of", "csv=p=0", str(path)],
-                         capture_output=True, text=True, check=True)
-    return float(out.stdout)
+    """The track's length from its header (libsndfile: ffprobe rejects one of the Ogg files)."""
+    import soundfile
+
+    return soundfile.info(str(path)).duration
 
 
 def music_tracks(data):
@@ -191,6 +193,7 @@ def compare_music(ctx):
 
     # Cold: a fresh process each side, on the first track.
     first = tracks[0]
+    first_label = str(first.relative_to(ctx.data / "music"))
     choreo_cold, _, _ = timed(lambda _: ctx.choreo_run("music", "analyze", "--no-cache", "--json", first), 1)
     cached = librosa_peer.numba_cache_files()
     t = time.perf_counter()
@@ -199,16 +202,16 @@ def compare_music(ctx):
     inner = json.loads(proc.stdout)
     jit = (f"numba's cache held {cached} librosa functions (compiled code loaded from disk)" if cached
            else "numba's cache was empty: this run compiled librosa's JIT functions (first run in this venv; later runs load them)")
-    rows.append(Row("music analysis, cold", first.name, choreo_cold, librosa_cold, librosa_tag, [
+    rows.append(Row("music analysis, cold", first_label, choreo_cold, librosa_cold, librosa_tag, [
         "a fresh process each side, wall time: Python start, `import librosa` "
         f"({inner['import_s']:.2f} s), first analysis with numba JIT ({inner['first_call_s']:.2f} s)",
         jit,
     ]))
 
-    # Warm librosa up in this process: import and one call (numba compiles here).
+    # Warm librosa up in this process: import and one call (numba compiles, or loads its cache).
     t = time.perf_counter()
     librosa_peer.analyze(first)
-    rows.append(Row("music analysis, first call in process", first.name, None, time.perf_counter() - t, librosa_tag,
+    rows.append(Row("music analysis, first call in process", first_label, None, time.perf_counter() - t, librosa_tag,
                     ["import + first call (the warm-up); not timed again below"]))
 
     total_choreo = total_librosa = 0.0
@@ -348,7 +351,7 @@ def compare_motion_graph(ctx):
     names = partner_groups(folder, manifest)[0]
     music = shortest_tracks(ctx.data, 1)[0]
     tag = f"fairmotion {version('fairmotion')}"
-    label = f"{' + '.join(names)}"
+    label = " + ".join(names)
     if ctx.fairmotion_status.startswith("not installed"):
         reason = ctx.fairmotion_status
         return [Row("motion graph build", label, None, None, "fairmotion", [f"did not run: {reason}"]),
@@ -371,9 +374,12 @@ def compare_motion_graph(ctx):
     fps = 1.0 / (frame_time or bvh_numpy.load(plain_bvh(ctx, folder / names[0])).frame_time_s)
     cmd = [sys.executable, str(HERE / "fairmotion_peer.py"), "--fps", str(fps), "--length", f"{synth['duration_s']:.3f}",
            "--workers", str(os.cpu_count()), *[str(plain_bvh(ctx, folder / n)) for n in names]]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        reason = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=FAIRMOTION_TIMEOUT_S)
+        reason = None if proc.returncode == 0 else (proc.stderr.strip().splitlines() or ["no output"])[-1]
+    except subprocess.TimeoutExpired:
+        reason = f"stopped after {FAIRMOTION_TIMEOUT_S} s"
+    if reason:
         return [Row("motion graph build", label, b_s, None, tag, [f"did not run: {reason}"]),
                 Row("graph search + motion", f"{label}, {music.name}", s_s, None, tag, [f"did not run: {reason}"])]
     fm = json.loads(proc.stdout.strip().splitlines()[-1])

@@ -8,6 +8,7 @@ mod music_cmd;
 mod render_cmd;
 mod report_cmd;
 mod run_cmd;
+mod scale_cmd;
 mod search_cmd;
 mod synth_cmd;
 
@@ -80,6 +81,10 @@ pub enum Command {
     /// Merge the finished runs of an experiment folder (every shard), redraw its figures and
     /// rewrite its index and manifest.
     Report(report_cmd::ReportArgs),
+    /// The scaling experiment: time and peak memory of each stage against the database size
+    /// (replicated up to 100,000 segments) and the song length (30 s to 10 minutes), with the
+    /// log-log slope of each, under `reports/<name>/`.
+    Scale(scale_cmd::ScaleArgs),
     /// Compare an experiment folder's headline measures with a baseline folder's; exit code 1,
     /// with a table naming each measure that dropped past its `[check]` tolerance.
     Check(check_cmd::CheckArgs),
@@ -168,6 +173,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::RenderCandidates(args) => render_cmd::run_candidates(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Run(args) => run_cmd::run(args, &cli.global),
         Command::Report(args) => report_cmd::run(args).map(|_| ExitCode::SUCCESS),
+        Command::Scale(args) => scale_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Check(args) => check_cmd::run(args),
     }
 }

@@ -21,6 +21,7 @@ pub mod config;
 pub mod grid;
 pub mod layout;
 pub mod run;
+pub mod scaling;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

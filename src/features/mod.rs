@@ -15,6 +15,7 @@ pub mod eigen;
 pub mod inspect;
 pub mod kinetic;
 pub mod measure;
+pub mod synthetic;
 
 use std::collections::BTreeMap;
 

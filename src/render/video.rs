@@ -50,6 +50,60 @@ pub struct FfmpegSink {
     child: Child,
     tmp: PathBuf,
     out: PathBuf,
+    /// The music as a WAV written for ffmpeg, when it cannot read the file itself.
+    wav: Option<PathBuf>,
+}
+
+fn ffmpeg_program() -> std::ffi::OsString {
+    std::env::var_os("CHOREO_FFMPEG").unwrap_or_else(|| "ffmpeg".into())
+}
+
+/// Whether ffmpeg's own demuxers read a music file (probed once per path). They do not read
+/// every file symphonia does: ffmpeg 5.1 rejects the header of one shipped Ogg Vorbis track.
+fn ffmpeg_reads(path: &Path) -> bool {
+    static SEEN: std::sync::Mutex<Vec<(PathBuf, bool)>> = std::sync::Mutex::new(Vec::new());
+    if let Some(&(_, ok)) = SEEN.lock().ok().and_then(|v| v.iter().find(|(p, _)| p == path).cloned()).as_ref() {
+        return ok;
+    }
+    let ok = Command::new(ffmpeg_program())
+        .args(["-hide_banner", "-loglevel", "error", "-nostdin", "-i"])
+        .arg(path)
+        .args(["-t", "0.05", "-f", "null", "-"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if let Ok(mut v) = SEEN.lock() {
+        v.push((path.to_owned(), ok));
+    }
+    ok
+}
+
+/// Decodes the span of a music file with symphonia into a 16-bit mono WAV at the file's rate.
+fn write_span_wav(span: &AudioSpan, duration_s: f64, wav: &Path) -> Result<(), RenderError> {
+    let a = crate::music::decode::decode_file(&span.path).map_err(|e| RenderError::Ffmpeg(format!("the music for the video: {e}")))?;
+    let rate = a.sample_rate_hz;
+    let first = ((span.start_s.max(0.0) * rate as f64).round() as usize).min(a.mono.len());
+    let n = (duration_s * rate as f64).round() as usize;
+    let samples: Vec<i16> = (0..n).map(|i| a.mono.get(first + i).copied().unwrap_or(0.0)).map(|x| (x.clamp(-1.0, 1.0) * 32767.0).round() as i16).collect();
+    let data_len = (samples.len() * 2) as u32;
+    let mut bytes = Vec::with_capacity(44 + data_len as usize);
+    bytes.extend_from_slice(b"RIFF");
+    bytes.extend_from_slice(&(36 + data_len).to_le_bytes());
+    bytes.extend_from_slice(b"WAVEfmt ");
+    bytes.extend_from_slice(&16u32.to_le_bytes());
+    bytes.extend_from_slice(&1u16.to_le_bytes()); // PCM
+    bytes.extend_from_slice(&1u16.to_le_bytes()); // mono
+    bytes.extend_from_slice(&rate.to_le_bytes());
+    bytes.extend_from_slice(&(rate * 2).to_le_bytes());
+    bytes.extend_from_slice(&2u16.to_le_bytes());
+    bytes.extend_from_slice(&16u16.to_le_bytes());
+    bytes.extend_from_slice(b"data");
+    bytes.extend_from_slice(&data_len.to_le_bytes());
+    for v in samples {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    crate::util::write_atomic(wav, &bytes).map_err(|e| RenderError::Output { path: wav.to_owned(), message: e.to_string() })
 }
 
 /// The frame rate as ffmpeg reads it (a fraction for non-integers).
@@ -64,13 +118,24 @@ impl FfmpegSink {
         }
         let tmp = crate::util::temp_sibling(out).with_extension("mp4");
         let duration = frames as f64 / fps;
-        let mut cmd = Command::new(std::env::var_os("CHOREO_FFMPEG").unwrap_or_else(|| "ffmpeg".into()));
+        let mut cmd = Command::new(ffmpeg_program());
         cmd.args(["-hide_banner", "-loglevel", "error", "-nostdin", "-y"]);
         cmd.args(["-f", "rawvideo", "-pix_fmt", "rgba", "-s", &format!("{width}x{height}"), "-framerate", &rate_arg(fps), "-i", "pipe:0"]);
+        let mut wav = None;
         if let Some(a) = audio {
-            cmd.arg("-i").arg(&a.path);
+            let start_s = if ffmpeg_reads(&a.path) {
+                cmd.arg("-i").arg(&a.path);
+                a.start_s.max(0.0)
+            } else {
+                let w = tmp.with_extension("wav");
+                tracing::warn!("{}: ffmpeg cannot read it; the video's music is decoded by symphonia instead (mono)", a.path.display());
+                write_span_wav(a, duration, &w)?;
+                cmd.arg("-i").arg(&w);
+                wav = Some(w);
+                0.0
+            };
             // Cut the music exactly (sample-accurate in the filter graph, not by seeking).
-            cmd.args(["-filter:a", &format!("atrim=start={:.6}:duration={:.6},asetpts=PTS-STARTPTS,apad", a.start_s.max(0.0), duration)]);
+            cmd.args(["-filter:a", &format!("atrim=start={start_s:.6}:duration={duration:.6},asetpts=PTS-STARTPTS,apad")]);
             cmd.args(["-map", "0:v:0", "-map", "1:a:0", "-c:a", "aac", "-b:a", "160k"]);
         }
         cmd.args(["-c:v", "libx264", "-preset", &settings.preset, "-crf", &settings.crf.to_string(), "-pix_fmt", "yuv420p", "-r", &rate_arg(fps)]);
@@ -78,25 +143,51 @@ impl FfmpegSink {
         cmd.arg(&tmp);
         cmd.stdin(Stdio::piped()).stdout(Stdio::null()).stderr(Stdio::piped());
         let child = cmd.spawn().map_err(|e| RenderError::Ffmpeg(format!("cannot start ffmpeg ({e}); install it (apt-get install ffmpeg) or set CHOREO_FFMPEG")))?;
-        Ok(FfmpegSink { child, tmp, out: out.to_owned() })
+        Ok(FfmpegSink { child, tmp, out: out.to_owned(), wav })
     }
 }
 
 impl FrameSink for FfmpegSink {
     fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
         let stdin = self.child.stdin.as_mut().ok_or_else(|| RenderError::Ffmpeg("ffmpeg closed its input".into()))?;
-        stdin.write_all(rgba).map_err(|e| RenderError::Ffmpeg(format!("writing a frame: {e}")))
+        if let Err(e) = stdin.write_all(rgba) {
+            // ffmpeg stopped reading: its own message says why.
+            drop(self.child.stdin.take());
+            let mut said = String::new();
+            if let Some(mut err) = self.child.stderr.take() {
+                use std::io::Read;
+                let _ = err.read_to_string(&mut said);
+            }
+            let _ = self.child.wait();
+            let said = said.trim();
+            self.clean_up();
+            return Err(RenderError::Ffmpeg(format!("writing a frame: {e}; ffmpeg said: {}", if said.is_empty() { "nothing" } else { &said })));
+        }
+        Ok(())
     }
 
     fn finish(mut self: Box<Self>) -> Result<PathBuf, RenderError> {
         drop(self.child.stdin.take());
-        let out = self.child.wait_with_output().map_err(|e| RenderError::Ffmpeg(e.to_string()))?;
+        let out = self.child.wait_with_output().map_err(|e| RenderError::Ffmpeg(e.to_string()));
+        if let Some(w) = &self.wav {
+            let _ = std::fs::remove_file(w);
+        }
+        let out = out?;
         if !out.status.success() {
             let _ = std::fs::remove_file(&self.tmp);
             return Err(RenderError::Ffmpeg(format!("exited with {}: {}", out.status, String::from_utf8_lossy(&out.stderr).trim())));
         }
         std::fs::rename(&self.tmp, &self.out).map_err(|e| RenderError::Output { path: self.out.clone(), message: e.to_string() })?;
         Ok(self.out.clone())
+    }
+}
+
+impl FfmpegSink {
+    fn clean_up(&self) {
+        let _ = std::fs::remove_file(&self.tmp);
+        if let Some(w) = &self.wav {
+            let _ = std::fs::remove_file(w);
+        }
     }
 }
 

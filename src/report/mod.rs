@@ -6,5 +6,6 @@ pub mod experiment;
 pub mod figures;
 pub mod measures;
 pub mod runs;
+pub mod scaling_figures;
 pub mod sweep_figures;
 pub mod tables;

@@ -91,8 +91,10 @@ impl SearchProblem<'_> {
         }
         let sparse = !self.tables.connectivity.is_dense();
         let keep_all = self.graph_k == 0 || to_fixed || to.len() <= self.graph_k;
+        // Each worker keeps one scratch row of the whole next slot (dense tables), so a list
+        // holds only its k kept entries.
         from.par_iter()
-            .map(|&a| {
+            .map_init(Vec::new, |scratch: &mut Vec<(u32, f64)>, &a| {
                 let mut row: Vec<(u32, f64)> = Vec::new();
                 if keep_all {
                     row.extend(to.iter().enumerate().map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
@@ -107,12 +109,13 @@ impl SearchProblem<'_> {
                         }
                     }
                 } else {
-                    row.extend(to.iter().enumerate().filter(|(_, b)| !(self.forbid_adjacent_repeat && a == **b)).map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
-                    let kk = self.graph_k.min(row.len());
+                    scratch.clear();
+                    scratch.extend(to.iter().enumerate().filter(|(_, b)| !(self.forbid_adjacent_repeat && a == **b)).map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
+                    let kk = self.graph_k.min(scratch.len());
                     if kk > 0 {
                         let cmp = |x: &(u32, f64), y: &(u32, f64)| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0));
-                        row.select_nth_unstable_by(kk - 1, cmp);
-                        row.truncate(kk);
+                        scratch.select_nth_unstable_by(kk - 1, cmp);
+                        row.extend_from_slice(&scratch[..kk]);
                     }
                 }
                 row.retain(|&(j, _)| !(self.forbid_adjacent_repeat && a == to[j as usize]));

@@ -3,6 +3,7 @@
 //! Only the edges of the pipeline touch files; they all go through [`write_atomic`] so that
 //! nothing a run writes is ever half-written.
 
+pub mod alloc;
 pub mod pod;
 
 use std::io::Write;

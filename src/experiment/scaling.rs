@@ -1,0 +1,353 @@
+//! The scaling experiment (`choreo scale CONFIG`): the time and peak heap of each stage against
+//! the database size (the real segments replicated with perturbed features, up to 100,000) and
+//! against the song length (the track looped, 30 s to 10 minutes), with the log-log slope of
+//! each stage, so that what grows linearly, what grows quadratically and where the top-k form
+//! of S_seg takes over can be read off one figure.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::features::{synthetic, Connectivity, FeatureSettings};
+use crate::metrics::MetricsSettings;
+use crate::motion::database::{self, BuildInputs, MotionSettings};
+use crate::music::{MusicAnalysis, MusicSettings};
+use crate::report::tables::{Col, Table};
+use crate::synthesis::SynthesisSettings;
+use crate::util::alloc;
+
+/// `[scaling]`: what is measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScalingSection {
+    /// Name: the output folder is `reports/<name>/` unless `--out` is given.
+    pub name: String,
+    /// Folder of BVH takes (the real database; replicated for the larger sizes).
+    pub motion: PathBuf,
+    /// Dataset manifest. Default: `manifest.toml` in the motion folder, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub manifest: Option<PathBuf>,
+    /// The track, looped or cut to each song length.
+    pub music: PathBuf,
+    /// Database sizes, segments (the real size is always measured too). Default
+    /// `[1000, 3000, 10000, 30000, 100000]`.
+    #[serde(default = "default_segments")]
+    pub segments: Vec<usize>,
+    /// Song lengths, seconds. Default `[30, 60, 120, 300, 600]`.
+    #[serde(default = "default_song_s")]
+    pub song_s: Vec<f64>,
+    /// Song length of the database-size runs, seconds. Default 60.
+    #[serde(default = "default_song_for_segments")]
+    pub song_for_segments_s: f64,
+    /// Repeats per point (the median time and the largest peak are kept; a point whose runs
+    /// have taken 20 s is not repeated further). Default 3.
+    #[serde(default = "default_repeats")]
+    pub repeats: usize,
+    /// The dense S_seg table (n^2 values) is measured up to this many segments. Default 10000.
+    #[serde(default = "default_dense_max")]
+    pub dense_max_segments: usize,
+    /// Seed of the replication. Default 0.
+    #[serde(default)]
+    pub seed: u64,
+}
+
+fn default_segments() -> Vec<usize> {
+    vec![1000, 3000, 10000, 30000, 100000]
+}
+fn default_song_s() -> Vec<f64> {
+    vec![30.0, 60.0, 120.0, 300.0, 600.0]
+}
+fn default_song_for_segments() -> f64 {
+    60.0
+}
+fn default_repeats() -> usize {
+    3
+}
+fn default_dense_max() -> usize {
+    10000
+}
+
+/// A scaling config: `[scaling]` and the pipeline's own sections.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScalingConfig {
+    pub scaling: ScalingSection,
+    #[serde(default)]
+    pub paths: crate::config::PathSettings,
+    #[serde(default)]
+    pub motion: MotionSettings,
+    #[serde(default)]
+    pub music: MusicSettings,
+    #[serde(default)]
+    pub features: FeatureSettings,
+    #[serde(default)]
+    pub search: crate::search::SearchSettings,
+    #[serde(default)]
+    pub synthesis: SynthesisSettings,
+    #[serde(default)]
+    pub metrics: MetricsSettings,
+}
+
+impl ScalingConfig {
+    pub fn load(path: &Path) -> Result<ScalingConfig> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+        let c: ScalingConfig = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
+        if c.scaling.repeats == 0 {
+            anyhow::bail!("{}: scaling.repeats must be at least 1", path.display());
+        }
+        Ok(c)
+    }
+}
+
+/// One measured point.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Point {
+    pub stage: String,
+    /// "segments" or "song_s".
+    pub axis: String,
+    pub size: f64,
+    /// Median wall time, seconds.
+    pub seconds: f64,
+    /// Largest peak of live heap above the stage's start, MB (NaN without the counting
+    /// allocator).
+    pub peak_mb: f64,
+}
+
+/// The growth a stage's algorithm allows (log-log slope), and why.
+pub fn expected_slope(stage: &str) -> (f64, &'static str) {
+    match stage {
+        "s_seg_dense" => (2.0, "every pair of segments, n^2 values kept"),
+        "s_seg_topk" => (2.0, "every pair compared, n k values kept"),
+        "search_round" => (1.0, "one pass over the segments per candidate"),
+        "synthesis_search" => (1.0, "bars x n x k edges"),
+        "music_analysis" => (1.0, "frames x a fixed window"),
+        "synthesis" => (1.0, "search and assembly per output frame"),
+        "metrics" => (1.0, "per frame, fixed windows"),
+        _ => (1.0, ""),
+    }
+}
+
+/// Least-squares slope of log(y) against log(x).
+pub fn log_log_slope(points: &[(f64, f64)]) -> Option<f64> {
+    let p: Vec<(f64, f64)> = points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0 && y.is_finite()).map(|(x, y)| (x.ln(), y.ln())).collect();
+    if p.len() < 2 {
+        return None;
+    }
+    let n = p.len() as f64;
+    let (mx, my) = (p.iter().map(|q| q.0).sum::<f64>() / n, p.iter().map(|q| q.1).sum::<f64>() / n);
+    let sxx: f64 = p.iter().map(|q| (q.0 - mx).powi(2)).sum();
+    (sxx > 0.0).then(|| p.iter().map(|q| (q.0 - mx) * (q.1 - my)).sum::<f64>() / sxx)
+}
+
+/// A point whose runs have taken this long is not repeated further, seconds.
+const REPEAT_BUDGET_S: f64 = 20.0;
+
+/// Runs `f` up to `repeats` times (fewer once the runs so far took [`REPEAT_BUDGET_S`]): the
+/// median time and the largest heap peak above its start.
+fn measure<T>(repeats: usize, mut f: impl FnMut() -> T) -> (T, f64, f64) {
+    let mut times: Vec<f64> = Vec::with_capacity(repeats);
+    let mut peak = 0usize;
+    let mut last = None;
+    for _ in 0..repeats {
+        if times.iter().sum::<f64>() > REPEAT_BUDGET_S {
+            break;
+        }
+        drop(last.take());
+        let base = alloc::reset_peak();
+        let t = Instant::now();
+        let v = f();
+        times.push(t.elapsed().as_secs_f64());
+        peak = peak.max(alloc::peak_bytes().saturating_sub(base));
+        last = Some(v);
+    }
+    times.sort_by(f64::total_cmp);
+    let mb = if alloc::installed() { peak as f64 / 1e6 } else { f64::NAN };
+    (last.expect("at least one repeat"), times[times.len() / 2], mb)
+}
+
+/// The track's samples looped (or cut) to `seconds`.
+fn song_of(audio: &crate::music::decode::MonoAudio, seconds: f64) -> crate::music::decode::MonoAudio {
+    let n = (seconds * audio.sample_rate_hz as f64).round() as usize;
+    let samples = audio.samples.iter().copied().cycle().take(n).collect();
+    crate::music::decode::MonoAudio { samples, ..audio.clone() }
+}
+
+/// Everything measured, in order.
+pub struct ScalingResult {
+    pub points: Vec<Point>,
+    pub real_segments: usize,
+    pub threads: usize,
+}
+
+/// Runs the scaling experiment.
+pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
+    let s = &config.scaling;
+    let (manifest, manifest_path) = database::resolve_manifest(&s.motion, s.manifest.as_deref())?;
+    let inputs = BuildInputs { motion_dir: s.motion.clone(), manifest, manifest_path, settings: config.motion.clone(), features: config.features.clone(), independent: false };
+    let db_file = database::default_db_path(&config.paths.cache_dir, &s.motion, false);
+    let db = database::build_or_load(&inputs, &db_file).with_context(|| format!("building the motion database from {}", s.motion.display()))?.db;
+    let audio = crate::music::decode::load_mono(&s.music)?;
+    let hash = crate::util::content_hash(s.music.display().to_string().as_bytes());
+    let analyse = |seconds: f64| crate::music::analyze_samples(&song_of(&audio, seconds), &s.music, hash.clone(), &config.music);
+    let mut points = Vec::new();
+    let mut push = |stage: &str, axis: &str, size: f64, seconds: f64, peak_mb: f64| {
+        tracing::info!("{stage} at {axis} = {size}: {seconds:.4} s, peak {peak_mb:.1} MB");
+        points.push(Point { stage: stage.into(), axis: axis.into(), size, seconds, peak_mb });
+    };
+    let r = s.repeats;
+
+    // Against the song length, on the real database.
+    let mut songs: BTreeMap<u64, MusicAnalysis> = BTreeMap::new();
+    for &len in &s.song_s {
+        let (music, t, m) = measure(r, || analyse(len));
+        let music = music?;
+        push("music_analysis", "song_s", len, t, m);
+        let (dance, t, m) = measure(r, || crate::synthesis::synthesize(&db, &music, &BTreeMap::new(), &config.synthesis));
+        let (_, dance) = dance.with_context(|| format!("synthesizing {len} s"))?;
+        push("synthesis", "song_s", len, t, m);
+        let map = crate::metrics::evaluate::joint_map(&db, &config.metrics);
+        let (_, t, m) = measure(r, || crate::metrics::evaluate::dance_body(&dance, map).map(|b| crate::metrics::measure(&b, dance.start_s, &music.beats_s, "music", &config.metrics)));
+        push("metrics", "song_s", len, t, m);
+        songs.insert(len.to_bits(), music);
+    }
+
+    // Against the database size, for one song length.
+    let music = match songs.get(&s.song_for_segments_s.to_bits()) {
+        Some(m) => m.clone(),
+        None => analyse(s.song_for_segments_s)?,
+    };
+    let real = db.segments.len();
+    let mut sizes: Vec<usize> = std::iter::once(real).chain(s.segments.iter().copied()).collect();
+    sizes.sort_unstable();
+    sizes.dedup();
+    let eps = config.features.move_epsilon_m as f32;
+    let k = config.features.sparse_k.max(1);
+    for &n in &sizes {
+        let mut big = if n == real { db.clone() } else { synthetic::synthetic_database(&db, n, s.seed) };
+        let tables = big.features.as_ref().expect("features");
+        let mut dense = None;
+        if n <= s.dense_max_segments {
+            let (c, t, m) = measure(r, || Connectivity::dense(&tables.ends, &tables.starts, eps));
+            push("s_seg_dense", "segments", n as f64, t, m);
+            dense = Some(c);
+        }
+        let (sparse, t, m) = measure(r, || Connectivity::sparse(&tables.ends, &tables.starts, k, eps));
+        push("s_seg_topk", "segments", n as f64, t, m);
+        // As the pipeline does: the dense table up to `features.dense_limit`, top-k beyond.
+        big.features.as_mut().expect("features").connectivity = match dense {
+            Some(d) if n <= config.features.dense_limit => d,
+            _ => sparse,
+        };
+        let tables = big.features.as_ref().expect("features");
+        let mut round_times = Vec::new();
+        let (_, _, m) = measure(r.max(5), || {
+            // Round 3 of a session with likes (Eq. 1 and 3 with a non-empty L).
+            let mut session = crate::search::Session::new(tables, &config.search, 0.5);
+            for _ in 0..2 {
+                let c = session.propose();
+                session.record(&c, &c[..1], &c[1..]);
+            }
+            let t = Instant::now();
+            let c = session.propose();
+            round_times.push(t.elapsed().as_secs_f64());
+            c
+        });
+        push("search_round", "segments", n as f64, crate::util::median(&round_times).unwrap_or(f64::NAN), m);
+        let (_, t, m) = measure(r, || crate::synthesis::plan(&big, &music, &BTreeMap::new(), &config.synthesis));
+        push("synthesis_search", "segments", n as f64, t, m);
+    }
+    Ok(ScalingResult { points, real_segments: real, threads: rayon::current_num_threads() })
+}
+
+impl ScalingResult {
+    pub fn table(&self) -> Table {
+        let p = &self.points;
+        Table::new()
+            .col("stage", Col::Str(p.iter().map(|x| x.stage.clone()).collect()))
+            .col("axis", Col::Str(p.iter().map(|x| x.axis.clone()).collect()))
+            .col("size", Col::F64(p.iter().map(|x| x.size).collect()))
+            .col("seconds", Col::F64(p.iter().map(|x| x.seconds).collect()))
+            .col("peak_mb", Col::F64(p.iter().map(|x| x.peak_mb).collect()))
+    }
+
+    /// Per (axis, stage): the points, in the order measured.
+    pub fn series(&self) -> BTreeMap<(String, String), Vec<&Point>> {
+        let mut m: BTreeMap<(String, String), Vec<&Point>> = BTreeMap::new();
+        for p in &self.points {
+            m.entry((p.axis.clone(), p.stage.clone())).or_default().push(p);
+        }
+        m
+    }
+
+    /// The summary table: per stage, its time at each size, the slope and the allowed slope.
+    pub fn markdown(&self) -> String {
+        let mut md = String::from("| stage | against | sizes | seconds | peak MB | time slope | algorithm allows | memory slope |\n|---|---|---|---|---|---|---|---|\n");
+        for ((axis, stage), pts) in self.series() {
+            let slope = log_log_slope(&pts.iter().map(|p| (p.size, p.seconds)).collect::<Vec<_>>());
+            let mem = log_log_slope(&pts.iter().map(|p| (p.size, p.peak_mb)).collect::<Vec<_>>());
+            let (allowed, why) = expected_slope(&stage);
+            let flag = match slope {
+                Some(v) if v > allowed + 0.25 => " **(faster than allowed)**",
+                _ => "",
+            };
+            let f = |v: Option<f64>| v.map(|x| format!("{x:.2}")).unwrap_or_else(|| "–".into());
+            md.push_str(&format!(
+                "| {stage} | {axis} | {} | {} | {} | {}{flag} | {allowed:.0} ({why}) | {} |\n",
+                pts.iter().map(|p| format!("{}", p.size)).collect::<Vec<_>>().join(", "),
+                pts.iter().map(|p| format!("{:.4}", p.seconds)).collect::<Vec<_>>().join(", "),
+                pts.iter().map(|p| format!("{:.1}", p.peak_mb)).collect::<Vec<_>>().join(", "),
+                f(slope),
+                f(mem),
+            ));
+        }
+        md
+    }
+
+    /// Writes the table, the figures and `index.md` into `out`.
+    pub fn write(&self, out: &Path, config: &ScalingConfig) -> Result<Vec<PathBuf>> {
+        std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+        let mut written = self.table().write(out, "scaling")?.to_vec();
+        let figs = out.join("figures");
+        for (what, memory) in [("time", false), ("memory", true)] {
+            let fig = crate::report::scaling_figures::ScalingFigure::of(self, memory);
+            let png = figs.join(format!("scaling_{what}.png"));
+            crate::report::figures::save(&fig, &png).map_err(|e| anyhow::anyhow!("drawing {}: {e}", png.display()))?;
+            written.push(png);
+        }
+        let md = format!(
+            "# Scaling `{}`\n\nTime (median of {} repeats) and peak heap above the stage's start, against the database size (the {} real segments of `{}`, replicated with perturbed features) and the song length (`{}` looped), on {} threads. Slopes are least-squares fits on log-log axes; a stage flagged grows faster than its algorithm allows.\n\n{}\n![time](figures/scaling_time.png)\n\n![memory](figures/scaling_memory.png)\n\nThe points: [Parquet](scaling.parquet), [CSV](scaling.csv). Music analysis is timed on decoded samples (decoding is linear and apart); synthesis includes the search and the assembly; the synthesis search is Dijkstra up to 20 million edges and the exact layered DP beyond (both give the optimum; the DP is the cheaper, which shows as a drop in that curve); the database-size runs use a {} s song, the dense S_seg table up to {} segments and the top-{} form beyond (as the pipeline does), and a synthesis graph of {} out-edges per node.\n",
+            config.scaling.name,
+            config.scaling.repeats,
+            self.real_segments,
+            config.scaling.motion.display(),
+            config.scaling.music.display(),
+            self.threads,
+            self.markdown(),
+            config.scaling.song_for_segments_s,
+            config.features.dense_limit,
+            config.features.sparse_k,
+            config.synthesis.graph_k,
+        );
+        let index = out.join("index.md");
+        crate::util::write_atomic(&index, md.as_bytes()).with_context(|| format!("writing {}", index.display()))?;
+        written.push(index);
+        Ok(written)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slopes_of_power_laws() {
+        let lin: Vec<(f64, f64)> = [1.0, 10.0, 100.0].iter().map(|&x| (x, 3.0 * x)).collect();
+        assert!((log_log_slope(&lin).unwrap() - 1.0).abs() < 1e-9);
+        let quad: Vec<(f64, f64)> = [2.0, 4.0, 8.0, 16.0].iter().map(|&x| (x, 0.5 * x * x)).collect();
+        assert!((log_log_slope(&quad).unwrap() - 2.0).abs() < 1e-9);
+        assert_eq!(log_log_slope(&[(1.0, 1.0)]), None);
+    }
+}

@@ -1,0 +1,145 @@
+//! The dance measures on the real data: the CLI's JSON, the joint map (end sites as toes, a
+//! clear error for a map that does not fit), the upstream-quirks switch, the originals against
+//! their own beats and off-beats, and the measures table of an experiment's data.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+use choreo::metrics::{self, evaluate, JointMap, MetricsSettings};
+use choreo::motion::skeleton::{forward_kinematics_points, forward_kinematics_with_end_sites, PointRef};
+use common::*;
+
+fn choreo(cache: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_choreo")).arg("--cache-dir").arg(cache).args(args).output().expect("the binary runs")
+}
+
+#[test]
+fn metrics_json_has_every_measure_with_fps_and_clip_length() {
+    let cache = tempfile::tempdir().unwrap();
+    let bvh = sample_motion().join("60_01_scaled.bvh.gz");
+    let out = choreo(cache.path(), &["metrics", bvh.to_str().unwrap(), "--music", vibe_ace().to_str().unwrap(), "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    for key in ["bas_motion_to_music", "bas_music_to_motion", "pfc", "foot_skating_ratio", "fps", "clip_s", "bas_sigma_s", "pfc_fps", "pfc_clip_s", "upstream_quirks"] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    // The manifest beside the file applies: 60 fps (the file says 120), 12 frames trimmed.
+    assert_eq!(v["fps"].as_f64(), Some(60.0));
+    let frames = v["frames"].as_f64().unwrap();
+    assert!((v["clip_s"].as_f64().unwrap() - frames / 60.0).abs() < 1e-9);
+    assert!(v["music_beats"].as_u64().unwrap() > 50, "{}", v["music_beats"]);
+    for key in ["bas_motion_to_music", "bas_music_to_motion", "foot_skating_ratio"] {
+        let x = v[key].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&x), "{key} = {x}");
+    }
+    assert!(v["pfc"].as_f64().unwrap() > 0.0 && v["pfc_fps"].as_f64() == Some(30.0));
+    assert_eq!(v["kinetic"].as_array().unwrap().len(), 57);
+    assert_eq!(v["geometric"].as_array().unwrap().len(), 32);
+    assert_eq!(v["beats_source"].as_str().map(|s| s.starts_with("music")), Some(true));
+    // The text form prints sigma and the PFC's fps beside the numbers.
+    let out = choreo(cache.path(), &["metrics", bvh.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("sigma 0.050 s") && text.contains("at 30 fps") && text.contains("its own detected beats"), "{text}");
+}
+
+#[test]
+fn quirks_switch_changes_the_kinetic_acceleration_and_says_so() {
+    let cache = tempfile::tempdir().unwrap();
+    let bvh = sample_motion().join("61_02_scaled.bvh.gz");
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec!["metrics", bvh.to_str().unwrap(), "--json"];
+        args.extend_from_slice(extra);
+        let out = choreo(cache.path(), &args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let (plain, quirks) = (run(&[]), run(&["--upstream-quirks"]));
+    assert_eq!((plain["upstream_quirks"].as_bool(), quirks["upstream_quirks"].as_bool()), (Some(false), Some(true)));
+    let k = |v: &serde_json::Value, i: usize| v["kinetic"][i].as_f64().unwrap();
+    // Energies agree; the head's acceleration term (part 4: index 14) differs by orders.
+    assert!((k(&plain, 12) - k(&quirks, 12)).abs() < 1e-3 * k(&plain, 12).abs().max(1e-6));
+    assert!(k(&quirks, 14) > 10.0 * k(&plain, 14), "{} vs {}", k(&quirks, 14), k(&plain, 14));
+    // Beat scores do not depend on the switch.
+    assert_eq!(plain["bas_motion_to_music"], quirks["bas_motion_to_music"]);
+}
+
+#[test]
+fn a_joint_map_that_does_not_fit_names_the_part() {
+    let cache = tempfile::tempdir().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = dir.path().join("m.toml");
+    std::fs::write(&manifest, "[joint_map]\nl_toe = [\"LeftToeBase\"]\n").unwrap();
+    let bvh = sample_motion().join("60_01_scaled.bvh.gz");
+    let out = choreo(cache.path(), &["metrics", bvh.to_str().unwrap(), "--manifest", manifest.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("60_01_scaled.bvh.gz") && err.contains("l_toe (tried LeftToeBase)") && !err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn toes_are_end_sites_placed_like_the_full_forward_kinematics() {
+    let db = sample_db();
+    let t = &db.takes[0];
+    let skel = &db.skeletons[t.skeleton];
+    let parts = JointMap::default().resolve(skel).expect("the salsa skeleton fits the default map");
+    let nj = skel.num_joints();
+    assert!(parts.l_toe >= nj && parts.r_toe >= nj, "the salsa toes are end sites");
+    let (all, parents) = forward_kinematics_with_end_sites(skel, &t.channels, t.frames, t.unit_scale, t.up_axis);
+    let ends: Vec<usize> = (0..nj).filter(|&j| skel.joints[j].end_site.is_some()).collect();
+    let refs = [PointRef::Joint(parts.l_ankle), PointRef::EndSite(ends[parts.l_toe - nj])];
+    let few = forward_kinematics_points(skel, &t.channels, t.frames, t.unit_scale, t.up_axis, &refs);
+    let stride = parents.len();
+    for f in (0..t.frames).step_by(97) {
+        assert!((few[2 * f] - all[f * stride + parts.l_ankle]).length() < 1e-5);
+        assert!((few[2 * f + 1] - all[f * stride + parts.l_toe]).length() < 1e-5);
+    }
+    // The toe is in front of and below the ankle in a standing frame, about a foot's length.
+    let d = all[parts.l_toe] - all[parts.l_ankle];
+    assert!((0.08..0.3).contains(&d.length()), "{d:?}");
+}
+
+#[test]
+fn original_takes_align_with_their_own_beats_better_than_with_the_offbeats() {
+    let db = sample_db();
+    let s = MetricsSettings::default();
+    let map = evaluate::joint_map(db, &s);
+    let (mut on, mut off) = (0.0, 0.0);
+    for t in &db.takes {
+        let b = evaluate::take_body(db, t, map).expect("body");
+        on += metrics::body_beat_alignment(&b, 0.0, &t.beats_s, &s).motion_to_music;
+        off += metrics::body_beat_alignment(&b, 0.0, &evaluate::offbeats(&t.beats_s), &s).motion_to_music;
+    }
+    let n = db.takes.len() as f64;
+    assert!(on / n > off / n, "own beats {:.3} vs off-beats {:.3}", on / n, off / n);
+}
+
+#[test]
+fn measures_table_covers_the_database_the_synthesized_and_random_dances() {
+    let db = sample_db();
+    let s = MetricsSettings::default();
+    let reference = evaluate::Reference::of(db, &s);
+    let mut music = BTreeMap::new();
+    music.insert(vibe_ace(), ("vibe_ace".to_string(), analysis(&vibe_ace())));
+    let table = choreo::report::measures::compute(db, &reference, &music, &Default::default(), &s, 2);
+    assert!(table.skipped.is_empty(), "{:?}", table.skipped);
+    let count = |g: &str| table.rows.iter().filter(|r| r.group == g).count();
+    assert_eq!((count("database"), count("synthesized"), count("random")), (db.takes.len(), 1, 2));
+    for r in &table.rows {
+        let m = &r.measures;
+        assert!(m.pfc.is_finite() && m.pfc >= 0.0 && (0.0..=1.0).contains(&m.foot_skating_ratio), "{r:?}");
+        assert!(m.music_beats > 0 && m.pfc_clips > 0 && m.feature_clips > 0, "{r:?}");
+    }
+    // Random jumps between segments show in the kinetic features: farther from the database's
+    // own clips than the synthesized dance, whose junctions join naturally.
+    let fid = |g: &str| table.groups.iter().find(|x| x.group == g).and_then(|x| x.distributions.as_ref()).and_then(|d| d.kinetic.as_ref()).map(|k| k.fid).unwrap();
+    assert!(fid("random") > fid("synthesized"), "random {} vs synthesized {}", fid("random"), fid("synthesized"));
+    let dir = tempfile::tempdir().unwrap();
+    table.write(dir.path(), &s).unwrap();
+    let md = std::fs::read_to_string(dir.path().join("measures.md")).unwrap();
+    assert!(md.contains("**database**") && md.contains("sigma 0.05 s") && md.contains("at 30 fps on 5 s clips"), "{md}");
+    assert!(dir.path().join("measures.parquet").is_file());
+}
