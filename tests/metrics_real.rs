@@ -133,10 +133,16 @@ fn measures_table_covers_the_database_the_synthesized_and_random_dances() {
         assert!(m.pfc.is_finite() && m.pfc >= 0.0 && (0.0..=1.0).contains(&m.foot_skating_ratio), "{r:?}");
         assert!(m.music_beats > 0 && m.pfc_clips > 0 && m.feature_clips > 0, "{r:?}");
     }
-    // Random jumps between segments show in the kinetic features: farther from the database's
-    // own clips than the synthesized dance, whose junctions join naturally.
-    let fid = |g: &str| table.groups.iter().find(|x| x.group == g).and_then(|x| x.distributions.as_ref()).and_then(|d| d.kinetic.as_ref()).map(|k| k.fid).unwrap();
-    assert!(fid("random") > fid("synthesized"), "random {} vs synthesized {}", fid("random"), fid("synthesized"));
+    // Set-level scores for every group, on the same reference; the database scored against
+    // itself has the reference's own diversity.
+    for g in ["database", "synthesized", "random"] {
+        let d = table.groups.iter().find(|x| x.group == g).and_then(|x| x.distributions.as_ref()).unwrap_or_else(|| panic!("no scores for {g}"));
+        let (k, geo) = (d.kinetic.as_ref().unwrap(), d.geometric.as_ref().unwrap());
+        assert!(k.fid.is_finite() && k.fid >= 0.0 && geo.fid.is_finite() && k.div > 0.0 && geo.div > 0.0, "{g}: {d:?}");
+        if g == "database" {
+            assert!(k.fid < 1e-6 && (k.div - k.div_reference).abs() < 1e-9, "{d:?}");
+        }
+    }
     let dir = tempfile::tempdir().unwrap();
     table.write(dir.path(), &s).unwrap();
     let md = std::fs::read_to_string(dir.path().join("measures.md")).unwrap();

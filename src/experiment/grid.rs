@@ -54,11 +54,21 @@ pub fn sanitize(s: &str) -> String {
 /// Short unique names of the music files: sanitized stems (`.hq`, `.ogg` dropped), with
 /// `-2`, `-3`, ... where two files share one.
 pub fn music_labels(music: &[PathBuf]) -> Vec<String> {
-    let mut labels: Vec<String> = Vec::with_capacity(music.len());
-    for m in music {
+    let stem_of = |m: &PathBuf| {
         let name = m.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let stem = name.split('.').next().unwrap_or("").to_string();
-        let base = sanitize(if stem.is_empty() { &name } else { &stem });
+        sanitize(if stem.is_empty() { &name } else { &stem })
+    };
+    let stems: Vec<String> = music.iter().map(stem_of).collect();
+    let mut labels: Vec<String> = Vec::with_capacity(music.len());
+    for (m, stem) in music.iter().zip(&stems) {
+        // Files that share a name (every song.ogg of a game) are told apart by their folder.
+        let shared = stems.iter().filter(|s| *s == stem).count() > 1;
+        let folder = m.parent().and_then(|p| p.file_name()).map(|n| sanitize(&n.to_string_lossy())).filter(|f| !f.is_empty());
+        let base = match (shared, folder) {
+            (true, Some(f)) => format!("{f}_{stem}"),
+            _ => stem.clone(),
+        };
         let mut label = base.clone();
         let mut k = 2;
         while labels.contains(&label) {
@@ -201,8 +211,11 @@ mod tests {
 
     #[test]
     fn labels_are_short_and_unique() {
-        let l = music_labels(&[PathBuf::from("a/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"), PathBuf::from("b/Kevin_MacLeod_-_Vibe_Ace.ogg"), PathBuf::from("song.ogg")]);
-        assert_eq!(l, vec!["kevin_macleod_vibe_ace", "kevin_macleod_vibe_ace-2", "song"]);
+        let l = music_labels(&[PathBuf::from("a/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"), PathBuf::from("a/Kevin_MacLeod_-_Vibe_Ace.ogg"), PathBuf::from("song.ogg")]);
+        assert_eq!(l, vec!["a_kevin_macleod_vibe_ace", "a_kevin_macleod_vibe_ace-2", "song"]);
+        // Songs that share a file name are told apart by their folder.
+        let l = music_labels(&[PathBuf::from("fof/metal_madness/song.ogg"), PathBuf::from("fof/war_of_freedom/song.ogg"), PathBuf::from("x/Nebula.ogg")]);
+        assert_eq!(l, vec!["metal_madness_song", "war_of_freedom_song", "nebula"]);
         assert_eq!(sanitize("Hello World!"), "hello_world");
     }
 

@@ -167,19 +167,20 @@ impl MeasuresTable {
     pub fn markdown(&self, settings: &metrics::MetricsSettings) -> String {
         let mut md = String::new();
         md.push_str("| group | dances | fps | clip (s) | BAS motion→music (FACT) | BAS music→motion (Bailando) | PFC ×10⁴ | PFC clips | foot skating |\n|---|---|---|---|---|---|---|---|---|\n");
+        // Each group's row, then (for more than one track) one row per track.
         let mut keys: Vec<(String, String)> = Vec::new();
-        for r in &self.rows {
-            for k in [(r.group.clone(), String::new()), (r.group.clone(), r.track.clone())] {
-                if !keys.contains(&k) && !(k.0 == "database" && !k.1.is_empty()) {
-                    keys.push(k);
-                }
+        for g in ["database", "synthesized", "random"] {
+            let mut tracks: Vec<String> = self.rows.iter().filter(|r| r.group == g && !r.track.is_empty()).map(|r| r.track.clone()).collect();
+            tracks.dedup();
+            if self.rows.iter().any(|r| r.group == g) {
+                keys.push((g.to_string(), String::new()));
+            }
+            if tracks.len() > 1 {
+                keys.extend(tracks.into_iter().map(|t| (g.to_string(), t)));
             }
         }
         for (g, t) in &keys {
             let rows: Vec<&Row> = self.rows.iter().filter(|r| &r.group == g && (t.is_empty() || &r.track == t)).collect();
-            if !t.is_empty() && rows.len() == self.rows.iter().filter(|r| &r.group == g).count() && keys.iter().filter(|k| &k.0 == g).count() == 2 {
-                continue; // one track only: the group row says it all
-            }
             let pick = |f: fn(&DanceMeasures) -> f64| rows.iter().map(|r| f(&r.measures)).collect::<Vec<f64>>();
             let name = if t.is_empty() { format!("**{g}**") } else { format!("{g}: {t}") };
             md.push_str(&format!(
