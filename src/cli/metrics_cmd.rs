@@ -47,16 +47,7 @@ fn load_dance(path: &Path, manifest: &Manifest, settings: &metrics::MetricsSetti
         bail!("{}: {} frames, too few to measure after trimming {trim}", path.display(), file.frames);
     }
     let up = fs.up_axis.unwrap_or_default();
-    let unit_scale = match fs.height_m {
-        Some(h) => {
-            let rest = file.skeleton.rest_height(up);
-            if rest <= 0.0 {
-                bail!("{}: the rest pose has no height, cannot scale to height_m = {h}", path.display());
-            }
-            h / rest
-        }
-        None => fs.unit_scale.unwrap_or(1.0),
-    };
+    let unit_scale = crate::motion::database::unit_scale_of(&fs, &file.skeleton, path).map_err(anyhow::Error::msg)?;
     let nc = file.skeleton.num_channels;
     let frames = file.frames - trim;
     let channels = &file.channels[trim * nc..];

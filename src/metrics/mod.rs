@@ -287,36 +287,12 @@ mod tests {
         .collect()
     }
 
-    fn parts() -> Parts {
-        Parts {
-            root: 0,
-            belly: 1,
-            chest: 2,
-            neck: 3,
-            head: 4,
-            l_shoulder: 5,
-            r_shoulder: 6,
-            l_elbow: 7,
-            r_elbow: 8,
-            l_wrist: 9,
-            r_wrist: 10,
-            l_hip: 11,
-            r_hip: 12,
-            l_knee: 13,
-            r_knee: 14,
-            l_ankle: 15,
-            r_ankle: 16,
-            l_toe: 17,
-            r_toe: 18,
-        }
-    }
-
     /// A body of `frames` frames at `fps`: frame `f` is the standing pose moved by `motion(f, t)`
     /// per point (`(point, t) -> offset`).
     fn body(frames: usize, fps: f64, motion: impl Fn(usize, f64) -> Vec3) -> Body {
         let pose = standing();
         let points = (0..frames).flat_map(|f| pose.iter().enumerate().map(move |(i, &p)| (i, f, p))).map(|(i, f, p)| p + motion(i, f as f64 / fps)).collect();
-        Body { points, stride: 19, frames, frame_time_s: 1.0 / fps, parts: parts() }
+        Body { points, stride: 19, frames, frame_time_s: 1.0 / fps, parts: Parts::in_order() }
     }
 
     #[test]

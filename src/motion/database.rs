@@ -357,6 +357,21 @@ struct Imported {
     beats_file: Option<PathBuf>,
 }
 
+/// File units to metres for a file: from the manifest's `height_m` (the rest pose scaled to that
+/// height) or its `unit_scale` (default 1).
+pub fn unit_scale_of(settings: &manifest::FileSettings, skeleton: &skeleton::Skeleton, path: &Path) -> Result<f64, String> {
+    match settings.height_m {
+        Some(h) => {
+            let rest = skeleton.rest_height(settings.up_axis.unwrap_or_default());
+            if rest <= 0.0 {
+                return Err(format!("{}: the rest pose has no height, cannot scale to height_m = {h}", path.display()));
+            }
+            Ok(h / rest)
+        }
+        None => Ok(settings.unit_scale.unwrap_or(1.0)),
+    }
+}
+
 fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str, manifest: &Manifest) -> Result<Imported, String> {
     let file = match bytes {
         Some(b) => {
@@ -380,16 +395,7 @@ fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str,
         return Err(format!("{}: trimming {trim} frames leaves none of its {}", abs.display(), file.frames));
     }
     let up = settings.up_axis.unwrap_or_default();
-    let unit_scale = match settings.height_m {
-        Some(h) => {
-            let rest = file.skeleton.rest_height(up);
-            if rest <= 0.0 {
-                return Err(format!("{}: the rest pose has no height, cannot scale to height_m = {h}", abs.display()));
-            }
-            h / rest
-        }
-        None => settings.unit_scale.unwrap_or(1.0),
-    };
+    let unit_scale = unit_scale_of(&settings, &file.skeleton, abs)?;
     let nc = file.skeleton.num_channels;
     let frames = file.frames - trim;
     let channels = file.channels[trim * nc..].to_vec();

@@ -85,25 +85,8 @@ fn write_span_wav(span: &AudioSpan, duration_s: f64, wav: &Path) -> Result<(), R
     let rate = a.sample_rate_hz;
     let first = ((span.start_s.max(0.0) * rate as f64).round() as usize).min(a.mono.len());
     let n = (duration_s * rate as f64).round() as usize;
-    let samples: Vec<i16> = (0..n).map(|i| a.mono.get(first + i).copied().unwrap_or(0.0)).map(|x| (x.clamp(-1.0, 1.0) * 32767.0).round() as i16).collect();
-    let data_len = (samples.len() * 2) as u32;
-    let mut bytes = Vec::with_capacity(44 + data_len as usize);
-    bytes.extend_from_slice(b"RIFF");
-    bytes.extend_from_slice(&(36 + data_len).to_le_bytes());
-    bytes.extend_from_slice(b"WAVEfmt ");
-    bytes.extend_from_slice(&16u32.to_le_bytes());
-    bytes.extend_from_slice(&1u16.to_le_bytes()); // PCM
-    bytes.extend_from_slice(&1u16.to_le_bytes()); // mono
-    bytes.extend_from_slice(&rate.to_le_bytes());
-    bytes.extend_from_slice(&(rate * 2).to_le_bytes());
-    bytes.extend_from_slice(&2u16.to_le_bytes());
-    bytes.extend_from_slice(&16u16.to_le_bytes());
-    bytes.extend_from_slice(b"data");
-    bytes.extend_from_slice(&data_len.to_le_bytes());
-    for v in samples {
-        bytes.extend_from_slice(&v.to_le_bytes());
-    }
-    crate::util::write_atomic(wav, &bytes).map_err(|e| RenderError::Output { path: wav.to_owned(), message: e.to_string() })
+    let samples: Vec<f32> = (0..n).map(|i| a.mono.get(first + i).copied().unwrap_or(0.0)).collect();
+    crate::music::decode::write_wav_i16(wav, &samples, rate, 1).map_err(|e| RenderError::Output { path: wav.to_owned(), message: e.to_string() })
 }
 
 /// The frame rate as ffmpeg reads it (a fraction for non-integers).
