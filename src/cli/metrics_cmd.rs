@@ -100,7 +100,7 @@ pub fn text_report(path: &Path, m: &DanceMeasures) -> String {
     let mut s = String::new();
     let quirks = if m.upstream_quirks { "upstream quirks ON" } else { "upstream quirks off" };
     let _ = writeln!(s, "{}: {} frames at {:.2} fps ({:.1} s); beats: {}", path.display(), m.frames, m.fps, m.clip_s, m.beats_source);
-    let _ = writeln!(s, "  BAS motion->music (FACT)     {:.4}   sigma {:.3} s, {} motion beats, {} music beats", m.bas_motion_to_music, m.bas_sigma_s, m.motion_beats_fact, m.music_beats);
+    let _ = writeln!(s, "  BAS motion->music (FACT)     {:.4}   sigma {:.3} s, {} motion beats, {} beats to meet", m.bas_motion_to_music, m.bas_sigma_s, m.motion_beats_fact, m.music_beats);
     let _ = writeln!(s, "  BAS music->motion (Bailando) {:.4}   sigma {:.3} s, {} motion beats", m.bas_music_to_motion, m.bas_sigma_s, m.motion_beats_bailando);
     let _ = writeln!(s, "  PFC (EDGE, x10000)           {:.4}   at {} fps, {} clips of {} s", m.pfc, m.pfc_fps, m.pfc_clips, m.pfc_clip_s);
     let _ = writeln!(

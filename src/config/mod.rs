@@ -83,6 +83,7 @@ impl Config {
         self.search.validate()?;
         self.synthesis.validate()?;
         self.render.validate()?;
+        self.metrics.validate()?;
         Ok(())
     }
 

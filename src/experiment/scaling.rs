@@ -98,6 +98,7 @@ impl ScalingConfig {
         if c.scaling.repeats == 0 {
             anyhow::bail!("{}: scaling.repeats must be at least 1", path.display());
         }
+        c.metrics.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         Ok(c)
     }
 }
@@ -209,7 +210,8 @@ pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
         let (_, dance) = dance.with_context(|| format!("synthesizing {len} s"))?;
         push("synthesis", "song_s", len, t, m);
         let map = crate::metrics::evaluate::joint_map(&db, &config.metrics);
-        let (_, t, m) = measure(r, || crate::metrics::evaluate::dance_body(&dance, map).map(|b| crate::metrics::measure(&b, dance.start_s, &music.beats_s, "music", &config.metrics)));
+        let (measured, t, m) = measure(r, || crate::metrics::evaluate::dance_body(&dance, map).map(|b| crate::metrics::measure(&b, dance.start_s, &music.beats_s, "music", &config.metrics)));
+        measured.map_err(|e| anyhow::anyhow!("measuring the {len} s dance: {e}"))?;
         push("metrics", "song_s", len, t, m);
         songs.insert(len.to_bits(), music);
     }
@@ -248,7 +250,9 @@ pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
             let mut session = crate::search::Session::new(tables, &config.search, 0.5);
             for _ in 0..2 {
                 let c = session.propose();
-                session.record(&c, &c[..1], &c[1..]);
+                if !c.is_empty() {
+                    session.record(&c, &c[..1], &c[1..]);
+                }
             }
             let t = Instant::now();
             let c = session.propose();

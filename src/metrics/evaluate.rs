@@ -25,7 +25,9 @@ pub struct DistributionScores {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SynthesisEval {
     pub beat_alignment: BeatAlignment,
-    /// The same for random sequences over the same bars (mean over a few).
+    /// The same for random segment sequences (mean over `metrics.random_baselines`): over the
+    /// dance's bars with its fixed bars kept for one dance (`choreo synth`); in experiments, once
+    /// per track over every bar, unconstrained (the baseline does not depend on the run).
     pub random_beat_alignment: Option<BeatAlignment>,
     /// The database's takes against their own beats (mean over takes).
     pub original_beat_alignment: Option<BeatAlignment>,
@@ -113,7 +115,8 @@ impl Reference {
 
     /// FID and Div of feature clips against this reference.
     pub fn score(&self, kinetic: &[Vec<f32>], geometric: &[Vec<f32>], fps: f64, settings: &MetricsSettings) -> Option<DistributionScores> {
-        if kinetic.is_empty() || self.kinetic.len() < 2 {
+        // FID needs a covariance on both sides: at least two clips each.
+        if kinetic.len() < 2 || self.kinetic.len() < 2 {
             return None;
         }
         Some(DistributionScores {

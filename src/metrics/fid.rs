@@ -75,8 +75,9 @@ pub fn diversity(rows: &[Vec<f64>]) -> f64 {
 }
 
 /// Z-scores both sets with the reference set's per-dimension mean and deviation, then scores.
+/// None when either set has fewer than 2 clips (no covariance).
 pub fn score(eval: &[Vec<f32>], reference: &[Vec<f32>]) -> Option<FeatureScores> {
-    if eval.is_empty() || reference.len() < 2 {
+    if eval.len() < 2 || reference.len() < 2 {
         return None;
     }
     let d = reference[0].len();

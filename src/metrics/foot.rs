@@ -90,7 +90,8 @@ impl Default for SkatingSettings {
 /// The foot-skating ratio with what it was measured on.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Skating {
-    /// Mean over the feet (that touch the ground at all) of sliding frames / contact frames.
+    /// Mean over the feet (that touch the ground at all) of sliding frames / contact frames; 0
+    /// when no foot ever touches (then `contact_frames` is 0).
     pub ratio: f64,
     pub contact_frames: usize,
     pub sliding_frames: usize,

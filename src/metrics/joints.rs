@@ -226,11 +226,12 @@ impl Body {
 
     /// The same motion sampled at `fps` (linear interpolation between frames).
     pub fn resampled(&self, fps: f64) -> Body {
-        if self.frames < 2 || (fps * self.frame_time_s - 1.0).abs() < 1e-9 {
+        // Frame times in BVH headers are rounded (0.0333333): a rate within 1e-4 is the same.
+        if self.frames < 2 || (fps * self.frame_time_s - 1.0).abs() < 1e-4 {
             return self.clone();
         }
         let duration = (self.frames - 1) as f64 * self.frame_time_s;
-        let n = (duration * fps).floor() as usize + 1;
+        let n = (duration * fps + 1e-6).floor() as usize + 1;
         let mut points = Vec::with_capacity(n * self.stride);
         for k in 0..n {
             let x = (k as f64 / fps / self.frame_time_s).min((self.frames - 1) as f64);

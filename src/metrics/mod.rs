@@ -77,6 +77,27 @@ impl Default for MetricsSettings {
 }
 
 impl MetricsSettings {
+    /// Rejects settings that would make a measure meaningless (a zero sigma, a zero rate...).
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [("metrics.bas_sigma_s", self.bas_sigma_s), ("metrics.pfc_fps", self.pfc_fps), ("metrics.pfc_clip_s", self.pfc_clip_s), ("metrics.clip_s", self.clip_s)] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("{name} must be positive, got {v}"));
+            }
+        }
+        for (name, v) in [
+            ("metrics.fact_extrema_order_s", self.fact_extrema_order_s),
+            ("metrics.bailando_smoothing_s", self.bailando_smoothing_s),
+            ("metrics.skating.ankle_height_m", self.skating.ankle_height_m),
+            ("metrics.skating.toe_height_m", self.skating.toe_height_m),
+            ("metrics.skating.slide_speed_m_s", self.skating.slide_speed_m_s),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(format!("{name} must be 0 or more, got {v}"));
+            }
+        }
+        Ok(())
+    }
+
     pub fn beat_align(&self) -> BeatAlignSettings {
         BeatAlignSettings { sigma_s: self.bas_sigma_s, fact_extrema_order_s: self.fact_extrema_order_s, bailando_smoothing_s: self.bailando_smoothing_s }
     }
@@ -108,7 +129,9 @@ pub fn clip_features(body: &Body, scale: &geometric::BodyScale, clip_s: f64, qui
 }
 
 /// Kinetic features of a body's parts; with the quirks, after moving the first frame's root to
-/// the origin, as the public code does (its buggy term depends on position).
+/// the origin, as the public code does (its buggy term depends on position). The public code
+/// does that once per sequence and measures the whole sequence: set `clip_s` to the sequence's
+/// length to reproduce its numbers exactly (here each clip is moved on its own).
 pub fn kinetic_of(body: &Body, quirks: bool) -> Vec<f32> {
     let mut pts = body.part_positions();
     if quirks && !pts.is_empty() {
@@ -407,10 +430,24 @@ mod tests {
     }
 
     #[test]
+    fn settings_that_would_break_a_measure_are_refused() {
+        assert!(MetricsSettings::default().validate().is_ok());
+        let bad = MetricsSettings { bas_sigma_s: 0.0, ..Default::default() };
+        assert!(bad.validate().unwrap_err().contains("metrics.bas_sigma_s"));
+        let bad = MetricsSettings { pfc_fps: -30.0, ..Default::default() };
+        assert!(bad.validate().unwrap_err().contains("metrics.pfc_fps"));
+        // One clip has no covariance: no FID rather than a NaN.
+        assert!(fid::score(&[vec![1.0, 2.0]], &[vec![0.0, 1.0], vec![1.0, 0.0], vec![2.0, 2.0]]).is_none());
+    }
+
+    #[test]
     fn resampling_keeps_the_motion() {
         let b = body(121, 60.0, |_, t| Vec3::new(t as f32, 0.0, 0.0));
         let r = b.resampled(30.0);
         assert_eq!(r.frames, 61);
         assert!((r.at(60, 0).x - 2.0).abs() < 1e-5 && (r.at(31, 0).x - 31.0 / 30.0).abs() < 1e-5);
+        // A header's rounded frame time (0.0333333 for 30 fps) counts as the same rate.
+        let b = body(10, 1.0 / 0.0333333, |_, _| Vec3::ZERO);
+        assert_eq!(b.resampled(30.0).frames, 10);
     }
 }

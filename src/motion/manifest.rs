@@ -106,8 +106,9 @@ pub struct Manifest {
     pub files: Vec<FileSettings>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub partners: Vec<PartnerEntry>,
-    /// Which joint plays each part the measures name (feet, ankles, toes, wrists, hips...);
-    /// unset parts keep the defaults (`[metrics.joint_map]`).
+    /// Which joint plays each part the measures name (feet, ankles, toes, wrists, hips...); it
+    /// replaces `[metrics.joint_map]` for these files, and parts it leaves unset take the
+    /// built-in candidate names.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub joint_map: Option<crate::metrics::JointMap>,
 }

@@ -125,7 +125,12 @@ impl FfmpegSink {
         cmd.args(["-t", &format!("{duration:.6}"), "-movflags", "+faststart", "-f", "mp4"]);
         cmd.arg(&tmp);
         cmd.stdin(Stdio::piped()).stdout(Stdio::null()).stderr(Stdio::piped());
-        let child = cmd.spawn().map_err(|e| RenderError::Ffmpeg(format!("cannot start ffmpeg ({e}); install it (apt-get install ffmpeg) or set CHOREO_FFMPEG")))?;
+        let child = cmd.spawn().map_err(|e| {
+            if let Some(w) = &wav {
+                let _ = std::fs::remove_file(w);
+            }
+            RenderError::Ffmpeg(format!("cannot start ffmpeg ({e}); install it (apt-get install ffmpeg) or set CHOREO_FFMPEG"))
+        })?;
         Ok(FfmpegSink { child, tmp, out: out.to_owned(), wav })
     }
 }
