@@ -132,12 +132,26 @@ impl Skeleton {
         for (j, joint) in self.joints.iter().enumerate() {
             let offset = DVec3::from_array(joint.offset);
             let delta = pose.translations[j] - offset;
-            let rot_axes: Vec<Axis> = joint
-                .channels
-                .iter()
-                .filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None })
-                .collect();
-            let angles = euler_angles_deg(pose.rotations[j], &rot_axes);
+            let mut axes = [Axis::X; 3];
+            let mut n = 0;
+            for c in &joint.channels {
+                if let Channel::Rotation(a) = c {
+                    if n < 3 {
+                        axes[n] = *a;
+                    }
+                    n += 1;
+                }
+            }
+            let (short, long): ([f64; 3], Vec<f64>);
+            let angles: &[f64] = if n <= 3 {
+                short = euler_angles_deg_3(pose.rotations[j], &axes[..n]);
+                &short[..n]
+            } else {
+                // More than three rotation channels (rare): the general decomposition.
+                let rot_axes: Vec<Axis> = joint.channels.iter().filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None }).collect();
+                long = euler_angles_deg(pose.rotations[j], &rot_axes);
+                &long
+            };
             let mut k = 0;
             for c in &joint.channels {
                 match c {
@@ -239,31 +253,44 @@ pub fn local_transform(joint: &Joint, frame: &[f32]) -> (DVec3, DQuat) {
 /// (`q = R(axes[0]) * R(axes[1]) * R(axes[2])`). Handles 0 to 3 axes; three distinct axes are
 /// exact (away from gimbal lock), fewer keep the best single/twin-axis approximation.
 pub fn euler_angles_deg(q: DQuat, axes: &[Axis]) -> Vec<f64> {
+    if axes.len() <= 3 {
+        return euler_angles_deg_3(q, axes)[..axes.len()].to_vec();
+    }
+    successive_twists(q, axes)
+}
+
+/// [`euler_angles_deg`] for up to three axes, without allocating (unused entries are 0).
+pub fn euler_angles_deg_3(q: DQuat, axes: &[Axis]) -> [f64; 3] {
     match axes {
-        [] => vec![],
-        [a] => vec![twist_angle(q, a.unit()).to_degrees()],
+        [] => [0.0; 3],
+        [a] => [twist_angle(q, a.unit()).to_degrees(), 0.0, 0.0],
         [a, b] => {
             // Take the swing-twist: first angle about a, then the rest about b.
             let first = twist_angle(q, a.unit());
             let rest = DQuat::from_axis_angle(a.unit(), -first) * q;
-            vec![first.to_degrees(), twist_angle(rest, b.unit()).to_degrees()]
+            [first.to_degrees(), twist_angle(rest, b.unit()).to_degrees(), 0.0]
         }
         [a, b, c] if a != b && b != c && a != c => {
             let (x, y, z) = tait_bryan(q, *a, *b, *c);
-            vec![x.to_degrees(), y.to_degrees(), z.to_degrees()]
+            [x.to_degrees(), y.to_degrees(), z.to_degrees()]
         }
         _ => {
-            // Repeated axes (rare): fall back to successive twists.
-            let mut rest = q;
-            let mut out = Vec::with_capacity(axes.len());
-            for a in axes {
-                let ang = twist_angle(rest, a.unit());
-                out.push(ang.to_degrees());
-                rest = DQuat::from_axis_angle(a.unit(), -ang) * rest;
-            }
-            out
+            let v = successive_twists(q, axes);
+            [v[0], v.get(1).copied().unwrap_or(0.0), v.get(2).copied().unwrap_or(0.0)]
         }
     }
+}
+
+/// Repeated axes (rare): successive twists, each taken out before the next.
+fn successive_twists(q: DQuat, axes: &[Axis]) -> Vec<f64> {
+    let mut rest = q;
+    let mut out = Vec::with_capacity(axes.len());
+    for a in axes {
+        let ang = twist_angle(rest, a.unit());
+        out.push(ang.to_degrees());
+        rest = DQuat::from_axis_angle(a.unit(), -ang) * rest;
+    }
+    out
 }
 
 /// Angle of the twist of `q` about `axis` (radians, in (-pi, pi]).

@@ -61,18 +61,25 @@ pub fn warp_time(music_beats: &[f64], source_beats: &[f64], t: f64) -> f64 {
 /// Samples a take's local pose at a source time (seconds from its first kept frame), clamped
 /// to the take: slerp for rotations, linear for translations.
 pub fn sample_pose(db: &MotionDatabase, take: usize, t_s: f64) -> Pose {
+    sample_pose_with(db, take, t_s, &mut |f| {
+        let t = &db.takes[take];
+        let skel = &db.skeletons[t.skeleton];
+        skel.pose_from_channels(t.frame_channels(f, skel.num_channels))
+    })
+}
+
+/// [`sample_pose`] with the source frames' poses from `frame` (a cache, in [`assemble`]).
+fn sample_pose_with(db: &MotionDatabase, take: usize, t_s: f64, frame: &mut dyn FnMut(usize) -> Pose) -> Pose {
     let t = &db.takes[take];
-    let skel = &db.skeletons[t.skeleton];
-    let nc = skel.num_channels;
     let f = (t_s / t.frame_time_s).clamp(0.0, (t.frames - 1) as f64);
     let f0 = f.floor() as usize;
     let f1 = (f0 + 1).min(t.frames - 1);
     let u = f - f0 as f64;
-    let a = skel.pose_from_channels(t.frame_channels(f0, nc));
+    let a = frame(f0);
     if f1 == f0 || u < 1e-9 {
         return a;
     }
-    let b = skel.pose_from_channels(t.frame_channels(f1, nc));
+    let b = frame(f1);
     Pose {
         translations: a.translations.iter().zip(&b.translations).map(|(x, y)| x.lerp(*y, u)).collect(),
         rotations: a.rotations.iter().zip(&b.rotations).map(|(x, y)| x.slerp(*y, u)).collect(),
@@ -174,7 +181,25 @@ pub fn assemble(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_w
         warp_time(&p.bar_beats_s, &db.segments[p.segment].beats_s, t)
     };
     let take_of = |k: usize| db.segments[placements[k].segment].take;
-    let raw_pose = |k: usize, t: f64| sample_pose(db, take_of(k), src_time(k, t));
+    // Consecutive output frames read the same source frames (and a blend reads two takes): the
+    // last few decoded frames are kept, which halves the Euler-to-quaternion work.
+    let decoded: std::cell::RefCell<std::collections::VecDeque<((usize, usize), Pose)>> = Default::default();
+    let raw_pose = |k: usize, t: f64| {
+        let take = take_of(k);
+        sample_pose_with(db, take, src_time(k, t), &mut |f| {
+            let mut cache = decoded.borrow_mut();
+            if let Some((_, p)) = cache.iter().find(|(key, _)| *key == (take, f)) {
+                return p.clone();
+            }
+            let tk = &db.takes[take];
+            let p = skel.pose_from_channels(tk.frame_channels(f, skel.num_channels));
+            if cache.len() == 8 {
+                cache.pop_front();
+            }
+            cache.push_back(((take, f), p.clone()));
+            p
+        })
+    };
 
     // Alignment of each placement: start where (and facing where) the previous one is at the
     // junction. The first starts at the origin, facing as in its source.
