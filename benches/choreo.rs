@@ -161,7 +161,7 @@ mod render {
 
 mod metrics {
     use super::*;
-    use choreo::metrics::{self, evaluate, geometric::BodyScale};
+    use choreo::metrics::{self, evaluate};
     pub fn bench(c: &mut Criterion) {
         let settings = metrics::MetricsSettings::default();
         let (_, dance) = choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &Default::default()).expect("synthesize");
@@ -174,8 +174,7 @@ mod metrics {
         g.bench_function("all_measures_3min_dance", |b| {
             b.iter(|| {
                 let body = evaluate::dance_body(&dance, map).expect("body");
-                let mut m = metrics::measure(&body, dance.start_s, &song().beats_s, "music", &settings);
-                let (k, geo) = metrics::clip_features(&body, &BodyScale::of(&body), settings.clip_s, false);
+                let (mut m, k, geo) = metrics::measure_with_clips(&body, dance.start_s, &song().beats_s, "music", &settings);
                 m.distributions = reference.score(&k, &geo, m.fps, &settings);
                 m
             })

@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use super::{load_config, print_json, GlobalArgs};
-use crate::metrics::{self, evaluate, geometric::BodyScale, Body, DanceMeasures};
+use crate::metrics::{self, evaluate, Body, DanceMeasures};
 use crate::motion::{beats, bvh, manifest::Manifest};
 
 #[derive(Debug, Args)]
@@ -36,8 +36,9 @@ pub struct MetricsArgs {
     pub json: bool,
 }
 
-/// The dance read as the manifest says, as a body, and its own beats (seconds from frame 0).
-fn load_dance(path: &Path, manifest: &Manifest, settings: &metrics::MetricsSettings, band_default: [f64; 2]) -> Result<(Body, Result<Vec<f64>, String>)> {
+/// The dance read as the manifest says, as a body, and (when `own_beats`) its own beats, seconds
+/// from frame 0.
+fn load_dance(path: &Path, manifest: &Manifest, settings: &metrics::MetricsSettings, band_default: [f64; 2], own_beats: bool) -> Result<(Body, Option<Result<Vec<f64>, String>>)> {
     let file = bvh::read_bvh(path)?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let fs = manifest.settings_for(&name);
@@ -53,9 +54,12 @@ fn load_dance(path: &Path, manifest: &Manifest, settings: &metrics::MetricsSetti
     let channels = &file.channels[trim * nc..];
     let map = manifest.joint_map.as_ref().unwrap_or(&settings.joint_map);
     let body = Body::from_channels(&file.skeleton, channels, frames, frame_time_s, unit_scale, up, map).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let joints = crate::motion::skeleton::forward_kinematics(&file.skeleton, channels, frames, unit_scale, up);
-    let dancer = beats::Dancer { skeleton: &file.skeleton, positions: &joints, frames, intensity: &[] };
-    let own = beats::detect(&[dancer], frame_time_s, fs.tempo_hint_bpm.unwrap_or(band_default), &Default::default()).map(|r| r.beats_s);
+    let own = own_beats.then(|| {
+        // The motion beat detector reads every joint, not just the measures' parts.
+        let joints = crate::motion::skeleton::forward_kinematics(&file.skeleton, channels, frames, unit_scale, up);
+        let dancer = beats::Dancer { skeleton: &file.skeleton, positions: &joints, frames, intensity: &[] };
+        beats::detect(&[dancer], frame_time_s, fs.tempo_hint_bpm.unwrap_or(band_default), &Default::default()).map(|r| r.beats_s)
+    });
     Ok((body, own))
 }
 
@@ -68,22 +72,21 @@ pub fn run(args: MetricsArgs, global: &GlobalArgs) -> Result<()> {
         Some(p) => Manifest::load(p)?,
         None => Manifest::default(),
     };
-    let (body, own_beats) = load_dance(&args.bvh, &manifest, &settings, config.motion.beats.default_band_bpm)?;
+    let (body, own_beats) = load_dance(&args.bvh, &manifest, &settings, config.motion.beats.default_band_bpm, args.music.is_none())?;
     let (beats_s, source) = match &args.music {
         Some(m) => {
             let a = crate::music::cache::analyze_cached(m, &config.music, Some(&config.paths.cache_dir)).with_context(|| format!("analysing {}", m.display()))?;
             (a.beats_s, format!("music ({})", m.display()))
         }
         None => {
-            let own = own_beats.map_err(|e| anyhow::anyhow!("{}: no music given and no beats found in the motion: {e}", args.bvh.display()))?;
+            let own = own_beats.unwrap_or_else(|| Err("the beat detector did not run".into())).map_err(|e| anyhow::anyhow!("{}: no music given and no beats found in the motion: {e}", args.bvh.display()))?;
             (own.iter().map(|t| t + args.start).collect(), "motion (its own detected beats)".to_string())
         }
     };
-    let mut m = metrics::measure(&body, args.start, &beats_s, &source, &settings);
+    let (mut m, k, g) = metrics::measure_with_clips(&body, args.start, &beats_s, &source, &settings);
     if let Some(db_path) = &args.reference {
         let db = crate::motion::database::read_db(db_path)?;
         let reference = evaluate::Reference::of(&db, &settings);
-        let (k, g) = metrics::clip_features(&body, &BodyScale::of(&body), settings.clip_s, settings.upstream_quirks);
         m.distributions = reference.score(&k, &g, m.fps, &settings);
     }
     if args.json {

@@ -151,14 +151,13 @@ pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music
     let map = joint_map(db, settings);
     let body = dance_body(dance, map).map_err(|e| tracing::warn!("measures: {e}")).ok();
     let measures = body.as_ref().map(|b| {
-        let mut m = super::measure(b, dance.start_s, &music.beats_s, "music", settings);
-        let (k, g) = clip_features(b, &BodyScale::of(b), settings.clip_s, settings.upstream_quirks);
+        let (mut m, k, g) = super::measure_with_clips(b, dance.start_s, &music.beats_s, "music", settings);
         m.distributions = reference.score(&k, &g, 1.0 / dance.frame_time_s, settings);
         m
     });
     let align = |d: &Dance, beats: &[f64]| dance_body(d, map).ok().map(|b| body_beat_alignment(&b, d.start_s, beats, settings));
     let empty = BeatAlignment { music_to_motion: 0.0, motion_to_music: 0.0, sigma_s: settings.bas_sigma_s, music_beats: 0, motion_beats: 0, motion_beats_bailando: 0 };
-    let ba = body.as_ref().map(|b| body_beat_alignment(b, dance.start_s, &music.beats_s, settings)).unwrap_or_else(|| empty.clone());
+    let ba = measures.as_ref().map(DanceMeasures::beat_alignment).unwrap_or_else(|| empty.clone());
     let off = offbeats(&music.beats_s);
     let offbeat_ba = body.as_ref().map(|b| body_beat_alignment(b, dance.start_s, &off, settings)).unwrap_or(empty);
     let random_ba = match random {

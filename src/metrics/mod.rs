@@ -186,12 +186,18 @@ fn mean_rows(rows: &[Vec<f32>]) -> Vec<f32> {
 
 /// Measures one dance against beats (music time; frame 0 at `start_s`).
 pub fn measure(body: &Body, start_s: f64, beats_s: &[f64], beats_source: &str, settings: &MetricsSettings) -> DanceMeasures {
+    measure_with_clips(body, start_s, beats_s, beats_source, settings).0
+}
+
+/// [`measure`], and the kinetic and geometric features of each clip (for FID and Div against a
+/// reference, without computing them twice).
+pub fn measure_with_clips(body: &Body, start_s: f64, beats_s: &[f64], beats_source: &str, settings: &MetricsSettings) -> (DanceMeasures, Vec<Vec<f32>>, Vec<Vec<f32>>) {
     let ba = body_beat_alignment(body, start_s, beats_s, settings);
     let pfc = foot::physical_foot_contact(body, settings.pfc_fps, settings.pfc_clip_s);
     let skating = foot::foot_skating(body, &settings.skating);
     let scale = geometric::BodyScale::of(body);
     let (kin, geo) = clip_features(body, &scale, settings.clip_s, settings.upstream_quirks);
-    DanceMeasures {
+    let m = DanceMeasures {
         fps: 1.0 / body.frame_time_s,
         clip_s: body.frames as f64 * body.frame_time_s,
         frames: body.frames,
@@ -215,6 +221,21 @@ pub fn measure(body: &Body, start_s: f64, beats_s: &[f64], beats_source: &str, s
         feature_clips: kin.len(),
         upstream_quirks: settings.upstream_quirks,
         distributions: None,
+    };
+    (m, kin, geo)
+}
+
+impl DanceMeasures {
+    /// The two Beat Align Scores as one record.
+    pub fn beat_alignment(&self) -> BeatAlignment {
+        BeatAlignment {
+            music_to_motion: self.bas_music_to_motion,
+            motion_to_music: self.bas_motion_to_music,
+            sigma_s: self.bas_sigma_s,
+            music_beats: self.music_beats,
+            motion_beats: self.motion_beats_fact,
+            motion_beats_bailando: self.motion_beats_bailando,
+        }
     }
 }
 

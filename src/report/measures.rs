@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use rand::SeedableRng;
 
 use super::tables::{Col, Table};
-use crate::metrics::{self, evaluate, geometric::BodyScale, DanceMeasures};
+use crate::metrics::{self, evaluate, DanceMeasures};
 use crate::motion::MotionDatabase;
 use crate::music::MusicAnalysis;
 use crate::synthesis::{self, assemble};
@@ -49,8 +49,7 @@ pub fn compute(db: &MotionDatabase, reference: &evaluate::Reference, music: &BTr
     let mut skipped = reference.skipped.clone();
     let mut clips: BTreeMap<&str, (Vec<Vec<f32>>, Vec<Vec<f32>>)> = BTreeMap::new();
     let mut add = |rows: &mut Vec<Row>, group: &'static str, source: String, track: String, body: &metrics::Body, start_s: f64, beats: &[f64], beats_source: &str| {
-        let m = metrics::measure(body, start_s, beats, beats_source, settings);
-        let (k, g) = metrics::clip_features(body, &BodyScale::of(body), settings.clip_s, settings.upstream_quirks);
+        let (m, k, g) = metrics::measure_with_clips(body, start_s, beats, beats_source, settings);
         let e = clips.entry(group).or_default();
         e.0.extend(k);
         e.1.extend(g);
