@@ -155,6 +155,19 @@ mod render {
         let mut g = c.benchmark_group("render");
         g.sample_size(10);
         g.bench_function("60_frames_640x360_discarded", |b| b.iter(|| choreo::render::render_clip(&clip, None, Path::new("/dev/null"), &settings).expect("render").frames));
+        // The CPU stages after readback, on a raw 720p frame (alpha = geometry mask).
+        use choreo::render::{gpu, post, scene};
+        let (w, h) = (1280usize, 720usize);
+        let actors = scene::prepare(&clip.actors, 30.0, 60);
+        let path = scene::camera_path(&actors, w as f32 / h as f32, choreo::render::CameraMode::Follow);
+        let mut renderer = gpu::SceneRenderer::new(gpu::Gpu::new().expect("adapter"), w as u32, h as u32, 1).expect("renderer");
+        let ticket = renderer.submit(&[scene::build_view(&actors, &path, 30, [0, 0, w as u32, h as u32], true)]).expect("submit");
+        let mut raw = Vec::new();
+        renderer.read(ticket, &mut raw).expect("read");
+        let (mut out, mut scratch, mut yuv) = (Vec::new(), post::FxaaScratch::default(), Vec::new());
+        g.sample_size(50);
+        g.bench_function("fxaa_1280x720", |b| b.iter(|| post::fxaa(&raw, w, h, &mut out, &mut scratch)));
+        g.bench_function("yuv420p_1280x720", |b| b.iter(|| post::rgba_to_yuv420p(&raw, w, h, &mut yuv)));
         g.finish();
     }
 }

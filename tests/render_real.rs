@@ -150,6 +150,47 @@ fn mp4_in_sync_with(music_path: std::path::PathBuf) {
     assert!((ad - vd).abs() <= 1.0 / 25.0 + 0.03, "audio {ad} s vs video {vd} s");
 }
 
+/// The video shows the colours that were rendered: frames go to ffmpeg as BT.709 yuv420p and
+/// the stream says so, so a decoder that honours the tags gets the frame back (up to H.264 and
+/// chroma subsampling). Converting with one matrix and tagging another shifts every colour.
+#[test]
+fn the_mp4_keeps_the_rendered_colours() {
+    let clip = take_clip(300..330);
+    let s = small();
+    let (want, _) = render::render_still(&clip, 0, &s).expect("render");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("colours.mp4");
+    render::render_clip(&clip, None, &out, &s).expect("mp4");
+    let v = ffprobe(&out, &["-select_streams", "v:0", "-show_entries", "stream=color_space,color_primaries,color_transfer,color_range", "-of", "default=nw=1"]);
+    for tag in ["color_space=bt709", "color_primaries=bt709", "color_transfer=bt709", "color_range=tv"] {
+        assert!(v.lines().any(|l| l == tag), "{tag} missing in {v}");
+    }
+    let decoded = Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(&out)
+        .args(["-frames:v", "1", "-vf", "scale=in_color_matrix=bt709:in_range=tv:out_range=pc", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .output()
+        .expect("ffmpeg");
+    assert!(decoded.status.success(), "{}", String::from_utf8_lossy(&decoded.stderr));
+    let got = decoded.stdout;
+    assert_eq!(got.len(), (s.width * s.height * 3) as usize);
+    let mut sum = [0f64; 3];
+    let mut abs = 0f64;
+    for (g, w) in got.chunks(3).zip(want.chunks(4)) {
+        for k in 0..3 {
+            let d = g[k] as f64 - w[k] as f64;
+            sum[k] += d;
+            abs += d.abs();
+        }
+    }
+    let n = (s.width * s.height) as f64;
+    let bias = sum.map(|v| v / n);
+    let mean_abs = abs / (3.0 * n);
+    println!("decoded vs rendered: mean |difference| {mean_abs:.2}, bias per channel {bias:.2?}");
+    assert!(bias.iter().all(|b| b.abs() < 1.5), "a colour shift: bias {bias:?}");
+    assert!(mean_abs < 3.0, "mean difference {mean_abs:.2}");
+}
+
 #[test]
 fn gif_and_png_outputs() {
     let clip = take_clip(0..60);

@@ -187,21 +187,13 @@ pub struct SceneRenderer {
     padded_row: u32,
     ring: Vec<Slot>,
     next: usize,
-    /// With FXAA the scene renders into its own texture and a post pass writes `color`.
-    post: Option<Post>,
-}
-
-struct Post {
-    pipeline: wgpu::RenderPipeline,
-    bind: wgpu::BindGroup,
-    scene_view: wgpu::TextureView,
 }
 
 /// A frame in flight.
 pub struct Ticket(usize);
 
 impl SceneRenderer {
-    pub fn new(gpu: Gpu, width: u32, height: u32, msaa: u32, fxaa: bool) -> Result<SceneRenderer, RenderError> {
+    pub fn new(gpu: Gpu, width: u32, height: u32, msaa: u32) -> Result<SceneRenderer, RenderError> {
         let device = &gpu.device;
         let samples = if msaa > 1 { 4 } else { 1 };
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("scene"), source: wgpu::ShaderSource::Wgsl(include_str!("shaders.wgsl").into()) });
@@ -227,10 +219,15 @@ impl SceneRenderer {
         let ms = wgpu::MultisampleState { count: samples, mask: !0, alpha_to_coverage_enabled: false };
         let target = |blend: Option<wgpu::BlendState>| [Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend, write_mask: wgpu::ColorWrites::ALL })];
         let opaque = target(Some(wgpu::BlendState::REPLACE));
-        let darken = target(Some(wgpu::BlendState {
-            color: wgpu::BlendComponent { src_factor: wgpu::BlendFactor::Zero, dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha, operation: wgpu::BlendOperation::Add },
-            alpha: wgpu::BlendComponent::OVER,
-        }));
+        // Shadows darken the floor's colour and leave its alpha (the geometry mask) alone.
+        let darken = [Some(wgpu::ColorTargetState {
+            format: COLOR_FORMAT,
+            blend: Some(wgpu::BlendState {
+                color: wgpu::BlendComponent { src_factor: wgpu::BlendFactor::Zero, dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha, operation: wgpu::BlendOperation::Add },
+                alpha: wgpu::BlendComponent::OVER,
+            }),
+            write_mask: wgpu::ColorWrites::COLOR,
+        })];
         let pipeline = |label: &str, vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], depth_state: Option<wgpu::DepthStencilState>, targets: &[Option<wgpu::ColorTargetState>], cull: Option<wgpu::Face>| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
@@ -282,48 +279,6 @@ impl SceneRenderer {
             device.create_texture(&wgpu::TextureDescriptor { label: Some(label), size, mip_level_count: 1, sample_count: samples, dimension: wgpu::TextureDimension::D2, format, usage, view_formats: &[] })
         };
         let color = tex("color", COLOR_FORMAT, 1, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
-        let post = fxaa.then(|| {
-            let scene = tex("scene", COLOR_FORMAT, 1, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING);
-            let scene_view = scene.create_view(&Default::default());
-            let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-                label: Some("fxaa"),
-                address_mode_u: wgpu::AddressMode::ClampToEdge,
-                address_mode_v: wgpu::AddressMode::ClampToEdge,
-                mag_filter: wgpu::FilterMode::Linear,
-                min_filter: wgpu::FilterMode::Linear,
-                ..Default::default()
-            });
-            let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("fxaa"),
-                entries: &[
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 0,
-                        visibility: wgpu::ShaderStages::FRAGMENT,
-                        ty: wgpu::BindingType::Texture { sample_type: wgpu::TextureSampleType::Float { filterable: true }, view_dimension: wgpu::TextureViewDimension::D2, multisampled: false },
-                        count: None,
-                    },
-                    wgpu::BindGroupLayoutEntry { binding: 1, visibility: wgpu::ShaderStages::FRAGMENT, ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering), count: None },
-                ],
-            });
-            let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("fxaa"),
-                layout: &layout,
-                entries: &[wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&scene_view) }, wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&sampler) }],
-            });
-            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("fxaa"), bind_group_layouts: &[Some(&layout)], immediate_size: 0 });
-            let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("fxaa"),
-                layout: Some(&pl),
-                vertex: wgpu::VertexState { module: &shader, entry_point: Some("vs_post"), compilation_options: Default::default(), buffers: &[] },
-                primitive: wgpu::PrimitiveState::default(),
-                depth_stencil: None,
-                multisample: wgpu::MultisampleState::default(),
-                fragment: Some(wgpu::FragmentState { module: &shader, entry_point: Some("fs_fxaa"), compilation_options: Default::default(), targets: &[Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL })] }),
-                multiview_mask: None,
-                cache: None,
-            });
-            Post { pipeline, bind, scene_view }
-        });
         let color_view = color.create_view(&Default::default());
         let msaa_view = (samples > 1).then(|| tex("msaa", COLOR_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default()));
         let depth_view = tex("depth", DEPTH_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default());
@@ -334,7 +289,7 @@ impl SceneRenderer {
                 pending: None,
             })
             .collect();
-        Ok(SceneRenderer { gpu, width, height, samples, sky, floor, shadow, body, bind_layout, cylinder, sphere, color, color_view, msaa_view, depth_view, padded_row, ring, next: 0, post })
+        Ok(SceneRenderer { gpu, width, height, samples, sky, floor, shadow, body, bind_layout, cylinder, sphere, color, color_view, msaa_view, depth_view, padded_row, ring, next: 0 })
     }
 
     pub fn adapter_name(&self) -> &str {
@@ -386,7 +341,7 @@ impl SceneRenderer {
 
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         {
-            let target = self.post.as_ref().map(|p| &p.scene_view).unwrap_or(&self.color_view);
+            let target = &self.color_view;
             let (view, resolve) = match &self.msaa_view {
                 Some(m) => (m, Some(target)),
                 None => (target, None),
@@ -397,7 +352,7 @@ impl SceneRenderer {
                     view,
                     depth_slice: None,
                     resolve_target: resolve,
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.9, g: 0.9, b: 0.9, a: 1.0 }), store: if self.samples > 1 { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store } },
+                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.9, g: 0.9, b: 0.9, a: 0.0 }), store: if self.samples > 1 { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store } },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &self.depth_view,
@@ -449,24 +404,6 @@ impl SceneRenderer {
                 h0 += v.shadows.len() as u32;
             }
         }
-        if let Some(post) = &self.post {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("fxaa"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.color_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&post.pipeline);
-            pass.set_bind_group(0, &post.bind, &[]);
-            pass.draw(0..3, 0..1);
-        }
         encoder.copy_texture_to_buffer(
             self.color.as_image_copy(),
             wgpu::TexelCopyBufferInfo {
@@ -485,6 +422,8 @@ impl SceneRenderer {
     }
 
     /// Waits for a submitted frame and copies its RGBA pixels (rows top to bottom) into `out`.
+    /// Alpha is a mask, not opacity: 255 where the dancers are, 0 on the sky and floor
+    /// ([`super::post`] uses it, then makes the frame opaque).
     pub fn read(&mut self, ticket: Ticket, out: &mut Vec<u8>) -> Result<(), RenderError> {
         let slot = &mut self.ring[ticket.0];
         let (index, rx) = slot.pending.take().ok_or_else(|| RenderError::Device("internal: no frame in this slot".into()))?;

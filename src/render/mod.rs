@@ -5,11 +5,14 @@
 //! 3. [`gpu::SceneRenderer`]: wgpu on whatever adapter exists (a GPU, or Mesa's lavapipe on a
 //!    CPU machine), no window or surface; capsule limbs, joints, a grid floor with soft blob
 //!    shadows; frames read back through a ring of buffers while later frames render.
-//! 4. [`text`]: the bar/beat counter and labels, drawn on the CPU.
-//! 5. [`video`]: ffmpeg (H.264 yuv420p, AAC of the music cut to the clip), GIF, or PNGs, on
-//!    their own thread, so rendering, readback and encoding overlap.
+//! 4. [`post`]: FXAA where the dancers are, on the CPU (the read-back alpha is a geometry mask).
+//! 5. [`text`]: the bar/beat counter and labels, drawn on the CPU.
+//! 6. [`video`]: ffmpeg (H.264 yuv420p converted here, BT.709 and tagged; AAC of the music cut
+//!    to the clip), GIF, or PNGs. Stages 4 to 6 run on their own thread, so rendering, readback
+//!    and encoding overlap.
 
 pub mod gpu;
+pub mod post;
 pub mod scene;
 pub mod text;
 pub mod video;
@@ -37,14 +40,14 @@ pub enum Antialias {
 }
 
 impl RenderSettings {
-    /// (MSAA samples, FXAA pass) for this frame size.
-    pub fn aa_passes(&self) -> (u32, bool) {
-        match self.antialias {
-            Antialias::Auto => (1, self.height < 720),
-            Antialias::Fxaa => (1, true),
-            Antialias::Msaa4 => (4, false),
-            Antialias::None => (1, false),
-        }
+    /// MSAA samples for the scene pass (1 or 4).
+    pub fn msaa_samples(&self) -> u32 {
+        if self.antialias == Antialias::Msaa4 { 4 } else { 1 }
+    }
+
+    /// Whether frames get FXAA after readback ([`post::fxaa`]).
+    pub fn fxaa(&self) -> bool {
+        matches!(self.antialias, Antialias::Auto | Antialias::Fxaa)
     }
 }
 
@@ -63,9 +66,10 @@ pub struct RenderSettings {
     pub foot_contact: bool,
     /// Draw the bar/beat counter. Default true.
     pub overlay: bool,
-    /// Edge anti-aliasing: `"auto"` (default: FXAA below 720 lines, none from 720 lines up,
-    /// where pixels are small), `"fxaa"` (one post pass), `"msaa4"` (4x multisampling, the
-    /// sharpest), or `"none"`. On a CPU rasterizer FXAA or MSAA about doubles the frame time.
+    /// Edge anti-aliasing: `"auto"` (default) and `"fxaa"`: FXAA on the CPU after readback,
+    /// where the dancers are (the floor's lines are filtered by its shader; see [`post::fxaa`]);
+    /// `"msaa4"` (4x multisampling in the scene pass, the sharpest and, on a CPU rasterizer,
+    /// the slowest), or `"none"`.
     pub antialias: Antialias,
     /// x264 constant rate factor. Default 20.
     pub crf: u32,
@@ -267,6 +271,37 @@ impl Overlay {
     }
 }
 
+/// The CPU stages of every frame after readback, in order: FXAA, then the overlay (text is
+/// drawn anti-aliased already and must not be smoothed again).
+struct Finisher {
+    fxaa: bool,
+    width: usize,
+    height: usize,
+    painter: Option<text::TextPainter>,
+    overlay: Overlay,
+    scratch: Vec<u8>,
+    fxaa_scratch: post::FxaaScratch,
+}
+
+impl Finisher {
+    fn new(settings: &RenderSettings, overlay: Overlay) -> Finisher {
+        let painter = text::TextPainter::new();
+        Finisher { fxaa: settings.fxaa(), width: settings.width as usize, height: settings.height as usize, painter, overlay, scratch: Vec::new(), fxaa_scratch: Default::default() }
+    }
+
+    fn apply(&mut self, f: usize, img: &mut Vec<u8>) {
+        if self.fxaa {
+            post::fxaa(img, self.width, self.height, &mut self.scratch, &mut self.fxaa_scratch);
+            std::mem::swap(img, &mut self.scratch);
+        } else {
+            post::opaque(img);
+        }
+        if let Some(p) = &self.painter {
+            self.overlay.apply(p, f, img);
+        }
+    }
+}
+
 /// A cell of a render: dancers and their camera, drawn into one viewport.
 struct Cell {
     actors: Vec<scene::PreparedActor>,
@@ -288,21 +323,19 @@ fn open_sink(out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio
 fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<AudioSpan>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
     let t0 = Instant::now();
     let gpu = gpu::Gpu::new()?;
-    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.aa_passes().0, settings.aa_passes().1)?;
+    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa_samples())?;
     let adapter = renderer.adapter_name().to_string();
+    let mut finisher = Finisher::new(settings, overlay);
     let views = |f: usize| -> Vec<gpu::ViewDraw> { cells.iter().map(|c| scene::build_view(&c.actors, &c.path, f, c.viewport, settings.foot_contact)).collect() };
     // A GIF needs its palette first: sample a few frames.
     let mut samples = Vec::new();
     if OutputKind::of(out) == OutputKind::Gif {
-        let painter = text::TextPainter::new();
         for k in 0..8.min(frames) {
             let f = k * frames / 8.min(frames);
             let ticket = renderer.submit(&views(f))?;
             let mut img = Vec::new();
             renderer.read(ticket, &mut img)?;
-            if let Some(p) = &painter {
-                overlay.apply(p, f, &mut img);
-            }
+            finisher.apply(f, &mut img);
             samples.push(img);
         }
     }
@@ -311,11 +344,8 @@ fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<A
     let (back_tx, back_rx) = std::sync::mpsc::channel::<Vec<u8>>();
     let encoder = std::thread::spawn(move || -> Result<PathBuf, RenderError> {
         let mut sink = sink;
-        let painter = text::TextPainter::new();
         for (f, mut img) in rx {
-            if let Some(p) = &painter {
-                overlay.apply(p, f, &mut img);
-            }
+            finisher.apply(f, &mut img);
             sink.push(&img)?;
             let _ = back_tx.send(img);
         }
@@ -429,10 +459,17 @@ pub fn render_still(clip: &Clip, frame: usize, settings: &RenderSettings) -> Res
     let actors = scene::prepare(&clip.actors, settings.fps, frames);
     let path = scene::camera_path(&actors, settings.width as f32 / settings.height as f32, settings.camera);
     let gpu = gpu::Gpu::new()?;
-    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.aa_passes().0, settings.aa_passes().1)?;
+    let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa_samples())?;
     let view = scene::build_view(&actors, &path, frame.min(frames - 1), [0, 0, settings.width, settings.height], settings.foot_contact);
     let ticket = renderer.submit(&[view])?;
     let mut img = Vec::new();
     renderer.read(ticket, &mut img)?;
+    if settings.fxaa() {
+        let mut out = Vec::new();
+        post::fxaa(&img, settings.width as usize, settings.height as usize, &mut out, &mut Default::default());
+        img = out;
+    } else {
+        post::opaque(&mut img);
+    }
     Ok((img, renderer.adapter_name().to_string()))
 }

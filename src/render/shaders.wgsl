@@ -44,13 +44,19 @@ fn vs_sky(@builtin(vertex_index) i: u32) -> SkyOut {
 @fragment
 fn fs_sky(i: SkyOut) -> @location(0) vec4<f32> {
     let t = clamp(i.v, 0.0, 1.0);
-    return vec4<f32>(encode(mix(cam.sky_horizon.rgb, cam.sky_top.rgb, t)), 1.0);
+    // Alpha 0: no geometry here (see render::post::fxaa).
+    return vec4<f32>(encode(mix(cam.sky_horizon.rgb, cam.sky_top.rgb, t)), 0.0);
 }
 
 // ---------- floor ----------
+// The floor is most of every frame, so its fragment shader is kept short: grid coordinates come
+// interpolated from the vertices, and one reciprocal of the screen footprint serves all four
+// line tests (a CPU rasterizer pays for every operation here on most pixels).
 struct FloorOut {
     @builtin(position) pos: vec4<f32>,
     @location(0) world: vec3<f32>,
+    // World x and z in grid cells.
+    @location(1) cells: vec2<f32>,
 };
 
 @vertex
@@ -62,34 +68,37 @@ fn vs_floor(@builtin(vertex_index) i: u32) -> FloorOut {
     var o: FloorOut;
     o.pos = cam.view_proj * vec4<f32>(w, 1.0);
     o.world = w;
+    o.cells = w.xz / cam.floor.x;
     return o;
 }
 
-// Distance-to-line coverage of grid lines, antialiased by the screen-space footprint `fw`.
-fn grid_line(coord: f32, fw: f32, spacing: f32, width: f32) -> f32 {
-    let g = abs(fract(coord / spacing + 0.5) - 0.5) * spacing;
-    return clamp((width + fw * 1.5 - g) / (fw * 1.5), 0.0, 1.0);
+// Coverage of grid lines (half-width `half_w`, in cells) by distance to the nearest line,
+// antialiased over 1.5 times the screen-space footprint; `rcp` is 1 / (1.5 footprint).
+fn grid_lines(cells: vec2<f32>, rcp: vec2<f32>, half_w: f32) -> f32 {
+    let g = abs(fract(cells + 0.5) - 0.5);
+    let cover = clamp((half_w - g) * rcp + 1.0, vec2<f32>(0.0), vec2<f32>(1.0));
+    return max(cover.x, cover.y);
 }
 
 @fragment
 fn fs_floor(i: FloorOut) -> @location(0) vec4<f32> {
-    let spacing = cam.floor.x;
-    let fx = max(fwidth(i.world.x), 1e-4);
-    let fz = max(fwidth(i.world.z), 1e-4);
-    let major = max(grid_line(i.world.x, fx, spacing * 4.0, 0.012), grid_line(i.world.z, fz, spacing * 4.0, 0.012));
-    let minor = max(grid_line(i.world.x, fx, spacing, 0.006), grid_line(i.world.z, fz, spacing, 0.006));
+    let inv_spacing = 1.0 / cam.floor.x;
+    let rcp = 1.0 / (max(fwidth(i.cells), vec2<f32>(1e-4 * inv_spacing)) * 1.5);
+    // Minor lines every cell (6 mm half-width), major lines every 4 cells (12 mm).
+    let minor = grid_lines(i.cells, rcp, 0.006 * inv_spacing);
+    let major = grid_lines(i.cells * 0.25, rcp * 4.0, 0.012 * 0.25 * inv_spacing);
     // A faint checkerboard of 4 x 4 cells: two half-period tests instead of integer maths.
-    let cx = fract(i.world.x / (spacing * 8.0)) < 0.5;
-    let cz = fract(i.world.z / (spacing * 8.0)) < 0.5;
-    let checker = select(0.0, 1.0, cx == cz);
+    let half = fract(i.cells * 0.125) < vec2<f32>(0.5);
+    let checker = select(0.0, 1.0, half.x == half.y);
     var base = mix(vec3<f32>(0.604, 0.604, 0.571), vec3<f32>(0.539, 0.539, 0.508), checker);
     base = mix(base, vec3<f32>(0.262, 0.272, 0.283), minor * 0.55);
     base = mix(base, vec3<f32>(0.147, 0.154, 0.175), major * 0.75);
     // Light falloff away from the dancers (a spotlight on the stage), then fade into the sky.
-    let d = distance(vec2<f32>(i.world.x, i.world.z), vec2<f32>(cam.eye.x, cam.eye.z));
+    let d = distance(i.world.xz, cam.eye.xz);
     let fade = smoothstep(cam.floor.y, cam.floor.z, d);
     let lit = base * (1.0 - 0.25 * smoothstep(2.0, cam.floor.y, d));
-    return vec4<f32>(encode(mix(lit, cam.sky_horizon.rgb, fade)), 1.0);
+    // Alpha 0: the floor's lines are filtered here already; FXAA leaves them alone.
+    return vec4<f32>(encode(mix(lit, cam.sky_horizon.rgb, fade)), 0.0);
 }
 
 // ---------- blob shadows: instanced quads on the floor ----------
@@ -192,65 +201,4 @@ fn fs_body(i: BodyOut) -> @location(0) vec4<f32> {
     let d = distance(cam.eye.xyz, i.world);
     c = mix(c, cam.sky_horizon.rgb, smoothstep(cam.light.w * 0.6, cam.light.w, d) * 0.6);
     return vec4<f32>(encode(c), 1.0);
-}
-
-// ---------- FXAA: one post pass over the finished frame (cheaper than MSAA on a CPU rasterizer) ----------
-@group(0) @binding(0) var post_src: texture_2d<f32>;
-@group(0) @binding(1) var post_sampler: sampler;
-
-struct PostOut {
-    @builtin(position) pos: vec4<f32>,
-    @location(0) uv: vec2<f32>,
-};
-
-@vertex
-fn vs_post(@builtin(vertex_index) i: u32) -> PostOut {
-    var p = array<vec2<f32>, 3>(vec2<f32>(-1.0, -1.0), vec2<f32>(3.0, -1.0), vec2<f32>(-1.0, 3.0));
-    var o: PostOut;
-    o.pos = vec4<f32>(p[i], 0.0, 1.0);
-    o.uv = vec2<f32>(p[i].x * 0.5 + 0.5, 0.5 - p[i].y * 0.5);
-    return o;
-}
-
-fn luma(c: vec3<f32>) -> f32 {
-    return dot(c, vec3<f32>(0.299, 0.587, 0.114));
-}
-
-fn tap(uv: vec2<f32>) -> vec3<f32> {
-    return textureSampleLevel(post_src, post_sampler, uv, 0.0).rgb;
-}
-
-fn load(p: vec2<i32>, size: vec2<i32>) -> vec3<f32> {
-    return textureLoad(post_src, clamp(p, vec2<i32>(0, 0), size - vec2<i32>(1, 1)), 0).rgb;
-}
-
-@fragment
-fn fs_fxaa(i: PostOut) -> @location(0) vec4<f32> {
-    let size = vec2<i32>(textureDimensions(post_src));
-    let px = 1.0 / vec2<f32>(size);
-    let uv = i.uv;
-    // The edge test reads texels directly (cheap on a CPU rasterizer); only pixels on an edge
-    // pay for the filtered taps below.
-    let p = vec2<i32>(i.pos.xy);
-    let m = load(p, size);
-    let l_nw = luma(load(p + vec2<i32>(-1, -1), size));
-    let l_ne = luma(load(p + vec2<i32>(1, -1), size));
-    let l_sw = luma(load(p + vec2<i32>(-1, 1), size));
-    let l_se = luma(load(p + vec2<i32>(1, 1), size));
-    let l_m = luma(m);
-    let l_min = min(l_m, min(min(l_nw, l_ne), min(l_sw, l_se)));
-    let l_max = max(l_m, max(max(l_nw, l_ne), max(l_sw, l_se)));
-    // Flat regions (most of the frame) keep their colour.
-    if (l_max - l_min < max(0.0312, l_max * 0.125)) {
-        return vec4<f32>(m, 1.0);
-    }
-    var dir = vec2<f32>(-((l_nw + l_ne) - (l_sw + l_se)), (l_nw + l_sw) - (l_ne + l_se));
-    let reduce = max((l_nw + l_ne + l_sw + l_se) * (0.25 / 8.0), 1.0 / 128.0);
-    let rcp = 1.0 / (min(abs(dir.x), abs(dir.y)) + reduce);
-    dir = clamp(dir * rcp, vec2<f32>(-8.0, -8.0), vec2<f32>(8.0, 8.0)) * px;
-    let a = 0.5 * (tap(uv + dir * (1.0 / 3.0 - 0.5)) + tap(uv + dir * (2.0 / 3.0 - 0.5)));
-    let b = a * 0.5 + 0.25 * (tap(uv - dir * 0.5) + tap(uv + dir * 0.5));
-    let l_b = luma(b);
-    let c = select(b, a, l_b < l_min || l_b > l_max);
-    return vec4<f32>(c, 1.0);
 }

@@ -1,5 +1,6 @@
-//! Where frames go: an ffmpeg process fed raw RGBA through a pipe (H.264 yuv420p + AAC of the
-//! music, cut to the clip exactly), an animated GIF with one shared palette, or PNG files.
+//! Where frames go: an ffmpeg process fed raw yuv420p through a pipe (converted here, BT.709,
+//! tagged; H.264 + AAC of the music, cut to the clip exactly), an animated GIF with one shared
+//! palette, or PNG files.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -48,6 +49,10 @@ pub struct AudioSpan {
 /// ffmpeg, fed raw frames on stdin.
 pub struct FfmpegSink {
     child: Child,
+    width: usize,
+    height: usize,
+    /// The frame being written, as yuv420p.
+    yuv: Vec<u8>,
     tmp: PathBuf,
     out: PathBuf,
     /// The music as a WAV written for ffmpeg, when it cannot read the file itself.
@@ -103,7 +108,9 @@ impl FfmpegSink {
         let duration = frames as f64 / fps;
         let mut cmd = Command::new(ffmpeg_program());
         cmd.args(["-hide_banner", "-loglevel", "error", "-nostdin", "-y"]);
-        cmd.args(["-f", "rawvideo", "-pix_fmt", "rgba", "-s", &format!("{width}x{height}"), "-framerate", &rate_arg(fps), "-i", "pipe:0"]);
+        // Frames arrive as yuv420p (see `push`): a quarter of the pipe's bytes of RGBA, and no
+        // conversion inside ffmpeg.
+        cmd.args(["-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", &format!("{width}x{height}"), "-framerate", &rate_arg(fps), "-i", "pipe:0"]);
         let mut wav = None;
         if let Some(a) = audio {
             let start_s = if ffmpeg_reads(&a.path) {
@@ -122,6 +129,8 @@ impl FfmpegSink {
             cmd.args(["-map", "0:v:0", "-map", "1:a:0", "-c:a", "aac", "-b:a", "160k"]);
         }
         cmd.args(["-c:v", "libx264", "-preset", &settings.preset, "-crf", &settings.crf.to_string(), "-pix_fmt", "yuv420p", "-r", &rate_arg(fps)]);
+        // Say how the colours were encoded, so that players do not guess (BT.601 for SD).
+        cmd.args(["-colorspace", "bt709", "-color_primaries", "bt709", "-color_trc", "bt709", "-color_range", "tv"]);
         cmd.args(["-t", &format!("{duration:.6}"), "-movflags", "+faststart", "-f", "mp4"]);
         cmd.arg(&tmp);
         cmd.stdin(Stdio::piped()).stdout(Stdio::null()).stderr(Stdio::piped());
@@ -131,14 +140,15 @@ impl FfmpegSink {
             }
             RenderError::Ffmpeg(format!("cannot start ffmpeg ({e}); install it (apt-get install ffmpeg) or set CHOREO_FFMPEG"))
         })?;
-        Ok(FfmpegSink { child, tmp, out: out.to_owned(), wav })
+        Ok(FfmpegSink { child, width: width as usize, height: height as usize, yuv: Vec::new(), tmp, out: out.to_owned(), wav })
     }
 }
 
 impl FrameSink for FfmpegSink {
     fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
+        super::post::rgba_to_yuv420p(rgba, self.width, self.height, &mut self.yuv);
         let stdin = self.child.stdin.as_mut().ok_or_else(|| RenderError::Ffmpeg("ffmpeg closed its input".into()))?;
-        if let Err(e) = stdin.write_all(rgba) {
+        if let Err(e) = stdin.write_all(&self.yuv) {
             // ffmpeg stopped reading: its own message says why.
             drop(self.child.stdin.take());
             let mut said = String::new();
