@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use rubato::{FftFixedIn, Resampler};
+use symphonia::core::audio::{Audio, GenericAudioBufferRef};
 use symphonia::core::codecs::audio::AudioDecoderOptions;
 use symphonia::core::codecs::audio::well_known::CODEC_ID_MP3;
 use symphonia::core::errors::Error as SymError;
@@ -87,7 +88,11 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
         .map_err(|e| DecodeError::Unsupported { path: path.to_owned(), message: format!("unsupported codec: {e}") })?;
     let mut sample_rate_hz = params.sample_rate.unwrap_or(0);
     let mut channels = params.channels.as_ref().map(|c| c.count()).unwrap_or(0);
-    let mut mono: Vec<f32> = Vec::new();
+    // The container's frame count, when it has one, sizes the output once (a 3-minute track
+    // would otherwise be copied about 20 times as the vector grows). A header is not trusted
+    // beyond 2^26 samples (25 minutes at 44.1 kHz): past that the vector grows as it must.
+    let expected = track.num_frames.map(|n| n.min(1 << 26) as usize).unwrap_or(0);
+    let mut mono: Vec<f32> = Vec::with_capacity(expected + 4096);
     let mut tmp: Vec<Vec<f32>> = Vec::new();
     let mut truncated = false;
     let mut skipped_packets = 0usize;
@@ -132,8 +137,18 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
         }
         sample_rate_hz = rate;
         channels = ch;
-        buf.copy_to_vecs_planar::<f32>(&mut tmp);
-        mix_into(&mut mono, &tmp);
+        match &buf {
+            // Vorbis, MP3 and AAC decode to f32 planes: mix them where they are.
+            GenericAudioBufferRef::F32(b) => {
+                let planes: Vec<&[f32]> = (0..b.num_planes()).filter_map(|i| b.plane(i)).collect();
+                mix_into(&mut mono, &planes);
+            }
+            _ => {
+                buf.copy_to_vecs_planar::<f32>(&mut tmp);
+                let planes: Vec<&[f32]> = tmp.iter().map(|p| p.as_slice()).collect();
+                mix_into(&mut mono, &planes);
+            }
+        }
         decoded_any = true;
     }
     if mono.is_empty() || sample_rate_hz == 0 {
@@ -144,7 +159,7 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
 
 /// Appends the channel mean (librosa's `to_mono`: the sum in channel order over n) of planar
 /// channels to `out`.
-pub fn mix_into(out: &mut Vec<f32>, planes: &[Vec<f32>]) {
+pub fn mix_into(out: &mut Vec<f32>, planes: &[&[f32]]) {
     let len = planes.iter().map(|p| p.len()).min().unwrap_or(0);
     match planes {
         [] => {}
