@@ -108,15 +108,21 @@ fn bench_music(rows: &mut Vec<Row>) {
         None => vec![root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"), root().join("data/music/hr-savino-caribbean.ogg")],
     };
     let mut times = Vec::new();
+    let mut decode_times = Vec::new();
     for t in &tracks {
         // Warm once (page cache), then the median of three, single-threaded.
         let _ = choreo::music::analyze_file(t, &Default::default());
         let s = median((0..3).map(|_| time(|| one_thread(|| choreo::music::analyze_file(t, &Default::default()).expect("analysis"))).1).collect());
-        rows.push(Row { group: "music", what: format!("analyze {}", t.file_name().unwrap().to_string_lossy()), value: s, unit: "s", target: String::new() });
+        // symphonia's decoding (and the mix to mono) alone: the floor under the whole.
+        let d = median((0..3).map(|_| time(|| one_thread(|| choreo::music::decode::decode_file(t).expect("decode"))).1).collect());
+        rows.push(Row { group: "music", what: format!("analyze {} (decoding alone {:.3} s)", t.file_name().unwrap().to_string_lossy(), d), value: s, unit: "s", target: String::new() });
         times.push(s);
+        decode_times.push(d);
     }
     let m = median(times);
     rows.push(Row { group: "music", what: format!("median per track over {} tracks (1 core)", tracks.len()), value: m, unit: "s", target: format!("<= 0.076 s (librosa 0.76 s warm): {:.1}x faster", 0.76 / m) });
+    let d = median(decode_times);
+    rows.push(Row { group: "music", what: "median per track, symphonia decoding alone (1 core)".into(), value: d, unit: "s", target: format!("{:.1}x librosa's whole analysis", 0.76 / d) });
 }
 
 fn walk(dir: &Path) -> Vec<PathBuf> {
