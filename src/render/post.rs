@@ -2,9 +2,9 @@
 //! to the video's yuv420p.
 //!
 //! Both run on the encoding thread while the adapter draws later frames. On a CPU rasterizer
-//! (lavapipe) a full-screen pass costs as much as the scene itself, while this loop touches each
-//! pixel once and pays for filtered taps only on edges (about 4 of 100 pixels here); on a GPU the
-//! readback is there anyway. One implementation on every adapter keeps the post-processing the
+//! (lavapipe) a full-screen pass costs as much as the scene itself, while this loop copies each
+//! pixel once and pays for filtered taps only on the dancers' edges (about 1 pixel in 60 at
+//! 360p); on a GPU the readback is there anyway. One implementation on every adapter keeps the post-processing the
 //! same wherever the frame was drawn.
 
 /// Luma of a gamma-encoded RGB pixel, 0..1 (the weights FXAA uses for its edge test).
@@ -27,7 +27,7 @@ pub fn opaque(img: &mut [u8]) {
 /// Copies an RGBA frame into `dst`, opaque, and returns per row the span of columns holding
 /// geometry (first, last + 1; empty when none). One pass over the frame.
 fn copy_opaque_with_spans(src: &[u8], w: usize, dst: &mut Vec<u8>, spans: &mut Vec<(usize, usize)>) {
-    dst.clear();
+    // Every byte is written below: a reused buffer is not cleared first.
     dst.resize(src.len(), 0);
     spans.clear();
     for (s_row, d_row) in src.chunks_exact(w * 4).zip(dst.chunks_exact_mut(w * 4)) {
