@@ -150,9 +150,8 @@ fn mp4_in_sync_with(music_path: std::path::PathBuf) {
     assert!((ad - vd).abs() <= 1.0 / 25.0 + 0.03, "audio {ad} s vs video {vd} s");
 }
 
-/// The video shows the colours that were rendered: frames go to ffmpeg as BT.709 yuv420p and
-/// the stream says so, so a decoder that honours the tags gets the frame back (up to H.264 and
-/// chroma subsampling). Converting with one matrix and tagging another shifts every colour.
+/// The video of a real render carries its colour tags and decodes back to the rendered frame,
+/// up to H.264 and chroma subsampling (thin limbs lose some saturation at their edges).
 #[test]
 fn the_mp4_keeps_the_rendered_colours() {
     let clip = take_clip(300..330);
@@ -189,6 +188,41 @@ fn the_mp4_keeps_the_rendered_colours() {
     println!("decoded vs rendered: mean |difference| {mean_abs:.2}, bias per channel {bias:.2?}");
     assert!(bias.iter().all(|b| b.abs() < 1.5), "a colour shift: bias {bias:?}");
     assert!(mean_abs < 3.0, "mean difference {mean_abs:.2}");
+}
+
+/// Flat, saturated colour patches through the MP4 sink come back within a few levels when the
+/// decoder converts by the stream's own tags: converting with one matrix and tagging another
+/// (or tagging none, which decoders read as BT.601 at this size) moves them by about 20 levels.
+#[test]
+fn flat_colours_survive_the_mp4_sink_by_its_own_tags() {
+    use choreo::render::video::{FfmpegSink, FrameSink};
+    let (w, h) = (128usize, 64usize);
+    let patches: [[u8; 3]; 8] = [[230, 40, 40], [40, 200, 60], [40, 60, 230], [240, 200, 40], [60, 110, 220], [200, 60, 200], [128, 128, 128], [20, 20, 20]];
+    // 8 patches of 32 x 32 in 2 rows of 4; alpha 255 (a finished frame).
+    let patch_of = |x: usize, y: usize| (y / 32) * 4 + x / 32;
+    let frame: Vec<u8> = (0..h).flat_map(|y| (0..w).flat_map(move |x| {
+        let [r, g, b] = patches[patch_of(x, y)];
+        [r, g, b, 255]
+    })).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("patches.mp4");
+    let s = RenderSettings { width: w as u32, height: h as u32, ..small() };
+    let mut sink: Box<dyn FrameSink> = Box::new(FfmpegSink::start(&out, w as u32, h as u32, 30.0, 10, None, &s).expect("ffmpeg"));
+    for _ in 0..10 {
+        sink.push(&frame).unwrap();
+    }
+    sink.finish().unwrap();
+    // No colour options: ffmpeg converts by the tags in the stream.
+    let decoded = Command::new("ffmpeg").args(["-v", "error", "-i"]).arg(&out).args(["-frames:v", "1", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"]).output().expect("ffmpeg");
+    assert!(decoded.status.success(), "{}", String::from_utf8_lossy(&decoded.stderr));
+    assert_eq!(decoded.stdout.len(), w * h * 3);
+    for (i, want) in patches.iter().enumerate() {
+        // The patch's centre, away from chroma bleeding at its borders.
+        let (cx, cy) = ((i % 4) * 32 + 16, (i / 4) * 32 + 16);
+        let p = &decoded.stdout[(cy * w + cx) * 3..(cy * w + cx) * 3 + 3];
+        let worst = (0..3).map(|k| (p[k] as i32 - want[k] as i32).abs()).max().unwrap();
+        assert!(worst <= 4, "patch {i}: rendered {want:?}, decoded {p:?}");
+    }
 }
 
 #[test]

@@ -274,28 +274,18 @@ impl Overlay {
 /// The CPU stages of every frame after readback, in order: FXAA, then the overlay (text is
 /// drawn anti-aliased already and must not be smoothed again).
 struct Finisher {
-    fxaa: bool,
-    width: usize,
-    height: usize,
+    post: post::Post,
     painter: Option<text::TextPainter>,
     overlay: Overlay,
-    scratch: Vec<u8>,
-    fxaa_scratch: post::FxaaScratch,
 }
 
 impl Finisher {
     fn new(settings: &RenderSettings, overlay: Overlay) -> Finisher {
-        let painter = text::TextPainter::new();
-        Finisher { fxaa: settings.fxaa(), width: settings.width as usize, height: settings.height as usize, painter, overlay, scratch: Vec::new(), fxaa_scratch: Default::default() }
+        Finisher { post: post::Post::new(settings.width as usize, settings.height as usize, settings.fxaa()), painter: text::TextPainter::new(), overlay }
     }
 
     fn apply(&mut self, f: usize, img: &mut Vec<u8>) {
-        if self.fxaa {
-            post::fxaa(img, self.width, self.height, &mut self.scratch, &mut self.fxaa_scratch);
-            std::mem::swap(img, &mut self.scratch);
-        } else {
-            post::opaque(img);
-        }
+        self.post.apply(img);
         if let Some(p) = &self.painter {
             self.overlay.apply(p, f, img);
         }
@@ -464,12 +454,6 @@ pub fn render_still(clip: &Clip, frame: usize, settings: &RenderSettings) -> Res
     let ticket = renderer.submit(&[view])?;
     let mut img = Vec::new();
     renderer.read(ticket, &mut img)?;
-    if settings.fxaa() {
-        let mut out = Vec::new();
-        post::fxaa(&img, settings.width as usize, settings.height as usize, &mut out, &mut Default::default());
-        img = out;
-    } else {
-        post::opaque(&mut img);
-    }
+    post::Post::new(settings.width as usize, settings.height as usize, settings.fxaa()).apply(&mut img);
     Ok((img, renderer.adapter_name().to_string()))
 }

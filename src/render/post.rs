@@ -7,6 +7,32 @@
 //! 360p); on a GPU the readback is there anyway. One implementation on every adapter keeps the post-processing the
 //! same wherever the frame was drawn.
 
+/// The post-processing of a read-back frame: FXAA when asked for, and opaque either way. Owns
+/// the buffers it reuses from frame to frame.
+pub struct Post {
+    fxaa: bool,
+    width: usize,
+    height: usize,
+    out: Vec<u8>,
+    scratch: FxaaScratch,
+}
+
+impl Post {
+    pub fn new(width: usize, height: usize, fxaa: bool) -> Post {
+        Post { fxaa, width, height, out: Vec::new(), scratch: FxaaScratch::default() }
+    }
+
+    /// Replaces a read-back frame (alpha = geometry mask) by the finished, opaque one.
+    pub fn apply(&mut self, img: &mut Vec<u8>) {
+        if self.fxaa {
+            fxaa(img, self.width, self.height, &mut self.out, &mut self.scratch);
+            std::mem::swap(img, &mut self.out);
+        } else {
+            opaque(img);
+        }
+    }
+}
+
 /// Luma of a gamma-encoded RGB pixel, 0..1 (the weights FXAA uses for its edge test).
 #[inline]
 fn luma(p: &[u8]) -> f32 {
@@ -18,7 +44,7 @@ fn luma(p: &[u8]) -> f32 {
 const GEOMETRY_ALPHA: u8 = 0x80;
 
 /// Makes every pixel opaque (alpha 255): the form every output wants.
-pub fn opaque(img: &mut [u8]) {
+fn opaque(img: &mut [u8]) {
     for p in img.chunks_exact_mut(4) {
         p[3] = 255;
     }
