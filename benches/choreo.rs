@@ -15,23 +15,13 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use choreo::motion::database::{self, BuildInputs, MotionDatabase};
 use choreo::music::MusicAnalysis;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn shared() -> Option<PathBuf> {
-    let p = root().join("../shared/data");
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::{root, shared};
 
 /// The motion folder and its manifest: the full salsa set when present, else the sample.
 fn motion_inputs() -> BuildInputs {
-    let (motion, manifest) = match shared() {
-        Some(s) => (s.join("motion/cmu-salsa"), Some(root().join("configs/datasets/cmu-salsa.toml"))),
-        None => (root().join("data/motion/cmu-salsa-sample"), None),
-    };
-    let (m, mp) = database::resolve_manifest(&motion, manifest.as_deref()).expect("manifest");
-    BuildInputs { motion_dir: motion, manifest: m, manifest_path: mp, settings: Default::default(), features: Default::default(), independent: false }
+    let (motion, manifest) = common::motion_dir();
+    common::build_inputs(&motion, manifest.as_deref())
 }
 
 fn db() -> &'static MotionDatabase {

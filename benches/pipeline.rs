@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use choreo::features::{self, Connectivity, FeatureTables};
-use choreo::motion::database::{self, BuildInputs, MotionDatabase};
+use choreo::motion::database::{self, MotionDatabase};
 
 struct Row {
     group: &'static str,
@@ -21,14 +21,8 @@ struct Row {
     target: String,
 }
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn shared() -> Option<PathBuf> {
-    let p = root().join("../shared/data");
-    p.is_dir().then_some(p)
-}
+mod common;
+use common::{root, shared};
 
 fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
@@ -53,22 +47,13 @@ fn one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> T {
     rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool").install(f)
 }
 
-fn motion_inputs() -> (PathBuf, Option<PathBuf>) {
-    match shared() {
-        Some(s) => (s.join("motion/cmu-salsa"), Some(root().join("configs/datasets/cmu-salsa.toml"))),
-        None => (root().join("data/motion/cmu-salsa-sample"), None),
-    }
-}
-
 fn build(motion: &Path, manifest: Option<&Path>, db_path: &Path) -> (MotionDatabase, bool) {
-    let (m, mp) = database::resolve_manifest(motion, manifest).expect("manifest");
-    let inputs = BuildInputs { motion_dir: motion.to_owned(), manifest: m, manifest_path: mp, settings: Default::default(), features: Default::default(), independent: false };
-    let b = database::build_or_load(&inputs, db_path).expect("build");
+    let b = database::build_or_load(&common::build_inputs(motion, manifest), db_path).expect("build");
     (b.db, b.cache_hit)
 }
 
 fn bench_db(rows: &mut Vec<Row>, dir: &Path) -> MotionDatabase {
-    let (motion, manifest) = motion_inputs();
+    let (motion, manifest) = common::motion_dir();
     let files = database::list_bvh_files(&motion).expect("list");
     // Parse + forward kinematics of every file, one core.
     let ((), parse_fk) = time(|| {
@@ -240,7 +225,7 @@ fn main() {
     let db = if want("db") {
         bench_db(&mut rows, dir.path())
     } else {
-        let (motion, manifest) = motion_inputs();
+        let (motion, manifest) = common::motion_dir();
         build(&motion, manifest.as_deref(), &dir.path().join("bench.choreodb")).0
     };
     if want("music") {
