@@ -111,8 +111,20 @@ mod search {
             }
             s
         };
-        let s = session();
+        let mut s = session();
         c.bench_function("search/round3_salsa", |b| b.iter(|| s.propose()));
+        // The feedback update after a round: Rocchio on the kernel (6 new kernel rows).
+        c.bench_function("search/record_salsa", |b| {
+            b.iter_batched(
+                || {
+                    let mut s = session();
+                    let c = s.propose();
+                    (s, c)
+                },
+                |(mut s, c)| s.record(&c, &c[..1], &c[1..]),
+                criterion::BatchSize::LargeInput,
+            )
+        });
         let big = choreo::features::synthetic::synthetic_tables(t, 20_000, 3);
         let mut s = choreo::search::Session::new(&big, &settings, 0.4);
         for _ in 0..2 {

@@ -144,6 +144,7 @@ fn bench_search(rows: &mut Vec<Row>, db: &MotionDatabase, big: &FeatureTables) {
     for (name, tables) in [("salsa", db.features()), ("20,000 synthetic", big)] {
         let n = tables.intensity_percentile.len();
         let mut per_round = Vec::new();
+        let mut per_record = Vec::new();
         let reps = if n > 5000 { 20 } else { 200 };
         for r in 0..reps {
             let mut s = Session::new(tables, &settings, (r as f64 * 0.13) % 1.0);
@@ -152,10 +153,14 @@ fn bench_search(rows: &mut Vec<Row>, db: &MotionDatabase, big: &FeatureTables) {
                 let c = s.propose();
                 s.record(&c, &c[..1], &c[1..]);
             }
-            let (_, dt) = time(|| s.propose());
+            let (c, dt) = time(|| s.propose());
             per_round.push(dt);
+            // The feedback update that follows (Rocchio on the kernel: 6 new kernel rows).
+            let (_, dt) = time(|| s.record(&c, &c[..1], &c[1..]));
+            per_record.push(dt);
         }
         rows.push(Row { group: "search", what: format!("one round of 6, {name} ({n} segments)"), value: median(per_round) * 1e3, unit: "ms", target: if n > 5000 { "< 20 ms".into() } else { "< 1 ms".into() } });
+        rows.push(Row { group: "search", what: format!("its feedback update, {name}"), value: median(per_record) * 1e3, unit: "ms", target: "".into() });
     }
 }
 

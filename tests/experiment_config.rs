@@ -72,6 +72,7 @@ seeds = [0]
 parts = [2, 999]
 rounds = 2
 render = "none"
+baselines = []
 
 [[users]]
 name = "seeker"

@@ -6,13 +6,15 @@ use std::path::{Path, PathBuf};
 
 use choreo::experiment::{run_experiment, ExperimentConfig, RunOptions, Shard};
 
-const TABLES: [&str; 6] = ["runs.parquet", "runs.csv", "rounds.parquet", "rounds.csv", "junctions.parquet", "junctions.csv"];
+const TABLES: [&str; 8] = ["runs.parquet", "runs.csv", "rounds.parquet", "rounds.csv", "junctions.parquet", "junctions.csv", "comparisons.parquet", "comparisons.csv"];
 
 fn repo(p: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(p).display().to_string()
 }
 
-/// A small sweep on the bundled data: 2 schedules x 2 rho x 1 user x 1 track x 2 seeds.
+/// A small sweep on the bundled data: 2 schedules x 2 rho x 1 user x 1 track x 2 seeds = 8
+/// runs, and the baselines on the same seeds: random 2, music_fit 2, no_feedback 2 x 2 x 2 = 8;
+/// 20 in all.
 fn config(cache: &Path) -> ExperimentConfig {
     let text = format!(
         r#"
@@ -84,19 +86,27 @@ fn one_and_two_threads_give_identical_tables() {
     let one = tmp.path().join("one");
     let two = tmp.path().join("two");
     let s = run(&c, &one, 1, Shard::default());
-    assert_eq!((s.runs_in_grid, s.executed), (8, 8));
+    assert_eq!((s.runs_in_grid, s.executed), (20, 20));
     run(&c, &two, 2, Shard::default());
     assert_same_tables(&one, &two);
     // The tables hold what the issue asks for.
     let runs = choreo::report::tables::read_parquet(&one.join("runs.parquet")).unwrap();
-    assert_eq!(runs.height(), 8);
-    for col in ["run", "run_id", "schedule", "rho", "user", "music", "seed", "rounds_to_target", "final_diversity", "mean_s_seg", "random_mean_s_seg", "total_cost", "bas_music_to_motion", "bas_motion_to_music", "video"] {
+    assert_eq!(runs.height(), 20);
+    for col in ["run", "run_id", "schedule", "schedule_of", "hit_5", "regret_5", "rho", "user", "music", "seed", "rounds_to_target", "final_diversity", "mean_s_seg", "random_mean_s_seg", "total_cost", "bas_music_to_motion", "bas_motion_to_music", "video"] {
         assert!(runs.column(col).is_ok(), "runs has no column {col}");
     }
     let rounds = choreo::report::tables::read_parquet(&one.join("rounds.parquet")).unwrap();
-    assert_eq!(rounds.height(), 8 * 2 * 4, "8 runs x 2 parts x 4 rounds");
+    assert_eq!(rounds.height(), 20 * 2 * 4, "20 runs x 2 parts x 4 rounds");
+    for col in ["hit", "regret", "phi_div_p10", "phi_div_p90", "phi_sim_p10", "phi_sim_p90"] {
+        assert!(rounds.column(col).is_ok(), "rounds has no column {col}");
+    }
+    let comparisons = choreo::report::tables::read_parquet(&one.join("comparisons.parquet")).unwrap();
+    for col in ["metric", "schedule", "rho", "user", "reference", "diff", "lo", "hi", "pairs"] {
+        assert!(comparisons.column(col).is_ok(), "comparisons has no column {col}");
+    }
+    assert!(comparisons.height() > 0);
     // Figures and the index exist.
-    for f in ["figures/fig4_diversity.png", "figures/fig4_diversity.svg", "figures/rounds_to_target.png", "figures/junction_s_seg.png", "index.md", "manifest.json", "config.toml"] {
+    for f in ["figures/fig4_diversity.png", "figures/fig4_diversity.svg", "figures/regret.png", "figures/rounds_to_target.png", "figures/junction_s_seg.png", "index.md", "manifest.json", "config.toml"] {
         assert!(one.join(f).is_file(), "{f} missing");
     }
 }
@@ -111,9 +121,9 @@ fn interrupted_and_sharded_sweeps_end_with_the_same_tables() {
     // Shards into one folder, then merged.
     let sharded = tmp.path().join("sharded");
     let s0 = run(&c, &sharded, 1, "0/2".parse().unwrap());
-    assert_eq!(s0.executed, 4);
+    assert_eq!(s0.executed, 10);
     let s1 = run(&c, &sharded, 1, "1/2".parse().unwrap());
-    assert_eq!((s1.executed, s1.report.runs_done), (4, 8));
+    assert_eq!((s1.executed, s1.report.runs_done), (10, 20));
     assert_same_tables(&whole, &sharded);
     // `choreo report DIR` rebuilds the merged tables from the runs alone.
     for t in TABLES {
@@ -121,7 +131,7 @@ fn interrupted_and_sharded_sweeps_end_with_the_same_tables() {
     }
     let folder = choreo::experiment::load_folder_config(&sharded).unwrap();
     let r = choreo::report::experiment::build(&sharded, &folder).unwrap();
-    assert_eq!((r.runs_done, r.runs_in_grid), (8, 8));
+    assert_eq!((r.runs_done, r.runs_in_grid), (20, 20));
     assert_same_tables(&whole, &sharded);
 
     // "Kill" it: lose every other run's folder and one run's done.json, leave a half-written
@@ -133,11 +143,11 @@ fn interrupted_and_sharded_sweeps_end_with_the_same_tables() {
     std::fs::remove_file(dirs[1].join("done.json")).unwrap();
     std::fs::write(dirs[3].join(".run.parquet.123.456.tmp"), b"half").unwrap();
     let again = run(&c, &sharded, 2, Shard::default());
-    assert_eq!((again.executed, again.skipped_done), (5, 3));
+    assert_eq!((again.executed, again.skipped_done), (11, 9));
     assert_same_tables(&whole, &sharded);
 
     // Nothing left to do: a rerun skips every run and keeps the tables.
     let idle = run(&c, &sharded, 2, Shard::default());
-    assert_eq!((idle.executed, idle.skipped_done), (0, 8));
+    assert_eq!((idle.executed, idle.skipped_done), (0, 20));
     assert_same_tables(&whole, &sharded);
 }

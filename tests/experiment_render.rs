@@ -25,6 +25,7 @@ seeds = [0, 1]
 parts = [2]
 rounds = 2
 render = "first"
+baselines = []
 
 [[users]]
 name = "seeker"

@@ -155,6 +155,47 @@ fn true_successors_rank_high_on_the_full_salsa_database() {
     println!("full salsa: successor median rank {:.1} over {} segments of {} ({:.0}% in the top 5)", r.successor_median_rank, r.successors, r.segments, 100.0 * r.successor_top5);
     assert!(r.successors > 300);
     assert!(r.successor_median_rank <= 5.0, "median rank {}", r.successor_median_rank);
+    assert_feedback_agrees_with_sim(&r, "full salsa");
+}
+
+/// METHOD.md section 4: cos01 in the feedback space must rank segment pairs as Sim does.
+fn assert_feedback_agrees_with_sim(r: &choreo::features::inspect::InspectReport, what: &str) {
+    println!("{what}: Spearman(cos01, Sim) over {} pairs: {:?}", r.feedback_sim_pairs, r.feedback_sim_spearman_by_space);
+    assert_eq!(r.feedback_space, "eigen");
+    assert!(r.feedback_sim_spearman >= 0.8, "{what}: {}", r.feedback_sim_spearman);
+    // The signed, z-scored vectors used before did not (kept only as this comparison).
+    let old = r.feedback_sim_spearman_by_space["eigen_signed_zscored"];
+    assert!(old < 0.5, "{what}: the old vectors agree with Sim ({old})?");
+    assert_eq!(r.feedback_sim_pairs, r.segments * (r.segments - 1) / 2);
+}
+
+#[test]
+fn the_feedback_space_ranks_pairs_as_sim_on_the_bundled_database() {
+    let r = inspect(bundled());
+    assert_feedback_agrees_with_sim(&r, "bundled sample");
+    // And independently of inspect: a hand computation of cos01 for a few pairs matches the
+    // kernel's explicit feature map (weighted projectors, sign-free).
+    let t = bundled().features();
+    let e = &t.eigen;
+    for (a, b) in [(0, 1), (3, 40), (10, 77)] {
+        let f = |m: usize| -> Vec<f64> {
+            (0..e.k)
+                .flat_map(|i| {
+                    let u = e.vector(m, i).to_vec();
+                    let w = e.weights[i].sqrt();
+                    (0..e.dim).flat_map(move |x| {
+                        let u = u.clone();
+                        (0..u.len()).map(move |y| w * u[x] as f64 * u[y] as f64)
+                    })
+                })
+                .collect()
+        };
+        let (fa, fb) = (f(a), f(b));
+        let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
+        let cos = 0.5 * (1.0 + dot(&fa, &fb) / (dot(&fa, &fa) * dot(&fb, &fb)).sqrt());
+        // Exact where the segments have no tied eigenvalues; close otherwise.
+        assert!((t.feedback_cos01(a, b) - cos).abs() < 0.05, "pair ({a}, {b}): {} vs {cos}", t.feedback_cos01(a, b));
+    }
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -4,15 +4,15 @@
 mod common;
 
 use choreo::features::SegmentMeasure;
-use choreo::search::users::{Policy, ScriptedRound, TargetSpec};
+use choreo::search::users::{Policy, ScriptedRound, TargetSpace, TargetSpec, UserSpec};
 use choreo::search::{run_session, Schedule, SearchSettings};
 
-fn seeker() -> Policy {
-    Policy::Target { target: TargetSpec::Random, likes: 1, temperature: 0.0, reject_rest: true }
+fn seeker() -> UserSpec {
+    UserSpec::new("seeker", Policy::Target { target: TargetSpec::Random, space: TargetSpace::System, likes: 1, reject_rest: true, second_target: None })
 }
 
-fn nobody_likes(rounds: usize) -> Policy {
-    Policy::Scripted { rounds: vec![ScriptedRound::default(); rounds] }
+fn nobody_likes(rounds: usize) -> UserSpec {
+    UserSpec::new("nobody", Policy::Scripted { rounds: vec![ScriptedRound::default(); rounds] })
 }
 
 #[test]
@@ -87,7 +87,7 @@ fn the_same_seed_gives_the_same_rounds() {
     let a = run_session(db, &settings, 0.3, &seeker(), 11, None).unwrap();
     let b = run_session(db, &settings, 0.3, &seeker(), 11, None).unwrap();
     assert_eq!(a, b);
-    let noisy = Policy::Target { target: TargetSpec::Random, likes: 2, temperature: 0.2, reject_rest: true };
+    let noisy = UserSpec { temperature: 0.2, ..UserSpec::new("noisy", Policy::Target { target: TargetSpec::Random, space: TargetSpace::System, likes: 2, reject_rest: true, second_target: None }) };
     let c = run_session(db, &settings, 0.3, &noisy, 5, None).unwrap();
     let d = run_session(db, &settings, 0.3, &noisy, 5, None).unwrap();
     assert_eq!(c, d);
@@ -143,4 +143,89 @@ fn feedback_finds_the_target_sooner_than_ignoring_it() {
     let b = rounds_to_target(&without, 40);
     println!("mean rounds to target over 40 targets: with feedback {a:.2}, feedback ignored (rho = 1, no Rocchio) {b:.2}");
     assert!(a < b, "feedback ({a:.2} rounds) is not faster than no feedback ({b:.2})");
+}
+
+/// Rocchio on the kernel: after liking a and rejecting b, the query is 0.75 f(a) - 0.15 f(b),
+/// and rel' is lambda rel + (1 - lambda) cos01(query, f(m)), computed here from the kernel
+/// by hand.
+#[test]
+fn rocchio_moves_the_query_and_rel_prime_blends_it() {
+    use choreo::search::Session;
+    let db = common::sample_db();
+    let t = db.features();
+    let settings = SearchSettings::default();
+    let mut s = Session::new(t, &settings, 0.4);
+    let first = s.propose();
+    let (a, b) = (first[0], first[1]);
+    // Before any feedback rel' is the music fit.
+    assert_eq!(s.rel_feedback(a), s.rel()[a]);
+    s.record(&first, &[a], &[b]);
+    let q = s.query();
+    assert_eq!(q.len(), 2);
+    assert!((q[&a] - 0.75).abs() < 1e-12 && (q[&b] + 0.15).abs() < 1e-12, "{q:?}");
+    let k = |x: usize, y: usize| t.feedback_kernel(x, y);
+    let qq = 0.75f64.powi(2) * k(a, a) - 2.0 * 0.75 * 0.15 * k(a, b) + 0.15f64.powi(2) * k(b, b);
+    for m in [a, b, first[2], first[5], 0] {
+        let qm = 0.75 * k(a, m) - 0.15 * k(b, m);
+        let cos = 0.5 * (1.0 + qm / (qq.sqrt() * k(m, m).sqrt()));
+        let want = 0.5 * s.rel()[m] + 0.5 * cos;
+        assert!((s.rel_feedback(m) - want).abs() < 1e-9, "segment {m}: {} vs {want}", s.rel_feedback(m));
+    }
+    // The query points at the liked segment rather than the rejected one.
+    let fit = |m: usize| s.rel_feedback(m) - 0.5 * s.rel()[m];
+    assert!(fit(a) > fit(b) && fit(a) > 0.45, "{} {}", fit(a), fit(b));
+    // A second round: a = 1 keeps the old weights, new likes add to them.
+    let second = s.propose();
+    assert!(second.iter().all(|c| !first.contains(c)));
+    s.record(&second, &[second[0]], &[]);
+    assert!((s.query()[&a] - 0.75).abs() < 1e-12 && (s.query()[&second[0]] - 0.75).abs() < 1e-12);
+}
+
+/// Eq. 1 and 3 with tau and rho strictly inside (0, 1): the second pick maximises
+/// rho rel' + (1 - rho)(tau D~ + (1 - tau) S~), recomputed here from D, Sim and rel.
+#[test]
+fn the_greedy_step_maximises_eq_1_with_both_terms() {
+    use choreo::search::Session;
+    let db = common::sample_db();
+    let t = db.features();
+    let measure = t.measure();
+    for normalize_sim in [false, true] {
+        let settings = SearchSettings { tau: Schedule::Constant { value: 0.6 }, rho: Schedule::Constant { value: 0.4 }, normalize_sim, ..Default::default() };
+        let mut s = Session::new(t, &settings, 0.7);
+        let r0 = s.propose();
+        s.record(&r0, &[r0[3]], &[]);
+        let picks = s.propose();
+        let pool: Vec<usize> = (0..db.segments.len()).filter(|m| !r0.contains(m)).collect();
+        let like: Vec<f64> = pool.iter().map(|&m| measure.sim(m, r0[3])).collect();
+        let (lo, hi) = like.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let s_tilde = |i: usize| if normalize_sim { (like[i] - lo) / (hi - lo) } else { like[i] };
+        let first = picks[0];
+        let d: Vec<f64> = pool.iter().map(|&m| if m == first { f64::NAN } else { measure.dist(m, first) }).collect();
+        let dmax = d.iter().copied().filter(|x| x.is_finite()).fold(0.0, f64::max);
+        let score = |i: usize| 0.4 * s.rel_feedback(pool[i]) + 0.6 * (0.6 * d[i] / dmax + 0.4 * s_tilde(i));
+        let best = (0..pool.len()).filter(|&i| pool[i] != first).max_by(|&x, &y| score(x).total_cmp(&score(y)).then(pool[y].cmp(&pool[x]))).unwrap();
+        assert_eq!(picks[1], pool[best], "normalize_sim {normalize_sim}");
+        // And the first pick maximises rho rel' + (1 - rho)(1 - tau) S~ (no D~ yet).
+        let score0 = |i: usize| 0.4 * s.rel_feedback(pool[i]) + 0.6 * 0.4 * s_tilde(i);
+        let best0 = (0..pool.len()).max_by(|&x, &y| score0(x).total_cmp(&score0(y)).then(pool[y].cmp(&pool[x]))).unwrap();
+        assert_eq!(first, pool[best0]);
+    }
+}
+
+/// The spread of Phi's terms is recorded, and normalising max Sim stretches it onto [0, 1].
+#[test]
+fn phi_spread_is_recorded_and_normalisation_stretches_sim() {
+    let db = common::sample_db();
+    let spread = |normalize_sim: bool| {
+        let settings = SearchSettings { rounds: 4, normalize_sim, ..Default::default() };
+        let rounds = run_session(db, &settings, 0.5, &seeker(), 3, None).unwrap();
+        assert_eq!(rounds[0].phi.sim_p90, 0.0, "nothing is liked before round 0");
+        assert!(rounds[0].phi.div_p90 > rounds[0].phi.div_p10 && rounds[0].phi.div_p90 <= 1.0);
+        let r = &rounds[3].phi;
+        assert!(r.sim_p10 <= r.sim_p90 && r.sim_p90 <= 1.0 + 1e-12);
+        r.sim_p90 - r.sim_p10
+    };
+    let (raw, norm) = (spread(false), spread(true));
+    println!("max Sim p90 - p10 over the pool at round 3: raw {raw:.3}, normalised {norm:.3}");
+    assert!(norm > raw, "normalised {norm} vs raw {raw}");
 }

@@ -8,7 +8,6 @@ use clap::Args;
 use super::{load_config, GlobalArgs};
 use crate::motion::{bvh, database};
 use crate::render::{self, Clip, RenderSettings};
-use crate::search::Policy;
 
 /// Size and rate options shared by both render commands.
 #[derive(Debug, Args)]
@@ -179,7 +178,7 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
     }
     let segments: Vec<usize> = match &args.policy {
         Some(name) => {
-            let policy = Policy::builtin(name).with_context(|| format!("unknown policy {name:?}"))?;
+            let policy = crate::search::UserSpec::builtin(name).with_context(|| format!("unknown policy {name:?}"))?;
             let mut s = config.search.clone();
             s.rounds = args.round + 1;
             let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();

@@ -8,7 +8,7 @@ use serde::Serialize;
 
 use super::{load_config, print_json, GlobalArgs};
 use crate::motion::database;
-use crate::search::{self, Policy, Round};
+use crate::search::{self, Round, UserSpec};
 
 #[derive(Debug, Args)]
 pub struct SearchArgs {
@@ -42,7 +42,7 @@ pub struct SearchArgs {
 struct SearchJson<'a> {
     part: usize,
     music_percentile: f64,
-    policy: &'a Policy,
+    policy: &'a UserSpec,
     seed: u64,
     rounds: &'a [Round],
 }
@@ -54,10 +54,14 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
         settings.rounds = r;
     }
     let policy = match (&args.policy, &args.policy_file) {
-        (Some(name), _) => Policy::builtin(name).with_context(|| format!("unknown policy {name:?}: use target, intensity or random, or --policy-file"))?,
+        (Some(name), _) => UserSpec::builtin(name).with_context(|| format!("unknown policy {name:?}: use target, intensity, random or noise, or --policy-file"))?,
         (None, Some(f)) => {
             let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
-            toml::from_str::<Policy>(&text).map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?
+            {
+                let u = toml::from_str::<UserSpec>(&text).map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?;
+                u.validate().map_err(|e| anyhow::anyhow!("{}: {e}", f.display()))?;
+                u
+            }
         }
         (None, None) => bail!("give --policy NAME or --policy-file F"),
     };
@@ -75,7 +79,7 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
         print_json(&SearchJson { part: args.part, music_percentile: pct, policy: &policy, seed: args.seed, rounds: &rounds })?;
     } else {
         println!("part {} of {} (RMS percentile {:.2}), {} rounds", args.part, args.music.display(), pct, rounds.len());
-        println!("{:>5} {:>5} {:>5} {:>9} {:>8}  {:<40} {:<16} {}", "round", "tau", "rho", "diversity", "mean rel", "candidates", "liked", "target");
+        println!("{:>5} {:>5} {:>5} {:>9} {:>8} {:>4} {:>6}  {:<40} {:<16} {}", "round", "tau", "rho", "diversity", "mean rel", "hit", "regret", "candidates", "liked", "target");
         for r in &rounds {
             let c: Vec<String> = r.candidates.iter().map(|c| c.to_string()).collect();
             let l: Vec<String> = r.liked.iter().map(|c| c.to_string()).collect();
@@ -83,7 +87,9 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
                 (Some(f), Some(d)) => format!("{} (best D {d:.3})", if f { "found" } else { "-" }),
                 _ => String::new(),
             };
-            println!("{:>5} {:>5.2} {:>5.2} {:>9.3} {:>8.3}  {:<40} {:<16} {}", r.round, r.tau, r.rho, r.diversity, r.mean_rel, c.join(" "), l.join(" "), t);
+            let hit = r.hit.map(|h| if h { "yes" } else { "no" }).unwrap_or("");
+            let regret = r.regret.map(|g| format!("{g:.3}")).unwrap_or_default();
+            println!("{:>5} {:>5.2} {:>5.2} {:>9.3} {:>8.3} {:>4} {:>6}  {:<40} {:<16} {}", r.round, r.tau, r.rho, r.diversity, r.mean_rel, hit, regret, c.join(" "), l.join(" "), t);
         }
     }
     Ok(())

@@ -129,6 +129,51 @@ pub struct ExperimentSection {
     /// sequences); 0 leaves the table out. Written by the shard that holds run 0. Default 5.
     #[serde(default = "default_measures_random")]
     pub measures_random: usize,
+    /// Baselines run beside the schedules on the same users, seeds, parts and targets:
+    /// `random` (n uniformly random unseen segments a round), `music_fit` (rho = 1, no
+    /// diversity, no feedback), `no_feedback` (each schedule and rho, likes and rejections
+    /// ignored). They appear in the tables as schedules of those names. Default: all three.
+    #[serde(default = "default_baselines")]
+    pub baselines: Vec<Baseline>,
+    /// What each schedule is compared with in the `comparisons` table (paired differences
+    /// over (track, seed, part) sessions, 95 % bootstrap intervals): any of the baselines run.
+    /// Default: those of `["random", "no_feedback"]` that are run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub references: Option<Vec<Baseline>>,
+    /// Bootstrap resamples of each interval. Default 2000.
+    #[serde(default = "default_bootstrap_draws")]
+    pub bootstrap_draws: usize,
+}
+
+/// A baseline arm of the sweep.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Baseline {
+    Random,
+    MusicFit,
+    NoFeedback,
+}
+
+impl Baseline {
+    pub fn name(self) -> &'static str {
+        self.arm().name()
+    }
+    pub fn arm(self) -> crate::search::Arm {
+        match self {
+            Baseline::Random => crate::search::Arm::Random,
+            Baseline::MusicFit => crate::search::Arm::MusicFit,
+            Baseline::NoFeedback => crate::search::Arm::NoFeedback,
+        }
+    }
+}
+
+fn default_baselines() -> Vec<Baseline> {
+    vec![Baseline::Random, Baseline::MusicFit, Baseline::NoFeedback]
+}
+
+
+fn default_bootstrap_draws() -> usize {
+    2000
 }
 
 fn default_measures_random() -> usize {
@@ -150,6 +195,9 @@ pub struct ScheduleSpec {
     /// rho by round for this schedule; when given, the `rho` grid does not apply to it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rho: Option<Schedule>,
+    /// `search.normalize_sim` for this schedule. Default: `search.normalize_sim`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normalize_sim: Option<bool>,
 }
 
 /// What is fixed on the searched bars before the rest of the dance is synthesized.
@@ -160,8 +208,22 @@ pub enum FixRule {
     /// which it liked anything. Parts with no like stay free.
     #[default]
     LastLiked,
+    /// For each searched part, the liked segment with the highest utility for the user (in
+    /// the taste it holds at the end of the session); users without a utility fall back to
+    /// `last_liked`.
+    BestLiked,
     /// Nothing is fixed: the whole dance is synthesized (a baseline).
     None,
+}
+
+impl FixRule {
+    pub fn name(self) -> &'static str {
+        match self {
+            FixRule::LastLiked => "last_liked",
+            FixRule::BestLiked => "best_liked",
+            FixRule::None => "none",
+        }
+    }
 }
 
 /// Which runs are rendered to video.
@@ -244,10 +306,14 @@ impl ExperimentConfig {
         self.experiment.rounds = Some(rounds);
         self.search.rounds = rounds;
         if self.experiment.schedules.is_empty() {
-            self.experiment.schedules.push(ScheduleSpec { name: "default".into(), tau: self.search.tau.clone(), rho: None });
+            self.experiment.schedules.push(ScheduleSpec { name: "default".into(), tau: self.search.tau.clone(), rho: None, normalize_sim: None });
         }
         if self.experiment.users.is_empty() {
             self.experiment.users = self.users.iter().map(|u| u.name.clone()).collect();
+        }
+        if self.experiment.references.is_none() {
+            let run = &self.experiment.baselines;
+            self.experiment.references = Some([Baseline::Random, Baseline::NoFeedback].into_iter().filter(|b| run.contains(b)).collect());
         }
         self
     }
@@ -291,7 +357,7 @@ impl ExperimentConfig {
             if !user_names.insert(u.name.as_str()) {
                 return Err(format!("users: the name {:?} is used twice", u.name));
             }
-            u.policy.validate().map_err(|m| format!("users {:?}: {m}", u.name))?;
+            u.validate().map_err(|m| format!("users {:?}: {m}", u.name))?;
         }
         if self.users.is_empty() {
             return Err("no simulated user: add at least one [[users]] entry".into());
@@ -301,6 +367,19 @@ impl ExperimentConfig {
                 let have: Vec<&str> = user_names.iter().copied().collect();
                 return Err(format!("experiment.users: no [[users]] entry is named {n:?} (have: {})", have.join(", ")));
             }
+        }
+        for s in &e.schedules {
+            if ["random", "music_fit", "no_feedback"].contains(&s.name.as_str()) {
+                return Err(format!("experiment.schedules: {:?} is the name of a baseline; name the schedule otherwise", s.name));
+            }
+        }
+        for r in e.references.iter().flatten() {
+            if !e.baselines.contains(r) {
+                return Err(format!("experiment.references: {:?} is not among experiment.baselines ({:?})", r.name(), e.baselines.iter().map(|b| b.name()).collect::<Vec<_>>()));
+            }
+        }
+        if e.bootstrap_draws < 100 {
+            return Err(format!("experiment.bootstrap_draws must be at least 100, got {}", e.bootstrap_draws));
         }
         if let RenderSelection::Runs(ids) = &e.render {
             let grid = super::grid::grid(self);
@@ -328,6 +407,11 @@ impl ExperimentConfig {
     }
 
     /// The rounds of every session (resolved).
+    /// The references of the comparisons (resolved).
+    pub fn references(&self) -> Vec<Baseline> {
+        self.experiment.references.clone().unwrap_or_default()
+    }
+
     pub fn rounds(&self) -> usize {
         self.experiment.rounds.unwrap_or(self.search.rounds)
     }

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use super::config::ExperimentConfig;
-use crate::search::{Policy, Schedule};
+use super::config::{Baseline, ExperimentConfig};
+use crate::search::{Arm, Schedule, UserSpec};
 
 /// One point of the grid with one seed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -22,7 +22,15 @@ pub struct RunSpec {
     pub rho_label: String,
     pub rho: Schedule,
     pub user: String,
-    pub policy: Policy,
+    /// The user as the config wrote it.
+    pub profile: UserSpec,
+    /// The paper's search, or a baseline.
+    pub arm: Arm,
+    /// The schedule whose tau and rho the run uses (for `no_feedback`, the schedule it
+    /// mirrors; empty for `random` and `music_fit`).
+    pub schedule_of: String,
+    /// Whether max Sim is normalised over the pool in this run.
+    pub normalize_sim: bool,
     pub music: PathBuf,
     /// The track's short name (sanitized file stem, unique within the experiment).
     pub music_label: String,
@@ -84,43 +92,81 @@ fn rho_id(label: &str, own: bool) -> String {
     if own { "rhosched".into() } else { format!("rho{label}") }
 }
 
-/// The whole grid, in order. Pure: the same config gives the same runs and ids.
+/// The rho values of a schedule: (label, schedule, whether it is the schedule's own).
+fn rhos_of(config: &ExperimentConfig, s: &super::config::ScheduleSpec) -> Vec<(String, Schedule, bool)> {
+    let e = &config.experiment;
+    match &s.rho {
+        Some(r) => vec![(r.label(), r.clone(), true)],
+        None if e.rho.is_empty() => {
+            let r = config.search.rho.clone();
+            match r {
+                Schedule::Constant { value } => vec![(format!("{value}"), r, false)],
+                other => vec![(other.label(), other, true)],
+            }
+        }
+        None => e.rho.iter().map(|&v| (format!("{v}"), Schedule::Constant { value: v }, false)).collect(),
+    }
+}
+
+/// The whole grid, in order: every schedule x rho x user x track x seed, then the baselines
+/// in the order `experiment.baselines` names them (`random` and `music_fit`: user x track x
+/// seed; `no_feedback`: every distinct (tau, rho) of the schedules x user x track x seed).
+/// Pure: the same config gives the same runs and ids, and adding baselines leaves the
+/// schedules' indices as they were.
 pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
     let e = &config.experiment;
     let labels = music_labels(&e.music);
-    let users: Vec<&crate::search::UserSpec> = e.users.iter().filter_map(|n| config.users.iter().find(|u| &u.name == n)).collect();
-    let mut out = Vec::new();
-    for s in &e.schedules {
-        let rhos: Vec<(String, Schedule, bool)> = match &s.rho {
-            Some(r) => vec![(r.label(), r.clone(), true)],
-            None if e.rho.is_empty() => {
-                let r = config.search.rho.clone();
-                match r {
-                    Schedule::Constant { value } => vec![(format!("{value}"), r, false)],
-                    other => vec![(other.label(), other, true)],
+    let users: Vec<&UserSpec> = e.users.iter().filter_map(|n| config.users.iter().find(|u| &u.name == n)).collect();
+    let mut out: Vec<RunSpec> = Vec::new();
+    let push = |out: &mut Vec<RunSpec>, arm: Arm, schedule: &str, schedule_of: &str, id_schedule: &str, tau: &Schedule, rho_label: &str, rho: &Schedule, own: bool, normalize_sim: bool| {
+        for u in &users {
+            for (m, label) in e.music.iter().zip(&labels) {
+                for &seed in &e.seeds {
+                    let index = out.len();
+                    let id = format!("{index:04}-{id_schedule}-{}-{}-{label}-s{seed}", rho_id(rho_label, own), sanitize(&u.name));
+                    out.push(RunSpec {
+                        index,
+                        id,
+                        schedule: schedule.to_string(),
+                        tau: tau.clone(),
+                        rho_label: rho_label.to_string(),
+                        rho: rho.clone(),
+                        user: u.name.clone(),
+                        profile: (*u).clone(),
+                        arm,
+                        schedule_of: schedule_of.to_string(),
+                        normalize_sim,
+                        music: m.clone(),
+                        music_label: label.clone(),
+                        seed,
+                    });
                 }
             }
-            None => e.rho.iter().map(|&v| (format!("{v}"), Schedule::Constant { value: v }, false)).collect(),
-        };
-        for (rho_label, rho, own) in &rhos {
-            for u in &users {
-                for (m, label) in e.music.iter().zip(&labels) {
-                    for &seed in &e.seeds {
-                        let index = out.len();
-                        let id = format!("{index:04}-{}-{}-{}-{label}-s{seed}", sanitize(&s.name), rho_id(rho_label, *own), sanitize(&u.name));
-                        out.push(RunSpec {
-                            index,
-                            id,
-                            schedule: s.name.clone(),
-                            tau: s.tau.clone(),
-                            rho_label: rho_label.clone(),
-                            rho: rho.clone(),
-                            user: u.name.clone(),
-                            policy: u.policy.clone(),
-                            music: m.clone(),
-                            music_label: label.clone(),
-                            seed,
-                        });
+        }
+    };
+    for s in &e.schedules {
+        let norm = s.normalize_sim.unwrap_or(config.search.normalize_sim);
+        for (rho_label, rho, own) in &rhos_of(config, s) {
+            push(&mut out, Arm::Search, &s.name, &s.name, &sanitize(&s.name), &s.tau, rho_label, rho, *own, norm);
+        }
+    }
+    let none = Schedule::Constant { value: 0.0 };
+    for b in &e.baselines {
+        match b {
+            Baseline::Random => push(&mut out, Arm::Random, "random", "", "random", &none, "na", &none, false, false),
+            Baseline::MusicFit => push(&mut out, Arm::MusicFit, "music_fit", "", "music_fit", &none, "1", &Schedule::Constant { value: 1.0 }, false, false),
+            Baseline::NoFeedback => {
+                // Without feedback L stays empty, so normalize_sim cannot matter: one run per
+                // distinct (tau, rho).
+                let mut seen: Vec<(String, String)> = Vec::new();
+                for s in &e.schedules {
+                    for (rho_label, rho, own) in &rhos_of(config, s) {
+                        let key = (s.tau.label(), rho_label.clone());
+                        if seen.contains(&key) {
+                            continue;
+                        }
+                        seen.push(key);
+                        push(&mut out, Arm::NoFeedback, "no_feedback", &s.name, &format!("no_feedback.{}", sanitize(&s.name)), &s.tau, rho_label, rho, *own, false);
                     }
                 }
             }

@@ -182,7 +182,13 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
                 .collect()
         })
     });
-    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out, reference: &reference, random_alignment: &random_alignment };
+    let taste = if config.users.iter().any(|u| u.needs_taste_table()) {
+        let map = crate::metrics::evaluate::joint_map(&db, &config.metrics);
+        Some(timed(&mut timings, "taste_table", || pool.install(|| crate::search::TasteTable::compute(&db, map))).map_err(anyhow::Error::msg).context("computing the segment properties the users judge by")?)
+    } else {
+        None
+    };
+    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out, reference: &reference, random_alignment: &random_alignment, taste: taste.as_ref() };
     let in_shard: Vec<&RunSpec> = all.iter().filter(|r| options.shard.contains(r.index)).collect();
     let mut pending = Vec::new();
     let (mut skipped_done, mut skipped_music) = (0, 0);

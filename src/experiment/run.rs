@@ -28,6 +28,8 @@ pub struct Shared<'a> {
     pub reference: &'a crate::metrics::evaluate::Reference,
     /// Per track, the Beat Align Scores of random sequences (the runs' random baseline).
     pub random_alignment: &'a BTreeMap<PathBuf, crate::metrics::BeatAlignment>,
+    /// Segment properties for the users that need them (computed once).
+    pub taste: Option<&'a search::TasteTable>,
 }
 
 /// Everything one run computed, before it is written.
@@ -72,15 +74,27 @@ pub fn search_settings(config: &ExperimentConfig, spec: &RunSpec) -> search::Sea
     s.tau = spec.tau.clone();
     s.rho = spec.rho.clone();
     s.rounds = config.rounds();
+    s.normalize_sim = spec.normalize_sim;
     s
 }
 
 /// The segment fixed for a searched part under `rule`, if any.
-pub fn fixed_segment(rounds: &[Round], rule: FixRule) -> Option<usize> {
+pub fn fixed_segment(session: &search::SessionResult, rule: FixRule) -> Option<usize> {
+    let last_liked = || session.rounds.iter().rev().find_map(|r| r.liked.first().copied());
     match rule {
         FixRule::None => None,
-        FixRule::LastLiked => rounds.iter().rev().find_map(|r| r.liked.first().copied()),
+        FixRule::LastLiked => last_liked(),
+        FixRule::BestLiked => session.best_liked.or_else(last_liked),
     }
+}
+
+/// Rounds (1-based) at which hit and regret are reported, besides the last.
+pub const SCORED_ROUNDS: [usize; 3] = [1, 3, 5];
+
+/// hit and regret by round r (1-based; the last round when the session is shorter).
+fn score_at(rounds: &[Round], r: usize) -> (Option<f64>, Option<f64>) {
+    let Some(round) = rounds.get(r.min(rounds.len()).saturating_sub(1)) else { return (None, None) };
+    (round.hit.map(|h| h as u8 as f64), round.regret)
 }
 
 /// Rounds-to-target of one session: first round index + 1 at which the target was found.
@@ -115,6 +129,7 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
     let mut all_div = Vec::new();
     let mut final_best = Vec::new();
     let mut has_target = false;
+    let (mut hits, mut regrets) = (vec![Vec::new(); SCORED_ROUNDS.len() + 1], vec![Vec::new(); SCORED_ROUNDS.len() + 1]);
     let mut parts: Vec<usize> = config.experiment.parts.clone();
     parts.sort_unstable();
     parts.dedup();
@@ -124,10 +139,28 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
             continue;
         }
         searched.push(part);
-        let rounds = search::run_session(db, &settings, pct[part], &spec.policy, grid::session_seed(spec, part), Some(shared.allowed))
-            .map_err(|e| format!("part {part}: search: {e}"))?;
-        if let Some(s) = fixed_segment(&rounds, config.experiment.fix) {
+        let inputs = search::SessionInputs {
+            settings: &settings,
+            music_percentile: pct[part],
+            user: &spec.profile,
+            seed: grid::session_seed(spec, part),
+            allowed: Some(shared.allowed),
+            arm: spec.arm,
+            taste: shared.taste,
+        };
+        let session = search::run_arm(db, &inputs).map_err(|e| format!("part {part}: search: {e}"))?;
+        if let Some(s) = fixed_segment(&session, config.experiment.fix) {
             fixed.insert(part, s);
+        }
+        let rounds = session.rounds;
+        for (k, &r) in SCORED_ROUNDS.iter().chain(std::iter::once(&config.rounds())).enumerate() {
+            let (h, g) = score_at(&rounds, r);
+            if let Some(h) = h {
+                hits[k].push(h);
+            }
+            if let Some(g) = g {
+                regrets[k].push(g);
+            }
         }
         if rounds.iter().any(|r| r.target_found.is_some()) {
             has_target = true;
@@ -154,6 +187,12 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
             rejected: u32s(&r.rejected),
             best_target_d: r.best_target_d,
             target_found: r.target_found,
+            hit: r.hit,
+            regret: r.regret,
+            phi_div_p10: r.phi.div_p10,
+            phi_div_p90: r.phi.div_p90,
+            phi_sim_p10: r.phi.sim_p10,
+            phi_sim_p90: r.phi.sim_p90,
         }));
     }
     timings.insert("search".to_string(), t0.elapsed().as_secs_f64());
@@ -214,6 +253,10 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
         run,
         run_id: spec.id.clone(),
         schedule: spec.schedule.clone(),
+        schedule_of: spec.schedule_of.clone(),
+        normalize_sim: spec.normalize_sim,
+        hit: hits.iter().map(|v| (!v.is_empty()).then(|| mean(v))).collect(),
+        regret: regrets.iter().map(|v| (!v.is_empty()).then(|| mean(v))).collect(),
         tau: spec.tau.label(),
         rho: spec.rho_label.clone(),
         user: spec.user.clone(),

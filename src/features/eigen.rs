@@ -224,8 +224,55 @@ impl EigenTable {
         (2.0 - 2.0 * self.sim(a, b)).max(0.0).sqrt()
     }
 
-    /// Feedback vectors: `sqrt(w_i) * u_i` concatenated, z-scored per dimension.
-    pub fn feedback_vectors(&self) -> (Vec<f32>, usize) {
+    /// The groups of segment `s`'s own nearly tied eigenvalues: `group[i]` is the first index of
+    /// the run of ties that holds i.
+    fn own_groups(&self, s: usize) -> Vec<(usize, usize)> {
+        let mut out = Vec::with_capacity(self.k);
+        let mut i = 0;
+        while i < self.k {
+            let mut end = i + 1;
+            while end < self.k && self.tied(s, end - 1) {
+                end += 1;
+            }
+            for _ in i..end {
+                out.push((i, end));
+            }
+            i = end;
+        }
+        out
+    }
+
+    /// The feedback kernel `K(a, b) = <f(a), f(b)>` of the projector feature map.
+    ///
+    /// `f(m)` concatenates, for each eigen index i, `sqrt(w_i) P_i(m) / sqrt(|G|)`, where
+    /// `P_i(m)` is the orthogonal projector onto the span of the eigenvectors of m's tied group
+    /// G that holds i (`u_i u_i^T` when nothing ties). A projector does not change when an
+    /// eigenvector flips its sign or turns within its tied subspace, so f is sign-invariant as
+    /// Sim is; and the weights sit inside f, so no normalisation of f can undo them. The
+    /// Frobenius product of two projectors is `sum_{g in A, h in B} <u_g(a), u_h(b)>^2`, so
+    /// `K(a, b) = sum_i w_i <P_i(a), P_i(b)> / sqrt(|G_a(i)| |G_b(i)|)`: the same k dot
+    /// products Sim takes, never the `k x dim^2` floats of f itself. Every block of f has unit
+    /// norm, so `K(a, a) = 1` (0 for a segment whose eigenvectors are all zero).
+    pub fn projector_kernel(&self, a: usize, b: usize) -> f64 {
+        let (ga, gb) = (self.own_groups(a), self.own_groups(b));
+        let mut s = 0.0;
+        for i in 0..self.k {
+            let ((a0, a1), (b0, b1)) = (ga[i], gb[i]);
+            let mut frob = 0.0f64;
+            for g in a0..a1 {
+                for h in b0..b1 {
+                    frob += (self.dot(a, g, b, h) as f64).powi(2);
+                }
+            }
+            s += self.weights[i] * frob / (((a1 - a0) * (b1 - b0)) as f64).sqrt();
+        }
+        s
+    }
+
+    /// The feedback vectors used before 2026-12-15, kept only so that `db inspect` can show
+    /// how far they were from Sim: `sqrt(w_i) * u_i` concatenated (signs as the sign rule left
+    /// them), then z-scored per column, which cancels the weights.
+    pub fn signed_zscored_vectors(&self) -> (Vec<f32>, usize) {
         let n = self.len();
         let d = self.k * self.dim;
         let mut out = Vec::with_capacity(n * d);
@@ -244,6 +291,66 @@ impl EigenTable {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// A table of random unit eigenvectors (no ties: distinct eigenvalues).
+    fn random_table(n: usize, k: usize, dim: usize, seed: u64) -> EigenTable {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let per = (0..n)
+            .map(|_| {
+                let values: Vec<f64> = (0..k).map(|i| 10.0 / (1.0 + i as f64) * 1.5f64.powi(-(i as i32))).collect();
+                let vectors = (0..k)
+                    .map(|_| {
+                        let v: Vec<f64> = (0..dim).map(|_| rng.random::<f64>() - 0.5).collect();
+                        let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+                        v.iter().map(|a| a / norm).collect()
+                    })
+                    .collect();
+                let total = values.iter().sum::<f64>() * 1.25;
+                (values, vectors, total)
+            })
+            .collect();
+        EigenTable::from_pairs(per, k, dim)
+    }
+
+    #[test]
+    fn projector_kernel_is_the_explicit_feature_map() {
+        let t = random_table(4, 3, 5, 1);
+        // f(m) written out: sqrt(w_i) u_i u_i^T per index, flattened.
+        let f = |m: usize| -> Vec<f64> {
+            let mut v = Vec::new();
+            for i in 0..t.k {
+                let u = t.vector(m, i);
+                for a in 0..t.dim {
+                    for b in 0..t.dim {
+                        v.push(t.weights[i].sqrt() * u[a] as f64 * u[b] as f64);
+                    }
+                }
+            }
+            v
+        };
+        for a in 0..4 {
+            assert!((t.projector_kernel(a, a) - 1.0).abs() < 1e-5);
+            for b in 0..4 {
+                let explicit: f64 = f(a).iter().zip(f(b)).map(|(x, y)| x * y).sum();
+                assert!((t.projector_kernel(a, b) - explicit).abs() < 1e-5, "{a} {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn projector_kernel_ignores_eigenvector_signs() {
+        let mut t = random_table(3, 3, 6, 2);
+        let before: Vec<f64> = (0..3).map(|b| t.projector_kernel(0, b)).collect();
+        // Flip segment 0's second eigenvector.
+        let o = t.k * t.dim + t.dim;
+        for x in &mut t.vectors.0[o..o + t.dim] {
+            *x = -*x;
+        }
+        for b in 0..3 {
+            assert!((t.projector_kernel(0, b) - before[b]).abs() < 1e-6);
+        }
+    }
 
     proptest! {
         /// The covariance recomposed from all eigenpairs equals the covariance.

@@ -1,6 +1,8 @@
 //! A short report on a database's features: the distribution of S_seg, the rank of each
 //! segment's true successor, and D between roles.
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 use crate::motion::MotionDatabase;
@@ -67,6 +69,41 @@ pub struct InspectReport {
     /// D between segments of different roles and of the same role.
     pub d_between_roles: Option<Stats>,
     pub d_within_role: Option<Stats>,
+    /// The feedback space the settings chose (`eigen` or `kinetic`).
+    pub feedback_space: String,
+    /// Spearman rank correlation, over segment pairs, between cos01 in the chosen feedback
+    /// space and Sim (METHOD.md section 4 asks for at least 0.8).
+    pub feedback_sim_spearman: f64,
+    /// The same for every feedback space there is, by name: `eigen` (weighted projectors),
+    /// `kinetic`, and `eigen_signed_zscored` (the vectors used before 2026-12-15).
+    pub feedback_sim_spearman_by_space: BTreeMap<String, f64>,
+    /// Pairs the correlations were computed over (every pair up to 2,000,000, else an even
+    /// stride through them).
+    pub feedback_sim_pairs: usize,
+}
+
+/// Most segment pairs the feedback correlation visits.
+const FEEDBACK_PAIRS: usize = 2_000_000;
+
+/// Spearman correlations between cos01 in each feedback space and Sim, and the pair count.
+pub fn feedback_agreement(t: &crate::features::FeatureTables) -> (BTreeMap<String, f64>, usize) {
+    use rayon::prelude::*;
+    let n = t.eigen.len();
+    let total = n * n.saturating_sub(1) / 2;
+    let step = total.div_ceil(FEEDBACK_PAIRS).max(1);
+    let pairs: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).step_by(step).collect();
+    let measure = t.measure();
+    let sim: Vec<f64> = pairs.par_iter().map(|&(a, b)| measure.sim(a, b)).collect();
+    let eig: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(t.eigen.projector_kernel(a, b), t.eigen.projector_kernel(a, a), t.eigen.projector_kernel(b, b))).collect();
+    let kin_row = |s: usize| t.kinetic.row(s);
+    let dot = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(&p, &q)| p as f64 * q as f64).sum::<f64>();
+    let kin: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(dot(kin_row(a), kin_row(b)), dot(kin_row(a), kin_row(a)), dot(kin_row(b), kin_row(b)))).collect();
+    let (old, d) = t.eigen.signed_zscored_vectors();
+    let row = |s: usize| &old[s * d..(s + 1) * d];
+    let signed: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(dot(row(a), row(b)), dot(row(a), row(a)), dot(row(b), row(b)))).collect();
+    let spear = |x: &[f64]| crate::util::stats::spearman(x, &sim);
+    let out = BTreeMap::from([("eigen".to_string(), spear(&eig)), ("kinetic".to_string(), spear(&kin)), ("eigen_signed_zscored".to_string(), spear(&signed))]);
+    (out, pairs.len())
 }
 
 /// Builds the report.
@@ -108,7 +145,16 @@ pub fn inspect(db: &MotionDatabase) -> InspectReport {
             }
         }
     }
+    let (by_space, pairs) = feedback_agreement(t);
+    let space = match t.settings.feedback_space {
+        crate::features::FeedbackSpace::Eigen => "eigen",
+        crate::features::FeedbackSpace::Kinetic => "kinetic",
+    };
     InspectReport {
+        feedback_space: space.to_string(),
+        feedback_sim_spearman: by_space.get(space).copied().unwrap_or(f64::NAN),
+        feedback_sim_spearman_by_space: by_space,
+        feedback_sim_pairs: pairs,
         name: db.name.clone(),
         takes: db.takes.len(),
         segments: n,
@@ -154,6 +200,8 @@ pub fn render_text(r: &InspectReport) -> String {
         r.successor_ranks.mean,
         100.0 * r.successor_top5
     );
+    let others: Vec<String> = r.feedback_sim_spearman_by_space.iter().filter(|(k, _)| **k != r.feedback_space).map(|(k, v)| format!("{k} {v:.3}")).collect();
+    let _ = writeln!(s, "feedback space {}: Spearman of cos01 against Sim {:.3} over {} pairs ({})", r.feedback_space, r.feedback_sim_spearman, r.feedback_sim_pairs, others.join(", "));
     if let (Some(b), Some(w)) = (&r.d_between_roles, &r.d_within_role) {
         let _ = writeln!(s, "D between roles: mean {:.3} (n {}); within a role: mean {:.3} (n {})", b.mean, b.n, w.mean, w.n);
     }

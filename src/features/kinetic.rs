@@ -140,10 +140,6 @@ impl KineticTable {
     pub fn euclidean(&self, a: usize, b: usize) -> f64 {
         self.row(a).iter().zip(self.row(b)).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt()
     }
-
-    pub fn feedback_vectors(&self) -> (Vec<f32>, usize) {
-        (self.z.0.clone(), self.dim)
-    }
 }
 
 #[cfg(test)]

@@ -22,18 +22,24 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::motion::MotionDatabase;
-use crate::util::pod::PodVec;
 
 pub use connectivity::{Connectivity, LinkStates};
 pub use measure::{EigenMeasure, KineticMeasure, MeasureKind, SegmentMeasure};
 
-/// Which vectors relevance feedback (Rocchio) works on.
+/// Which feature space relevance feedback (Rocchio) works in.
+///
+/// Rocchio's query is a weighted sum of segment feature vectors, so every product the search
+/// needs, `<query, f(m)>` and `|query|^2`, is a sum of kernel values `K(s, m) = <f(s), f(m)>`
+/// over the segments judged so far; the query is kept as those weights
+/// ([`crate::search::session`]) and f itself is never stored.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FeedbackSpace {
-    /// The eigenvectors, each scaled by the square root of its weight, concatenated.
+    /// Weighted eigen-subspace projectors ([`eigen::EigenTable::projector_kernel`]):
+    /// sign-invariant like Sim, and its cos01 ranks segment pairs as Sim does (`choreo db
+    /// inspect` prints the Spearman correlation).
     Eigen,
-    /// The kinetic features.
+    /// The kinetic features, z-scored over the database.
     Kinetic,
 }
 
@@ -85,9 +91,6 @@ pub struct FeatureTables {
     pub links: Vec<(String, String, f64)>,
     pub eigen: eigen::EigenTable,
     pub kinetic: kinetic::KineticTable,
-    /// Z-scored feedback vectors, `segments x feedback_dim`, row-major.
-    pub feedback: PodVec<f32>,
-    pub feedback_dim: usize,
     /// Percentile (0..1) of each segment's mean intensity among all segments.
     pub intensity_percentile: Vec<f64>,
     /// Link states at each segment's last frame (ends) and first frame (starts).
@@ -107,8 +110,17 @@ impl FeatureTables {
             MeasureKind::Kinetic => Box::new(KineticMeasure::new(&self.kinetic)),
         }
     }
-    pub fn feedback_vector(&self, seg: usize) -> &[f32] {
-        &self.feedback[seg * self.feedback_dim..(seg + 1) * self.feedback_dim]
+    /// The feedback kernel `K(a, b) = <f(a), f(b)>` in the settings' feedback space.
+    pub fn feedback_kernel(&self, a: usize, b: usize) -> f64 {
+        match self.settings.feedback_space {
+            FeedbackSpace::Eigen => self.eigen.projector_kernel(a, b),
+            FeedbackSpace::Kinetic => self.kinetic.row(a).iter().zip(self.kinetic.row(b)).map(|(&x, &y)| x as f64 * y as f64).sum(),
+        }
+    }
+
+    /// cos01 of two segments in the feedback space: `(1 + cos) / 2`, 0.5 when either is zero.
+    pub fn feedback_cos01(&self, a: usize, b: usize) -> f64 {
+        cos01_of(self.feedback_kernel(a, b), self.feedback_kernel(a, a), self.feedback_kernel(b, b))
     }
     /// S_seg(a -> b), from the table or computed on demand when the sparse form lacks it.
     pub fn s_seg(&self, a: usize, b: usize) -> f64 {
@@ -117,6 +129,11 @@ impl FeatureTables {
             None => connectivity::s_seg_pair(&self.ends, a, &self.starts, b, self.settings.move_epsilon_m as f32) as f64,
         }
     }
+}
+
+/// `(1 + x.y / (|x| |y|)) / 2` from the products, clamped to [0, 1]; 0.5 when either norm is 0.
+pub fn cos01_of(xy: f64, xx: f64, yy: f64) -> f64 {
+    if xx <= 1e-30 || yy <= 1e-30 { 0.5 } else { (0.5 * (1.0 + xy / (xx.sqrt() * yy.sqrt()))).clamp(0.0, 1.0) }
 }
 
 /// Percentile ranks in [0, 1]: the average rank of each value (ties share it) over n - 1.
@@ -156,10 +173,6 @@ pub fn compute_tables(db: &MotionDatabase, settings: &FeatureSettings) -> Featur
     let frames = body::BodyFrames::new(db, settings);
     let eigen = eigen::EigenTable::compute(db, &frames, settings.eigen_k);
     let kinetic = kinetic::KineticTable::compute(db, &frames);
-    let (feedback, feedback_dim) = match settings.feedback_space {
-        FeedbackSpace::Eigen => eigen.feedback_vectors(),
-        FeedbackSpace::Kinetic => kinetic.feedback_vectors(),
-    };
     let intensity: Vec<f64> = db.segments.iter().map(|s| s.mean_intensity).collect();
     let (ends, starts) = frames.link_states(db);
     let eps = settings.move_epsilon_m as f32;
@@ -173,8 +186,6 @@ pub fn compute_tables(db: &MotionDatabase, settings: &FeatureSettings) -> Featur
         links: frames.links.iter().map(|l| (l.parent_name.clone(), l.child_name.clone(), l.beta)).collect(),
         eigen,
         kinetic,
-        feedback: PodVec(feedback),
-        feedback_dim,
         intensity_percentile: percentiles(&intensity),
         ends,
         starts,

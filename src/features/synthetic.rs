@@ -49,15 +49,12 @@ pub fn synthetic_tables(t: &FeatureTables, n: usize, seed: u64) -> FeatureTables
     let eigen = super::eigen::EigenTable::from_pairs(pairs, k, dim);
     let kin_raw: Vec<f32> = (0..n).flat_map(|s| t.kinetic.raw[(s % real) * t.kinetic.dim..(s % real + 1) * t.kinetic.dim].to_vec()).collect();
     let kinetic = super::kinetic::KineticTable::from_raw(kin_raw, t.kinetic.dim);
-    let (feedback, feedback_dim) = eigen.feedback_vectors();
     let intensity: Vec<f64> = (0..n).map(|s| t.intensity_percentile[s % real] + noise(0.01) as f64).collect();
     FeatureTables {
         feature_joints: t.feature_joints.clone(),
         links: t.links.clone(),
         eigen,
         kinetic,
-        feedback: feedback.into(),
-        feedback_dim,
         intensity_percentile: super::percentiles(&intensity),
         connectivity: Connectivity::Dense { n: 0, values: Vec::new().into() },
         ends,

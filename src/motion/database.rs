@@ -22,7 +22,7 @@ use super::skeleton::{self, Skeleton, UpAxis};
 use crate::util::pod::PodVec;
 
 /// Bump when the stored layout or any computed quantity changes meaning.
-pub const FORMAT_VERSION: u32 = 4;
+pub const FORMAT_VERSION: u32 = 5;
 
 /// Settings of the motion stage (`[motion]`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -71,6 +71,19 @@ pub struct CheckSettings {
     pub fid_k: Tolerance,
     /// FID of geometric features against the database. Default `{}`.
     pub fid_g: Tolerance,
+    /// hit@r in the users' own utilities (share of sessions that showed something in the
+    /// top 1 % by round r), r = 1, 3, 5 and the last. Defaults: `hit_5 = { max_drop = 0.1 }`,
+    /// the others shown.
+    pub hit_1: Tolerance,
+    pub hit_3: Tolerance,
+    pub hit_5: Tolerance,
+    pub hit_last: Tolerance,
+    /// regret@r in z units of the users' utilities. Defaults: `regret_5 = { max_rise = 0.25 }`,
+    /// the others shown.
+    pub regret_1: Tolerance,
+    pub regret_3: Tolerance,
+    pub regret_5: Tolerance,
+    pub regret_last: Tolerance,
 }
 
 impl Default for CheckSettings {
@@ -88,6 +101,14 @@ impl Default for CheckSettings {
             foot_skating_ratio: Tolerance::default(),
             fid_k: Tolerance::default(),
             fid_g: Tolerance::default(),
+            hit_1: Tolerance::default(),
+            hit_3: Tolerance::default(),
+            hit_5: Tolerance::drop(0.1),
+            hit_last: Tolerance::default(),
+            regret_1: Tolerance::default(),
+            regret_3: Tolerance::default(),
+            regret_5: Tolerance::rise(0.25),
+            regret_last: Tolerance::default(),
         }
     }
 }
@@ -108,6 +129,14 @@ impl CheckSettings {
             ("foot_skating_ratio", "foot_skating_ratio", &self.foot_skating_ratio),
             ("fid_k", "fid_k", &self.fid_k),
             ("fid_g", "fid_g", &self.fid_g),
+            ("hit_1", "hit_1", &self.hit_1),
+            ("hit_3", "hit_3", &self.hit_3),
+            ("hit_5", "hit_5", &self.hit_5),
+            ("hit_last", "hit_last", &self.hit_last),
+            ("regret_1", "regret_1", &self.regret_1),
+            ("regret_3", "regret_3", &self.regret_3),
+            ("regret_5", "regret_5", &self.regret_5),
+            ("regret_last", "regret_last", &self.regret_last),
         ]
     }
 }
@@ -261,6 +290,17 @@ mod tests {
         assert!(text.contains("mean_s_seg") && text.contains("DROP") && text.contains("FAIL"), "{text}");
         // Better is fine.
         assert!(compare(&b, &a, &s).passed());
+    }
+
+    #[test]
+    fn a_fall_in_hit_rate_or_a_rise_in_regret_fails() {
+        let s = CheckSettings::default();
+        let t = |hit: f64, regret: f64| Table::new().col("hit_5", Col::F64(vec![hit; 4])).col("regret_5", Col::F64(vec![regret; 4])).to_frame(false).unwrap();
+        assert!(compare(&t(0.6, 0.5), &t(0.55, 0.6), &s).passed());
+        let r = compare(&t(0.6, 0.5), &t(0.45, 0.5), &s);
+        assert!(!r.passed() && r.rows.iter().any(|x| x.measure == "hit_5" && x.status == Status::Drop));
+        let r = compare(&t(0.6, 0.5), &t(0.6, 0.8), &s);
+        assert!(!r.passed() && r.rows.iter().any(|x| x.measure == "regret_5" && x.status == Status::Drop));
     }
 
     #[test]

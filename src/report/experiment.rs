@@ -93,8 +93,22 @@ pub fn build(dir: &Path, config: &ExperimentConfig) -> Result<ReportSummary> {
     }
     timings.insert("report.merge".to_string(), t0.elapsed().as_secs_f64());
     let t0 = Instant::now();
+    let references: Vec<String> = config.references().iter().map(|b| b.name().to_string()).collect();
+    let (sessions, comparisons) = if merged.runs.height() > 0 {
+        let sessions = super::comparisons::sessions(&merged.runs, &merged.rounds)?;
+        let rows = super::comparisons::compare(&sessions, &references, config.rounds(), config.experiment.bootstrap_draws);
+        if !rows.is_empty() {
+            let t = super::comparisons::table(&rows);
+            summary.tables.extend(t.write(dir, "comparisons")?);
+        }
+        (Some(sessions), rows)
+    } else {
+        (None, Vec::new())
+    };
+    timings.insert("report.comparisons".to_string(), t0.elapsed().as_secs_f64());
+    let t0 = Instant::now();
     if merged.runs.height() > 0 {
-        let (files, errors) = draw_figures(dir, config, &merged)?;
+        let (files, errors) = draw_figures(dir, config, &merged, sessions.as_ref())?;
         summary.figures = files;
         summary.figure_errors = errors;
     }
@@ -111,7 +125,7 @@ pub fn build(dir: &Path, config: &ExperimentConfig) -> Result<ReportSummary> {
     }
     let invocations = Invocation::read_all(dir);
     summary.index = dir.join("index.md");
-    let index = index_md(config, &merged, &summary, &invocations)?;
+    let index = index_md(config, &merged, &summary, &invocations, &super::comparisons::index_md(&comparisons, &references))?;
     crate::util::write_atomic(&summary.index, index.as_bytes()).with_context(|| format!("writing {}", summary.index.display()))?;
     summary.manifest = dir.join("manifest.json");
     let manifest = manifest_json(config, &merged, &summary, &invocations, timings);
@@ -129,18 +143,23 @@ struct Groups {
     rhos: Vec<String>,
 }
 
+/// Baselines that do not depend on rho (random, music fit) are drawn in every rho panel.
+const RHO_FREE: [&str; 2] = ["random", "music_fit"];
+
 fn groups(config: &ExperimentConfig, runs: &DataFrame) -> Result<Groups> {
     let run = column_f64(runs, "run")?;
     let sched = column_str(runs, "schedule")?;
+    let of = column_str(runs, "schedule_of").unwrap_or_else(|_| sched.clone());
     let rho = column_str(runs, "rho")?;
-    let of_run = run.iter().zip(sched.iter().zip(&rho)).map(|(&r, (s, p))| (r as u32, (s.clone(), p.clone()))).collect();
+    let of_run = (0..run.len()).map(|i| (run[i] as u32, (super::comparisons::arm_label(&sched[i], &of[i]), rho[i].clone()))).collect();
     let mut schedules: Vec<String> = Vec::new();
     let mut rhos: Vec<String> = Vec::new();
     for spec in grid::grid(config) {
-        if !schedules.contains(&spec.schedule) {
-            schedules.push(spec.schedule.clone());
+        let label = super::comparisons::arm_label(&spec.schedule, &spec.schedule_of);
+        if !schedules.contains(&label) {
+            schedules.push(label);
         }
-        if !rhos.contains(&spec.rho_label) {
+        if !rhos.contains(&spec.rho_label) && !RHO_FREE.contains(&spec.schedule.as_str()) {
             rhos.push(spec.rho_label.clone());
         }
     }
@@ -190,7 +209,11 @@ fn line_panels(title: &str, y_desc: &str, g: &Groups, data: &BTreeMap<(String, S
             lines: g
                 .schedules
                 .iter()
-                .filter_map(|s| data.get(&(s.clone(), rho.clone())).map(|pts| Line { label: s.clone(), points: pts.clone() }))
+                .filter_map(|s| {
+                    let own = data.get(&(s.clone(), rho.clone()));
+                    let free = || RHO_FREE.iter().find(|b| **b == s.as_str()).and_then(|_| data.iter().find(|((l, _), _)| l == s).map(|(_, v)| v));
+                    own.or_else(free).map(|pts| Line { label: s.clone(), points: pts.clone() })
+                })
                 .collect(),
         })
         .filter(|p| !p.lines.is_empty())
@@ -198,7 +221,41 @@ fn line_panels(title: &str, y_desc: &str, g: &Groups, data: &BTreeMap<(String, S
     LinePanels { title: title.into(), panels }
 }
 
-fn draw_figures(dir: &Path, config: &ExperimentConfig, m: &Merged) -> Result<(Vec<PathBuf>, Vec<String>)> {
+/// Regret against round, one panel per user and rho, a line per arm with its 95 % interval of
+/// the mean over sessions (normal approximation).
+fn regret_figure(config: &ExperimentConfig, s: &super::comparisons::Sessions, g: &Groups) -> Option<LinePanels> {
+    let mut panels = Vec::new();
+    for user in &s.users {
+        for rho in &g.rhos {
+            let mut lines = Vec::new();
+            for arm in &s.arms {
+                if !(arm.rho == *rho || RHO_FREE.contains(&arm.schedule.as_str())) {
+                    continue;
+                }
+                let Some(sessions) = s.by.get(&(arm.clone(), user.clone())) else { continue };
+                let points: Vec<Point> = (1..=config.rounds())
+                    .filter_map(|r| {
+                        let v: Vec<f64> = sessions.values().map(|x| x.value(super::comparisons::Metric::Regret(r))).filter(|x| x.is_finite()).collect();
+                        if v.is_empty() {
+                            return None;
+                        }
+                        let (mean, sd, n) = mean_sd(&v);
+                        Some(Point { x: r as f64, mean, sd: 1.96 * sd / (n as f64).sqrt(), n })
+                    })
+                    .collect();
+                if !points.is_empty() {
+                    lines.push(Line { label: arm.label.clone(), points });
+                }
+            }
+            if !lines.is_empty() {
+                panels.push(LinePanel { title: format!("{user}, rho = {rho}"), x_desc: "rounds shown (r)".into(), y_desc: "regret@r (z units of the user's utility)".into(), lines });
+            }
+        }
+    }
+    (!panels.is_empty()).then(|| LinePanels { title: "Regret by round in each user's own utility (mean over sessions, band: 95 % interval)".into(), panels })
+}
+
+fn draw_figures(dir: &Path, config: &ExperimentConfig, m: &Merged, sessions: Option<&super::comparisons::Sessions>) -> Result<(Vec<PathBuf>, Vec<String>)> {
     let fig_dir = layout::figures_dir(dir);
     std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
     let g = groups(config, &m.runs)?;
@@ -214,11 +271,14 @@ fn draw_figures(dir: &Path, config: &ExperimentConfig, m: &Merged) -> Result<(Ve
             }
         }
     };
-    let n_runs = m.runs.height();
     // Fig. 4: diversity against round.
     let div = per_round(&g, &m.rounds, "diversity")?;
-    let fig = line_panels(&format!("Fig. 4: diversity of the candidates by feedback round (mean +- sd over {n_runs} runs)"), "mean pairwise D of the 6 candidates", &g, &div);
+    let per_line = grid::grid(config).iter().filter(|r| r.arm == crate::search::Arm::Search).count() / grid_arm_count(config).max(1);
+    let fig = line_panels(&format!("Fig. 4: diversity of the candidates by feedback round (mean +- sd over the {per_line} runs of each line)"), "mean pairwise D of the 6 candidates", &g, &div);
     save("fig4_diversity", super::figures::save(&fig, &fig_dir.join("fig4_diversity.png")));
+    if let Some(fig) = sessions.and_then(|s| regret_figure(config, s, &g)) {
+        save("regret", super::figures::save(&fig, &fig_dir.join("regret.png")));
+    }
     let rel = per_round(&g, &m.rounds, "mean_rel")?;
     let fig = line_panels("Music fit of the candidates by feedback round (mean +- sd over runs)", "mean rel(q, m)", &g, &rel);
     save("mean_rel", super::figures::save(&fig, &fig_dir.join("mean_rel.png")));
@@ -264,6 +324,7 @@ fn draw_figures(dir: &Path, config: &ExperimentConfig, m: &Merged) -> Result<(Ve
         samples.push(("junctions into or out of a fixed bar".to_string(), touching));
     }
     let markers = vec![("random sequences over the same bars: mean junction S_seg per run".to_string(), random)];
+    let n_runs = m.runs.height();
     let fig = Histograms { title: format!("Junction S_seg of the synthesized dances ({n_runs} runs) against random sequences"), x_desc: "S_seg".into(), samples, markers, bins: 40 };
     save("junction_s_seg", super::figures::save(&fig, &fig_dir.join("junction_s_seg.png")));
     Ok((files, errors))
@@ -277,7 +338,7 @@ fn fmt_ms(v: &[f64]) -> String {
     if n == 0 { "n/a".into() } else { format!("{m:.3} ± {sd:.3}") }
 }
 
-fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocations: &[Invocation]) -> Result<String> {
+fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocations: &[Invocation], comparisons_md: &str) -> Result<String> {
     let e = &config.experiment;
     let mut md = String::new();
     md.push_str(&format!("# Experiment `{}`\n\n", e.name));
@@ -292,10 +353,7 @@ fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocation
         e.seeds.len(),
         e.parts,
         config.rounds(),
-        match e.fix {
-            crate::experiment::FixRule::LastLiked => "last_liked",
-            crate::experiment::FixRule::None => "none",
-        }
+        e.fix.name()
     ));
     if let Some(inv) = invocations.last() {
         md.push_str(&format!("choreo {} (revision `{}`), database `{}` ({} segments), last run on {} with {} threads.\n\n", inv.crate_version, inv.git_revision, inv.database.name, inv.database.segments, inv.host, inv.threads));
@@ -307,8 +365,17 @@ fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocation
         let run = column_f64(&m.runs, "run")?;
         let col = |name: &str| column_f64(&m.runs, name).unwrap_or_else(|_| vec![f64::NAN; run.len()]);
         let (div, rtt, found, sseg, rnd, b1, b2) = (col("final_diversity"), col("mean_rounds_to_target"), col("target_found_fraction"), col("mean_s_seg"), col("random_mean_s_seg"), col("bas_music_to_motion"), col("bas_motion_to_music"));
+        let mut cells: Vec<(String, String)> = Vec::new();
         for sch in &g.schedules {
-            for rho in &g.rhos {
+            for rho in g.rhos.iter().chain(["na".to_string(), "1".to_string()].iter()) {
+                let key = (sch.clone(), rho.clone());
+                if !cells.contains(&key) && g.of_run.values().any(|v| *v == key) {
+                    cells.push(key);
+                }
+            }
+        }
+        for (sch, rho) in &cells {
+            {
                 let idx: Vec<usize> = (0..run.len()).filter(|&i| g.of_run.get(&(run[i] as u32)) == Some(&(sch.clone(), rho.clone()))).collect();
                 if idx.is_empty() {
                     continue;
@@ -337,6 +404,7 @@ fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocation
     } else {
         md.push_str("No run has finished yet.\n\n");
     }
+    md.push_str(comparisons_md);
     if let Ok(measures) = std::fs::read_to_string(s.index.with_file_name("measures.md")) {
         md.push_str("## The field's measures: the database, synthesized and random dances\n\n");
         md.push_str(&measures);
@@ -384,11 +452,19 @@ fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocation
         md.push('\n');
     }
     md.push_str("## Tables\n\n");
-    for t in ["runs", "rounds", "junctions"] {
+    for t in ["runs", "rounds", "junctions", "comparisons"] {
         md.push_str(&format!("- `{t}`: [Parquet]({t}.parquet), [CSV]({t}.csv)\n"));
     }
     md.push_str("\nThe resolved configuration is [config.toml](config.toml); versions, seeds, inputs and timings are in [manifest.json](manifest.json).\n");
     Ok(md)
+}
+
+/// Distinct (schedule, rho) of the paper's search in the grid.
+fn grid_arm_count(config: &ExperimentConfig) -> usize {
+    let mut v: Vec<(String, String)> = grid::grid(config).into_iter().filter(|r| r.arm == crate::search::Arm::Search).map(|r| (r.schedule, r.rho_label)).collect();
+    v.sort();
+    v.dedup();
+    v.len()
 }
 
 fn grid_rho_count(config: &ExperimentConfig) -> usize {

@@ -2,6 +2,7 @@
 //! the experiment index, and regression checks.
 
 pub mod check;
+pub mod comparisons;
 pub mod experiment;
 pub mod figures;
 pub mod measures;

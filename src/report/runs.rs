@@ -34,10 +34,18 @@ pub struct RoundRow {
     pub rejected: Vec<u32>,
     pub best_target_d: Option<f64>,
     pub target_found: Option<bool>,
+    pub hit: Option<bool>,
+    pub regret: Option<f64>,
+    pub phi_div_p10: f64,
+    pub phi_div_p90: f64,
+    pub phi_sim_p10: f64,
+    pub phi_sim_p90: f64,
 }
 
 /// The `rounds` table: run, part, round, tau, rho, diversity, mean_rel, candidates, liked,
-/// rejected, best_target_d, target_found.
+/// rejected, best_target_d, target_found, hit, regret (in the user's own utility, by this
+/// round), and the p10/p90 over the pool of Phi's two terms (`phi_div_*`: D~, `phi_sim_*`:
+/// max Sim over L as it entered Phi).
 pub fn rounds_table(rows: &[RoundRow]) -> Table {
     Table::new()
         .col("run", Col::U32(rows.iter().map(|r| r.run).collect()))
@@ -52,6 +60,12 @@ pub fn rounds_table(rows: &[RoundRow]) -> Table {
         .col("rejected", Col::ListU32(rows.iter().map(|r| r.rejected.clone()).collect()))
         .col("best_target_d", Col::OptF64(rows.iter().map(|r| r.best_target_d).collect()))
         .col("target_found", Col::OptBool(rows.iter().map(|r| r.target_found).collect()))
+        .col("hit", Col::OptBool(rows.iter().map(|r| r.hit).collect()))
+        .col("regret", Col::OptF64(rows.iter().map(|r| r.regret).collect()))
+        .col("phi_div_p10", Col::F64(rows.iter().map(|r| r.phi_div_p10).collect()))
+        .col("phi_div_p90", Col::F64(rows.iter().map(|r| r.phi_div_p90).collect()))
+        .col("phi_sim_p10", Col::F64(rows.iter().map(|r| r.phi_sim_p10).collect()))
+        .col("phi_sim_p90", Col::F64(rows.iter().map(|r| r.phi_sim_p90).collect()))
 }
 
 /// One bar of one run's synthesized dance (a row of the `junctions` table): the segment it got
@@ -88,7 +102,16 @@ pub fn junctions_table(rows: &[JunctionRow]) -> Table {
 pub struct RunRow {
     pub run: u32,
     pub run_id: String,
+    /// The schedule's name, or the baseline's (`random`, `music_fit`, `no_feedback`).
     pub schedule: String,
+    /// The schedule whose tau and rho the run used (a `no_feedback` run's mirror; empty for
+    /// `random` and `music_fit`).
+    pub schedule_of: String,
+    pub normalize_sim: bool,
+    /// Mean over parts of hit by round 1, 3, 5 and the last (users with a utility).
+    pub hit: Vec<Option<f64>>,
+    /// Mean over parts of regret by round 1, 3, 5 and the last.
+    pub regret: Vec<Option<f64>>,
     /// The tau schedule's label.
     pub tau: String,
     /// The rho value (or the schedule's own rho label).
@@ -148,6 +171,16 @@ pub fn runs_table(rows: &[RunRow]) -> Table {
         .col("run", Col::U32(rows.iter().map(|r| r.run).collect()))
         .col("run_id", s(|r| &r.run_id))
         .col("schedule", s(|r| &r.schedule))
+        .col("schedule_of", s(|r| &r.schedule_of))
+        .col("normalize_sim", Col::Bool(rows.iter().map(|r| r.normalize_sim).collect()))
+        .col("hit_1", o(|r| r.hit.first().copied().flatten()))
+        .col("hit_3", o(|r| r.hit.get(1).copied().flatten()))
+        .col("hit_5", o(|r| r.hit.get(2).copied().flatten()))
+        .col("hit_last", o(|r| r.hit.get(3).copied().flatten()))
+        .col("regret_1", o(|r| r.regret.first().copied().flatten()))
+        .col("regret_3", o(|r| r.regret.get(1).copied().flatten()))
+        .col("regret_5", o(|r| r.regret.get(2).copied().flatten()))
+        .col("regret_last", o(|r| r.regret.get(3).copied().flatten()))
         .col("tau", s(|r| &r.tau))
         .col("rho", s(|r| &r.rho))
         .col("user", s(|r| &r.user))

@@ -8,8 +8,8 @@ use plotters::prelude::*;
 
 use super::figures::{BoxErr, Figure};
 
-/// Colours of the series (Tableau 10), by position.
-pub const COLOURS: [RGBColor; 10] = [
+/// Colours of the series (Tableau 10, then darker and lighter tones), by position.
+pub const COLOURS: [RGBColor; 16] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -20,6 +20,12 @@ pub const COLOURS: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(0, 0, 0),
+    RGBColor(174, 199, 232),
+    RGBColor(255, 187, 120),
+    RGBColor(152, 223, 138),
+    RGBColor(197, 176, 213),
+    RGBColor(196, 156, 148),
 ];
 
 /// One point of a line: x, mean, sd, sample count.

@@ -2,13 +2,15 @@
 
 pub mod schedule;
 pub mod session;
+pub mod taste;
 pub mod users;
 
 use serde::{Deserialize, Serialize};
 
 pub use schedule::Schedule;
-pub use session::{Round, Session};
-pub use users::{Decider, Policy, UserSpec};
+pub use session::{Arm, PhiSpread, Round, Session};
+pub use taste::TasteTable;
+pub use users::{Decider, Policy, TargetSpace, TargetSpec, UserSpec};
 
 use crate::motion::MotionDatabase;
 
@@ -50,8 +52,13 @@ pub struct SearchSettings {
     /// Once feedback exists, `rel' = lambda rel + (1 - lambda) cos01(query, f(m))`. Default 0.5.
     pub feedback_lambda: f64,
     pub rocchio: RocchioSettings,
-    /// A shown segment within this D of the target counts as finding it. Default 0.15.
+    /// A shown segment within this D of the target counts as finding it (target seekers in
+    /// the system's space). Default 0.15.
     pub target_radius_d: f64,
+    /// Stretch max Sim over L onto [0, 1] over the pool (by its minimum and maximum), as D~
+    /// is, so that tau weighs two terms on one scale. Default true (see
+    /// [`session`] for the measurement behind it).
+    pub normalize_sim: bool,
 }
 
 impl Default for SearchSettings {
@@ -65,6 +72,7 @@ impl Default for SearchSettings {
             feedback_lambda: 0.5,
             rocchio: RocchioSettings::default(),
             target_radius_d: 0.15,
+            normalize_sim: true,
         }
     }
 }
@@ -83,42 +91,95 @@ impl SearchSettings {
     }
 }
 
-/// Runs a whole session: `settings.rounds` rounds of propose, decide, record.
-///
-/// `music_percentile` is the part's RMS percentile among the song's bars. `allowed`, if given,
-/// restricts which segments may be shown. The same inputs and seed give the same rounds.
-pub fn run_session(db: &MotionDatabase, settings: &SearchSettings, music_percentile: f64, policy: &Policy, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, String> {
+/// What one session needs besides the database.
+pub struct SessionInputs<'a> {
+    pub settings: &'a SearchSettings,
+    /// The part's RMS percentile among the song's bars.
+    pub music_percentile: f64,
+    pub user: &'a UserSpec,
+    pub seed: u64,
+    /// Segments that may be shown (None: all).
+    pub allowed: Option<&'a [bool]>,
+    pub arm: Arm,
+    /// Segment properties, for users that need them ([`UserSpec::needs_taste_table`]);
+    /// computed here when missing and needed.
+    pub taste: Option<&'a TasteTable>,
+}
+
+/// Runs a whole session of the paper's search: `settings.rounds` rounds of propose, decide,
+/// record. The same inputs and seed give the same rounds.
+pub fn run_session(db: &MotionDatabase, settings: &SearchSettings, music_percentile: f64, user: &UserSpec, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, String> {
+    Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None })?.rounds)
+}
+
+/// What a session showed and what the user made of it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SessionResult {
+    pub rounds: Vec<Round>,
+    /// The liked segment with the highest utility in the user's final taste (the first liked
+    /// on ties); None for users without a utility or with no like.
+    pub best_liked: Option<usize>,
+}
+
+/// Runs a whole session under any arm, scoring every round in the user's own utility.
+pub fn run_arm(db: &MotionDatabase, inputs: &SessionInputs) -> Result<SessionResult, String> {
+    let settings = inputs.settings;
     let tables = db.features();
     let all = vec![true; db.segments.len()];
-    let allowed = allowed.unwrap_or(&all);
-    let mut session = Session::new(tables, settings, music_percentile);
+    let allowed = inputs.allowed.unwrap_or(&all);
+    let computed;
+    let taste = match inputs.taste {
+        Some(t) => Some(t),
+        None if inputs.user.needs_taste_table() => {
+            let map = db.joint_map.clone().unwrap_or_default();
+            computed = TasteTable::compute(db, &map)?;
+            Some(&computed)
+        }
+        None => None,
+    };
+    let mut session = Session::new(tables, settings, inputs.music_percentile).with_arm(inputs.arm, inputs.seed);
     session.restrict(allowed);
-    let mut decider = Decider::new(policy, db, seed, allowed)?;
+    let mut decider = Decider::new(inputs.user, db, taste, inputs.seed, allowed)?;
     let mut rounds = Vec::with_capacity(settings.rounds);
-    let mut best_target_d: Option<f64> = None;
+    let mut shown: Vec<usize> = Vec::new();
     let mut found = false;
+    let mut last_taste: Option<usize> = None;
     for r in 0..settings.rounds {
-        let candidates = session.propose();
+        let (candidates, phi) = session.propose_with_spread();
         if candidates.is_empty() {
             break;
         }
-        let (liked, rejected) = decider.decide(r, &candidates, db);
+        let (liked, rejected) = decider.decide(r, &candidates);
         let diversity = session.diversity(&candidates);
         let mean_rel = candidates.iter().map(|&c| session.rel()[c]).sum::<f64>() / candidates.len() as f64;
-        let (best, target_found) = match &decider.target {
+        shown.extend(candidates.iter().copied());
+        // Scored in the user's own taste in force this round, over everything shown so far.
+        let taste_now = decider.taste_at(r);
+        let best_shown = taste_now.map(|t| shown.iter().map(|&c| t.z[c]).fold(f64::NEG_INFINITY, f64::max));
+        let hit = taste_now.zip(best_shown).map(|(t, b)| b >= t.top_threshold);
+        let regret = taste_now.zip(best_shown).map(|(t, b)| (t.best - b).max(0.0));
+        let (best, target_found) = match decider.target_at(r) {
             Some(t) => {
-                let d = candidates.iter().map(|&c| t.distance(tables, c)).fold(f64::INFINITY, f64::min);
-                let hit = candidates.iter().any(|c| t.segments.contains(c)) || d <= settings.target_radius_d;
-                found |= hit;
-                best_target_d = Some(best_target_d.map_or(d, |b: f64| b.min(d)));
-                (best_target_d, Some(found))
+                // A new target (a change of taste) starts its own record.
+                let key = taste_now.map(|x| x.from_round);
+                if last_taste != key {
+                    last_taste = key;
+                    found = false;
+                }
+                let d = shown.iter().map(|&c| t.distance(tables, taste, c)).fold(f64::INFINITY, f64::min);
+                let now = match t.space {
+                    TargetSpace::System => shown.iter().any(|c| t.segments.contains(c)) || d <= settings.target_radius_d,
+                    _ => hit == Some(true),
+                };
+                found |= now;
+                (Some(d), Some(found))
             }
             None => (None, None),
         };
         rounds.push(Round {
             round: r,
             tau: settings.tau.at(r),
-            rho: settings.rho.at(r),
+            rho: session.rho(),
             candidates: candidates.clone(),
             liked: liked.clone(),
             rejected: rejected.clone(),
@@ -126,8 +187,20 @@ pub fn run_session(db: &MotionDatabase, settings: &SearchSettings, music_percent
             mean_rel,
             best_target_d: best,
             target_found,
+            hit,
+            regret,
+            phi,
         });
         session.record(&candidates, &liked, &rejected);
     }
-    Ok(rounds)
+    let best_liked = decider.taste_at(rounds.len().saturating_sub(1)).and_then(|t| {
+        let mut best: Option<(usize, f64)> = None;
+        for l in rounds.iter().flat_map(|r| r.liked.iter().copied()) {
+            if best.is_none_or(|(_, b)| t.z[l] > b) {
+                best = Some((l, t.z[l]));
+            }
+        }
+        best.map(|(l, _)| l)
+    });
+    Ok(SessionResult { rounds, best_liked })
 }

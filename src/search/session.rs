@@ -4,19 +4,86 @@
 //! How a round works:
 //! 1. The pool R is every segment not shown earlier in the session (exclusion configurable).
 //! 2. rel'(m) = rel(q, m) before any feedback; afterwards
-//!    `lambda rel(q, m) + (1 - lambda) cos01(query, f(m))`, the query moved by Rocchio.
+//!    `lambda rel(q, m) + (1 - lambda) cos01(query, f(m))`, the query moved by Rocchio. The
+//!    query is a weighted sum of judged segments' feature vectors, kept as those weights:
+//!    `<query, f(m)> = sum_s alpha_s K(s, m)` with the feedback kernel K
+//!    ([`FeatureTables::feedback_kernel`]), so the feature vectors are never materialised.
 //! 3. Greedy: `m_{n+1} = argmax rho rel'(m) + (1 - rho) Phi(m, S_n, L)`,
-//!    `Phi = tau min_{S_n} D~ + (1 - tau) max_L Sim`. D~ is the min-D of each pool member to
+//!    `Phi = tau min_{S_n} D~ + (1 - tau) S~`. D~ is the min-D of each pool member to
 //!    the picks so far, divided by its largest value over the pool (so the most distant member
-//!    gets 1); the min over an empty S_n and the max over an empty L are 0. Ties go to the
-//!    lower segment id.
+//!    gets 1; its smallest is near 0 already, as some pool member lies near a pick); the min
+//!    over an empty S_n and the max over an empty L are 0. S~ is max Sim over L, raw, or with
+//!    `normalize_sim` stretched by its pool minimum and maximum onto [0, 1] (max Sim of dance
+//!    segments lies in a narrow band far from 0, so dividing by the maximum alone would leave
+//!    it there). Ties go to the lower segment id.
 //! 4. The user (a [`super::users::Decider`]) likes and rejects; L grows; the query moves.
+//!
+//! Each round also reports the spread over the pool (p10 and p90) of both terms of Phi as
+//! they entered the choice ([`PhiSpread`]), so that one can see whether tau weighs two terms
+//! on one scale.
+//!
+//! Why `normalize_sim` defaults to on (measured by `experiments/preference.toml` on the full
+//! salsa set, 432 segments, rounds 1-9): D~ spans p10-p90 = 0.70-0.94 of the pool, raw max Sim
+//! 0.23-0.55 and normalised max Sim 0.17-0.69, so normalising gives the preference term the
+//! wider spread that its weight (1 - tau) promises. Paired over the same sessions (3 tau
+//! schedules x 3 rho x 3 users x 120 sessions), normalised minus raw: hit@5 +0.022 [+0.012,
+//! +0.034] and regret@5 -0.103 [-0.155, -0.055] z (95 % bootstrap intervals); no cell is
+//! clearly worse. A small gain, but one whose interval excludes 0.
+//!
+//! Baselines ([`Arm`]) use the same loop: `Random` shows uniformly random unseen segments,
+//! `MusicFit` ranks by rel alone (rho = 1, feedback ignored), `NoFeedback` runs the schedule
+//! with every like and rejection ignored.
 
+use std::collections::BTreeMap;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::SearchSettings;
 use crate::features::FeatureTables;
+
+/// Which candidate rule a session follows: the paper's search, or a baseline.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Arm {
+    /// Eq. 1 and 3 with relevance feedback.
+    #[default]
+    Search,
+    /// Eq. 1 and 3 with every like and rejection ignored (L empty, no query).
+    NoFeedback,
+    /// n uniformly random segments not shown before.
+    Random,
+    /// The n best by music fit rel alone (rho = 1, no diversity, no feedback).
+    MusicFit,
+}
+
+impl Arm {
+    /// Its name in configs and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Arm::Search => "search",
+            Arm::NoFeedback => "no_feedback",
+            Arm::Random => "random",
+            Arm::MusicFit => "music_fit",
+        }
+    }
+    fn uses_feedback(self) -> bool {
+        self == Arm::Search
+    }
+}
+
+/// The spread over the pool of Phi's two terms in one round, as they entered the choice:
+/// D~ averaged over the greedy steps after the first, S~ (max Sim over L, normalised when
+/// `normalize_sim`). 0 where a term is absent (no pick yet, nothing liked).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhiSpread {
+    pub div_p10: f64,
+    pub div_p90: f64,
+    pub sim_p10: f64,
+    pub sim_p90: f64,
+}
 
 /// One round as shown and judged.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -36,6 +103,14 @@ pub struct Round {
     pub best_target_d: Option<f64>,
     /// Whether the target (or a segment within the radius) has been shown by this round.
     pub target_found: Option<bool>,
+    /// Whether something in the top 1 % of the database by the user's own utility has been
+    /// shown by this round (users with a utility).
+    pub hit: Option<bool>,
+    /// The best utility in the database minus the best shown by this round, in the
+    /// utility's z units (users with a utility).
+    pub regret: Option<f64>,
+    /// Phi's two terms over the pool.
+    pub phi: PhiSpread,
 }
 
 /// The search state for one music part.
@@ -49,9 +124,29 @@ pub struct Session<'a> {
     shown: Vec<bool>,
     liked: Vec<usize>,
     rejected: Vec<usize>,
-    /// The Rocchio query (f32, like the feedback vectors it is compared with).
-    query: Option<Vec<f32>>,
+    /// The Rocchio query as weights over judged segments (`q = sum alpha_s f(s)`).
+    query: BTreeMap<usize, f64>,
+    /// K(s, .) over all segments, for every segment the query has touched.
+    kernel_rows: BTreeMap<usize, Vec<f64>>,
+    /// K(m, m) for every segment (filled once the query exists).
+    self_kernel: Vec<f64>,
     round: usize,
+    arm: Arm,
+    /// Draws the random baseline's candidates.
+    rng: ChaCha8Rng,
+}
+
+/// p10 and p90 of values (0, 0 when empty), by selection.
+fn p10_p90(v: &mut [f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    let n = v.len();
+    let at = |v: &mut [f64], q: f64| {
+        let k = ((n - 1) as f64 * q).round() as usize;
+        *v.select_nth_unstable_by(k, f64::total_cmp).1
+    };
+    (at(v, 0.1), at(v, 0.9))
 }
 
 /// cos01(a, b) = (1 + cos(a, b)) / 2, in [0, 1]; 0.5 when either vector is zero.
@@ -68,7 +163,37 @@ impl<'a> Session<'a> {
     pub fn new(tables: &'a FeatureTables, settings: &'a SearchSettings, music_percentile: f64) -> Session<'a> {
         let rel = tables.intensity_percentile.iter().map(|&p| crate::features::rel(music_percentile, p)).collect::<Vec<_>>();
         let n = rel.len();
-        Session { tables, settings, rel, allowed: vec![true; n], shown: vec![false; n], liked: Vec::new(), rejected: Vec::new(), query: None, round: 0 }
+        Session {
+            tables,
+            settings,
+            rel,
+            allowed: vec![true; n],
+            shown: vec![false; n],
+            liked: Vec::new(),
+            rejected: Vec::new(),
+            query: BTreeMap::new(),
+            kernel_rows: BTreeMap::new(),
+            self_kernel: Vec::new(),
+            round: 0,
+            arm: Arm::Search,
+            rng: ChaCha8Rng::seed_from_u64(0),
+        }
+    }
+
+    /// Follows a baseline's rule instead; `seed` drives the random baseline.
+    pub fn with_arm(mut self, arm: Arm, seed: u64) -> Session<'a> {
+        self.arm = arm;
+        self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7261_6E64_6F6D_0001);
+        self
+    }
+
+    pub fn arm(&self) -> Arm {
+        self.arm
+    }
+
+    /// rho in force this round (1 for the music-fit baseline).
+    pub fn rho(&self) -> f64 {
+        if self.arm == Arm::MusicFit { 1.0 } else { self.settings.rho.at(self.round) }
     }
 
     /// Restricts the segments that may be shown (for example to one skeleton).
@@ -89,67 +214,113 @@ impl<'a> Session<'a> {
     /// rel'(m): music fit blended with the feedback query once there is one (`qq` is the
     /// query's squared norm).
     fn rel_prime(&self, m: usize, qq: f64) -> f64 {
-        match &self.query {
-            Some(q) if !self.settings.rocchio.disabled => {
-                let lambda = self.settings.feedback_lambda;
-                let f = self.tables.feedback_vector(m);
-                let dot = crate::util::dot_f32(q, f) as f64;
-                let ff = crate::util::dot_f32(f, f) as f64;
-                let c = if qq <= 1e-30 || ff <= 1e-30 { 0.5 } else { (0.5 * (1.0 + dot / (qq.sqrt() * ff.sqrt()))).clamp(0.0, 1.0) };
-                lambda * self.rel[m] + (1.0 - lambda) * c
-            }
-            _ => self.rel[m],
+        if self.query.is_empty() || self.settings.rocchio.disabled || !self.arm.uses_feedback() {
+            return self.rel[m];
         }
+        let lambda = self.settings.feedback_lambda;
+        let qf: f64 = self.query.iter().map(|(s, a)| a * self.kernel_rows[s][m]).sum();
+        lambda * self.rel[m] + (1.0 - lambda) * crate::features::cos01_of(qf, qq, self.self_kernel[m])
+    }
+
+    /// rel'(m) as the next round would use it (the music fit blended with the query).
+    pub fn rel_feedback(&self, m: usize) -> f64 {
+        let qq = if self.query.is_empty() { 0.0 } else { self.query_norm2() };
+        self.rel_prime(m, qq)
+    }
+
+    /// The Rocchio query as weights over the segments judged so far.
+    pub fn query(&self) -> &BTreeMap<usize, f64> {
+        &self.query
+    }
+
+    /// The query's squared norm, `sum_{s,t} alpha_s alpha_t K(s, t)`.
+    fn query_norm2(&self) -> f64 {
+        self.query.iter().map(|(s, a)| self.query.iter().map(|(t, b)| a * b * self.kernel_rows[s][*t]).sum::<f64>()).sum()
     }
 
     /// Chooses the next round's candidates (does not record them as shown).
-    pub fn propose(&self) -> Vec<usize> {
+    pub fn propose(&mut self) -> Vec<usize> {
+        self.propose_with_spread().0
+    }
+
+    /// The next round's candidates, and the spread of Phi's terms over the pool.
+    pub fn propose_with_spread(&mut self) -> (Vec<usize>, PhiSpread) {
         let n = self.settings.candidates;
         let tau = self.settings.tau.at(self.round);
-        let rho = self.settings.rho.at(self.round);
-        let measure = self.tables.measure();
-        let measure = measure.as_ref();
+        let rho = self.rho();
         let pool: Vec<usize> = (0..self.rel.len()).filter(|&m| self.allowed[m] && !(self.settings.exclude_shown && self.shown[m])).collect();
         if pool.is_empty() {
-            return Vec::new();
+            return (Vec::new(), PhiSpread::default());
         }
+        if self.arm == Arm::Random {
+            let mut left = pool;
+            let mut picks = Vec::with_capacity(n);
+            while picks.len() < n && !left.is_empty() {
+                let j = self.rng.random_range(0..left.len());
+                picks.push(left.swap_remove(j));
+            }
+            return (picks, PhiSpread::default());
+        }
+        let measure = self.tables.measure();
+        let measure = measure.as_ref();
+        let mut spread = PhiSpread::default();
         // Per pool member: rel', the best Sim to a liked segment, and the running min D to picks.
-        let qq = self.query.as_ref().map(|q| crate::util::dot_f32(q, q) as f64).unwrap_or(0.0);
+        let qq = if self.query.is_empty() { 0.0 } else { self.query_norm2() };
         let rel_p: Vec<f64> = pool.par_iter().map(|&m| self.rel_prime(m, qq)).collect();
-        let like_sim: Vec<f64> = if self.liked.is_empty() || tau >= 1.0 {
+        let liked: &[usize] = if self.arm.uses_feedback() { &self.liked } else { &[] };
+        let mut like_sim: Vec<f64> = if liked.is_empty() || tau >= 1.0 {
             vec![0.0; pool.len()]
         } else {
-            pool.par_iter().map(|&m| self.liked.iter().map(|&l| measure.sim(m, l)).fold(0.0, f64::max)).collect()
+            pool.par_iter().map(|&m| liked.iter().map(|&l| measure.sim(m, l)).fold(0.0, f64::max)).collect()
         };
+        if !liked.is_empty() && tau < 1.0 {
+            if self.settings.normalize_sim {
+                let (lo, hi) = like_sim.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+                let span = hi - lo;
+                for v in like_sim.iter_mut() {
+                    *v = if span > 1e-12 { (*v - lo) / span } else { 0.0 };
+                }
+            }
+            (spread.sim_p10, spread.sim_p90) = p10_p90(&mut like_sim.clone());
+        }
         let mut min_d = vec![f64::INFINITY; pool.len()];
         let mut taken = vec![false; pool.len()];
         let mut picks = Vec::with_capacity(n);
+        let (mut div_p10, mut div_p90, mut div_steps) = (0.0, 0.0, 0usize);
+        // D~ matters only when Phi does and tau gives it weight.
+        let track_d = rho < 1.0 && tau > 0.0;
         for step in 0..n.min(pool.len()) {
             // D~: min-D to the picks, scaled by its largest value over the pool.
-            let d_scale = if step == 0 {
+            let d_scale = if step == 0 || !track_d {
                 1.0
             } else {
                 min_d.iter().zip(&taken).filter(|(_, t)| !**t).map(|(d, _)| *d).fold(0.0, f64::max).max(1e-12)
             };
+            if step > 0 && track_d {
+                let mut d: Vec<f64> = min_d.iter().zip(&taken).filter(|(_, t)| !**t).map(|(d, _)| *d / d_scale).collect();
+                let (a, b) = p10_p90(&mut d);
+                div_p10 += a;
+                div_p90 += b;
+                div_steps += 1;
+            }
             let mut best: Option<(usize, f64)> = None;
-            for (i, &m) in pool.iter().enumerate() {
+            for i in 0..pool.len() {
                 if taken[i] {
                     continue;
                 }
-                let diversity = if step == 0 { 0.0 } else { min_d[i] / d_scale };
+                let diversity = if step == 0 || !track_d { 0.0 } else { min_d[i] / d_scale };
                 let phi = tau * diversity + (1.0 - tau) * like_sim[i];
                 let score = rho * rel_p[i] + (1.0 - rho) * phi;
                 // Strictly greater: pool is in ascending id order, so ties go to the lower id.
                 if best.is_none_or(|(_, b)| score > b) {
                     best = Some((i, score));
                 }
-                let _ = m;
             }
             let Some((bi, _)) = best else { break };
             taken[bi] = true;
             let pick = pool[bi];
             picks.push(pick);
-            if step + 1 < n {
+            if step + 1 < n && track_d {
                 let updates: Vec<(usize, f64)> = pool
                     .par_iter()
                     .enumerate()
@@ -163,43 +334,58 @@ impl<'a> Session<'a> {
                 }
             }
         }
-        picks
+        if div_steps > 0 {
+            spread.div_p10 = div_p10 / div_steps as f64;
+            spread.div_p90 = div_p90 / div_steps as f64;
+        }
+        (picks, spread)
     }
 
-    /// Records a shown round and the user's judgement; moves the query (Rocchio).
+    /// Records a shown round and the user's judgement; moves the query (Rocchio). Baselines
+    /// record only what was shown.
     pub fn record(&mut self, candidates: &[usize], liked: &[usize], rejected: &[usize]) {
         for &c in candidates {
             self.shown[c] = true;
+        }
+        self.round += 1;
+        if !self.arm.uses_feedback() {
+            return;
         }
         for &l in liked {
             if !self.liked.contains(&l) {
                 self.liked.push(l);
             }
         }
-        self.rejected.extend(rejected.iter().copied().filter(|r| !liked.contains(r)));
-        if !self.settings.rocchio.disabled && (!liked.is_empty() || !rejected.is_empty()) {
-            let dim = self.tables.feedback_dim;
-            let r = &self.settings.rocchio;
-            let mut q: Vec<f64> = self.query.take().map(|q| q.iter().map(|&v| v as f64).collect()).unwrap_or_else(|| vec![0.0; dim]);
-            for v in q.iter_mut() {
-                *v *= r.a;
-            }
-            let mut add = |set: &[usize], w: f64| {
-                if set.is_empty() {
-                    return;
-                }
-                let w = w / set.len() as f64;
-                for &s in set {
-                    for (qv, &f) in q.iter_mut().zip(self.tables.feedback_vector(s)) {
-                        *qv += w * f as f64;
-                    }
-                }
-            };
-            add(liked, r.b);
-            add(rejected, -r.c);
-            self.query = Some(q.iter().map(|&v| v as f32).collect());
+        let rejected: Vec<usize> = rejected.iter().copied().filter(|r| !liked.contains(r)).collect();
+        self.rejected.extend(rejected.iter().copied());
+        if self.settings.rocchio.disabled || (liked.is_empty() && rejected.is_empty()) {
+            return;
         }
-        self.round += 1;
+        let r = &self.settings.rocchio;
+        for a in self.query.values_mut() {
+            *a *= r.a;
+        }
+        let mut add = |set: &[usize], w: f64| {
+            if set.is_empty() {
+                return;
+            }
+            let w = w / set.len() as f64;
+            for &s in set {
+                *self.query.entry(s).or_insert(0.0) += w;
+            }
+        };
+        add(liked, r.b);
+        add(&rejected, -r.c);
+        let tables = self.tables;
+        let n = self.rel.len();
+        if self.self_kernel.is_empty() {
+            self.self_kernel = (0..n).into_par_iter().map(|m| tables.feedback_kernel(m, m)).collect();
+        }
+        let missing: Vec<usize> = self.query.keys().copied().filter(|s| !self.kernel_rows.contains_key(s)).collect();
+        for s in missing {
+            let row: Vec<f64> = (0..n).into_par_iter().map(|m| tables.feedback_kernel(s, m)).collect();
+            self.kernel_rows.insert(s, row);
+        }
     }
 
     /// Mean pairwise D over a set of candidates (0 for fewer than two).

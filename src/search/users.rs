@@ -1,35 +1,62 @@
 //! Simulated choreographers, written in the config, not in code.
 //!
+//! A user with a taste has a *utility* over every segment, z-scored over the segments it may
+//! be shown, and judges each round by it: it likes its `likes` best candidates (softmax over
+//! utility / `temperature` when that is above 0) and rejects the rest. Its success is scored in
+//! that same utility ([`Scorer`]): `hit` (something in the top 1 % of the database by the
+//! utility has been shown) and `regret` (the best utility in the database minus the best shown,
+//! in z units), never in the system's own D alone.
+//!
 //! ```toml
 //! [[users]]
 //! name = "seeker"
-//! kind = "target"                   # likes the candidates nearest its hidden target
+//! kind = "target"                   # wants what is nearest a hidden target
 //! target = { kind = "random" }      # or { kind = "segment", id = 12 } or { kind = "label", key = "role", value = "follow" }
-//! likes = 1                         # how many it likes per round
-//! temperature = 0.0                 # softmax noise over -D / temperature (0 = always the nearest)
-//! reject_rest = true
+//! space = "kinetic"                 # judges by distance in: "system" (D, the default), "kinetic", "geometric"
+//! likes = 1
+//!
+//! [[users]]
+//! name = "arms"
+//! kind = "style"                    # a weighted sum of z-scored segment properties
+//! weights = { arm_energy = 1.0, turn_rate = -0.5 }
+//! temperature = 0.5                 # every user: softmax noise over its z-utility (0 = its best)
+//! random_clicks = 0.1               # every user: a share of its likes given to a random candidate
+//! change_taste_after = 5            # every user with a taste: a second taste from round 5 on
+//! second_weights = { travel = 1.0 }
+//!
+//! [[users]]
+//! name = "nobody"
+//! kind = "noise"                    # a random utility per segment (fixed per seed): no taste
 //!
 //! [[users]]
 //! name = "energetic"
-//! kind = "intensity"
-//! likes = 2
+//! kind = "intensity"                # likes the most energetic (mean W(f))
 //!
 //! [[users]]
 //! name = "coin"
-//! kind = "random"
+//! kind = "random"                   # likes each candidate with a probability; no utility
 //! like_probability = 0.3
-//! seed = 7
 //!
 //! [[users]]
 //! name = "by-hand"
 //! kind = "scripted"                 # positions within each round's candidates (0-based)
 //! rounds = [{ like = [0], reject = [1, 2] }, { like = [3, 4] }]
 //! ```
+//!
+//! Style properties are those of [`super::taste::PROPERTIES`]. A target seeker's utility is
+//! minus its distance to the target in its space: D for `system`, Euclidean distance of the
+//! z-scored kinetic features (Onuma et al.) for `kinetic`, of the z-scored geometric features
+//! (Mueller et al.) for `geometric`. `random_clicks = p`: each like is, with probability p,
+//! given to a uniformly random candidate instead of the user's choice (its rejections, the
+//! rest, inherit the noise).
+
+use std::collections::BTreeMap;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::taste::{TasteTable, PROPERTIES};
 use crate::features::FeatureTables;
 use crate::motion::MotionDatabase;
 
@@ -45,6 +72,19 @@ pub enum TargetSpec {
     Label { key: String, value: String },
 }
 
+/// The space a target seeker judges in.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetSpace {
+    /// The system's own D (the search's measure).
+    #[default]
+    System,
+    /// Euclidean distance of z-scored kinetic features.
+    Kinetic,
+    /// Euclidean distance of z-scored geometric features.
+    Geometric,
+}
+
 /// One scripted round: positions (0-based) of the candidates to like and to reject.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -53,39 +93,63 @@ pub struct ScriptedRound {
     pub reject: Vec<usize>,
 }
 
-/// A simulated user's policy.
+/// A simulated user's kind and taste.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Policy {
-    /// Likes the candidates nearest (by D) to a hidden target, rejects the rest.
+    /// Wants what is nearest a hidden target in its space.
     Target {
         target: TargetSpec,
+        #[serde(default)]
+        space: TargetSpace,
         #[serde(default = "one")]
         likes: usize,
-        /// Softmax temperature over -D; 0 chooses the nearest deterministically.
-        #[serde(default)]
-        temperature: f64,
+        #[serde(default = "yes")]
+        reject_rest: bool,
+        /// The target from `change_taste_after` on. Default: a new random target.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        second_target: Option<TargetSpec>,
+    },
+    /// Wants a weighted sum of z-scored segment properties.
+    Style {
+        weights: BTreeMap<String, f64>,
+        /// The weights from `change_taste_after` on (required with it).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        second_weights: Option<BTreeMap<String, f64>>,
+        #[serde(default = "one")]
+        likes: usize,
         #[serde(default = "yes")]
         reject_rest: bool,
     },
-    /// Likes the most energetic candidates (highest mean intensity).
+    /// A utility of pure noise: a new standard normal value per segment, fixed per seed (and
+    /// redrawn at `change_taste_after`). The negative control: no real taste.
+    Noise {
+        #[serde(default = "one")]
+        likes: usize,
+        #[serde(default = "yes")]
+        reject_rest: bool,
+    },
+    /// Wants the most energetic segments (highest mean intensity).
     Intensity {
         #[serde(default = "one")]
         likes: usize,
         #[serde(default = "yes")]
         reject_rest: bool,
     },
-    /// Likes each candidate with a probability, rejects the others; its own seed.
+    /// Likes each candidate with a probability, rejects the others; its own seed. No utility.
     Random {
         #[serde(default = "third")]
         like_probability: f64,
         #[serde(default)]
         seed: u64,
     },
-    /// A fixed list of decisions per round; rounds past the list judge nothing.
+    /// A fixed list of decisions per round; rounds past the list judge nothing. No utility.
     Scripted { rounds: Vec<ScriptedRound> },
 }
 
+fn default_name() -> String {
+    "user".into()
+}
 fn one() -> usize {
     1
 }
@@ -96,31 +160,97 @@ fn third() -> f64 {
     1.0 / 3.0
 }
 
-/// A named user as the config writes it.
+/// A named user as the config writes it: its kind and taste, and how it clicks.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct UserSpec {
+    /// Name in configs, run ids and tables. Default `user` (for a lone `--policy-file`).
+    #[serde(default = "default_name")]
     pub name: String,
+    /// Softmax temperature over the user's z-scored utility; 0 always takes its best. Default 0.
+    #[serde(default)]
+    pub temperature: f64,
+    /// Share (0..1) of likes given to a uniformly random candidate. Default 0.
+    #[serde(default)]
+    pub random_clicks: f64,
+    /// From this round (0-based) on, the user wants its second taste. Default: never.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub change_taste_after: Option<usize>,
     #[serde(flatten)]
     pub policy: Policy,
 }
 
-impl Policy {
-    /// The built-in policies `target`, `intensity`, `random`.
-    pub fn builtin(name: &str) -> Option<Policy> {
-        match name {
-            "target" => Some(Policy::Target { target: TargetSpec::Random, likes: 1, temperature: 0.0, reject_rest: true }),
-            "intensity" => Some(Policy::Intensity { likes: 1, reject_rest: true }),
-            "random" => Some(Policy::Random { like_probability: 1.0 / 3.0, seed: 0 }),
-            _ => None,
-        }
+impl UserSpec {
+    /// A user with default clicking habits.
+    pub fn new(name: &str, policy: Policy) -> UserSpec {
+        UserSpec { name: name.to_string(), temperature: 0.0, random_clicks: 0.0, change_taste_after: None, policy }
     }
 
+    /// The built-in users `target`, `intensity`, `random`, `noise`.
+    pub fn builtin(name: &str) -> Option<UserSpec> {
+        let policy = match name {
+            "target" => Policy::Target { target: TargetSpec::Random, space: TargetSpace::System, likes: 1, reject_rest: true, second_target: None },
+            "intensity" => Policy::Intensity { likes: 1, reject_rest: true },
+            "random" => Policy::Random { like_probability: 1.0 / 3.0, seed: 0 },
+            "noise" => Policy::Noise { likes: 1, reject_rest: true },
+            _ => return None,
+        };
+        Some(UserSpec::new(name, policy))
+    }
+
+    /// Checks what serde cannot; messages name the field and the rule.
     pub fn validate(&self) -> Result<(), String> {
-        match self {
-            Policy::Target { temperature, .. } if *temperature < 0.0 || !temperature.is_finite() => Err(format!("temperature must be >= 0, got {temperature}")),
-            Policy::Random { like_probability, .. } if !(0.0..=1.0).contains(like_probability) => Err(format!("like_probability must lie in [0, 1], got {like_probability}")),
-            _ => Ok(()),
+        if !(self.temperature >= 0.0 && self.temperature.is_finite()) {
+            return Err(format!("temperature must be a finite number >= 0, got {}", self.temperature));
         }
+        if !(0.0..=1.0).contains(&self.random_clicks) {
+            return Err(format!("random_clicks must lie in [0, 1], got {}", self.random_clicks));
+        }
+        let check_weights = |field: &str, w: &BTreeMap<String, f64>| -> Result<(), String> {
+            if w.is_empty() {
+                return Err(format!("{field} must name at least one property (known: {})", PROPERTIES.join(", ")));
+            }
+            for (k, v) in w {
+                if TasteTable::property(k).is_none() {
+                    return Err(format!("{field}: unknown property {k:?} (known: {})", PROPERTIES.join(", ")));
+                }
+                if !v.is_finite() {
+                    return Err(format!("{field}.{k} must be a finite number, got {v}"));
+                }
+            }
+            Ok(())
+        };
+        match &self.policy {
+            Policy::Random { like_probability, .. } if !(0.0..=1.0).contains(like_probability) => return Err(format!("like_probability must lie in [0, 1], got {like_probability}")),
+            Policy::Style { weights, second_weights, .. } => {
+                check_weights("weights", weights)?;
+                if let Some(w) = second_weights {
+                    check_weights("second_weights", w)?;
+                }
+                if self.change_taste_after.is_some() && second_weights.is_none() {
+                    return Err("change_taste_after needs second_weights on a style user".into());
+                }
+            }
+            _ => {}
+        }
+        if let Some(r) = self.change_taste_after {
+            if r == 0 {
+                return Err("change_taste_after must be at least 1 (round 0 is the first shown)".into());
+            }
+            if matches!(self.policy, Policy::Intensity { .. } | Policy::Random { .. } | Policy::Scripted { .. }) {
+                return Err("change_taste_after needs a user with a second taste: kind = \"target\", \"style\" or \"noise\"".into());
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the user needs the [`TasteTable`] (style properties or geometric features).
+    pub fn needs_taste_table(&self) -> bool {
+        matches!(self.policy, Policy::Style { .. } | Policy::Target { space: TargetSpace::Geometric, .. })
+    }
+
+    /// Whether the user has a utility (and so a hit and a regret).
+    pub fn has_utility(&self) -> bool {
+        !matches!(self.policy, Policy::Random { .. } | Policy::Scripted { .. })
     }
 }
 
@@ -129,74 +259,189 @@ impl Policy {
 pub struct Target {
     /// Segments that count as the target.
     pub segments: Vec<usize>,
+    pub space: TargetSpace,
 }
 
 impl Target {
-    /// Smallest D from `m` to any target segment.
-    pub fn distance(&self, tables: &FeatureTables, m: usize) -> f64 {
-        let measure = tables.measure();
-        self.segments.iter().map(|&t| measure.dist(m, t)).fold(f64::INFINITY, f64::min)
+    /// Smallest distance from `m` to any target segment, in the target's space.
+    pub fn distance(&self, tables: &FeatureTables, taste: Option<&TasteTable>, m: usize) -> f64 {
+        let euclid = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt();
+        match self.space {
+            TargetSpace::System => {
+                let measure = tables.measure();
+                self.segments.iter().map(|&t| measure.dist(m, t)).fold(f64::INFINITY, f64::min)
+            }
+            TargetSpace::Kinetic => self.segments.iter().map(|&t| euclid(tables.kinetic.row(m), tables.kinetic.row(t))).fold(f64::INFINITY, f64::min),
+            TargetSpace::Geometric => {
+                let Some(taste) = taste else { return f64::NAN };
+                self.segments.iter().map(|&t| euclid(taste.geometric_row(m), taste.geometric_row(t))).fold(f64::INFINITY, f64::min)
+            }
+        }
     }
 }
 
-/// A policy in action: decides likes and rejections for each round.
-pub struct Decider {
-    policy: Policy,
-    rng: ChaCha8Rng,
+/// One taste in force: the utility of every segment, z-scored over the allowed segments.
+#[derive(Clone, Debug)]
+pub struct Taste {
+    /// First round it holds for.
+    pub from_round: usize,
+    /// z-scored utility per segment (NaN for segments not allowed).
+    pub z: Vec<f64>,
+    /// The best z over the allowed segments.
+    pub best: f64,
+    /// The z of the last segment inside the top 1 % (at least one segment).
+    pub top_threshold: f64,
+    /// The target, for seekers.
     pub target: Option<Target>,
 }
 
+impl Taste {
+    fn new(from_round: usize, raw: Vec<f64>, allowed: &[bool], target: Option<Target>) -> Taste {
+        let vals: Vec<f64> = raw.iter().zip(allowed).filter(|(_, a)| **a).map(|(v, _)| *v).collect();
+        let n = vals.len().max(1) as f64;
+        let m = vals.iter().sum::<f64>() / n;
+        let sd = (vals.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt();
+        let z: Vec<f64> = raw.iter().zip(allowed).map(|(v, a)| if !*a { f64::NAN } else if sd > 1e-12 { (v - m) / sd } else { 0.0 }).collect();
+        let mut sorted: Vec<f64> = z.iter().copied().filter(|x| !x.is_nan()).collect();
+        sorted.sort_by(|a, b| b.total_cmp(a));
+        let top = ((sorted.len() as f64 * 0.01).ceil() as usize).clamp(1, sorted.len().max(1));
+        let best = sorted.first().copied().unwrap_or(f64::NAN);
+        let top_threshold = sorted.get(top - 1).copied().unwrap_or(f64::NAN);
+        Taste { from_round, z, best, top_threshold, target }
+    }
+}
+
+/// A user in action: decides likes and rejections for each round, by its taste in force.
+pub struct Decider {
+    user: UserSpec,
+    rng: ChaCha8Rng,
+    /// The tastes, in order of `from_round` (empty for users without a utility).
+    pub tastes: Vec<Taste>,
+}
+
 impl Decider {
-    /// Resolves the policy for one session. `seed` drives random targets and softmax noise;
-    /// a random user's own seed is mixed in.
-    pub fn new(policy: &Policy, db: &MotionDatabase, seed: u64, allowed: &[bool]) -> Result<Decider, String> {
-        policy.validate()?;
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let target = match policy {
-            Policy::Target { target, .. } => Some(resolve_target(target, db, &mut rng, allowed)?),
-            _ => None,
-        };
-        if let Policy::Random { seed: own, .. } = policy {
-            rng = ChaCha8Rng::seed_from_u64(seed ^ own.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    /// Resolves the user for one session. `seed` drives random targets, noise utilities and
+    /// softmax and click noise; a random user's own seed is mixed in. `taste` is needed when
+    /// [`UserSpec::needs_taste_table`] says so.
+    pub fn new(user: &UserSpec, db: &MotionDatabase, taste: Option<&TasteTable>, seed: u64, allowed: &[bool]) -> Result<Decider, String> {
+        user.validate()?;
+        if user.needs_taste_table() && taste.is_none() {
+            return Err(format!("user {:?} needs the segment properties (no taste table was given)", user.name));
         }
-        Ok(Decider { policy: policy.clone(), rng, target })
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let tables = db.features();
+        let n = db.segments.len();
+        let second = user.change_taste_after;
+        let mut tastes = Vec::new();
+        match &user.policy {
+            Policy::Target { target, space, second_target, .. } => {
+                let t = resolve_target(target, db, &mut rng, allowed, *space)?;
+                let raw = (0..n).map(|m| -t.distance(tables, taste, m)).collect();
+                tastes.push(Taste::new(0, raw, allowed, Some(t)));
+                if let Some(r) = second {
+                    let t = resolve_target(second_target.as_ref().unwrap_or(&TargetSpec::Random), db, &mut rng, allowed, *space)?;
+                    let raw = (0..n).map(|m| -t.distance(tables, taste, m)).collect();
+                    tastes.push(Taste::new(r, raw, allowed, Some(t)));
+                }
+            }
+            Policy::Style { weights, second_weights, .. } => {
+                let table = taste.ok_or("a style user needs the taste table")?;
+                let utility = |w: &BTreeMap<String, f64>| -> Vec<f64> {
+                    (0..n).map(|m| w.iter().map(|(k, v)| TasteTable::property(k).map_or(0.0, |p| v * table.z[p][m])).sum()).collect()
+                };
+                tastes.push(Taste::new(0, utility(weights), allowed, None));
+                if let (Some(r), Some(w)) = (second, second_weights) {
+                    tastes.push(Taste::new(r, utility(w), allowed, None));
+                }
+            }
+            Policy::Noise { .. } => {
+                let mut noise = ChaCha8Rng::seed_from_u64(seed ^ 0x6E6F_6973_6575_7469);
+                let mut draw = || (0..n).map(|_| standard_normal(&mut noise)).collect::<Vec<f64>>();
+                tastes.push(Taste::new(0, draw(), allowed, None));
+                if let Some(r) = second {
+                    tastes.push(Taste::new(r, draw(), allowed, None));
+                }
+            }
+            Policy::Intensity { .. } => tastes.push(Taste::new(0, db.segments.iter().map(|s| s.mean_intensity).collect(), allowed, None)),
+            Policy::Random { seed: own, .. } => rng = ChaCha8Rng::seed_from_u64(seed ^ own.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+            Policy::Scripted { .. } => {}
+        }
+        Ok(Decider { user: user.clone(), rng, tastes })
+    }
+
+    /// The taste in force at `round`, if the user has one.
+    pub fn taste_at(&self, round: usize) -> Option<&Taste> {
+        self.tastes.iter().rev().find(|t| t.from_round <= round)
+    }
+
+    /// The target in force at `round`, for seekers.
+    pub fn target_at(&self, round: usize) -> Option<&Target> {
+        self.taste_at(round).and_then(|t| t.target.as_ref())
     }
 
     /// Likes and rejections (segment ids) for one round's candidates.
-    pub fn decide(&mut self, round: usize, candidates: &[usize], db: &MotionDatabase) -> (Vec<usize>, Vec<usize>) {
-        let tables = db.features();
-        match &self.policy {
-            Policy::Target { likes, temperature, reject_rest, .. } => {
-                let target = self.target.as_ref().expect("target seekers have a target");
-                let d: Vec<f64> = candidates.iter().map(|&c| target.distance(tables, c)).collect();
-                let chosen = if *temperature <= 0.0 {
-                    let mut order: Vec<usize> = (0..candidates.len()).collect();
-                    order.sort_by(|&a, &b| d[a].total_cmp(&d[b]).then(candidates[a].cmp(&candidates[b])));
-                    order.into_iter().take(*likes).collect::<Vec<_>>()
-                } else {
-                    softmax_choose(&d, *likes, *temperature, &mut self.rng)
-                };
-                split(candidates, &chosen, *reject_rest)
-            }
-            Policy::Intensity { likes, reject_rest } => {
-                let mut order: Vec<usize> = (0..candidates.len()).collect();
-                let w = |i: usize| db.segments[candidates[i]].mean_intensity;
-                order.sort_by(|&a, &b| w(b).total_cmp(&w(a)).then(candidates[a].cmp(&candidates[b])));
-                let chosen: Vec<usize> = order.into_iter().take(*likes).collect();
-                split(candidates, &chosen, *reject_rest)
-            }
+    pub fn decide(&mut self, round: usize, candidates: &[usize]) -> (Vec<usize>, Vec<usize>) {
+        let (likes, reject_rest) = match &self.user.policy {
+            Policy::Target { likes, reject_rest, .. } | Policy::Style { likes, reject_rest, .. } | Policy::Noise { likes, reject_rest } | Policy::Intensity { likes, reject_rest } => (*likes, *reject_rest),
             Policy::Random { like_probability, .. } => {
                 let p = *like_probability;
                 let chosen: Vec<usize> = (0..candidates.len()).filter(|_| self.rng.random::<f64>() < p).collect();
-                split(candidates, &chosen, true)
+                return split(candidates, &chosen, true);
             }
             Policy::Scripted { rounds } => {
                 let Some(r) = rounds.get(round) else { return (vec![], vec![]) };
                 let pick = |pos: &[usize]| pos.iter().filter_map(|&p| candidates.get(p).copied()).collect::<Vec<_>>();
-                (pick(&r.like), pick(&r.reject))
+                return (pick(&r.like), pick(&r.reject));
             }
+        };
+        let Some(taste) = self.tastes.iter().rev().find(|t| t.from_round <= round) else { return (vec![], vec![]) };
+        let u: Vec<f64> = candidates.iter().map(|&c| taste.z[c]).collect();
+        let (temperature, clicks) = (self.user.temperature, self.user.random_clicks);
+        let mut left: Vec<usize> = (0..candidates.len()).collect();
+        let mut chosen = Vec::new();
+        while chosen.len() < likes && !left.is_empty() {
+            let at_random = clicks > 0.0 && self.rng.random::<f64>() < clicks;
+            let j = if at_random {
+                self.rng.random_range(0..left.len())
+            } else if temperature <= 0.0 {
+                // The best utility; ties to the lower segment id.
+                let mut best = 0;
+                for j in 1..left.len() {
+                    let (a, b) = (left[j], left[best]);
+                    if u[a] > u[b] || (u[a] == u[b] && candidates[a] < candidates[b]) {
+                        best = j;
+                    }
+                }
+                best
+            } else {
+                softmax_pick(&left.iter().map(|&i| u[i]).collect::<Vec<_>>(), temperature, &mut self.rng)
+            };
+            chosen.push(left.remove(j));
         }
+        split(candidates, &chosen, reject_rest)
     }
+}
+
+/// A standard normal draw (Box-Muller), from the crate's seeded generator.
+fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u1 = rng.random::<f64>().max(1e-300);
+    let u2 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// One position drawn with probability proportional to exp(u / T).
+fn softmax_pick(u: &[f64], temperature: f64, rng: &mut ChaCha8Rng) -> usize {
+    let hi = u.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let w: Vec<f64> = u.iter().map(|&x| ((x - hi) / temperature).exp()).collect();
+    let total: f64 = w.iter().sum();
+    let mut x = rng.random::<f64>() * total;
+    for (j, wj) in w.iter().enumerate() {
+        if x < *wj {
+            return j;
+        }
+        x -= wj;
+    }
+    u.len() - 1
 }
 
 fn split(candidates: &[usize], chosen: &[usize], reject_rest: bool) -> (Vec<usize>, Vec<usize>) {
@@ -205,49 +450,27 @@ fn split(candidates: &[usize], chosen: &[usize], reject_rest: bool) -> (Vec<usiz
     (liked, rejected)
 }
 
-/// Draws `k` positions without replacement with probabilities proportional to exp(-d / T).
-fn softmax_choose(d: &[f64], k: usize, temperature: f64, rng: &mut ChaCha8Rng) -> Vec<usize> {
-    let mut left: Vec<usize> = (0..d.len()).collect();
-    let mut out = Vec::new();
-    while out.len() < k && !left.is_empty() {
-        let lo = left.iter().map(|&i| d[i]).fold(f64::INFINITY, f64::min);
-        let w: Vec<f64> = left.iter().map(|&i| (-(d[i] - lo) / temperature).exp()).collect();
-        let total: f64 = w.iter().sum();
-        let mut x = rng.random::<f64>() * total;
-        let mut pick = left.len() - 1;
-        for (j, wj) in w.iter().enumerate() {
-            if x < *wj {
-                pick = j;
-                break;
-            }
-            x -= wj;
-        }
-        out.push(left.remove(pick));
-    }
-    out
-}
-
-fn resolve_target(spec: &TargetSpec, db: &MotionDatabase, rng: &mut ChaCha8Rng, allowed: &[bool]) -> Result<Target, String> {
+fn resolve_target(spec: &TargetSpec, db: &MotionDatabase, rng: &mut ChaCha8Rng, allowed: &[bool], space: TargetSpace) -> Result<Target, String> {
     match spec {
         TargetSpec::Random => {
             let pool: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed.get(s).copied().unwrap_or(true)).collect();
             if pool.is_empty() {
                 return Err("no segment to draw a target from".into());
             }
-            Ok(Target { segments: vec![pool[rng.random_range(0..pool.len())]] })
+            Ok(Target { segments: vec![pool[rng.random_range(0..pool.len())]], space })
         }
         TargetSpec::Segment { id } => {
             if *id >= db.segments.len() {
                 return Err(format!("target segment {id} does not exist (the database has {})", db.segments.len()));
             }
-            Ok(Target { segments: vec![*id] })
+            Ok(Target { segments: vec![*id], space })
         }
         TargetSpec::Label { key, value } => {
             let segments: Vec<usize> = db.segments.iter().filter(|s| db.takes[s.take].labels.get(key) == Some(value)).map(|s| s.id).collect();
             if segments.is_empty() {
                 return Err(format!("no segment carries the label {key} = {value:?}"));
             }
-            Ok(Target { segments })
+            Ok(Target { segments, space })
         }
     }
 }

@@ -5,6 +5,7 @@
 
 pub mod alloc;
 pub mod pod;
+pub mod stats;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -1,0 +1,390 @@
+//! Paired comparisons of an experiment: every arm (a tau schedule at a rho, or a baseline)
+//! against its references over the same (track, seed, part) sessions of the same user, as the
+//! mean paired difference with a 95 % percentile-bootstrap interval over those pairs.
+//!
+//! A session is scored in the user's own utility (see [`crate::search::users`]): `hit@r`
+//! (something in the top 1 % by the utility shown by round r) and `regret@r` (best utility in
+//! the database minus the best shown by round r, z units), at r = 1, 3, 5 and the last round;
+//! and by its final diversity (mean pairwise D of the last round). References: `random` and
+//! `music_fit` pair with every arm that is not themselves; `no_feedback` pairs with each
+//! schedule at its own tau and rho. Each interval's resamples are seeded from what it compares,
+//! so the table has the same bytes whatever the thread count.
+//!
+//! Reads only the merged `runs` and `rounds` tables (plain data).
+
+use std::collections::BTreeMap;
+
+use anyhow::Result;
+use polars::prelude::DataFrame;
+use rayon::prelude::*;
+
+use super::tables::{column_f64, column_str, Col, Table};
+use crate::util::stats::{bootstrap_mean, Interval};
+
+/// The metrics compared, in table order: name and what it reads.
+pub fn metric_names(last_round: usize) -> Vec<(String, Metric)> {
+    let mut v = Vec::new();
+    for r in [1, 3, 5] {
+        v.push((format!("hit@{r}"), Metric::Hit(r)));
+    }
+    v.push(("hit@last".to_string(), Metric::Hit(last_round)));
+    for r in [1, 3, 5] {
+        v.push((format!("regret@{r}"), Metric::Regret(r)));
+    }
+    v.push(("regret@last".to_string(), Metric::Regret(last_round)));
+    v.push(("final_diversity".to_string(), Metric::FinalDiversity));
+    v
+}
+
+/// What a metric reads from a session.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Metric {
+    /// hit by round r (1-based; the last round when the session is shorter), 0 or 1.
+    Hit(usize),
+    /// regret by round r.
+    Regret(usize),
+    FinalDiversity,
+}
+
+/// One session's rounds, as the report needs them.
+#[derive(Clone, Debug, Default)]
+pub struct SessionScores {
+    pub hit: Vec<f64>,
+    pub regret: Vec<f64>,
+    pub diversity: Vec<f64>,
+}
+
+impl SessionScores {
+    pub fn value(&self, m: Metric) -> f64 {
+        let at = |v: &[f64], r: usize| if v.is_empty() { f64::NAN } else { v[r.clamp(1, v.len()) - 1] };
+        match m {
+            Metric::Hit(r) => at(&self.hit, r),
+            Metric::Regret(r) => at(&self.regret, r),
+            Metric::FinalDiversity => self.diversity.last().copied().unwrap_or(f64::NAN),
+        }
+    }
+}
+
+/// An arm's identity: its label (`exp`, `random`, `no_feedback(exp)`), the schedule name of
+/// the runs table, the tau label and the rho label.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct ArmKey {
+    pub label: String,
+    pub schedule: String,
+    pub tau: String,
+    pub rho: String,
+}
+
+impl ArmKey {
+    pub fn is_baseline(&self) -> bool {
+        matches!(self.schedule.as_str(), "random" | "music_fit" | "no_feedback")
+    }
+}
+
+/// The label of an arm in tables and legends.
+pub fn arm_label(schedule: &str, schedule_of: &str) -> String {
+    if schedule == "no_feedback" && !schedule_of.is_empty() { format!("no_feedback({schedule_of})") } else { schedule.to_string() }
+}
+
+/// Every session of the experiment: (arm, user) -> (track, seed, part) -> scores; arms in the
+/// order they first appear in the runs table (grid order).
+pub struct Sessions {
+    pub arms: Vec<ArmKey>,
+    pub users: Vec<String>,
+    pub by: BTreeMap<(ArmKey, String), BTreeMap<(String, i64, u32), SessionScores>>,
+}
+
+/// Reads the sessions from the merged tables.
+pub fn sessions(runs: &DataFrame, rounds: &DataFrame) -> Result<Sessions> {
+    let run = column_f64(runs, "run")?;
+    let sched = column_str(runs, "schedule")?;
+    let of = column_str(runs, "schedule_of").unwrap_or_else(|_| sched.clone());
+    let tau = column_str(runs, "tau")?;
+    let rho = column_str(runs, "rho")?;
+    let user = column_str(runs, "user")?;
+    let music = column_str(runs, "music")?;
+    let seed = column_f64(runs, "seed")?;
+    let mut arms: Vec<ArmKey> = Vec::new();
+    let mut users: Vec<String> = Vec::new();
+    let mut of_run: BTreeMap<u32, (ArmKey, String, String, i64)> = BTreeMap::new();
+    for i in 0..run.len() {
+        let key = ArmKey { label: arm_label(&sched[i], &of[i]), schedule: sched[i].clone(), tau: tau[i].clone(), rho: rho[i].clone() };
+        if !arms.contains(&key) {
+            arms.push(key.clone());
+        }
+        if !users.contains(&user[i]) {
+            users.push(user[i].clone());
+        }
+        of_run.insert(run[i] as u32, (key, user[i].clone(), music[i].clone(), seed[i] as i64));
+    }
+    let r_run = column_f64(rounds, "run")?;
+    let r_part = column_f64(rounds, "part")?;
+    let r_hit = column_f64(rounds, "hit").unwrap_or_else(|_| vec![f64::NAN; r_run.len()]);
+    let r_regret = column_f64(rounds, "regret").unwrap_or_else(|_| vec![f64::NAN; r_run.len()]);
+    let r_div = column_f64(rounds, "diversity")?;
+    let mut by: BTreeMap<(ArmKey, String), BTreeMap<(String, i64, u32), SessionScores>> = BTreeMap::new();
+    // The rounds table is sorted by run, part, round.
+    for i in 0..r_run.len() {
+        let Some((arm, u, m, s)) = of_run.get(&(r_run[i] as u32)) else { continue };
+        let e = by.entry((arm.clone(), u.clone())).or_default().entry((m.clone(), *s, r_part[i] as u32)).or_default();
+        e.hit.push(r_hit[i]);
+        e.regret.push(r_regret[i]);
+        e.diversity.push(r_div[i]);
+    }
+    Ok(Sessions { arms, users, by })
+}
+
+/// One row of the `comparisons` table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Comparison {
+    pub metric: String,
+    /// The arm's label (`exp`, `music_fit`, `no_feedback(exp)`).
+    pub schedule: String,
+    pub tau: String,
+    pub rho: String,
+    pub user: String,
+    pub reference: String,
+    /// Mean over pairs of arm minus reference, with its 95 % bootstrap interval.
+    pub diff: f64,
+    pub lo: f64,
+    pub hi: f64,
+    pub pairs: usize,
+    pub arm_mean: f64,
+    pub reference_mean: f64,
+}
+
+impl Comparison {
+    pub fn excludes_zero(&self) -> bool {
+        self.lo > 0.0 || self.hi < 0.0
+    }
+}
+
+/// The reference arm of `arm` for `reference`, if the experiment has one.
+fn reference_of<'a>(arms: &'a [ArmKey], arm: &ArmKey, reference: &str) -> Option<&'a ArmKey> {
+    if arm.schedule == reference {
+        return None;
+    }
+    match reference {
+        "no_feedback" if arm.is_baseline() => None,
+        "no_feedback" => arms.iter().find(|a| a.schedule == "no_feedback" && a.tau == arm.tau && a.rho == arm.rho),
+        other => arms.iter().find(|a| a.schedule == other),
+    }
+}
+
+/// Every comparison, in order: metric, arm (grid order), user, reference.
+pub fn compare(s: &Sessions, references: &[String], last_round: usize, draws: usize) -> Vec<Comparison> {
+    let metrics = metric_names(last_round);
+    let mut cells = Vec::new();
+    for (mname, metric) in &metrics {
+        for arm in &s.arms {
+            for user in &s.users {
+                for reference in references {
+                    if let Some(r) = reference_of(&s.arms, arm, reference) {
+                        cells.push((mname.clone(), *metric, arm.clone(), user.clone(), reference.clone(), r.clone()));
+                    }
+                }
+            }
+        }
+    }
+    cells
+        .par_iter()
+        .filter_map(|(mname, metric, arm, user, reference, rarm)| {
+            let a = s.by.get(&(arm.clone(), user.clone()))?;
+            let b = s.by.get(&(rarm.clone(), user.clone()))?;
+            let (mut diffs, mut av, mut bv) = (Vec::new(), Vec::new(), Vec::new());
+            for (key, sa) in a {
+                let Some(sb) = b.get(key) else { continue };
+                let (x, y) = (sa.value(*metric), sb.value(*metric));
+                if x.is_finite() && y.is_finite() {
+                    diffs.push(x - y);
+                    av.push(x);
+                    bv.push(y);
+                }
+            }
+            if diffs.is_empty() {
+                return None;
+            }
+            let seed = crate::util::KeyHasher::new().add("metric", mname.as_bytes()).add("arm", arm.label.as_bytes()).add("rho", arm.rho.as_bytes()).add("user", user.as_bytes()).add("reference", reference.as_bytes()).finish();
+            let seed = u64::from_str_radix(&seed[..16], 16).unwrap_or(0);
+            let Interval { mean, lo, hi, n } = bootstrap_mean(&diffs, draws, seed);
+            Some(Comparison {
+                metric: mname.clone(),
+                schedule: arm.label.clone(),
+                tau: arm.tau.clone(),
+                rho: arm.rho.clone(),
+                user: user.clone(),
+                reference: reference.clone(),
+                diff: mean,
+                lo,
+                hi,
+                pairs: n,
+                arm_mean: crate::util::mean(&av).unwrap_or(f64::NAN),
+                reference_mean: crate::util::mean(&bv).unwrap_or(f64::NAN),
+            })
+        })
+        .collect()
+}
+
+/// The `comparisons` table.
+pub fn table(rows: &[Comparison]) -> Table {
+    let s = |g: fn(&Comparison) -> &str| Col::Str(rows.iter().map(|r| g(r).to_string()).collect());
+    let f = |g: fn(&Comparison) -> f64| Col::F64(rows.iter().map(g).collect());
+    Table::new()
+        .col("metric", s(|r| &r.metric))
+        .col("schedule", s(|r| &r.schedule))
+        .col("tau", s(|r| &r.tau))
+        .col("rho", s(|r| &r.rho))
+        .col("user", s(|r| &r.user))
+        .col("reference", s(|r| &r.reference))
+        .col("diff", f(|r| r.diff))
+        .col("lo", f(|r| r.lo))
+        .col("hi", f(|r| r.hi))
+        .col("pairs", Col::U32(rows.iter().map(|r| r.pairs as u32).collect()))
+        .col("arm_mean", f(|r| r.arm_mean))
+        .col("reference_mean", f(|r| r.reference_mean))
+        .col("excludes_zero", Col::Bool(rows.iter().map(|r| r.excludes_zero()).collect()))
+}
+
+fn fmt_diff(c: &Comparison) -> String {
+    format!("{:+.3} [{:+.3}, {:+.3}]", c.diff, c.lo, c.hi)
+}
+
+/// The comparisons section of `index.md`: for each reference, a table of hit@5 and regret@5
+/// per arm and user, then plain sentences on which differences exclude 0, and the answer.
+pub fn index_md(rows: &[Comparison], references: &[String]) -> String {
+    let mut md = String::new();
+    if rows.is_empty() {
+        return md;
+    }
+    md.push_str("## Does the search find what each user wants? Paired comparisons\n\n");
+    md.push_str("Each cell: mean paired difference (arm minus reference) over (track, seed, part) sessions of the same user with the same hidden taste, ");
+    md.push_str("with its 95 % bootstrap interval and the number of pairs. hit@5: something in the top 1 % of the database by the user's own utility shown in the first 5 rounds (higher is better); ");
+    md.push_str("regret@5: best utility in the database minus the best shown by round 5, in the utility's z units (lower is better). Bold: the interval excludes 0. ");
+    md.push_str("Every metric at rounds 1, 3, 5 and the last, and final diversity, is in [comparisons.csv](comparisons.csv).");
+    let half: Vec<(f64, usize)> = rows.iter().filter(|c| c.metric == "hit@5").map(|c| (0.5 * (c.hi - c.lo), c.pairs)).collect();
+    if let Some((w, n)) = half.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0)) {
+        let fewest = half.iter().map(|h| h.1).min().unwrap_or(n);
+        md.push_str(&format!(" The widest hit@5 interval has a half-width of {w:.3}; every cell has at least {fewest} pairs."));
+    }
+    md.push_str("\n\n");
+    let get = |m: &str, arm: &str, rho: &str, user: &str, r: &str| rows.iter().find(|c| c.metric == m && c.schedule == arm && c.rho == rho && c.user == user && c.reference == r);
+    let mut arms: Vec<(String, String)> = Vec::new();
+    let mut users: Vec<String> = Vec::new();
+    for c in rows {
+        if !arms.contains(&(c.schedule.clone(), c.rho.clone())) {
+            arms.push((c.schedule.clone(), c.rho.clone()));
+        }
+        if !users.contains(&c.user) {
+            users.push(c.user.clone());
+        }
+    }
+    let cell = |c: Option<&Comparison>| match c {
+        Some(c) if c.excludes_zero() => format!("**{}** ({})", fmt_diff(c), c.pairs),
+        Some(c) => format!("{} ({})", fmt_diff(c), c.pairs),
+        None => "-".into(),
+    };
+    for r in references {
+        if !rows.iter().any(|c| &c.reference == r) {
+            continue;
+        }
+        md.push_str(&format!("### Against `{r}`\n\n| arm | rho | user | hit@5 | regret@5 |\n|---|---|---|---|---|\n"));
+        for (arm, rho) in &arms {
+            for u in &users {
+                let (h, g) = (get("hit@5", arm, rho, u, r), get("regret@5", arm, rho, u, r));
+                if h.is_none() && g.is_none() {
+                    continue;
+                }
+                md.push_str(&format!("| {arm} | {rho} | {u} | {} | {} |\n", cell(h), cell(g)));
+            }
+        }
+        md.push('\n');
+        for u in &users {
+            let of_user: Vec<&Comparison> = rows.iter().filter(|c| &c.reference == r && &c.user == u && (c.metric == "hit@5" || c.metric == "regret@5")).collect();
+            if of_user.is_empty() {
+                continue;
+            }
+            let better: Vec<String> = of_user.iter().filter(|c| (c.metric == "hit@5" && c.lo > 0.0) || (c.metric == "regret@5" && c.hi < 0.0)).map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c))).collect();
+            let worse: Vec<String> = of_user.iter().filter(|c| (c.metric == "hit@5" && c.hi < 0.0) || (c.metric == "regret@5" && c.lo > 0.0)).map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c))).collect();
+            let total = of_user.len();
+            md.push_str(&format!("- User `{u}` against `{r}`: {} of {total} differences are better with an interval that excludes 0", better.len()));
+            if better.is_empty() {
+                md.push('.');
+            } else {
+                md.push_str(&format!(": {}.", better.join("; ")));
+            }
+            if worse.is_empty() {
+                md.push_str(" None is worse with an interval that excludes 0.");
+            } else {
+                md.push_str(&format!(" Worse, excluding 0: {}.", worse.join("; ")));
+            }
+            md.push_str(&format!(" The other {} include 0: no difference shown.\n", total - better.len() - worse.len()));
+        }
+        md.push('\n');
+    }
+    // The answer: per user, the arm with the lowest regret@5 against random, and whether the
+    // schedules beat ignoring the feedback.
+    md.push_str("### The answer\n\n");
+    for u in &users {
+        let best = rows
+            .iter()
+            .filter(|c| &c.user == u && c.metric == "regret@5" && c.reference == "random" && !matches!(c.schedule.as_str(), "music_fit") && !c.schedule.starts_with("no_feedback"))
+            .min_by(|a, b| a.arm_mean.total_cmp(&b.arm_mean).then(a.schedule.cmp(&b.schedule)));
+        let Some(b) = best else { continue };
+        let nf = get("regret@5", &b.schedule, &b.rho, u, "no_feedback");
+        let hit = get("hit@5", &b.schedule, &b.rho, u, "random");
+        let mut line = format!("- `{u}`: the lowest regret@5 is `{}` at rho {} (mean {:.3}); against `random` its regret@5 differs by {}", b.schedule, b.rho, b.arm_mean, fmt_diff(b));
+        if let Some(h) = hit {
+            line.push_str(&format!(" and its hit@5 by {}", fmt_diff(h)));
+        }
+        if let Some(n) = nf {
+            line.push_str(&format!("; against ignoring the feedback (`no_feedback`) its regret@5 differs by {} ({})", fmt_diff(n), if n.hi < 0.0 { "feedback helps: the interval excludes 0" } else if n.lo > 0.0 { "feedback hurts: the interval excludes 0" } else { "no difference shown" }));
+        }
+        line.push_str(".\n");
+        md.push_str(&line);
+    }
+    md.push('\n');
+    md
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sessions_of(values: &[(&str, &str, f64)]) -> Sessions {
+        let mut arms = Vec::new();
+        let mut by: BTreeMap<(ArmKey, String), BTreeMap<(String, i64, u32), SessionScores>> = BTreeMap::new();
+        for (k, (arm, user, v)) in values.iter().enumerate() {
+            let key = ArmKey { label: arm.to_string(), schedule: arm.to_string(), tau: "t".into(), rho: "0.5".into() };
+            if !arms.contains(&key) {
+                arms.push(key.clone());
+            }
+            by.entry((key, user.to_string())).or_default().insert(("m".into(), (k % 50) as i64, 0), SessionScores { hit: vec![*v], regret: vec![1.0 - v], diversity: vec![0.5] });
+        }
+        Sessions { arms, users: vec!["u".into()], by }
+    }
+
+    #[test]
+    fn paired_differences_and_their_intervals() {
+        // 50 pairs: the schedule hits in 40, random in 10 of the same sessions.
+        let mut v = Vec::new();
+        for k in 0..50 {
+            v.push(("exp", "u", if k < 40 { 1.0 } else { 0.0 }));
+        }
+        for k in 0..50 {
+            v.push(("random", "u", if k < 10 { 1.0 } else { 0.0 }));
+        }
+        let s = sessions_of(&v);
+        let rows = compare(&s, &["random".to_string()], 1, 2000);
+        let hit = rows.iter().find(|c| c.metric == "hit@1" && c.schedule == "exp").unwrap();
+        assert_eq!(hit.pairs, 50);
+        assert!((hit.diff - 0.6).abs() < 1e-12);
+        assert!(hit.lo > 0.4 && hit.hi < 0.8 && hit.excludes_zero(), "{hit:?}");
+        let regret = rows.iter().find(|c| c.metric == "regret@1" && c.schedule == "exp").unwrap();
+        assert!((regret.diff + 0.6).abs() < 1e-12 && regret.hi < 0.0);
+        // Random is not compared with itself; the same bytes twice.
+        assert!(!rows.iter().any(|c| c.schedule == "random"));
+        assert_eq!(rows, compare(&s, &["random".to_string()], 1, 2000));
+        let md = index_md(&rows, &["random".to_string()]);
+        assert!(md.contains("**+0.600") && md.contains("2 of 2 differences"), "{md}");
+    }
+}

@@ -1,0 +1,168 @@
+//! What a simulated choreographer wants, in terms of its own: named, interpretable properties
+//! of every segment and its geometric features, each z-scored over the database, so that a
+//! user's utility and its success are measured outside the system's own D and Sim.
+//!
+//! Properties (raw units in brackets; every one z-scored over all segments):
+//! - `intensity`: the segment's mean W(f) (paper Eq. 2) [m/s summed over joints];
+//! - `foot_speed`: mean horizontal speed of the two ankles [m/s];
+//! - `arm_energy`: mean squared speed of the two wrists relative to the root [m^2/s^2];
+//! - `vertical_bounce`: standard deviation of the root's height [m];
+//! - `turn_rate`: mean absolute yaw rate of the hip line (the root's facing) [rad/s];
+//! - `travel`: horizontal displacement of the root from first to last frame [m].
+//!
+//! The body parts come from the database's joint map (or the metrics' default), as the
+//! field's measures read them.
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use crate::metrics::geometric::{geometric_features, BodyScale, GEOMETRIC_DIM};
+use crate::metrics::{Body, JointMap};
+use crate::motion::MotionDatabase;
+
+/// The property names a style user may weight, in table order.
+pub const PROPERTIES: [&str; 6] = ["intensity", "foot_speed", "arm_energy", "vertical_bounce", "turn_rate", "travel"];
+
+/// Per-segment properties and geometric features, z-scored over the database.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TasteTable {
+    pub segments: usize,
+    /// `PROPERTIES.len() x segments`, raw values.
+    pub raw: Vec<Vec<f64>>,
+    /// The same, z-scored per property (a property constant over the database is 0).
+    pub z: Vec<Vec<f64>>,
+    /// `segments x GEOMETRIC_DIM`, z-scored per column (Mueller et al.'s relations, averaged
+    /// over the segment).
+    pub geometric: Vec<f32>,
+}
+
+/// Z-scores in place (population sd; a constant column becomes 0).
+fn z_score(v: &mut [f64]) {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let sd = (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt();
+    for x in v.iter_mut() {
+        *x = if sd > 1e-12 { (*x - m) / sd } else { 0.0 };
+    }
+}
+
+/// The six raw properties of frames `[0, frames)` of `body`, with the segment's mean W(f).
+fn properties(body: &Body, mean_intensity: f64) -> [f64; 6] {
+    let p = &body.parts;
+    let dt = body.frame_time_s.max(1e-9);
+    let n = body.frames;
+    let (mut foot, mut arm, mut turn) = (0.0f64, 0.0f64, 0.0f64);
+    let yaw = |f: usize| {
+        let h = body.at(f, p.r_hip) - body.at(f, p.l_hip);
+        (h.z as f64).atan2(h.x as f64)
+    };
+    let horiz = |v: Vec3| (v.x as f64).hypot(v.z as f64);
+    for f in 1..n {
+        foot += 0.5 * (horiz(body.at(f, p.l_ankle) - body.at(f - 1, p.l_ankle)) + horiz(body.at(f, p.r_ankle) - body.at(f - 1, p.r_ankle))) / dt;
+        let rel = |f: usize, j: usize| body.at(f, j) - body.at(f, p.root);
+        arm += 0.5 * ((rel(f, p.l_wrist) - rel(f - 1, p.l_wrist)).length_squared() as f64 + (rel(f, p.r_wrist) - rel(f - 1, p.r_wrist)).length_squared() as f64) / (dt * dt);
+        let mut d = yaw(f) - yaw(f - 1);
+        while d > std::f64::consts::PI {
+            d -= std::f64::consts::TAU;
+        }
+        while d < -std::f64::consts::PI {
+            d += std::f64::consts::TAU;
+        }
+        turn += d.abs() / dt;
+    }
+    let steps = n.saturating_sub(1).max(1) as f64;
+    let heights: Vec<f64> = (0..n).map(|f| body.at(f, p.root).y as f64).collect();
+    let bounce = crate::util::std_dev(&heights);
+    let travel = if n > 0 { horiz(body.at(n - 1, p.root) - body.at(0, p.root)) } else { 0.0 };
+    [mean_intensity, foot / steps, arm / steps, bounce, turn / steps, travel]
+}
+
+impl TasteTable {
+    /// Computes the table for every segment of `db`, reading the body through `map`.
+    pub fn compute(db: &MotionDatabase, map: &JointMap) -> Result<TasteTable, String> {
+        use rayon::prelude::*;
+        let n = db.segments.len();
+        let bodies: Vec<(Body, BodyScale)> = db
+            .takes
+            .par_iter()
+            .map(|t| {
+                let b = crate::metrics::evaluate::take_body(db, t, map)?;
+                let s = BodyScale::of(&b);
+                Ok((b, s))
+            })
+            .collect::<Result<_, String>>()?;
+        let per: Vec<([f64; 6], Vec<f32>)> = db
+            .segments
+            .par_iter()
+            .map(|s| {
+                let (body, scale) = &bodies[s.take];
+                let clip = body.slice(s.start_frame, s.end_frame.min(body.frames));
+                let g = geometric_features(&clip, scale, false).unwrap_or_else(|| vec![0.0; GEOMETRIC_DIM]);
+                (properties(&clip, s.mean_intensity), g)
+            })
+            .collect();
+        let mut raw = vec![vec![0.0; n]; PROPERTIES.len()];
+        let mut geometric = Vec::with_capacity(n * GEOMETRIC_DIM);
+        for (s, (props, g)) in per.iter().enumerate() {
+            for (k, v) in props.iter().enumerate() {
+                raw[k][s] = if v.is_finite() { *v } else { 0.0 };
+            }
+            geometric.extend_from_slice(g);
+        }
+        let mut z = raw.clone();
+        z.iter_mut().for_each(|c| z_score(c));
+        crate::features::kinetic::z_score_columns(&mut geometric, n, GEOMETRIC_DIM);
+        Ok(TasteTable { segments: n, raw, z, geometric })
+    }
+
+    /// Index of a property by name.
+    pub fn property(name: &str) -> Option<usize> {
+        PROPERTIES.iter().position(|p| *p == name)
+    }
+
+    /// The z-scored geometric features of a segment.
+    pub fn geometric_row(&self, s: usize) -> &[f32] {
+        &self.geometric[s * GEOMETRIC_DIM..(s + 1) * GEOMETRIC_DIM]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::Parts;
+
+    /// A body of 19 points standing still, then translated along +X at 1 m/s and turning.
+    fn body(frames: usize, speed: f32, turn_rad_s: f32) -> Body {
+        let dt = 0.1f32;
+        let mut points = Vec::new();
+        for f in 0..frames {
+            let t = f as f32 * dt;
+            let base = Vec3::new(speed * t, 1.0 + 0.05 * (t * 7.0).sin(), 0.0);
+            let a = turn_rad_s * t;
+            let (c, s) = (a.cos(), a.sin());
+            for p in 0..19 {
+                // Hips 0.2 m apart along the (turning) x axis; the rest at the root.
+                let off = match p {
+                    11 => Vec3::new(-0.1 * c, 0.0, -0.1 * s),
+                    12 => Vec3::new(0.1 * c, 0.0, 0.1 * s),
+                    _ => Vec3::ZERO,
+                };
+                points.push(base + off);
+            }
+        }
+        Body { points, stride: 19, frames, frame_time_s: dt as f64, parts: Parts::in_order() }
+    }
+
+    #[test]
+    fn properties_measure_what_they_say() {
+        let p = properties(&body(21, 1.0, 0.5), 3.0);
+        assert_eq!(p[0], 3.0);
+        assert!((p[1] - 1.0).abs() < 1e-4, "ankles travel with the root at 1 m/s: {}", p[1]);
+        assert!(p[2].abs() < 1e-6, "wrists do not move relative to the root");
+        assert!(p[3] > 0.02 && p[3] < 0.05, "bounce {}", p[3]);
+        assert!((p[4] - 0.5).abs() < 1e-3, "turn rate {}", p[4]);
+        assert!((p[5] - 2.0).abs() < 1e-4, "2 s at 1 m/s: {}", p[5]);
+        let still = properties(&body(21, 0.0, 0.0), 0.0);
+        assert!(still[1].abs() < 1e-9 && still[4].abs() < 1e-9 && still[5].abs() < 1e-9);
+    }
+}

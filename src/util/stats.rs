@@ -1,0 +1,147 @@
+//! Small statistics shared by the stages and the report: ranks, Spearman correlation,
+//! quantiles and the seeded paired bootstrap.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Ranks from 1 (smallest); tied values share their average rank. NaN sorts last.
+pub fn ranks(values: &[f64]) -> Vec<f64> {
+    let n = values.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
+    let mut out = vec![0.0; n];
+    let mut i = 0;
+    while i < n {
+        let mut j = i;
+        while j + 1 < n && values[order[j + 1]] == values[order[i]] {
+            j += 1;
+        }
+        let rank = (i + j) as f64 / 2.0 + 1.0;
+        for &o in &order[i..=j] {
+            out[o] = rank;
+        }
+        i = j + 1;
+    }
+    out
+}
+
+/// Pearson correlation; NaN when either side is constant or there are fewer than 2 values.
+pub fn pearson(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().min(y.len());
+    if n < 2 {
+        return f64::NAN;
+    }
+    let (mx, my) = (x[..n].iter().sum::<f64>() / n as f64, y[..n].iter().sum::<f64>() / n as f64);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (dx, dy) = (x[i] - mx, y[i] - my);
+        sxy += dx * dy;
+        sxx += dx * dx;
+        syy += dy * dy;
+    }
+    if sxx <= 0.0 || syy <= 0.0 { f64::NAN } else { sxy / (sxx * syy).sqrt() }
+}
+
+/// Spearman rank correlation (Pearson correlation of average ranks).
+pub fn spearman(x: &[f64], y: &[f64]) -> f64 {
+    pearson(&ranks(x), &ranks(y))
+}
+
+/// The q-quantile (0..1) by linear interpolation between order statistics (numpy's default);
+/// NaN for an empty slice. `sorted` must be ascending.
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let x = q.clamp(0.0, 1.0) * (sorted.len() - 1) as f64;
+    let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (x - lo as f64)
+}
+
+/// The q-quantile of unsorted values (NaN left out).
+pub fn quantile(values: &[f64], q: f64) -> f64 {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
+    v.sort_by(f64::total_cmp);
+    quantile_sorted(&v, q)
+}
+
+/// A mean with its 95 % percentile-bootstrap interval.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    pub mean: f64,
+    pub lo: f64,
+    pub hi: f64,
+    pub n: usize,
+}
+
+impl Interval {
+    /// Whether the interval lies wholly on one side of 0.
+    pub fn excludes_zero(&self) -> bool {
+        self.lo > 0.0 || self.hi < 0.0
+    }
+}
+
+/// The mean of `values` with a 95 % percentile bootstrap interval from `draws` resamples (with
+/// replacement, the same size), seeded: the same values and seed give the same bytes. For
+/// paired differences pass the per-pair differences. An empty input gives NaNs and n = 0.
+pub fn bootstrap_mean(values: &[f64], draws: usize, seed: u64) -> Interval {
+    let n = values.len();
+    if n == 0 {
+        return Interval { mean: f64::NAN, lo: f64::NAN, hi: f64::NAN, n: 0 };
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut means = Vec::with_capacity(draws);
+    for _ in 0..draws.max(1) {
+        let mut s = 0.0;
+        for _ in 0..n {
+            s += values[rng.random_range(0..n)];
+        }
+        means.push(s / n as f64);
+    }
+    means.sort_by(f64::total_cmp);
+    Interval { mean, lo: quantile_sorted(&means, 0.025), hi: quantile_sorted(&means, 0.975), n }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranks_share_ties() {
+        assert_eq!(ranks(&[3.0, 1.0, 2.0, 2.0]), vec![4.0, 1.0, 2.5, 2.5]);
+    }
+
+    #[test]
+    fn spearman_of_monotone_and_reversed() {
+        let x: Vec<f64> = (0..20).map(|i| i as f64).collect();
+        let y: Vec<f64> = x.iter().map(|v| v.powi(3) + 1.0).collect();
+        assert!((spearman(&x, &y) - 1.0).abs() < 1e-12);
+        let r: Vec<f64> = x.iter().map(|v| -v.exp()).collect();
+        assert!((spearman(&x, &r) + 1.0).abs() < 1e-12);
+        // A known small case: d^2 = 2 over 5 items gives 1 - 6*2/(5*24) = 0.9.
+        assert!((spearman(&[1.0, 2.0, 3.0, 4.0, 5.0], &[2.0, 1.0, 3.0, 4.0, 5.0]) - 0.9).abs() < 1e-12);
+    }
+
+    #[test]
+    fn quantiles_interpolate() {
+        let v = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(quantile_sorted(&v, 0.0), 1.0);
+        assert_eq!(quantile_sorted(&v, 0.5), 2.5);
+        assert_eq!(quantile(&[4.0, f64::NAN, 1.0, 3.0, 2.0], 1.0), 4.0);
+    }
+
+    #[test]
+    fn bootstrap_covers_the_mean_and_is_seeded() {
+        let v: Vec<f64> = (0..100).map(|i| (i % 7) as f64 - 3.0).collect();
+        let a = bootstrap_mean(&v, 2000, 5);
+        assert!(a.lo < a.mean && a.mean < a.hi);
+        assert_eq!(a, bootstrap_mean(&v, 2000, 5));
+        // Roughly mean +- 1.96 sd / sqrt(n): sd 2.0 here, so a half-width near 0.39.
+        let half = 0.5 * (a.hi - a.lo);
+        assert!((0.3..0.5).contains(&half), "{half}");
+        let shifted: Vec<f64> = v.iter().map(|x| x + 1.0).collect();
+        assert!(bootstrap_mean(&shifted, 2000, 5).excludes_zero());
+        assert!(!a.excludes_zero());
+    }
+}

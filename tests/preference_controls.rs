@@ -1,0 +1,125 @@
+//! Controls that check the preference harness itself, run through `choreo run`'s library entry
+//! on real data: a user whose utility is pure noise gains nothing over random candidates (the
+//! hit@5 interval includes 0), and a user whose utility is the system's own Sim to a hidden
+//! segment gains clearly (the interval excludes 0). On the full salsa set when `../shared` is
+//! there, on the bundled sample otherwise. Also: the users' config errors.
+
+mod common;
+
+use std::path::Path;
+
+use choreo::experiment::{run_experiment, ExperimentConfig, RunOptions};
+
+/// The comparisons table of a small controls experiment: schedule `exp` at rho 0.5 against
+/// `random`, for a noise user and a Sim-target user.
+fn controls(out: &Path) -> polars::prelude::DataFrame {
+    let (motion, manifest, music, seeds) = match common::shared() {
+        Some(shared) => (
+            shared.join("motion/cmu-salsa"),
+            format!("manifest = \"{}\"", common::root().join("configs/datasets/cmu-salsa.toml").display()),
+            shared.join("music/librosa-data/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
+            "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]",
+        ),
+        // The sample's 8 takes hold fewer segments: more seeds for the same pairs.
+        None => (common::sample_motion(), String::new(), common::vibe_ace(), "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15]"),
+    };
+    let text = format!(
+        r#"
+[paths]
+cache_dir = "{cache}"
+
+[experiment]
+name = "controls"
+motion = "{motion}"
+{manifest}
+music = ["{music}"]
+seeds = {seeds}
+parts = [4, 10, 16, 22, 28]
+rounds = 6
+rho = [0.5]
+users = ["noise", "sim-target"]
+render = "none"
+measures_random = 0
+baselines = ["random"]
+fix = "none"
+
+[[experiment.schedules]]
+name = "exp"
+tau = {{ kind = "exponential", start = 0.9, gamma = 0.7, min = 0.05 }}
+
+[[users]]
+name = "noise"
+kind = "noise"
+
+[[users]]
+name = "sim-target"
+kind = "target"
+target = {{ kind = "random" }}
+space = "system"
+"#,
+        cache = out.join("cache").display(),
+        motion = motion.display(),
+        music = music.display(),
+    );
+    let config = ExperimentConfig::parse(&text, Path::new("controls.toml")).expect("the controls config parses");
+    let opts = RunOptions { out: Some(out.join("report")), threads: None, shard: Default::default(), command: vec!["test".into()] };
+    let s = run_experiment(&config, &opts).expect("the controls run");
+    assert!(s.failed.is_empty(), "{:?}", s.failed);
+    choreo::report::tables::read_parquet(&out.join("report/comparisons.parquet")).expect("comparisons table")
+}
+
+fn row(df: &polars::prelude::DataFrame, metric: &str, user: &str) -> (f64, f64, f64, f64) {
+    use choreo::report::tables::{column_f64, column_str};
+    let (m, s, u, r) = (column_str(df, "metric").unwrap(), column_str(df, "schedule").unwrap(), column_str(df, "user").unwrap(), column_str(df, "reference").unwrap());
+    let (d, lo, hi, n) = (column_f64(df, "diff").unwrap(), column_f64(df, "lo").unwrap(), column_f64(df, "hi").unwrap(), column_f64(df, "pairs").unwrap());
+    let i = (0..m.len()).find(|&i| m[i] == metric && s[i] == "exp" && u[i] == user && r[i] == "random").unwrap_or_else(|| panic!("no {metric} row for {user}"));
+    (d[i], lo[i], hi[i], n[i])
+}
+
+#[test]
+fn a_user_without_taste_gains_nothing_and_one_who_wants_sim_gains_clearly() {
+    let dir = tempfile::tempdir().unwrap();
+    let df = controls(dir.path());
+    let (d, lo, hi, n) = row(&df, "hit@5", "noise");
+    println!("noise user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs");
+    assert!(n >= 60.0, "{n} pairs");
+    assert!(lo <= 0.0 && hi >= 0.0, "the noise user gains over random: {d:+.3} [{lo:+.3}, {hi:+.3}]");
+    let (d, lo, hi, n) = row(&df, "hit@5", "sim-target");
+    println!("Sim-target user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs");
+    assert!(lo > 0.0, "the Sim-target user does not gain clearly over random: {d:+.3} [{lo:+.3}, {hi:+.3}]");
+    let (d, lo, hi, _) = row(&df, "regret@5", "sim-target");
+    println!("Sim-target user, regret@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}]");
+    assert!(hi < 0.0, "the Sim-target user's regret does not fall below random's");
+}
+
+const USERS: &str = r#"
+[experiment]
+name = "t"
+motion = "data/motion/cmu-salsa-sample"
+music = ["a.ogg"]
+parts = [1]
+"#;
+
+fn parse_user(user: &str) -> Result<ExperimentConfig, String> {
+    ExperimentConfig::parse(&format!("{USERS}\n[[users]]\nname = \"u\"\n{user}\n"), Path::new("users.toml")).map_err(|e| e.to_string())
+}
+
+#[test]
+fn users_with_bad_tastes_get_clear_errors() {
+    let err = parse_user("kind = \"style\"\nweights = { arm_power = 1.0 }").unwrap_err();
+    assert!(err.contains("arm_power") && err.contains("arm_energy") && err.contains("turn_rate") && err.contains("travel"), "{err}");
+    let err = parse_user("kind = \"target\"\ntarget = { kind = \"random\" }\ntemperature = -0.5").unwrap_err();
+    assert!(err.contains("temperature") && err.contains("-0.5"), "{err}");
+    for bad in ["1.5", "-0.1"] {
+        let err = parse_user(&format!("kind = \"noise\"\nrandom_clicks = {bad}")).unwrap_err();
+        assert!(err.contains("random_clicks") && err.contains("[0, 1]") && err.contains(bad), "{err}");
+    }
+    let err = parse_user("kind = \"target\"\ntarget = { kind = \"random\" }\nspace = \"eigen\"").unwrap_err();
+    assert!(err.contains("eigen") && err.contains("kinetic"), "{err}");
+    let err = parse_user("kind = \"style\"\nweights = { travel = 1.0 }\nchange_taste_after = 3").unwrap_err();
+    assert!(err.contains("second_weights"), "{err}");
+    // The good ones parse, with their defaults.
+    let c = parse_user("kind = \"style\"\nweights = { travel = 1.0, turn_rate = -0.5 }\ntemperature = 0.2\nrandom_clicks = 0.1\nchange_taste_after = 3\nsecond_weights = { intensity = 1.0 }").unwrap();
+    assert_eq!(c.users[0].change_taste_after, Some(3));
+    assert!(parse_user("kind = \"target\"\ntarget = { kind = \"random\" }\nspace = \"geometric\"").is_ok());
+}
