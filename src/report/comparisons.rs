@@ -7,7 +7,9 @@
 //! the database minus the best shown by round r, z units), at r = 1, 3, 5 and the last round;
 //! and by its final diversity (mean pairwise D of the last round). References: `random` and
 //! `music_fit` pair with every arm that is not themselves; `no_feedback` pairs with each
-//! schedule at its own tau and rho. Each interval's resamples are seeded from what it compares,
+//! schedule at its own tau and rho; `raw_sim` (added whenever the grid has both) pairs each
+//! schedule run with max Sim normalised with the schedule of the same tau and rho run raw, the
+//! `normalize_sim` ablation. Each interval's resamples are seeded from what it compares,
 //! so the table has the same bytes whatever the thread count.
 //!
 //! Reads only the merged `runs` and `rounds` tables (plain data).
@@ -73,6 +75,8 @@ pub struct ArmKey {
     pub schedule: String,
     pub tau: String,
     pub rho: String,
+    /// Whether max Sim was normalised over the pool.
+    pub normalize_sim: bool,
 }
 
 impl ArmKey {
@@ -104,11 +108,12 @@ pub fn sessions(runs: &DataFrame, rounds: &DataFrame) -> Result<Sessions> {
     let user = column_str(runs, "user")?;
     let music = column_str(runs, "music")?;
     let seed = column_f64(runs, "seed")?;
+    let norm = column_f64(runs, "normalize_sim").unwrap_or_else(|_| vec![0.0; run.len()]);
     let mut arms: Vec<ArmKey> = Vec::new();
     let mut users: Vec<String> = Vec::new();
     let mut of_run: BTreeMap<u32, (ArmKey, String, String, i64)> = BTreeMap::new();
     for i in 0..run.len() {
-        let key = ArmKey { label: arm_label(&sched[i], &of[i]), schedule: sched[i].clone(), tau: tau[i].clone(), rho: rho[i].clone() };
+        let key = ArmKey { label: arm_label(&sched[i], &of[i]), schedule: sched[i].clone(), tau: tau[i].clone(), rho: rho[i].clone(), normalize_sim: norm[i] == 1.0 };
         if !arms.contains(&key) {
             arms.push(key.clone());
         }
@@ -165,10 +170,22 @@ fn reference_of<'a>(arms: &'a [ArmKey], arm: &ArmKey, reference: &str) -> Option
         return None;
     }
     match reference {
-        "no_feedback" if arm.is_baseline() => None,
+        "no_feedback" | "raw_sim" if arm.is_baseline() => None,
+        "raw_sim" if !arm.normalize_sim => None,
+        "raw_sim" => arms.iter().find(|a| !a.is_baseline() && !a.normalize_sim && a.tau == arm.tau && a.rho == arm.rho),
         "no_feedback" => arms.iter().find(|a| a.schedule == "no_feedback" && a.tau == arm.tau && a.rho == arm.rho),
         other => arms.iter().find(|a| a.schedule == other),
     }
+}
+
+/// The references to compare with: the configured baselines, and `raw_sim` when some schedule
+/// with max Sim normalised has a raw twin of the same tau and rho.
+pub fn references_for(s: &Sessions, configured: &[String]) -> Vec<String> {
+    let mut out = configured.to_vec();
+    if s.arms.iter().any(|a| reference_of(&s.arms, a, "raw_sim").is_some()) {
+        out.push("raw_sim".into());
+    }
+    out
 }
 
 /// Every comparison, in order: metric, arm (grid order), user, reference.
@@ -342,6 +359,15 @@ pub fn index_md(rows: &[Comparison], references: &[String]) -> String {
         line.push_str(".\n");
         md.push_str(&line);
     }
+    let raw: Vec<&Comparison> = rows.iter().filter(|c| c.reference == "raw_sim" && (c.metric == "hit@5" || c.metric == "regret@5")).collect();
+    if !raw.is_empty() {
+        let better = raw.iter().filter(|c| (c.metric == "hit@5" && c.lo > 0.0) || (c.metric == "regret@5" && c.hi < 0.0)).count();
+        let worse = raw.iter().filter(|c| (c.metric == "hit@5" && c.hi < 0.0) || (c.metric == "regret@5" && c.lo > 0.0)).count();
+        md.push_str(&format!(
+            "- Max Sim normalised over the pool against raw (same tau, rho, user and sessions): {better} of {} hit@5 and regret@5 differences are better with an interval that excludes 0, {worse} worse, the rest show no difference.\n",
+            raw.len()
+        ));
+    }
     md.push('\n');
     md
 }
@@ -354,7 +380,7 @@ mod tests {
         let mut arms = Vec::new();
         let mut by: BTreeMap<(ArmKey, String), BTreeMap<(String, i64, u32), SessionScores>> = BTreeMap::new();
         for (k, (arm, user, v)) in values.iter().enumerate() {
-            let key = ArmKey { label: arm.to_string(), schedule: arm.to_string(), tau: "t".into(), rho: "0.5".into() };
+            let key = ArmKey { label: arm.to_string(), schedule: arm.to_string(), tau: "t".into(), rho: "0.5".into(), normalize_sim: false };
             if !arms.contains(&key) {
                 arms.push(key.clone());
             }

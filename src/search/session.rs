@@ -25,10 +25,11 @@
 //! Why `normalize_sim` defaults to on (measured by `experiments/preference.toml` on the full
 //! salsa set, 432 segments, rounds 1-9): D~ spans p10-p90 = 0.70-0.94 of the pool, raw max Sim
 //! 0.23-0.55 and normalised max Sim 0.17-0.69, so normalising gives the preference term the
-//! wider spread that its weight (1 - tau) promises. Paired over the same sessions (3 tau
-//! schedules x 3 rho x 3 users x 120 sessions), normalised minus raw: hit@5 +0.022 [+0.012,
-//! +0.034] and regret@5 -0.103 [-0.155, -0.055] z (95 % bootstrap intervals); no cell is
-//! clearly worse. A small gain, but one whose interval excludes 0.
+//! wider spread that its weight (1 - tau) promises. Paired with the raw twin of each schedule
+//! (3 tau shapes x 3 rho x 3 users x 200 sessions, the report's `raw_sim` comparisons), 12 of
+//! 54 hit@5 and regret@5 differences favour normalising with 95 % intervals that exclude 0 and
+//! 1 favours raw; pooled over the 5,400 session pairs, hit@5 +0.019 [+0.011, +0.026] and
+//! regret@5 -0.11 [-0.15, -0.07] z. A small gain, but one whose interval excludes 0.
 //!
 //! Baselines ([`Arm`]) use the same loop: `Random` shows uniformly random unseen segments,
 //! `MusicFit` ranks by rel alone (rho = 1, feedback ignored), `NoFeedback` runs the schedule
