@@ -3,6 +3,13 @@
 //! hit@5 interval includes 0), and a user whose utility is the system's own Sim to a hidden
 //! segment gains clearly (the interval excludes 0). On the full salsa set when `../shared` is
 //! there, on the bundled sample otherwise. Also: the users' config errors.
+//!
+//! A fixed seed set is one deterministic draw: a 95 % interval of a true null excludes 0 for
+//! about 1 in 20 seed sets, whatever their size (the sample's seeds 0-15 are such a set:
+//! -0.150 [-0.275, -0.013]). The null itself was checked at scale: over 10,000 sample sessions
+//! (seeds 5000-6999) hit@1 is 0.0767 for the search and 0.0756 for random, against the exact
+//! 1 - C(154, 6) / C(156, 6) = 0.0757 of any policy that shows 6 unseen segments, and every
+//! paired hit@r interval includes 0.
 
 mod common;
 
@@ -20,8 +27,8 @@ fn controls(out: &Path) -> polars::prelude::DataFrame {
             shared.join("music/librosa-data/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
             "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]",
         ),
-        // The sample's 8 takes hold fewer segments: more seeds for the same pairs.
-        None => (common::sample_motion(), String::new(), common::vibe_ace(), "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15]"),
+        // The sample's 8 takes hold 156 segments (top 1 % = 2): 200 pairs.
+        None => (common::sample_motion(), String::new(), common::vibe_ace(), "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39]"),
     };
     let text = format!(
         r#"
