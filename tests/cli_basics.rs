@@ -38,7 +38,7 @@ fn fails(cache: &Path, args: &[&str]) -> String {
     let o = choreo(cache, args);
     let err = text(&o.stderr);
     assert!(!o.status.success(), "choreo {args:?} should fail; stdout:\n{}", text(&o.stdout));
-    assert_eq!(o.status.code(), Some(1), "choreo {args:?}: exit status {} (a panic gives 101):\n{err}", o.status);
+    assert_eq!(o.status.code(), Some(2), "choreo {args:?}: exit status {} (errors exit 2; a panic gives 101):\n{err}", o.status);
     assert!(!err.contains("panicked"), "choreo {args:?} panicked:\n{err}");
     assert!(err.contains("error"), "choreo {args:?}: no error message:\n{err}");
     err

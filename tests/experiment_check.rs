@@ -75,6 +75,7 @@ fn check_passes_against_itself_and_fails_against_a_better_baseline() {
     let empty = tmp.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();
     let o = choreo(&["check", empty.to_str().unwrap(), "--baseline", a.to_str().unwrap()]);
-    assert!(!o.status.success());
+    // Regression: this exited 1, the code of a regression; an error has its own (2).
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stderr).contains("empty"), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -150,4 +150,15 @@ fn interrupted_and_sharded_sweeps_end_with_the_same_tables() {
     let idle = run(&c, &sharded, 2, Shard::default());
     assert_eq!((idle.executed, idle.skipped_done), (0, 20));
     assert_same_tables(&whole, &sharded);
+
+    // Regression: a finished run (done.json in place) whose run.parquet was truncated was
+    // never recomputed ("5 of 6 runs have results", exit 0). Its files do not verify now, so
+    // it is run again, and the tables come back whole.
+    let dirs = run_dirs(&sharded);
+    let victim = dirs[4].join("run.parquet");
+    let bytes = std::fs::read(&victim).unwrap();
+    std::fs::write(&victim, &bytes[..bytes.len() / 2]).unwrap();
+    let repaired = run(&c, &sharded, 2, Shard::default());
+    assert_eq!((repaired.executed, repaired.skipped_done), (1, 19));
+    assert_same_tables(&whole, &sharded);
 }

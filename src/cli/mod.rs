@@ -26,7 +26,7 @@ use crate::config::Config;
 /// feedback, synthesize whole dances, render them with their music, and run config-driven
 /// experiments with simulated users.
 #[derive(Debug, Parser)]
-#[command(name = "choreo", version, about, long_about)]
+#[command(name = "choreo", version, about, long_about, after_help = EXIT_CODES)]
 pub struct Cli {
     #[command(flatten)]
     pub global: GlobalArgs,
@@ -135,6 +135,12 @@ fn init_logging(verbose: u8) {
     let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
 }
 
+/// The exit codes, for `--help` and the README.
+pub const EXIT_CODES: &str = "Exit codes:\n  0  success\n  1  the command ran, and its verdict is a failure: `check` found a measure past its tolerance, or `run` finished with failed runs (the next `run` retries them)\n  2  an error: a bad command line, config, input file or path (the message names it); nothing was judged";
+
+/// The exit code of an error (see [`EXIT_CODES`]).
+pub const ERROR_EXIT: u8 = 2;
+
 /// Runs the command line; the binary's whole `main`.
 pub fn main() -> ExitCode {
     quiet_display_probes();
@@ -147,7 +153,7 @@ pub fn main() -> ExitCode {
             for cause in e.chain().skip(1) {
                 eprintln!("  caused by: {cause}");
             }
-            ExitCode::FAILURE
+            ExitCode::from(ERROR_EXIT)
         }
     }
 }

@@ -92,6 +92,9 @@ fn load_actor(path: &Path, frame_time: Option<f64>, trim: usize, height_m: f64, 
     if trim >= b.frames {
         bail!("{}: trimming {trim} frames leaves none of its {}", path.display(), b.frames);
     }
+    if !(height_m.is_finite() && height_m >= 0.0) {
+        bail!("--height-m must be a finite number of metres >= 0 (0 keeps the file's units), got {height_m}");
+    }
     let up = crate::motion::skeleton::UpAxis::Y;
     let scale = if height_m > 0.0 {
         let h = b.skeleton.rest_height(up);
@@ -102,6 +105,7 @@ fn load_actor(path: &Path, frame_time: Option<f64>, trim: usize, height_m: f64, 
     let nc = b.skeleton.num_channels;
     let frames = b.frames - trim;
     let ft = frame_time.unwrap_or(b.frame_time_s);
+    crate::motion::check_frame_time(path, ft, if frame_time.is_some() { "from --frame-time" } else { "from the file" }).map_err(anyhow::Error::msg)?;
     Ok(render::channels_actor(&b.skeleton, &b.channels[trim * nc..], frames, ft, scale, up, label))
 }
 

@@ -53,6 +53,7 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
     if let Some(r) = args.rounds {
         settings.rounds = r;
     }
+    settings.validate().map_err(|e| anyhow::anyhow!("--rounds: {e}"))?;
     let policy = match (&args.policy, &args.policy_file) {
         (Some(name), _) => UserSpec::builtin(name).with_context(|| format!("unknown policy {name:?}: use target, intensity, random or noise, or --policy-file"))?,
         (None, Some(f)) => {

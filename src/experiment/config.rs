@@ -320,6 +320,10 @@ impl ExperimentConfig {
 
     /// Checks what serde cannot: names, ranges, references between tables.
     pub fn validate(&self) -> Result<(), String> {
+        // Before the stage tables: `rounds` is copied into `search.rounds` when resolved.
+        if self.experiment.rounds == Some(0) {
+            return Err("experiment.rounds must be at least 1".into());
+        }
         self.base().validate()?;
         let e = &self.experiment;
         check_name("experiment.name", &e.name)?;

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 /// Version of the records below; a change makes old runs rerun.
-pub const RECORD_VERSION: u32 = 1;
+pub const RECORD_VERSION: u32 = 2;
 
 pub fn config_path(dir: &Path) -> PathBuf {
     dir.join("config.toml")
@@ -82,9 +82,29 @@ pub struct RunRecord {
     pub skipped_parts: Vec<SkippedPart>,
     /// Present when the run was selected for rendering.
     pub render: Option<RenderOutcome>,
+    /// Every file the run wrote (relative to the experiment folder) with its content hash:
+    /// a run whose files do not verify is not done.
+    #[serde(default)]
+    pub files: BTreeMap<String, String>,
 }
 
 impl RunRecord {
+    /// Checks that every file the run wrote is there with the content it had; the error names
+    /// the first that is not.
+    pub fn verify(&self, dir: &Path) -> Result<(), String> {
+        if self.files.is_empty() {
+            return Err("its done.json lists no files".into());
+        }
+        for (rel, hash) in &self.files {
+            let p = dir.join(rel);
+            let bytes = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+            if crate::util::content_hash(&bytes) != *hash {
+                return Err(format!("{}: its content is not what the run wrote (truncated or changed)", p.display()));
+            }
+        }
+        Ok(())
+    }
+
     /// Reads `done.json` of a run; None when absent or unreadable (the run then counts as not
     /// done).
     pub fn read(dir: &Path, id: &str) -> Option<RunRecord> {

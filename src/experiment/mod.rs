@@ -200,7 +200,13 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
         let render = selected_for_render(config, spec);
         let key = run::run_key(&shared, spec, render);
         match RunRecord::read(&out, &spec.id) {
-            Some(r) if r.key == key => skipped_done += 1,
+            Some(r) if r.key == key => match r.verify(&out) {
+                Ok(()) => skipped_done += 1,
+                Err(why) => {
+                    tracing::warn!("run {}: done, but {why}: it is run again", spec.id);
+                    pending.push((*spec, render));
+                }
+            },
             _ => pending.push((*spec, render)),
         }
     }

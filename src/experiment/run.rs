@@ -304,6 +304,7 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
         timings_s: timings,
         skipped_parts: skipped,
         render: render_outcome,
+        files: BTreeMap::new(),
     };
     Ok(RunResult { rounds: round_rows, run: row, junctions, record })
 }
@@ -314,7 +315,15 @@ pub fn write(out: &Path, mut result: RunResult) -> anyhow::Result<RunRecord> {
     let t0 = Instant::now();
     for (table, stem) in [(rounds_table(&result.rounds), "rounds"), (runs_table(std::slice::from_ref(&result.run)), "run"), (junctions_table(&result.junctions), "junctions")] {
         let mut df = table.to_frame(false)?;
-        crate::report::tables::write_parquet(&mut df, &dir.join(format!("{stem}.parquet")))?;
+        let path = dir.join(format!("{stem}.parquet"));
+        crate::report::tables::write_parquet(&mut df, &path)?;
+        let bytes = std::fs::read(&path).map_err(|e| anyhow::anyhow!("reading back {}: {e}", path.display()))?;
+        result.record.files.insert(format!("runs/{}/{stem}.parquet", result.record.id), crate::util::content_hash(&bytes));
+    }
+    if let Some(video) = result.record.render.as_ref().and_then(|r| r.video.clone()) {
+        let path = out.join(&video);
+        let bytes = std::fs::read(&path).map_err(|e| anyhow::anyhow!("reading back {}: {e}", path.display()))?;
+        result.record.files.insert(video, crate::util::content_hash(&bytes));
     }
     result.record.timings_s.insert("write".to_string(), t0.elapsed().as_secs_f64());
     let json = serde_json::to_string_pretty(&result.record)?;

@@ -175,8 +175,10 @@ pub enum DatabaseError {
     ListFolder { path: PathBuf, source: std::io::Error },
     #[error("{}: no BVH files (.bvh or .bvh.gz) found", path.display())]
     NoFiles { path: PathBuf },
-    #[error("{}: none of the {count} BVH files could be used (first error: {first})", path.display())]
-    NothingUsable { path: PathBuf, count: usize, first: String },
+    #[error("{}: none of the {count} BVH files could be used:\n{}", path.display(), errors.join("\n"))]
+    NothingUsable { path: PathBuf, count: usize, errors: Vec<String> },
+    #[error("{}: no file gave a 4-count segment, so the database would be empty:\n{}", path.display(), reasons.join("\n"))]
+    NoSegments { path: PathBuf, reasons: Vec<String> },
     #[error(transparent)]
     Manifest(#[from] manifest::ManifestError),
     #[error("{}: cannot read the database: {message}", path.display())]
@@ -390,6 +392,7 @@ fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str,
     .map_err(|e: BvhError| e.to_string())?;
     let settings = manifest.settings_for(rel);
     let frame_time_s = settings.frame_time_s.unwrap_or(file.frame_time_s);
+    super::check_frame_time(abs, frame_time_s, if settings.frame_time_s.is_some() { "from the manifest" } else { "from the file" })?;
     let trim = settings.trim_start_frames.unwrap_or(0);
     if trim >= file.frames {
         return Err(format!("{}: trimming {trim} frames leaves none of its {}", abs.display(), file.frames));
@@ -453,7 +456,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         return Err(DatabaseError::NothingUsable {
             path: inputs.motion_dir.clone(),
             count: files.len(),
-            first: skipped.first().map(|s| s.error.clone()).unwrap_or_default(),
+            errors: skipped.iter().map(|s| format!("  {}: {}", s.path, s.error)).collect(),
         });
     }
 
@@ -609,6 +612,13 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
     }
     timings.insert("segments".to_string(), t.elapsed().as_secs_f64());
     skipped.sort_by(|a, b| a.path.cmp(&b.path));
+    if segments.is_empty() {
+        let need = inputs.settings.segment.counts + 1;
+        let mut reasons: Vec<String> = skipped.iter().map(|s| format!("  {}: skipped: {}", s.path, s.error)).collect();
+        reasons.extend(takes.iter().map(|t| format!("  {}: {} beats in {} frames ({:.1} s), a segment needs {need} beats", t.path, t.beats_s.len(), t.frames, t.frames as f64 * t.frame_time_s)));
+        reasons.sort();
+        return Err(DatabaseError::NoSegments { path: inputs.motion_dir.clone(), reasons });
+    }
 
     let name = inputs
         .manifest

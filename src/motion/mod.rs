@@ -15,3 +15,21 @@ pub mod manifest;
 pub mod skeleton;
 
 pub use database::{MotionDatabase, MotionSettings, Segment, Take};
+
+/// The frame times a motion may have, seconds: 1000 to 2 frames a second. Outside it the
+/// number is a mistake in the file or the settings (a 1e9 s frame time once asked for a
+/// 15-petabyte frame buffer), and every size derived from it would be absurd.
+pub const FRAME_TIME_RANGE_S: (f64, f64) = (1e-3, 0.5);
+
+/// Checks a frame time against [`FRAME_TIME_RANGE_S`]; `source` says where it came from (the
+/// file, a manifest override, an option), for the message.
+pub fn check_frame_time(path: &std::path::Path, frame_time_s: f64, source: &str) -> Result<(), String> {
+    let (lo, hi) = FRAME_TIME_RANGE_S;
+    if frame_time_s.is_finite() && (lo..=hi).contains(&frame_time_s) {
+        return Ok(());
+    }
+    Err(format!(
+        "{}: frame time {frame_time_s} s ({source}) lies outside the plausible range {lo}-{hi} s (1000 to 2 frames a second); if it is wrong, set frame_time_s for this file in the dataset manifest (or --frame-time)",
+        path.display()
+    ))
+}

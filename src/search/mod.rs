@@ -82,6 +82,9 @@ impl SearchSettings {
         if self.candidates == 0 {
             return Err("search.candidates must be at least 1".into());
         }
+        if self.rounds == 0 {
+            return Err("search.rounds must be at least 1 (a session shows at least one round)".into());
+        }
         if !(0.0..=1.0).contains(&self.feedback_lambda) {
             return Err(format!("search.feedback_lambda must lie in [0, 1], got {}", self.feedback_lambda));
         }

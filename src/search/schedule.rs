@@ -51,15 +51,33 @@ impl Schedule {
         }
     }
 
+    /// Checks the fields; the message names the field and the rule it breaks.
     pub fn validate(&self, name: &str) -> Result<(), String> {
-        let in01 = |v: f64| (0.0..=1.0).contains(&v);
-        let ok = match self {
-            Schedule::Constant { value } => in01(*value),
-            Schedule::Linear { start, end, .. } => in01(*start) && in01(*end),
-            Schedule::Exponential { start, gamma, min } => in01(*start) && *gamma > 0.0 && in01(*min),
-            Schedule::Step { values, every } => !values.is_empty() && values.iter().all(|v| in01(*v)) && *every > 0,
+        let in01 = |field: &str, v: f64| -> Result<(), String> {
+            if v.is_finite() && (0.0..=1.0).contains(&v) { Ok(()) } else { Err(format!("{name}.{field} must lie in [0, 1], got {v}")) }
         };
-        if ok { Ok(()) } else { Err(format!("{name}: values must lie in [0, 1] (and step needs values and every > 0): {self:?}")) }
+        match self {
+            Schedule::Constant { value } => in01("value", *value),
+            Schedule::Linear { start, end, .. } => in01("start", *start).and(in01("end", *end)),
+            Schedule::Exponential { start, gamma, min } => {
+                in01("start", *start)?;
+                in01("min", *min)?;
+                if gamma.is_finite() && *gamma > 0.0 && *gamma <= 1.0 {
+                    Ok(())
+                } else {
+                    Err(format!("{name}.gamma must lie in (0, 1] (the value is multiplied by it each round, so it falls or stays), got {gamma}"))
+                }
+            }
+            Schedule::Step { values, every } => {
+                if values.is_empty() {
+                    return Err(format!("{name}.values must list at least one value"));
+                }
+                for (i, v) in values.iter().enumerate() {
+                    in01(&format!("values[{i}]"), *v)?;
+                }
+                if *every == 0 { Err(format!("{name}.every must be at least 1 (rounds per value), got 0")) } else { Ok(()) }
+            }
+        }
     }
 }
 
@@ -89,5 +107,22 @@ mod tests {
         let w: W = toml::from_str("tau = { kind = \"linear\", start = 1.0, end = 0.0, rounds = 5 }").unwrap();
         assert_eq!(w.tau.at(5), 0.0);
         assert!(toml::from_str::<W>("tau = { kind = \"linear\", start = 1.0, ende = 0.0, rounds = 5 }").is_err());
+    }
+
+    /// Regression: gamma = 0 (or NaN) was reported as "values must lie in [0, 1]", though 0 is
+    /// in [0, 1]; each message now names the field and its rule.
+    #[test]
+    fn each_bad_field_is_named_with_its_rule() {
+        for gamma in [0.0, f64::NAN, 1.5, -0.2] {
+            let e = Schedule::Exponential { start: 0.9, gamma, min: 0.05 }.validate("search.tau").unwrap_err();
+            assert!(e.contains("search.tau.gamma") && e.contains("(0, 1]"), "{e}");
+        }
+        let e = Schedule::Linear { start: 1.2, end: 0.1, rounds: 3 }.validate("tau").unwrap_err();
+        assert!(e.contains("tau.start") && e.contains("[0, 1]") && e.contains("1.2"), "{e}");
+        let e = Schedule::Step { values: vec![0.5, f64::NAN], every: 1 }.validate("tau").unwrap_err();
+        assert!(e.contains("tau.values[1]"), "{e}");
+        assert!(Schedule::Step { values: vec![0.5], every: 0 }.validate("tau").unwrap_err().contains("tau.every"));
+        assert!(Schedule::Constant { value: f64::NAN }.validate("rho").unwrap_err().contains("rho.value"));
+        assert!(Schedule::Exponential { start: 0.9, gamma: 1.0, min: 0.0 }.validate("tau").is_ok());
     }
 }
