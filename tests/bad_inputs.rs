@@ -118,3 +118,43 @@ fn zero_rounds_and_a_zero_gamma_are_named_errors() {
     let err = fails(tmp.path(), &args);
     assert!(err.contains("search.tau.gamma must lie in (0, 1]"), "{err}");
 }
+
+/// Regression: an output path under a file said only "File exists (os error 17)", an
+/// unwritable folder "ffmpeg: writing a frame: Broken pipe" after rendering had started, and
+/// `--out x.avi` silently wrote a folder of PNGs named `x.avi/`. Each is now an error naming
+/// the path and why, before any work.
+#[test]
+fn output_paths_are_checked_before_work_starts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let good = write(tmp.path(), "good.bvh", &take(120, "0.0166667"));
+    let file = write(tmp.path(), "a-file", "x");
+    let under = file.join("sub/out.mp4");
+    let err = fails(tmp.path(), &["render", good.to_str().unwrap(), "--out", under.to_str().unwrap()]);
+    assert!(err.contains("a-file") && err.contains("is a file"), "{err}");
+    let avi = tmp.path().join("x.avi");
+    let err = fails(tmp.path(), &["render", good.to_str().unwrap(), "--out", avi.to_str().unwrap()]);
+    assert!(err.contains("x.avi") && err.contains(".mp4"), "{err}");
+    assert!(!avi.exists(), "a folder named x.avi was made");
+    // choreo run into a folder under a file.
+    let config = write(
+        tmp.path(),
+        "e.toml",
+        &format!(
+            "[experiment]\nname = \"o\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [1]\nrender = \"none\"\n\n[[users]]\nname = \"u\"\nkind = \"noise\"\n",
+            repo("data/motion/cmu-salsa-sample").display(),
+            repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg").display()
+        ),
+    );
+    let err = fails(tmp.path(), &["run", config.to_str().unwrap(), "--out", file.join("out").to_str().unwrap()]);
+    assert!(err.contains("a-file is a file"), "{err}");
+    // As root every folder is writable, so the permission case is checked only as a user.
+    #[cfg(unix)]
+    if std::env::var("USER").map(|u| u != "root").unwrap_or(false) {
+        use std::os::unix::fs::PermissionsExt;
+        let ro = tmp.path().join("ro");
+        std::fs::create_dir_all(&ro).unwrap();
+        std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
+        let err = fails(tmp.path(), &["render", good.to_str().unwrap(), "--out", ro.join("x.mp4").to_str().unwrap()]);
+        assert!(err.contains("cannot write into"), "{err}");
+    }
+}

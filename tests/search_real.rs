@@ -3,7 +3,6 @@
 
 mod common;
 
-use choreo::features::SegmentMeasure;
 use choreo::search::users::{Policy, ScriptedRound, TargetSpace, TargetSpec, UserSpec};
 use choreo::search::{run_session, Schedule, SearchSettings};
 

@@ -229,3 +229,86 @@ pub fn git_revision() -> String {
     };
     try_in(Path::new(env!("CARGO_MANIFEST_DIR"))).or_else(|| try_in(Path::new("."))).unwrap_or_else(|| "unknown".into())
 }
+
+/// Whether a process is alive (Linux: `/proc/<pid>` exists). Elsewhere every pid counts as
+/// alive, so nothing of another process is ever removed.
+fn process_alive(pid: u32) -> bool {
+    if cfg!(target_os = "linux") { Path::new(&format!("/proc/{pid}")).exists() } else { true }
+}
+
+/// The pid in a temporary's name (`.<name>.<pid>.<nanos>.<ext>`, as [`crate::util::temp_sibling`]
+/// makes them and the video sink renames them), if it is one.
+fn temporary_pid(name: &str) -> Option<u32> {
+    if !name.starts_with('.') {
+        return None;
+    }
+    let mut parts = name.rsplitn(4, '.');
+    let ext = parts.next()?;
+    let nanos = parts.next()?;
+    let pid = parts.next()?;
+    let _stem = parts.next().filter(|s| s.len() > 1)?;
+    if !matches!(ext, "tmp" | "mp4" | "wav" | "gif") || nanos.parse::<u64>().is_err() {
+        return None;
+    }
+    pid.parse().ok()
+}
+
+/// Removes the temporaries that a killed `choreo run` left in an experiment folder (its root,
+/// `videos/` and every `runs/<id>/`), unless the process that made them is alive (a shard
+/// running beside this one). Returns the files removed, sorted.
+pub fn sweep_stale_temporaries(dir: &Path) -> Vec<PathBuf> {
+    let mut folders = vec![dir.to_path_buf(), videos_dir(dir)];
+    if let Ok(entries) = std::fs::read_dir(runs_dir(dir)) {
+        folders.extend(entries.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.is_dir()));
+    }
+    let me = std::process::id();
+    let mut removed = Vec::new();
+    for folder in folders {
+        let Ok(entries) = std::fs::read_dir(&folder) else { continue };
+        for e in entries.filter_map(|e| e.ok()) {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some(pid) = temporary_pid(&name) else { continue };
+            if pid != me && !process_alive(pid) && std::fs::remove_file(e.path()).is_ok() {
+                removed.push(e.path());
+            }
+        }
+    }
+    removed.sort();
+    removed
+}
+
+#[cfg(test)]
+mod sweep_tests {
+    use super::*;
+
+    #[test]
+    fn temporaries_are_recognised_by_name() {
+        assert_eq!(temporary_pid(".0000-exp-s0.mp4.4242.123456.mp4"), Some(4242));
+        assert_eq!(temporary_pid(".run.parquet.7.99.tmp"), Some(7));
+        assert_eq!(temporary_pid("run.parquet"), None);
+        assert_eq!(temporary_pid(".hidden"), None);
+        assert_eq!(temporary_pid(".a.b.c.txt"), None);
+    }
+
+    #[test]
+    fn stale_temporaries_go_and_live_ones_stay() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = run_dir(dir.path(), "0000-x");
+        std::fs::create_dir_all(&run).unwrap();
+        std::fs::create_dir_all(videos_dir(dir.path())).unwrap();
+        // A pid that cannot be alive (above Linux's pid_max) and our own, which is.
+        let dead = videos_dir(dir.path()).join(".0000-x.mp4.4194999.1.mp4");
+        let stale = run.join(".run.parquet.4194999.2.tmp");
+        let live = run.join(format!(".rounds.parquet.{}.3.tmp", std::process::id()));
+        let kept = run.join("run.parquet");
+        for p in [&dead, &stale, &live, &kept] {
+            std::fs::write(p, b"x").unwrap();
+        }
+        let removed = sweep_stale_temporaries(dir.path());
+        if cfg!(target_os = "linux") {
+            assert_eq!(removed, vec![stale.clone(), dead.clone()].into_iter().collect::<std::collections::BTreeSet<_>>().into_iter().collect::<Vec<_>>());
+            assert!(!dead.exists() && !stale.exists());
+        }
+        assert!(live.exists() && kept.exists());
+    }
+}

@@ -94,7 +94,12 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     let started = layout::now_unix_s();
     let t_all = Instant::now();
     let out = options.out.clone().unwrap_or_else(|| default_out(config));
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    crate::util::prepare_output_dir(&out).map_err(anyhow::Error::msg)?;
+    // What a killed run left half-written (never what a live shard beside this one is writing).
+    let swept = layout::sweep_stale_temporaries(&out);
+    if !swept.is_empty() {
+        tracing::info!("removed {} temporaries left by an interrupted run (first: {})", swept.len(), swept[0].display());
+    }
     crate::util::write_atomic(&layout::config_path(&out), config.to_toml().as_bytes()).with_context(|| format!("writing {}", layout::config_path(&out).display()))?;
     let threads = options.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).thread_name(|i| format!("choreo-run-{i}")).build().context("starting the worker threads")?;

@@ -49,16 +49,28 @@ impl BvhError {
 /// Reads a `.bvh` or `.bvh.gz` file.
 pub fn read_bvh(path: &Path) -> Result<BvhFile, BvhError> {
     let raw = std::fs::read(path).map_err(|source| BvhError::Io { path: path.to_owned(), source })?;
-    let bytes = if raw.starts_with(&[0x1f, 0x8b]) {
-        let mut out = Vec::with_capacity(raw.len() * 4);
-        flate2::read::MultiGzDecoder::new(&raw[..])
-            .read_to_end(&mut out)
-            .map_err(|source| BvhError::Gzip { path: path.to_owned(), source })?;
-        out
-    } else {
-        raw
-    };
-    parse_bvh(&bytes, path)
+    parse_bvh_bytes(&raw, path)
+}
+
+/// The most a gzipped BVH may decompress to (the largest motion capture takes are tens of MB;
+/// more is a damaged file or a gzip bomb).
+pub const MAX_DECOMPRESSED_BYTES: u64 = 512 << 20;
+
+/// Parses a file's bytes as they are on disk: gzip (by its magic number, decompressed up to
+/// [`MAX_DECOMPRESSED_BYTES`]) or plain text.
+pub fn parse_bvh_bytes(raw: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
+    if !raw.starts_with(&[0x1f, 0x8b]) {
+        return parse_bvh(raw, path);
+    }
+    let mut out = Vec::with_capacity((raw.len() * 4).min(64 << 20));
+    flate2::read::MultiGzDecoder::new(raw)
+        .take(MAX_DECOMPRESSED_BYTES + 1)
+        .read_to_end(&mut out)
+        .map_err(|source| BvhError::Gzip { path: path.to_owned(), source })?;
+    if out.len() as u64 > MAX_DECOMPRESSED_BYTES {
+        return Err(BvhError::Gzip { path: path.to_owned(), source: std::io::Error::other(format!("decompresses to more than {} MiB", MAX_DECOMPRESSED_BYTES >> 20)) });
+    }
+    parse_bvh(&out, path)
 }
 
 /// Parses BVH text held in memory; `path` is used only in messages.

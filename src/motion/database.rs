@@ -376,17 +376,7 @@ pub fn unit_scale_of(settings: &manifest::FileSettings, skeleton: &skeleton::Ske
 
 fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str, manifest: &Manifest) -> Result<Imported, String> {
     let file = match bytes {
-        Some(b) => {
-            let b = if b.starts_with(&[0x1f, 0x8b]) {
-                use std::io::Read;
-                let mut out = Vec::new();
-                flate2::read::MultiGzDecoder::new(&b[..]).read_to_end(&mut out).map_err(|e| format!("{}: not a valid gzip file: {e}", abs.display()))?;
-                out
-            } else {
-                b
-            };
-            bvh::parse_bvh(&b, abs)
-        }
+        Some(b) => bvh::parse_bvh_bytes(&b, abs),
         None => bvh::read_bvh(abs),
     }
     .map_err(|e: BvhError| e.to_string())?;

@@ -5,13 +5,21 @@ use std::path::Path;
 /// The tempo map of a MIDI file: (tick, microseconds per quarter note), sorted by tick.
 pub fn tempo_map(path: &Path) -> Result<Vec<(u64, u32)>, String> {
     let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let smf = midly::Smf::parse(&bytes).map_err(|e| format!("{}: not a MIDI file: {e}", path.display()))?;
+    tempo_map_of(&bytes, path)
+}
+
+/// [`tempo_map`] of a file held in memory; `path` is only for messages.
+pub fn tempo_map_of(bytes: &[u8], path: &Path) -> Result<Vec<(u64, u32)>, String> {
+    let smf = midly::Smf::parse(bytes).map_err(|e| format!("{}: not a MIDI file: {e}", path.display()))?;
     let mut tempos = Vec::new();
     for track in &smf.tracks {
         let mut tick = 0u64;
         for ev in track {
             tick += ev.delta.as_int() as u64;
-            if let midly::TrackEventKind::Meta(midly::MetaMessage::Tempo(us)) = ev.kind {
+            // A tempo of 0 microseconds per quarter note has no BPM; such an event is ignored.
+            if let midly::TrackEventKind::Meta(midly::MetaMessage::Tempo(us)) = ev.kind
+                && us.as_int() > 0
+            {
                 tempos.push((tick, us.as_int()));
             }
         }

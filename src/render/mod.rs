@@ -299,8 +299,8 @@ struct Cell {
     viewport: [u32; 4],
 }
 
-fn open_sink(out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio: Option<&AudioSpan>, settings: &RenderSettings, samples: &[Vec<u8>]) -> Result<Box<dyn FrameSink>, RenderError> {
-    Ok(match OutputKind::of(out) {
+fn open_sink(kind: OutputKind, out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio: Option<&AudioSpan>, settings: &RenderSettings, samples: &[Vec<u8>]) -> Result<Box<dyn FrameSink>, RenderError> {
+    Ok(match kind {
         OutputKind::Mp4 => Box::new(video::FfmpegSink::start(out, width, height, fps, frames, audio, settings)?),
         OutputKind::Gif => Box::new(video::GifSink::start(out, width, height, fps, samples)?),
         OutputKind::PngFrames => Box::new(video::PngSink::start(out, width, height)?),
@@ -312,6 +312,7 @@ fn open_sink(out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio
 /// draws overlays and encodes.
 fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<AudioSpan>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
     let t0 = Instant::now();
+    let kind = video::check_output(out)?;
     let gpu = gpu::Gpu::new()?;
     let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa_samples())?;
     let adapter = renderer.adapter_name().to_string();
@@ -319,7 +320,7 @@ fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<A
     let views = |f: usize| -> Vec<gpu::ViewDraw> { cells.iter().map(|c| scene::build_view(&c.actors, &c.path, f, c.viewport, settings.foot_contact)).collect() };
     // A GIF needs its palette first: sample a few frames.
     let mut samples = Vec::new();
-    if OutputKind::of(out) == OutputKind::Gif {
+    if kind == OutputKind::Gif {
         for k in 0..8.min(frames) {
             let f = k * frames / 8.min(frames);
             let ticket = renderer.submit(&views(f))?;
@@ -329,7 +330,7 @@ fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<A
             samples.push(img);
         }
     }
-    let sink = open_sink(out, settings.width, settings.height, settings.fps, frames, audio.as_ref(), settings, &samples)?;
+    let sink = open_sink(kind, out, settings.width, settings.height, settings.fps, frames, audio.as_ref(), settings, &samples)?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Vec<u8>)>(4);
     let (back_tx, back_rx) = std::sync::mpsc::channel::<Vec<u8>>();
     let encoder = std::thread::spawn(move || -> Result<PathBuf, RenderError> {

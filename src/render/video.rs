@@ -19,16 +19,58 @@ pub enum OutputKind {
 }
 
 impl OutputKind {
-    pub fn of(path: &Path) -> OutputKind {
+    /// The kind a path asks for: `.mp4`/`.m4v`/`.mov`, `.gif`, `/dev/null`, or a name without
+    /// an extension (a folder of PNG frames). Any other extension is an error, not a folder
+    /// of PNGs named `x.avi/`.
+    pub fn of(path: &Path) -> Result<OutputKind, RenderError> {
         if path == Path::new("/dev/null") {
-            return OutputKind::Discard;
+            return Ok(OutputKind::Discard);
         }
         match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
-            Some("mp4") | Some("m4v") | Some("mov") => OutputKind::Mp4,
-            Some("gif") => OutputKind::Gif,
-            _ => OutputKind::PngFrames,
+            Some("mp4") | Some("m4v") | Some("mov") => Ok(OutputKind::Mp4),
+            Some("gif") => Ok(OutputKind::Gif),
+            None => Ok(OutputKind::PngFrames),
+            Some(other) => Err(RenderError::Output {
+                path: path.to_owned(),
+                message: format!("cannot write .{other}: use .mp4 (or .m4v, .mov) for a video with its music, .gif, or a name without an extension for a folder of PNG frames"),
+            }),
         }
     }
+}
+
+/// Checks, before any work, that `out` can be written: its kind is known, no ancestor is a
+/// file, and its folder accepts a new file. The error names the path and why.
+pub fn check_output(out: &Path) -> Result<OutputKind, RenderError> {
+    let kind = OutputKind::of(out)?;
+    if kind == OutputKind::Discard {
+        return Ok(kind);
+    }
+    let err = |path: &Path, message: String| RenderError::Output { path: path.to_owned(), message };
+    // The folder that will hold the file (for PNG frames, the output folder itself).
+    let folder = if kind == OutputKind::PngFrames { out.to_path_buf() } else { out.parent().map(Path::to_path_buf).unwrap_or_default() };
+    let folder = if folder.as_os_str().is_empty() { PathBuf::from(".") } else { folder };
+    // The nearest ancestor that exists must be a folder.
+    let mut existing = folder.as_path();
+    while !existing.exists() {
+        match existing.parent() {
+            Some(p) if !p.as_os_str().is_empty() => existing = p,
+            _ => {
+                existing = Path::new(".");
+                break;
+            }
+        }
+    }
+    if !existing.is_dir() {
+        return Err(err(out, format!("{} is a file, so no folder can be made under it", existing.display())));
+    }
+    if kind != OutputKind::PngFrames && out.is_dir() {
+        return Err(err(out, "is a folder; give a file name".into()));
+    }
+    std::fs::create_dir_all(&folder).map_err(|e| err(out, format!("cannot create the folder {}: {e}", folder.display())))?;
+    let probe = folder.join(format!(".choreo-write-probe.{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(|e| err(out, format!("cannot write into {}: {e}", folder.display())))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(kind)
 }
 
 /// A destination for frames.
@@ -46,9 +88,12 @@ pub struct AudioSpan {
     pub duration_s: f64,
 }
 
-/// ffmpeg, fed raw frames on stdin.
+/// ffmpeg, fed raw frames on stdin. The child is always reaped: by `finish`, by a failed
+/// `push`, or (killed first) when the sink is dropped unfinished; on Linux it is also told to
+/// die with this process, so a `kill -9` of choreo leaves no encoder behind.
 pub struct FfmpegSink {
-    child: Child,
+    /// None once reaped.
+    child: Option<Child>,
     width: usize,
     height: usize,
     /// The frame being written, as yuv420p.
@@ -134,29 +179,32 @@ impl FfmpegSink {
         cmd.args(["-t", &format!("{duration:.6}"), "-movflags", "+faststart", "-f", "mp4"]);
         cmd.arg(&tmp);
         cmd.stdin(Stdio::piped()).stdout(Stdio::null()).stderr(Stdio::piped());
+        die_with_parent(&mut cmd);
         let child = cmd.spawn().map_err(|e| {
             if let Some(w) = &wav {
                 let _ = std::fs::remove_file(w);
             }
             RenderError::Ffmpeg(format!("cannot start ffmpeg ({e}); install it (apt-get install ffmpeg) or set CHOREO_FFMPEG"))
         })?;
-        Ok(FfmpegSink { child, width: width as usize, height: height as usize, yuv: Vec::new(), tmp, out: out.to_owned(), wav })
+        Ok(FfmpegSink { child: Some(child), width: width as usize, height: height as usize, yuv: Vec::new(), tmp, out: out.to_owned(), wav })
     }
 }
 
 impl FrameSink for FfmpegSink {
     fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
         super::post::rgba_to_yuv420p(rgba, self.width, self.height, &mut self.yuv);
-        let stdin = self.child.stdin.as_mut().ok_or_else(|| RenderError::Ffmpeg("ffmpeg closed its input".into()))?;
+        let child = self.child.as_mut().ok_or_else(|| RenderError::Ffmpeg("ffmpeg has exited".into()))?;
+        let stdin = child.stdin.as_mut().ok_or_else(|| RenderError::Ffmpeg("ffmpeg closed its input".into()))?;
         if let Err(e) = stdin.write_all(&self.yuv) {
             // ffmpeg stopped reading: its own message says why.
-            drop(self.child.stdin.take());
+            drop(child.stdin.take());
             let mut said = String::new();
-            if let Some(mut err) = self.child.stderr.take() {
+            if let Some(mut err) = child.stderr.take() {
                 use std::io::Read;
                 let _ = err.read_to_string(&mut said);
             }
-            let _ = self.child.wait();
+            let _ = child.wait();
+            self.child = None;
             let said = said.trim();
             self.clean_up();
             return Err(RenderError::Ffmpeg(format!("writing a frame: {e}; ffmpeg said: {}", if said.is_empty() { "nothing" } else { &said })));
@@ -165,8 +213,9 @@ impl FrameSink for FfmpegSink {
     }
 
     fn finish(mut self: Box<Self>) -> Result<PathBuf, RenderError> {
-        drop(self.child.stdin.take());
-        let out = self.child.wait_with_output().map_err(|e| RenderError::Ffmpeg(e.to_string()));
+        let mut child = self.child.take().ok_or_else(|| RenderError::Ffmpeg("ffmpeg has exited".into()))?;
+        drop(child.stdin.take());
+        let out = child.wait_with_output().map_err(|e| RenderError::Ffmpeg(e.to_string()));
         if let Some(w) = &self.wav {
             let _ = std::fs::remove_file(w);
         }
@@ -178,6 +227,40 @@ impl FrameSink for FfmpegSink {
         std::fs::rename(&self.tmp, &self.out).map_err(|e| RenderError::Output { path: self.out.clone(), message: e.to_string() })?;
         Ok(self.out.clone())
     }
+}
+
+impl Drop for FfmpegSink {
+    /// An unfinished sink (a render that failed part-way) stops and reaps its encoder and
+    /// removes its temporaries.
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            drop(child.stdin.take());
+            let _ = child.kill();
+            let _ = child.wait();
+            self.clean_up();
+        }
+    }
+}
+
+/// On Linux, asks the kernel to kill the child when this process dies (PR_SET_PDEATHSIG), so
+/// that a killed run leaves no ffmpeg behind. Elsewhere a no-op.
+fn die_with_parent(cmd: &mut Command) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: prctl is async-signal-safe, touches no memory of the parent, and runs in the
+        // child between fork and exec, which is what pre_exec allows.
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = cmd;
 }
 
 impl FfmpegSink {

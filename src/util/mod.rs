@@ -45,6 +45,26 @@ pub fn write_atomic_with(
     result
 }
 
+/// Creates `dir` (and its parents) and checks that it accepts new files; the error names the
+/// path and why (an ancestor that is a file, no permission), before any work starts.
+pub fn prepare_output_dir(dir: &Path) -> Result<(), String> {
+    let mut existing = dir;
+    while !existing.exists() {
+        match existing.parent() {
+            Some(p) if !p.as_os_str().is_empty() => existing = p,
+            _ => break,
+        }
+    }
+    if existing.exists() && !existing.is_dir() {
+        return Err(format!("{}: cannot be an output folder: {} is a file", dir.display(), existing.display()));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: cannot create the output folder: {e}", dir.display()))?;
+    let probe = dir.join(format!(".choreo-write-probe.{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(|e| format!("{}: cannot write into the output folder: {e}", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
 /// A temporary path next to `path` (same folder, so that the rename is atomic).
 pub fn temp_sibling(path: &Path) -> PathBuf {
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
