@@ -385,6 +385,10 @@ impl ExperimentConfig {
         if e.bootstrap_draws < 100 {
             return Err(format!("experiment.bootstrap_draws must be at least 100, got {}", e.bootstrap_draws));
         }
+        let runs = super::grid::grid_size(self);
+        if runs > super::grid::MAX_GRID_RUNS {
+            return Err(format!("the grid holds {runs} runs (schedules x rho x users x tracks x seeds, and the baselines): more than {}", super::grid::MAX_GRID_RUNS));
+        }
         if let RenderSelection::Runs(ids) = &e.render {
             let grid = super::grid::grid(self);
             for id in ids {

@@ -108,6 +108,25 @@ fn rhos_of(config: &ExperimentConfig, s: &super::config::ScheduleSpec) -> Vec<(S
     }
 }
 
+/// The most runs one experiment's grid may hold (far beyond any real sweep; a config past it
+/// is a mistake, and enumerating it would hang).
+pub const MAX_GRID_RUNS: u128 = 10_000_000;
+
+/// How many runs [`grid`] would make, counted without making them.
+pub fn grid_size(config: &ExperimentConfig) -> u128 {
+    let e = &config.experiment;
+    let per = e.users.iter().filter(|n| config.users.iter().any(|u| &u.name == *n)).count() as u128 * e.music.len() as u128 * e.seeds.len() as u128;
+    let rhos: u128 = e.schedules.iter().map(|s| rhos_of(config, s).len() as u128).sum();
+    let mut total = rhos * per;
+    for b in &e.baselines {
+        total += match b {
+            Baseline::Random | Baseline::MusicFit => per,
+            Baseline::NoFeedback => rhos * per,
+        };
+    }
+    total
+}
+
 /// The whole grid, in order: every schedule x rho x user x track x seed, then the baselines
 /// in the order `experiment.baselines` names them (`random` and `music_fit`: user x track x
 /// seed; `no_feedback`: every distinct (tau, rho) of the schedules x user x track x seed).

@@ -85,6 +85,11 @@ pub fn parse_bvh(bytes: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
     // Count motion lines before handing over to bvh_anim, which allocates `Frames:` values.
     let motion = &bytes[scan.motion_start..];
     let lines: Vec<&[u8]> = motion.split(|&b| b == b'\n').filter(|l| l.iter().any(|b| !b.is_ascii_whitespace())).collect();
+    for line in &lines {
+        for token in line.split(|b| b.is_ascii_whitespace()).filter(|t| !t.is_empty()) {
+            check_number(token).map_err(|m| syntax(motion_line_number(bytes, scan.motion_start, line), m))?;
+        }
+    }
     if lines.len() != scan.frames {
         let what = if lines.len() < scan.frames { "the motion section is truncated or the count is wrong" } else { "the count is wrong" };
         return Err(syntax(
@@ -142,6 +147,24 @@ pub fn parse_bvh(bytes: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
         return Err(syntax(line_no, format!("value {} of frame {} (joint {joint}) is not a finite number", i % scan.num_channels + 1, frame + 1)));
     }
     Ok(BvhFile { skeleton, frame_time_s: scan.frame_time_s, frames: scan.frames, channels })
+}
+
+/// The most significant digits a number in a BVH file may have. Real files write 6-17;
+/// bvh_anim's float parser (lexical-core 0.4) overflows on longer mantissas (found by fuzzing),
+/// so longer numbers are refused before it sees them.
+pub const MAX_SIGNIFICANT_DIGITS: usize = 18;
+
+/// Checks a numeric token's length and significant digits (see [`MAX_SIGNIFICANT_DIGITS`]).
+fn check_number(token: &[u8]) -> Result<(), String> {
+    if token.len() > 64 {
+        return Err(format!("a number of {} characters (at most 64, and {MAX_SIGNIFICANT_DIGITS} significant digits)", token.len()));
+    }
+    let mantissa = token.split(|&b| b == b'e' || b == b'E').next().unwrap_or(token);
+    let digits: Vec<u8> = mantissa.iter().copied().filter(u8::is_ascii_digit).skip_while(|&d| d == b'0').collect();
+    if digits.len() > MAX_SIGNIFICANT_DIGITS {
+        return Err(format!("`{}` has {} significant digits (at most {MAX_SIGNIFICANT_DIGITS})", String::from_utf8_lossy(token), digits.len()));
+    }
+    Ok(())
 }
 
 /// 1-based line number of a slice that lies inside `bytes` after `motion_start`.
@@ -281,6 +304,7 @@ fn prescan(bytes: &[u8]) -> Result<Prescan, (usize, String)> {
                         return Err((line_no, "OFFSET needs three numbers".into()));
                     }
                     for t in &tokens[1..] {
+                        check_number(t.as_bytes()).map_err(|m| (line_no, format!("OFFSET: {m}")))?;
                         let v: f64 = t.parse().map_err(|_| (line_no, format!("OFFSET value `{t}` is not a number")))?;
                         if !v.is_finite() {
                             return Err((line_no, format!("OFFSET value `{t}` is not finite")));
@@ -355,6 +379,7 @@ fn prescan(bytes: &[u8]) -> Result<Prescan, (usize, String)> {
                 if tokens.len() != 3 || tokens[0] != "Frame" || tokens[1] != "Time:" {
                     return Err((line_no, format!("expected `Frame Time: seconds`, found `{}`", text.trim())));
                 }
+                check_number(tokens[2].as_bytes()).map_err(|m| (line_no, format!("frame time: {m}")))?;
                 let t: f64 = tokens[2].parse().map_err(|_| (line_no, format!("frame time `{}` is not a number", tokens[2])))?;
                 if !(t.is_finite() && t > 0.0) {
                     return Err((line_no, format!("frame time {t} must be a positive number of seconds")));

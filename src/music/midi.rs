@@ -10,6 +10,12 @@ pub fn tempo_map(path: &Path) -> Result<Vec<(u64, u32)>, String> {
 
 /// [`tempo_map`] of a file held in memory; `path` is only for messages.
 pub fn tempo_map_of(bytes: &[u8], path: &Path) -> Result<Vec<(u64, u32)>, String> {
+    // midly 0.5 negates the SMPTE frame-rate byte as an i8, which overflows on 0x80 (found by
+    // fuzzing); no real rate is -128, so a header chunk with it, wherever midly may find one,
+    // is refused here.
+    if bytes.windows(13).any(|w| &w[..4] == b"MThd" && w[12] == 0x80) {
+        return Err(format!("{}: not a MIDI file: a header's SMPTE frame rate is -128", path.display()));
+    }
     let smf = midly::Smf::parse(bytes).map_err(|e| format!("{}: not a MIDI file: {e}", path.display()))?;
     let mut tempos = Vec::new();
     for track in &smf.tracks {
