@@ -476,6 +476,16 @@ target = { kind = "random" }
         assert!(err.contains("nope"), "{err}");
     }
 
+    /// A fuzzed config could ask for a grid too large to enumerate: counted, and refused.
+    #[test]
+    fn an_absurd_grid_is_refused_without_being_built() {
+        let seeds: Vec<String> = (0..100_000).map(|s| s.to_string()).collect();
+        let rho: Vec<String> = (0..101).map(|r| format!("{}", r as f64 / 100.0)).collect();
+        let text = MINIMAL.replace("parts = [1]", &format!("parts = [1]\nseeds = [{}]\nrho = [{}]\nbaselines = []", seeds.join(", "), rho.join(", ")));
+        let err = ExperimentConfig::parse(&text, Path::new("e.toml")).unwrap_err().to_string();
+        assert!(err.contains("10100000 runs") && err.contains("more than 10000000"), "{err}");
+    }
+
     #[test]
     fn bad_references_are_named() {
         let err = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nusers = [\"ghost\"]"), Path::new("e.toml")).unwrap_err().to_string();
