@@ -1,7 +1,7 @@
 //! Property tests (proptest) for what fuzzing cannot judge: BVH write-then-read round trips
 //! keep every channel value, and every schedule stays inside its documented range and moves the
-//! way its kind says. (The segment graph's optimum against the DP on random problems is
-//! `tests/synthesis_real.rs`, `dijkstra_and_the_dp_agree_on_random_problems`.)
+//! way its kind says, and Dijkstra over the layered segment graph finds the exact DP's
+//! optimum on random problems (slots, fixed bars, candidate sets, pruning, music-fit weight).
 
 mod common;
 
@@ -13,8 +13,46 @@ fn skeleton() -> &'static choreo::motion::skeleton::Skeleton {
     &common::sample_db().skeletons[0]
 }
 
+/// One slot of a random problem: fixed to a segment, or free over a set of segments.
+fn slot() -> impl Strategy<Value = (bool, usize, Vec<usize>)> {
+    (any::<bool>(), 0usize..10_000, prop::collection::vec(0usize..10_000, 1..30))
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn dijkstra_finds_the_dp_optimum(slots in prop::collection::vec(slot(), 1..10), graph_k in prop::sample::select(vec![0usize, 3, 48]), forbid in any::<bool>(), weighted in any::<bool>(), rel_seed in any::<u64>()) {
+        use choreo::synthesis::{SearchProblem, Slot};
+        use rand::{Rng, SeedableRng};
+        let db = common::sample_db();
+        let t = db.features();
+        let n = db.segments.len();
+        let slots: Vec<Slot> = slots
+            .into_iter()
+            .map(|(fixed, s, mut free)| {
+                if fixed && free.len() % 4 == 0 {
+                    Slot::Fixed(s % n)
+                } else {
+                    free.iter_mut().for_each(|x| *x %= n);
+                    free.sort_unstable();
+                    free.dedup();
+                    Slot::Free(free)
+                }
+            })
+            .collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(rel_seed);
+        let rel = Some((0..slots.len()).map(|_| (0..n).map(|_| rng.random::<f64>()).collect()).collect());
+        let problem = SearchProblem { tables: t, slots, rel, rel_weight: if weighted { 0.5 } else { 0.0 }, s_seg_floor: 1e-3, forbid_adjacent_repeat: forbid, graph_k };
+        match (problem.dijkstra(), problem.dynamic_programme()) {
+            (Some(a), Some(b)) => {
+                prop_assert!((a.cost - b.cost).abs() <= 1e-9 * b.cost.max(1.0), "Dijkstra {} vs DP {}", a.cost, b.cost);
+                prop_assert!((problem.path_cost(&a.segments) - a.cost).abs() <= 1e-9 * a.cost.max(1.0));
+            }
+            (None, None) => {}
+            (a, b) => prop_assert!(false, "one solver found a path and the other did not: {:?} {:?}", a, b),
+        }
+    }
 
     /// Any channel values and frame time written by `bvh_text` read back the same, within the
     /// text's printed precision.
