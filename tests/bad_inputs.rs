@@ -1,13 +1,12 @@
 //! Hostile inputs found so far (issue 18), one regression test each: a clear error that names
 //! the file, field or path and the rule, exit code 2, no panic; or a correct result.
 
+mod common;
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn choreo(cache: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_choreo")).args(args).env("CHOREO_CACHE_DIR", cache).env_remove("RUST_LOG").output().expect("the binary runs")
@@ -24,7 +23,7 @@ fn fails(cache: &Path, args: &[&str]) -> String {
 
 /// A shipped take's text with `frames` frames kept and its frame time replaced.
 fn take(frames: usize, frame_time: &str) -> String {
-    let mut gz = flate2::read::GzDecoder::new(std::fs::File::open(repo("data/motion/cmu-salsa-sample/60_01_scaled.bvh.gz")).unwrap());
+    let mut gz = flate2::read::GzDecoder::new(std::fs::File::open(common::sample_motion().join("60_01_scaled.bvh.gz")).unwrap());
     let mut text = String::new();
     gz.read_to_string(&mut text).unwrap();
     let (head, motion) = text.split_once("MOTION").unwrap();
@@ -58,7 +57,7 @@ fn a_folder_without_a_segment_is_an_error_that_says_why_for_each_file() {
         &format!(
             "[experiment]\nname = \"empty\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [1]\nrender = \"none\"\n\n[[users]]\nname = \"u\"\nkind = \"noise\"\n",
             motion.display(),
-            repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg").display()
+            common::vibe_ace().display()
         ),
     );
     let err = fails(tmp.path(), &["run", config.to_str().unwrap(), "--out", tmp.path().join("out").to_str().unwrap()]);
@@ -73,7 +72,7 @@ fn an_absurd_frame_time_is_named_before_anything_is_allocated() {
     let tmp = tempfile::tempdir().unwrap();
     let bad = write(tmp.path(), "bad.bvh", &take(400, "1e9"));
     let good = write(tmp.path(), "good.bvh", &take(400, "0.0166667"));
-    let music = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
+    let music = common::vibe_ace();
     let out = tmp.path().join("x.mp4");
     for args in [
         vec!["render", bad.to_str().unwrap(), "--out", out.to_str().unwrap()],
@@ -99,9 +98,9 @@ fn an_absurd_frame_time_is_named_before_anything_is_allocated() {
 fn zero_rounds_and_a_zero_gamma_are_named_errors() {
     let tmp = tempfile::tempdir().unwrap();
     let db = tmp.path().join("s.choreodb");
-    let o = choreo(tmp.path(), &["db", "build", "--motion", repo("data/motion/cmu-salsa-sample").to_str().unwrap(), "--out", db.to_str().unwrap()]);
+    let o = choreo(tmp.path(), &["db", "build", "--motion", common::sample_motion().to_str().unwrap(), "--out", db.to_str().unwrap()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let music = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
+    let music = common::vibe_ace();
     let base = ["search", "--db", db.to_str().unwrap(), "--music", music.to_str().unwrap(), "--part", "3", "--policy", "target"];
     let mut args: Vec<&str> = base.to_vec();
     args.extend(["--rounds", "0"]);
@@ -141,8 +140,8 @@ fn output_paths_are_checked_before_work_starts() {
         "e.toml",
         &format!(
             "[experiment]\nname = \"o\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [1]\nrender = \"none\"\n\n[[users]]\nname = \"u\"\nkind = \"noise\"\n",
-            repo("data/motion/cmu-salsa-sample").display(),
-            repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg").display()
+            common::sample_motion().display(),
+            common::vibe_ace().display()
         ),
     );
     let err = fails(tmp.path(), &["run", config.to_str().unwrap(), "--out", file.join("out").to_str().unwrap()]);

@@ -1,10 +1,12 @@
 //! Inputs that crashed a fuzz target (`scripts/fuzz`), one test each: each must now give a
 //! clear error, with no panic anywhere (not even one caught inside).
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::PathBuf;
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz").join(name)
+    common::root().join("tests/fixtures/fuzz").join(name)
 }
 
 /// Fails the test if anything panics while `f` runs, even where the panic would be caught.

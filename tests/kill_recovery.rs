@@ -3,13 +3,12 @@
 //! the encoder dies with its parent, the resumed run sweeps the temporary, and the folder ends
 //! with the same tables and video bytes as an uninterrupted run.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn config(dir: &Path) -> PathBuf {
     let text = format!(
@@ -40,8 +39,8 @@ fps = 24.0
 antialias = "none"
 "#,
         cache = dir.join("cache").display(),
-        motion = repo("data/motion/cmu-salsa-sample").display(),
-        music = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg").display(),
+        motion = common::sample_motion().display(),
+        music = common::vibe_ace().display(),
     );
     let p = dir.join("kill.toml");
     std::fs::write(&p, text).unwrap();

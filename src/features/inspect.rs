@@ -95,9 +95,9 @@ pub fn feedback_agreement(t: &crate::features::FeatureTables) -> (BTreeMap<Strin
     let measure = t.measure();
     let sim: Vec<f64> = pairs.par_iter().map(|&(a, b)| measure.sim(a, b)).collect();
     let eig: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(t.eigen.projector_kernel(a, b), t.eigen.projector_kernel(a, a), t.eigen.projector_kernel(b, b))).collect();
-    let kin_row = |s: usize| t.kinetic.row(s);
+    let k = &t.kinetic;
+    let kin: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(k.dot(a, b), k.dot(a, a), k.dot(b, b))).collect();
     let dot = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(&p, &q)| p as f64 * q as f64).sum::<f64>();
-    let kin: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(dot(kin_row(a), kin_row(b)), dot(kin_row(a), kin_row(a)), dot(kin_row(b), kin_row(b)))).collect();
     let (old, d) = t.eigen.signed_zscored_vectors();
     let row = |s: usize| &old[s * d..(s + 1) * d];
     let signed: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(dot(row(a), row(b)), dot(row(a), row(a)), dot(row(b), row(b)))).collect();

@@ -137,6 +137,11 @@ impl KineticTable {
         &self.z[s * self.dim..(s + 1) * self.dim]
     }
 
+    /// The dot product of two segments' z-scored features (the kinetic feedback kernel).
+    pub fn dot(&self, a: usize, b: usize) -> f64 {
+        self.row(a).iter().zip(self.row(b)).map(|(&x, &y)| x as f64 * y as f64).sum()
+    }
+
     pub fn euclidean(&self, a: usize, b: usize) -> f64 {
         self.row(a).iter().zip(self.row(b)).map(|(x, y)| ((x - y) as f64).powi(2)).sum::<f64>().sqrt()
     }

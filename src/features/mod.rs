@@ -114,7 +114,7 @@ impl FeatureTables {
     pub fn feedback_kernel(&self, a: usize, b: usize) -> f64 {
         match self.settings.feedback_space {
             FeedbackSpace::Eigen => self.eigen.projector_kernel(a, b),
-            FeedbackSpace::Kinetic => self.kinetic.row(a).iter().zip(self.kinetic.row(b)).map(|(&x, &y)| x as f64 * y as f64).sum(),
+            FeedbackSpace::Kinetic => self.kinetic.dot(a, b),
         }
     }
 
@@ -139,28 +139,10 @@ pub fn cos01_of(xy: f64, xx: f64, yy: f64) -> f64 {
 /// Percentile ranks in [0, 1]: the average rank of each value (ties share it) over n - 1.
 pub fn percentiles(values: &[f64]) -> Vec<f64> {
     let n = values.len();
-    if n == 0 {
-        return vec![];
-    }
     if n == 1 {
         return vec![0.5];
     }
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
-    let mut out = vec![0.0; n];
-    let mut i = 0;
-    while i < n {
-        let mut j = i;
-        while j + 1 < n && values[order[j + 1]] == values[order[i]] {
-            j += 1;
-        }
-        let rank = (i + j) as f64 / 2.0;
-        for k in i..=j {
-            out[order[k]] = rank / (n - 1) as f64;
-        }
-        i = j + 1;
-    }
-    out
+    crate::util::stats::ranks(values).into_iter().map(|r| (r - 1.0) / (n - 1) as f64).collect()
 }
 
 /// `rel(q, m) = 1 - |P_music(q) - P_motion(m)|` (METHOD.md section 4), in [0, 1].

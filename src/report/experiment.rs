@@ -93,10 +93,10 @@ pub fn build(dir: &Path, config: &ExperimentConfig) -> Result<ReportSummary> {
     }
     timings.insert("report.merge".to_string(), t0.elapsed().as_secs_f64());
     let t0 = Instant::now();
-    let references: Vec<String> = config.references().iter().map(|b| b.name().to_string()).collect();
+    let mut references: Vec<String> = config.references().iter().map(|b| b.name().to_string()).collect();
     let (sessions, comparisons) = if merged.runs.height() > 0 {
         let sessions = super::comparisons::sessions(&merged.runs, &merged.rounds)?;
-        let references = super::comparisons::references_for(&sessions, &references);
+        references = super::comparisons::references_for(&sessions, &references);
         let rows = super::comparisons::compare(&sessions, &references, config.rounds(), config.experiment.bootstrap_draws);
         if !rows.is_empty() {
             let t = super::comparisons::table(&rows);
@@ -126,11 +126,7 @@ pub fn build(dir: &Path, config: &ExperimentConfig) -> Result<ReportSummary> {
     }
     let invocations = Invocation::read_all(dir);
     summary.index = dir.join("index.md");
-    let mut all_refs = references.clone();
-    if comparisons.iter().any(|c| c.reference == "raw_sim") {
-        all_refs.push("raw_sim".into());
-    }
-    let index = index_md(config, &merged, &summary, &invocations, &super::comparisons::index_md(&comparisons, &all_refs))?;
+    let index = index_md(config, &merged, &summary, &invocations, &super::comparisons::index_md(&comparisons, &references))?;
     crate::util::write_atomic(&summary.index, index.as_bytes()).with_context(|| format!("writing {}", summary.index.display()))?;
     summary.manifest = dir.join("manifest.json");
     let manifest = manifest_json(config, &merged, &summary, &invocations, timings);

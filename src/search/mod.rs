@@ -161,15 +161,15 @@ pub fn run_arm(db: &MotionDatabase, inputs: &SessionInputs) -> Result<SessionRes
         let best_shown = taste_now.map(|t| shown.iter().map(|&c| t.z[c]).fold(f64::NEG_INFINITY, f64::max));
         let hit = taste_now.zip(best_shown).map(|(t, b)| b >= t.top_threshold);
         let regret = taste_now.zip(best_shown).map(|(t, b)| (t.best - b).max(0.0));
-        let (best, target_found) = match decider.target_at(r) {
-            Some(t) => {
+        let (best, target_found) = match taste_now.and_then(|x| x.target.as_ref().map(|t| (x, t))) {
+            Some((x, t)) => {
                 // A new target (a change of taste) starts its own record.
-                let key = taste_now.map(|x| x.from_round);
-                if last_taste != key {
-                    last_taste = key;
+                if last_taste != Some(x.from_round) {
+                    last_taste = Some(x.from_round);
                     found = false;
                 }
-                let d = shown.iter().map(|&c| t.distance(tables, taste, c)).fold(f64::INFINITY, f64::min);
+                // The seeker's raw utility is minus its distance to the target.
+                let d = -shown.iter().map(|&c| x.raw[c]).fold(f64::NEG_INFINITY, f64::max);
                 let now = match t.space {
                     TargetSpace::System => shown.iter().any(|c| t.segments.contains(c)) || d <= settings.target_radius_d,
                     _ => hit == Some(true),

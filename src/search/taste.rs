@@ -27,9 +27,8 @@ pub const PROPERTIES: [&str; 6] = ["intensity", "foot_speed", "arm_energy", "ver
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct TasteTable {
     pub segments: usize,
-    /// `PROPERTIES.len() x segments`, raw values.
-    pub raw: Vec<Vec<f64>>,
-    /// The same, z-scored per property (a property constant over the database is 0).
+    /// `PROPERTIES.len() x segments`, z-scored per property (a property constant over the
+    /// database is 0).
     pub z: Vec<Vec<f64>>,
     /// `segments x GEOMETRIC_DIM`, z-scored per column (Mueller et al.'s relations, averaged
     /// over the segment).
@@ -109,10 +108,10 @@ impl TasteTable {
             }
             geometric.extend_from_slice(g);
         }
-        let mut z = raw.clone();
+        let mut z = raw;
         z.iter_mut().for_each(|c| z_score(c));
         crate::features::kinetic::z_score_columns(&mut geometric, n, GEOMETRIC_DIM);
-        Ok(TasteTable { segments: n, raw, z, geometric })
+        Ok(TasteTable { segments: n, z, geometric })
     }
 
     /// Index of a property by name.

@@ -248,10 +248,6 @@ impl UserSpec {
         matches!(self.policy, Policy::Style { .. } | Policy::Target { space: TargetSpace::Geometric, .. })
     }
 
-    /// Whether the user has a utility (and so a hit and a regret).
-    pub fn has_utility(&self) -> bool {
-        !matches!(self.policy, Policy::Random { .. } | Policy::Scripted { .. })
-    }
 }
 
 /// The target a seeker has, resolved against a database.
@@ -285,6 +281,9 @@ impl Target {
 pub struct Taste {
     /// First round it holds for.
     pub from_round: usize,
+    /// The utility per segment as the user defines it (for a seeker, minus its distance to
+    /// the target).
+    pub raw: Vec<f64>,
     /// z-scored utility per segment (NaN for segments not allowed).
     pub z: Vec<f64>,
     /// The best z over the allowed segments.
@@ -307,7 +306,7 @@ impl Taste {
         let top = ((sorted.len() as f64 * 0.01).ceil() as usize).clamp(1, sorted.len().max(1));
         let best = sorted.first().copied().unwrap_or(f64::NAN);
         let top_threshold = sorted.get(top - 1).copied().unwrap_or(f64::NAN);
-        Taste { from_round, z, best, top_threshold, target }
+        Taste { from_round, raw, z, best, top_threshold, target }
     }
 }
 
@@ -372,11 +371,6 @@ impl Decider {
     /// The taste in force at `round`, if the user has one.
     pub fn taste_at(&self, round: usize) -> Option<&Taste> {
         self.tastes.iter().rev().find(|t| t.from_round <= round)
-    }
-
-    /// The target in force at `round`, for seekers.
-    pub fn target_at(&self, round: usize) -> Option<&Target> {
-        self.taste_at(round).and_then(|t| t.target.as_ref())
     }
 
     /// Likes and rejections (segment ids) for one round's candidates.
