@@ -156,7 +156,7 @@ pub struct MotionDatabase {
     /// Segment features (search and synthesis), computed with the database.
     pub features: Option<crate::features::FeatureTables>,
     /// The manifest's joint map, when it sets one (else the measures use `[metrics.joint_map]`).
-    pub joint_map: Option<crate::metrics::JointMap>,
+    pub joint_map: Option<crate::motion::JointMap>,
 }
 
 /// A cheap fingerprint of an input file.

@@ -110,7 +110,7 @@ pub struct Manifest {
     /// replaces `[metrics.joint_map]` for these files, and parts it leaves unset take the
     /// built-in candidate names.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub joint_map: Option<crate::metrics::JointMap>,
+    pub joint_map: Option<crate::motion::JointMap>,
 }
 
 /// A manifest problem, naming the manifest file.

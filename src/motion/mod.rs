@@ -5,16 +5,20 @@
 //! 3. [`manifest`]: per-dataset and per-file facts (frame time, trim, scale, labels, partners).
 //! 4. [`intensity`]: W(f), paper Eq. 2.
 //! 5. [`beats`]: counts from the motion, with the music's beat tracker.
-//! 6. [`database`]: everything together, segments of 4 counts, cached.
+//! 6. [`joint_map`]: which joint plays each named body part (set by a manifest, kept in the
+//!    database; the measures and the renderer read it).
+//! 7. [`database`]: everything together, segments of 4 counts, cached.
 
 pub mod beats;
 pub mod bvh;
 pub mod database;
 pub mod intensity;
+pub mod joint_map;
 pub mod manifest;
 pub mod skeleton;
 
 pub use database::{MotionDatabase, MotionSettings, Segment, Take};
+pub use joint_map::JointMap;
 
 /// The frame times a motion may have, seconds: 1000 to 2 frames a second. Outside it the
 /// number is a mistake in the file or the settings (a 1e9 s frame time once asked for a

@@ -176,7 +176,7 @@ fn point_flags(skeleton: &crate::motion::skeleton::Skeleton, parents: &[Option<u
     // Feet by the default joint map (each part alone, so a skeleton missing other parts keeps
     // its feet); points past this actor's own (end sites it does not carry) are dropped.
     let names = crate::metrics::joints::point_names(skeleton);
-    let map = crate::metrics::JointMap::default();
+    let map = crate::motion::JointMap::default();
     let find = |cands: &[String]| cands.iter().find_map(|c| names.iter().position(|n| n == c));
     let feet = [&map.l_ankle, &map.r_ankle, &map.l_toe, &map.r_toe]
         .into_iter()
