@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use choreo::motion::database::{self, BuildInputs, MotionDatabase};
+use choreo::motion::database::BuildInputs;
 use choreo::music::MusicAnalysis;
 
 mod common;
@@ -24,11 +24,11 @@ fn motion_inputs() -> BuildInputs {
     common::build_inputs(&motion, manifest.as_deref())
 }
 
-fn db() -> &'static MotionDatabase {
-    static DB: OnceLock<MotionDatabase> = OnceLock::new();
+fn db() -> &'static choreo::features::Database {
+    static DB: OnceLock<choreo::features::Database> = OnceLock::new();
     DB.get_or_init(|| {
         let dir = tempfile::tempdir().expect("tempdir");
-        database::build_or_load(&motion_inputs(), &dir.path().join("bench.choreodb")).expect("database").db
+        choreo::features::build_or_load(&motion_inputs(), &Default::default(), &dir.path().join("bench.choreodb")).expect("database").db
     })
 }
 
@@ -68,7 +68,7 @@ mod database_build {
         g.bench_function("build_no_cache", |b| {
             b.iter(|| {
                 let dir = tempfile::tempdir().expect("tempdir");
-                database::build_or_load(&inputs, &dir.path().join("b.choreodb")).expect("build").db.segments.len()
+                choreo::features::build_or_load(&inputs, &Default::default(), &dir.path().join("b.choreodb")).expect("build").db.segments.len()
             })
         });
         let one = inputs.motion_dir.read_dir().expect("motion dir").filter_map(|e| e.ok()).map(|e| e.path()).find(|p| p.to_string_lossy().contains(".bvh")).expect("a BVH file");

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use choreo::features::{self, Connectivity, FeatureTables};
-use choreo::motion::database::{self, MotionDatabase};
+use choreo::motion::database;
 
 struct Row {
     group: &'static str,
@@ -47,12 +47,12 @@ fn one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> T {
     rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("pool").install(f)
 }
 
-fn build(motion: &Path, manifest: Option<&Path>, db_path: &Path) -> (MotionDatabase, bool) {
-    let b = database::build_or_load(&common::build_inputs(motion, manifest), db_path).expect("build");
+fn build(motion: &Path, manifest: Option<&Path>, db_path: &Path) -> (choreo::features::Database, bool) {
+    let b = choreo::features::build_or_load(&common::build_inputs(motion, manifest), &Default::default(), db_path).expect("build");
     (b.db, b.cache_hit)
 }
 
-fn bench_db(rows: &mut Vec<Row>, dir: &Path) -> MotionDatabase {
+fn bench_db(rows: &mut Vec<Row>, dir: &Path) -> choreo::features::Database {
     let (motion, manifest) = common::motion_dir();
     let files = database::list_bvh_files(&motion).expect("list");
     // Parse + forward kinematics of every file, one core.
@@ -121,7 +121,7 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
     out
 }
 
-fn bench_features(rows: &mut Vec<Row>, db: &MotionDatabase) -> FeatureTables {
+fn bench_features(rows: &mut Vec<Row>, db: &choreo::features::Database) -> FeatureTables {
     let t = db.features();
     let eps = t.settings.move_epsilon_m as f32;
     let (_, dense) = time(|| Connectivity::dense(&t.ends, &t.starts, eps));
@@ -138,7 +138,7 @@ fn bench_features(rows: &mut Vec<Row>, db: &MotionDatabase) -> FeatureTables {
     big
 }
 
-fn bench_search(rows: &mut Vec<Row>, db: &MotionDatabase, big: &FeatureTables) {
+fn bench_search(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &FeatureTables) {
     use choreo::search::{SearchSettings, Session};
     let settings = SearchSettings::default();
     for (name, tables) in [("salsa", db.features()), ("20,000 synthetic", big)] {
@@ -164,7 +164,7 @@ fn bench_search(rows: &mut Vec<Row>, db: &MotionDatabase, big: &FeatureTables) {
     }
 }
 
-fn bench_synth(rows: &mut Vec<Row>, db: &MotionDatabase, big: &FeatureTables, dir: &Path) {
+fn bench_synth(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &FeatureTables, dir: &Path) {
     use choreo::synthesis::{self, SearchProblem, Slot, SynthesisSettings};
     let track = match shared() {
         Some(s) => s.join("music/fretsonfire-songs-sectoid/war_of_freedom/song.ogg"),
@@ -196,7 +196,7 @@ fn bench_synth(rows: &mut Vec<Row>, db: &MotionDatabase, big: &FeatureTables, di
     let _ = p;
 }
 
-fn bench_render(rows: &mut Vec<Row>, db: &MotionDatabase, dir: &Path) {
+fn bench_render(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path) {
     use choreo::render::{self, RenderSettings};
     let music_path = root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
     let music = choreo::music::analyze_file(&music_path, &Default::default()).expect("music");

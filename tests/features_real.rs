@@ -9,9 +9,8 @@ use std::sync::OnceLock;
 use choreo::features::body::BodyFrames;
 use choreo::features::eigen::{segment_matrix, top_eigenpairs};
 use choreo::features::inspect::inspect;
-use choreo::features::FeatureSettings;
 use choreo::motion::bvh::{bvh_text, read_bvh};
-use choreo::motion::database::{build_or_load, resolve_manifest, BuildInputs, MotionDatabase, MotionSettings};
+use choreo::motion::database::{resolve_manifest, BuildInputs, MotionSettings};
 use choreo::motion::skeleton::{euler_angles_deg, local_transform, Channel, Pose};
 use glam::{DQuat, DVec3};
 
@@ -19,22 +18,21 @@ fn repo(p: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
 }
 
-fn build(dir: &Path, manifest: Option<&Path>, db_path: &Path) -> MotionDatabase {
+fn build(dir: &Path, manifest: Option<&Path>, db_path: &Path) -> choreo::features::Database {
     let (manifest, manifest_path) = resolve_manifest(dir, manifest).unwrap();
     let inputs = BuildInputs {
         motion_dir: dir.to_owned(),
         manifest,
         manifest_path,
         settings: MotionSettings::default(),
-        features: FeatureSettings::default(),
         independent: false,
     };
-    build_or_load(&inputs, db_path).unwrap_or_else(|e| panic!("{e}")).db
+    choreo::features::build_or_load(&inputs, &Default::default(), db_path).unwrap_or_else(|e| panic!("{e}")).db
 }
 
 /// The bundled sample's database, built once for every test in this file.
-fn bundled() -> &'static MotionDatabase {
-    static DB: OnceLock<MotionDatabase> = OnceLock::new();
+fn bundled() -> &'static choreo::features::Database {
+    static DB: OnceLock<choreo::features::Database> = OnceLock::new();
     DB.get_or_init(|| {
         // Kept in memory; the file (and its folder) go when `tmp` drops.
         let tmp = tempfile::tempdir().unwrap();

@@ -5,9 +5,8 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use choreo::features::FeatureSettings;
 use choreo::motion::bvh::{read_bvh, BvhFile};
-use choreo::motion::database::{build_or_load, read_db, resolve_manifest, BuildInputs, DatabaseError, MotionSettings};
+use choreo::motion::database::{resolve_manifest, BuildInputs, DatabaseError, MotionSettings};
 use choreo::motion::skeleton::{forward_kinematics, Axis, Channel, Skeleton, UpAxis};
 
 fn repo(p: &str) -> PathBuf {
@@ -35,7 +34,6 @@ fn inputs(motion_dir: &Path, manifest: Option<&Path>, independent: bool) -> Buil
         manifest,
         manifest_path,
         settings: MotionSettings::default(),
-        features: FeatureSettings::default(),
         independent,
     }
 }
@@ -78,7 +76,7 @@ fn read_err(path: &Path) -> String {
 #[test]
 fn bundled_sample_builds_with_banded_tempi_shared_partner_beats_and_sound_segments() {
     let tmp = tempfile::tempdir().unwrap();
-    let built = build_or_load(&inputs(&sample_dir(), None, false), &tmp.path().join("sample.choreodb")).expect("the sample builds");
+    let built = choreo::features::build_or_load(&inputs(&sample_dir(), None, false), &Default::default(), &tmp.path().join("sample.choreodb")).expect("the sample builds");
     assert!(!built.cache_hit, "a fresh path cannot be a cache hit");
     let db = built.db;
 
@@ -152,18 +150,18 @@ fn bundled_sample_second_build_is_a_cache_hit_and_a_changed_setting_rebuilds() {
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("db").join("sample.choreodb");
     let mut inp = inputs(&sample_dir(), None, false);
-    let first = build_or_load(&inp, &path).unwrap();
+    let first = choreo::features::build_or_load(&inp, &Default::default(), &path).unwrap();
     assert!(!first.cache_hit);
     assert!(path.is_file());
 
-    let second = build_or_load(&inp, &path).unwrap();
+    let second = choreo::features::build_or_load(&inp, &Default::default(), &path).unwrap();
     assert!(second.cache_hit, "same inputs and settings must load from the cache");
     assert_eq!(second.db.key, first.db.key);
     assert_eq!(second.db.segments, first.db.segments);
 
     // A different hop: a rebuild, with overlapping segments two counts apart.
     inp.settings.segment.hop_counts = 2;
-    let third = build_or_load(&inp, &path).unwrap();
+    let third = choreo::features::build_or_load(&inp, &Default::default(), &path).unwrap();
     assert!(!third.cache_hit, "a changed motion.segment.hop_counts must rebuild");
     assert_ne!(third.db.key, first.db.key);
     let (n1, n3) = (first.db.segments.len(), third.db.segments.len());
@@ -171,11 +169,11 @@ fn bundled_sample_second_build_is_a_cache_hit_and_a_changed_setting_rebuilds() {
     for w in third.db.segments.windows(2).filter(|w| w[0].take == w[1].take) {
         assert_eq!(w[1].first_beat, w[0].first_beat + 2);
     }
-    let fourth = build_or_load(&inp, &path).unwrap();
+    let fourth = choreo::features::build_or_load(&inp, &Default::default(), &path).unwrap();
     assert!(fourth.cache_hit, "the rebuilt database is cached in turn");
 
     // The stored file round-trips.
-    let back = read_db(&path).expect("read_db reads what build_or_load wrote");
+    let back = choreo::features::read_database(&path).expect("read_db reads what build_or_load wrote");
     let db = &third.db;
     assert_eq!(back.key, db.key);
     assert_eq!(back.format_version, db.format_version);
@@ -204,7 +202,7 @@ fn bundled_sample_second_build_is_a_cache_hit_and_a_changed_setting_rebuilds() {
     let bytes = std::fs::read(&path).unwrap();
     let damaged = tmp.path().join("damaged.choreodb");
     std::fs::write(&damaged, &bytes[..bytes.len() / 2]).unwrap();
-    let err = read_db(&damaged).unwrap_err().to_string();
+    let err = choreo::features::read_database(&damaged).unwrap_err().to_string();
     assert!(err.contains(&damaged.display().to_string()), "{err}");
 }
 
@@ -216,7 +214,7 @@ fn bundled_sample_second_build_is_a_cache_hit_and_a_changed_setting_rebuilds() {
 fn full_salsa_independent_tempi_in_band_and_partners_mostly_agree() {
     let Some((dir, manifest)) = full_salsa() else { return };
     let tmp = tempfile::tempdir().unwrap();
-    let db = build_or_load(&inputs(&dir, Some(&manifest), true), &tmp.path().join("full.choreodb")).expect("the full set builds").db;
+    let db = choreo::features::build_or_load(&inputs(&dir, Some(&manifest), true), &Default::default(), &tmp.path().join("full.choreodb")).expect("the full set builds").db;
     assert!(db.skipped.is_empty(), "skipped: {:?}", db.skipped);
     assert_eq!(db.takes.len(), 22);
     for t in &db.takes {
@@ -471,10 +469,9 @@ fn missing_file_is_an_error_naming_it() {
         manifest: Default::default(),
         manifest_path: None,
         settings: MotionSettings::default(),
-        features: FeatureSettings::default(),
         independent: false,
     };
-    let err = build_or_load(&inp, &tmp.path().join("x.choreodb")).err().expect("a missing folder is an error");
+    let err = choreo::features::build_or_load(&inp, &Default::default(), &tmp.path().join("x.choreodb")).err().expect("a missing folder is an error");
     assert!(matches!(err, DatabaseError::ListFolder { .. }), "{err}");
     assert!(err.to_string().contains(&missing_dir.display().to_string()), "{err}");
 }
@@ -486,7 +483,7 @@ fn empty_folder_is_a_database_error() {
     std::fs::create_dir(&dir).unwrap();
     // A stray non-BVH file does not count.
     std::fs::write(dir.join("notes.txt"), "no motion here").unwrap();
-    let err = build_or_load(&inputs(&dir, None, false), &tmp.path().join("x.choreodb")).err().expect("an empty folder is an error");
+    let err = choreo::features::build_or_load(&inputs(&dir, None, false), &Default::default(), &tmp.path().join("x.choreodb")).err().expect("an empty folder is an error");
     let msg = err.to_string();
     assert!(matches!(err, DatabaseError::NoFiles { .. }), "{msg}");
     assert!(msg.contains(&dir.display().to_string()) && msg.contains("no BVH files"), "{msg}");
@@ -509,7 +506,7 @@ fn one_broken_file_among_good_ones_is_skipped_and_reported() {
     let bad_gz = dir.join("60_04_badgz.bvh.gz");
     std::fs::write(&bad_gz, [0x1f, 0x8b, 8, 0, 1, 2, 3, 4, 5]).unwrap();
 
-    let built = build_or_load(&inputs(&dir, None, false), &tmp.path().join("x.choreodb")).expect("good files build despite a broken one");
+    let built = choreo::features::build_or_load(&inputs(&dir, None, false), &Default::default(), &tmp.path().join("x.choreodb")).expect("good files build despite a broken one");
     let db = built.db;
     let mut good: Vec<&str> = db.takes.iter().map(|t| t.path.as_str()).collect();
     good.sort();
@@ -529,6 +526,6 @@ fn one_broken_file_among_good_ones_is_skipped_and_reported() {
     assert!(e.contains(&bad_gz.display().to_string()) && e.contains("gzip"), "{e}");
 
     // The stored database keeps the report.
-    let back = read_db(&tmp.path().join("x.choreodb")).unwrap();
+    let back = choreo::features::read_database(&tmp.path().join("x.choreodb")).unwrap();
     assert_eq!(back.skipped, db.skipped);
 }

@@ -65,7 +65,7 @@ fn the_pruned_graph_finds_the_full_graph_optimum_on_real_music() {
     assert!((pruned.total_cost - full.total_cost).abs() < 1e-9, "pruned {} vs full {}", pruned.total_cost, full.total_cost);
 }
 
-fn check_dance(db: &choreo::motion::MotionDatabase, music: &choreo::music::MusicAnalysis, name: &str) {
+fn check_dance(db: &choreo::features::Database, music: &choreo::music::MusicAnalysis, name: &str) {
     let n = db.segments.len();
     let bars = music.bars.len();
     // Fix three bars to arbitrary segments.

@@ -175,11 +175,10 @@ pub fn run(cmd: DbCommand, global: &GlobalArgs) -> Result<()> {
                 manifest: manifest.clone(),
                 manifest_path,
                 settings: config.motion.clone(),
-                features: config.features.clone(),
                 independent,
             };
             let path = out.unwrap_or_else(|| default_db_path(&config.paths.cache_dir, &motion, independent));
-            let built = database::build_or_load(&inputs, &path).with_context(|| format!("building the motion database from {}", motion.display()))?;
+            let built = crate::features::build_or_load(&inputs, &config.features, &path).with_context(|| format!("building the motion database from {}", motion.display()))?;
             let s = summary(&built.db, &path, built.cache_hit, &manifest);
             if json {
                 print_json(&s)?;
@@ -189,7 +188,7 @@ pub fn run(cmd: DbCommand, global: &GlobalArgs) -> Result<()> {
             Ok(())
         }
         DbCommand::Inspect { db, json } => {
-            let d = database::read_db(&db)?;
+            let d = crate::features::read_database(&db)?;
             let r = crate::features::inspect::inspect(&d);
             if json {
                 print_json(&r)?;
@@ -199,7 +198,7 @@ pub fn run(cmd: DbCommand, global: &GlobalArgs) -> Result<()> {
             Ok(())
         }
         DbCommand::Export { db, out } => {
-            let d = database::read_db(&db)?;
+            let d = crate::features::read_database(&db)?;
             let files = crate::report::tables::export_database(&d, &out)?;
             for f in files {
                 println!("{}", f.display());

@@ -86,7 +86,7 @@ pub fn run(args: MetricsArgs, global: &GlobalArgs) -> Result<()> {
     };
     let (mut m, k, g) = metrics::measure_with_clips(&body, args.start, &beats_s, &source, &settings);
     if let Some(db_path) = &args.reference {
-        let db = crate::motion::database::read_db(db_path)?;
+        let db = crate::features::read_database(db_path)?;
         let reference = evaluate::Reference::of(&db, &settings);
         m.distributions = reference.score(&k, &g, m.fps, &settings);
     }

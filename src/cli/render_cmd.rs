@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 
 use super::{load_config, GlobalArgs};
-use crate::motion::{bvh, database};
+use crate::motion::bvh;
 use crate::render::{self, Clip, RenderSettings};
 
 /// Size and rate options shared by both render commands.
@@ -174,7 +174,7 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
         settings.width = 1280;
         settings.height = 720;
     }
-    let db = database::read_db(&args.db)?;
+    let db = crate::features::read_database(&args.db)?;
     let music = crate::music::cache::analyze_cached(&args.music, &config.music, Some(&config.paths.cache_dir))?;
     let bars = music.bars.len();
     if args.part >= bars {

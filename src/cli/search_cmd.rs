@@ -7,7 +7,6 @@ use clap::Args;
 use serde::Serialize;
 
 use super::{load_config, print_json, GlobalArgs};
-use crate::motion::database;
 use crate::search::{self, Round, UserSpec};
 
 #[derive(Debug, Args)]
@@ -66,7 +65,7 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
         }
         (None, None) => bail!("give --policy NAME or --policy-file F"),
     };
-    let db = database::read_db(&args.db)?;
+    let db = crate::features::read_database(&args.db)?;
     let music = crate::music::cache::analyze_cached(&args.music, &config.music, Some(&config.paths.cache_dir))?;
     let bars = music.bars.len();
     if args.part >= bars {

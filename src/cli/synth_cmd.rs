@@ -7,7 +7,6 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use super::{load_config, print_json, GlobalArgs};
-use crate::motion::database;
 use crate::synthesis;
 
 #[derive(Debug, Args)]
@@ -41,7 +40,7 @@ fn parse_fix(s: &str) -> Result<(usize, usize), String> {
 
 pub fn run(args: SynthArgs, global: &GlobalArgs) -> Result<()> {
     let config = load_config(global)?;
-    let db = database::read_db(&args.db)?;
+    let db = crate::features::read_database(&args.db)?;
     let music = crate::music::cache::analyze_cached(&args.music, &config.music, Some(&config.paths.cache_dir))?;
     let mut fixed = BTreeMap::new();
     for (bar, seg) in &args.fix {

@@ -113,11 +113,10 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
         manifest,
         manifest_path: manifest_path.clone(),
         settings: config.motion.clone(),
-        features: config.features.clone(),
         independent: e.independent,
     };
     let db_file = db_path(config);
-    let built = timed(&mut timings, "prepare.database", || pool.install(|| database::build_or_load(&inputs, &db_file)))
+    let built = timed(&mut timings, "prepare.database", || pool.install(|| crate::features::build_or_load(&inputs, &config.features, &db_file)))
         .with_context(|| format!("building the motion database from {}", e.motion.display()))?;
     let db = built.db;
     let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new()).context("choosing the segments a dance may use")?;

@@ -9,7 +9,6 @@ use std::time::Instant;
 use super::config::{ExperimentConfig, FixRule};
 use super::grid::{self, RunSpec};
 use super::layout::{self, RenderOutcome, RunRecord, SkippedPart};
-use crate::motion::MotionDatabase;
 use crate::music::MusicAnalysis;
 use crate::report::runs::{junctions_table, rounds_table, runs_table, JunctionRow, RoundRow, RunRow};
 use crate::search::{self, Round};
@@ -17,7 +16,7 @@ use crate::search::{self, Round};
 /// What every run shares: the resolved config, the database, the analysed music.
 pub struct Shared<'a> {
     pub config: &'a ExperimentConfig,
-    pub db: &'a MotionDatabase,
+    pub db: &'a crate::features::Database,
     /// Segments the search may show (one skeleton, as synthesis needs).
     pub allowed: &'a [bool],
     /// Analyses by music path (only the tracks that could be analysed).

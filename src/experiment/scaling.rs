@@ -187,9 +187,9 @@ pub struct ScalingResult {
 pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
     let s = &config.scaling;
     let (manifest, manifest_path) = database::resolve_manifest(&s.motion, s.manifest.as_deref())?;
-    let inputs = BuildInputs { motion_dir: s.motion.clone(), manifest, manifest_path, settings: config.motion.clone(), features: config.features.clone(), independent: false };
+    let inputs = BuildInputs { motion_dir: s.motion.clone(), manifest, manifest_path, settings: config.motion.clone(), independent: false };
     let db_file = database::default_db_path(&config.paths.cache_dir, &s.motion, false);
-    let db = database::build_or_load(&inputs, &db_file).with_context(|| format!("building the motion database from {}", s.motion.display()))?.db;
+    let db = crate::features::build_or_load(&inputs, &config.features, &db_file).with_context(|| format!("building the motion database from {}", s.motion.display()))?.db;
     let audio = crate::music::decode::load_mono(&s.music)?;
     let hash = crate::util::content_hash(s.music.display().to_string().as_bytes());
     let analyse = |seconds: f64| crate::music::analyze_samples(&song_of(&audio, seconds), &s.music, hash.clone(), &config.music);
@@ -229,7 +229,7 @@ pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
     let k = config.features.sparse_k.max(1);
     for &n in &sizes {
         let mut big = if n == real { db.clone() } else { synthetic::synthetic_database(&db, n, s.seed) };
-        let tables = big.features.as_ref().expect("features");
+        let tables = &big.features;
         let mut dense = None;
         if n <= s.dense_max_segments {
             let (c, t, m) = measure(r, || Connectivity::dense(&tables.ends, &tables.starts, eps));
@@ -239,11 +239,11 @@ pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
         let (sparse, t, m) = measure(r, || Connectivity::sparse(&tables.ends, &tables.starts, k, eps));
         push("s_seg_topk", "segments", n as f64, t, m);
         // As the pipeline does: the dense table up to `features.dense_limit`, top-k beyond.
-        big.features.as_mut().expect("features").connectivity = match dense {
+        big.features.connectivity = match dense {
             Some(d) if n <= config.features.dense_limit => d,
             _ => sparse,
         };
-        let tables = big.features.as_ref().expect("features");
+        let tables = &big.features;
         let mut round_times = Vec::new();
         let (_, _, m) = measure(r.max(5), || {
             // Round 3 of a session with likes (Eq. 1 and 3 with a non-empty L).

@@ -5,7 +5,6 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::motion::MotionDatabase;
 
 /// A histogram over fixed-width bins.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -107,7 +106,7 @@ pub fn feedback_agreement(t: &crate::features::FeatureTables) -> (BTreeMap<Strin
 }
 
 /// Builds the report.
-pub fn inspect(db: &MotionDatabase) -> InspectReport {
+pub fn inspect(db: &crate::features::Database) -> InspectReport {
     let t = db.features();
     let n = db.segments.len();
     let mut all = Vec::new();

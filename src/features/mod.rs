@@ -8,6 +8,9 @@
 //! 5. [`connectivity`]: S_seg = S_pose + S_move between the end of any segment and the start
 //!    of any other (Shiratori et al. 2006), dense or sparse top-k.
 //! 6. [`rel`]: music fit of a segment to a bar, by percentiles.
+//!
+//! [`compute_tables`] returns the tables; a [`Database`] holds them beside the motion database
+//! they were computed from, and [`build_or_load`] caches both in one file.
 
 pub mod body;
 pub mod connectivity;
@@ -21,6 +24,9 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use std::path::Path;
+
+use crate::motion::database::{self as motion_db, BuildInputs, DatabaseError};
 use crate::motion::MotionDatabase;
 
 pub use connectivity::{Connectivity, LinkStates};
@@ -148,6 +154,54 @@ pub fn percentiles(values: &[f64]) -> Vec<f64> {
 /// `rel(q, m) = 1 - |P_music(q) - P_motion(m)|` (METHOD.md section 4), in [0, 1].
 pub fn rel(music_percentile: f64, motion_percentile: f64) -> f64 {
     1.0 - (music_percentile - motion_percentile).abs()
+}
+
+/// A motion database and the feature tables computed from it, side by side. It reads as the
+/// motion database (`Deref`), so a stage that needs only the motion takes `&MotionDatabase`
+/// and is given `&Database` unchanged.
+#[derive(Clone, Debug)]
+pub struct Database {
+    pub motion: MotionDatabase,
+    pub features: FeatureTables,
+}
+
+impl std::ops::Deref for Database {
+    type Target = MotionDatabase;
+    fn deref(&self) -> &MotionDatabase {
+        &self.motion
+    }
+}
+
+impl Database {
+    /// Computes the tables of `motion`.
+    pub fn compute(motion: MotionDatabase, settings: &FeatureSettings) -> Database {
+        let features = compute_tables(&motion, settings);
+        Database { motion, features }
+    }
+    pub fn features(&self) -> &FeatureTables {
+        &self.features
+    }
+}
+
+/// Outcome of [`build_or_load`].
+pub struct Built {
+    pub db: Database,
+    pub cache_hit: bool,
+}
+
+/// Loads the database at `db_path` with its feature tables if both are current for `inputs`
+/// and `settings`, else builds and stores them ([`motion_db::build_or_load_with`]).
+pub fn build_or_load(inputs: &BuildInputs, settings: &FeatureSettings, db_path: &Path) -> Result<Built, DatabaseError> {
+    let derive = |db: &MotionDatabase| compute_tables(db, settings);
+    let derived = motion_db::Derived { name: "features", settings_key: serde_json::to_string(settings).unwrap_or_default(), derive: &derive };
+    let b = motion_db::build_or_load_with(inputs, db_path, &derived)?;
+    Ok(Built { db: Database { motion: b.db, features: b.derived }, cache_hit: b.cache_hit })
+}
+
+/// Reads a database file with its feature tables.
+pub fn read_database(path: &Path) -> Result<Database, DatabaseError> {
+    let (motion, features) = motion_db::read_db(path)?;
+    Ok(Database { motion, features })
 }
 
 /// Computes every feature table of a database.

@@ -68,9 +68,10 @@ pub fn synthetic_tables(t: &FeatureTables, n: usize, seed: u64) -> FeatureTables
 /// The database with `n` segments: segment `k` is a copy of real segment `k % real` with the
 /// features of [`synthetic_tables`]; the connectivity is left empty (compute it with
 /// [`Connectivity::sparse`] or [`Connectivity::dense`]).
-pub fn synthetic_database(db: &MotionDatabase, n: usize, seed: u64) -> MotionDatabase {
+pub fn synthetic_database(db: &super::Database, n: usize, seed: u64) -> super::Database {
     let real = db.segments.len();
-    let tables = synthetic_tables(db.features(), n, seed);
+    let features = synthetic_tables(db.features(), n, seed);
     let segments = (0..n).map(|k| crate::motion::Segment { id: k, ..db.segments[k % real].clone() }).collect();
-    MotionDatabase { segments, features: Some(tables), name: format!("{} x{:.1} (synthetic)", db.name, n as f64 / real.max(1) as f64), ..db.clone() }
+    let motion = MotionDatabase { segments, name: format!("{} x{:.1} (synthetic)", db.name, n as f64 / real.max(1) as f64), ..db.motion.clone() };
+    super::Database { motion, features }
 }

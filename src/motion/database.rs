@@ -12,6 +12,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 use rayon::prelude::*;
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use super::beats::{self, BeatSource, MotionBeatSettings};
@@ -22,7 +23,7 @@ use super::skeleton::{self, Skeleton, UpAxis};
 use crate::util::pod::PodVec;
 
 /// Bump when the stored layout or any computed quantity changes meaning.
-pub const FORMAT_VERSION: u32 = 5;
+pub const FORMAT_VERSION: u32 = 6;
 
 /// Settings of the motion stage (`[motion]`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -153,8 +154,6 @@ pub struct MotionDatabase {
     pub inputs: Vec<InputStamp>,
     /// Per-stage wall time of the build, seconds.
     pub timings_s: BTreeMap<String, f64>,
-    /// Segment features (search and synthesis), computed with the database.
-    pub features: Option<crate::features::FeatureTables>,
     /// The manifest's joint map, when it sets one (else the measures use `[metrics.joint_map]`).
     pub joint_map: Option<crate::motion::JointMap>,
 }
@@ -232,7 +231,6 @@ pub struct BuildInputs {
     /// The manifest's file, for resolving relative sidecar paths and for messages.
     pub manifest_path: Option<PathBuf>,
     pub settings: MotionSettings,
-    pub features: crate::features::FeatureSettings,
     /// Ignore partner declarations: every file's tempo is its own estimate.
     pub independent: bool,
 }
@@ -264,8 +262,16 @@ fn stamp(path: &Path, rel: &str, previous: Option<&InputStamp>) -> std::io::Resu
     Ok((InputStamp { path: rel.to_string(), size, mtime_ns, content_hash }, Some(bytes)))
 }
 
+/// What a later stage derives from the database and stores beside it: its name (also its
+/// timing's), the key of its settings, and the derivation.
+pub struct Derived<'a, T> {
+    pub name: &'a str,
+    pub settings_key: String,
+    pub derive: &'a (dyn Fn(&MotionDatabase) -> T + Sync),
+}
+
 /// The cache key: format version, every input's content hash, the manifest and all settings.
-fn build_key(stamps: &[InputStamp], inputs: &BuildInputs, sidecars: &[(String, String)]) -> String {
+fn build_key(stamps: &[InputStamp], inputs: &BuildInputs, sidecars: &[(String, String)], derived: (&str, &str)) -> String {
     let mut h = crate::util::KeyHasher::new();
     h.add("format", &FORMAT_VERSION.to_le_bytes());
     for s in stamps {
@@ -278,19 +284,22 @@ fn build_key(stamps: &[InputStamp], inputs: &BuildInputs, sidecars: &[(String, S
     }
     h.add("manifest", toml::to_string(&inputs.manifest).unwrap_or_default().as_bytes());
     h.add("motion", serde_json::to_string(&inputs.settings).unwrap_or_default().as_bytes());
-    h.add("features", serde_json::to_string(&inputs.features).unwrap_or_default().as_bytes());
+    h.add(derived.0, derived.1.as_bytes());
     h.add("independent", &[inputs.independent as u8]);
     h.finish()
 }
 
-/// Outcome of [`build_or_load`].
-pub struct Built {
+/// Outcome of [`build_or_load_with`].
+pub struct Built<T> {
     pub db: MotionDatabase,
+    /// What [`Derived::derive`] gave (or the cache held).
+    pub derived: T,
     pub cache_hit: bool,
 }
 
-/// Loads the database at `db_path` if it is current for `inputs`, else builds and stores it.
-pub fn build_or_load(inputs: &BuildInputs, db_path: &Path) -> Result<Built, DatabaseError> {
+/// Loads the database and its derived tables at `db_path` if they are current for `inputs` and
+/// `derived`'s settings, else builds both and stores them.
+pub fn build_or_load_with<T: Serialize + DeserializeOwned>(inputs: &BuildInputs, db_path: &Path, derived: &Derived<T>) -> Result<Built<T>, DatabaseError> {
     let t0 = Instant::now();
     let files = list_bvh_files(&inputs.motion_dir)?;
     if files.is_empty() {
@@ -315,11 +324,11 @@ pub fn build_or_load(inputs: &BuildInputs, db_path: &Path) -> Result<Built, Data
         }
     }
     let sidecars = sidecar_hashes(inputs, &files);
-    let key = build_key(&stamps, inputs, &sidecars);
-    if let Ok(db) = read_db(db_path) {
+    let key = build_key(&stamps, inputs, &sidecars, (derived.name, &derived.settings_key));
+    if let Ok((db, tables)) = read_db::<T>(db_path) {
         if db.key == key && db.format_version == FORMAT_VERSION {
             tracing::info!("motion database cache hit: {} ({:.0} ms)", db_path.display(), t0.elapsed().as_secs_f64() * 1e3);
-            return Ok(Built { db, cache_hit: true });
+            return Ok(Built { db, derived: tables, cache_hit: true });
         }
         tracing::info!("motion database {} is stale: rebuilding", db_path.display());
     }
@@ -327,8 +336,11 @@ pub fn build_or_load(inputs: &BuildInputs, db_path: &Path) -> Result<Built, Data
     let fresh: Vec<Skipped> = unreadable.into_iter().filter(|u| !db.skipped.iter().any(|s| s.path == u.path)).collect();
     db.skipped.extend(fresh);
     db.skipped.sort_by(|a, b| a.path.cmp(&b.path));
-    write_db(db_path, &db)?;
-    Ok(Built { db, cache_hit: false })
+    let t = Instant::now();
+    let tables = (derived.derive)(&db);
+    db.timings_s.insert(derived.name.to_string(), t.elapsed().as_secs_f64());
+    write_db(db_path, &db, &tables)?;
+    Ok(Built { db, derived: tables, cache_hit: false })
 }
 
 fn sidecar_hashes(inputs: &BuildInputs, files: &[(PathBuf, String)]) -> Vec<(String, String)> {
@@ -616,7 +628,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         .name
         .clone()
         .unwrap_or_else(|| inputs.motion_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "motion".into()));
-    let mut db = MotionDatabase {
+    Ok(MotionDatabase {
         format_version: FORMAT_VERSION,
         key,
         name,
@@ -629,13 +641,8 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         missing_partners,
         inputs: stamps,
         timings_s: timings,
-        features: None,
         joint_map: inputs.manifest.joint_map.clone(),
-    };
-    let t = Instant::now();
-    db.features = Some(crate::features::compute_tables(&db, &inputs.features));
-    db.timings_s.insert("features".to_string(), t.elapsed().as_secs_f64());
-    Ok(db)
+    })
 }
 
 /// Cuts a take into segments of `counts` beats every `hop_counts` beats.
@@ -675,11 +682,12 @@ struct Header {
     inputs: Vec<InputStamp>,
 }
 
-/// Writes the database atomically: magic, header length, header, body.
-pub fn write_db(path: &Path, db: &MotionDatabase) -> Result<(), DatabaseError> {
+/// Writes the database and its derived tables atomically: magic, header length, header, body
+/// (the database, then the tables).
+pub fn write_db<T: Serialize>(path: &Path, db: &MotionDatabase, derived: &T) -> Result<(), DatabaseError> {
     let header = Header { format_version: db.format_version, key: db.key.clone(), inputs: db.inputs.clone() };
     let h = postcard::to_allocvec(&header).map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
-    let body = postcard::to_allocvec(db).map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
+    let body = postcard::to_allocvec(&(db, derived)).map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
     let mut bytes = Vec::with_capacity(16 + h.len() + body.len());
     bytes.extend_from_slice(MAGIC);
     bytes.extend_from_slice(&(h.len() as u64).to_le_bytes());
@@ -717,8 +725,8 @@ fn read_header_stamps(path: &Path) -> Option<Vec<InputStamp>> {
     (header.format_version == FORMAT_VERSION).then_some(header.inputs)
 }
 
-/// Reads a database file written by [`write_db`].
-pub fn read_db(path: &Path) -> Result<MotionDatabase, DatabaseError> {
+/// Reads a database file written by [`write_db`]: the database and its derived tables.
+pub fn read_db<T: DeserializeOwned>(path: &Path) -> Result<(MotionDatabase, T), DatabaseError> {
     let bytes = std::fs::read(path).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: e.to_string() })?;
     let (h, body) = split_file(&bytes).ok_or_else(|| DatabaseError::ReadDb { path: path.to_owned(), message: "not a choreo motion database".into() })?;
     let header: Header = postcard::from_bytes(h).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: format!("bad header: {e}") })?;
@@ -737,9 +745,6 @@ impl MotionDatabase {
     }
     pub fn segment_take(&self, seg: usize) -> &Take {
         &self.takes[self.segments[seg].take]
-    }
-    pub fn features(&self) -> &crate::features::FeatureTables {
-        self.features.as_ref().expect("features are computed with every database")
     }
     /// Positions of a segment's frames (frame-major).
     pub fn segment_positions(&self, seg: usize) -> &[Vec3] {

@@ -43,7 +43,7 @@ pub struct MeasuresTable {
 
 /// Measures every take, a synthesized dance per track and `random_per_track` random sequences
 /// per track. Deterministic for a config and seed; failures of one item are listed, not fatal.
-pub fn compute(db: &MotionDatabase, reference: &evaluate::Reference, music: &BTreeMap<PathBuf, (String, MusicAnalysis)>, synth: &synthesis::SynthesisSettings, settings: &metrics::MetricsSettings, random_per_track: usize) -> MeasuresTable {
+pub fn compute(db: &crate::features::Database, reference: &evaluate::Reference, music: &BTreeMap<PathBuf, (String, MusicAnalysis)>, synth: &synthesis::SynthesisSettings, settings: &metrics::MetricsSettings, random_per_track: usize) -> MeasuresTable {
     let map = evaluate::joint_map(db, settings);
     let mut rows = Vec::new();
     let mut skipped = reference.skipped.clone();

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use polars::prelude::*;
 
-use crate::motion::MotionDatabase;
 
 /// One column of a table.
 #[derive(Clone, Debug, PartialEq)]
@@ -183,7 +182,7 @@ pub fn column_str(df: &DataFrame, name: &str) -> Result<Vec<String>> {
 }
 
 /// Exports a database's tables: takes, segments (with features), and pairwise S_seg and D.
-pub fn export_database(db: &MotionDatabase, out: &Path) -> Result<Vec<PathBuf>> {
+pub fn export_database(db: &crate::features::Database, out: &Path) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     let takes = Table::new()
         .col("take", Col::U32((0..db.takes.len() as u32).collect()))

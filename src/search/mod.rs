@@ -12,7 +12,6 @@ pub use session::{Arm, PhiSpread, Round, Session};
 pub use taste::TasteTable;
 pub use users::{Decider, Policy, TargetSpace, TargetSpec, UserSpec};
 
-use crate::motion::MotionDatabase;
 
 /// Rocchio weights: `q' = a q + b mean(liked) - c mean(rejected)`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -111,7 +110,7 @@ pub struct SessionInputs<'a> {
 
 /// Runs a whole session of the paper's search: `settings.rounds` rounds of propose, decide,
 /// record. The same inputs and seed give the same rounds.
-pub fn run_session(db: &MotionDatabase, settings: &SearchSettings, music_percentile: f64, user: &UserSpec, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, String> {
+pub fn run_session(db: &crate::features::Database, settings: &SearchSettings, music_percentile: f64, user: &UserSpec, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, String> {
     Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None })?.rounds)
 }
 
@@ -125,7 +124,7 @@ pub struct SessionResult {
 }
 
 /// Runs a whole session under any arm, scoring every round in the user's own utility.
-pub fn run_arm(db: &MotionDatabase, inputs: &SessionInputs) -> Result<SessionResult, String> {
+pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result<SessionResult, String> {
     let settings = inputs.settings;
     let tables = db.features();
     let all = vec![true; db.segments.len()];

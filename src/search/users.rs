@@ -322,7 +322,7 @@ impl Decider {
     /// Resolves the user for one session. `seed` drives random targets, noise utilities and
     /// softmax and click noise; a random user's own seed is mixed in. `taste` is needed when
     /// [`UserSpec::needs_taste_table`] says so.
-    pub fn new(user: &UserSpec, db: &MotionDatabase, taste: Option<&TasteTable>, seed: u64, allowed: &[bool]) -> Result<Decider, String> {
+    pub fn new(user: &UserSpec, db: &crate::features::Database, taste: Option<&TasteTable>, seed: u64, allowed: &[bool]) -> Result<Decider, String> {
         user.validate()?;
         if user.needs_taste_table() && taste.is_none() {
             return Err(format!("user {:?} needs the segment properties (no taste table was given)", user.name));

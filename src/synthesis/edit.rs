@@ -5,11 +5,10 @@
 use std::collections::BTreeMap;
 
 use super::{plan, Plan, SynthesisError, SynthesisSettings};
-use crate::motion::MotionDatabase;
 use crate::music::MusicAnalysis;
 
 pub struct EditSession<'a> {
-    db: &'a MotionDatabase,
+    db: &'a crate::features::Database,
     music: &'a MusicAnalysis,
     settings: SynthesisSettings,
     fixed: BTreeMap<usize, usize>,
@@ -17,7 +16,7 @@ pub struct EditSession<'a> {
 }
 
 impl<'a> EditSession<'a> {
-    pub fn new(db: &'a MotionDatabase, music: &'a MusicAnalysis, settings: SynthesisSettings) -> Self {
+    pub fn new(db: &'a crate::features::Database, music: &'a MusicAnalysis, settings: SynthesisSettings) -> Self {
         Self { db, music, settings, fixed: BTreeMap::new(), current: None }
     }
 

@@ -145,7 +145,7 @@ pub fn allowed_segments(db: &MotionDatabase, fixed: &BTreeMap<usize, usize>) -> 
 
 /// Chooses a segment for every bar: fixed bars keep theirs, the rest minimise the sum of
 /// `1 / S_seg` (plus the optional music-fit term).
-pub fn plan(db: &MotionDatabase, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<Plan, SynthesisError> {
+pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<Plan, SynthesisError> {
     let bars = music.bars.len();
     if bars == 0 {
         return Err(SynthesisError::NoBars);
@@ -201,7 +201,7 @@ pub fn plan(db: &MotionDatabase, music: &MusicAnalysis, fixed: &BTreeMap<usize, 
 }
 
 /// Mean S_seg over the junctions of a sequence (0 for fewer than two bars).
-pub fn mean_junction_s_seg(db: &MotionDatabase, segments: &[usize]) -> f64 {
+pub fn mean_junction_s_seg(db: &crate::features::Database, segments: &[usize]) -> f64 {
     let tables = db.features();
     let v: Vec<f64> = segments.windows(2).map(|w| tables.s_seg(w[0], w[1])).collect();
     crate::util::mean(&v).unwrap_or(0.0)
@@ -209,7 +209,7 @@ pub fn mean_junction_s_seg(db: &MotionDatabase, segments: &[usize]) -> f64 {
 
 /// Mean junction S_seg of random sequences over the same slots (fixed bars kept, no segment
 /// twice in a row when that is forbidden), with the settings' seed.
-pub fn random_baseline(db: &MotionDatabase, slots: &[Slot], settings: &SynthesisSettings) -> (f64, usize) {
+pub fn random_baseline(db: &crate::features::Database, slots: &[Slot], settings: &SynthesisSettings) -> (f64, usize) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ 0x5EED_0F_BA5E);
     let n = settings.random_baseline.max(1);
     let mut means = Vec::with_capacity(n);
@@ -246,7 +246,7 @@ pub fn placements(plan: &Plan, music: &MusicAnalysis) -> Vec<assemble::Placement
 }
 
 /// Plans and assembles a whole dance.
-pub fn synthesize(db: &MotionDatabase, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<(Plan, Dance), SynthesisError> {
+pub fn synthesize(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<(Plan, Dance), SynthesisError> {
     let p = plan(db, music, fixed, settings)?;
     let dance = assemble::assemble(db, &placements(&p, music), settings.output_fps, settings.blend_window_s).map_err(SynthesisError::Assemble)?;
     Ok((p, dance))

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use choreo::motion::database::{self, BuildInputs, MotionDatabase};
+use choreo::motion::database::{self, BuildInputs};
 
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -29,22 +29,21 @@ pub fn shared() -> Option<PathBuf> {
 }
 
 /// Builds a database from a motion folder into `dir` with default settings.
-pub fn build_db(motion: &Path, manifest: Option<&Path>, dir: &Path, independent: bool) -> MotionDatabase {
+pub fn build_db(motion: &Path, manifest: Option<&Path>, dir: &Path, independent: bool) -> choreo::features::Database {
     let (manifest, manifest_path) = database::resolve_manifest(motion, manifest).expect("manifest");
     let inputs = BuildInputs {
         motion_dir: motion.to_owned(),
         manifest,
         manifest_path,
         settings: Default::default(),
-        features: Default::default(),
         independent,
     };
-    database::build_or_load(&inputs, &dir.join("test.choreodb")).expect("build").db
+    choreo::features::build_or_load(&inputs, &Default::default(), &dir.join("test.choreodb")).expect("build").db
 }
 
 /// The bundled sample database (built once per test binary).
-pub fn sample_db() -> &'static MotionDatabase {
-    static DB: std::sync::OnceLock<MotionDatabase> = std::sync::OnceLock::new();
+pub fn sample_db() -> &'static choreo::features::Database {
+    static DB: std::sync::OnceLock<choreo::features::Database> = std::sync::OnceLock::new();
     DB.get_or_init(|| {
         let dir = tempfile::tempdir().expect("tempdir");
         let db = build_db(&sample_motion(), None, dir.path(), false);
