@@ -130,7 +130,7 @@ fn interrupted_and_sharded_sweeps_end_with_the_same_tables() {
         std::fs::remove_file(sharded.join(t)).unwrap();
     }
     let folder = choreo::experiment::load_folder_config(&sharded).unwrap();
-    let r = choreo::report::experiment::build(&sharded, &folder).unwrap();
+    let r = choreo::report::experiment::build(&sharded, &choreo::experiment::report_plan(&folder)).unwrap();
     assert_eq!((r.runs_done, r.runs_in_grid), (20, 20));
     assert_same_tables(&whole, &sharded);
 

@@ -124,7 +124,7 @@ fn measures_table_covers_the_database_the_synthesized_and_random_dances() {
     let reference = evaluate::Reference::of(db, &s);
     let mut music = BTreeMap::new();
     music.insert(vibe_ace(), ("vibe_ace".to_string(), analysis(&vibe_ace())));
-    let table = choreo::report::measures::compute(db, &reference, &music, &Default::default(), &s, 2);
+    let table = choreo::metrics::measures::compute(db, &reference, &music, &Default::default(), &s, 2);
     assert!(table.skipped.is_empty(), "{:?}", table.skipped);
     let count = |g: &str| table.rows.iter().filter(|r| r.group == g).count();
     assert_eq!((count("database"), count("synthesized"), count("random")), (db.takes.len(), 1, 2));
@@ -144,7 +144,7 @@ fn measures_table_covers_the_database_the_synthesized_and_random_dances() {
         }
     }
     let dir = tempfile::tempdir().unwrap();
-    table.write(dir.path(), &s).unwrap();
+    choreo::report::measures::write(&table, dir.path(), &s).unwrap();
     let md = std::fs::read_to_string(dir.path().join("measures.md")).unwrap();
     assert!(md.contains("**database**") && md.contains("sigma 0.05 s") && md.contains("at 30 fps on 5 s clips"), "{md}");
     assert!(dir.path().join("measures.parquet").is_file());

@@ -14,7 +14,7 @@ pub struct ReportArgs {
 
 pub fn run(args: ReportArgs) -> Result<()> {
     let config = crate::experiment::load_folder_config(&args.dir)?;
-    let s = crate::report::experiment::build(&args.dir, &config)?;
+    let s = crate::report::experiment::build(&args.dir, &crate::experiment::report_plan(&config))?;
     println!("{} of {} runs merged; {} tables, {} figures; {}", s.runs_done, s.runs_in_grid, s.tables.len(), s.figures.len(), crate::util::display_path(&s.index));
     if !s.missing.is_empty() {
         println!("{} runs have no results yet (first: {})", s.missing.len(), s.missing[0]);

@@ -194,44 +194,8 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
     out
 }
 
-/// One slice of the grid: the runs whose index % count == index.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Shard {
-    pub index: usize,
-    pub count: usize,
-}
+pub use crate::report::layout::Shard;
 
-impl Default for Shard {
-    fn default() -> Self {
-        Shard { index: 0, count: 1 }
-    }
-}
-
-impl Shard {
-    pub fn contains(&self, run_index: usize) -> bool {
-        run_index % self.count == self.index
-    }
-}
-
-impl std::fmt::Display for Shard {
-    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-        write!(f, "{}/{}", self.index, self.count)
-    }
-}
-
-impl std::str::FromStr for Shard {
-    type Err = String;
-    /// `i/N` with `0 <= i < N`.
-    fn from_str(s: &str) -> Result<Shard, String> {
-        let (i, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: expected i/N, for example 0/4"))?;
-        let index: usize = i.trim().parse().map_err(|_| format!("`{i}` is not a shard number"))?;
-        let count: usize = n.trim().parse().map_err(|_| format!("`{n}` is not a shard count"))?;
-        if count == 0 || index >= count {
-            return Err(format!("shard {index}/{count}: need 0 <= i < N"));
-        }
-        Ok(Shard { index, count })
-    }
-}
 
 /// A 64-bit seed from labelled parts (BLAKE3, so that neighbouring inputs give unrelated seeds).
 pub fn derive_seed(parts: &[(&str, &[u8])]) -> u64 {

@@ -13,13 +13,12 @@
 //!    parallel on a pool of `--threads` threads ([`run::compute`], [`run::write`]). Each writes
 //!    its own tables and `done.json` last, so an interrupted sweep loses only the runs in
 //!    flight.
-//! 5. [`crate::report::experiment::build`] merges every finished run's tables (polars), draws
+//! 5. [`crate::report::experiment::build`], given the [`report_plan`], merges every finished run's tables (polars), draws
 //!    the figures, and writes `index.md` and `manifest.json`; `choreo report DIR` redoes this
 //!    step alone (after shards), and `choreo check` compares two folders.
 
 pub mod config;
 pub mod grid;
-pub mod layout;
 pub mod run;
 pub mod scaling;
 
@@ -32,7 +31,7 @@ use rayon::prelude::*;
 
 pub use config::{ExperimentConfig, FixRule, RenderSelection, ScheduleSpec};
 pub use grid::{RunSpec, Shard};
-pub use layout::{Invocation, RunRecord};
+use crate::report::layout::{self, Invocation, RunRecord};
 
 use crate::motion::database::{self, BuildInputs};
 
@@ -182,7 +181,7 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
             e.music
                 .par_iter()
                 .zip(labels.par_iter())
-                .filter_map(|(p, l)| music.get(p).and_then(|a| crate::report::measures::random_alignment(&db, l, a, &config.synthesis, &config.metrics)).map(|b| (p.clone(), b)))
+                .filter_map(|(p, l)| music.get(p).and_then(|a| crate::metrics::measures::random_alignment(&db, l, a, &config.synthesis, &config.metrics)).map(|b| (p.clone(), b)))
                 .collect()
         })
     });
@@ -225,8 +224,8 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     if e.measures_random > 0 && options.shard.contains(0) {
         let tracks: BTreeMap<PathBuf, (String, crate::music::MusicAnalysis)> =
             e.music.iter().zip(labels.iter()).filter_map(|(p, l)| music.get(p).map(|a| (p.clone(), (l.clone(), a.clone())))).collect();
-        let table = timed(&mut timings, "measures_table", || pool.install(|| crate::report::measures::compute(&db, &reference, &tracks, &config.synthesis, &config.metrics, e.measures_random)));
-        table.write(&out, &config.metrics).context("writing the measures table")?;
+        let table = timed(&mut timings, "measures_table", || pool.install(|| crate::metrics::measures::compute(&db, &reference, &tracks, &config.synthesis, &config.metrics, e.measures_random)));
+        crate::report::measures::write(&table, &out, &config.metrics).context("writing the measures table")?;
     }
 
     let bar = crate::util::progress_bar(pending.len() as u64, "runs");
@@ -291,7 +290,7 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     };
     let inv_path = layout::invocations_dir(&out).join(format!("shard{}of{}-{}-{}.json", options.shard.index, options.shard.count, (started * 1000.0) as u64, std::process::id()));
     crate::util::write_atomic(&inv_path, serde_json::to_string_pretty(&inv)?.as_bytes()).with_context(|| format!("writing {}", inv_path.display()))?;
-    let report = crate::report::experiment::build(&out, config)?;
+    let report = crate::report::experiment::build(&out, &report_plan(config))?;
     Ok(RunSummary {
         out,
         runs_in_grid: all.len(),
@@ -302,6 +301,29 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
         failed,
         report,
     })
+}
+
+/// What the report needs to know of the experiment (plain data; see
+/// [`crate::report::experiment::ReportPlan`]).
+pub fn report_plan(config: &ExperimentConfig) -> crate::report::experiment::ReportPlan {
+    let e = &config.experiment;
+    crate::report::experiment::ReportPlan {
+        name: e.name.clone(),
+        rounds: config.rounds(),
+        seeds: e.seeds.clone(),
+        parts: e.parts.clone(),
+        users: e.users.len(),
+        tracks: e.music.len(),
+        fix: e.fix.name().to_string(),
+        schedules: e.schedules.iter().map(|s| (s.name.clone(), s.tau.label())).collect(),
+        references: config.references().iter().map(|b| b.name().to_string()).collect(),
+        bootstrap_draws: e.bootstrap_draws,
+        target_radius_d: config.search.target_radius_d,
+        runs: grid::grid(config)
+            .into_iter()
+            .map(|r| crate::report::experiment::PlannedRun { id: r.id, schedule: r.schedule, schedule_of: r.schedule_of, rho_label: r.rho_label, searched: r.arm == crate::search::Arm::Search })
+            .collect(),
+    }
 }
 
 /// Loads the resolved config an experiment folder holds.

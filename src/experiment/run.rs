@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use super::config::{ExperimentConfig, FixRule};
 use super::grid::{self, RunSpec};
-use super::layout::{self, RenderOutcome, RunRecord, SkippedPart};
+use crate::report::layout::{self, RenderOutcome, RunRecord, SkippedPart};
 use crate::music::MusicAnalysis;
 use crate::report::runs::{junctions_table, rounds_table, runs_table, JunctionRow, RoundRow, RunRow};
 use crate::search::{self, Round};

@@ -18,6 +18,8 @@ use crate::music::{MusicAnalysis, MusicSettings};
 use crate::report::tables::{Col, Table};
 use crate::synthesis::SynthesisSettings;
 use crate::util::alloc;
+use crate::util::stats::log_log_slope;
+use crate::report::scaling_figures::{LogLogPanel, ScalingFigure, StageLine};
 
 /// `[scaling]`: what is measured.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -129,18 +131,6 @@ pub fn expected_slope(stage: &str) -> (f64, &'static str) {
         "metrics" => (1.0, "per frame, fixed windows"),
         _ => (1.0, ""),
     }
-}
-
-/// Least-squares slope of log(y) against log(x).
-pub fn log_log_slope(points: &[(f64, f64)]) -> Option<f64> {
-    let p: Vec<(f64, f64)> = points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0 && y.is_finite()).map(|(x, y)| (x.ln(), y.ln())).collect();
-    if p.len() < 2 {
-        return None;
-    }
-    let n = p.len() as f64;
-    let (mx, my) = (p.iter().map(|q| q.0).sum::<f64>() / n, p.iter().map(|q| q.1).sum::<f64>() / n);
-    let sxx: f64 = p.iter().map(|q| (q.0 - mx).powi(2)).sum();
-    (sxx > 0.0).then(|| p.iter().map(|q| (q.0 - mx) * (q.1 - my)).sum::<f64>() / sxx)
 }
 
 /// A point whose runs have taken this long is not repeated further, seconds.
@@ -286,6 +276,30 @@ impl ScalingResult {
         m
     }
 
+    /// The scaling figure of the time (or, with `memory`, the peak heap) of every stage.
+    pub fn figure(&self, memory: bool) -> ScalingFigure {
+        let mut panels = Vec::new();
+        for (axis, x_desc) in [("segments", "database size (segments)"), ("song_s", "song length (s)")] {
+            let lines: Vec<StageLine> = self
+                .series()
+                .into_iter()
+                .filter(|((a, _), _)| a == axis)
+                .map(|((_, stage), pts)| {
+                    let points: Vec<(f64, f64)> = pts.iter().map(|p| (p.size, if memory { p.peak_mb } else { p.seconds })).filter(|(_, y)| y.is_finite() && *y > 0.0).collect();
+                    StageLine { slope: log_log_slope(&points), stage, points }
+                })
+                .filter(|l| !l.points.is_empty())
+                .collect();
+            panels.push(LogLogPanel {
+                title: format!("against the {}", if axis == "segments" { "database size" } else { "song length" }),
+                x_desc: x_desc.into(),
+                y_desc: if memory { "peak heap (MB)".into() } else { "time (s)".into() },
+                lines,
+            });
+        }
+        ScalingFigure { title: if memory { "Peak memory of each stage".into() } else { "Time of each stage (log-log; slope in the legend)".into() }, panels }
+    }
+
     /// The summary table: per stage, its time at each size, the slope and the allowed slope.
     pub fn markdown(&self) -> String {
         let mut md = String::from("| stage | against | sizes | seconds | peak MB | time slope | algorithm allows | memory slope |\n|---|---|---|---|---|---|---|---|\n");
@@ -316,7 +330,7 @@ impl ScalingResult {
         let mut written = self.table().write(out, "scaling")?.to_vec();
         let figs = out.join("figures");
         for (what, memory) in [("time", false), ("memory", true)] {
-            let fig = crate::report::scaling_figures::ScalingFigure::of(self, memory);
+            let fig = self.figure(memory);
             let png = figs.join(format!("scaling_{what}.png"));
             crate::report::figures::save(&fig, &png).map_err(|e| anyhow::anyhow!("drawing {}: {e}", png.display()))?;
             written.push(png);

@@ -9,6 +9,8 @@
 //! - Kinetic (Onuma et al. 2008) and geometric (Mueller et al. 2005) features per clip
 //!   ([`crate::features::kinetic`], [`geometric`]), with FID and Div against the database's
 //!   own dances ([`fid`]).
+//! - [`measures`]: all of them over a set of dances (the database's, synthesized, random), with
+//!   the set-level scores of each group.
 //!
 //! Every measure reads a [`Body`]: the skeleton's points placed by forward kinematics and the
 //! parts found by the [`JointMap`]. `upstream_quirks` reproduces the two known bugs of the
@@ -21,6 +23,7 @@ pub mod fid;
 pub mod foot;
 pub mod geometric;
 pub mod joints;
+pub mod measures;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};

@@ -13,8 +13,7 @@ use serde::Serialize;
 
 use super::sweep_figures::{Histograms, Line, LinePanel, LinePanels, Point, RoundsToTarget};
 use super::tables::{self, column_f64, column_str};
-use crate::experiment::layout::{self, Invocation, RunRecord, SkippedPart};
-use crate::experiment::{grid, ExperimentConfig, RunSpec};
+use super::layout::{self, Invocation, RunRecord, SkippedPart};
 
 /// The merged tables of an experiment folder.
 pub struct Merged {
@@ -28,7 +27,7 @@ pub struct Merged {
 }
 
 /// Reads every finished run of the grid and stacks its tables.
-pub fn merge(dir: &Path, grid: &[RunSpec]) -> Result<Merged> {
+pub fn merge(dir: &Path, grid: &[PlannedRun]) -> Result<Merged> {
     let (mut rounds, mut runs, mut junctions, mut records, mut missing) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for spec in grid {
         let Some(rec) = RunRecord::read(dir, &spec.id) else {
@@ -60,6 +59,45 @@ pub fn merge(dir: &Path, grid: &[RunSpec]) -> Result<Merged> {
     })
 }
 
+/// What the report knows of the experiment, as plain data: the experiment hands it over
+/// (`experiment::report_plan`), so that this module reads the folder and the plan and
+/// nothing of how the runs were made.
+#[derive(Clone, Debug)]
+pub struct ReportPlan {
+    pub name: String,
+    /// Feedback rounds of every session.
+    pub rounds: usize,
+    pub seeds: Vec<u64>,
+    /// The bars searched, 0-based.
+    pub parts: Vec<usize>,
+    /// Number of simulated users and of tracks run.
+    pub users: usize,
+    pub tracks: usize,
+    /// The fix rule's name.
+    pub fix: String,
+    /// (name, label of its tau) of each schedule, in config order.
+    pub schedules: Vec<(String, String)>,
+    /// The baselines every schedule is compared with, by name.
+    pub references: Vec<String>,
+    pub bootstrap_draws: usize,
+    /// The D within which a hidden target counts as reached.
+    pub target_radius_d: f64,
+    /// Every run of the grid, in grid order.
+    pub runs: Vec<PlannedRun>,
+}
+
+/// One run of the grid, as the report needs it.
+#[derive(Clone, Debug)]
+pub struct PlannedRun {
+    pub id: String,
+    pub schedule: String,
+    /// For `no_feedback`, the schedule it mirrors; else empty.
+    pub schedule_of: String,
+    pub rho_label: String,
+    /// The paper's search (not a baseline).
+    pub searched: bool,
+}
+
 /// What [`build`] wrote.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct ReportSummary {
@@ -75,12 +113,12 @@ pub struct ReportSummary {
     pub manifest: PathBuf,
 }
 
-/// Merges, draws and indexes an experiment folder whose resolved config is `config`.
-pub fn build(dir: &Path, config: &ExperimentConfig) -> Result<ReportSummary> {
+/// Merges, draws and indexes an experiment folder planned as `plan`.
+pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
     let mut timings = BTreeMap::new();
-    let grid = grid::grid(config);
+    let grid = &plan.runs;
     let t0 = Instant::now();
-    let mut merged = merge(dir, &grid)?;
+    let mut merged = merge(dir, grid)?;
     let mut summary = ReportSummary { runs_in_grid: grid.len(), runs_done: merged.records.len(), missing: merged.missing.clone(), ..Default::default() };
     if merged.runs.height() > 0 {
         for (df, stem) in [(&mut merged.rounds, "rounds"), (&mut merged.runs, "runs"), (&mut merged.junctions, "junctions")] {
@@ -93,11 +131,11 @@ pub fn build(dir: &Path, config: &ExperimentConfig) -> Result<ReportSummary> {
     }
     timings.insert("report.merge".to_string(), t0.elapsed().as_secs_f64());
     let t0 = Instant::now();
-    let mut references: Vec<String> = config.references().iter().map(|b| b.name().to_string()).collect();
+    let mut references: Vec<String> = plan.references.clone();
     let (sessions, comparisons) = if merged.runs.height() > 0 {
         let sessions = super::comparisons::sessions(&merged.runs, &merged.rounds)?;
         references = super::comparisons::references_for(&sessions, &references);
-        let rows = super::comparisons::compare(&sessions, &references, config.rounds(), config.experiment.bootstrap_draws);
+        let rows = super::comparisons::compare(&sessions, &references, plan.rounds, plan.bootstrap_draws);
         if !rows.is_empty() {
             let t = super::comparisons::table(&rows);
             summary.tables.extend(t.write(dir, "comparisons")?);
@@ -109,7 +147,7 @@ pub fn build(dir: &Path, config: &ExperimentConfig) -> Result<ReportSummary> {
     timings.insert("report.comparisons".to_string(), t0.elapsed().as_secs_f64());
     let t0 = Instant::now();
     if merged.runs.height() > 0 {
-        let (files, errors) = draw_figures(dir, config, &merged, sessions.as_ref())?;
+        let (files, errors) = draw_figures(dir, plan, &merged, sessions.as_ref())?;
         summary.figures = files;
         summary.figure_errors = errors;
     }
@@ -126,10 +164,10 @@ pub fn build(dir: &Path, config: &ExperimentConfig) -> Result<ReportSummary> {
     }
     let invocations = Invocation::read_all(dir);
     summary.index = dir.join("index.md");
-    let index = index_md(config, &merged, &summary, &invocations, &super::comparisons::index_md(&comparisons, &references))?;
+    let index = index_md(plan, &merged, &summary, &invocations, &super::comparisons::index_md(&comparisons, &references))?;
     crate::util::write_atomic(&summary.index, index.as_bytes()).with_context(|| format!("writing {}", summary.index.display()))?;
     summary.manifest = dir.join("manifest.json");
-    let manifest = manifest_json(config, &merged, &summary, &invocations, timings);
+    let manifest = manifest_json(plan, &merged, &summary, &invocations, timings);
     crate::util::write_atomic(&summary.manifest, serde_json::to_string_pretty(&manifest)?.as_bytes()).with_context(|| format!("writing {}", summary.manifest.display()))?;
     Ok(summary)
 }
@@ -147,7 +185,7 @@ struct Groups {
 /// Baselines that do not depend on rho (random, music fit) are drawn in every rho panel.
 const RHO_FREE: [&str; 2] = ["random", "music_fit"];
 
-fn groups(config: &ExperimentConfig, runs: &DataFrame) -> Result<Groups> {
+fn groups(plan: &ReportPlan, runs: &DataFrame) -> Result<Groups> {
     let run = column_f64(runs, "run")?;
     let sched = column_str(runs, "schedule")?;
     let of = column_str(runs, "schedule_of").unwrap_or_else(|_| sched.clone());
@@ -155,7 +193,7 @@ fn groups(config: &ExperimentConfig, runs: &DataFrame) -> Result<Groups> {
     let of_run = (0..run.len()).map(|i| (run[i] as u32, (super::comparisons::arm_label(&sched[i], &of[i]), rho[i].clone()))).collect();
     let mut schedules: Vec<String> = Vec::new();
     let mut rhos: Vec<String> = Vec::new();
-    for spec in grid::grid(config) {
+    for spec in &plan.runs {
         let label = super::comparisons::arm_label(&spec.schedule, &spec.schedule_of);
         if !schedules.contains(&label) {
             schedules.push(label);
@@ -224,7 +262,7 @@ fn line_panels(title: &str, y_desc: &str, g: &Groups, data: &BTreeMap<(String, S
 
 /// Regret against round, one panel per user and rho, a line per arm with its 95 % interval of
 /// the mean over sessions (normal approximation).
-fn regret_figure(config: &ExperimentConfig, s: &super::comparisons::Sessions, g: &Groups) -> Option<LinePanels> {
+fn regret_figure(plan: &ReportPlan, s: &super::comparisons::Sessions, g: &Groups) -> Option<LinePanels> {
     let mut panels = Vec::new();
     for user in &s.users {
         for rho in &g.rhos {
@@ -234,7 +272,7 @@ fn regret_figure(config: &ExperimentConfig, s: &super::comparisons::Sessions, g:
                     continue;
                 }
                 let Some(sessions) = s.by.get(&(arm.clone(), user.clone())) else { continue };
-                let points: Vec<Point> = (1..=config.rounds())
+                let points: Vec<Point> = (1..=plan.rounds)
                     .filter_map(|r| {
                         let v: Vec<f64> = sessions.values().map(|x| x.value(super::comparisons::Metric::Regret(r))).filter(|x| x.is_finite()).collect();
                         if v.is_empty() {
@@ -256,10 +294,10 @@ fn regret_figure(config: &ExperimentConfig, s: &super::comparisons::Sessions, g:
     (!panels.is_empty()).then(|| LinePanels { title: "Regret by round in each user's own utility (mean over sessions, band: 95 % interval)".into(), panels })
 }
 
-fn draw_figures(dir: &Path, config: &ExperimentConfig, m: &Merged, sessions: Option<&super::comparisons::Sessions>) -> Result<(Vec<PathBuf>, Vec<String>)> {
+fn draw_figures(dir: &Path, plan: &ReportPlan, m: &Merged, sessions: Option<&super::comparisons::Sessions>) -> Result<(Vec<PathBuf>, Vec<String>)> {
     let fig_dir = layout::figures_dir(dir);
     std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
-    let g = groups(config, &m.runs)?;
+    let g = groups(plan, &m.runs)?;
     let mut files = Vec::new();
     let mut errors = Vec::new();
     let mut save = |name: &str, r: Result<(), super::figures::BoxErr>| {
@@ -274,10 +312,10 @@ fn draw_figures(dir: &Path, config: &ExperimentConfig, m: &Merged, sessions: Opt
     };
     // Fig. 4: diversity against round.
     let div = per_round(&g, &m.rounds, "diversity")?;
-    let per_line = grid::grid(config).iter().filter(|r| r.arm == crate::search::Arm::Search).count() / grid_arm_count(config).max(1);
+    let per_line = plan.runs.iter().filter(|r| r.searched).count() / grid_arm_count(plan).max(1);
     let fig = line_panels(&format!("Fig. 4: diversity of the candidates by feedback round (mean +- sd over the {per_line} runs of each line)"), "mean pairwise D of the 6 candidates", &g, &div);
     save("fig4_diversity", super::figures::save(&fig, &fig_dir.join("fig4_diversity.png")));
-    if let Some(fig) = sessions.and_then(|s| regret_figure(config, s, &g)) {
+    if let Some(fig) = sessions.and_then(|s| regret_figure(plan, s, &g)) {
         save("regret", super::figures::save(&fig, &fig_dir.join("regret.png")));
     }
     let rel = per_round(&g, &m.rounds, "mean_rel")?;
@@ -305,7 +343,7 @@ fn draw_figures(dir: &Path, config: &ExperimentConfig, m: &Merged, sessions: Opt
             }
             schedules.push((s.clone(), rt, fr));
         }
-        let fig = RoundsToTarget { title: "Rounds until the hidden target is shown, per tau schedule and rho".into(), rho_labels: g.rhos.clone(), schedules, rounds: config.rounds() };
+        let fig = RoundsToTarget { title: "Rounds until the hidden target is shown, per tau schedule and rho".into(), rho_labels: g.rhos.clone(), schedules, rounds: plan.rounds };
         save("rounds_to_target", super::figures::save(&fig, &fig_dir.join("rounds_to_target.png")));
     }
     // Junction S_seg: free junctions, junctions touching a fixed bar, random-sequence means.
@@ -339,22 +377,21 @@ fn fmt_ms(v: &[f64]) -> String {
     if n == 0 { "n/a".into() } else { format!("{m:.3} ± {sd:.3}") }
 }
 
-fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocations: &[Invocation], comparisons_md: &str) -> Result<String> {
-    let e = &config.experiment;
+fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Invocation], comparisons_md: &str) -> Result<String> {
     let mut md = String::new();
-    md.push_str(&format!("# Experiment `{}`\n\n", e.name));
+    md.push_str(&format!("# Experiment `{}`\n\n", plan.name));
     md.push_str(&format!(
         "{} of {} runs done: {} tau schedules x {} rho x {} users x {} tracks x {} seeds; parts {:?}, {} rounds each; fix = `{}`.\n\n",
         s.runs_done,
         s.runs_in_grid,
-        e.schedules.len(),
-        grid_rho_count(config),
-        e.users.len(),
-        e.music.len(),
-        e.seeds.len(),
-        e.parts,
-        config.rounds(),
-        e.fix.name()
+        plan.schedules.len(),
+        grid_rho_count(plan),
+        plan.users,
+        plan.tracks,
+        plan.seeds.len(),
+        plan.parts,
+        plan.rounds,
+        plan.fix
     ));
     if let Some(inv) = invocations.last() {
         md.push_str(&format!("choreo {} (revision `{}`), database `{}` ({} segments), last run on {} with {} threads.\n\n", inv.crate_version, inv.git_revision, inv.database.name, inv.database.segments, inv.host, inv.threads));
@@ -362,7 +399,7 @@ fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocation
     if m.runs.height() > 0 {
         md.push_str("## Headline measures (mean ± sd over runs)\n\n");
         md.push_str("| schedule | rho | runs | final diversity | rounds to target | target found | mean S_seg (random) | BAS music→motion | BAS motion→music |\n|---|---|---|---|---|---|---|---|---|\n");
-        let g = groups(config, &m.runs)?;
+        let g = groups(plan, &m.runs)?;
         let run = column_f64(&m.runs, "run")?;
         let col = |name: &str| column_f64(&m.runs, name).unwrap_or_else(|_| vec![f64::NAN; run.len()]);
         let (div, rtt, found, sseg, rnd, b1, b2) = (col("final_diversity"), col("mean_rounds_to_target"), col("target_found_fraction"), col("mean_s_seg"), col("random_mean_s_seg"), col("bas_music_to_motion"), col("bas_motion_to_music"));
@@ -398,9 +435,9 @@ fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocation
         let sigma = column_f64(&m.runs, "bas_sigma_s").ok().and_then(|v| v.first().copied()).unwrap_or(f64::NAN);
         md.push_str(&format!(
             "\nRounds to target: first round (1-based) whose candidates include the target or a segment within D {} of it; never found counts as {}. BAS with sigma {sigma} s. Schedules: {}.\n\n",
-            config.search.target_radius_d,
-            config.rounds() + 1,
-            e.schedules.iter().map(|s| format!("`{}` = {}", s.name, s.tau.label())).collect::<Vec<_>>().join(", ")
+            plan.target_radius_d,
+            plan.rounds + 1,
+            plan.schedules.iter().map(|(name, tau)| format!("`{name}` = {tau}")).collect::<Vec<_>>().join(", ")
         ));
     } else {
         md.push_str("No run has finished yet.\n\n");
@@ -461,15 +498,15 @@ fn index_md(config: &ExperimentConfig, m: &Merged, s: &ReportSummary, invocation
 }
 
 /// Distinct (schedule, rho) of the paper's search in the grid.
-fn grid_arm_count(config: &ExperimentConfig) -> usize {
-    let mut v: Vec<(String, String)> = grid::grid(config).into_iter().filter(|r| r.arm == crate::search::Arm::Search).map(|r| (r.schedule, r.rho_label)).collect();
+fn grid_arm_count(plan: &ReportPlan) -> usize {
+    let mut v: Vec<(&str, &str)> = plan.runs.iter().filter(|r| r.searched).map(|r| (r.schedule.as_str(), r.rho_label.as_str())).collect();
     v.sort();
     v.dedup();
     v.len()
 }
 
-fn grid_rho_count(config: &ExperimentConfig) -> usize {
-    let mut v: Vec<String> = grid::grid(config).into_iter().map(|r| r.rho_label).collect();
+fn grid_rho_count(plan: &ReportPlan) -> usize {
+    let mut v: Vec<&str> = plan.runs.iter().map(|r| r.rho_label.as_str()).collect();
     v.sort();
     v.dedup();
     v.len()
@@ -518,7 +555,7 @@ struct RenderEntry<'a> {
     render_s: Option<f64>,
 }
 
-fn manifest_json<'a>(config: &'a ExperimentConfig, m: &'a Merged, s: &'a ReportSummary, invocations: &'a [Invocation], report_timings: BTreeMap<String, f64>) -> Manifest<'a> {
+fn manifest_json<'a>(plan: &'a ReportPlan, m: &'a Merged, s: &'a ReportSummary, invocations: &'a [Invocation], report_timings: BTreeMap<String, f64>) -> Manifest<'a> {
     let mut timings = BTreeMap::new();
     for r in &m.records {
         for (stage, t) in &r.timings_s {
@@ -533,13 +570,13 @@ fn manifest_json<'a>(config: &'a ExperimentConfig, m: &'a Merged, s: &'a ReportS
     timings.extend(report_timings);
     let last = invocations.last();
     Manifest {
-        experiment: &config.experiment.name,
+        experiment: &plan.name,
         crate_version: env!("CARGO_PKG_VERSION"),
         git_revision: layout::git_revision(),
         host: layout::host_name(),
         threads: last.map(|i| i.threads),
         written_unix_s: layout::now_unix_s(),
-        seeds: &config.experiment.seeds,
+        seeds: &plan.seeds,
         runs_in_grid: s.runs_in_grid,
         runs_done: s.runs_done,
         missing_runs: &s.missing,

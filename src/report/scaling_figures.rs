@@ -1,12 +1,12 @@
 //! The scaling figure: per axis (database size, song length) a log-log panel with one line per
-//! stage, its measured slope in the legend, and dashed guides of slope 1 and 2.
+//! stage, its measured slope in the legend, and dashed guides of slope 1 and 2. The scaling
+//! experiment fills it (`experiment::scaling::ScalingResult::figure`).
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::figures::{BoxErr, Figure};
 use super::sweep_figures::COLOURS;
-use crate::experiment::scaling::{log_log_slope, ScalingResult};
 
 /// One stage's points.
 #[derive(Clone, Debug, PartialEq)]
@@ -30,31 +30,6 @@ pub struct LogLogPanel {
 pub struct ScalingFigure {
     pub title: String,
     pub panels: Vec<LogLogPanel>,
-}
-
-impl ScalingFigure {
-    pub fn of(r: &ScalingResult, memory: bool) -> ScalingFigure {
-        let mut panels = Vec::new();
-        for (axis, x_desc) in [("segments", "database size (segments)"), ("song_s", "song length (s)")] {
-            let lines: Vec<StageLine> = r
-                .series()
-                .into_iter()
-                .filter(|((a, _), _)| a == axis)
-                .map(|((_, stage), pts)| {
-                    let points: Vec<(f64, f64)> = pts.iter().map(|p| (p.size, if memory { p.peak_mb } else { p.seconds })).filter(|(_, y)| y.is_finite() && *y > 0.0).collect();
-                    StageLine { slope: log_log_slope(&points), stage, points }
-                })
-                .filter(|l| !l.points.is_empty())
-                .collect();
-            panels.push(LogLogPanel {
-                title: format!("against the {}", if axis == "segments" { "database size" } else { "song length" }),
-                x_desc: x_desc.into(),
-                y_desc: if memory { "peak heap (MB)".into() } else { "time (s)".into() },
-                lines,
-            });
-        }
-        ScalingFigure { title: if memory { "Peak memory of each stage".into() } else { "Time of each stage (log-log; slope in the legend)".into() }, panels }
-    }
 }
 
 fn log_range(values: impl Iterator<Item = f64>) -> (f64, f64) {

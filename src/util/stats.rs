@@ -103,6 +103,18 @@ pub fn bootstrap_mean(values: &[f64], draws: usize, seed: u64) -> Interval {
     Interval { mean, lo: quantile_sorted(&means, 0.025), hi: quantile_sorted(&means, 0.975), n }
 }
 
+/// Least-squares slope of log(y) against log(x).
+pub fn log_log_slope(points: &[(f64, f64)]) -> Option<f64> {
+    let p: Vec<(f64, f64)> = points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0 && y.is_finite()).map(|(x, y)| (x.ln(), y.ln())).collect();
+    if p.len() < 2 {
+        return None;
+    }
+    let n = p.len() as f64;
+    let (mx, my) = (p.iter().map(|q| q.0).sum::<f64>() / n, p.iter().map(|q| q.1).sum::<f64>() / n);
+    let sxx: f64 = p.iter().map(|q| (q.0 - mx).powi(2)).sum();
+    (sxx > 0.0).then(|| p.iter().map(|q| (q.0 - mx) * (q.1 - my)).sum::<f64>() / sxx)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -166,7 +166,7 @@ pub struct Invocation {
     pub git_revision: String,
     pub host: String,
     pub threads: usize,
-    pub shard: super::grid::Shard,
+    pub shard: Shard,
     pub database: DatabaseInfo,
     pub music: Vec<MusicInfo>,
     pub runs_in_shard: usize,
@@ -275,6 +275,45 @@ pub fn sweep_stale_temporaries(dir: &Path) -> Vec<PathBuf> {
     }
     removed.sort();
     removed
+}
+
+/// One slice of the grid: the runs whose index % count == index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Default for Shard {
+    fn default() -> Self {
+        Shard { index: 0, count: 1 }
+    }
+}
+
+impl Shard {
+    pub fn contains(&self, run_index: usize) -> bool {
+        run_index % self.count == self.index
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+    /// `i/N` with `0 <= i < N`.
+    fn from_str(s: &str) -> Result<Shard, String> {
+        let (i, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: expected i/N, for example 0/4"))?;
+        let index: usize = i.trim().parse().map_err(|_| format!("`{i}` is not a shard number"))?;
+        let count: usize = n.trim().parse().map_err(|_| format!("`{n}` is not a shard count"))?;
+        if count == 0 || index >= count {
+            return Err(format!("shard {index}/{count}: need 0 <= i < N"));
+        }
+        Ok(Shard { index, count })
+    }
 }
 
 #[cfg(test)]
