@@ -236,3 +236,42 @@ fn missing_files_fail_cleanly_naming_the_path() {
     let err = fails(&cache, &["db", "inspect", not_db.to_str().unwrap()]);
     assert!(err.contains(&not_db.display().to_string()) && err.contains("not a choreo motion database"), "{err}");
 }
+
+/// Every shipped config (stage, experiment and scaling configs, dataset manifests) resolves in
+/// `config show`, and what it prints reads back to the same config (the issue: `config show`
+/// refused every experiment file with "unknown field `experiment`").
+#[test]
+fn config_show_resolves_every_shipped_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("cache");
+    let mut files = Vec::new();
+    for dir in ["configs", "configs/datasets", "experiments"] {
+        for e in std::fs::read_dir(repo(dir)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    assert!(files.len() >= 7, "{files:?}");
+    let mut kinds = std::collections::BTreeSet::new();
+    for f in &files {
+        let out = ok(&cache, &["config", "show", f.to_str().unwrap()]);
+        let kind = out.lines().next().unwrap_or("").to_string();
+        kinds.insert(kind.clone());
+        let shown = tmp.path().join("shown.toml");
+        std::fs::write(&shown, &out).unwrap();
+        assert_eq!(ok(&cache, &["config", "show", shown.to_str().unwrap()]), out, "{}: the printed form resolves to itself", f.display());
+        if kind.contains("experiment") {
+            let a = choreo::experiment::ExperimentConfig::load(f).unwrap();
+            let mut b = choreo::experiment::ExperimentConfig::load(&shown).unwrap();
+            // The printed cache folder is the test's CHOREO_CACHE_DIR.
+            b.stages.paths = a.stages.paths.clone();
+            assert_eq!(a, b, "{}", f.display());
+        }
+    }
+    for k in ["experiment config", "scaling config", "dataset manifest"] {
+        assert!(kinds.iter().any(|x| x.contains(k)), "no shipped {k}: {kinds:?}");
+    }
+}

@@ -2,6 +2,7 @@
 //! is a thin layer over the library: parse, call the stage, print.
 
 mod check_cmd;
+mod config_cmd;
 mod db;
 mod metrics_cmd;
 mod music_cmd;
@@ -92,8 +93,9 @@ pub enum Command {
 
 #[derive(Debug, Subcommand)]
 pub enum ConfigCommand {
-    /// Print the resolved configuration of FILE (every default filled in) as TOML; without
-    /// FILE, print the defaults.
+    /// Print the resolved configuration of FILE (every default filled in) as TOML: a stage config, an
+    /// experiment or scaling config, or a dataset manifest, told apart by their tables.
+    /// Without FILE, print the defaults (with `--config`, that file's stage tables).
     Show {
         /// The configuration file.
         file: Option<PathBuf>,
@@ -163,11 +165,14 @@ pub fn main() -> ExitCode {
 pub fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Config(ConfigCommand::Show { file }) => {
-            let config = match file {
-                Some(p) => Config::load(&p)?,
-                None => load_config(&cli.global)?,
+            let text = match file {
+                Some(p) => {
+                    let c = config_cmd::AnyConfig::load(&p)?;
+                    format!("# {}, resolved\n{}", c.kind(), c.to_toml())
+                }
+                None => load_config(&cli.global)?.to_toml(),
             };
-            print!("{}", config.to_toml());
+            print!("{text}");
             Ok(ExitCode::SUCCESS)
         }
         Command::Db(cmd) => db::run(cmd, &cli.global).map(|_| ExitCode::SUCCESS),

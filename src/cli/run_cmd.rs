@@ -33,7 +33,7 @@ pub fn run(args: RunArgs, global: &GlobalArgs) -> Result<ExitCode> {
     }
     let mut config = ExperimentConfig::load(&args.experiment)?;
     if let Some(dir) = &global.cache_dir {
-        config.paths.cache_dir = dir.clone();
+        config.stages.paths.cache_dir = dir.clone();
     }
     let options = RunOptions { out: args.out, threads: args.threads.map(usize::from), shard: args.shard.unwrap_or_default(), command: std::env::args().collect() };
     let s = experiment::run_experiment(&config, &options)?;

@@ -24,7 +24,7 @@ pub struct ScaleArgs {
 pub fn run(args: ScaleArgs, global: &GlobalArgs) -> Result<()> {
     let mut config = ScalingConfig::load(&args.config)?;
     if let Some(d) = &global.cache_dir {
-        config.paths.cache_dir = d.clone();
+        config.stages.paths.cache_dir = d.clone();
     }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("reports").join(&config.scaling.name));
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);

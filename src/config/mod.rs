@@ -1,11 +1,19 @@
 //! The configuration: one TOML file, one table per stage. Raw (what the user wrote) is parsed
 //! with every unknown key rejected by name; missing keys take the defaults documented on each
 //! settings struct (the single place defaults are written down). `choreo config show FILE`
-//! prints the resolved configuration; `choreo config show` prints the defaults.
+//! prints the resolved form of any file the project reads; `choreo config show` prints the
+//! defaults.
+//!
+//! [`Config`] is the one struct of stage tables: the experiment and scaling configs hold it
+//! (flattened: the tables stay at the top of their files) beside tables of their own
+//! ([`WithStages`]), and every file is read by the one loader of [`crate::util::toml_file`].
 
 use std::path::{Path, PathBuf};
 
-use serde::{Deserialize, Serialize};
+use serde::de::{self, DeserializeSeed, MapAccess, Visitor};
+use serde::{Deserialize, Deserializer, Serialize};
+
+pub use crate::util::toml_file::{ConfigError, InvalidSetting, TomlFile};
 
 use crate::features::FeatureSettings;
 use crate::motion::MotionSettings;
@@ -40,33 +48,48 @@ pub struct Config {
     pub metrics: crate::metrics::MetricsSettings,
 }
 
-/// A configuration problem, naming the file.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("{}: cannot read: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("{}: {message}", path.display())]
-    Parse { path: PathBuf, message: String },
+impl TomlFile for Config {
+    fn resolve(self) -> Result<Config, InvalidSetting> {
+        self.validate()?;
+        Ok(self)
+    }
 }
 
 impl Config {
+    /// The stage tables, in file order.
+    pub const TABLES: [&'static str; 8] = ["paths", "motion", "music", "features", "search", "synthesis", "render", "metrics"];
+
     /// Reads a config file. Unknown keys are errors that name the key and its line.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_owned(), source })?;
-        Self::parse(&text, path)
+        crate::util::toml_file::load(path)
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
-        config.validate().map_err(|message| ConfigError::Parse { path: path.to_owned(), message })?;
-        Ok(config)
+        crate::util::toml_file::parse(text, path)
+    }
+
+    /// Reads the stage table `key` of a file being deserialized into `self`; false when `key`
+    /// names no stage table.
+    pub fn read_table<'de, A: MapAccess<'de>>(&mut self, key: &str, map: &mut A) -> Result<bool, A::Error> {
+        match key {
+            "paths" => self.paths = map.next_value()?,
+            "motion" => self.motion = map.next_value()?,
+            "music" => self.music = map.next_value()?,
+            "features" => self.features = map.next_value()?,
+            "search" => self.search = map.next_value()?,
+            "synthesis" => self.synthesis = map.next_value()?,
+            "render" => self.render = map.next_value()?,
+            "metrics" => self.metrics = map.next_value()?,
+            _ => return Ok(false),
+        }
+        Ok(true)
     }
 
     /// Checks values serde cannot (ranges, consistency).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         let b = self.motion.beats.default_band_bpm;
         if !(b[0] > 0.0 && b[1] > b[0]) {
-            return Err(format!("motion.beats.default_band_bpm must be [lo, hi] with 0 < lo < hi, got {b:?}"));
+            return Err(format!("motion.beats.default_band_bpm must be [lo, hi] with 0 < lo < hi, got {b:?}").into());
         }
         if self.motion.segment.counts == 0 || self.motion.segment.hop_counts == 0 {
             return Err("motion.segment.counts and hop_counts must be at least 1".into());
@@ -89,8 +112,65 @@ impl Config {
 
     /// The resolved configuration as TOML.
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot print the configuration: {e}\n"))
+        to_toml(self)
     }
+}
+
+/// Any value as pretty TOML (a comment where it cannot be printed).
+pub fn to_toml<T: Serialize>(value: &T) -> String {
+    toml::to_string_pretty(value).unwrap_or_else(|e| format!("# cannot print the configuration: {e}\n"))
+}
+
+/// A config file made of the stage tables ([`Config`]) and top-level tables of its own, read
+/// with every key checked by name where it stands (so a misspelt table is reported with its
+/// line).
+pub trait WithStages: Sized {
+    /// What the file is, for messages ("an experiment config").
+    const WHAT: &'static str;
+    /// Its own top-level keys.
+    const OWN: &'static [&'static str];
+    /// Its own tables while they are read.
+    type Own: Default;
+    /// Reads its own key `key` (one of [`Self::OWN`]).
+    fn read_own<'de, A: MapAccess<'de>>(own: &mut Self::Own, key: &str, map: &mut A) -> Result<(), A::Error>;
+    /// The whole, once every key is read (a missing required table is an error here).
+    fn assemble<E: de::Error>(stages: Config, own: Self::Own) -> Result<Self, E>;
+}
+
+/// Deserializes a [`WithStages`] file.
+pub fn deserialize_with_stages<'de, D: Deserializer<'de>, T: WithStages>(d: D) -> Result<T, D::Error> {
+    struct Key<T>(std::marker::PhantomData<T>);
+    impl<'de, T: WithStages> DeserializeSeed<'de> for Key<T> {
+        type Value = String;
+        fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<String, D::Error> {
+            let key = String::deserialize(d)?;
+            if Config::TABLES.contains(&key.as_str()) || T::OWN.contains(&key.as_str()) {
+                Ok(key)
+            } else {
+                let mut expected: Vec<&str> = T::OWN.to_vec();
+                expected.extend(Config::TABLES);
+                Err(de::Error::custom(format!("unknown field `{key}`, expected one of {}", expected.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", "))))
+            }
+        }
+    }
+    struct V<T>(std::marker::PhantomData<T>);
+    impl<'de, T: WithStages> Visitor<'de> for V<T> {
+        type Value = T;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            write!(f, "{}", T::WHAT)
+        }
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<T, A::Error> {
+            let mut stages = Config::default();
+            let mut own = T::Own::default();
+            while let Some(key) = map.next_key_seed(Key::<T>(std::marker::PhantomData))? {
+                if !stages.read_table(&key, &mut map)? {
+                    T::read_own(&mut own, &key, &mut map)?;
+                }
+            }
+            T::assemble(stages, own)
+        }
+    }
+    d.deserialize_map(V::<T>(std::marker::PhantomData))
 }
 
 #[cfg(test)]

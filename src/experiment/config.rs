@@ -41,41 +41,62 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Config, ConfigError, PathSettings};
-use crate::features::FeatureSettings;
-use crate::motion::MotionSettings;
-use crate::music::MusicSettings;
+use crate::config::{Config, ConfigError, InvalidSetting, TomlFile, WithStages};
 use crate::report::check::CheckSettings;
-use crate::search::{Schedule, SearchSettings, UserSpec};
+use crate::search::{Schedule, UserSpec};
 
 /// A whole experiment: the stage settings every run shares, the sweep, the users, the check.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ExperimentConfig {
-    #[serde(default)]
-    pub paths: PathSettings,
-    #[serde(default)]
-    pub motion: MotionSettings,
-    #[serde(default)]
-    pub music: MusicSettings,
-    #[serde(default)]
-    pub features: FeatureSettings,
-    /// Search settings; each run replaces `tau`, `rho` and `rounds` by its grid point.
-    #[serde(default)]
-    pub search: SearchSettings,
-    #[serde(default)]
-    pub synthesis: crate::synthesis::SynthesisSettings,
-    #[serde(default)]
-    pub render: crate::render::RenderSettings,
-    #[serde(default)]
-    pub metrics: crate::metrics::MetricsSettings,
+    /// The stage tables (`[motion]`, `[search]`...), at the top of the file as in a stage
+    /// config; each run replaces `search`'s `tau`, `rho` and `rounds` by its grid point.
+    #[serde(flatten)]
+    pub stages: Config,
     pub experiment: ExperimentSection,
     /// The simulated users (see [`crate::search::users`]). At least one is needed.
-    #[serde(default)]
     pub users: Vec<UserSpec>,
     /// Regression tolerances for `choreo check` (see [`CheckSettings`]).
-    #[serde(default)]
     pub check: CheckSettings,
+}
+
+impl<'de> Deserialize<'de> for ExperimentConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        crate::config::deserialize_with_stages(d)
+    }
+}
+
+/// The tables of an experiment config besides the stage tables, while they are read.
+#[derive(Default)]
+pub struct OwnTables {
+    experiment: Option<ExperimentSection>,
+    users: Vec<UserSpec>,
+    check: CheckSettings,
+}
+
+impl WithStages for ExperimentConfig {
+    const WHAT: &'static str = "an experiment config";
+    const OWN: &'static [&'static str] = &["experiment", "users", "check"];
+    type Own = OwnTables;
+    fn read_own<'de, A: serde::de::MapAccess<'de>>(own: &mut OwnTables, key: &str, map: &mut A) -> Result<(), A::Error> {
+        match key {
+            "experiment" => own.experiment = Some(map.next_value()?),
+            "users" => own.users = map.next_value()?,
+            _ => own.check = map.next_value()?,
+        }
+        Ok(())
+    }
+    fn assemble<E: serde::de::Error>(stages: Config, own: OwnTables) -> Result<Self, E> {
+        let experiment = own.experiment.ok_or_else(|| E::missing_field("experiment"))?;
+        Ok(ExperimentConfig { stages, experiment, users: own.users, check: own.check })
+    }
+}
+
+impl TomlFile for ExperimentConfig {
+    fn resolve(self) -> Result<Self, InvalidSetting> {
+        let resolved = ExperimentConfig::resolve(self);
+        resolved.validate()?;
+        Ok(resolved)
+    }
 }
 
 /// `[experiment]`: what one sweep runs. The grid is schedules x rho x users x music x seeds,
@@ -277,9 +298,9 @@ impl<'de> Deserialize<'de> for RenderSelection {
 }
 
 /// A name usable in file names and run ids.
-fn check_name(what: &str, name: &str) -> Result<(), String> {
+fn check_name(what: &str, name: &str) -> Result<(), InvalidSetting> {
     if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')) || name.starts_with('.') {
-        return Err(format!("{what} {name:?} must be non-empty and use only letters, digits, '-', '_' and '.' (not first)"));
+        return Err(format!("{what} {name:?} must be non-empty and use only letters, digits, '-', '_' and '.' (not first)").into());
     }
     Ok(())
 }
@@ -287,26 +308,22 @@ fn check_name(what: &str, name: &str) -> Result<(), String> {
 impl ExperimentConfig {
     /// Reads an experiment config. Unknown keys are errors that name the key and its line.
     pub fn load(path: &Path) -> Result<ExperimentConfig, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_owned(), source })?;
-        Self::parse(&text, path)
+        crate::util::toml_file::load(path)
     }
 
     /// Parses, resolves and validates; `path` is only for messages.
     pub fn parse(text: &str, path: &Path) -> Result<ExperimentConfig, ConfigError> {
-        let raw: ExperimentConfig = toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
-        let resolved = raw.resolve();
-        resolved.validate().map_err(|message| ConfigError::Parse { path: path.to_owned(), message })?;
-        Ok(resolved)
+        crate::util::toml_file::parse(text, path)
     }
 
     /// Fills the defaults that depend on other tables: `rounds` from `search.rounds`, one
     /// `default` schedule from `search.tau`, every user when none is named. Idempotent.
     pub fn resolve(mut self) -> ExperimentConfig {
-        let rounds = self.experiment.rounds.unwrap_or(self.search.rounds);
+        let rounds = self.experiment.rounds.unwrap_or(self.stages.search.rounds);
         self.experiment.rounds = Some(rounds);
-        self.search.rounds = rounds;
+        self.stages.search.rounds = rounds;
         if self.experiment.schedules.is_empty() {
-            self.experiment.schedules.push(ScheduleSpec { name: "default".into(), tau: self.search.tau.clone(), rho: None, normalize_sim: None });
+            self.experiment.schedules.push(ScheduleSpec { name: "default".into(), tau: self.stages.search.tau.clone(), rho: None, normalize_sim: None });
         }
         if self.experiment.users.is_empty() {
             self.experiment.users = self.users.iter().map(|u| u.name.clone()).collect();
@@ -319,12 +336,12 @@ impl ExperimentConfig {
     }
 
     /// Checks what serde cannot: names, ranges, references between tables.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), InvalidSetting> {
         // Before the stage tables: `rounds` is copied into `search.rounds` when resolved.
         if self.experiment.rounds == Some(0) {
             return Err("experiment.rounds must be at least 1".into());
         }
-        self.base().validate()?;
+        self.stages.validate()?;
         let e = &self.experiment;
         check_name("experiment.name", &e.name)?;
         if e.music.is_empty() {
@@ -343,7 +360,7 @@ impl ExperimentConfig {
         for s in &e.schedules {
             check_name("experiment.schedules: name", &s.name)?;
             if !names.insert(s.name.as_str()) {
-                return Err(format!("experiment.schedules: the name {:?} is used twice", s.name));
+                return Err(format!("experiment.schedules: the name {:?} is used twice", s.name).into());
             }
             s.tau.validate(&format!("experiment.schedules {:?}: tau", s.name))?;
             if let Some(r) = &s.rho {
@@ -352,14 +369,14 @@ impl ExperimentConfig {
         }
         for &r in &e.rho {
             if !(0.0..=1.0).contains(&r) {
-                return Err(format!("experiment.rho: {r} does not lie in [0, 1]"));
+                return Err(format!("experiment.rho: {r} does not lie in [0, 1]").into());
             }
         }
         let mut user_names = BTreeSet::new();
         for u in &self.users {
             check_name("users: name", &u.name)?;
             if !user_names.insert(u.name.as_str()) {
-                return Err(format!("users: the name {:?} is used twice", u.name));
+                return Err(format!("users: the name {:?} is used twice", u.name).into());
             }
             u.validate().map_err(|m| format!("users {:?}: {m}", u.name))?;
         }
@@ -369,64 +386,50 @@ impl ExperimentConfig {
         for n in &e.users {
             if !user_names.contains(n.as_str()) {
                 let have: Vec<&str> = user_names.iter().copied().collect();
-                return Err(format!("experiment.users: no [[users]] entry is named {n:?} (have: {})", have.join(", ")));
+                return Err(format!("experiment.users: no [[users]] entry is named {n:?} (have: {})", have.join(", ")).into());
             }
         }
         for s in &e.schedules {
             if ["random", "music_fit", "no_feedback"].contains(&s.name.as_str()) {
-                return Err(format!("experiment.schedules: {:?} is the name of a baseline; name the schedule otherwise", s.name));
+                return Err(format!("experiment.schedules: {:?} is the name of a baseline; name the schedule otherwise", s.name).into());
             }
         }
         for r in e.references.iter().flatten() {
             if !e.baselines.contains(r) {
-                return Err(format!("experiment.references: {:?} is not among experiment.baselines ({:?})", r.name(), e.baselines.iter().map(|b| b.name()).collect::<Vec<_>>()));
+                return Err(format!("experiment.references: {:?} is not among experiment.baselines ({:?})", r.name(), e.baselines.iter().map(|b| b.name()).collect::<Vec<_>>()).into());
             }
         }
         if e.bootstrap_draws < 100 {
-            return Err(format!("experiment.bootstrap_draws must be at least 100, got {}", e.bootstrap_draws));
+            return Err(format!("experiment.bootstrap_draws must be at least 100, got {}", e.bootstrap_draws).into());
         }
         let runs = super::grid::grid_size(self);
         if runs > super::grid::MAX_GRID_RUNS {
-            return Err(format!("the grid holds {runs} runs (schedules x rho x users x tracks x seeds, and the baselines): more than {}", super::grid::MAX_GRID_RUNS));
+            return Err(format!("the grid holds {runs} runs (schedules x rho x users x tracks x seeds, and the baselines): more than {}", super::grid::MAX_GRID_RUNS).into());
         }
         if let RenderSelection::Runs(ids) = &e.render {
             let grid = super::grid::grid(self);
             for id in ids {
                 if !grid.iter().any(|r| r.matches_id(id)) {
-                    return Err(format!("experiment.render: no run has the id {id:?} (the first is {:?})", grid.first().map(|r| r.id.as_str()).unwrap_or("")));
+                    return Err(format!("experiment.render: no run has the id {id:?} (the first is {:?})", grid.first().map(|r| r.id.as_str()).unwrap_or("")).into());
                 }
             }
         }
         Ok(())
     }
 
-    /// The stage configuration every run shares (before a run sets tau, rho and rounds).
-    pub fn base(&self) -> Config {
-        Config {
-            paths: self.paths.clone(),
-            motion: self.motion.clone(),
-            music: self.music.clone(),
-            features: self.features.clone(),
-            search: self.search.clone(),
-            synthesis: self.synthesis.clone(),
-            render: self.render.clone(),
-            metrics: self.metrics.clone(),
-        }
-    }
-
-    /// The rounds of every session (resolved).
     /// The references of the comparisons (resolved).
     pub fn references(&self) -> Vec<Baseline> {
         self.experiment.references.clone().unwrap_or_default()
     }
 
+    /// The rounds of every session (resolved).
     pub fn rounds(&self) -> usize {
-        self.experiment.rounds.unwrap_or(self.search.rounds)
+        self.experiment.rounds.unwrap_or(self.stages.search.rounds)
     }
 
     /// The resolved configuration as TOML.
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot print the configuration: {e}\n"))
+        crate::config::to_toml(self)
     }
 }
 
@@ -452,7 +455,7 @@ target = { kind = "random" }
         let c = ExperimentConfig::parse(MINIMAL, Path::new("e.toml")).unwrap();
         assert_eq!(c.experiment.schedules.len(), 1);
         assert_eq!(c.experiment.users, vec!["seeker".to_string()]);
-        assert_eq!(c.rounds(), SearchSettings::default().rounds);
+        assert_eq!(c.rounds(), crate::search::SearchSettings::default().rounds);
         assert_eq!(c.experiment.render, RenderSelection::First);
         assert_eq!(c.experiment.fix, FixRule::LastLiked);
     }

@@ -98,7 +98,7 @@ fn rhos_of(config: &ExperimentConfig, s: &super::config::ScheduleSpec) -> Vec<(S
     match &s.rho {
         Some(r) => vec![(r.label(), r.clone(), true)],
         None if e.rho.is_empty() => {
-            let r = config.search.rho.clone();
+            let r = config.stages.search.rho.clone();
             match r {
                 Schedule::Constant { value } => vec![(format!("{value}"), r, false)],
                 other => vec![(other.label(), other, true)],
@@ -164,7 +164,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
         }
     };
     for s in &e.schedules {
-        let norm = s.normalize_sim.unwrap_or(config.search.normalize_sim);
+        let norm = s.normalize_sim.unwrap_or(config.stages.search.normalize_sim);
         for (rho_label, rho, own) in &rhos_of(config, s) {
             push(&mut out, Arm::Search, &s.name, &s.name, &sanitize(&s.name), &s.tau, rho_label, rho, *own, norm);
         }

@@ -76,7 +76,7 @@ pub fn selected_for_render(config: &ExperimentConfig, spec: &RunSpec) -> bool {
 
 /// The default database path for the experiment's motion folder (as `choreo db build` uses).
 pub fn db_path(config: &ExperimentConfig) -> PathBuf {
-    crate::motion::database::default_db_path(&config.paths.cache_dir, &config.experiment.motion, config.experiment.independent)
+    crate::motion::database::default_db_path(&config.stages.paths.cache_dir, &config.experiment.motion, config.experiment.independent)
 }
 
 fn timed<T>(timings: &mut BTreeMap<String, f64>, name: &str, f: impl FnOnce() -> T) -> T {
@@ -111,11 +111,11 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
         motion_dir: e.motion.clone(),
         manifest,
         manifest_path: manifest_path.clone(),
-        settings: config.motion.clone(),
+        settings: config.stages.motion.clone(),
         independent: e.independent,
     };
     let db_file = db_path(config);
-    let built = timed(&mut timings, "prepare.database", || pool.install(|| crate::features::build_or_load(&inputs, &config.features, &db_file)))
+    let built = timed(&mut timings, "prepare.database", || pool.install(|| crate::features::build_or_load(&inputs, &config.stages.features, &db_file)))
         .with_context(|| format!("building the motion database from {}", e.motion.display()))?;
     let db = built.db;
     let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new()).context("choosing the segments a dance may use")?;
@@ -136,7 +136,7 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
             e.music
                 .par_iter()
                 .zip(labels.par_iter())
-                .map(|(p, l)| (p.clone(), l.clone(), crate::music::cache::analyze_cached(p, &config.music, Some(&config.paths.cache_dir)).map_err(|err| err.to_string())))
+                .map(|(p, l)| (p.clone(), l.clone(), crate::music::cache::analyze_cached(p, &config.stages.music, Some(&config.stages.paths.cache_dir)).map_err(|err| err.to_string())))
                 .collect()
         })
     });
@@ -175,18 +175,18 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
 
     // The grid, this shard, and what is left to do.
     let all = grid::grid(config);
-    let reference = timed(&mut timings, "metrics_reference", || crate::metrics::evaluate::Reference::of(&db, &config.metrics));
+    let reference = timed(&mut timings, "metrics_reference", || crate::metrics::evaluate::Reference::of(&db, &config.stages.metrics));
     let random_alignment: BTreeMap<PathBuf, crate::metrics::BeatAlignment> = timed(&mut timings, "random_baseline", || {
         pool.install(|| {
             e.music
                 .par_iter()
                 .zip(labels.par_iter())
-                .filter_map(|(p, l)| music.get(p).and_then(|a| crate::metrics::measures::random_alignment(&db, l, a, &config.synthesis, &config.metrics)).map(|b| (p.clone(), b)))
+                .filter_map(|(p, l)| music.get(p).and_then(|a| crate::metrics::measures::random_alignment(&db, l, a, &config.stages.synthesis, &config.stages.metrics)).map(|b| (p.clone(), b)))
                 .collect()
         })
     });
     let taste = if config.users.iter().any(|u| u.needs_taste_table()) {
-        let map = crate::metrics::evaluate::joint_map(&db, &config.metrics);
+        let map = crate::metrics::evaluate::joint_map(&db, &config.stages.metrics);
         Some(timed(&mut timings, "taste_table", || pool.install(|| crate::search::TasteTable::compute(&db, map))).map_err(anyhow::Error::msg).context("computing the segment properties the users judge by")?)
     } else {
         None
@@ -224,8 +224,8 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     if e.measures_random > 0 && options.shard.contains(0) {
         let tracks: BTreeMap<PathBuf, (String, crate::music::MusicAnalysis)> =
             e.music.iter().zip(labels.iter()).filter_map(|(p, l)| music.get(p).map(|a| (p.clone(), (l.clone(), a.clone())))).collect();
-        let table = timed(&mut timings, "measures_table", || pool.install(|| crate::metrics::measures::compute(&db, &reference, &tracks, &config.synthesis, &config.metrics, e.measures_random)));
-        crate::report::measures::write(&table, &out, &config.metrics).context("writing the measures table")?;
+        let table = timed(&mut timings, "measures_table", || pool.install(|| crate::metrics::measures::compute(&db, &reference, &tracks, &config.stages.synthesis, &config.stages.metrics, e.measures_random)));
+        crate::report::measures::write(&table, &out, &config.stages.metrics).context("writing the measures table")?;
     }
 
     let bar = crate::util::progress_bar(pending.len() as u64, "runs");
@@ -318,7 +318,7 @@ pub fn report_plan(config: &ExperimentConfig) -> crate::report::experiment::Repo
         schedules: e.schedules.iter().map(|s| (s.name.clone(), s.tau.label())).collect(),
         references: config.references().iter().map(|b| b.name().to_string()).collect(),
         bootstrap_draws: e.bootstrap_draws,
-        target_radius_d: config.search.target_radius_d,
+        target_radius_d: config.stages.search.target_radius_d,
         runs: grid::grid(config)
             .into_iter()
             .map(|r| crate::report::experiment::PlannedRun { id: r.id, schedule: r.schedule, schedule_of: r.schedule_of, rho_label: r.rho_label, searched: r.arm == crate::search::Arm::Search })

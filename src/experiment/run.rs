@@ -47,12 +47,12 @@ pub fn run_key(shared: &Shared, spec: &RunSpec, render: bool) -> String {
     h.add("record", &layout::RECORD_VERSION.to_le_bytes());
     h.add("spec", serde_json::to_string(spec).unwrap_or_default().as_bytes());
     for (name, value) in [
-        ("motion", serde_json::to_string(&c.motion)),
-        ("music", serde_json::to_string(&c.music)),
-        ("features", serde_json::to_string(&c.features)),
-        ("search", serde_json::to_string(&c.search)),
-        ("synthesis", serde_json::to_string(&c.synthesis)),
-        ("metrics", serde_json::to_string(&c.metrics)),
+        ("motion", serde_json::to_string(&c.stages.motion)),
+        ("music", serde_json::to_string(&c.stages.music)),
+        ("features", serde_json::to_string(&c.stages.features)),
+        ("search", serde_json::to_string(&c.stages.search)),
+        ("synthesis", serde_json::to_string(&c.stages.synthesis)),
+        ("metrics", serde_json::to_string(&c.stages.metrics)),
         ("parts", serde_json::to_string(&c.experiment.parts)),
         ("fix", serde_json::to_string(&c.experiment.fix)),
     ] {
@@ -62,14 +62,14 @@ pub fn run_key(shared: &Shared, spec: &RunSpec, render: bool) -> String {
     h.add("music-content", shared.music.get(&spec.music).map(|m| m.content_hash.as_str()).unwrap_or("").as_bytes());
     h.add("render", &[render as u8]);
     if render {
-        h.add("render-settings", serde_json::to_string(&c.render).unwrap_or_default().as_bytes());
+        h.add("render-settings", serde_json::to_string(&c.stages.render).unwrap_or_default().as_bytes());
     }
     h.finish()
 }
 
 /// The search settings of one run: the shared ones with the run's tau, rho and rounds.
 pub fn search_settings(config: &ExperimentConfig, spec: &RunSpec) -> search::SearchSettings {
-    let mut s = config.search.clone();
+    let mut s = config.stages.search.clone();
     s.tau = spec.tau.clone();
     s.rho = spec.rho.clone();
     s.rounds = config.rounds();
@@ -198,15 +198,15 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
 
     // 2. Synthesize the rest.
     let t0 = Instant::now();
-    let mut synth = config.synthesis.clone();
-    synth.seed = grid::synthesis_seed(spec, config.synthesis.seed);
+    let mut synth = config.stages.synthesis.clone();
+    synth.seed = grid::synthesis_seed(spec, config.stages.synthesis.seed);
     let (plan, dance) = crate::synthesis::synthesize(db, music, &fixed, &synth).map_err(|e| format!("synthesis: {e}"))?;
     timings.insert("synthesis".to_string(), t0.elapsed().as_secs_f64());
 
     // 3. Measure it.
     let t0 = Instant::now();
     let random = crate::metrics::evaluate::RandomBaseline::Given(shared.random_alignment.get(&spec.music));
-    let eval = crate::metrics::evaluate::evaluate_synthesis_with(db, shared.reference, music, &plan, &dance, &synth, &config.metrics, random);
+    let eval = crate::metrics::evaluate::evaluate_synthesis_with(db, shared.reference, music, &plan, &dance, &synth, &config.stages.metrics, random);
     timings.insert("metrics".to_string(), t0.elapsed().as_secs_f64());
 
     // 4. Render it (a failure is recorded, never fatal).
@@ -217,7 +217,7 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
         let title = format!("{} | tau {} | rho {} | {} | seed {}", spec.schedule, spec.tau.label(), spec.rho_label, spec.user, spec.seed);
         let outcome = match std::fs::create_dir_all(layout::videos_dir(shared.out)).map_err(|e| format!("{}: {e}", layout::videos_dir(shared.out).display())).and_then(|_| {
             let clip = crate::render::dance_clip(&dance, music, Some(title));
-            crate::render::render_clip(&clip, Some(&spec.music), &out, &config.render).map_err(|e| e.to_string())
+            crate::render::render_clip(&clip, Some(&spec.music), &out, &config.stages.render).map_err(|e| e.to_string())
         }) {
             Ok(report) => RenderOutcome { video: Some(rel), error: None, adapter: Some(report.adapter), frames: Some(report.frames) },
             Err(e) => {

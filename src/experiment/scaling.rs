@@ -11,12 +11,10 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::features::{synthetic, Connectivity, FeatureSettings};
-use crate::metrics::MetricsSettings;
-use crate::motion::database::{self, BuildInputs, MotionSettings};
-use crate::music::{MusicAnalysis, MusicSettings};
+use crate::features::{synthetic, Connectivity};
+use crate::motion::database::{self, BuildInputs};
+use crate::music::MusicAnalysis;
 use crate::report::tables::{Col, Table};
-use crate::synthesis::SynthesisSettings;
 use crate::util::alloc;
 use crate::util::stats::log_log_slope;
 use crate::report::scaling_figures::{LogLogPanel, ScalingFigure, StageLine};
@@ -72,36 +70,47 @@ fn default_dense_max() -> usize {
     10000
 }
 
-/// A scaling config: `[scaling]` and the pipeline's own sections.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// A scaling config: `[scaling]` and the stage tables.
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ScalingConfig {
+    /// The stage tables (the file's `[motion]`, `[features]`...).
+    #[serde(flatten)]
+    pub stages: crate::config::Config,
     pub scaling: ScalingSection,
-    #[serde(default)]
-    pub paths: crate::config::PathSettings,
-    #[serde(default)]
-    pub motion: MotionSettings,
-    #[serde(default)]
-    pub music: MusicSettings,
-    #[serde(default)]
-    pub features: FeatureSettings,
-    #[serde(default)]
-    pub search: crate::search::SearchSettings,
-    #[serde(default)]
-    pub synthesis: SynthesisSettings,
-    #[serde(default)]
-    pub metrics: MetricsSettings,
+}
+
+impl<'de> Deserialize<'de> for ScalingConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        crate::config::deserialize_with_stages(d)
+    }
+}
+
+impl crate::config::WithStages for ScalingConfig {
+    const WHAT: &'static str = "a scaling config";
+    const OWN: &'static [&'static str] = &["scaling"];
+    type Own = Option<ScalingSection>;
+    fn read_own<'de, A: serde::de::MapAccess<'de>>(own: &mut Option<ScalingSection>, _key: &str, map: &mut A) -> Result<(), A::Error> {
+        *own = Some(map.next_value()?);
+        Ok(())
+    }
+    fn assemble<E: serde::de::Error>(stages: crate::config::Config, own: Option<ScalingSection>) -> Result<Self, E> {
+        Ok(ScalingConfig { stages, scaling: own.ok_or_else(|| E::missing_field("scaling"))? })
+    }
+}
+
+impl crate::config::TomlFile for ScalingConfig {
+    fn resolve(self) -> Result<Self, crate::config::InvalidSetting> {
+        if self.scaling.repeats == 0 {
+            return Err("scaling.repeats must be at least 1".into());
+        }
+        self.stages.validate()?;
+        Ok(self)
+    }
 }
 
 impl ScalingConfig {
-    pub fn load(path: &Path) -> Result<ScalingConfig> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-        let c: ScalingConfig = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.message()))?;
-        if c.scaling.repeats == 0 {
-            anyhow::bail!("{}: scaling.repeats must be at least 1", path.display());
-        }
-        c.metrics.validate().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        Ok(c)
+    pub fn load(path: &Path) -> Result<ScalingConfig, crate::config::ConfigError> {
+        crate::util::toml_file::load(path)
     }
 }
 
@@ -177,12 +186,12 @@ pub struct ScalingResult {
 pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
     let s = &config.scaling;
     let (manifest, manifest_path) = database::resolve_manifest(&s.motion, s.manifest.as_deref())?;
-    let inputs = BuildInputs { motion_dir: s.motion.clone(), manifest, manifest_path, settings: config.motion.clone(), independent: false };
-    let db_file = database::default_db_path(&config.paths.cache_dir, &s.motion, false);
-    let db = crate::features::build_or_load(&inputs, &config.features, &db_file).with_context(|| format!("building the motion database from {}", s.motion.display()))?.db;
+    let inputs = BuildInputs { motion_dir: s.motion.clone(), manifest, manifest_path, settings: config.stages.motion.clone(), independent: false };
+    let db_file = database::default_db_path(&config.stages.paths.cache_dir, &s.motion, false);
+    let db = crate::features::build_or_load(&inputs, &config.stages.features, &db_file).with_context(|| format!("building the motion database from {}", s.motion.display()))?.db;
     let audio = crate::music::decode::load_mono(&s.music)?;
     let hash = crate::util::content_hash(s.music.display().to_string().as_bytes());
-    let analyse = |seconds: f64| crate::music::analyze_samples(&song_of(&audio, seconds), &s.music, hash.clone(), &config.music);
+    let analyse = |seconds: f64| crate::music::analyze_samples(&song_of(&audio, seconds), &s.music, hash.clone(), &config.stages.music);
     let mut points = Vec::new();
     let mut push = |stage: &str, axis: &str, size: f64, seconds: f64, peak_mb: f64| {
         tracing::info!("{stage} at {axis} = {size}: {seconds:.4} s, peak {peak_mb:.1} MB");
@@ -196,11 +205,11 @@ pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
         let (music, t, m) = measure(r, || analyse(len));
         let music = music?;
         push("music_analysis", "song_s", len, t, m);
-        let (dance, t, m) = measure(r, || crate::synthesis::synthesize(&db, &music, &BTreeMap::new(), &config.synthesis));
+        let (dance, t, m) = measure(r, || crate::synthesis::synthesize(&db, &music, &BTreeMap::new(), &config.stages.synthesis));
         let (_, dance) = dance.with_context(|| format!("synthesizing {len} s"))?;
         push("synthesis", "song_s", len, t, m);
-        let map = crate::metrics::evaluate::joint_map(&db, &config.metrics);
-        let (measured, t, m) = measure(r, || crate::metrics::evaluate::dance_body(&dance, map).map(|b| crate::metrics::measure(&b, dance.start_s, &music.beats_s, "music", &config.metrics)));
+        let map = crate::metrics::evaluate::joint_map(&db, &config.stages.metrics);
+        let (measured, t, m) = measure(r, || crate::metrics::evaluate::dance_body(&dance, map).map(|b| crate::metrics::measure(&b, dance.start_s, &music.beats_s, "music", &config.stages.metrics)));
         measured.map_err(|e| anyhow::anyhow!("measuring the {len} s dance: {e}"))?;
         push("metrics", "song_s", len, t, m);
         songs.insert(len.to_bits(), music);
@@ -215,8 +224,8 @@ pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
     let mut sizes: Vec<usize> = std::iter::once(real).chain(s.segments.iter().copied()).collect();
     sizes.sort_unstable();
     sizes.dedup();
-    let eps = config.features.move_epsilon_m as f32;
-    let k = config.features.sparse_k.max(1);
+    let eps = config.stages.features.move_epsilon_m as f32;
+    let k = config.stages.features.sparse_k.max(1);
     for &n in &sizes {
         let mut big = if n == real { db.clone() } else { synthetic::synthetic_database(&db, n, s.seed) };
         let tables = &big.features;
@@ -230,14 +239,14 @@ pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
         push("s_seg_topk", "segments", n as f64, t, m);
         // As the pipeline does: the dense table up to `features.dense_limit`, top-k beyond.
         big.features.connectivity = match dense {
-            Some(d) if n <= config.features.dense_limit => d,
+            Some(d) if n <= config.stages.features.dense_limit => d,
             _ => sparse,
         };
         let tables = &big.features;
         let mut round_times = Vec::new();
         let (_, _, m) = measure(r.max(5), || {
             // Round 3 of a session with likes (Eq. 1 and 3 with a non-empty L).
-            let mut session = crate::search::Session::new(tables, &config.search, 0.5);
+            let mut session = crate::search::Session::new(tables, &config.stages.search, 0.5);
             for _ in 0..2 {
                 let c = session.propose();
                 if !c.is_empty() {
@@ -250,7 +259,7 @@ pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
             c
         });
         push("search_round", "segments", n as f64, crate::util::median(&round_times).unwrap_or(f64::NAN), m);
-        let (_, t, m) = measure(r, || crate::synthesis::plan(&big, &music, &BTreeMap::new(), &config.synthesis));
+        let (_, t, m) = measure(r, || crate::synthesis::plan(&big, &music, &BTreeMap::new(), &config.stages.synthesis));
         push("synthesis_search", "segments", n as f64, t, m);
     }
     Ok(ScalingResult { points, real_segments: real, threads: rayon::current_num_threads() })
@@ -345,9 +354,9 @@ impl ScalingResult {
             self.threads,
             self.markdown(),
             config.scaling.song_for_segments_s,
-            config.features.dense_limit,
-            config.features.sparse_k,
-            config.synthesis.graph_k,
+            config.stages.features.dense_limit,
+            config.stages.features.sparse_k,
+            config.stages.synthesis.graph_k,
         );
         let index = out.join("index.md");
         crate::util::write_atomic(&index, md.as_bytes()).with_context(|| format!("writing {}", index.display()))?;

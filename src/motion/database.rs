@@ -179,7 +179,7 @@ pub enum DatabaseError {
     #[error("{}: no file gave a 4-count segment, so the database would be empty:\n{}", path.display(), reasons.join("\n"))]
     NoSegments { path: PathBuf, reasons: Vec<String> },
     #[error(transparent)]
-    Manifest(#[from] manifest::ManifestError),
+    Manifest(#[from] crate::util::toml_file::ConfigError),
     #[error("{}: cannot read the database: {message}", path.display())]
     ReadDb { path: PathBuf, message: String },
     #[error("{}: cannot write the database: {source}", path.display())]

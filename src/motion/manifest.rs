@@ -26,6 +26,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::skeleton::UpAxis;
+use crate::util::toml_file::{ConfigError, InvalidSetting};
 
 /// Settings that can be given for the whole dataset or for matching files. Every field is
 /// optional; what is not set anywhere takes the default named on the field.
@@ -113,45 +114,44 @@ pub struct Manifest {
     pub joint_map: Option<crate::motion::JointMap>,
 }
 
-/// A manifest problem, naming the manifest file.
-#[derive(Debug, thiserror::Error)]
-pub enum ManifestError {
-    #[error("{}: cannot read: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
-    #[error("{}: {message}", path.display())]
-    Parse { path: PathBuf, message: String },
+
+impl crate::util::toml_file::TomlFile for Manifest {
+    fn resolve(self) -> Result<Manifest, InvalidSetting> {
+        self.validate()?;
+        Ok(self)
+    }
 }
 
 impl Manifest {
     /// Reads a manifest file; unknown keys are errors that name the key.
-    pub fn load(path: &Path) -> Result<Manifest, ManifestError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ManifestError::Io { path: path.to_owned(), source })?;
-        Self::parse(&text, path)
+    pub fn load(path: &Path) -> Result<Manifest, ConfigError> {
+        crate::util::toml_file::load(path)
     }
 
-    pub fn parse(text: &str, path: &Path) -> Result<Manifest, ManifestError> {
-        let m: Manifest = toml::from_str(text).map_err(|e| ManifestError::Parse { path: path.to_owned(), message: e.to_string() })?;
-        m.validate().map_err(|message| ManifestError::Parse { path: path.to_owned(), message })?;
-        Ok(m)
+    pub fn parse(text: &str, path: &Path) -> Result<Manifest, ConfigError> {
+        crate::util::toml_file::parse(text, path)
     }
 
-    fn validate(&self) -> Result<(), String> {
-        let check = |s: &FileSettings, whom: &str| -> Result<(), String> {
+    /// The top-level tables a manifest may have (how `choreo config show` tells one apart).
+    pub const TABLES: [&'static str; 4] = ["dataset", "file", "partners", "joint_map"];
+
+    fn validate(&self) -> Result<(), InvalidSetting> {
+        let check = |s: &FileSettings, whom: &str| -> Result<(), InvalidSetting> {
             if let Some(t) = s.frame_time_s {
                 if !(t.is_finite() && t > 0.0) {
-                    return Err(format!("{whom}: frame_time_s must be positive, got {t}"));
+                    return Err(format!("{whom}: frame_time_s must be positive, got {t}").into());
                 }
             }
             for (key, v) in [("unit_scale", s.unit_scale), ("height_m", s.height_m)] {
                 if let Some(v) = v {
                     if !(v.is_finite() && v > 0.0) {
-                        return Err(format!("{whom}: {key} must be positive, got {v}"));
+                        return Err(format!("{whom}: {key} must be positive, got {v}").into());
                     }
                 }
             }
             if let Some([lo, hi]) = s.tempo_hint_bpm {
                 if !(lo > 0.0 && hi > lo && hi.is_finite()) {
-                    return Err(format!("{whom}: tempo_hint_bpm must be [lo, hi] with 0 < lo < hi, got [{lo}, {hi}]"));
+                    return Err(format!("{whom}: tempo_hint_bpm must be [lo, hi] with 0 < lo < hi, got [{lo}, {hi}]").into());
                 }
             }
             Ok(())
@@ -162,16 +162,16 @@ impl Manifest {
         }
         for (i, f) in self.files.iter().enumerate() {
             let Some(pattern) = &f.pattern else {
-                return Err(format!("[[file]] entry {} has no `match` pattern", i + 1));
+                return Err(format!("[[file]] entry {} has no `match` pattern", i + 1).into());
             };
             if f.name.is_some() {
-                return Err(format!("[[file]] match = {pattern:?}: `name` belongs in [dataset]"));
+                return Err(format!("[[file]] match = {pattern:?}: `name` belongs in [dataset]").into());
             }
             check(f, &format!("[[file]] match = {pattern:?}"))?;
         }
         for p in &self.partners {
             if p.files.len() < 2 {
-                return Err(format!("[[partners]] needs at least two files, got {:?}", p.files));
+                return Err(format!("[[partners]] needs at least two files, got {:?}", p.files).into());
             }
         }
         Ok(())

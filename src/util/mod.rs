@@ -6,6 +6,7 @@
 pub mod alloc;
 pub mod pod;
 pub mod stats;
+pub mod toml_file;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -1,0 +1,69 @@
+//! The one loader of every TOML file the project reads (the stage config, experiment and
+//! scaling configs, dataset manifests): read, parse with unknown keys rejected by name and line,
+//! then the type's own checks, every error naming the file.
+
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+
+/// A setting that parses but is not allowed (a range, a name, a reference between tables); the
+/// message names the field.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct InvalidSetting(pub String);
+
+impl InvalidSetting {
+    pub fn new(message: impl Into<String>) -> Self {
+        InvalidSetting(message.into())
+    }
+    /// The same problem, with `context` (the table or entry it is in) before it.
+    pub fn within(self, context: &str) -> Self {
+        InvalidSetting(format!("{context}: {}", self.0))
+    }
+}
+
+impl From<String> for InvalidSetting {
+    fn from(s: String) -> Self {
+        InvalidSetting(s)
+    }
+}
+
+impl From<&str> for InvalidSetting {
+    fn from(s: &str) -> Self {
+        InvalidSetting(s.to_string())
+    }
+}
+
+/// A TOML file that cannot be used, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{}: cannot read: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    /// Not TOML, an unknown key, a value of the wrong type (the message gives line and column).
+    #[error("{}: {message}", path.display())]
+    Parse { path: PathBuf, message: String },
+    /// Parses, but a value is not allowed.
+    #[error("{}: {source}", path.display())]
+    Invalid { path: PathBuf, source: InvalidSetting },
+}
+
+/// A type read from a TOML file: its checks beyond what serde can say.
+pub trait TomlFile: DeserializeOwned {
+    /// Checks (and, where a type fills defaults that depend on other tables, resolves) what was
+    /// parsed.
+    fn resolve(self) -> Result<Self, InvalidSetting> {
+        Ok(self)
+    }
+}
+
+/// Parses `text` as a `T`; `path` is only for messages.
+pub fn parse<T: TomlFile>(text: &str, path: &Path) -> Result<T, ConfigError> {
+    let raw: T = toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
+    raw.resolve().map_err(|source| ConfigError::Invalid { path: path.to_owned(), source })
+}
+
+/// Reads and parses a `T` from `path`.
+pub fn load<T: TomlFile>(path: &Path) -> Result<T, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_owned(), source })?;
+    parse(&text, path)
+}
