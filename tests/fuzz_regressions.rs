@@ -50,7 +50,7 @@ fn midi_an_smpte_rate_of_minus_128_is_an_error() {
     for name in ["midi-smpte-minus-128.mid", "midi-smpte-minus-128-second-header.mid"] {
         let p = fixture(name);
         let bytes = std::fs::read(&p).unwrap();
-        let err = no_panic(|| choreo::music::midi::tempo_map_of(&bytes, &p)).unwrap_err();
+        let err = no_panic(|| choreo::music::midi::tempo_map_of(&bytes, &p)).unwrap_err().to_string();
         assert!(err.contains(name) && err.contains("-128"), "{err}");
     }
 }

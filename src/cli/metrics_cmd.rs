@@ -38,7 +38,7 @@ pub struct MetricsArgs {
 
 /// The dance read as the manifest says, as a body, and (when `own_beats`) its own beats, seconds
 /// from frame 0.
-fn load_dance(path: &Path, manifest: &Manifest, settings: &metrics::MetricsSettings, band_default: [f64; 2], own_beats: bool) -> Result<(Body, Option<Result<Vec<f64>, String>>)> {
+fn load_dance(path: &Path, manifest: &Manifest, settings: &metrics::MetricsSettings, band_default: [f64; 2], own_beats: bool) -> Result<(Body, Option<Result<Vec<f64>, crate::motion::MotionError>>)> {
     let file = bvh::read_bvh(path)?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let fs = manifest.settings_for(&name);
@@ -80,7 +80,7 @@ pub fn run(args: MetricsArgs, global: &GlobalArgs) -> Result<()> {
             (a.beats_s, format!("music ({})", m.display()))
         }
         None => {
-            let own = own_beats.unwrap_or_else(|| Err("the beat detector did not run".into())).map_err(|e| anyhow::anyhow!("{}: no music given and no beats found in the motion: {e}", args.bvh.display()))?;
+            let own = own_beats.unwrap_or_else(|| Err(crate::motion::MotionError::Beats("the beat detector did not run".into()))).map_err(|e| anyhow::anyhow!("{}: no music given and no beats found in the motion: {e}", args.bvh.display()))?;
             (own.iter().map(|t| t + args.start).collect(), "motion (its own detected beats)".to_string())
         }
     };

@@ -1,5 +1,6 @@
 //! `choreo render` and `choreo render-candidates`.
 
+use crate::util::toml_file::InvalidSetting;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
@@ -26,9 +27,9 @@ pub struct VideoArgs {
     pub no_overlay: bool,
 }
 
-fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("`{s}`: expected WxH, e.g. 640x360"))?;
-    Ok((w.trim().parse().map_err(|_| format!("`{w}` is not a width"))?, h.trim().parse().map_err(|_| format!("`{h}` is not a height"))?))
+fn parse_size(s: &str) -> Result<(u32, u32), InvalidSetting> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| InvalidSetting(format!("`{s}`: expected WxH, e.g. 640x360")))?;
+    Ok((w.trim().parse().map_err(|_| InvalidSetting(format!("`{w}` is not a width")))?, h.trim().parse().map_err(|_| InvalidSetting(format!("`{h}` is not a height")))?))
 }
 
 impl VideoArgs {
@@ -188,7 +189,7 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
             let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
             let pct = crate::features::percentiles(&rms)[args.part];
             let allowed = crate::synthesis::allowed_segments(&db, &Default::default())?;
-            let rounds = crate::search::run_session(&db, &s, pct, &policy, args.seed, Some(&allowed)).map_err(anyhow::Error::msg)?;
+            let rounds = crate::search::run_session(&db, &s, pct, &policy, args.seed, Some(&allowed))?;
             rounds.get(args.round).map(|r| r.candidates.clone()).with_context(|| format!("the session ended before round {}", args.round))?
         }
         None => args.segments.clone(),
@@ -203,7 +204,7 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
             bail!("segment {s} does not exist: the database has {}", db.segments.len());
         }
         let placement = crate::synthesis::assemble::Placement { segment: s, bar_beats_s: bar.beats_s.clone() };
-        dances.push(crate::synthesis::assemble::assemble(&db, &[placement], config.synthesis.output_fps, 0.0).map_err(anyhow::Error::msg)?);
+        dances.push(crate::synthesis::assemble::assemble(&db, &[placement], config.synthesis.output_fps, 0.0)?);
     }
     let clips: Vec<(Clip, String)> = dances
         .iter()

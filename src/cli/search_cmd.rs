@@ -74,7 +74,7 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
     let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
     let pct = crate::features::percentiles(&rms)[args.part];
     let allowed = crate::synthesis::allowed_segments(&db, &Default::default())?;
-    let rounds = search::run_session(&db, &settings, pct, &policy, args.seed, Some(&allowed)).map_err(anyhow::Error::msg)?;
+    let rounds = search::run_session(&db, &settings, pct, &policy, args.seed, Some(&allowed))?;
     if args.json {
         print_json(&SearchJson { part: args.part, music_percentile: pct, policy: &policy, seed: args.seed, rounds: &rounds })?;
     } else {

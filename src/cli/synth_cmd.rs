@@ -1,5 +1,6 @@
 //! `choreo synth`: a whole dance for a track, with some bars fixed.
 
+use crate::util::toml_file::InvalidSetting;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -31,10 +32,10 @@ pub struct SynthArgs {
     pub json: bool,
 }
 
-fn parse_fix(s: &str) -> Result<(usize, usize), String> {
-    let (b, g) = s.split_once('=').ok_or_else(|| format!("`{s}`: expected BAR=SEGMENT"))?;
-    let bar = b.trim().parse().map_err(|_| format!("`{b}` is not a bar number"))?;
-    let seg = g.trim().parse().map_err(|_| format!("`{g}` is not a segment id"))?;
+fn parse_fix(s: &str) -> Result<(usize, usize), InvalidSetting> {
+    let (b, g) = s.split_once('=').ok_or_else(|| InvalidSetting(format!("`{s}`: expected BAR=SEGMENT")))?;
+    let bar = b.trim().parse().map_err(|_| InvalidSetting(format!("`{b}` is not a bar number")))?;
+    let seg = g.trim().parse().map_err(|_| InvalidSetting(format!("`{g}` is not a segment id")))?;
     Ok((bar, seg))
 }
 

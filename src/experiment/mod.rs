@@ -93,7 +93,7 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     let started = layout::now_unix_s();
     let t_all = Instant::now();
     let out = options.out.clone().unwrap_or_else(|| default_out(config));
-    crate::util::prepare_output_dir(&out).map_err(anyhow::Error::msg)?;
+    crate::util::prepare_output_dir(&out)?;
     // What a killed run left half-written (never what a live shard beside this one is writing).
     let swept = layout::sweep_stale_temporaries(&out);
     if !swept.is_empty() {
@@ -131,12 +131,12 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
         skipped: db.skipped.clone(),
     };
     let labels = grid::music_labels(&e.music);
-    let analysed: Vec<(PathBuf, String, Result<crate::music::MusicAnalysis, String>)> = timed(&mut timings, "prepare.music", || {
+    let analysed: Vec<(PathBuf, String, Result<crate::music::MusicAnalysis, crate::music::MusicError>)> = timed(&mut timings, "prepare.music", || {
         pool.install(|| {
             e.music
                 .par_iter()
                 .zip(labels.par_iter())
-                .map(|(p, l)| (p.clone(), l.clone(), crate::music::cache::analyze_cached(p, &config.stages.music, Some(&config.stages.paths.cache_dir)).map_err(|err| err.to_string())))
+                .map(|(p, l)| (p.clone(), l.clone(), crate::music::cache::analyze_cached(p, &config.stages.music, Some(&config.stages.paths.cache_dir))))
                 .collect()
         })
     });
@@ -163,7 +163,7 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
             }
             Err(err) => {
                 tracing::warn!("music skipped with its runs: {err}");
-                music_info.push(layout::MusicInfo { path: path.display().to_string(), label, content_hash: None, tempo_bpm: None, bars: None, duration_s: None, error: Some(err) });
+                music_info.push(layout::MusicInfo { path: path.display().to_string(), label, content_hash: None, tempo_bpm: None, bars: None, duration_s: None, error: Some(err.to_string()) });
             }
         }
     }
@@ -187,7 +187,7 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     });
     let taste = if config.users.iter().any(|u| u.needs_taste_table()) {
         let map = crate::metrics::evaluate::joint_map(&db, &config.stages.metrics);
-        Some(timed(&mut timings, "taste_table", || pool.install(|| crate::search::TasteTable::compute(&db, map))).map_err(anyhow::Error::msg).context("computing the segment properties the users judge by")?)
+        Some(timed(&mut timings, "taste_table", || pool.install(|| crate::search::TasteTable::compute(&db, map))).context("computing the segment properties the users judge by")?)
     } else {
         None
     };
@@ -230,16 +230,16 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
 
     let bar = crate::util::progress_bar(pending.len() as u64, "runs");
     let t0 = Instant::now();
-    let mut results: Vec<(String, Result<RunRecord, String>)> = std::thread::scope(|scope| {
-        let (tx, rx) = std::sync::mpsc::channel::<(String, Result<run::RunResult, String>)>();
+    let mut results: Vec<(String, Result<RunRecord>)> = std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::channel::<(String, Result<run::RunResult>)>();
         let out = &out;
         let bar = &bar;
         let writer = scope.spawn(move || {
             let mut done = Vec::new();
             for (id, r) in rx {
-                let r = r.and_then(|res| run::write(out, res).map_err(|e| format!("{e:#}")));
+                let r = r.and_then(|res| run::write(out, res));
                 if let Err(e) = &r {
-                    tracing::error!("run {id} failed: {e}");
+                    tracing::error!("run {id} failed: {e:#}");
                 }
                 bar.inc(1);
                 done.push((id, r));
@@ -265,7 +265,7 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
             }
         }
     }
-    let failed: Vec<layout::FailedRun> = results.iter().filter_map(|(id, r)| r.as_ref().err().map(|e| layout::FailedRun { id: id.clone(), error: e.clone() })).collect();
+    let failed: Vec<layout::FailedRun> = results.iter().filter_map(|(id, r)| r.as_ref().err().map(|e| layout::FailedRun { id: id.clone(), error: format!("{e:#}") })).collect();
     let executed = results.len() - failed.len();
     timings.insert("total".into(), t_all.elapsed().as_secs_f64());
 

@@ -6,6 +6,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use anyhow::Context;
+
 use super::config::{ExperimentConfig, FixRule};
 use super::grid::{self, RunSpec};
 use crate::report::layout::{self, RenderOutcome, RunRecord, SkippedPart};
@@ -106,11 +108,11 @@ fn mean(v: &[f64]) -> f64 {
 }
 
 /// Computes one run (no files written except the video, when `render` is set).
-pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResult, String> {
+pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> anyhow::Result<RunResult> {
     let config = shared.config;
     let db = shared.db;
     let mut timings = BTreeMap::new();
-    let music = shared.music.get(&spec.music).ok_or_else(|| format!("{}: the music was not analysed", spec.music.display()))?;
+    let music = shared.music.get(&spec.music).ok_or_else(|| anyhow::anyhow!("{}: the music was not analysed", spec.music.display()))?;
     let bars = music.bars.len();
     let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
     let pct = crate::features::percentiles(&rms);
@@ -147,7 +149,7 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
             arm: spec.arm,
             taste: shared.taste,
         };
-        let session = search::run_arm(db, &inputs).map_err(|e| format!("part {part}: search: {e}"))?;
+        let session = search::run_arm(db, &inputs).with_context(|| format!("part {part}: search"))?;
         if let Some(s) = fixed_segment(&session, config.experiment.fix) {
             fixed.insert(part, s);
         }
@@ -200,7 +202,7 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> Result<RunResul
     let t0 = Instant::now();
     let mut synth = config.stages.synthesis.clone();
     synth.seed = grid::synthesis_seed(spec, config.stages.synthesis.seed);
-    let (plan, dance) = crate::synthesis::synthesize(db, music, &fixed, &synth).map_err(|e| format!("synthesis: {e}"))?;
+    let (plan, dance) = crate::synthesis::synthesize(db, music, &fixed, &synth).context("synthesis")?;
     timings.insert("synthesis".to_string(), t0.elapsed().as_secs_f64());
 
     // 3. Measure it.

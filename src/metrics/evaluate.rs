@@ -71,12 +71,12 @@ pub fn joint_map<'a>(db: &'a MotionDatabase, settings: &'a MetricsSettings) -> &
 }
 
 /// A take as the measures read it.
-pub fn take_body(db: &MotionDatabase, take: &Take, map: &JointMap) -> Result<Body, String> {
-    Body::from_channels(&db.skeletons[take.skeleton], &take.channels, take.frames, take.frame_time_s, take.unit_scale, take.up_axis, map).map_err(|e| format!("{}: {e}", take.path))
+pub fn take_body(db: &MotionDatabase, take: &Take, map: &JointMap) -> Result<Body, crate::motion::MotionError> {
+    Body::from_channels(&db.skeletons[take.skeleton], &take.channels, take.frames, take.frame_time_s, take.unit_scale, take.up_axis, map).map_err(|e| crate::motion::MotionError::File { path: take.path.clone().into(), message: e.to_string() })
 }
 
 /// A synthesized dance as the measures read it.
-pub fn dance_body(dance: &Dance, map: &JointMap) -> Result<Body, String> {
+pub fn dance_body(dance: &Dance, map: &JointMap) -> Result<Body, crate::motion::MotionError> {
     Body::from_channels(&dance.skeleton, &dance.channels, dance.frames, dance.frame_time_s, dance.unit_scale, dance.up_axis, map)
 }
 
@@ -104,7 +104,7 @@ impl Reference {
                     kinetic.extend(k);
                     geometric.extend(g);
                 }
-                Err(e) => skipped.push(e),
+                Err(e) => skipped.push(e.to_string()),
             }
         }
         if !skipped.is_empty() {

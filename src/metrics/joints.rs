@@ -21,7 +21,7 @@ pub struct Body {
 impl Body {
     /// Places the parts by forward kinematics from channel values (file units, degrees),
     /// walking only the joints they hang from.
-    pub fn from_channels(skeleton: &Skeleton, channels: &[f32], frames: usize, frame_time_s: f64, unit_scale: f64, up: UpAxis, map: &JointMap) -> Result<Body, String> {
+    pub fn from_channels(skeleton: &Skeleton, channels: &[f32], frames: usize, frame_time_s: f64, unit_scale: f64, up: UpAxis, map: &JointMap) -> Result<Body, crate::motion::MotionError> {
         let found = map.resolve(skeleton)?;
         let nj = skeleton.num_joints();
         let ends: Vec<usize> = (0..nj).filter(|&j| skeleton.joints[j].end_site.is_some()).collect();

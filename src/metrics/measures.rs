@@ -15,6 +15,15 @@ use crate::motion::MotionDatabase;
 use crate::music::MusicAnalysis;
 use crate::synthesis::{self, assemble};
 
+/// Why one dance of a group could not be measured.
+#[derive(Debug, thiserror::Error)]
+pub enum MeasureError {
+    #[error(transparent)]
+    Synthesis(#[from] synthesis::SynthesisError),
+    #[error(transparent)]
+    Body(#[from] crate::motion::MotionError),
+}
+
 /// One measured dance.
 #[derive(Clone, Debug)]
 pub struct Row {
@@ -57,11 +66,11 @@ pub fn compute(db: &Database, reference: &evaluate::Reference, music: &BTreeMap<
     for t in &db.takes {
         match evaluate::take_body(db, t, map) {
             Ok(b) => add(&mut rows, "database", t.path.clone(), String::new(), &b, 0.0, &t.beats_s, "motion (the take's own beats)"),
-            Err(e) => skipped.push(e),
+            Err(e) => skipped.push(e.to_string()),
         }
     }
     for (label, a) in music.values() {
-        match synthesis::synthesize(db, a, &BTreeMap::new(), synth).map_err(|e| e.to_string()).and_then(|(_, d)| evaluate::dance_body(&d, map).map(|b| (d, b))) {
+        match synthesis::synthesize(db, a, &BTreeMap::new(), synth).map_err(MeasureError::from).and_then(|(_, d)| Ok(evaluate::dance_body(&d, map).map(|b| (d, b))?)) {
             Ok((d, b)) => add(&mut rows, "synthesized", label.clone(), label.clone(), &b, d.start_s, &a.beats_s, "music"),
             Err(e) => skipped.push(format!("synthesis for {label}: {e}")),
         }
@@ -86,10 +95,10 @@ pub fn compute(db: &Database, reference: &evaluate::Reference, music: &BTreeMap<
 /// `n` random segment sequences over every bar of a track (no segment repeated on adjacent
 /// bars when the synthesis forbids it), assembled like a synthesized dance; seeded by the
 /// synthesis seed and the track's label.
-pub fn random_dances(db: &MotionDatabase, map: &metrics::JointMap, label: &str, music: &MusicAnalysis, synth: &synthesis::SynthesisSettings, n: usize) -> Vec<Result<(synthesis::Dance, metrics::Body), String>> {
+pub fn random_dances(db: &MotionDatabase, map: &metrics::JointMap, label: &str, music: &MusicAnalysis, synth: &synthesis::SynthesisSettings, n: usize) -> Vec<Result<(synthesis::Dance, metrics::Body), MeasureError>> {
     let allowed = match synthesis::allowed_segments(db, &BTreeMap::new()) {
         Ok(a) => a,
-        Err(e) => return vec![Err(e.to_string())],
+        Err(e) => return vec![Err(e.into())],
     };
     let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
     let slots: Vec<synthesis::Slot> = music.bars.iter().map(|_| synthesis::Slot::Free(free.clone())).collect();
@@ -98,7 +107,7 @@ pub fn random_dances(db: &MotionDatabase, map: &metrics::JointMap, label: &str, 
         .map(|_| {
             let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
             let pl: Vec<assemble::Placement> = seq.iter().enumerate().map(|(i, &s)| assemble::Placement { segment: s, bar_beats_s: music.bars[i].beats_s.clone() }).collect();
-            let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s).map_err(|e| e.to_string())?;
+            let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s)?;
             let b = evaluate::dance_body(&d, map)?;
             Ok((d, b))
         })

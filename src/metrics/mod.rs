@@ -81,10 +81,10 @@ impl Default for MetricsSettings {
 
 impl MetricsSettings {
     /// Rejects settings that would make a measure meaningless (a zero sigma, a zero rate...).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::util::toml_file::InvalidSetting> {
         for (name, v) in [("metrics.bas_sigma_s", self.bas_sigma_s), ("metrics.pfc_fps", self.pfc_fps), ("metrics.pfc_clip_s", self.pfc_clip_s), ("metrics.clip_s", self.clip_s)] {
             if !(v > 0.0 && v.is_finite()) {
-                return Err(format!("{name} must be positive, got {v}"));
+                return Err(format!("{name} must be positive, got {v}").into());
             }
         }
         for (name, v) in [
@@ -95,7 +95,7 @@ impl MetricsSettings {
             ("metrics.skating.slide_speed_m_s", self.skating.slide_speed_m_s),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
-                return Err(format!("{name} must be 0 or more, got {v}"));
+                return Err(format!("{name} must be 0 or more, got {v}").into());
             }
         }
         Ok(())
@@ -457,9 +457,9 @@ mod tests {
     fn settings_that_would_break_a_measure_are_refused() {
         assert!(MetricsSettings::default().validate().is_ok());
         let bad = MetricsSettings { bas_sigma_s: 0.0, ..Default::default() };
-        assert!(bad.validate().unwrap_err().contains("metrics.bas_sigma_s"));
+        assert!(bad.validate().unwrap_err().to_string().contains("metrics.bas_sigma_s"));
         let bad = MetricsSettings { pfc_fps: -30.0, ..Default::default() };
-        assert!(bad.validate().unwrap_err().contains("metrics.pfc_fps"));
+        assert!(bad.validate().unwrap_err().to_string().contains("metrics.pfc_fps"));
         // One clip has no covariance: no FID rather than a NaN.
         assert!(fid::score(&[vec![1.0, 2.0]], &[vec![0.0, 1.0], vec![1.0, 0.0], vec![2.0, 2.0]]).is_none());
     }

@@ -107,11 +107,11 @@ pub struct BeatResult {
 }
 
 /// Beats from a sidecar file; the tempo is the median beat interval's.
-pub fn from_sidecar(beats_s: Vec<f64>, frames: usize, frame_time_s: f64) -> Result<BeatResult, String> {
+pub fn from_sidecar(beats_s: Vec<f64>, frames: usize, frame_time_s: f64) -> Result<BeatResult, super::MotionError> {
     let duration = frames as f64 * frame_time_s;
     let beats: Vec<f64> = beats_s.into_iter().filter(|&t| t < duration).collect();
     if beats.len() < 2 {
-        return Err("the beats file holds fewer than two beats inside the take".into());
+        return Err(super::MotionError::Beats("the beats file holds fewer than two beats inside the take".into()));
     }
     let gaps: Vec<f64> = beats.windows(2).map(|w| w[1] - w[0]).collect();
     let median = crate::util::median(&gaps).unwrap_or(0.5);
@@ -207,21 +207,21 @@ pub fn novelty(d: &Dancer, frame_time_s: f64, settings: &MotionBeatSettings) -> 
 }
 
 /// Detects tempo and beats for one take or a group of partners (same frame time and world).
-pub fn detect(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], settings: &MotionBeatSettings) -> Result<BeatResult, String> {
+pub fn detect(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], settings: &MotionBeatSettings) -> Result<BeatResult, super::MotionError> {
     detect_with(dancers, frame_time_s, band_bpm, None, settings)
 }
 
 /// [`detect`] at a tempo known beforehand (a dance warped onto music of that tempo): only the
 /// beats' phase comes from the motion, and the tempogram is skipped.
-pub fn detect_at_tempo(dancers: &[Dancer], frame_time_s: f64, bpm: f64, settings: &MotionBeatSettings) -> Result<BeatResult, String> {
+pub fn detect_at_tempo(dancers: &[Dancer], frame_time_s: f64, bpm: f64, settings: &MotionBeatSettings) -> Result<BeatResult, super::MotionError> {
     detect_with(dancers, frame_time_s, [bpm, bpm], Some(bpm), settings)
 }
 
-fn detect_with(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], known_bpm: Option<f64>, settings: &MotionBeatSettings) -> Result<BeatResult, String> {
+fn detect_with(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], known_bpm: Option<f64>, settings: &MotionBeatSettings) -> Result<BeatResult, super::MotionError> {
     let frames = dancers.iter().map(|d| d.frames).min().unwrap_or(0);
     let min_s = 2.0 * 4.0 * 60.0 / band_bpm[0];
     if (frames as f64) * frame_time_s < min_s {
-        return Err(format!("too short for beat detection: {:.2} s (at least {min_s:.1} s, two bars at the slowest tempo)", frames as f64 * frame_time_s));
+        return Err(super::MotionError::Beats(format!("too short for beat detection: {:.2} s (at least {min_s:.1} s, two bars at the slowest tempo)", frames as f64 * frame_time_s)));
     }
     let mut motion = vec![0.0f64; frames];
     let mut still = vec![0.0f64; frames];
@@ -239,7 +239,7 @@ fn detect_with(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], known_
         add(&mut still, &s);
     }
     if !motion.iter().any(|&v| v > 0.0) {
-        return Err("the feet never move: no beats to find".into());
+        return Err(super::MotionError::Beats("the feet never move: no beats to find".into()));
     }
     let rate = settings.novelty_rate_hz;
     let motion = resample_linear(&motion, 1.0 / frame_time_s, rate);
@@ -253,7 +253,7 @@ fn detect_with(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], known_
     };
     let beats = rhythm::track_beats(&phase_curve, rate, bpm, &settings.tracker);
     if beats.len() < 2 {
-        return Err("fewer than two beats found".into());
+        return Err(super::MotionError::Beats("fewer than two beats found".into()));
     }
     Ok(BeatResult {
         tempo_bpm: bpm,

@@ -87,7 +87,7 @@ pub fn parse_bvh(bytes: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
     let lines: Vec<&[u8]> = motion.split(|&b| b == b'\n').filter(|l| l.iter().any(|b| !b.is_ascii_whitespace())).collect();
     for line in &lines {
         for token in line.split(|b| b.is_ascii_whitespace()).filter(|t| !t.is_empty()) {
-            check_number(token).map_err(|m| syntax(motion_line_number(bytes, scan.motion_start, line), m))?;
+            check_number(token).map_err(|m| syntax(motion_line_number(bytes, scan.motion_start, line), m.to_string()))?;
         }
     }
     if lines.len() != scan.frames {
@@ -154,15 +154,24 @@ pub fn parse_bvh(bytes: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
 /// so longer numbers are refused before it sees them.
 pub const MAX_SIGNIFICANT_DIGITS: usize = 18;
 
+/// A number token bvh_anim must not see.
+#[derive(Debug, thiserror::Error)]
+enum BadNumber {
+    #[error("a number of {0} characters (at most 64, and {MAX_SIGNIFICANT_DIGITS} significant digits)")]
+    TooLong(usize),
+    #[error("`{token}` has {digits} significant digits (at most {MAX_SIGNIFICANT_DIGITS})")]
+    TooManyDigits { token: String, digits: usize },
+}
+
 /// Checks a numeric token's length and significant digits (see [`MAX_SIGNIFICANT_DIGITS`]).
-fn check_number(token: &[u8]) -> Result<(), String> {
+fn check_number(token: &[u8]) -> Result<(), BadNumber> {
     if token.len() > 64 {
-        return Err(format!("a number of {} characters (at most 64, and {MAX_SIGNIFICANT_DIGITS} significant digits)", token.len()));
+        return Err(BadNumber::TooLong(token.len()));
     }
     let mantissa = token.split(|&b| b == b'e' || b == b'E').next().unwrap_or(token);
     let digits: Vec<u8> = mantissa.iter().copied().filter(u8::is_ascii_digit).skip_while(|&d| d == b'0').collect();
     if digits.len() > MAX_SIGNIFICANT_DIGITS {
-        return Err(format!("`{}` has {} significant digits (at most {MAX_SIGNIFICANT_DIGITS})", String::from_utf8_lossy(token), digits.len()));
+        return Err(BadNumber::TooManyDigits { token: String::from_utf8_lossy(token).into_owned(), digits: digits.len() });
     }
     Ok(())
 }

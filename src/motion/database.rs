@@ -16,7 +16,8 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use super::beats::{self, BeatSource, MotionBeatSettings};
-use super::bvh::{self, BvhError};
+use super::bvh;
+use super::MotionError;
 use super::intensity::{self, IntensitySettings};
 use super::manifest::{self, Manifest};
 use super::skeleton::{self, Skeleton, UpAxis};
@@ -373,12 +374,12 @@ struct Imported {
 
 /// File units to metres for a file: from the manifest's `height_m` (the rest pose scaled to that
 /// height) or its `unit_scale` (default 1).
-pub fn unit_scale_of(settings: &manifest::FileSettings, skeleton: &skeleton::Skeleton, path: &Path) -> Result<f64, String> {
+pub fn unit_scale_of(settings: &manifest::FileSettings, skeleton: &skeleton::Skeleton, path: &Path) -> Result<f64, MotionError> {
     match settings.height_m {
         Some(h) => {
             let rest = skeleton.rest_height(settings.up_axis.unwrap_or_default());
             if rest <= 0.0 {
-                return Err(format!("{}: the rest pose has no height, cannot scale to height_m = {h}", path.display()));
+                return Err(MotionError::File { path: path.to_owned(), message: format!("the rest pose has no height, cannot scale to height_m = {h}") });
             }
             Ok(h / rest)
         }
@@ -386,18 +387,17 @@ pub fn unit_scale_of(settings: &manifest::FileSettings, skeleton: &skeleton::Ske
     }
 }
 
-fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str, manifest: &Manifest) -> Result<Imported, String> {
+fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str, manifest: &Manifest) -> Result<Imported, MotionError> {
     let file = match bytes {
         Some(b) => bvh::parse_bvh_bytes(&b, abs),
         None => bvh::read_bvh(abs),
-    }
-    .map_err(|e: BvhError| e.to_string())?;
+    }?;
     let settings = manifest.settings_for(rel);
     let frame_time_s = settings.frame_time_s.unwrap_or(file.frame_time_s);
     super::check_frame_time(abs, frame_time_s, if settings.frame_time_s.is_some() { "from the manifest" } else { "from the file" })?;
     let trim = settings.trim_start_frames.unwrap_or(0);
     if trim >= file.frames {
-        return Err(format!("{}: trimming {trim} frames leaves none of its {}", abs.display(), file.frames));
+        return Err(MotionError::File { path: abs.to_owned(), message: format!("trimming {trim} frames leaves none of its {}", file.frames) });
     }
     let up = settings.up_axis.unwrap_or_default();
     let unit_scale = unit_scale_of(&settings, &file.skeleton, abs)?;
@@ -428,11 +428,11 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
     let t = Instant::now();
     let bar = crate::util::progress_bar(files.len() as u64, "import");
     let jobs: Vec<_> = files.iter().zip(stamps.iter()).zip(contents).collect();
-    let results: Vec<Result<Imported, String>> = jobs
+    let results: Vec<Result<Imported, MotionError>> = jobs
         .into_par_iter()
         .map(|(((abs, rel), st), bytes)| {
             let r = if st.content_hash.starts_with("unreadable") {
-                Err(format!("{}: cannot read", abs.display()))
+                Err(MotionError::File { path: abs.clone(), message: "cannot read".into() })
             } else {
                 import_one(abs, rel, bytes, &st.content_hash, &inputs.manifest)
             };
@@ -450,7 +450,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
             Ok(i) => imported.push(i),
             Err(error) => {
                 tracing::warn!("skipping {rel}: {error}");
-                skipped.push(Skipped { path: rel.clone(), error });
+                skipped.push(Skipped { path: rel.clone(), error: error.to_string() });
             }
         }
     }
@@ -523,10 +523,10 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
     // Beats: sidecar files first, then partner groups, then single takes.
     let t = Instant::now();
     let band_of = |imp: &Imported| -> [f64; 2] { imp.settings.tempo_hint_bpm.unwrap_or(inputs.settings.beats.default_band_bpm) };
-    let mut beat_results: Vec<Option<Result<beats::BeatResult, String>>> = (0..imported.len()).map(|_| None).collect();
+    let mut beat_results: Vec<Option<Result<beats::BeatResult, MotionError>>> = (0..imported.len()).map(|_| None).collect();
     for (i, imp) in imported.iter().enumerate() {
         if let Some(p) = &imp.beats_file {
-            beat_results[i] = Some(manifest::read_beats_file(p).and_then(|b| beats::from_sidecar(b, imp.frames, imp.frame_time_s)).map_err(|e| format!("{}: {e}", imp.rel)));
+            beat_results[i] = Some(manifest::read_beats_file(p).and_then(|b| beats::from_sidecar(b, imp.frames, imp.frame_time_s)).map_err(|e| MotionError::File { path: imp.rel.clone().into(), message: e.to_string() }));
         }
     }
     let units: Vec<Vec<usize>> = {
@@ -539,7 +539,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         u.sort();
         u
     };
-    let detected: Vec<(Vec<usize>, Result<beats::BeatResult, String>)> = units
+    let detected: Vec<(Vec<usize>, Result<beats::BeatResult, MotionError>)> = units
         .into_par_iter()
         .map(|unit| {
             let dancers: Vec<beats::Dancer> = unit
@@ -553,7 +553,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
                 .collect();
             let imp = &imported[unit[0]];
             let band = band_of(imp);
-            let r = beats::detect(&dancers, imp.frame_time_s, band, &inputs.settings.beats).map_err(|e| format!("{}: {e}", imp.rel));
+            let r = beats::detect(&dancers, imp.frame_time_s, band, &inputs.settings.beats).map_err(|e| MotionError::File { path: imp.rel.clone().into(), message: e.to_string() });
             (unit, r)
         })
         .collect();
@@ -573,7 +573,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         let result = match beat_results[i].take() {
             Some(Ok(r)) => r,
             Some(Err(e)) => {
-                skipped.push(Skipped { path: imp.rel.clone(), error: e });
+                skipped.push(Skipped { path: imp.rel.clone(), error: e.to_string() });
                 continue;
             }
             None => {

@@ -144,7 +144,7 @@ pub fn point_names(skeleton: &Skeleton) -> Vec<String> {
 impl JointMap {
     /// Resolves every part in a skeleton; the error names each part none of whose candidates
     /// the skeleton has.
-    pub fn resolve(&self, skeleton: &Skeleton) -> Result<Parts, String> {
+    pub fn resolve(&self, skeleton: &Skeleton) -> Result<Parts, super::MotionError> {
         let points = point_names(skeleton);
         let mut missing = Vec::new();
         let mut find = |part: &str, cands: &[String]| match cands.iter().find_map(|c| points.iter().position(|p| p == c)) {
@@ -178,7 +178,7 @@ impl JointMap {
         if missing.is_empty() {
             Ok(parts)
         } else {
-            Err(format!("the joint map names no joint of this skeleton for: {}; set them under [joint_map] (joint names, or NAME.end for an end site)", missing.join("; ")))
+            Err(super::MotionError::JointMap { missing })
         }
     }
 }

@@ -248,20 +248,21 @@ pub fn glob_match(pattern: &str, text: &str) -> bool {
 }
 
 /// Reads a sidecar beats file: one time in seconds a line, `#` starts a comment.
-pub fn read_beats_file(path: &Path) -> Result<Vec<f64>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read beats file: {e}", path.display()))?;
+pub fn read_beats_file(path: &Path) -> Result<Vec<f64>, super::MotionError> {
+    let bad = |line: usize, message: String| super::MotionError::FileLine { path: path.to_owned(), line, message };
+    let text = std::fs::read_to_string(path).map_err(|e| super::MotionError::File { path: path.to_owned(), message: format!("cannot read beats file: {e}") })?;
     let mut beats = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let content = line.split('#').next().unwrap_or("").trim();
         if content.is_empty() {
             continue;
         }
-        let t: f64 = content.parse().map_err(|_| format!("{}:{}: `{content}` is not a time in seconds", path.display(), i + 1))?;
+        let t: f64 = content.parse().map_err(|_| bad(i + 1, format!("`{content}` is not a time in seconds")))?;
         if !t.is_finite() || t < 0.0 {
-            return Err(format!("{}:{}: beat time {t} must be a non-negative number", path.display(), i + 1));
+            return Err(bad(i + 1, format!("beat time {t} must be a non-negative number")));
         }
         if beats.last().is_some_and(|&last| t <= last) {
-            return Err(format!("{}:{}: beat times must increase", path.display(), i + 1));
+            return Err(bad(i + 1, "beat times must increase".into()));
         }
         beats.push(t);
     }
@@ -325,6 +326,6 @@ mod tests {
         std::fs::write(&p, "# beats\n0.5\n1.0 # second\n\n1.5\n").unwrap();
         assert_eq!(read_beats_file(&p).unwrap(), vec![0.5, 1.0, 1.5]);
         std::fs::write(&p, "0.5\nx\n").unwrap();
-        assert!(read_beats_file(&p).unwrap_err().contains(":2:"));
+        assert!(read_beats_file(&p).unwrap_err().to_string().contains(":2:"));
     }
 }

@@ -25,15 +25,40 @@ pub use joint_map::JointMap;
 /// 15-petabyte frame buffer), and every size derived from it would be absurd.
 pub const FRAME_TIME_RANGE_S: (f64, f64) = (1e-3, 0.5);
 
-/// Checks a frame time against [`FRAME_TIME_RANGE_S`]; `source` says where it came from (the
+/// Why a motion (a take, its beats, its body parts) cannot be used; each names its file where
+/// there is one.
+#[derive(Clone, Debug, thiserror::Error)]
+pub enum MotionError {
+    #[error("{}: frame time {frame_time_s} s ({origin}) lies outside the plausible range {}-{} s (1000 to 2 frames a second); if it is wrong, set frame_time_s for this file in the dataset manifest (or --frame-time)", path.display(), FRAME_TIME_RANGE_S.0, FRAME_TIME_RANGE_S.1)]
+    FrameTime { path: std::path::PathBuf, frame_time_s: f64, origin: String },
+    /// Parts of the joint map the skeleton has none of (each with the names tried).
+    #[error("the joint map names no joint of this skeleton for: {}; set them under [joint_map] (joint names, or NAME.end for an end site)", missing.join("; "))]
+    JointMap { missing: Vec<String> },
+    /// The beats of a take cannot be found or are unusable.
+    #[error("{0}")]
+    Beats(String),
+    /// A file (a take, a beats sidecar) that cannot be used as it is.
+    #[error("{}: {message}", path.display())]
+    File { path: std::path::PathBuf, message: String },
+    /// A line of a text file (a beats sidecar), 1-based.
+    #[error("{}:{line}: {message}", path.display())]
+    FileLine { path: std::path::PathBuf, line: usize, message: String },
+    #[error(transparent)]
+    Bvh(#[from] std::sync::Arc<bvh::BvhError>),
+}
+
+impl From<bvh::BvhError> for MotionError {
+    fn from(e: bvh::BvhError) -> Self {
+        MotionError::Bvh(std::sync::Arc::new(e))
+    }
+}
+
+/// Checks a frame time against [`FRAME_TIME_RANGE_S`]; `origin` says where it came from (the
 /// file, a manifest override, an option), for the message.
-pub fn check_frame_time(path: &std::path::Path, frame_time_s: f64, source: &str) -> Result<(), String> {
+pub fn check_frame_time(path: &std::path::Path, frame_time_s: f64, origin: &str) -> Result<(), MotionError> {
     let (lo, hi) = FRAME_TIME_RANGE_S;
     if frame_time_s.is_finite() && (lo..=hi).contains(&frame_time_s) {
         return Ok(());
     }
-    Err(format!(
-        "{}: frame time {frame_time_s} s ({source}) lies outside the plausible range {lo}-{hi} s (1000 to 2 frames a second); if it is wrong, set frame_time_s for this file in the dataset manifest (or --frame-time)",
-        path.display()
-    ))
+    Err(MotionError::FrameTime { path: path.to_owned(), frame_time_s, origin: origin.to_string() })
 }

@@ -181,14 +181,19 @@ fn gcd(a: usize, b: usize) -> usize {
 /// The filter is about 320 output samples long (a Blackman-Harris windowed sinc, flat to about
 /// 0.91 of the output Nyquist frequency, like soxr HQ); the resampler's delay is removed so that
 /// output sample `n` is the input at time `n / rate_out`.
-pub fn resample(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, String> {
+/// The resampler refused its input.
+#[derive(Debug, thiserror::Error)]
+#[error("resampler: {0}")]
+pub struct ResampleError(String);
+
+pub fn resample(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, ResampleError> {
     if rate_in == rate_out || x.is_empty() {
         return Ok(x.to_vec());
     }
     resample_into(x, rate_in, rate_out)
 }
 
-fn resample_into(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, String> {
+fn resample_into(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, ResampleError> {
     let (si, so) = (rate_in as usize, rate_out as usize);
     let n_out = ((x.len() as u64 * so as u64).div_ceil(si as u64)) as usize;
     let g = gcd(si, so);
@@ -201,24 +206,24 @@ fn resample_into(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, Str
     // keep the per-call overhead low without changing the filter.
     let sub = (16384 / (k * min_in)).max(1);
     let chunk = k * min_in * sub;
-    let mut rs = FftFixedIn::<f32>::new(si, so, chunk, sub, 1).map_err(|e| format!("resampler: {e}"))?;
+    let mut rs = FftFixedIn::<f32>::new(si, so, chunk, sub, 1).map_err(|e| ResampleError(e.to_string()))?;
     let delay = rs.output_delay();
     let mut out = Vec::with_capacity(n_out + delay + 2 * chunk);
     let mut buf = rs.output_buffer_allocate(true);
     let mut pos = 0;
     while pos + chunk <= x.len() {
         let block: [&[f32]; 1] = [&x[pos..pos + chunk]];
-        let (_, written) = rs.process_into_buffer(&block[..], &mut buf, None).map_err(|e| format!("resampler: {e}"))?;
+        let (_, written) = rs.process_into_buffer(&block[..], &mut buf, None).map_err(|e| ResampleError(e.to_string()))?;
         out.extend_from_slice(&buf[0][..written]);
         pos += chunk;
     }
     if pos < x.len() {
         let block: [&[f32]; 1] = [&x[pos..]];
-        let y = rs.process_partial(Some(&block[..]), None).map_err(|e| format!("resampler: {e}"))?;
+        let y = rs.process_partial(Some(&block[..]), None).map_err(|e| ResampleError(e.to_string()))?;
         out.extend_from_slice(&y[0]);
     }
     while out.len() < delay + n_out {
-        let y = rs.process_partial(None::<&[Vec<f32>]>, None).map_err(|e| format!("resampler: {e}"))?;
+        let y = rs.process_partial(None::<&[Vec<f32>]>, None).map_err(|e| ResampleError(e.to_string()))?;
         if y[0].is_empty() {
             break;
         }
@@ -235,7 +240,7 @@ pub fn load_mono(path: &Path) -> Result<MonoAudio, DecodeError> {
     let decoded = decode_file(path)?;
     let t1 = std::time::Instant::now();
     let samples = resample(&decoded.mono, decoded.sample_rate_hz, ANALYSIS_RATE_HZ)
-        .map_err(|message| DecodeError::Decode { path: path.to_owned(), message })?;
+        .map_err(|e| DecodeError::Decode { path: path.to_owned(), message: e.to_string() })?;
     tracing::debug!("{}: decode {:.1} ms, resample {:.1} ms", path.display(), (t1 - t0).as_secs_f64() * 1e3, t1.elapsed().as_secs_f64() * 1e3);
     if samples.iter().any(|v| !v.is_finite()) {
         return Err(DecodeError::Decode { path: path.to_owned(), message: "decoded samples are not finite".into() });

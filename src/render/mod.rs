@@ -84,16 +84,16 @@ impl Default for RenderSettings {
 }
 
 impl RenderSettings {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::util::toml_file::InvalidSetting> {
         if self.width < 16 || self.height < 16 || self.width > 8192 || self.height > 8192 {
-            return Err(format!("render size {}x{} must lie within 16..8192", self.width, self.height));
+            return Err(format!("render size {}x{} must lie within 16..8192", self.width, self.height).into());
         }
         if !(self.fps > 0.0 && self.fps <= 240.0) {
-            return Err(format!("render.fps must lie in (0, 240], got {}", self.fps));
+            return Err(format!("render.fps must lie in (0, 240], got {}", self.fps).into());
         }
 
         if self.width % 2 == 1 || self.height % 2 == 1 {
-            return Err(format!("render size {}x{} must be even (H.264 yuv420p)", self.width, self.height));
+            return Err(format!("render size {}x{} must be even (H.264 yuv420p)", self.width, self.height).into());
         }
         Ok(())
     }
@@ -383,7 +383,7 @@ fn frame_count(duration_s: f64, fps: f64) -> usize {
 /// PNG frames (any other path). The video is `round(duration * fps)` frames long and its audio
 /// is the music from `clip.start_s` for exactly that long.
 pub fn render_clip(clip: &Clip, music: Option<&Path>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
-    settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m })?;
+    settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m.to_string() })?;
     if clip.actors.is_empty() {
         return Err(RenderError::Empty("no dancers".into()));
     }
@@ -413,7 +413,7 @@ pub fn render_clip(clip: &Clip, music: Option<&Path>, out: &Path, settings: &Ren
 /// Renders up to 6 clips side by side (2 rows x 3 columns) over the same music, each labelled:
 /// the candidate preview of the paper's Fig. 2. All clips share the first clip's timing.
 pub fn render_grid(clips: &[(Clip, String)], music: Option<&Path>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
-    settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m })?;
+    settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m.to_string() })?;
     let Some((first, _)) = clips.first() else { return Err(RenderError::Empty("no candidates".into())) };
     let frames = frame_count(first.duration_s, settings.fps);
     let (cols, rows) = (3u32, 2u32);

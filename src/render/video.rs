@@ -363,16 +363,16 @@ impl PngSink {
 }
 
 /// Encodes RGBA as PNG bytes.
-pub fn encode_png(rgba: &[u8], width: u32, height: u32) -> Result<Vec<u8>, String> {
+pub fn encode_png(rgba: &[u8], width: u32, height: u32) -> Result<Vec<u8>, png::EncodingError> {
     let mut bytes = Vec::new();
     {
         let mut enc = png::Encoder::new(&mut bytes, width, height);
         enc.set_color(png::ColorType::Rgba);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::Fast);
-        let mut w = enc.write_header().map_err(|e| e.to_string())?;
-        w.write_image_data(rgba).map_err(|e| e.to_string())?;
-        w.finish().map_err(|e| e.to_string())?;
+        let mut w = enc.write_header()?;
+        w.write_image_data(rgba)?;
+        w.finish()?;
     }
     Ok(bytes)
 }
@@ -381,7 +381,7 @@ impl FrameSink for PngSink {
     fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
         let path = self.dir.join(format!("frame_{:05}.png", self.next));
         self.next += 1;
-        let bytes = encode_png(rgba, self.width, self.height).map_err(|message| RenderError::Output { path: path.clone(), message })?;
+        let bytes = encode_png(rgba, self.width, self.height).map_err(|e| RenderError::Output { path: path.clone(), message: e.to_string() })?;
         crate::util::write_atomic(&path, &bytes).map_err(|e| RenderError::Output { path, message: e.to_string() })
     }
 

@@ -21,6 +21,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::util::toml_file::InvalidSetting;
+
 /// Version of the records below; a change makes old runs rerun.
 pub const RECORD_VERSION: u32 = 2;
 
@@ -88,18 +90,29 @@ pub struct RunRecord {
     pub files: BTreeMap<String, String>,
 }
 
+/// Why a finished run's files are not what it wrote.
+#[derive(Debug, thiserror::Error)]
+pub enum NotAsWritten {
+    #[error("its done.json lists no files")]
+    NoFiles,
+    #[error("{}: {source}", path.display())]
+    Unreadable { path: PathBuf, source: std::io::Error },
+    #[error("{}: its content is not what the run wrote (truncated or changed)", path.display())]
+    Changed { path: PathBuf },
+}
+
 impl RunRecord {
     /// Checks that every file the run wrote is there with the content it had; the error names
     /// the first that is not.
-    pub fn verify(&self, dir: &Path) -> Result<(), String> {
+    pub fn verify(&self, dir: &Path) -> Result<(), NotAsWritten> {
         if self.files.is_empty() {
-            return Err("its done.json lists no files".into());
+            return Err(NotAsWritten::NoFiles);
         }
         for (rel, hash) in &self.files {
             let p = dir.join(rel);
-            let bytes = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+            let bytes = std::fs::read(&p).map_err(|source| NotAsWritten::Unreadable { path: p.clone(), source })?;
             if crate::util::content_hash(&bytes) != *hash {
-                return Err(format!("{}: its content is not what the run wrote (truncated or changed)", p.display()));
+                return Err(NotAsWritten::Changed { path: p });
             }
         }
         Ok(())
@@ -303,14 +316,14 @@ impl std::fmt::Display for Shard {
 }
 
 impl std::str::FromStr for Shard {
-    type Err = String;
+    type Err = InvalidSetting;
     /// `i/N` with `0 <= i < N`.
-    fn from_str(s: &str) -> Result<Shard, String> {
-        let (i, n) = s.split_once('/').ok_or_else(|| format!("`{s}`: expected i/N, for example 0/4"))?;
-        let index: usize = i.trim().parse().map_err(|_| format!("`{i}` is not a shard number"))?;
-        let count: usize = n.trim().parse().map_err(|_| format!("`{n}` is not a shard count"))?;
+    fn from_str(s: &str) -> Result<Shard, InvalidSetting> {
+        let (i, n) = s.split_once('/').ok_or_else(|| InvalidSetting(format!("`{s}`: expected i/N, for example 0/4")))?;
+        let index: usize = i.trim().parse().map_err(|_| InvalidSetting(format!("`{i}` is not a shard number")))?;
+        let count: usize = n.trim().parse().map_err(|_| InvalidSetting(format!("`{n}` is not a shard count")))?;
         if count == 0 || index >= count {
-            return Err(format!("shard {index}/{count}: need 0 <= i < N"));
+            return Err(InvalidSetting(format!("shard {index}/{count}: need 0 <= i < N")));
         }
         Ok(Shard { index, count })
     }

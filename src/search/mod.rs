@@ -77,7 +77,7 @@ impl Default for SearchSettings {
 }
 
 impl SearchSettings {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::util::toml_file::InvalidSetting> {
         if self.candidates == 0 {
             return Err("search.candidates must be at least 1".into());
         }
@@ -85,7 +85,7 @@ impl SearchSettings {
             return Err("search.rounds must be at least 1 (a session shows at least one round)".into());
         }
         if !(0.0..=1.0).contains(&self.feedback_lambda) {
-            return Err(format!("search.feedback_lambda must lie in [0, 1], got {}", self.feedback_lambda));
+            return Err(format!("search.feedback_lambda must lie in [0, 1], got {}", self.feedback_lambda).into());
         }
         self.rho.validate("search.rho")?;
         self.tau.validate("search.tau")?;
@@ -108,9 +108,25 @@ pub struct SessionInputs<'a> {
     pub taste: Option<&'a TasteTable>,
 }
 
+/// Why a session cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum SearchError {
+    /// The user's spec is not allowed (named field).
+    #[error(transparent)]
+    User(#[from] crate::util::toml_file::InvalidSetting),
+    #[error("user {user:?} needs the segment properties (no taste table was given)")]
+    NeedsTaste { user: String },
+    /// A hidden target that names nothing the session may show.
+    #[error("{0}")]
+    Target(String),
+    /// The bodies the taste table reads.
+    #[error(transparent)]
+    Motion(#[from] crate::motion::MotionError),
+}
+
 /// Runs a whole session of the paper's search: `settings.rounds` rounds of propose, decide,
 /// record. The same inputs and seed give the same rounds.
-pub fn run_session(db: &crate::features::Database, settings: &SearchSettings, music_percentile: f64, user: &UserSpec, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, String> {
+pub fn run_session(db: &crate::features::Database, settings: &SearchSettings, music_percentile: f64, user: &UserSpec, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, SearchError> {
     Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None })?.rounds)
 }
 
@@ -124,7 +140,7 @@ pub struct SessionResult {
 }
 
 /// Runs a whole session under any arm, scoring every round in the user's own utility.
-pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result<SessionResult, String> {
+pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result<SessionResult, SearchError> {
     let settings = inputs.settings;
     let tables = db.features();
     let all = vec![true; db.segments.len()];

@@ -78,7 +78,7 @@ fn properties(body: &Body, mean_intensity: f64) -> [f64; 6] {
 
 impl TasteTable {
     /// Computes the table for every segment of `db`, reading the body through `map`.
-    pub fn compute(db: &MotionDatabase, map: &JointMap) -> Result<TasteTable, String> {
+    pub fn compute(db: &MotionDatabase, map: &JointMap) -> Result<TasteTable, crate::motion::MotionError> {
         use rayon::prelude::*;
         let n = db.segments.len();
         let bodies: Vec<(Body, BodyScale)> = db
@@ -89,7 +89,7 @@ impl TasteTable {
                 let s = BodyScale::of(&b);
                 Ok((b, s))
             })
-            .collect::<Result<_, String>>()?;
+            .collect::<Result<_, crate::motion::MotionError>>()?;
         let per: Vec<([f64; 6], Vec<f32>)> = db
             .segments
             .par_iter()

@@ -198,29 +198,29 @@ impl UserSpec {
     }
 
     /// Checks what serde cannot; messages name the field and the rule.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::util::toml_file::InvalidSetting> {
         if !(self.temperature >= 0.0 && self.temperature.is_finite()) {
-            return Err(format!("temperature must be a finite number >= 0, got {}", self.temperature));
+            return Err(format!("temperature must be a finite number >= 0, got {}", self.temperature).into());
         }
         if !(0.0..=1.0).contains(&self.random_clicks) {
-            return Err(format!("random_clicks must lie in [0, 1], got {}", self.random_clicks));
+            return Err(format!("random_clicks must lie in [0, 1], got {}", self.random_clicks).into());
         }
-        let check_weights = |field: &str, w: &BTreeMap<String, f64>| -> Result<(), String> {
+        let check_weights = |field: &str, w: &BTreeMap<String, f64>| -> Result<(), crate::util::toml_file::InvalidSetting> {
             if w.is_empty() {
-                return Err(format!("{field} must name at least one property (known: {})", PROPERTIES.join(", ")));
+                return Err(format!("{field} must name at least one property (known: {})", PROPERTIES.join(", ")).into());
             }
             for (k, v) in w {
                 if TasteTable::property(k).is_none() {
-                    return Err(format!("{field}: unknown property {k:?} (known: {})", PROPERTIES.join(", ")));
+                    return Err(format!("{field}: unknown property {k:?} (known: {})", PROPERTIES.join(", ")).into());
                 }
                 if !v.is_finite() {
-                    return Err(format!("{field}.{k} must be a finite number, got {v}"));
+                    return Err(format!("{field}.{k} must be a finite number, got {v}").into());
                 }
             }
             Ok(())
         };
         match &self.policy {
-            Policy::Random { like_probability, .. } if !(0.0..=1.0).contains(like_probability) => return Err(format!("like_probability must lie in [0, 1], got {like_probability}")),
+            Policy::Random { like_probability, .. } if !(0.0..=1.0).contains(like_probability) => return Err(format!("like_probability must lie in [0, 1], got {like_probability}").into()),
             Policy::Style { weights, second_weights, .. } => {
                 check_weights("weights", weights)?;
                 if let Some(w) = second_weights {
@@ -322,10 +322,10 @@ impl Decider {
     /// Resolves the user for one session. `seed` drives random targets, noise utilities and
     /// softmax and click noise; a random user's own seed is mixed in. `taste` is needed when
     /// [`UserSpec::needs_taste_table`] says so.
-    pub fn new(user: &UserSpec, db: &crate::features::Database, taste: Option<&TasteTable>, seed: u64, allowed: &[bool]) -> Result<Decider, String> {
+    pub fn new(user: &UserSpec, db: &crate::features::Database, taste: Option<&TasteTable>, seed: u64, allowed: &[bool]) -> Result<Decider, super::SearchError> {
         user.validate()?;
         if user.needs_taste_table() && taste.is_none() {
-            return Err(format!("user {:?} needs the segment properties (no taste table was given)", user.name));
+            return Err(super::SearchError::NeedsTaste { user: user.name.clone() });
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let tables = db.features();
@@ -344,7 +344,7 @@ impl Decider {
                 }
             }
             Policy::Style { weights, second_weights, .. } => {
-                let table = taste.ok_or("a style user needs the taste table")?;
+                let table = taste.ok_or_else(|| super::SearchError::NeedsTaste { user: user.name.clone() })?;
                 let utility = |w: &BTreeMap<String, f64>| -> Vec<f64> {
                     (0..n).map(|m| w.iter().map(|(k, v)| TasteTable::property(k).map_or(0.0, |p| v * table.z[p][m])).sum()).collect()
                 };
@@ -444,25 +444,25 @@ fn split(candidates: &[usize], chosen: &[usize], reject_rest: bool) -> (Vec<usiz
     (liked, rejected)
 }
 
-fn resolve_target(spec: &TargetSpec, db: &MotionDatabase, rng: &mut ChaCha8Rng, allowed: &[bool], space: TargetSpace) -> Result<Target, String> {
+fn resolve_target(spec: &TargetSpec, db: &MotionDatabase, rng: &mut ChaCha8Rng, allowed: &[bool], space: TargetSpace) -> Result<Target, super::SearchError> {
     match spec {
         TargetSpec::Random => {
             let pool: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed.get(s).copied().unwrap_or(true)).collect();
             if pool.is_empty() {
-                return Err("no segment to draw a target from".into());
+                return Err(super::SearchError::Target("no segment to draw a target from".into()));
             }
             Ok(Target { segments: vec![pool[rng.random_range(0..pool.len())]], space })
         }
         TargetSpec::Segment { id } => {
             if *id >= db.segments.len() {
-                return Err(format!("target segment {id} does not exist (the database has {})", db.segments.len()));
+                return Err(super::SearchError::Target(format!("target segment {id} does not exist (the database has {})", db.segments.len())));
             }
             Ok(Target { segments: vec![*id], space })
         }
         TargetSpec::Label { key, value } => {
             let segments: Vec<usize> = db.segments.iter().filter(|s| db.takes[s.take].labels.get(key) == Some(value)).map(|s| s.id).collect();
             if segments.is_empty() {
-                return Err(format!("no segment carries the label {key} = {value:?}"));
+                return Err(super::SearchError::Target(format!("no segment carries the label {key} = {value:?}")));
             }
             Ok(Target { segments, space })
         }

@@ -158,20 +158,20 @@ fn blend_pose(a: &Pose, b: &Pose, w: f64, reference: &[DQuat]) -> Pose {
 }
 
 /// Builds the dance for a sequence of placements. All segments must share one skeleton.
-pub fn assemble(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64) -> Result<Dance, String> {
+pub fn assemble(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64) -> Result<Dance, super::SynthesisError> {
     if placements.is_empty() {
-        return Err("nothing to assemble: no bars".into());
+        return Err(super::SynthesisError::Assemble("nothing to assemble: no bars".into()));
     }
     let take0 = db.segments[placements[0].segment].take;
     let skel_index = db.takes[take0].skeleton;
     if placements.iter().any(|p| db.takes[db.segments[p.segment].take].skeleton != skel_index) {
-        return Err("the chosen segments do not share one skeleton".into());
+        return Err(super::SynthesisError::Assemble("the chosen segments do not share one skeleton".into()));
     }
     let skel = db.skeletons[skel_index].clone();
     let base = db.takes[take0].up_axis.to_y_up();
     let unit_scale = db.takes[take0].unit_scale;
     let start_s = placements[0].bar_beats_s[0];
-    let end_s = *placements.last().and_then(|p| p.bar_beats_s.last()).ok_or("a bar has no beats")?;
+    let end_s = *placements.last().and_then(|p| p.bar_beats_s.last()).ok_or_else(|| super::SynthesisError::Assemble("a bar has no beats".into()))?;
     let frame_time_s = 1.0 / fps;
     let frames = ((end_s - start_s) * fps).round().max(1.0) as usize;
 

@@ -52,9 +52,9 @@ impl Default for SynthesisSettings {
 }
 
 impl SynthesisSettings {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), crate::util::toml_file::InvalidSetting> {
         if !(self.output_fps > 0.0 && self.output_fps <= 1000.0) {
-            return Err(format!("synthesis.output_fps must lie in (0, 1000], got {}", self.output_fps));
+            return Err(format!("synthesis.output_fps must lie in (0, 1000], got {}", self.output_fps).into());
         }
         if !(self.blend_window_s >= 0.0) {
             return Err("synthesis.blend_window_s must not be negative".into());
@@ -248,6 +248,6 @@ pub fn placements(plan: &Plan, music: &MusicAnalysis) -> Vec<assemble::Placement
 /// Plans and assembles a whole dance.
 pub fn synthesize(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<(Plan, Dance), SynthesisError> {
     let p = plan(db, music, fixed, settings)?;
-    let dance = assemble::assemble(db, &placements(&p, music), settings.output_fps, settings.blend_window_s).map_err(SynthesisError::Assemble)?;
+    let dance = assemble::assemble(db, &placements(&p, music), settings.output_fps, settings.blend_window_s)?;
     Ok((p, dance))
 }

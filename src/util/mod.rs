@@ -46,9 +46,20 @@ pub fn write_atomic_with(
     result
 }
 
+/// An output folder that cannot take the files of a run.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputDirError {
+    #[error("{}: cannot be an output folder: {} is a file", dir.display(), file.display())]
+    AncestorIsFile { dir: PathBuf, file: PathBuf },
+    #[error("{}: cannot create the output folder: {source}", dir.display())]
+    Create { dir: PathBuf, source: std::io::Error },
+    #[error("{}: cannot write into the output folder: {source}", dir.display())]
+    Write { dir: PathBuf, source: std::io::Error },
+}
+
 /// Creates `dir` (and its parents) and checks that it accepts new files; the error names the
 /// path and why (an ancestor that is a file, no permission), before any work starts.
-pub fn prepare_output_dir(dir: &Path) -> Result<(), String> {
+pub fn prepare_output_dir(dir: &Path) -> Result<(), OutputDirError> {
     let mut existing = dir;
     while !existing.exists() {
         match existing.parent() {
@@ -57,11 +68,11 @@ pub fn prepare_output_dir(dir: &Path) -> Result<(), String> {
         }
     }
     if existing.exists() && !existing.is_dir() {
-        return Err(format!("{}: cannot be an output folder: {} is a file", dir.display(), existing.display()));
+        return Err(OutputDirError::AncestorIsFile { dir: dir.to_owned(), file: existing.to_owned() });
     }
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: cannot create the output folder: {e}", dir.display()))?;
+    std::fs::create_dir_all(dir).map_err(|source| OutputDirError::Create { dir: dir.to_owned(), source })?;
     let probe = dir.join(format!(".choreo-write-probe.{}", std::process::id()));
-    std::fs::write(&probe, b"").map_err(|e| format!("{}: cannot write into the output folder: {e}", dir.display()))?;
+    std::fs::write(&probe, b"").map_err(|source| OutputDirError::Write { dir: dir.to_owned(), source })?;
     let _ = std::fs::remove_file(&probe);
     Ok(())
 }
