@@ -13,9 +13,10 @@
 //!    parallel on a pool of `--threads` threads ([`run::compute`], [`run::write`]). Each writes
 //!    its own tables and `done.json` last, so an interrupted sweep loses only the runs in
 //!    flight.
-//! 5. [`crate::report::experiment::build`], given the [`report_plan`], merges every finished run's tables (polars), draws
-//!    the figures, and writes `index.md` and `manifest.json`; `choreo report DIR` redoes this
-//!    step alone (after shards), and `choreo check` compares two folders.
+//! 5. [`crate::report::experiment::build`], given the [`report_plan`], merges every finished
+//!    run's tables (polars), draws the figures, and writes `index.md` and `manifest.json`;
+//!    `choreo report DIR` redoes this step alone (after shards), and `choreo check` compares
+//!    two folders.
 
 pub mod config;
 pub mod grid;
@@ -88,38 +89,118 @@ fn timed<T>(timings: &mut BTreeMap<String, f64>, name: &str, f: impl FnOnce() ->
 
 /// Runs (or resumes) an experiment and writes its report. Runs that fail are listed in the
 /// summary (and the manifest) and retried by the next invocation; the caller decides the exit
-/// code.
+/// code. The steps are those of the module's docs.
 pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result<RunSummary> {
     let started = layout::now_unix_s();
     let t_all = Instant::now();
+    // 1. The output folder, with the resolved config.
     let out = options.out.clone().unwrap_or_else(|| default_out(config));
-    crate::util::prepare_output_dir(&out)?;
-    // What a killed run left half-written (never what a live shard beside this one is writing).
-    let swept = layout::sweep_stale_temporaries(&out);
-    if !swept.is_empty() {
-        tracing::info!("removed {} temporaries left by an interrupted run (first: {})", swept.len(), swept[0].display());
-    }
-    crate::util::write_atomic(&layout::config_path(&out), config.to_toml().as_bytes()).with_context(|| format!("writing {}", layout::config_path(&out).display()))?;
+    prepare_folder(config, &out)?;
     let threads = options.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).thread_name(|i| format!("choreo-run-{i}")).build().context("starting the worker threads")?;
     let mut timings = BTreeMap::new();
 
-    // Inputs: the database and the music, inside the pool so that --threads holds everywhere.
+    // 2. Inputs: the database and the music, inside the pool so that --threads holds everywhere;
+    //    then what every run is measured against.
+    let (db, db_info) = timed(&mut timings, "prepare.database", || pool.install(|| load_database(config)))?;
+    let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new()).context("choosing the segments a dance may use")?;
+    let (music, music_info) = timed(&mut timings, "prepare.music", || pool.install(|| analyse_music(config)))?;
+    let labels = grid::music_labels(&config.experiment.music);
+    let reference = timed(&mut timings, "metrics_reference", || crate::metrics::evaluate::Reference::of(&db, &config.stages.metrics));
+    let random_alignment = timed(&mut timings, "random_baseline", || pool.install(|| random_alignments(config, &db, &music, &labels)));
+    let taste = if config.users.iter().any(|u| u.needs_taste_table()) {
+        let map = crate::metrics::evaluate::joint_map(&db, &config.stages.metrics);
+        Some(timed(&mut timings, "taste_table", || pool.install(|| crate::search::TasteTable::compute(&db, map))).context("computing the segment properties the users judge by")?)
+    } else {
+        None
+    };
+    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out, reference: &reference, random_alignment: &random_alignment, taste: taste.as_ref() };
+
+    // 3. The grid, this shard, and 4. what is left to do.
+    let all = grid::grid(config);
+    let in_shard: Vec<&RunSpec> = all.iter().filter(|r| options.shard.contains(r.index)).collect();
+    let todo = pending_runs(&shared, &in_shard);
+    if todo.skipped_done > 0 {
+        tracing::info!("{} runs already done: skipped", todo.skipped_done);
+    }
+
+    // The field's measures over the data (database, synthesized, random), once per experiment.
+    if config.experiment.measures_random > 0 && options.shard.contains(0) {
+        let tracks: BTreeMap<PathBuf, (String, crate::music::MusicAnalysis)> =
+            config.experiment.music.iter().zip(labels.iter()).filter_map(|(p, l)| music.get(p).map(|a| (p.clone(), (l.clone(), a.clone())))).collect();
+        let table = timed(&mut timings, "measures_table", || pool.install(|| crate::metrics::measures::compute(&db, &reference, &tracks, &config.stages.synthesis, &config.stages.metrics, config.experiment.measures_random)));
+        crate::report::measures::write(&table, &out, &config.stages.metrics).context("writing the measures table")?;
+    }
+
+    // The runs.
+    let t0 = Instant::now();
+    let results = execute_runs(&shared, &todo.pending, &pool, &out);
+    timings.insert("runs.wall".into(), t0.elapsed().as_secs_f64());
+    for (_, r) in &results {
+        if let Ok(rec) = r {
+            for (stage, s) in &rec.timings_s {
+                *timings.entry(format!("runs.{stage}")).or_insert(0.0) += s;
+            }
+        }
+    }
+    let failed: Vec<layout::FailedRun> = results.iter().filter_map(|(id, r)| r.as_ref().err().map(|e| layout::FailedRun { id: id.clone(), error: format!("{e:#}") })).collect();
+    let executed = results.len() - failed.len();
+    timings.insert("total".into(), t_all.elapsed().as_secs_f64());
+
+    // The record of this invocation, then 5. the report over everything done so far.
+    let inv = Invocation {
+        version: layout::RECORD_VERSION,
+        started_unix_s: started,
+        command: options.command.clone(),
+        crate_version: env!("CARGO_PKG_VERSION").to_string(),
+        git_revision: layout::git_revision(),
+        host: layout::host_name(),
+        threads,
+        shard: options.shard,
+        database: db_info,
+        music: music_info,
+        runs_in_shard: in_shard.len(),
+        runs_skipped_done: todo.skipped_done,
+        runs_executed: executed,
+        runs_skipped_music: todo.skipped_music,
+        failed: failed.clone(),
+        timings_s: timings,
+    };
+    let inv_path = layout::invocations_dir(&out).join(format!("shard{}of{}-{}-{}.json", options.shard.index, options.shard.count, (started * 1000.0) as u64, std::process::id()));
+    crate::util::write_atomic(&inv_path, serde_json::to_string_pretty(&inv)?.as_bytes()).with_context(|| format!("writing {}", inv_path.display()))?;
+    let report = crate::report::experiment::build(&out, &report_plan(config))?;
+    Ok(RunSummary {
+        out,
+        runs_in_grid: all.len(),
+        runs_in_shard: in_shard.len(),
+        skipped_done: todo.skipped_done,
+        executed,
+        skipped_music: todo.skipped_music,
+        failed,
+        report,
+    })
+}
+
+/// Step 1: the output folder, cleared of what a killed run left half-written (never what a live
+/// shard beside this one is writing), with the resolved config in it.
+fn prepare_folder(config: &ExperimentConfig, out: &Path) -> Result<()> {
+    crate::util::prepare_output_dir(out)?;
+    let swept = layout::sweep_stale_temporaries(out);
+    if !swept.is_empty() {
+        tracing::info!("removed {} temporaries left by an interrupted run (first: {})", swept.len(), swept[0].display());
+    }
+    crate::util::write_atomic(&layout::config_path(out), config.to_toml().as_bytes()).with_context(|| format!("writing {}", layout::config_path(out).display()))
+}
+
+/// Step 2: the database (built, or loaded from the cache) and its record.
+fn load_database(config: &ExperimentConfig) -> Result<(crate::features::Database, layout::DatabaseInfo)> {
     let e = &config.experiment;
     let (manifest, manifest_path) = database::resolve_manifest(&e.motion, e.manifest.as_deref()).with_context(|| format!("reading the manifest for {}", e.motion.display()))?;
-    let inputs = BuildInputs {
-        motion_dir: e.motion.clone(),
-        manifest,
-        manifest_path: manifest_path.clone(),
-        settings: config.stages.motion.clone(),
-        independent: e.independent,
-    };
+    let inputs = BuildInputs { motion_dir: e.motion.clone(), manifest, manifest_path: manifest_path.clone(), settings: config.stages.motion.clone(), independent: e.independent };
     let db_file = db_path(config);
-    let built = timed(&mut timings, "prepare.database", || pool.install(|| crate::features::build_or_load(&inputs, &config.stages.features, &db_file)))
-        .with_context(|| format!("building the motion database from {}", e.motion.display()))?;
+    let built = crate::features::build_or_load(&inputs, &config.stages.features, &db_file).with_context(|| format!("building the motion database from {}", e.motion.display()))?;
     let db = built.db;
-    let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new()).context("choosing the segments a dance may use")?;
-    let db_info = layout::DatabaseInfo {
+    let info = layout::DatabaseInfo {
         path: db_file.display().to_string(),
         name: db.name.clone(),
         key: db.key.clone(),
@@ -130,16 +211,20 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
         files: db.inputs.iter().map(|s| layout::InputFile { path: s.path.clone(), content_hash: s.content_hash.clone() }).collect(),
         skipped: db.skipped.clone(),
     };
+    Ok((db, info))
+}
+
+/// Step 2: every track analysed (or loaded from the cache); a track that fails is recorded and
+/// its runs skipped, and no track at all is an error.
+fn analyse_music(config: &ExperimentConfig) -> Result<(BTreeMap<PathBuf, crate::music::MusicAnalysis>, Vec<layout::MusicInfo>)> {
+    let e = &config.experiment;
     let labels = grid::music_labels(&e.music);
-    let analysed: Vec<(PathBuf, String, Result<crate::music::MusicAnalysis, crate::music::MusicError>)> = timed(&mut timings, "prepare.music", || {
-        pool.install(|| {
-            e.music
-                .par_iter()
-                .zip(labels.par_iter())
-                .map(|(p, l)| (p.clone(), l.clone(), crate::music::cache::analyze_cached(p, &config.stages.music, Some(&config.stages.paths.cache_dir))))
-                .collect()
-        })
-    });
+    let analysed: Vec<(PathBuf, String, Result<crate::music::MusicAnalysis, crate::music::MusicError>)> = e
+        .music
+        .par_iter()
+        .zip(labels.par_iter())
+        .map(|(p, l)| (p.clone(), l.clone(), crate::music::cache::analyze_cached(p, &config.stages.music, Some(&config.stages.paths.cache_dir))))
+        .collect();
     let mut music = BTreeMap::new();
     let mut music_info = Vec::new();
     for (path, label, a) in analysed {
@@ -167,72 +252,63 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
             }
         }
     }
-
     if music.is_empty() {
         let errors: Vec<&str> = music_info.iter().filter_map(|m| m.error.as_deref()).collect();
         anyhow::bail!("no music track could be analysed: {}", errors.join("; "));
     }
+    Ok((music, music_info))
+}
 
-    // The grid, this shard, and what is left to do.
-    let all = grid::grid(config);
-    let reference = timed(&mut timings, "metrics_reference", || crate::metrics::evaluate::Reference::of(&db, &config.stages.metrics));
-    let random_alignment: BTreeMap<PathBuf, crate::metrics::BeatAlignment> = timed(&mut timings, "random_baseline", || {
-        pool.install(|| {
-            e.music
-                .par_iter()
-                .zip(labels.par_iter())
-                .filter_map(|(p, l)| music.get(p).and_then(|a| crate::metrics::measures::random_alignment(&db, l, a, &config.stages.synthesis, &config.stages.metrics)).map(|b| (p.clone(), b)))
-                .collect()
-        })
-    });
-    let taste = if config.users.iter().any(|u| u.needs_taste_table()) {
-        let map = crate::metrics::evaluate::joint_map(&db, &config.stages.metrics);
-        Some(timed(&mut timings, "taste_table", || pool.install(|| crate::search::TasteTable::compute(&db, map))).context("computing the segment properties the users judge by")?)
-    } else {
-        None
-    };
-    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out, reference: &reference, random_alignment: &random_alignment, taste: taste.as_ref() };
-    let in_shard: Vec<&RunSpec> = all.iter().filter(|r| options.shard.contains(r.index)).collect();
-    let mut pending = Vec::new();
-    let (mut skipped_done, mut skipped_music) = (0, 0);
-    for spec in &in_shard {
-        if !music.contains_key(&spec.music) {
-            skipped_music += 1;
+/// Step 2: per track, the Beat Align Scores of random sequences (the runs' random baseline).
+fn random_alignments(config: &ExperimentConfig, db: &crate::features::Database, music: &BTreeMap<PathBuf, crate::music::MusicAnalysis>, labels: &[String]) -> BTreeMap<PathBuf, crate::metrics::BeatAlignment> {
+    config
+        .experiment
+        .music
+        .par_iter()
+        .zip(labels.par_iter())
+        .filter_map(|(p, l)| music.get(p).and_then(|a| crate::metrics::measures::random_alignment(db, l, a, &config.stages.synthesis, &config.stages.metrics)).map(|b| (p.clone(), b)))
+        .collect()
+}
+
+/// Step 4: the runs of the shard left to do, each with whether it is rendered.
+struct Pending<'a> {
+    pending: Vec<(&'a RunSpec, bool)>,
+    skipped_done: usize,
+    skipped_music: usize,
+}
+
+/// Step 4: a run whose `done.json` matches its key and whose files are as written is done;
+/// a run whose music could not be analysed is skipped.
+fn pending_runs<'a>(shared: &run::Shared, in_shard: &[&'a RunSpec]) -> Pending<'a> {
+    let mut todo = Pending { pending: Vec::new(), skipped_done: 0, skipped_music: 0 };
+    for &spec in in_shard {
+        if !shared.music.contains_key(&spec.music) {
+            todo.skipped_music += 1;
             continue;
         }
-        let render = selected_for_render(config, spec);
-        let key = run::run_key(&shared, spec, render);
-        match RunRecord::read(&out, &spec.id) {
-            Some(r) if r.key == key => match r.verify(&out) {
-                Ok(()) => skipped_done += 1,
+        let render = selected_for_render(shared.config, spec);
+        let key = run::run_key(shared, spec, render);
+        match RunRecord::read(shared.out, &spec.id) {
+            Some(r) if r.key == key => match r.verify(shared.out) {
+                Ok(()) => todo.skipped_done += 1,
                 Err(why) => {
                     tracing::warn!("run {}: done, but {why}: it is run again", spec.id);
-                    pending.push((*spec, render));
+                    todo.pending.push((spec, render));
                 }
             },
-            _ => pending.push((*spec, render)),
+            _ => todo.pending.push((spec, render)),
         }
     }
-    if skipped_done > 0 {
-        tracing::info!("{skipped_done} runs already done: skipped");
-    }
+    todo
+}
 
-    // The runs, in parallel on the pool; their tables are written by one writer thread outside
-    // the pool (polars runs its own pool, and a rayon worker that waits on another pool steals
-    // work meanwhile, which would nest runs inside each other's writes).
-    // The field's measures over the data (database, synthesized, random), once per experiment.
-    if e.measures_random > 0 && options.shard.contains(0) {
-        let tracks: BTreeMap<PathBuf, (String, crate::music::MusicAnalysis)> =
-            e.music.iter().zip(labels.iter()).filter_map(|(p, l)| music.get(p).map(|a| (p.clone(), (l.clone(), a.clone())))).collect();
-        let table = timed(&mut timings, "measures_table", || pool.install(|| crate::metrics::measures::compute(&db, &reference, &tracks, &config.stages.synthesis, &config.stages.metrics, e.measures_random)));
-        crate::report::measures::write(&table, &out, &config.stages.metrics).context("writing the measures table")?;
-    }
-
+/// Step 4: the runs, in parallel on the pool; their tables are written by one writer thread
+/// outside the pool (polars runs its own pool, and a rayon worker that waits on another pool
+/// steals work meanwhile, which would nest runs inside each other's writes). Sorted by run id.
+fn execute_runs(shared: &run::Shared, pending: &[(&RunSpec, bool)], pool: &rayon::ThreadPool, out: &Path) -> Vec<(String, Result<RunRecord>)> {
     let bar = crate::util::progress_bar(pending.len() as u64, "runs");
-    let t0 = Instant::now();
     let mut results: Vec<(String, Result<RunRecord>)> = std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::channel::<(String, Result<run::RunResult>)>();
-        let out = &out;
         let bar = &bar;
         let writer = scope.spawn(move || {
             let mut done = Vec::new();
@@ -250,57 +326,14 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
             pending.par_iter().for_each_with(tx, |tx, (spec, render)| {
                 // A stale record must not survive a failed rerun.
                 let _ = std::fs::remove_file(layout::done_path(out, &spec.id));
-                let _ = tx.send((spec.id.clone(), run::compute(&shared, spec, *render)));
+                let _ = tx.send((spec.id.clone(), run::compute(shared, spec, *render)));
             })
         });
         writer.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))
     });
     results.sort_by(|a, b| a.0.cmp(&b.0));
     bar.finish_and_clear();
-    timings.insert("runs.wall".into(), t0.elapsed().as_secs_f64());
-    for (_, r) in &results {
-        if let Ok(rec) = r {
-            for (stage, s) in &rec.timings_s {
-                *timings.entry(format!("runs.{stage}")).or_insert(0.0) += s;
-            }
-        }
-    }
-    let failed: Vec<layout::FailedRun> = results.iter().filter_map(|(id, r)| r.as_ref().err().map(|e| layout::FailedRun { id: id.clone(), error: format!("{e:#}") })).collect();
-    let executed = results.len() - failed.len();
-    timings.insert("total".into(), t_all.elapsed().as_secs_f64());
-
-    // The record of this invocation, then the report over everything done so far.
-    let inv = Invocation {
-        version: layout::RECORD_VERSION,
-        started_unix_s: started,
-        command: options.command.clone(),
-        crate_version: env!("CARGO_PKG_VERSION").to_string(),
-        git_revision: layout::git_revision(),
-        host: layout::host_name(),
-        threads,
-        shard: options.shard,
-        database: db_info,
-        music: music_info,
-        runs_in_shard: in_shard.len(),
-        runs_skipped_done: skipped_done,
-        runs_executed: executed,
-        runs_skipped_music: skipped_music,
-        failed: failed.clone(),
-        timings_s: timings,
-    };
-    let inv_path = layout::invocations_dir(&out).join(format!("shard{}of{}-{}-{}.json", options.shard.index, options.shard.count, (started * 1000.0) as u64, std::process::id()));
-    crate::util::write_atomic(&inv_path, serde_json::to_string_pretty(&inv)?.as_bytes()).with_context(|| format!("writing {}", inv_path.display()))?;
-    let report = crate::report::experiment::build(&out, &report_plan(config))?;
-    Ok(RunSummary {
-        out,
-        runs_in_grid: all.len(),
-        runs_in_shard: in_shard.len(),
-        skipped_done,
-        executed,
-        skipped_music,
-        failed,
-        report,
-    })
+    results
 }
 
 /// What the report needs to know of the experiment (plain data; see

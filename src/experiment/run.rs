@@ -1,6 +1,12 @@
-//! One run of the grid, the paper's loop end to end: for each part the simulated user searches
-//! and likes; the liked segments are fixed; the rest of the dance is synthesized; the dance is
-//! measured and (if selected) rendered; the run's tables are written, then `done.json`.
+//! One run of the grid, the paper's loop end to end ([`compute`], then [`write`]):
+//!
+//! 1. [`search_parts`]: for each part the simulated user searches and likes; the fix rule picks
+//!    the segments to keep; each session is scored in the user's own taste.
+//! 2. The rest of the dance is synthesized around the fixed bars.
+//! 3. The dance is measured.
+//! 4. [`render_video`]: if selected, it is rendered with its music.
+//! 5. [`junction_rows`] and [`run_row`]: the tables' rows; [`write`] writes them, then
+//!    `done.json`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -107,39 +113,112 @@ fn mean(v: &[f64]) -> f64 {
     crate::util::mean(v).unwrap_or(f64::NAN)
 }
 
-/// Computes one run (no files written except the video, when `render` is set).
+/// Computes one run (no files written except the video, when `render` is set), in the steps of
+/// the module's docs: search every part and fix what the user liked ([`search_parts`]),
+/// synthesize the rest, measure it, render it ([`render_video`]), then the rows
+/// ([`junction_rows`], [`run_row`]).
 pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> anyhow::Result<RunResult> {
     let config = shared.config;
     let db = shared.db;
     let mut timings = BTreeMap::new();
     let music = shared.music.get(&spec.music).ok_or_else(|| anyhow::anyhow!("{}: the music was not analysed", spec.music.display()))?;
+
+    // 1. Search each part; fix what the user liked.
+    let t0 = Instant::now();
+    let searched = search_parts(shared, spec, music)?;
+    timings.insert("search".to_string(), t0.elapsed().as_secs_f64());
+
+    // 2. Synthesize the rest.
+    let t0 = Instant::now();
+    let mut synth = config.stages.synthesis.clone();
+    synth.seed = grid::synthesis_seed(spec, config.stages.synthesis.seed);
+    let (plan, dance) = crate::synthesis::synthesize(db, music, &searched.fixed, &synth).context("synthesis")?;
+    timings.insert("synthesis".to_string(), t0.elapsed().as_secs_f64());
+
+    // 3. Measure it.
+    let t0 = Instant::now();
+    let random = crate::metrics::evaluate::RandomBaseline::Given(shared.random_alignment.get(&spec.music));
+    let eval = crate::metrics::evaluate::evaluate_synthesis_with(db, shared.reference, music, &plan, &dance, &synth, &config.stages.metrics, random);
+    timings.insert("metrics".to_string(), t0.elapsed().as_secs_f64());
+
+    // 4. Render it (a failure is recorded, never fatal).
+    let render_outcome = render.then(|| {
+        let t0 = Instant::now();
+        let outcome = render_video(shared, spec, music, &dance);
+        timings.insert("render".to_string(), t0.elapsed().as_secs_f64());
+        outcome
+    });
+
+    // 5. The rows and the record.
+    let run = spec.index as u32;
+    let junctions = junction_rows(run, &plan, &searched.parts);
+    let row = run_row(config, spec, &searched, &plan, &eval, render_outcome.as_ref());
+    let record = RunRecord {
+        version: layout::RECORD_VERSION,
+        index: spec.index,
+        id: spec.id.clone(),
+        key: run_key(shared, spec, render),
+        seed: spec.seed,
+        timings_s: timings,
+        skipped_parts: searched.skipped,
+        render: render_outcome,
+        files: BTreeMap::new(),
+    };
+    Ok(RunResult { rounds: searched.round_rows, run: row, junctions, record })
+}
+
+/// What the search of a run's parts gave: the round rows, the parts searched and skipped, the
+/// fixed segments, and the per-session scores the runs table summarises.
+pub struct Searched {
+    pub round_rows: Vec<RoundRow>,
+    /// Parts searched (sorted, distinct) and parts past the end of the song.
+    pub parts: Vec<usize>,
+    pub skipped: Vec<SkippedPart>,
+    /// Bar -> segment fixed by the fix rule.
+    pub fixed: BTreeMap<usize, usize>,
+    /// Rounds until the target was shown (NaN: never), for sessions with a target.
+    pub to_target: Vec<f64>,
+    pub has_target: bool,
+    /// Diversity of each session's last round, and of every round.
+    pub final_diversity: Vec<f64>,
+    pub all_diversity: Vec<f64>,
+    /// Each session's best target D in its last round.
+    pub final_best: Vec<f64>,
+    /// hit and regret of each session at [`SCORED_ROUNDS`] and the last round.
+    pub hits: Vec<Vec<f64>>,
+    pub regrets: Vec<Vec<f64>>,
+}
+
+/// Runs a session on every part of the run (in bar order), applies the fix rule, and scores.
+pub fn search_parts(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis) -> anyhow::Result<Searched> {
+    let config = shared.config;
     let bars = music.bars.len();
     let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
     let pct = crate::features::percentiles(&rms);
     let settings = search_settings(config, spec);
     let run = spec.index as u32;
-
-    // 1. Search each part; fix what the user liked.
-    let t0 = Instant::now();
-    let mut round_rows = Vec::new();
-    let mut skipped = Vec::new();
-    let mut searched = Vec::new();
-    let mut fixed = BTreeMap::new();
-    let mut to_target = Vec::new();
-    let mut final_div = Vec::new();
-    let mut all_div = Vec::new();
-    let mut final_best = Vec::new();
-    let mut has_target = false;
-    let (mut hits, mut regrets) = (vec![Vec::new(); SCORED_ROUNDS.len() + 1], vec![Vec::new(); SCORED_ROUNDS.len() + 1]);
+    let mut s = Searched {
+        round_rows: Vec::new(),
+        parts: Vec::new(),
+        skipped: Vec::new(),
+        fixed: BTreeMap::new(),
+        to_target: Vec::new(),
+        has_target: false,
+        final_diversity: Vec::new(),
+        all_diversity: Vec::new(),
+        final_best: Vec::new(),
+        hits: vec![Vec::new(); SCORED_ROUNDS.len() + 1],
+        regrets: vec![Vec::new(); SCORED_ROUNDS.len() + 1],
+    };
     let mut parts: Vec<usize> = config.experiment.parts.clone();
     parts.sort_unstable();
     parts.dedup();
     for &part in &parts {
         if part >= bars {
-            skipped.push(SkippedPart { music: spec.music.display().to_string(), part, bars });
+            s.skipped.push(SkippedPart { music: spec.music.display().to_string(), part, bars });
             continue;
         }
-        searched.push(part);
+        s.parts.push(part);
         let inputs = search::SessionInputs {
             settings: &settings,
             music_percentile: pct[part],
@@ -149,33 +228,48 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> anyhow::Result<
             arm: spec.arm,
             taste: shared.taste,
         };
-        let session = search::run_arm(db, &inputs).with_context(|| format!("part {part}: search"))?;
-        if let Some(s) = fixed_segment(&session, config.experiment.fix) {
-            fixed.insert(part, s);
+        let session = search::run_arm(shared.db, &inputs).with_context(|| format!("part {part}: search"))?;
+        if let Some(seg) = fixed_segment(&session, config.experiment.fix) {
+            s.fixed.insert(part, seg);
         }
-        let rounds = session.rounds;
-        for (k, &r) in SCORED_ROUNDS.iter().chain(std::iter::once(&config.rounds())).enumerate() {
-            let (h, g) = score_at(&rounds, r);
+        s.score(&session.rounds, config.rounds());
+        s.round_rows.extend(round_rows(run, part, &session.rounds));
+    }
+    Ok(s)
+}
+
+impl Searched {
+    /// Adds one session's scores.
+    fn score(&mut self, rounds: &[Round], last_round: usize) {
+        for (k, &r) in SCORED_ROUNDS.iter().chain(std::iter::once(&last_round)).enumerate() {
+            let (h, g) = score_at(rounds, r);
             if let Some(h) = h {
-                hits[k].push(h);
+                self.hits[k].push(h);
             }
             if let Some(g) = g {
-                regrets[k].push(g);
+                self.regrets[k].push(g);
             }
         }
         if rounds.iter().any(|r| r.target_found.is_some()) {
-            has_target = true;
-            to_target.push(rounds_to_target(&rounds).unwrap_or(f64::NAN));
+            self.has_target = true;
+            self.to_target.push(rounds_to_target(rounds).unwrap_or(f64::NAN));
             if let Some(d) = rounds.last().and_then(|r| r.best_target_d) {
-                final_best.push(d);
+                self.final_best.push(d);
             }
         }
         if let Some(last) = rounds.last() {
-            final_div.push(last.diversity);
+            self.final_diversity.push(last.diversity);
         }
-        all_div.extend(rounds.iter().map(|r| r.diversity));
-        let u32s = |v: &[usize]| v.iter().map(|&x| x as u32).collect::<Vec<u32>>();
-        round_rows.extend(rounds.iter().map(|r| RoundRow {
+        self.all_diversity.extend(rounds.iter().map(|r| r.diversity));
+    }
+}
+
+/// The rounds table's rows of one session.
+fn round_rows(run: u32, part: usize, rounds: &[Round]) -> Vec<RoundRow> {
+    let u32s = |v: &[usize]| v.iter().map(|&x| x as u32).collect::<Vec<u32>>();
+    rounds
+        .iter()
+        .map(|r| RoundRow {
             run,
             part: part as u32,
             round: r.round as u32,
@@ -194,45 +288,31 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> anyhow::Result<
             phi_div_p90: r.phi.div_p90,
             phi_sim_p10: r.phi.sim_p10,
             phi_sim_p90: r.phi.sim_p90,
-        }));
-    }
-    timings.insert("search".to_string(), t0.elapsed().as_secs_f64());
+        })
+        .collect()
+}
 
-    // 2. Synthesize the rest.
-    let t0 = Instant::now();
-    let mut synth = config.stages.synthesis.clone();
-    synth.seed = grid::synthesis_seed(spec, config.stages.synthesis.seed);
-    let (plan, dance) = crate::synthesis::synthesize(db, music, &fixed, &synth).context("synthesis")?;
-    timings.insert("synthesis".to_string(), t0.elapsed().as_secs_f64());
-
-    // 3. Measure it.
-    let t0 = Instant::now();
-    let random = crate::metrics::evaluate::RandomBaseline::Given(shared.random_alignment.get(&spec.music));
-    let eval = crate::metrics::evaluate::evaluate_synthesis_with(db, shared.reference, music, &plan, &dance, &synth, &config.stages.metrics, random);
-    timings.insert("metrics".to_string(), t0.elapsed().as_secs_f64());
-
-    // 4. Render it (a failure is recorded, never fatal).
-    let render_outcome = render.then(|| {
-        let t0 = Instant::now();
-        let rel = layout::video_rel(&spec.id);
-        let out = shared.out.join(&rel);
-        let title = format!("{} | tau {} | rho {} | {} | seed {}", spec.schedule, spec.tau.label(), spec.rho_label, spec.user, spec.seed);
-        let outcome = match std::fs::create_dir_all(layout::videos_dir(shared.out)).map_err(|e| format!("{}: {e}", layout::videos_dir(shared.out).display())).and_then(|_| {
-            let clip = crate::render::dance_clip(&dance, music, Some(title));
-            crate::render::render_clip(&clip, Some(&spec.music), &out, &config.stages.render).map_err(|e| e.to_string())
-        }) {
-            Ok(report) => RenderOutcome { video: Some(rel), error: None, adapter: Some(report.adapter), frames: Some(report.frames) },
-            Err(e) => {
-                tracing::warn!("run {}: rendering failed (the results are kept): {e}", spec.id);
-                RenderOutcome { video: None, error: Some(e), adapter: None, frames: None }
-            }
-        };
-        timings.insert("render".to_string(), t0.elapsed().as_secs_f64());
-        outcome
+/// Renders a run's dance with its music into `videos/`; a failure is recorded in the outcome.
+pub fn render_video(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis, dance: &crate::synthesis::Dance) -> RenderOutcome {
+    let rel = layout::video_rel(&spec.id);
+    let out = shared.out.join(&rel);
+    let title = format!("{} | tau {} | rho {} | {} | seed {}", spec.schedule, spec.tau.label(), spec.rho_label, spec.user, spec.seed);
+    let rendered = std::fs::create_dir_all(layout::videos_dir(shared.out)).map_err(|e| format!("{}: {e}", layout::videos_dir(shared.out).display())).and_then(|_| {
+        let clip = crate::render::dance_clip(dance, music, Some(title));
+        crate::render::render_clip(&clip, Some(&spec.music), &out, &shared.config.stages.render).map_err(|e| e.to_string())
     });
+    match rendered {
+        Ok(report) => RenderOutcome { video: Some(rel), error: None, adapter: Some(report.adapter), frames: Some(report.frames) },
+        Err(e) => {
+            tracing::warn!("run {}: rendering failed (the results are kept): {e}", spec.id);
+            RenderOutcome { video: None, error: Some(e), adapter: None, frames: None }
+        }
+    }
+}
 
-    let junctions: Vec<JunctionRow> = plan
-        .bars
+/// The junctions table's rows: one per bar of the dance.
+pub fn junction_rows(run: u32, plan: &crate::synthesis::Plan, searched: &[usize]) -> Vec<JunctionRow> {
+    plan.bars
         .iter()
         .map(|b| JunctionRow {
             run,
@@ -244,35 +324,40 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> anyhow::Result<
             s_seg: b.s_seg,
             cost: b.cost,
         })
-        .collect();
+        .collect()
+}
+
+/// The runs table's row of a run.
+pub fn run_row(config: &ExperimentConfig, spec: &RunSpec, s: &Searched, plan: &crate::synthesis::Plan, eval: &crate::metrics::evaluate::SynthesisEval, render: Option<&RenderOutcome>) -> RunRow {
     let s_segs: Vec<f64> = plan.bars.iter().filter_map(|b| b.s_seg).collect();
     let rounds_n = config.rounds() as f64;
+    let to_target = &s.to_target;
     let found = to_target.iter().filter(|x| x.is_finite()).count();
     let dist = eval.distributions.as_ref();
     let ba = &eval.beat_alignment;
-    let row = RunRow {
-        run,
+    RunRow {
+        run: spec.index as u32,
         run_id: spec.id.clone(),
         schedule: spec.schedule.clone(),
         schedule_of: spec.schedule_of.clone(),
         normalize_sim: spec.normalize_sim,
-        hit: hits.iter().map(|v| (!v.is_empty()).then(|| mean(v))).collect(),
-        regret: regrets.iter().map(|v| (!v.is_empty()).then(|| mean(v))).collect(),
+        hit: s.hits.iter().map(|v| (!v.is_empty()).then(|| mean(v))).collect(),
+        regret: s.regrets.iter().map(|v| (!v.is_empty()).then(|| mean(v))).collect(),
         tau: spec.tau.label(),
         rho: spec.rho_label.clone(),
         user: spec.user.clone(),
         music: spec.music_label.clone(),
         seed: spec.seed as i64,
-        parts: searched.iter().map(|&p| p as u32).collect(),
-        parts_skipped: skipped.iter().map(|s| s.part as u32).collect(),
+        parts: s.parts.iter().map(|&p| p as u32).collect(),
+        parts_skipped: s.skipped.iter().map(|p| p.part as u32).collect(),
         rounds: config.rounds() as u32,
         rounds_to_target: to_target.clone(),
         targets_found: found as u32,
-        target_found_fraction: (has_target && !to_target.is_empty()).then(|| found as f64 / to_target.len() as f64),
-        mean_rounds_to_target: (has_target && !to_target.is_empty()).then(|| mean(&to_target.iter().map(|&x| if x.is_finite() { x } else { rounds_n + 1.0 }).collect::<Vec<_>>())),
-        final_diversity: mean(&final_div),
-        mean_diversity: mean(&all_div),
-        final_best_target_d: (!final_best.is_empty()).then(|| mean(&final_best)),
+        target_found_fraction: (s.has_target && !to_target.is_empty()).then(|| found as f64 / to_target.len() as f64),
+        mean_rounds_to_target: (s.has_target && !to_target.is_empty()).then(|| mean(&to_target.iter().map(|&x| if x.is_finite() { x } else { rounds_n + 1.0 }).collect::<Vec<_>>())),
+        final_diversity: mean(&s.final_diversity),
+        mean_diversity: mean(&s.all_diversity),
+        final_best_target_d: (!s.final_best.is_empty()).then(|| mean(&s.final_best)),
         bars: plan.bars.len() as u32,
         fixed_bars: plan.bars.iter().filter(|b| b.fixed).count() as u32,
         mean_s_seg: plan.mean_s_seg,
@@ -294,20 +379,8 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> anyhow::Result<
         div_k: dist.and_then(|d| d.kinetic.as_ref()).map(|k| k.div),
         fid_g: dist.and_then(|d| d.geometric.as_ref()).map(|k| k.fid),
         div_g: dist.and_then(|d| d.geometric.as_ref()).map(|k| k.div),
-        video: render_outcome.as_ref().and_then(|r| r.video.clone()).unwrap_or_default(),
-    };
-    let record = RunRecord {
-        version: layout::RECORD_VERSION,
-        index: spec.index,
-        id: spec.id.clone(),
-        key: run_key(shared, spec, render),
-        seed: spec.seed,
-        timings_s: timings,
-        skipped_parts: skipped,
-        render: render_outcome,
-        files: BTreeMap::new(),
-    };
-    Ok(RunResult { rounds: round_rows, run: row, junctions, record })
+        video: render.and_then(|r| r.video.clone()).unwrap_or_default(),
+    }
 }
 
 /// Writes a run's tables, then its `done.json` (last, atomically).

@@ -1,10 +1,19 @@
 //! The motion database: every BVH take under a folder, cut into 4-count segments.
 //!
-//! Building it: list the files, read each (bad files are skipped and reported), apply the
-//! manifest (frame time, trim, scale, up axis, labels), forward kinematics, intensity W(f), beats
-//! (sidecar, or detected; partners share one grid), then segments of 4 counts. The result is
-//! cached in one postcard file with a format version and a key over the inputs' content and all
-//! settings; a stale cache is rebuilt.
+//! Building it ([`build_or_load_with`]):
+//!
+//! 1. List the files and read each (bad files are skipped and reported), applying the manifest
+//!    (frame time, trim, scale, up axis, labels), with forward kinematics.
+//! 2. Deduplicate the skeletons and weigh their joints (alpha).
+//! 3. Intensity W(f) of every take.
+//! 4. Partner groups from the manifest.
+//! 5. Beats: sidecar files, else detected (partners share one grid).
+//! 6. Takes, cut into segments of 4 counts.
+//!
+//! The result is cached in one postcard file with a format version and a key over the inputs'
+//! content and all settings; a stale cache is rebuilt. What a later stage derives from the
+//! database (the feature tables) is cached in the same file without this module knowing its
+//! type: the caller passes the derivation, its name and its settings' key ([`Derived`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -422,10 +431,76 @@ fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str,
     })
 }
 
-/// Builds the database from scratch.
+/// Builds the database from scratch, in the steps of the module's docs: import every file
+/// ([`import_all`]), deduplicate skeletons and weigh their joints ([`skeletons_of`]), intensity
+/// W(f), partner groups ([`partner_groups`]), beats ([`find_beats`]), then takes and segments
+/// ([`takes_and_segments`]).
 fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputStamp>, contents: Vec<Option<Vec<u8>>>, key: String) -> Result<MotionDatabase, DatabaseError> {
     let mut timings = BTreeMap::new();
     let t = Instant::now();
+    let (imported, mut skipped) = import_all(inputs, files, &stamps, contents);
+    timings.insert("import_fk".to_string(), t.elapsed().as_secs_f64());
+    if imported.is_empty() {
+        return Err(DatabaseError::NothingUsable {
+            path: inputs.motion_dir.clone(),
+            count: files.len(),
+            errors: skipped.iter().map(|s| format!("  {}: {}", s.path, s.error)).collect(),
+        });
+    }
+    let skeletons = skeletons_of(&imported, &inputs.settings.intensity);
+
+    // Intensity and beat novelty per take.
+    let t = Instant::now();
+    let intensities: Vec<Vec<f32>> = imported
+        .par_iter()
+        .enumerate()
+        .map(|(i, imp)| intensity::intensity(&imp.positions, imp.bvh.skeleton.num_joints(), imp.frame_time_s, &skeletons.alpha[skeletons.of_take[i]]))
+        .collect();
+    timings.insert("intensity".to_string(), t.elapsed().as_secs_f64());
+
+    let partners = partner_groups(inputs, &imported);
+    let t = Instant::now();
+    let beat_results = find_beats(inputs, &imported, &intensities, &partners);
+    timings.insert("beats".to_string(), t.elapsed().as_secs_f64());
+
+    let t = Instant::now();
+    let (takes, segments) = takes_and_segments(inputs, imported, intensities, beat_results, &skeletons.of_take, &partners.partners, &mut skipped);
+    timings.insert("segments".to_string(), t.elapsed().as_secs_f64());
+    skipped.sort_by(|a, b| a.path.cmp(&b.path));
+    if segments.is_empty() {
+        let need = inputs.settings.segment.counts + 1;
+        let mut reasons: Vec<String> = skipped.iter().map(|s| format!("  {}: skipped: {}", s.path, s.error)).collect();
+        reasons.extend(takes.iter().map(|t| format!("  {}: {} beats in {} frames ({:.1} s), a segment needs {need} beats", t.path, t.beats_s.len(), t.frames, t.frames as f64 * t.frame_time_s)));
+        reasons.sort();
+        return Err(DatabaseError::NoSegments { path: inputs.motion_dir.clone(), reasons });
+    }
+
+    let name = inputs
+        .manifest
+        .dataset
+        .name
+        .clone()
+        .unwrap_or_else(|| inputs.motion_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "motion".into()));
+    Ok(MotionDatabase {
+        format_version: FORMAT_VERSION,
+        key,
+        name,
+        motion_dir: inputs.motion_dir.display().to_string(),
+        skeletons: skeletons.skeletons,
+        alpha: skeletons.alpha,
+        takes,
+        segments,
+        skipped,
+        missing_partners: partners.missing,
+        inputs: stamps,
+        timings_s: timings,
+        joint_map: inputs.manifest.joint_map.clone(),
+    })
+}
+
+/// Step 1: every file read, its manifest settings applied and its joints placed (in parallel);
+/// the files that cannot be used, each with why.
+fn import_all(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: &[InputStamp], contents: Vec<Option<Vec<u8>>>) -> (Vec<Imported>, Vec<Skipped>) {
     let bar = crate::util::progress_bar(files.len() as u64, "import");
     let jobs: Vec<_> = files.iter().zip(stamps.iter()).zip(contents).collect();
     let results: Vec<Result<Imported, MotionError>> = jobs
@@ -441,8 +516,6 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         })
         .collect();
     bar.finish_and_clear();
-    timings.insert("import_fk".to_string(), t.elapsed().as_secs_f64());
-
     let mut skipped = Vec::new();
     let mut imported = Vec::new();
     for (r, (_, rel)) in results.into_iter().zip(files) {
@@ -454,17 +527,22 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
             }
         }
     }
-    if imported.is_empty() {
-        return Err(DatabaseError::NothingUsable {
-            path: inputs.motion_dir.clone(),
-            count: files.len(),
-            errors: skipped.iter().map(|s| format!("  {}: {}", s.path, s.error)).collect(),
-        });
-    }
+    (imported, skipped)
+}
 
-    // Skeletons, deduplicated.
+/// The distinct skeletons of the imported files, which one each file has, and the joint
+/// weights alpha of W(f) per skeleton.
+struct Skeletons {
+    skeletons: Vec<Skeleton>,
+    of_take: Vec<usize>,
+    alpha: Vec<Vec<f64>>,
+}
+
+/// Step 2: skeletons deduplicated; a joint "moves" if its channels change in any take of its
+/// skeleton, and alpha weighs the moving joints.
+fn skeletons_of(imported: &[Imported], settings: &IntensitySettings) -> Skeletons {
     let mut skeletons: Vec<Skeleton> = Vec::new();
-    let take_skeleton: Vec<usize> = imported
+    let of_take: Vec<usize> = imported
         .iter()
         .map(|i| match skeletons.iter().position(|s| *s == i.bvh.skeleton) {
             Some(k) => k,
@@ -474,55 +552,65 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
             }
         })
         .collect();
-    // A joint "moves" if its channels change in any take of its skeleton.
     let mut moving: Vec<Vec<bool>> = skeletons.iter().map(|s| vec![false; s.num_joints()]).collect();
     for (i, imp) in imported.iter().enumerate() {
-        let k = take_skeleton[i];
+        let k = of_take[i];
         let m = skeletons[k].moving_joints(&imp.channels, imp.frames);
         for (a, b) in moving[k].iter_mut().zip(m) {
             *a |= b;
         }
     }
-    let alpha: Vec<Vec<f64>> = skeletons.iter().zip(&moving).map(|(s, m)| inputs.settings.intensity.weights(s, m)).collect();
+    let alpha: Vec<Vec<f64>> = skeletons.iter().zip(&moving).map(|(s, m)| settings.weights(s, m)).collect();
+    Skeletons { skeletons, of_take, alpha }
+}
 
-    // Intensity and beat novelty per take.
-    let t = Instant::now();
-    let intensities: Vec<Vec<f32>> = imported
-        .par_iter()
-        .enumerate()
-        .map(|(i, imp)| intensity::intensity(&imp.positions, imp.bvh.skeleton.num_joints(), imp.frame_time_s, &alpha[take_skeleton[i]]))
-        .collect();
-    timings.insert("intensity".to_string(), t.elapsed().as_secs_f64());
+/// Partner groups among the imported files (in imported order).
+struct Partners {
+    /// Per file, the other files danced with it.
+    partners: Vec<Vec<usize>>,
+    /// Per file, its group in `groups`.
+    group_of: Vec<Option<usize>>,
+    groups: Vec<Vec<usize>>,
+    /// Partner names in the manifest that matched no file.
+    missing: Vec<String>,
+}
 
-    // Partner groups (ignored with --independent).
+/// Step 4: the manifest's partner groups (none with `independent`); a group whose frame times
+/// differ, or a file in two groups, is left out with a warning.
+fn partner_groups(inputs: &BuildInputs, imported: &[Imported]) -> Partners {
     let rels: Vec<String> = imported.iter().map(|i| i.rel.clone()).collect();
-    let (mut groups, missing_partners) = inputs.manifest.partner_groups(&rels);
+    let (mut groups, missing) = inputs.manifest.partner_groups(&rels);
     if inputs.independent {
         groups.clear();
     }
-    let mut partners: Vec<Vec<usize>> = vec![Vec::new(); imported.len()];
-    let mut group_of: Vec<Option<usize>> = vec![None; imported.len()];
-    let mut valid_groups = Vec::new();
+    let mut p = Partners { partners: vec![Vec::new(); imported.len()], group_of: vec![None; imported.len()], groups: Vec::new(), missing };
     for g in groups {
         let ft = imported[g[0]].frame_time_s;
         if g.iter().any(|&i| (imported[i].frame_time_s - ft).abs() > 1e-9) {
             tracing::warn!("partners {:?} have different frame times: estimating their beats separately", g.iter().map(|&i| &rels[i]).collect::<Vec<_>>());
             continue;
         }
-        if g.iter().any(|&i| group_of[i].is_some()) {
+        if g.iter().any(|&i| p.group_of[i].is_some()) {
             tracing::warn!("a file is in two partner groups: {:?}; keeping the first", g.iter().map(|&i| &rels[i]).collect::<Vec<_>>());
             continue;
         }
         for &i in &g {
-            group_of[i] = Some(valid_groups.len());
-            partners[i] = g.iter().cloned().filter(|&k| k != i).collect();
+            p.group_of[i] = Some(p.groups.len());
+            p.partners[i] = g.iter().cloned().filter(|&k| k != i).collect();
         }
-        valid_groups.push(g);
+        p.groups.push(g);
     }
+    p
+}
 
-    // Beats: sidecar files first, then partner groups, then single takes.
-    let t = Instant::now();
-    let band_of = |imp: &Imported| -> [f64; 2] { imp.settings.tempo_hint_bpm.unwrap_or(inputs.settings.beats.default_band_bpm) };
+/// The tempo band a file's beats are searched in.
+fn band_of(inputs: &BuildInputs, imp: &Imported) -> [f64; 2] {
+    imp.settings.tempo_hint_bpm.unwrap_or(inputs.settings.beats.default_band_bpm)
+}
+
+/// Step 5: beats of every file: sidecar files first, then partner groups (one grid for the
+/// group), then single takes (in parallel).
+fn find_beats(inputs: &BuildInputs, imported: &[Imported], intensities: &[Vec<f32>], partners: &Partners) -> Vec<Option<Result<beats::BeatResult, MotionError>>> {
     let mut beat_results: Vec<Option<Result<beats::BeatResult, MotionError>>> = (0..imported.len()).map(|_| None).collect();
     for (i, imp) in imported.iter().enumerate() {
         if let Some(p) = &imp.beats_file {
@@ -530,9 +618,9 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         }
     }
     let units: Vec<Vec<usize>> = {
-        let mut u: Vec<Vec<usize>> = valid_groups.iter().map(|g| g.iter().cloned().filter(|&i| beat_results[i].is_none()).collect::<Vec<_>>()).filter(|g: &Vec<usize>| !g.is_empty()).collect();
+        let mut u: Vec<Vec<usize>> = partners.groups.iter().map(|g| g.iter().cloned().filter(|&i| beat_results[i].is_none()).collect::<Vec<_>>()).filter(|g: &Vec<usize>| !g.is_empty()).collect();
         for i in 0..imported.len() {
-            if group_of[i].is_none() && beat_results[i].is_none() {
+            if partners.group_of[i].is_none() && beat_results[i].is_none() {
                 u.push(vec![i]);
             }
         }
@@ -552,8 +640,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
                 })
                 .collect();
             let imp = &imported[unit[0]];
-            let band = band_of(imp);
-            let r = beats::detect(&dancers, imp.frame_time_s, band, &inputs.settings.beats).map_err(|e| MotionError::File { path: imp.rel.clone().into(), message: e.to_string() });
+            let r = beats::detect(&dancers, imp.frame_time_s, band_of(inputs, imp), &inputs.settings.beats).map_err(|e| MotionError::File { path: imp.rel.clone().into(), message: e.to_string() });
             (unit, r)
         })
         .collect();
@@ -562,10 +649,20 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
             beat_results[i] = Some(r.clone());
         }
     }
-    timings.insert("beats".to_string(), t.elapsed().as_secs_f64());
+    beat_results
+}
 
-    // Takes and segments.
-    let t = Instant::now();
+/// Step 6: a take for every file with beats (the others are skipped, with why), cut into
+/// segments; partner indices become take indices.
+fn takes_and_segments(
+    inputs: &BuildInputs,
+    imported: Vec<Imported>,
+    intensities: Vec<Vec<f32>>,
+    mut beat_results: Vec<Option<Result<beats::BeatResult, MotionError>>>,
+    take_skeleton: &[usize],
+    partners: &[Vec<usize>],
+    skipped: &mut Vec<Skipped>,
+) -> (Vec<Take>, Vec<Segment>) {
     let mut takes = Vec::new();
     let mut segments = Vec::new();
     let mut index_of: Vec<Option<usize>> = vec![None; imported.len()];
@@ -583,8 +680,8 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         };
         let take_index = takes.len();
         index_of[i] = Some(take_index);
-        let band = band_of(&imp);
-        let intensity = std::mem::take(&mut intensities.get(i).cloned().unwrap_or_default());
+        let band = band_of(inputs, &imp);
+        let intensity = intensities.get(i).cloned().unwrap_or_default();
         let take = Take {
             path: imp.rel.clone(),
             content_hash: imp.content_hash.clone(),
@@ -612,37 +709,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
     for take in &mut takes {
         take.partners = take.partners.iter().filter_map(|&p| index_of[p]).collect();
     }
-    timings.insert("segments".to_string(), t.elapsed().as_secs_f64());
-    skipped.sort_by(|a, b| a.path.cmp(&b.path));
-    if segments.is_empty() {
-        let need = inputs.settings.segment.counts + 1;
-        let mut reasons: Vec<String> = skipped.iter().map(|s| format!("  {}: skipped: {}", s.path, s.error)).collect();
-        reasons.extend(takes.iter().map(|t| format!("  {}: {} beats in {} frames ({:.1} s), a segment needs {need} beats", t.path, t.beats_s.len(), t.frames, t.frames as f64 * t.frame_time_s)));
-        reasons.sort();
-        return Err(DatabaseError::NoSegments { path: inputs.motion_dir.clone(), reasons });
-    }
-
-    let name = inputs
-        .manifest
-        .dataset
-        .name
-        .clone()
-        .unwrap_or_else(|| inputs.motion_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "motion".into()));
-    Ok(MotionDatabase {
-        format_version: FORMAT_VERSION,
-        key,
-        name,
-        motion_dir: inputs.motion_dir.display().to_string(),
-        skeletons,
-        alpha,
-        takes,
-        segments,
-        skipped,
-        missing_partners,
-        inputs: stamps,
-        timings_s: timings,
-        joint_map: inputs.manifest.joint_map.clone(),
-    })
+    (takes, segments)
 }
 
 /// Cuts a take into segments of `counts` beats every `hop_counts` beats.
