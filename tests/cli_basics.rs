@@ -3,14 +3,12 @@
 //! round-tripping, and missing files reported without a panic. Every command runs with
 //! `CHOREO_CACHE_DIR` pointing into a temporary folder.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::process::{Command, Output};
 
 use serde_json::Value;
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn choreo(cache: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_choreo"))
@@ -69,7 +67,25 @@ fn help_for_every_command_exits_zero_and_describes_it() {
         (&["run"], "Run (or resume) an experiment"),
         (&["report"], "Merge the finished runs"),
         (&["check"], "headline measures"),
+        (&["metrics"], "Every dance measure"),
+        (&["scale"], "The scaling experiment"),
     ];
+    // Every command clap knows, nested ones too, is in the list above: a new command gets its
+    // help checked or this fails.
+    fn walk(c: &clap::Command, path: Vec<String>, out: &mut Vec<Vec<String>>) {
+        for s in c.get_subcommands().filter(|s| s.get_name() != "help") {
+            let mut p = path.clone();
+            p.push(s.get_name().to_string());
+            out.push(p.clone());
+            walk(s, p, out);
+        }
+    }
+    let mut all = Vec::new();
+    walk(&<choreo::cli::Cli as clap::CommandFactory>::command(), vec![], &mut all);
+    for cmd in &all {
+        assert!(cases.iter().any(|(c, _)| c.iter().map(|s| s.to_string()).collect::<Vec<_>>() == *cmd), "`choreo {}` is not covered by this test", cmd.join(" "));
+    }
+    assert!(all.len() >= cases.len());
     for (cmd, phrase) in cases {
         if cmd.len() == 1 {
             assert!(top.contains(&format!(" {} ", cmd[0])), "top-level help does not list `{}`", cmd[0]);
@@ -93,7 +109,7 @@ fn db_build_and_inspect_print_json() {
     let tmp = tempfile::tempdir().unwrap();
     let cache = tmp.path().join("cache");
     let db = tmp.path().join("sample.choreodb");
-    let motion = repo("data/motion/cmu-salsa-sample");
+    let motion = common::repo("data/motion/cmu-salsa-sample");
     let out = ok(&cache, &["db", "build", "--motion", motion.to_str().unwrap(), "--json", "--out", db.to_str().unwrap()]);
     let j: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("not JSON ({e}):\n{out}"));
     assert!(db.is_file());
@@ -138,7 +154,7 @@ fn db_build_and_inspect_print_json() {
 fn music_analyze_prints_json_and_plots() {
     let tmp = tempfile::tempdir().unwrap();
     let cache = tmp.path().join("cache");
-    let track = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
+    let track = common::repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
     let out = ok(&cache, &["music", "analyze", track.to_str().unwrap(), "--json", "--no-cache"]);
     let j: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("not JSON ({e}):\n{out}"));
     assert!((j["duration_s"].as_f64().unwrap() - 61.4589).abs() < 0.01, "{}", j["duration_s"]);
@@ -175,7 +191,7 @@ fn unknown_config_keys_are_named() {
     std::fs::write(&bad, "[motion.beats]\nsmoothing_seconds = 0.1\n").unwrap();
     let err = fails(&cache, &["config", "show", bad.to_str().unwrap()]);
     assert!(err.contains("smoothing_seconds") && err.contains(&bad.display().to_string()), "{err}");
-    let motion = repo("data/motion/cmu-salsa-sample");
+    let motion = common::repo("data/motion/cmu-salsa-sample");
     let err = fails(&cache, &["--config", bad.to_str().unwrap(), "db", "build", "--motion", motion.to_str().unwrap(), "--out", tmp.path().join("x.db").to_str().unwrap()]);
     assert!(err.contains("smoothing_seconds"), "{err}");
     let top = tmp.path().join("top.toml");
@@ -246,7 +262,7 @@ fn config_show_resolves_every_shipped_file() {
     let cache = tmp.path().join("cache");
     let mut files = Vec::new();
     for dir in ["configs", "configs/datasets", "experiments"] {
-        for e in std::fs::read_dir(repo(dir)).unwrap() {
+        for e in std::fs::read_dir(common::repo(dir)).unwrap() {
             let p = e.unwrap().path();
             if p.extension().is_some_and(|x| x == "toml") {
                 files.push(p);

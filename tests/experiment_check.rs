@@ -1,40 +1,17 @@
 //! `choreo check`: passes against its own output, fails with a readable table (exit code 1,
 //! naming the measure) when the current folder was made with a setting that lowers quality.
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 
-fn repo(p: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p).display().to_string()
-}
-
 fn write_config(dir: &Path, name: &str, extra: &str) -> std::path::PathBuf {
-    let text = format!(
-        r#"
-[paths]
-cache_dir = "{cache}"
-
-[experiment]
-name = "{name}"
-motion = "{motion}"
-music = ["{music}"]
-seeds = [0, 1]
-parts = [3]
-rounds = 3
-render = "none"
-
-[[users]]
-name = "seeker"
-kind = "target"
-target = {{ kind = "random" }}
-
-[synthesis]
-random_baseline = 10
-{extra}
-"#,
-        cache = dir.join("cache").display(),
-        motion = repo("data/motion/cmu-salsa-sample"),
-        music = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
+    let text = common::experiment_toml(
+        &dir.join("cache"),
+        name,
+        "seeds = [0, 1]\nparts = [3]\nrounds = 3\nrender = \"none\"",
+        &format!("[synthesis]\nrandom_baseline = 10\n{extra}"),
     );
     let p = dir.join(format!("{name}.toml"));
     std::fs::write(&p, text).unwrap();

@@ -2,13 +2,11 @@
 //! (a missing track among several, a part past the end of a song) are reported and skipped,
 //! not crashes.
 
+mod common;
+
 use std::path::Path;
 
 use choreo::experiment::{run_experiment, ExperimentConfig, RunOptions};
-
-fn repo(p: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p).display().to_string()
-}
 
 const BASE: &str = r#"
 [experiment]
@@ -83,8 +81,8 @@ target = {{ kind = "random" }}
 random_baseline = 5
 "#,
         cache = tmp.path().join("cache").display(),
-        motion = repo("data/motion/cmu-salsa-sample"),
-        music = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
+        motion = common::repo_str("data/motion/cmu-salsa-sample"),
+        music = common::repo_str("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
         missing = tmp.path().join("no-such-track.ogg").display(),
     );
     let c = ExperimentConfig::parse(&text, Path::new("bad-inputs.toml")).unwrap();

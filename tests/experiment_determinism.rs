@@ -2,48 +2,30 @@
 //! bytes whatever the thread count, and a sweep that is interrupted (runs lost) or split into
 //! shards ends with the same tables as one uninterrupted run.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use choreo::experiment::{run_experiment, ExperimentConfig, RunOptions, Shard};
 
 const TABLES: [&str; 8] = ["runs.parquet", "runs.csv", "rounds.parquet", "rounds.csv", "junctions.parquet", "junctions.csv", "comparisons.parquet", "comparisons.csv"];
 
-fn repo(p: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p).display().to_string()
-}
-
 /// A small sweep on the bundled data: 2 schedules x 2 rho x 1 user x 1 track x 2 seeds = 8
 /// runs, and the baselines on the same seeds: random 2, music_fit 2, no_feedback 2 x 2 x 2 = 8;
 /// 20 in all.
 fn config(cache: &Path) -> ExperimentConfig {
-    let text = format!(
+    let text = common::experiment_toml(
+        cache,
+        "determinism",
+        "seeds = [0, 1]\nparts = [2, 6]\nrounds = 4\nrho = [0.3, 0.7]\nusers = [\"seeker\"]\nrender = \"none\"",
         r#"
-[paths]
-cache_dir = "{cache}"
-
-[experiment]
-name = "determinism"
-motion = "{motion}"
-music = ["{music}"]
-seeds = [0, 1]
-parts = [2, 6]
-rounds = 4
-rho = [0.3, 0.7]
-users = ["seeker"]
-render = "none"
-
 [[experiment.schedules]]
 name = "exp"
-tau = {{ kind = "exponential", start = 0.9, gamma = 0.7, min = 0.05 }}
+tau = { kind = "exponential", start = 0.9, gamma = 0.7, min = 0.05 }
 
 [[experiment.schedules]]
 name = "const"
-tau = {{ kind = "constant", value = 0.5 }}
-
-[[users]]
-name = "seeker"
-kind = "target"
-target = {{ kind = "random" }}
+tau = { kind = "constant", value = 0.5 }
 
 [search]
 target_radius_d = 0.5
@@ -51,9 +33,6 @@ target_radius_d = 0.5
 [synthesis]
 random_baseline = 20
 "#,
-        cache = cache.display(),
-        motion = repo("data/motion/cmu-salsa-sample"),
-        music = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
     );
     ExperimentConfig::parse(&text, Path::new("determinism.toml")).expect("the test config parses")
 }

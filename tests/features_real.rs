@@ -3,20 +3,18 @@
 //! turning a dancer on the floor and to playing it at another tempo (built end to end through
 //! BVH files and the database), and the rank of each segment's true successor.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 use std::sync::OnceLock;
 
 use choreo::features::body::BodyFrames;
-use choreo::features::eigen::{segment_matrix, top_eigenpairs};
+use choreo::features::eigen::segment_matrix;
 use choreo::features::inspect::inspect;
 use choreo::motion::bvh::{bvh_text, read_bvh};
 use choreo::motion::database::{resolve_manifest, BuildInputs, MotionSettings};
 use choreo::motion::skeleton::{euler_angles_deg, local_transform, Channel, Pose};
 use glam::{DQuat, DVec3};
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn build(dir: &Path, manifest: Option<&Path>, db_path: &Path) -> choreo::features::Database {
     let (manifest, manifest_path) = resolve_manifest(dir, manifest).unwrap();
@@ -36,7 +34,7 @@ fn bundled() -> &'static choreo::features::Database {
     DB.get_or_init(|| {
         // Kept in memory; the file (and its folder) go when `tmp` drops.
         let tmp = tempfile::tempdir().unwrap();
-        build(&repo("data/motion/cmu-salsa-sample"), None, &tmp.path().join("sample.choreodb"))
+        build(&common::repo("data/motion/cmu-salsa-sample"), None, &tmp.path().join("sample.choreodb"))
     })
 }
 
@@ -78,30 +76,88 @@ fn eigen_sim_and_d_obey_their_axioms_on_the_bundled_database() {
     assert!(sd > 0.02 && lo < 0.8, "Sim hardly varies: mean {mean}, sd {sd}, min {lo}");
 }
 
+/// The stored eigenpairs against an independent computation: the test builds each sampled
+/// segment's covariance itself and finds its top-k subspace by subspace iteration (no nalgebra,
+/// no `top_eigenpairs`); every stored pair must satisfy C v = lambda v, the vectors must be
+/// orthonormal, the values sorted, and their sum must be the top-k sum the iteration finds
+/// (so they are the top k, not any k).
 #[test]
-fn stored_eigenpairs_are_those_of_the_segment_matrices() {
+fn stored_eigenpairs_are_those_of_the_segment_covariances() {
     let db = bundled();
     let t = db.features();
     let body = BodyFrames::new(db, &t.settings);
     assert_eq!(body.joint_names, t.feature_joints);
     let dim = 3 * body.joint_names.len();
     assert_eq!(t.eigen.dim, dim);
+    let k = t.eigen.k;
     for seg in (0..db.segments.len()).step_by(13) {
         let (x, rows) = segment_matrix(db, &body, seg);
         let s = &db.segments[seg];
         assert_eq!(rows, s.end_frame - s.start_frame);
-        let (vals, vecs, total) = top_eigenpairs(&x, rows, dim, t.eigen.k);
-        assert!(total > 0.0);
-        for i in 0..t.eigen.k {
-            assert!((vals[i] as f32 - t.eigen.values[seg * t.eigen.k + i]).abs() <= 1e-5 * vals[0] as f32, "segment {seg} eigenvalue {i}");
-            let stored = t.eigen.vector(seg, i);
-            let dot: f64 = stored.iter().zip(&vecs[i]).map(|(a, b)| *a as f64 * b).sum();
-            assert!(dot > 1.0 - 1e-4, "segment {seg} eigenvector {i}: dot {dot}");
+        let c = covariance(&x, rows, dim);
+        let apply = |v: &[f64]| -> Vec<f64> { (0..dim).map(|a| (0..dim).map(|b| c[a * dim + b] * v[b]).sum()).collect() };
+        let values: Vec<f64> = (0..k).map(|i| t.eigen.values[seg * k + i] as f64).collect();
+        let vectors: Vec<Vec<f64>> = (0..k).map(|i| t.eigen.vector(seg, i).iter().map(|&v| v as f64).collect()).collect();
+        let scale = values[0];
+        assert!(scale > 0.0, "segment {seg}: no variance");
+        for i in 0..k {
+            let cv = apply(&vectors[i]);
+            let residual = cv.iter().zip(&vectors[i]).map(|(a, b)| (a - values[i] * b).powi(2)).sum::<f64>().sqrt();
+            assert!(residual <= 2e-3 * scale, "segment {seg} pair {i}: |C v - lambda v| = {residual:.2e} (lambda_0 {scale:.2e})");
+            for j in 0..=i {
+                let dot: f64 = vectors[i].iter().zip(&vectors[j]).map(|(a, b)| a * b).sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((dot - want).abs() < 1e-3, "segment {seg}: <v{i}, v{j}> = {dot}");
+            }
             if i > 0 {
-                assert!(vals[i] <= vals[i - 1]);
+                assert!(values[i] <= values[i - 1], "segment {seg}: values not sorted");
+            }
+        }
+        let top = top_k_sum(&apply, dim, k);
+        let stored: f64 = values.iter().sum();
+        assert!((stored - top).abs() <= 1e-3 * top, "segment {seg}: stored top-{k} sum {stored:.6e}, subspace iteration {top:.6e}");
+    }
+}
+
+/// The sample covariance (rows - 1), row-major `dim x dim`.
+fn covariance(x: &[f32], rows: usize, dim: usize) -> Vec<f64> {
+    let mean: Vec<f64> = (0..dim).map(|d| (0..rows).map(|r| x[r * dim + d] as f64).sum::<f64>() / rows as f64).collect();
+    let mut c = vec![0.0; dim * dim];
+    for r in 0..rows {
+        for a in 0..dim {
+            let da = x[r * dim + a] as f64 - mean[a];
+            for b in 0..dim {
+                c[a * dim + b] += da * (x[r * dim + b] as f64 - mean[b]);
             }
         }
     }
+    c.iter().map(|v| v / (rows - 1) as f64).collect()
+}
+
+/// The sum of the top `k` eigenvalues of a symmetric PSD operator, by orthogonal (subspace)
+/// iteration with Gram-Schmidt: the trace of V^T C V once V spans the top-k subspace.
+fn top_k_sum(apply: &dyn Fn(&[f64]) -> Vec<f64>, dim: usize, k: usize) -> f64 {
+    let mut v: Vec<Vec<f64>> = (0..k).map(|i| (0..dim).map(|d| (((i + 1) * (d + 3)) as f64 * 0.7).sin()).collect()).collect();
+    let mut trace = 0.0;
+    for _ in 0..3000 {
+        let mut w: Vec<Vec<f64>> = v.iter().map(|x| apply(x)).collect();
+        for i in 0..k {
+            for j in 0..i {
+                let d: f64 = w[i].iter().zip(&w[j]).map(|(a, b)| a * b).sum();
+                let wj = w[j].clone();
+                w[i].iter_mut().zip(&wj).for_each(|(a, b)| *a -= d * b);
+            }
+            let n = w[i].iter().map(|a| a * a).sum::<f64>().sqrt().max(1e-300);
+            w[i].iter_mut().for_each(|a| *a /= n);
+        }
+        let next: f64 = w.iter().map(|x| apply(x).iter().zip(x).map(|(a, b)| a * b).sum::<f64>()).sum();
+        v = w;
+        if (next - trace).abs() <= 1e-12 * next.abs() {
+            return next;
+        }
+        trace = next;
+    }
+    trace
 }
 
 #[test]
@@ -141,13 +197,13 @@ fn true_successors_rank_high_on_the_bundled_database() {
 
 #[test]
 fn true_successors_rank_high_on_the_full_salsa_database() {
-    let dir = repo("../shared/data/motion/cmu-salsa");
+    let dir = common::repo("../shared/data/motion/cmu-salsa");
     if !dir.is_dir() {
         eprintln!("note: {} is missing: skipping", dir.display());
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
-    let db = build(&dir, Some(&repo("configs/datasets/cmu-salsa.toml")), &tmp.path().join("full.choreodb"));
+    let db = build(&dir, Some(&common::repo("configs/datasets/cmu-salsa.toml")), &tmp.path().join("full.choreodb"));
     assert_eq!(db.takes.len(), 22);
     let r = inspect(&db);
     println!("full salsa: successor median rank {:.1} over {} segments of {} ({:.0}% in the top 5)", r.successor_median_rank, r.successors, r.segments, 100.0 * r.successor_top5);
@@ -263,7 +319,7 @@ fn write_beats(path: &Path, beats: &[f64]) {
 fn d_and_sim_ignore_where_and_how_fast_a_segment_is_danced() {
     let sample = bundled();
     let source = sample.takes.iter().find(|t| t.name() == "60_01_scaled.bvh.gz").unwrap();
-    let file = read_bvh(&repo("data/motion/cmu-salsa-sample/60_01_scaled.bvh.gz")).unwrap();
+    let file = read_bvh(&common::repo("data/motion/cmu-salsa-sample/60_01_scaled.bvh.gz")).unwrap();
     let skel = &file.skeleton;
     let nc = skel.num_channels;
     // Drop the start-up frames here, as the sample's manifest does, so that the bundled take's

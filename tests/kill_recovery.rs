@@ -11,36 +11,11 @@ use std::time::{Duration, Instant};
 
 
 fn config(dir: &Path) -> PathBuf {
-    let text = format!(
-        r#"
-[paths]
-cache_dir = "{cache}"
-
-[experiment]
-name = "kill"
-motion = "{motion}"
-music = ["{music}"]
-seeds = [0, 1]
-parts = [2]
-rounds = 2
-render = "first"
-baselines = []
-measures_random = 0
-
-[[users]]
-name = "seeker"
-kind = "target"
-target = {{ kind = "random" }}
-
-[render]
-width = 96
-height = 64
-fps = 24.0
-antialias = "none"
-"#,
-        cache = dir.join("cache").display(),
-        motion = common::sample_motion().display(),
-        music = common::vibe_ace().display(),
+    let text = common::experiment_toml(
+        &dir.join("cache"),
+        "kill",
+        "seeds = [0, 1]\nparts = [2]\nrounds = 2\nrender = \"first\"\nbaselines = []\nmeasures_random = 0",
+        "[render]\nwidth = 96\nheight = 64\nfps = 24.0\nantialias = \"none\"",
     );
     let p = dir.join("kill.toml");
     std::fs::write(&p, text).unwrap();

@@ -149,3 +149,60 @@ fn measures_table_covers_the_database_the_synthesized_and_random_dances() {
     assert!(md.contains("**database**") && md.contains("sigma 0.05 s") && md.contains("at 30 fps on 5 s clips"), "{md}");
     assert!(dir.path().join("measures.parquet").is_file());
 }
+
+/// FID on real clips (random dances of the sample against the database's own clips) agrees
+/// with an independent implementation written here: z-scores by the reference set, then
+/// `|mu_a - mu_b|^2 + tr S_a + tr S_b - 2 sum_i sqrt(lambda_i(S_a S_b))` with the eigenvalues
+/// of the (non-symmetric) product from a general Schur decomposition, where the library takes
+/// symmetric square roots. Div is checked the same way, and both sets differ (FID > 0).
+#[test]
+fn fid_and_div_on_real_clips_agree_with_an_independent_implementation() {
+    let db = sample_db();
+    let s = MetricsSettings::default();
+    let reference = evaluate::Reference::of(db, &s);
+    let music = analysis(&vibe_ace());
+    let map = evaluate::joint_map(db, &s);
+    let mut eval: Vec<Vec<f32>> = Vec::new();
+    for r in choreo::metrics::measures::random_dances(db, map, "fid-test", &music, &Default::default(), 4) {
+        let (d, b) = r.expect("a random dance");
+        let (_, kinetic, _) = metrics::measure_with_clips(&b, d.start_s, &music.beats_s, "music", &s);
+        eval.extend(kinetic);
+    }
+    assert!(eval.len() >= 10 && reference.kinetic.len() >= 10, "{} and {} clips", eval.len(), reference.kinetic.len());
+    let lib = choreo::metrics::fid::score(&eval, &reference.kinetic).expect("scores");
+
+    // Independent: z-score by the reference's mean and population deviation.
+    let dim = reference.kinetic[0].len();
+    let n_ref = reference.kinetic.len() as f64;
+    let mu: Vec<f64> = (0..dim).map(|k| reference.kinetic.iter().map(|r| r[k] as f64).sum::<f64>() / n_ref).collect();
+    let sd: Vec<f64> = (0..dim).map(|k| (reference.kinetic.iter().map(|r| (r[k] as f64 - mu[k]).powi(2)).sum::<f64>() / n_ref).sqrt()).collect();
+    let z = |rows: &[Vec<f32>]| -> nalgebra::DMatrix<f64> {
+        nalgebra::DMatrix::from_fn(rows.len(), dim, |i, k| if sd[k] > 1e-6 { (rows[i][k] as f64 - mu[k]) / sd[k] } else { 0.0 })
+    };
+    let (a, b) = (z(&eval), z(&reference.kinetic));
+    let stats = |m: &nalgebra::DMatrix<f64>| {
+        let mean = m.row_mean();
+        let centred = nalgebra::DMatrix::from_fn(m.nrows(), m.ncols(), |i, k| m[(i, k)] - mean[k]);
+        let cov = centred.transpose() * &centred / (m.nrows() - 1) as f64;
+        (mean, cov)
+    };
+    let ((ma, ca), (mb, cb)) = (stats(&a), stats(&b));
+    let product = &ca * &cb;
+    let cross: f64 = product.complex_eigenvalues().iter().map(|l| l.re.max(0.0).sqrt()).sum();
+    let fid = ((&ma - &mb).norm_squared() + ca.trace() + cb.trace() - 2.0 * cross).max(0.0);
+    println!("FID_k of {} random-dance clips against {} database clips: library {:.6}, independent {fid:.6}", eval.len(), reference.kinetic.len(), lib.fid);
+    assert!(fid > 1.0, "random dances are not the database: FID {fid}");
+    assert!((lib.fid - fid).abs() <= 1e-6 * fid.max(1.0) + 1e-6, "library FID {} vs independent {fid}", lib.fid);
+    let div = |m: &nalgebra::DMatrix<f64>| {
+        let mut sum = 0.0;
+        let mut pairs = 0.0;
+        for i in 0..m.nrows() {
+            for j in i + 1..m.nrows() {
+                sum += (m.row(i) - m.row(j)).norm();
+                pairs += 1.0;
+            }
+        }
+        sum / pairs
+    };
+    assert!((lib.div - div(&a)).abs() < 1e-9 * div(&a) && (lib.div_reference - div(&b)).abs() < 1e-9 * div(&b), "Div {} / {} vs {} / {}", lib.div, lib.div_reference, div(&a), div(&b));
+}

@@ -2,6 +2,8 @@
 //! forward kinematics against an independent matrix computation, and bad input of every kind
 //! (each a clear error naming the file, or skipped and reported, never a panic).
 
+mod common;
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
@@ -9,22 +11,18 @@ use choreo::motion::bvh::{read_bvh, BvhFile};
 use choreo::motion::database::{resolve_manifest, BuildInputs, DatabaseError, MotionSettings};
 use choreo::motion::skeleton::{forward_kinematics, Axis, Channel, Skeleton, UpAxis};
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
 fn sample_dir() -> PathBuf {
-    repo("data/motion/cmu-salsa-sample")
+    common::repo("data/motion/cmu-salsa-sample")
 }
 
 /// The full data set, or `None` (with a note) when `../shared` is not there.
 fn full_salsa() -> Option<(PathBuf, PathBuf)> {
-    let dir = repo("../shared/data/motion/cmu-salsa");
+    let dir = common::repo("../shared/data/motion/cmu-salsa");
     if !dir.is_dir() {
         eprintln!("note: {} is missing: skipping the full-salsa check", dir.display());
         return None;
     }
-    Some((dir, repo("configs/datasets/cmu-salsa.toml")))
+    Some((dir, common::repo("configs/datasets/cmu-salsa.toml")))
 }
 
 fn inputs(motion_dir: &Path, manifest: Option<&Path>, independent: bool) -> BuildInputs {

@@ -1,6 +1,8 @@
 //! The music stage on real tracks, against librosa 0.11's numbers (`data/reference/`,
 //! `../shared/reference/librosa/`) and the game charts' tempo, plus damaged and unusual input.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use choreo::music::decode::{load_mono, resample, write_wav_i16};
@@ -11,13 +13,9 @@ use choreo::rhythm::beat_f_measure;
 const RATE: u32 = 22050;
 const HOP: f64 = 512.0;
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
 fn shared_music() -> Option<PathBuf> {
-    let dir = repo("../shared/data/music");
-    if dir.is_dir() && repo("../shared/reference/librosa").is_dir() {
+    let dir = common::repo("../shared/data/music");
+    if dir.is_dir() && common::repo("../shared/reference/librosa").is_dir() {
         Some(dir)
     } else {
         eprintln!("note: ../shared/data/music or ../shared/reference/librosa is missing: skipping");
@@ -115,8 +113,8 @@ fn analyze(path: &Path) -> MusicAnalysis {
 fn bundled_tracks_match_librosa_tempo_beats_and_bar_rms() {
     let mut rows = Vec::new();
     for name in ["Kevin_MacLeod_-_Vibe_Ace.hq.ogg", "hr-savino-caribbean.ogg"] {
-        let a = analyze(&repo(&format!("data/music/{name}")));
-        let r = reference(&repo(&format!("data/reference/{name}.json")));
+        let a = analyze(&common::repo(&format!("data/music/{name}")));
+        let r = reference(&common::repo(&format!("data/reference/{name}.json")));
         assert!((a.duration_s - r.duration_s).abs() < 0.01, "{name}: duration {} vs {}", a.duration_s, r.duration_s);
         // Our own bars: 5 beats each, inside the track, RMS in range.
         assert!(a.bars.len() >= 20, "{name}: {} bars", a.bars.len());
@@ -140,7 +138,7 @@ fn bundled_tracks_match_librosa_tempo_beats_and_bar_rms() {
 fn all_shipped_tracks_match_librosa() {
     let Some(dir) = shared_music() else { return };
     let mut rows = Vec::new();
-    let mut refs: Vec<PathBuf> = std::fs::read_dir(repo("../shared/reference/librosa")).unwrap().map(|e| e.unwrap().path()).collect();
+    let mut refs: Vec<PathBuf> = std::fs::read_dir(common::repo("../shared/reference/librosa")).unwrap().map(|e| e.unwrap().path()).collect();
     refs.sort();
     for rp in refs {
         let name = rp.file_name().unwrap().to_string_lossy().trim_end_matches(".json").to_string();
@@ -171,7 +169,7 @@ fn game_chart_songs_tempo_matches_the_chart() {
         let folder = dir.join("fretsonfire-songs-sectoid").join(song);
         let chart = dominant_bpm(&folder.join("notes.mid")).unwrap();
         let a = analyze(&folder.join("song.ogg"));
-        let r = reference(&repo(&format!("../shared/reference/librosa/fretsonfire-songs-sectoid__{song}__song.ogg.json")));
+        let r = reference(&common::repo(&format!("../shared/reference/librosa/fretsonfire-songs-sectoid__{song}__song.ogg.json")));
         let span = a.beats_s.last().unwrap() - a.beats_s[0];
         let beat_rate = 60.0 * (a.beats_s.len() - 1) as f64 / span;
         let err = (a.tempo_bpm - chart).abs() / chart;
@@ -224,30 +222,27 @@ fn click_track(rate: u32, seconds: f64) -> (Vec<f32>, Vec<f64>) {
 #[test]
 fn truncated_ogg_analyses_the_first_part_or_says_which_file() {
     let tmp = tempfile::tempdir().unwrap();
-    let full = repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
+    let full = common::repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
     let bytes = std::fs::read(&full).unwrap();
     let cut = tmp.path().join("half.ogg");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    match analyze_or_message(&cut) {
-        Ok(a) => {
-            // About the first half of the 61.5 s track, flagged as truncated, beats as the whole.
-            assert!(a.truncated, "a cut file must be reported as truncated");
-            assert!(a.duration_s > 20.0 && a.duration_s < 45.0, "duration {}", a.duration_s);
-            assert!((a.tempo_bpm - 129.199).abs() / 129.199 < 0.02, "tempo {}", a.tempo_bpm);
-            let r = reference(&repo("data/reference/Kevin_MacLeod_-_Vibe_Ace.hq.ogg.json"));
-            let head: Vec<f64> = r.beats_s.iter().cloned().filter(|&t| t < a.duration_s - 3.0).collect();
-            let est: Vec<f64> = a.beats_s.iter().cloned().filter(|&t| t < a.duration_s - 3.0).collect();
-            let f = beat_f_measure(&head, &est, 0.07, 5.0);
-            assert!(f >= 0.9, "beats of the first part: F {f:.3}");
-            eprintln!("truncated Ogg: {:.2} s analysed, tempo {:.2}, F {f:.3}", a.duration_s, a.tempo_bpm);
-        }
-        Err(msg) => eprintln!("truncated Ogg: error {msg}"),
-    }
+    // The decoder keeps what it decoded: about the first half of the 61.5 s track, flagged as
+    // truncated, its beats those of the whole track's first half.
+    let a = analyze_or_message(&cut).unwrap_or_else(|msg| panic!("a truncated Ogg must analyse its first part: {msg}"));
+    assert!(a.truncated, "a cut file must be reported as truncated");
+    assert!(a.duration_s > 20.0 && a.duration_s < 45.0, "duration {}", a.duration_s);
+    assert!((a.tempo_bpm - 129.199).abs() / 129.199 < 0.02, "tempo {}", a.tempo_bpm);
+    let r = reference(&common::repo("data/reference/Kevin_MacLeod_-_Vibe_Ace.hq.ogg.json"));
+    let head: Vec<f64> = r.beats_s.iter().cloned().filter(|&t| t < a.duration_s - 3.0).collect();
+    let est: Vec<f64> = a.beats_s.iter().cloned().filter(|&t| t < a.duration_s - 3.0).collect();
+    let f = beat_f_measure(&head, &est, 0.07, 5.0);
+    assert!(f >= 0.9, "beats of the first part: F {f:.3}");
+    eprintln!("truncated Ogg: {:.2} s analysed, tempo {:.2}, F {f:.3}", a.duration_s, a.tempo_bpm);
     // A few bytes only: a clear error.
     let stub = tmp.path().join("stub.ogg");
     std::fs::write(&stub, &bytes[..200]).unwrap();
     let msg = analyze_or_message(&stub).err().expect("200 bytes of Ogg hold no audio");
-    eprintln!("200-byte Ogg: {msg}");
+    assert!(msg.contains("stub.ogg"), "{msg}");
 }
 
 #[test]
@@ -287,7 +282,7 @@ fn ten_seconds_of_silence_give_no_beats() {
 #[test]
 fn a_two_second_clip_analyses_with_fewer_than_four_bars() {
     let tmp = tempfile::tempdir().unwrap();
-    let audio = load_mono(&repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg")).unwrap();
+    let audio = load_mono(&common::repo("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg")).unwrap();
     let p = tmp.path().join("clip.wav");
     write_wav_i16(&p, &audio.samples[10 * RATE as usize..12 * RATE as usize], RATE, 1).unwrap();
     let a = analyze_or_message(&p).expect("a 2 s clip analyses");
@@ -312,7 +307,7 @@ fn an_8_khz_mono_wav_keeps_tempo_and_beats() {
     // which ours follows, would do the same.)
     let tmp = tempfile::tempdir().unwrap();
     let name = "hr-savino-caribbean.ogg";
-    let audio = load_mono(&repo(&format!("data/music/{name}"))).unwrap();
+    let audio = load_mono(&common::repo(&format!("data/music/{name}"))).unwrap();
     let low = resample(&audio.samples, RATE, 8000).unwrap();
     let p = tmp.path().join("8k.wav");
     write_wav_i16(&p, &low, 8000, 1).unwrap();
@@ -321,7 +316,7 @@ fn an_8_khz_mono_wav_keeps_tempo_and_beats() {
     assert_eq!(a.source_channels, 1);
     assert!(!a.truncated);
     assert!((a.duration_s - audio.samples.len() as f64 / RATE as f64).abs() < 0.01, "duration {}", a.duration_s);
-    let r = reference(&repo(&format!("data/reference/{name}.json")));
+    let r = reference(&common::repo(&format!("data/reference/{name}.json")));
     let f = beat_f_measure(&r.beats_s, &a.beats_s, 0.07, 5.0);
     eprintln!("8 kHz: tempo {:.2} (librosa at full band: {:.2}), F {f:.3}, {} bars", a.tempo_bpm, r.tempo_bpm, a.bars.len());
     assert!((a.tempo_bpm - r.tempo_bpm).abs() / r.tempo_bpm <= 0.02, "tempo {}", a.tempo_bpm);
@@ -358,4 +353,54 @@ fn a_96_khz_six_channel_click_track_reads_at_120_bpm() {
     assert!(peak > 0.2 && peak < 0.8 * 0.5 + 0.02, "peak {peak}");
     // The tempo itself, as the issue asks: within 2% of 120.
     assert!((a.tempo_bpm - 120.0).abs() / 120.0 <= 0.02, "tempo {:.2} BPM is {:.2}% from the click track's 120", a.tempo_bpm, 100.0 * (a.tempo_bpm - 120.0).abs() / 120.0);
+}
+
+/// The analysis cache: a hit returns what is stored (shown by planting a value), and any change
+/// of content, of settings, or a damaged entry gives a fresh analysis, never a stale one.
+#[test]
+fn the_music_cache_is_used_and_invalidated_by_content_and_settings() {
+    use choreo::music::cache::analyze_cached;
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("cache");
+    let track = tmp.path().join("track.ogg");
+    std::fs::copy(common::vibe_ace(), &track).unwrap();
+    let settings = MusicSettings::default();
+    let first = analyze_cached(&track, &settings, Some(&cache)).unwrap();
+    let plain = analyze_file(&track, &settings).unwrap();
+    assert_eq!(first.beats_s, plain.beats_s);
+    let entries = || -> Vec<std::path::PathBuf> {
+        let mut v: Vec<_> = std::fs::read_dir(cache.join("music")).unwrap().map(|e| e.unwrap().path()).filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.')).collect();
+        v.sort();
+        v
+    };
+    assert_eq!(entries().len(), 1, "one entry per (content, settings)");
+    // A hit reads the entry: plant a tempo and get it back.
+    let entry = entries()[0].clone();
+    let mut planted: MusicAnalysis = postcard::from_bytes(&std::fs::read(&entry).unwrap()).unwrap();
+    planted.tempo_bpm = 77.0;
+    std::fs::write(&entry, postcard::to_allocvec(&planted).unwrap()).unwrap();
+    assert_eq!(analyze_cached(&track, &settings, Some(&cache)).unwrap().tempo_bpm, 77.0, "the cache was not read");
+    // Other settings: another entry, a fresh analysis.
+    let three = MusicSettings { beats_per_bar: 3, ..MusicSettings::default() };
+    let a3 = analyze_cached(&track, &three, Some(&cache)).unwrap();
+    assert_ne!(a3.tempo_bpm, 77.0);
+    assert_eq!(a3.bars[0].beats_s.len(), 4, "bars of 3 beats");
+    assert_eq!(entries().len(), 2);
+    // Other content under the same path: a fresh analysis, not the planted one.
+    std::fs::copy(common::caribbean(), &track).unwrap();
+    let other = analyze_cached(&track, &settings, Some(&cache)).unwrap();
+    assert_ne!(other.tempo_bpm, 77.0);
+    assert_eq!(other.beats_s, analyze_file(&track, &settings).unwrap().beats_s);
+    assert_eq!(entries().len(), 3);
+    // A damaged entry is analysed again and rewritten.
+    std::fs::copy(common::vibe_ace(), &track).unwrap();
+    std::fs::write(&entry, b"not postcard").unwrap();
+    let again = analyze_cached(&track, &settings, Some(&cache)).unwrap();
+    assert_eq!(again.beats_s, plain.beats_s);
+    assert!(postcard::from_bytes::<MusicAnalysis>(&std::fs::read(&entry).unwrap()).is_ok(), "the damaged entry is rewritten");
+    // The same content elsewhere is a hit, reported under its own path.
+    let copy = tmp.path().join("copy.ogg");
+    std::fs::copy(common::vibe_ace(), &copy).unwrap();
+    assert_eq!(analyze_cached(&copy, &settings, Some(&cache)).unwrap().path, copy.display().to_string());
+    assert_eq!(entries().len(), 3);
 }

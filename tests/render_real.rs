@@ -24,15 +24,35 @@ fn luminance(px: &[u8]) -> f64 {
     0.299 * px[0] as f64 + 0.587 * px[1] as f64 + 0.114 * px[2] as f64
 }
 
+/// The content hash of `tests/fixtures/render_reference.png` as reviewed.
+const REFERENCE_HASH: &str = "4ecf7d73e3c9d90174af59d71cff295df62642b3680589b392c58777ae06e85b";
+
+fn reference_path() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/render_reference.png")
+}
+
+/// Rewrites the reference image, only when asked (`-- --ignored`); then update
+/// [`REFERENCE_HASH`] with the hash it prints, in the same commit, after looking at the image.
+#[test]
+#[ignore = "writes the reference image; run on purpose"]
+fn write_the_render_reference() {
+    let s = small();
+    let (img, adapter) = render::render_still(&take_clip(300..301), 0, &s).expect("render");
+    let bytes = render::video::encode_png(&img, s.width, s.height).unwrap();
+    std::fs::write(reference_path(), &bytes).unwrap();
+    println!("wrote {} on {adapter}: hash {}", reference_path().display(), choreo::util::content_hash(&bytes));
+}
+
 #[test]
 fn a_known_pose_matches_the_stored_reference() {
     let clip = take_clip(300..301);
     let s = small();
     let (img, adapter) = render::render_still(&clip, 0, &s).expect("render");
-    let reference = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/render_reference.png");
-    if std::env::var_os("CHOREO_UPDATE_REFERENCE").is_some() {
-        std::fs::write(&reference, render::video::encode_png(&img, s.width, s.height).unwrap()).unwrap();
-    }
+    let reference = reference_path();
+    // The reference is what it was when reviewed: rewriting it (`cargo test --test render_real
+    // -- --ignored`) changes this hash, which a reviewer then sees change in this file.
+    let stored = choreo::util::content_hash(&std::fs::read(&reference).expect("reference image"));
+    assert_eq!(stored, REFERENCE_HASH, "{} is not the reviewed reference", reference.display());
     let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&reference).expect("reference image")));
     let mut reader = decoder.read_info().unwrap();
     let mut want = vec![0u8; reader.output_buffer_size()];

@@ -248,10 +248,25 @@ mod tests {
         assert_eq!(sanitize("Hello World!"), "hello_world");
     }
 
+    /// Pinned values: every experiment's hidden targets, noise utilities and synthesis
+    /// baselines come from these seeds, so a change here (in the labels, their order, the hash
+    /// or its truncation) changes every result, and must be a deliberate one.
     #[test]
-    fn seeds_are_stable() {
-        let a = derive_seed(&[("seed", &1u64.to_le_bytes())]);
-        assert_eq!(a, derive_seed(&[("seed", &1u64.to_le_bytes())]));
-        assert_ne!(a, derive_seed(&[("seed", &2u64.to_le_bytes())]));
+    fn seeds_are_pinned() {
+        assert_eq!(derive_seed(&[("seed", &1u64.to_le_bytes())]), PINNED[0]);
+        assert_eq!(derive_seed(&[("seed", &2u64.to_le_bytes())]), PINNED[1]);
+        let text = "[experiment]\nname = \"t\"\nmotion = \"m\"\nmusic = [\"music/Vibe Ace.ogg\"]\nseeds = [7]\nparts = [3]\nbaselines = []\n[[users]]\nname = \"seeker\"\nkind = \"noise\"\n";
+        let config = crate::experiment::ExperimentConfig::parse(text, std::path::Path::new("t.toml")).unwrap();
+        let spec = &grid(&config)[0];
+        assert_eq!((spec.seed, spec.user.as_str(), spec.music_label.as_str()), (7, "seeker", "vibe_ace"));
+        assert_eq!(session_seed(spec, 3), PINNED[2]);
+        assert_eq!(synthesis_seed(spec, 0), PINNED[3]);
+        // The schedule is left out on purpose (paired comparisons): same seed for another.
+        let mut other = spec.clone();
+        other.schedule = "other".into();
+        assert_eq!(session_seed(&other, 3), PINNED[2]);
+        assert_ne!(session_seed(spec, 4), PINNED[2]);
     }
+
+    const PINNED: [u64; 4] = [11190716942894839980, 10409338132919044189, 14655685149565634203, 3585970234713382485];
 }

@@ -286,6 +286,36 @@ mod tests {
         assert_eq!(out, want);
     }
 
+    /// The buffers a Post keeps from frame to frame (the output, the lumas and the geometry
+    /// spans, which FXAA leaves stale outside the geometry) must not leak one frame into the
+    /// next: a reused Post gives, frame for frame, what a fresh one gives.
+    #[test]
+    fn a_reused_post_gives_what_a_fresh_one_gives() {
+        let (w, h) = (64, 48);
+        // Two jagged discs in different places and colours over different backgrounds.
+        let disc = |cx: f64, cy: f64, r: f64, fg: [u8; 3], bg: [u8; 3]| {
+            frame_with(w, h, move |x, y| {
+                let inside = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt() < r;
+                if inside { (fg, true) } else { (bg, false) }
+            })
+        };
+        let a = disc(16.0, 14.0, 10.0, [250, 40, 30], [20, 20, 20]);
+        let b = disc(44.0, 30.0, 13.0, [30, 60, 240], [230, 230, 210]);
+        let fresh = |img: &[u8]| {
+            let mut x = img.to_vec();
+            Post::new(w, h, true).apply(&mut x);
+            x
+        };
+        let (want_a, want_b) = (fresh(&a), fresh(&b));
+        assert_ne!(want_b, b, "FXAA changed nothing: the test would not see a leak");
+        let mut post = Post::new(w, h, true);
+        for (round, (img, want)) in [(&a, &want_a), (&b, &want_b), (&a, &want_a), (&b, &want_b)].into_iter().enumerate() {
+            let mut x = img.clone();
+            post.apply(&mut x);
+            assert!(x == *want, "frame {round}: the reused Post differs from a fresh one");
+        }
+    }
+
     #[test]
     fn fxaa_softens_a_jagged_diagonal_and_keeps_its_colours_in_range() {
         // A hard staircase edge between black and white, one pixel per row.

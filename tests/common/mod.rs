@@ -10,6 +10,30 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// A path inside the repository.
+pub fn repo(p: &str) -> PathBuf {
+    root().join(p)
+}
+
+/// A path inside the repository, as text (for configs written by tests).
+pub fn repo_str(p: &str) -> String {
+    repo(p).display().to_string()
+}
+
+/// An experiment config on the bundled sample and Vibe Ace with one simulated user (`seeker`,
+/// a random-target seeker): `[paths]` with `cache`, `[experiment]` with `name` and the lines
+/// of `experiment`, the user, then `tables` (more TOML: schedules, stage tables).
+pub fn experiment_toml(cache: &Path, name: &str, experiment: &str, tables: &str) -> String {
+    format!(
+        "[paths]\ncache_dir = \"{}\"\n\n[experiment]\nname = \"{name}\"\nmotion = \"{}\"\nmusic = [\"{}\"]\n{}\n\n[[users]]\nname = \"seeker\"\nkind = \"target\"\ntarget = {{ kind = \"random\" }}\n\n{}\n",
+        cache.display(),
+        sample_motion().display(),
+        vibe_ace().display(),
+        experiment.trim(),
+        tables.trim()
+    )
+}
+
 pub fn sample_motion() -> PathBuf {
     root().join("data/motion/cmu-salsa-sample")
 }
