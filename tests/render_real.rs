@@ -270,6 +270,50 @@ fn gif_and_png_outputs() {
     assert_eq!(files, r.frames);
 }
 
+/// One PNG frame of a 2 x 3 grid of the six clips, with these labels and title (overlay on).
+fn grid_frame(clips: &[choreo::synthesis::Dance], music: &choreo::music::MusicAnalysis, labels: &[String], title: Option<&str>, s: &RenderSettings) -> Vec<u8> {
+    let cells: Vec<(Clip, String)> = clips.iter().zip(labels).map(|(d, l)| (render::dance_clip(d, music, title.map(String::from)), l.clone())).collect();
+    let dir = tempfile::tempdir().unwrap();
+    render::render_grid(&cells, None, dir.path(), s).unwrap();
+    let f = std::fs::File::open(dir.path().join("frame_00002.png")).unwrap();
+    let mut reader = png::Decoder::new(std::io::BufReader::new(f)).read_info().unwrap();
+    let mut img = vec![0u8; reader.output_buffer_size()];
+    reader.next_frame(&mut img).unwrap();
+    img
+}
+
+/// The pixels where two frames differ.
+fn changed(a: &[u8], b: &[u8]) -> Vec<bool> {
+    a.chunks(4).zip(b.chunks(4)).map(|(p, q)| p[..3] != q[..3]).collect()
+}
+
+/// Every cell of the candidate grid carries its own label, inside the cell, and the music
+/// label (the title) overlaps none of them (it did overlap candidate 6's).
+#[test]
+fn the_grid_labels_each_cell_and_the_title_covers_none() {
+    let db = common::sample_db();
+    let music = common::analysis(&common::vibe_ace());
+    let bar = &music.bars[6];
+    let dances: Vec<_> = (0..6).map(|i| choreo::synthesis::assemble::assemble(db, &[choreo::synthesis::assemble::Placement { segment: 3 + 11 * i, bar_beats_s: bar.beats_s.clone() }], 60.0, 0.0).unwrap()).collect();
+    let (w, h) = (480usize, 270usize);
+    let s = RenderSettings { width: w as u32, height: h as u32, fps: 4.0, overlay: true, ..small() };
+    let blank = vec![String::new(); 6];
+    let labels: Vec<String> = (1..=6).map(|i| format!("{i} | seg {} | 60_0{i}_scaled follow", 3 + 11 * i)).collect();
+    let title = "bar 7 of Kevin_MacLeod_-_Vibe_Ace.hq.ogg";
+    let base = grid_frame(&dances, &music, &blank, None, &s);
+    let with_labels = changed(&base, &grid_frame(&dances, &music, &labels, None, &s));
+    let with_title = changed(&base, &grid_frame(&dances, &music, &blank, Some(title), &s));
+    let (cw, ch) = (w / 3, h / 2);
+    for cell in 0..6 {
+        let (x0, y0) = (cell % 3 * cw, cell / 3 * ch);
+        let inside = (y0..y0 + ch).flat_map(|y| (x0..x0 + cw).map(move |x| y * w + x)).filter(|&i| with_labels[i]).count();
+        assert!(inside > 100, "cell {} shows no label ({inside} pixels)", cell + 1);
+    }
+    assert!(with_title.iter().filter(|&&c| c).count() > 100, "the title is not drawn");
+    let both = with_labels.iter().zip(&with_title).filter(|(a, b)| **a && **b).count();
+    assert_eq!(both, 0, "the title covers {both} pixels of the cell labels");
+}
+
 #[test]
 fn the_candidate_grid_renders_six_labelled_cells() {
     let db = common::sample_db();
@@ -300,4 +344,29 @@ fn the_candidate_grid_renders_six_labelled_cells() {
         }).count();
         assert!(blue > 50, "cell {cell} shows no dancer ({blue} pixels)");
     }
+}
+
+/// The renderer draws a take (and every dance assembled from it) by its database's figure: the
+/// manifest's joint map picks the feet and the build's `zero_weight_joints` the hidden joints,
+/// not the built-in defaults.
+#[test]
+fn takes_and_dances_are_drawn_by_the_databases_joint_map_and_hidden_joints() {
+    let mut db = common::sample_db().clone();
+    let skel = db.skeletons[db.takes[0].skeleton].clone();
+    let index = |name: &str| skel.joints.iter().position(|j| j.name == name).unwrap_or_else(|| panic!("no joint {name}"));
+    let default_feet = render::take_actor(&db, 0, 0..2, None).feet;
+    assert!(default_feet.contains(&index("lFoot")) && !default_feet.contains(&index("lShin")), "{default_feet:?}");
+    let mut map = db.joint_map.clone().unwrap_or_default();
+    map.l_ankle = vec!["lShin".into()];
+    map.r_ankle = vec!["rShin".into()];
+    db.motion.joint_map = Some(map);
+    db.motion.hidden_joints = vec!["*Shldr".into()];
+    let a = render::take_actor(&db, 0, 0..2, None);
+    assert!(a.feet.contains(&index("lShin")) && a.feet.contains(&index("rShin")), "the manifest's ankles are the feet: {:?}", a.feet);
+    assert!(a.hidden[index("lShldr")] && a.hidden[index("rShldr")] && !a.hidden[index("lHand")], "the database's hidden joints");
+    // A dance carries the figure of the database it was assembled from.
+    let music = common::analysis(&common::vibe_ace());
+    let dance = choreo::synthesis::assemble::assemble(&db, &[choreo::synthesis::assemble::Placement { segment: 3, bar_beats_s: music.bars[2].beats_s.clone() }], 30.0, 0.0).unwrap();
+    let d = render::dance_actor(&dance, None);
+    assert_eq!((d.feet, d.hidden), (a.feet, a.hidden));
 }

@@ -43,13 +43,13 @@ fn load_dance(path: &Path, manifest: &Manifest, settings: &metrics::MetricsSetti
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let fs = manifest.settings_for(&name);
     let frame_time_s = fs.frame_time_s.unwrap_or(file.frame_time_s);
-    crate::motion::check_frame_time(path, frame_time_s, if fs.frame_time_s.is_some() { "from the manifest" } else { "from the file" }).map_err(anyhow::Error::msg)?;
+    crate::motion::check_frame_time(path, frame_time_s, if fs.frame_time_s.is_some() { "from the manifest" } else { "from the file" })?;
     let trim = fs.trim_start_frames.unwrap_or(0);
     if trim + 3 > file.frames {
         bail!("{}: {} frames, too few to measure after trimming {trim}", path.display(), file.frames);
     }
     let up = fs.up_axis.unwrap_or_default();
-    let unit_scale = crate::motion::database::unit_scale_of(&fs, &file.skeleton, path).map_err(anyhow::Error::msg)?;
+    let unit_scale = crate::motion::database::unit_scale_of(&fs, &file.skeleton, path)?;
     let nc = file.skeleton.num_channels;
     let frames = file.frames - trim;
     let channels = &file.channels[trim * nc..];

@@ -88,7 +88,7 @@ pub struct RenderArgs {
     pub video: VideoArgs,
 }
 
-fn load_actor(path: &Path, frame_time: Option<f64>, trim: usize, height_m: f64, label: Option<String>) -> Result<render::Actor<'static>> {
+fn load_actor(path: &Path, frame_time: Option<f64>, trim: usize, height_m: f64, figure: &crate::motion::Figure, label: Option<String>) -> Result<render::Actor<'static>> {
     let b = bvh::read_bvh(path)?;
     if trim >= b.frames {
         bail!("{}: trimming {trim} frames leaves none of its {}", path.display(), b.frames);
@@ -106,16 +106,18 @@ fn load_actor(path: &Path, frame_time: Option<f64>, trim: usize, height_m: f64, 
     let nc = b.skeleton.num_channels;
     let frames = b.frames - trim;
     let ft = frame_time.unwrap_or(b.frame_time_s);
-    crate::motion::check_frame_time(path, ft, if frame_time.is_some() { "from --frame-time" } else { "from the file" }).map_err(anyhow::Error::msg)?;
-    Ok(render::channels_actor(&b.skeleton, &b.channels[trim * nc..], frames, ft, scale, up, label))
+    crate::motion::check_frame_time(path, ft, if frame_time.is_some() { "from --frame-time" } else { "from the file" })?;
+    Ok(render::channels_actor(&b.skeleton, &b.channels[trim * nc..], frames, ft, scale, up, figure, label))
 }
 
 pub fn run_render(args: RenderArgs, global: &GlobalArgs) -> Result<()> {
     let config = load_config(global)?;
     let settings = args.video.apply(config.render.clone())?;
-    let mut actors = vec![load_actor(&args.bvh, args.frame_time, args.trim, args.height_m, None)?];
+    // A lone BVH has no database: it is drawn by the config's joint map and hidden joints.
+    let figure = crate::motion::Figure { joint_map: config.metrics.joint_map.clone(), hidden_joints: config.motion.intensity.zero_weight_joints.clone() };
+    let mut actors = vec![load_actor(&args.bvh, args.frame_time, args.trim, args.height_m, &figure, None)?];
     if let Some(p) = &args.partner {
-        actors.push(load_actor(p, args.frame_time, args.trim, args.height_m, None)?);
+        actors.push(load_actor(p, args.frame_time, args.trim, args.height_m, &figure, None)?);
     }
     let mut duration_s = actors.iter().map(|a| (a.positions.len() / a.joints) as f64 * a.frame_time_s).fold(f64::INFINITY, f64::min);
     if let Some(d) = args.duration {

@@ -33,7 +33,7 @@ use super::skeleton::{self, Skeleton, UpAxis};
 use crate::util::pod::PodVec;
 
 /// Bump when the stored layout or any computed quantity changes meaning.
-pub const FORMAT_VERSION: u32 = 6;
+pub const FORMAT_VERSION: u32 = 7;
 
 /// Settings of the motion stage (`[motion]`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -166,6 +166,9 @@ pub struct MotionDatabase {
     pub timings_s: BTreeMap<String, f64>,
     /// The manifest's joint map, when it sets one (else the measures use `[metrics.joint_map]`).
     pub joint_map: Option<crate::motion::JointMap>,
+    /// The joint name patterns of `[motion.intensity] zero_weight_joints` it was built with:
+    /// the joints the renderer hides.
+    pub hidden_joints: Vec<String>,
 }
 
 /// A cheap fingerprint of an input file.
@@ -495,6 +498,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         inputs: stamps,
         timings_s: timings,
         joint_map: inputs.manifest.joint_map.clone(),
+        hidden_joints: inputs.settings.intensity.zero_weight_joints.clone(),
     })
 }
 
@@ -809,6 +813,11 @@ pub fn read_db<T: DeserializeOwned>(path: &Path) -> Result<(MotionDatabase, T), 
 impl MotionDatabase {
     pub fn skeleton_of(&self, take: usize) -> &Skeleton {
         &self.skeletons[self.takes[take].skeleton]
+    }
+    /// How its skeletons are drawn: the manifest's joint map (else the default one) and the
+    /// hidden joints it was built with.
+    pub fn figure(&self) -> super::Figure {
+        super::Figure { joint_map: self.joint_map.clone().unwrap_or_default(), hidden_joints: self.hidden_joints.clone() }
     }
     pub fn segment_take(&self, seg: usize) -> &Take {
         &self.takes[self.segments[seg].take]

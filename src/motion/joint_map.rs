@@ -182,3 +182,19 @@ impl JointMap {
         }
     }
 }
+
+/// How a skeleton is drawn: the joint map (which points are the feet) and the joints hidden
+/// (fingers, eyes: the motion settings' `zero_weight_joints` patterns). A database keeps the
+/// one it was built with, and every dance assembled from it carries it to the renderer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Figure {
+    pub joint_map: JointMap,
+    /// Glob patterns of joint names not drawn.
+    pub hidden_joints: Vec<String>,
+}
+
+impl Default for Figure {
+    fn default() -> Self {
+        Figure { joint_map: JointMap::default(), hidden_joints: super::intensity::IntensitySettings::default().zero_weight_joints }
+    }
+}

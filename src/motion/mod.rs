@@ -18,7 +18,7 @@ pub mod manifest;
 pub mod skeleton;
 
 pub use database::{MotionDatabase, MotionSettings, Segment, Take};
-pub use joint_map::JointMap;
+pub use joint_map::{Figure, JointMap};
 
 /// The frame times a motion may have, seconds: 1000 to 2 frames a second. Outside it the
 /// number is a mistake in the file or the settings (a 1e9 s frame time once asked for a

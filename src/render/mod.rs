@@ -29,13 +29,18 @@ pub enum CameraMode {
     Fixed,
 }
 
-/// How edges are anti-aliased.
+/// How edges are anti-aliased (`[render] antialias`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Antialias {
-    Auto,
+    /// FXAA on the CPU after readback, on the dancers' edges only ([`post::fxaa`]); the floor
+    /// and shadows are antialiased by their shaders. The default. (`"auto"`, an older name
+    /// that did the same, is read as this.)
+    #[serde(alias = "auto")]
     Fxaa,
+    /// 4x multisampling in the scene pass, no FXAA.
     Msaa4,
+    /// Neither (aliased edges; the fastest).
     None,
 }
 
@@ -47,7 +52,7 @@ impl RenderSettings {
 
     /// Whether frames get FXAA after readback ([`post::fxaa`]).
     pub fn fxaa(&self) -> bool {
-        matches!(self.antialias, Antialias::Auto | Antialias::Fxaa)
+        self.antialias == Antialias::Fxaa
     }
 }
 
@@ -66,10 +71,10 @@ pub struct RenderSettings {
     pub foot_contact: bool,
     /// Draw the bar/beat counter. Default true.
     pub overlay: bool,
-    /// Edge anti-aliasing: `"auto"` (default) and `"fxaa"`: FXAA on the CPU after readback,
-    /// where the dancers are (the floor's lines are filtered by its shader; see [`post::fxaa`]);
+    /// Edge anti-aliasing: `"fxaa"` (default): FXAA on the CPU after readback, where the
+    /// dancers are (the floor's lines are filtered by its shader; see [`post::fxaa`]);
     /// `"msaa4"` (4x multisampling in the scene pass, the sharpest and, on a CPU rasterizer,
-    /// the slowest), or `"none"`.
+    /// the slowest), or `"none"`. `"auto"` is read as `"fxaa"`.
     pub antialias: Antialias,
     /// x264 constant rate factor. Default 20.
     pub crf: u32,
@@ -79,7 +84,7 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        Self { width: 640, height: 360, fps: 30.0, camera: CameraMode::Follow, foot_contact: true, overlay: true, antialias: Antialias::Auto, crf: 20, preset: "superfast".into() }
+        Self { width: 640, height: 360, fps: 30.0, camera: CameraMode::Follow, foot_contact: true, overlay: true, antialias: Antialias::Fxaa, crf: 20, preset: "superfast".into() }
     }
 }
 
@@ -165,18 +170,18 @@ pub enum RenderError {
     Empty(String),
 }
 
-/// Hidden points (fingers, eyes, and end sites below them) and feet of a skeleton's points.
-fn point_flags(skeleton: &crate::motion::skeleton::Skeleton, parents: &[Option<usize>]) -> (Vec<bool>, Vec<usize>) {
-    let hide = crate::motion::intensity::IntensitySettings::default();
+/// Hidden points (fingers, eyes, and end sites below them) and feet of a skeleton's points, by
+/// the figure's patterns and joint map.
+fn point_flags(skeleton: &crate::motion::skeleton::Skeleton, parents: &[Option<usize>], figure: &crate::motion::Figure) -> (Vec<bool>, Vec<usize>) {
     let nj = skeleton.num_joints();
-    let mut hidden: Vec<bool> = skeleton.joints.iter().map(|j| hide.zero_weight_joints.iter().any(|p| crate::motion::manifest::glob_match(p, &j.name))).collect();
+    let mut hidden: Vec<bool> = skeleton.joints.iter().map(|j| figure.hidden_joints.iter().any(|p| crate::motion::manifest::glob_match(p, &j.name))).collect();
     for p in parents.iter().skip(nj) {
         hidden.push(p.is_some_and(|pj| hidden[pj]));
     }
-    // Feet by the default joint map (each part alone, so a skeleton missing other parts keeps
+    // Feet by the figure's joint map (each part alone, so a skeleton missing other parts keeps
     // its feet); points past this actor's own (end sites it does not carry) are dropped.
-    let names = crate::metrics::joints::point_names(skeleton);
-    let map = crate::motion::JointMap::default();
+    let names = crate::motion::joint_map::point_names(skeleton);
+    let map = &figure.joint_map;
     let find = |cands: &[String]| cands.iter().find_map(|c| names.iter().position(|n| n == c));
     let feet = [&map.l_ankle, &map.r_ankle, &map.l_toe, &map.r_toe]
         .into_iter()
@@ -189,15 +194,16 @@ fn point_flags(skeleton: &crate::motion::skeleton::Skeleton, parents: &[Option<u
 }
 
 /// An actor from a skeleton's channel values (joints and end sites placed by FK).
-pub fn channels_actor(skeleton: &crate::motion::skeleton::Skeleton, channels: &[f32], frames: usize, frame_time_s: f64, unit_scale: f64, up: crate::motion::skeleton::UpAxis, label: Option<String>) -> Actor<'static> {
+#[allow(clippy::too_many_arguments)]
+pub fn channels_actor(skeleton: &crate::motion::skeleton::Skeleton, channels: &[f32], frames: usize, frame_time_s: f64, unit_scale: f64, up: crate::motion::skeleton::UpAxis, figure: &crate::motion::Figure, label: Option<String>) -> Actor<'static> {
     let (positions, parents) = crate::motion::skeleton::forward_kinematics_with_end_sites(skeleton, channels, frames, unit_scale, up);
-    let (hidden, feet) = point_flags(skeleton, &parents);
+    let (hidden, feet) = point_flags(skeleton, &parents, figure);
     Actor { joints: parents.len(), positions: Cow::Owned(positions), parents, feet, hidden, frame_time_s, label }
 }
 
 /// The actor for a synthesized dance.
 pub fn dance_actor(dance: &crate::synthesis::Dance, label: Option<String>) -> Actor<'static> {
-    channels_actor(&dance.skeleton, &dance.channels, dance.frames, dance.frame_time_s, dance.unit_scale, dance.up_axis, label)
+    channels_actor(&dance.skeleton, &dance.channels, dance.frames, dance.frame_time_s, dance.unit_scale, dance.up_axis, &dance.figure, label)
 }
 
 /// The actor for a database take (optionally a frame range of it).
@@ -206,7 +212,7 @@ pub fn take_actor(db: &crate::motion::MotionDatabase, take: usize, frames: std::
     let skel = &db.skeletons[t.skeleton];
     let nc = skel.num_channels;
     let ch = &t.channels[frames.start * nc..frames.end * nc];
-    channels_actor(skel, ch, frames.len(), t.frame_time_s, t.unit_scale, t.up_axis, label)
+    channels_actor(skel, ch, frames.len(), t.frame_time_s, t.unit_scale, t.up_axis, &db.figure(), label)
 }
 
 /// The clip of a synthesized dance over its music (bars and beats for the counter).
@@ -231,9 +237,12 @@ struct Overlay {
     bars_s: Vec<f64>,
     beats_s: Vec<f64>,
     counter: bool,
-    /// Per cell: region and label.
+    /// Per cell: region and label (bottom left of the cell).
     labels: Vec<([u32; 4], String)>,
     title: Option<String>,
+    /// Where the title goes: bottom right of the frame, or top right where cell labels sit at
+    /// the bottom of every cell (the candidate grid), so that it covers none of them.
+    title_at_top: bool,
 }
 
 impl Overlay {
@@ -264,7 +273,7 @@ impl Overlay {
             let s = (h as f32 / 24.0).clamp(10.0, 26.0);
             let tw = painter.width(title, s);
             let x = w as f32 - tw - s * 0.8;
-            let y = h as f32 - s * 0.8;
+            let y = if self.title_at_top { s * 1.6 } else { h as f32 - s * 0.8 };
             text::shade_rect(img, w, h, (x - s * 0.3) as i32, (y - s * 1.05) as i32, (x + tw + s * 0.3) as i32, (y + s * 0.35) as i32, 0.35);
             painter.draw(img, w, h, x, y, s, title, [255, 255, 255]);
         }
@@ -405,6 +414,7 @@ pub fn render_clip(clip: &Clip, music: Option<&Path>, out: &Path, settings: &Ren
         counter: settings.overlay,
         labels: if labels.is_empty() || !settings.overlay { vec![] } else { vec![([0, 0, settings.width, settings.height], labels.join(" + "))] },
         title: clip.title.clone().filter(|_| settings.overlay),
+        title_at_top: false,
     };
     let audio = music.map(|p| AudioSpan { path: p.to_owned(), start_s: clip.start_s, duration_s: frames as f64 / settings.fps });
     render_cells(&cells, frames, overlay, audio, out, settings)
@@ -439,6 +449,7 @@ pub fn render_grid(clips: &[(Clip, String)], music: Option<&Path>, out: &Path, s
         counter: settings.overlay,
         labels,
         title: first.title.clone().filter(|_| settings.overlay),
+        title_at_top: true,
     };
     let audio = music.map(|p| AudioSpan { path: p.to_owned(), start_s: first.start_s, duration_s: frames as f64 / settings.fps });
     render_cells(&cells, frames, overlay, audio, out, settings)
@@ -457,4 +468,23 @@ pub fn render_still(clip: &Clip, frame: usize, settings: &RenderSettings) -> Res
     renderer.read(ticket, &mut img)?;
     post::Post::new(settings.width as usize, settings.height as usize, settings.fxaa()).apply(&mut img);
     Ok((img, renderer.adapter_name().to_string()))
+}
+
+#[cfg(test)]
+mod settings_tests {
+    use super::*;
+
+    /// `"auto"` was a second name for FXAA; old configs keep reading, as FXAA.
+    #[test]
+    fn antialias_names() {
+        #[derive(serde::Deserialize)]
+        struct W {
+            antialias: Antialias,
+        }
+        for (name, want) in [("fxaa", Antialias::Fxaa), ("auto", Antialias::Fxaa), ("msaa4", Antialias::Msaa4), ("none", Antialias::None)] {
+            assert_eq!(toml::from_str::<W>(&format!("antialias = \"{name}\"")).unwrap().antialias, want);
+        }
+        assert!(RenderSettings::default().fxaa() && RenderSettings::default().msaa_samples() == 1);
+        assert!(toml::from_str::<W>("antialias = \"smaa\"").is_err());
+    }
 }

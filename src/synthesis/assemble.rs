@@ -42,6 +42,8 @@ pub struct Dance {
     pub bar_frames: Vec<usize>,
     pub unit_scale: f64,
     pub up_axis: crate::motion::skeleton::UpAxis,
+    /// How it is drawn (the database's joint map and hidden joints).
+    pub figure: crate::motion::Figure,
 }
 
 /// Piecewise-linear map from music time to source time given matching beat lists; linear
@@ -276,6 +278,7 @@ pub fn assemble(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_w
         bar_frames,
         unit_scale,
         up_axis: db.takes[take0].up_axis,
+        figure: db.figure(),
     })
 }
 
