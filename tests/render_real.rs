@@ -315,7 +315,7 @@ fn the_grid_labels_each_cell_and_the_title_covers_none() {
 }
 
 #[test]
-fn the_candidate_grid_renders_six_labelled_cells() {
+fn the_candidate_grid_shows_a_dancer_in_each_cell() {
     let db = common::sample_db();
     let music_path = common::vibe_ace();
     let music = common::analysis(&music_path);
