@@ -11,6 +11,7 @@ mod report_cmd;
 mod run_cmd;
 mod scale_cmd;
 mod search_cmd;
+mod slurm_cmd;
 mod synth_cmd;
 
 use std::path::PathBuf;
@@ -86,6 +87,9 @@ pub enum Command {
     /// (replicated up to 100,000 segments) and the song length (30 s to 10 minutes), with the
     /// log-log slope of each, under `reports/<name>/`.
     Scale(scale_cmd::ScaleArgs),
+    /// Run an experiment on a Slurm cluster: write and submit a job array (one task per slice
+    /// of the grid, each resumable) and a report job that merges them when the array ends.
+    Slurm(slurm_cmd::SlurmArgs),
     /// Compare an experiment folder's headline measures with a baseline folder's; exit code 1,
     /// with a table naming each measure that dropped past its `[check]` tolerance.
     Check(check_cmd::CheckArgs),
@@ -185,6 +189,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Run(args) => run_cmd::run(args, &cli.global),
         Command::Report(args) => report_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Scale(args) => scale_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::Slurm(args) => slurm_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Check(args) => check_cmd::run(args),
     }
 }

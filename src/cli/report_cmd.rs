@@ -17,7 +17,10 @@ pub fn run(args: ReportArgs) -> Result<()> {
     let s = crate::report::experiment::build(&args.dir, &crate::experiment::report_plan(&config))?;
     println!("{} of {} runs merged; {} tables, {} figures; {}", s.runs_done, s.runs_in_grid, s.tables.len(), s.figures.len(), crate::util::display_path(&s.index));
     if !s.missing.is_empty() {
-        println!("{} runs have no results yet (first: {})", s.missing.len(), s.missing[0]);
+        println!("{} runs have no results yet (run the config again to do them):", s.missing.len());
+        for id in &s.missing {
+            println!("  missing: {id}");
+        }
     }
     Ok(())
 }

@@ -22,6 +22,7 @@ pub mod config;
 pub mod grid;
 pub mod run;
 pub mod scaling;
+pub mod slurm;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -46,6 +47,9 @@ pub struct RunOptions {
     pub shard: Shard,
     /// The command line, for the record.
     pub command: Vec<String>,
+    /// Leave the merged report to `choreo report DIR` (an array task, whose report job merges
+    /// every shard once): the summary's report is then empty.
+    pub skip_report: bool,
 }
 
 /// What an invocation did.
@@ -58,6 +62,7 @@ pub struct RunSummary {
     pub executed: usize,
     pub skipped_music: usize,
     pub failed: Vec<layout::FailedRun>,
+    /// Empty with [`RunOptions::skip_report`].
     pub report: crate::report::experiment::ReportSummary,
 }
 
@@ -168,7 +173,7 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     };
     let inv_path = layout::invocations_dir(&out).join(format!("shard{}of{}-{}-{}.json", options.shard.index, options.shard.count, (started * 1000.0) as u64, std::process::id()));
     crate::util::write_atomic(&inv_path, serde_json::to_string_pretty(&inv)?.as_bytes()).with_context(|| format!("writing {}", inv_path.display()))?;
-    let report = crate::report::experiment::build(&out, &report_plan(config))?;
+    let report = if options.skip_report { Default::default() } else { crate::report::experiment::build(&out, &report_plan(config))? };
     Ok(RunSummary {
         out,
         runs_in_grid: all.len(),
@@ -182,14 +187,23 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
 }
 
 /// Step 1: the output folder, cleared of what a killed run left half-written (never what a live
-/// shard beside this one is writing), with the resolved config in it.
-fn prepare_folder(config: &ExperimentConfig, out: &Path) -> Result<()> {
+/// shard beside this one is writing; not at all inside a Slurm job, where the writer may live on
+/// another node), with the resolved config in it (written only when it differs, so that the
+/// tasks of an array never write it at once).
+pub fn prepare_folder(config: &ExperimentConfig, out: &Path) -> Result<()> {
     crate::util::prepare_output_dir(out)?;
-    let swept = layout::sweep_stale_temporaries(out);
-    if !swept.is_empty() {
-        tracing::info!("removed {} temporaries left by an interrupted run (first: {})", swept.len(), swept[0].display());
+    if !slurm::in_slurm_job() {
+        let swept = layout::sweep_stale_temporaries(out);
+        if !swept.is_empty() {
+            tracing::info!("removed {} temporaries left by an interrupted run (first: {})", swept.len(), swept[0].display());
+        }
     }
-    crate::util::write_atomic(&layout::config_path(out), config.to_toml().as_bytes()).with_context(|| format!("writing {}", layout::config_path(out).display()))
+    let path = layout::config_path(out);
+    let text = config.to_toml();
+    if std::fs::read_to_string(&path).ok().as_deref() == Some(text.as_str()) {
+        return Ok(());
+    }
+    crate::util::write_atomic(&path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))
 }
 
 /// Step 2: the database (built, or loaded from the cache) and its record.
