@@ -67,6 +67,7 @@ fn help_for_every_command_exits_zero_and_describes_it() {
         (&["run"], "Run (or resume) an experiment"),
         (&["report"], "Merge the finished runs"),
         (&["check"], "headline measures"),
+        (&["slurm"], "Slurm cluster"),
         (&["metrics"], "Every dance measure"),
         (&["scale"], "The scaling experiment"),
     ];

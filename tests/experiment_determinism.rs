@@ -38,7 +38,7 @@ random_baseline = 20
 }
 
 fn run(config: &ExperimentConfig, out: &Path, threads: usize, shard: Shard) -> choreo::experiment::RunSummary {
-    let opts = RunOptions { out: Some(out.to_path_buf()), threads: Some(threads), shard, command: vec!["test".into()] };
+    let opts = RunOptions { out: Some(out.to_path_buf()), threads: Some(threads), shard, command: vec!["test".into()], skip_report: false };
     let s = run_experiment(config, &opts).expect("the sweep runs");
     assert!(s.failed.is_empty(), "failed runs: {:?}", s.failed);
     s

@@ -69,7 +69,7 @@ space = "system"
         music = music.display(),
     );
     let config = ExperimentConfig::parse(&text, Path::new("controls.toml")).expect("the controls config parses");
-    let opts = RunOptions { out: Some(out.join("report")), threads: None, shard: Default::default(), command: vec!["test".into()] };
+    let opts = RunOptions { out: Some(out.join("report")), threads: None, shard: Default::default(), command: vec!["test".into()], skip_report: false };
     let s = run_experiment(&config, &opts).expect("the controls run");
     assert!(s.failed.is_empty(), "{:?}", s.failed);
     choreo::report::tables::read_parquet(&out.join("report/comparisons.parquet")).expect("comparisons table")
