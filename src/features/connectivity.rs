@@ -8,9 +8,15 @@
 //! difference inside each segment), h(a) = a/|a| (0 for a zero vector), g[x] = max(x, 0), and a
 //! link whose pose change is below epsilon counting 1 in S_move. S_seg lies in [-1, 2].
 //!
-//! The table is computed row by row in parallel, with the inner loop over B laid out as
-//! structure-of-arrays so that it vectorises; rows are independent, so the result does not depend
-//! on the thread count.
+//! The table is computed in tiles of rows in parallel ([`s_seg_rows`]): a block of the start
+//! states stays in cache while every row of the tile runs over it, so each start state is read
+//! from memory once per tile of [`TILE_ROWS`] rows instead of once per row (at 100,000 segments
+//! the start states are 57.6 MB, and one pass per row made the stage memory-bound). The inner
+//! loop over B is laid out as structure-of-arrays so that it vectorises, at the widest SIMD the
+//! machine has (AVX2 where present, chosen at run time). Every pair's value comes from the same
+//! operations in the same order as the one-row reference [`s_seg_row`], whatever the tile, the
+//! block or the vector width (no fused multiply-add, no reassociation), so the table is
+//! bit-identical to it; tiles are independent, so nothing depends on the thread count.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -162,6 +168,88 @@ pub fn s_seg_row(ends: &LinkStates, a: usize, starts: &LinkStates, eps: f32, out
     }
 }
 
+/// Rows per tile of [`s_seg_rows`].
+pub const TILE_ROWS: usize = 16;
+/// Start states per block: 9 arrays x 16 links x 1024 x 4 bytes = 590 KB, inside a core's L2
+/// beside the tile's 2 x 16 x 1024 partial sums (128 KB).
+pub const BLOCK_COLS: usize = 1024;
+
+/// Rows `first..first + rows` of the table, row-major into `out` (`rows * starts.n` values);
+/// `mv` is scratch of the same length. Bit-identical to [`s_seg_row`] for each row.
+pub fn s_seg_rows(ends: &LinkStates, first: usize, rows: usize, starts: &LinkStates, eps: f32, out: &mut [f32], mv: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked just above).
+            unsafe { s_seg_rows_avx512(ends, first, rows, starts, eps, out, mv) };
+            return;
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above); the function only enables it for
+            // the same safe code.
+            unsafe { s_seg_rows_avx2(ends, first, rows, starts, eps, out, mv) };
+            return;
+        }
+    }
+    s_seg_rows_portable(ends, first, rows, starts, eps, out, mv)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn s_seg_rows_avx512(ends: &LinkStates, first: usize, rows: usize, starts: &LinkStates, eps: f32, out: &mut [f32], mv: &mut [f32]) {
+    s_seg_rows_portable(ends, first, rows, starts, eps, out, mv)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn s_seg_rows_avx2(ends: &LinkStates, first: usize, rows: usize, starts: &LinkStates, eps: f32, out: &mut [f32], mv: &mut [f32]) {
+    s_seg_rows_portable(ends, first, rows, starts, eps, out, mv)
+}
+
+#[inline(always)]
+fn s_seg_rows_portable(ends: &LinkStates, first: usize, rows: usize, starts: &LinkStates, eps: f32, out: &mut [f32], mv: &mut [f32]) {
+    let n = starts.n;
+    let out = &mut out[..rows * n];
+    let mv = &mut mv[..rows * n];
+    out.fill(0.0);
+    mv.fill(0.0);
+    let eps2 = eps * eps;
+    let mut b0 = 0;
+    while b0 < n {
+        let b1 = (b0 + BLOCK_COLS).min(n);
+        for l in 0..ends.links() {
+            let beta = ends.beta[l];
+            let r = l * n + b0..l * n + b1;
+            let (ux, uy, uz) = (&starts.ux[r.clone()], &starts.uy[r.clone()], &starts.uz[r.clone()]);
+            let (vx, vy, vz) = (&starts.vx[r.clone()], &starts.vy[r.clone()], &starts.vz[r.clone()]);
+            let (wx, wy, wz) = (&starts.wx[r.clone()], &starts.wy[r.clone()], &starts.wz[r]);
+            for row in 0..rows {
+                let ia = l * ends.n + first + row;
+                let (aux, auy, auz) = (ends.ux[ia] * beta, ends.uy[ia] * beta, ends.uz[ia] * beta);
+                let (avx, avy, avz) = (ends.vx[ia], ends.vy[ia], ends.vz[ia]);
+                let (awx, awy, awz) = (ends.wx[ia], ends.wy[ia], ends.wz[ia]);
+                let o = &mut out[row * n + b0..row * n + b1];
+                let m = &mut mv[row * n + b0..row * n + b1];
+                for b in 0..b1 - b0 {
+                    o[b] += aux * ux[b] + auy * uy[b] + auz * uz[b];
+                    let dx = vx[b] - avx;
+                    let dy = vy[b] - avy;
+                    let dz = vz[b] - avz;
+                    let d2 = dx * dx + dy * dy + dz * dz;
+                    let inv = 1.0 / d2.max(1e-30).sqrt();
+                    let ga = ((dx * awx + dy * awy + dz * awz) * inv).max(0.0);
+                    let gb = ((dx * wx[b] + dy * wy[b] + dz * wz[b]) * inv).max(0.0);
+                    m[b] += if d2 < eps2 { beta } else { beta * ga * gb };
+                }
+            }
+        }
+        b0 = b1;
+    }
+    for (o, m) in out.iter_mut().zip(mv.iter()) {
+        *o += *m;
+    }
+}
+
 /// The connectivity table: every pair, or the top k of each row.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub enum Connectivity {
@@ -176,9 +264,9 @@ impl Connectivity {
         let n = ends.n;
         let m = starts.n;
         let mut values = vec![0.0f32; n * m];
-        values.par_chunks_mut(m.max(1)).enumerate().for_each_init(
-            || vec![0.0f32; m],
-            |mv, (a, row)| s_seg_row(ends, a, starts, eps, row, mv),
+        values.par_chunks_mut((TILE_ROWS * m).max(1)).enumerate().for_each_init(
+            || vec![0.0f32; TILE_ROWS * m],
+            |mv, (t, tile)| s_seg_rows(ends, t * TILE_ROWS, tile.len() / m.max(1), starts, eps, tile, mv),
         );
         Connectivity::Dense { n, values: PodVec(values) }
     }
@@ -187,19 +275,28 @@ impl Connectivity {
         let n = ends.n;
         let m = starts.n;
         let k = k.min(m).max(1);
-        let rows: Vec<(Vec<u32>, Vec<f32>)> = (0..n)
+        let tiles: Vec<(Vec<u32>, Vec<f32>)> = (0..n.div_ceil(TILE_ROWS))
             .into_par_iter()
             .map_init(
-                || (vec![0.0f32; m], vec![0.0f32; m], Vec::<u32>::with_capacity(m)),
-                |(row, mv, idx), a| {
-                    s_seg_row(ends, a, starts, eps, row, mv);
-                    top_k(row, k, idx)
+                || (vec![0.0f32; TILE_ROWS * m], vec![0.0f32; TILE_ROWS * m], Vec::<u32>::with_capacity(m)),
+                |(rows, mv, idx), t| {
+                    let first = t * TILE_ROWS;
+                    let count = TILE_ROWS.min(n - first);
+                    s_seg_rows(ends, first, count, starts, eps, rows, mv);
+                    let mut index = Vec::with_capacity(count * k);
+                    let mut values = Vec::with_capacity(count * k);
+                    for r in 0..count {
+                        let (i, v) = top_k(&rows[r * m..(r + 1) * m], k, idx);
+                        index.extend(i);
+                        values.extend(v);
+                    }
+                    (index, values)
                 },
             )
             .collect();
         let mut index = Vec::with_capacity(n * k);
         let mut values = Vec::with_capacity(n * k);
-        for (i, v) in rows {
+        for (i, v) in tiles {
             index.extend(i);
             values.extend(v);
         }
@@ -302,6 +399,36 @@ mod tests {
         starts.set(0, &v3, &vel);
         let (_, m) = s_pose_move(&ends, 0, &starts, 0, 1e-4);
         assert!(m.abs() < 1e-6, "{m}");
+    }
+
+    /// The tiled, blocked and (where the CPU has it) AVX2 kernel against the one-row reference,
+    /// bit for bit, on sizes that are not multiples of the tile or the block: every value of
+    /// the dense table, and every index and value of the top-k lists.
+    #[test]
+    fn blocked_tables_are_bit_identical_to_the_row_reference() {
+        let (n, m, links, k) = (2 * TILE_ROWS + 5, 3 * BLOCK_COLS + 77, 16, 64);
+        let ends = random_states(n, links, 5);
+        let mut starts = random_states(m, links, 6);
+        // Some pose changes below epsilon, where S_move counts 1.
+        for b in (0..m).step_by(97) {
+            let (v, w) = (0..links).map(|l| ends.get(b % n, l)).unzip::<_, _, Vec<Vec3>, Vec<Vec3>>();
+            starts.set(b, &v, &w);
+        }
+        let eps = 1e-3;
+        let dense = Connectivity::dense(&ends, &starts, eps);
+        let sparse = Connectivity::sparse(&ends, &starts, k, eps);
+        let (mut row, mut mv, mut idx) = (vec![0.0f32; m], vec![0.0f32; m], Vec::new());
+        let Connectivity::Dense { values, .. } = &dense else { panic!("dense") };
+        for a in 0..n {
+            s_seg_row(&ends, a, &starts, eps, &mut row, &mut mv);
+            let got = &values[a * m..(a + 1) * m];
+            assert!(got.iter().zip(&row).all(|(x, y)| x.to_bits() == y.to_bits()), "row {a} differs");
+            let (want_i, want_v) = top_k(&row, k, &mut idx);
+            let got_row = sparse.row(a);
+            assert_eq!(got_row.iter().map(|r| r.0 as u32).collect::<Vec<_>>(), want_i, "row {a}: top-k indices");
+            assert!(got_row.iter().zip(&want_v).all(|(g, w)| g.1.to_bits() == w.to_bits()), "row {a}: top-k values");
+        }
+        assert!(values.iter().any(|&v| v > 1.9), "no near-identical pairs: the epsilon branch was not reached");
     }
 
     #[test]
