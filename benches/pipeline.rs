@@ -94,18 +94,26 @@ fn bench_music(rows: &mut Vec<Row>) {
     };
     let mut times = Vec::new();
     let mut decode_times = Vec::new();
+    let mut ratios = Vec::new();
     for t in &tracks {
-        // Warm once (page cache), then the median of three, single-threaded.
+        // Warm once (page cache), then the median of three, side by side: the whole analysis
+        // (decoding on a second thread, overlapped with the rest on this one) and symphonia's
+        // decoding with the mix to mono alone, the floor under the whole.
         let _ = choreo::music::analyze_file(t, &Default::default());
-        let s = median((0..3).map(|_| time(|| one_thread(|| choreo::music::analyze_file(t, &Default::default()).expect("analysis"))).1).collect());
-        // symphonia's decoding (and the mix to mono) alone: the floor under the whole.
-        let d = median((0..3).map(|_| time(|| one_thread(|| choreo::music::decode::decode_file(t).expect("decode"))).1).collect());
-        rows.push(Row { group: "music", what: format!("analyze {} (decoding alone {:.3} s)", t.file_name().unwrap().to_string_lossy(), d), value: s, unit: "s", target: String::new() });
+        let (mut s, mut d) = (Vec::new(), Vec::new());
+        for _ in 0..3 {
+            s.push(time(|| one_thread(|| choreo::music::analyze_file(t, &Default::default()).expect("analysis"))).1);
+            d.push(time(|| one_thread(|| choreo::music::decode::decode_file(t).expect("decode"))).1);
+        }
+        let (s, d) = (median(s), median(d));
+        rows.push(Row { group: "music", what: format!("analyze {} (decoding alone {:.3} s)", t.file_name().unwrap().to_string_lossy(), d), value: s, unit: "s", target: format!("whole / decode {:.2}", s / d) });
         times.push(s);
         decode_times.push(d);
+        ratios.push(s / d);
     }
+    rows.push(Row { group: "music", what: format!("median over {} tracks of whole analysis / decoding alone", tracks.len()), value: median(ratios), unit: "x", target: "<= 1.2".into() });
     let m = median(times);
-    rows.push(Row { group: "music", what: format!("median per track over {} tracks (1 core)", tracks.len()), value: m, unit: "s", target: format!("<= 0.076 s (librosa 0.76 s warm): {:.1}x faster", 0.76 / m) });
+    rows.push(Row { group: "music", what: format!("median per track over {} tracks (decoding on a second thread)", tracks.len()), value: m, unit: "s", target: format!("<= 0.076 s (librosa 0.76 s warm): {:.1}x faster", 0.76 / m) });
     let d = median(decode_times);
     rows.push(Row { group: "music", what: "median per track, symphonia decoding alone (1 core)".into(), value: d, unit: "s", target: format!("{:.1}x librosa's whole analysis", 0.76 / d) });
 }

@@ -404,3 +404,72 @@ fn the_music_cache_is_used_and_invalidated_by_content_and_settings() {
     assert_eq!(analyze_cached(&copy, &settings, Some(&cache)).unwrap().path, copy.display().to_string());
     assert_eq!(entries().len(), 3);
 }
+
+/// The overlapped analysis (decoding on a second thread, resampling and frame features as the
+/// samples arrive) against the one-pass analysis of the fully decoded track: bit-identical
+/// onsets, RMS, beats, tempo and bars on the bundled tracks and, where `../shared` is present,
+/// all 8 shipped tracks.
+#[test]
+fn the_overlapped_analysis_is_the_one_pass_analysis_bit_for_bit() {
+    let mut tracks = vec![common::vibe_ace(), common::caribbean()];
+    if let Some(shared) = common::shared() {
+        let mut v: Vec<PathBuf> = walk(&shared.join("music")).into_iter().filter(|p| matches!(p.extension().and_then(|x| x.to_str()), Some("ogg") | Some("mp3"))).collect();
+        v.sort();
+        assert!(v.len() >= 8, "{v:?}");
+        tracks = v;
+    }
+    let settings = MusicSettings::default();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for t in &tracks {
+        let overlapped = analyze_file(t, &settings).unwrap();
+        let audio = load_mono(t).unwrap();
+        let one_pass = choreo::music::analyze_samples(&audio, t, overlapped.content_hash.clone(), &settings).unwrap();
+        let name = t.display();
+        assert_eq!(bits(&overlapped.onset), bits(&one_pass.onset), "{name}: onset");
+        assert_eq!(bits(&overlapped.rms), bits(&one_pass.rms), "{name}: rms");
+        assert_eq!(overlapped.beats_s, one_pass.beats_s, "{name}: beats");
+        assert_eq!(overlapped.tempo_bpm.to_bits(), one_pass.tempo_bpm.to_bits(), "{name}: tempo");
+        assert_eq!(overlapped.bars, one_pass.bars, "{name}: bars");
+        assert_eq!((overlapped.duration_s, overlapped.truncated), (one_pass.duration_s, one_pass.truncated), "{name}");
+    }
+}
+
+/// The streaming resampler and frame features, fed in pieces of awkward sizes, give what one
+/// call gives.
+#[test]
+fn streaming_resampler_and_frames_match_one_pass() {
+    let audio = choreo::music::decode::decode_file(&common::vibe_ace()).unwrap();
+    let x = &audio.mono[..audio.mono.len().min(600_000)];
+    let whole = resample(x, audio.sample_rate_hz, 22050).unwrap();
+    let mut rs = choreo::music::decode::StreamResampler::new(audio.sample_rate_hz, 22050).unwrap();
+    let mut frames = choreo::music::features::FrameStream::new(22050);
+    let mut pos = 0;
+    for (k, size) in [1usize, 7, 1000, 16384, 16385, 3, 50_000, 123_457].iter().cycle().enumerate() {
+        if pos >= x.len() {
+            break;
+        }
+        let end = (pos + size).min(x.len());
+        rs.push(&x[pos..end]).unwrap();
+        let stable = rs.stable();
+        assert!(stable.iter().zip(&whole).all(|(a, b)| a.to_bits() == b.to_bits()), "piece {k}: a stable sample changed");
+        frames.push(stable);
+        pos = end;
+    }
+    let streamed = rs.finish().unwrap();
+    assert!(streamed.len() == whole.len() && streamed.iter().zip(&whole).all(|(a, b)| a.to_bits() == b.to_bits()));
+    let one = choreo::music::features::frame_features(&whole, 22050);
+    let f = frames.finish(&whole);
+    assert!(f.onset.iter().zip(&one.onset).all(|(a, b)| a.to_bits() == b.to_bits()) && f.onset.len() == one.onset.len());
+    assert!(f.low_db.iter().zip(&one.low_db).all(|(a, b)| a.to_bits() == b.to_bits()));
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() { out.extend(walk(&p)) } else { out.push(p) }
+        }
+    }
+    out
+}

@@ -61,6 +61,40 @@ pub struct MonoAudio {
 
 /// Decodes a whole file, mixing to mono as it goes (no per-channel copy of the track is kept).
 pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
+    let mut mono: Vec<f32> = Vec::new();
+    let end = decode_stream(path, &mut mono)?;
+    Ok(DecodedAudio { sample_rate_hz: end.sample_rate_hz, channels: end.channels, mono, truncated: end.truncated, skipped_packets: end.skipped_packets })
+}
+
+/// How a decoded stream ended.
+#[derive(Clone, Copy, Debug)]
+pub struct StreamEnd {
+    pub sample_rate_hz: u32,
+    pub channels: usize,
+    pub truncated: bool,
+    pub skipped_packets: usize,
+}
+
+/// Where [`decode_stream`] puts what it decodes.
+pub trait MonoSink {
+    /// The container's frame count, when it has one, before any sample.
+    fn reserve(&mut self, _frames: usize) {}
+    /// One packet's channel mean.
+    fn samples(&mut self, rate_hz: u32, channels: usize, mono: &[f32]);
+}
+
+impl MonoSink for Vec<f32> {
+    fn reserve(&mut self, frames: usize) {
+        Vec::reserve(self, frames + 4096);
+    }
+    fn samples(&mut self, _: u32, _: usize, mono: &[f32]) {
+        self.extend_from_slice(mono);
+    }
+}
+
+/// Decodes a file packet by packet, handing each packet's channel mean to `sink` as it is
+/// decoded. The samples are those of [`decode_file`], in order.
+pub fn decode_stream(path: &Path, sink: &mut dyn MonoSink) -> Result<StreamEnd, DecodeError> {
     let file = std::fs::File::open(path).map_err(|source| DecodeError::Io { path: path.to_owned(), source })?;
     let mss = MediaSourceStream::new(Box::new(file), MediaSourceStreamOptions::default());
     let mut hint = Hint::new();
@@ -91,8 +125,9 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
     // The container's frame count, when it has one, sizes the output once (a 3-minute track
     // would otherwise be copied about 20 times as the vector grows). A header is not trusted
     // beyond 2^26 samples (25 minutes at 44.1 kHz): past that the vector grows as it must.
-    let expected = track.num_frames.map(|n| n.min(1 << 26) as usize).unwrap_or(0);
-    let mut mono: Vec<f32> = Vec::with_capacity(expected + 4096);
+    sink.reserve(track.num_frames.map(|n| n.min(1 << 26) as usize).unwrap_or(0));
+    let mut mono: Vec<f32> = Vec::new();
+    let mut total = 0usize;
     let mut tmp: Vec<Vec<f32>> = Vec::new();
     let mut truncated = false;
     let mut skipped_packets = 0usize;
@@ -137,6 +172,7 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
         }
         sample_rate_hz = rate;
         channels = ch;
+        mono.clear();
         match &buf {
             // Vorbis, MP3 and AAC decode to f32 planes: mix them where they are.
             GenericAudioBufferRef::F32(b) => {
@@ -149,12 +185,14 @@ pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
                 mix_into(&mut mono, &planes);
             }
         }
+        total += mono.len();
+        sink.samples(sample_rate_hz, channels, &mono);
         decoded_any = true;
     }
-    if mono.is_empty() || sample_rate_hz == 0 {
+    if total == 0 || sample_rate_hz == 0 {
         return Err(DecodeError::Empty { path: path.to_owned() });
     }
-    Ok(DecodedAudio { sample_rate_hz, channels, mono, truncated, skipped_packets })
+    Ok(StreamEnd { sample_rate_hz, channels, truncated, skipped_packets })
 }
 
 /// Appends the channel mean (librosa's `to_mono`: the sum in channel order over n) of planar
@@ -194,44 +232,105 @@ pub fn resample(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, Resa
 }
 
 fn resample_into(x: &[f32], rate_in: u32, rate_out: u32) -> Result<Vec<f32>, ResampleError> {
-    let (si, so) = (rate_in as usize, rate_out as usize);
-    let n_out = ((x.len() as u64 * so as u64).div_ceil(si as u64)) as usize;
-    let g = gcd(si, so);
-    let (min_in, min_out) = (si / g, so / g);
-    let mut k = 320usize.div_ceil(min_out);
-    if (k * min_out) % 2 == 1 {
-        k += 1;
-    }
-    // The FFT (and filter) length is `k * min_in` input samples; blocks of many sub-chunks
-    // keep the per-call overhead low without changing the filter.
-    let sub = (16384 / (k * min_in)).max(1);
-    let chunk = k * min_in * sub;
-    let mut rs = FftFixedIn::<f32>::new(si, so, chunk, sub, 1).map_err(|e| ResampleError(e.to_string()))?;
-    let delay = rs.output_delay();
-    let mut out = Vec::with_capacity(n_out + delay + 2 * chunk);
-    let mut buf = rs.output_buffer_allocate(true);
-    let mut pos = 0;
-    while pos + chunk <= x.len() {
-        let block: [&[f32]; 1] = [&x[pos..pos + chunk]];
-        let (_, written) = rs.process_into_buffer(&block[..], &mut buf, None).map_err(|e| ResampleError(e.to_string()))?;
-        out.extend_from_slice(&buf[0][..written]);
-        pos += chunk;
-    }
-    if pos < x.len() {
-        let block: [&[f32]; 1] = [&x[pos..]];
-        let y = rs.process_partial(Some(&block[..]), None).map_err(|e| ResampleError(e.to_string()))?;
-        out.extend_from_slice(&y[0]);
-    }
-    while out.len() < delay + n_out {
-        let y = rs.process_partial(None::<&[Vec<f32>]>, None).map_err(|e| ResampleError(e.to_string()))?;
-        if y[0].is_empty() {
-            break;
+    let mut rs = StreamResampler::new(rate_in, rate_out)?;
+    rs.push(x)?;
+    rs.finish()
+}
+
+/// The resampler of [`resample`], fed piece by piece: the same blocks go through the same
+/// filter in the same order whatever the pieces, so the output is [`resample`]'s, bit for bit.
+pub struct StreamResampler {
+    rs: FftFixedIn<f32>,
+    chunk: usize,
+    pending: Vec<f32>,
+    buf: Vec<Vec<f32>>,
+    out: Vec<f32>,
+    delay: usize,
+    consumed: usize,
+    rate_in: usize,
+    rate_out: usize,
+}
+
+impl StreamResampler {
+    pub fn new(rate_in: u32, rate_out: u32) -> Result<StreamResampler, ResampleError> {
+        let (si, so) = (rate_in as usize, rate_out as usize);
+        let g = gcd(si, so);
+        let (min_in, min_out) = (si / g, so / g);
+        let mut k = 320usize.div_ceil(min_out);
+        if (k * min_out) % 2 == 1 {
+            k += 1;
         }
-        out.extend_from_slice(&y[0]);
+        // The FFT (and filter) length is `k * min_in` input samples; blocks of many sub-chunks
+        // keep the per-call overhead low without changing the filter.
+        let sub = (16384 / (k * min_in)).max(1);
+        let chunk = k * min_in * sub;
+        let rs = FftFixedIn::<f32>::new(si, so, chunk, sub, 1).map_err(|e| ResampleError(e.to_string()))?;
+        let delay = rs.output_delay();
+        let buf = rs.output_buffer_allocate(true);
+        Ok(StreamResampler { rs, chunk, pending: Vec::with_capacity(2 * chunk), buf, out: Vec::new(), delay, consumed: 0, rate_in: si, rate_out: so })
     }
-    out.resize(delay + n_out, 0.0);
-    out.drain(..delay);
-    Ok(out)
+
+    /// Feeds input samples; every whole block is resampled now.
+    pub fn push(&mut self, x: &[f32]) -> Result<(), ResampleError> {
+        self.consumed += x.len();
+        // Whole blocks straight from `x` when nothing is pending, else through `pending`.
+        let mut x = x;
+        if !self.pending.is_empty() {
+            let need = self.chunk - self.pending.len();
+            let take = need.min(x.len());
+            self.pending.extend_from_slice(&x[..take]);
+            x = &x[take..];
+            if self.pending.len() < self.chunk {
+                return Ok(());
+            }
+            let block = std::mem::take(&mut self.pending);
+            self.block(&block)?;
+            self.pending = block;
+            self.pending.clear();
+        }
+        let mut pos = 0;
+        while pos + self.chunk <= x.len() {
+            self.block(&x[pos..pos + self.chunk])?;
+            pos += self.chunk;
+        }
+        self.pending.extend_from_slice(&x[pos..]);
+        Ok(())
+    }
+
+    fn block(&mut self, block: &[f32]) -> Result<(), ResampleError> {
+        let input: [&[f32]; 1] = [block];
+        let (_, written) = self.rs.process_into_buffer(&input[..], &mut self.buf, None).map_err(|e| ResampleError(e.to_string()))?;
+        self.out.extend_from_slice(&self.buf[0][..written]);
+        Ok(())
+    }
+
+    /// The output so far that [`StreamResampler::finish`] keeps as it is (after the filter's
+    /// delay, and within the length of the input so far).
+    pub fn stable(&self) -> &[f32] {
+        let bound = (self.consumed as u64 * self.rate_out as u64 / self.rate_in as u64) as usize;
+        let end = self.out.len().min(self.delay + bound);
+        if end <= self.delay { &[] } else { &self.out[self.delay..end] }
+    }
+
+    /// The rest of the input, the filter's tail, and the output cut to the input's length.
+    pub fn finish(mut self) -> Result<Vec<f32>, ResampleError> {
+        let n_out = ((self.consumed as u64 * self.rate_out as u64).div_ceil(self.rate_in as u64)) as usize;
+        if !self.pending.is_empty() {
+            let block: [&[f32]; 1] = [&self.pending[..]];
+            let y = self.rs.process_partial(Some(&block[..]), None).map_err(|e| ResampleError(e.to_string()))?;
+            self.out.extend_from_slice(&y[0]);
+        }
+        while self.out.len() < self.delay + n_out {
+            let y = self.rs.process_partial(None::<&[Vec<f32>]>, None).map_err(|e| ResampleError(e.to_string()))?;
+            if y[0].is_empty() {
+                break;
+            }
+            self.out.extend_from_slice(&y[0]);
+        }
+        self.out.resize(self.delay + n_out, 0.0);
+        self.out.drain(..self.delay);
+        Ok(self.out)
+    }
 }
 
 /// Decodes, mixes to mono and resamples to [`ANALYSIS_RATE_HZ`].
@@ -251,6 +350,103 @@ pub fn load_mono(path: &Path) -> Result<MonoAudio, DecodeError> {
         source_rate_hz: decoded.sample_rate_hz,
         source_channels: decoded.channels,
         truncated: decoded.truncated,
+    })
+}
+
+/// Samples per message from the decoding thread (about 0.4 s at 44.1 kHz).
+const BATCH: usize = 16384;
+
+/// [`load_mono`] with the decoding on a second thread: this one runs `first` while the decoder
+/// starts, then resamples each batch as it
+/// arrives and hands `progress` the samples at the analysis rate that are final so far (a
+/// growing prefix of the result), so that the analysis runs while the file is still being
+/// decoded. The channel holds at most 8 batches (bounded memory). The result is [`load_mono`]'s,
+/// bit for bit.
+pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut dyn FnMut(&[f32])) -> Result<MonoAudio, DecodeError> {
+    struct ChannelSink {
+        tx: std::sync::mpsc::SyncSender<(u32, Vec<f32>)>,
+        batch: Vec<f32>,
+        rate: u32,
+    }
+    impl ChannelSink {
+        fn flush(&mut self) {
+            if !self.batch.is_empty() {
+                // A receiver that has stopped (an error there) only means the rest is not needed.
+                let _ = self.tx.send((self.rate, std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH))));
+            }
+        }
+    }
+    impl MonoSink for ChannelSink {
+        fn samples(&mut self, rate_hz: u32, _: usize, mono: &[f32]) {
+            self.rate = rate_hz;
+            self.batch.extend_from_slice(mono);
+            if self.batch.len() >= BATCH {
+                self.flush();
+            }
+        }
+    }
+    enum Stage {
+        Same(Vec<f32>),
+        Resample(StreamResampler),
+    }
+    let bad = |e: ResampleError| DecodeError::Decode { path: path.to_owned(), message: e.to_string() };
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(u32, Vec<f32>)>(8);
+        let decoder = std::thread::Builder::new()
+            .name("choreo-decode".into())
+            .spawn_scoped(scope, move || {
+                let mut sink = ChannelSink { tx, batch: Vec::with_capacity(BATCH), rate: 0 };
+                let end = decode_stream(path, &mut sink);
+                sink.flush();
+                end
+            })
+            .map_err(|e| DecodeError::Decode { path: path.to_owned(), message: format!("cannot start the decoding thread: {e}") })?;
+        // While the decoder starts: whatever the caller needs done before the samples arrive.
+        first();
+        let mut stage: Option<Stage> = None;
+        let mut failed: Option<DecodeError> = None;
+        for (rate, piece) in rx {
+            if failed.is_some() {
+                continue;
+            }
+            if stage.is_none() {
+                stage = Some(if rate == ANALYSIS_RATE_HZ {
+                    Stage::Same(Vec::new())
+                } else {
+                    match StreamResampler::new(rate, ANALYSIS_RATE_HZ) {
+                        Ok(r) => Stage::Resample(r),
+                        Err(e) => {
+                            failed = Some(bad(e));
+                            continue;
+                        }
+                    }
+                });
+            }
+            match stage.as_mut() {
+                Some(Stage::Same(v)) => {
+                    v.extend_from_slice(&piece);
+                    progress(v);
+                }
+                Some(Stage::Resample(r)) => match r.push(&piece) {
+                    Ok(()) => progress(r.stable()),
+                    Err(e) => failed = Some(bad(e)),
+                },
+                None => {}
+            }
+        }
+        let end = decoder.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+        if let Some(e) = failed {
+            return Err(e);
+        }
+        let samples = match stage {
+            Some(Stage::Same(v)) => v,
+            Some(Stage::Resample(r)) => r.finish().map_err(bad)?,
+            None => return Err(DecodeError::Empty { path: path.to_owned() }),
+        };
+        if samples.iter().any(|v| !v.is_finite()) {
+            return Err(DecodeError::Decode { path: path.to_owned(), message: "decoded samples are not finite".into() });
+        }
+        Ok(MonoAudio { samples, sample_rate_hz: ANALYSIS_RATE_HZ, source_rate_hz: end.sample_rate_hz, source_channels: end.channels, truncated: end.truncated })
     })
 }
 

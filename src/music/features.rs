@@ -90,83 +90,118 @@ pub struct FrameFeatures {
 
 /// Computes onset strength, low-frequency energy and RMS for mono audio.
 pub fn frame_features(y: &[f32], rate_hz: u32) -> FrameFeatures {
-    let n_frames = frame_count(y.len());
-    let mels = mel_filterbank(rate_hz, N_FFT, N_MELS);
-    let low_bands: Vec<usize> = (0..N_MELS).filter(|&m| mels[m].centre_hz < LOW_FREQ_HZ).collect();
+    let mut s = FrameStream::new(rate_hz);
+    s.push(y);
+    s.finish(y)
+}
 
-    // Zero-padded, centred frames (the padding is implicit: samples outside y are 0).
-    let pad = N_FFT / 2;
-    let window: Vec<f32> = (0..N_FFT)
-        .map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / N_FFT as f64).cos()) as f32)
-        .collect();
-    let mut planner = RealFftPlanner::<f32>::new();
-    let fft = planner.plan_fft_forward(N_FFT);
-    let mut input = fft.make_input_vec();
-    let mut spec = fft.make_output_vec();
-    let mut scratch = fft.make_scratch_vec();
-    let mut power = vec![0.0f32; N_FFT / 2 + 1];
-    // Mel power in dB, frame-major.
-    let mut mel_db = vec![0.0f32; n_frames * N_MELS];
-    let mut global_max = f32::NEG_INFINITY;
-    for t in 0..n_frames {
-        // Frame t covers samples [t*HOP - pad, t*HOP - pad + N_FFT) of y.
+/// [`frame_features`] over audio that arrives as a growing prefix (the samples of a track
+/// still being decoded): each frame's mel powers are computed as soon as its window is there,
+/// and the rest (the dB floor, the flux, RMS) once the whole track is. Every frame goes
+/// through the same operations as in one pass, so the features are bit-identical.
+pub struct FrameStream {
+    mels: Vec<MelFilter>,
+    low_bands: Vec<usize>,
+    window: Vec<f32>,
+    fft: std::sync::Arc<dyn realfft::RealToComplex<f32>>,
+    input: Vec<f32>,
+    spec: Vec<realfft::num_complex::Complex<f32>>,
+    scratch: Vec<realfft::num_complex::Complex<f32>>,
+    power: Vec<f32>,
+    /// Mel power in dB, frame-major, for the frames done.
+    mel_db: Vec<f32>,
+    global_max: f32,
+    /// Frames done.
+    next: usize,
+}
+
+impl FrameStream {
+    pub fn new(rate_hz: u32) -> FrameStream {
+        let mels = mel_filterbank(rate_hz, N_FFT, N_MELS);
+        let low_bands: Vec<usize> = (0..N_MELS).filter(|&m| mels[m].centre_hz < LOW_FREQ_HZ).collect();
+        let window: Vec<f32> = (0..N_FFT).map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / N_FFT as f64).cos()) as f32).collect();
+        let mut planner = RealFftPlanner::<f32>::new();
+        let fft = planner.plan_fft_forward(N_FFT);
+        let (input, spec, scratch) = (fft.make_input_vec(), fft.make_output_vec(), fft.make_scratch_vec());
+        FrameStream { mels, low_bands, window, fft, input, spec, scratch, power: vec![0.0f32; N_FFT / 2 + 1], mel_db: Vec::new(), global_max: f32::NEG_INFINITY, next: 0 }
+    }
+
+    /// Computes every frame whose window lies inside `y` (the samples so far).
+    pub fn push(&mut self, y: &[f32]) {
+        let pad = N_FFT / 2;
+        // Frame t covers samples [t*HOP - pad, t*HOP - pad + N_FFT).
+        while self.next * HOP + N_FFT - pad <= y.len() {
+            self.frame(y, self.next);
+            self.next += 1;
+        }
+    }
+
+    /// One frame, zero-padded where its window leaves `y`.
+    fn frame(&mut self, y: &[f32], t: usize) {
+        let pad = N_FFT / 2;
         let start = (t * HOP) as i64 - pad as i64;
         if start >= 0 && start as usize + N_FFT <= y.len() {
             let frame = &y[start as usize..start as usize + N_FFT];
             for i in 0..N_FFT {
-                input[i] = frame[i] * window[i];
+                self.input[i] = frame[i] * self.window[i];
             }
         } else {
             for i in 0..N_FFT {
                 let k = start + i as i64;
                 let v = if k >= 0 && (k as usize) < y.len() { y[k as usize] } else { 0.0 };
-                input[i] = v * window[i];
+                self.input[i] = v * self.window[i];
             }
         }
-        if fft.process_with_scratch(&mut input, &mut spec, &mut scratch).is_err() {
-            continue;
+        let row_start = self.mel_db.len();
+        self.mel_db.resize(row_start + N_MELS, 0.0);
+        if self.fft.process_with_scratch(&mut self.input, &mut self.spec, &mut self.scratch).is_err() {
+            return;
         }
-        for (p, c) in power.iter_mut().zip(&spec) {
+        for (p, c) in self.power.iter_mut().zip(&self.spec) {
             *p = c.norm_sqr();
         }
-        let row = &mut mel_db[t * N_MELS..(t + 1) * N_MELS];
-        for (m, filt) in mels.iter().enumerate() {
-            let bins = &power[filt.start_bin..filt.start_bin + filt.weights.len()];
+        let row = &mut self.mel_db[row_start..row_start + N_MELS];
+        for (m, filt) in self.mels.iter().enumerate() {
+            let bins = &self.power[filt.start_bin..filt.start_bin + filt.weights.len()];
             let e: f32 = bins.iter().zip(&filt.weights).map(|(a, b)| a * b).sum();
             let db = 10.0 * e.max(1e-10).log10();
             row[m] = db;
-            global_max = global_max.max(db);
+            self.global_max = self.global_max.max(db);
         }
     }
-    let floor = global_max - 80.0;
-    for v in mel_db.iter_mut() {
-        if *v < floor {
-            *v = floor;
+
+    /// The features of the whole track `y` (the prefixes pushed before were prefixes of it).
+    pub fn finish(mut self, y: &[f32]) -> FrameFeatures {
+        let n_frames = frame_count(y.len());
+        while self.next < n_frames {
+            self.frame(y, self.next);
+            self.next += 1;
         }
-    }
-    // Spectral flux, mean over bands, shifted right by lag + n_fft / (2 hop) = 3 frames.
-    let shift = 1 + N_FFT / (2 * HOP);
-    let mut onset = vec![0.0f32; n_frames];
-    for t in shift..n_frames {
-        let u = t - shift; // flux between frames u and u + 1
-        if u + 1 >= n_frames {
-            break;
-        }
-        let a = &mel_db[u * N_MELS..(u + 1) * N_MELS];
-        let b = &mel_db[(u + 1) * N_MELS..(u + 2) * N_MELS];
-        let s: f32 = a.iter().zip(b).map(|(x, y)| (y - x).max(0.0)).sum();
-        onset[t] = s / N_MELS as f32;
-    }
-    let low_db: Vec<f32> = (0..n_frames)
-        .map(|t| {
-            if low_bands.is_empty() {
-                0.0
-            } else {
-                low_bands.iter().map(|&m| mel_db[t * N_MELS + m]).sum::<f32>() / low_bands.len() as f32
+        let FrameStream { mut mel_db, global_max, low_bands, .. } = self;
+        let floor = global_max - 80.0;
+        for v in mel_db.iter_mut() {
+            if *v < floor {
+                *v = floor;
             }
-        })
-        .collect();
-    FrameFeatures { onset, rms: frame_rms(y, N_FFT, HOP), low_db }
+        }
+        // Spectral flux, mean over bands, shifted right by lag + n_fft / (2 hop) = 3 frames.
+        let shift = 1 + N_FFT / (2 * HOP);
+        let mut onset = vec![0.0f32; n_frames];
+        for t in shift..n_frames {
+            let u = t - shift; // flux between frames u and u + 1
+            if u + 1 >= n_frames {
+                break;
+            }
+            let a = &mel_db[u * N_MELS..(u + 1) * N_MELS];
+            let b = &mel_db[(u + 1) * N_MELS..(u + 2) * N_MELS];
+            let s: f32 = a.iter().zip(b).map(|(x, y)| (y - x).max(0.0)).sum();
+            onset[t] = s / N_MELS as f32;
+        }
+        let low_db: Vec<f32> = (0..n_frames)
+            .map(|t| if low_bands.is_empty() { 0.0 } else { low_bands.iter().map(|&m| mel_db[t * N_MELS + m]).sum::<f32>() / low_bands.len() as f32 })
+            .collect();
+        FrameFeatures { onset, rms: frame_rms(y, N_FFT, HOP), low_db }
+    }
 }
 
 /// RMS of centred, zero-padded frames (librosa's `feature.rms(center=True, pad_mode='constant')`).

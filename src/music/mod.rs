@@ -95,11 +95,25 @@ pub enum MusicError {
 
 /// Analyses a file (no cache).
 pub fn analyze_file(path: &Path, settings: &MusicSettings) -> Result<MusicAnalysis, MusicError> {
-    let bytes = std::fs::read(path).map_err(|source| decode::DecodeError::Io { path: path.to_owned(), source })?;
-    let hash = crate::util::content_hash(&bytes);
-    drop(bytes);
-    let audio = decode::load_mono(path)?;
-    analyze_samples(&audio, path, hash, settings)
+    // The content hash is computed while the decoder starts on the other thread.
+    let mut hash: Result<String, std::io::Error> = Ok(String::new());
+    let mut a = analyze_overlapped(path, &mut || hash = std::fs::read(path).map(|b| crate::util::content_hash(&b)), String::new(), settings)?;
+    a.content_hash = hash.map_err(|source| decode::DecodeError::Io { path: path.to_owned(), source })?;
+    Ok(a)
+}
+
+/// Decodes on a second thread while this one resamples and computes the frame features of
+/// what has arrived ([`decode::load_mono_overlapped`], [`features::FrameStream`]): the analysis
+/// costs little more than the decoding. The result is [`analyze_samples`]'s on
+/// [`decode::load_mono`], bit for bit.
+fn analyze_overlapped(path: &Path, first: &mut dyn FnMut(), content_hash: String, settings: &MusicSettings) -> Result<MusicAnalysis, MusicError> {
+    let mut frames = features::FrameStream::new(decode::ANALYSIS_RATE_HZ);
+    let audio = decode::load_mono_overlapped(path, first, &mut |so_far| frames.push(so_far))?;
+    if audio.samples.is_empty() {
+        return Err(MusicError::Analysis { path: path.to_owned(), message: "no samples".into() });
+    }
+    let f = frames.finish(&audio.samples);
+    analyze_frames(&audio, f, path, content_hash, settings)
 }
 
 /// Analyses decoded mono audio at the analysis rate.
@@ -109,8 +123,14 @@ pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: Str
     if y.is_empty() {
         return Err(MusicError::Analysis { path: path.to_owned(), message: "no samples".into() });
     }
-    let t0 = std::time::Instant::now();
     let frames = features::frame_features(y, rate);
+    analyze_frames(audio, frames, path, content_hash, settings)
+}
+
+/// The analysis after the frame features: tempo, beats, downbeat, bars.
+fn analyze_frames(audio: &decode::MonoAudio, frames: features::FrameFeatures, path: &Path, content_hash: String, settings: &MusicSettings) -> Result<MusicAnalysis, MusicError> {
+    let rate = audio.sample_rate_hz;
+    let y = &audio.samples;
     let t1 = std::time::Instant::now();
     let frame_rate = rate as f64 / features::HOP as f64;
     let onset: Vec<f64> = frames.onset.iter().map(|&v| v as f64).collect();
@@ -121,7 +141,7 @@ pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: Str
     } else {
         (0.0, Vec::new())
     };
-    tracing::debug!("{}: features {:.1} ms, tempo and beats {:.1} ms", path.display(), (t1 - t0).as_secs_f64() * 1e3, t1.elapsed().as_secs_f64() * 1e3);
+    tracing::debug!("{}: tempo and beats {:.1} ms", path.display(), t1.elapsed().as_secs_f64() * 1e3);
     let beats_s: Vec<f64> = beat_frames.iter().map(|&b| features::frame_time_s(b, rate)).collect();
     let tempo_bpm = beat_grid_tempo(&beats_s).unwrap_or(tempo_lag_bpm);
     let per_bar = settings.beats_per_bar.max(1);
@@ -262,8 +282,7 @@ pub mod cache {
                 }
             }
         }
-        let audio = decode::load_mono(path)?;
-        let a = analyze_samples(&audio, path, content, settings)?;
+        let a = analyze_overlapped(path, &mut || {}, content, settings)?;
         if let Ok(bytes) = postcard::to_allocvec(&a) {
             if let Err(e) = crate::util::write_atomic(&file, &bytes) {
                 tracing::warn!("cannot write the music cache {}: {e}", file.display());
