@@ -435,6 +435,7 @@ pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut
             }
         }
         let end = decoder.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+        let t_end = std::time::Instant::now();
         if let Some(e) = failed {
             return Err(e);
         }
@@ -446,6 +447,7 @@ pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut
         if samples.iter().any(|v| !v.is_finite()) {
             return Err(DecodeError::Decode { path: path.to_owned(), message: "decoded samples are not finite".into() });
         }
+        tracing::debug!("{}: resampler tail after the last packet {:.1} ms", path.display(), t_end.elapsed().as_secs_f64() * 1e3);
         Ok(MonoAudio { samples, sample_rate_hz: ANALYSIS_RATE_HZ, source_rate_hz: end.sample_rate_hz, source_channels: end.channels, truncated: end.truncated })
     })
 }

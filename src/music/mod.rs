@@ -107,12 +107,15 @@ pub fn analyze_file(path: &Path, settings: &MusicSettings) -> Result<MusicAnalys
 /// costs little more than the decoding. The result is [`analyze_samples`]'s on
 /// [`decode::load_mono`], bit for bit.
 fn analyze_overlapped(path: &Path, first: &mut dyn FnMut(), content_hash: String, settings: &MusicSettings) -> Result<MusicAnalysis, MusicError> {
+    let t0 = std::time::Instant::now();
     let mut frames = features::FrameStream::new(decode::ANALYSIS_RATE_HZ);
     let audio = decode::load_mono_overlapped(path, first, &mut |so_far| frames.push(so_far))?;
     if audio.samples.is_empty() {
         return Err(MusicError::Analysis { path: path.to_owned(), message: "no samples".into() });
     }
+    let t1 = std::time::Instant::now();
     let f = frames.finish(&audio.samples);
+    tracing::debug!("{}: decoded and resampled {:.1} ms, frames finished {:.1} ms", path.display(), (t1 - t0).as_secs_f64() * 1e3, t1.elapsed().as_secs_f64() * 1e3);
     analyze_frames(&audio, f, path, content_hash, settings)
 }
 
@@ -151,6 +154,7 @@ fn analyze_frames(audio: &decode::MonoAudio, frames: features::FrameFeatures, pa
     };
     let bars = make_bars(&beats_s, downbeat_phase, per_bar, &frames.rms, rate);
     let (waveform_min, waveform_max) = envelope(y, features::HOP);
+    tracing::debug!("{}: bars and envelope done {:.1} ms after the frames", path.display(), t1.elapsed().as_secs_f64() * 1e3);
     Ok(MusicAnalysis {
         path: path.display().to_string(),
         content_hash,
