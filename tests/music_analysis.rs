@@ -413,8 +413,7 @@ fn the_music_cache_is_used_and_invalidated_by_content_and_settings() {
 fn the_overlapped_analysis_is_the_one_pass_analysis_bit_for_bit() {
     let mut tracks = vec![common::vibe_ace(), common::caribbean()];
     if let Some(shared) = common::shared() {
-        let mut v: Vec<PathBuf> = walk(&shared.join("music")).into_iter().filter(|p| matches!(p.extension().and_then(|x| x.to_str()), Some("ogg") | Some("mp3"))).collect();
-        v.sort();
+        let v = common::music_tracks_under(&shared);
         assert!(v.len() >= 8, "{v:?}");
         tracks = v;
     }
@@ -461,15 +460,4 @@ fn streaming_resampler_and_frames_match_one_pass() {
     let f = frames.finish(&whole);
     assert!(f.onset.iter().zip(&one.onset).all(|(a, b)| a.to_bits() == b.to_bits()) && f.onset.len() == one.onset.len());
     assert!(f.low_db.iter().zip(&one.low_db).all(|(a, b)| a.to_bits() == b.to_bits()));
-}
-
-fn walk(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    if let Ok(rd) = std::fs::read_dir(dir) {
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() { out.extend(walk(&p)) } else { out.push(p) }
-        }
-    }
-    out
 }

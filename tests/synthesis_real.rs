@@ -109,22 +109,12 @@ fn whole_dances_on_every_shipped_track_with_the_salsa_database() {
     };
     let dir = tempfile::tempdir().unwrap();
     let db = common::build_db(&shared.join("motion/cmu-salsa"), Some(&common::root().join("configs/datasets/cmu-salsa.toml")), dir.path(), false);
-    let mut tracks: Vec<_> = walk(&shared.join("music")).into_iter().filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("ogg") | Some("mp3"))).collect();
-    tracks.sort();
+    let tracks = common::music_tracks_under(&shared);
     assert_eq!(tracks.len(), 8);
     for t in tracks {
         let music = common::analysis(&t);
         check_dance(&db, &music, &t.strip_prefix(&shared).unwrap().display().to_string());
     }
-}
-
-fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() { out.extend(walk(&p)) } else { out.push(p) }
-    }
-    out
 }
 
 #[test]

@@ -135,7 +135,9 @@ pub fn s_seg_pair(ends: &LinkStates, a: usize, starts: &LinkStates, b: usize, ep
 }
 
 /// One row of the table: S_seg(a -> b) for every b, written into `out` (length `starts.n`).
-/// `mv` is a scratch row of the same length.
+/// `mv` is a scratch row of the same length. The plain one-row loop, kept as the reference the
+/// tiled kernel [`s_seg_rows`] (which the tables use) is tested against bit for bit; its inner
+/// loop is the same on purpose.
 pub fn s_seg_row(ends: &LinkStates, a: usize, starts: &LinkStates, eps: f32, out: &mut [f32], mv: &mut [f32]) {
     let n = starts.n;
     out[..n].fill(0.0);

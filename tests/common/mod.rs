@@ -52,6 +52,24 @@ pub fn shared() -> Option<PathBuf> {
     p.is_dir().then_some(p)
 }
 
+/// The music tracks (`.ogg`, `.mp3`) under `shared/music`, searched recursively, sorted.
+pub fn music_tracks_under(shared: &Path) -> Vec<PathBuf> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())).flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else if matches!(p.extension().and_then(|x| x.to_str()), Some("ogg") | Some("mp3")) {
+                out.push(p);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(&shared.join("music"), &mut out);
+    out.sort();
+    out
+}
+
 /// Builds a database from a motion folder into `dir` with default settings.
 pub fn build_db(motion: &Path, manifest: Option<&Path>, dir: &Path, independent: bool) -> choreo::features::Database {
     let (manifest, manifest_path) = database::resolve_manifest(motion, manifest).expect("manifest");
