@@ -360,7 +360,10 @@ mod tests {
     fn random_states(n: usize, links: usize, seed: u64) -> LinkStates {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mut s = LinkStates::new(n, vec![1.0 / links as f32; links]);
+        // Uneven link weights summing to 1 (equal ones are powers of two for 16 links, and
+        // would hide a change in the order of the products).
+        let total = (links * (links + 1) / 2) as f32;
+        let mut s = LinkStates::new(n, (1..=links).map(|l| l as f32 / total).collect());
         for k in 0..n {
             let v: Vec<Vec3> = (0..links).map(|_| Vec3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3))).collect();
             let w: Vec<Vec3> = (0..links).map(|_| Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))).collect();
