@@ -198,7 +198,7 @@ fn bench_synth(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &Featu
     rows.push(Row { group: "synth", what: "search + warping + blending + BVH writing".into(), value: whole, unit: "s", target: "< 0.5 s".into() });
     let n = big.intensity_percentile.len();
     let slots: Vec<Slot> = (0..music.bars.len()).map(|_| Slot::Free((0..n).collect())).collect();
-    let problem = SearchProblem { tables: big, slots, rel: None, rel_weight: 0.0, s_seg_floor: settings.s_seg_floor, forbid_adjacent_repeat: true, graph_k: settings.graph_k };
+    let problem = SearchProblem { tables: big, slots, rel: None, rel_weight: 0.0, s_seg_floor: settings.s_seg_floor, forbid_adjacent_repeat: true, graph_k: settings.graph_k, variety: None };
     let (p, t20k) = time(|| problem.shortest_path().expect("path"));
     rows.push(Row { group: "synth", what: format!("search, {} bars, 20,000 synthetic segments (top-k), {} edges", music.bars.len(), problem.edge_estimate()), value: t20k, unit: "s", target: "< 2 s".into() });
     let _ = p;

@@ -43,7 +43,7 @@ proptest! {
             .collect();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(rel_seed);
         let rel = Some((0..slots.len()).map(|_| (0..n).map(|_| rng.random::<f64>()).collect()).collect());
-        let problem = SearchProblem { tables: t, slots, rel, rel_weight: if weighted { 0.5 } else { 0.0 }, s_seg_floor: 1e-3, forbid_adjacent_repeat: forbid, graph_k };
+        let problem = SearchProblem { tables: t, slots, rel, rel_weight: if weighted { 0.5 } else { 0.0 }, s_seg_floor: 1e-3, forbid_adjacent_repeat: forbid, graph_k, variety: None };
         match (problem.dijkstra(), problem.dynamic_programme()) {
             (Some(a), Some(b)) => {
                 prop_assert!((a.cost - b.cost).abs() <= 1e-9 * b.cost.max(1.0), "Dijkstra {} vs DP {}", a.cost, b.cost);

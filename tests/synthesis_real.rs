@@ -39,6 +39,7 @@ fn dijkstra_and_the_dynamic_programme_agree() {
             s_seg_floor: 1e-3,
             forbid_adjacent_repeat: case % 2 == 0,
             graph_k: [0, 4, 48][case % 3],
+            variety: None,
         };
         let a = problem.dijkstra();
         let b = problem.dynamic_programme();
@@ -52,6 +53,93 @@ fn dijkstra_and_the_dynamic_programme_agree() {
             (a, b) => panic!("case {case}: one solver found a path and the other did not: {a:?} {b:?}"),
         }
     }
+}
+
+/// The variety controls on random problems over the real sample: Dijkstra over the expanded
+/// graph (with the plain cost-to-go as potential) and the exact DP over every reachable history
+/// agree on cost; the path obeys the cap wherever a free bar is involved; the penalty is counted.
+#[test]
+fn with_variety_controls_dijkstra_and_the_dynamic_programme_agree() {
+    use choreo::synthesis::variety::{Playback, VarietyRules};
+    let db = common::sample_db();
+    let t = db.features();
+    let n = db.segments.len();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
+    let mut constrained = 0;
+    for case in 0..40 {
+        let k = rng.random_range(2..9);
+        let fixed_at: Vec<bool> = (0..k).map(|_| rng.random_bool(0.2)).collect();
+        let slots: Vec<Slot> = (0..k)
+            .map(|i| {
+                if fixed_at[i] {
+                    Slot::Fixed(rng.random_range(0..n))
+                } else {
+                    // Whole takes' worth of segments, so that successors and returns are on offer.
+                    let start = rng.random_range(0..n - 30);
+                    let mut c: Vec<usize> = (start..start + 30).chain((0..10).map(|_| rng.random_range(0..n))).collect();
+                    c.sort_unstable();
+                    c.dedup();
+                    Slot::Free(c)
+                }
+            })
+            .collect();
+        let rules = VarietyRules::of(&db.motion, [0, 1, 2, 3][case % 4], [0.0, 0.3, 1.0][case % 3], [2, 4, 8][case % 3]).filter(|r| r.is_active());
+        let Some(rules) = rules else { continue };
+        let problem = SearchProblem { tables: t, slots: slots.clone(), rel: None, rel_weight: 0.0, s_seg_floor: 1e-3, forbid_adjacent_repeat: case % 2 == 0, graph_k: [0, 8][case % 2], variety: Some(rules.clone()) };
+        match (problem.dijkstra(), problem.dynamic_programme()) {
+            (Some(a), Some(b)) => {
+                assert!((a.cost - b.cost).abs() < 1e-9 * b.cost.max(1.0), "case {case}: Dijkstra {} vs DP {}", a.cost, b.cost);
+                assert!((problem.path_cost(&a.segments) - a.cost).abs() < 1e-9 * a.cost.max(1.0), "case {case}: path cost");
+                for (i, s) in slots.iter().enumerate() {
+                    if let Slot::Fixed(f) = s {
+                        assert_eq!(a.segments[i], *f, "case {case}: fixed bar {i} moved");
+                    }
+                }
+                if rules.max_take_run > 0 {
+                    constrained += 1;
+                    // No run longer than the cap, except one made of fixed bars alone.
+                    let mut run = 1;
+                    for i in 1..k {
+                        run = if db.segments[a.segments[i]].take == db.segments[a.segments[i - 1]].take { run + 1 } else { 1 };
+                        if run > rules.max_take_run {
+                            assert!(fixed_at[i] && fixed_at[i - 1], "case {case}: a run of {run} > {} ends at free bar {i}", rules.max_take_run);
+                        }
+                    }
+                    let _ = Playback::of(&db.motion, &a.segments);
+                }
+                // The controls only remove edges or add cost: never cheaper than the plain optimum.
+                let plain = SearchProblem { variety: None, ..problem.clone() }.dynamic_programme().expect("the plain graph has every edge of the expanded one");
+                assert!(a.cost >= plain.cost - 1e-9, "case {case}: {} below the plain optimum {}", a.cost, plain.cost);
+            }
+            (None, None) => {}
+            (a, b) => panic!("case {case}: one solver found a path and the other did not: {a:?} {b:?}"),
+        }
+    }
+    assert!(constrained >= 10, "only {constrained} capped cases were solved");
+}
+
+/// On a whole song, the cap holds and the penalty lowers the share of returns.
+#[test]
+fn the_take_run_cap_and_the_reuse_penalty_change_the_dance_as_documented() {
+    use choreo::synthesis::variety::Playback;
+    let db = common::sample_db();
+    let music = common::analysis(&common::vibe_ace());
+    let plain = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings::default()).unwrap();
+    let seq = |p: &synthesis::Plan| p.bars.iter().map(|b| b.segment).collect::<Vec<_>>();
+    let before = Playback::of(&db.motion, &seq(&plain));
+    assert!(before.longest_take_run_bars > 2, "the plain optimum replays: {before:?}");
+    let capped = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { max_take_run: 2, ..Default::default() }).unwrap();
+    let after = Playback::of(&db.motion, &seq(&capped));
+    assert!(after.longest_take_run_bars <= 2, "{after:?}");
+    assert!(after.successor_share < before.successor_share, "{after:?} vs {before:?}");
+    assert!(capped.total_cost >= plain.total_cost);
+    // Returns within the window, counted directly.
+    let returns = |s: &[usize], w: usize| {
+        let take = |i: usize| db.segments[s[i]].take;
+        (1..s.len()).filter(|&i| take(i) != take(i - 1) && (i.saturating_sub(w)..i - 1).any(|j| take(j) == take(i))).count()
+    };
+    let priced = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { max_take_run: 2, reuse_penalty: 1.0, reuse_window: 8, ..Default::default() }).unwrap();
+    assert!(returns(&seq(&priced), 8) < returns(&seq(&capped), 8), "priced {} vs capped {}", returns(&seq(&priced), 8), returns(&seq(&capped), 8));
 }
 
 #[test]

@@ -47,6 +47,9 @@ pub struct SearchProblem<'a> {
     pub forbid_adjacent_repeat: bool,
     /// Out-edges kept per node (0 = all).
     pub graph_k: usize,
+    /// The variety controls (take-run cap, price of returning to a take), which move the
+    /// search onto the expanded graph of [`super::variety`]; None = the plain graph.
+    pub variety: Option<super::variety::VarietyRules>,
 }
 
 /// The chosen sequence and its cost.
@@ -57,7 +60,7 @@ pub struct Path {
 }
 
 impl SearchProblem<'_> {
-    fn candidates(&self, k: usize) -> &[usize] {
+    pub(crate) fn candidates(&self, k: usize) -> &[usize] {
         match &self.slots[k] {
             Slot::Fixed(s) => std::slice::from_ref(s),
             Slot::Free(v) => v,
@@ -129,7 +132,7 @@ impl SearchProblem<'_> {
     }
 
     /// The music-fit part of entering segment `b` in slot `k`.
-    fn rel_cost(&self, k: usize, b: usize) -> Option<f64> {
+    pub(crate) fn rel_cost(&self, k: usize, b: usize) -> Option<f64> {
         if self.rel_weight > 0.0 { self.rel.as_ref().map(|rel| self.rel_weight * (1.0 - rel[k][b])) } else { None }
     }
 
@@ -177,7 +180,7 @@ impl SearchProblem<'_> {
     }
 
     /// The successor lists of every layer, shared between layers with the same candidate sets.
-    fn layer_lists(&self) -> Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> {
+    pub(crate) fn layer_lists(&self) -> Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> {
         let mut out: Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> = Vec::new();
         let mut last: Option<(usize, std::sync::Arc<Vec<Vec<(u32, f64)>>>)> = None;
         for k in 0..self.slots.len().saturating_sub(1) {
@@ -200,6 +203,9 @@ impl SearchProblem<'_> {
     /// materialised: petgraph walks a [`LayeredGraph`] view whose edges come from the shared
     /// successor lists.
     pub fn dijkstra(&self) -> Option<Path> {
+        if let Some(rules) = self.variety.as_ref().filter(|r| r.is_active()) {
+            return super::variety::ExpandedGraph::new(self, rules).dijkstra();
+        }
         let k_slots = self.slots.len();
         if k_slots == 0 {
             return Some(Path { segments: vec![], cost: 0.0 });
@@ -219,6 +225,9 @@ impl SearchProblem<'_> {
     /// The exact dynamic programme over the same layers and edges (the oracle), one layer at a
     /// time (memory: one back-pointer per node).
     pub fn dynamic_programme(&self) -> Option<Path> {
+        if let Some(rules) = self.variety.as_ref().filter(|r| r.is_active()) {
+            return super::variety::ExpandedGraph::new(self, rules).dynamic_programme();
+        }
         let k_slots = self.slots.len();
         if k_slots == 0 {
             return Some(Path { segments: vec![], cost: 0.0 });
@@ -271,14 +280,36 @@ impl SearchProblem<'_> {
     /// exact layer DP over the same graph (on a layered DAG both find the same optimum, which
     /// the tests check).
     pub fn shortest_path(&self) -> Option<Path> {
+        if self.variety.as_ref().is_some_and(|r| r.is_active()) {
+            // The expanded graph is searched lazily; its full DP would enumerate every history.
+            return self.dijkstra();
+        }
         if self.edge_estimate() <= MAX_DIJKSTRA_EDGES { self.dijkstra() } else { self.dynamic_programme() }
     }
 
-    /// The cost of a given sequence under this problem's edge costs.
+    /// The cost of a given sequence under this problem's edge costs and variety controls
+    /// (infinite where the take-run cap forbids it).
     pub fn path_cost(&self, segments: &[usize]) -> f64 {
         let mut c = 0.0;
+        let rules = self.variety.as_ref().filter(|r| r.is_active());
+        let mut hist = None;
         for (k, &b) in segments.iter().enumerate() {
             c += self.edge_cost(if k == 0 { None } else { Some(segments[k - 1]) }, k, b);
+            if let Some(r) = rules {
+                hist = match hist {
+                    None => Some(r.start(b)),
+                    Some(h) => {
+                        let both_fixed = matches!(self.slots[k - 1], Slot::Fixed(_)) && matches!(self.slots[k], Slot::Fixed(_));
+                        match r.step(&h, b, both_fixed) {
+                            Some((extra, next)) => {
+                                c += extra;
+                                Some(next)
+                            }
+                            None => return f64::INFINITY,
+                        }
+                    }
+                };
+            }
         }
         c
     }

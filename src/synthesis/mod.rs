@@ -9,6 +9,7 @@
 pub mod assemble;
 pub mod edit;
 pub mod graph;
+pub mod variety;
 
 use std::collections::BTreeMap;
 
@@ -43,11 +44,21 @@ pub struct SynthesisSettings {
     pub graph_k: usize,
     /// Seed of the random baseline. Default 0.
     pub seed: u64,
+    /// At most this many consecutive bars from one take (0 = no cap; at most
+    /// [`variety::MAX_MEMORY`]). Fixed bars keep their segments; a run of fixed bars alone may
+    /// be longer. See [`variety`]. Default 0.
+    pub max_take_run: usize,
+    /// Added edge cost of returning to a take that one of the previous `reuse_window` bars
+    /// used, after leaving it (0 = free). Default 0.
+    pub reuse_penalty: f64,
+    /// Bars of history the reuse penalty looks back over (at most [`variety::MAX_MEMORY`]).
+    /// Default 8.
+    pub reuse_window: usize,
 }
 
 impl Default for SynthesisSettings {
     fn default() -> Self {
-        Self { output_fps: 60.0, blend_window_s: 0.2, forbid_adjacent_repeat: true, max_uses: 0, rel_weight: 0.0, s_seg_floor: 1e-3, random_baseline: 200, graph_k: 48, seed: 0 }
+        Self { output_fps: 60.0, blend_window_s: 0.2, forbid_adjacent_repeat: true, max_uses: 0, rel_weight: 0.0, s_seg_floor: 1e-3, random_baseline: 200, graph_k: 48, seed: 0, max_take_run: 0, reuse_penalty: 0.0, reuse_window: 8 }
     }
 }
 
@@ -61,6 +72,15 @@ impl SynthesisSettings {
         }
         if !(self.s_seg_floor > 0.0) {
             return Err("synthesis.s_seg_floor must be positive".into());
+        }
+        if self.max_take_run > variety::MAX_MEMORY {
+            return Err(format!("synthesis.max_take_run must be at most {} (0 = no cap), got {}", variety::MAX_MEMORY, self.max_take_run).into());
+        }
+        if !(self.reuse_penalty >= 0.0 && self.reuse_penalty.is_finite()) {
+            return Err(format!("synthesis.reuse_penalty must be a finite number >= 0, got {}", self.reuse_penalty).into());
+        }
+        if self.reuse_window > variety::MAX_MEMORY {
+            return Err(format!("synthesis.reuse_window must be at most {} bars, got {}", variety::MAX_MEMORY, self.reuse_window).into());
         }
         Ok(())
     }
@@ -175,6 +195,7 @@ pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTree
         s_seg_floor: settings.s_seg_floor,
         forbid_adjacent_repeat: settings.forbid_adjacent_repeat,
         graph_k: settings.graph_k,
+        variety: variety::VarietyRules::of(db, settings.max_take_run, settings.reuse_penalty, settings.reuse_window),
     };
     let path = graph::solve(&problem, settings.max_uses).ok_or(SynthesisError::NoPath)?;
     let assignments: Vec<BarAssignment> = path

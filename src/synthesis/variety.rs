@@ -1,0 +1,415 @@
+//! Variety in synthesis: a dance that is new, not the database played back.
+//!
+//! Left alone, the least-cost path over `1 / S_seg` mostly replays the database: a segment's
+//! true successor in its own take has the highest S_seg of all (median rank 1 on the salsa
+//! set), so Dijkstra strings successors together. Two controls change what a path may be and
+//! what it costs, inside the same exact search:
+//!
+//! - **`max_take_run = N`**: at most N consecutive bars from one take. A run made only of
+//!   fixed bars may be longer (the user asked for it), but no free bar may extend it.
+//! - **`reuse_penalty = p`, `reuse_window = W`**: entering a take that one of the previous W
+//!   bars used, after having left it (a return, A A B A), costs p more. Staying in a take is
+//!   what the cap governs; coming back to it soon is what the penalty prices. (Using the same
+//!   segment twice within the window is a return to its take, except when the take never left,
+//!   which only `forbid_adjacent_repeat` and the cap bound.)
+//!
+//! Both depend on the takes of the last bars, so the search runs over an expanded graph whose
+//! nodes are (slot, segment, takes of the last `M = max(N, W)` bars). The state space grows
+//! from `K * n` nodes to at most `K * n * T^(M-1)` (T takes), and every edge of the plain graph
+//! becomes at most one edge per history; the cap removes edges, the penalty only adds cost.
+//! Nothing is materialised: Dijkstra (petgraph) walks the expanded graph on demand, with the
+//! plain graph's exact cost-to-go as its potential (A*; the potential is a lower bound, because
+//! the controls only remove edges or add cost, and consistent, because every expanded edge
+//! costs at least its plain edge; so this is Dijkstra on the reduced costs and finds the exact
+//! optimum while touching only the states that can still beat it). The oracle is an exact
+//! dynamic programme over every reachable expanded state, layer by layer; the tests check that
+//! the two agree on cost.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::graph::{Path, SearchProblem, Slot};
+use crate::motion::MotionDatabase;
+
+/// The most bars of take history a state keeps (`max(max_take_run, reuse_window)`).
+pub const MAX_MEMORY: usize = 8;
+
+const NONE: u16 = u16::MAX;
+
+/// The variety controls of a search, with the take of every segment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VarietyRules {
+    /// At most this many consecutive bars from one take (0 = no cap).
+    pub max_take_run: usize,
+    /// Added cost of returning to a take used in the previous `reuse_window` bars.
+    pub reuse_penalty: f64,
+    pub reuse_window: usize,
+    /// The take of every segment id.
+    pub take_of: Vec<u16>,
+}
+
+/// Takes of the last bars, the current bar first (`NONE` past the start of the dance).
+pub type History = [u16; MAX_MEMORY];
+
+impl VarietyRules {
+    /// The rules of the settings for a database, or None when they change nothing.
+    pub fn of(db: &MotionDatabase, max_take_run: usize, reuse_penalty: f64, reuse_window: usize) -> Option<VarietyRules> {
+        let r = VarietyRules { max_take_run, reuse_penalty, reuse_window, take_of: db.segments.iter().map(|s| s.take.min(NONE as usize - 1) as u16).collect() };
+        r.is_active().then_some(r)
+    }
+
+    /// Whether the rules constrain or price anything.
+    pub fn is_active(&self) -> bool {
+        self.max_take_run > 0 || self.prices_returns()
+    }
+
+    fn prices_returns(&self) -> bool {
+        self.reuse_penalty > 0.0 && self.reuse_window > 0
+    }
+
+    /// Bars of history a state must keep.
+    pub fn memory(&self) -> usize {
+        self.max_take_run.max(if self.prices_returns() { self.reuse_window } else { 0 }).clamp(1, MAX_MEMORY)
+    }
+
+    /// The history after the first bar holds `segment`.
+    pub fn start(&self, segment: usize) -> History {
+        let mut h = [NONE; MAX_MEMORY];
+        h[0] = self.take_of[segment];
+        h
+    }
+
+    /// Bars the current take has lasted (1 at least), as far as the history sees.
+    pub fn run(&self, h: &History) -> usize {
+        1 + h[1..self.memory()].iter().take_while(|&&x| x == h[0]).count()
+    }
+
+    /// Entering `segment` after a bar whose history is `h`: the added cost and the new history,
+    /// or None where the cap forbids it. `both_fixed`: the previous bar and this one are fixed.
+    pub fn step(&self, h: &History, segment: usize, both_fixed: bool) -> Option<(f64, History)> {
+        let t = self.take_of[segment];
+        let m = self.memory();
+        let mut cost = 0.0;
+        if t == h[0] {
+            if self.max_take_run > 0 && self.run(h) + 1 > self.max_take_run && !both_fixed {
+                return None;
+            }
+        } else if self.prices_returns() && h[1..self.reuse_window.min(m)].contains(&t) {
+            cost = self.reuse_penalty;
+        }
+        let mut next = [NONE; MAX_MEMORY];
+        next[0] = t;
+        next[1..m].copy_from_slice(&h[..m - 1]);
+        Some((cost, self.canonical(next)))
+    }
+
+    /// The history with what can no longer matter forgotten, so that histories with the same
+    /// future share one state: the current run is kept (the cap reads it); past it, only the
+    /// most recent bar of each take inside the reuse window (the penalty reads whether a take
+    /// is there, and the most recent bar stays longest).
+    fn canonical(&self, mut h: History) -> History {
+        let m = self.memory();
+        let run = self.run(&h);
+        let window = if self.prices_returns() { self.reuse_window.min(m) } else { 0 };
+        for i in run..m {
+            if i >= window || h[..i].contains(&h[i]) {
+                h[i] = NONE;
+            }
+        }
+        h
+    }
+}
+
+/// A node of the expanded graph: slot `k` (`0` = source, `1..=K` the slots, `K + 1` the sink),
+/// candidate `i` of that slot, the takes of the last bars.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct State {
+    pub k: u32,
+    pub i: u32,
+    pub hist: History,
+}
+
+/// An edge of the expanded graph.
+#[derive(Clone, Copy, Debug)]
+pub struct StateEdge {
+    pub s: State,
+    pub t: State,
+    pub w: f64,
+}
+
+impl petgraph::visit::EdgeRef for StateEdge {
+    type NodeId = State;
+    type EdgeId = (State, State);
+    type Weight = f64;
+    fn source(&self) -> State {
+        self.s
+    }
+    fn target(&self) -> State {
+        self.t
+    }
+    fn weight(&self) -> &f64 {
+        &self.w
+    }
+    fn id(&self) -> (State, State) {
+        (self.s, self.t)
+    }
+}
+
+/// The expanded graph as petgraph sees it; edges are generated on demand from the plain
+/// graph's successor lists.
+pub struct ExpandedGraph<'p> {
+    problem: &'p SearchProblem<'p>,
+    rules: &'p VarietyRules,
+    layers: Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>>,
+    /// Nodes whose edges were generated (the search's work).
+    expanded: std::cell::Cell<usize>,
+}
+
+impl<'p> ExpandedGraph<'p> {
+    pub fn new(problem: &'p SearchProblem<'p>, rules: &'p VarietyRules) -> Self {
+        ExpandedGraph { problem, rules, layers: problem.layer_lists(), expanded: std::cell::Cell::new(0) }
+    }
+
+    /// Nodes expanded so far.
+    pub fn expanded(&self) -> usize {
+        self.expanded.get()
+    }
+
+    fn slots(&self) -> u32 {
+        self.problem.slots.len() as u32
+    }
+
+    fn sink(&self) -> State {
+        State { k: self.slots() + 1, i: 0, hist: [NONE; MAX_MEMORY] }
+    }
+
+    fn source() -> State {
+        State { k: 0, i: 0, hist: [NONE; MAX_MEMORY] }
+    }
+
+    fn is_fixed(&self, slot: usize) -> bool {
+        matches!(self.problem.slots[slot], Slot::Fixed(_))
+    }
+
+    /// Every edge out of `n`, in a fixed order.
+    pub fn out_edges(&self, n: State) -> Vec<StateEdge> {
+        self.expanded.set(self.expanded.get() + 1);
+        let p = self.problem;
+        let k_slots = self.slots();
+        if n.k == 0 {
+            return p
+                .candidates(0)
+                .iter()
+                .enumerate()
+                .map(|(j, &b)| StateEdge { s: n, t: State { k: 1, i: j as u32, hist: self.rules.start(b) }, w: p.edge_cost(None, 0, b) })
+                .collect();
+        }
+        if n.k > k_slots {
+            return Vec::new();
+        }
+        if n.k == k_slots {
+            return vec![StateEdge { s: n, t: self.sink(), w: 0.0 }];
+        }
+        let slot = (n.k - 1) as usize;
+        let to = p.candidates(slot + 1);
+        let both_fixed = self.is_fixed(slot) && self.is_fixed(slot + 1);
+        self.layers[slot][n.i as usize]
+            .iter()
+            .filter_map(|&(j, c)| {
+                let b = to[j as usize];
+                let (extra, hist) = self.rules.step(&n.hist, b, both_fixed)?;
+                let w = c + p.rel_cost(slot + 1, b).unwrap_or(0.0) + extra;
+                Some(StateEdge { s: n, t: State { k: n.k + 1, i: j, hist }, w })
+            })
+            .collect()
+    }
+
+    /// The exact cost-to-go of every (slot, candidate, run length) under the cap alone, no
+    /// penalty (infinite where no path reaches the end): the potential of the search. Run
+    /// lengths are counted up to the cap (1 without one), beyond which nothing differs.
+    pub fn capped_cost_to_go(&self) -> Vec<Vec<Vec<f64>>> {
+        let p = self.problem;
+        let rules = self.rules;
+        let runs = rules.max_take_run.max(1);
+        let k_slots = p.slots.len();
+        let mut g: Vec<Vec<Vec<f64>>> = (0..k_slots).map(|k| vec![vec![f64::INFINITY; runs]; p.candidates(k).len()]).collect();
+        if k_slots == 0 {
+            return g;
+        }
+        g[k_slots - 1].iter_mut().for_each(|x| x.iter_mut().for_each(|v| *v = 0.0));
+        for k in (0..k_slots - 1).rev() {
+            let (from, to) = (p.candidates(k), p.candidates(k + 1));
+            let both_fixed = self.is_fixed(k) && self.is_fixed(k + 1);
+            let (head, tail) = g.split_at_mut(k + 1);
+            let next = &tail[0];
+            for (i, list) in self.layers[k].iter().enumerate() {
+                let ta = rules.take_of[from[i]];
+                for r in 1..=runs {
+                    let mut best = f64::INFINITY;
+                    for &(j, c) in list {
+                        let b = to[j as usize];
+                        let r_next = if rules.take_of[b] == ta {
+                            if rules.max_take_run > 0 && r + 1 > rules.max_take_run && !both_fixed {
+                                continue;
+                            }
+                            (r + 1).min(runs)
+                        } else {
+                            1
+                        };
+                        best = best.min(c + p.rel_cost(k + 1, b).unwrap_or(0.0) + next[j as usize][r_next - 1]);
+                    }
+                    head[k][i][r - 1] = best;
+                }
+            }
+        }
+        g
+    }
+
+    fn path_of(&self, states: &[State]) -> Vec<usize> {
+        states.iter().filter(|s| s.k >= 1 && s.k <= self.slots()).map(|s| self.problem.candidates((s.k - 1) as usize)[s.i as usize]).collect()
+    }
+
+    /// Dijkstra over the expanded graph, on costs reduced by the capped cost-to-go (petgraph's
+    /// A* with that potential).
+    pub fn dijkstra(&self) -> Option<Path> {
+        if self.problem.slots.is_empty() {
+            return Some(Path { segments: vec![], cost: 0.0 });
+        }
+        let g = self.capped_cost_to_go();
+        let sink = self.sink();
+        let k_slots = self.slots();
+        let runs = self.rules.max_take_run.max(1);
+        let potential = |n: State| if n.k >= 1 && n.k <= k_slots { g[(n.k - 1) as usize][n.i as usize][self.rules.run(&n.hist).min(runs) - 1] } else { 0.0 };
+        let found = petgraph::algo::astar(self, Self::source(), |n| n == sink, |e| e.w, potential);
+        tracing::debug!(expanded = self.expanded(), slots = k_slots, "variety search");
+        let (cost, nodes) = found?;
+        Some(Path { segments: self.path_of(&nodes), cost })
+    }
+
+    /// The exact dynamic programme over every reachable expanded state (the oracle). Ties go
+    /// to the smaller state, so the result does not depend on any hash order.
+    pub fn dynamic_programme(&self) -> Option<Path> {
+        let k_slots = self.slots();
+        if k_slots == 0 {
+            return Some(Path { segments: vec![], cost: 0.0 });
+        }
+        let mut layers: Vec<BTreeMap<State, (f64, State)>> = Vec::with_capacity(k_slots as usize);
+        let mut current: BTreeMap<State, (f64, State)> = BTreeMap::new();
+        for e in self.out_edges(Self::source()) {
+            relax(&mut current, e.t, e.w, e.s);
+        }
+        for _ in 1..k_slots {
+            let mut next: BTreeMap<State, (f64, State)> = BTreeMap::new();
+            for (&s, &(c, _)) in &current {
+                for e in self.out_edges(s) {
+                    relax(&mut next, e.t, c + e.w, s);
+                }
+            }
+            layers.push(std::mem::replace(&mut current, next));
+        }
+        let (&end, &(cost, _)) = current.iter().min_by(|a, b| a.1 .0.total_cmp(&b.1 .0).then(a.0.cmp(b.0)))?;
+        layers.push(current);
+        let mut states = vec![end];
+        while let Some(&s) = states.last().filter(|s| s.k > 1) {
+            states.push(layers[(s.k - 1) as usize][&s].1);
+        }
+        states.reverse();
+        Some(Path { segments: self.path_of(&states), cost })
+    }
+}
+
+fn relax(map: &mut BTreeMap<State, (f64, State)>, t: State, cost: f64, from: State) {
+    match map.get_mut(&t) {
+        Some(v) if cost < v.0 || (cost == v.0 && from < v.1) => *v = (cost, from),
+        Some(_) => {}
+        None => {
+            map.insert(t, (cost, from));
+        }
+    }
+}
+
+impl petgraph::visit::GraphBase for ExpandedGraph<'_> {
+    type NodeId = State;
+    type EdgeId = (State, State);
+}
+
+impl petgraph::visit::Data for ExpandedGraph<'_> {
+    type NodeWeight = ();
+    type EdgeWeight = f64;
+}
+
+impl<'a, 'p> petgraph::visit::IntoNeighbors for &'a ExpandedGraph<'p> {
+    type Neighbors = std::vec::IntoIter<State>;
+    fn neighbors(self, n: State) -> Self::Neighbors {
+        self.out_edges(n).into_iter().map(|e| e.t).collect::<Vec<_>>().into_iter()
+    }
+}
+
+impl<'a, 'p> petgraph::visit::IntoEdgeReferences for &'a ExpandedGraph<'p> {
+    type EdgeRef = StateEdge;
+    type EdgeReferences = std::vec::IntoIter<StateEdge>;
+    fn edge_references(self) -> Self::EdgeReferences {
+        // The expanded graph is never enumerated whole; the search asks for edges node by node.
+        Vec::new().into_iter()
+    }
+}
+
+impl<'a, 'p> petgraph::visit::IntoEdges for &'a ExpandedGraph<'p> {
+    type Edges = std::vec::IntoIter<StateEdge>;
+    fn edges(self, n: State) -> Self::Edges {
+        self.out_edges(n).into_iter()
+    }
+}
+
+impl petgraph::visit::Visitable for ExpandedGraph<'_> {
+    type Map = std::collections::HashSet<State>;
+    fn visit_map(&self) -> Self::Map {
+        std::collections::HashSet::new()
+    }
+    fn reset_map(&self, map: &mut Self::Map) {
+        map.clear();
+    }
+}
+
+/// How much of a sequence is the database played back.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Playback {
+    /// Junctions (adjacent bars) in the sequence.
+    pub junctions: usize,
+    /// Junctions where the next bar holds the previous segment's true successor in its take.
+    pub successor_junctions: usize,
+    /// `successor_junctions / junctions` (NaN without junctions).
+    pub successor_share: f64,
+    /// The longest stretch of bars replayed unchanged from one take (successor chains), bars.
+    pub longest_replay_bars: usize,
+    /// The longest run of consecutive bars from one take, bars.
+    pub longest_take_run_bars: usize,
+    /// Distinct takes used.
+    pub takes_used: usize,
+}
+
+impl Playback {
+    pub fn of(db: &MotionDatabase, segments: &[usize]) -> Playback {
+        let take = |s: usize| db.segments[s].take;
+        let mut p = Playback { junctions: segments.len().saturating_sub(1), longest_replay_bars: segments.len().min(1), longest_take_run_bars: segments.len().min(1), ..Default::default() };
+        let (mut replay, mut run) = (1usize, 1usize);
+        for w in segments.windows(2) {
+            if db.true_successor(w[0]) == Some(w[1]) {
+                p.successor_junctions += 1;
+                replay += 1;
+            } else {
+                replay = 1;
+            }
+            run = if take(w[0]) == take(w[1]) { run + 1 } else { 1 };
+            p.longest_replay_bars = p.longest_replay_bars.max(replay);
+            p.longest_take_run_bars = p.longest_take_run_bars.max(run);
+        }
+        p.successor_share = if p.junctions == 0 { f64::NAN } else { p.successor_junctions as f64 / p.junctions as f64 };
+        let mut takes: Vec<usize> = segments.iter().map(|&s| take(s)).collect();
+        takes.sort_unstable();
+        takes.dedup();
+        p.takes_used = takes.len();
+        p
+    }
+}
