@@ -206,3 +206,56 @@ fn fid_and_div_on_real_clips_agree_with_an_independent_implementation() {
     };
     assert!((lib.div - div(&a)).abs() < 1e-9 * div(&a) && (lib.div_reference - div(&b)).abs() < 1e-9 * div(&b), "Div {} / {} vs {} / {}", lib.div, lib.div_reference, div(&a), div(&b));
 }
+
+/// At equal counts the estimate does not drift with the group's size: the same random dances'
+/// clips, as a group of all of them and as a group of a third of them, scored at one count,
+/// give FID, KID and Div intervals that overlap; and FID itself does drift with the count (why
+/// the counts must be equal), while KID at two counts still overlaps.
+#[test]
+fn scores_at_equal_counts_do_not_drift_with_the_group_size() {
+    let db = sample_db();
+    let s = MetricsSettings::default();
+    let reference = evaluate::Reference::of(db, &s);
+    let music = analysis(&vibe_ace());
+    let map = evaluate::joint_map(db, &s);
+    let mut clips: Vec<Vec<f32>> = Vec::new();
+    for r in choreo::metrics::measures::random_dances(db, map, "equal-count", &music, &Default::default(), 9) {
+        let (d, b) = r.expect("a random dance");
+        clips.extend(metrics::measure_with_clips(&b, d.start_s, &music.beats_s, "music", &s).1);
+    }
+    assert!(clips.len() >= 60, "{} clips", clips.len());
+    let small = &clips[..clips.len() / 3];
+    let n = small.len() / 2;
+    let big = choreo::metrics::fid::score_at(&clips, &reference.kinetic, n, 300, 1).unwrap();
+    let sub = choreo::metrics::fid::score_at(small, &reference.kinetic, n, 300, 2).unwrap();
+    assert_eq!((big.clips, sub.clips), (n, n));
+    assert!(big.fid.overlaps(&sub.fid), "FID {:?} vs {:?}", big.fid, sub.fid);
+    assert!(big.kid.overlaps(&sub.kid), "KID {:?} vs {:?}", big.kid, sub.kid);
+    assert!(big.div.overlaps(&sub.div), "Div {:?} vs {:?}", big.div, sub.div);
+    // KID is unbiased: at a quarter of the clips its draws' range still holds its value on all.
+    let few = choreo::metrics::fid::score_at(&clips, &reference.kinetic, clips.len() / 4, 300, 3).unwrap();
+    let all = choreo::metrics::fid::score_at(&clips, &reference.kinetic, clips.len(), 1, 4).unwrap();
+    assert!(few.kid.lo <= all.kid.mean && all.kid.mean <= few.kid.hi, "KID at {} clips {:?} vs at {} {:.4}", few.clips, few.kid, all.clips, all.kid.mean);
+}
+
+/// The measures table's groups are all scored at one clip count, with FID, KID and Div
+/// intervals, and the count is printed.
+#[test]
+fn the_measures_table_scores_every_group_at_one_count() {
+    let db = sample_db();
+    let s = MetricsSettings { subsamples: 50, ..Default::default() };
+    let reference = evaluate::Reference::of(db, &s);
+    let mut music = BTreeMap::new();
+    music.insert(vibe_ace(), ("vibe_ace".to_string(), analysis(&vibe_ace())));
+    let table = choreo::metrics::measures::compute(db, &reference, &music, &Default::default(), &s, 1);
+    let counts: Vec<usize> = table.groups.iter().map(|g| g.kinetic_equal.as_ref().map(|e| e.clips).unwrap_or(0)).collect();
+    assert!(counts.len() == 3 && counts.iter().all(|&c| c == table.equal_clips && c >= 2), "{counts:?} vs {}", table.equal_clips);
+    let smallest = table.groups.iter().filter_map(|g| g.kinetic_equal.as_ref()).map(|e| e.group_clips).min().unwrap();
+    assert_eq!(table.equal_clips, (smallest / 2).max(2));
+    for g in &table.groups {
+        let e = g.kinetic_equal.as_ref().unwrap();
+        assert!(e.fid.lo <= e.fid.mean && e.fid.mean <= e.fid.hi && e.kid.mean.is_finite() && e.div.mean > 0.0, "{}: {e:?}", g.group);
+    }
+    let md = choreo::report::measures::markdown(&table, &s);
+    assert!(md.contains(&format!("{} of ", table.equal_clips)) && md.contains("KID_k"), "{md}");
+}

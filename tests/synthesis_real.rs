@@ -55,8 +55,23 @@ fn dijkstra_and_the_dynamic_programme_agree() {
     }
 }
 
+/// Returns to the take most recently left whose last bar lies within `w` bars, counted
+/// directly: the bar before the current run began holds that take.
+fn returns(db: &choreo::features::Database, s: &[usize], w: usize) -> usize {
+    let take = |i: usize| db.segments[s[i]].take;
+    (1..s.len())
+        .filter(|&i| {
+            if take(i) == take(i - 1) {
+                return false;
+            }
+            let run_start = (0..i).rev().take_while(|&j| take(j) == take(i - 1)).last().unwrap_or(i - 1);
+            run_start > 0 && take(run_start - 1) == take(i) && i - (run_start - 1) <= w
+        })
+        .count()
+}
+
 /// The variety controls on random problems over the real sample: Dijkstra over the expanded
-/// graph (with the plain cost-to-go as potential) and the exact DP over every reachable history
+/// graph (with the capped cost-to-go as potential) and the exact DP over every reachable state
 /// agree on cost; the path obeys the cap wherever a free bar is involved; the penalty is counted.
 #[test]
 fn with_variety_controls_dijkstra_and_the_dynamic_programme_agree() {
@@ -66,6 +81,7 @@ fn with_variety_controls_dijkstra_and_the_dynamic_programme_agree() {
     let n = db.segments.len();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(19);
     let mut constrained = 0;
+    let (mut returns_priced, mut returns_free, mut priced_cases) = (0, 0, 0);
     for case in 0..40 {
         let k = rng.random_range(2..9);
         let fixed_at: Vec<bool> = (0..k).map(|_| rng.random_bool(0.2)).collect();
@@ -110,12 +126,25 @@ fn with_variety_controls_dijkstra_and_the_dynamic_programme_agree() {
                 // The controls only remove edges or add cost: never cheaper than the plain optimum.
                 let plain = SearchProblem { variety: None, ..problem.clone() }.dynamic_programme().expect("the plain graph has every edge of the expanded one");
                 assert!(a.cost >= plain.cost - 1e-9, "case {case}: {} below the plain optimum {}", a.cost, plain.cost);
+                // The penalty is counted as documented, and it lowers the returns it prices.
+                if rules.reuse_penalty > 0.0 {
+                    let free_rules = choreo::synthesis::variety::VarietyRules { reuse_penalty: 0.0, ..rules.clone() };
+                    let free = SearchProblem { variety: Some(free_rules).filter(|r| r.is_active()), ..problem.clone() }.dynamic_programme().expect("fewer costs, same edges");
+                    let (rp, rf) = (returns(db, &a.segments, rules.reuse_window), returns(db, &free.segments, rules.reuse_window));
+                    let base = problem.path_cost(&a.segments) - rules.reuse_penalty * rp as f64;
+                    let unpriced = SearchProblem { variety: Some(choreo::synthesis::variety::VarietyRules { reuse_penalty: 0.0, ..rules.clone() }).filter(|r| r.is_active()), ..problem.clone() };
+                    assert!((unpriced.path_cost(&a.segments) - base).abs() < 1e-9, "case {case}: the penalty counted is not {} x {rp} returns", rules.reuse_penalty);
+                    returns_priced += rp;
+                    returns_free += rf;
+                    priced_cases += 1;
+                }
             }
             (None, None) => {}
             (a, b) => panic!("case {case}: one solver found a path and the other did not: {a:?} {b:?}"),
         }
     }
     assert!(constrained >= 10, "only {constrained} capped cases were solved");
+    assert!(priced_cases >= 10 && returns_free > 0 && returns_priced < returns_free, "returns: {returns_priced} priced vs {returns_free} free over {priced_cases} cases");
 }
 
 /// On a whole song, the cap holds and the penalty lowers the share of returns.
@@ -133,13 +162,6 @@ fn the_take_run_cap_and_the_reuse_penalty_change_the_dance_as_documented() {
     assert!(after.longest_take_run_bars <= 2, "{after:?}");
     assert!(after.successor_share < before.successor_share, "{after:?} vs {before:?}");
     assert!(capped.total_cost >= plain.total_cost);
-    // Returns within the window, counted directly.
-    let returns = |s: &[usize], w: usize| {
-        let take = |i: usize| db.segments[s[i]].take;
-        (1..s.len()).filter(|&i| take(i) != take(i - 1) && (i.saturating_sub(w)..i - 1).any(|j| take(j) == take(i))).count()
-    };
-    let priced = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { max_take_run: 2, reuse_penalty: 1.0, reuse_window: 8, ..Default::default() }).unwrap();
-    assert!(returns(&seq(&priced), 8) < returns(&seq(&capped), 8), "priced {} vs capped {}", returns(&seq(&priced), 8), returns(&seq(&capped), 8));
 }
 
 #[test]

@@ -11,6 +11,8 @@ pub enum AnyConfig {
     Experiment(Box<crate::experiment::ExperimentConfig>),
     /// `[scaling]`: `choreo scale`.
     Scaling(Box<crate::experiment::scaling::ScalingConfig>),
+    /// `[variety]`: `choreo variety`.
+    Variety(Box<crate::experiment::variety::VarietyConfig>),
     /// A dataset manifest (`[dataset]`, `[defaults]`, `[[files]]`, `[joint_map]`...).
     Manifest(Box<crate::motion::manifest::Manifest>),
     /// Stage tables alone: `--config FILE`.
@@ -28,6 +30,8 @@ impl AnyConfig {
             AnyConfig::Experiment(Box::new(parse(&text, path)?))
         } else if has("scaling") {
             AnyConfig::Scaling(Box::new(parse(&text, path)?))
+        } else if has("variety") {
+            AnyConfig::Variety(Box::new(parse(&text, path)?))
         } else if crate::motion::manifest::Manifest::TABLES.iter().any(|k| has(k)) {
             AnyConfig::Manifest(Box::new(parse(&text, path)?))
         } else {
@@ -40,6 +44,7 @@ impl AnyConfig {
         match self {
             AnyConfig::Experiment(_) => "experiment config",
             AnyConfig::Scaling(_) => "scaling config",
+            AnyConfig::Variety(_) => "variety config",
             AnyConfig::Manifest(_) => "dataset manifest",
             AnyConfig::Stages(_) => "stage config",
         }
@@ -50,6 +55,7 @@ impl AnyConfig {
         match self {
             AnyConfig::Experiment(c) => crate::config::to_toml(c),
             AnyConfig::Scaling(c) => crate::config::to_toml(c),
+            AnyConfig::Variety(c) => crate::config::to_toml(c),
             AnyConfig::Manifest(c) => crate::config::to_toml(c),
             AnyConfig::Stages(c) => crate::config::to_toml(c),
         }

@@ -89,6 +89,9 @@ pub fn run(args: MetricsArgs, global: &GlobalArgs) -> Result<()> {
         let db = crate::features::read_database(db_path)?;
         let reference = evaluate::Reference::of(&db, &settings);
         m.distributions = reference.score(&k, &g, m.fps, &settings);
+        if let Some(d) = m.distributions.as_mut() {
+            d.equal = Some(reference.score_equal(&k, &g, &settings, 0));
+        }
     }
     if args.json {
         print_json(&m)
@@ -120,6 +123,18 @@ pub fn text_report(path: &Path, m: &DanceMeasures) -> String {
         }
         if let Some(g) = &d.geometric {
             let _ = writeln!(s, "  FID_g {:.3}  Div_g {:.3} (reference {:.3})", g.fid, g.div, g.div_reference);
+        }
+        if let Some(e) = &d.equal {
+            let line = |s: &mut String, name: &str, x: &Option<crate::metrics::fid::EqualCountScores>| {
+                if let Some(x) = x {
+                    let _ = writeln!(s, "    {name:<18} FID {}  KID {}  Div {}   ({} of {} clips, {} draws)", x.fid.show(2), x.kid.show(3), x.div.show(2), x.clips, x.group_clips, x.subsamples);
+                }
+            };
+            let _ = writeln!(s, "  at equal counts ({} clips, mean [95 % range of the draws]; FID grows as counts shrink, KID does not):", e.clips);
+            line(&mut s, "kinetic, dance", &e.kinetic);
+            line(&mut s, "kinetic, database", &e.database_kinetic);
+            line(&mut s, "geometric, dance", &e.geometric);
+            line(&mut s, "geometric, database", &e.database_geometric);
         }
     }
     s

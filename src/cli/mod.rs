@@ -13,6 +13,7 @@ mod scale_cmd;
 mod search_cmd;
 mod slurm_cmd;
 mod synth_cmd;
+mod variety_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -87,6 +88,10 @@ pub enum Command {
     /// (replicated up to 100,000 segments) and the song length (30 s to 10 minutes), with the
     /// log-log slope of each, under `reports/<name>/`.
     Scale(scale_cmd::ScaleArgs),
+    /// The variety experiment: synthesized dances over settings of the variety controls
+    /// (take-run cap, reuse penalty) on every track and seed, with naturalness (junction S_seg)
+    /// against variety (Div_k, successor junctions) as a Pareto figure under `reports/<name>/`.
+    Variety(variety_cmd::VarietyArgs),
     /// Run an experiment on a Slurm cluster: write and submit a job array (one task per slice
     /// of the grid, each resumable) and a report job that merges them when the array ends.
     Slurm(slurm_cmd::SlurmArgs),
@@ -189,6 +194,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Run(args) => run_cmd::run(args, &cli.global),
         Command::Report(args) => report_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Scale(args) => scale_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::Variety(args) => variety_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Slurm(args) => slurm_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Check(args) => check_cmd::run(args),
     }

@@ -23,6 +23,7 @@ pub mod grid;
 pub mod run;
 pub mod scaling;
 pub mod slurm;
+pub mod variety;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -151,7 +151,7 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> anyhow::Result<
 
     // 5. The rows and the record.
     let run = spec.index as u32;
-    let junctions = junction_rows(run, &plan, &searched.parts);
+    let junctions = junction_rows(db, run, &plan, &searched.parts, &eval);
     let row = run_row(config, spec, &searched, &plan, &eval, render_outcome.as_ref());
     let record = RunRecord {
         version: layout::RECORD_VERSION,
@@ -311,10 +311,15 @@ pub fn render_video(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis, danc
 }
 
 /// The junctions table's rows: one per bar of the dance.
-pub fn junction_rows(run: u32, plan: &crate::synthesis::Plan, searched: &[usize]) -> Vec<JunctionRow> {
+pub fn junction_rows(db: &crate::motion::MotionDatabase, run: u32, plan: &crate::synthesis::Plan, searched: &[usize], eval: &crate::metrics::evaluate::SynthesisEval) -> Vec<JunctionRow> {
     plan.bars
         .iter()
-        .map(|b| JunctionRow {
+        .enumerate()
+        .map(|(k, b)| JunctionRow {
+            successor: (k > 0).then(|| db.true_successor(plan.bars[k - 1].segment) == Some(b.segment)),
+            warp: b.warp,
+            angular_jump: k.checked_sub(1).and_then(|j| eval.junction_jumps.get(j).copied()),
+            angular_jump_db_p99: eval.jump_reference.p99,
             run,
             bar: b.bar as u32,
             segment: b.segment as u32,
@@ -330,6 +335,8 @@ pub fn junction_rows(run: u32, plan: &crate::synthesis::Plan, searched: &[usize]
 /// The runs table's row of a run.
 pub fn run_row(config: &ExperimentConfig, spec: &RunSpec, s: &Searched, plan: &crate::synthesis::Plan, eval: &crate::metrics::evaluate::SynthesisEval, render: Option<&RenderOutcome>) -> RunRow {
     let s_segs: Vec<f64> = plan.bars.iter().filter_map(|b| b.s_seg).collect();
+    let mut warps: Vec<f64> = plan.bars.iter().map(|b| b.warp).collect();
+    warps.sort_by(f64::total_cmp);
     let rounds_n = config.rounds() as f64;
     let to_target = &s.to_target;
     let found = to_target.iter().filter(|x| x.is_finite()).count();
@@ -372,6 +379,14 @@ pub fn run_row(config: &ExperimentConfig, spec: &RunSpec, s: &Searched, plan: &c
         original_bas_music_to_motion: eval.original_beat_alignment.as_ref().map(|b| b.music_to_motion),
         original_bas_motion_to_music: eval.original_beat_alignment.as_ref().map(|b| b.motion_to_music),
         physical_foot_contact: eval.physical_foot_contact,
+        successor_share: plan.playback.successor_share,
+        longest_replay_bars: plan.playback.longest_replay_bars as u32,
+        longest_take_run_bars: plan.playback.longest_take_run_bars as u32,
+        takes_used: plan.playback.takes_used as u32,
+        junction_jump_share: eval.junction_jump_share,
+        warp_min: warps.first().copied().unwrap_or(f64::NAN),
+        warp_median: crate::util::median(&warps).unwrap_or(f64::NAN),
+        warp_max: warps.last().copied().unwrap_or(f64::NAN),
         foot_skating_ratio: eval.foot_skating_ratio,
         junction_max_speed_m_s: eval.continuity.junction_max_speed_m_s,
         inside_max_speed_m_s: eval.continuity.inside_max_speed_m_s,

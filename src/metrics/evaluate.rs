@@ -19,6 +19,20 @@ pub struct DistributionScores {
     pub upstream_quirks: bool,
     pub kinetic: Option<fid::FeatureScores>,
     pub geometric: Option<fid::FeatureScores>,
+    /// The same at equal counts, beside the database's own clips at that count (`choreo
+    /// metrics --reference`; None where not computed).
+    #[serde(default)]
+    pub equal: Option<EqualCounts>,
+}
+
+/// FID, KID and Div of a dance and of the database's own clips at one clip count.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EqualCounts {
+    pub clips: usize,
+    pub kinetic: Option<fid::EqualCountScores>,
+    pub geometric: Option<fid::EqualCountScores>,
+    pub database_kinetic: Option<fid::EqualCountScores>,
+    pub database_geometric: Option<fid::EqualCountScores>,
 }
 
 /// Everything measured about one synthesized dance.
@@ -47,6 +61,13 @@ pub struct SynthesisEval {
     /// Every measure of the dance (None when the joint map does not fit its skeleton).
     pub measures: Option<DanceMeasures>,
     pub distributions: Option<DistributionScores>,
+    /// The angular-velocity jump statistic at every junction (rad/s; see
+    /// [`super::junctions`]), in junction order.
+    pub junction_jumps: Vec<f64>,
+    /// The database's own 99th percentile of that statistic, and what it was measured on.
+    pub jump_reference: super::junctions::JumpReference,
+    /// Share of the junctions above the database's 99th percentile (NaN without junctions).
+    pub junction_jump_share: f64,
 }
 
 /// The mean of several alignments (counts averaged too).
@@ -90,6 +111,8 @@ pub struct Reference {
     pub name: String,
     /// Takes the joint map did not fit (left out of the reference), with the reason.
     pub skipped: Vec<String>,
+    /// The database's own distribution of the angular-velocity jump (every frame of every take).
+    pub jumps: super::junctions::JumpReference,
 }
 
 impl Reference {
@@ -110,7 +133,8 @@ impl Reference {
         if !skipped.is_empty() {
             tracing::warn!("measures: {} takes left out of the reference: {}", skipped.len(), skipped.join("; "));
         }
-        Reference { original_alignment: mean_alignment(&aligned), kinetic, geometric, takes: db.takes.len() - skipped.len(), name: db.name.clone(), skipped }
+        let jumps = super::junctions::JumpReference::of(db, settings.jump_setting());
+        Reference { original_alignment: mean_alignment(&aligned), kinetic, geometric, takes: db.takes.len() - skipped.len(), name: db.name.clone(), skipped, jumps }
     }
 
     /// FID and Div of feature clips against this reference.
@@ -126,7 +150,22 @@ impl Reference {
             upstream_quirks: settings.upstream_quirks,
             kinetic: fid::score(kinetic, &self.kinetic),
             geometric: if geometric.is_empty() { None } else { fid::score(geometric, &self.geometric) },
+            equal: None,
         })
+    }
+
+    /// The clips' FID, KID and Div at equal counts with the database's own (see
+    /// [`super::measures::equal_count`]), `settings.subsamples` draws each, seeded.
+    pub fn score_equal(&self, kinetic: &[Vec<f32>], geometric: &[Vec<f32>], settings: &MetricsSettings, seed: u64) -> EqualCounts {
+        let clips = super::measures::equal_count(&[kinetic.len(), self.kinetic.len()], settings);
+        let r = settings.subsamples;
+        EqualCounts {
+            clips,
+            kinetic: fid::score_at(kinetic, &self.kinetic, clips, r, seed),
+            geometric: fid::score_at(geometric, &self.geometric, clips, r, seed ^ 1),
+            database_kinetic: fid::score_at(&self.kinetic, &self.kinetic, clips, r, seed ^ 2),
+            database_geometric: fid::score_at(&self.geometric, &self.geometric, clips, r, seed ^ 3),
+        }
     }
 }
 
@@ -183,6 +222,7 @@ pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music
     };
     let window = ((0.5 * synth.blend_window_s / dance.frame_time_s).ceil() as usize).max(1) + 1;
     let (count_beat_f, count_beat_f_offbeat, count_beats) = count_beats_vs_music(dance, music);
+    let junction_jumps = super::junctions::dance_junction_jumps(dance, settings.jump_setting());
     SynthesisEval {
         count_beat_f,
         count_beat_f_offbeat,
@@ -196,6 +236,9 @@ pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music
         foot_skating_ratio: measures.as_ref().map(|m| m.foot_skating_ratio),
         distributions: measures.as_ref().and_then(|m| m.distributions.clone()),
         measures,
+        junction_jump_share: if junction_jumps.is_empty() { f64::NAN } else { junction_jumps.iter().filter(|&&j| j > reference.jumps.p99).count() as f64 / junction_jumps.len() as f64 },
+        junction_jumps,
+        jump_reference: reference.jumps.clone(),
     }
 }
 

@@ -40,6 +40,9 @@ pub struct Row {
 pub struct GroupScores {
     pub group: String,
     pub distributions: Option<evaluate::DistributionScores>,
+    /// FID, KID and Div at the count every group shares ([`MeasuresTable::equal_clips`]).
+    pub kinetic_equal: Option<metrics::fid::EqualCountScores>,
+    pub geometric_equal: Option<metrics::fid::EqualCountScores>,
 }
 
 pub struct MeasuresTable {
@@ -47,6 +50,15 @@ pub struct MeasuresTable {
     pub groups: Vec<GroupScores>,
     pub random_per_track: usize,
     pub skipped: Vec<String>,
+    /// Clips per subsample at equal counts (see [`equal_count`]).
+    pub equal_clips: usize,
+}
+
+/// The clips per subsample when groups of these clip counts are compared: the setting, or
+/// half the smallest group's (so that the smallest group too is drawn in many ways), at least 2.
+pub fn equal_count(group_clips: &[usize], settings: &metrics::MetricsSettings) -> usize {
+    let smallest = group_clips.iter().copied().min().unwrap_or(0);
+    if settings.equal_clips > 0 { settings.equal_clips.min(smallest) } else { (smallest / 2).max(2) }
 }
 
 /// Measures every take, a synthesized dance per track and `random_per_track` random sequences
@@ -81,15 +93,23 @@ pub fn compute(db: &Database, reference: &evaluate::Reference, music: &BTreeMap<
             }
         }
     }
+    let counts: Vec<usize> = clips.values().map(|c| c.0.len()).collect();
+    let equal_clips = equal_count(&counts, settings);
     let groups = ["database", "synthesized", "random"]
         .iter()
         .filter_map(|&g| {
             let (k, geo) = clips.get(g)?;
             let fps = rows.iter().find(|r| r.group == g).map(|r| r.measures.fps).unwrap_or(f64::NAN);
-            Some(GroupScores { group: g.into(), distributions: reference.score(k, geo, fps, settings) })
+            let seed = synth.seed ^ fnv1a(g);
+            Some(GroupScores {
+                group: g.into(),
+                distributions: reference.score(k, geo, fps, settings),
+                kinetic_equal: metrics::fid::score_at(k, &reference.kinetic, equal_clips, settings.subsamples, seed),
+                geometric_equal: metrics::fid::score_at(geo, &reference.geometric, equal_clips, settings.subsamples, seed ^ 1),
+            })
         })
         .collect();
-    MeasuresTable { rows, groups, random_per_track, skipped }
+    MeasuresTable { rows, groups, random_per_track, skipped, equal_clips }
 }
 
 /// `n` random segment sequences over every bar of a track (no segment repeated on adjacent

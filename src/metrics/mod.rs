@@ -23,6 +23,7 @@ pub mod fid;
 pub mod foot;
 pub mod geometric;
 pub mod joints;
+pub mod junctions;
 pub mod measures;
 
 use glam::Vec3;
@@ -60,6 +61,17 @@ pub struct MetricsSettings {
     pub random_baselines: usize,
     /// The joint map (a dataset manifest's `[joint_map]` takes precedence for its files).
     pub joint_map: JointMap,
+    /// Frame rate at which the angular-velocity jump of junctions and of the database's own
+    /// frames is measured (both resampled to it), fps. Default 60. See [`junctions`].
+    pub jump_fps: f64,
+    /// The jump statistic of a frame is the largest within this much on either side, seconds.
+    /// Default 0.1 (half the default blend window).
+    pub jump_window_s: f64,
+    /// Clips per subsample when groups of dances are compared at equal counts (FID, KID, Div);
+    /// 0 = half the smallest group's clips. Default 0.
+    pub equal_clips: usize,
+    /// Subsamples drawn per group at that count. Default 200.
+    pub subsamples: usize,
 }
 
 impl Default for MetricsSettings {
@@ -75,6 +87,10 @@ impl Default for MetricsSettings {
             upstream_quirks: false,
             random_baselines: 3,
             joint_map: JointMap::default(),
+            jump_fps: 60.0,
+            jump_window_s: 0.1,
+            equal_clips: 0,
+            subsamples: 200,
         }
     }
 }
@@ -82,6 +98,12 @@ impl Default for MetricsSettings {
 impl MetricsSettings {
     /// Rejects settings that would make a measure meaningless (a zero sigma, a zero rate...).
     pub fn validate(&self) -> Result<(), crate::util::toml_file::InvalidSetting> {
+        if !(self.jump_fps > 0.0 && self.jump_fps <= 1000.0) {
+            return Err(format!("metrics.jump_fps must lie in (0, 1000], got {}", self.jump_fps).into());
+        }
+        if !(self.jump_window_s >= 0.0 && self.jump_window_s.is_finite()) {
+            return Err(format!("metrics.jump_window_s must be a finite number >= 0, got {}", self.jump_window_s).into());
+        }
         for (name, v) in [("metrics.bas_sigma_s", self.bas_sigma_s), ("metrics.pfc_fps", self.pfc_fps), ("metrics.pfc_clip_s", self.pfc_clip_s), ("metrics.clip_s", self.clip_s)] {
             if !(v > 0.0 && v.is_finite()) {
                 return Err(format!("{name} must be positive, got {v}").into());
@@ -99,6 +121,10 @@ impl MetricsSettings {
             }
         }
         Ok(())
+    }
+
+    pub fn jump_setting(&self) -> junctions::JumpSetting {
+        junctions::JumpSetting { fps: self.jump_fps, window_s: self.jump_window_s }
     }
 
     pub fn beat_align(&self) -> BeatAlignSettings {

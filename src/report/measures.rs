@@ -91,6 +91,26 @@ pub fn markdown(m: &MeasuresTable, settings: &metrics::MetricsSettings) -> Strin
         md.push_str(&format!("| {} | {fk} | {fg} | {} | {} | {clips} | {} |\n", g.group, div(&d.kinetic), div(&d.geometric), d.reference));
     }
     md.push_str(&format!(
+        "\nAt equal counts: every group drawn {} times at {} clips without replacement (half the smallest group's clips unless `metrics.equal_clips` says otherwise), each draw scored against the whole reference; the mean and the 95 % range of the draws. \
+         FID is biased upward at small counts (Chong and Forsyth 2020), so only numbers at one count compare; KID (cubic kernel, unbiased) does not drift with the count. The database's own row is its floor: real clips of the reference, drawn at that count.\n\n",
+        settings.subsamples, m.equal_clips
+    ));
+    md.push_str("| group | clips | FID_k | KID_k | Div_k | FID_g | KID_g | Div_g |\n|---|---|---|---|---|---|---|---|\n");
+    for g in &m.groups {
+        let cell = |s: &Option<crate::metrics::fid::EqualCountScores>, f: fn(&crate::metrics::fid::EqualCountScores) -> String| s.as_ref().map(f).unwrap_or_else(|| "–".into());
+        let group_clips = g.kinetic_equal.as_ref().map(|e| format!("{} of {}", e.clips, e.group_clips)).unwrap_or_else(|| "–".into());
+        md.push_str(&format!(
+            "| {} | {group_clips} | {} | {} | {} | {} | {} | {} |\n",
+            g.group,
+            cell(&g.kinetic_equal, |e| e.fid.show(2)),
+            cell(&g.kinetic_equal, |e| e.kid.show(3)),
+            cell(&g.kinetic_equal, |e| e.div.show(2)),
+            cell(&g.geometric_equal, |e| e.fid.show(2)),
+            cell(&g.geometric_equal, |e| e.kid.show(3)),
+            cell(&g.geometric_equal, |e| e.div.show(2)),
+        ));
+    }
+    md.push_str(&format!(
         "\nBAS: sigma {} s; FACT's motion beats are minima over ±{:.3} s of the summed speed of the joint map's 19 parts, Bailando's the local minima of their mean speed smoothed over {:.3} s. \
          The database's takes are scored against their own detected beats, the other dances against the music's. PFC: EDGE's score ×10⁴ at {} fps on {} s clips. \
          Foot skating: contact when the ankle is within {} m and the toe within {} m of the ground, sliding above {} m/s. \

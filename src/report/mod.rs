@@ -16,3 +16,4 @@ pub mod runs;
 pub mod scaling_figures;
 pub mod sweep_figures;
 pub mod tables;
+pub mod variety_figures;

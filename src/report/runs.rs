@@ -81,9 +81,19 @@ pub struct JunctionRow {
     pub source_file: String,
     pub s_seg: Option<f64>,
     pub cost: f64,
+    /// Whether the bar holds the previous bar's segment's true successor (the database played
+    /// back across this junction; None for the first bar).
+    pub successor: Option<bool>,
+    /// The bar's time warp: its length in the music over its segment's own four counts.
+    pub warp: f64,
+    /// The angular-velocity jump statistic into this bar (rad/s; None for the first bar), and
+    /// the database's own 99th percentile of it.
+    pub angular_jump: Option<f64>,
+    pub angular_jump_db_p99: f64,
 }
 
-/// The `junctions` table: run, bar, segment, fixed, searched, source_file, s_seg, cost.
+/// The `junctions` table: run, bar, segment, fixed, searched, source_file, s_seg, cost,
+/// successor, warp, angular_jump, angular_jump_db_p99.
 pub fn junctions_table(rows: &[JunctionRow]) -> Table {
     Table::new()
         .col("run", Col::U32(rows.iter().map(|r| r.run).collect()))
@@ -94,6 +104,10 @@ pub fn junctions_table(rows: &[JunctionRow]) -> Table {
         .col("source_file", Col::Str(rows.iter().map(|r| r.source_file.clone()).collect()))
         .col("s_seg", Col::OptF64(rows.iter().map(|r| r.s_seg).collect()))
         .col("cost", Col::F64(rows.iter().map(|r| r.cost).collect()))
+        .col("successor", Col::OptBool(rows.iter().map(|r| r.successor).collect()))
+        .col("warp", Col::F64(rows.iter().map(|r| r.warp).collect()))
+        .col("angular_jump", Col::OptF64(rows.iter().map(|r| r.angular_jump).collect()))
+        .col("angular_jump_db_p99", Col::F64(rows.iter().map(|r| r.angular_jump_db_p99).collect()))
 }
 
 /// One run of an experiment (a row of the `runs` table): its grid point, what the search
@@ -158,6 +172,18 @@ pub struct RunRow {
     pub div_k: Option<f64>,
     pub fid_g: Option<f64>,
     pub div_g: Option<f64>,
+    /// Share of junctions that play the database back (true successors), the longest such
+    /// stretch and the longest run of bars from one take (bars), and the takes used.
+    pub successor_share: f64,
+    pub longest_replay_bars: u32,
+    pub longest_take_run_bars: u32,
+    pub takes_used: u32,
+    /// Share of junctions whose angular-velocity jump is above the database's 99th percentile.
+    pub junction_jump_share: f64,
+    /// The placed segments' time warps: smallest, median, largest.
+    pub warp_min: f64,
+    pub warp_median: f64,
+    pub warp_max: f64,
     /// The video, relative to the experiment folder; empty when not rendered.
     pub video: String,
 }
@@ -217,5 +243,13 @@ pub fn runs_table(rows: &[RunRow]) -> Table {
         .col("div_k", o(|r| r.div_k))
         .col("fid_g", o(|r| r.fid_g))
         .col("div_g", o(|r| r.div_g))
+        .col("successor_share", f(|r| r.successor_share))
+        .col("longest_replay_bars", Col::U32(rows.iter().map(|r| r.longest_replay_bars).collect()))
+        .col("longest_take_run_bars", Col::U32(rows.iter().map(|r| r.longest_take_run_bars).collect()))
+        .col("takes_used", Col::U32(rows.iter().map(|r| r.takes_used).collect()))
+        .col("junction_jump_share", f(|r| r.junction_jump_share))
+        .col("warp_min", f(|r| r.warp_min))
+        .col("warp_median", f(|r| r.warp_median))
+        .col("warp_max", f(|r| r.warp_max))
         .col("video", s(|r| &r.video))
 }

@@ -45,14 +45,13 @@ pub struct SynthesisSettings {
     /// Seed of the random baseline. Default 0.
     pub seed: u64,
     /// At most this many consecutive bars from one take (0 = no cap; at most
-    /// [`variety::MAX_MEMORY`]). Fixed bars keep their segments; a run of fixed bars alone may
+    /// [`variety::MAX_BARS`]). Fixed bars keep their segments; a run of fixed bars alone may
     /// be longer. See [`variety`]. Default 0.
     pub max_take_run: usize,
-    /// Added edge cost of returning to a take that one of the previous `reuse_window` bars
-    /// used, after leaving it (0 = free). Default 0.
+    /// Added edge cost of returning to the take most recently left when its last bar lies
+    /// within `reuse_window` bars (0 = free). Default 0.
     pub reuse_penalty: f64,
-    /// Bars of history the reuse penalty looks back over (at most [`variety::MAX_MEMORY`]).
-    /// Default 8.
+    /// Bars the reuse penalty looks back over (at most [`variety::MAX_BARS`]). Default 8.
     pub reuse_window: usize,
 }
 
@@ -73,14 +72,14 @@ impl SynthesisSettings {
         if !(self.s_seg_floor > 0.0) {
             return Err("synthesis.s_seg_floor must be positive".into());
         }
-        if self.max_take_run > variety::MAX_MEMORY {
-            return Err(format!("synthesis.max_take_run must be at most {} (0 = no cap), got {}", variety::MAX_MEMORY, self.max_take_run).into());
+        if self.max_take_run > variety::MAX_BARS {
+            return Err(format!("synthesis.max_take_run must be at most {} (0 = no cap), got {}", variety::MAX_BARS, self.max_take_run).into());
         }
         if !(self.reuse_penalty >= 0.0 && self.reuse_penalty.is_finite()) {
             return Err(format!("synthesis.reuse_penalty must be a finite number >= 0, got {}", self.reuse_penalty).into());
         }
-        if self.reuse_window > variety::MAX_MEMORY {
-            return Err(format!("synthesis.reuse_window must be at most {} bars, got {}", variety::MAX_MEMORY, self.reuse_window).into());
+        if self.reuse_window > variety::MAX_BARS {
+            return Err(format!("synthesis.reuse_window must be at most {} bars, got {}", variety::MAX_BARS, self.reuse_window).into());
         }
         Ok(())
     }
@@ -118,6 +117,10 @@ pub struct BarAssignment {
     pub s_seg: Option<f64>,
     /// The edge cost into this bar.
     pub cost: f64,
+    /// Time warp of the placed segment: the bar's length in the music over the segment's own
+    /// four counts (above 1: played slower than danced).
+    #[serde(default)]
+    pub warp: f64,
 }
 
 /// A synthesis plan: the sequence, before motion is assembled.
@@ -130,6 +133,9 @@ pub struct Plan {
     /// Mean junction S_seg of random sequences over the same bars (same fixed bars).
     pub random_mean_s_seg: f64,
     pub random_sequences: usize,
+    /// How much of the sequence is the database played back.
+    #[serde(default)]
+    pub playback: variety::Playback,
 }
 
 /// Segments a dance may use: those with the fixed segments' skeleton (or the most common one),
@@ -213,12 +219,17 @@ pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTree
                 end_s: music.bars[k].end_s,
                 s_seg: prev.map(|a| tables.s_seg(a, s)),
                 cost: problem.edge_cost(prev, k, s),
+                warp: {
+                    let beats = &db.segments[s].beats_s;
+                    (music.bars[k].end_s - music.bars[k].start_s) / (beats[beats.len() - 1] - beats[0])
+                },
             }
         })
         .collect();
     let mean_s_seg = mean_junction_s_seg(db, &path.segments);
     let (random_mean_s_seg, random_sequences) = random_baseline(db, &slots, settings);
-    Ok(Plan { bars: assignments, total_cost: path.cost, mean_s_seg, random_mean_s_seg, random_sequences })
+    let playback = variety::Playback::of(db, &path.segments);
+    Ok(Plan { bars: assignments, total_cost: path.cost, mean_s_seg, random_mean_s_seg, random_sequences, playback })
 }
 
 /// Mean S_seg over the junctions of a sequence (0 for fewer than two bars).

@@ -32,8 +32,8 @@ use serde::{Deserialize, Serialize};
 use super::graph::{Path, SearchProblem, Slot};
 use crate::motion::MotionDatabase;
 
-/// The most bars of take history a state keeps (`max(max_take_run, reuse_window)`).
-pub const MAX_MEMORY: usize = 8;
+/// The largest cap and window: run lengths and ages are counted in a byte.
+pub const MAX_BARS: usize = 64;
 
 const NONE: u16 = u16::MAX;
 
@@ -42,15 +42,23 @@ const NONE: u16 = u16::MAX;
 pub struct VarietyRules {
     /// At most this many consecutive bars from one take (0 = no cap).
     pub max_take_run: usize,
-    /// Added cost of returning to a take used in the previous `reuse_window` bars.
+    /// Added cost of returning to the take most recently left within `reuse_window` bars.
     pub reuse_penalty: f64,
     pub reuse_window: usize,
     /// The take of every segment id.
     pub take_of: Vec<u16>,
 }
 
-/// Takes of the last bars, the current bar first (`NONE` past the start of the dance).
-pub type History = [u16; MAX_MEMORY];
+/// What a state remembers of the bars before: the current take and how many bars it has
+/// lasted, the take most recently left and how many bars ago its last bar was (`NONE` once
+/// that is more than the window, or when nothing is tracked).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct History {
+    pub take: u16,
+    pub run: u8,
+    pub left: u16,
+    pub age: u8,
+}
 
 impl VarietyRules {
     /// The rules of the settings for a database, or None when they change nothing.
@@ -68,58 +76,43 @@ impl VarietyRules {
         self.reuse_penalty > 0.0 && self.reuse_window > 0
     }
 
-    /// Bars of history a state must keep.
-    pub fn memory(&self) -> usize {
-        self.max_take_run.max(if self.prices_returns() { self.reuse_window } else { 0 }).clamp(1, MAX_MEMORY)
+    /// Run lengths are told apart up to this (beyond the cap nothing differs).
+    fn run_limit(&self) -> usize {
+        self.max_take_run.clamp(1, MAX_BARS)
     }
 
     /// The history after the first bar holds `segment`.
     pub fn start(&self, segment: usize) -> History {
-        let mut h = [NONE; MAX_MEMORY];
-        h[0] = self.take_of[segment];
-        h
+        History { take: self.take_of[segment], run: 1, left: NONE, age: 0 }
     }
 
-    /// Bars the current take has lasted (1 at least), as far as the history sees.
+    /// Bars the current take has lasted (counted up to the cap).
     pub fn run(&self, h: &History) -> usize {
-        1 + h[1..self.memory()].iter().take_while(|&&x| x == h[0]).count()
+        h.run as usize
     }
 
     /// Entering `segment` after a bar whose history is `h`: the added cost and the new history,
     /// or None where the cap forbids it. `both_fixed`: the previous bar and this one are fixed.
     pub fn step(&self, h: &History, segment: usize, both_fixed: bool) -> Option<(f64, History)> {
         let t = self.take_of[segment];
-        let m = self.memory();
-        let mut cost = 0.0;
-        if t == h[0] {
-            if self.max_take_run > 0 && self.run(h) + 1 > self.max_take_run && !both_fixed {
+        let window = if self.prices_returns() { self.reuse_window.min(MAX_BARS) } else { 0 };
+        if t == h.take {
+            if self.max_take_run > 0 && h.run as usize + 1 > self.max_take_run && !both_fixed {
                 return None;
             }
-        } else if self.prices_returns() && h[1..self.reuse_window.min(m)].contains(&t) {
-            cost = self.reuse_penalty;
+            let age = h.age as usize + 1;
+            let (left, age) = if h.left != NONE && age < window { (h.left, age as u8) } else { (NONE, 0) };
+            return Some((0.0, History { take: t, run: (h.run as usize + 1).min(self.run_limit()) as u8, left, age }));
         }
-        let mut next = [NONE; MAX_MEMORY];
-        next[0] = t;
-        next[1..m].copy_from_slice(&h[..m - 1]);
-        Some((cost, self.canonical(next)))
-    }
-
-    /// The history with what can no longer matter forgotten, so that histories with the same
-    /// future share one state: the current run is kept (the cap reads it); past it, only the
-    /// most recent bar of each take inside the reuse window (the penalty reads whether a take
-    /// is there, and the most recent bar stays longest).
-    fn canonical(&self, mut h: History) -> History {
-        let m = self.memory();
-        let run = self.run(&h);
-        let window = if self.prices_returns() { self.reuse_window.min(m) } else { 0 };
-        for i in run..m {
-            if i >= window || h[..i].contains(&h[i]) {
-                h[i] = NONE;
-            }
-        }
-        h
+        // The take just left was last danced one bar before the entered one; the one left
+        // before it, `age + 1` bars before.
+        let cost = if window > 0 && t == h.left && h.age as usize + 1 <= window { self.reuse_penalty } else { 0.0 };
+        let left = if window > 1 { h.take } else { NONE };
+        Some((cost, History { take: t, run: 1, left, age: if left == NONE { 0 } else { 1 } }))
     }
 }
+
+const EMPTY: History = History { take: NONE, run: 0, left: NONE, age: 0 };
 
 /// A node of the expanded graph: slot `k` (`0` = source, `1..=K` the slots, `K + 1` the sink),
 /// candidate `i` of that slot, the takes of the last bars.
@@ -181,11 +174,11 @@ impl<'p> ExpandedGraph<'p> {
     }
 
     fn sink(&self) -> State {
-        State { k: self.slots() + 1, i: 0, hist: [NONE; MAX_MEMORY] }
+        State { k: self.slots() + 1, i: 0, hist: EMPTY }
     }
 
     fn source() -> State {
-        State { k: 0, i: 0, hist: [NONE; MAX_MEMORY] }
+        State { k: 0, i: 0, hist: EMPTY }
     }
 
     fn is_fixed(&self, slot: usize) -> bool {
