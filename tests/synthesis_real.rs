@@ -153,7 +153,7 @@ fn the_take_run_cap_and_the_reuse_penalty_change_the_dance_as_documented() {
     use choreo::synthesis::variety::Playback;
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
-    let plain = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings::default()).unwrap();
+    let plain = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { max_take_run: 0, ..Default::default() }).unwrap();
     let seq = |p: &synthesis::Plan| p.bars.iter().map(|b| b.segment).collect::<Vec<_>>();
     let before = Playback::of(&db.motion, &seq(&plain));
     assert!(before.longest_take_run_bars > 2, "the plain optimum replays: {before:?}");

@@ -147,7 +147,8 @@ pub struct ExperimentSection {
     pub render: RenderSelection,
     /// Random segment sequences per track in the measures table (`measures.md`: the field's
     /// measures for the database's own dances, a synthesized dance per track and random
-    /// sequences); 0 leaves the table out. Written by the shard that holds run 0. Default 5.
+    /// sequences); 0 leaves the table out. Written by the shard that holds run 0. Default 1:
+    /// as many random dances as synthesized ones, so that the groups compare at like counts.
     #[serde(default = "default_measures_random")]
     pub measures_random: usize,
     /// Baselines run beside the schedules on the same users, seeds, parts and targets:
@@ -198,7 +199,7 @@ fn default_bootstrap_draws() -> usize {
 }
 
 fn default_measures_random() -> usize {
-    5
+    1
 }
 
 fn default_seeds() -> Vec<u64> {

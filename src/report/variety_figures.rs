@@ -65,8 +65,8 @@ impl Figure for ParetoFigure {
                 let c = COLOURS[i % COLOURS.len()];
                 chart.draw_series(std::iter::once(PathElement::new(vec![(q.x.lo, q.y.mean), (q.x.hi, q.y.mean)], c.stroke_width(2))))?;
                 chart.draw_series(std::iter::once(PathElement::new(vec![(q.x.mean, q.y.lo), (q.x.mean, q.y.hi)], c.stroke_width(2))))?;
-                chart.draw_series(std::iter::once(Circle::new((q.x.mean, q.y.mean), 5, c.filled())))?;
-                chart.draw_series(std::iter::once(Text::new(q.label.clone(), (q.x.mean, q.y.mean), ("sans-serif", 14).into_font().color(&c))))?;
+                // The name beside its dot, clear of it.
+                chart.draw_series(std::iter::once(EmptyElement::at((q.x.mean, q.y.mean)) + Circle::new((0, 0), 5, c.filled()) + Text::new(q.label.clone(), (8, -16), ("sans-serif", 14).into_font().color(&c))))?;
             }
         }
         Ok(())

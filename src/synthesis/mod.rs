@@ -46,7 +46,7 @@ pub struct SynthesisSettings {
     pub seed: u64,
     /// At most this many consecutive bars from one take (0 = no cap; at most
     /// [`variety::MAX_BARS`]). Fixed bars keep their segments; a run of fixed bars alone may
-    /// be longer. See [`variety`]. Default 0.
+    /// be longer. See [`variety`] (why 3). Default 3.
     pub max_take_run: usize,
     /// Added edge cost of returning to the take most recently left when its last bar lies
     /// within `reuse_window` bars (0 = free). Default 0.
@@ -57,7 +57,7 @@ pub struct SynthesisSettings {
 
 impl Default for SynthesisSettings {
     fn default() -> Self {
-        Self { output_fps: 60.0, blend_window_s: 0.2, forbid_adjacent_repeat: true, max_uses: 0, rel_weight: 0.0, s_seg_floor: 1e-3, random_baseline: 200, graph_k: 48, seed: 0, max_take_run: 0, reuse_penalty: 0.0, reuse_window: 8 }
+        Self { output_fps: 60.0, blend_window_s: 0.2, forbid_adjacent_repeat: true, max_uses: 0, rel_weight: 0.0, s_seg_floor: 1e-3, random_baseline: 200, graph_k: 48, seed: 0, max_take_run: 3, reuse_penalty: 0.0, reuse_window: 8 }
     }
 }
 

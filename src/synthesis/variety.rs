@@ -2,28 +2,39 @@
 //!
 //! Left alone, the least-cost path over `1 / S_seg` mostly replays the database: a segment's
 //! true successor in its own take has the highest S_seg of all (median rank 1 on the salsa
-//! set), so Dijkstra strings successors together. Two controls change what a path may be and
-//! what it costs, inside the same exact search:
+//! set), so Dijkstra strings successors together (on `experiments/variety.toml`, 88 % of the
+//! junctions, and 21 bars in a row from one take in the median dance). Two controls change what
+//! a path may be and what it costs, inside the same exact search:
 //!
 //! - **`max_take_run = N`**: at most N consecutive bars from one take. A run made only of
 //!   fixed bars may be longer (the user asked for it), but no free bar may extend it.
-//! - **`reuse_penalty = p`, `reuse_window = W`**: entering a take that one of the previous W
-//!   bars used, after having left it (a return, A A B A), costs p more. Staying in a take is
-//!   what the cap governs; coming back to it soon is what the penalty prices. (Using the same
-//!   segment twice within the window is a return to its take, except when the take never left,
-//!   which only `forbid_adjacent_repeat` and the cap bound.)
+//! - **`reuse_penalty = p`, `reuse_window = W`**: entering the take most recently left, when
+//!   its last bar lies within the previous W bars (A A B A), costs p more. Staying in a take is
+//!   what the cap governs; coming straight back to it is what the penalty prices. Only the most
+//!   recent take is remembered, which keeps the state small; a cycle through three takes or more
+//!   (A B C A) is not priced.
 //!
-//! Both depend on the takes of the last bars, so the search runs over an expanded graph whose
-//! nodes are (slot, segment, takes of the last `M = max(N, W)` bars). The state space grows
-//! from `K * n` nodes to at most `K * n * T^(M-1)` (T takes), and every edge of the plain graph
-//! becomes at most one edge per history; the cap removes edges, the penalty only adds cost.
-//! Nothing is materialised: Dijkstra (petgraph) walks the expanded graph on demand, with the
-//! plain graph's exact cost-to-go as its potential (A*; the potential is a lower bound, because
-//! the controls only remove edges or add cost, and consistent, because every expanded edge
-//! costs at least its plain edge; so this is Dijkstra on the reduced costs and finds the exact
-//! optimum while touching only the states that can still beat it). The oracle is an exact
+//! Both depend on the bars before, so the search runs over an expanded graph whose nodes are
+//! (slot, segment, run length, take left, bars since). A node of the plain graph becomes at most
+//! `N * (1 + T * (W - 1))` nodes (T takes), each keeping the plain node's out-edges less those
+//! the cap forbids; the penalty only adds cost. Nothing is materialised: Dijkstra (petgraph)
+//! walks the expanded graph on demand, with the exact cost-to-go under the cap alone as its
+//! potential (A*; that potential is a lower bound, because the penalty only adds cost, and
+//! consistent, because every expanded edge costs at least its capped edge; so this is Dijkstra
+//! on the reduced costs: it finds the exact optimum and, the cap being in the potential,
+//! touches few states, 35 to 2,000 on a 34-bar song over the salsa set). The oracle is an exact
 //! dynamic programme over every reachable expanded state, layer by layer; the tests check that
-//! the two agree on cost.
+//! the two agree on cost on random problems, fixed bars included.
+//!
+//! **The default** (`max_take_run = 3`, no penalty) is read off the Pareto figure of
+//! `experiments/variety.toml` (8 tracks x 10 seeds, 5 random fixed bars each; the README's
+//! table): the cap is the one control that moves the dance off playback, and 3 is the
+//! loosest cap that takes the share of successor junctions from 88 % to 63 % and the longest
+//! replay from 21 bars to 3, at 7 % less mean junction S_seg (within the 10 % the issue
+//! allows; cap 2 costs 12 %). The penalty changes nothing there (the capped optimum never
+//! comes straight back to the take it left), so it stays off. No setting of these controls
+//! raises Div_k: the dances that join best use a narrow, calm part of the database, and only
+//! random sequences (at half the naturalness) reach the database's own diversity.
 
 use std::collections::BTreeMap;
 
