@@ -163,8 +163,8 @@ impl Reference {
             clips,
             kinetic: fid::score_at(kinetic, &self.kinetic, clips, r, seed),
             geometric: fid::score_at(geometric, &self.geometric, clips, r, seed ^ 1),
-            database_kinetic: fid::score_at(&self.kinetic, &self.kinetic, clips, r, seed ^ 2),
-            database_geometric: fid::score_at(&self.geometric, &self.geometric, clips, r, seed ^ 3),
+            database_kinetic: fid::score_held_out(&self.kinetic, clips, r, seed ^ 2),
+            database_geometric: fid::score_held_out(&self.geometric, clips, r, seed ^ 3),
         }
     }
 }

@@ -195,6 +195,20 @@ fn z_scored(eval: &[Vec<f32>], reference: &[Vec<f32>]) -> (Vec<Vec<f64>>, Vec<Ve
 /// [`EqualCountScores`] of `eval` against `reference` (None when either has fewer than 2 clips
 /// or `clips` is below 2 or above the group's count). Deterministic for a seed.
 pub fn score_at(eval: &[Vec<f32>], reference: &[Vec<f32>], clips: usize, subsamples: usize, seed: u64) -> Option<EqualCountScores> {
+    score_draws(eval, reference, clips, subsamples, seed, false)
+}
+
+/// [`score_at`] of the reference set against itself, each draw scored against the clips it
+/// left out (so that no clip is compared with itself: the floor a real sample of that count
+/// scores). Needs `clips + 2` clips at least.
+pub fn score_held_out(reference: &[Vec<f32>], clips: usize, subsamples: usize, seed: u64) -> Option<EqualCountScores> {
+    if clips + 2 > reference.len() {
+        return None;
+    }
+    score_draws(reference, reference, clips, subsamples, seed, true)
+}
+
+fn score_draws(eval: &[Vec<f32>], reference: &[Vec<f32>], clips: usize, subsamples: usize, seed: u64, held_out: bool) -> Option<EqualCountScores> {
     use rand::{seq::SliceRandom, SeedableRng};
     if eval.len() < 2 || reference.len() < 2 || clips < 2 || clips > eval.len() {
         return None;
@@ -206,11 +220,19 @@ pub fn score_at(eval: &[Vec<f32>], reference: &[Vec<f32>], clips: usize, subsamp
     for _ in 0..subsamples.max(1) {
         idx.shuffle(&mut rng);
         let sub: Vec<Vec<f64>> = idx[..clips].iter().map(|&i| a[i].clone()).collect();
-        fid.push(frechet_distance(&sub, &b));
-        kid.push(kernel_distance(&sub, &b));
+        let rest: Vec<Vec<f64>>;
+        let against = if held_out {
+            rest = idx[clips..].iter().map(|&i| b[i].clone()).collect();
+            &rest
+        } else {
+            &b
+        };
+        fid.push(frechet_distance(&sub, against));
+        kid.push(kernel_distance(&sub, against));
         div.push(diversity(&sub));
     }
-    Some(EqualCountScores { fid: Spread::of(&fid), kid: Spread::of(&kid), div: Spread::of(&div), clips, subsamples: subsamples.max(1), group_clips: a.len(), reference_clips: b.len() })
+    let reference_clips = if held_out { b.len() - clips } else { b.len() };
+    Some(EqualCountScores { fid: Spread::of(&fid), kid: Spread::of(&kid), div: Spread::of(&div), clips, subsamples: subsamples.max(1), group_clips: a.len(), reference_clips })
 }
 
 #[cfg(test)]

@@ -104,8 +104,9 @@ pub fn compute(db: &Database, reference: &evaluate::Reference, music: &BTreeMap<
             Some(GroupScores {
                 group: g.into(),
                 distributions: reference.score(k, geo, fps, settings),
-                kinetic_equal: metrics::fid::score_at(k, &reference.kinetic, equal_clips, settings.subsamples, seed),
-                geometric_equal: metrics::fid::score_at(geo, &reference.geometric, equal_clips, settings.subsamples, seed ^ 1),
+                // The database against its own held-out clips: no clip compared with itself.
+                kinetic_equal: if g == "database" { metrics::fid::score_held_out(&reference.kinetic, equal_clips, settings.subsamples, seed) } else { metrics::fid::score_at(k, &reference.kinetic, equal_clips, settings.subsamples, seed) },
+                geometric_equal: if g == "database" { metrics::fid::score_held_out(&reference.geometric, equal_clips, settings.subsamples, seed ^ 1) } else { metrics::fid::score_at(geo, &reference.geometric, equal_clips, settings.subsamples, seed ^ 1) },
             })
         })
         .collect();

@@ -443,6 +443,7 @@ fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Inv
         md.push_str("No run has finished yet.\n\n");
     }
     md.push_str(comparisons_md);
+    md.push_str(&synthesis_md(m));
     if let Ok(measures) = std::fs::read_to_string(s.index.with_file_name("measures.md")) {
         md.push_str("## The field's measures: the database, synthesized and random dances\n\n");
         md.push_str(&measures);
@@ -495,6 +496,41 @@ fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Inv
     }
     md.push_str("\nThe resolved configuration is [config.toml](config.toml); versions, seeds, inputs and timings are in [manifest.json](manifest.json).\n");
     Ok(md)
+}
+
+/// The final dances: how much is the database played back, how many junctions jump, how far
+/// the segments were warped (quantiles over runs of each run's value).
+fn synthesis_md(m: &Merged) -> String {
+    let col = |name: &str| column_f64(&m.runs, name).ok().map(|v| v.into_iter().filter(|x| x.is_finite()).collect::<Vec<f64>>()).filter(|v| !v.is_empty());
+    let q = |v: &[f64]| {
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        let at = |p: f64| crate::util::stats::quantile_sorted(&s, p);
+        (at(0.0), at(0.5), at(1.0))
+    };
+    let rows = [
+        ("successor_share", "share of junctions that are the database played back (true successors)"),
+        ("longest_replay_bars", "longest stretch replayed unchanged from one take, bars"),
+        ("longest_take_run_bars", "longest run of bars from one take"),
+        ("junction_jump_share", "share of junctions above the database's p99 angular-velocity jump"),
+        ("warp_min", "smallest time warp of a placed segment (music bar / its own 4 counts)"),
+        ("warp_median", "median time warp"),
+        ("warp_max", "largest time warp"),
+    ];
+    let mut md = String::new();
+    for (name, what) in rows {
+        if let Some(v) = col(name) {
+            let (lo, med, hi) = q(&v);
+            md.push_str(&format!("| {what} | {med:.3} | {lo:.3} – {hi:.3} | {} |\n", v.len()));
+        }
+    }
+    if md.is_empty() {
+        return md;
+    }
+    let p99 = column_f64(&m.junctions, "angular_jump_db_p99").ok().and_then(|v| v.first().copied()).unwrap_or(f64::NAN);
+    format!(
+        "## The final dances: playback, junction jumps, time warps\n\n| per run | median | range | runs |\n|---|---|---|---|\n{md}\nThe database's own p99 of the angular-velocity jump: {p99:.2} rad/s. Per junction: `successor`, `warp`, `angular_jump` in the junctions table.\n\n"
+    )
 }
 
 /// Distinct (schedule, rho) of the paper's search in the grid.

@@ -92,13 +92,13 @@ pub fn markdown(m: &MeasuresTable, settings: &metrics::MetricsSettings) -> Strin
     }
     md.push_str(&format!(
         "\nAt equal counts: every group drawn {} times at {} clips without replacement (half the smallest group's clips unless `metrics.equal_clips` says otherwise), each draw scored against the whole reference; the mean and the 95 % range of the draws. \
-         FID is biased upward at small counts (Chong and Forsyth 2020), so only numbers at one count compare; KID (cubic kernel, unbiased) does not drift with the count. The database's own row is its floor: real clips of the reference, drawn at that count.\n\n",
+         FID is biased upward at small counts (Chong and Forsyth 2020), so only numbers at one count compare; KID (cubic kernel, unbiased) does not drift with the count. The database's own row is its floor: real clips of the reference drawn at that count, each draw scored against the clips it left out (the reference column says how many).\n\n",
         settings.subsamples, m.equal_clips
     ));
     md.push_str("| group | clips | FID_k | KID_k | Div_k | FID_g | KID_g | Div_g |\n|---|---|---|---|---|---|---|---|\n");
     for g in &m.groups {
         let cell = |s: &Option<crate::metrics::fid::EqualCountScores>, f: fn(&crate::metrics::fid::EqualCountScores) -> String| s.as_ref().map(f).unwrap_or_else(|| "–".into());
-        let group_clips = g.kinetic_equal.as_ref().map(|e| format!("{} of {}", e.clips, e.group_clips)).unwrap_or_else(|| "–".into());
+        let group_clips = g.kinetic_equal.as_ref().map(|e| format!("{} of {}, against {}", e.clips, e.group_clips, e.reference_clips)).unwrap_or_else(|| "–".into());
         md.push_str(&format!(
             "| {} | {group_clips} | {} | {} | {} | {} | {} | {} |\n",
             g.group,
