@@ -183,7 +183,10 @@ fn bench_synth(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &Featu
     let fixed = BTreeMap::new();
     let secs = music.bars.last().map(|b| b.end_s - music.bars[0].start_s).unwrap_or(0.0);
     let search = median((0..5).map(|_| time(|| synthesis::plan(db, &music, &fixed, &settings).expect("plan")).1).collect());
-    rows.push(Row { group: "synth", what: format!("search, {:.0} s song ({} bars), salsa database", secs, music.bars.len()), value: search * 1e3, unit: "ms", target: "< 50 ms (fairmotion: 127 s for 3 min)".into() });
+    rows.push(Row { group: "synth", what: format!("search, {:.0} s song ({} bars), salsa database, take runs capped at {}", secs, music.bars.len(), settings.max_take_run), value: search * 1e3, unit: "ms", target: "< 50 ms (fairmotion: 127 s for 3 min)".into() });
+    let plain = SynthesisSettings { max_take_run: 0, ..settings.clone() };
+    let search_plain = median((0..5).map(|_| time(|| synthesis::plan(db, &music, &fixed, &plain).expect("plan")).1).collect());
+    rows.push(Row { group: "synth", what: "the same search without the cap (the paper's plain graph)".into(), value: search_plain * 1e3, unit: "ms", target: String::new() });
     let whole = median(
         (0..3)
             .map(|_| {
