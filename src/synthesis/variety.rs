@@ -31,7 +31,7 @@
 //! table): the cap is the one control that moves the dance off playback, and 3 is the
 //! loosest cap that takes the share of successor junctions from 88 % to 63 % and the longest
 //! replay from 21 bars to 3, at 7 % less mean junction S_seg (within the 10 % the issue
-//! allows; cap 2 costs 12 %). The penalty changes nothing there (the capped optimum never
+//! allows; cap 2 costs 11 %). The penalty changes nothing there (the capped optimum never
 //! comes straight back to the take it left), so it stays off. No setting of these controls
 //! raises Div_k: the dances that join best use a narrow, calm part of the database, and only
 //! random sequences (at half the naturalness) reach the database's own diversity.
