@@ -78,6 +78,14 @@ fn search_synth_metrics_render_and_export_from_the_command_line() {
     assert!((m["fps"].as_f64().unwrap() - 60.0).abs() < 1e-3, "{m}");
     let bas = m["bas_music_to_motion"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&bas) && m["music_beats"].as_u64().unwrap() > 50, "{m}");
+    // FID, KID and Div at one clip count for the dance and the database's own held-out clips.
+    let eq = &m["distributions"]["equal"];
+    let clips = eq["clips"].as_u64().unwrap();
+    assert!(clips >= 2 && eq["kinetic"]["clips"].as_u64() == Some(clips) && eq["database_kinetic"]["clips"].as_u64() == Some(clips), "{eq}");
+    for side in ["kinetic", "database_kinetic", "geometric", "database_geometric"] {
+        let (lo, mean, hi) = (eq[side]["fid"]["lo"].as_f64().unwrap(), eq[side]["fid"]["mean"].as_f64().unwrap(), eq[side]["fid"]["hi"].as_f64().unwrap());
+        assert!(lo <= mean && mean <= hi && eq[side]["kid"]["mean"].is_number(), "{side}: {eq}");
+    }
 
     // render: the dance with its music (4 s, small).
     let mp4 = p("dance.mp4");

@@ -214,12 +214,13 @@ pub struct VarietyResult {
 }
 
 /// The measures of a point row, in table order, with how each is read.
-pub const MEASURES: [(&str, &str); 9] = [
+pub const MEASURES: [(&str, &str); 10] = [
     ("mean_s_seg", "mean junction S_seg (naturalness; higher is smoother)"),
     ("div_k", "Div_k of the seed's dances pooled (variety of movement)"),
     ("successor_share", "share of junctions that are the database played back"),
     ("longest_replay_bars", "longest stretch replayed from one take, bars"),
     ("longest_take_run_bars", "longest run of bars from one take"),
+    ("distinct_segment_share", "distinct segments over bars (low: the dance loops over a few transitions)"),
     ("junction_jump_share", "share of junctions above the database's p99 angular-velocity jump"),
     ("foot_skating_ratio", "foot skating ratio"),
     ("bas_music_to_motion", "BAS music→motion (Bailando)"),
@@ -361,6 +362,7 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
             measures.insert("successor_share", iv(per_seed(&mean_of(|d| d.playback.successor_share))));
             measures.insert("longest_replay_bars", iv(per_seed(&mean_of(|d| d.playback.longest_replay_bars as f64))));
             measures.insert("longest_take_run_bars", iv(per_seed(&mean_of(|d| d.playback.longest_take_run_bars as f64))));
+            measures.insert("distinct_segment_share", iv(per_seed(&mean_of(|d| d.playback.segments_used as f64 / (d.playback.junctions + 1) as f64))));
             measures.insert("junction_jump_share", iv(per_seed(&mean_of(|d| d.junction_jump_share))));
             measures.insert("foot_skating_ratio", iv(per_seed(&mean_of(|d| d.foot_skating_ratio))));
             measures.insert("bas_music_to_motion", iv(per_seed(&mean_of(|d| d.bas_music_to_motion))));
@@ -437,6 +439,8 @@ impl VarietyResult {
             .col("longest_replay_bars", Col::U32(d.iter().map(|r| r.playback.longest_replay_bars as u32).collect()))
             .col("longest_take_run_bars", Col::U32(d.iter().map(|r| r.playback.longest_take_run_bars as u32).collect()))
             .col("takes_used", Col::U32(d.iter().map(|r| r.playback.takes_used as u32).collect()))
+            .col("segments_used", Col::U32(d.iter().map(|r| r.playback.segments_used as u32).collect()))
+            .col("bars", Col::U32(d.iter().map(|r| r.playback.junctions as u32 + 1).collect()))
             .col("junction_jump_share", f(|r| r.junction_jump_share))
             .col("foot_skating_ratio", f(|r| r.foot_skating_ratio))
             .col("bas_music_to_motion", f(|r| r.bas_music_to_motion))
@@ -487,7 +491,7 @@ impl VarietyResult {
         }
         let db = &self.database;
         md.push_str(&format!(
-            "| database ({} takes, {} segments) | | | | | {:.2} ({} clips) | | | | 1 % by construction (p99 {:.1} rad/s over {} frames) | {:.3} | | |\n",
+            "| database ({} takes, {} segments) | | | | | {:.2} ({} clips) | | | | | 1 % by construction (p99 {:.1} rad/s over {} frames) | {:.3} | | |\n",
             db.takes, db.segments, db.div_k, db.div_k_clips, db.jump_p99, db.jump_frames, db.foot_skating_ratio
         ));
         md

@@ -178,6 +178,7 @@ pub struct RunRow {
     pub longest_replay_bars: u32,
     pub longest_take_run_bars: u32,
     pub takes_used: u32,
+    pub segments_used: u32,
     /// Share of junctions whose angular-velocity jump is above the database's 99th percentile.
     pub junction_jump_share: f64,
     /// The placed segments' time warps: smallest, median, largest.
@@ -247,6 +248,7 @@ pub fn runs_table(rows: &[RunRow]) -> Table {
         .col("longest_replay_bars", Col::U32(rows.iter().map(|r| r.longest_replay_bars).collect()))
         .col("longest_take_run_bars", Col::U32(rows.iter().map(|r| r.longest_take_run_bars).collect()))
         .col("takes_used", Col::U32(rows.iter().map(|r| r.takes_used).collect()))
+        .col("segments_used", Col::U32(rows.iter().map(|r| r.segments_used).collect()))
         .col("junction_jump_share", f(|r| r.junction_jump_share))
         .col("warp_min", f(|r| r.warp_min))
         .col("warp_median", f(|r| r.warp_median))

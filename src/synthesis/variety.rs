@@ -391,6 +391,9 @@ pub struct Playback {
     pub longest_take_run_bars: usize,
     /// Distinct takes used.
     pub takes_used: usize,
+    /// Distinct segments used (a dance that loops over a few transitions uses few).
+    #[serde(default)]
+    pub segments_used: usize,
 }
 
 impl Playback {
@@ -414,6 +417,10 @@ impl Playback {
         takes.sort_unstable();
         takes.dedup();
         p.takes_used = takes.len();
+        let mut segs = segments.to_vec();
+        segs.sort_unstable();
+        segs.dedup();
+        p.segments_used = segs.len();
         p
     }
 }
