@@ -12,6 +12,18 @@ use choreo::metrics::{self, evaluate, JointMap, MetricsSettings};
 use choreo::motion::skeleton::{forward_kinematics_points, forward_kinematics_with_end_sites, PointRef};
 use common::*;
 
+/// The kinetic feature clips of `n` random dances of the sample over a track.
+fn random_kinetic_clips(music: &choreo::music::MusicAnalysis, label: &str, n: usize, s: &MetricsSettings) -> Vec<Vec<f32>> {
+    let db = sample_db();
+    let map = evaluate::joint_map(db, s);
+    let mut clips = Vec::new();
+    for r in choreo::metrics::measures::random_dances(db, map, label, music, &Default::default(), n) {
+        let (d, b) = r.expect("a random dance");
+        clips.extend(metrics::measure_with_clips(&b, d.start_s, &music.beats_s, "music", s).1);
+    }
+    clips
+}
+
 fn choreo(cache: &Path, args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_choreo")).arg("--cache-dir").arg(cache).args(args).output().expect("the binary runs")
 }
@@ -160,14 +172,7 @@ fn fid_and_div_on_real_clips_agree_with_an_independent_implementation() {
     let db = sample_db();
     let s = MetricsSettings::default();
     let reference = evaluate::Reference::of(db, &s);
-    let music = analysis(&vibe_ace());
-    let map = evaluate::joint_map(db, &s);
-    let mut eval: Vec<Vec<f32>> = Vec::new();
-    for r in choreo::metrics::measures::random_dances(db, map, "fid-test", &music, &Default::default(), 4) {
-        let (d, b) = r.expect("a random dance");
-        let (_, kinetic, _) = metrics::measure_with_clips(&b, d.start_s, &music.beats_s, "music", &s);
-        eval.extend(kinetic);
-    }
+    let eval = random_kinetic_clips(&analysis(&vibe_ace()), "fid-test", 4, &s);
     assert!(eval.len() >= 10 && reference.kinetic.len() >= 10, "{} and {} clips", eval.len(), reference.kinetic.len());
     let lib = choreo::metrics::fid::score(&eval, &reference.kinetic).expect("scores");
 
@@ -216,13 +221,7 @@ fn scores_at_equal_counts_do_not_drift_with_the_group_size() {
     let db = sample_db();
     let s = MetricsSettings::default();
     let reference = evaluate::Reference::of(db, &s);
-    let music = analysis(&vibe_ace());
-    let map = evaluate::joint_map(db, &s);
-    let mut clips: Vec<Vec<f32>> = Vec::new();
-    for r in choreo::metrics::measures::random_dances(db, map, "equal-count", &music, &Default::default(), 9) {
-        let (d, b) = r.expect("a random dance");
-        clips.extend(metrics::measure_with_clips(&b, d.start_s, &music.beats_s, "music", &s).1);
-    }
+    let clips = random_kinetic_clips(&analysis(&vibe_ace()), "equal-count", 9, &s);
     assert!(clips.len() >= 60, "{} clips", clips.len());
     let small = &clips[..clips.len() / 3];
     let n = small.len() / 2;

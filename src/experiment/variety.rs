@@ -229,8 +229,7 @@ pub const MEASURES: [(&str, &str); 10] = [
 
 /// The fixed bars of a (track, seed): `n` distinct bars, each a random allowed segment.
 pub fn fixed_bars(bars: usize, allowed: &[usize], n: usize, seed: u64, track: &str) -> BTreeMap<usize, usize> {
-    let track_hash = track.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ track_hash);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ crate::util::fnv1a(track));
     let mut out = BTreeMap::new();
     if allowed.is_empty() {
         return out;
@@ -326,7 +325,7 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
 
     // The database for scale: Div_k of all its clips, its takes' skating.
     let takes_skating: Vec<f64> = db.takes.iter().filter_map(|t| crate::metrics::evaluate::take_body(&db, t, map).ok()).map(|b| crate::metrics::foot::foot_skating(&b, &metrics.skating).ratio).collect();
-    let z = |rows: &[Vec<f32>]| -> Vec<Vec<f64>> { z_scored(rows, &reference.kinetic) };
+    let z = |rows: &[Vec<f32>]| -> Vec<Vec<f64>> { crate::metrics::fid::z_scored(rows, &reference.kinetic).0 };
     let database = DatabaseRow {
         div_k: crate::metrics::fid::diversity(&z(&reference.kinetic)),
         div_k_clips: reference.kinetic.len(),
@@ -385,44 +384,8 @@ fn random_plan(db: &crate::features::Database, music: &crate::music::MusicAnalys
     let slots: Vec<Slot> = (0..music.bars.len()).map(|b| match fixed.get(&b) { Some(&s) => Slot::Fixed(s), None => Slot::Free(allowed.to_vec()) }).collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x0BAD_5EED);
     let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
-    let tables = db.features();
-    let bars = seq
-        .iter()
-        .enumerate()
-        .map(|(k, &s)| {
-            let beats = &db.segments[s].beats_s;
-            synthesis::BarAssignment {
-                bar: k,
-                segment: s,
-                fixed: fixed.contains_key(&k),
-                source_file: db.segment_take(s).path.clone(),
-                start_s: music.bars[k].start_s,
-                end_s: music.bars[k].end_s,
-                s_seg: (k > 0).then(|| tables.s_seg(seq[k - 1], s)),
-                cost: 0.0,
-                warp: (music.bars[k].end_s - music.bars[k].start_s) / (beats[beats.len() - 1] - beats[0]),
-            }
-        })
-        .collect();
+    let bars = (0..seq.len()).map(|k| synthesis::BarAssignment::new(db, music, fixed, &seq, k, 0.0)).collect();
     synthesis::Plan { bars, total_cost: f64::NAN, mean_s_seg: synthesis::mean_junction_s_seg(db, &seq), random_mean_s_seg: f64::NAN, random_sequences: 0, playback: Playback::of(db, &seq) }
-}
-
-fn z_scored(rows: &[Vec<f32>], reference: &[Vec<f32>]) -> Vec<Vec<f64>> {
-    let d = reference.first().map(|r| r.len()).unwrap_or(0);
-    let n = reference.len().max(1) as f64;
-    let mut mu = vec![0.0; d];
-    let mut var = vec![0.0; d];
-    for r in reference {
-        for k in 0..d {
-            mu[k] += r[k] as f64 / n;
-        }
-    }
-    for r in reference {
-        for k in 0..d {
-            var[k] += (r[k] as f64 - mu[k]).powi(2) / n;
-        }
-    }
-    rows.iter().map(|r| (0..d).map(|k| if var[k] > 1e-12 { (r[k] as f64 - mu[k]) / f64::sqrt(var[k]) } else { 0.0 }).collect()).collect()
 }
 
 impl VarietyResult {

@@ -80,24 +80,7 @@ pub fn score(eval: &[Vec<f32>], reference: &[Vec<f32>]) -> Option<FeatureScores>
     if eval.len() < 2 || reference.len() < 2 {
         return None;
     }
-    let d = reference[0].len();
-    let mut mu = vec![0.0f64; d];
-    let mut sd = vec![0.0f64; d];
-    for r in reference {
-        for k in 0..d {
-            mu[k] += r[k] as f64 / reference.len() as f64;
-        }
-    }
-    for r in reference {
-        for k in 0..d {
-            sd[k] += (r[k] as f64 - mu[k]).powi(2) / reference.len() as f64;
-        }
-    }
-    let norm = |rows: &[Vec<f32>]| -> Vec<Vec<f64>> {
-        rows.iter().map(|r| (0..d).map(|k| if sd[k] > 1e-12 { (r[k] as f64 - mu[k]) / sd[k].sqrt() } else { 0.0 }).collect()).collect()
-    };
-    let a = norm(eval);
-    let b = norm(reference);
+    let (a, b) = z_scored(eval, reference);
     Some(FeatureScores { fid: frechet_distance(&a, &b), div: diversity(&a), div_reference: diversity(&b), clips: a.len(), reference_clips: b.len() })
 }
 
@@ -172,9 +155,10 @@ pub struct EqualCountScores {
     pub reference_clips: usize,
 }
 
-/// Z-scores both sets with the reference's per-dimension mean and deviation.
-fn z_scored(eval: &[Vec<f32>], reference: &[Vec<f32>]) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
-    let d = reference[0].len();
+/// Z-scores both sets with the reference's per-dimension mean and (population) deviation; a
+/// dimension the reference does not vary in becomes 0.
+pub fn z_scored(eval: &[Vec<f32>], reference: &[Vec<f32>]) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+    let d = reference.first().map(|r| r.len()).unwrap_or(0);
     let n = reference.len() as f64;
     let mut mu = vec![0.0f64; d];
     let mut var = vec![0.0f64; d];

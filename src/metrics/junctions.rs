@@ -52,16 +52,6 @@ fn rotations_at(skeleton: &Skeleton, joints: &[usize], channels: &[f32], frames:
         .collect()
 }
 
-fn log_q(q: DQuat) -> DVec3 {
-    let q = if q.w < 0.0 { -q } else { q };
-    let v = DVec3::new(q.x, q.y, q.z);
-    let s = v.length();
-    if s < 1e-12 {
-        return v;
-    }
-    v * (s.atan2(q.w) / s)
-}
-
 /// `J_f` at every frame (0 at the first two and the last), rad/s.
 pub fn jumps(rotations: &[Vec<DQuat>], fps: f64) -> Vec<f64> {
     let n = rotations.len();
@@ -69,7 +59,7 @@ pub fn jumps(rotations: &[Vec<DQuat>], fps: f64) -> Vec<f64> {
     if n < 3 {
         return out;
     }
-    let omega = |f: usize| -> Vec<DVec3> { rotations[f].iter().zip(&rotations[f + 1]).map(|(a, b)| 2.0 * log_q(a.inverse() * *b) * fps).collect() };
+    let omega = |f: usize| -> Vec<DVec3> { rotations[f].iter().zip(&rotations[f + 1]).map(|(a, b)| crate::motion::skeleton::rotation_vector(a.inverse() * *b) * fps).collect() };
     let mut prev = omega(0);
     for (f, o) in out.iter_mut().enumerate().take(n - 1).skip(1) {
         let w = omega(f);

@@ -8,6 +8,8 @@ use std::path::PathBuf;
 
 use rand::SeedableRng;
 
+use crate::util::fnv1a;
+
 use super::{evaluate, DanceMeasures};
 use crate::features::Database;
 use crate::metrics;
@@ -146,8 +148,4 @@ pub fn random_alignment(db: &MotionDatabase, label: &str, music: &MusicAnalysis,
     evaluate::mean_alignment(&v)
 }
 
-/// A stable 64-bit hash of a label (a per-track seed that does not depend on the track order).
-fn fnv1a(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
-}
 

@@ -249,6 +249,18 @@ pub fn local_transform(joint: &Joint, frame: &[f32]) -> (DVec3, DQuat) {
     (t, r.normalize())
 }
 
+/// The rotation vector of `q` (axis times angle, radians; the quaternion logarithm times 2),
+/// taking the shorter way round.
+pub fn rotation_vector(q: DQuat) -> DVec3 {
+    let q = if q.w < 0.0 { -q } else { q };
+    let v = DVec3::new(q.x, q.y, q.z);
+    let s = v.length();
+    if s < 1e-12 {
+        return v;
+    }
+    v * (2.0 * s.atan2(q.w) / s)
+}
+
 /// Decomposes `q` into angles (degrees) about `axes`, applied in the listed order
 /// (`q = R(axes[0]) * R(axes[1]) * R(axes[2])`). Handles 0 to 3 axes; three distinct axes are
 /// exact (away from gimbal lock), fewer keep the best single/twin-axis approximation.

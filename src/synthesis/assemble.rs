@@ -121,15 +121,7 @@ pub fn smoothstep(u: f64) -> f64 {
     u * u * (3.0 - 2.0 * u)
 }
 
-fn log_q(q: DQuat) -> DVec3 {
-    let q = if q.w < 0.0 { -q } else { q };
-    let v = DVec3::new(q.x, q.y, q.z);
-    let s = v.length();
-    if s < 1e-12 {
-        return v;
-    }
-    v * (2.0 * s.atan2(q.w) / s)
-}
+use crate::motion::skeleton::rotation_vector as log_q;
 
 fn exp_q(v: DVec3) -> DQuat {
     let a = v.length();

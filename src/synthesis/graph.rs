@@ -60,6 +60,11 @@ pub struct Path {
 }
 
 impl SearchProblem<'_> {
+    /// The variety controls, where they constrain or price anything.
+    fn active_variety(&self) -> Option<&super::variety::VarietyRules> {
+        self.variety.as_ref().filter(|r| r.is_active())
+    }
+
     pub(crate) fn candidates(&self, k: usize) -> &[usize] {
         match &self.slots[k] {
             Slot::Fixed(s) => std::slice::from_ref(s),
@@ -203,7 +208,7 @@ impl SearchProblem<'_> {
     /// materialised: petgraph walks a [`LayeredGraph`] view whose edges come from the shared
     /// successor lists.
     pub fn dijkstra(&self) -> Option<Path> {
-        if let Some(rules) = self.variety.as_ref().filter(|r| r.is_active()) {
+        if let Some(rules) = self.active_variety() {
             return super::variety::ExpandedGraph::new(self, rules).dijkstra();
         }
         let k_slots = self.slots.len();
@@ -225,7 +230,7 @@ impl SearchProblem<'_> {
     /// The exact dynamic programme over the same layers and edges (the oracle), one layer at a
     /// time (memory: one back-pointer per node).
     pub fn dynamic_programme(&self) -> Option<Path> {
-        if let Some(rules) = self.variety.as_ref().filter(|r| r.is_active()) {
+        if let Some(rules) = self.active_variety() {
             return super::variety::ExpandedGraph::new(self, rules).dynamic_programme();
         }
         let k_slots = self.slots.len();
@@ -280,7 +285,7 @@ impl SearchProblem<'_> {
     /// exact layer DP over the same graph (on a layered DAG both find the same optimum, which
     /// the tests check).
     pub fn shortest_path(&self) -> Option<Path> {
-        if self.variety.as_ref().is_some_and(|r| r.is_active()) {
+        if self.active_variety().is_some() {
             // The expanded graph is searched lazily; its full DP would enumerate every history.
             return self.dijkstra();
         }
@@ -291,7 +296,7 @@ impl SearchProblem<'_> {
     /// (infinite where the take-run cap forbids it).
     pub fn path_cost(&self, segments: &[usize]) -> f64 {
         let mut c = 0.0;
-        let rules = self.variety.as_ref().filter(|r| r.is_active());
+        let rules = self.active_variety();
         let mut hist = None;
         for (k, &b) in segments.iter().enumerate() {
             c += self.edge_cost(if k == 0 { None } else { Some(segments[k - 1]) }, k, b);

@@ -123,6 +123,27 @@ pub struct BarAssignment {
     pub warp: f64,
 }
 
+impl BarAssignment {
+    /// Bar `k` of `segments` on the music (its S_seg from the bar before, its warp), with the
+    /// given edge cost.
+    pub fn new(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, segments: &[usize], k: usize, cost: f64) -> BarAssignment {
+        let s = segments[k];
+        let beats = &db.segments[s].beats_s;
+        let bar = &music.bars[k];
+        BarAssignment {
+            bar: k,
+            segment: s,
+            fixed: fixed.contains_key(&k),
+            source_file: db.segment_take(s).path.clone(),
+            start_s: bar.start_s,
+            end_s: bar.end_s,
+            s_seg: k.checked_sub(1).map(|j| db.features().s_seg(segments[j], s)),
+            cost,
+            warp: (bar.end_s - bar.start_s) / (beats[beats.len() - 1] - beats[0]),
+        }
+    }
+}
+
 /// A synthesis plan: the sequence, before motion is assembled.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Plan {
@@ -208,23 +229,7 @@ pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTree
         .segments
         .iter()
         .enumerate()
-        .map(|(k, &s)| {
-            let prev = if k == 0 { None } else { Some(path.segments[k - 1]) };
-            BarAssignment {
-                bar: k,
-                segment: s,
-                fixed: fixed.contains_key(&k),
-                source_file: db.segment_take(s).path.clone(),
-                start_s: music.bars[k].start_s,
-                end_s: music.bars[k].end_s,
-                s_seg: prev.map(|a| tables.s_seg(a, s)),
-                cost: problem.edge_cost(prev, k, s),
-                warp: {
-                    let beats = &db.segments[s].beats_s;
-                    (music.bars[k].end_s - music.bars[k].start_s) / (beats[beats.len() - 1] - beats[0])
-                },
-            }
-        })
+        .map(|(k, &s)| BarAssignment::new(db, music, fixed, &path.segments, k, problem.edge_cost(k.checked_sub(1).map(|j| path.segments[j]), k, s)))
         .collect();
     let mean_s_seg = mean_junction_s_seg(db, &path.segments);
     let (random_mean_s_seg, random_sequences) = random_baseline(db, &slots, settings);

@@ -97,11 +97,6 @@ impl VarietyRules {
         History { take: self.take_of[segment], run: 1, left: NONE, age: 0 }
     }
 
-    /// Bars the current take has lasted (counted up to the cap).
-    pub fn run(&self, h: &History) -> usize {
-        h.run as usize
-    }
-
     /// Entering `segment` after a bar whose history is `h`: the added cost and the new history,
     /// or None where the cap forbids it. `both_fixed`: the previous bar and this one are fixed.
     pub fn step(&self, h: &History, segment: usize, both_fixed: bool) -> Option<(f64, History)> {
@@ -284,7 +279,7 @@ impl<'p> ExpandedGraph<'p> {
         let sink = self.sink();
         let k_slots = self.slots();
         let runs = self.rules.max_take_run.max(1);
-        let potential = |n: State| if n.k >= 1 && n.k <= k_slots { g[(n.k - 1) as usize][n.i as usize][self.rules.run(&n.hist).min(runs) - 1] } else { 0.0 };
+        let potential = |n: State| if n.k >= 1 && n.k <= k_slots { g[(n.k - 1) as usize][n.i as usize][(n.hist.run as usize).min(runs) - 1] } else { 0.0 };
         let found = petgraph::algo::astar(self, Self::source(), |n| n == sink, |e| e.w, potential);
         tracing::debug!(expanded = self.expanded(), slots = k_slots, "variety search");
         let (cost, nodes) = found?;

@@ -92,6 +92,12 @@ pub fn temp_sibling(path: &Path) -> PathBuf {
 }
 
 /// Hex digest (BLAKE3) of some bytes: the content hash used for every cache key.
+/// A stable 64-bit hash of a label (FNV-1a): a per-track seed that does not depend on the
+/// track order.
+pub fn fnv1a(s: &str) -> u64 {
+    s.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+}
+
 pub fn content_hash(bytes: &[u8]) -> String {
     blake3::hash(bytes).to_hex().to_string()
 }
