@@ -258,3 +258,27 @@ fn the_measures_table_scores_every_group_at_one_count() {
     let md = choreo::report::measures::markdown(&table, &s);
     assert!(md.contains(&format!("{} of ", table.equal_clips)) && md.contains("KID_k"), "{md}");
 }
+
+/// The junction measure sees what the blend removes: on real music, a dance assembled without a
+/// blend has more junctions above the database's own p99 angular-velocity jump than the same
+/// sequence blended; one statistic per junction; the database's p99 lies above its median.
+#[test]
+fn junction_jumps_against_the_database_see_an_unblended_junction() {
+    use choreo::synthesis::{self, assemble};
+    let db = sample_db();
+    let s = MetricsSettings::default();
+    let reference = choreo::metrics::junctions::JumpReference::of(db, s.jump_setting());
+    assert!(reference.frames > 1000 && reference.p50 > 0.0 && reference.p99 > reference.p50, "{reference:?}");
+    let music = analysis(&vibe_ace());
+    let (plan, blended) = synthesis::synthesize(db, &music, &BTreeMap::new(), &Default::default()).unwrap();
+    let placements = synthesis::placements(&plan, &music);
+    let raw = assemble::assemble(db, &placements, 60.0, 0.0).unwrap();
+    let above = |d: &synthesis::Dance| {
+        let j = choreo::metrics::junctions::dance_junction_jumps(d, s.jump_setting());
+        assert_eq!(j.len(), plan.bars.len() - 1);
+        assert!(j.iter().all(|x| x.is_finite() && *x >= 0.0));
+        j.iter().filter(|&&x| x > reference.p99).count()
+    };
+    let (b, r) = (above(&blended), above(&raw));
+    assert!(r > b && r >= 3, "junctions above the p99 ({:.2} rad/s): blended {b}, unblended {r} of {}", reference.p99, plan.bars.len() - 1);
+}
