@@ -34,5 +34,6 @@ pub mod render;
 pub mod report;
 pub mod rhythm;
 pub mod search;
+pub mod serve;
 pub mod synthesis;
 pub mod util;

@@ -11,6 +11,7 @@ mod report_cmd;
 mod run_cmd;
 mod scale_cmd;
 mod search_cmd;
+mod serve_cmd;
 mod slurm_cmd;
 mod synth_cmd;
 mod variety_cmd;
@@ -92,6 +93,10 @@ pub enum Command {
     /// (take-run cap, reuse penalty) on every track and seed, with naturalness (junction S_seg)
     /// against variety (Div_k, successor junctions) as a Pareto figure under `reports/<name>/`.
     Variety(variety_cmd::VarietyArgs),
+    /// The authoring page: a local web application where a person builds a dance for a song
+    /// (timeline, 6 candidates per bar with likes and rejections, fix and free, undo, export
+    /// as BVH and MP4), each session logged as data for `choreo report --sessions`.
+    Serve(serve_cmd::ServeArgs),
     /// Run an experiment on a Slurm cluster: write and submit a job array (one task per slice
     /// of the grid, each resumable) and a report job that merges them when the array ends.
     Slurm(slurm_cmd::SlurmArgs),
@@ -195,6 +200,7 @@ pub fn run(cli: Cli) -> Result<ExitCode> {
         Command::Report(args) => report_cmd::run(args).map(|_| ExitCode::SUCCESS),
         Command::Scale(args) => scale_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Variety(args) => variety_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
+        Command::Serve(args) => serve_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Slurm(args) => slurm_cmd::run(args, &cli.global).map(|_| ExitCode::SUCCESS),
         Command::Check(args) => check_cmd::run(args),
     }

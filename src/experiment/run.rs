@@ -67,6 +67,10 @@ pub fn run_key(shared: &Shared, spec: &RunSpec, render: bool) -> String {
         h.add(name, value.unwrap_or_default().as_bytes());
     }
     h.add("db", shared.db.key.as_bytes());
+    // A replayed session log is an input: its content, not only its name.
+    if let crate::search::Policy::Replay { log } = &spec.profile.policy {
+        h.add("replay-log", &std::fs::read(log).unwrap_or_default());
+    }
     h.add("music-content", shared.music.get(&spec.music).map(|m| m.content_hash.as_str()).unwrap_or("").as_bytes());
     h.add("render", &[render as u8]);
     if render {
@@ -227,6 +231,7 @@ pub fn search_parts(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis) -> a
             allowed: Some(shared.allowed),
             arm: spec.arm,
             taste: shared.taste,
+            part: Some(part),
         };
         let session = search::run_arm(shared.db, &inputs).with_context(|| format!("part {part}: search"))?;
         if let Some(seg) = fixed_segment(&session, config.experiment.fix) {

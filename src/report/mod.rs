@@ -13,6 +13,7 @@ pub mod figures;
 pub mod layout;
 pub mod measures;
 pub mod runs;
+pub mod sessions;
 pub mod scaling_figures;
 pub mod sweep_figures;
 pub mod tables;

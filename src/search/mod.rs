@@ -106,6 +106,8 @@ pub struct SessionInputs<'a> {
     /// Segment properties, for users that need them ([`UserSpec::needs_taste_table`]);
     /// computed here when missing and needed.
     pub taste: Option<&'a TasteTable>,
+    /// The bar searched (a replayed log is looked up by it).
+    pub part: Option<usize>,
 }
 
 /// Why a session cannot run.
@@ -119,6 +121,9 @@ pub enum SearchError {
     /// A hidden target that names nothing the session may show.
     #[error("{0}")]
     Target(String),
+    /// A replayed session log that cannot be used.
+    #[error("replay: {0}")]
+    Replay(String),
     /// The bodies the taste table reads.
     #[error(transparent)]
     Motion(#[from] crate::motion::MotionError),
@@ -127,7 +132,7 @@ pub enum SearchError {
 /// Runs a whole session of the paper's search: `settings.rounds` rounds of propose, decide,
 /// record. The same inputs and seed give the same rounds.
 pub fn run_session(db: &crate::features::Database, settings: &SearchSettings, music_percentile: f64, user: &UserSpec, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, SearchError> {
-    Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None })?.rounds)
+    Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None, part: None })?.rounds)
 }
 
 /// What a session showed and what the user made of it.
@@ -157,7 +162,7 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
     };
     let mut session = Session::new(tables, settings, inputs.music_percentile).with_arm(inputs.arm, inputs.seed);
     session.restrict(allowed);
-    let mut decider = Decider::new(inputs.user, db, taste, inputs.seed, allowed)?;
+    let mut decider = Decider::new(inputs.user, db, taste, inputs.seed, allowed)?.with_part(inputs.part);
     let mut rounds = Vec::with_capacity(settings.rounds);
     let mut shown: Vec<usize> = Vec::new();
     let mut found = false;

@@ -145,6 +145,12 @@ pub enum Policy {
     },
     /// A fixed list of decisions per round; rounds past the list judge nothing. No utility.
     Scripted { rounds: Vec<ScriptedRound> },
+    /// A real person's decisions, read from a `choreo serve` session log: on bar k, round r,
+    /// the segments they liked and rejected in their round r of bar k (by segment id, so a
+    /// replay on the same database and settings shows the same rounds). Rounds and bars the
+    /// log lacks judge nothing; a logged segment that is not among the candidates shown is
+    /// skipped with a warning. No utility.
+    Replay { log: std::path::PathBuf },
 }
 
 fn default_name() -> String {
@@ -236,7 +242,7 @@ impl UserSpec {
             if r == 0 {
                 return Err("change_taste_after must be at least 1 (round 0 is the first shown)".into());
             }
-            if matches!(self.policy, Policy::Intensity { .. } | Policy::Random { .. } | Policy::Scripted { .. }) {
+            if matches!(self.policy, Policy::Intensity { .. } | Policy::Random { .. } | Policy::Scripted { .. } | Policy::Replay { .. }) {
                 return Err("change_taste_after needs a user with a second taste: kind = \"target\", \"style\" or \"noise\"".into());
             }
         }
@@ -314,6 +320,10 @@ impl Taste {
 pub struct Decider {
     user: UserSpec,
     rng: ChaCha8Rng,
+    /// The bar the session searches (what a replay looks its rounds up by).
+    part: Option<usize>,
+    /// A replay's rounds: (bar, round) -> (shown, liked, rejected).
+    replay: BTreeMap<(usize, usize), (Vec<usize>, Vec<usize>, Vec<usize>)>,
     /// The tastes, in order of `from_round` (empty for users without a utility).
     pub tastes: Vec<Taste>,
 }
@@ -364,8 +374,22 @@ impl Decider {
             Policy::Intensity { .. } => tastes.push(Taste::new(0, db.segments.iter().map(|s| s.mean_intensity).collect(), allowed, None)),
             Policy::Random { seed: own, .. } => rng = ChaCha8Rng::seed_from_u64(seed ^ own.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
             Policy::Scripted { .. } => {}
+            Policy::Replay { log } => {
+                let read = crate::serve::log::read_log(log).map_err(|e| super::SearchError::Replay(e.to_string()))?;
+                if read.start.segments != n {
+                    return Err(super::SearchError::Replay(format!("{}: the session ran on a database of {} segments ({}), this one has {n}", log.display(), read.start.segments, read.start.db_name)));
+                }
+                let replay = read.rounds().into_iter().map(|r| ((r.bar, r.round.round), (r.round.candidates, r.round.liked, r.round.rejected))).collect();
+                return Ok(Decider { user: user.clone(), rng, part: None, replay, tastes });
+            }
         }
-        Ok(Decider { user: user.clone(), rng, tastes })
+        Ok(Decider { user: user.clone(), rng, part: None, replay: BTreeMap::new(), tastes })
+    }
+
+    /// The bar this session searches (a replay needs it).
+    pub fn with_part(mut self, part: Option<usize>) -> Decider {
+        self.part = part;
+        self
     }
 
     /// The taste in force at `round`, if the user has one.
@@ -381,6 +405,14 @@ impl Decider {
                 let p = *like_probability;
                 let chosen: Vec<usize> = (0..candidates.len()).filter(|_| self.rng.random::<f64>() < p).collect();
                 return split(candidates, &chosen, true);
+            }
+            Policy::Replay { log } => {
+                let Some((shown, liked, rejected)) = self.part.and_then(|p| self.replay.get(&(p, round))) else { return (vec![], vec![]) };
+                if shown.as_slice() != candidates {
+                    tracing::warn!("{}: bar {:?} round {round}: the candidates differ from the session's ({candidates:?} against {shown:?}); only the logged segments shown again are judged", log.display(), self.part);
+                }
+                let keep = |v: &[usize]| v.iter().copied().filter(|s| candidates.contains(s)).collect::<Vec<_>>();
+                return (keep(liked), keep(rejected));
             }
             Policy::Scripted { rounds } => {
                 let Some(r) = rounds.get(round) else { return (vec![], vec![]) };

@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 
 use choreo::motion::database::{self, BuildInputs};
 
+pub mod server;
+
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }

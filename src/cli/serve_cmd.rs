@@ -1,0 +1,50 @@
+//! `choreo serve`: the authoring page for one song over one database, in a browser.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use super::{load_config, GlobalArgs};
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// The motion database (from `choreo db build`).
+    #[arg(long, value_name = "DB")]
+    pub db: PathBuf,
+    /// The song to dance to.
+    #[arg(long, value_name = "FILE")]
+    pub music: PathBuf,
+    /// The address to listen on (loopback by default: the page is for the person at this
+    /// machine).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: String,
+    /// The port (0: any free port; the address is printed).
+    #[arg(long, default_value_t = 8080)]
+    pub port: u16,
+    /// Where each session's log (JSON lines) is written.
+    #[arg(long, value_name = "DIR", default_value = "reports/sessions")]
+    pub log_dir: PathBuf,
+    /// Sessions held at once.
+    #[arg(long, default_value_t = 256)]
+    pub max_sessions: usize,
+}
+
+pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
+    let config = load_config(global)?;
+    let db = crate::features::read_database(&args.db)?;
+    let music = crate::music::cache::analyze_cached(&args.music, &config.music, Some(&config.paths.cache_dir)).with_context(|| format!("analysing {}", args.music.display()))?;
+    if music.bars.is_empty() {
+        anyhow::bail!("{}: no bars were found in the music", args.music.display());
+    }
+    let song = crate::serve::state::Song::new(db, music, config.search.clone(), config.synthesis.clone()).context("choosing the segments a dance may use")?;
+    let options = crate::serve::ServeOptions { host: args.host.clone(), port: args.port, log_dir: args.log_dir.clone(), max_sessions: args.max_sessions.max(1), render: config.render.clone() };
+    let app = crate::serve::App::new(song, &args.music, options)?;
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the server's runtime")?;
+    let log_dir = args.log_dir.clone();
+    rt.block_on(crate::serve::serve(app, move |addr| {
+        use std::io::Write;
+        println!("choreo serve: http://{addr}/ (session logs in {}; Ctrl-C stops)", log_dir.display());
+        let _ = std::io::stdout().flush();
+    }))
+}

@@ -1,0 +1,260 @@
+//! The session log: one JSON object per line, one line per thing the person did or was shown,
+//! in the harness's own round and junction fields, so that a real session is data beside the
+//! simulated ones (`choreo report --sessions`) and can be replayed (`kind = "replay"`).
+//!
+//! Every line carries `seq` (0, 1, 2, ... in the file), `t_ms` (milliseconds since the session
+//! started) and `event`:
+//! - `start`: the database, the music and the settings the session ran under;
+//! - `shown`: a round of candidates for a bar ([`crate::search::Round`]'s fields: round, tau,
+//!   rho, candidates, diversity, mean_rel, phi; liked and rejected empty at showing);
+//! - `judge`: a like, a reject or a cleared verdict on one candidate of a bar's open round;
+//! - `more`: the bar's open round closed with its likes and rejections (relevance feedback),
+//!   the next round is shown (a `shown` line follows);
+//! - `fix` and `free`: a segment fixed on a bar, a bar given back to synthesis;
+//! - `undo`: the last step (judge, more, fix or free) taken back; `undoes` is its `seq`;
+//! - `synthesis`: the dance after a change, per bar (the junctions table's fields) and its mean
+//!   junction S_seg and server time;
+//! - `export`: a BVH or MP4 taken away.
+//!
+//! A line is written, flushed and synced to disk before the request that caused it is
+//! answered, so a killed server loses no line that was acknowledged.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::search::Round;
+
+/// A like or a reject, or neither (a verdict taken back by clicking again).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    Like,
+    Reject,
+    None,
+}
+
+/// One bar of the dance as synthesis left it (the junctions table's fields).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JunctionLine {
+    pub bar: usize,
+    pub segment: usize,
+    pub fixed: bool,
+    pub s_seg: Option<f64>,
+    pub cost: f64,
+    /// Whether the segment is the true successor of the previous bar's (played back).
+    pub successor: Option<bool>,
+    pub warp: f64,
+}
+
+/// What the session ran on: enough to rebuild it, and to refuse a replay on other inputs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StartLine {
+    pub session: String,
+    pub db_name: String,
+    pub db_key: String,
+    pub segments: usize,
+    pub music: String,
+    pub music_hash: String,
+    pub bars: usize,
+    pub search: crate::search::SearchSettings,
+    pub synthesis: crate::synthesis::SynthesisSettings,
+    pub version: String,
+}
+
+/// What happened, one per line.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum Event {
+    Start(StartLine),
+    Shown {
+        bar: usize,
+        #[serde(flatten)]
+        round: Round,
+    },
+    Judge { bar: usize, round: usize, segment: usize, verdict: Verdict },
+    More { bar: usize, round: usize, liked: Vec<usize>, rejected: Vec<usize> },
+    Fix { bar: usize, segment: usize },
+    Free { bar: usize },
+    Undo { undoes: u64 },
+    /// `fixed`: (bar, segment) pairs.
+    Synthesis { fixed: Vec<(usize, usize)>, mean_s_seg: f64, server_ms: f64, junctions: Vec<JunctionLine> },
+    Export { format: String },
+}
+
+/// A line as written: its place in the file, its time, and the event.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Line {
+    pub seq: u64,
+    pub t_ms: f64,
+    #[serde(flatten)]
+    pub event: Event,
+}
+
+/// Appends lines to one session's log, each synced before `append` returns.
+pub struct LogWriter {
+    path: PathBuf,
+    file: std::fs::File,
+    next_seq: u64,
+    started: std::time::Instant,
+}
+
+impl LogWriter {
+    /// Creates the log (it must not exist: a session id names one log).
+    pub fn create(path: &Path) -> std::io::Result<LogWriter> {
+        let file = std::fs::OpenOptions::new().write(true).create_new(true).open(path)?;
+        Ok(LogWriter { path: path.to_path_buf(), file, next_seq: 0, started: std::time::Instant::now() })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The seq the next line will get.
+    pub fn next_seq(&self) -> u64 {
+        self.next_seq
+    }
+
+    /// Writes one line and syncs it to disk; returns its seq.
+    pub fn append(&mut self, event: Event) -> std::io::Result<u64> {
+        let seq = self.next_seq;
+        let line = Line { seq, t_ms: self.started.elapsed().as_secs_f64() * 1e3, event };
+        let mut text = serde_json::to_string(&line).map_err(std::io::Error::other)?;
+        text.push('\n');
+        self.file.write_all(text.as_bytes())?;
+        self.file.sync_data()?;
+        self.next_seq += 1;
+        Ok(seq)
+    }
+}
+
+/// Why a log cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{}: line {line}: {message}", path.display())]
+    Line { path: PathBuf, line: usize, message: String },
+    #[error("{}: the log has no start line", path.display())]
+    NoStart { path: PathBuf },
+}
+
+/// A whole session log, read back.
+#[derive(Clone, Debug)]
+pub struct SessionLog {
+    pub path: PathBuf,
+    pub start: StartLine,
+    pub lines: Vec<Line>,
+}
+
+/// Reads a session log. A torn last line (a server killed mid-write, never acknowledged) is
+/// dropped with a warning; any other bad line is an error naming the file and line.
+pub fn read_log(path: &Path) -> Result<SessionLog, LogError> {
+    let text = std::fs::read_to_string(path).map_err(|source| LogError::Io { path: path.to_path_buf(), source })?;
+    let raw: Vec<&str> = text.lines().collect();
+    let mut lines = Vec::new();
+    for (i, l) in raw.iter().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<Line>(l) {
+            Ok(line) => lines.push(line),
+            Err(e) if i + 1 == raw.len() && !text.ends_with('\n') => tracing::warn!("{}: line {}: an unfinished last line is dropped ({e})", path.display(), i + 1),
+            Err(e) => return Err(LogError::Line { path: path.to_path_buf(), line: i + 1, message: e.to_string() }),
+        }
+    }
+    let start = match lines.first().map(|l| &l.event) {
+        Some(Event::Start(s)) => s.clone(),
+        _ => return Err(LogError::NoStart { path: path.to_path_buf() }),
+    };
+    Ok(SessionLog { path: path.to_path_buf(), start, lines })
+}
+
+/// One round of a real session as it finally stood (undone steps taken out): what was shown,
+/// what was liked and rejected, and how long the person looked at it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoggedRound {
+    pub bar: usize,
+    pub round: Round,
+    /// From the round's showing to its closing (`more`, a `fix` on its bar, or the last line).
+    pub seconds: f64,
+    /// Whether feedback closed it (`more`), rather than a fix or the end of the session.
+    pub closed_by_more: bool,
+}
+
+impl SessionLog {
+    /// The lines that still count: every `undo` takes back the latest step (judge, more, fix,
+    /// free) not already taken back, with the `shown` line a `more` brought.
+    pub fn effective(&self) -> Vec<&Line> {
+        let mut kept: Vec<&Line> = Vec::new();
+        for line in &self.lines {
+            if let Event::Undo { undoes } = line.event {
+                if let Some(pos) = kept.iter().rposition(|l| l.seq == undoes) {
+                    // A more's shown line came right after it.
+                    kept.truncate(pos);
+                }
+                continue;
+            }
+            kept.push(line);
+        }
+        kept
+    }
+
+    /// Every round of the session, per bar in the order shown, with its final verdicts.
+    pub fn rounds(&self) -> Vec<LoggedRound> {
+        let lines = self.effective();
+        let end_ms = self.lines.last().map_or(0.0, |l| l.t_ms);
+        // Per bar: the open round, its verdicts in click order, when it was shown.
+        let mut open: BTreeMap<usize, (Round, BTreeMap<usize, Verdict>, f64)> = BTreeMap::new();
+        let mut out = Vec::new();
+        let close = |bar: usize, (mut round, verdicts, shown): (Round, BTreeMap<usize, Verdict>, f64), at: f64, by_more: bool, out: &mut Vec<LoggedRound>| {
+            round.liked = round.candidates.iter().copied().filter(|c| verdicts.get(c) == Some(&Verdict::Like)).collect();
+            round.rejected = round.candidates.iter().copied().filter(|c| verdicts.get(c) == Some(&Verdict::Reject)).collect();
+            out.push(LoggedRound { bar, round, seconds: (at - shown) / 1e3, closed_by_more: by_more });
+        };
+        for line in lines {
+            match &line.event {
+                Event::Shown { bar, round } => {
+                    open.insert(*bar, (round.clone(), BTreeMap::new(), line.t_ms));
+                }
+                Event::Judge { bar, segment, verdict, .. } => {
+                    if let Some((_, v, _)) = open.get_mut(bar) {
+                        v.insert(*segment, *verdict);
+                    }
+                }
+                Event::More { bar, .. } => {
+                    if let Some(o) = open.remove(bar) {
+                        close(*bar, o, line.t_ms, true, &mut out);
+                    }
+                }
+                _ => {}
+            }
+        }
+        for (bar, o) in open {
+            close(bar, o, end_ms, false, &mut out);
+        }
+        out.sort_by_key(|r| (r.bar, r.round.round));
+        out
+    }
+
+    /// The bars fixed at the end, and for each the rounds it took (of its bar's search; 0 when
+    /// fixed without a search).
+    pub fn fixed_bars(&self) -> BTreeMap<usize, (usize, usize)> {
+        let mut fixed = BTreeMap::new();
+        for line in self.effective() {
+            match line.event {
+                Event::Fix { bar, segment } => {
+                    fixed.insert(bar, segment);
+                }
+                Event::Free { bar } => {
+                    fixed.remove(&bar);
+                }
+                _ => {}
+            }
+        }
+        let rounds = self.rounds();
+        fixed.into_iter().map(|(bar, seg)| (bar, (seg, rounds.iter().filter(|r| r.bar == bar).count()))).collect()
+    }
+}

@@ -1,0 +1,656 @@
+//! `choreo serve`: the paper's interactive system (Fig. 1 and 2) as a local web application.
+//!
+//! One server holds one database and one song ([`state::Song`]); each browser session has its
+//! own state ([`state::Authoring`], keyed by a random session id) and its own log
+//! ([`log`], JSON lines under the log folder). The page (`assets/web/`, three.js vendored beside
+//! it) is embedded in the binary: nothing else is ever read from disk but the database and the
+//! music given on the command line, so no path a request names can reach another file.
+//!
+//! The API (JSON; every error is a 4xx with `{"error": "..."}` that says what is wrong):
+//!
+//! | method and path | what |
+//! |---|---|
+//! | `GET /` and `/assets/...` | the page and its scripts |
+//! | `GET /music` | the song's file (byte ranges supported) |
+//! | `POST /api/sessions` | a new session: the song, the timeline and the first dance |
+//! | `GET /api/sessions/{id}` | the timeline: each bar's RMS, beats, state and segment |
+//! | `GET /api/sessions/{id}/dance` | the whole dance as poses ([`poses::Poses`]) |
+//! | `POST /api/sessions/{id}/open` `{bar}` | the bar's open round: 6 candidates with previews |
+//! | `POST /api/sessions/{id}/judge` `{bar, segment, verdict}` | like, reject, or clear (`none`) |
+//! | `POST /api/sessions/{id}/more` `{bar}` | a feedback round: the next 6 candidates |
+//! | `POST /api/sessions/{id}/fix` `{bar, segment}` | fix a segment, re-synthesize the rest |
+//! | `POST /api/sessions/{id}/free` `{bar}` | give a bar back to synthesis |
+//! | `POST /api/sessions/{id}/undo` | take back the last step |
+//! | `GET /api/sessions/{id}/export.bvh`, `export.mp4`, `log.jsonl` | take the work away |
+//!
+//! Every answer that changed the session is sent only after its log lines are on disk.
+//! Responses carry `server_ms`, the time spent computing them (the figure the benchmark
+//! reports). The heavy work runs on tokio's blocking pool, so one session's synthesis never
+//! stalls another's requests.
+
+pub mod log;
+pub mod poses;
+pub mod state;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use axum::extract::{FromRequest, Path as UrlPath, Request, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::{Deserialize, Serialize};
+
+use log::{Event, LogWriter, StartLine, Verdict};
+use state::{Authoring, Song, Step, StepError};
+
+/// The page and its libraries, embedded: (URL path, bytes, content type).
+const ASSETS: &[(&str, &[u8], &str)] = &[
+    ("/", include_bytes!("../../assets/web/index.html"), "text/html; charset=utf-8"),
+    ("/assets/app.js", include_bytes!("../../assets/web/app.js"), "text/javascript; charset=utf-8"),
+    ("/assets/style.css", include_bytes!("../../assets/web/style.css"), "text/css; charset=utf-8"),
+    ("/assets/vendor/three/three.module.js", include_bytes!("../../assets/web/vendor/three/three.module.js"), "text/javascript; charset=utf-8"),
+    ("/assets/vendor/three/three.core.js", include_bytes!("../../assets/web/vendor/three/three.core.js"), "text/javascript; charset=utf-8"),
+    ("/assets/vendor/three/OrbitControls.js", include_bytes!("../../assets/web/vendor/three/OrbitControls.js"), "text/javascript; charset=utf-8"),
+    ("/assets/vendor/three/LICENSE", include_bytes!("../../assets/web/vendor/three/LICENSE"), "text/plain; charset=utf-8"),
+];
+
+/// How the server runs.
+#[derive(Clone, Debug)]
+pub struct ServeOptions {
+    pub host: String,
+    pub port: u16,
+    /// Where session logs go (created if missing).
+    pub log_dir: PathBuf,
+    /// Sessions held at once; a new one past this is refused (503).
+    pub max_sessions: usize,
+    pub render: crate::render::RenderSettings,
+}
+
+/// A live session: its state and its log.
+struct Live {
+    auth: Authoring,
+    log: LogWriter,
+}
+
+struct Inner {
+    song: &'static Song,
+    music_path: PathBuf,
+    music_bytes: Vec<u8>,
+    options: ServeOptions,
+    sessions: Mutex<HashMap<String, Arc<Mutex<Live>>>>,
+}
+
+/// The server's shared state.
+#[derive(Clone)]
+pub struct App(Arc<Inner>);
+
+/// An error as the client sees it: a status and a sentence.
+#[derive(Debug)]
+pub struct ApiError {
+    status: StatusCode,
+    message: String,
+}
+
+impl ApiError {
+    fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
+        ApiError { status, message: message.into() }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (self.status, Json(serde_json::json!({ "error": self.message }))).into_response()
+    }
+}
+
+impl From<StepError> for ApiError {
+    fn from(e: StepError) -> ApiError {
+        let status = match e {
+            StepError::NoSuchBar { .. } | StepError::NoSuchSegment { .. } | StepError::NotAllowed { .. } | StepError::NotACandidate { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            StepError::NotOpen { .. } | StepError::NotFixed { .. } | StepError::Exhausted { .. } | StepError::NothingToUndo | StepError::Synthesis(_) => StatusCode::CONFLICT,
+        };
+        ApiError::new(status, e.to_string())
+    }
+}
+
+/// A log that cannot be written is the machine's failure, not the request's: 500, said plainly.
+fn log_failed(path: &Path, e: std::io::Error) -> ApiError {
+    tracing::error!("{}: {e}", path.display());
+    ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the session log {} cannot be written: {e}", path.display()))
+}
+
+/// `Json` whose rejections are [`ApiError`]s (a JSON body that says what is wrong).
+pub struct ApiJson<T>(pub T);
+
+impl<S, T> FromRequest<S> for ApiJson<T>
+where
+    Json<T>: FromRequest<S, Rejection = axum::extract::rejection::JsonRejection>,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        match Json::<T>::from_request(req, state).await {
+            Ok(Json(v)) => Ok(ApiJson(v)),
+            Err(r) => Err(ApiError::new(r.status(), r.body_text())),
+        }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BarBody {
+    bar: usize,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JudgeBody {
+    bar: usize,
+    segment: usize,
+    verdict: Verdict,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FixBody {
+    bar: usize,
+    segment: usize,
+}
+
+/// One bar on the timeline.
+#[derive(Serialize)]
+struct BarView {
+    bar: usize,
+    start_s: f64,
+    end_s: f64,
+    rms: f64,
+    beats_s: Vec<f64>,
+    segment: usize,
+    fixed: bool,
+    s_seg: Option<f64>,
+    successor: Option<bool>,
+    source: String,
+    /// Rounds shown on this bar so far (0: never searched).
+    rounds: usize,
+}
+
+/// The timeline and what the session can do next.
+#[derive(Serialize)]
+struct StateView {
+    session: String,
+    version: u64,
+    can_undo: bool,
+    music: String,
+    duration_s: f64,
+    tempo_bpm: f64,
+    db: String,
+    segments: usize,
+    mean_s_seg: f64,
+    bars: Vec<BarView>,
+    server_ms: f64,
+}
+
+/// One candidate in the 2 x 3 grid.
+#[derive(Serialize)]
+struct CandidateView {
+    segment: usize,
+    source: String,
+    verdict: Verdict,
+    rel: f64,
+    poses: poses::Poses,
+}
+
+/// A bar's open round.
+#[derive(Serialize)]
+struct RoundView {
+    bar: usize,
+    round: usize,
+    tau: f64,
+    rho: f64,
+    diversity: f64,
+    start_s: f64,
+    end_s: f64,
+    fixed_segment: Option<usize>,
+    rounds_closed: usize,
+    candidates: Vec<CandidateView>,
+    server_ms: f64,
+}
+
+impl App {
+    /// A server for one song over one database. Reads the music file once (it is served from
+    /// memory).
+    pub fn new(song: Song, music_path: &Path, options: ServeOptions) -> anyhow::Result<App> {
+        let music_bytes = std::fs::read(music_path).map_err(|e| anyhow::anyhow!("{}: {e}", music_path.display()))?;
+        std::fs::create_dir_all(&options.log_dir).map_err(|e| anyhow::anyhow!("creating the log folder {}: {e}", options.log_dir.display()))?;
+        // The song lives as long as the process: sessions borrow it for their searches.
+        let song: &'static Song = Box::leak(Box::new(song));
+        Ok(App(Arc::new(Inner { song, music_path: music_path.to_path_buf(), music_bytes, options, sessions: Mutex::new(HashMap::new()) })))
+    }
+
+    /// The routes.
+    pub fn router(&self) -> Router {
+        Router::new()
+            .route("/", get(asset))
+            .route("/assets/{*path}", get(asset))
+            .route("/music", get(music))
+            .route("/api/sessions", post(create_session))
+            .route("/api/sessions/{id}", get(session_state))
+            .route("/api/sessions/{id}/dance", get(session_dance))
+            .route("/api/sessions/{id}/open", post(open_bar))
+            .route("/api/sessions/{id}/judge", post(judge))
+            .route("/api/sessions/{id}/more", post(more))
+            .route("/api/sessions/{id}/fix", post(fix))
+            .route("/api/sessions/{id}/free", post(free))
+            .route("/api/sessions/{id}/undo", post(undo))
+            .route("/api/sessions/{id}/export.bvh", get(export_bvh))
+            .route("/api/sessions/{id}/export.mp4", get(export_mp4))
+            .route("/api/sessions/{id}/log.jsonl", get(session_log))
+            .fallback(not_found)
+            .method_not_allowed_fallback(method_not_allowed)
+            .with_state(self.clone())
+    }
+
+    fn session(&self, id: &str) -> Result<Arc<Mutex<Live>>, ApiError> {
+        self.0.sessions.lock().unwrap_or_else(|p| p.into_inner()).get(id).cloned().ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session {id:?} (it may have ended with a restart of the server: start a new one)")))
+    }
+
+    /// Starts a session: its log's start line, the first synthesis.
+    fn start_session(&self) -> Result<(String, Arc<Mutex<Live>>), ApiError> {
+        let song = self.0.song;
+        {
+            let sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
+            if sessions.len() >= self.0.options.max_sessions {
+                return Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server holds its most sessions ({}); try again later", self.0.options.max_sessions)));
+            }
+        }
+        let id = new_session_id();
+        let path = self.0.options.log_dir.join(format!("{id}.jsonl"));
+        let mut log = LogWriter::create(&path).map_err(|e| log_failed(&path, e))?;
+        let t0 = Instant::now();
+        let auth = Authoring::new(song)?;
+        let start = StartLine {
+            session: id.clone(),
+            db_name: song.db.name.clone(),
+            db_key: song.db.key.clone(),
+            segments: song.db.segments.len(),
+            music: self.0.music_path.display().to_string(),
+            music_hash: song.music.content_hash.clone(),
+            bars: song.music.bars.len(),
+            search: song.search.clone(),
+            synthesis: song.synthesis.clone(),
+            version: env!("CARGO_PKG_VERSION").to_string(),
+        };
+        log.append(Event::Start(start)).map_err(|e| log_failed(&path, e))?;
+        log.append(synthesis_event(&auth, t0)).map_err(|e| log_failed(&path, e))?;
+        let live = Arc::new(Mutex::new(Live { auth, log }));
+        self.0.sessions.lock().unwrap_or_else(|p| p.into_inner()).insert(id.clone(), live.clone());
+        Ok((id, live))
+    }
+}
+
+/// 128 random bits, hex.
+fn new_session_id() -> String {
+    use rand::Rng;
+    let mut r = rand::rng();
+    format!("{:016x}{:016x}", r.random::<u64>(), r.random::<u64>())
+}
+
+fn synthesis_event(auth: &Authoring, t0: Instant) -> Event {
+    Event::Synthesis { fixed: auth.fixed.iter().map(|(b, s)| (*b, *s)).collect(), mean_s_seg: auth.plan.mean_s_seg, server_ms: t0.elapsed().as_secs_f64() * 1e3, junctions: auth.junctions() }
+}
+
+fn ms(t0: Instant) -> f64 {
+    t0.elapsed().as_secs_f64() * 1e3
+}
+
+fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
+    let song = auth.song();
+    let junctions = auth.junctions();
+    let bars = song
+        .music
+        .bars
+        .iter()
+        .enumerate()
+        .map(|(k, b)| {
+            let j = &junctions[k];
+            BarView {
+                bar: k,
+                start_s: b.start_s,
+                end_s: b.end_s,
+                rms: b.rms_mean,
+                beats_s: b.beats_s.clone(),
+                segment: j.segment,
+                fixed: j.fixed,
+                s_seg: j.s_seg,
+                successor: j.successor,
+                source: song.db.segment_take(j.segment).path.clone(),
+                rounds: auth.bars.get(&k).map_or(0, |s| s.closed.len() + 1),
+            }
+        })
+        .collect();
+    StateView {
+        session: id.to_string(),
+        version: auth.version,
+        can_undo: auth.can_undo(),
+        music: Path::new(&song.music.path).file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+        duration_s: song.music.duration_s,
+        tempo_bpm: song.music.tempo_bpm,
+        db: song.db.name.clone(),
+        segments: song.db.segments.len(),
+        mean_s_seg: auth.plan.mean_s_seg,
+        bars,
+        server_ms: ms(t0),
+    }
+}
+
+/// The open round of a bar, with a preview of every candidate placed on the bar's beats.
+fn round_view(auth: &Authoring, bar: usize, t0: Instant) -> Result<RoundView, ApiError> {
+    use rayon::prelude::*;
+    let song = auth.song();
+    let b = auth.bars.get(&bar).ok_or(StepError::NotOpen { bar })?;
+    let music_bar = &song.music.bars[bar];
+    let previews: Vec<Result<poses::Poses, String>> = b
+        .open
+        .candidates
+        .par_iter()
+        .map(|&c| {
+            let placement = crate::synthesis::assemble::Placement { segment: c, bar_beats_s: music_bar.beats_s.clone() };
+            crate::synthesis::assemble::assemble(&song.db, &[placement], song.synthesis.output_fps, song.synthesis.blend_window_s).map(|d| poses::of_dance(&d)).map_err(|e| e.to_string())
+        })
+        .collect();
+    let mut candidates = Vec::new();
+    for (&c, p) in b.open.candidates.iter().zip(previews) {
+        let poses = p.map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("segment {c} cannot be previewed: {e}")))?;
+        candidates.push(CandidateView { segment: c, source: song.db.segment_take(c).path.clone(), verdict: b.verdicts.get(&c).copied().unwrap_or(Verdict::None), rel: b.open.mean_rel, poses });
+    }
+    for (cv, &c) in candidates.iter_mut().zip(&b.open.candidates) {
+        cv.rel = crate::features::rel(song.percentile[bar], song.db.features().intensity_percentile[c]);
+    }
+    Ok(RoundView {
+        bar,
+        round: b.open.round,
+        tau: b.open.tau,
+        rho: b.open.rho,
+        diversity: b.open.diversity,
+        start_s: music_bar.start_s,
+        end_s: music_bar.end_s,
+        fixed_segment: auth.fixed.get(&bar).copied(),
+        rounds_closed: b.closed.len(),
+        candidates,
+        server_ms: ms(t0),
+    })
+}
+
+/// Runs `f` on a session, on the blocking pool.
+async fn with_session<T: Send + 'static>(app: App, id: String, f: impl FnOnce(&str, &mut Live) -> Result<T, ApiError> + Send + 'static) -> Result<T, ApiError> {
+    let live = app.session(&id)?;
+    tokio::task::spawn_blocking(move || {
+        let mut guard = live.lock().unwrap_or_else(|p| p.into_inner());
+        f(&id, &mut guard)
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the request's worker failed: {e}")))?
+}
+
+/// Applies a step, logs what it did (synced), and remembers it for undo.
+fn take_step(live: &mut Live, step: Step) -> Result<(), ApiError> {
+    let t0 = Instant::now();
+    let events = live.auth.apply(&step)?;
+    let path = live.log.path().to_path_buf();
+    let mut first = None;
+    for e in events {
+        let seq = live.log.append(e).map_err(|e| log_failed(&path, e))?;
+        first.get_or_insert(seq);
+    }
+    if matches!(step, Step::Fix { .. } | Step::Free { .. }) {
+        live.log.append(synthesis_event(&live.auth, t0)).map_err(|e| log_failed(&path, e))?;
+    }
+    live.auth.push_step(step, first.expect("a step logs at least one line"));
+    Ok(())
+}
+
+async fn asset(uri: axum::http::Uri) -> Response {
+    match ASSETS.iter().find(|(p, _, _)| *p == uri.path()) {
+        Some((_, bytes, kind)) => ([(header::CONTENT_TYPE, *kind), (header::CACHE_CONTROL, "no-cache")], *bytes).into_response(),
+        None => not_found(uri).await.into_response(),
+    }
+}
+
+async fn not_found(uri: axum::http::Uri) -> ApiError {
+    ApiError::new(StatusCode::NOT_FOUND, format!("nothing at {}", uri.path()))
+}
+
+async fn method_not_allowed(method: axum::http::Method, uri: axum::http::Uri) -> ApiError {
+    ApiError::new(StatusCode::METHOD_NOT_ALLOWED, format!("{method} is not allowed on {}", uri.path()))
+}
+
+/// The music file, whole or one byte range (the page's audio element seeks with ranges).
+async fn music(State(app): State<App>, headers: HeaderMap) -> Response {
+    let bytes = &app.0.music_bytes;
+    let kind = match app.0.music_path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+        Some("ogg" | "oga") => "audio/ogg",
+        Some("mp3") => "audio/mpeg",
+        Some("wav") => "audio/wav",
+        Some("flac") => "audio/flac",
+        Some("m4a" | "mp4" | "aac") => "audio/mp4",
+        _ => "application/octet-stream",
+    };
+    let n = bytes.len();
+    let range = headers.get(header::RANGE).and_then(|v| v.to_str().ok()).and_then(|v| parse_range(v, n));
+    match range {
+        Some(Ok((a, b))) => {
+            let mut r = (StatusCode::PARTIAL_CONTENT, [(header::CONTENT_TYPE, kind), (header::ACCEPT_RANGES, "bytes")], bytes[a..=b].to_vec()).into_response();
+            r.headers_mut().insert(header::CONTENT_RANGE, HeaderValue::from_str(&format!("bytes {a}-{b}/{n}")).expect("ascii"));
+            r
+        }
+        Some(Err(())) => {
+            let mut r = ApiError::new(StatusCode::RANGE_NOT_SATISFIABLE, format!("the range lies outside the file ({n} bytes)")).into_response();
+            r.headers_mut().insert(header::CONTENT_RANGE, HeaderValue::from_str(&format!("bytes */{n}")).expect("ascii"));
+            r
+        }
+        None => ([(header::CONTENT_TYPE, kind), (header::ACCEPT_RANGES, "bytes")], bytes.clone()).into_response(),
+    }
+}
+
+/// `bytes=a-b`, `bytes=a-` or `bytes=-n` against a length; None for anything else (served
+/// whole), Err for a range outside the file.
+fn parse_range(v: &str, n: usize) -> Option<Result<(usize, usize), ()>> {
+    let spec = v.strip_prefix("bytes=")?;
+    if spec.contains(',') {
+        return None;
+    }
+    let (a, b) = spec.split_once('-')?;
+    let (a, b) = match (a.trim(), b.trim()) {
+        ("", s) => {
+            let k: usize = s.parse().ok()?;
+            (n.saturating_sub(k), n.checked_sub(1)?)
+        }
+        (a, "") => (a.parse().ok()?, n.checked_sub(1)?),
+        (a, b) => (a.parse().ok()?, b.parse::<usize>().ok()?.min(n.saturating_sub(1))),
+    };
+    Some(if a <= b && b < n { Ok((a, b)) } else { Err(()) })
+}
+
+async fn create_session(State(app): State<App>) -> Result<Json<StateView>, ApiError> {
+    let a = app.clone();
+    tokio::task::spawn_blocking(move || {
+        let t0 = Instant::now();
+        let (id, live) = a.start_session()?;
+        let live = live.lock().unwrap_or_else(|p| p.into_inner());
+        Ok(Json(state_view(&id, &live.auth, t0)))
+    })
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the request's worker failed: {e}")))?
+}
+
+async fn session_state(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Json<StateView>, ApiError> {
+    with_session(app, id, |id, live| Ok(Json(state_view(id, &live.auth, Instant::now())))).await
+}
+
+#[derive(Serialize)]
+struct DanceView {
+    version: u64,
+    poses: poses::Poses,
+    server_ms: f64,
+}
+
+async fn session_dance(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Json<DanceView>, ApiError> {
+    with_session(app, id, |_, live| {
+        let t0 = Instant::now();
+        let poses = poses::of_dance(&live.auth.dance);
+        Ok(Json(DanceView { version: live.auth.version, poses, server_ms: ms(t0) }))
+    })
+    .await
+}
+
+async fn open_bar(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
+    with_session(app, id, move |_, live| {
+        let t0 = Instant::now();
+        if let Some(round) = live.auth.open(body.bar)? {
+            let path = live.log.path().to_path_buf();
+            live.log.append(Event::Shown { bar: body.bar, round }).map_err(|e| log_failed(&path, e))?;
+        }
+        Ok(Json(round_view(&live.auth, body.bar, t0)?))
+    })
+    .await
+}
+
+#[derive(Serialize)]
+struct JudgeView {
+    bar: usize,
+    round: usize,
+    segment: usize,
+    verdict: Verdict,
+    can_undo: bool,
+    server_ms: f64,
+}
+
+async fn judge(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<JudgeBody>) -> Result<Json<JudgeView>, ApiError> {
+    with_session(app, id, move |_, live| {
+        let t0 = Instant::now();
+        take_step(live, Step::Judge { bar: body.bar, segment: body.segment, verdict: body.verdict })?;
+        let round = live.auth.bars[&body.bar].open.round;
+        Ok(Json(JudgeView { bar: body.bar, round, segment: body.segment, verdict: body.verdict, can_undo: live.auth.can_undo(), server_ms: ms(t0) }))
+    })
+    .await
+}
+
+async fn more(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
+    with_session(app, id, move |_, live| {
+        let t0 = Instant::now();
+        take_step(live, Step::More { bar: body.bar })?;
+        Ok(Json(round_view(&live.auth, body.bar, t0)?))
+    })
+    .await
+}
+
+async fn fix(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<FixBody>) -> Result<Json<StateView>, ApiError> {
+    with_session(app, id, move |id, live| {
+        let t0 = Instant::now();
+        take_step(live, Step::Fix { bar: body.bar, segment: body.segment })?;
+        Ok(Json(state_view(id, &live.auth, t0)))
+    })
+    .await
+}
+
+async fn free(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<BarBody>) -> Result<Json<StateView>, ApiError> {
+    with_session(app, id, move |id, live| {
+        let t0 = Instant::now();
+        take_step(live, Step::Free { bar: body.bar })?;
+        Ok(Json(state_view(id, &live.auth, t0)))
+    })
+    .await
+}
+
+async fn undo(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Json<StateView>, ApiError> {
+    with_session(app, id, move |id, live| {
+        let t0 = Instant::now();
+        let version = live.auth.version;
+        let undoes = live.auth.undo()?;
+        let path = live.log.path().to_path_buf();
+        live.log.append(Event::Undo { undoes }).map_err(|e| log_failed(&path, e))?;
+        if live.auth.version != version {
+            live.log.append(synthesis_event(&live.auth, t0)).map_err(|e| log_failed(&path, e))?;
+        }
+        Ok(Json(state_view(id, &live.auth, t0)))
+    })
+    .await
+}
+
+fn attachment(kind: &'static str, name: String, bytes: Vec<u8>) -> Response {
+    let mut r = ([(header::CONTENT_TYPE, kind)], bytes).into_response();
+    if let Ok(v) = HeaderValue::from_str(&format!("attachment; filename=\"{name}\"")) {
+        r.headers_mut().insert(header::CONTENT_DISPOSITION, v);
+    }
+    r
+}
+
+async fn export_bvh(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
+    with_session(app, id, |id, live| {
+        let d = &live.auth.dance;
+        let text = crate::motion::bvh::bvh_text(&d.skeleton, d.frame_time_s, &d.channels);
+        let path = live.log.path().to_path_buf();
+        live.log.append(Event::Export { format: "bvh".into() }).map_err(|e| log_failed(&path, e))?;
+        Ok(attachment("text/plain; charset=utf-8", format!("choreo-{id}.bvh"), text.into_bytes()))
+    })
+    .await
+}
+
+async fn export_mp4(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
+    let a = app.clone();
+    with_session(app, id, move |id, live| {
+        let song = a.0.song;
+        let out = a.0.options.log_dir.join(format!(".{id}-export.mp4"));
+        let clip = crate::render::dance_clip(&live.auth.dance, &song.music, Some(format!("choreo serve | {}", id)));
+        let rendered = crate::render::render_clip(&clip, Some(&a.0.music_path), &out, &a.0.options.render);
+        let bytes = rendered.map_err(|e| e.to_string()).and_then(|_| std::fs::read(&out).map_err(|e| format!("{}: {e}", out.display())));
+        let _ = std::fs::remove_file(&out);
+        let bytes = bytes.map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the video cannot be rendered here: {e}")))?;
+        let path = live.log.path().to_path_buf();
+        live.log.append(Event::Export { format: "mp4".into() }).map_err(|e| log_failed(&path, e))?;
+        Ok(attachment("video/mp4", format!("choreo-{id}.mp4"), bytes))
+    })
+    .await
+}
+
+async fn session_log(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
+    with_session(app, id, |id, live| {
+        let path = live.log.path();
+        let bytes = std::fs::read(path).map_err(|e| log_failed(path, e))?;
+        Ok(attachment("application/x-ndjson", format!("choreo-{id}.jsonl"), bytes))
+    })
+    .await
+}
+
+/// Binds and serves until Ctrl-C; `on_bound` hears the address once it is listening.
+pub async fn serve(app: App, on_bound: impl FnOnce(std::net::SocketAddr)) -> anyhow::Result<()> {
+    let o = &app.0.options;
+    let listener = tokio::net::TcpListener::bind((o.host.as_str(), o.port)).await.map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", o.host, o.port))?;
+    on_bound(listener.local_addr()?);
+    axum::serve(listener, app.router())
+        .with_graceful_shutdown(async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
+        .await?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_range;
+
+    #[test]
+    fn ranges() {
+        assert_eq!(parse_range("bytes=0-9", 100), Some(Ok((0, 9))));
+        assert_eq!(parse_range("bytes=90-", 100), Some(Ok((90, 99))));
+        assert_eq!(parse_range("bytes=-10", 100), Some(Ok((90, 99))));
+        assert_eq!(parse_range("bytes=50-500", 100), Some(Ok((50, 99))));
+        assert_eq!(parse_range("bytes=200-300", 100), Some(Err(())));
+        assert_eq!(parse_range("bytes=0-1,5-6", 100), None);
+        assert_eq!(parse_range("items=0-1", 100), None);
+    }
+}

@@ -1,0 +1,288 @@
+//! `choreo serve` as an HTTP client meets it, on the bundled data: the authoring loop through
+//! the API (open, judge, more, fix, free, undo, export), the rounds against the harness's own
+//! session code, sessions kept apart, every kind of bad request answered with a 4xx and a JSON
+//! error, no file outside the page's reachable by any path, and a killed server's log holding
+//! every line it acknowledged.
+
+mod common;
+
+use std::collections::BTreeSet;
+
+use common::server::{ok_json, raw, request, sample_db_file, Server};
+use serde_json::{json, Value};
+
+fn start() -> (Server, tempfile::TempDir) {
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let s = Server::start(&sample_db_file(), &common::vibe_ace(), &logs, &tmp.path().join("cache"));
+    (s, tmp)
+}
+
+fn segments(state: &Value) -> Vec<u64> {
+    state["bars"].as_array().unwrap().iter().map(|b| b["segment"].as_u64().unwrap()).collect()
+}
+
+fn candidates(round: &Value) -> Vec<u64> {
+    round["candidates"].as_array().unwrap().iter().map(|c| c["segment"].as_u64().unwrap()).collect()
+}
+
+#[test]
+fn the_authoring_loop_through_the_api_matches_the_harness_session() {
+    let (s, _tmp) = start();
+    let u = &s.url;
+    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
+    let id = st["session"].as_str().unwrap().to_string();
+    let bars = st["bars"].as_array().unwrap().len();
+    assert!(bars > 20, "Vibe Ace has its bars: {bars}");
+    assert!(st["bars"].as_array().unwrap().iter().all(|b| b["fixed"] == false && b["beats_s"].as_array().unwrap().len() == 5));
+    let before = segments(&st);
+    let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
+
+    // The dance as poses: every frame has every point.
+    let d = ok_json("GET", &api("dance"), None);
+    let p = &d["poses"];
+    let (frames, points) = (p["frames"].as_u64().unwrap(), p["points"].as_u64().unwrap());
+    assert_eq!(p["positions"].as_array().unwrap().len() as u64, frames * points * 3);
+    assert!(frames as f64 / p["fps"].as_f64().unwrap() > 50.0, "the whole song is danced");
+
+    // Round 0 of bar 4: 6 previews placed on the bar's beats.
+    let r0 = ok_json("POST", &api("open"), Some(json!({"bar": 4})));
+    let c0 = candidates(&r0);
+    assert_eq!(c0.len(), 6);
+    let bar_len = r0["end_s"].as_f64().unwrap() - r0["start_s"].as_f64().unwrap();
+    for c in r0["candidates"].as_array().unwrap() {
+        let p = &c["poses"];
+        let secs = p["frames"].as_f64().unwrap() / p["fps"].as_f64().unwrap();
+        assert!((secs - bar_len).abs() < 0.1, "a preview lasts its bar: {secs} against {bar_len}");
+        assert!((p["start_s"].as_f64().unwrap() - r0["start_s"].as_f64().unwrap()).abs() < 0.05);
+    }
+    // Opening again shows the same round (no new round).
+    assert_eq!(candidates(&ok_json("POST", &api("open"), Some(json!({"bar": 4})))), c0);
+
+    // Like one, reject one, more: round 1 is new segments, chosen with that feedback.
+    ok_json("POST", &api("judge"), Some(json!({"bar": 4, "segment": c0[2], "verdict": "like"})));
+    ok_json("POST", &api("judge"), Some(json!({"bar": 4, "segment": c0[0], "verdict": "reject"})));
+    let r1 = ok_json("POST", &api("more"), Some(json!({"bar": 4})));
+    assert_eq!(r1["round"], 1);
+    let c1 = candidates(&r1);
+    assert!(c1.iter().all(|c| !c0.contains(c)), "round 1 shows nothing shown before: {c0:?} then {c1:?}");
+
+    // The same rounds from the harness's session code, driven by the same decisions.
+    let db = choreo::features::read_database(&sample_db_file()).unwrap();
+    let music = common::analysis(&common::vibe_ace());
+    let settings = choreo::search::SearchSettings::default();
+    let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
+    let pct = choreo::features::percentiles(&rms);
+    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap();
+    let mut session = choreo::search::Session::new(db.features(), &settings, pct[4]);
+    session.restrict(&allowed);
+    let h0: Vec<u64> = session.propose().iter().map(|&c| c as u64).collect();
+    assert_eq!(h0, c0, "round 0 is the harness's round 0");
+    session.record(&h0.iter().map(|&c| c as usize).collect::<Vec<_>>(), &[c0[2] as usize], &[c0[0] as usize]);
+    let h1: Vec<u64> = session.propose().iter().map(|&c| c as u64).collect();
+    assert_eq!(h1, c1, "round 1 is the harness's round 1 after the same like and reject");
+
+    // Fix a candidate: the bar is fixed with it, and synthesis moves other bars around it.
+    let seg = c1.iter().copied().find(|c| *c != before[4]).unwrap();
+    let fixed = ok_json("POST", &api("fix"), Some(json!({"bar": 4, "segment": seg})));
+    let after = segments(&fixed);
+    assert_eq!(after[4], seg);
+    assert_eq!(fixed["bars"][4]["fixed"], true);
+    assert!(after.iter().enumerate().any(|(k, s)| k != 4 && *s != before[k]), "the other bars are re-synthesized around the fixed one");
+    assert!(fixed["version"].as_u64().unwrap() > st["version"].as_u64().unwrap());
+    assert_eq!(fixed["bars"][4]["rounds"], 2);
+
+    // Undo takes the fix back (the dance is as before), then free on a free bar is refused.
+    let undone = ok_json("POST", &api("undo"), None);
+    assert_eq!(segments(&undone), before);
+    assert_eq!(undone["bars"][4]["fixed"], false);
+    let (code, body) = request("POST", &api("free"), Some(r#"{"bar": 4}"#));
+    assert_eq!(code, 409, "{}", String::from_utf8_lossy(&body));
+    // Undo the more: bar 4 is back at round 0 with its verdicts.
+    ok_json("POST", &api("undo"), None);
+    let back = ok_json("POST", &api("open"), Some(json!({"bar": 4})));
+    assert_eq!(back["round"], 0);
+    assert_eq!(candidates(&back), c0);
+    let verdicts: Vec<&str> = back["candidates"].as_array().unwrap().iter().map(|c| c["verdict"].as_str().unwrap()).collect();
+    assert_eq!(verdicts[2], "like");
+    assert_eq!(verdicts[0], "reject");
+    // Fix and free again: free gives the bar back.
+    ok_json("POST", &api("fix"), Some(json!({"bar": 4, "segment": c0[1]})));
+    let freed = ok_json("POST", &api("free"), Some(json!({"bar": 4})));
+    assert_eq!(freed["bars"][4]["fixed"], false);
+
+    // Exports: a BVH the project's own reader takes, and the log with every step.
+    let (code, bvh) = request("GET", &api("export.bvh"), None);
+    assert_eq!(code, 200);
+    let parsed = choreo::motion::bvh::parse_bvh(&bvh, std::path::Path::new("export.bvh")).expect("the exported BVH parses");
+    assert!(parsed.frames > 1000, "{} frames", parsed.frames);
+    let (code, log) = request("GET", &api("log.jsonl"), None);
+    assert_eq!(code, 200);
+    let events: Vec<String> = String::from_utf8(log).unwrap().lines().map(|l| serde_json::from_str::<Value>(l).unwrap()["event"].as_str().unwrap().to_string()).collect();
+    for e in ["start", "synthesis", "shown", "judge", "more", "fix", "undo", "free", "export"] {
+        assert!(events.iter().any(|x| x == e), "the log has a {e} line: {events:?}");
+    }
+    // Read back, undos applied: round 0 of bar 4 with its like and reject, and the final state.
+    let read = choreo::serve::log::read_log(&s.log_dir.join(format!("{id}.jsonl"))).unwrap();
+    let rounds = read.rounds();
+    assert_eq!(rounds.len(), 1, "the undone round is gone: {rounds:?}");
+    assert_eq!(rounds[0].round.liked, vec![c0[2] as usize]);
+    assert_eq!(rounds[0].round.rejected, vec![c0[0] as usize]);
+    assert!(read.fixed_bars().is_empty());
+}
+
+#[test]
+fn sessions_are_kept_apart() {
+    let (s, _tmp) = start();
+    let u = &s.url;
+    let a = ok_json("POST", &format!("{u}/api/sessions"), None);
+    let b = ok_json("POST", &format!("{u}/api/sessions"), None);
+    let (ia, ib) = (a["session"].as_str().unwrap(), b["session"].as_str().unwrap());
+    assert_ne!(ia, ib);
+    let r = ok_json("POST", &format!("{u}/api/sessions/{ia}/open"), Some(json!({"bar": 2})));
+    let seg = candidates(&r)[0];
+    ok_json("POST", &format!("{u}/api/sessions/{ia}/judge"), Some(json!({"bar": 2, "segment": seg, "verdict": "like"})));
+    ok_json("POST", &format!("{u}/api/sessions/{ia}/fix"), Some(json!({"bar": 2, "segment": seg})));
+    // B sees none of it: no search on bar 2, nothing fixed, its dance unchanged, nothing to undo.
+    let sb = ok_json("GET", &format!("{u}/api/sessions/{ib}"), None);
+    assert_eq!(segments(&sb), segments(&b));
+    assert!(sb["bars"].as_array().unwrap().iter().all(|x| x["fixed"] == false && x["rounds"] == 0));
+    assert_eq!(sb["can_undo"], false);
+    let (code, _) = request("POST", &format!("{u}/api/sessions/{ib}/judge"), Some(&json!({"bar": 2, "segment": seg, "verdict": "like"}).to_string()));
+    assert_eq!(code, 409, "B has no search open on bar 2");
+    // Each has its own log; A's log has the fix, B's does not.
+    let la = std::fs::read_to_string(s.log_dir.join(format!("{ia}.jsonl"))).unwrap();
+    let lb = std::fs::read_to_string(s.log_dir.join(format!("{ib}.jsonl"))).unwrap();
+    assert!(la.contains("\"event\":\"fix\""));
+    assert!(!lb.contains("\"event\":\"fix\"") && !lb.contains("\"event\":\"judge\""));
+}
+
+/// Status and JSON error of a request that must fail.
+fn fails(method: &str, url: &str, body: Option<&str>, want: u16, says: &str) {
+    let (code, bytes) = request(method, url, body);
+    let text = String::from_utf8_lossy(&bytes);
+    assert_eq!(code, want, "{method} {url} {body:?}: {text}");
+    let v: Value = serde_json::from_slice(&bytes).unwrap_or_else(|e| panic!("{method} {url}: the error is not JSON ({e}): {text}"));
+    let msg = v["error"].as_str().unwrap_or_else(|| panic!("no error field: {v}"));
+    assert!(msg.contains(says), "{method} {url} {body:?}: {msg:?} does not say {says:?}");
+}
+
+#[test]
+fn bad_requests_get_a_4xx_with_a_json_error_and_the_server_stays_up() {
+    let (s, _tmp) = start();
+    let u = &s.url;
+    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
+    let id = st["session"].as_str().unwrap();
+    let bars = st["bars"].as_array().unwrap().len();
+    let segs = st["segments"].as_u64().unwrap();
+    let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
+    // Malformed JSON, wrong types, missing and unknown fields.
+    fails("POST", &api("open"), Some("{\"bar\": 4"), 400, "");
+    fails("POST", &api("open"), Some("not json"), 400, "");
+    fails("POST", &api("open"), Some(r#"{"bar": "four"}"#), 422, "bar");
+    fails("POST", &api("open"), Some(r#"{"bar": -1}"#), 422, "bar");
+    fails("POST", &api("open"), Some(r#"{}"#), 422, "bar");
+    fails("POST", &api("open"), Some(r#"{"bar": 1, "extra": 2}"#), 422, "extra");
+    fails("POST", &api("judge"), Some(r#"{"bar": 1, "segment": 2, "verdict": "love"}"#), 422, "verdict");
+    // No content type.
+    let (code, _) = {
+        let a: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
+        let r = a.post(&api("open")).send("{\"bar\": 1}").unwrap();
+        (r.status().as_u16(), ())
+    };
+    assert_eq!(code, 415);
+    // Unknown session, unknown route, wrong method.
+    fails("GET", &format!("{u}/api/sessions/0123456789abcdef0123456789abcdef"), None, 404, "no session");
+    fails("POST", &format!("{u}/api/sessions/nope/open"), Some(r#"{"bar": 1}"#), 404, "no session");
+    fails("GET", &format!("{u}/api/nothing"), None, 404, "nothing at");
+    fails("GET", &api("open"), None, 405, "not allowed");
+    // Bar and segment out of range; a segment that is not a candidate; a step out of order.
+    fails("POST", &api("open"), Some(&format!(r#"{{"bar": {bars}}}"#)), 422, &format!("bar {bars} does not exist"));
+    fails("POST", &api("open"), Some(r#"{"bar": 18446744073709551615}"#), 422, "does not exist");
+    fails("POST", &api("fix"), Some(&format!(r#"{{"bar": 1, "segment": {segs}}}"#)), 422, &format!("segment {segs} does not exist"));
+    fails("POST", &api("fix"), Some(&format!(r#"{{"bar": {bars}, "segment": 1}}"#)), 422, "does not exist");
+    fails("POST", &api("judge"), Some(r#"{"bar": 3, "segment": 1, "verdict": "like"}"#), 409, "no search open");
+    fails("POST", &api("more"), Some(r#"{"bar": 3}"#), 409, "no search open");
+    let r = ok_json("POST", &api("open"), Some(json!({"bar": 3})));
+    let shown: BTreeSet<u64> = candidates(&r).into_iter().collect();
+    let other = (0..segs).find(|s| !shown.contains(s)).unwrap();
+    fails("POST", &api("judge"), Some(&format!(r#"{{"bar": 3, "segment": {other}, "verdict": "like"}}"#)), 422, "not one of bar 3's candidates");
+    fails("POST", &api("judge"), Some(&format!(r#"{{"bar": 3, "segment": {segs}, "verdict": "like"}}"#)), 422, "does not exist");
+    fails("POST", &api("free"), Some(r#"{"bar": 3}"#), 409, "not fixed");
+    // The session is intact after all of it: nothing was logged as a step but the open.
+    let now = ok_json("GET", &format!("{u}/api/sessions/{id}"), None);
+    assert_eq!(segments(&now), segments(&st));
+    assert_eq!(now["can_undo"], false);
+    fails("POST", &api("undo"), None, 409, "nothing to undo");
+    // Byte ranges of the music; one past the end is refused.
+    let n = std::fs::metadata(common::vibe_ace()).unwrap().len();
+    let (code, whole) = request("GET", &format!("{u}/music"), None);
+    assert_eq!((code, whole.len() as u64), (200, n));
+    let (code, body) = raw(&s.addr(), &format!("GET /music HTTP/1.1\r\nRange: bytes={}-", n + 5));
+    assert_eq!(code, 416, "{body}");
+}
+
+#[test]
+fn no_path_reaches_a_file_outside_the_page() {
+    let (s, _tmp) = start();
+    let secret = std::fs::read_to_string(common::repo("Cargo.toml")).unwrap();
+    let marker = "[dependencies]";
+    assert!(secret.contains(marker));
+    let id = ok_json("POST", &format!("{}/api/sessions", s.url), None)["session"].as_str().unwrap().to_string();
+    for path in [
+        "/assets/../Cargo.toml",
+        "/assets/../../Cargo.toml",
+        "/assets/..%2f..%2fCargo.toml",
+        "/assets/%2e%2e/%2e%2e/Cargo.toml",
+        "/assets/vendor/three/../../../../Cargo.toml",
+        "/assets/vendor/three/..%5c..%5c..%5c..%5cCargo.toml",
+        "/../Cargo.toml",
+        "//etc/passwd",
+        "/assets//etc/passwd",
+        "/assets/%2fetc%2fpasswd",
+        "/music/../Cargo.toml",
+        "/music%2f..%2fCargo.toml",
+        &format!("/api/sessions/{id}/../../../Cargo.toml"),
+        &format!("/api/sessions/..%2f..%2f..%2fCargo.toml/log.jsonl"),
+        &format!("/api/sessions/{id}%2f..%2f..%2fCargo.toml/log.jsonl"),
+        "/api/sessions/..%2f..%2f..%2f..%2fetc%2fpasswd/log.jsonl",
+    ] {
+        let (code, body) = raw(&s.addr(), &format!("GET {path} HTTP/1.1"));
+        assert!(code == 404 || code == 400, "{path}: {code}");
+        assert!(!body.contains(marker) && !body.contains("root:x:0"), "{path} leaked a file");
+    }
+    // What may be read is read.
+    for path in ["/", "/assets/app.js", "/assets/vendor/three/three.module.js", "/assets/vendor/three/LICENSE"] {
+        let (code, _) = raw(&s.addr(), &format!("GET {path} HTTP/1.1"));
+        assert_eq!(code, 200, "{path}");
+    }
+}
+
+#[test]
+fn a_killed_server_loses_no_acknowledged_log_line() {
+    let (mut s, tmp) = start();
+    let u = s.url.clone();
+    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
+    let id = st["session"].as_str().unwrap().to_string();
+    let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
+    let r = ok_json("POST", &api("open"), Some(json!({"bar": 6})));
+    let c = candidates(&r);
+    let mut acknowledged = 0;
+    for (i, seg) in c.iter().enumerate() {
+        let verdict = if i % 2 == 0 { "like" } else { "reject" };
+        ok_json("POST", &api("judge"), Some(json!({"bar": 6, "segment": seg, "verdict": verdict})));
+        acknowledged += 1;
+    }
+    ok_json("POST", &api("more"), Some(json!({"bar": 6})));
+    // SIGKILL: no chance to flush anything.
+    s.child.kill().unwrap();
+    s.child.wait().unwrap();
+    let read = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).expect("the log reads after a kill");
+    let judges = read.lines.iter().filter(|l| matches!(l.event, choreo::serve::log::Event::Judge { .. })).count();
+    assert_eq!(judges, acknowledged, "every acknowledged judgement is on disk");
+    let rounds = read.rounds();
+    assert_eq!(rounds.len(), 2, "the closed round and the one shown by more");
+    assert_eq!(rounds[0].round.liked.len(), 3);
+    assert_eq!(rounds[0].round.rejected.len(), 3);
+    assert!(rounds[0].closed_by_more);
+}

@@ -1,0 +1,329 @@
+//! The authoring page in a real browser: headless Chromium (Debian's `chromium`, driven through
+//! `chromedriver` over the W3C WebDriver protocol) opens `choreo serve` on the bundled data,
+//! clicks a bar, sees 6 previews drawn (not blank) and moving, likes one, asks for more, fixes
+//! one, sees the timeline mark the bar fixed and other bars change, exports a BVH that
+//! `choreo metrics` reads, and the session log replays in `choreo run` to the same rounds
+//! (and `choreo report --sessions` shows it beside the simulated runs).
+//!
+//! `.ci/run` installs Chromium and ChromeDriver; where they are missing this test says it is
+//! skipped, unless `CHOREO_REQUIRE_BROWSER` is set (CI sets it), where it fails. With
+//! `CHOREO_SCREENSHOT_DIR` set, the page's screenshots are written there (the README's).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::server::{request, sample_db_file, Server};
+use serde_json::{json, Value};
+
+const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
+
+struct Driver {
+    child: Child,
+    base: String,
+    session: String,
+    agent: ureq::Agent,
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        let _ = self.agent.delete(&format!("{}/session/{}", self.base, self.session)).call();
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+impl Driver {
+    fn start(chromium: &Path, chromedriver: &Path, profile: &Path) -> Driver {
+        let port = free_port();
+        let child = Command::new(chromedriver).arg(format!("--port={port}")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("chromedriver");
+        let base = format!("http://127.0.0.1:{port}");
+        let agent: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(Duration::from_secs(120))).build().into();
+        let t0 = Instant::now();
+        loop {
+            if let Ok(r) = agent.get(&format!("{base}/status")).call() {
+                if r.status() == 200 {
+                    break;
+                }
+            }
+            assert!(t0.elapsed() < Duration::from_secs(20), "chromedriver did not start");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let args = [
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--use-angle=swiftshader",
+            "--enable-unsafe-swiftshader",
+            "--window-size=1400,1000",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--disable-dev-shm-usage",
+            "--no-first-run",
+            "--autoplay-policy=no-user-gesture-required",
+        ];
+        let mut args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
+        args.push(format!("--user-data-dir={}", profile.display()));
+        let caps = json!({"capabilities": {"alwaysMatch": {"browserName": "chrome", "goog:chromeOptions": {"binary": chromium, "args": args}}}});
+        let mut d = Driver { child, base, session: String::new(), agent };
+        let v = d.call("POST", "/session", Some(caps));
+        d.session = v["sessionId"].as_str().unwrap_or_else(|| panic!("no session: {v}")).to_string();
+        d
+    }
+
+    fn call(&self, method: &str, path: &str, body: Option<Value>) -> Value {
+        let url = format!("{}{path}", self.base);
+        let r = match method {
+            "GET" => self.agent.get(&url).call(),
+            "POST" => self.agent.post(&url).send_json(body.unwrap_or(json!({}))),
+            _ => unreachable!(),
+        }
+        .unwrap_or_else(|e| panic!("webdriver {method} {path}: {e}"));
+        let status = r.status();
+        let v: Value = r.into_body().with_config().limit(64 << 20).read_json().expect("webdriver JSON");
+        assert!(status == 200, "webdriver {method} {path}: {status} {v}");
+        v["value"].clone()
+    }
+
+    fn s(&self, p: &str) -> String {
+        format!("/session/{}{p}", self.session)
+    }
+
+    fn goto(&self, url: &str) {
+        self.call("POST", &self.s("/url"), Some(json!({ "url": url })));
+    }
+
+    fn exec(&self, script: &str) -> Value {
+        self.call("POST", &self.s("/execute/sync"), Some(json!({"script": script, "args": []})))
+    }
+
+    fn find(&self, css: &str) -> String {
+        let v = self.call("POST", &self.s("/element"), Some(json!({"using": "css selector", "value": css})));
+        v[ELEMENT].as_str().unwrap_or_else(|| panic!("no element {css}: {v}")).to_string()
+    }
+
+    fn click(&self, css: &str) {
+        let e = self.find(css);
+        self.call("POST", &self.s(&format!("/element/{e}/click")), None);
+    }
+
+    /// Waits until the script returns true (the page's requests done).
+    fn wait(&self, what: &str, script: &str) {
+        let t0 = Instant::now();
+        loop {
+            if self.exec(script) == json!(true) {
+                return;
+            }
+            let errors = self.exec("return window.choreo ? window.choreo.errors : []");
+            assert!(errors.as_array().is_none_or(|e| e.is_empty()), "the page reported errors while waiting for {what}: {errors}");
+            assert!(t0.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    fn element_png(&self, css: &str) -> Vec<u8> {
+        let e = self.find(css);
+        decode_base64(self.call("GET", &self.s(&format!("/element/{e}/screenshot")), None).as_str().unwrap())
+    }
+
+    fn page_png(&self) -> Vec<u8> {
+        decode_base64(self.call("GET", &self.s("/screenshot"), None).as_str().unwrap())
+    }
+}
+
+fn decode_base64(s: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        b'/' => 63,
+        _ => panic!("not base64: {c}"),
+    };
+    let bytes: Vec<u8> = s.bytes().filter(|c| !c.is_ascii_whitespace() && *c != b'=').collect();
+    let mut out = Vec::with_capacity(bytes.len() * 3 / 4);
+    for chunk in bytes.chunks(4) {
+        let v: Vec<u32> = chunk.iter().map(|&c| val(c) as u32).collect();
+        let n = v.iter().enumerate().fold(0u32, |acc, (i, x)| acc | (x << (18 - 6 * i)));
+        for k in 0..chunk.len() - 1 {
+            out.push((n >> (16 - 8 * k)) as u8);
+        }
+    }
+    out
+}
+
+/// RGB pixels of a PNG.
+fn pixels(png_bytes: &[u8]) -> (usize, usize, Vec<[u8; 3]>) {
+    let dec = png::Decoder::new(std::io::Cursor::new(png_bytes));
+    let mut r = dec.read_info().expect("png");
+    let mut buf = vec![0; r.output_buffer_size()];
+    let info = r.next_frame(&mut buf).expect("frame");
+    let ch = info.color_type.samples();
+    let px = buf[..info.buffer_size()].chunks(ch).map(|p| [p[0], p[1], p[2]]).collect();
+    (info.width as usize, info.height as usize, px)
+}
+
+/// Share of pixels far from the image's most common colour (the background).
+fn drawn_share(px: &[[u8; 3]]) -> f64 {
+    let mut counts = std::collections::HashMap::new();
+    for p in px {
+        *counts.entry([p[0] / 8, p[1] / 8, p[2] / 8]).or_insert(0usize) += 1;
+    }
+    let bg = counts.iter().max_by_key(|(_, n)| **n).map(|(c, _)| [c[0] * 8 + 4, c[1] * 8 + 4, c[2] * 8 + 4]).unwrap();
+    let far = px.iter().filter(|p| (0..3).map(|i| (p[i] as i32 - bg[i] as i32).abs()).sum::<i32>() > 60).count();
+    far as f64 / px.len() as f64
+}
+
+fn changed_share(a: &[[u8; 3]], b: &[[u8; 3]]) -> f64 {
+    a.iter().zip(b).filter(|(x, y)| (0..3).map(|i| (x[i] as i32 - y[i] as i32).abs()).sum::<i32>() > 30).count() as f64 / a.len() as f64
+}
+
+fn find_browser() -> Option<(PathBuf, PathBuf)> {
+    let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome"].iter().map(PathBuf::from).find(|p| p.exists())?;
+    let driver = ["/usr/bin/chromedriver", "/usr/lib/chromium/chromedriver"].iter().map(PathBuf::from).find(|p| p.exists())?;
+    Some((chromium, driver))
+}
+
+fn save_screenshot(name: &str, png: &[u8]) {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("screenshots");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join(name), png).unwrap();
+    if let Some(d) = std::env::var_os("CHOREO_SCREENSHOT_DIR") {
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(Path::new(&d).join(name), png).unwrap();
+    }
+}
+
+fn choreo(cache: &Path, args: &[&str]) -> String {
+    let out = Command::new(env!("CARGO_BIN_EXE_choreo")).arg("--cache-dir").arg(cache).args(args).output().expect("choreo");
+    assert!(out.status.success(), "choreo {args:?}: {}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+const IDLE: &str = "return !!(window.choreo && window.choreo.state && window.choreo.busy === 0 && window.choreo.version >= 0)";
+
+fn bar_segments(d: &Driver) -> Vec<u64> {
+    d.exec("return Array.from(document.querySelectorAll('#timeline .bar')).map(b => +b.dataset.segment)").as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect()
+}
+
+#[test]
+fn a_person_authors_a_dance_in_headless_chromium() {
+    let Some((chromium, chromedriver)) = find_browser() else {
+        assert!(std::env::var_os("CHOREO_REQUIRE_BROWSER").is_none(), "CHOREO_REQUIRE_BROWSER is set but Chromium or ChromeDriver is missing (apt-get install chromium chromium-driver)");
+        eprintln!("skipped: Chromium and ChromeDriver are not installed (apt-get install chromium chromium-driver)");
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("cache");
+    let server = Server::start(&sample_db_file(), &common::vibe_ace(), &tmp.path().join("logs"), &cache);
+    let d = Driver::start(&chromium, &chromedriver, &tmp.path().join("profile"));
+    d.goto(&format!("{}/", server.url));
+    d.wait("the first dance", IDLE);
+    let before = bar_segments(&d);
+    assert!(before.len() > 20, "the timeline shows the song's bars: {}", before.len());
+    assert_eq!(d.exec("return document.querySelectorAll('#timeline .bar.fixed').length"), json!(0));
+    let dance = pixels(&d.element_png("#dance"));
+    assert!(drawn_share(&dance.2) > 0.01, "the dance view draws a dancer");
+
+    // Click bar 4: its 6 candidates, previewed.
+    d.click("#timeline .bar[data-bar='4']");
+    d.wait("bar 4's candidates", "return !!(window.choreo.round && window.choreo.round.bar === 4 && window.choreo.busy === 0)");
+    let round0: Vec<u64> = d.exec("return window.choreo.round.candidates.map(c => c.segment)").as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    assert_eq!(round0.len(), 6);
+    assert_eq!(d.exec("return Array.from(document.querySelectorAll('#grid .cell')).filter(c => !c.hidden).length"), json!(6));
+    std::thread::sleep(Duration::from_millis(500));
+    // Two screenshots of each preview, 0.3 s apart (under half a bar: no aliasing by the loop).
+    for i in 0..6 {
+        let css = format!("#grid .cell[data-index='{i}'] canvas");
+        let (w, h, a) = &pixels(&d.element_png(&css));
+        std::thread::sleep(Duration::from_millis(300));
+        let (_, _, b) = &pixels(&d.element_png(&css));
+        assert!(*w > 50 && *h > 50, "preview {i} is {w}x{h}");
+        let drawn = drawn_share(a);
+        assert!(drawn > 0.01, "preview {i} is blank ({:.4} of its pixels drawn)", drawn);
+        let moved = changed_share(a, b);
+        assert!(moved > 0.001, "preview {i}'s pose did not change between two screenshots ({moved:.5})");
+    }
+    save_screenshot("candidates.png", &d.page_png());
+
+    // Like the first, ask for more: round 2 with new candidates.
+    d.click("#grid .cell[data-index='0'] .like-btn");
+    d.wait("the like", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='0']\").classList.contains('like')");
+    d.click("#more");
+    d.wait("round 2", "return !!(window.choreo.round && window.choreo.round.round === 1 && window.choreo.busy === 0)");
+    let round1: Vec<u64> = d.exec("return window.choreo.round.candidates.map(c => c.segment)").as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    assert!(round1.iter().all(|c| !round0.contains(c)), "more shows new candidates: {round0:?} then {round1:?}");
+
+    // Use one whose segment differs from what bar 4 had: fixed, and the other bars move.
+    let k = round1.iter().position(|c| *c != before[4]).unwrap();
+    d.click(&format!("#grid .cell[data-index='{k}'] .use-btn"));
+    d.wait("the fix", "return window.choreo.busy === 0 && document.querySelector(\"#timeline .bar[data-bar='4']\").classList.contains('fixed')");
+    d.wait("the new dance", "return window.choreo.busy === 0 && window.choreo.version === window.choreo.state.version && window.choreo.version > 0");
+    let after = bar_segments(&d);
+    assert_eq!(after[4], round1[k]);
+    assert_eq!(d.exec("return document.querySelectorAll('#timeline .bar.fixed').length"), json!(1));
+    assert!(after.iter().enumerate().any(|(b, s)| b != 4 && *s != before[b]), "the other bars change around the fixed one");
+    std::thread::sleep(Duration::from_millis(300));
+    save_screenshot("authoring.png", &d.page_png());
+
+    // Export the BVH: choreo metrics reads it.
+    let href = |id: &str| d.exec(&format!("return document.getElementById('{id}').href")).as_str().unwrap().to_string();
+    let (code, bvh) = request("GET", &href("export-bvh"), None);
+    assert_eq!(code, 200);
+    let bvh_path = tmp.path().join("dance.bvh");
+    std::fs::write(&bvh_path, &bvh).unwrap();
+    let start = d.exec("return window.choreo.state.bars[0].start_s").as_f64().unwrap();
+    let m: Value = serde_json::from_str(&choreo(&cache, &["metrics", bvh_path.to_str().unwrap(), "--music", common::vibe_ace().to_str().unwrap(), "--start", &start.to_string(), "--json"])).unwrap();
+    assert!(m["frames"].as_u64().unwrap() > 1000, "metrics reads the whole dance: {m}");
+    assert!(m["beat_alignment"].is_object() || m.get("beat_align").is_some() || m.to_string().contains("music_to_motion"), "metrics measured it: {m}");
+
+    // The session log replays in choreo run to the same rounds.
+    let (code, log) = request("GET", &href("export-log"), None);
+    assert_eq!(code, 200);
+    let log_path = tmp.path().join("session.jsonl");
+    std::fs::write(&log_path, &log).unwrap();
+    let logged = choreo::serve::log::read_log(&log_path).unwrap().rounds();
+    assert_eq!(logged.len(), 2, "two rounds on bar 4: {logged:?}");
+    let config = tmp.path().join("replay.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[paths]\ncache_dir = \"{}\"\n\n[experiment]\nname = \"replay\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [4]\nrounds = 2\nbaselines = []\nrender = \"none\"\nmeasures_random = 0\n\n[[users]]\nname = \"person\"\nkind = \"replay\"\nlog = \"{}\"\n",
+            cache.display(),
+            common::sample_motion().display(),
+            common::vibe_ace().display(),
+            log_path.display()
+        ),
+    )
+    .unwrap();
+    let out = tmp.path().join("replay");
+    choreo(&cache, &["run", config.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let rounds = choreo::report::tables::read_parquet(&out.join("rounds.parquet")).unwrap();
+    let col = |name: &str| -> Vec<Vec<usize>> {
+        let c = rounds.column(name).unwrap().list().unwrap().clone();
+        c.series_iter().map(|s| s.map(|s| s.u32().unwrap().into_no_null_iter().map(|x| x as usize).collect()).unwrap_or_default()).collect()
+    };
+    let (cands, liked, rejected) = (col("candidates"), col("liked"), col("rejected"));
+    assert_eq!(cands.len(), 2);
+    for r in 0..2 {
+        assert_eq!(cands[r], logged[r].round.candidates, "round {r}: the replay shows what the person saw");
+        assert_eq!(liked[r], logged[r].round.liked, "round {r}: the replay likes what the person liked");
+        assert_eq!(rejected[r], logged[r].round.rejected);
+    }
+    assert_eq!(liked[0], vec![round0[0] as usize]);
+
+    // And the report shows the real session beside the simulated run.
+    let said = choreo(&cache, &["report", out.to_str().unwrap(), "--sessions", log_path.to_str().unwrap()]);
+    assert!(said.contains("1 real sessions"), "{said}");
+    let index = std::fs::read_to_string(out.join("index.md")).unwrap();
+    assert!(index.contains("## Real sessions"), "{index}");
+    assert!(out.join("figures/fig4_sessions.png").is_file());
+    assert!(out.join("sessions.csv").is_file());
+}
