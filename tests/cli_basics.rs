@@ -71,6 +71,7 @@ fn help_for_every_command_exits_zero_and_describes_it() {
         (&["metrics"], "Every dance measure"),
         (&["scale"], "The scaling experiment"),
         (&["variety"], "The variety experiment"),
+        (&["serve"], "The authoring page"),
     ];
     // Every command clap knows, nested ones too, is in the list above: a new command gets its
     // help checked or this fails.
