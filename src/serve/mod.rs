@@ -74,6 +74,8 @@ pub struct ServeOptions {
 struct Live {
     auth: Authoring,
     log: LogWriter,
+    /// The dance's poses as sent, for the version they show (built once per change).
+    dance_json: Option<(u64, Arc<Vec<u8>>)>,
 }
 
 struct Inner {
@@ -271,7 +273,7 @@ impl App {
         let path = self.0.options.log_dir.join(format!("{id}.jsonl"));
         let mut log = LogWriter::create(&path).map_err(|e| log_failed(&path, e))?;
         let t0 = Instant::now();
-        let auth = Authoring::new(song)?;
+        let auth = Authoring::new(song);
         let start = StartLine {
             session: id.clone(),
             db_name: song.db.name.clone(),
@@ -286,7 +288,7 @@ impl App {
         };
         log.append(Event::Start(start)).map_err(|e| log_failed(&path, e))?;
         log.append(synthesis_event(&auth, t0)).map_err(|e| log_failed(&path, e))?;
-        let live = Arc::new(Mutex::new(Live { auth, log }));
+        let live = Arc::new(Mutex::new(Live { auth, log, dance_json: None }));
         self.0.sessions.lock().unwrap_or_else(|p| p.into_inner()).insert(id.clone(), live.clone());
         Ok((id, live))
     }
@@ -385,15 +387,32 @@ fn round_view(auth: &Authoring, bar: usize, t0: Instant) -> Result<RoundView, Ap
     })
 }
 
+thread_local! {
+    /// A one-thread rayon pool on each of tokio's blocking threads: a request's parallel
+    /// iterators run on its own thread, so many requests at once share the cores through the
+    /// OS scheduler instead of queueing behind each other in rayon's global pool (measured: a
+    /// bar's candidates under 50 clients went from 1 s at p99 to milliseconds).
+    static REQUEST_POOL: Option<rayon::ThreadPool> = rayon::ThreadPoolBuilder::new().num_threads(1).use_current_thread().thread_name(|_| "choreo-serve".into()).build().ok();
+}
+
+/// Runs `f` on tokio's blocking pool, with rayon confined to the calling thread.
+async fn blocking<T: Send + 'static>(f: impl FnOnce() -> Result<T, ApiError> + Send + 'static) -> Result<T, ApiError> {
+    tokio::task::spawn_blocking(move || REQUEST_POOL.with(|pool| match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }))
+    .await
+    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the request's worker failed: {e}")))?
+}
+
 /// Runs `f` on a session, on the blocking pool.
 async fn with_session<T: Send + 'static>(app: App, id: String, f: impl FnOnce(&str, &mut Live) -> Result<T, ApiError> + Send + 'static) -> Result<T, ApiError> {
     let live = app.session(&id)?;
-    tokio::task::spawn_blocking(move || {
+    blocking(move || {
         let mut guard = live.lock().unwrap_or_else(|p| p.into_inner());
         f(&id, &mut guard)
     })
     .await
-    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the request's worker failed: {e}")))?
 }
 
 /// Applies a step, logs what it did (synced), and remembers it for undo.
@@ -477,14 +496,13 @@ fn parse_range(v: &str, n: usize) -> Option<Result<(usize, usize), ()>> {
 
 async fn create_session(State(app): State<App>) -> Result<Json<StateView>, ApiError> {
     let a = app.clone();
-    tokio::task::spawn_blocking(move || {
+    blocking(move || {
         let t0 = Instant::now();
         let (id, live) = a.start_session()?;
         let live = live.lock().unwrap_or_else(|p| p.into_inner());
         Ok(Json(state_view(&id, &live.auth, t0)))
     })
     .await
-    .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the request's worker failed: {e}")))?
 }
 
 async fn session_state(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Json<StateView>, ApiError> {
@@ -495,14 +513,26 @@ async fn session_state(State(app): State<App>, UrlPath(id): UrlPath<String>) -> 
 struct DanceView {
     version: u64,
     poses: poses::Poses,
+    /// Time to build this payload (it is kept and sent again until the dance changes).
     server_ms: f64,
 }
 
-async fn session_dance(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Json<DanceView>, ApiError> {
+async fn session_dance(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
     with_session(app, id, |_, live| {
-        let t0 = Instant::now();
-        let poses = poses::of_dance(&live.auth.dance);
-        Ok(Json(DanceView { version: live.auth.version, poses, server_ms: ms(t0) }))
+        let version = live.auth.version;
+        let bytes = match &live.dance_json {
+            Some((v, b)) if *v == version => b.clone(),
+            _ => {
+                let t0 = Instant::now();
+                let poses = poses::of_dance(&live.auth.dance);
+                let mut view = DanceView { version, poses, server_ms: 0.0 };
+                view.server_ms = ms(t0);
+                let b = Arc::new(serde_json::to_vec(&view).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the dance cannot be written as JSON: {e}")))?);
+                live.dance_json = Some((version, b.clone()));
+                b
+            }
+        };
+        Ok(([(header::CONTENT_TYPE, "application/json")], bytes.as_ref().clone()).into_response())
     })
     .await
 }
@@ -591,7 +621,7 @@ fn attachment(kind: &'static str, name: String, bytes: Vec<u8>) -> Response {
 
 async fn export_bvh(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
     with_session(app, id, |id, live| {
-        let d = &live.auth.dance;
+        let d = live.auth.song().full_rate(&live.auth.plan).map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the dance cannot be assembled: {e}")))?;
         let text = crate::motion::bvh::bvh_text(&d.skeleton, d.frame_time_s, &d.channels);
         let path = live.log.path().to_path_buf();
         live.log.append(Event::Export { format: "bvh".into() }).map_err(|e| log_failed(&path, e))?;
@@ -605,7 +635,8 @@ async fn export_mp4(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Res
     with_session(app, id, move |id, live| {
         let song = a.0.song;
         let out = a.0.options.log_dir.join(format!(".{id}-export.mp4"));
-        let clip = crate::render::dance_clip(&live.auth.dance, &song.music, Some(format!("choreo serve | {}", id)));
+        let dance = song.full_rate(&live.auth.plan).map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the dance cannot be assembled: {e}")))?;
+        let clip = crate::render::dance_clip(&dance, &song.music, Some(format!("choreo serve | {id}")));
         let rendered = crate::render::render_clip(&clip, Some(&a.0.music_path), &out, &a.0.options.render);
         let bytes = rendered.map_err(|e| e.to_string()).and_then(|_| std::fs::read(&out).map_err(|e| format!("{}: {e}", out.display())));
         let _ = std::fs::remove_file(&out);

@@ -25,6 +25,8 @@ pub struct Song {
     pub allowed: Vec<bool>,
     /// Each bar's RMS percentile among the song's bars (the music fit's query).
     pub percentile: Vec<f64>,
+    /// The dance with nothing fixed, where every session starts (synthesized once).
+    initial: (Plan, Arc<Dance>),
 }
 
 impl Song {
@@ -32,8 +34,29 @@ impl Song {
         let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new())?;
         let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
         let percentile = crate::features::percentiles(&rms);
-        Ok(Song { db, music, search, synthesis, allowed, percentile })
+        let (plan, dance) = page_dance(&db, &music, &synthesis, &BTreeMap::new())?;
+        Ok(Song { db, music, search, synthesis, allowed, percentile, initial: (plan, Arc::new(dance)) })
     }
+
+    /// The dance the page shows for the fixed bars ([`page_dance`]).
+    pub fn synthesize(&self, fixed: &BTreeMap<usize, usize>) -> Result<(Plan, Dance), crate::synthesis::SynthesisError> {
+        page_dance(&self.db, &self.music, &self.synthesis, fixed)
+    }
+
+    /// A plan's dance at the output frame rate (`synthesis.output_fps`), for export.
+    pub fn full_rate(&self, plan: &Plan) -> Result<Dance, crate::synthesis::SynthesisError> {
+        crate::synthesis::assemble::assemble(&self.db, &crate::synthesis::placements(plan, &self.music), self.synthesis.output_fps, self.synthesis.blend_window_s)
+    }
+}
+
+/// The plan for the fixed bars, assembled at the page's frame rate ([`super::poses::PAGE_FPS`],
+/// or the output rate where that is lower): the same motion the export assembles from the same
+/// plan at the output rate ([`Song::full_rate`]), in half the time at the default 60 fps.
+fn page_dance(db: &Database, music: &MusicAnalysis, settings: &SynthesisSettings, fixed: &BTreeMap<usize, usize>) -> Result<(Plan, Dance), crate::synthesis::SynthesisError> {
+    let p = crate::synthesis::plan(db, music, fixed, settings)?;
+    let fps = settings.output_fps.min(super::poses::PAGE_FPS);
+    let dance = crate::synthesis::assemble::assemble(db, &crate::synthesis::placements(&p, music), fps, settings.blend_window_s)?;
+    Ok((p, dance))
 }
 
 /// A request that cannot be carried out, in words a person can act on (the server answers 4xx).
@@ -94,10 +117,11 @@ pub struct Authoring {
 }
 
 impl Authoring {
-    /// A session on the song: the whole dance synthesized with nothing fixed (Fig. 1 step 2).
-    pub fn new(song: &'static Song) -> Result<Authoring, StepError> {
-        let (plan, dance) = crate::synthesis::synthesize(&song.db, &song.music, &BTreeMap::new(), &song.synthesis).map_err(|e| StepError::Synthesis(e.to_string()))?;
-        Ok(Authoring { song, opened: Vec::new(), bars: BTreeMap::new(), fixed: BTreeMap::new(), plan, dance: Arc::new(dance), steps: Vec::new(), version: 0 })
+    /// A session on the song: the whole dance synthesized with nothing fixed (Fig. 1 step 2;
+    /// the same for every session, so synthesized once per server).
+    pub fn new(song: &'static Song) -> Authoring {
+        let (plan, dance) = song.initial.clone();
+        Authoring { song, opened: Vec::new(), bars: BTreeMap::new(), fixed: BTreeMap::new(), plan, dance, steps: Vec::new(), version: 0 }
     }
 
     pub fn song(&self) -> &'static Song {
@@ -233,7 +257,7 @@ impl Authoring {
     /// Synthesizes the free bars around the fixed ones.
     pub fn resynthesize(&mut self) -> Result<(), StepError> {
         let song = self.song;
-        let (plan, dance) = crate::synthesis::synthesize(&song.db, &song.music, &self.fixed, &song.synthesis).map_err(|e| StepError::Synthesis(e.to_string()))?;
+        let (plan, dance) = song.synthesize(&self.fixed).map_err(|e| StepError::Synthesis(e.to_string()))?;
         self.plan = plan;
         self.dance = Arc::new(dance);
         self.version += 1;
