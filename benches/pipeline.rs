@@ -3,7 +3,8 @@
 //! `target/bench-pipeline.json`. Uses `../shared/data` when present, else the bundled sample.
 //! Run it on a quiet machine: numbers are wall times.
 //!
-//! `cargo bench --bench pipeline -- render` (or `db`, `music`, `features`, `search`, `synth`)
+//! `cargo bench --bench pipeline -- render` (or `db`, `music`, `features`, `search`, `synth`,
+//! `serve`)
 //! runs one group.
 
 use std::collections::BTreeMap;
@@ -233,6 +234,165 @@ fn bench_render(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path
     rows.push(Row { group: "render", what: format!("adapter: {adapter}"), value: f64::NAN, unit: "", target: String::new() });
 }
 
+/// p-quantile (nearest rank) of values.
+fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() as f64 * q).ceil() as usize).clamp(1, v.len()) - 1]
+}
+
+/// `choreo serve` in this process on a free loopback port, on a ~3-minute song: the time to a
+/// bar's 6 candidates, to a re-synthesis, and 50 concurrent clients of 100 requests each.
+fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path) {
+    use serde_json::{json, Value};
+    let track = match shared() {
+        Some(s) => s.join("music/fretsonfire-songs-sectoid/war_of_freedom/song.ogg"),
+        None => root().join("data/music/hr-savino-caribbean.ogg"),
+    };
+    let music = choreo::music::analyze_file(&track, &Default::default()).expect("music");
+    let bars = music.bars.len();
+    let secs = music.bars.last().map(|b| b.end_s - music.bars[0].start_s).unwrap_or(0.0);
+    // The parts of a re-synthesis: the exact search, and the assembly at the page's rate.
+    {
+        let settings = choreo::synthesis::SynthesisSettings::default();
+        let fixed = BTreeMap::from([(bars / 3, 5usize)]);
+        let t_plan = median((0..5).map(|_| time(|| choreo::synthesis::plan(db, &music, &fixed, &settings).expect("plan")).1).collect());
+        let p = choreo::synthesis::plan(db, &music, &fixed, &settings).expect("plan");
+        let asm = |fps: f64| median((0..5).map(|_| time(|| choreo::synthesis::assemble::assemble(db, &choreo::synthesis::placements(&p, &music), fps, settings.blend_window_s).expect("assemble")).1).collect());
+        let (page, full) = (asm(choreo::serve::poses::PAGE_FPS), asm(settings.output_fps));
+        rows.push(Row { group: "serve", what: format!("its parts: search {:.1} ms, assembly at the page's {} fps {:.1} ms (at the export's {} fps {:.1} ms)", t_plan * 1e3, choreo::serve::poses::PAGE_FPS, page * 1e3, settings.output_fps, full * 1e3), value: f64::NAN, unit: "", target: String::new() });
+    }
+    let song = choreo::serve::state::Song::new(db.clone(), music, Default::default(), Default::default()).expect("song");
+    let options = choreo::serve::ServeOptions { host: "127.0.0.1".into(), port: 0, log_dir: dir.join("serve-logs"), max_sessions: 4096, render: Default::default() };
+    let app = choreo::serve::App::new(song, &track, options).expect("app");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
+        rt.block_on(choreo::serve::serve(app, move |a| tx.send(a).expect("send"))).expect("serve");
+    });
+    let url = format!("http://{}", rx.recv().expect("bound"));
+    let agent: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
+    // (status, client ms, body)
+    let call = |agent: &ureq::Agent, method: &str, path: &str, body: Option<Value>| -> (u16, f64, Value) {
+        let t0 = Instant::now();
+        let r = match (method, body) {
+            ("GET", _) => agent.get(&format!("{url}{path}")).call(),
+            (_, Some(b)) => agent.post(&format!("{url}{path}")).send_json(b),
+            (_, None) => agent.post(&format!("{url}{path}")).send_empty(),
+        };
+        match r {
+            Ok(r) => {
+                let status = r.status().as_u16();
+                // Read every byte; decode only what a client needs next (not the dance's poses:
+                // the load generator shares the server's cores and should cost it little).
+                let bytes = r.into_body().with_config().limit(256 << 20).read_to_vec().unwrap_or_default();
+                let v: Value = if path.ends_with("/dance") { Value::Null } else { serde_json::from_slice(&bytes).unwrap_or(Value::Null) };
+                (status, t0.elapsed().as_secs_f64() * 1e3, v)
+            }
+            Err(_) => (0, t0.elapsed().as_secs_f64() * 1e3, Value::Null),
+        }
+    };
+    let segs = |r: &Value| -> Vec<u64> { r["candidates"].as_array().map(|a| a.iter().filter_map(|c| c["segment"].as_u64()).collect()).unwrap_or_default() };
+    // A bar's candidates: the first round of 40 bars, then a feedback round on each.
+    let (_, _, st) = call(&agent, "POST", "/api/sessions", None);
+    let id = st["session"].as_str().expect("session").to_string();
+    let (mut server, mut client) = (Vec::new(), Vec::new());
+    let picks: Vec<usize> = (0..40).map(|i| i * bars / 40).collect();
+    let mut shown = Vec::new();
+    for &b in &picks {
+        let (code, ms, r) = call(&agent, "POST", &format!("/api/sessions/{id}/open"), Some(json!({ "bar": b })));
+        assert_eq!(code, 200, "open {b}: {r}");
+        server.push(r["server_ms"].as_f64().unwrap_or(f64::NAN));
+        client.push(ms);
+        shown.push((b, segs(&r)));
+    }
+    for (b, c) in &shown {
+        call(&agent, "POST", &format!("/api/sessions/{id}/judge"), Some(json!({"bar": b, "segment": c[0], "verdict": "like"})));
+        let (code, ms, r) = call(&agent, "POST", &format!("/api/sessions/{id}/more"), Some(json!({ "bar": b })));
+        assert_eq!(code, 200, "more {b}: {r}");
+        server.push(r["server_ms"].as_f64().unwrap_or(f64::NAN));
+        client.push(ms);
+    }
+    let n = server.len();
+    rows.push(Row { group: "serve", what: format!("a bar's 6 candidates with previews, server time p95 (p50 {:.1} ms), {n} clicks, {secs:.0} s song", quantile(server.clone(), 0.5)), value: quantile(server, 0.95), unit: "ms", target: "< 150 ms".into() });
+    rows.push(Row { group: "serve", what: format!("the same, at the client (loopback, JSON decoded) p95 (p50 {:.1} ms)", quantile(client.clone(), 0.5)), value: quantile(client, 0.95), unit: "ms", target: String::new() });
+    // Re-synthesis: fix a candidate on each of 20 bars, one after another (more fixed each time).
+    let (mut server, mut dance) = (Vec::new(), Vec::new());
+    for (b, c) in shown.iter().step_by(2) {
+        let (code, _, r) = call(&agent, "POST", &format!("/api/sessions/{id}/fix"), Some(json!({"bar": b, "segment": c[1]})));
+        assert_eq!(code, 200, "fix {b}: {r}");
+        server.push(r["server_ms"].as_f64().unwrap_or(f64::NAN));
+        let (_, ms, _) = call(&agent, "GET", &format!("/api/sessions/{id}/dance"), None);
+        dance.push(ms);
+    }
+    let n = server.len();
+    rows.push(Row { group: "serve", what: format!("re-synthesis after a fix, {secs:.0} s song ({bars} bars), server time p95 (p50 {:.1} ms), {n} fixes", quantile(server.clone(), 0.5)), value: quantile(server, 0.95), unit: "ms", target: "< 300 ms".into() });
+    rows.push(Row { group: "serve", what: format!("the whole dance's poses to the client (read, not decoded) p95 (p50 {:.1} ms)", quantile(dance.clone(), 0.5)), value: quantile(dance, 0.95), unit: "ms", target: String::new() });
+    // Load: 50 clients at once, 100 requests each, as a page makes them: a session, then per bar
+    // its candidates, two verdicts and the timeline, a feedback round every 3rd bar; in the
+    // second mix also a fix and the new dance every 8th bar.
+    for fix_every in [None, Some(8usize)] {
+    let clients = 50;
+    let t0 = Instant::now();
+    let results: Vec<(Vec<f64>, usize)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..clients)
+            .map(|c| {
+                let call = &call;
+                let segs = &segs;
+                scope.spawn(move || {
+                    let agent: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
+                    let mut lat = Vec::new();
+                    let mut errors = 0;
+                    let mut note = |code: u16, ms: f64, lat: &mut Vec<f64>| {
+                        lat.push(ms);
+                        if code != 200 {
+                            errors += 1;
+                        }
+                    };
+                    let (code, ms, st) = call(&agent, "POST", "/api/sessions", None);
+                    note(code, ms, &mut lat);
+                    let id = st["session"].as_str().unwrap_or("none").to_string();
+                    let mut k = 0usize;
+                    while lat.len() < 100 {
+                        let b = (c * 7 + k * 3) % bars;
+                        let (code, ms, r) = call(&agent, "POST", &format!("/api/sessions/{id}/open"), Some(json!({ "bar": b })));
+                        note(code, ms, &mut lat);
+                        let cs = segs(&r);
+                        for (i, v) in ["like", "reject"].iter().enumerate() {
+                            if lat.len() < 100 && cs.len() > i {
+                                let (code, ms, _) = call(&agent, "POST", &format!("/api/sessions/{id}/judge"), Some(json!({"bar": b, "segment": cs[i], "verdict": v})));
+                                note(code, ms, &mut lat);
+                            }
+                        }
+                        if lat.len() < 100 {
+                            let (code, ms, _) = call(&agent, "GET", &format!("/api/sessions/{id}"), None);
+                            note(code, ms, &mut lat);
+                        }
+                        if k % 3 == 2 && lat.len() < 100 {
+                            let (code, ms, _) = call(&agent, "POST", &format!("/api/sessions/{id}/more"), Some(json!({ "bar": b })));
+                            note(code, ms, &mut lat);
+                        }
+                        if fix_every.is_some_and(|f| k % f == f - 1) && lat.len() < 99 && !cs.is_empty() {
+                            let (code, ms, _) = call(&agent, "POST", &format!("/api/sessions/{id}/fix"), Some(json!({"bar": b, "segment": cs[0]})));
+                            note(code, ms, &mut lat);
+                            let (code, ms, _) = call(&agent, "GET", &format!("/api/sessions/{id}/dance"), None);
+                            note(code, ms, &mut lat);
+                        }
+                        k += 1;
+                    }
+                    (lat, errors)
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("client")).collect()
+    });
+    let wall = t0.elapsed().as_secs_f64();
+    let all: Vec<f64> = results.iter().flat_map(|(l, _)| l.iter().copied()).collect();
+    let errors: usize = results.iter().map(|(_, e)| e).sum();
+    let total = all.len();
+    rows.push(Row { group: "serve", what: format!("{clients} clients x 100 requests at once, {}: p99 latency (p50 {:.1} ms, max {:.0} ms; {total} requests in {wall:.1} s, {errors} errors)", if fix_every.is_some() { "with a fix and its dance every 8th bar" } else { "candidates, verdicts, rounds, timeline" }, quantile(all.clone(), 0.5), quantile(all.clone(), 1.0)), value: quantile(all, 0.99), unit: "ms", target: "< 200 ms, no error".into() });
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
     let want = |g: &str| args.is_empty() || args.iter().any(|a| a == g);
@@ -258,6 +418,9 @@ fn main() {
     }
     if want("render") {
         bench_render(&mut rows, &db, dir.path());
+    }
+    if want("serve") {
+        bench_serve(&mut rows, &db, dir.path());
     }
     println!("\n| group | measurement | value | target |\n|---|---|---|---|");
     for r in &rows {
