@@ -261,18 +261,26 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
         let (page, full) = (asm(choreo::serve::poses::PAGE_FPS), asm(settings.output_fps));
         rows.push(Row { group: "serve", what: format!("its parts: search {:.1} ms, assembly at the page's {} fps {:.1} ms (at the export's {} fps {:.1} ms)", t_plan * 1e3, choreo::serve::poses::PAGE_FPS, page * 1e3, settings.output_fps, full * 1e3), value: f64::NAN, unit: "", target: String::new() });
     }
-    let song = choreo::serve::state::Song::new(db.clone(), music, Default::default(), Default::default()).expect("song");
-    let options = choreo::serve::ServeOptions { host: "127.0.0.1".into(), port: 0, log_dir: dir.join("serve-logs"), max_sessions: 4096, render: Default::default() };
-    let app = choreo::serve::App::new(song, &track, options).expect("app");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
-        rt.block_on(choreo::serve::serve(app, move |a| tx.send(a).expect("send"))).expect("serve");
-    });
-    let url = format!("http://{}", rx.recv().expect("bound"));
+    // A server in this process on a free port: `workers` requests computed at once (0: one per
+    // core, the rest queued first come, first served; many: all at once, shared by the OS).
+    let start = |workers: usize, name: &str| -> String {
+        let song = choreo::serve::state::Song::new(db.clone(), music.clone(), Default::default(), Default::default()).expect("song");
+        let options = choreo::serve::ServeOptions { host: "127.0.0.1".into(), port: 0, log_dir: dir.join("serve-logs").join(name), max_sessions: 4096, workers, render: Default::default() };
+        let app = choreo::serve::App::new(song, &track, options).expect("app");
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");
+            rt.block_on(choreo::serve::serve(app, move |a| tx.send(a).expect("send"))).expect("serve");
+        });
+        format!("http://{}", rx.recv().expect("bound"))
+    };
+    let url = start(0, "queued");
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let one_url = start(cores, "queued-1");
+    let shared_url = start(4096, "shared");
     let agent: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
     // (status, client ms, body)
-    let call = |agent: &ureq::Agent, method: &str, path: &str, body: Option<Value>| -> (u16, f64, Value) {
+    let call = |agent: &ureq::Agent, url: &str, method: &str, path: &str, body: Option<Value>| -> (u16, f64, Value) {
         let t0 = Instant::now();
         let r = match (method, body) {
             ("GET", _) => agent.get(&format!("{url}{path}")).call(),
@@ -285,7 +293,23 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
                 // Read every byte; decode only what a client needs next (not the dance's poses:
                 // the load generator shares the server's cores and should cost it little).
                 let bytes = r.into_body().with_config().limit(256 << 20).read_to_vec().unwrap_or_default();
-                let v: Value = if path.ends_with("/dance") { Value::Null } else { serde_json::from_slice(&bytes).unwrap_or(Value::Null) };
+                let v: Value = if path.ends_with("/dance") {
+                    Value::Null
+                } else if path.ends_with("/open") || path.ends_with("/more") {
+                    // Only the candidates' ids (the poses skipped, not built).
+                    #[derive(serde::Deserialize)]
+                    struct Round {
+                        candidates: Vec<Candidate>,
+                        server_ms: f64,
+                    }
+                    #[derive(serde::Deserialize)]
+                    struct Candidate {
+                        segment: u64,
+                    }
+                    serde_json::from_slice::<Round>(&bytes).map_or(Value::Null, |r| json!({ "server_ms": r.server_ms, "candidates": r.candidates.iter().map(|c| json!({ "segment": c.segment })).collect::<Vec<_>>() }))
+                } else {
+                    serde_json::from_slice(&bytes).unwrap_or(Value::Null)
+                };
                 (status, t0.elapsed().as_secs_f64() * 1e3, v)
             }
             Err(_) => (0, t0.elapsed().as_secs_f64() * 1e3, Value::Null),
@@ -293,35 +317,35 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
     };
     let segs = |r: &Value| -> Vec<u64> { r["candidates"].as_array().map(|a| a.iter().filter_map(|c| c["segment"].as_u64()).collect()).unwrap_or_default() };
     // A bar's candidates: the first round of 40 bars, then a feedback round on each.
-    let (_, _, st) = call(&agent, "POST", "/api/sessions", None);
+    let (_, _, st) = call(&agent, &url, "POST", "/api/sessions", None);
     let id = st["session"].as_str().expect("session").to_string();
     let (mut server, mut client) = (Vec::new(), Vec::new());
     let picks: Vec<usize> = (0..40).map(|i| i * bars / 40).collect();
     let mut shown = Vec::new();
     for &b in &picks {
-        let (code, ms, r) = call(&agent, "POST", &format!("/api/sessions/{id}/open"), Some(json!({ "bar": b })));
+        let (code, ms, r) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/open"), Some(json!({ "bar": b })));
         assert_eq!(code, 200, "open {b}: {r}");
         server.push(r["server_ms"].as_f64().unwrap_or(f64::NAN));
         client.push(ms);
         shown.push((b, segs(&r)));
     }
     for (b, c) in &shown {
-        call(&agent, "POST", &format!("/api/sessions/{id}/judge"), Some(json!({"bar": b, "segment": c[0], "verdict": "like"})));
-        let (code, ms, r) = call(&agent, "POST", &format!("/api/sessions/{id}/more"), Some(json!({ "bar": b })));
+        call(&agent, &url, "POST", &format!("/api/sessions/{id}/judge"), Some(json!({"bar": b, "segment": c[0], "verdict": "like"})));
+        let (code, ms, r) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/more"), Some(json!({ "bar": b })));
         assert_eq!(code, 200, "more {b}: {r}");
         server.push(r["server_ms"].as_f64().unwrap_or(f64::NAN));
         client.push(ms);
     }
     let n = server.len();
     rows.push(Row { group: "serve", what: format!("a bar's 6 candidates with previews, server time p95 (p50 {:.1} ms), {n} clicks, {secs:.0} s song", quantile(server.clone(), 0.5)), value: quantile(server, 0.95), unit: "ms", target: "< 150 ms".into() });
-    rows.push(Row { group: "serve", what: format!("the same, at the client (loopback, JSON decoded) p95 (p50 {:.1} ms)", quantile(client.clone(), 0.5)), value: quantile(client, 0.95), unit: "ms", target: String::new() });
+    rows.push(Row { group: "serve", what: format!("the same, at the client (loopback, read and its ids decoded) p95 (p50 {:.1} ms)", quantile(client.clone(), 0.5)), value: quantile(client, 0.95), unit: "ms", target: String::new() });
     // Re-synthesis: fix a candidate on each of 20 bars, one after another (more fixed each time).
     let (mut server, mut dance) = (Vec::new(), Vec::new());
     for (b, c) in shown.iter().step_by(2) {
-        let (code, _, r) = call(&agent, "POST", &format!("/api/sessions/{id}/fix"), Some(json!({"bar": b, "segment": c[1]})));
+        let (code, _, r) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/fix"), Some(json!({"bar": b, "segment": c[1]})));
         assert_eq!(code, 200, "fix {b}: {r}");
         server.push(r["server_ms"].as_f64().unwrap_or(f64::NAN));
-        let (_, ms, _) = call(&agent, "GET", &format!("/api/sessions/{id}/dance"), None);
+        let (_, ms, _) = call(&agent, &url, "GET", &format!("/api/sessions/{id}/dance"), None);
         dance.push(ms);
     }
     let n = server.len();
@@ -329,67 +353,97 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
     rows.push(Row { group: "serve", what: format!("the whole dance's poses to the client (read, not decoded) p95 (p50 {:.1} ms)", quantile(dance.clone(), 0.5)), value: quantile(dance, 0.95), unit: "ms", target: String::new() });
     // Load: 50 clients at once, 100 requests each, as a page makes them: a session, then per bar
     // its candidates, two verdicts and the timeline, a feedback round every 3rd bar; in the
-    // second mix also a fix and the new dance every 8th bar.
+    // second mix also a fix and the new dance every 8th bar. The clients start together (all
+    // make the same kind of request at the same moment: the worst case), or one every 20 ms
+    // over the first second (a ramp, as load tests start); against the server that queues
+    // requests for the cores and against one that runs them all at once.
+    for (server_name, url) in [(format!("queued, {} at once (two per core, the default)", 2 * cores), url.clone()), (format!("queued, {cores} at once"), one_url.clone()), ("all at once".to_string(), shared_url.clone())] {
+    for ramp in [false, true] {
     for fix_every in [None, Some(8usize)] {
+    if !server_name.contains("default") && ramp {
+        continue;
+    }
     let clients = 50;
     let t0 = Instant::now();
-    let results: Vec<(Vec<f64>, usize)> = std::thread::scope(|scope| {
+    let results: Vec<(Vec<f64>, usize, Vec<(&'static str, f64, f64)>)> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..clients)
             .map(|c| {
                 let call = &call;
                 let segs = &segs;
+                let url = url.clone();
                 scope.spawn(move || {
+                    if ramp {
+                        std::thread::sleep(std::time::Duration::from_millis(20 * c as u64));
+                    }
                     let agent: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
                     let mut lat = Vec::new();
                     let mut errors = 0;
-                    let mut note = |code: u16, ms: f64, lat: &mut Vec<f64>| {
+                    // (request, when it started in s from the load's start, ms)
+                    let mut by = Vec::new();
+                    let mut note = |kind: &'static str, code: u16, ms: f64, lat: &mut Vec<f64>| {
                         lat.push(ms);
+                        by.push((kind, t0.elapsed().as_secs_f64() - ms / 1e3, ms));
                         if code != 200 {
                             errors += 1;
                         }
                     };
-                    let (code, ms, st) = call(&agent, "POST", "/api/sessions", None);
-                    note(code, ms, &mut lat);
+                    let (code, ms, st) = call(&agent, &url, "POST", "/api/sessions", None);
+                    note("session", code, ms, &mut lat);
                     let id = st["session"].as_str().unwrap_or("none").to_string();
                     let mut k = 0usize;
                     while lat.len() < 100 {
                         let b = (c * 7 + k * 3) % bars;
-                        let (code, ms, r) = call(&agent, "POST", &format!("/api/sessions/{id}/open"), Some(json!({ "bar": b })));
-                        note(code, ms, &mut lat);
+                        let (code, ms, r) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/open"), Some(json!({ "bar": b })));
+                        note("open", code, ms, &mut lat);
                         let cs = segs(&r);
                         for (i, v) in ["like", "reject"].iter().enumerate() {
                             if lat.len() < 100 && cs.len() > i {
-                                let (code, ms, _) = call(&agent, "POST", &format!("/api/sessions/{id}/judge"), Some(json!({"bar": b, "segment": cs[i], "verdict": v})));
-                                note(code, ms, &mut lat);
+                                let (code, ms, _) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/judge"), Some(json!({"bar": b, "segment": cs[i], "verdict": v})));
+                                note("judge", code, ms, &mut lat);
                             }
                         }
                         if lat.len() < 100 {
-                            let (code, ms, _) = call(&agent, "GET", &format!("/api/sessions/{id}"), None);
-                            note(code, ms, &mut lat);
+                            let (code, ms, _) = call(&agent, &url, "GET", &format!("/api/sessions/{id}"), None);
+                            note("timeline", code, ms, &mut lat);
                         }
                         if k % 3 == 2 && lat.len() < 100 {
-                            let (code, ms, _) = call(&agent, "POST", &format!("/api/sessions/{id}/more"), Some(json!({ "bar": b })));
-                            note(code, ms, &mut lat);
+                            let (code, ms, _) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/more"), Some(json!({ "bar": b })));
+                            note("more", code, ms, &mut lat);
                         }
                         if fix_every.is_some_and(|f| k % f == f - 1) && lat.len() < 99 && !cs.is_empty() {
-                            let (code, ms, _) = call(&agent, "POST", &format!("/api/sessions/{id}/fix"), Some(json!({"bar": b, "segment": cs[0]})));
-                            note(code, ms, &mut lat);
-                            let (code, ms, _) = call(&agent, "GET", &format!("/api/sessions/{id}/dance"), None);
-                            note(code, ms, &mut lat);
+                            let (code, ms, _) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/fix"), Some(json!({"bar": b, "segment": cs[0]})));
+                            note("fix", code, ms, &mut lat);
+                            let (code, ms, _) = call(&agent, &url, "GET", &format!("/api/sessions/{id}/dance"), None);
+                            note("dance", code, ms, &mut lat);
                         }
                         k += 1;
                     }
-                    (lat, errors)
+                    (lat, errors, by)
                 })
             })
             .collect();
         handles.into_iter().map(|h| h.join().expect("client")).collect()
     });
     let wall = t0.elapsed().as_secs_f64();
-    let all: Vec<f64> = results.iter().flat_map(|(l, _)| l.iter().copied()).collect();
-    let errors: usize = results.iter().map(|(_, e)| e).sum();
+    let all: Vec<f64> = results.iter().flat_map(|(l, _, _)| l.iter().copied()).collect();
+    let errors: usize = results.iter().map(|(_, e, _)| e).sum();
+    // Which requests make the tail, and when.
+    let by: Vec<(&str, f64, f64)> = results.iter().flat_map(|(_, _, b)| b.iter().copied()).collect();
+    let mut kinds: Vec<&str> = by.iter().map(|b| b.0).collect();
+    kinds.sort();
+    kinds.dedup();
+    let per: Vec<String> = kinds.iter().map(|k| {
+        let v: Vec<f64> = by.iter().filter(|b| b.0 == *k).map(|b| b.2).collect();
+        format!("{k} p99 {:.0} ms (n {})", quantile(v.clone(), 0.99), v.len())
+    }).collect();
+    let mut slow = by.clone();
+    slow.sort_by(|a, b| b.2.total_cmp(&a.2));
+    let slow: Vec<String> = slow.iter().take(8).map(|(k, at, ms)| format!("{k} at {at:.2} s: {ms:.0} ms")).collect();
+    rows.push(Row { group: "serve", what: format!("  by request: {}; slowest: {}", per.join(", "), slow.join(", ")), value: f64::NAN, unit: "", target: String::new() });
     let total = all.len();
-    rows.push(Row { group: "serve", what: format!("{clients} clients x 100 requests at once, {}: p99 latency (p50 {:.1} ms, max {:.0} ms; {total} requests in {wall:.1} s, {errors} errors)", if fix_every.is_some() { "with a fix and its dance every 8th bar" } else { "candidates, verdicts, rounds, timeline" }, quantile(all.clone(), 0.5), quantile(all.clone(), 1.0)), value: quantile(all, 0.99), unit: "ms", target: "< 200 ms, no error".into() });
+    rows.push(Row { group: "serve", what: format!("{clients} clients x 100 requests, {}, {}, server {server_name}: p99 latency (p50 {:.1} ms, max {:.0} ms; {total} requests in {wall:.1} s, {errors} errors)", if ramp { "started over 1 s" } else { "started together" }, if fix_every.is_some() { "with a fix and its dance every 8th bar" } else { "candidates, verdicts, rounds, timeline" }, quantile(all.clone(), 0.5), quantile(all.clone(), 1.0)), value: quantile(all, 0.99), unit: "ms", target: "< 200 ms, no error".into() });
+    }
+    }
     }
 }
 

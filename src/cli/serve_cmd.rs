@@ -28,6 +28,10 @@ pub struct ServeArgs {
     /// Sessions held at once.
     #[arg(long, default_value_t = 256)]
     pub max_sessions: usize,
+    /// Requests computed at once; the rest wait their turn, first come, first served
+    /// (0: two per core).
+    #[arg(long, default_value_t = 0)]
+    pub workers: usize,
 }
 
 pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
@@ -38,7 +42,7 @@ pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
         anyhow::bail!("{}: no bars were found in the music", args.music.display());
     }
     let song = crate::serve::state::Song::new(db, music, config.search.clone(), config.synthesis.clone()).context("choosing the segments a dance may use")?;
-    let options = crate::serve::ServeOptions { host: args.host.clone(), port: args.port, log_dir: args.log_dir.clone(), max_sessions: args.max_sessions.max(1), render: config.render.clone() };
+    let options = crate::serve::ServeOptions { host: args.host.clone(), port: args.port, log_dir: args.log_dir.clone(), max_sessions: args.max_sessions.max(1), workers: args.workers, render: config.render.clone() };
     let app = crate::serve::App::new(song, &args.music, options)?;
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the server's runtime")?;
     let log_dir = args.log_dir.clone();
