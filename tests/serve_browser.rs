@@ -273,6 +273,16 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     std::thread::sleep(Duration::from_millis(300));
     save_screenshot("authoring.png", &d.page_png());
 
+    // A second bar, judged otherwise (reject the third, like the last): the replay must tell
+    // the bars apart.
+    d.click("#timeline .bar[data-bar='12']");
+    d.wait("bar 12's candidates", "return !!(window.choreo.round && window.choreo.round.bar === 12 && window.choreo.busy === 0)");
+    let bar12: Vec<u64> = d.exec("return window.choreo.round.candidates.map(c => c.segment)").as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    d.click("#grid .cell[data-index='2'] .reject-btn");
+    d.wait("the rejection", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='2']\").classList.contains('reject')");
+    d.click("#grid .cell[data-index='5'] .like-btn");
+    d.wait("the like on bar 12", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='5']\").classList.contains('like')");
+
     // Export the BVH: choreo metrics reads it.
     let href = |id: &str| d.exec(&format!("return document.getElementById('{id}').href")).as_str().unwrap().to_string();
     let (code, bvh) = request("GET", &href("export-bvh"), None);
@@ -290,12 +300,12 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     let log_path = tmp.path().join("session.jsonl");
     std::fs::write(&log_path, &log).unwrap();
     let logged = choreo::serve::log::read_log(&log_path).unwrap().rounds();
-    assert_eq!(logged.len(), 2, "two rounds on bar 4: {logged:?}");
+    assert_eq!(logged.iter().map(|r| (r.bar, r.round.round)).collect::<Vec<_>>(), vec![(4, 0), (4, 1), (12, 0)], "{logged:?}");
     let config = tmp.path().join("replay.toml");
     std::fs::write(
         &config,
         format!(
-            "[paths]\ncache_dir = \"{}\"\n\n[experiment]\nname = \"replay\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [4]\nrounds = 2\nbaselines = []\nrender = \"none\"\nmeasures_random = 0\n\n[[users]]\nname = \"person\"\nkind = \"replay\"\nlog = \"{}\"\n",
+            "[paths]\ncache_dir = \"{}\"\n\n[experiment]\nname = \"replay\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [4, 12]\nrounds = 2\nbaselines = []\nrender = \"none\"\nmeasures_random = 0\n\n[[users]]\nname = \"person\"\nkind = \"replay\"\nlog = \"{}\"\n",
             cache.display(),
             common::sample_motion().display(),
             common::vibe_ace().display(),
@@ -310,14 +320,18 @@ fn a_person_authors_a_dance_in_headless_chromium() {
         let c = rounds.column(name).unwrap().list().unwrap().clone();
         c.series_iter().map(|s| s.map(|s| s.u32().unwrap().into_no_null_iter().map(|x| x as usize).collect()).unwrap_or_default()).collect()
     };
+    let num = |name: &str| -> Vec<usize> { rounds.column(name).unwrap().u32().unwrap().into_no_null_iter().map(|x| x as usize).collect() };
+    let (parts, round_no) = (num("part"), num("round"));
     let (cands, liked, rejected) = (col("candidates"), col("liked"), col("rejected"));
-    assert_eq!(cands.len(), 2);
-    for r in 0..2 {
-        assert_eq!(cands[r], logged[r].round.candidates, "round {r}: the replay shows what the person saw");
-        assert_eq!(liked[r], logged[r].round.liked, "round {r}: the replay likes what the person liked");
-        assert_eq!(rejected[r], logged[r].round.rejected);
+    assert_eq!(cands.len(), 4, "2 rounds on each of 2 bars");
+    for l in &logged {
+        let r = (0..cands.len()).find(|&i| parts[i] == l.bar && round_no[i] == l.round.round).unwrap_or_else(|| panic!("the replay has no round {} on bar {}", l.round.round, l.bar));
+        assert_eq!(cands[r], l.round.candidates, "bar {} round {}: the replay shows what the person saw", l.bar, l.round.round);
+        assert_eq!(liked[r], l.round.liked, "bar {} round {}: the replay likes what the person liked", l.bar, l.round.round);
+        assert_eq!(rejected[r], l.round.rejected, "bar {} round {}: the replay rejects what the person rejected", l.bar, l.round.round);
     }
-    assert_eq!(liked[0], vec![round0[0] as usize]);
+    assert_eq!(logged[0].round.liked, vec![round0[0] as usize]);
+    assert_eq!((logged[2].round.liked.clone(), logged[2].round.rejected.clone()), (vec![bar12[5] as usize], vec![bar12[2] as usize]));
 
     // And the report shows the real session beside the simulated run.
     let said = choreo(&cache, &["report", out.to_str().unwrap(), "--sessions", log_path.to_str().unwrap()]);
