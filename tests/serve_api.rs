@@ -1,5 +1,5 @@
 //! `choreo serve` as an HTTP client meets it, on the bundled data: the authoring loop through
-//! the API (open, judge, more, fix, free, undo, export), the rounds against the harness's own
+//! the API (open, judge, more, fix, free, undo, export as BVH and MP4), the rounds against the harness's own
 //! session code, sessions kept apart, every kind of bad request answered with a 4xx and a JSON
 //! error, no file outside the page's reachable by any path, and a killed server's log holding
 //! every line it acknowledged.
@@ -285,4 +285,38 @@ fn a_killed_server_loses_no_acknowledged_log_line() {
     assert_eq!(rounds[0].round.liked.len(), 3);
     assert_eq!(rounds[0].round.rejected.len(), 3);
     assert!(rounds[0].closed_by_more);
+}
+
+/// The MP4 export is the project's renderer on the session's current dance, with the music:
+/// a video of the configured size, an audio stream, as long as the dance, and a log line.
+#[test]
+fn the_dance_exports_as_an_mp4_with_its_music() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("small.toml");
+    std::fs::write(&config, "[render]\nwidth = 96\nheight = 64\nfps = 12.0\nantialias = \"none\"\n").unwrap();
+    let s = Server::start_with(&sample_db_file(), &common::vibe_ace(), &tmp.path().join("logs"), &tmp.path().join("cache"), &["--config", config.to_str().unwrap()]);
+    let u = &s.url;
+    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
+    let id = st["session"].as_str().unwrap().to_string();
+    let bars = st["bars"].as_array().unwrap();
+    let length_s = bars.last().unwrap()["end_s"].as_f64().unwrap() - bars[0]["start_s"].as_f64().unwrap();
+    let round = ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 3 })));
+    ok_json("POST", &format!("{u}/api/sessions/{id}/fix"), Some(json!({ "bar": 3, "segment": candidates(&round)[2] })));
+    let (code, mp4) = request("GET", &format!("{u}/api/sessions/{id}/export.mp4"), None);
+    assert_eq!(code, 200, "{}", String::from_utf8_lossy(&mp4[..mp4.len().min(300)]));
+    assert_eq!(&mp4[4..8], b"ftyp", "an MP4 file");
+    let path = tmp.path().join("dance.mp4");
+    std::fs::write(&path, &mp4).unwrap();
+    let probe = |entries: &str| {
+        let out = std::process::Command::new("ffprobe").args(["-v", "error", "-show_entries", entries, "-of", "csv=p=0"]).arg(&path).output().expect("ffprobe (install ffmpeg)");
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let streams = probe("stream=codec_type,width,height");
+    assert!(streams.lines().any(|l| l.starts_with("video,96,64")), "a 96x64 video: {streams}");
+    assert!(streams.lines().any(|l| l.starts_with("audio")), "with the music: {streams}");
+    let video_s: f64 = probe("format=duration").trim().parse().unwrap();
+    assert!((video_s - length_s).abs() < 1.0, "the video is as long as the dance: {video_s:.2} s against {length_s:.2} s");
+    let log = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
+    assert!(log.lines.iter().any(|l| matches!(&l.event, choreo::serve::log::Event::Export { format } if format == "mp4")), "the export is logged");
 }
