@@ -320,3 +320,38 @@ fn the_dance_exports_as_an_mp4_with_its_music() {
     let log = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
     assert!(log.lines.iter().any(|l| matches!(&l.event, choreo::serve::log::Event::Export { format } if format == "mp4")), "the export is logged");
 }
+
+/// An undo takes back its own step's lines in the log and nothing else: a bar opened after the
+/// undone step keeps its round, and its verdicts and feedback count (the report and the replay
+/// read the log so).
+#[test]
+fn an_undo_takes_back_only_its_own_step_in_the_log() {
+    let (s, tmp) = start();
+    let u = &s.url;
+    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
+    let id = st["session"].as_str().unwrap().to_string();
+    let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
+    let bar0 = candidates(&ok_json("POST", &api("open"), Some(json!({ "bar": 0 }))));
+    ok_json("POST", &api("judge"), Some(json!({ "bar": 0, "segment": bar0[0], "verdict": "like" })));
+    let bar1 = candidates(&ok_json("POST", &api("open"), Some(json!({ "bar": 1 }))));
+    ok_json("POST", &api("undo"), None);
+    ok_json("POST", &api("judge"), Some(json!({ "bar": 1, "segment": bar1[3], "verdict": "like" })));
+    ok_json("POST", &api("judge"), Some(json!({ "bar": 1, "segment": bar1[4], "verdict": "reject" })));
+    let next = candidates(&ok_json("POST", &api("more"), Some(json!({ "bar": 1 }))));
+    // A fix and its undo: the fix's synthesis goes with it.
+    ok_json("POST", &api("fix"), Some(json!({ "bar": 1, "segment": next[0] })));
+    ok_json("POST", &api("undo"), None);
+    let log = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
+    let rounds = log.rounds();
+    let got: Vec<(usize, usize, Vec<usize>, Vec<usize>)> = rounds.iter().map(|r| (r.bar, r.round.round, r.round.liked.clone(), r.round.rejected.clone())).collect();
+    let want = vec![(0, 0, vec![], vec![]), (1, 0, vec![bar1[3] as usize], vec![bar1[4] as usize]), (1, 1, vec![], vec![])];
+    assert_eq!(got, want, "the like on bar 0 is taken back; bar 1's round stands");
+    assert!(rounds[1].closed_by_more);
+    assert_eq!(rounds[2].round.candidates, next.iter().map(|&c| c as usize).collect::<Vec<_>>());
+    assert!(log.fixed_bars().is_empty(), "the fix is taken back");
+    // What the server shows agrees: bar 1 open on its second round, nothing fixed.
+    let st = ok_json("GET", &format!("{u}/api/sessions/{id}"), None);
+    assert!(st["bars"].as_array().unwrap().iter().all(|b| b["fixed"] == false));
+    let effective: Vec<String> = log.effective().iter().map(|l| serde_json::to_value(&l.event).unwrap()["event"].as_str().unwrap_or("?").to_string()).collect();
+    assert_eq!(effective.iter().filter(|e| **e == "synthesis").count(), 2, "the first synthesis and the undo's, not the fix's: {effective:?}");
+}

@@ -186,14 +186,26 @@ pub struct LoggedRound {
 
 impl SessionLog {
     /// The lines that still count: every `undo` takes back the latest step (judge, more, fix,
-    /// free) not already taken back, with the `shown` line a `more` brought.
+    /// free) not already taken back, that is the step's own lines and nothing else: its line,
+    /// and the `shown` line a `more` brought or the `synthesis` line a `fix` or `free` brought
+    /// (a step's lines are written together, under the session's lock). A bar opened after
+    /// the step stays open, as it does on the server.
     pub fn effective(&self) -> Vec<&Line> {
         let mut kept: Vec<&Line> = Vec::new();
-        for line in &self.lines {
+        for (i, line) in self.lines.iter().enumerate() {
             if let Event::Undo { undoes } = line.event {
                 if let Some(pos) = kept.iter().rposition(|l| l.seq == undoes) {
-                    // A more's shown line came right after it.
-                    kept.truncate(pos);
+                    let step = kept.remove(pos);
+                    // The line right after the step in the log, if it is the step's own.
+                    let at = self.lines[..i].iter().position(|l| l.seq == step.seq).map(|j| j + 1);
+                    let brought = at.and_then(|j| self.lines.get(j)).filter(|next| match (&step.event, &next.event) {
+                        (Event::More { bar, .. }, Event::Shown { bar: b, .. }) => bar == b,
+                        (Event::Fix { .. } | Event::Free { .. }, Event::Synthesis { .. }) => true,
+                        _ => false,
+                    });
+                    if let Some(b) = brought {
+                        kept.retain(|l| l.seq != b.seq);
+                    }
                 }
                 continue;
             }
