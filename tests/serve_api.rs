@@ -191,6 +191,22 @@ fn bad_requests_get_a_4xx_with_a_json_error_and_the_server_stays_up() {
         (r.status().as_u16(), ())
     };
     assert_eq!(code, 415);
+    // A session id that is not text; a request from another site that would change something
+    // (a page elsewhere in the same browser), refused; the page's own origin is welcome.
+    fails("GET", &format!("{u}/api/sessions/%FF%FE"), None, 400, "");
+    let from = |origin: &str| {
+        let a: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
+        let r = a.post(&format!("{u}/api/sessions")).header("Origin", origin).send_empty().unwrap();
+        let code = r.status().as_u16();
+        (code, r.into_body().read_json::<Value>().unwrap())
+    };
+    let (code, v) = from("http://evil.example");
+    assert_eq!(code, 403, "{v}");
+    assert!(v["error"].as_str().unwrap().contains("another site"), "{v}");
+    let (code, v) = from("null");
+    assert_eq!(code, 403, "{v}");
+    let (code, v) = from(u);
+    assert_eq!(code, 200, "{v}");
     // Unknown session, unknown route, wrong method.
     fails("GET", &format!("{u}/api/sessions/0123456789abcdef0123456789abcdef"), None, 404, "no session");
     fails("POST", &format!("{u}/api/sessions/nope/open"), Some(r#"{"bar": 1}"#), 404, "no session");

@@ -37,7 +37,8 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use axum::extract::{FromRequest, Path as UrlPath, Request, State};
+use axum::body::Bytes;
+use axum::extract::{FromRequest, FromRequestParts, Path as UrlPath, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -79,18 +80,22 @@ struct Live {
     auth: Authoring,
     log: LogWriter,
     /// The dance's poses as sent, for the version they show (built once per change).
-    dance_json: Option<(u64, Arc<Vec<u8>>)>,
+    dance_json: Option<(u64, Bytes)>,
 }
+
+/// A session as the server holds it: locked (in the order requests came) before a request
+/// takes a worker, so requests queued on one session never hold the workers others need.
+type Shared = Arc<tokio::sync::Mutex<Live>>;
 
 struct Inner {
     song: &'static Song,
     music_path: PathBuf,
-    music_bytes: Vec<u8>,
+    music_bytes: Bytes,
     options: ServeOptions,
-    sessions: Mutex<HashMap<String, Arc<Mutex<Live>>>>,
+    sessions: Mutex<HashMap<String, Shared>>,
     /// A permit per worker ([`ServeOptions::workers`]) for the work of a request
     /// ([`blocking`]): fair, so requests are served in the order they came.
-    compute: tokio::sync::Semaphore,
+    compute: Arc<tokio::sync::Semaphore>,
 }
 
 /// The server's shared state.
@@ -144,6 +149,19 @@ where
     async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
         match Json::<T>::from_request(req, state).await {
             Ok(Json(v)) => Ok(ApiJson(v)),
+            Err(r) => Err(ApiError::new(r.status(), r.body_text())),
+        }
+    }
+}
+
+/// The session id of the path, whose rejections are [`ApiError`]s too.
+pub struct SessionId(pub String);
+
+impl<S: Send + Sync> FromRequestParts<S> for SessionId {
+    type Rejection = ApiError;
+    async fn from_request_parts(parts: &mut axum::http::request::Parts, state: &S) -> Result<Self, Self::Rejection> {
+        match UrlPath::<String>::from_request_parts(parts, state).await {
+            Ok(UrlPath(id)) => Ok(SessionId(id)),
             Err(r) => Err(ApiError::new(r.status(), r.body_text())),
         }
     }
@@ -225,6 +243,8 @@ struct RoundView {
     end_s: f64,
     fixed_segment: Option<usize>,
     rounds_closed: usize,
+    /// Whether there is a step to take back (the page's undo button).
+    can_undo: bool,
     candidates: Vec<CandidateView>,
     server_ms: f64,
 }
@@ -233,7 +253,7 @@ impl App {
     /// A server for one song over one database. Reads the music file once (it is served from
     /// memory).
     pub fn new(song: Song, music_path: &Path, options: ServeOptions) -> anyhow::Result<App> {
-        let music_bytes = std::fs::read(music_path).map_err(|e| anyhow::anyhow!("{}: {e}", music_path.display()))?;
+        let music_bytes = Bytes::from(std::fs::read(music_path).map_err(|e| anyhow::anyhow!("{}: {e}", music_path.display()))?);
         std::fs::create_dir_all(&options.log_dir).map_err(|e| anyhow::anyhow!("creating the log folder {}: {e}", options.log_dir.display()))?;
         // The song lives as long as the process: sessions borrow it for their searches.
         let song: &'static Song = Box::leak(Box::new(song));
@@ -241,7 +261,7 @@ impl App {
             0 => 2 * std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,
         };
-        let compute = tokio::sync::Semaphore::new(workers.min(tokio::sync::Semaphore::MAX_PERMITS));
+        let compute = Arc::new(tokio::sync::Semaphore::new(workers.min(tokio::sync::Semaphore::MAX_PERMITS)));
         Ok(App(Arc::new(Inner { song, music_path: music_path.to_path_buf(), music_bytes, options, sessions: Mutex::new(HashMap::new()), compute })))
     }
 
@@ -265,15 +285,16 @@ impl App {
             .route("/api/sessions/{id}/log.jsonl", get(session_log))
             .fallback(not_found)
             .method_not_allowed_fallback(method_not_allowed)
+            .layer(axum::middleware::from_fn(same_origin))
             .with_state(self.clone())
     }
 
-    fn session(&self, id: &str) -> Result<Arc<Mutex<Live>>, ApiError> {
+    fn session(&self, id: &str) -> Result<Shared, ApiError> {
         self.0.sessions.lock().unwrap_or_else(|p| p.into_inner()).get(id).cloned().ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session {id:?} (it may have ended with a restart of the server: start a new one)")))
     }
 
     /// Starts a session: its log's start line, the first synthesis.
-    fn start_session(&self) -> Result<(String, Arc<Mutex<Live>>), ApiError> {
+    fn start_session(&self, t0: Instant) -> Result<StateView, ApiError> {
         let song = self.0.song;
         {
             let sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
@@ -284,7 +305,6 @@ impl App {
         let id = new_session_id();
         let path = self.0.options.log_dir.join(format!("{id}.jsonl"));
         let mut log = LogWriter::create(&path).map_err(|e| log_failed(&path, e))?;
-        let t0 = Instant::now();
         let auth = Authoring::new(song);
         let start = StartLine {
             session: id.clone(),
@@ -300,9 +320,17 @@ impl App {
         };
         log.append(Event::Start(start)).map_err(|e| log_failed(&path, e))?;
         log.append(synthesis_event(&auth, t0)).map_err(|e| log_failed(&path, e))?;
-        let live = Arc::new(Mutex::new(Live { auth, log, dance_json: None }));
-        self.0.sessions.lock().unwrap_or_else(|p| p.into_inner()).insert(id.clone(), live.clone());
-        Ok((id, live))
+        let view = state_view(&id, &auth, t0);
+        // Checked again with the insert, under one lock: sessions started at once cannot pass
+        // the limit together.
+        let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
+        if sessions.len() >= self.0.options.max_sessions {
+            drop(sessions);
+            let _ = std::fs::remove_file(&path);
+            return Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server holds its most sessions ({}); try again later", self.0.options.max_sessions)));
+        }
+        sessions.insert(id, Arc::new(tokio::sync::Mutex::new(Live { auth, log, dance_json: None })));
+        Ok(view)
     }
 }
 
@@ -395,6 +423,7 @@ fn round_view(auth: &Authoring, bar: usize, t0: Instant) -> Result<RoundView, Ap
         end_s: music_bar.end_s,
         fixed_segment: auth.fixed.get(&bar).copied(),
         rounds_closed: b.closed.len(),
+        can_undo: auth.can_undo(),
         candidates,
         server_ms: ms(t0),
     })
@@ -415,11 +444,16 @@ thread_local! {
 /// a request writes its log line or its answer), 1.52 s with all at once (each 60 ms
 /// re-synthesis stretched among the 49 others).
 async fn blocking<T: Send + 'static>(app: &App, f: impl FnOnce() -> Result<T, ApiError> + Send + 'static) -> Result<T, ApiError> {
-    let _permit = app.0.compute.acquire().await.map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server is shutting down: {e}")))?;
-    tokio::task::spawn_blocking(move || REQUEST_POOL.with(|pool| match pool {
-        Some(p) => p.install(f),
-        None => f(),
-    }))
+    // The permit goes with the work: a client that hangs up does not free its worker while
+    // the work still runs.
+    let permit = app.0.compute.clone().acquire_owned().await.map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server is shutting down: {e}")))?;
+    tokio::task::spawn_blocking(move || {
+        let _permit = permit;
+        REQUEST_POOL.with(|pool| match pool {
+            Some(p) => p.install(f),
+            None => f(),
+        })
+    })
     .await
     .map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the request's worker failed: {e}")))?
 }
@@ -427,10 +461,8 @@ async fn blocking<T: Send + 'static>(app: &App, f: impl FnOnce() -> Result<T, Ap
 /// Runs `f` on a session, on the blocking pool.
 async fn with_session<T: Send + 'static>(app: App, id: String, f: impl FnOnce(&str, &mut Live) -> Result<T, ApiError> + Send + 'static) -> Result<T, ApiError> {
     let live = app.session(&id)?;
-    blocking(&app, move || {
-        let mut guard = live.lock().unwrap_or_else(|p| p.into_inner());
-        f(&id, &mut guard)
-    })
+    let mut guard = live.lock_owned().await;
+    blocking(&app, move || f(&id, &mut guard))
     .await
 }
 
@@ -449,6 +481,22 @@ fn take_step(live: &mut Live, step: Step) -> Result<(), ApiError> {
     }
     live.auth.push_step(step, first.expect("a step logs at least one line"));
     Ok(())
+}
+
+/// Only the page itself may change a session: a request that says it comes from another
+/// site (its `Origin` is not this server) and would change something is refused, so no web
+/// page open in the same browser can start sessions or judge in a person's name.
+async fn same_origin(req: Request, next: axum::middleware::Next) -> Response {
+    if req.method() != axum::http::Method::GET && req.method() != axum::http::Method::HEAD {
+        if let Some(origin) = req.headers().get(header::ORIGIN) {
+            let host = req.headers().get(header::HOST).and_then(|h| h.to_str().ok());
+            let from = origin.to_str().ok().and_then(|o| o.split_once("://")).map(|(_, rest)| rest);
+            if host.is_none() || from != host {
+                return ApiError::new(StatusCode::FORBIDDEN, format!("a request from another site ({}) may not change a session", String::from_utf8_lossy(origin.as_bytes()))).into_response();
+            }
+        }
+    }
+    next.run(req).await
 }
 
 async fn asset(uri: axum::http::Uri) -> Response {
@@ -481,7 +529,7 @@ async fn music(State(app): State<App>, headers: HeaderMap) -> Response {
     let range = headers.get(header::RANGE).and_then(|v| v.to_str().ok()).and_then(|v| parse_range(v, n));
     match range {
         Some(Ok((a, b))) => {
-            let mut r = (StatusCode::PARTIAL_CONTENT, [(header::CONTENT_TYPE, kind), (header::ACCEPT_RANGES, "bytes")], bytes[a..=b].to_vec()).into_response();
+            let mut r = (StatusCode::PARTIAL_CONTENT, [(header::CONTENT_TYPE, kind), (header::ACCEPT_RANGES, "bytes")], bytes.slice(a..=b)).into_response();
             r.headers_mut().insert(header::CONTENT_RANGE, HeaderValue::from_str(&format!("bytes {a}-{b}/{n}")).expect("ascii"));
             r
         }
@@ -515,16 +563,10 @@ fn parse_range(v: &str, n: usize) -> Option<Result<(usize, usize), ()>> {
 
 async fn create_session(State(app): State<App>) -> Result<Json<StateView>, ApiError> {
     let a = app.clone();
-    blocking(&app, move || {
-        let t0 = Instant::now();
-        let (id, live) = a.start_session()?;
-        let live = live.lock().unwrap_or_else(|p| p.into_inner());
-        Ok(Json(state_view(&id, &live.auth, t0)))
-    })
-    .await
+    blocking(&app, move || a.start_session(Instant::now()).map(Json)).await
 }
 
-async fn session_state(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Json<StateView>, ApiError> {
+async fn session_state(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, |id, live| Ok(Json(state_view(id, &live.auth, Instant::now())))).await
 }
 
@@ -536,7 +578,7 @@ struct DanceView {
     server_ms: f64,
 }
 
-async fn session_dance(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
+async fn session_dance(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
     with_session(app, id, |_, live| {
         let version = live.auth.version;
         let bytes = match &live.dance_json {
@@ -546,17 +588,17 @@ async fn session_dance(State(app): State<App>, UrlPath(id): UrlPath<String>) -> 
                 let poses = poses::of_dance(&live.auth.dance);
                 let mut view = DanceView { version, poses, server_ms: 0.0 };
                 view.server_ms = ms(t0);
-                let b = Arc::new(serde_json::to_vec(&view).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the dance cannot be written as JSON: {e}")))?);
+                let b = Bytes::from(serde_json::to_vec(&view).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the dance cannot be written as JSON: {e}")))?);
                 live.dance_json = Some((version, b.clone()));
                 b
             }
         };
-        Ok(([(header::CONTENT_TYPE, "application/json")], bytes.as_ref().clone()).into_response())
+        Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
     })
     .await
 }
 
-async fn open_bar(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
+async fn open_bar(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
         if let Some(round) = live.auth.open(body.bar)? {
@@ -578,7 +620,7 @@ struct JudgeView {
     server_ms: f64,
 }
 
-async fn judge(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<JudgeBody>) -> Result<Json<JudgeView>, ApiError> {
+async fn judge(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<JudgeBody>) -> Result<Json<JudgeView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
         take_step(live, Step::Judge { bar: body.bar, segment: body.segment, verdict: body.verdict })?;
@@ -588,7 +630,7 @@ async fn judge(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(bod
     .await
 }
 
-async fn more(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
+async fn more(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
         take_step(live, Step::More { bar: body.bar })?;
@@ -597,7 +639,7 @@ async fn more(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body
     .await
 }
 
-async fn fix(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<FixBody>) -> Result<Json<StateView>, ApiError> {
+async fn fix(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<FixBody>) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
         take_step(live, Step::Fix { bar: body.bar, segment: body.segment })?;
@@ -606,7 +648,7 @@ async fn fix(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body)
     .await
 }
 
-async fn free(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body): ApiJson<BarBody>) -> Result<Json<StateView>, ApiError> {
+async fn free(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<BarBody>) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
         take_step(live, Step::Free { bar: body.bar })?;
@@ -615,7 +657,7 @@ async fn free(State(app): State<App>, UrlPath(id): UrlPath<String>, ApiJson(body
     .await
 }
 
-async fn undo(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Json<StateView>, ApiError> {
+async fn undo(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
         let version = live.auth.version;
@@ -638,7 +680,7 @@ fn attachment(kind: &'static str, name: String, bytes: Vec<u8>) -> Response {
     r
 }
 
-async fn export_bvh(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
+async fn export_bvh(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
     with_session(app, id, |id, live| {
         let d = live.auth.song().full_rate(&live.auth.plan).map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the dance cannot be assembled: {e}")))?;
         let text = crate::motion::bvh::bvh_text(&d.skeleton, d.frame_time_s, &d.channels);
@@ -649,7 +691,7 @@ async fn export_bvh(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Res
     .await
 }
 
-async fn export_mp4(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
+async fn export_mp4(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
     let a = app.clone();
     with_session(app, id, move |id, live| {
         let song = a.0.song;
@@ -667,7 +709,7 @@ async fn export_mp4(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Res
     .await
 }
 
-async fn session_log(State(app): State<App>, UrlPath(id): UrlPath<String>) -> Result<Response, ApiError> {
+async fn session_log(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
     with_session(app, id, |id, live| {
         let path = live.log.path();
         let bytes = std::fs::read(path).map_err(|e| log_failed(path, e))?;
