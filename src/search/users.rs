@@ -379,6 +379,11 @@ impl Decider {
                 if read.start.segments != n {
                     return Err(super::SearchError::Replay(format!("{}: the session ran on a database of {} segments ({}), this one has {n}", log.display(), read.start.segments, read.start.db_name)));
                 }
+                // A replay is by segment id: on another database (even one of the same size) the
+                // ids name other motion.
+                if read.start.db_key != db.key {
+                    return Err(super::SearchError::Replay(format!("{}: the session ran on another database ({}, key {}; this one is {}, key {}): a replay needs the same one", log.display(), read.start.db_name, read.start.db_key, db.name, db.key)));
+                }
                 let replay = read.rounds().into_iter().map(|r| ((r.bar, r.round.round), (r.round.candidates, r.round.liked, r.round.rejected))).collect();
                 return Ok(Decider { user: user.clone(), rng, part: None, replay, tastes });
             }
