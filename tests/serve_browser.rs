@@ -256,7 +256,9 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     // Like the first, ask for more: round 2 with new candidates.
     d.click("#grid .cell[data-index='0'] .like-btn");
     d.wait("the like", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='0']\").classList.contains('like')");
-    d.click("#more");
+    // Clicked twice at once (a double click): one feedback round, not two (the log below has
+    // exactly rounds 0 and 1 on bar 4).
+    d.exec("document.getElementById('more').click(); document.getElementById('more').click(); return true");
     d.wait("round 2", "return !!(window.choreo.round && window.choreo.round.round === 1 && window.choreo.busy === 0)");
     let round1: Vec<u64> = d.exec("return window.choreo.round.candidates.map(c => c.segment)").as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
     assert!(round1.iter().all(|c| !round0.contains(c)), "more shows new candidates: {round0:?} then {round1:?}");

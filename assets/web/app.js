@@ -37,6 +37,24 @@ async function api(method, path, body) {
   }
 }
 
+// One action at a time: a click while another action is on its way to the server is ignored
+// (the page shows it is busy), so two clicks never race for the session and a response never
+// lands on a round or a bar the person has since left.
+let acting = false;
+async function act(fn) {
+  if (acting) return;
+  acting = true;
+  document.body.classList.add('acting');
+  try {
+    await fn();
+  } catch (_) {
+    /* shown in the status line by api() */
+  } finally {
+    acting = false;
+    document.body.classList.remove('acting');
+  }
+}
+
 // ---------------------------------------------------------------- the clock
 
 const clock = { playing: false, t0: 0, off: 0, loop: null };
@@ -47,7 +65,13 @@ function musicTime() {
   if (clock.playing) {
     t = clock.off + (performance.now() - clock.t0) / 1000;
     // The audio's own clock where it is really playing: the dance follows the music.
-    if (!audio.paused && audio.currentTime > 0 && Math.abs(audio.currentTime - t) < 0.5) t = audio.currentTime;
+    // The audio's own clock where it is really playing: the dance follows the music, and the
+    // page's clock is set to it again each frame so that the two never part for good.
+    if (!audio.paused && audio.currentTime > 0) {
+      t = audio.currentTime;
+      clock.off = t;
+      clock.t0 = performance.now();
+    }
   }
   if (clock.loop && (t >= clock.loop.end || t < clock.loop.start)) {
     t = clock.loop.start + mod(t - clock.loop.start, clock.loop.end - clock.loop.start);
@@ -183,6 +207,18 @@ class Figure {
   dispose(scene) {
     scene.remove(this.group);
     scene.remove(this.shadow);
+    // Free what this figure made on the GPU (a round's 6 previews are replaced each round).
+    const seen = new Set();
+    for (const o of [this.group, this.shadow]) {
+      o.traverse((m) => {
+        for (const x of [m.geometry, ...(Array.isArray(m.material) ? m.material : [m.material])]) {
+          if (x && !seen.has(x)) {
+            seen.add(x);
+            x.dispose();
+          }
+        }
+      });
+    }
   }
 }
 
@@ -275,7 +311,7 @@ function renderTimeline() {
       tick.style.left = `${(100 * (t - b.start_s)) / (b.end_s - b.start_s)}%`;
       el.appendChild(tick);
     }
-    el.addEventListener('click', () => openBar(b.bar));
+    el.addEventListener('click', () => act(() => openBar(b.bar)));
     tl.appendChild(el);
   }
   const head = document.createElement('div');
@@ -319,9 +355,9 @@ for (let i = 0; i < 6; i++) {
   $('grid').appendChild(cell);
   const view = new View(canvas, false);
   const c = { cell, canvas, caption, view, segment: null, center: new THREE.Vector3() };
-  like.addEventListener('click', () => judge(c, 'like'));
-  reject.addEventListener('click', () => judge(c, 'reject'));
-  use.addEventListener('click', () => fix(c));
+  like.addEventListener('click', () => act(() => judge(c, 'like')));
+  reject.addEventListener('click', () => act(() => judge(c, 'reject')));
+  use.addEventListener('click', () => act(() => fix(c)));
   cells.push(c);
 }
 
@@ -350,6 +386,8 @@ function showRound(r) {
     c.cell.classList.toggle('chosen', r.fixed_segment === cand.segment);
   });
   for (let i = r.candidates.length; i < 6; i++) cells[i].cell.hidden = true;
+  if (app.state) app.state.can_undo = r.can_undo;
+  $('undo').disabled = !r.can_undo;
   renderTimeline();
   status(`server ${r.server_ms.toFixed(0)} ms`);
 }
@@ -370,6 +408,7 @@ async function judge(c, v) {
   setVerdict(c, r.verdict);
   const cand = app.round.candidates.find((x) => x.segment === c.segment);
   if (cand) cand.verdict = r.verdict;
+  if (app.state) app.state.can_undo = r.can_undo;
   $('undo').disabled = !r.can_undo;
 }
 
@@ -381,21 +420,22 @@ async function fix(c) {
   $('free').disabled = false;
 }
 
-$('more').addEventListener('click', async () => showRound(await api('POST', `/api/sessions/${app.session}/more`, { bar: app.round.bar })));
-$('free').addEventListener('click', async () => {
-  await setState(await api('POST', `/api/sessions/${app.session}/free`, { bar: app.round.bar }));
-  await openBar(app.round.bar);
-});
+$('more').addEventListener('click', () => act(async () => showRound(await api('POST', `/api/sessions/${app.session}/more`, { bar: app.round.bar }))));
+$('free').addEventListener('click', () => act(async () => {
+  const bar = app.round.bar;
+  await setState(await api('POST', `/api/sessions/${app.session}/free`, { bar }));
+  await openBar(bar);
+}));
 $('close').addEventListener('click', () => {
   $('candidates-panel').hidden = true;
   app.round = null;
   if (clock.loop) pause();
   renderTimeline();
 });
-$('undo').addEventListener('click', async () => {
+$('undo').addEventListener('click', () => act(async () => {
   await setState(await api('POST', `/api/sessions/${app.session}/undo`));
   if (app.round) await openBar(app.round.bar);
-});
+}));
 $('play').addEventListener('click', () => (clock.playing && !clock.loop ? pause() : play(null)));
 $('play-bar').addEventListener('click', () => {
   if (clock.playing && clock.loop) return pause();
