@@ -265,7 +265,7 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
     // core, the rest queued first come, first served; many: all at once, shared by the OS).
     let start = |workers: usize, name: &str| -> String {
         let song = choreo::serve::state::Song::new(db.clone(), music.clone(), Default::default(), Default::default()).expect("song");
-        let options = choreo::serve::ServeOptions { host: "127.0.0.1".into(), port: 0, log_dir: dir.join("serve-logs").join(name), max_sessions: 4096, workers, render: Default::default() };
+        let options = choreo::serve::ServeOptions { host: "127.0.0.1".into(), port: 0, log_dir: dir.join("serve-logs").join(name), max_sessions: 4096, workers, evict_idle_s: 600.0, render: Default::default() };
         let app = choreo::serve::App::new(song, &track, options).expect("app");
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {

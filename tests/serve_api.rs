@@ -371,3 +371,28 @@ fn an_undo_takes_back_only_its_own_step_in_the_log() {
     let effective: Vec<String> = log.effective().iter().map(|l| serde_json::to_value(&l.event).unwrap()["event"].as_str().unwrap_or("?").to_string()).collect();
     assert_eq!(effective.iter().filter(|e| **e == "synthesis").count(), 2, "the first synthesis and the undo's, not the fix's: {effective:?}");
 }
+
+/// A full server refuses a new session with a 503 while every session is in use, and makes way
+/// by ending the session idle the longest once it has been idle long enough; that session's
+/// page is told it is gone (404), its log stays, and the sessions in use go on.
+#[test]
+fn a_full_server_ends_the_longest_idle_session_and_keeps_its_log() {
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let s = Server::start_with(&sample_db_file(), &common::vibe_ace(), &logs, &tmp.path().join("cache"), &["--max-sessions", "2", "--evict-idle-s", "1.5"]);
+    let u = &s.url;
+    let new = || ok_json("POST", &format!("{u}/api/sessions"), None)["session"].as_str().unwrap().to_string();
+    let (a, b) = (new(), new());
+    fails("POST", &format!("{u}/api/sessions"), None, 503, "most sessions (2)");
+    std::thread::sleep(std::time::Duration::from_millis(1700));
+    // a is used again; b stays idle, and makes way.
+    ok_json("GET", &format!("{u}/api/sessions/{a}"), None);
+    let c = new();
+    fails("GET", &format!("{u}/api/sessions/{b}"), None, 404, "no session");
+    for id in [&a, &c] {
+        ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 2 })));
+    }
+    assert!(choreo::serve::log::read_log(&logs.join(format!("{b}.jsonl"))).is_ok(), "the ended session's log stays");
+    // Every session in use again: full.
+    fails("POST", &format!("{u}/api/sessions"), None, 503, "most sessions");
+}

@@ -32,6 +32,10 @@ pub struct ServeArgs {
     /// (0: two per core).
     #[arg(long, default_value_t = 0)]
     pub workers: usize,
+    /// When the server holds --max-sessions, the session idle the longest makes way for a new
+    /// one if it has been idle this many seconds (its log stays).
+    #[arg(long, value_name = "SECONDS", default_value_t = 600.0)]
+    pub evict_idle_s: f64,
 }
 
 pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
@@ -42,7 +46,7 @@ pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
         anyhow::bail!("{}: no bars were found in the music", args.music.display());
     }
     let song = crate::serve::state::Song::new(db, music, config.search.clone(), config.synthesis.clone()).context("choosing the segments a dance may use")?;
-    let options = crate::serve::ServeOptions { host: args.host.clone(), port: args.port, log_dir: args.log_dir.clone(), max_sessions: args.max_sessions.max(1), workers: args.workers, render: config.render.clone() };
+    let options = crate::serve::ServeOptions { host: args.host.clone(), port: args.port, log_dir: args.log_dir.clone(), max_sessions: args.max_sessions.max(1), workers: args.workers, evict_idle_s: args.evict_idle_s.max(0.0), render: config.render.clone() };
     let app = crate::serve::App::new(song, &args.music, options)?;
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the server's runtime")?;
     let log_dir = args.log_dir.clone();

@@ -72,6 +72,9 @@ pub struct ServeOptions {
     /// 0: two per core (measured best of one per core, two, and all at once: `cargo bench
     /// --bench pipeline -- serve`).
     pub workers: usize,
+    /// At the session limit, the session idle the longest ends to make way for a new one if it
+    /// has been idle this long (seconds; its log stays).
+    pub evict_idle_s: f64,
     pub render: crate::render::RenderSettings,
 }
 
@@ -92,7 +95,8 @@ struct Inner {
     music_path: PathBuf,
     music_bytes: Bytes,
     options: ServeOptions,
-    sessions: Mutex<HashMap<String, Shared>>,
+    /// Each session, and when a request last named it.
+    sessions: Mutex<HashMap<String, (Shared, Instant)>>,
     /// A permit per worker ([`ServeOptions::workers`]) for the work of a request
     /// ([`blocking`]): fair, so requests are served in the order they came.
     compute: Arc<tokio::sync::Semaphore>,
@@ -290,16 +294,19 @@ impl App {
     }
 
     fn session(&self, id: &str) -> Result<Shared, ApiError> {
-        self.0.sessions.lock().unwrap_or_else(|p| p.into_inner()).get(id).cloned().ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session {id:?} (it may have ended with a restart of the server: start a new one)")))
+        let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
+        let (live, used) = sessions.get_mut(id).ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session {id:?} (it may have ended with a restart of the server, or been left idle while the server was full: start a new one; its log is kept)")))?;
+        *used = Instant::now();
+        Ok(live.clone())
     }
 
     /// Starts a session: its log's start line, the first synthesis.
     fn start_session(&self, t0: Instant) -> Result<StateView, ApiError> {
         let song = self.0.song;
         {
-            let sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
-            if sessions.len() >= self.0.options.max_sessions {
-                return Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server holds its most sessions ({}); try again later", self.0.options.max_sessions)));
+            let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
+            if !make_room(&mut sessions, self.0.options.max_sessions, self.0.options.evict_idle_s) {
+                return Err(full(self.0.options.max_sessions, self.0.options.evict_idle_s));
             }
         }
         let id = new_session_id();
@@ -324,14 +331,36 @@ impl App {
         // Checked again with the insert, under one lock: sessions started at once cannot pass
         // the limit together.
         let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
-        if sessions.len() >= self.0.options.max_sessions {
+        if !make_room(&mut sessions, self.0.options.max_sessions, self.0.options.evict_idle_s) {
             drop(sessions);
             let _ = std::fs::remove_file(&path);
-            return Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server holds its most sessions ({}); try again later", self.0.options.max_sessions)));
+            return Err(full(self.0.options.max_sessions, self.0.options.evict_idle_s));
         }
-        sessions.insert(id, Arc::new(tokio::sync::Mutex::new(Live { auth, log, dance_json: None })));
+        sessions.insert(id, (Arc::new(tokio::sync::Mutex::new(Live { auth, log, dance_json: None })), Instant::now()));
         Ok(view)
     }
+}
+
+/// Whether a new session fits: at the limit, the session idle the longest goes if it has been
+/// idle for `idle` (its log stays on disk; a page that comes back to it is told to start
+/// anew). Sessions in use are never ended.
+fn make_room(sessions: &mut HashMap<String, (Shared, Instant)>, max: usize, idle: f64) -> bool {
+    if sessions.len() < max {
+        return true;
+    }
+    let oldest = sessions.iter().min_by_key(|(_, (_, used))| *used).map(|(id, (_, used))| (id.clone(), used.elapsed()));
+    match oldest {
+        Some((id, was)) if was.as_secs_f64() >= idle => {
+            tracing::info!("session {id} ends after {:.0} s idle: the server is full", was.as_secs_f64());
+            sessions.remove(&id);
+            true
+        }
+        _ => false,
+    }
+}
+
+fn full(max: usize, idle: f64) -> ApiError {
+    ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server holds its most sessions ({max}), all used in the last {idle:.0} s; try again later (or start it with a larger --max-sessions)"))
 }
 
 /// 128 random bits, hex.
