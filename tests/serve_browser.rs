@@ -285,6 +285,14 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     d.click("#grid .cell[data-index='5'] .like-btn");
     d.wait("the like on bar 12", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='5']\").classList.contains('like')");
 
+    // A reload of the page goes on with the same session: the fixed bar is still fixed.
+    let session = d.exec("return window.choreo.session");
+    d.goto(&format!("{}/", server.url));
+    d.wait("the reloaded page", IDLE);
+    assert_eq!(d.exec("return window.choreo.session"), session, "the reload keeps its session");
+    assert_eq!(d.exec("return document.querySelectorAll('#timeline .bar.fixed').length"), json!(1));
+    assert_eq!(bar_segments(&d), after);
+
     // Export the BVH: choreo metrics reads it.
     let href = |id: &str| d.exec(&format!("return document.getElementById('{id}').href")).as_str().unwrap().to_string();
     let (code, bvh) = request("GET", &href("export-bvh"), None);

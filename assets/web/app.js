@@ -469,7 +469,12 @@ function frame() {
 }
 
 async function start() {
-  const s = await api('POST', '/api/sessions');
+  // A reload of the page goes on with its session (kept per tab); a new tab starts its own.
+  let s = null;
+  const kept = sessionStorage.getItem('choreo-session');
+  if (kept) s = await fetch(`/api/sessions/${kept}`).then((r) => (r.ok ? r.json() : null)).catch(() => null);
+  if (!s) s = await api('POST', '/api/sessions');
+  sessionStorage.setItem('choreo-session', s.session);
   app.session = s.session;
   $('export-bvh').href = `/api/sessions/${s.session}/export.bvh`;
   $('export-mp4').href = `/api/sessions/${s.session}/export.mp4`;
