@@ -23,10 +23,12 @@
 //! | `POST /api/sessions/{id}/undo` | take back the last step |
 //! | `GET /api/sessions/{id}/export.bvh`, `export.mp4`, `log.jsonl` | take the work away |
 //!
-//! Every answer that changed the session is sent only after its log lines are on disk.
+//! A request from another site (an `Origin` that is not this server) that would change a
+//! session is refused (403). Every answer that changed the session is sent only after its log
+//! lines are on disk.
 //! Responses carry `server_ms`, the time spent computing them (the figure the benchmark
-//! reports). The heavy work runs on tokio's blocking pool, so one session's synthesis never
-//! stalls another's requests.
+//! reports). The work runs on tokio's blocking pool, a session's requests one at a time and at
+//! most `--workers` at once, first come, first served ([`blocking`]).
 
 pub mod log;
 pub mod poses;
