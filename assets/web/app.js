@@ -379,8 +379,10 @@ function showRound(r) {
     c.view.camera.position.set(ctr.x + 1.6, 1.5, ctr.z + 4.6);
     c.view.camera.lookAt(ctr.x, 0.85, ctr.z);
     c.caption.innerHTML = '';
-    const l = Object.assign(document.createElement('span'), { textContent: `segment ${cand.segment}` });
-    const rr = Object.assign(document.createElement('span'), { textContent: `${cand.source.split('/').pop()} | fit ${cand.rel.toFixed(2)}` });
+    // The segment and its music fit always show; the take's file gives way where space is short.
+    const take = cand.source.split('/').pop();
+    const l = Object.assign(document.createElement('span'), { textContent: `segment ${cand.segment} | fit ${cand.rel.toFixed(2)}` });
+    const rr = Object.assign(document.createElement('span'), { textContent: take, title: cand.source });
     c.caption.append(l, rr);
     setVerdict(c, cand.verdict);
     c.cell.classList.toggle('chosen', r.fixed_segment === cand.segment);
