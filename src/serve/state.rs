@@ -53,10 +53,7 @@ impl Song {
 /// or the output rate where that is lower): the same motion the export assembles from the same
 /// plan at the output rate ([`Song::full_rate`]), in half the time at the default 60 fps.
 fn page_dance(db: &Database, music: &MusicAnalysis, settings: &SynthesisSettings, fixed: &BTreeMap<usize, usize>) -> Result<(Plan, Dance), crate::synthesis::SynthesisError> {
-    let p = crate::synthesis::plan(db, music, fixed, settings)?;
-    let fps = settings.output_fps.min(super::poses::PAGE_FPS);
-    let dance = crate::synthesis::assemble::assemble(db, &crate::synthesis::placements(&p, music), fps, settings.blend_window_s)?;
-    Ok((p, dance))
+    crate::synthesis::synthesize_at(db, music, fixed, settings, settings.output_fps.min(super::poses::PAGE_FPS))
 }
 
 /// A request that cannot be carried out, in words a person can act on (the server answers 4xx).
