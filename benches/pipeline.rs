@@ -234,10 +234,9 @@ fn bench_render(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path
     rows.push(Row { group: "render", what: format!("adapter: {adapter}"), value: f64::NAN, unit: "", target: String::new() });
 }
 
-/// p-quantile (nearest rank) of values.
-fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[((v.len() as f64 * q).ceil() as usize).clamp(1, v.len()) - 1]
+/// The q-quantile of values (the project's own, interpolated, NaN left out).
+fn quantile(v: Vec<f64>, q: f64) -> f64 {
+    choreo::util::stats::quantile(&v, q)
 }
 
 /// `choreo serve` in this process on a free loopback port, on a ~3-minute song: the time to a
