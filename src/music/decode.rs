@@ -244,8 +244,11 @@ pub struct StreamResampler {
     chunk: usize,
     pending: Vec<f32>,
     buf: Vec<Vec<f32>>,
+    /// The output after the filter's delay (the delay's samples are dropped as they come, so
+    /// that the result needs no shift at the end).
     out: Vec<f32>,
-    delay: usize,
+    /// Output samples of the delay still to drop.
+    skip: usize,
     consumed: usize,
     rate_in: usize,
     rate_out: usize,
@@ -267,7 +270,7 @@ impl StreamResampler {
         let rs = FftFixedIn::<f32>::new(si, so, chunk, sub, 1).map_err(|e| ResampleError(e.to_string()))?;
         let delay = rs.output_delay();
         let buf = rs.output_buffer_allocate(true);
-        Ok(StreamResampler { rs, chunk, pending: Vec::with_capacity(2 * chunk), buf, out: Vec::new(), delay, consumed: 0, rate_in: si, rate_out: so })
+        Ok(StreamResampler { rs, chunk, pending: Vec::with_capacity(2 * chunk), buf, out: Vec::new(), skip: delay, consumed: 0, rate_in: si, rate_out: so })
     }
 
     /// Feeds input samples; every whole block is resampled now.
@@ -300,16 +303,24 @@ impl StreamResampler {
     fn block(&mut self, block: &[f32]) -> Result<(), ResampleError> {
         let input: [&[f32]; 1] = [block];
         let (_, written) = self.rs.process_into_buffer(&input[..], &mut self.buf, None).map_err(|e| ResampleError(e.to_string()))?;
-        self.out.extend_from_slice(&self.buf[0][..written]);
+        let y = std::mem::take(&mut self.buf);
+        self.emit(&y[0][..written]);
+        self.buf = y;
         Ok(())
+    }
+
+    /// Appends output, dropping what is left of the filter's delay.
+    fn emit(&mut self, y: &[f32]) {
+        let drop = self.skip.min(y.len());
+        self.skip -= drop;
+        self.out.extend_from_slice(&y[drop..]);
     }
 
     /// The output so far that [`StreamResampler::finish`] keeps as it is (after the filter's
     /// delay, and within the length of the input so far).
     pub fn stable(&self) -> &[f32] {
         let bound = (self.consumed as u64 * self.rate_out as u64 / self.rate_in as u64) as usize;
-        let end = self.out.len().min(self.delay + bound);
-        if end <= self.delay { &[] } else { &self.out[self.delay..end] }
+        &self.out[..self.out.len().min(bound)]
     }
 
     /// The rest of the input, the filter's tail, and the output cut to the input's length.
@@ -318,17 +329,16 @@ impl StreamResampler {
         if !self.pending.is_empty() {
             let block: [&[f32]; 1] = [&self.pending[..]];
             let y = self.rs.process_partial(Some(&block[..]), None).map_err(|e| ResampleError(e.to_string()))?;
-            self.out.extend_from_slice(&y[0]);
+            self.emit(&y[0]);
         }
-        while self.out.len() < self.delay + n_out {
+        while self.out.len() < n_out {
             let y = self.rs.process_partial(None::<&[Vec<f32>]>, None).map_err(|e| ResampleError(e.to_string()))?;
             if y[0].is_empty() {
                 break;
             }
-            self.out.extend_from_slice(&y[0]);
+            self.emit(&y[0]);
         }
-        self.out.resize(self.delay + n_out, 0.0);
-        self.out.drain(..self.delay);
+        self.out.resize(n_out, 0.0);
         Ok(self.out)
     }
 }
@@ -353,8 +363,8 @@ pub fn load_mono(path: &Path) -> Result<MonoAudio, DecodeError> {
     })
 }
 
-/// Samples per message from the decoding thread (about 0.4 s at 44.1 kHz).
-const BATCH: usize = 16384;
+/// Samples per message from the decoding thread (about 1.5 s at 44.1 kHz).
+const BATCH: usize = 65536;
 
 /// [`load_mono`] with the decoding on a second thread: this one runs `first` while the decoder
 /// starts, then resamples each batch as it
@@ -367,12 +377,15 @@ pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut
         tx: std::sync::mpsc::SyncSender<(u32, Vec<f32>)>,
         batch: Vec<f32>,
         rate: u32,
+        sending: std::time::Duration,
     }
     impl ChannelSink {
         fn flush(&mut self) {
             if !self.batch.is_empty() {
                 // A receiver that has stopped (an error there) only means the rest is not needed.
+                let t = std::time::Instant::now();
                 let _ = self.tx.send((self.rate, std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH))));
+                self.sending += t.elapsed();
             }
         }
     }
@@ -395,9 +408,11 @@ pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut
         let decoder = std::thread::Builder::new()
             .name("choreo-decode".into())
             .spawn_scoped(scope, move || {
-                let mut sink = ChannelSink { tx, batch: Vec::with_capacity(BATCH), rate: 0 };
+                let t0 = std::time::Instant::now();
+                let mut sink = ChannelSink { tx, batch: Vec::with_capacity(BATCH), rate: 0, sending: std::time::Duration::ZERO };
                 let end = decode_stream(path, &mut sink);
                 sink.flush();
+                tracing::debug!("{}: decoder thread {:.1} ms, of which sending {:.1} ms (a full channel, or waking the analysis)", path.display(), t0.elapsed().as_secs_f64() * 1e3, sink.sending.as_secs_f64() * 1e3);
                 end
             })
             .map_err(|e| DecodeError::Decode { path: path.to_owned(), message: format!("cannot start the decoding thread: {e}") })?;
@@ -405,7 +420,12 @@ pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut
         first();
         let mut stage: Option<Stage> = None;
         let mut failed: Option<DecodeError> = None;
-        for (rate, piece) in rx {
+        let mut waited = std::time::Duration::ZERO;
+        let (mut finite, mut checked) = (true, 0usize);
+        loop {
+            let t_wait = std::time::Instant::now();
+            let Some((rate, piece)) = recv_soon(&rx) else { break };
+            waited += t_wait.elapsed();
             if failed.is_some() {
                 continue;
             }
@@ -422,17 +442,24 @@ pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut
                     }
                 });
             }
-            match stage.as_mut() {
+            let so_far: &[f32] = match stage.as_mut() {
                 Some(Stage::Same(v)) => {
                     v.extend_from_slice(&piece);
-                    progress(v);
+                    v
                 }
                 Some(Stage::Resample(r)) => match r.push(&piece) {
-                    Ok(()) => progress(r.stable()),
-                    Err(e) => failed = Some(bad(e)),
+                    Ok(()) => r.stable(),
+                    Err(e) => {
+                        failed = Some(bad(e));
+                        continue;
+                    }
                 },
-                None => {}
-            }
+                None => continue,
+            };
+            // The samples so far are final: check them now rather than the whole track at the end.
+            finite &= so_far[checked..].iter().all(|v| v.is_finite());
+            checked = so_far.len();
+            progress(so_far);
         }
         let end = decoder.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
         let t_end = std::time::Instant::now();
@@ -444,12 +471,28 @@ pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut
             Some(Stage::Resample(r)) => r.finish().map_err(bad)?,
             None => return Err(DecodeError::Empty { path: path.to_owned() }),
         };
-        if samples.iter().any(|v| !v.is_finite()) {
+        if !(finite && samples[checked.min(samples.len())..].iter().all(|v| v.is_finite())) {
             return Err(DecodeError::Decode { path: path.to_owned(), message: "decoded samples are not finite".into() });
         }
-        tracing::debug!("{}: resampler tail after the last packet {:.1} ms", path.display(), t_end.elapsed().as_secs_f64() * 1e3);
+        tracing::debug!("{}: waited for the decoder {:.1} ms; resampler tail after the last packet {:.1} ms", path.display(), waited.as_secs_f64() * 1e3, t_end.elapsed().as_secs_f64() * 1e3);
         Ok(MonoAudio { samples, sample_rate_hz: ANALYSIS_RATE_HZ, source_rate_hz: end.sample_rate_hz, source_channels: end.channels, truncated: end.truncated })
     })
+}
+
+/// The next message, yielding the core for up to 2 ms before sleeping on the channel: the
+/// decoder then finds this thread awake and hands over a batch without a wake-up call (about
+/// 20 us each, on the decoding thread, the one that sets the pace). Yielding, not spinning,
+/// leaves the core to any other thread that wants it.
+fn recv_soon<T>(rx: &std::sync::mpsc::Receiver<T>) -> Option<T> {
+    let until = std::time::Instant::now() + std::time::Duration::from_millis(2);
+    loop {
+        match rx.try_recv() {
+            Ok(m) => return Some(m),
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => return None,
+            Err(std::sync::mpsc::TryRecvError::Empty) if std::time::Instant::now() < until => std::thread::yield_now(),
+            Err(std::sync::mpsc::TryRecvError::Empty) => return rx.recv().ok(),
+        }
+    }
 }
 
 /// Writes mono f32 samples as a 16-bit PCM WAV file (atomically). Used for test fixtures and for

@@ -86,6 +86,10 @@ pub struct FrameFeatures {
     pub rms: Vec<f32>,
     /// Low-frequency energy per frame: mean dB over mel bands below [`LOW_FREQ_HZ`].
     pub low_db: Vec<f32>,
+    /// The waveform's minimum and maximum over each block of [`HOP`] samples (the last block
+    /// may be shorter), for plots.
+    pub waveform_min: Vec<f32>,
+    pub waveform_max: Vec<f32>,
 }
 
 /// Computes onset strength, low-frequency energy and RMS for mono audio.
@@ -96,9 +100,10 @@ pub fn frame_features(y: &[f32], rate_hz: u32) -> FrameFeatures {
 }
 
 /// [`frame_features`] over audio that arrives as a growing prefix (the samples of a track
-/// still being decoded): each frame's mel powers are computed as soon as its window is there,
-/// and the rest (the dB floor, the flux, RMS) once the whole track is. Every frame goes
-/// through the same operations as in one pass, so the features are bit-identical.
+/// still being decoded): each frame's mel powers, each hop's sum of squares (for RMS) and each
+/// hop's waveform envelope are computed as soon as their samples are there, and what needs the
+/// whole track's loudest band (the dB floor, then the flux) once the whole track is. Every
+/// value goes through the same operations as in one pass, so the features are bit-identical.
 pub struct FrameStream {
     mels: Vec<MelFilter>,
     low_bands: Vec<usize>,
@@ -113,6 +118,12 @@ pub struct FrameStream {
     global_max: f32,
     /// Frames done.
     next: usize,
+    /// Sums of squares of the hop-sized blocks of the zero-padded signal done so far
+    /// ([`frame_rms`]'s blocks).
+    block_sums: Vec<f64>,
+    /// Envelope blocks done (whole blocks of [`HOP`] samples).
+    env_min: Vec<f32>,
+    env_max: Vec<f32>,
 }
 
 impl FrameStream {
@@ -123,7 +134,7 @@ impl FrameStream {
         let mut planner = RealFftPlanner::<f32>::new();
         let fft = planner.plan_fft_forward(N_FFT);
         let (input, spec, scratch) = (fft.make_input_vec(), fft.make_output_vec(), fft.make_scratch_vec());
-        FrameStream { mels, low_bands, window, fft, input, spec, scratch, power: vec![0.0f32; N_FFT / 2 + 1], mel_db: Vec::new(), global_max: f32::NEG_INFINITY, next: 0 }
+        FrameStream { mels, low_bands, window, fft, input, spec, scratch, power: vec![0.0f32; N_FFT / 2 + 1], mel_db: Vec::new(), global_max: f32::NEG_INFINITY, next: 0, block_sums: Vec::new(), env_min: Vec::new(), env_max: Vec::new() }
     }
 
     /// Computes every frame whose window lies inside `y` (the samples so far).
@@ -133,6 +144,15 @@ impl FrameStream {
         while self.next * HOP + N_FFT - pad <= y.len() {
             self.frame(y, self.next);
             self.next += 1;
+        }
+        // RMS blocks (block b covers y[b*HOP - pad ..][..HOP]) and envelope blocks that are whole.
+        while (self.block_sums.len() * HOP + HOP) as i64 - pad as i64 <= y.len() as i64 {
+            self.block_sums.push(block_sum_sq(y, self.block_sums.len(), HOP, pad));
+        }
+        while (self.env_min.len() + 1) * HOP <= y.len() {
+            let (lo, hi) = min_max(&y[self.env_min.len() * HOP..(self.env_min.len() + 1) * HOP]);
+            self.env_min.push(lo);
+            self.env_max.push(hi);
         }
     }
 
@@ -177,13 +197,22 @@ impl FrameStream {
             self.frame(y, self.next);
             self.next += 1;
         }
-        let FrameStream { mut mel_db, global_max, low_bands, .. } = self;
-        let floor = global_max - 80.0;
-        for v in mel_db.iter_mut() {
-            if *v < floor {
-                *v = floor;
-            }
+        let pad = N_FFT / 2;
+        let per = N_FFT / HOP;
+        while self.block_sums.len() < n_frames + per {
+            self.block_sums.push(block_sum_sq(y, self.block_sums.len(), HOP, pad));
         }
+        let rms = rms_from_block_sums(&self.block_sums, n_frames, N_FFT, HOP);
+        let (mut waveform_min, mut waveform_max) = (self.env_min, self.env_max);
+        for c in y[waveform_min.len() * HOP..].chunks(HOP) {
+            let (lo, hi) = min_max(c);
+            waveform_min.push(lo);
+            waveform_max.push(hi);
+        }
+        let (mel_db, low_bands) = (self.mel_db, self.low_bands);
+        // The dB floor, 80 dB under the track's loudest band (librosa's top_db), applied as read.
+        let floor = self.global_max - 80.0;
+        let clip = |v: f32| if v < floor { floor } else { v };
         // Spectral flux, mean over bands, shifted right by lag + n_fft / (2 hop) = 3 frames.
         let shift = 1 + N_FFT / (2 * HOP);
         let mut onset = vec![0.0f32; n_frames];
@@ -194,14 +223,45 @@ impl FrameStream {
             }
             let a = &mel_db[u * N_MELS..(u + 1) * N_MELS];
             let b = &mel_db[(u + 1) * N_MELS..(u + 2) * N_MELS];
-            let s: f32 = a.iter().zip(b).map(|(x, y)| (y - x).max(0.0)).sum();
+            let s: f32 = a.iter().zip(b).map(|(&x, &y)| (clip(y) - clip(x)).max(0.0)).sum();
             onset[t] = s / N_MELS as f32;
         }
         let low_db: Vec<f32> = (0..n_frames)
-            .map(|t| if low_bands.is_empty() { 0.0 } else { low_bands.iter().map(|&m| mel_db[t * N_MELS + m]).sum::<f32>() / low_bands.len() as f32 })
+            .map(|t| if low_bands.is_empty() { 0.0 } else { low_bands.iter().map(|&m| clip(mel_db[t * N_MELS + m])).sum::<f32>() / low_bands.len() as f32 })
             .collect();
-        FrameFeatures { onset, rms: frame_rms(y, N_FFT, HOP), low_db }
+        FrameFeatures { onset, rms, low_db, waveform_min, waveform_max }
     }
+}
+
+/// The smallest and largest sample of a block.
+fn min_max(c: &[f32]) -> (f32, f32) {
+    c.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+}
+
+/// The sum of squares of block `b` of `y` zero-padded by `pad` at the start: samples
+/// `[b*hop - pad, b*hop - pad + hop)`, in f64, in sample order.
+fn block_sum_sq(y: &[f32], b: usize, hop: usize, pad: usize) -> f64 {
+    let start = (b * hop) as i64 - pad as i64;
+    if start >= 0 && start as usize + hop <= y.len() {
+        y[start as usize..start as usize + hop].iter().map(|&v| (v as f64) * (v as f64)).sum()
+    } else {
+        (start..start + hop as i64)
+            .map(|k| {
+                if k >= 0 && (k as usize) < y.len() {
+                    let v = y[k as usize] as f64;
+                    v * v
+                } else {
+                    0.0
+                }
+            })
+            .sum()
+    }
+}
+
+/// Frame RMS from consecutive block sums: frame t is blocks `t .. t + frame_length / hop`.
+fn rms_from_block_sums(block_sums: &[f64], n_frames: usize, frame_length: usize, hop: usize) -> Vec<f32> {
+    let per = frame_length / hop;
+    (0..n_frames).map(|t| ((block_sums[t..t + per].iter().sum::<f64>() / frame_length as f64).max(0.0)).sqrt() as f32).collect()
 }
 
 /// RMS of centred, zero-padded frames (librosa's `feature.rms(center=True, pad_mode='constant')`).
@@ -221,19 +281,8 @@ pub fn frame_rms(y: &[f32], frame_length: usize, hop: usize) -> Vec<f32> {
     };
     if frame_length % hop == 0 && pad % hop == 0 {
         // Block b covers padded samples [b*hop, (b+1)*hop), i.e. y[b*hop - pad ..].
-        let per = frame_length / hop;
-        let blocks = n_frames + per;
-        let block_sums: Vec<f64> = (0..blocks)
-            .map(|b| {
-                let start = (b * hop) as i64 - pad as i64;
-                if start >= 0 && start as usize + hop <= y.len() {
-                    y[start as usize..start as usize + hop].iter().map(|&v| (v as f64) * (v as f64)).sum()
-                } else {
-                    (start..start + hop as i64).map(sq).sum()
-                }
-            })
-            .collect();
-        (0..n_frames).map(|t| ((block_sums[t..t + per].iter().sum::<f64>() / frame_length as f64).max(0.0)).sqrt() as f32).collect()
+        let block_sums: Vec<f64> = (0..n_frames + frame_length / hop).map(|b| block_sum_sq(y, b, hop, pad)).collect();
+        rms_from_block_sums(&block_sums, n_frames, frame_length, hop)
     } else {
         (0..n_frames)
             .map(|t| {

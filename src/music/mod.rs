@@ -138,7 +138,9 @@ fn analyze_frames(audio: &decode::MonoAudio, frames: features::FrameFeatures, pa
     let frame_rate = rate as f64 / features::HOP as f64;
     let onset: Vec<f64> = frames.onset.iter().map(|&v| v as f64).collect();
     let (tempo_lag_bpm, beat_frames) = if onset.iter().any(|&v| v > 0.0) {
-        let est = rhythm::estimate_tempo(&onset, frame_rate, &settings.tempo, None);
+        // Two threads: by now the decoding thread has finished, and its core is free.
+        let est = rhythm::estimate_tempo_on(&onset, frame_rate, &settings.tempo, None, 2);
+        tracing::debug!("{}: tempo {:.1} ms", path.display(), t1.elapsed().as_secs_f64() * 1e3);
         let beats = rhythm::track_beats(&onset, frame_rate, est.bpm, &settings.beats);
         (est.bpm, beats)
     } else {
@@ -153,7 +155,6 @@ fn analyze_frames(audio: &decode::MonoAudio, frames: features::FrameFeatures, pa
         DownbeatRule::Energy => downbeat_phase(&beat_frames, &frames.onset, &frames.low_db, per_bar),
     };
     let bars = make_bars(&beats_s, downbeat_phase, per_bar, &frames.rms, rate);
-    let (waveform_min, waveform_max) = envelope(y, features::HOP);
     tracing::debug!("{}: bars and envelope done {:.1} ms after the frames", path.display(), t1.elapsed().as_secs_f64() * 1e3);
     Ok(MusicAnalysis {
         path: path.display().to_string(),
@@ -170,8 +171,8 @@ fn analyze_frames(audio: &decode::MonoAudio, frames: features::FrameFeatures, pa
         frame_rate_hz: frame_rate,
         onset: frames.onset,
         rms: frames.rms,
-        waveform_min,
-        waveform_max,
+        waveform_min: frames.waveform_min,
+        waveform_max: frames.waveform_max,
     })
 }
 
@@ -183,12 +184,6 @@ pub fn beat_grid_tempo(beats_s: &[f64]) -> Option<f64> {
     }
     let span = beats_s[n - 1] - beats_s[0];
     (span > 0.0).then(|| 60.0 * (n - 1) as f64 / span)
-}
-
-fn envelope(y: &[f32], hop: usize) -> (Vec<f32>, Vec<f32>) {
-    y.chunks(hop)
-        .map(|c| c.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v))))
-        .unzip()
 }
 
 /// The downbeat phase (0..per_bar) whose beats carry the most energy: the sum of the onset
@@ -240,18 +235,23 @@ pub fn make_bars(beats_s: &[f64], phase: usize, per_bar: usize, rms: &[f32], rat
     bars
 }
 
-/// Mean RMS over frames whose time lies in `[start_s, end_s)`.
+/// Mean RMS over frames whose time lies in `[start_s, end_s)`, summed in frame order.
 pub fn bar_rms_mean(rms: &[f32], rate_hz: u32, start_s: f64, end_s: f64) -> f64 {
-    let mut sum = 0.0;
-    let mut n = 0usize;
-    for (i, &v) in rms.iter().enumerate() {
-        let t = features::frame_time_s(i, rate_hz);
-        if t >= start_s && t < end_s {
-            sum += v as f64;
-            n += 1;
+    // Frame times rise with the index: the frames at or after a time are a suffix, found by
+    // bisection on the same comparison a scan would make.
+    let first_at = |s: f64| {
+        let (mut lo, mut hi) = (0usize, rms.len());
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if features::frame_time_s(mid, rate_hz) >= s { hi = mid } else { lo = mid + 1 }
         }
+        lo
+    };
+    let (a, b) = (first_at(start_s), first_at(end_s));
+    if a >= b {
+        return 0.0;
     }
-    if n == 0 { 0.0 } else { sum / n as f64 }
+    rms[a..b].iter().map(|&v| v as f64).sum::<f64>() / (b - a) as f64
 }
 
 /// The analysis cache: one postcard file per (content, settings, version) key.
@@ -311,6 +311,33 @@ mod tests {
         assert_eq!(bars[0].beats_s.len(), 5);
         assert_eq!(bars[1].end_s, 4.5);
         assert!((bars[0].rms_mean - 1.0).abs() < 1e-12);
+    }
+
+    /// The bisection finds the frames a scan over every frame finds, and sums them in the same
+    /// order: bit-identical means, including bars between frames and outside the track.
+    #[test]
+    fn bar_rms_by_bisection_is_the_scan() {
+        let scan = |rms: &[f32], rate: u32, start: f64, end: f64| {
+            let (mut sum, mut n) = (0.0f64, 0usize);
+            for (i, &v) in rms.iter().enumerate() {
+                let t = features::frame_time_s(i, rate);
+                if t >= start && t < end {
+                    sum += v as f64;
+                    n += 1;
+                }
+            }
+            if n == 0 { 0.0 } else { sum / n as f64 }
+        };
+        let rms: Vec<f32> = (0..4000).map(|i| ((i as f32 * 0.37).sin() * 0.3 + 0.31) * (1.0 + i as f32 * 1e-4)).collect();
+        let hop_s = features::HOP as f64 / 22050.0;
+        let mut cases = vec![(0.0, 1.0), (-1.0, 0.5), (90.0, 200.0), (200.0, 300.0), (3.0, 3.0), (5.0, 2.0), (hop_s, 2.0 * hop_s), (hop_s * 0.999, hop_s * 7.0)];
+        for k in 0..200 {
+            let start = k as f64 * 0.4313;
+            cases.push((start, start + 1.7 + (k % 7) as f64 * 0.11));
+        }
+        for (start, end) in cases {
+            assert_eq!(bar_rms_mean(&rms, 22050, start, end).to_bits(), scan(&rms, 22050, start, end).to_bits(), "[{start}, {end})");
+        }
     }
 
     #[test]

@@ -59,6 +59,13 @@ pub fn window_frames(window_s: f64, frame_rate: f64) -> usize {
 /// The time-averaged autocorrelation tempogram of a novelty curve (librosa's `tempogram` with
 /// `center=True`, a Hann window, per-frame max normalisation, then the mean over frames).
 pub fn tempogram_mean(novelty: &[f64], win: usize) -> Vec<f64> {
+    tempogram_mean_on(novelty, win, 1)
+}
+
+/// [`tempogram_mean`] on `threads` threads (1 or 2): a second thread computes the later half of
+/// the frames' autocorrelations while this one computes the first half, and this one then adds
+/// them in frame order, so the result is the one-thread result bit for bit.
+pub fn tempogram_mean_on(novelty: &[f64], win: usize, threads: usize) -> Vec<f64> {
     let n = novelty.len();
     let mut mean = vec![0.0f64; win];
     if n == 0 || win < 2 {
@@ -76,48 +83,110 @@ pub fn tempogram_mean(novelty: &[f64], win: usize) -> Vec<f64> {
     for i in 0..half {
         padded.push(last * (half - i) as f64 / half as f64);
     }
-    // Periodic Hann window (scipy `get_window('hann', win, fftbins=True)`).
-    let window: Vec<f32> = (0..win)
-        .map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / win as f64).cos()) as f32)
-        .collect();
-    let nfft = (2 * win - 1).next_power_of_two();
-    let mut planner = RealFftPlanner::<f32>::new();
-    let fwd = planner.plan_fft_forward(nfft);
-    let inv = planner.plan_fft_inverse(nfft);
-    let mut input = fwd.make_input_vec();
-    let mut spec = fwd.make_output_vec();
-    let mut output = inv.make_output_vec();
-    let mut scratch_f = fwd.make_scratch_vec();
-    let mut scratch_i = inv.make_scratch_vec();
     let padded32: Vec<f32> = padded.iter().map(|&v| v as f32).collect();
     let mut acc = vec![0.0f64; win];
-    let tiny = f32::MIN_POSITIVE as f64;
-    for t in 0..n {
-        let frame = &padded32[t..t + win];
-        for i in 0..win {
-            input[i] = frame[i] * window[i];
+    // The second thread takes a little less than half: this one also adds its frames.
+    let split = if threads >= 2 && n >= 512 { n / 2 + n / 32 } else { n };
+    std::thread::scope(|scope| {
+        let later = (split < n).then(|| {
+            let padded32 = &padded32;
+            scope.spawn(move || {
+                let mut ac = Autocorrelation::new(win);
+                let mut cols = vec![0.0f64; (n - split) * win];
+                let mut done = vec![false; n - split];
+                for t in split..n {
+                    let row = &mut cols[(t - split) * win..(t - split + 1) * win];
+                    done[t - split] = ac.normalised(&padded32[t..t + win], row);
+                }
+                (cols, done)
+            })
+        });
+        let mut ac = Autocorrelation::new(win);
+        let mut row = vec![0.0f64; win];
+        for t in 0..split {
+            if ac.normalised(&padded32[t..t + win], &mut row) {
+                for k in 0..win {
+                    acc[k] += row[k];
+                }
+            }
         }
-        input[win..].fill(0.0);
-        if fwd.process_with_scratch(&mut input, &mut spec, &mut scratch_f).is_err() {
-            continue;
+        if let Some(h) = later {
+            let (cols, done) = h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            for (row, ok) in cols.chunks_exact(win).zip(done) {
+                if ok {
+                    for k in 0..win {
+                        acc[k] += row[k];
+                    }
+                }
+            }
         }
-        for c in spec.iter_mut() {
-            *c = realfft::num_complex::Complex::new(c.norm_sqr(), 0.0);
-        }
-        if inv.process_with_scratch(&mut spec, &mut output, &mut scratch_i).is_err() {
-            continue;
-        }
-        // The maximum of an autocorrelation is at lag 0, but take the max like librosa does.
-        let peak = output[..win].iter().fold(0.0f32, |m, v| m.max(v.abs())) as f64;
-        let norm = if peak < tiny { 1.0 } else { peak };
-        for k in 0..win {
-            acc[k] += output[k] as f64 / norm;
-        }
-    }
+    });
     for k in 0..win {
         mean[k] = acc[k] / n as f64;
     }
     mean
+}
+
+/// The max-normalised autocorrelation of one Hann-windowed frame, through a zero-padded FFT.
+struct Autocorrelation {
+    win: usize,
+    window: Vec<f32>,
+    fwd: std::sync::Arc<dyn realfft::RealToComplex<f32>>,
+    inv: std::sync::Arc<dyn realfft::ComplexToReal<f32>>,
+    input: Vec<f32>,
+    spec: Vec<realfft::num_complex::Complex<f32>>,
+    output: Vec<f32>,
+    scratch_f: Vec<realfft::num_complex::Complex<f32>>,
+    scratch_i: Vec<realfft::num_complex::Complex<f32>>,
+}
+
+impl Autocorrelation {
+    fn new(win: usize) -> Autocorrelation {
+        // Periodic Hann window (scipy `get_window('hann', win, fftbins=True)`).
+        let window: Vec<f32> = (0..win).map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / win as f64).cos()) as f32).collect();
+        let nfft = (2 * win - 1).next_power_of_two();
+        let mut planner = RealFftPlanner::<f32>::new();
+        let fwd = planner.plan_fft_forward(nfft);
+        let inv = planner.plan_fft_inverse(nfft);
+        let (input, spec, output) = (fwd.make_input_vec(), fwd.make_output_vec(), inv.make_output_vec());
+        let (scratch_f, scratch_i) = (fwd.make_scratch_vec(), inv.make_scratch_vec());
+        Autocorrelation { win, window, fwd, inv, input, spec, output, scratch_f, scratch_i }
+    }
+
+    /// Writes lags `0..win` of `frame`'s autocorrelation over its largest magnitude into `out`;
+    /// false (and `out` untouched) if the FFT fails.
+    fn normalised(&mut self, frame: &[f32], out: &mut [f64]) -> bool {
+        let win = self.win;
+        for i in 0..win {
+            self.input[i] = frame[i] * self.window[i];
+        }
+        self.input[win..].fill(0.0);
+        if self.fwd.process_with_scratch(&mut self.input, &mut self.spec, &mut self.scratch_f).is_err() {
+            return false;
+        }
+        for c in self.spec.iter_mut() {
+            *c = realfft::num_complex::Complex::new(c.norm_sqr(), 0.0);
+        }
+        if self.inv.process_with_scratch(&mut self.spec, &mut self.output, &mut self.scratch_i).is_err() {
+            return false;
+        }
+        // The maximum of an autocorrelation is at lag 0, but take the max like librosa does.
+        // A maximum does not depend on the order it is taken in: eight lanes, so that it vectorises.
+        let mut lanes = [0.0f32; 8];
+        let chunks = self.output[..win].chunks_exact(8);
+        let rest = chunks.remainder().iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        for c in chunks {
+            for (l, v) in lanes.iter_mut().zip(c) {
+                *l = l.max(v.abs());
+            }
+        }
+        let peak = lanes.iter().fold(rest, |m, &l| m.max(l)) as f64;
+        let norm = if peak < f32::MIN_POSITIVE as f64 { 1.0 } else { peak };
+        for k in 0..win {
+            out[k] = self.output[k] as f64 / norm;
+        }
+        true
+    }
 }
 
 /// Estimates the tempo of a novelty curve sampled at `frame_rate` frames per second.
@@ -125,8 +194,13 @@ pub fn tempogram_mean(novelty: &[f64], win: usize) -> Vec<f64> {
 /// `band`, if given, restricts the answer to `[lo, hi]` BPM (a tempo hint); the prior still
 /// weights the lags inside it.
 pub fn estimate_tempo(novelty: &[f64], frame_rate: f64, settings: &TempoSettings, band: Option<(f64, f64)>) -> TempoEstimate {
+    estimate_tempo_on(novelty, frame_rate, settings, band, 1)
+}
+
+/// [`estimate_tempo`] with its tempogram on `threads` threads (1 or 2; the same result).
+pub fn estimate_tempo_on(novelty: &[f64], frame_rate: f64, settings: &TempoSettings, band: Option<(f64, f64)>, threads: usize) -> TempoEstimate {
     let win = window_frames(settings.window_s, frame_rate);
-    let tg = tempogram_mean(novelty, win);
+    let tg = tempogram_mean_on(novelty, win, threads);
     let evidence = comb_evidence(&tg, &settings.comb);
     let score = tempo_scores(&evidence, frame_rate, settings, band);
     let best = argmax(&score).unwrap_or(1).max(1);
@@ -399,6 +473,30 @@ mod tests {
             t += period;
         }
         v
+    }
+
+    /// Two threads give the one-thread tempogram bit for bit (the frames are added in order), on
+    /// a curve whose values all differ, so that any change of order shows in the sums.
+    #[test]
+    fn the_tempogram_on_two_threads_is_the_one_thread_tempogram_bit_for_bit() {
+        let fr = 22050.0 / 512.0;
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut ripple = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let nov: Vec<f64> = clicks(5001, fr * 60.0 / 131.0, 7.0).into_iter().map(|v| v + 0.3 * ripple()).collect();
+        let win = window_frames(8.0, fr);
+        let one = tempogram_mean_on(&nov, win, 1);
+        let two = tempogram_mean_on(&nov, win, 2);
+        assert_eq!(one.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), two.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert_eq!(one, tempogram_mean(&nov, win));
+        let settings = TempoSettings::default();
+        assert_eq!(estimate_tempo_on(&nov, fr, &settings, None, 2), estimate_tempo(&nov, fr, &settings, None));
+        // Short curves stay on one thread, and give the same again.
+        assert_eq!(tempogram_mean_on(&nov[..300], win, 2), tempogram_mean_on(&nov[..300], win, 1));
     }
 
     #[test]
