@@ -396,3 +396,51 @@ fn a_full_server_ends_the_longest_idle_session_and_keeps_its_log() {
     // Every session in use again: full.
     fails("POST", &format!("{u}/api/sessions"), None, 503, "most sessions");
 }
+
+/// A replay is by segment id and by bar: a log replays only on the database and the song its
+/// session ran on, and says so otherwise, naming the log; on the same ones it shows again what
+/// the person saw and judges as they judged.
+#[test]
+fn a_replay_refuses_a_log_of_another_database_or_song() {
+    let (s, tmp) = start();
+    let u = s.url.clone();
+    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
+    let id = st["session"].as_str().unwrap().to_string();
+    let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
+    let r = ok_json("POST", &api("open"), Some(json!({"bar": 4})));
+    let c = candidates(&r);
+    ok_json("POST", &api("judge"), Some(json!({"bar": 4, "segment": c[1], "verdict": "like"})));
+    ok_json("POST", &api("judge"), Some(json!({"bar": 4, "segment": c[3], "verdict": "reject"})));
+    ok_json("POST", &api("more"), Some(json!({"bar": 4})));
+    let log = tmp.path().join("logs").join(format!("{id}.jsonl"));
+
+    let db = choreo::features::read_database(&sample_db_file()).unwrap();
+    let music = common::analysis(&common::vibe_ace());
+    let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
+    let pct = choreo::features::percentiles(&rms);
+    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap();
+    let settings = choreo::search::SearchSettings { rounds: 2, ..Default::default() };
+    let replay = |log: &std::path::Path, music_hash: &str| {
+        let user = choreo::search::users::UserSpec::new("person", choreo::search::users::Policy::Replay { log: log.to_path_buf() });
+        let inputs = choreo::search::SessionInputs { settings: &settings, music_percentile: pct[4], user: &user, seed: 0, allowed: Some(&allowed), arm: Default::default(), taste: None, part: Some(4), music_hash: Some(music_hash) };
+        choreo::search::run_arm(&db, &inputs).map_err(|e| e.to_string())
+    };
+
+    let same = replay(&log, &music.content_hash).expect("the same database and song replay");
+    assert_eq!(same.rounds[0].candidates.iter().map(|&c| c as u64).collect::<Vec<_>>(), c);
+    assert_eq!(same.rounds[0].liked, vec![c[1] as usize]);
+    assert_eq!(same.rounds[0].rejected, vec![c[3] as usize]);
+
+    let other_song = common::analysis(&common::caribbean());
+    let e = replay(&log, &other_song.content_hash).expect_err("another song");
+    assert!(e.contains("another song") && e.contains(&log.display().to_string()), "{e}");
+
+    // The same log with its database key changed: the ids would name other motion.
+    let text = std::fs::read_to_string(&log).unwrap();
+    let moved = text.replacen(&format!("\"db_key\":\"{}\"", db.key), "\"db_key\":\"0000\"", 1);
+    assert_ne!(moved, text, "the start line carries the database key");
+    let other_db = tmp.path().join("other-db.jsonl");
+    std::fs::write(&other_db, moved).unwrap();
+    let e = replay(&other_db, &music.content_hash).expect_err("another database");
+    assert!(e.contains("another database") && e.contains("other-db.jsonl"), "{e}");
+}

@@ -232,6 +232,7 @@ pub fn search_parts(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis) -> a
             arm: spec.arm,
             taste: shared.taste,
             part: Some(part),
+            music_hash: Some(&music.content_hash),
         };
         let session = search::run_arm(shared.db, &inputs).with_context(|| format!("part {part}: search"))?;
         if let Some(seg) = fixed_segment(&session, config.experiment.fix) {

@@ -108,6 +108,9 @@ pub struct SessionInputs<'a> {
     pub taste: Option<&'a TasteTable>,
     /// The bar searched (a replayed log is looked up by it).
     pub part: Option<usize>,
+    /// The content hash of the song whose bar this is: a replayed log must come from a session
+    /// on the same song (its bars, and so its candidates, are the song's). None: not checked.
+    pub music_hash: Option<&'a str>,
 }
 
 /// Why a session cannot run.
@@ -132,7 +135,7 @@ pub enum SearchError {
 /// Runs a whole session of the paper's search: `settings.rounds` rounds of propose, decide,
 /// record. The same inputs and seed give the same rounds.
 pub fn run_session(db: &crate::features::Database, settings: &SearchSettings, music_percentile: f64, user: &UserSpec, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, SearchError> {
-    Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None, part: None })?.rounds)
+    Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None, part: None, music_hash: None })?.rounds)
 }
 
 /// What a session showed and what the user made of it.
@@ -162,7 +165,7 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
     };
     let mut session = Session::new(tables, settings, inputs.music_percentile).with_arm(inputs.arm, inputs.seed);
     session.restrict(allowed);
-    let mut decider = Decider::new(inputs.user, db, taste, inputs.seed, allowed)?.with_part(inputs.part);
+    let mut decider = Decider::new(inputs.user, db, taste, inputs.seed, allowed)?.with_part(inputs.part).on_song(inputs.music_hash)?;
     let mut rounds = Vec::with_capacity(settings.rounds);
     let mut shown: Vec<usize> = Vec::new();
     let mut found = false;

@@ -326,6 +326,8 @@ pub struct Decider {
     replay: BTreeMap<(usize, usize), (Vec<usize>, Vec<usize>, Vec<usize>)>,
     /// The tastes, in order of `from_round` (empty for users without a utility).
     pub tastes: Vec<Taste>,
+    /// A replayed log's song: its file and content hash.
+    song: Option<(String, String)>,
 }
 
 impl Decider {
@@ -385,16 +387,27 @@ impl Decider {
                     return Err(super::SearchError::Replay(format!("{}: the session ran on another database ({}, key {}; this one is {}, key {}): a replay needs the same one", log.display(), read.start.db_name, read.start.db_key, db.name, db.key)));
                 }
                 let replay = read.rounds().into_iter().map(|r| ((r.bar, r.round.round), (r.round.candidates, r.round.liked, r.round.rejected))).collect();
-                return Ok(Decider { user: user.clone(), rng, part: None, replay, tastes });
+                return Ok(Decider { user: user.clone(), rng, part: None, replay, tastes, song: Some((read.start.music, read.start.music_hash)) });
             }
         }
-        Ok(Decider { user: user.clone(), rng, part: None, replay: BTreeMap::new(), tastes })
+        Ok(Decider { user: user.clone(), rng, part: None, replay: BTreeMap::new(), tastes, song: None })
     }
 
     /// The bar this session searches (a replay needs it).
     pub fn with_part(mut self, part: Option<usize>) -> Decider {
         self.part = part;
         self
+    }
+
+    /// Checks that a replayed log comes from a session on the song with this content hash
+    /// (None: not checked): another song has other bars, and so other candidates.
+    pub fn on_song(self, music_hash: Option<&str>) -> Result<Decider, super::SearchError> {
+        if let (Some(hash), Some((music, logged)), Policy::Replay { log }) = (music_hash, &self.song, &self.user.policy) {
+            if logged != hash {
+                return Err(super::SearchError::Replay(format!("{}: the session ran on another song ({music}, content hash {logged}; this one's is {hash}): a replay needs the same one", log.display())));
+            }
+        }
+        Ok(self)
     }
 
     /// The taste in force at `round`, if the user has one.
