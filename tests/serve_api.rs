@@ -444,3 +444,87 @@ fn a_replay_refuses_a_log_of_another_database_or_song() {
     let e = replay(&other_db, &music.content_hash).expect_err("another database");
     assert!(e.contains("another database") && e.contains("other-db.jsonl"), "{e}");
 }
+
+/// A step whose log line cannot be written (a full disk: every write to `/dev/full` fails with
+/// ENOSPC) is not taken: the client gets a 500 naming the log, and the session is what it was,
+/// so that it stays what its log says. Then, with a log that writes, the same steps go through,
+/// and the log holds exactly the steps taken.
+#[test]
+fn a_step_the_log_cannot_record_is_not_taken() {
+    use choreo::serve::log::{read_log, Event, LogWriter, Verdict};
+    use choreo::serve::state::{Authoring, Song, Step};
+    use choreo::serve::{logged_open, logged_step, logged_undo};
+    let db = choreo::features::read_database(&sample_db_file()).unwrap();
+    let song: &'static Song = Box::leak(Box::new(Song::new(db, common::analysis(&common::vibe_ace()), Default::default(), Default::default()).unwrap()));
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("session.jsonl");
+    let mut log = LogWriter::create(&path).unwrap();
+    let start = choreo::serve::log::StartLine {
+        session: "test".into(),
+        db_name: song.db.name.clone(),
+        db_key: song.db.key.clone(),
+        segments: song.db.segments.len(),
+        music: common::vibe_ace().display().to_string(),
+        music_hash: song.music.content_hash.clone(),
+        bars: song.music.bars.len(),
+        search: song.search.clone(),
+        synthesis: song.synthesis.clone(),
+        version: "test".into(),
+    };
+    log.append(Event::Start(start)).unwrap();
+    let full_path = std::path::Path::new("/dev/full");
+    let mut full = LogWriter::on_file(full_path, std::fs::OpenOptions::new().write(true).open(full_path).unwrap());
+    let mut auth = Authoring::new(song);
+    let failed = |e: choreo::serve::ApiError| {
+        assert_eq!(e.status(), 500, "{}", e.message());
+        assert!(e.message().contains("/dev/full"), "{}", e.message());
+    };
+    let state = |a: &Authoring| {
+        let bars: Vec<_> = a.bars.iter().map(|(b, s)| (*b, s.closed.clone(), s.open.clone(), s.verdicts.clone())).collect();
+        (bars, a.fixed.clone(), a.plan.clone(), a.can_undo())
+    };
+
+    // A bar opened while the disk is full is not opened.
+    failed(logged_open(&mut auth, &mut full, 4).unwrap_err());
+    assert!(auth.bars.is_empty(), "the round shown was not logged, so it is not kept");
+    logged_open(&mut auth, &mut log, 4).unwrap();
+    let c = auth.bars[&4].open.candidates.clone();
+    logged_step(&mut auth, &mut log, Step::Judge { bar: 4, segment: c[0], verdict: Verdict::Like }).unwrap();
+
+    // Each kind of step, on a full disk: refused, and nothing changed.
+    let before = state(&auth);
+    for step in [Step::Judge { bar: 4, segment: c[1], verdict: Verdict::Reject }, Step::More { bar: 4 }, Step::Fix { bar: 4, segment: c[0] }] {
+        failed(logged_step(&mut auth, &mut full, step.clone()).unwrap_err());
+        assert!(state(&auth) == before, "{step:?} on a full disk left the session changed");
+    }
+    // The same steps where the log writes; then an undo refused on a full disk keeps the fix.
+    logged_step(&mut auth, &mut log, Step::More { bar: 4 }).unwrap();
+    let c1 = auth.bars[&4].open.candidates.clone();
+    logged_step(&mut auth, &mut log, Step::Fix { bar: 4, segment: c1[2] }).unwrap();
+    let fixed = state(&auth);
+    assert_eq!(auth.fixed.get(&4), Some(&c1[2]));
+    failed(logged_undo(&mut auth, &mut full).unwrap_err());
+    assert!(state(&auth) == fixed, "an undo the log could not record took the fix back");
+    assert!(auth.plan.bars[4].fixed && auth.plan.bars[4].segment == c1[2], "the dance still has the fix");
+    logged_undo(&mut auth, &mut log).unwrap();
+    assert!(auth.fixed.is_empty());
+
+    // The log: the steps taken, each once, nothing of the refused ones.
+    let read = read_log(&path).unwrap_or_else(|e| panic!("{e}"));
+    let kinds: Vec<&str> = read
+        .lines
+        .iter()
+        .map(|l| match &l.event {
+            Event::Shown { .. } => "shown",
+            Event::Judge { .. } => "judge",
+            Event::More { .. } => "more",
+            Event::Fix { .. } => "fix",
+            Event::Undo { .. } => "undo",
+            Event::Synthesis { .. } => "synthesis",
+            Event::Start(_) => "start",
+            _ => "other",
+        })
+        .collect();
+    assert_eq!(kinds, ["start", "shown", "judge", "more", "shown", "fix", "synthesis", "undo", "synthesis"]);
+    assert!(read.lines.iter().enumerate().all(|(i, l)| l.seq == i as u64), "seqs run on without gaps");
+}

@@ -98,14 +98,49 @@ pub struct LogWriter {
     path: PathBuf,
     file: std::fs::File,
     next_seq: u64,
+    /// Bytes written and synced so far (where the next line starts).
+    len: u64,
     started: std::time::Instant,
+}
+
+/// Where a log stood: [`LogWriter::rollback`] returns it there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Mark {
+    len: u64,
+    seq: u64,
 }
 
 impl LogWriter {
     /// Creates the log (it must not exist: a session id names one log).
     pub fn create(path: &Path) -> std::io::Result<LogWriter> {
         let file = std::fs::OpenOptions::new().write(true).create_new(true).open(path)?;
-        Ok(LogWriter { path: path.to_path_buf(), file, next_seq: 0, started: std::time::Instant::now() })
+        Ok(LogWriter::on_file(path, file))
+    }
+
+    /// A log written to an open file from its start: `create`'s, or a device (a test writes to
+    /// `/dev/full`, whose every write fails as on a full disk).
+    pub fn on_file(path: &Path, file: std::fs::File) -> LogWriter {
+        LogWriter { path: path.to_path_buf(), file, next_seq: 0, len: 0, started: std::time::Instant::now() }
+    }
+
+    /// Where the log stands now.
+    pub fn mark(&self) -> Mark {
+        Mark { len: self.len, seq: self.next_seq }
+    }
+
+    /// Takes the lines written since `mark` back out of the file (synced), so that a step whose
+    /// lines could not all be written leaves none.
+    pub fn rollback(&mut self, mark: Mark) -> std::io::Result<()> {
+        self.next_seq = mark.seq;
+        self.len = mark.len;
+        self.truncate()
+    }
+
+    fn truncate(&mut self) -> std::io::Result<()> {
+        use std::io::Seek;
+        self.file.set_len(self.len)?;
+        self.file.seek(std::io::SeekFrom::Start(self.len))?;
+        self.file.sync_data()
     }
 
     pub fn path(&self) -> &Path {
@@ -123,8 +158,14 @@ impl LogWriter {
         let line = Line { seq, t_ms: self.started.elapsed().as_secs_f64() * 1e3, event };
         let mut text = serde_json::to_string(&line).map_err(std::io::Error::other)?;
         text.push('\n');
-        self.file.write_all(text.as_bytes())?;
-        self.file.sync_data()?;
+        if let Err(e) = self.file.write_all(text.as_bytes()).and_then(|()| self.file.sync_data()) {
+            // A line cut short by a full disk would tear the log for the lines after it.
+            if let Err(t) = self.truncate() {
+                tracing::error!("{}: cannot take a failed line back out: {t}", self.path.display());
+            }
+            return Err(e);
+        }
+        self.len += text.len() as u64;
         self.next_seq += 1;
         Ok(seq)
     }

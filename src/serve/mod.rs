@@ -119,6 +119,16 @@ impl ApiError {
     fn new(status: StatusCode, message: impl Into<String>) -> ApiError {
         ApiError { status, message: message.into() }
     }
+
+    /// The HTTP status the client gets.
+    pub fn status(&self) -> u16 {
+        self.status.as_u16()
+    }
+
+    /// The sentence the client gets.
+    pub fn message(&self) -> &str {
+        &self.message
+    }
 }
 
 impl IntoResponse for ApiError {
@@ -497,21 +507,70 @@ async fn with_session<T: Send + 'static>(app: App, id: String, f: impl FnOnce(&s
     .await
 }
 
-/// Applies a step, logs what it did (synced), and remembers it for undo.
-fn take_step(live: &mut Live, step: Step) -> Result<(), ApiError> {
+/// Applies a step, logs what it did (synced), and remembers it for undo: all or nothing. If
+/// a line cannot be written, the step's lines already written are taken back out of the log
+/// and the step out of the session (rebuilt from the steps before it), so that the session
+/// stays what its log says; the client gets a 500 naming the log.
+pub fn logged_step(auth: &mut Authoring, log: &mut LogWriter, step: Step) -> Result<(), ApiError> {
     let t0 = Instant::now();
-    let events = live.auth.apply(&step)?;
-    let path = live.log.path().to_path_buf();
+    let mark = log.mark();
+    let events = auth.apply(&step)?;
+    let synthesized = matches!(step, Step::Fix { .. } | Step::Free { .. });
     let mut first = None;
-    for e in events {
-        let seq = live.log.append(e).map_err(|e| log_failed(&path, e))?;
+    let written = events.into_iter().try_for_each(|e| log.append(e).map(|seq| {
         first.get_or_insert(seq);
+    }));
+    let written = written.and_then(|()| if synthesized { log.append(synthesis_event(auth, t0)).map(drop) } else { Ok(()) });
+    match written {
+        Ok(()) => {
+            auth.push_step(step, first.expect("a step logs at least one line"));
+            Ok(())
+        }
+        Err(e) => {
+            take_back(log, mark);
+            auth.rebuild(synthesized)?;
+            Err(log_failed(log.path(), e))
+        }
     }
-    if matches!(step, Step::Fix { .. } | Step::Free { .. }) {
-        live.log.append(synthesis_event(&live.auth, t0)).map_err(|e| log_failed(&path, e))?;
+}
+
+/// Opens a bar's search and logs the round shown; a round that cannot be logged is not kept.
+pub fn logged_open(auth: &mut Authoring, log: &mut LogWriter, bar: usize) -> Result<(), ApiError> {
+    if let Some(round) = auth.open(bar)? {
+        if let Err(e) = log.append(Event::Shown { bar, round }) {
+            auth.forget_open(bar);
+            return Err(log_failed(log.path(), e));
+        }
     }
-    live.auth.push_step(step, first.expect("a step logs at least one line"));
     Ok(())
+}
+
+/// Undoes the last step and logs it, all or nothing: if the log cannot say so, the step is
+/// put back (and the log as it was).
+pub fn logged_undo(auth: &mut Authoring, log: &mut LogWriter) -> Result<(), ApiError> {
+    let t0 = Instant::now();
+    let version = auth.version;
+    let last = auth.last_step().cloned();
+    let mark = log.mark();
+    let undoes = auth.undo()?;
+    let written = log.append(Event::Undo { undoes }).and_then(|_| if auth.version != version { log.append(synthesis_event(auth, t0)).map(drop) } else { Ok(()) });
+    if let Err(e) = written {
+        take_back(log, mark);
+        if let Some((step, seq)) = last {
+            let synthesized = matches!(step, Step::Fix { .. } | Step::Free { .. });
+            auth.push_step(step, seq);
+            auth.rebuild(synthesized)?;
+        }
+        return Err(log_failed(log.path(), e));
+    }
+    Ok(())
+}
+
+/// Takes a failed step's lines back out of its log (what cannot be is said in the server's log).
+fn take_back(log: &mut LogWriter, mark: log::Mark) {
+    if let Err(t) = log.rollback(mark) {
+        tracing::error!("{}: cannot take a failed step's lines back out: {t}", log.path().display());
+    }
 }
 
 /// Only the page itself may change a session: a request that says it comes from another
@@ -632,10 +691,7 @@ async fn session_dance(State(app): State<App>, SessionId(id): SessionId) -> Resu
 async fn open_bar(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
-        if let Some(round) = live.auth.open(body.bar)? {
-            let path = live.log.path().to_path_buf();
-            live.log.append(Event::Shown { bar: body.bar, round }).map_err(|e| log_failed(&path, e))?;
-        }
+        logged_open(&mut live.auth, &mut live.log, body.bar)?;
         Ok(Json(round_view(&live.auth, body.bar, t0)?))
     })
     .await
@@ -654,7 +710,7 @@ struct JudgeView {
 async fn judge(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<JudgeBody>) -> Result<Json<JudgeView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
-        take_step(live, Step::Judge { bar: body.bar, segment: body.segment, verdict: body.verdict })?;
+        logged_step(&mut live.auth, &mut live.log, Step::Judge { bar: body.bar, segment: body.segment, verdict: body.verdict })?;
         let round = live.auth.bars[&body.bar].open.round;
         Ok(Json(JudgeView { bar: body.bar, round, segment: body.segment, verdict: body.verdict, can_undo: live.auth.can_undo(), server_ms: ms(t0) }))
     })
@@ -664,7 +720,7 @@ async fn judge(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): 
 async fn more(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
-        take_step(live, Step::More { bar: body.bar })?;
+        logged_step(&mut live.auth, &mut live.log, Step::More { bar: body.bar })?;
         Ok(Json(round_view(&live.auth, body.bar, t0)?))
     })
     .await
@@ -673,7 +729,7 @@ async fn more(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): A
 async fn fix(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<FixBody>) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
-        take_step(live, Step::Fix { bar: body.bar, segment: body.segment })?;
+        logged_step(&mut live.auth, &mut live.log, Step::Fix { bar: body.bar, segment: body.segment })?;
         Ok(Json(state_view(id, &live.auth, t0)))
     })
     .await
@@ -682,7 +738,7 @@ async fn fix(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): Ap
 async fn free(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<BarBody>) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
-        take_step(live, Step::Free { bar: body.bar })?;
+        logged_step(&mut live.auth, &mut live.log, Step::Free { bar: body.bar })?;
         Ok(Json(state_view(id, &live.auth, t0)))
     })
     .await
@@ -691,13 +747,7 @@ async fn free(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): A
 async fn undo(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
-        let version = live.auth.version;
-        let undoes = live.auth.undo()?;
-        let path = live.log.path().to_path_buf();
-        live.log.append(Event::Undo { undoes }).map_err(|e| log_failed(&path, e))?;
-        if live.auth.version != version {
-            live.log.append(synthesis_event(&live.auth, t0)).map_err(|e| log_failed(&path, e))?;
-        }
+        logged_undo(&mut live.auth, &mut live.log)?;
         Ok(Json(state_view(id, &live.auth, t0)))
     })
     .await

@@ -295,7 +295,30 @@ impl Authoring {
     /// at the end). Returns the seq of the step's log line.
     pub fn undo(&mut self) -> Result<u64, StepError> {
         let Some((last, seq)) = self.steps.pop() else { return Err(StepError::NothingToUndo) };
-        let needs_synthesis = matches!(last, Step::Fix { .. } | Step::Free { .. });
+        self.rebuild(matches!(last, Step::Fix { .. } | Step::Free { .. }))?;
+        Ok(seq)
+    }
+
+    /// The last step kept, with the seq of its log line.
+    pub fn last_step(&self) -> Option<&(Step, u64)> {
+        self.steps.last()
+    }
+
+    /// Forgets a bar just opened whose showing could not be logged: the session is as if it
+    /// had never been opened. Nothing is forgotten once a step concerns the bar.
+    pub fn forget_open(&mut self, bar: usize) {
+        let concerned = self.steps.iter().any(|(s, _)| matches!(*s, Step::Judge { bar: b, .. } | Step::More { bar: b } | Step::Fix { bar: b, .. } | Step::Free { bar: b } if b == bar));
+        if !concerned {
+            self.bars.remove(&bar);
+            self.opened.retain(|&b| b != bar);
+        }
+    }
+
+    /// Rebuilds the state from the steps kept: every opened bar's first round, then every
+    /// step in order, and one synthesis at the end if `synthesize` (the search's determinism
+    /// makes this exact). What undo does, and what takes back a step its log could not record.
+    pub fn rebuild(&mut self, synthesize: bool) -> Result<(), StepError> {
+        let needs_synthesis = synthesize;
         let song = self.song;
         let mut bars = BTreeMap::new();
         for &bar in &self.opened {
@@ -324,7 +347,7 @@ impl Authoring {
         if needs_synthesis {
             self.resynthesize()?;
         }
-        Ok(seq)
+        Ok(())
     }
 
     /// The dance per bar, in the junctions table's fields.
