@@ -79,6 +79,16 @@ fn bench_db(rows: &mut Vec<Row>, dir: &Path) -> choreo::features::Database {
     db
 }
 
+/// librosa's time for a shipped track, as its reference file records it (`librosa_seconds`
+/// in `../shared/reference/librosa/`, a run on the machine that made the references).
+fn librosa_seconds(track: &Path) -> Option<f64> {
+    let music = shared()?.join("music");
+    let name = track.strip_prefix(&music).ok()?.to_string_lossy().replace('/', "__");
+    let file = music.parent()?.parent()?.join("reference/librosa").join(format!("{name}.json"));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(file).ok()?).ok()?;
+    v["librosa_seconds"].as_f64()
+}
+
 fn bench_music(rows: &mut Vec<Row>) {
     let tracks: Vec<PathBuf> = match shared() {
         Some(s) => {
@@ -107,7 +117,8 @@ fn bench_music(rows: &mut Vec<Row>) {
             d.push(time(|| one_thread(|| choreo::music::decode::decode_file(t).expect("decode"))).1);
         }
         let (s, d) = (median(s), median(d));
-        rows.push(Row { group: "music", what: format!("analyze {} (decoding alone {:.3} s)", t.file_name().unwrap().to_string_lossy(), d), value: s, unit: "s", target: format!("whole / decode {:.2}", s / d) });
+        let librosa = librosa_seconds(t).map_or(String::new(), |l| format!("; librosa {l:.3} s in the reference run"));
+        rows.push(Row { group: "music", what: format!("analyze {} (decoding alone {:.3} s{librosa})", t.file_name().unwrap().to_string_lossy(), d), value: s, unit: "s", target: format!("whole / decode {:.2}", s / d) });
         times.push(s);
         decode_times.push(d);
         ratios.push(s / d);
