@@ -301,3 +301,32 @@ fn a_use_limit_is_respected() {
     }
     assert!(counts.values().all(|&c| c <= 1), "{counts:?}");
 }
+
+/// The server's cache of decoded source frames changes nothing: a whole dance, blends and all,
+/// and single-bar previews are the same bit for bit with the cache, with a budget too small for
+/// any take (every frame decoded on the spot), and without it; and the cache holds what it was
+/// allowed to.
+#[test]
+fn decoded_takes_give_the_same_dance_bit_for_bit() {
+    use choreo::synthesis::assemble::{assemble, assemble_with, DecodedTakes};
+    let db = common::sample_db();
+    let music = common::analysis(&common::vibe_ace());
+    let settings = choreo::synthesis::SynthesisSettings::default();
+    let fixed = BTreeMap::from([(3usize, 0usize)]);
+    let plan = choreo::synthesis::plan(&db, &music, &fixed, &settings).unwrap();
+    let placements = choreo::synthesis::placements(&plan, &music);
+    assert!(plan.bars.windows(2).any(|w| db.segments[w[0].segment].take != db.segments[w[1].segment].take), "the dance joins takes");
+    let bits = |d: &choreo::synthesis::assemble::Dance| (d.channels.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), d.positions.iter().flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).collect::<Vec<_>>(), d.frames);
+    let all = DecodedTakes::new(&db, usize::MAX);
+    let none = DecodedTakes::new(&db, 0);
+    for fps in [30.0, 60.0] {
+        let plain = bits(&assemble(&db, &placements, fps, settings.blend_window_s).unwrap());
+        assert_eq!(bits(&assemble_with(&db, &placements, fps, settings.blend_window_s, Some(&all)).unwrap()), plain, "{fps} fps, cached");
+        assert_eq!(bits(&assemble_with(&db, &placements, fps, settings.blend_window_s, Some(&none)).unwrap()), plain, "{fps} fps, over the budget");
+        for p in placements.iter().take(5) {
+            let one = std::slice::from_ref(p);
+            assert_eq!(bits(&assemble_with(&db, one, fps, 0.0, Some(&all)).unwrap()), bits(&assemble(&db, one, fps, 0.0).unwrap()), "a preview of segment {}", p.segment);
+        }
+    }
+    assert!(all.used_bytes() > 0 && none.used_bytes() == 0, "{} / {}", all.used_bytes(), none.used_bytes());
+}

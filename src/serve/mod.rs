@@ -443,7 +443,7 @@ fn round_view(auth: &Authoring, bar: usize, t0: Instant) -> Result<RoundView, Ap
         .map(|&c| {
             let placement = crate::synthesis::assemble::Placement { segment: c, bar_beats_s: music_bar.beats_s.clone() };
             // At the page's rate, as the page's dance: the poses are sent at it anyway.
-            crate::synthesis::assemble::assemble(&song.db, &[placement], song.synthesis.output_fps.min(poses::PAGE_FPS), song.synthesis.blend_window_s).map(|d| poses::of_dance(&d)).map_err(|e| e.to_string())
+            crate::synthesis::assemble::assemble_with(&song.db, &[placement], song.synthesis.output_fps.min(poses::PAGE_FPS), song.synthesis.blend_window_s, Some(&song.decoded)).map(|d| poses::of_dance(&d)).map_err(|e| e.to_string())
         })
         .collect();
     let mut candidates = Vec::new();

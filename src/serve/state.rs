@@ -27,33 +27,42 @@ pub struct Song {
     pub percentile: Vec<f64>,
     /// The dance with nothing fixed, where every session starts (synthesized once).
     initial: (Plan, Arc<Dance>),
+    /// The database's source frames decoded once for every assembly of every session.
+    pub decoded: crate::synthesis::assemble::DecodedTakes,
 }
+
+/// At most this much memory for [`Song::decoded`] (the full CMU salsa set takes about 100 MB;
+/// takes past the budget are decoded at each assembly, as without the cache).
+pub const DECODED_BUDGET_BYTES: usize = 512 << 20;
 
 impl Song {
     pub fn new(db: Database, music: MusicAnalysis, search: SearchSettings, synthesis: SynthesisSettings) -> Result<Song, crate::synthesis::SynthesisError> {
         let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new())?;
         let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
         let percentile = crate::features::percentiles(&rms);
-        let (plan, dance) = page_dance(&db, &music, &synthesis, &BTreeMap::new())?;
-        Ok(Song { db, music, search, synthesis, allowed, percentile, initial: (plan, Arc::new(dance)) })
+        let decoded = crate::synthesis::assemble::DecodedTakes::new(&db, DECODED_BUDGET_BYTES);
+        decoded.warm(&db);
+        tracing::info!("{}: source frames decoded once for every assembly: {:.0} MB", db.name, decoded.used_bytes() as f64 / 1e6);
+        let (plan, dance) = page_dance(&db, &music, &synthesis, &BTreeMap::new(), &decoded)?;
+        Ok(Song { db, music, search, synthesis, allowed, percentile, initial: (plan, Arc::new(dance)), decoded })
     }
 
     /// The dance the page shows for the fixed bars ([`page_dance`]).
     pub fn synthesize(&self, fixed: &BTreeMap<usize, usize>) -> Result<(Plan, Dance), crate::synthesis::SynthesisError> {
-        page_dance(&self.db, &self.music, &self.synthesis, fixed)
+        page_dance(&self.db, &self.music, &self.synthesis, fixed, &self.decoded)
     }
 
     /// A plan's dance at the output frame rate (`synthesis.output_fps`), for export.
     pub fn full_rate(&self, plan: &Plan) -> Result<Dance, crate::synthesis::SynthesisError> {
-        crate::synthesis::assemble::assemble(&self.db, &crate::synthesis::placements(plan, &self.music), self.synthesis.output_fps, self.synthesis.blend_window_s)
+        crate::synthesis::assemble::assemble_with(&self.db, &crate::synthesis::placements(plan, &self.music), self.synthesis.output_fps, self.synthesis.blend_window_s, Some(&self.decoded))
     }
 }
 
 /// The plan for the fixed bars, assembled at the page's frame rate ([`super::poses::PAGE_FPS`],
 /// or the output rate where that is lower): the same motion the export assembles from the same
 /// plan at the output rate ([`Song::full_rate`]), in half the time at the default 60 fps.
-fn page_dance(db: &Database, music: &MusicAnalysis, settings: &SynthesisSettings, fixed: &BTreeMap<usize, usize>) -> Result<(Plan, Dance), crate::synthesis::SynthesisError> {
-    crate::synthesis::synthesize_at(db, music, fixed, settings, settings.output_fps.min(super::poses::PAGE_FPS))
+fn page_dance(db: &Database, music: &MusicAnalysis, settings: &SynthesisSettings, fixed: &BTreeMap<usize, usize>, decoded: &crate::synthesis::assemble::DecodedTakes) -> Result<(Plan, Dance), crate::synthesis::SynthesisError> {
+    crate::synthesis::synthesize_at(db, music, fixed, settings, settings.output_fps.min(super::poses::PAGE_FPS), Some(decoded))
 }
 
 /// A request that cannot be carried out, in words a person can act on (the server answers 4xx).

@@ -151,8 +151,65 @@ fn blend_pose(a: &Pose, b: &Pose, w: f64, reference: &[DQuat]) -> Pose {
     }
 }
 
+/// Every take's source frames decoded (Euler channels to joint rotations) once, for a caller
+/// that assembles many dances from one database (the authoring server re-synthesizes at every
+/// fix, and decoding is about a third of an assembly). A take is decoded whole the first time
+/// one of its frames is asked for, while the decoded takes stay within the budget; past it,
+/// frames are decoded on the spot as without the cache. The poses are the ones decoding on the
+/// spot gives (the same function on the same channels), so a dance is the same bit for bit.
+pub struct DecodedTakes {
+    takes: Vec<std::sync::OnceLock<Option<Vec<Pose>>>>,
+    budget_bytes: usize,
+    used_bytes: std::sync::atomic::AtomicUsize,
+}
+
+impl DecodedTakes {
+    /// An empty cache for `db`'s takes that holds at most `budget_bytes` of decoded poses.
+    pub fn new(db: &MotionDatabase, budget_bytes: usize) -> DecodedTakes {
+        DecodedTakes { takes: (0..db.takes.len()).map(|_| std::sync::OnceLock::new()).collect(), budget_bytes, used_bytes: Default::default() }
+    }
+
+    /// Decodes every take now (in parallel; near the budget, which takes fit depends on the
+    /// order they finish in, never what a dance is), so that no
+    /// assembly waits for a first decoding: what a server does before it takes requests.
+    pub fn warm(&self, db: &MotionDatabase) {
+        use rayon::prelude::*;
+        (0..self.takes.len()).into_par_iter().for_each(|take| {
+            self.frames(db, take);
+        });
+    }
+
+    /// Bytes of decoded poses held.
+    pub fn used_bytes(&self) -> usize {
+        self.used_bytes.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// The take's decoded frames, or None when they would pass the budget.
+    fn frames(&self, db: &MotionDatabase, take: usize) -> Option<&[Pose]> {
+        use std::sync::atomic::Ordering::Relaxed;
+        self.takes.get(take)?
+            .get_or_init(|| {
+                let t = &db.takes[take];
+                let skel = &db.skeletons[t.skeleton];
+                let per_frame = std::mem::size_of::<Pose>() + skel.num_joints() * (std::mem::size_of::<DVec3>() + std::mem::size_of::<DQuat>());
+                let bytes = t.frames * per_frame;
+                if self.used_bytes.fetch_add(bytes, Relaxed) + bytes > self.budget_bytes {
+                    self.used_bytes.fetch_sub(bytes, Relaxed);
+                    return None;
+                }
+                Some((0..t.frames).map(|f| skel.pose_from_channels(t.frame_channels(f, skel.num_channels))).collect())
+            })
+            .as_deref()
+    }
+}
+
 /// Builds the dance for a sequence of placements. All segments must share one skeleton.
 pub fn assemble(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64) -> Result<Dance, super::SynthesisError> {
+    assemble_with(db, placements, fps, blend_window_s, None)
+}
+
+/// [`assemble`], reading source frames from `decoded` where it holds them (the same dance).
+pub fn assemble_with(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64, decoded_takes: Option<&DecodedTakes>) -> Result<Dance, super::SynthesisError> {
     if placements.is_empty() {
         return Err(super::SynthesisError::Assemble("nothing to assemble: no bars".into()));
     }
@@ -180,7 +237,11 @@ pub fn assemble(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_w
     let decoded: std::cell::RefCell<std::collections::VecDeque<((usize, usize), Pose)>> = Default::default();
     let raw_pose = |k: usize, t: f64| {
         let take = take_of(k);
+        let whole = decoded_takes.and_then(|c| c.frames(db, take));
         sample_pose_with(db, take, src_time(k, t), &mut |f| {
+            if let Some(frames) = whole {
+                return frames[f].clone();
+            }
             let mut cache = decoded.borrow_mut();
             if let Some((_, p)) = cache.iter().find(|(key, _)| *key == (take, f)) {
                 return p.clone();
