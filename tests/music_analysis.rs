@@ -426,6 +426,7 @@ fn the_overlapped_analysis_is_the_one_pass_analysis_bit_for_bit() {
         let name = t.display();
         assert_eq!(bits(&overlapped.onset), bits(&one_pass.onset), "{name}: onset");
         assert_eq!(bits(&overlapped.rms), bits(&one_pass.rms), "{name}: rms");
+        assert_eq!((bits(&overlapped.waveform_min), bits(&overlapped.waveform_max)), (bits(&one_pass.waveform_min), bits(&one_pass.waveform_max)), "{name}: envelope");
         assert_eq!(overlapped.beats_s, one_pass.beats_s, "{name}: beats");
         assert_eq!(overlapped.tempo_bpm.to_bits(), one_pass.tempo_bpm.to_bits(), "{name}: tempo");
         assert_eq!(overlapped.bars, one_pass.bars, "{name}: bars");
@@ -458,6 +459,14 @@ fn streaming_resampler_and_frames_match_one_pass() {
     assert!(streamed.len() == whole.len() && streamed.iter().zip(&whole).all(|(a, b)| a.to_bits() == b.to_bits()));
     let one = choreo::music::features::frame_features(&whole, 22050);
     let f = frames.finish(&whole);
-    assert!(f.onset.iter().zip(&one.onset).all(|(a, b)| a.to_bits() == b.to_bits()) && f.onset.len() == one.onset.len());
-    assert!(f.low_db.iter().zip(&one.low_db).all(|(a, b)| a.to_bits() == b.to_bits()));
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&f.onset), bits(&one.onset));
+    assert_eq!(bits(&f.low_db), bits(&one.low_db));
+    // RMS and the envelope, summed and taken hop by hop as the pieces came, against the direct
+    // computations on the whole track.
+    assert_eq!(bits(&f.rms), bits(&choreo::music::features::frame_rms(&whole, 2048, 512)), "rms");
+    let hop = choreo::music::features::HOP;
+    let lo: Vec<f32> = whole.chunks(hop).map(|c| c.iter().copied().fold(f32::MAX, f32::min)).collect();
+    let hi: Vec<f32> = whole.chunks(hop).map(|c| c.iter().copied().fold(f32::MIN, f32::max)).collect();
+    assert_eq!((bits(&f.waveform_min), bits(&f.waveform_max)), (bits(&lo), bits(&hi)), "envelope");
 }

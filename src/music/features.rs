@@ -245,16 +245,17 @@ fn block_sum_sq(y: &[f32], b: usize, hop: usize, pad: usize) -> f64 {
     if start >= 0 && start as usize + hop <= y.len() {
         y[start as usize..start as usize + hop].iter().map(|&v| (v as f64) * (v as f64)).sum()
     } else {
-        (start..start + hop as i64)
-            .map(|k| {
-                if k >= 0 && (k as usize) < y.len() {
-                    let v = y[k as usize] as f64;
-                    v * v
-                } else {
-                    0.0
-                }
-            })
-            .sum()
+        (start..start + hop as i64).map(|k| sq_at(y, k)).sum()
+    }
+}
+
+/// The square of sample `k` of `y` in f64, 0 outside it (the zero padding).
+fn sq_at(y: &[f32], k: i64) -> f64 {
+    if k >= 0 && (k as usize) < y.len() {
+        let v = y[k as usize] as f64;
+        v * v
+    } else {
+        0.0
     }
 }
 
@@ -271,14 +272,6 @@ fn rms_from_block_sums(block_sums: &[f64], n_frames: usize, frame_length: usize,
 pub fn frame_rms(y: &[f32], frame_length: usize, hop: usize) -> Vec<f32> {
     let n_frames = 1 + y.len() / hop;
     let pad = frame_length / 2;
-    let sq = |k: i64| -> f64 {
-        if k >= 0 && (k as usize) < y.len() {
-            let v = y[k as usize] as f64;
-            v * v
-        } else {
-            0.0
-        }
-    };
     if frame_length % hop == 0 && pad % hop == 0 {
         // Block b covers padded samples [b*hop, (b+1)*hop), i.e. y[b*hop - pad ..].
         let block_sums: Vec<f64> = (0..n_frames + frame_length / hop).map(|b| block_sum_sq(y, b, hop, pad)).collect();
@@ -287,7 +280,7 @@ pub fn frame_rms(y: &[f32], frame_length: usize, hop: usize) -> Vec<f32> {
         (0..n_frames)
             .map(|t| {
                 let start = (t * hop) as i64 - pad as i64;
-                let s: f64 = (start..start + frame_length as i64).map(sq).sum();
+                let s: f64 = (start..start + frame_length as i64).map(|k| sq_at(y, k)).sum();
                 ((s / frame_length as f64).max(0.0)).sqrt() as f32
             })
             .collect()

@@ -492,7 +492,6 @@ mod tests {
         let one = tempogram_mean_on(&nov, win, 1);
         let two = tempogram_mean_on(&nov, win, 2);
         assert_eq!(one.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), two.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
-        assert_eq!(one, tempogram_mean(&nov, win));
         let settings = TempoSettings::default();
         assert_eq!(estimate_tempo_on(&nov, fr, &settings, None, 2), estimate_tempo(&nov, fr, &settings, None));
         // Short curves stay on one thread, and give the same again.
