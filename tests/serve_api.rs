@@ -18,6 +18,13 @@ fn start() -> (Server, tempfile::TempDir) {
     (s, tmp)
 }
 
+/// A new session on the server at `u`: its state and its id.
+fn new_session(u: &str) -> (Value, String) {
+    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
+    let id = st["session"].as_str().unwrap().to_string();
+    (st, id)
+}
+
 fn segments(state: &Value) -> Vec<u64> {
     state["bars"].as_array().unwrap().iter().map(|b| b["segment"].as_u64().unwrap()).collect()
 }
@@ -30,8 +37,7 @@ fn candidates(round: &Value) -> Vec<u64> {
 fn the_authoring_loop_through_the_api_matches_the_harness_session() {
     let (s, _tmp) = start();
     let u = &s.url;
-    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
-    let id = st["session"].as_str().unwrap().to_string();
+    let (st, id) = new_session(u);
     let bars = st["bars"].as_array().unwrap().len();
     assert!(bars > 20, "Vibe Ace has its bars: {bars}");
     assert!(st["bars"].as_array().unwrap().iter().all(|b| b["fixed"] == false && b["beats_s"].as_array().unwrap().len() == 5));
@@ -171,8 +177,8 @@ fn fails(method: &str, url: &str, body: Option<&str>, want: u16, says: &str) {
 fn bad_requests_get_a_4xx_with_a_json_error_and_the_server_stays_up() {
     let (s, _tmp) = start();
     let u = &s.url;
-    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
-    let id = st["session"].as_str().unwrap();
+    let (st, id) = new_session(u);
+    let id = id.as_str();
     let bars = st["bars"].as_array().unwrap().len();
     let segs = st["segments"].as_u64().unwrap();
     let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
@@ -278,8 +284,7 @@ fn no_path_reaches_a_file_outside_the_page() {
 fn a_killed_server_loses_no_acknowledged_log_line() {
     let (mut s, tmp) = start();
     let u = s.url.clone();
-    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
-    let id = st["session"].as_str().unwrap().to_string();
+    let (_, id) = new_session(&u);
     let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
     let r = ok_json("POST", &api("open"), Some(json!({"bar": 6})));
     let c = candidates(&r);
@@ -312,8 +317,7 @@ fn the_dance_exports_as_an_mp4_with_its_music() {
     std::fs::write(&config, "[render]\nwidth = 96\nheight = 64\nfps = 12.0\nantialias = \"none\"\n").unwrap();
     let s = Server::start_with(&sample_db_file(), &common::vibe_ace(), &tmp.path().join("logs"), &tmp.path().join("cache"), &["--config", config.to_str().unwrap()]);
     let u = &s.url;
-    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
-    let id = st["session"].as_str().unwrap().to_string();
+    let (st, id) = new_session(u);
     let bars = st["bars"].as_array().unwrap();
     let length_s = bars.last().unwrap()["end_s"].as_f64().unwrap() - bars[0]["start_s"].as_f64().unwrap();
     let round = ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 3 })));
@@ -344,8 +348,7 @@ fn the_dance_exports_as_an_mp4_with_its_music() {
 fn an_undo_takes_back_only_its_own_step_in_the_log() {
     let (s, tmp) = start();
     let u = &s.url;
-    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
-    let id = st["session"].as_str().unwrap().to_string();
+    let (_, id) = new_session(u);
     let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
     let bar0 = candidates(&ok_json("POST", &api("open"), Some(json!({ "bar": 0 }))));
     ok_json("POST", &api("judge"), Some(json!({ "bar": 0, "segment": bar0[0], "verdict": "like" })));
@@ -404,8 +407,7 @@ fn a_full_server_ends_the_longest_idle_session_and_keeps_its_log() {
 fn a_replay_refuses_a_log_of_another_database_or_song() {
     let (s, tmp) = start();
     let u = s.url.clone();
-    let st = ok_json("POST", &format!("{u}/api/sessions"), None);
-    let id = st["session"].as_str().unwrap().to_string();
+    let (_, id) = new_session(&u);
     let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
     let r = ok_json("POST", &api("open"), Some(json!({"bar": 4})));
     let c = candidates(&r);

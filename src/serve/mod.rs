@@ -528,9 +528,17 @@ pub fn logged_step(auth: &mut Authoring, log: &mut LogWriter, step: Step) -> Res
         }
         Err(e) => {
             take_back(log, mark);
-            auth.rebuild(synthesized)?;
-            Err(log_failed(log.path(), e))
+            Err(put_back(auth.rebuild(synthesized), log_failed(log.path(), e)))
         }
+    }
+}
+
+/// The error for a step its log could not record, saying so too if the session could not be
+/// rebuilt without it.
+fn put_back(rebuilt: Result<(), StepError>, failed: ApiError) -> ApiError {
+    match rebuilt {
+        Ok(()) => failed,
+        Err(r) => ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("{}; and the session could not be put back as it was: {r}", failed.message)),
     }
 }
 
@@ -556,12 +564,11 @@ pub fn logged_undo(auth: &mut Authoring, log: &mut LogWriter) -> Result<(), ApiE
     let written = log.append(Event::Undo { undoes }).and_then(|_| if auth.version != version { log.append(synthesis_event(auth, t0)).map(drop) } else { Ok(()) });
     if let Err(e) = written {
         take_back(log, mark);
-        if let Some((step, seq)) = last {
-            let synthesized = matches!(step, Step::Fix { .. } | Step::Free { .. });
-            auth.push_step(step, seq);
-            auth.rebuild(synthesized)?;
-        }
-        return Err(log_failed(log.path(), e));
+        let failed = log_failed(log.path(), e);
+        let Some((step, seq)) = last else { return Err(failed) };
+        let synthesized = matches!(step, Step::Fix { .. } | Step::Free { .. });
+        auth.push_step(step, seq);
+        return Err(put_back(auth.rebuild(synthesized), failed));
     }
     Ok(())
 }

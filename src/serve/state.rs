@@ -313,14 +313,12 @@ impl Authoring {
         self.steps.last()
     }
 
-    /// Forgets a bar just opened whose showing could not be logged: the session is as if it
-    /// had never been opened. Nothing is forgotten once a step concerns the bar.
+    /// Forgets a bar that [`Authoring::open`] has just opened, whose showing could not be
+    /// logged: the session is as if it had never been opened (no step can concern a bar not
+    /// yet open, and a fix lives in `fixed`, not in the bar's search).
     pub fn forget_open(&mut self, bar: usize) {
-        let concerned = self.steps.iter().any(|(s, _)| matches!(*s, Step::Judge { bar: b, .. } | Step::More { bar: b } | Step::Fix { bar: b, .. } | Step::Free { bar: b } if b == bar));
-        if !concerned {
-            self.bars.remove(&bar);
-            self.opened.retain(|&b| b != bar);
-        }
+        self.bars.remove(&bar);
+        self.opened.retain(|&b| b != bar);
     }
 
     /// Rebuilds the state from the steps kept: every opened bar's first round, then every

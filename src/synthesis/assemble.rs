@@ -169,9 +169,9 @@ impl DecodedTakes {
         DecodedTakes { takes: (0..db.takes.len()).map(|_| std::sync::OnceLock::new()).collect(), budget_bytes, used_bytes: Default::default() }
     }
 
-    /// Decodes every take now (in parallel; near the budget, which takes fit depends on the
-    /// order they finish in, never what a dance is), so that no
-    /// assembly waits for a first decoding: what a server does before it takes requests.
+    /// Decodes every take now, in parallel, so that no assembly waits for a first decoding:
+    /// what a server does before it takes requests. Near the budget, which takes fit depends on
+    /// the order they finish in; what a dance is never does.
     pub fn warm(&self, db: &MotionDatabase) {
         use rayon::prelude::*;
         (0..self.takes.len()).into_par_iter().for_each(|take| {
