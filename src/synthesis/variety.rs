@@ -226,17 +226,23 @@ impl<'p> ExpandedGraph<'p> {
 
     /// The exact cost-to-go of every (slot, candidate, run length) under the cap alone, no
     /// penalty (infinite where no path reaches the end): the potential of the search. Run
-    /// lengths are counted up to the cap (1 without one), beyond which nothing differs.
-    pub fn capped_cost_to_go(&self) -> Vec<Vec<Vec<f64>>> {
+    /// lengths are counted up to the cap (1 without one), beyond which nothing differs; slot
+    /// `k`'s values are `g[k][i * runs + run - 1]`.
+    ///
+    /// An edge into another take starts a run of 1 whatever the run so far, so its value is
+    /// the same for every run length and is taken once per node; only the edges that stay in
+    /// the take are looked at per run length.
+    pub fn capped_cost_to_go(&self) -> Vec<Vec<f64>> {
         let p = self.problem;
         let rules = self.rules;
         let runs = rules.max_take_run.max(1);
         let k_slots = p.slots.len();
-        let mut g: Vec<Vec<Vec<f64>>> = (0..k_slots).map(|k| vec![vec![f64::INFINITY; runs]; p.candidates(k).len()]).collect();
+        let mut g: Vec<Vec<f64>> = (0..k_slots).map(|k| vec![f64::INFINITY; runs * p.candidates(k).len()]).collect();
         if k_slots == 0 {
             return g;
         }
-        g[k_slots - 1].iter_mut().for_each(|x| x.iter_mut().for_each(|v| *v = 0.0));
+        g[k_slots - 1].iter_mut().for_each(|v| *v = 0.0);
+        let mut same: Vec<(f64, u32)> = Vec::new();
         for k in (0..k_slots - 1).rev() {
             let (from, to) = (p.candidates(k), p.candidates(k + 1));
             let both_fixed = self.is_fixed(k) && self.is_fixed(k + 1);
@@ -244,21 +250,27 @@ impl<'p> ExpandedGraph<'p> {
             let next = &tail[0];
             for (i, list) in self.layers[k].iter().enumerate() {
                 let ta = rules.take_of[from[i]];
-                for r in 1..=runs {
-                    let mut best = f64::INFINITY;
-                    for &(j, c) in list {
-                        let b = to[j as usize];
-                        let r_next = if rules.take_of[b] == ta {
-                            if rules.max_take_run > 0 && r + 1 > rules.max_take_run && !both_fixed {
-                                continue;
-                            }
-                            (r + 1).min(runs)
-                        } else {
-                            1
-                        };
-                        best = best.min(c + p.rel_cost(k + 1, b).unwrap_or(0.0) + next[j as usize][r_next - 1]);
+                // Into another take: a run of 1 next, whatever the run now.
+                let mut other = f64::INFINITY;
+                same.clear();
+                for &(j, c) in list {
+                    let b = to[j as usize];
+                    let entry = c + p.rel_cost(k + 1, b).unwrap_or(0.0);
+                    if rules.take_of[b] == ta {
+                        same.push((entry, j));
+                    } else {
+                        other = other.min(entry + next[j as usize * runs]);
                     }
-                    head[k][i][r - 1] = best;
+                }
+                for r in 1..=runs {
+                    let mut best = other;
+                    if !(rules.max_take_run > 0 && r + 1 > rules.max_take_run && !both_fixed) {
+                        let r_next = (r + 1).min(runs);
+                        for &(entry, j) in &same {
+                            best = best.min(entry + next[j as usize * runs + r_next - 1]);
+                        }
+                    }
+                    head[k][i * runs + r - 1] = best;
                 }
             }
         }
@@ -279,7 +291,7 @@ impl<'p> ExpandedGraph<'p> {
         let sink = self.sink();
         let k_slots = self.slots();
         let runs = self.rules.max_take_run.max(1);
-        let potential = |n: State| if n.k >= 1 && n.k <= k_slots { g[(n.k - 1) as usize][n.i as usize][(n.hist.run as usize).min(runs) - 1] } else { 0.0 };
+        let potential = |n: State| if n.k >= 1 && n.k <= k_slots { g[(n.k - 1) as usize][n.i as usize * runs + (n.hist.run as usize).min(runs) - 1] } else { 0.0 };
         let found = petgraph::algo::astar(self, Self::source(), |n| n == sink, |e| e.w, potential);
         tracing::debug!(expanded = self.expanded(), slots = k_slots, "variety search");
         let (cost, nodes) = found?;
