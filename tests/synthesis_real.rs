@@ -330,3 +330,38 @@ fn decoded_takes_give_the_same_dance_bit_for_bit() {
     }
     assert!(all.used_bytes() > 0 && none.used_bytes() == 0, "{} / {}", all.used_bytes(), none.used_bytes());
 }
+
+/// The page's dance, placed straight from the blended rotations, is the dance of the channel
+/// path drawn: the same frames, bars and limbs, every point within a millimetre (the page's
+/// unit) and nearly all exactly equal once rounded to it, blends across takes included.
+#[test]
+fn the_pages_points_are_the_channel_dances_points() {
+    use choreo::serve::poses;
+    use choreo::synthesis::assemble::{assemble_points, assemble_with, DecodedTakes};
+    let db = common::sample_db();
+    let music = common::analysis(&common::vibe_ace());
+    let settings = choreo::synthesis::SynthesisSettings::default();
+    let plan = choreo::synthesis::plan(&db, &music, &BTreeMap::from([(3usize, 0usize)]), &settings).unwrap();
+    let placements = choreo::synthesis::placements(&plan, &music);
+    let decoded = DecodedTakes::new(&db, usize::MAX);
+    for fps in [30.0, 24.0] {
+        let dance = assemble_with(&db, &placements, fps, settings.blend_window_s, Some(&decoded)).unwrap();
+        let points = assemble_points(&db, &placements, fps, settings.blend_window_s, Some(&decoded)).unwrap();
+        assert_eq!((points.frames, points.frame_time_s, points.start_s), (dance.frames, dance.frame_time_s, dance.start_s));
+        // The joints of the channel path's own positions, to within rounding.
+        let nj = dance.skeleton.num_joints();
+        let np = points.parents.len();
+        let worst = (0..dance.frames).flat_map(|f| (0..nj).map(move |j| (f, j))).map(|(f, j)| (points.positions[f * np + j] - dance.positions[f * nj + j]).length()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "{fps} fps: joints differ by up to {worst} m");
+        let (a, b) = (poses::of_dance(&dance), poses::of_points(&points));
+        assert_eq!((a.frames, a.points, &a.parents, &a.hidden, &a.feet, a.head), (b.frames, b.points, &b.parents, &b.hidden, &b.feet, b.head));
+        // Limb radii come from the first frame's limb lengths: equal to within rounding.
+        for (x, y) in a.radius.iter().chain(&a.joint_radius).zip(b.radius.iter().chain(&b.joint_radius)) {
+            assert!((x - y).abs() < 1e-6, "{fps} fps: radius {x} vs {y}");
+        }
+        assert_eq!(a.positions.len(), b.positions.len());
+        let off = a.positions.iter().zip(&b.positions).filter(|(x, y)| x != y).count();
+        assert!(a.positions.iter().zip(&b.positions).all(|(x, y)| (x - y).abs() <= 1), "{fps} fps: a point moved by more than 1 mm");
+        assert!(off * 1000 < a.positions.len(), "{fps} fps: {off} of {} coordinates differ", a.positions.len());
+    }
+}

@@ -129,37 +129,43 @@ impl Skeleton {
     /// into the joint's channel order; a joint with fewer than three rotation channels keeps
     /// only the part of its rotation those axes can express.
     pub fn channels_from_pose(&self, pose: &Pose, out: &mut Vec<f32>) {
-        for (j, joint) in self.joints.iter().enumerate() {
-            let offset = DVec3::from_array(joint.offset);
-            let delta = pose.translations[j] - offset;
-            let mut axes = [Axis::X; 3];
-            let mut n = 0;
-            for c in &joint.channels {
-                if let Channel::Rotation(a) = c {
-                    if n < 3 {
-                        axes[n] = *a;
-                    }
-                    n += 1;
+        for j in 0..self.joints.len() {
+            self.joint_channels_from_pose(j, pose, out);
+        }
+    }
+
+    /// [`Skeleton::channels_from_pose`] for joint `j` alone.
+    fn joint_channels_from_pose(&self, j: usize, pose: &Pose, out: &mut Vec<f32>) {
+        let joint = &self.joints[j];
+        let offset = DVec3::from_array(joint.offset);
+        let delta = pose.translations[j] - offset;
+        let mut axes = [Axis::X; 3];
+        let mut n = 0;
+        for c in &joint.channels {
+            if let Channel::Rotation(a) = c {
+                if n < 3 {
+                    axes[n] = *a;
                 }
+                n += 1;
             }
-            let (short, long): ([f64; 3], Vec<f64>);
-            let angles: &[f64] = if n <= 3 {
-                short = euler_angles_deg_3(pose.rotations[j], &axes[..n]);
-                &short[..n]
-            } else {
-                // More than three rotation channels (rare): the general decomposition.
-                let rot_axes: Vec<Axis> = joint.channels.iter().filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None }).collect();
-                long = euler_angles_deg(pose.rotations[j], &rot_axes);
-                &long
-            };
-            let mut k = 0;
-            for c in &joint.channels {
-                match c {
-                    Channel::Position(a) => out.push(delta.dot(a.unit()) as f32),
-                    Channel::Rotation(_) => {
-                        out.push(angles[k] as f32);
-                        k += 1;
-                    }
+        }
+        let (short, long): ([f64; 3], Vec<f64>);
+        let angles: &[f64] = if n <= 3 {
+            short = euler_angles_deg_3(pose.rotations[j], &axes[..n]);
+            &short[..n]
+        } else {
+            // More than three rotation channels (rare): the general decomposition.
+            let rot_axes: Vec<Axis> = joint.channels.iter().filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None }).collect();
+            long = euler_angles_deg(pose.rotations[j], &rot_axes);
+            &long
+        };
+        let mut k = 0;
+        for c in &joint.channels {
+            match c {
+                Channel::Position(a) => out.push(delta.dot(a.unit()) as f32),
+                Channel::Rotation(_) => {
+                    out.push(angles[k] as f32);
+                    k += 1;
                 }
             }
         }
@@ -237,10 +243,15 @@ impl Skeleton {
 /// Local translation (file units) and rotation of one joint from one frame's channels.
 #[inline]
 pub fn local_transform(joint: &Joint, frame: &[f32]) -> (DVec3, DQuat) {
+    local_transform_of(joint, &frame[joint.first_channel..joint.first_channel + joint.channels.len()])
+}
+
+/// [`local_transform`] from the joint's own channel values (`joint.channels.len()` of them).
+fn local_transform_of(joint: &Joint, values: &[f32]) -> (DVec3, DQuat) {
     let mut t = DVec3::from_array(joint.offset);
     let mut r = DQuat::IDENTITY;
     for (k, c) in joint.channels.iter().enumerate() {
-        let v = frame[joint.first_channel + k] as f64;
+        let v = values[k] as f64;
         match c {
             Channel::Position(a) => t += a.unit() * v,
             Channel::Rotation(a) => r *= DQuat::from_axis_angle(a.unit(), v.to_radians()),
@@ -436,9 +447,100 @@ pub fn forward_kinematics_with_end_sites(skeleton: &Skeleton, channels: &[f32], 
         out.extend(pos.iter().map(|p| p.as_vec3()));
         out.extend(ends.iter().map(|&(j, e)| (pos[j] + rot[j] * e).as_vec3()));
     });
+    (out, point_parents(skeleton))
+}
+
+/// The parent of every point [`forward_kinematics_with_end_sites`] places: each joint's, then
+/// for each end site its joint.
+pub fn point_parents(skeleton: &Skeleton) -> Vec<Option<usize>> {
     let mut parents: Vec<Option<usize>> = skeleton.joints.iter().map(|j| j.parent).collect();
-    parents.extend(ends.iter().map(|&(j, _)| Some(j)));
-    (out, parents)
+    parents.extend(skeleton.joints.iter().enumerate().filter(|(_, j)| j.end_site.is_some()).map(|(j, _)| Some(j)));
+    parents
+}
+
+/// How a joint's local transform is read from a pose in [`PoseKinematics`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum PoseRead {
+    /// The pose's rotation; the translation is the offset (no position channels).
+    Rotation,
+    /// The pose's rotation and translation (three position channels).
+    RotationAndTranslation,
+    /// Through the joint's channel values, as a file would hold them: channels that cannot
+    /// hold every rotation or translation (fewer than three distinct rotation axes, more than
+    /// three, or position channels on some axes only) let the joint move only as they can.
+    Channels,
+}
+
+/// Forward kinematics straight from local poses (the blended poses of an assembly) rather than
+/// from channel values: per pose, the world position of every joint and then of every end site
+/// (metres, Y up), the points [`forward_kinematics_with_end_sites`] gives for the pose's
+/// channels. A joint whose channels can hold any rotation reads its rotation from the pose, so
+/// the points differ from those of the channels only by the channels' rounding (f32 degrees);
+/// the others go through their channel values.
+pub struct PoseKinematics<'s> {
+    skeleton: &'s Skeleton,
+    unit_scale: f64,
+    base: DQuat,
+    read: Vec<PoseRead>,
+    ends: Vec<(usize, DVec3)>,
+    world_pos: Vec<DVec3>,
+    world_rot: Vec<DQuat>,
+    values: Vec<f32>,
+}
+
+impl<'s> PoseKinematics<'s> {
+    pub fn new(skeleton: &'s Skeleton, unit_scale: f64, up: UpAxis) -> PoseKinematics<'s> {
+        let distinct = |axes: &[Axis]| axes.len() == 3 && axes[0] != axes[1] && axes[1] != axes[2] && axes[0] != axes[2];
+        let read = skeleton
+            .joints
+            .iter()
+            .map(|j| {
+                let rot: Vec<Axis> = j.channels.iter().filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None }).collect();
+                let pos: Vec<Axis> = j.channels.iter().filter_map(|c| if let Channel::Position(a) = c { Some(*a) } else { None }).collect();
+                match (distinct(&rot), pos.len()) {
+                    (true, 0) => PoseRead::Rotation,
+                    (true, 3) if distinct(&pos) => PoseRead::RotationAndTranslation,
+                    _ => PoseRead::Channels,
+                }
+            })
+            .collect();
+        let ends = skeleton.joints.iter().enumerate().filter_map(|(j, joint)| joint.end_site.map(|e| (j, DVec3::from_array(e) * unit_scale))).collect();
+        let nj = skeleton.joints.len();
+        PoseKinematics { skeleton, unit_scale, base: up.to_y_up(), read, ends, world_pos: vec![DVec3::ZERO; nj], world_rot: vec![DQuat::IDENTITY; nj], values: Vec::new() }
+    }
+
+    /// Points per pose: joints, then end sites.
+    pub fn points(&self) -> usize {
+        self.skeleton.joints.len() + self.ends.len()
+    }
+
+    /// Appends the points of `pose`.
+    pub fn push_points(&mut self, pose: &Pose, out: &mut Vec<Vec3>) {
+        for (j, joint) in self.skeleton.joints.iter().enumerate() {
+            let (t, r) = match self.read[j] {
+                PoseRead::Rotation => (DVec3::from_array(joint.offset), pose.rotations[j]),
+                PoseRead::RotationAndTranslation => (pose.translations[j], pose.rotations[j]),
+                PoseRead::Channels => {
+                    self.values.clear();
+                    self.skeleton.joint_channels_from_pose(j, pose, &mut self.values);
+                    local_transform_of(joint, &self.values)
+                }
+            };
+            let t = t * self.unit_scale;
+            match joint.parent {
+                None => {
+                    self.world_pos[j] = self.base * t;
+                    self.world_rot[j] = self.base * r;
+                }
+                Some(p) => {
+                    self.world_pos[j] = self.world_pos[p] + self.world_rot[p] * t;
+                    self.world_rot[j] = self.world_rot[p] * r;
+                }
+            }
+        }
+        out.extend(self.world_pos.iter().map(|p| p.as_vec3()));
+        out.extend(self.ends.iter().map(|&(j, e)| (self.world_pos[j] + self.world_rot[j] * e).as_vec3()));
+    }
 }
 
 #[cfg(test)]
@@ -546,6 +648,53 @@ mod tests {
                 * DQuat::from_axis_angle(axes[1].unit(), back[1].to_radians())
                 * DQuat::from_axis_angle(axes[2].unit(), back[2].to_radians());
             prop_assert!(q.dot(q2).abs() > 1.0 - 1e-9, "{:?} -> {:?}", angles, back);
+        }
+
+        /// Points placed straight from a pose are the points of the pose's channel values, on a
+        /// skeleton whose joints hold every kind of channel layout: the full six, three
+        /// rotations, one rotation axis, two, a position on one axis only, none, and end sites.
+        #[test]
+        fn points_from_poses_are_the_points_of_their_channels(
+            rotations in prop::collection::vec((prop::array::uniform3(-1.0f64..1.0), -3.1f64..3.1), 7),
+            translations in prop::collection::vec(prop::array::uniform3(-30.0f64..30.0), 7),
+            scale in prop::sample::select(vec![0.01f64, 0.0254, 1.0]),
+            z_up in any::<bool>(),
+        ) {
+            use Channel::*;
+            let mut joints = vec![
+                joint("root", None, [0.0, 90.0, 0.0], vec![Position(Axis::X), Position(Axis::Y), Position(Axis::Z), Rotation(Axis::Z), Rotation(Axis::X), Rotation(Axis::Y)], 0),
+                joint("spine", Some(0), [0.0, 10.0, 1.0], vec![Rotation(Axis::Z), Rotation(Axis::Y), Rotation(Axis::X)], 6),
+                joint("elbow", Some(1), [12.0, 0.0, 0.0], vec![Rotation(Axis::Y)], 9),
+                joint("wrist", Some(2), [10.0, 0.0, 0.0], vec![Rotation(Axis::X), Rotation(Axis::Z)], 10),
+                joint("slide", Some(1), [0.0, 5.0, 0.0], vec![Position(Axis::Y), Rotation(Axis::X), Rotation(Axis::Y), Rotation(Axis::Z)], 12),
+                joint("stiff", Some(4), [0.0, 4.0, 2.0], vec![], 16),
+                joint("head", Some(5), [0.0, 6.0, 0.0], vec![Rotation(Axis::X), Rotation(Axis::Y), Rotation(Axis::Z)], 16),
+            ];
+            joints[3].end_site = Some([4.0, 0.0, 0.0]);
+            joints[6].end_site = Some([0.0, 7.0, 1.0]);
+            let skel = Skeleton { joints, num_channels: 19 };
+            let pose = Pose {
+                translations: translations.iter().map(|t| DVec3::from_array(*t)).collect(),
+                rotations: rotations.iter().map(|(axis, angle)| {
+                    let a = DVec3::from_array(*axis);
+                    if a.length() < 1e-3 { DQuat::IDENTITY } else { DQuat::from_axis_angle(a.normalize(), *angle) }
+                }).collect(),
+            };
+            let up = if z_up { UpAxis::Z } else { UpAxis::Y };
+            let mut channels = Vec::new();
+            skel.channels_from_pose(&pose, &mut channels);
+            let (want, parents) = forward_kinematics_with_end_sites(&skel, &channels, 1, scale, up);
+            let mut kin = PoseKinematics::new(&skel, scale, up);
+            let mut got = Vec::new();
+            kin.push_points(&pose, &mut got);
+            prop_assert_eq!(got.len(), kin.points());
+            prop_assert_eq!(point_parents(&skel), parents);
+            prop_assert_eq!(got.len(), want.len());
+            // The channels round angles to f32 degrees: well under a micrometre per metre.
+            let tol = 1e-5 * (1.0 + 200.0 * scale) as f32;
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                prop_assert!((*g - *w).length() < tol, "point {}: {:?} vs {:?}", i, g, w);
+            }
         }
     }
 }

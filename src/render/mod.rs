@@ -197,8 +197,13 @@ fn point_flags(skeleton: &crate::motion::skeleton::Skeleton, parents: &[Option<u
 #[allow(clippy::too_many_arguments)]
 pub fn channels_actor(skeleton: &crate::motion::skeleton::Skeleton, channels: &[f32], frames: usize, frame_time_s: f64, unit_scale: f64, up: crate::motion::skeleton::UpAxis, figure: &crate::motion::Figure, label: Option<String>) -> Actor<'static> {
     let (positions, parents) = crate::motion::skeleton::forward_kinematics_with_end_sites(skeleton, channels, frames, unit_scale, up);
+    points_actor(skeleton, positions, parents, frame_time_s, figure, label)
+}
+
+/// An actor from a skeleton's points already placed (joints, then end sites, per frame).
+pub fn points_actor<'a>(skeleton: &crate::motion::skeleton::Skeleton, positions: impl Into<Cow<'a, [glam::Vec3]>>, parents: Vec<Option<usize>>, frame_time_s: f64, figure: &crate::motion::Figure, label: Option<String>) -> Actor<'a> {
     let (hidden, feet) = point_flags(skeleton, &parents, figure);
-    Actor { joints: parents.len(), positions: Cow::Owned(positions), parents, feet, hidden, frame_time_s, label }
+    Actor { joints: parents.len(), positions: positions.into(), parents, feet, hidden, frame_time_s, label }
 }
 
 /// The actor for a synthesized dance.

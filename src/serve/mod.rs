@@ -443,7 +443,7 @@ fn round_view(auth: &Authoring, bar: usize, t0: Instant) -> Result<RoundView, Ap
         .map(|&c| {
             let placement = crate::synthesis::assemble::Placement { segment: c, bar_beats_s: music_bar.beats_s.clone() };
             // At the page's rate, as the page's dance: the poses are sent at it anyway.
-            crate::synthesis::assemble::assemble_with(&song.db, &[placement], song.synthesis.output_fps.min(poses::PAGE_FPS), song.synthesis.blend_window_s, Some(&song.decoded)).map(|d| poses::of_dance(&d)).map_err(|e| e.to_string())
+            crate::synthesis::assemble::assemble_points(&song.db, &[placement], song.synthesis.output_fps.min(poses::PAGE_FPS), song.synthesis.blend_window_s, Some(&song.decoded)).map(|d| poses::of_points(&d)).map_err(|e| e.to_string())
         })
         .collect();
     let mut candidates = Vec::new();
@@ -668,9 +668,9 @@ async fn session_state(State(app): State<App>, SessionId(id): SessionId) -> Resu
 }
 
 #[derive(Serialize)]
-struct DanceView {
+struct DanceView<'a> {
     version: u64,
-    poses: poses::Poses,
+    poses: &'a poses::Poses,
     /// Time to build this payload (it is kept and sent again until the dance changes).
     server_ms: f64,
 }
@@ -682,8 +682,7 @@ async fn session_dance(State(app): State<App>, SessionId(id): SessionId) -> Resu
             Some((v, b)) if *v == version => b.clone(),
             _ => {
                 let t0 = Instant::now();
-                let poses = poses::of_dance(&live.auth.dance);
-                let mut view = DanceView { version, poses, server_ms: 0.0 };
+                let mut view = DanceView { version, poses: &live.auth.poses, server_ms: 0.0 };
                 view.server_ms = ms(t0);
                 let b = Bytes::from(serde_json::to_vec(&view).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the dance cannot be written as JSON: {e}")))?);
                 live.dance_json = Some((version, b.clone()));

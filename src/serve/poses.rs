@@ -4,6 +4,7 @@
 
 use serde::Serialize;
 
+use crate::synthesis::assemble::DancePoints;
 use crate::synthesis::Dance;
 
 /// Frames per second of the poses sent to the page.
@@ -34,13 +35,23 @@ pub struct Poses {
 /// The poses of a dance.
 pub fn of_dance(dance: &Dance) -> Poses {
     let actor = crate::render::dance_actor(dance, None);
-    let duration = dance.frames as f64 * dance.frame_time_s;
-    let frames = ((duration * PAGE_FPS).floor() as usize).max(1);
-    let p = crate::render::scene::prepare(&[actor], PAGE_FPS, frames).pop().expect("one actor in, one out");
+    of_actor(&actor, dance.frames as f64 * dance.frame_time_s, dance.start_s)
+}
+
+/// The poses of a dance's points ([`crate::synthesis::assemble::assemble_points`]): what the
+/// page draws, without channel values.
+pub fn of_points(dance: &DancePoints) -> Poses {
+    let actor = crate::render::points_actor(&dance.skeleton, &dance.positions[..], dance.parents.clone(), dance.frame_time_s, &dance.figure, None);
+    of_actor(&actor, dance.frames as f64 * dance.frame_time_s, dance.start_s)
+}
+
+fn of_actor(actor: &crate::render::Actor, duration_s: f64, start_s: f64) -> Poses {
+    let frames = ((duration_s * PAGE_FPS).floor() as usize).max(1);
+    let p = crate::render::scene::prepare(std::slice::from_ref(actor), PAGE_FPS, frames).pop().expect("one actor in, one out");
     Poses {
         fps: PAGE_FPS,
         frames,
-        start_s: dance.start_s,
+        start_s,
         points: p.points,
         parents: p.parents.iter().map(|q| q.map_or(-1, |q| q as i64)).collect(),
         hidden: p.hidden,

@@ -13,6 +13,7 @@ use super::log::{Event, JunctionLine, Verdict};
 use crate::features::Database;
 use crate::music::MusicAnalysis;
 use crate::search::{Round, SearchSettings, Session};
+use super::poses::Poses;
 use crate::synthesis::{Dance, Plan, SynthesisSettings};
 
 /// What every session of one server shares: the database, the song, the settings.
@@ -26,7 +27,7 @@ pub struct Song {
     /// Each bar's RMS percentile among the song's bars (the music fit's query).
     pub percentile: Vec<f64>,
     /// The dance with nothing fixed, where every session starts (synthesized once).
-    initial: (Plan, Arc<Dance>),
+    initial: (Plan, Arc<Poses>),
     /// The database's source frames decoded once for every assembly of every session.
     pub decoded: crate::synthesis::assemble::DecodedTakes,
 }
@@ -43,12 +44,12 @@ impl Song {
         let decoded = crate::synthesis::assemble::DecodedTakes::new(&db, DECODED_BUDGET_BYTES);
         decoded.warm(&db);
         tracing::info!("{}: source frames decoded once for every assembly: {:.0} MB", db.name, decoded.used_bytes() as f64 / 1e6);
-        let (plan, dance) = page_dance(&db, &music, &synthesis, &BTreeMap::new(), &decoded)?;
-        Ok(Song { db, music, search, synthesis, allowed, percentile, initial: (plan, Arc::new(dance)), decoded })
+        let (plan, poses) = page_dance(&db, &music, &synthesis, &BTreeMap::new(), &decoded)?;
+        Ok(Song { db, music, search, synthesis, allowed, percentile, initial: (plan, Arc::new(poses)), decoded })
     }
 
     /// The dance the page shows for the fixed bars ([`page_dance`]).
-    pub fn synthesize(&self, fixed: &BTreeMap<usize, usize>) -> Result<(Plan, Dance), crate::synthesis::SynthesisError> {
+    pub fn synthesize(&self, fixed: &BTreeMap<usize, usize>) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
         page_dance(&self.db, &self.music, &self.synthesis, fixed, &self.decoded)
     }
 
@@ -58,11 +59,14 @@ impl Song {
     }
 }
 
-/// The plan for the fixed bars, assembled at the page's frame rate ([`super::poses::PAGE_FPS`],
-/// or the output rate where that is lower): the same motion the export assembles from the same
-/// plan at the output rate ([`Song::full_rate`]), in half the time at the default 60 fps.
-fn page_dance(db: &Database, music: &MusicAnalysis, settings: &SynthesisSettings, fixed: &BTreeMap<usize, usize>, decoded: &crate::synthesis::assemble::DecodedTakes) -> Result<(Plan, Dance), crate::synthesis::SynthesisError> {
-    crate::synthesis::synthesize_at(db, music, fixed, settings, settings.output_fps.min(super::poses::PAGE_FPS), Some(decoded))
+/// The plan for the fixed bars and the poses the page draws, assembled at the page's frame
+/// rate ([`super::poses::PAGE_FPS`], or the output rate where that is lower) straight to points
+/// ([`crate::synthesis::assemble::assemble_points`]): the motion the export assembles from the
+/// same plan at the output rate ([`Song::full_rate`]), in a fraction of the time.
+fn page_dance(db: &Database, music: &MusicAnalysis, settings: &SynthesisSettings, fixed: &BTreeMap<usize, usize>, decoded: &crate::synthesis::assemble::DecodedTakes) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
+    let plan = crate::synthesis::plan(db, music, fixed, settings)?;
+    let points = crate::synthesis::assemble::assemble_points(db, &crate::synthesis::placements(&plan, music), settings.output_fps.min(super::poses::PAGE_FPS), settings.blend_window_s, Some(decoded))?;
+    Ok((plan, super::poses::of_points(&points)))
 }
 
 /// A request that cannot be carried out, in words a person can act on (the server answers 4xx).
@@ -115,7 +119,8 @@ pub struct Authoring {
     pub bars: BTreeMap<usize, BarSearch>,
     pub fixed: BTreeMap<usize, usize>,
     pub plan: Plan,
-    pub dance: Arc<Dance>,
+    /// The plan's dance as the page draws it.
+    pub poses: Arc<Poses>,
     /// The steps taken (with the seq of the log line that recorded each).
     steps: Vec<(Step, u64)>,
     /// Bumped at every change of the dance.
@@ -126,8 +131,8 @@ impl Authoring {
     /// A session on the song: the whole dance synthesized with nothing fixed (Fig. 1 step 2;
     /// the same for every session, so synthesized once per server).
     pub fn new(song: &'static Song) -> Authoring {
-        let (plan, dance) = song.initial.clone();
-        Authoring { song, opened: Vec::new(), bars: BTreeMap::new(), fixed: BTreeMap::new(), plan, dance, steps: Vec::new(), version: 0 }
+        let (plan, poses) = song.initial.clone();
+        Authoring { song, opened: Vec::new(), bars: BTreeMap::new(), fixed: BTreeMap::new(), plan, poses, steps: Vec::new(), version: 0 }
     }
 
     pub fn song(&self) -> &'static Song {
@@ -263,9 +268,9 @@ impl Authoring {
     /// Synthesizes the free bars around the fixed ones.
     pub fn resynthesize(&mut self) -> Result<(), StepError> {
         let song = self.song;
-        let (plan, dance) = song.synthesize(&self.fixed).map_err(|e| StepError::Synthesis(e.to_string()))?;
+        let (plan, poses) = song.synthesize(&self.fixed).map_err(|e| StepError::Synthesis(e.to_string()))?;
         self.plan = plan;
-        self.dance = Arc::new(dance);
+        self.poses = Arc::new(poses);
         self.version += 1;
         Ok(())
     }

@@ -210,6 +210,81 @@ pub fn assemble(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_w
 
 /// [`assemble`], reading source frames from `decoded` where it holds them (the same dance).
 pub fn assemble_with(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64, decoded_takes: Option<&DecodedTakes>) -> Result<Dance, super::SynthesisError> {
+    let mut channels = Vec::new();
+    let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, |skel, frames, pose| {
+        if channels.is_empty() {
+            channels.reserve(frames * skel.num_channels);
+        }
+        skel.channels_from_pose(pose, &mut channels)
+    })?;
+    let positions = crate::motion::skeleton::forward_kinematics(&a.skeleton, &channels, a.frames, a.unit_scale, a.up_axis);
+    Ok(Dance {
+        skeleton: a.skeleton,
+        frame_time_s: a.frame_time_s,
+        start_s: a.start_s,
+        frames: a.frames,
+        channels,
+        positions,
+        junction_frames: a.bar_frames[1..].to_vec(),
+        bar_frames: a.bar_frames,
+        unit_scale: a.unit_scale,
+        up_axis: a.up_axis,
+        figure: db.figure(),
+    })
+}
+
+/// A dance's points for drawing: every joint and then every end site per frame (metres, Y
+/// up), without channel values ([`assemble_points`]).
+#[derive(Clone, Debug)]
+pub struct DancePoints {
+    pub skeleton: Skeleton,
+    pub frame_time_s: f64,
+    /// Music time of frame 0, seconds.
+    pub start_s: f64,
+    pub frames: usize,
+    /// `frames * parents.len()` points, frame-major.
+    pub positions: Vec<Vec3>,
+    /// Parent of each point (joints, then end sites).
+    pub parents: Vec<Option<usize>>,
+    pub figure: crate::motion::Figure,
+}
+
+/// The points of the dance [`assemble_with`] builds from the same placements, placed straight
+/// from the blended joint rotations ([`crate::motion::skeleton::PoseKinematics`]) rather than
+/// through channel values and back: what a viewer draws, in about half the time. The points
+/// are those of the dance's channels to within their rounding (angles held as f32 degrees):
+/// micrometres.
+pub fn assemble_points(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64, decoded_takes: Option<&DecodedTakes>) -> Result<DancePoints, super::SynthesisError> {
+    let mut positions = Vec::new();
+    // The skeleton every placement shares (assemble_frames checks that they do).
+    let first = placements.first().map(|p| &db.takes[db.segments[p.segment].take]);
+    let mut kin = first.map(|t| crate::motion::skeleton::PoseKinematics::new(&db.skeletons[t.skeleton], t.unit_scale, t.up_axis));
+    let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, |_, frames, pose| {
+        if let Some(k) = kin.as_mut() {
+            if positions.is_empty() {
+                positions.reserve(frames * k.points());
+            }
+            k.push_points(pose, &mut positions)
+        }
+    })?;
+    let parents = crate::motion::skeleton::point_parents(&a.skeleton);
+    Ok(DancePoints { skeleton: a.skeleton, frame_time_s: a.frame_time_s, start_s: a.start_s, frames: a.frames, positions, parents, figure: db.figure() })
+}
+
+/// What an assembly is, besides its frames.
+struct Assembled {
+    skeleton: Skeleton,
+    frame_time_s: f64,
+    start_s: f64,
+    frames: usize,
+    bar_frames: Vec<usize>,
+    unit_scale: f64,
+    up_axis: crate::motion::skeleton::UpAxis,
+}
+
+/// Steps 1 to 3 of the module docs: calls `emit(skeleton, frames, pose)` with every output
+/// frame's local pose, in order.
+fn assemble_frames(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64, decoded_takes: Option<&DecodedTakes>, mut emit: impl FnMut(&Skeleton, usize, &Pose)) -> Result<Assembled, super::SynthesisError> {
     if placements.is_empty() {
         return Err(super::SynthesisError::Assemble("nothing to assemble: no bars".into()));
     }
@@ -298,8 +373,6 @@ pub fn assemble_with(db: &MotionDatabase, placements: &[Placement], fps: f64, bl
         .collect();
     let bar_starts: Vec<f64> = placements.iter().map(|p| p.bar_beats_s[0]).collect();
 
-    let nc = skel.num_channels;
-    let mut channels = Vec::with_capacity(frames * nc);
     for n in 0..frames {
         let t = start_s + n as f64 * frame_time_s;
         let k = (bar_starts.partition_point(|&s| s <= t + 1e-12)).saturating_sub(1).min(placements.len() - 1);
@@ -315,24 +388,11 @@ pub fn assemble_with(db: &MotionDatabase, placements: &[Placement], fps: f64, bl
         } else {
             placed_pose(k, t)
         };
-        skel.channels_from_pose(&pose, &mut channels);
+        emit(&skel, frames, &pose);
     }
-    let positions = crate::motion::skeleton::forward_kinematics(&skel, &channels, frames, unit_scale, db.takes[take0].up_axis);
     let to_frame = |t: f64| (((t - start_s) * fps).round().max(0.0) as usize).min(frames.saturating_sub(1));
     let bar_frames: Vec<usize> = bar_starts.iter().map(|&t| to_frame(t)).collect();
-    Ok(Dance {
-        skeleton: skel,
-        frame_time_s,
-        start_s,
-        frames,
-        channels,
-        positions,
-        junction_frames: bar_frames[1..].to_vec(),
-        bar_frames,
-        unit_scale,
-        up_axis: db.takes[take0].up_axis,
-        figure: db.figure(),
-    })
+    Ok(Assembled { skeleton: skel, frame_time_s, start_s, frames, bar_frames, unit_scale, up_axis: db.takes[take0].up_axis })
 }
 
 #[cfg(test)]
