@@ -142,23 +142,11 @@ impl SearchProblem<'_> {
     }
 
     /// Calls `f(k, lists)` for each layer k -> k+1 with the successor lists of slot k, computing
-    /// them once for every run of layers that share the same candidate sets (all free bars).
+    /// them once for all the layers between free bars with the same candidate sets.
     fn for_each_layer(&self, mut f: impl FnMut(usize, &[Vec<(u32, f64)>])) {
-        let mut cache: Option<(usize, usize, Vec<Vec<(u32, f64)>>)> = None;
-        for k in 0..self.slots.len().saturating_sub(1) {
-            let (from, to) = (self.candidates(k), self.candidates(k + 1));
-            let to_fixed = matches!(self.slots[k + 1], Slot::Fixed(_));
-            let reuse = match &cache {
-                Some((pk, _, _)) => {
-                    let (pf, pt) = (self.candidates(*pk), self.candidates(*pk + 1));
-                    !to_fixed && matches!(self.slots[*pk + 1], Slot::Free(_)) && pf == from && pt == to
-                }
-                None => false,
-            };
-            if !reuse {
-                cache = Some((k, k + 1, self.successor_lists(from, to, to_fixed)));
-            }
-            f(k, &cache.as_ref().expect("set above").2);
+        let lists = self.layer_lists();
+        for (k, l) in lists.iter().enumerate() {
+            f(k, l);
         }
     }
 
@@ -184,21 +172,31 @@ impl SearchProblem<'_> {
             .sum()
     }
 
-    /// The successor lists of every layer, shared between layers with the same candidate sets.
+    /// The successor lists of every layer. A layer between two free bars is computed once for
+    /// every such layer with the same candidate sets (every one, unless a use limit took
+    /// segments out of some slots): the lists of a layer depend only on the two slots' sets,
+    /// and fixed bars, each of which makes the layers into and out of it its own, do not
+    /// make the free layers after them new.
     pub(crate) fn layer_lists(&self) -> Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> {
-        let mut out: Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> = Vec::new();
-        let mut last: Option<(usize, std::sync::Arc<Vec<Vec<(u32, f64)>>>)> = None;
+        type Lists = std::sync::Arc<Vec<Vec<(u32, f64)>>>;
+        let mut out: Vec<Lists> = Vec::new();
+        // (slot k of a free -> free layer, its lists), one per distinct pair of sets.
+        let mut free_layers: Vec<(usize, Lists)> = Vec::new();
         for k in 0..self.slots.len().saturating_sub(1) {
             let (from, to) = (self.candidates(k), self.candidates(k + 1));
+            let both_free = matches!(self.slots[k], Slot::Free(_)) && matches!(self.slots[k + 1], Slot::Free(_));
             let to_fixed = matches!(self.slots[k + 1], Slot::Fixed(_));
-            let reuse = last.as_ref().filter(|(pk, _)| {
-                !to_fixed && matches!(self.slots[*pk + 1], Slot::Free(_)) && self.candidates(*pk) == from && self.candidates(*pk + 1) == to
-            });
-            let lists = match reuse {
+            let known = both_free.then(|| free_layers.iter().find(|(pk, _)| self.candidates(*pk) == from && self.candidates(*pk + 1) == to)).flatten();
+            let lists = match known {
                 Some((_, l)) => l.clone(),
-                None => std::sync::Arc::new(self.successor_lists(from, to, to_fixed)),
+                None => {
+                    let l: Lists = std::sync::Arc::new(self.successor_lists(from, to, to_fixed));
+                    if both_free {
+                        free_layers.push((k, l.clone()));
+                    }
+                    l
+                }
             };
-            last = Some((k, lists.clone()));
             out.push(lists);
         }
         out
