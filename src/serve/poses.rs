@@ -60,6 +60,15 @@ fn of_actor(actor: &crate::render::Actor, duration_s: f64, start_s: f64) -> Pose
         joint_radius: p.joint_radius,
         head: p.head,
         color: p.color,
-        positions: p.positions.iter().flat_map(|v| [v.x, v.y, v.z]).map(|c| (c * 1000.0).round() as i32).collect(),
+        positions: millimetres(&p.positions),
     }
+}
+
+/// Coordinates in whole millimetres, x y z per point.
+fn millimetres(points: &[glam::Vec3]) -> Vec<i32> {
+    let mut out = Vec::with_capacity(points.len() * 3);
+    for v in points {
+        out.extend_from_slice(&[v.x, v.y, v.z].map(|c| (c * 1000.0).round() as i32));
+    }
+    out
 }

@@ -10,6 +10,8 @@
 //!    with the cubic Hermite weight `3u^2 - 2u^3`, which is C1: root translation linearly, joint
 //!    rotations in the tangent (log) space of the junction pose.
 
+use std::borrow::Cow;
+
 use glam::{DQuat, DVec3, Vec3};
 
 use crate::features::body::facing_yaw_of;
@@ -66,12 +68,13 @@ pub fn sample_pose(db: &MotionDatabase, take: usize, t_s: f64) -> Pose {
     sample_pose_with(db, take, t_s, &mut |f| {
         let t = &db.takes[take];
         let skel = &db.skeletons[t.skeleton];
-        skel.pose_from_channels(t.frame_channels(f, skel.num_channels))
+        Cow::Owned(skel.pose_from_channels(t.frame_channels(f, skel.num_channels)))
     })
 }
 
 /// [`sample_pose`] with the source frames' poses from `frame` (a cache, in [`assemble`]).
-fn sample_pose_with(db: &MotionDatabase, take: usize, t_s: f64, frame: &mut dyn FnMut(usize) -> Pose) -> Pose {
+/// Source frames come borrowed where they are held decoded, so that sampling copies nothing.
+fn sample_pose_with<'a>(db: &MotionDatabase, take: usize, t_s: f64, frame: &mut dyn FnMut(usize) -> Cow<'a, Pose>) -> Pose {
     let t = &db.takes[take];
     let f = (t_s / t.frame_time_s).clamp(0.0, (t.frames - 1) as f64);
     let f0 = f.floor() as usize;
@@ -79,7 +82,7 @@ fn sample_pose_with(db: &MotionDatabase, take: usize, t_s: f64, frame: &mut dyn 
     let u = f - f0 as f64;
     let a = frame(f0);
     if f1 == f0 || u < 1e-9 {
-        return a;
+        return a.into_owned();
     }
     let b = frame(f1);
     Pose {
@@ -315,11 +318,11 @@ fn assemble_frames(db: &MotionDatabase, placements: &[Placement], fps: f64, blen
         let whole = decoded_takes.and_then(|c| c.frames(db, take));
         sample_pose_with(db, take, src_time(k, t), &mut |f| {
             if let Some(frames) = whole {
-                return frames[f].clone();
+                return Cow::Borrowed(&frames[f]);
             }
             let mut cache = decoded.borrow_mut();
             if let Some((_, p)) = cache.iter().find(|(key, _)| *key == (take, f)) {
-                return p.clone();
+                return Cow::Owned(p.clone());
             }
             let tk = &db.takes[take];
             let p = skel.pose_from_channels(tk.frame_channels(f, skel.num_channels));
@@ -327,7 +330,7 @@ fn assemble_frames(db: &MotionDatabase, placements: &[Placement], fps: f64, blen
                 cache.pop_front();
             }
             cache.push_back(((take, f), p.clone()));
-            p
+            Cow::Owned(p)
         })
     };
 
