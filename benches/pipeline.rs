@@ -267,9 +267,17 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
         let fixed = BTreeMap::from([(bars / 3, 5usize)]);
         let t_plan = median((0..5).map(|_| time(|| choreo::synthesis::plan(db, &music, &fixed, &settings).expect("plan")).1).collect());
         let p = choreo::synthesis::plan(db, &music, &fixed, &settings).expect("plan");
-        let asm = |fps: f64| median((0..5).map(|_| time(|| choreo::synthesis::assemble::assemble(db, &choreo::synthesis::placements(&p, &music), fps, settings.blend_window_s).expect("assemble")).1).collect());
-        let (page, full) = (asm(choreo::serve::poses::PAGE_FPS), asm(settings.output_fps));
-        rows.push(Row { group: "serve", what: format!("its parts: search {:.1} ms, assembly at the page's {} fps {:.1} ms (at the export's {} fps {:.1} ms)", t_plan * 1e3, choreo::serve::poses::PAGE_FPS, page * 1e3, settings.output_fps, full * 1e3), value: f64::NAN, unit: "", target: String::new() });
+        // As the server does it: source frames decoded once; the page's dance straight to points.
+        let decoded = choreo::synthesis::assemble::DecodedTakes::new(db, choreo::serve::state::DECODED_BUDGET_BYTES);
+        decoded.warm(db);
+        let placements = choreo::synthesis::placements(&p, &music);
+        let page_fps = choreo::serve::poses::PAGE_FPS;
+        let points = median((0..5).map(|_| time(|| choreo::synthesis::assemble::assemble_points(db, &placements, page_fps, settings.blend_window_s, Some(&decoded)).expect("assemble")).1).collect());
+        let d = choreo::synthesis::assemble::assemble_points(db, &placements, page_fps, settings.blend_window_s, Some(&decoded)).expect("assemble");
+        let poses = median((0..5).map(|_| time(|| choreo::serve::poses::of_points(&d)).1).collect());
+        let json = median((0..5).map(|_| time(|| serde_json::to_vec(&choreo::serve::poses::of_points(&d)).expect("json")).1).collect()) - poses;
+        let full = median((0..5).map(|_| time(|| choreo::synthesis::assemble::assemble_with(db, &placements, settings.output_fps, settings.blend_window_s, Some(&decoded)).expect("assemble")).1).collect());
+        rows.push(Row { group: "serve", what: format!("its parts: search {:.1} ms, the page's dance at {page_fps} fps {:.1} ms, its poses {:.1} ms and their JSON {:.1} ms (the export's dance at {} fps with channels {:.1} ms)", t_plan * 1e3, points * 1e3, poses * 1e3, json * 1e3, settings.output_fps, full * 1e3), value: f64::NAN, unit: "", target: String::new() });
     }
     // A server in this process on a free port: `workers` requests computed at once (0: one per
     // core, the rest queued first come, first served; many: all at once, shared by the OS).

@@ -481,9 +481,9 @@ thread_local! {
 /// Runs `f` on tokio's blocking pool, with rayon confined to the calling thread, once a worker
 /// is free ([`ServeOptions::workers`], two per core): requests wait their turn first come, first
 /// served rather than all sharing the cores at once. Measured with 50 clients that all fix a
-/// bar at the same moment: p99 0.76 s with two per core, 1.19 s with one (the cores idle while
-/// a request writes its log line or its answer), 1.52 s with all at once (each 60 ms
-/// re-synthesis stretched among the 49 others).
+/// bar at the same moment (two runs): p99 0.54 and 0.38 s with two per core, 0.76 and 0.68 s
+/// with one (the cores idle while a request writes its log line or its answer), 0.69 and
+/// 0.86 s with all at once (each 30 ms re-synthesis stretched among the 49 others).
 async fn blocking<T: Send + 'static>(app: &App, f: impl FnOnce() -> Result<T, ApiError> + Send + 'static) -> Result<T, ApiError> {
     // The permit goes with the work: a client that hangs up does not free its worker while
     // the work still runs.
