@@ -106,9 +106,33 @@ pub struct FeatureTables {
     pub connectivity: Connectivity,
     pub measure: MeasureKind,
     pub settings: FeatureSettings,
+    /// Every segment's successors ranked by S_seg, for searches that build many layers
+    /// ([`FeatureTables::ranked_successors`]); not stored.
+    #[serde(skip)]
+    pub(crate) ranked: std::sync::OnceLock<Option<Vec<u32>>>,
 }
 
 impl FeatureTables {
+    /// On a dense table: for each segment `a`, every segment ordered by `S_seg(a, b)` as an
+    /// f64, best first, ties by id (`n * n` ids, row-major), computed once on first call (as
+    /// much memory again as the table). None on a sparse table.
+    pub fn ranked_successors(&self) -> Option<&[u32]> {
+        self.ranked
+            .get_or_init(|| {
+                use rayon::prelude::*;
+                let Connectivity::Dense { n, values } = &self.connectivity else { return None };
+                let n = *n;
+                let mut ranked = vec![0u32; n * n];
+                ranked.par_chunks_mut(n.max(1)).enumerate().for_each(|(a, row)| {
+                    let v = &values[a * n..(a + 1) * n];
+                    row.iter_mut().enumerate().for_each(|(b, r)| *r = b as u32);
+                    row.sort_unstable_by(|x, y| (v[*y as usize] as f64).total_cmp(&(v[*x as usize] as f64)).then(x.cmp(y)));
+                });
+                Some(ranked)
+            })
+            .as_deref()
+    }
+
     /// The D/Sim measure the settings chose.
     pub fn measure(&self) -> Box<dyn SegmentMeasure + '_> {
         match self.measure {
@@ -228,6 +252,7 @@ pub fn compute_tables(db: &MotionDatabase, settings: &FeatureSettings) -> Featur
         connectivity,
         measure: settings.measure,
         settings: settings.clone(),
+        ranked: Default::default(),
     }
 }
 

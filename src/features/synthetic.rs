@@ -61,6 +61,7 @@ pub fn synthetic_tables(t: &FeatureTables, n: usize, seed: u64) -> FeatureTables
         starts,
         measure: t.measure,
         settings: t.settings.clone(),
+        ranked: Default::default(),
     }
 }
 

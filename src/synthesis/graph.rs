@@ -99,6 +99,11 @@ impl SearchProblem<'_> {
         }
         let sparse = !self.tables.connectivity.is_dense();
         let keep_all = self.graph_k == 0 || to_fixed || to.len() <= self.graph_k;
+        // Where the search builds many layers (the use limit's repair), every successor ranked
+        // once ([`FeatureTables::ranked_successors`]): walking a row until k of the next slot's
+        // segments are found is the same selection as below when the slot lists its segments
+        // in id order (the same total order: S_seg, then id).
+        let ranked = self.tables.ranked.get().and_then(|r| r.as_deref()).filter(|_| to.windows(2).all(|w| w[0] < w[1]));
         // Each worker keeps one scratch row of the whole next slot (dense tables), so a list
         // holds only its k kept entries.
         from.par_iter()
@@ -111,6 +116,16 @@ impl SearchProblem<'_> {
                     for (b, v) in self.tables.connectivity.row(a) {
                         if pos[b] != u32::MAX && !(self.forbid_adjacent_repeat && a == b) {
                             row.push((pos[b], v as f64));
+                            if row.len() == self.graph_k {
+                                break;
+                            }
+                        }
+                    }
+                } else if let Some(ranked) = ranked {
+                    for &b in &ranked[a * n_all..(a + 1) * n_all] {
+                        let b = b as usize;
+                        if pos[b] != u32::MAX && !(self.forbid_adjacent_repeat && a == b) {
+                            row.push((pos[b], self.tables.s_seg(a, b)));
                             if row.len() == self.graph_k {
                                 break;
                             }
@@ -321,6 +336,10 @@ impl SearchProblem<'_> {
 /// Searches, then repairs the path until no segment is used more than `max_uses` times
 /// (0 = no limit). See the module doc: exact without the limit, a heuristic with it.
 pub fn solve(problem: &SearchProblem, max_uses: usize) -> Option<Path> {
+    if max_uses > 0 {
+        // The repair searches again with other slots each time: rank successors once.
+        problem.tables.ranked_successors();
+    }
     let mut p = problem.clone();
     loop {
         let path = p.shortest_path()?;
