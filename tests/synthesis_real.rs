@@ -365,3 +365,37 @@ fn the_pages_points_are_the_channel_dances_points() {
         assert!(off * 1000 < a.positions.len(), "{fps} fps: {off} of {} coordinates differ", a.positions.len());
     }
 }
+
+/// Under a use limit the search takes each layer's k best successors by walking rows ranked
+/// once per database; the layers are the ones the whole-slot selection gives, on slots that a
+/// repair has thinned (segments taken out here and there), with and without the ban on a
+/// segment following itself, at several k.
+#[test]
+fn ranked_successors_give_the_layers_the_slot_selection_gives() {
+    use choreo::features::FeatureTables;
+    use choreo::synthesis::graph::{SearchProblem, Slot};
+    let db = common::sample_db();
+    // Fresh tables (nothing ranked yet): one left so, one ranked.
+    let fresh = || -> FeatureTables { postcard::from_bytes(&postcard::to_allocvec(db.features()).unwrap()).unwrap() };
+    let (plain, ranked) = (fresh(), fresh());
+    let n = ranked.ranked_successors().expect("the sample's table is dense").len();
+    assert_eq!(n, db.segments.len() * db.segments.len());
+    let all: Vec<usize> = (0..db.segments.len()).collect();
+    let slots: Vec<Slot> = (0..12)
+        .map(|k| match k {
+            4 => Slot::Fixed(7),
+            _ => Slot::Free(all.iter().copied().filter(|s| (s * 7 + k) % 5 != 0 || k % 3 == 0).collect()),
+        })
+        .collect();
+    for graph_k in [1, 3, 48] {
+        for forbid in [false, true] {
+            let problem = |tables| SearchProblem { tables, slots: slots.clone(), rel: None, rel_weight: 0.0, s_seg_floor: 1e-3, forbid_adjacent_repeat: forbid, graph_k, variety: None };
+            let (a, b) = (problem(&plain).layer_lists(), problem(&ranked).layer_lists());
+            assert_eq!(a.len(), b.len());
+            for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+                assert_eq!(x, y, "layer {k}, k = {graph_k}, forbid = {forbid}");
+            }
+            assert_eq!(problem(&plain).dijkstra(), problem(&ranked).dijkstra());
+        }
+    }
+}

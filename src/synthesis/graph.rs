@@ -192,7 +192,7 @@ impl SearchProblem<'_> {
     /// segments out of some slots): the lists of a layer depend only on the two slots' sets,
     /// and fixed bars, each of which makes the layers into and out of it its own, do not
     /// make the free layers after them new.
-    pub(crate) fn layer_lists(&self) -> Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> {
+    pub fn layer_lists(&self) -> Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> {
         type Lists = std::sync::Arc<Vec<Vec<(u32, f64)>>>;
         let mut out: Vec<Lists> = Vec::new();
         // (slot k of a free -> free layer, its lists), one per distinct pair of sets.
