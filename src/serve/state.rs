@@ -330,7 +330,6 @@ impl Authoring {
     /// step in order, and one synthesis at the end if `synthesize` (the search's determinism
     /// makes this exact). What undo does, and what takes back a step its log could not record.
     pub fn rebuild(&mut self, synthesize: bool) -> Result<(), StepError> {
-        let needs_synthesis = synthesize;
         let song = self.song;
         let mut bars = BTreeMap::new();
         for &bar in &self.opened {
@@ -356,7 +355,7 @@ impl Authoring {
             }
         }
         self.steps = steps;
-        if needs_synthesis {
+        if synthesize {
             self.resynthesize()?;
         }
         Ok(())

@@ -156,12 +156,22 @@ impl SearchProblem<'_> {
         if self.rel_weight > 0.0 { self.rel.as_ref().map(|rel| self.rel_weight * (1.0 - rel[k][b])) } else { None }
     }
 
-    /// Calls `f(k, lists)` for each layer k -> k+1 with the successor lists of slot k, computing
-    /// them once for all the layers between free bars with the same candidate sets.
-    fn for_each_layer(&self, mut f: impl FnMut(usize, &[Vec<(u32, f64)>])) {
-        let lists = self.layer_lists();
-        for (k, l) in lists.iter().enumerate() {
-            f(k, l);
+    /// Calls `f(k, lists)` for each layer k -> k+1 with the successor lists of slot k, one layer
+    /// at a time. A layer between two free bars reuses the lists of the last such layer when
+    /// both slots hold the same sets (every one, unless a use limit took segments out of some
+    /// slots): the lists depend only on the two sets, and the fixed bars between, whose layers
+    /// are their own, do not make them new.
+    fn for_each_layer(&self, mut f: impl FnMut(usize, &std::sync::Arc<Vec<Vec<(u32, f64)>>>)) {
+        let mut free: Option<(usize, std::sync::Arc<Vec<Vec<(u32, f64)>>>)> = None;
+        for k in 0..self.slots.len().saturating_sub(1) {
+            let (from, to) = (self.candidates(k), self.candidates(k + 1));
+            let both_free = matches!(self.slots[k], Slot::Free(_)) && matches!(self.slots[k + 1], Slot::Free(_));
+            let known = free.as_ref().filter(|(pk, _)| both_free && self.candidates(*pk) == from && self.candidates(*pk + 1) == to).map(|(_, l)| l.clone());
+            let lists = known.unwrap_or_else(|| std::sync::Arc::new(self.successor_lists(from, to, matches!(self.slots[k + 1], Slot::Fixed(_)))));
+            if both_free {
+                free = Some((k, lists.clone()));
+            }
+            f(k, &lists);
         }
     }
 
@@ -187,33 +197,10 @@ impl SearchProblem<'_> {
             .sum()
     }
 
-    /// The successor lists of every layer. A layer between two free bars is computed once for
-    /// every such layer with the same candidate sets (every one, unless a use limit took
-    /// segments out of some slots): the lists of a layer depend only on the two slots' sets,
-    /// and fixed bars, each of which makes the layers into and out of it its own, do not
-    /// make the free layers after them new.
+    /// The successor lists of every layer ([`SearchProblem::for_each_layer`]'s, kept).
     pub fn layer_lists(&self) -> Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> {
-        type Lists = std::sync::Arc<Vec<Vec<(u32, f64)>>>;
-        let mut out: Vec<Lists> = Vec::new();
-        // (slot k of a free -> free layer, its lists), one per distinct pair of sets.
-        let mut free_layers: Vec<(usize, Lists)> = Vec::new();
-        for k in 0..self.slots.len().saturating_sub(1) {
-            let (from, to) = (self.candidates(k), self.candidates(k + 1));
-            let both_free = matches!(self.slots[k], Slot::Free(_)) && matches!(self.slots[k + 1], Slot::Free(_));
-            let to_fixed = matches!(self.slots[k + 1], Slot::Fixed(_));
-            let known = both_free.then(|| free_layers.iter().find(|(pk, _)| self.candidates(*pk) == from && self.candidates(*pk + 1) == to)).flatten();
-            let lists = match known {
-                Some((_, l)) => l.clone(),
-                None => {
-                    let l: Lists = std::sync::Arc::new(self.successor_lists(from, to, to_fixed));
-                    if both_free {
-                        free_layers.push((k, l.clone()));
-                    }
-                    l
-                }
-            };
-            out.push(lists);
-        }
+        let mut out = Vec::with_capacity(self.slots.len().saturating_sub(1));
+        self.for_each_layer(|_, lists| out.push(lists.clone()));
         out
     }
 

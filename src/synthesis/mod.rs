@@ -284,13 +284,7 @@ pub fn placements(plan: &Plan, music: &MusicAnalysis) -> Vec<assemble::Placement
 
 /// Plans and assembles a whole dance.
 pub fn synthesize(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<(Plan, Dance), SynthesisError> {
-    synthesize_at(db, music, fixed, settings, settings.output_fps, None)
-}
-
-/// [`synthesize`], the dance assembled at `fps` rather than `settings.output_fps` (the
-/// authoring page shows it at its own rate).
-pub fn synthesize_at(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings, fps: f64, decoded: Option<&assemble::DecodedTakes>) -> Result<(Plan, Dance), SynthesisError> {
     let p = plan(db, music, fixed, settings)?;
-    let dance = assemble::assemble_with(db, &placements(&p, music), fps, settings.blend_window_s, decoded)?;
+    let dance = assemble::assemble(db, &placements(&p, music), settings.output_fps, settings.blend_window_s)?;
     Ok((p, dance))
 }
