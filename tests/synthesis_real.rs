@@ -313,19 +313,19 @@ fn decoded_takes_give_the_same_dance_bit_for_bit() {
     let music = common::analysis(&common::vibe_ace());
     let settings = choreo::synthesis::SynthesisSettings::default();
     let fixed = BTreeMap::from([(3usize, 0usize)]);
-    let plan = choreo::synthesis::plan(&db, &music, &fixed, &settings).unwrap();
+    let plan = choreo::synthesis::plan(db, &music, &fixed, &settings).unwrap();
     let placements = choreo::synthesis::placements(&plan, &music);
     assert!(plan.bars.windows(2).any(|w| db.segments[w[0].segment].take != db.segments[w[1].segment].take), "the dance joins takes");
     let bits = |d: &choreo::synthesis::assemble::Dance| (d.channels.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), d.positions.iter().flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).collect::<Vec<_>>(), d.frames);
-    let all = DecodedTakes::new(&db, usize::MAX);
-    let none = DecodedTakes::new(&db, 0);
+    let all = DecodedTakes::new(db, usize::MAX);
+    let none = DecodedTakes::new(db, 0);
     for fps in [30.0, 60.0] {
-        let plain = bits(&assemble(&db, &placements, fps, settings.blend_window_s).unwrap());
-        assert_eq!(bits(&assemble_with(&db, &placements, fps, settings.blend_window_s, Some(&all)).unwrap()), plain, "{fps} fps, cached");
-        assert_eq!(bits(&assemble_with(&db, &placements, fps, settings.blend_window_s, Some(&none)).unwrap()), plain, "{fps} fps, over the budget");
+        let plain = bits(&assemble(db, &placements, fps, settings.blend_window_s).unwrap());
+        assert_eq!(bits(&assemble_with(db, &placements, fps, settings.blend_window_s, Some(&all)).unwrap()), plain, "{fps} fps, cached");
+        assert_eq!(bits(&assemble_with(db, &placements, fps, settings.blend_window_s, Some(&none)).unwrap()), plain, "{fps} fps, over the budget");
         for p in placements.iter().take(5) {
             let one = std::slice::from_ref(p);
-            assert_eq!(bits(&assemble_with(&db, one, fps, 0.0, Some(&all)).unwrap()), bits(&assemble(&db, one, fps, 0.0).unwrap()), "a preview of segment {}", p.segment);
+            assert_eq!(bits(&assemble_with(db, one, fps, 0.0, Some(&all)).unwrap()), bits(&assemble(db, one, fps, 0.0).unwrap()), "a preview of segment {}", p.segment);
         }
     }
     assert!(all.used_bytes() > 0 && none.used_bytes() == 0, "{} / {}", all.used_bytes(), none.used_bytes());
@@ -341,12 +341,12 @@ fn the_pages_points_are_the_channel_dances_points() {
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
     let settings = choreo::synthesis::SynthesisSettings::default();
-    let plan = choreo::synthesis::plan(&db, &music, &BTreeMap::from([(3usize, 0usize)]), &settings).unwrap();
+    let plan = choreo::synthesis::plan(db, &music, &BTreeMap::from([(3usize, 0usize)]), &settings).unwrap();
     let placements = choreo::synthesis::placements(&plan, &music);
-    let decoded = DecodedTakes::new(&db, usize::MAX);
+    let decoded = DecodedTakes::new(db, usize::MAX);
     for fps in [30.0, 24.0] {
-        let dance = assemble_with(&db, &placements, fps, settings.blend_window_s, Some(&decoded)).unwrap();
-        let points = assemble_points(&db, &placements, fps, settings.blend_window_s, Some(&decoded)).unwrap();
+        let dance = assemble_with(db, &placements, fps, settings.blend_window_s, Some(&decoded)).unwrap();
+        let points = assemble_points(db, &placements, fps, settings.blend_window_s, Some(&decoded)).unwrap();
         assert_eq!((points.frames, points.frame_time_s, points.start_s), (dance.frames, dance.frame_time_s, dance.start_s));
         // The joints of the channel path's own positions, to within rounding.
         let nj = dance.skeleton.num_joints();

@@ -26,6 +26,10 @@ use crate::features::FeatureTables;
 /// of edges is seconds; the DP over the same edges is exact and far faster there.
 pub const MAX_DIJKSTRA_EDGES: usize = 20_000_000;
 
+/// The successor lists of one layer: for each candidate of a slot, its successors in the next
+/// slot (index there, S_seg part of the edge cost), shared between layers that are the same.
+pub type LayerLists = std::sync::Arc<Vec<Vec<(u32, f64)>>>;
+
 /// One slot of the dance (one music bar).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Slot {
@@ -161,13 +165,13 @@ impl SearchProblem<'_> {
     /// both slots hold the same sets (every one, unless a use limit took segments out of some
     /// slots): the lists depend only on the two sets, and the fixed bars between, whose layers
     /// are their own, do not make them new.
-    fn for_each_layer(&self, mut f: impl FnMut(usize, &std::sync::Arc<Vec<Vec<(u32, f64)>>>)) {
-        let mut free: Option<(usize, std::sync::Arc<Vec<Vec<(u32, f64)>>>)> = None;
+    fn for_each_layer(&self, mut f: impl FnMut(usize, &LayerLists)) {
+        let mut free: Option<(usize, LayerLists)> = None;
         for k in 0..self.slots.len().saturating_sub(1) {
             let (from, to) = (self.candidates(k), self.candidates(k + 1));
             let both_free = matches!(self.slots[k], Slot::Free(_)) && matches!(self.slots[k + 1], Slot::Free(_));
             let known = free.as_ref().filter(|(pk, _)| both_free && self.candidates(*pk) == from && self.candidates(*pk + 1) == to).map(|(_, l)| l.clone());
-            let lists = known.unwrap_or_else(|| std::sync::Arc::new(self.successor_lists(from, to, matches!(self.slots[k + 1], Slot::Fixed(_)))));
+            let lists = known.unwrap_or_else(|| LayerLists::new(self.successor_lists(from, to, matches!(self.slots[k + 1], Slot::Fixed(_)))));
             if both_free {
                 free = Some((k, lists.clone()));
             }
@@ -198,7 +202,7 @@ impl SearchProblem<'_> {
     }
 
     /// The successor lists of every layer ([`SearchProblem::for_each_layer`]'s, kept).
-    pub fn layer_lists(&self) -> Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>> {
+    pub fn layer_lists(&self) -> Vec<LayerLists> {
         let mut out = Vec::with_capacity(self.slots.len().saturating_sub(1));
         self.for_each_layer(|_, lists| out.push(lists.clone()));
         out
@@ -370,7 +374,7 @@ pub fn solve(problem: &SearchProblem, max_uses: usize) -> Option<Path> {
 /// then the sink; edges are generated on demand from the successor lists.
 pub struct LayeredGraph<'p> {
     problem: &'p SearchProblem<'p>,
-    layers: Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>>,
+    layers: Vec<LayerLists>,
     off: Vec<usize>,
 }
 

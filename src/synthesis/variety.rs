@@ -160,7 +160,7 @@ impl petgraph::visit::EdgeRef for StateEdge {
 pub struct ExpandedGraph<'p> {
     problem: &'p SearchProblem<'p>,
     rules: &'p VarietyRules,
-    layers: Vec<std::sync::Arc<Vec<Vec<(u32, f64)>>>>,
+    layers: Vec<super::graph::LayerLists>,
     /// Nodes whose edges were generated (the search's work).
     expanded: std::cell::Cell<usize>,
 }
