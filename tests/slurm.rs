@@ -1,7 +1,7 @@
 //! `choreo slurm` against a real Slurm: a one-node cluster (munged, slurmctld, slurmd) started
 //! here under a temporary folder and stopped by pid at the end. The quickstart sweep as a
 //! 4-task array plus its report job must give tables byte-identical to a single-machine
-//! `choreo run`; then a task cancelled mid-run (`scancel`) leaves runs missing, the report job
+//! `choreo run`; then a task cancelled (`scancel`) leaves runs missing, the report job
 //! says so, and submitting again completes them, identical again.
 //!
 //! Where Slurm cannot be started (not root, the binaries missing, a daemon that does not come
@@ -218,27 +218,34 @@ fn a_slurm_array_gives_the_tables_of_a_single_run_and_resumes_after_scancel() {
     assert!(out.join("index.md").is_file() && out.join("videos").read_dir().unwrap().count() == 1);
     eprintln!("quickstart: single machine {single_s:.1} s, 4-task Slurm array with its report job {cluster_s:.1} s (both on this machine)");
 
-    // A task cancelled mid-run: the report job lists what is missing; a second submission
-    // completes it and skips what was done.
+    // A task cancelled: the report job lists what is missing; a second submission completes
+    // it and skips what was done. The partition is down while the array is submitted and the
+    // task cancelled, so that the task cannot finish first: on a warm cache a quickstart task
+    // does its runs within about a second of starting, sooner than a cancel of a running task
+    // reliably lands (CI once saw all 18 runs merged after such a cancel).
+    let shard_runs = |log: &str| -> usize {
+        let field = log.lines().find_map(|l| l.split_once(" in shard 1/4: ")).map(|(head, _)| head.rsplit(", ").next().unwrap_or_default().split_whitespace().next().unwrap_or_default().to_string());
+        field.and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no run count for shard 1 in:\n{log}"))
+    };
+    let task1_runs = shard_runs(&std::fs::read_to_string(tmp.path().join("cluster/slurm/task-1.log")).unwrap());
+    assert!(task1_runs > 0, "shard 1 of the quickstart holds no runs");
+    let partition = |state: &str| {
+        let o = cluster.cmd("scontrol").args(["update", "PartitionName=debug", &format!("State={state}")]).output().unwrap();
+        assert!(o.status.success(), "scontrol update partition {state}: {}", String::from_utf8_lossy(&o.stderr));
+    };
+    partition("DOWN");
     let out = tmp.path().join("cancelled");
     let (array, _) = submit(&cluster, &out, &cache, "2");
-    let t0 = Instant::now();
     let task = format!("{array}_1");
-    loop {
-        if cluster.queue().iter().any(|l| l.starts_with(&format!("{task} ")) && l.ends_with("RUNNING")) {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(600), "task 1 never ran: {:?}", cluster.queue());
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    // As soon as it runs: a quickstart task does its few runs within about a second of starting.
     let o = cluster.cmd("scancel").arg(&task).output().unwrap();
     assert!(o.status.success(), "scancel: {}", String::from_utf8_lossy(&o.stderr));
+    partition("UP");
     cluster.wait_idle(Duration::from_secs(900));
     let report_log = std::fs::read_to_string(out.join("slurm/report.log")).unwrap();
     assert!(report_log.contains("missing:"), "the report job does not say which runs are missing:\n{report_log}");
     let missing = report_log.lines().filter(|l| l.trim_start().starts_with("missing:")).count();
     eprintln!("after scancel of {task}: {missing} runs missing");
+    assert_eq!(missing, task1_runs, "the report job should list exactly the runs of the cancelled task:\n{report_log}");
     let (again, _) = submit(&cluster, &out, &cache, "1");
     cluster.wait_idle(Duration::from_secs(900));
     let report_log = std::fs::read_to_string(out.join("slurm/report.log")).unwrap();
