@@ -74,6 +74,10 @@ pub struct VarietyPoint {
     /// Default: `[synthesis] rel_weight` (music fit in the edge cost).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rel_weight: Option<f64>,
+    /// Default: `[synthesis] music_band` (the share of segments a bar may take, nearest its
+    /// loudness).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub music_band: Option<f64>,
 }
 
 fn default_seeds() -> Vec<u64> {
@@ -127,8 +131,8 @@ impl crate::config::TomlFile for VarietyConfig {
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
             return Err(format!("variety.points: the name `{}` is used twice", w[0]).into());
         }
-        if names.contains(&RANDOM) {
-            return Err(format!("variety.points: `{RANDOM}` is the random baseline's name").into());
+        if let Some(b) = [RANDOM, PLAYBACK].into_iter().find(|b| names.contains(b)) {
+            return Err(format!("variety.points: `{b}` is a baseline's name").into());
         }
         for p in &v.points {
             self.settings_of(p).validate().map_err(|e| crate::config::InvalidSetting::from(format!("variety point `{}`: {e}", p.name)))?;
@@ -157,12 +161,35 @@ impl VarietyConfig {
         if let Some(w) = p.rel_weight {
             s.rel_weight = w;
         }
+        if let Some(b) = p.music_band {
+            s.music_band = b;
+        }
         s
     }
 }
 
 /// The random baseline's point name.
 pub const RANDOM: &str = "random";
+/// The playback baseline's point name: the database played back on the music.
+pub const PLAYBACK: &str = "playback";
+
+/// What a job synthesizes: a point of the sweep or a baseline.
+#[derive(Clone, Copy)]
+enum Group<'a> {
+    Point(&'a VarietyPoint),
+    Random,
+    Playback,
+}
+
+impl Group<'_> {
+    fn name(&self) -> &str {
+        match self {
+            Group::Point(p) => &p.name,
+            Group::Random => RANDOM,
+            Group::Playback => PLAYBACK,
+        }
+    }
+}
 
 /// One measured dance.
 #[derive(Clone, Debug, PartialEq)]
@@ -181,6 +208,8 @@ pub struct DanceRow {
     pub warp_max: f64,
     /// The dance's feature clips (kinetic), for the pooled Div_k.
     pub kinetic_clips: Vec<Vec<f32>>,
+    /// The same of its segments danced at the database's own tempo (no time warp).
+    pub kinetic_clips_own_tempo: Vec<Vec<f32>>,
 }
 
 /// One point's summary: each measure's mean over seeds with its interval.
@@ -214,9 +243,10 @@ pub struct VarietyResult {
 }
 
 /// The measures of a point row, in table order, with how each is read.
-pub const MEASURES: [(&str, &str); 10] = [
+pub const MEASURES: [(&str, &str); 11] = [
     ("mean_s_seg", "mean junction S_seg (naturalness; higher is smoother)"),
-    ("div_k", "Div_k of the seed's dances pooled (variety of movement)"),
+    ("div_k", "Div_k of the seed's dances pooled (variety of movement), as danced on the music"),
+    ("div_k_own_tempo", "Div_k of the same segment sequences danced at the database's own tempo (no time warp): what the search chose, compared like with like with the database's clips"),
     ("successor_share", "share of junctions that are the database played back"),
     ("longest_replay_bars", "longest stretch replayed from one take, bars"),
     ("longest_take_run_bars", "longest run of bars from one take"),
@@ -268,9 +298,9 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
     let allowed: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed_mask[s]).collect();
     let map = crate::metrics::evaluate::joint_map(&db, metrics);
 
-    // Every (point, track, seed), in that order; the random baseline last.
-    let mut jobs: Vec<(Option<&VarietyPoint>, usize, u64)> = Vec::new();
-    for p in v.points.iter().map(Some).chain(std::iter::once(None)) {
+    // Every (point, track, seed), in that order; the baselines last.
+    let mut jobs: Vec<(Group, usize, u64)> = Vec::new();
+    for p in v.points.iter().map(Group::Point).chain([Group::Random, Group::Playback]) {
         for t in 0..tracks.len() {
             for &seed in &v.seeds {
                 jobs.push((p, t, seed));
@@ -283,18 +313,25 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
             let (label, music) = &tracks[t];
             let fixed = fixed_bars(music.bars.len(), &allowed, v.fixed_bars, seed, label);
             let synth = match p {
-                Some(p) => config.settings_of(p),
-                None => config.stages.synthesis.clone(),
+                Group::Point(p) => config.settings_of(p),
+                _ => config.stages.synthesis.clone(),
             };
-            let point = p.map(|p| p.name.clone()).unwrap_or_else(|| RANDOM.to_string());
+            let point = p.name().to_string();
             let what = || format!("{point} on {label}, seed {seed}");
             let plan = match p {
-                Some(_) => synthesis::plan(&db, music, &fixed, &synth).map_err(|e| format!("{}: {e}", what()))?,
-                None => random_plan(&db, music, &fixed, &allowed, &synth, seed),
+                Group::Point(_) => synthesis::plan(&db, music, &fixed, &synth).map_err(|e| format!("{}: {e}", what()))?,
+                Group::Random => random_plan(&db, music, &fixed, &allowed, &synth, seed),
+                Group::Playback => playback_plan(&db, music, &fixed, &allowed, seed),
             };
             let dance = synthesis::assemble::assemble(&db, &synthesis::placements(&plan, music), synth.output_fps, synth.blend_window_s).map_err(|e| format!("{}: {e}", what()))?;
             let body = crate::metrics::evaluate::dance_body(&dance, map).map_err(|e| format!("{}: {e}", what()))?;
             let (m, kin, _) = crate::metrics::measure_with_clips(&body, dance.start_s, &music.beats_s, "music", metrics);
+            // The same segments at the database's own tempo: the search's choice without the
+            // music's time warp, whose slower playing lowers every kinetic feature.
+            let segments: Vec<usize> = plan.bars.iter().map(|b| b.segment).collect();
+            let own = synthesis::assemble::assemble(&db, &synthesis::own_tempo_placements(&db, &segments, dance.start_s), synth.output_fps, synth.blend_window_s).map_err(|e| format!("{}: {e}", what()))?;
+            let own = crate::metrics::evaluate::dance_body(&own, map).map_err(|e| format!("{}: {e}", what()))?;
+            let (kin_own, _) = crate::metrics::clip_features(&own, &crate::metrics::geometric::BodyScale::of(&own), metrics.clip_s, metrics.upstream_quirks);
             let jumps = crate::metrics::junctions::dance_junction_jumps(&dance, metrics.jump_setting());
             let mut warps: Vec<f64> = plan.bars.iter().map(|b| b.warp).collect();
             warps.sort_by(f64::total_cmp);
@@ -312,6 +349,7 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
                 warp_min: warps.first().copied().unwrap_or(f64::NAN),
                 warp_max: warps.last().copied().unwrap_or(f64::NAN),
                 kinetic_clips: kin,
+                kinetic_clips_own_tempo: kin_own,
             })
         })
         .collect();
@@ -336,7 +374,7 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
         takes: db.takes.len(),
     };
 
-    let names: Vec<String> = v.points.iter().map(|p| p.name.clone()).chain(std::iter::once(RANDOM.to_string())).collect();
+    let names: Vec<String> = v.points.iter().map(|p| p.name.clone()).chain([RANDOM.to_string(), PLAYBACK.to_string()]).collect();
     let points = names
         .iter()
         .enumerate()
@@ -366,17 +404,29 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
             measures.insert("foot_skating_ratio", iv(per_seed(&mean_of(|d| d.foot_skating_ratio))));
             measures.insert("bas_music_to_motion", iv(per_seed(&mean_of(|d| d.bas_music_to_motion))));
             measures.insert("bas_motion_to_music", iv(per_seed(&mean_of(|d| d.bas_motion_to_music))));
-            measures.insert(
-                "div_k",
+            let pooled_div = |clips_of: fn(&DanceRow) -> &Vec<Vec<f32>>| {
                 iv(per_seed(&|ds: &[&DanceRow]| {
-                    let clips: Vec<Vec<f32>> = ds.iter().flat_map(|d| d.kinetic_clips.iter().cloned()).collect();
+                    let clips: Vec<Vec<f32>> = ds.iter().flat_map(|d| clips_of(d).iter().cloned()).collect();
                     if clips.len() < 2 { f64::NAN } else { crate::metrics::fid::diversity(&z(&clips)) }
-                })),
-            );
+                }))
+            };
+            measures.insert("div_k", pooled_div(|d| &d.kinetic_clips));
+            measures.insert("div_k_own_tempo", pooled_div(|d| &d.kinetic_clips_own_tempo));
             PointRow { point: name.clone(), max_take_run: s.max_take_run, reuse_penalty: s.reuse_penalty, reuse_window: s.reuse_window, measures }
         })
         .collect();
     Ok(VarietyResult { dances, points, database, tracks: tracks.into_iter().map(|t| t.0).collect(), skipped })
+}
+
+/// The database played back on the music, as a plan: from a random allowed segment, every bar
+/// the next allowed segment in database order (a take's bars in turn, then the next take's),
+/// the fixed bars kept (the playback goes on beneath them).
+fn playback_plan(db: &crate::features::Database, music: &crate::music::MusicAnalysis, fixed: &BTreeMap<usize, usize>, allowed: &[usize], seed: u64) -> synthesis::Plan {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x9_1A7_BAC);
+    let start = rng.random_range(0..allowed.len());
+    let seq: Vec<usize> = (0..music.bars.len()).map(|b| fixed.get(&b).copied().unwrap_or(allowed[(start + b) % allowed.len()])).collect();
+    let bars = (0..seq.len()).map(|k| synthesis::BarAssignment::new(db, music, fixed, &seq, k, 0.0)).collect();
+    synthesis::Plan { bars, total_cost: f64::NAN, mean_s_seg: synthesis::mean_junction_s_seg(db, &seq), random_mean_s_seg: f64::NAN, random_sequences: 0, playback: Playback::of(db, &seq) }
 }
 
 /// A random sequence over the bars, the fixed bars kept, as a plan.
@@ -443,20 +493,44 @@ impl VarietyResult {
         md.push_str(&"---|".repeat(MEASURES.len()));
         md.push('\n');
         for p in &self.points {
-            let controls = if p.point == RANDOM { "– | – | –".to_string() } else { format!("{} | {} | {}", p.max_take_run, p.reuse_penalty, p.reuse_window) };
+            let controls = if p.point == RANDOM || p.point == PLAYBACK { "– | – | –".to_string() } else { format!("{} | {} | {}", p.max_take_run, p.reuse_penalty, p.reuse_window) };
             md.push_str(&format!("| {} | {controls} |", p.point));
             for (m, _) in MEASURES {
                 let i = p.measures[m];
-                let d = if m.starts_with("longest") || m == "div_k" { 2 } else { 3 };
+                let d = if m.starts_with("longest") || m.starts_with("div_k") { 2 } else { 3 };
                 md.push_str(&format!(" {:.d$} [{:.d$}, {:.d$}] |", i.mean, i.lo, i.hi, d = d));
             }
             md.push('\n');
         }
         let db = &self.database;
         md.push_str(&format!(
-            "| database ({} takes, {} segments) | | | | | {:.2} ({} clips) | | | | | 1 % by construction (p99 {:.1} rad/s over {} frames) | {:.3} | | |\n",
-            db.takes, db.segments, db.div_k, db.div_k_clips, db.jump_p99, db.jump_frames, db.foot_skating_ratio
+            "| database ({} takes, {} segments) | | | | | {:.2} ({} clips) | {:.2} | | | | | 1 % by construction (p99 {:.1} rad/s over {} frames) | {:.3} | | |\n",
+            db.takes, db.segments, db.div_k, db.div_k_clips, db.div_k, db.jump_p99, db.jump_frames, db.foot_skating_ratio
         ));
+        md
+    }
+
+    /// Per track and point: the mean share of successor junctions over seeds and the median
+    /// longest replay (bars), so that "on every track" can be read off.
+    pub fn per_track_markdown(&self) -> String {
+        let mut md = String::from("Per track: share of successor junctions (mean over seeds) / longest replay in bars (median over seeds).\n\n| track |");
+        for p in &self.points {
+            md.push_str(&format!(" {} |", p.point));
+        }
+        md.push_str("\n|---|");
+        md.push_str(&"---|".repeat(self.points.len()));
+        md.push('\n');
+        for t in &self.tracks {
+            md.push_str(&format!("| {t} |"));
+            for p in &self.points {
+                let ds: Vec<&DanceRow> = self.dances.iter().filter(|d| &d.track == t && d.point == p.point).collect();
+                let share = crate::util::mean(&ds.iter().map(|d| d.playback.successor_share).collect::<Vec<_>>()).unwrap_or(f64::NAN);
+                let replay = crate::util::median(&ds.iter().map(|d| d.playback.longest_replay_bars as f64).collect::<Vec<_>>()).unwrap_or(f64::NAN);
+                md.push_str(&format!(" {share:.2} / {replay} |"));
+            }
+            md.push('\n');
+        }
+        md.push('\n');
         md
     }
 
@@ -473,7 +547,7 @@ impl VarietyResult {
         written.push(png);
         let v = &config.variety;
         let mut md = format!(
-            "# Variety against naturalness: `{}`\n\n{} dances: {} points (and a random baseline) x {} tracks x {} seeds, {} fixed bars per (track, seed) drawn at random (the same at every point). \
+            "# Variety against naturalness: `{}`\n\n{} dances: {} points (and two baselines: random sequences, and the database played back on the music) x {} tracks x {} seeds, {} fixed bars per (track, seed) drawn at random (the same at every point). \
              Each value is the mean over seeds of the per-seed value over the tracks, with a 95 % bootstrap interval over the {} seeds ({} draws). \
              The database (`{}`): Div_k of all its clips, its takes' mean foot skating, the p99 of its own angular-velocity jump at {} fps (window ±{} s).\n\n{}\n![Pareto](figures/variety_pareto.png)\n\n",
             v.name,
@@ -489,6 +563,7 @@ impl VarietyResult {
             config.stages.metrics.jump_window_s,
             self.markdown()
         );
+        md.push_str(&self.per_track_markdown());
         md.push_str("Measures:\n");
         for (m, what) in MEASURES {
             md.push_str(&format!("- `{m}`: {what}\n"));
@@ -517,6 +592,7 @@ impl VarietyResult {
             title: format!("Variety against naturalness ({} tracks x {} seeds; 95 % intervals over seeds)", self.tracks.len(), self.points.first().map(|p| p.measures["mean_s_seg"].n).unwrap_or(0)),
             panels: vec![
                 panel("div_k", "Div_k (pooled clips of a seed's dances)", Some((format!("database {:.2}", self.database.div_k), self.database.div_k))),
+                panel("div_k_own_tempo", "Div_k at the database's own tempo (no time warp)", Some((format!("database {:.2}", self.database.div_k), self.database.div_k))),
                 panel("successor_share", "share of successor junctions (playback)", None),
             ],
         }

@@ -53,11 +53,16 @@ pub struct SynthesisSettings {
     pub reuse_penalty: f64,
     /// Bars the reuse penalty looks back over (at most [`variety::MAX_BARS`]). Default 8.
     pub reuse_window: usize,
+    /// The share of the allowed segments a free bar may take, in (0, 1]: those whose motion
+    /// intensity percentile lies nearest the bar's loudness percentile (Eq. 1's `rel`), so
+    /// that the dance's intensity follows the music's (1 = every segment, the paper's).
+    /// See [`variety`]. Default 1.
+    pub music_band: f64,
 }
 
 impl Default for SynthesisSettings {
     fn default() -> Self {
-        Self { output_fps: 60.0, blend_window_s: 0.2, forbid_adjacent_repeat: true, max_uses: 0, rel_weight: 0.0, s_seg_floor: 1e-3, random_baseline: 200, graph_k: 48, seed: 0, max_take_run: 3, reuse_penalty: 0.0, reuse_window: 8 }
+        Self { output_fps: 60.0, blend_window_s: 0.2, forbid_adjacent_repeat: true, max_uses: 0, rel_weight: 0.0, s_seg_floor: 1e-3, random_baseline: 200, graph_k: 48, seed: 0, max_take_run: 3, reuse_penalty: 0.0, reuse_window: 8, music_band: 1.0 }
     }
 }
 
@@ -77,6 +82,9 @@ impl SynthesisSettings {
         }
         if !(self.reuse_penalty >= 0.0 && self.reuse_penalty.is_finite()) {
             return Err(format!("synthesis.reuse_penalty must be a finite number >= 0, got {}", self.reuse_penalty).into());
+        }
+        if !(self.music_band > 0.0 && self.music_band <= 1.0) {
+            return Err(format!("synthesis.music_band must lie in (0, 1] (a share of the segments), got {}", self.music_band).into());
         }
         if self.reuse_window > variety::MAX_BARS {
             return Err(format!("synthesis.reuse_window must be at most {} bars, got {}", variety::MAX_BARS, self.reuse_window).into());
@@ -207,13 +215,16 @@ pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTree
     }
     let allowed = allowed_segments(db, fixed)?;
     let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
-    let slots: Vec<Slot> = (0..bars).map(|b| match fixed.get(&b) { Some(&s) => Slot::Fixed(s), None => Slot::Free(free.clone()) }).collect();
     let tables = db.features();
-    let rel = (settings.rel_weight > 0.0).then(|| {
-        let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
-        let pm = crate::features::percentiles(&rms);
-        pm.iter().map(|&q| tables.intensity_percentile.iter().map(|&p| crate::features::rel(q, p)).collect()).collect()
-    });
+    let loudness = || crate::features::percentiles(&music.bars.iter().map(|b| b.rms_mean).collect::<Vec<f64>>());
+    let bands = (settings.music_band < 1.0).then(|| loudness().iter().map(|&q| music_band(tables, &free, q, settings.music_band)).collect::<Vec<_>>());
+    let slots: Vec<Slot> = (0..bars)
+        .map(|b| match fixed.get(&b) {
+            Some(&s) => Slot::Fixed(s),
+            None => Slot::Free(bands.as_ref().map_or_else(|| free.clone(), |v| v[b].clone())),
+        })
+        .collect();
+    let rel = (settings.rel_weight > 0.0).then(|| loudness().iter().map(|&q| tables.intensity_percentile.iter().map(|&p| crate::features::rel(q, p)).collect()).collect());
     let problem = SearchProblem {
         tables,
         slots: slots.clone(),
@@ -235,6 +246,18 @@ pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTree
     let (random_mean_s_seg, random_sequences) = random_baseline(db, &slots, settings);
     let playback = variety::Playback::of(db, &path.segments);
     Ok(Plan { bars: assignments, total_cost: path.cost, mean_s_seg, random_mean_s_seg, random_sequences, playback })
+}
+
+/// The segments of `free` (ascending ids) a bar of loudness percentile `q` may take under
+/// `music_band = share`: the `ceil(share * n)` whose intensity percentile lies nearest `q`
+/// (ties to the lower id), in ascending id order.
+pub fn music_band(tables: &crate::features::FeatureTables, free: &[usize], q: f64, share: f64) -> Vec<usize> {
+    let keep = ((share * free.len() as f64).ceil() as usize).clamp(1.min(free.len()), free.len());
+    let mut by_fit: Vec<(f64, usize)> = free.iter().map(|&s| ((tables.intensity_percentile[s] - q).abs(), s)).collect();
+    by_fit.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut band: Vec<usize> = by_fit[..keep].iter().map(|&(_, s)| s).collect();
+    band.sort_unstable();
+    band
 }
 
 /// Mean S_seg over the junctions of a sequence (0 for fewer than two bars).
@@ -280,6 +303,23 @@ pub fn random_sequence(slots: &[Slot], forbid_adjacent_repeat: bool, rng: &mut i
 /// The placements of a plan on its music.
 pub fn placements(plan: &Plan, music: &MusicAnalysis) -> Vec<assemble::Placement> {
     plan.bars.iter().map(|b| assemble::Placement { segment: b.segment, bar_beats_s: music.bars[b.bar].beats_s.clone() }).collect()
+}
+
+/// The placements of a segment sequence at the database's own tempo: every segment on its own
+/// count times, one after the other from `start_s`. The same choice of segments as a dance on
+/// the music, without the music's time warp (for measures that compare with the database's
+/// own clips).
+pub fn own_tempo_placements(db: &MotionDatabase, segments: &[usize], start_s: f64) -> Vec<assemble::Placement> {
+    let mut t = start_s;
+    segments
+        .iter()
+        .map(|&s| {
+            let beats = &db.segments[s].beats_s;
+            let bar_beats_s: Vec<f64> = beats.iter().map(|b| t + (b - beats[0])).collect();
+            t = bar_beats_s[bar_beats_s.len() - 1];
+            assemble::Placement { segment: s, bar_beats_s }
+        })
+        .collect()
 }
 
 /// Plans and assembles a whole dance.

@@ -32,9 +32,19 @@
 //! loosest cap that takes the share of successor junctions from 88 % to 63 % and the longest
 //! replay from 21 bars to 3, at 7 % less mean junction S_seg (within the 10 % the issue
 //! allows; cap 2 costs 11 %). The penalty changes nothing there (the capped optimum never
-//! comes straight back to the take it left), so it stays off. No setting of these controls
-//! raises Div_k: the dances that join best use a narrow, calm part of the database, and only
-//! random sequences (at half the naturalness) reach the database's own diversity.
+//! comes straight back to the take it left), so it stays off.
+//!
+//! **Div_k compares like with like at the database's own tempo.** A dance on the music is
+//! danced slower than the salsa was (median warp 1.2 to 2.0 on the 8 tracks), which lowers
+//! every kinetic feature: the database itself played back on the same music (the experiment's
+//! `playback` baseline) scores Div_k 6.4 against its own 9.5. The experiment therefore also
+//! measures each dance's segment sequence at its own tempo ([`super::own_tempo_placements`]:
+//! no warp), which a take played back that way reproduces (its mean kinetic features within 5 % on
+//! the sample, a test). There cap 3 scores 8.1, 0.85 of the database's, and the playback baseline 9.0.
+//! Two more levers were measured and left off by default: a use limit of 2 per segment
+//! (`max_uses`; 8.7 at no measurable cost in S_seg, but a repair heuristic outside the exact
+//! search, whose time on the authoring page is not yet measured) and the music band
+//! (`music_band`; the intensity follows the loudness, at 7 % less S_seg than cap 3 alone).
 
 use std::collections::BTreeMap;
 
