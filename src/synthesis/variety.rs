@@ -43,7 +43,8 @@
 //! the sample, a test). There cap 3 scores 8.1, 0.85 of the database's, and the playback baseline 9.0.
 //! Two more levers were measured and left off by default: a use limit of 2 per segment
 //! (`max_uses`; 8.7 at no measurable cost in S_seg, but a repair heuristic outside the exact
-//! search, whose time on the authoring page is not yet measured) and the music band
+//! search that re-solves once per over-used segment: about 5.7 s more for a 95-bar song,
+//! against the page's 300 ms for a re-synthesis) and the music band
 //! (`music_band`; the intensity follows the loudness, at 7 % less S_seg than cap 3 alone).
 
 use std::collections::BTreeMap;
