@@ -425,8 +425,13 @@ fn playback_plan(db: &crate::features::Database, music: &crate::music::MusicAnal
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x9_1A7_BAC);
     let start = rng.random_range(0..allowed.len());
     let seq: Vec<usize> = (0..music.bars.len()).map(|b| fixed.get(&b).copied().unwrap_or(allowed[(start + b) % allowed.len()])).collect();
-    let bars = (0..seq.len()).map(|k| synthesis::BarAssignment::new(db, music, fixed, &seq, k, 0.0)).collect();
-    synthesis::Plan { bars, total_cost: f64::NAN, mean_s_seg: synthesis::mean_junction_s_seg(db, &seq), random_mean_s_seg: f64::NAN, random_sequences: 0, playback: Playback::of(db, &seq) }
+    sequence_plan(db, music, fixed, &seq)
+}
+
+/// A baseline's sequence as a plan (no search: no cost, no random baseline of its own).
+fn sequence_plan(db: &crate::features::Database, music: &crate::music::MusicAnalysis, fixed: &BTreeMap<usize, usize>, seq: &[usize]) -> synthesis::Plan {
+    let bars = (0..seq.len()).map(|k| synthesis::BarAssignment::new(db, music, fixed, seq, k, 0.0)).collect();
+    synthesis::Plan { bars, total_cost: f64::NAN, mean_s_seg: synthesis::mean_junction_s_seg(db, seq), random_mean_s_seg: f64::NAN, random_sequences: 0, playback: Playback::of(db, seq) }
 }
 
 /// A random sequence over the bars, the fixed bars kept, as a plan.
@@ -434,8 +439,7 @@ fn random_plan(db: &crate::features::Database, music: &crate::music::MusicAnalys
     let slots: Vec<Slot> = (0..music.bars.len()).map(|b| match fixed.get(&b) { Some(&s) => Slot::Fixed(s), None => Slot::Free(allowed.to_vec()) }).collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x0BAD_5EED);
     let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
-    let bars = (0..seq.len()).map(|k| synthesis::BarAssignment::new(db, music, fixed, &seq, k, 0.0)).collect();
-    synthesis::Plan { bars, total_cost: f64::NAN, mean_s_seg: synthesis::mean_junction_s_seg(db, &seq), random_mean_s_seg: f64::NAN, random_sequences: 0, playback: Playback::of(db, &seq) }
+    sequence_plan(db, music, fixed, &seq)
 }
 
 impl VarietyResult {
@@ -493,7 +497,7 @@ impl VarietyResult {
         md.push_str(&"---|".repeat(MEASURES.len()));
         md.push('\n');
         for p in &self.points {
-            let controls = if p.point == RANDOM || p.point == PLAYBACK { "– | – | –".to_string() } else { format!("{} | {} | {}", p.max_take_run, p.reuse_penalty, p.reuse_window) };
+            let controls = if [RANDOM, PLAYBACK].contains(&p.point.as_str()) { "– | – | –".to_string() } else { format!("{} | {} | {}", p.max_take_run, p.reuse_penalty, p.reuse_window) };
             md.push_str(&format!("| {} | {controls} |", p.point));
             for (m, _) in MEASURES {
                 let i = p.measures[m];

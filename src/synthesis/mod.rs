@@ -216,15 +216,16 @@ pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTree
     let allowed = allowed_segments(db, fixed)?;
     let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
     let tables = db.features();
-    let loudness = || crate::features::percentiles(&music.bars.iter().map(|b| b.rms_mean).collect::<Vec<f64>>());
-    let bands = (settings.music_band < 1.0).then(|| loudness().iter().map(|&q| music_band(tables, &free, q, settings.music_band)).collect::<Vec<_>>());
+    // Each bar's loudness percentile, where music fit (band or cost) reads it.
+    let loudness = (settings.music_band < 1.0 || settings.rel_weight > 0.0).then(|| crate::features::percentiles(&music.bars.iter().map(|b| b.rms_mean).collect::<Vec<f64>>()));
     let slots: Vec<Slot> = (0..bars)
-        .map(|b| match fixed.get(&b) {
-            Some(&s) => Slot::Fixed(s),
-            None => Slot::Free(bands.as_ref().map_or_else(|| free.clone(), |v| v[b].clone())),
+        .map(|b| match (fixed.get(&b), &loudness) {
+            (Some(&s), _) => Slot::Fixed(s),
+            (None, Some(q)) if settings.music_band < 1.0 => Slot::Free(music_band(tables, &free, q[b], settings.music_band)),
+            (None, _) => Slot::Free(free.clone()),
         })
         .collect();
-    let rel = (settings.rel_weight > 0.0).then(|| loudness().iter().map(|&q| tables.intensity_percentile.iter().map(|&p| crate::features::rel(q, p)).collect()).collect());
+    let rel = loudness.as_ref().filter(|_| settings.rel_weight > 0.0).map(|pm| pm.iter().map(|&q| tables.intensity_percentile.iter().map(|&p| crate::features::rel(q, p)).collect()).collect());
     let problem = SearchProblem {
         tables,
         slots: slots.clone(),
