@@ -239,17 +239,21 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     assert_eq!(round0.len(), 6);
     assert_eq!(d.exec("return Array.from(document.querySelectorAll('#grid .cell')).filter(c => !c.hidden).length"), json!(6));
     std::thread::sleep(Duration::from_millis(500));
-    // Two screenshots of each preview, 0.3 s apart (under half a bar: no aliasing by the loop).
+    // Screenshots of each preview 0.3 s apart (under half a bar: no aliasing by the loop),
+    // until one differs from the first, at most 4 after it: a dancer may hold a pose for a
+    // moment (CI once saw a preview unchanged over one 0.3 s step), not for 1.2 s.
     for i in 0..6 {
         let css = format!("#grid .cell[data-index='{i}'] canvas");
         let (w, h, a) = &pixels(&d.element_png(&css));
-        std::thread::sleep(Duration::from_millis(300));
-        let (_, _, b) = &pixels(&d.element_png(&css));
         assert!(*w > 50 && *h > 50, "preview {i} is {w}x{h}");
         let drawn = drawn_share(a);
         assert!(drawn > 0.01, "preview {i} is blank ({:.4} of its pixels drawn)", drawn);
-        let moved = changed_share(a, b);
-        assert!(moved > 0.001, "preview {i}'s pose did not change between two screenshots ({moved:.5})");
+        let mut moved = Vec::new();
+        while moved.len() < 4 && moved.last().is_none_or(|&m| m <= 0.001) {
+            std::thread::sleep(Duration::from_millis(300));
+            moved.push(changed_share(a, &pixels(&d.element_png(&css)).2));
+        }
+        assert!(moved.last().is_some_and(|&m| m > 0.001), "preview {i}'s pose did not change over {} screenshots 0.3 s apart (changed shares {moved:.5?})", moved.len() + 1);
     }
     save_screenshot("candidates.png", &d.page_png());
 
