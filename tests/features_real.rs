@@ -23,6 +23,7 @@ fn build(dir: &Path, manifest: Option<&Path>, db_path: &Path) -> choreo::feature
         manifest,
         manifest_path,
         settings: MotionSettings::default(),
+        database: Default::default(),
         independent: false,
     };
     choreo::features::build_or_load(&inputs, &Default::default(), db_path).unwrap_or_else(|e| panic!("{e}")).db

@@ -32,6 +32,7 @@ fn inputs(motion_dir: &Path, manifest: Option<&Path>, independent: bool) -> Buil
         manifest,
         manifest_path,
         settings: MotionSettings::default(),
+        database: Default::default(),
         independent,
     }
 }
@@ -467,6 +468,7 @@ fn missing_file_is_an_error_naming_it() {
         manifest: Default::default(),
         manifest_path: None,
         settings: MotionSettings::default(),
+        database: Default::default(),
         independent: false,
     };
     let err = choreo::features::build_or_load(&inp, &Default::default(), &tmp.path().join("x.choreodb")).err().expect("a missing folder is an error");

@@ -175,6 +175,7 @@ pub fn run(cmd: DbCommand, global: &GlobalArgs) -> Result<()> {
                 manifest: manifest.clone(),
                 manifest_path,
                 settings: config.motion.clone(),
+                database: config.database.clone(),
                 independent,
             };
             let path = out.unwrap_or_else(|| default_db_path(&config.paths.cache_dir, &motion, independent));

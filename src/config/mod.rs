@@ -40,6 +40,8 @@ impl Default for PathSettings {
 pub struct Config {
     pub paths: PathSettings,
     pub motion: MotionSettings,
+    /// `[database]`: capture-quality flags ([`crate::motion::quality`]).
+    pub database: crate::motion::quality::DatabaseSettings,
     pub music: MusicSettings,
     pub features: FeatureSettings,
     pub search: crate::search::SearchSettings,
@@ -57,7 +59,7 @@ impl TomlFile for Config {
 
 impl Config {
     /// The stage tables, in file order.
-    pub const TABLES: [&'static str; 8] = ["paths", "motion", "music", "features", "search", "synthesis", "render", "metrics"];
+    pub const TABLES: [&'static str; 9] = ["paths", "motion", "database", "music", "features", "search", "synthesis", "render", "metrics"];
 
     /// Reads a config file. Unknown keys are errors that name the key and its line.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
@@ -74,6 +76,7 @@ impl Config {
         match key {
             "paths" => self.paths = map.next_value()?,
             "motion" => self.motion = map.next_value()?,
+            "database" => self.database = map.next_value()?,
             "music" => self.music = map.next_value()?,
             "features" => self.features = map.next_value()?,
             "search" => self.search = map.next_value()?,
@@ -103,6 +106,7 @@ impl Config {
         if self.features.sparse_k == 0 {
             return Err("features.sparse_k must be at least 1".into());
         }
+        self.database.validate()?;
         self.search.validate()?;
         self.synthesis.validate()?;
         self.render.validate()?;

@@ -211,7 +211,7 @@ pub fn prepare_folder(config: &ExperimentConfig, out: &Path) -> Result<()> {
 fn load_database(config: &ExperimentConfig) -> Result<(crate::features::Database, layout::DatabaseInfo)> {
     let e = &config.experiment;
     let (manifest, manifest_path) = database::resolve_manifest(&e.motion, e.manifest.as_deref()).with_context(|| format!("reading the manifest for {}", e.motion.display()))?;
-    let inputs = BuildInputs { motion_dir: e.motion.clone(), manifest, manifest_path: manifest_path.clone(), settings: config.stages.motion.clone(), independent: e.independent };
+    let inputs = BuildInputs { motion_dir: e.motion.clone(), manifest, manifest_path: manifest_path.clone(), settings: config.stages.motion.clone(), database: config.stages.database.clone(), independent: e.independent };
     let db_file = db_path(config);
     let built = crate::features::build_or_load(&inputs, &config.stages.features, &db_file).with_context(|| format!("building the motion database from {}", e.motion.display()))?;
     let db = built.db;

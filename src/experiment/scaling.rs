@@ -186,7 +186,7 @@ pub struct ScalingResult {
 pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
     let s = &config.scaling;
     let (manifest, manifest_path) = database::resolve_manifest(&s.motion, s.manifest.as_deref())?;
-    let inputs = BuildInputs { motion_dir: s.motion.clone(), manifest, manifest_path, settings: config.stages.motion.clone(), independent: false };
+    let inputs = BuildInputs { motion_dir: s.motion.clone(), manifest, manifest_path, settings: config.stages.motion.clone(), database: config.stages.database.clone(), independent: false };
     let db_file = database::default_db_path(&config.stages.paths.cache_dir, &s.motion, false);
     let db = crate::features::build_or_load(&inputs, &config.stages.features, &db_file).with_context(|| format!("building the motion database from {}", s.motion.display()))?.db;
     let audio = crate::music::decode::load_mono(&s.music)?;

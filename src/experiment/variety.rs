@@ -276,7 +276,7 @@ pub fn fixed_bars(bars: usize, allowed: &[usize], n: usize, seed: u64, track: &s
 pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
     let v = &config.variety;
     let (manifest, manifest_path) = database::resolve_manifest(&v.motion, v.manifest.as_deref())?;
-    let inputs = BuildInputs { motion_dir: v.motion.clone(), manifest, manifest_path, settings: config.stages.motion.clone(), independent: false };
+    let inputs = BuildInputs { motion_dir: v.motion.clone(), manifest, manifest_path, settings: config.stages.motion.clone(), database: config.stages.database.clone(), independent: false };
     let db_file = database::default_db_path(&config.stages.paths.cache_dir, &v.motion, false);
     let db = crate::features::build_or_load(&inputs, &config.stages.features, &db_file).with_context(|| format!("building the motion database from {}", v.motion.display()))?.db;
     let metrics = &config.stages.metrics;

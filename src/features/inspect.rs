@@ -79,6 +79,17 @@ pub struct InspectReport {
     /// Pairs the correlations were computed over (every pair up to 2,000,000, else an even
     /// stride through them).
     pub feedback_sim_pairs: usize,
+    /// Segments flagged as capture glitches ([`crate::motion::quality`]), with take, frames in
+    /// the file's own numbering, reason and score.
+    pub glitch_segments: Vec<crate::motion::quality::Glitch>,
+    /// The thresholds the database's own distribution gave (jitter ratio, jump m/s), the
+    /// modified z they stand for, and whether flagged segments are excluded.
+    pub glitch_jitter_threshold: f64,
+    pub glitch_jump_threshold: f64,
+    pub glitch_robust_z: f64,
+    pub exclude_glitches: bool,
+    /// The median jitter ratio over all segments (smooth motion: near 1).
+    pub jitter_median: f64,
 }
 
 /// Most segment pairs the feedback correlation visits.
@@ -149,7 +160,15 @@ pub fn inspect(db: &crate::features::Database) -> InspectReport {
         crate::features::FeedbackSpace::Eigen => "eigen",
         crate::features::FeedbackSpace::Kinetic => "kinetic",
     };
+    let q = &db.quality;
+    let jitter: Vec<f64> = q.scores.iter().map(|x| x.jitter).collect();
     InspectReport {
+        glitch_segments: q.glitches.clone(),
+        glitch_jitter_threshold: q.jitter_threshold,
+        glitch_jump_threshold: q.jump_threshold,
+        glitch_robust_z: q.settings.robust_z,
+        exclude_glitches: q.settings.exclude_glitches,
+        jitter_median: crate::util::median(&jitter).unwrap_or(f64::NAN),
         feedback_space: space.to_string(),
         feedback_sim_spearman: by_space.get(space).copied().unwrap_or(f64::NAN),
         feedback_sim_spearman_by_space: by_space,
@@ -179,6 +198,21 @@ pub fn render_text(r: &InspectReport) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let _ = writeln!(s, "database {}: {} takes, {} segments", r.name, r.takes, r.segments);
+    let _ = writeln!(
+        s,
+        "capture glitches: {} of {} segments flagged ({:.1}%; {}), median jitter ratio {:.3}; thresholds (modified z > {}): jitter ratio {:.3}, 1-frame joint speed {:.2} m/s",
+        r.glitch_segments.len(),
+        r.segments,
+        100.0 * r.glitch_segments.len() as f64 / r.segments.max(1) as f64,
+        if r.exclude_glitches { "excluded from candidates, synthesis and tastes" } else { "kept: exclude_glitches = false" },
+        r.jitter_median,
+        r.glitch_robust_z,
+        r.glitch_jitter_threshold,
+        r.glitch_jump_threshold
+    );
+    for g in &r.glitch_segments {
+        let _ = writeln!(s, "  segment {:>5}  {}  frames {}-{}  {} {:.3} (z {:.1})", g.segment, g.file, g.start_frame, g.end_frame, g.reason.name(), g.score, g.robust_z);
+    }
     let _ = writeln!(s, "features: {} joints, {} links, measure {}, top {} eigenpairs explain {:.1}% of the variance", r.feature_joints, r.links, r.measure, r.eigen_k, 100.0 * r.eigen_explained);
     let _ = writeln!(s, "connectivity: {}; S_seg over {} pairs: mean {:.3}, median {:.3}, sd {:.3}", r.connectivity, r.s_seg.n, r.s_seg.mean, r.s_seg.median, r.s_seg.std);
     let max = r.s_seg_histogram.counts.iter().copied().max().unwrap_or(1).max(1);

@@ -33,7 +33,7 @@ use super::skeleton::{self, Skeleton, UpAxis};
 use crate::util::pod::PodVec;
 
 /// Bump when the stored layout or any computed quantity changes meaning.
-pub const FORMAT_VERSION: u32 = 7;
+pub const FORMAT_VERSION: u32 = 8;
 
 /// Settings of the motion stage (`[motion]`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -169,6 +169,8 @@ pub struct MotionDatabase {
     /// The joint name patterns of `[motion.intensity] zero_weight_joints` it was built with:
     /// the joints the renderer hides.
     pub hidden_joints: Vec<String>,
+    /// Capture quality of every segment and the flagged ones ([`super::quality`]).
+    pub quality: super::quality::QualityReport,
 }
 
 /// A cheap fingerprint of an input file.
@@ -244,6 +246,8 @@ pub struct BuildInputs {
     /// The manifest's file, for resolving relative sidecar paths and for messages.
     pub manifest_path: Option<PathBuf>,
     pub settings: MotionSettings,
+    /// `[database]`: capture-quality flags and whether they exclude segments.
+    pub database: super::quality::DatabaseSettings,
     /// Ignore partner declarations: every file's tempo is its own estimate.
     pub independent: bool,
 }
@@ -297,6 +301,7 @@ fn build_key(stamps: &[InputStamp], inputs: &BuildInputs, sidecars: &[(String, S
     }
     h.add("manifest", toml::to_string(&inputs.manifest).unwrap_or_default().as_bytes());
     h.add("motion", serde_json::to_string(&inputs.settings).unwrap_or_default().as_bytes());
+    h.add("database", serde_json::to_string(&inputs.database).unwrap_or_default().as_bytes());
     h.add(derived.0, derived.1.as_bytes());
     h.add("independent", &[inputs.independent as u8]);
     h.finish()
@@ -469,6 +474,9 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
     let t = Instant::now();
     let (takes, segments) = takes_and_segments(inputs, imported, intensities, beat_results, &skeletons.of_take, &partners.partners, &mut skipped);
     timings.insert("segments".to_string(), t.elapsed().as_secs_f64());
+    let t = Instant::now();
+    let quality = super::quality::assess(&takes, &segments, |i| skeletons.alpha[takes[i].skeleton].clone(), &inputs.database);
+    timings.insert("quality".to_string(), t.elapsed().as_secs_f64());
     skipped.sort_by(|a, b| a.path.cmp(&b.path));
     if segments.is_empty() {
         let need = inputs.settings.segment.counts + 1;
@@ -499,6 +507,7 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
         timings_s: timings,
         joint_map: inputs.manifest.joint_map.clone(),
         hidden_joints: inputs.settings.intensity.zero_weight_joints.clone(),
+        quality,
     })
 }
 
@@ -811,6 +820,25 @@ pub fn read_db<T: DeserializeOwned>(path: &Path) -> Result<(MotionDatabase, T), 
 }
 
 impl MotionDatabase {
+    /// Whether segment `s` is kept out of candidates, synthesis and taste scores: flagged by
+    /// [`super::quality`] while `exclude_glitches` is on.
+    pub fn is_excluded(&self, s: usize) -> bool {
+        self.quality.settings.exclude_glitches && self.quality.glitches.iter().any(|g| g.segment == s)
+    }
+
+    /// Per segment, whether it is excluded ([`MotionDatabase::is_excluded`]).
+    pub fn excluded_mask(&self) -> Vec<bool> {
+        let mut m = vec![false; self.segments.len()];
+        if self.quality.settings.exclude_glitches {
+            for g in &self.quality.glitches {
+                if let Some(x) = m.get_mut(g.segment) {
+                    *x = true;
+                }
+            }
+        }
+        m
+    }
+
     pub fn skeleton_of(&self, take: usize) -> &Skeleton {
         &self.skeletons[self.takes[take].skeleton]
     }

@@ -15,6 +15,7 @@ pub mod database;
 pub mod intensity;
 pub mod joint_map;
 pub mod manifest;
+pub mod quality;
 pub mod skeleton;
 
 pub use database::{MotionDatabase, MotionSettings, Segment, Take};

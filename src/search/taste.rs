@@ -5,10 +5,15 @@
 //! Properties (raw units in brackets; every one z-scored over all segments):
 //! - `intensity`: the segment's mean W(f) (paper Eq. 2) [m/s summed over joints];
 //! - `foot_speed`: mean horizontal speed of the two ankles [m/s];
-//! - `arm_energy`: mean squared speed of the two wrists relative to the root [m^2/s^2];
+//! - `arm_energy`: mean squared speed of the two wrists relative to the root, in the root's
+//!   facing frame [m^2/s^2];
 //! - `vertical_bounce`: standard deviation of the root's height [m];
 //! - `turn_rate`: mean absolute yaw rate of the hip line (the root's facing) [rad/s];
 //! - `travel`: horizontal displacement of the root from first to last frame [m].
+//!
+//! Every speed is a central difference over +-0.05 s, robust to marker jitter, and every
+//! property is z-scored over the segments that may be shown (capture glitches left out, see
+//! [`crate::motion::quality`]).
 //!
 //! The body parts come from the database's joint map (or the metrics' default), as the
 //! field's measures read them.
@@ -35,45 +40,74 @@ pub struct TasteTable {
     pub geometric: Vec<f32>,
 }
 
-/// Z-scores in place (population sd; a constant column becomes 0).
-fn z_score(v: &mut [f64]) {
-    let n = v.len().max(1) as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let sd = (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt();
-    for x in v.iter_mut() {
-        *x = if sd > 1e-12 { (*x - m) / sd } else { 0.0 };
+/// The span of the properties' derivatives, seconds: a central difference over +-0.05 s, so that
+/// marker noise (which reverses every frame) does not pass for speed (METHOD.md section 7).
+const DERIVATIVE_HALF_SPAN_S: f64 = 0.05;
+
+/// The angle `d` wrapped into (-pi, pi].
+fn wrap(mut d: f64) -> f64 {
+    while d > std::f64::consts::PI {
+        d -= std::f64::consts::TAU;
     }
+    while d <= -std::f64::consts::PI {
+        d += std::f64::consts::TAU;
+    }
+    d
 }
 
 /// The six raw properties of frames `[0, frames)` of `body`, with the segment's mean W(f).
+/// Speeds are central differences over +-[`DERIVATIVE_HALF_SPAN_S`]; the wrists are taken
+/// relative to the root in the root's facing frame (the hip line's yaw), so that turning the
+/// whole body does not count as moving the arms.
 fn properties(body: &Body, mean_intensity: f64) -> [f64; 6] {
     let p = &body.parts;
     let dt = body.frame_time_s.max(1e-9);
     let n = body.frames;
-    let (mut foot, mut arm, mut turn) = (0.0f64, 0.0f64, 0.0f64);
+    let k = ((DERIVATIVE_HALF_SPAN_S / dt).round() as usize).max(1);
+    let (mut foot, mut arm, mut turn, mut count) = (0.0f64, 0.0f64, 0.0f64, 0usize);
     let yaw = |f: usize| {
         let h = body.at(f, p.r_hip) - body.at(f, p.l_hip);
         (h.z as f64).atan2(h.x as f64)
     };
     let horiz = |v: Vec3| (v.x as f64).hypot(v.z as f64);
-    for f in 1..n {
-        foot += 0.5 * (horiz(body.at(f, p.l_ankle) - body.at(f - 1, p.l_ankle)) + horiz(body.at(f, p.r_ankle) - body.at(f - 1, p.r_ankle))) / dt;
-        let rel = |f: usize, j: usize| body.at(f, j) - body.at(f, p.root);
-        arm += 0.5 * ((rel(f, p.l_wrist) - rel(f - 1, p.l_wrist)).length_squared() as f64 + (rel(f, p.r_wrist) - rel(f - 1, p.r_wrist)).length_squared() as f64) / (dt * dt);
-        let mut d = yaw(f) - yaw(f - 1);
-        while d > std::f64::consts::PI {
-            d -= std::f64::consts::TAU;
+    // A wrist relative to the root, turned into the root's facing frame (about +Y).
+    let facing = |f: usize, j: usize| {
+        let r = body.at(f, j) - body.at(f, p.root);
+        let (s, c) = yaw(f).sin_cos();
+        let (x, z) = (r.x as f64, r.z as f64);
+        [c * x + s * z, r.y as f64, -s * x + c * z]
+    };
+    let span = 2.0 * k as f64 * dt;
+    if n > 2 * k {
+        for f in k..n - k {
+            let (a, b) = (f - k, f + k);
+            foot += 0.5 * (horiz(body.at(b, p.l_ankle) - body.at(a, p.l_ankle)) + horiz(body.at(b, p.r_ankle) - body.at(a, p.r_ankle))) / span;
+            let sq = |j: usize| {
+                let (x, y) = (facing(b, j), facing(a, j));
+                ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)) / (span * span)
+            };
+            arm += 0.5 * (sq(p.l_wrist) + sq(p.r_wrist));
+            turn += wrap(yaw(b) - yaw(a)).abs() / span;
+            count += 1;
         }
-        while d < -std::f64::consts::PI {
-            d += std::f64::consts::TAU;
-        }
-        turn += d.abs() / dt;
     }
-    let steps = n.saturating_sub(1).max(1) as f64;
+    let steps = count.max(1) as f64;
     let heights: Vec<f64> = (0..n).map(|f| body.at(f, p.root).y as f64).collect();
     let bounce = crate::util::std_dev(&heights);
     let travel = if n > 0 { horiz(body.at(n - 1, p.root) - body.at(0, p.root)) } else { 0.0 };
     [mean_intensity, foot / steps, arm / steps, bounce, turn / steps, travel]
+}
+
+/// Z-scores `v` in place by the mean and sd of the entries where `keep` holds (population sd;
+/// a constant column becomes 0).
+fn z_score_over(v: &mut [f64], keep: &[bool]) {
+    let kept: Vec<f64> = v.iter().zip(keep).filter(|(_, k)| **k).map(|(x, _)| *x).collect();
+    let n = kept.len().max(1) as f64;
+    let m = kept.iter().sum::<f64>() / n;
+    let sd = (kept.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt();
+    for x in v.iter_mut() {
+        *x = if sd > 1e-12 { (*x - m) / sd } else { 0.0 };
+    }
 }
 
 impl TasteTable {
@@ -108,8 +142,11 @@ impl TasteTable {
             }
             geometric.extend_from_slice(g);
         }
+        // Z-scored over the segments that may be shown: a capture glitch's outlying speed
+        // would otherwise set every user's scale.
+        let keep: Vec<bool> = db.excluded_mask().iter().map(|e| !e).collect();
         let mut z = raw;
-        z.iter_mut().for_each(|c| z_score(c));
+        z.iter_mut().for_each(|c| z_score_over(c, &keep));
         crate::features::kinetic::z_score_columns(&mut geometric, n, GEOMETRIC_DIM);
         Ok(TasteTable { segments: n, z, geometric })
     }

@@ -195,7 +195,9 @@ pub fn allowed_segments(db: &MotionDatabase, fixed: &BTreeMap<usize, usize>) -> 
             counts.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map(|(i, _)| i).unwrap_or(0)
         }
     };
-    Ok((0..n).map(|s| skel_of(s) == skeleton).collect())
+    // Segments flagged for capture glitches stay out (fixed bars keep what they hold).
+    let excluded = db.excluded_mask();
+    Ok((0..n).map(|s| skel_of(s) == skeleton && !excluded[s]).collect())
 }
 
 /// Chooses a segment for every bar: fixed bars keep theirs, the rest minimise the sum of

@@ -80,6 +80,7 @@ pub fn build_db(motion: &Path, manifest: Option<&Path>, dir: &Path, independent:
         manifest,
         manifest_path,
         settings: Default::default(),
+        database: Default::default(),
         independent,
     };
     choreo::features::build_or_load(&inputs, &Default::default(), &dir.join("test.choreodb")).expect("build").db
