@@ -424,7 +424,7 @@ fn a_replay_refuses_a_log_of_another_database_or_song() {
     let settings = choreo::search::SearchSettings { rounds: 2, ..Default::default() };
     let replay = |log: &std::path::Path, music_hash: &str| {
         let user = choreo::search::users::UserSpec::new("person", choreo::search::users::Policy::Replay { log: log.to_path_buf() });
-        let inputs = choreo::search::SessionInputs { settings: &settings, music_percentile: pct[4], user: &user, seed: 0, allowed: Some(&allowed), arm: Default::default(), taste: None, part: Some(4), music_hash: Some(music_hash) };
+        let inputs = choreo::search::SessionInputs { settings: &settings, music_percentile: pct[4], user: &user, seed: 0, allowed: Some(&allowed), arm: Default::default(), taste: None, part: Some(4), music_hash: Some(music_hash), taste_seed: None };
         choreo::search::run_arm(&db, &inputs).map_err(|e| e.to_string())
     };
 

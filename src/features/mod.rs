@@ -49,6 +49,15 @@ pub enum FeedbackSpace {
     Kinetic,
 }
 
+impl FeedbackSpace {
+    pub fn name(self) -> &'static str {
+        match self {
+            FeedbackSpace::Eigen => "eigen",
+            FeedbackSpace::Kinetic => "kinetic",
+        }
+    }
+}
+
 /// Settings of the feature stage (`[features]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -142,7 +151,12 @@ impl FeatureTables {
     }
     /// The feedback kernel `K(a, b) = <f(a), f(b)>` in the settings' feedback space.
     pub fn feedback_kernel(&self, a: usize, b: usize) -> f64 {
-        match self.settings.feedback_space {
+        self.feedback_kernel_in(self.settings.feedback_space, a, b)
+    }
+
+    /// The feedback kernel in a given space (a search may choose its own).
+    pub fn feedback_kernel_in(&self, space: FeedbackSpace, a: usize, b: usize) -> f64 {
+        match space {
             FeedbackSpace::Eigen => self.eigen.projector_kernel(a, b),
             FeedbackSpace::Kinetic => self.kinetic.dot(a, b),
         }

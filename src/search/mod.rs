@@ -3,6 +3,7 @@
 pub mod schedule;
 pub mod session;
 pub mod taste;
+pub mod taste_file;
 pub mod users;
 
 use serde::{Deserialize, Serialize};
@@ -10,7 +11,7 @@ use serde::{Deserialize, Serialize};
 pub use schedule::Schedule;
 pub use session::{Arm, PhiSpread, Round, Session};
 pub use taste::TasteTable;
-pub use users::{Decider, Policy, TargetSpace, TargetSpec, UserSpec};
+pub use users::{DecisionRule, Decider, Policy, TargetSpace, TargetSpec, TasteUnit, UserContext, UserSpec};
 
 
 /// Rocchio weights: `q' = a q + b mean(liked) - c mean(rejected)`.
@@ -58,6 +59,10 @@ pub struct SearchSettings {
     /// is, so that tau weighs two terms on one scale. Default true (see
     /// [`session`] for the measurement behind it).
     pub normalize_sim: bool,
+    /// The space the Rocchio query lives in for this search: `"eigen"` or `"kinetic"`.
+    /// Default: `features.feedback_space`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feedback_space: Option<crate::features::FeedbackSpace>,
 }
 
 impl Default for SearchSettings {
@@ -72,6 +77,7 @@ impl Default for SearchSettings {
             rocchio: RocchioSettings::default(),
             target_radius_d: 0.15,
             normalize_sim: true,
+            feedback_space: None,
         }
     }
 }
@@ -111,6 +117,9 @@ pub struct SessionInputs<'a> {
     /// The content hash of the song whose bar this is: a replayed log must come from a session
     /// on the same song (its bars, and so its candidates, are the song's). None: not checked.
     pub music_hash: Option<&'a str>,
+    /// The seed of a taste drawn per seed (`draw = K`), shared by every track and part of a
+    /// run's seed. None: the session's seed.
+    pub taste_seed: Option<u64>,
 }
 
 /// Why a session cannot run.
@@ -127,6 +136,9 @@ pub enum SearchError {
     /// A replayed session log that cannot be used.
     #[error("replay: {0}")]
     Replay(String),
+    /// A utility table (`kind = "table"`) that cannot be used.
+    #[error("{0}")]
+    Table(String),
     /// The bodies the taste table reads.
     #[error(transparent)]
     Motion(#[from] crate::motion::MotionError),
@@ -135,7 +147,7 @@ pub enum SearchError {
 /// Runs a whole session of the paper's search: `settings.rounds` rounds of propose, decide,
 /// record. The same inputs and seed give the same rounds.
 pub fn run_session(db: &crate::features::Database, settings: &SearchSettings, music_percentile: f64, user: &UserSpec, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, SearchError> {
-    Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None, part: None, music_hash: None })?.rounds)
+    Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None, part: None, music_hash: None, taste_seed: None })?.rounds)
 }
 
 /// What a session showed and what the user made of it.
@@ -165,13 +177,35 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
     };
     let mut session = Session::new(tables, settings, inputs.music_percentile).with_arm(inputs.arm, inputs.seed);
     session.restrict(allowed);
-    let mut decider = Decider::new(inputs.user, db, taste, inputs.seed, allowed)?.with_part(inputs.part).on_song(inputs.music_hash)?;
+    let rel: Vec<f64> = session.rel().to_vec();
+    let cx = UserContext { taste, seed: inputs.seed, taste_seed: inputs.taste_seed, allowed, music_rel: Some(&rel) };
+    let mut decider = Decider::in_context(inputs.user, db, &cx)?.with_part(inputs.part).on_song(inputs.music_hash)?;
+    // The music-matched random baseline shows random segments whose music fit matches what
+    // the search shows: the search runs beside it, with a user of its own who judges the
+    // search's candidates exactly as in the search's own run.
+    let mut shadow = match inputs.arm {
+        Arm::RandomMusic => {
+            let mut s = Session::new(tables, settings, inputs.music_percentile);
+            s.restrict(allowed);
+            let d = Decider::in_context(inputs.user, db, &cx)?.with_part(inputs.part).on_song(inputs.music_hash)?;
+            Some((s, d))
+        }
+        _ => None,
+    };
     let mut rounds = Vec::with_capacity(settings.rounds);
     let mut shown: Vec<usize> = Vec::new();
     let mut found = false;
     let mut last_taste: Option<usize> = None;
     for r in 0..settings.rounds {
-        let (candidates, phi) = session.propose_with_spread();
+        let (candidates, phi) = match shadow.as_mut() {
+            Some((search, searcher)) => {
+                let (shown, phi) = search.propose_with_spread();
+                let (l, j) = searcher.decide(r, &shown);
+                search.record(&shown, &l, &j);
+                (session.propose_matching(&shown), phi)
+            }
+            None => session.propose_with_spread(),
+        };
         if candidates.is_empty() {
             break;
         }
@@ -184,6 +218,7 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
         let best_shown = taste_now.map(|t| shown.iter().map(|&c| t.z[c]).fold(f64::NEG_INFINITY, f64::max));
         let hit = taste_now.zip(best_shown).map(|(t, b)| b >= t.top_threshold);
         let regret = taste_now.zip(best_shown).map(|(t, b)| (t.best - b).max(0.0));
+        let regret_pct = taste_now.zip(best_shown).map(|(t, b)| 100.0 * t.share_above(b));
         let (best, target_found) = match taste_now.and_then(|x| x.target.as_ref().map(|t| (x, t))) {
             Some((x, t)) => {
                 // A new target (a change of taste) starts its own record.
@@ -215,6 +250,7 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
             target_found,
             hit,
             regret,
+            regret_pct,
             phi,
         });
         session.record(&candidates, &liked, &rejected);

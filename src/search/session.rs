@@ -58,6 +58,10 @@ pub enum Arm {
     Random,
     /// The n best by music fit rel alone (rho = 1, no diversity, no feedback).
     MusicFit,
+    /// n random unseen segments whose music fit matches the search's candidates of the same
+    /// round: for each of the search's n, one drawn at random from the pool members nearest
+    /// it by rank of rel ([`Session::propose_matching`]). Feedback and taste ignored.
+    RandomMusic,
 }
 
 impl Arm {
@@ -68,6 +72,7 @@ impl Arm {
             Arm::NoFeedback => "no_feedback",
             Arm::Random => "random",
             Arm::MusicFit => "music_fit",
+            Arm::RandomMusic => "random_music",
         }
     }
     fn uses_feedback(self) -> bool {
@@ -110,6 +115,10 @@ pub struct Round {
     /// The best utility in the database minus the best shown by this round, in the
     /// utility's z units (users with a utility).
     pub regret: Option<f64>,
+    /// The share of the database, in percent, whose utility is above the best shown by this
+    /// round (0: the best was shown; users with a utility).
+    #[serde(default)]
+    pub regret_pct: Option<f64>,
     /// Phi's two terms over the pool.
     pub phi: PhiSpread,
 }
@@ -136,6 +145,9 @@ pub struct Session<'a> {
     /// Draws the random baseline's candidates.
     rng: ChaCha8Rng,
 }
+
+/// Half the window of the music-matched random draw, as a share of the pool.
+pub const MATCH_WINDOW: f64 = 0.02;
 
 /// p10 and p90 of values (0, 0 when empty), by selection.
 fn p10_p90(v: &mut [f64]) -> (f64, f64) {
@@ -342,6 +354,40 @@ impl<'a> Session<'a> {
         (picks, spread)
     }
 
+    /// The music-matched random draw: for each segment of `reference` (the search's
+    /// candidates this round, in order), one segment drawn uniformly from the window of pool
+    /// members nearest it by rank of rel (the window: `MATCH_WINDOW` of the pool on each side,
+    /// at least 3 segments), each drawn once. The pool is this session's own (its unseen
+    /// segments), so the draw ignores feedback and taste; only the music fit is matched.
+    pub fn propose_matching(&mut self, reference: &[usize]) -> Vec<usize> {
+        let mut pool: Vec<usize> = (0..self.rel.len()).filter(|&m| self.allowed[m] && !(self.settings.exclude_shown && self.shown[m])).collect();
+        // By rel, ties by id: a rank order to draw near.
+        pool.sort_by(|&a, &b| self.rel[a].total_cmp(&self.rel[b]).then(a.cmp(&b)));
+        let half = ((pool.len() as f64 * MATCH_WINDOW).round() as usize).max(3);
+        let mut taken = vec![false; pool.len()];
+        let mut picks = Vec::with_capacity(reference.len());
+        for &r in reference {
+            if picks.len() == pool.len() {
+                break;
+            }
+            let target = self.rel[r];
+            let at = pool.partition_point(|&m| self.rel[m] < target).min(pool.len() - 1);
+            let (lo, hi) = (at.saturating_sub(half), (at + half).min(pool.len() - 1));
+            let mut window: Vec<usize> = (lo..=hi).filter(|&i| !taken[i]).collect();
+            // Widen until something is free (the pool can run short late in a session).
+            let mut w = half;
+            while window.is_empty() {
+                w *= 2;
+                let (lo, hi) = (at.saturating_sub(w), (at + w).min(pool.len() - 1));
+                window = (lo..=hi).filter(|&i| !taken[i]).collect();
+            }
+            let i = window[self.rng.random_range(0..window.len())];
+            taken[i] = true;
+            picks.push(pool[i]);
+        }
+        picks
+    }
+
     /// Records a shown round and the user's judgement; moves the query (Rocchio). Baselines
     /// record only what was shown.
     pub fn record(&mut self, candidates: &[usize], liked: &[usize], rejected: &[usize]) {
@@ -379,12 +425,13 @@ impl<'a> Session<'a> {
         add(&rejected, -r.c);
         let tables = self.tables;
         let n = self.rel.len();
+        let space = self.settings.feedback_space.unwrap_or(tables.settings.feedback_space);
         if self.self_kernel.is_empty() {
-            self.self_kernel = (0..n).into_par_iter().map(|m| tables.feedback_kernel(m, m)).collect();
+            self.self_kernel = (0..n).into_par_iter().map(|m| tables.feedback_kernel_in(space, m, m)).collect();
         }
         let missing: Vec<usize> = self.query.keys().copied().filter(|s| !self.kernel_rows.contains_key(s)).collect();
         for s in missing {
-            let row: Vec<f64> = (0..n).into_par_iter().map(|m| tables.feedback_kernel(s, m)).collect();
+            let row: Vec<f64> = (0..n).into_par_iter().map(|m| tables.feedback_kernel_in(space, s, m)).collect();
             self.kernel_rows.insert(s, row);
         }
     }

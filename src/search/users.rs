@@ -25,6 +25,18 @@
 //! second_weights = { travel = 1.0 }
 //!
 //! [[users]]
+//! name = "many-tastes"
+//! kind = "style"
+//! draw = 3                          # each seed draws its own taste: 3 properties, random signs
+//! decider = "probit"                # or "softmax" (the default), "satisfice" (with accept = 0.05)
+//! music_weight = 0.5                # every user: z(taste) + 0.5 z(music fit of the bar)
+//!
+//! [[users]]
+//! name = "outside"
+//! kind = "table"                    # utilities computed outside the project
+//! utility = "data/tastes/hands-at-shoulders.csv"   # file,start_frame,utility
+//!
+//! [[users]]
 //! name = "nobody"
 //! kind = "noise"                    # a random utility per segment (fixed per seed): no taste
 //!
@@ -49,6 +61,13 @@
 //! (Mueller et al.) for `geometric`. `random_clicks = p`: each like is, with probability p,
 //! given to a uniformly random candidate instead of the user's choice (its rejections, the
 //! rest, inherit the noise).
+//!
+//! How a user decides ([`DecisionRule`]): `softmax` (Luce 1959; Bradley-Terry, Plackett-Luce),
+//! `probit` (Thurstone 1927: Gaussian noise on the utility), `satisfice` (Simon 1955: every
+//! candidate good enough, possibly none). A learner judged only by users of its own likelihood
+//! family flatters itself (METHOD.md section 7). The runs table records each user's taste in
+//! words (`taste`), how it varies (`taste_unit`: `fixed`, `seed`, `session`; what the
+//! comparisons cluster by) and its rule (`decider`).
 
 use std::collections::BTreeMap;
 
@@ -110,9 +129,15 @@ pub enum Policy {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         second_target: Option<TargetSpec>,
     },
-    /// Wants a weighted sum of z-scored segment properties.
+    /// Wants a weighted sum of z-scored segment properties: the `weights` given, or with
+    /// `draw = K` a taste of its own for every seed (K properties drawn without replacement,
+    /// each with a random sign and a weight drawn uniformly from [0.5, 1.5]; the same for
+    /// every track and part of that seed, so a seed is one taste).
     Style {
+        #[serde(default)]
         weights: BTreeMap<String, f64>,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        draw: Option<usize>,
         /// The weights from `change_taste_after` on (required with it).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         second_weights: Option<BTreeMap<String, f64>>,
@@ -124,6 +149,15 @@ pub enum Policy {
     /// A utility of pure noise: a new standard normal value per segment, fixed per seed (and
     /// redrawn at `change_taste_after`). The negative control: no real taste.
     Noise {
+        #[serde(default = "one")]
+        likes: usize,
+        #[serde(default = "yes")]
+        reject_rest: bool,
+    },
+    /// A utility per segment computed outside the project (a script, a person's ratings):
+    /// a CSV with the columns `file,start_frame,utility` (see [`super::taste_file`]).
+    Table {
+        utility: std::path::PathBuf,
         #[serde(default = "one")]
         likes: usize,
         #[serde(default = "yes")]
@@ -181,14 +215,90 @@ pub struct UserSpec {
     /// From this round (0-based) on, the user wants its second taste. Default: never.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub change_taste_after: Option<usize>,
+    /// How the user turns utilities into likes. Default `softmax`.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub decider: DecisionRule,
+    /// `decider = "satisfice"`: the share of the database (by utility) the user accepts.
+    /// Default 0.05.
+    #[serde(default = "default_accept", skip_serializing_if = "is_default_accept")]
+    pub accept: f64,
+    /// Mixes the z-scored music fit of the bar into the utility: `z(taste) + w z(rel)`, then
+    /// z-scored again. Default 0 (the taste alone).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub music_weight: f64,
     #[serde(flatten)]
     pub policy: Policy,
+}
+
+/// How a user with a utility decides each round (every rule also takes `random_clicks`).
+///
+/// - `softmax`: Luce's choice axiom, the Bradley-Terry / Plackett-Luce model: its `likes`
+///   picks are drawn one after another with probability proportional to
+///   `exp(utility / temperature)` (0: its best). The search's own likelihood family.
+/// - `probit`: Thurstone's (1927) case V random utility: each candidate's utility plus
+///   Gaussian noise of sd `temperature`, and it likes its `likes` best by the noisy values.
+/// - `satisfice`: Simon's (1955) satisficing: it likes every candidate whose utility lies in
+///   the top `accept` share of the database (none, when nothing shown is good enough; `likes`
+///   does not apply) and rejects the rest.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecisionRule {
+    #[default]
+    Softmax,
+    Probit,
+    Satisfice,
+}
+
+impl DecisionRule {
+    pub fn name(self) -> &'static str {
+        match self {
+            DecisionRule::Softmax => "softmax",
+            DecisionRule::Probit => "probit",
+            DecisionRule::Satisfice => "satisfice",
+        }
+    }
+}
+
+fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
+}
+fn default_accept() -> f64 {
+    0.05
+}
+fn is_default_accept(v: &f64) -> bool {
+    *v == default_accept()
+}
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// How a user's taste varies between sessions: what makes sessions independent units in the
+/// comparisons (sessions that share a taste and a track are one cluster).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TasteUnit {
+    /// One taste in every session (given weights, a given target, a table).
+    Fixed,
+    /// A taste drawn per seed (`draw = K`): the same for every track and part of the seed.
+    Seed,
+    /// A taste drawn per session (a random target, noise), or no taste at all.
+    Session,
+}
+
+impl TasteUnit {
+    pub fn name(self) -> &'static str {
+        match self {
+            TasteUnit::Fixed => "fixed",
+            TasteUnit::Seed => "seed",
+            TasteUnit::Session => "session",
+        }
+    }
 }
 
 impl UserSpec {
     /// A user with default clicking habits.
     pub fn new(name: &str, policy: Policy) -> UserSpec {
-        UserSpec { name: name.to_string(), temperature: 0.0, random_clicks: 0.0, change_taste_after: None, policy }
+        UserSpec { name: name.to_string(), temperature: 0.0, random_clicks: 0.0, change_taste_after: None, decider: DecisionRule::Softmax, accept: default_accept(), music_weight: 0.0, policy }
     }
 
     /// The built-in users `target`, `intensity`, `random`, `noise`.
@@ -225,8 +335,25 @@ impl UserSpec {
             }
             Ok(())
         };
+        if !(self.accept > 0.0 && self.accept <= 1.0) {
+            return Err(format!("accept must lie in (0, 1], got {}", self.accept).into());
+        }
+        if !(self.music_weight.is_finite() && self.music_weight.abs() <= 100.0) {
+            return Err(format!("music_weight must be a finite number in [-100, 100], got {}", self.music_weight).into());
+        }
         match &self.policy {
             Policy::Random { like_probability, .. } if !(0.0..=1.0).contains(like_probability) => return Err(format!("like_probability must lie in [0, 1], got {like_probability}").into()),
+            Policy::Style { weights, draw: Some(k), .. } => {
+                if !weights.is_empty() {
+                    return Err("a style user takes either weights or draw, not both".into());
+                }
+                if *k == 0 || *k > PROPERTIES.len() {
+                    return Err(format!("draw must lie in 1..={} (the properties there are: {}), got {k}", PROPERTIES.len(), PROPERTIES.join(", ")).into());
+                }
+                if self.change_taste_after.is_some() {
+                    return Err("change_taste_after is not supported with draw (a drawn taste is one per seed)".into());
+                }
+            }
             Policy::Style { weights, second_weights, .. } => {
                 check_weights("weights", weights)?;
                 if let Some(w) = second_weights {
@@ -242,7 +369,7 @@ impl UserSpec {
             if r == 0 {
                 return Err("change_taste_after must be at least 1 (round 0 is the first shown)".into());
             }
-            if matches!(self.policy, Policy::Intensity { .. } | Policy::Random { .. } | Policy::Scripted { .. } | Policy::Replay { .. }) {
+            if matches!(self.policy, Policy::Intensity { .. } | Policy::Table { .. } | Policy::Random { .. } | Policy::Scripted { .. } | Policy::Replay { .. }) {
                 return Err("change_taste_after needs a user with a second taste: kind = \"target\", \"style\" or \"noise\"".into());
             }
         }
@@ -254,6 +381,65 @@ impl UserSpec {
         matches!(self.policy, Policy::Style { .. } | Policy::Target { space: TargetSpace::Geometric, .. })
     }
 
+    /// How its taste varies between sessions.
+    pub fn taste_unit(&self) -> TasteUnit {
+        match &self.policy {
+            Policy::Style { draw: Some(_), .. } => TasteUnit::Seed,
+            Policy::Style { .. } | Policy::Intensity { .. } | Policy::Table { .. } => TasteUnit::Fixed,
+            Policy::Target { target: TargetSpec::Segment { .. } | TargetSpec::Label { .. }, second_target: None, .. } => TasteUnit::Fixed,
+            _ => TasteUnit::Session,
+        }
+    }
+
+    /// The weights of a style user with `draw = k` for a seed's taste seed.
+    pub fn drawn_weights(k: usize, taste_seed: u64) -> BTreeMap<String, f64> {
+        let mut rng = ChaCha8Rng::seed_from_u64(taste_seed ^ 0x7461_7374_6564_7261);
+        let mut names: Vec<&str> = PROPERTIES.to_vec();
+        let mut w = BTreeMap::new();
+        for _ in 0..k.min(names.len()) {
+            let name = names.remove(rng.random_range(0..names.len()));
+            let sign = if rng.random::<bool>() { 1.0 } else { -1.0 };
+            let magnitude = 0.5 + rng.random::<f64>();
+            // Two decimals: what the runs table prints is what was used.
+            w.insert(name.to_string(), (sign * magnitude * 100.0).round() / 100.0);
+        }
+        w
+    }
+
+    /// A readable account of the taste of a session with this taste seed, for the runs
+    /// table's `taste` column.
+    pub fn describe_taste(&self, taste_seed: u64) -> String {
+        let weights = |w: &BTreeMap<String, f64>| w.iter().map(|(k, v)| format!("{k} {v:+.2}")).collect::<Vec<_>>().join(", ");
+        let mut d = match &self.policy {
+            Policy::Style { draw: Some(k), .. } => format!("style {} (drawn for this seed)", weights(&Self::drawn_weights(*k, taste_seed))),
+            Policy::Style { weights: w, .. } => format!("style {}", weights(w)),
+            Policy::Target { target: TargetSpec::Random, space, .. } => format!("a random target per session, judged by {}", space_name(*space)),
+            Policy::Target { target: TargetSpec::Segment { id }, space, .. } => format!("target segment {id}, judged by {}", space_name(*space)),
+            Policy::Target { target: TargetSpec::Label { key, value }, space, .. } => format!("targets labelled {key} = {value}, judged by {}", space_name(*space)),
+            Policy::Noise { .. } => "noise: a random utility per session".to_string(),
+            Policy::Intensity { .. } => "intensity".to_string(),
+            Policy::Table { utility, .. } => format!("table {}", utility.display()),
+            Policy::Random { like_probability, .. } => format!("no taste: likes each candidate with p {like_probability}"),
+            Policy::Scripted { .. } => "no taste: scripted".to_string(),
+            Policy::Replay { log } => format!("no taste: replay of {}", log.display()),
+        };
+        if self.music_weight != 0.0 {
+            d.push_str(&format!(" + music fit x {}", self.music_weight));
+        }
+        if self.change_taste_after.is_some() {
+            d.push_str(" (changes mid-session)");
+        }
+        d
+    }
+
+}
+
+fn space_name(space: TargetSpace) -> &'static str {
+    match space {
+        TargetSpace::System => "the system's D",
+        TargetSpace::Kinetic => "kinetic features",
+        TargetSpace::Geometric => "geometric features",
+    }
 }
 
 /// The target a seeker has, resolved against a database.
@@ -288,9 +474,9 @@ pub struct Taste {
     /// First round it holds for.
     pub from_round: usize,
     /// The utility per segment as the user defines it (for a seeker, minus its distance to
-    /// the target).
+    /// the target), before any music fit is mixed in.
     pub raw: Vec<f64>,
-    /// z-scored utility per segment (NaN for segments not allowed).
+    /// z-scored utility per segment (NaN for segments not allowed), music fit mixed in.
     pub z: Vec<f64>,
     /// The best z over the allowed segments.
     pub best: f64,
@@ -298,22 +484,71 @@ pub struct Taste {
     pub top_threshold: f64,
     /// The target, for seekers.
     pub target: Option<Target>,
+    /// The allowed segments' z, best first (for shares of the database).
+    sorted: Vec<f64>,
+}
+
+/// Z-scores the allowed entries of `v` (NaN elsewhere; a constant utility becomes 0).
+fn z_allowed(v: &[f64], allowed: &[bool]) -> Vec<f64> {
+    let vals: Vec<f64> = v.iter().zip(allowed).filter(|(_, a)| **a).map(|(v, _)| *v).collect();
+    let n = vals.len().max(1) as f64;
+    let m = vals.iter().sum::<f64>() / n;
+    let sd = (vals.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt();
+    v.iter().zip(allowed).map(|(v, a)| if !*a { f64::NAN } else if sd > 1e-12 { (v - m) / sd } else { 0.0 }).collect()
 }
 
 impl Taste {
     fn new(from_round: usize, raw: Vec<f64>, allowed: &[bool], target: Option<Target>) -> Taste {
-        let vals: Vec<f64> = raw.iter().zip(allowed).filter(|(_, a)| **a).map(|(v, _)| *v).collect();
-        let n = vals.len().max(1) as f64;
-        let m = vals.iter().sum::<f64>() / n;
-        let sd = (vals.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt();
-        let z: Vec<f64> = raw.iter().zip(allowed).map(|(v, a)| if !*a { f64::NAN } else if sd > 1e-12 { (v - m) / sd } else { 0.0 }).collect();
+        let z = z_allowed(&raw, allowed);
+        Taste::from_z(from_round, raw, z, target)
+    }
+
+    fn from_z(from_round: usize, raw: Vec<f64>, z: Vec<f64>, target: Option<Target>) -> Taste {
         let mut sorted: Vec<f64> = z.iter().copied().filter(|x| !x.is_nan()).collect();
         sorted.sort_by(|a, b| b.total_cmp(a));
         let top = ((sorted.len() as f64 * 0.01).ceil() as usize).clamp(1, sorted.len().max(1));
         let best = sorted.first().copied().unwrap_or(f64::NAN);
         let top_threshold = sorted.get(top - 1).copied().unwrap_or(f64::NAN);
-        Taste { from_round, raw, z, best, top_threshold, target }
+        Taste { from_round, raw, z, best, top_threshold, target, sorted }
     }
+
+    /// The taste with the bar's music fit mixed in: `z(taste) + w z(rel)`, z-scored again.
+    fn with_music(self, weight: f64, rel: &[f64], allowed: &[bool]) -> Taste {
+        let zr = z_allowed(rel, allowed);
+        let mixed: Vec<f64> = self.z.iter().zip(&zr).map(|(a, b)| a + weight * b).collect();
+        let z = z_allowed(&mixed, allowed);
+        Taste::from_z(self.from_round, self.raw, z, self.target)
+    }
+
+    /// The share of the allowed segments whose utility is above `z` (0 when `z` is the best).
+    pub fn share_above(&self, z: f64) -> f64 {
+        if self.sorted.is_empty() {
+            return f64::NAN;
+        }
+        let above = self.sorted.partition_point(|v| *v > z);
+        above as f64 / self.sorted.len() as f64
+    }
+
+    /// The utility that the top `share` of the allowed segments reach (at least one segment).
+    pub fn quantile_from_top(&self, share: f64) -> f64 {
+        let k = ((self.sorted.len() as f64 * share).ceil() as usize).clamp(1, self.sorted.len().max(1));
+        self.sorted.get(k - 1).copied().unwrap_or(f64::NAN)
+    }
+}
+
+/// What a session's user needs besides its spec and the database.
+#[derive(Clone, Copy)]
+pub struct UserContext<'a> {
+    /// Segment properties (for [`UserSpec::needs_taste_table`]).
+    pub taste: Option<&'a TasteTable>,
+    /// The session's seed: random targets, noise utilities, click noise.
+    pub seed: u64,
+    /// The seed of a taste drawn per seed (`draw = K`); None: the session's seed.
+    pub taste_seed: Option<u64>,
+    /// Segments the user may be shown (its utility is z-scored over them).
+    pub allowed: &'a [bool],
+    /// rel of every segment to the bar searched, for `music_weight`.
+    pub music_rel: Option<&'a [f64]>,
 }
 
 /// A user in action: decides likes and rejections for each round, by its taste in force.
@@ -335,6 +570,12 @@ impl Decider {
     /// softmax and click noise; a random user's own seed is mixed in. `taste` is needed when
     /// [`UserSpec::needs_taste_table`] says so.
     pub fn new(user: &UserSpec, db: &crate::features::Database, taste: Option<&TasteTable>, seed: u64, allowed: &[bool]) -> Result<Decider, super::SearchError> {
+        Decider::in_context(user, db, &UserContext { taste, seed, taste_seed: None, allowed, music_rel: None })
+    }
+
+    /// Resolves the user for one session in its context ([`UserContext`]).
+    pub fn in_context(user: &UserSpec, db: &crate::features::Database, cx: &UserContext) -> Result<Decider, super::SearchError> {
+        let (taste, seed, allowed) = (cx.taste, cx.seed, cx.allowed);
         user.validate()?;
         if user.needs_taste_table() && taste.is_none() {
             return Err(super::SearchError::NeedsTaste { user: user.name.clone() });
@@ -355,12 +596,13 @@ impl Decider {
                     tastes.push(Taste::new(r, raw, allowed, Some(t)));
                 }
             }
-            Policy::Style { weights, second_weights, .. } => {
+            Policy::Style { weights, draw, second_weights, .. } => {
                 let table = taste.ok_or_else(|| super::SearchError::NeedsTaste { user: user.name.clone() })?;
                 let utility = |w: &BTreeMap<String, f64>| -> Vec<f64> {
                     (0..n).map(|m| w.iter().map(|(k, v)| TasteTable::property(k).map_or(0.0, |p| v * table.z[p][m])).sum()).collect()
                 };
-                tastes.push(Taste::new(0, utility(weights), allowed, None));
+                let drawn = draw.map(|k| UserSpec::drawn_weights(k, cx.taste_seed.unwrap_or(seed)));
+                tastes.push(Taste::new(0, utility(drawn.as_ref().unwrap_or(weights)), allowed, None));
                 if let (Some(r), Some(w)) = (second, second_weights) {
                     tastes.push(Taste::new(r, utility(w), allowed, None));
                 }
@@ -374,6 +616,10 @@ impl Decider {
                 }
             }
             Policy::Intensity { .. } => tastes.push(Taste::new(0, db.segments.iter().map(|s| s.mean_intensity).collect(), allowed, None)),
+            Policy::Table { utility, .. } => {
+                let u = super::taste_file::utilities(utility, db).map_err(|e| super::SearchError::Table(e.to_string()))?;
+                tastes.push(Taste::new(0, u.to_vec(), allowed, None));
+            }
             Policy::Random { seed: own, .. } => rng = ChaCha8Rng::seed_from_u64(seed ^ own.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
             Policy::Scripted { .. } => {}
             Policy::Replay { log } => {
@@ -389,6 +635,9 @@ impl Decider {
                 let replay = read.rounds().into_iter().map(|r| ((r.bar, r.round.round), (r.round.candidates, r.round.liked, r.round.rejected))).collect();
                 return Ok(Decider { user: user.clone(), rng, part: None, replay, tastes, song: Some((read.start.music, read.start.music_hash)) });
             }
+        }
+        if let (Some(rel), true) = (cx.music_rel, user.music_weight != 0.0) {
+            tastes = tastes.into_iter().map(|t| t.with_music(user.music_weight, rel, allowed)).collect();
         }
         Ok(Decider { user: user.clone(), rng, part: None, replay: BTreeMap::new(), tastes, song: None })
     }
@@ -418,7 +667,11 @@ impl Decider {
     /// Likes and rejections (segment ids) for one round's candidates.
     pub fn decide(&mut self, round: usize, candidates: &[usize]) -> (Vec<usize>, Vec<usize>) {
         let (likes, reject_rest) = match &self.user.policy {
-            Policy::Target { likes, reject_rest, .. } | Policy::Style { likes, reject_rest, .. } | Policy::Noise { likes, reject_rest } | Policy::Intensity { likes, reject_rest } => (*likes, *reject_rest),
+            Policy::Target { likes, reject_rest, .. }
+            | Policy::Style { likes, reject_rest, .. }
+            | Policy::Noise { likes, reject_rest }
+            | Policy::Intensity { likes, reject_rest }
+            | Policy::Table { likes, reject_rest, .. } => (*likes, *reject_rest),
             Policy::Random { like_probability, .. } => {
                 let p = *like_probability;
                 let chosen: Vec<usize> = (0..candidates.len()).filter(|_| self.rng.random::<f64>() < p).collect();
@@ -439,15 +692,37 @@ impl Decider {
             }
         };
         let Some(taste) = self.tastes.iter().rev().find(|t| t.from_round <= round) else { return (vec![], vec![]) };
-        let u: Vec<f64> = candidates.iter().map(|&c| taste.z[c]).collect();
+        let mut u: Vec<f64> = candidates.iter().map(|&c| taste.z[c]).collect();
         let (temperature, clicks) = (self.user.temperature, self.user.random_clicks);
         let mut left: Vec<usize> = (0..candidates.len()).collect();
         let mut chosen = Vec::new();
+        let rule = self.user.decider;
+        if rule == DecisionRule::Satisfice {
+            // Every candidate good enough; each like given, with probability `random_clicks`,
+            // to a random candidate instead.
+            let bar = taste.quantile_from_top(self.user.accept);
+            let good: Vec<usize> = (0..candidates.len()).filter(|&i| u[i] >= bar).collect();
+            for g in good {
+                let at_random = clicks > 0.0 && self.rng.random::<f64>() < clicks;
+                let pick = if at_random { left[self.rng.random_range(0..left.len())] } else { g };
+                if let Some(j) = left.iter().position(|&x| x == pick) {
+                    chosen.push(left.remove(j));
+                } else if let Some(j) = left.iter().position(|&x| x == g) {
+                    chosen.push(left.remove(j));
+                }
+            }
+            return split(candidates, &chosen, reject_rest);
+        }
+        if rule == DecisionRule::Probit && temperature > 0.0 {
+            for x in u.iter_mut() {
+                *x += temperature * standard_normal(&mut self.rng);
+            }
+        }
         while chosen.len() < likes && !left.is_empty() {
             let at_random = clicks > 0.0 && self.rng.random::<f64>() < clicks;
             let j = if at_random {
                 self.rng.random_range(0..left.len())
-            } else if temperature <= 0.0 {
+            } else if temperature <= 0.0 || rule == DecisionRule::Probit {
                 // The best utility; ties to the lower segment id.
                 let mut best = 0;
                 for j in 1..left.len() {

@@ -168,7 +168,7 @@ impl Authoring {
         }
         let diversity = session.diversity(&candidates);
         let mean_rel = candidates.iter().map(|&c| session.rel()[c]).sum::<f64>() / candidates.len() as f64;
-        Ok(Round { round: r, tau: settings.tau.at(r), rho: session.rho(), candidates, liked: vec![], rejected: vec![], diversity, mean_rel, best_target_d: None, target_found: None, hit: None, regret: None, phi })
+        Ok(Round { round: r, tau: settings.tau.at(r), rho: session.rho(), candidates, liked: vec![], rejected: vec![], diversity, mean_rel, best_target_d: None, target_found: None, hit: None, regret: None, regret_pct: None, phi })
     }
 
     /// Opens the search on a bar (round 0 shown) if it is not open; returns the bar's search
