@@ -154,7 +154,9 @@ pub struct ExperimentSection {
     /// Baselines run beside the schedules on the same users, seeds, parts and targets:
     /// `random` (n uniformly random unseen segments a round), `music_fit` (rho = 1, no
     /// diversity, no feedback), `no_feedback` (each schedule and rho, likes and rejections
-    /// ignored). They appear in the tables as schedules of those names. Default: all three.
+    /// ignored), `random_music` (for each schedule and rho, random segments whose music fit
+    /// matches that schedule's candidates, round by round). They appear in the tables as
+    /// schedules of those names. Default: `random`, `music_fit`, `no_feedback`.
     #[serde(default = "default_baselines")]
     pub baselines: Vec<Baseline>,
     /// What each schedule is compared with in the `comparisons` table (paired differences
@@ -165,6 +167,25 @@ pub struct ExperimentSection {
     /// Bootstrap resamples of each interval. Default 2000.
     #[serde(default = "default_bootstrap_draws")]
     pub bootstrap_draws: usize,
+    /// How the report's answer picks each user's best arm: `"all_seeds"` (picked and reported
+    /// on the same sessions, as before) or `"even_seeds"` (picked on the even seeds, reported
+    /// on the odd ones, so that the best of many arms is not flattered by its own noise).
+    /// Default `"all_seeds"`.
+    #[serde(default, skip_serializing_if = "is_all_seeds")]
+    pub select_on: SelectOn,
+}
+
+/// Which seeds choose the best arm of the report's answer.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SelectOn {
+    #[default]
+    AllSeeds,
+    EvenSeeds,
+}
+
+fn is_all_seeds(s: &SelectOn) -> bool {
+    *s == SelectOn::AllSeeds
 }
 
 /// A baseline arm of the sweep.
@@ -174,6 +195,9 @@ pub enum Baseline {
     Random,
     MusicFit,
     NoFeedback,
+    /// Each schedule's twin that shows random segments matched in music fit to the
+    /// schedule's own candidates, round by round ([`crate::search::Arm::RandomMusic`]).
+    RandomMusic,
 }
 
 impl Baseline {
@@ -185,6 +209,7 @@ impl Baseline {
             Baseline::Random => crate::search::Arm::Random,
             Baseline::MusicFit => crate::search::Arm::MusicFit,
             Baseline::NoFeedback => crate::search::Arm::NoFeedback,
+            Baseline::RandomMusic => crate::search::Arm::RandomMusic,
         }
     }
 }
@@ -220,6 +245,10 @@ pub struct ScheduleSpec {
     /// `search.normalize_sim` for this schedule. Default: `search.normalize_sim`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub normalize_sim: Option<bool>,
+    /// The space of this schedule's relevance feedback (`"eigen"`, `"kinetic"`). Default:
+    /// `search.feedback_space`, else `features.feedback_space`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feedback_space: Option<crate::features::FeedbackSpace>,
 }
 
 /// What is fixed on the searched bars before the rest of the dance is synthesized.
@@ -324,7 +353,7 @@ impl ExperimentConfig {
         self.experiment.rounds = Some(rounds);
         self.stages.search.rounds = rounds;
         if self.experiment.schedules.is_empty() {
-            self.experiment.schedules.push(ScheduleSpec { name: "default".into(), tau: self.stages.search.tau.clone(), rho: None, normalize_sim: None });
+            self.experiment.schedules.push(ScheduleSpec { name: "default".into(), tau: self.stages.search.tau.clone(), rho: None, normalize_sim: None, feedback_space: None });
         }
         if self.experiment.users.is_empty() {
             self.experiment.users = self.users.iter().map(|u| u.name.clone()).collect();
@@ -391,7 +420,7 @@ impl ExperimentConfig {
             }
         }
         for s in &e.schedules {
-            if ["random", "music_fit", "no_feedback"].contains(&s.name.as_str()) {
+            if ["random", "music_fit", "no_feedback", "random_music"].contains(&s.name.as_str()) {
                 return Err(format!("experiment.schedules: {:?} is the name of a baseline; name the schedule otherwise", s.name).into());
             }
         }

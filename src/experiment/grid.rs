@@ -31,6 +31,9 @@ pub struct RunSpec {
     pub schedule_of: String,
     /// Whether max Sim is normalised over the pool in this run.
     pub normalize_sim: bool,
+    /// The schedule's own feedback space, when it sets one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feedback_space: Option<crate::features::FeedbackSpace>,
     pub music: PathBuf,
     /// The track's short name (sanitized file stem, unique within the experiment).
     pub music_label: String,
@@ -121,7 +124,7 @@ pub fn grid_size(config: &ExperimentConfig) -> u128 {
     for b in &e.baselines {
         total += match b {
             Baseline::Random | Baseline::MusicFit => per,
-            Baseline::NoFeedback => rhos * per,
+            Baseline::NoFeedback | Baseline::RandomMusic => rhos * per,
         };
     }
     total
@@ -137,7 +140,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
     let labels = music_labels(&e.music);
     let users: Vec<&UserSpec> = e.users.iter().filter_map(|n| config.users.iter().find(|u| &u.name == n)).collect();
     let mut out: Vec<RunSpec> = Vec::new();
-    let push = |out: &mut Vec<RunSpec>, arm: Arm, schedule: &str, schedule_of: &str, id_schedule: &str, tau: &Schedule, rho_label: &str, rho: &Schedule, own: bool, normalize_sim: bool| {
+    let push = |out: &mut Vec<RunSpec>, arm: Arm, schedule: &str, schedule_of: &str, id_schedule: &str, tau: &Schedule, rho_label: &str, rho: &Schedule, own: bool, normalize_sim: bool, feedback_space: Option<crate::features::FeedbackSpace>| {
         for u in &users {
             for (m, label) in e.music.iter().zip(&labels) {
                 for &seed in &e.seeds {
@@ -155,6 +158,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                         arm,
                         schedule_of: schedule_of.to_string(),
                         normalize_sim,
+                        feedback_space,
                         music: m.clone(),
                         music_label: label.clone(),
                         seed,
@@ -166,14 +170,23 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
     for s in &e.schedules {
         let norm = s.normalize_sim.unwrap_or(config.stages.search.normalize_sim);
         for (rho_label, rho, own) in &rhos_of(config, s) {
-            push(&mut out, Arm::Search, &s.name, &s.name, &sanitize(&s.name), &s.tau, rho_label, rho, *own, norm);
+            push(&mut out, Arm::Search, &s.name, &s.name, &sanitize(&s.name), &s.tau, rho_label, rho, *own, norm, s.feedback_space);
         }
     }
     let none = Schedule::Constant { value: 0.0 };
     for b in &e.baselines {
         match b {
-            Baseline::Random => push(&mut out, Arm::Random, "random", "", "random", &none, "na", &none, false, false),
-            Baseline::MusicFit => push(&mut out, Arm::MusicFit, "music_fit", "", "music_fit", &none, "1", &Schedule::Constant { value: 1.0 }, false, false),
+            Baseline::Random => push(&mut out, Arm::Random, "random", "", "random", &none, "na", &none, false, false, None),
+            Baseline::MusicFit => push(&mut out, Arm::MusicFit, "music_fit", "", "music_fit", &none, "1", &Schedule::Constant { value: 1.0 }, false, false, None),
+            Baseline::RandomMusic => {
+                // One twin per schedule and rho: it matches that search's own candidates.
+                for s in &e.schedules {
+                    let norm = s.normalize_sim.unwrap_or(config.stages.search.normalize_sim);
+                    for (rho_label, rho, own) in &rhos_of(config, s) {
+                        push(&mut out, Arm::RandomMusic, "random_music", &s.name, &format!("random_music.{}", sanitize(&s.name)), &s.tau, rho_label, rho, *own, norm, s.feedback_space);
+                    }
+                }
+            }
             Baseline::NoFeedback => {
                 // Without feedback L stays empty, so normalize_sim cannot matter: one run per
                 // distinct (tau, rho).
@@ -185,7 +198,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                             continue;
                         }
                         seen.push(key);
-                        push(&mut out, Arm::NoFeedback, "no_feedback", &s.name, &format!("no_feedback.{}", sanitize(&s.name)), &s.tau, rho_label, rho, *own, false);
+                        push(&mut out, Arm::NoFeedback, "no_feedback", &s.name, &format!("no_feedback.{}", sanitize(&s.name)), &s.tau, rho_label, rho, *own, false, None);
                     }
                 }
             }
@@ -217,6 +230,12 @@ pub fn session_seed(spec: &RunSpec, part: usize) -> u64 {
         ("music", spec.music_label.as_bytes()),
         ("part", &(part as u64).to_le_bytes()),
     ])
+}
+
+/// The seed of a taste drawn per seed (a style user's `draw = K`): from the run's seed and
+/// user only, so that every track, part and arm of a seed meets the same taste.
+pub fn taste_seed(spec: &RunSpec) -> u64 {
+    derive_seed(&[("taste-seed", &spec.seed.to_le_bytes()), ("user", spec.user.as_bytes())])
 }
 
 /// The seed of a run's synthesis baselines: from the configured synthesis seed and the run's

@@ -120,6 +120,13 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     } else {
         None
     };
+    // A utility table that cannot be used stops the experiment before any run (it would fail
+    // every run of its user).
+    for u in &config.users {
+        if let crate::search::Policy::Table { utility, .. } = &u.policy {
+            crate::search::taste_file::utilities(utility, &db).with_context(|| format!("user {:?}", u.name))?;
+        }
+    }
     let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out, reference: &reference, random_alignment: &random_alignment, taste: taste.as_ref() };
 
     // 3. The grid, this shard, and 4. what is left to do.
@@ -366,6 +373,7 @@ pub fn report_plan(config: &ExperimentConfig) -> crate::report::experiment::Repo
         schedules: e.schedules.iter().map(|s| (s.name.clone(), s.tau.label())).collect(),
         references: config.references().iter().map(|b| b.name().to_string()).collect(),
         bootstrap_draws: e.bootstrap_draws,
+        select_on_even_seeds: e.select_on == config::SelectOn::EvenSeeds,
         target_radius_d: config.stages.search.target_radius_d,
         runs: grid::grid(config)
             .into_iter()

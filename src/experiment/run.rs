@@ -71,6 +71,10 @@ pub fn run_key(shared: &Shared, spec: &RunSpec, render: bool) -> String {
     if let crate::search::Policy::Replay { log } = &spec.profile.policy {
         h.add("replay-log", &std::fs::read(log).unwrap_or_default());
     }
+    // So is a utility table.
+    if let crate::search::Policy::Table { utility, .. } = &spec.profile.policy {
+        h.add("utility-table", &std::fs::read(utility).unwrap_or_default());
+    }
     h.add("music-content", shared.music.get(&spec.music).map(|m| m.content_hash.as_str()).unwrap_or("").as_bytes());
     h.add("render", &[render as u8]);
     if render {
@@ -86,6 +90,9 @@ pub fn search_settings(config: &ExperimentConfig, spec: &RunSpec) -> search::Sea
     s.rho = spec.rho.clone();
     s.rounds = config.rounds();
     s.normalize_sim = spec.normalize_sim;
+    if spec.feedback_space.is_some() {
+        s.feedback_space = spec.feedback_space;
+    }
     s
 }
 
@@ -233,6 +240,7 @@ pub fn search_parts(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis) -> a
             taste: shared.taste,
             part: Some(part),
             music_hash: Some(&music.content_hash),
+            taste_seed: Some(grid::taste_seed(spec)),
         };
         let session = search::run_arm(shared.db, &inputs).with_context(|| format!("part {part}: search"))?;
         if let Some(seg) = fixed_segment(&session, config.experiment.fix) {
@@ -290,6 +298,7 @@ fn round_rows(run: u32, part: usize, rounds: &[Round]) -> Vec<RoundRow> {
             target_found: r.target_found,
             hit: r.hit,
             regret: r.regret,
+            regret_pct: r.regret_pct,
             phi_div_p10: r.phi.div_p10,
             phi_div_p90: r.phi.div_p90,
             phi_sim_p10: r.phi.sim_p10,
@@ -354,6 +363,10 @@ pub fn run_row(config: &ExperimentConfig, spec: &RunSpec, s: &Searched, plan: &c
         schedule: spec.schedule.clone(),
         schedule_of: spec.schedule_of.clone(),
         normalize_sim: spec.normalize_sim,
+        feedback_space: search_settings(config, spec).feedback_space.map(|f| f.name().to_string()).unwrap_or_default(),
+        taste: spec.profile.describe_taste(grid::taste_seed(spec)),
+        taste_unit: spec.profile.taste_unit().name().to_string(),
+        decider: spec.profile.decider.name().to_string(),
         hit: s.hits.iter().map(|v| (!v.is_empty()).then(|| mean(v))).collect(),
         regret: s.regrets.iter().map(|v| (!v.is_empty()).then(|| mean(v))).collect(),
         tau: spec.tau.label(),

@@ -21,7 +21,7 @@ use polars::prelude::DataFrame;
 use rayon::prelude::*;
 
 use super::tables::{column_f64, column_str, Col, Table};
-use crate::util::stats::{bootstrap_mean, Interval};
+use crate::util::stats::{cluster_bootstrap_mean, Interval};
 
 /// The metrics compared, in table order: name and what it reads.
 pub fn metric_names(last_round: usize) -> Vec<(String, Metric)> {
@@ -34,6 +34,11 @@ pub fn metric_names(last_round: usize) -> Vec<(String, Metric)> {
         v.push((format!("regret@{r}"), Metric::Regret(r)));
     }
     v.push(("regret@last".to_string(), Metric::Regret(last_round)));
+    for r in [5] {
+        v.push((format!("regret_pct@{r}"), Metric::RegretPct(r)));
+    }
+    v.push(("regret_pct@last".to_string(), Metric::RegretPct(last_round)));
+    v.push(("mean_rel".to_string(), Metric::MeanRel));
     v.push(("final_diversity".to_string(), Metric::FinalDiversity));
     v
 }
@@ -45,6 +50,10 @@ pub enum Metric {
     Hit(usize),
     /// regret by round r.
     Regret(usize),
+    /// The percent of the database better than the best shown by round r.
+    RegretPct(usize),
+    /// The mean music fit of everything shown (all rounds).
+    MeanRel,
     FinalDiversity,
 }
 
@@ -53,7 +62,12 @@ pub enum Metric {
 pub struct SessionScores {
     pub hit: Vec<f64>,
     pub regret: Vec<f64>,
+    pub regret_pct: Vec<f64>,
+    pub mean_rel: Vec<f64>,
     pub diversity: Vec<f64>,
+    /// The independent unit the session belongs to: sessions that share a taste and a track
+    /// (by the user's `taste_unit`: the track; the track and seed; or the session itself).
+    pub cluster: u64,
 }
 
 impl SessionScores {
@@ -62,6 +76,8 @@ impl SessionScores {
         match m {
             Metric::Hit(r) => at(&self.hit, r),
             Metric::Regret(r) => at(&self.regret, r),
+            Metric::RegretPct(r) => at(&self.regret_pct, r),
+            Metric::MeanRel => crate::util::mean(&self.mean_rel).unwrap_or(f64::NAN),
             Metric::FinalDiversity => self.diversity.last().copied().unwrap_or(f64::NAN),
         }
     }
@@ -81,13 +97,23 @@ pub struct ArmKey {
 
 impl ArmKey {
     pub fn is_baseline(&self) -> bool {
-        matches!(self.schedule.as_str(), "random" | "music_fit" | "no_feedback")
+        matches!(self.schedule.as_str(), "random" | "music_fit" | "no_feedback" | "random_music")
     }
 }
 
 /// The label of an arm in tables and legends.
 pub fn arm_label(schedule: &str, schedule_of: &str) -> String {
-    if schedule == "no_feedback" && !schedule_of.is_empty() { format!("no_feedback({schedule_of})") } else { schedule.to_string() }
+    if matches!(schedule, "no_feedback" | "random_music") && !schedule_of.is_empty() { format!("{schedule}({schedule_of})") } else { schedule.to_string() }
+}
+
+/// The cluster of a session: what it shares its taste with (see [`SessionScores::cluster`]).
+pub fn cluster_of(taste_unit: &str, user: &str, music: &str, seed: i64, part: u32) -> u64 {
+    let key = match taste_unit {
+        "fixed" => format!("{user}|{music}"),
+        "seed" => format!("{user}|{music}|{seed}"),
+        _ => format!("{user}|{music}|{seed}|{part}"),
+    };
+    crate::util::fnv1a(&key)
 }
 
 /// Every session of the experiment: (arm, user) -> (track, seed, part) -> scores; arms in the
@@ -109,9 +135,11 @@ pub fn sessions(runs: &DataFrame, rounds: &DataFrame) -> Result<Sessions> {
     let music = column_str(runs, "music")?;
     let seed = column_f64(runs, "seed")?;
     let norm = column_f64(runs, "normalize_sim").unwrap_or_else(|_| vec![0.0; run.len()]);
+    // Tables written before tastes were clustered: every session its own unit.
+    let unit = column_str(runs, "taste_unit").unwrap_or_else(|_| vec!["session".to_string(); run.len()]);
     let mut arms: Vec<ArmKey> = Vec::new();
     let mut users: Vec<String> = Vec::new();
-    let mut of_run: BTreeMap<u32, (ArmKey, String, String, i64)> = BTreeMap::new();
+    let mut of_run: BTreeMap<u32, (ArmKey, String, String, i64, String)> = BTreeMap::new();
     for i in 0..run.len() {
         let key = ArmKey { label: arm_label(&sched[i], &of[i]), schedule: sched[i].clone(), tau: tau[i].clone(), rho: rho[i].clone(), normalize_sim: norm[i] == 1.0 };
         if !arms.contains(&key) {
@@ -120,20 +148,25 @@ pub fn sessions(runs: &DataFrame, rounds: &DataFrame) -> Result<Sessions> {
         if !users.contains(&user[i]) {
             users.push(user[i].clone());
         }
-        of_run.insert(run[i] as u32, (key, user[i].clone(), music[i].clone(), seed[i] as i64));
+        of_run.insert(run[i] as u32, (key, user[i].clone(), music[i].clone(), seed[i] as i64, unit[i].clone()));
     }
     let r_run = column_f64(rounds, "run")?;
     let r_part = column_f64(rounds, "part")?;
     let r_hit = column_f64(rounds, "hit").unwrap_or_else(|_| vec![f64::NAN; r_run.len()]);
     let r_regret = column_f64(rounds, "regret").unwrap_or_else(|_| vec![f64::NAN; r_run.len()]);
+    let r_pct = column_f64(rounds, "regret_pct").unwrap_or_else(|_| vec![f64::NAN; r_run.len()]);
+    let r_rel = column_f64(rounds, "mean_rel").unwrap_or_else(|_| vec![f64::NAN; r_run.len()]);
     let r_div = column_f64(rounds, "diversity")?;
     let mut by: BTreeMap<(ArmKey, String), BTreeMap<(String, i64, u32), SessionScores>> = BTreeMap::new();
     // The rounds table is sorted by run, part, round.
     for i in 0..r_run.len() {
-        let Some((arm, u, m, s)) = of_run.get(&(r_run[i] as u32)) else { continue };
-        let e = by.entry((arm.clone(), u.clone())).or_default().entry((m.clone(), *s, r_part[i] as u32)).or_default();
+        let Some((arm, u, m, s, unit)) = of_run.get(&(r_run[i] as u32)) else { continue };
+        let part = r_part[i] as u32;
+        let e = by.entry((arm.clone(), u.clone())).or_default().entry((m.clone(), *s, part)).or_insert_with(|| SessionScores { cluster: cluster_of(unit, u, m, *s, part), ..Default::default() });
         e.hit.push(r_hit[i]);
         e.regret.push(r_regret[i]);
+        e.regret_pct.push(r_pct[i]);
+        e.mean_rel.push(r_rel[i]);
         e.diversity.push(r_div[i]);
     }
     Ok(Sessions { arms, users, by })
@@ -154,6 +187,8 @@ pub struct Comparison {
     pub lo: f64,
     pub hi: f64,
     pub pairs: usize,
+    /// Independent units the pairs fall in (the bootstrap resamples these).
+    pub clusters: usize,
     pub arm_mean: f64,
     pub reference_mean: f64,
 }
@@ -174,6 +209,8 @@ fn reference_of<'a>(arms: &'a [ArmKey], arm: &ArmKey, reference: &str) -> Option
         "raw_sim" if !arm.normalize_sim => None,
         "raw_sim" => arms.iter().find(|a| !a.is_baseline() && !a.normalize_sim && a.tau == arm.tau && a.rho == arm.rho),
         "no_feedback" => arms.iter().find(|a| a.schedule == "no_feedback" && a.tau == arm.tau && a.rho == arm.rho),
+        "random_music" if arm.is_baseline() => None,
+        "random_music" => arms.iter().find(|a| a.schedule == "random_music" && a.label == arm_label("random_music", &arm.label) && a.rho == arm.rho),
         other => arms.iter().find(|a| a.schedule == other),
     }
 }
@@ -190,6 +227,11 @@ pub fn references_for(s: &Sessions, configured: &[String]) -> Vec<String> {
 
 /// Every comparison, in order: metric, arm (grid order), user, reference.
 pub fn compare(s: &Sessions, references: &[String], last_round: usize, draws: usize) -> Vec<Comparison> {
+    compare_on(s, references, last_round, draws, |_| true)
+}
+
+/// The comparisons over the sessions whose seed `keep` accepts (a held-out half).
+pub fn compare_on(s: &Sessions, references: &[String], last_round: usize, draws: usize, keep: impl Fn(i64) -> bool + Sync) -> Vec<Comparison> {
     let metrics = metric_names(last_round);
     let mut cells = Vec::new();
     for (mname, metric) in &metrics {
@@ -208,14 +250,18 @@ pub fn compare(s: &Sessions, references: &[String], last_round: usize, draws: us
         .filter_map(|(mname, metric, arm, user, reference, rarm)| {
             let a = s.by.get(&(arm.clone(), user.clone()))?;
             let b = s.by.get(&(rarm.clone(), user.clone()))?;
-            let (mut diffs, mut av, mut bv) = (Vec::new(), Vec::new(), Vec::new());
+            let (mut diffs, mut av, mut bv, mut cl) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
             for (key, sa) in a {
+                if !keep(key.1) {
+                    continue;
+                }
                 let Some(sb) = b.get(key) else { continue };
                 let (x, y) = (sa.value(*metric), sb.value(*metric));
                 if x.is_finite() && y.is_finite() {
                     diffs.push(x - y);
                     av.push(x);
                     bv.push(y);
+                    cl.push(sa.cluster);
                 }
             }
             if diffs.is_empty() {
@@ -223,7 +269,7 @@ pub fn compare(s: &Sessions, references: &[String], last_round: usize, draws: us
             }
             let seed = crate::util::KeyHasher::new().add("metric", mname.as_bytes()).add("arm", arm.label.as_bytes()).add("rho", arm.rho.as_bytes()).add("user", user.as_bytes()).add("reference", reference.as_bytes()).finish();
             let seed = u64::from_str_radix(&seed[..16], 16).unwrap_or(0);
-            let Interval { mean, lo, hi, n } = bootstrap_mean(&diffs, draws, seed);
+            let (Interval { mean, lo, hi, n }, clusters) = cluster_bootstrap_mean(&diffs, &cl, draws, seed);
             Some(Comparison {
                 metric: mname.clone(),
                 schedule: arm.label.clone(),
@@ -235,6 +281,7 @@ pub fn compare(s: &Sessions, references: &[String], last_round: usize, draws: us
                 lo,
                 hi,
                 pairs: n,
+                clusters,
                 arm_mean: crate::util::mean(&av).unwrap_or(f64::NAN),
                 reference_mean: crate::util::mean(&bv).unwrap_or(f64::NAN),
             })
@@ -257,6 +304,7 @@ pub fn table(rows: &[Comparison]) -> Table {
         .col("lo", f(|r| r.lo))
         .col("hi", f(|r| r.hi))
         .col("pairs", Col::U32(rows.iter().map(|r| r.pairs as u32).collect()))
+        .col("clusters", Col::U32(rows.iter().map(|r| r.clusters as u32).collect()))
         .col("arm_mean", f(|r| r.arm_mean))
         .col("reference_mean", f(|r| r.reference_mean))
         .col("excludes_zero", Col::Bool(rows.iter().map(|r| r.excludes_zero()).collect()))
@@ -266,22 +314,77 @@ fn fmt_diff(c: &Comparison) -> String {
     format!("{:+.3} [{:+.3}, {:+.3}]", c.diff, c.lo, c.hi)
 }
 
+/// Whether a comparison's interval says the arm is better (hit up, regret down) or worse.
+fn better(c: &Comparison) -> bool {
+    if c.metric.starts_with("hit") { c.lo > 0.0 } else { c.hi < 0.0 }
+}
+fn worse(c: &Comparison) -> bool {
+    if c.metric.starts_with("hit") { c.hi < 0.0 } else { c.lo > 0.0 }
+}
+
+/// One user's best arm, chosen on one half of the seeds and reported on the other.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Selected {
+    pub user: String,
+    pub arm: String,
+    pub rho: String,
+    /// How many arms it was chosen from.
+    pub arms_compared: usize,
+    /// Its mean regret@5 on the seeds it was chosen on.
+    pub chosen_mean: f64,
+    /// Whether it was chosen on the even seeds and reported on the odd (else: all seeds both).
+    pub held_out: bool,
+    /// Its comparisons with every reference, on the reporting seeds.
+    pub rows: Vec<Comparison>,
+}
+
+/// For each user with a utility, the search arm (a schedule at a rho) with the lowest mean
+/// regret@5 on the even seeds (all seeds when `held_out` is false), and its comparisons with
+/// every reference on the odd seeds (all seeds).
+pub fn select_best(s: &Sessions, references: &[String], last_round: usize, draws: usize, held_out: bool) -> Vec<Selected> {
+    let choose = |seed: i64| !held_out || seed % 2 == 0;
+    let report = |seed: i64| !held_out || seed % 2 != 0;
+    let mut out = Vec::new();
+    for u in &s.users {
+        let candidates: Vec<&ArmKey> = s.arms.iter().filter(|a| !a.is_baseline() && s.by.contains_key(&((*a).clone(), u.clone()))).collect();
+        let mean_of = |a: &ArmKey| {
+            let v: Vec<f64> = s.by[&(a.clone(), u.clone())].iter().filter(|(k, _)| choose(k.1)).map(|(_, x)| x.value(Metric::Regret(5))).filter(|x| x.is_finite()).collect();
+            crate::util::mean(&v)
+        };
+        let best = candidates.iter().filter_map(|a| mean_of(a).map(|m| (*a, m))).min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.label.cmp(&b.0.label)).then(a.0.rho.cmp(&b.0.rho)));
+        let Some((arm, chosen_mean)) = best else { continue };
+        // The comparisons of that arm alone, with its references, on the reporting seeds.
+        let keep: Vec<ArmKey> = s.arms.iter().filter(|a| *a == arm || a.is_baseline()).cloned().collect();
+        let sub = Sessions {
+            arms: keep.clone(),
+            users: vec![u.clone()],
+            by: s.by.iter().filter(|((a, uu), _)| uu == u && keep.contains(a)).map(|(k, v)| (k.clone(), v.clone())).collect(),
+        };
+        let rows: Vec<Comparison> = compare_on(&sub, references, last_round, draws, report).into_iter().filter(|c| c.schedule == arm.label && c.rho == arm.rho).collect();
+        out.push(Selected { user: u.clone(), arm: arm.label.clone(), rho: arm.rho.clone(), arms_compared: candidates.len(), chosen_mean, held_out, rows });
+    }
+    out
+}
+
 /// The comparisons section of `index.md`: for each reference, a table of hit@5 and regret@5
-/// per arm and user, then plain sentences on which differences exclude 0, and the answer.
-pub fn index_md(rows: &[Comparison], references: &[String]) -> String {
+/// per arm and user, then plain sentences on which differences exclude 0 (beside how many were
+/// computed), and the answer: each user's best arm, chosen and reported as [`select_best`] says.
+pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected]) -> String {
     let mut md = String::new();
     if rows.is_empty() {
         return md;
     }
     md.push_str("## Does the search find what each user wants? Paired comparisons\n\n");
     md.push_str("Each cell: mean paired difference (arm minus reference) over (track, seed, part) sessions of the same user with the same hidden taste, ");
-    md.push_str("with its 95 % bootstrap interval and the number of pairs. hit@5: something in the top 1 % of the database by the user's own utility shown in the first 5 rounds (higher is better); ");
-    md.push_str("regret@5: best utility in the database minus the best shown by round 5, in the utility's z units (lower is better). Bold: the interval excludes 0. ");
-    md.push_str("Every metric at rounds 1, 3, 5 and the last, and final diversity, is in [comparisons.csv](comparisons.csv).");
-    let half: Vec<(f64, usize)> = rows.iter().filter(|c| c.metric == "hit@5").map(|c| (0.5 * (c.hi - c.lo), c.pairs)).collect();
-    if let Some((w, n)) = half.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0)) {
+    md.push_str("with its 95 % cluster-bootstrap interval and (pairs / clusters): sessions that share a taste and a track are one cluster, resampled together, ");
+    md.push_str("so the interval counts independent tastes and tracks, not sessions. hit@5: something in the top 1 % of the database by the user's own utility shown in the first 5 rounds (higher is better); ");
+    md.push_str("regret@5: best utility in the database minus the best shown by round 5, in the utility's z units (lower is better); regret_pct@5 (in the CSV): the percent of the database better than the best shown. Bold: the interval excludes 0. ");
+    md.push_str("Every metric at rounds 1, 3, 5 and the last, the music fit shown (mean_rel) and final diversity are in [comparisons.csv](comparisons.csv).");
+    let half: Vec<(f64, usize, usize)> = rows.iter().filter(|c| c.metric == "hit@5").map(|c| (0.5 * (c.hi - c.lo), c.pairs, c.clusters)).collect();
+    if let Some((w, n, _)) = half.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0)) {
         let fewest = half.iter().map(|h| h.1).min().unwrap_or(n);
-        md.push_str(&format!(" The widest hit@5 interval has a half-width of {w:.3}; every cell has at least {fewest} pairs."));
+        let fewest_clusters = half.iter().map(|h| h.2).min().unwrap_or(0);
+        md.push_str(&format!(" The widest hit@5 interval has a half-width of {w:.3}; every cell has at least {fewest} pairs in at least {fewest_clusters} clusters."));
     }
     md.push_str("\n\n");
     let get = |m: &str, arm: &str, rho: &str, user: &str, r: &str| rows.iter().find(|c| c.metric == m && c.schedule == arm && c.rho == rho && c.user == user && c.reference == r);
@@ -296,8 +399,8 @@ pub fn index_md(rows: &[Comparison], references: &[String]) -> String {
         }
     }
     let cell = |c: Option<&Comparison>| match c {
-        Some(c) if c.excludes_zero() => format!("**{}** ({})", fmt_diff(c), c.pairs),
-        Some(c) => format!("{} ({})", fmt_diff(c), c.pairs),
+        Some(c) if c.excludes_zero() => format!("**{}** ({} / {})", fmt_diff(c), c.pairs, c.clusters),
+        Some(c) => format!("{} ({} / {})", fmt_diff(c), c.pairs, c.clusters),
         None => "-".into(),
     };
     for r in references {
@@ -320,53 +423,79 @@ pub fn index_md(rows: &[Comparison], references: &[String]) -> String {
             if of_user.is_empty() {
                 continue;
             }
-            let better: Vec<String> = of_user.iter().filter(|c| (c.metric == "hit@5" && c.lo > 0.0) || (c.metric == "regret@5" && c.hi < 0.0)).map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c))).collect();
-            let worse: Vec<String> = of_user.iter().filter(|c| (c.metric == "hit@5" && c.hi < 0.0) || (c.metric == "regret@5" && c.lo > 0.0)).map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c))).collect();
+            let better_ones: Vec<String> = of_user.iter().filter(|c| better(c)).map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c))).collect();
+            let worse_ones: Vec<String> = of_user.iter().filter(|c| worse(c)).map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c))).collect();
             let total = of_user.len();
-            md.push_str(&format!("- User `{u}` against `{r}`: {} of {total} differences are better with an interval that excludes 0", better.len()));
-            if better.is_empty() {
+            md.push_str(&format!("- User `{u}` against `{r}`: {} of the {total} differences computed are better with an interval that excludes 0", better_ones.len()));
+            if better_ones.is_empty() {
                 md.push('.');
             } else {
-                md.push_str(&format!(": {}.", better.join("; ")));
+                md.push_str(&format!(": {}.", better_ones.join("; ")));
             }
-            if worse.is_empty() {
+            if worse_ones.is_empty() {
                 md.push_str(" None is worse with an interval that excludes 0.");
             } else {
-                md.push_str(&format!(" Worse, excluding 0: {}.", worse.join("; ")));
+                md.push_str(&format!(" Worse, excluding 0: {}.", worse_ones.join("; ")));
             }
-            md.push_str(&format!(" The other {} include 0: no difference shown.\n", total - better.len() - worse.len()));
+            md.push_str(&format!(" The other {} include 0: no difference shown.\n", total - better_ones.len() - worse_ones.len()));
+        }
+        if r == "random_music" {
+            let rel: Vec<&Comparison> = rows.iter().filter(|c| &c.reference == r && c.metric == "mean_rel").collect();
+            if !rel.is_empty() {
+                let lo = rel.iter().map(|c| c.diff).fold(f64::INFINITY, f64::min);
+                let hi = rel.iter().map(|c| c.diff).fold(f64::NEG_INFINITY, f64::max);
+                md.push_str(&format!("- The music fit is matched: the mean rel shown differs from its `random_music` twin's by {lo:+.4} to {hi:+.4} over the {} arm-user cells.\n", rel.len()));
+            }
         }
         md.push('\n');
     }
-    // The answer: per user, the arm with the lowest regret@5 against random, and whether the
-    // schedules beat ignoring the feedback.
-    md.push_str("### The answer\n\n");
-    for u in &users {
-        let best = rows
-            .iter()
-            .filter(|c| &c.user == u && c.metric == "regret@5" && c.reference == "random" && !matches!(c.schedule.as_str(), "music_fit") && !c.schedule.starts_with("no_feedback"))
-            .min_by(|a, b| a.arm_mean.total_cmp(&b.arm_mean).then(a.schedule.cmp(&b.schedule)));
-        let Some(b) = best else { continue };
-        let nf = get("regret@5", &b.schedule, &b.rho, u, "no_feedback");
-        let hit = get("hit@5", &b.schedule, &b.rho, u, "random");
-        let mut line = format!("- `{u}`: the lowest regret@5 is `{}` at rho {} (mean {:.3}); against `random` its regret@5 differs by {}", b.schedule, b.rho, b.arm_mean, fmt_diff(b));
-        if let Some(h) = hit {
-            line.push_str(&format!(" and its hit@5 by {}", fmt_diff(h)));
-        }
-        if let Some(n) = nf {
-            line.push_str(&format!("; against ignoring the feedback (`no_feedback`) its regret@5 differs by {} ({})", fmt_diff(n), if n.hi < 0.0 { "feedback helps: the interval excludes 0" } else if n.lo > 0.0 { "feedback hurts: the interval excludes 0" } else { "no difference shown" }));
-        }
-        line.push_str(".\n");
-        md.push_str(&line);
-    }
+    md.push_str(&answer_md(selected, references));
     let raw: Vec<&Comparison> = rows.iter().filter(|c| c.reference == "raw_sim" && (c.metric == "hit@5" || c.metric == "regret@5")).collect();
     if !raw.is_empty() {
-        let better = raw.iter().filter(|c| (c.metric == "hit@5" && c.lo > 0.0) || (c.metric == "regret@5" && c.hi < 0.0)).count();
-        let worse = raw.iter().filter(|c| (c.metric == "hit@5" && c.hi < 0.0) || (c.metric == "regret@5" && c.lo > 0.0)).count();
+        let b = raw.iter().filter(|c| better(c)).count();
+        let w = raw.iter().filter(|c| worse(c)).count();
         md.push_str(&format!(
-            "- Max Sim normalised over the pool against raw (same tau, rho, user and sessions): {better} of {} hit@5 and regret@5 differences are better with an interval that excludes 0, {worse} worse, the rest show no difference.\n",
+            "- Max Sim normalised over the pool against raw (same tau, rho, user and sessions): {b} of {} hit@5 and regret@5 differences are better with an interval that excludes 0, {w} worse, the rest show no difference.\n",
             raw.len()
         ));
+    }
+    md.push('\n');
+    md
+}
+
+/// The answer: per user, the best arm (chosen as [`Selected`] says) against each reference.
+fn answer_md(selected: &[Selected], references: &[String]) -> String {
+    let mut md = String::from("### The answer\n\n");
+    let Some(first) = selected.first() else { return md };
+    if first.held_out {
+        md.push_str(&format!("Each user's best arm is the search arm (a schedule at a rho) with the lowest mean regret@5 on the **even seeds**, chosen among {} arms; it is reported here on the **odd seeds** only, so that its interval is not flattered by the noise it was chosen for.\n\n", first.arms_compared));
+    } else {
+        md.push_str(&format!("Each user's best arm is the search arm with the lowest mean regret@5, chosen among {} arms and reported on the same seeds (`select_on = \"all_seeds\"`: the best of many arms looks better than it is; `even_seeds` chooses on one half and reports on the other).\n\n", first.arms_compared));
+    }
+    md.push_str("| user | best arm | rho | against | hit@5 | regret@5 | regret_pct@5 |\n|---|---|---|---|---|---|---|\n");
+    for sel in selected {
+        for r in references {
+            let get = |m: &str| sel.rows.iter().find(|c| c.metric == m && &c.reference == r);
+            let (h, g, p) = (get("hit@5"), get("regret@5"), get("regret_pct@5"));
+            if h.is_none() && g.is_none() {
+                continue;
+            }
+            let cell = |c: Option<&Comparison>| match c {
+                Some(c) if c.excludes_zero() => format!("**{}** ({} / {})", fmt_diff(c), c.pairs, c.clusters),
+                Some(c) => format!("{} ({} / {})", fmt_diff(c), c.pairs, c.clusters),
+                None => "-".into(),
+            };
+            md.push_str(&format!("| {} | {} | {} | {r} | {} | {} | {} |\n", sel.user, sel.arm, sel.rho, cell(h), cell(g), cell(p)));
+        }
+    }
+    md.push('\n');
+    for sel in selected {
+        let of = |r: &str| sel.rows.iter().find(|c| c.metric == "regret@5" && c.reference == r);
+        let verdict = |c: &Comparison| if better(c) { "better: the interval excludes 0" } else if worse(c) { "worse: the interval excludes 0" } else { "no difference shown" };
+        let parts: Vec<String> = references.iter().filter_map(|r| of(r).map(|c| format!("against `{r}` {} ({})", fmt_diff(c), verdict(c)))).collect();
+        if !parts.is_empty() {
+            md.push_str(&format!("- `{}`: `{}` at rho {} (chosen at mean regret@5 {:.3}); regret@5 {}.\n", sel.user, sel.arm, sel.rho, sel.chosen_mean, parts.join("; ")));
+        }
     }
     md.push('\n');
     md
@@ -384,7 +513,7 @@ mod tests {
             if !arms.contains(&key) {
                 arms.push(key.clone());
             }
-            by.entry((key, user.to_string())).or_default().insert(("m".into(), (k % 50) as i64, 0), SessionScores { hit: vec![*v], regret: vec![1.0 - v], diversity: vec![0.5] });
+            by.entry((key, user.to_string())).or_default().insert(("m".into(), (k % 50) as i64, 0), SessionScores { hit: vec![*v], regret: vec![1.0 - v], diversity: vec![0.5], cluster: (k % 50) as u64, ..Default::default() });
         }
         Sessions { arms, users: vec!["u".into()], by }
     }
@@ -410,7 +539,9 @@ mod tests {
         // Random is not compared with itself; the same bytes twice.
         assert!(!rows.iter().any(|c| c.schedule == "random"));
         assert_eq!(rows, compare(&s, &["random".to_string()], 1, 2000));
-        let md = index_md(&rows, &["random".to_string()]);
-        assert!(md.contains("**+0.600") && md.contains("2 of 2 differences"), "{md}");
+        let selected = select_best(&s, &["random".to_string()], 1, 2000, false);
+        let md = index_md(&rows, &["random".to_string()], &selected);
+        assert!(md.contains("**+0.600") && md.contains("2 of the 2 differences"), "{md}");
+        assert!(md.contains("(50 / 50)"), "{md}");
     }
 }

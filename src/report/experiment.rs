@@ -80,6 +80,8 @@ pub struct ReportPlan {
     /// The baselines every schedule is compared with, by name.
     pub references: Vec<String>,
     pub bootstrap_draws: usize,
+    /// Choose each user's best arm on the even seeds and report it on the odd ones.
+    pub select_on_even_seeds: bool,
     /// The D within which a hidden target counts as reached.
     pub target_radius_d: f64,
     /// Every run of the grid, in grid order.
@@ -132,7 +134,7 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
     timings.insert("report.merge".to_string(), t0.elapsed().as_secs_f64());
     let t0 = Instant::now();
     let mut references: Vec<String> = plan.references.clone();
-    let (sessions, comparisons) = if merged.runs.height() > 0 {
+    let (sessions, comparisons, selected) = if merged.runs.height() > 0 {
         let sessions = super::comparisons::sessions(&merged.runs, &merged.rounds)?;
         references = super::comparisons::references_for(&sessions, &references);
         let rows = super::comparisons::compare(&sessions, &references, plan.rounds, plan.bootstrap_draws);
@@ -140,9 +142,14 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
             let t = super::comparisons::table(&rows);
             summary.tables.extend(t.write(dir, "comparisons")?);
         }
-        (Some(sessions), rows)
+        let selected = super::comparisons::select_best(&sessions, &references, plan.rounds, plan.bootstrap_draws, plan.select_on_even_seeds);
+        let held: Vec<super::comparisons::Comparison> = selected.iter().flat_map(|s| s.rows.iter().cloned()).collect();
+        if !held.is_empty() {
+            summary.tables.extend(super::comparisons::table(&held).write(dir, "selected")?);
+        }
+        (Some(sessions), rows, selected)
     } else {
-        (None, Vec::new())
+        (None, Vec::new(), Vec::new())
     };
     timings.insert("report.comparisons".to_string(), t0.elapsed().as_secs_f64());
     let t0 = Instant::now();
@@ -164,7 +171,7 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
     }
     let invocations = Invocation::read_all(dir);
     summary.index = dir.join("index.md");
-    let index = index_md(plan, &merged, &summary, &invocations, &super::comparisons::index_md(&comparisons, &references))?;
+    let index = index_md(plan, &merged, &summary, &invocations, &super::comparisons::index_md(&comparisons, &references, &selected))?;
     crate::util::write_atomic(&summary.index, index.as_bytes()).with_context(|| format!("writing {}", summary.index.display()))?;
     summary.manifest = dir.join("manifest.json");
     let manifest = manifest_json(plan, &merged, &summary, &invocations, timings);

@@ -36,6 +36,7 @@ pub struct RoundRow {
     pub target_found: Option<bool>,
     pub hit: Option<bool>,
     pub regret: Option<f64>,
+    pub regret_pct: Option<f64>,
     pub phi_div_p10: f64,
     pub phi_div_p90: f64,
     pub phi_sim_p10: f64,
@@ -43,8 +44,8 @@ pub struct RoundRow {
 }
 
 /// The `rounds` table: run, part, round, tau, rho, diversity, mean_rel, candidates, liked,
-/// rejected, best_target_d, target_found, hit, regret (in the user's own utility, by this
-/// round), and the p10/p90 over the pool of Phi's two terms (`phi_div_*`: D~, `phi_sim_*`:
+/// rejected, best_target_d, target_found, hit, regret, regret_pct (in the user's own utility,
+/// by this round; regret_pct: the percent of the database better than the best shown), and the p10/p90 over the pool of Phi's two terms (`phi_div_*`: D~, `phi_sim_*`:
 /// max Sim over L as it entered Phi).
 pub fn rounds_table(rows: &[RoundRow]) -> Table {
     Table::new()
@@ -62,6 +63,7 @@ pub fn rounds_table(rows: &[RoundRow]) -> Table {
         .col("target_found", Col::OptBool(rows.iter().map(|r| r.target_found).collect()))
         .col("hit", Col::OptBool(rows.iter().map(|r| r.hit).collect()))
         .col("regret", Col::OptF64(rows.iter().map(|r| r.regret).collect()))
+        .col("regret_pct", Col::OptF64(rows.iter().map(|r| r.regret_pct).collect()))
         .col("phi_div_p10", Col::F64(rows.iter().map(|r| r.phi_div_p10).collect()))
         .col("phi_div_p90", Col::F64(rows.iter().map(|r| r.phi_div_p90).collect()))
         .col("phi_sim_p10", Col::F64(rows.iter().map(|r| r.phi_sim_p10).collect()))
@@ -122,6 +124,14 @@ pub struct RunRow {
     /// `random` and `music_fit`).
     pub schedule_of: String,
     pub normalize_sim: bool,
+    /// The schedule's feedback space (`eigen`, `kinetic`; empty: the features' default).
+    pub feedback_space: String,
+    /// The user's taste in words (a drawn style's weights, a target's space, a table), how it
+    /// varies between sessions (`fixed`, `seed`, `session`: what the comparisons cluster by),
+    /// and its decision rule.
+    pub taste: String,
+    pub taste_unit: String,
+    pub decider: String,
     /// Mean over parts of hit by round 1, 3, 5 and the last (users with a utility).
     pub hit: Vec<Option<f64>>,
     /// Mean over parts of regret by round 1, 3, 5 and the last.
@@ -200,6 +210,10 @@ pub fn runs_table(rows: &[RunRow]) -> Table {
         .col("schedule", s(|r| &r.schedule))
         .col("schedule_of", s(|r| &r.schedule_of))
         .col("normalize_sim", Col::Bool(rows.iter().map(|r| r.normalize_sim).collect()))
+        .col("feedback_space", s(|r| &r.feedback_space))
+        .col("taste", s(|r| &r.taste))
+        .col("taste_unit", s(|r| &r.taste_unit))
+        .col("decider", s(|r| &r.decider))
         .col("hit_1", o(|r| r.hit.first().copied().flatten()))
         .col("hit_3", o(|r| r.hit.get(1).copied().flatten()))
         .col("hit_5", o(|r| r.hit.get(2).copied().flatten()))

@@ -103,6 +103,44 @@ pub fn bootstrap_mean(values: &[f64], draws: usize, seed: u64) -> Interval {
     Interval { mean, lo: quantile_sorted(&means, 0.025), hi: quantile_sorted(&means, 0.975), n }
 }
 
+/// The mean of `values` with a 95 % percentile interval from a cluster bootstrap: each of
+/// `draws` resamples draws as many clusters as there are, with replacement, and takes the mean
+/// of every value in the clusters drawn (Cameron, Gelbach and Miller 2008; Field and Welsh
+/// 2007). Values that share a cluster (`clusters[i]`, any ids) are resampled together, so the
+/// interval reflects how many independent units there are, not how many values. One value per
+/// cluster is [`bootstrap_mean`]'s resampling. Returns the interval and the cluster count.
+pub fn cluster_bootstrap_mean(values: &[f64], clusters: &[u64], draws: usize, seed: u64) -> (Interval, usize) {
+    let n = values.len();
+    if n == 0 || clusters.len() != n {
+        return (Interval { mean: f64::NAN, lo: f64::NAN, hi: f64::NAN, n: 0 }, 0);
+    }
+    let mut ids: Vec<u64> = clusters.to_vec();
+    ids.sort_unstable();
+    ids.dedup();
+    // Per cluster: (sum, count), in id order.
+    let mut sums = vec![(0.0f64, 0usize); ids.len()];
+    for (v, c) in values.iter().zip(clusters) {
+        let k = ids.binary_search(c).unwrap_or(0);
+        sums[k].0 += v;
+        sums[k].1 += 1;
+    }
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let k = sums.len();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut means = Vec::with_capacity(draws);
+    for _ in 0..draws.max(1) {
+        let (mut s, mut c) = (0.0, 0usize);
+        for _ in 0..k {
+            let (cs, cc) = sums[rng.random_range(0..k)];
+            s += cs;
+            c += cc;
+        }
+        means.push(s / c.max(1) as f64);
+    }
+    means.sort_by(f64::total_cmp);
+    (Interval { mean, lo: quantile_sorted(&means, 0.025), hi: quantile_sorted(&means, 0.975), n }, k)
+}
+
 /// Least-squares slope of log(y) against log(x).
 pub fn log_log_slope(points: &[(f64, f64)]) -> Option<f64> {
     let p: Vec<(f64, f64)> = points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0 && y.is_finite()).map(|(x, y)| (x.ln(), y.ln())).collect();
@@ -141,6 +179,29 @@ mod tests {
         assert_eq!(quantile_sorted(&v, 0.0), 1.0);
         assert_eq!(quantile_sorted(&v, 0.5), 2.5);
         assert_eq!(quantile(&[4.0, f64::NAN, 1.0, 3.0, 2.0], 1.0), 4.0);
+    }
+
+    #[test]
+    fn a_cluster_bootstrap_widens_when_sessions_are_duplicated() {
+        // 40 independent differences; then each repeated 5 times in its own cluster.
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let v: Vec<f64> = (0..40).map(|_| rng.random::<f64>() - 0.3).collect();
+        let ids: Vec<u64> = (0..40).collect();
+        let (one, k) = cluster_bootstrap_mean(&v, &ids, 4000, 9);
+        assert_eq!(k, 40);
+        let dup: Vec<f64> = v.iter().flat_map(|x| std::iter::repeat_n(*x, 5)).collect();
+        let dup_ids: Vec<u64> = ids.iter().flat_map(|c| std::iter::repeat_n(*c, 5)).collect();
+        let naive = bootstrap_mean(&dup, 4000, 9);
+        let (clustered, k) = cluster_bootstrap_mean(&dup, &dup_ids, 4000, 9);
+        assert_eq!(k, 40);
+        let width = |i: &Interval| i.hi - i.lo;
+        // Treating the copies as independent shrinks the interval by about sqrt(5); the
+        // cluster bootstrap keeps the width of the 40 real units.
+        assert!(width(&naive) < 0.6 * width(&one), "naive {naive:?} vs {one:?}");
+        assert!((width(&clustered) / width(&one) - 1.0).abs() < 0.15, "clustered {clustered:?} vs {one:?}");
+        assert!(width(&clustered) > 1.5 * width(&naive));
+        assert!((clustered.mean - one.mean).abs() < 1e-12);
+        assert_eq!(clustered, cluster_bootstrap_mean(&dup, &dup_ids, 4000, 9).0);
     }
 
     #[test]
