@@ -1,6 +1,6 @@
 //! Controls that check the preference harness itself, run through `choreo run`'s library entry
-//! on real data: a user whose utility is pure noise gains nothing over random candidates (the
-//! hit@5 interval includes 0), and a user whose utility is the system's own Sim to a hidden
+//! on real data: a user whose utility is pure noise gains nothing over random candidates (no
+//! gain shown, and both arms' hit@5 at the exact value any policy has for such a user), and a user whose utility is the system's own Sim to a hidden
 //! segment gains clearly (the interval excludes 0). On the full salsa set when `../shared` is
 //! there, on the bundled sample otherwise. Also: the users' config errors.
 //!
@@ -83,20 +83,52 @@ fn row(df: &polars::prelude::DataFrame, metric: &str, user: &str) -> (f64, f64, 
     (d[i], lo[i], hi[i], n[i])
 }
 
+/// P(hit@5) of any policy that shows 6 new segments a round to a user whose utility is iid
+/// noise: 1 - C(N - 30, k) / C(N, k), N the segments it may be shown, k = ceil(1 % of N).
+/// Whatever a policy learns from the likes, the unseen segments' noise is exchangeable, so
+/// this holds exactly for the search and for random alike.
+fn exact_null_hit5(n: usize) -> f64 {
+    let k = ((n as f64 * 0.01).ceil() as usize).max(1);
+    1.0 - (0..k).map(|i| (n - 30 - i) as f64 / (n - i) as f64).product::<f64>()
+}
+
 #[test]
 fn a_user_without_taste_gains_nothing_and_one_who_wants_sim_gains_clearly() {
     let dir = tempfile::tempdir().unwrap();
     let df = controls(dir.path());
+    // The database the run used, for the exact null.
+    let db_file = std::fs::read_dir(dir.path().join("cache/db")).unwrap().flatten().map(|e| e.path()).find(|p| p.extension().is_some_and(|x| x == "choreodb")).unwrap();
+    let db = choreo::features::read_database(&db_file).unwrap();
+    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap().iter().filter(|a| **a).count();
+    let h0 = exact_null_hit5(allowed);
     let (d, lo, hi, n) = row(&df, "hit@5", "noise");
-    println!("noise user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs");
+    let (search, random) = means(&df, "hit@5", "noise");
+    println!("noise user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs; exp {search:.3}, random {random:.3}, exact null {h0:.3} ({allowed} segments)");
     assert!(n >= 60.0, "{n} pairs");
-    assert!(lo <= 0.0 && hi >= 0.0, "the noise user gains over random: {d:+.3} [{lo:+.3}, {hi:+.3}]");
+    // No gain shown: a noise user's gain would mean the search reads the hidden utility.
+    assert!(lo <= 0.0, "the noise user gains over random: {d:+.3} [{lo:+.3}, {hi:+.3}]");
+    // Both arms sit at the exact null, within 4 binomial standard errors (a false alarm about
+    // once in 16,000 seed sets; a 95 % interval of a fixed seed set excludes 0 for 1 in 20,
+    // which is what a change of the database once drew: -0.183 [-0.367, -0.017]).
+    let se = (h0 * (1.0 - h0) / n).sqrt();
+    for (arm, v) in [("exp", search), ("random", random)] {
+        assert!((v - h0).abs() <= 4.0 * se, "{arm}: hit@5 {v:.3} is not the exact null {h0:.3} (4 se = {:.3})", 4.0 * se);
+    }
     let (d, lo, hi, n) = row(&df, "hit@5", "sim-target");
     println!("Sim-target user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs");
     assert!(lo > 0.0, "the Sim-target user does not gain clearly over random: {d:+.3} [{lo:+.3}, {hi:+.3}]");
     let (d, lo, hi, _) = row(&df, "regret@5", "sim-target");
     println!("Sim-target user, regret@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}]");
     assert!(hi < 0.0, "the Sim-target user's regret does not fall below random's");
+}
+
+/// The arm's and the reference's means of a metric (exp against random).
+fn means(df: &polars::prelude::DataFrame, metric: &str, user: &str) -> (f64, f64) {
+    use choreo::report::tables::{column_f64, column_str};
+    let (m, s, u, r) = (column_str(df, "metric").unwrap(), column_str(df, "schedule").unwrap(), column_str(df, "user").unwrap(), column_str(df, "reference").unwrap());
+    let (a, b) = (column_f64(df, "arm_mean").unwrap(), column_f64(df, "reference_mean").unwrap());
+    let i = (0..m.len()).find(|&i| m[i] == metric && s[i] == "exp" && u[i] == user && r[i] == "random").unwrap();
+    (a[i], b[i])
 }
 
 const USERS: &str = r#"
