@@ -11,9 +11,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use criterion::{criterion_group, criterion_main, Criterion};
 use choreo::motion::database::BuildInputs;
 use choreo::music::MusicAnalysis;
+use criterion::{Criterion, criterion_group, criterion_main};
 
 mod common;
 use common::{root, shared};
@@ -28,7 +28,9 @@ fn db() -> &'static choreo::features::Database {
     static DB: OnceLock<choreo::features::Database> = OnceLock::new();
     DB.get_or_init(|| {
         let dir = tempfile::tempdir().expect("tempdir");
-        choreo::features::build_or_load(&motion_inputs(), &Default::default(), &dir.path().join("bench.choreodb")).expect("database").db
+        choreo::features::build_or_load(&motion_inputs(), &Default::default(), &dir.path().join("bench.choreodb"))
+            .expect("database")
+            .db
     })
 }
 
@@ -51,10 +53,18 @@ mod music {
         let mut g = c.benchmark_group("music");
         g.sample_size(10);
         let path = root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg");
-        g.bench_function("decode_resample_vibe_ace", |b| b.iter(|| choreo::music::decode::load_mono(&path).expect("decode")));
+        g.bench_function("decode_resample_vibe_ace", |b| {
+            b.iter(|| choreo::music::decode::load_mono(&path).expect("decode"))
+        });
         let audio = choreo::music::decode::load_mono(&path).expect("decode");
-        g.bench_function("analysis_vibe_ace_decoded", |b| b.iter(|| choreo::music::analyze_samples(&audio, &path, String::new(), &Default::default()).expect("analysis")));
-        g.bench_function("analyze_file_vibe_ace", |b| b.iter(|| choreo::music::analyze_file(&path, &Default::default()).expect("analysis")));
+        g.bench_function("analysis_vibe_ace_decoded", |b| {
+            b.iter(|| {
+                choreo::music::analyze_samples(&audio, &path, String::new(), &Default::default()).expect("analysis")
+            })
+        });
+        g.bench_function("analyze_file_vibe_ace", |b| {
+            b.iter(|| choreo::music::analyze_file(&path, &Default::default()).expect("analysis"))
+        });
         g.finish();
     }
 }
@@ -68,14 +78,32 @@ mod database_build {
         g.bench_function("build_no_cache", |b| {
             b.iter(|| {
                 let dir = tempfile::tempdir().expect("tempdir");
-                choreo::features::build_or_load(&inputs, &Default::default(), &dir.path().join("b.choreodb")).expect("build").db.segments.len()
+                choreo::features::build_or_load(&inputs, &Default::default(), &dir.path().join("b.choreodb"))
+                    .expect("build")
+                    .db
+                    .segments
+                    .len()
             })
         });
-        let one = inputs.motion_dir.read_dir().expect("motion dir").filter_map(|e| e.ok()).map(|e| e.path()).find(|p| p.to_string_lossy().contains(".bvh")).expect("a BVH file");
+        let one = inputs
+            .motion_dir
+            .read_dir()
+            .expect("motion dir")
+            .filter_map(|e| e.ok())
+            .map(|e| e.path())
+            .find(|p| p.to_string_lossy().contains(".bvh"))
+            .expect("a BVH file");
         g.bench_function("read_bvh+fk_one_take", |b| {
             b.iter(|| {
                 let f = choreo::motion::bvh::read_bvh(&one).expect("bvh");
-                choreo::motion::skeleton::forward_kinematics(&f.skeleton, &f.channels, f.frames, 1.0, Default::default()).len()
+                choreo::motion::skeleton::forward_kinematics(
+                    &f.skeleton,
+                    &f.channels,
+                    f.frames,
+                    1.0,
+                    Default::default(),
+                )
+                .len()
             })
         });
         g.finish();
@@ -88,11 +116,17 @@ mod s_seg {
         let t = db().features();
         let mut g = c.benchmark_group("s_seg");
         g.sample_size(20);
-        g.bench_function(format!("dense_{}_segments", db().segments.len()), |b| b.iter(|| choreo::features::Connectivity::dense(&t.ends, &t.starts, 1e-3)));
-        g.bench_function(format!("top64_{}_segments", db().segments.len()), |b| b.iter(|| choreo::features::Connectivity::sparse(&t.ends, &t.starts, 64, 1e-3)));
+        g.bench_function(format!("dense_{}_segments", db().segments.len()), |b| {
+            b.iter(|| choreo::features::Connectivity::dense(&t.ends, &t.starts, 1e-3))
+        });
+        g.bench_function(format!("top64_{}_segments", db().segments.len()), |b| {
+            b.iter(|| choreo::features::Connectivity::sparse(&t.ends, &t.starts, 64, 1e-3))
+        });
         let big = choreo::features::synthetic::synthetic_tables(t, 5000, 7);
         g.sample_size(10);
-        g.bench_function("top64_5000_synthetic", |b| b.iter(|| choreo::features::Connectivity::sparse(&big.ends, &big.starts, 64, 1e-3)));
+        g.bench_function("top64_5000_synthetic", |b| {
+            b.iter(|| choreo::features::Connectivity::sparse(&big.ends, &big.starts, 64, 1e-3))
+        });
         g.finish();
     }
 }
@@ -141,8 +175,12 @@ mod synthesis {
         let settings = choreo::synthesis::SynthesisSettings::default();
         let mut g = c.benchmark_group("synthesis");
         g.sample_size(10);
-        g.bench_function("plan_3min", |b| b.iter(|| choreo::synthesis::plan(db(), song(), &BTreeMap::new(), &settings).expect("plan")));
-        g.bench_function("synthesize_3min", |b| b.iter(|| choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &settings).expect("synthesize")));
+        g.bench_function("plan_3min", |b| {
+            b.iter(|| choreo::synthesis::plan(db(), song(), &BTreeMap::new(), &settings).expect("plan"))
+        });
+        g.bench_function("synthesize_3min", |b| {
+            b.iter(|| choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &settings).expect("synthesize"))
+        });
         g.finish();
     }
 }
@@ -150,20 +188,28 @@ mod synthesis {
 mod render {
     use super::*;
     pub fn bench(c: &mut Criterion) {
-        let (_, dance) = choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &Default::default()).expect("synthesize");
+        let (_, dance) =
+            choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &Default::default()).expect("synthesize");
         let mut clip = choreo::render::dance_clip(&dance, song(), Some("bench".into()));
         clip.duration_s = 2.0;
         let settings = choreo::render::RenderSettings { width: 640, height: 360, ..Default::default() };
         let mut g = c.benchmark_group("render");
         g.sample_size(10);
-        g.bench_function("60_frames_640x360_discarded", |b| b.iter(|| choreo::render::render_clip(&clip, None, Path::new("/dev/null"), &settings).expect("render").frames));
+        g.bench_function("60_frames_640x360_discarded", |b| {
+            b.iter(|| {
+                choreo::render::render_clip(&clip, None, Path::new("/dev/null"), &settings).expect("render").frames
+            })
+        });
         // The CPU stages after readback, on a raw 720p frame (alpha = geometry mask).
         use choreo::render::{gpu, post, scene};
         let (w, h) = (1280usize, 720usize);
         let actors = scene::prepare(&clip.actors, 30.0, 60);
         let path = scene::camera_path(&actors, w as f32 / h as f32, choreo::render::CameraMode::Follow);
-        let mut renderer = gpu::SceneRenderer::new(gpu::Gpu::new().expect("adapter"), w as u32, h as u32, 1).expect("renderer");
-        let ticket = renderer.submit(&[scene::build_view(&actors, &path, 30, [0, 0, w as u32, h as u32], true)]).expect("submit");
+        let mut renderer =
+            gpu::SceneRenderer::new(gpu::Gpu::new().expect("adapter"), w as u32, h as u32, 1).expect("renderer");
+        let ticket = renderer
+            .submit(&[scene::build_view(&actors, &path, 30, [0, 0, w as u32, h as u32], true)])
+            .expect("submit");
         let mut raw = Vec::new();
         renderer.read(ticket, &mut raw).expect("read");
         let (mut out, mut scratch, mut yuv) = (Vec::new(), post::FxaaScratch::default(), Vec::new());
@@ -179,7 +225,8 @@ mod metrics {
     use choreo::metrics::{self, evaluate};
     pub fn bench(c: &mut Criterion) {
         let settings = metrics::MetricsSettings::default();
-        let (_, dance) = choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &Default::default()).expect("synthesize");
+        let (_, dance) =
+            choreo::synthesis::synthesize(db(), song(), &BTreeMap::new(), &Default::default()).expect("synthesize");
         let reference = evaluate::Reference::of(db(), &settings);
         let map = evaluate::joint_map(db(), &settings);
         let mut g = c.benchmark_group("metrics");
@@ -189,7 +236,8 @@ mod metrics {
         g.bench_function("all_measures_3min_dance", |b| {
             b.iter(|| {
                 let body = evaluate::dance_body(&dance, map).expect("body");
-                let (mut m, k, geo) = metrics::measure_with_clips(&body, dance.start_s, &song().beats_s, "music", &settings);
+                let (mut m, k, geo) =
+                    metrics::measure_with_clips(&body, dance.start_s, &song().beats_s, "music", &settings);
                 m.distributions = reference.score(&k, &geo, m.fps, &settings);
                 m
             })
@@ -198,5 +246,14 @@ mod metrics {
     }
 }
 
-criterion_group!(benches, music::bench, database_build::bench, s_seg::bench, search::bench, synthesis::bench, render::bench, metrics::bench);
+criterion_group!(
+    benches,
+    music::bench,
+    database_build::bench,
+    s_seg::bench,
+    search::bench,
+    synthesis::bench,
+    render::bench,
+    metrics::bench
+);
 criterion_main!(benches);

@@ -28,7 +28,12 @@ use common::{root, shared};
 fn peak_rss_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse::<f64>().ok()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<f64>().ok())
+        })
         .map(|kb| kb / 1024.0)
         .unwrap_or(f64::NAN)
 }
@@ -49,7 +54,8 @@ fn one_thread<T: Send>(f: impl FnOnce() -> T + Send) -> T {
 }
 
 fn build(motion: &Path, manifest: Option<&Path>, db_path: &Path) -> (choreo::features::Database, bool) {
-    let b = choreo::features::build_or_load(&common::build_inputs(motion, manifest), &Default::default(), db_path).expect("build");
+    let b = choreo::features::build_or_load(&common::build_inputs(motion, manifest), &Default::default(), db_path)
+        .expect("build");
     (b.db, b.cache_hit)
 }
 
@@ -61,21 +67,55 @@ fn bench_db(rows: &mut Vec<Row>, dir: &Path) -> choreo::features::Database {
         one_thread(|| {
             for (p, _) in &files {
                 let b = choreo::motion::bvh::read_bvh(p).expect("bvh");
-                let _ = choreo::motion::skeleton::forward_kinematics(&b.skeleton, &b.channels, b.frames, 1.0, Default::default());
+                let _ = choreo::motion::skeleton::forward_kinematics(
+                    &b.skeleton,
+                    &b.channels,
+                    b.frames,
+                    1.0,
+                    Default::default(),
+                );
             }
         })
     });
-    let frames: usize = files.iter().map(|(p, _)| choreo::motion::bvh::read_bvh(p).map(|b| b.frames).unwrap_or(0)).sum();
-    rows.push(Row { group: "db", what: format!("parse + FK, {} files, {frames} frames (1 core)", files.len()), value: parse_fk, unit: "s", target: "bvhio 3.4 s/file, numpy 0.08 s/file".into() });
+    let frames: usize =
+        files.iter().map(|(p, _)| choreo::motion::bvh::read_bvh(p).map(|b| b.frames).unwrap_or(0)).sum();
+    rows.push(Row {
+        group: "db",
+        what: format!("parse + FK, {} files, {frames} frames (1 core)", files.len()),
+        value: parse_fk,
+        unit: "s",
+        target: "bvhio 3.4 s/file, numpy 0.08 s/file".into(),
+    });
     let db_path = dir.join("bench.choreodb");
     let ((db, hit), full) = time(|| one_thread(|| build(&motion, manifest.as_deref(), &db_path)));
     assert!(!hit);
     let stages = &db.timings_s;
-    let motion_part = stages.get("import_fk").copied().unwrap_or(0.0) + stages.get("intensity").copied().unwrap_or(0.0) + stages.get("beats").copied().unwrap_or(0.0) + stages.get("segments").copied().unwrap_or(0.0);
-    rows.push(Row { group: "db", what: "database build: parse, FK, beats, segments (1 core)".into(), value: motion_part, unit: "s", target: "< 1 s".into() });
-    rows.push(Row { group: "db", what: "database build including features and caching (1 core)".into(), value: full, unit: "s", target: String::new() });
+    let motion_part = stages.get("import_fk").copied().unwrap_or(0.0)
+        + stages.get("intensity").copied().unwrap_or(0.0)
+        + stages.get("beats").copied().unwrap_or(0.0)
+        + stages.get("segments").copied().unwrap_or(0.0);
+    rows.push(Row {
+        group: "db",
+        what: "database build: parse, FK, beats, segments (1 core)".into(),
+        value: motion_part,
+        unit: "s",
+        target: "< 1 s".into(),
+    });
+    rows.push(Row {
+        group: "db",
+        what: "database build including features and caching (1 core)".into(),
+        value: full,
+        unit: "s",
+        target: String::new(),
+    });
     let cache = median((0..5).map(|_| time(|| build(&motion, manifest.as_deref(), &db_path)).1).collect());
-    rows.push(Row { group: "db", what: "database cache hit".into(), value: cache * 1e3, unit: "ms", target: "< 50 ms".into() });
+    rows.push(Row {
+        group: "db",
+        what: "database cache hit".into(),
+        value: cache * 1e3,
+        unit: "ms",
+        target: "< 50 ms".into(),
+    });
     db
 }
 
@@ -101,7 +141,10 @@ fn bench_music(rows: &mut Vec<Row>) {
             v.sort();
             v
         }
-        None => vec![root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"), root().join("data/music/hr-savino-caribbean.ogg")],
+        None => vec![
+            root().join("data/music/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
+            root().join("data/music/hr-savino-caribbean.ogg"),
+        ],
     };
     let mut times = Vec::new();
     let mut decode_times = Vec::new();
@@ -118,16 +161,40 @@ fn bench_music(rows: &mut Vec<Row>) {
         }
         let (s, d) = (median(s), median(d));
         let librosa = librosa_seconds(t).map_or(String::new(), |l| format!("; librosa {l:.3} s in the reference run"));
-        rows.push(Row { group: "music", what: format!("analyze {} (decoding alone {:.3} s{librosa})", t.file_name().unwrap().to_string_lossy(), d), value: s, unit: "s", target: format!("whole / decode {:.2}", s / d) });
+        rows.push(Row {
+            group: "music",
+            what: format!("analyze {} (decoding alone {:.3} s{librosa})", t.file_name().unwrap().to_string_lossy(), d),
+            value: s,
+            unit: "s",
+            target: format!("whole / decode {:.2}", s / d),
+        });
         times.push(s);
         decode_times.push(d);
         ratios.push(s / d);
     }
-    rows.push(Row { group: "music", what: format!("median over {} tracks of whole analysis / decoding alone", tracks.len()), value: median(ratios), unit: "x", target: "<= 1.2".into() });
+    rows.push(Row {
+        group: "music",
+        what: format!("median over {} tracks of whole analysis / decoding alone", tracks.len()),
+        value: median(ratios),
+        unit: "x",
+        target: "<= 1.2".into(),
+    });
     let m = median(times);
-    rows.push(Row { group: "music", what: format!("median per track over {} tracks (decoding on a second thread)", tracks.len()), value: m, unit: "s", target: format!("<= 0.076 s (librosa 0.76 s warm): {:.1}x faster", 0.76 / m) });
+    rows.push(Row {
+        group: "music",
+        what: format!("median per track over {} tracks (decoding on a second thread)", tracks.len()),
+        value: m,
+        unit: "s",
+        target: format!("<= 0.076 s (librosa 0.76 s warm): {:.1}x faster", 0.76 / m),
+    });
     let d = median(decode_times);
-    rows.push(Row { group: "music", what: "median per track, symphonia decoding alone (1 core)".into(), value: d, unit: "s", target: format!("{:.1}x librosa's whole analysis", 0.76 / d) });
+    rows.push(Row {
+        group: "music",
+        what: "median per track, symphonia decoding alone (1 core)".into(),
+        value: d,
+        unit: "s",
+        target: format!("{:.1}x librosa's whole analysis", 0.76 / d),
+    });
 }
 
 fn walk(dir: &Path) -> Vec<PathBuf> {
@@ -145,16 +212,40 @@ fn bench_features(rows: &mut Vec<Row>, db: &choreo::features::Database) -> Featu
     let t = db.features();
     let eps = t.settings.move_epsilon_m as f32;
     let (_, dense) = time(|| Connectivity::dense(&t.ends, &t.starts, eps));
-    rows.push(Row { group: "features", what: format!("S_seg full table, {} segments ({} threads)", db.segments.len(), rayon::current_num_threads()), value: dense, unit: "s", target: "< 0.5 s on 2 cores".into() });
+    rows.push(Row {
+        group: "features",
+        what: format!("S_seg full table, {} segments ({} threads)", db.segments.len(), rayon::current_num_threads()),
+        value: dense,
+        unit: "s",
+        target: "< 0.5 s on 2 cores".into(),
+    });
     let (_, all) = time(|| features::compute_tables(db, &t.settings));
-    rows.push(Row { group: "features", what: "all feature tables (eigen, kinetic, S_seg)".into(), value: all, unit: "s", target: String::new() });
+    rows.push(Row {
+        group: "features",
+        what: "all feature tables (eigen, kinetic, S_seg)".into(),
+        value: all,
+        unit: "s",
+        target: String::new(),
+    });
     let mut big = features::synthetic::synthetic_tables(t, 20_000, 1);
     let before = peak_rss_mb();
     let (c, sparse) = time(|| Connectivity::sparse(&big.ends, &big.starts, 64, eps));
     let after = peak_rss_mb();
     big.connectivity = c;
-    rows.push(Row { group: "features", what: format!("S_seg top-64, 20,000 synthetic segments ({} threads)", rayon::current_num_threads()), value: sparse, unit: "s", target: "< 60 s".into() });
-    rows.push(Row { group: "features", what: "peak memory of the process during it".into(), value: after.max(before), unit: "MB", target: "< 2 GB".into() });
+    rows.push(Row {
+        group: "features",
+        what: format!("S_seg top-64, 20,000 synthetic segments ({} threads)", rayon::current_num_threads()),
+        value: sparse,
+        unit: "s",
+        target: "< 60 s".into(),
+    });
+    rows.push(Row {
+        group: "features",
+        what: "peak memory of the process during it".into(),
+        value: after.max(before),
+        unit: "MB",
+        target: "< 2 GB".into(),
+    });
     big
 }
 
@@ -179,8 +270,20 @@ fn bench_search(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &Feat
             let (_, dt) = time(|| s.record(&c, &c[..1], &c[1..]));
             per_record.push(dt);
         }
-        rows.push(Row { group: "search", what: format!("one round of 6, {name} ({n} segments)"), value: median(per_round) * 1e3, unit: "ms", target: if n > 5000 { "< 20 ms".into() } else { "< 1 ms".into() } });
-        rows.push(Row { group: "search", what: format!("its feedback update, {name}"), value: median(per_record) * 1e3, unit: "ms", target: "".into() });
+        rows.push(Row {
+            group: "search",
+            what: format!("one round of 6, {name} ({n} segments)"),
+            value: median(per_round) * 1e3,
+            unit: "ms",
+            target: if n > 5000 { "< 20 ms".into() } else { "< 1 ms".into() },
+        });
+        rows.push(Row {
+            group: "search",
+            what: format!("its feedback update, {name}"),
+            value: median(per_record) * 1e3,
+            unit: "ms",
+            target: "".into(),
+        });
     }
 }
 
@@ -194,28 +297,73 @@ fn bench_synth(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &Featu
     let settings = SynthesisSettings::default();
     let fixed = BTreeMap::new();
     let secs = music.bars.last().map(|b| b.end_s - music.bars[0].start_s).unwrap_or(0.0);
-    let search = median((0..5).map(|_| time(|| synthesis::plan(db, &music, &fixed, &settings).expect("plan")).1).collect());
-    rows.push(Row { group: "synth", what: format!("search, {:.0} s song ({} bars), salsa database, take runs capped at {}", secs, music.bars.len(), settings.max_take_run), value: search * 1e3, unit: "ms", target: "< 50 ms (fairmotion: 127 s for 3 min)".into() });
+    let search =
+        median((0..5).map(|_| time(|| synthesis::plan(db, &music, &fixed, &settings).expect("plan")).1).collect());
+    rows.push(Row {
+        group: "synth",
+        what: format!(
+            "search, {:.0} s song ({} bars), salsa database, take runs capped at {}",
+            secs,
+            music.bars.len(),
+            settings.max_take_run
+        ),
+        value: search * 1e3,
+        unit: "ms",
+        target: "< 50 ms (fairmotion: 127 s for 3 min)".into(),
+    });
     let plain = SynthesisSettings { max_take_run: 0, ..settings.clone() };
-    let search_plain = median((0..5).map(|_| time(|| synthesis::plan(db, &music, &fixed, &plain).expect("plan")).1).collect());
-    rows.push(Row { group: "synth", what: "the same search without the cap (the paper's plain graph)".into(), value: search_plain * 1e3, unit: "ms", target: String::new() });
+    let search_plain =
+        median((0..5).map(|_| time(|| synthesis::plan(db, &music, &fixed, &plain).expect("plan")).1).collect());
+    rows.push(Row {
+        group: "synth",
+        what: "the same search without the cap (the paper's plain graph)".into(),
+        value: search_plain * 1e3,
+        unit: "ms",
+        target: String::new(),
+    });
     let whole = median(
         (0..3)
             .map(|_| {
                 time(|| {
                     let (_, d) = synthesis::synthesize(db, &music, &fixed, &settings).expect("synth");
-                    choreo::motion::bvh::write_bvh(&dir.join("bench.bvh"), &d.skeleton, d.frame_time_s, &d.channels).expect("bvh");
+                    choreo::motion::bvh::write_bvh(&dir.join("bench.bvh"), &d.skeleton, d.frame_time_s, &d.channels)
+                        .expect("bvh");
                 })
                 .1
             })
             .collect(),
     );
-    rows.push(Row { group: "synth", what: "search + warping + blending + BVH writing".into(), value: whole, unit: "s", target: "< 0.5 s".into() });
+    rows.push(Row {
+        group: "synth",
+        what: "search + warping + blending + BVH writing".into(),
+        value: whole,
+        unit: "s",
+        target: "< 0.5 s".into(),
+    });
     let n = big.intensity_percentile.len();
     let slots: Vec<Slot> = (0..music.bars.len()).map(|_| Slot::Free((0..n).collect())).collect();
-    let problem = SearchProblem { tables: big, slots, rel: None, rel_weight: 0.0, s_seg_floor: settings.s_seg_floor, forbid_adjacent_repeat: true, graph_k: settings.graph_k, variety: None };
+    let problem = SearchProblem {
+        tables: big,
+        slots,
+        rel: None,
+        rel_weight: 0.0,
+        s_seg_floor: settings.s_seg_floor,
+        forbid_adjacent_repeat: true,
+        graph_k: settings.graph_k,
+        variety: None,
+    };
     let (p, t20k) = time(|| problem.shortest_path().expect("path"));
-    rows.push(Row { group: "synth", what: format!("search, {} bars, 20,000 synthetic segments (top-k), {} edges", music.bars.len(), problem.edge_estimate()), value: t20k, unit: "s", target: "< 2 s".into() });
+    rows.push(Row {
+        group: "synth",
+        what: format!(
+            "search, {} bars, 20,000 synthetic segments (top-k), {} edges",
+            music.bars.len(),
+            problem.edge_estimate()
+        ),
+        value: t20k,
+        unit: "s",
+        target: "< 2 s".into(),
+    });
     let _ = p;
 }
 
@@ -231,18 +379,46 @@ fn bench_render(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path
         let s = RenderSettings { width: w, height: h, ..Default::default() };
         let r = render::render_clip(&clip, None, Path::new("/dev/null"), &s).expect("render");
         adapter = r.adapter.clone();
-        rows.push(Row { group: "render", what: format!("render + readback {w}x{h}, {} frames", r.frames), value: r.frames as f64 / r.wall_s, unit: "fps", target: String::new() });
+        rows.push(Row {
+            group: "render",
+            what: format!("render + readback {w}x{h}, {} frames", r.frames),
+            value: r.frames as f64 / r.wall_s,
+            unit: "fps",
+            target: String::new(),
+        });
         let out = dir.join(format!("bench_{w}x{h}.mp4"));
         let r = render::render_clip(&clip, Some(&music_path), &out, &s).expect("mp4");
         let matplotlib = if h == 360 { 11.0 } else { 25.0 };
-        rows.push(Row { group: "render", what: format!("whole MP4 export {w}x{h}, 10 s, 300 frames"), value: r.wall_s, unit: "s", target: format!("matplotlib {matplotlib} s: {:.1}x faster (target 5x)", matplotlib / r.wall_s) });
-        for (aa, name) in [(render::Antialias::None, "no anti-aliasing"), (render::Antialias::Fxaa, "FXAA"), (render::Antialias::Msaa4, "4x MSAA")] {
+        rows.push(Row {
+            group: "render",
+            what: format!("whole MP4 export {w}x{h}, 10 s, 300 frames"),
+            value: r.wall_s,
+            unit: "s",
+            target: format!("matplotlib {matplotlib} s: {:.1}x faster (target 5x)", matplotlib / r.wall_s),
+        });
+        for (aa, name) in [
+            (render::Antialias::None, "no anti-aliasing"),
+            (render::Antialias::Fxaa, "FXAA"),
+            (render::Antialias::Msaa4, "4x MSAA"),
+        ] {
             let s2 = RenderSettings { antialias: aa, ..s.clone() };
             let r = render::render_clip(&clip, Some(&music_path), &out, &s2).expect("mp4");
-            rows.push(Row { group: "render", what: format!("whole MP4 export {w}x{h} with {name}"), value: r.wall_s, unit: "s", target: format!("{:.1}x", matplotlib / r.wall_s) });
+            rows.push(Row {
+                group: "render",
+                what: format!("whole MP4 export {w}x{h} with {name}"),
+                value: r.wall_s,
+                unit: "s",
+                target: format!("{:.1}x", matplotlib / r.wall_s),
+            });
         }
     }
-    rows.push(Row { group: "render", what: format!("adapter: {adapter}"), value: f64::NAN, unit: "", target: String::new() });
+    rows.push(Row {
+        group: "render",
+        what: format!("adapter: {adapter}"),
+        value: f64::NAN,
+        unit: "",
+        target: String::new(),
+    });
 }
 
 /// The q-quantile of values (the project's own, interpolated, NaN left out).
@@ -253,7 +429,7 @@ fn quantile(v: Vec<f64>, q: f64) -> f64 {
 /// `choreo serve` in this process on a free loopback port, on a ~3-minute song: the time to a
 /// bar's 6 candidates, to a re-synthesis, and 50 concurrent clients of 100 requests each.
 fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path) {
-    use serde_json::{json, Value};
+    use serde_json::{Value, json};
     let track = match shared() {
         Some(s) => s.join("music/fretsonfire-songs-sectoid/war_of_freedom/song.ogg"),
         None => root().join("data/music/hr-savino-caribbean.ogg"),
@@ -265,25 +441,79 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
     {
         let settings = choreo::synthesis::SynthesisSettings::default();
         let fixed = BTreeMap::from([(bars / 3, 5usize)]);
-        let t_plan = median((0..5).map(|_| time(|| choreo::synthesis::plan(db, &music, &fixed, &settings).expect("plan")).1).collect());
+        let t_plan = median(
+            (0..5).map(|_| time(|| choreo::synthesis::plan(db, &music, &fixed, &settings).expect("plan")).1).collect(),
+        );
         let p = choreo::synthesis::plan(db, &music, &fixed, &settings).expect("plan");
         // As the server does it: source frames decoded once; the page's dance straight to points.
         let decoded = choreo::synthesis::assemble::DecodedTakes::new(db, choreo::serve::state::DECODED_BUDGET_BYTES);
         decoded.warm(db);
         let placements = choreo::synthesis::placements(&p, &music);
         let page_fps = choreo::serve::poses::PAGE_FPS;
-        let points = median((0..5).map(|_| time(|| choreo::synthesis::assemble::assemble_points(db, &placements, page_fps, settings.blend_window_s, Some(&decoded)).expect("assemble")).1).collect());
-        let d = choreo::synthesis::assemble::assemble_points(db, &placements, page_fps, settings.blend_window_s, Some(&decoded)).expect("assemble");
+        let points = median(
+            (0..5)
+                .map(|_| {
+                    time(|| {
+                        choreo::synthesis::assemble::assemble_points(
+                            db,
+                            &placements,
+                            page_fps,
+                            settings.blend_window_s,
+                            Some(&decoded),
+                        )
+                        .expect("assemble")
+                    })
+                    .1
+                })
+                .collect(),
+        );
+        let d = choreo::synthesis::assemble::assemble_points(
+            db,
+            &placements,
+            page_fps,
+            settings.blend_window_s,
+            Some(&decoded),
+        )
+        .expect("assemble");
         let poses = median((0..5).map(|_| time(|| choreo::serve::poses::of_points(&d)).1).collect());
-        let json = median((0..5).map(|_| time(|| serde_json::to_vec(&choreo::serve::poses::of_points(&d)).expect("json")).1).collect()) - poses;
-        let full = median((0..5).map(|_| time(|| choreo::synthesis::assemble::assemble_with(db, &placements, settings.output_fps, settings.blend_window_s, Some(&decoded)).expect("assemble")).1).collect());
+        let json = median(
+            (0..5)
+                .map(|_| time(|| serde_json::to_vec(&choreo::serve::poses::of_points(&d)).expect("json")).1)
+                .collect(),
+        ) - poses;
+        let full = median(
+            (0..5)
+                .map(|_| {
+                    time(|| {
+                        choreo::synthesis::assemble::assemble_with(
+                            db,
+                            &placements,
+                            settings.output_fps,
+                            settings.blend_window_s,
+                            Some(&decoded),
+                        )
+                        .expect("assemble")
+                    })
+                    .1
+                })
+                .collect(),
+        );
         rows.push(Row { group: "serve", what: format!("its parts: search {:.1} ms, the page's dance at {page_fps} fps {:.1} ms, its poses {:.1} ms and their JSON {:.1} ms (the export's dance at {} fps with channels {:.1} ms)", t_plan * 1e3, points * 1e3, poses * 1e3, json * 1e3, settings.output_fps, full * 1e3), value: f64::NAN, unit: "", target: String::new() });
     }
     // A server in this process on a free port: `workers` requests computed at once (0: one per
     // core, the rest queued first come, first served; many: all at once, shared by the OS).
     let start = |workers: usize, name: &str| -> String {
-        let song = choreo::serve::state::Song::new(db.clone(), music.clone(), Default::default(), Default::default()).expect("song");
-        let options = choreo::serve::ServeOptions { host: "127.0.0.1".into(), port: 0, log_dir: dir.join("serve-logs").join(name), max_sessions: 4096, workers, evict_idle_s: 600.0, render: Default::default() };
+        let song = choreo::serve::state::Song::new(db.clone(), music.clone(), Default::default(), Default::default())
+            .expect("song");
+        let options = choreo::serve::ServeOptions {
+            host: "127.0.0.1".into(),
+            port: 0,
+            log_dir: dir.join("serve-logs").join(name),
+            max_sessions: 4096,
+            workers,
+            evict_idle_s: 600.0,
+            render: Default::default(),
+        };
         let app = choreo::serve::App::new(song, &track, options).expect("app");
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
@@ -333,7 +563,9 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
             Err(_) => (0, t0.elapsed().as_secs_f64() * 1e3, Value::Null),
         }
     };
-    let segs = |r: &Value| -> Vec<u64> { r["candidates"].as_array().map(|a| a.iter().filter_map(|c| c["segment"].as_u64()).collect()).unwrap_or_default() };
+    let segs = |r: &Value| -> Vec<u64> {
+        r["candidates"].as_array().map(|a| a.iter().filter_map(|c| c["segment"].as_u64()).collect()).unwrap_or_default()
+    };
     // A bar's candidates: the first round of 40 bars, then a feedback round on each.
     let (_, _, st) = call(&agent, &url, "POST", "/api/sessions", None);
     let id = st["session"].as_str().expect("session").to_string();
@@ -348,120 +580,204 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
         shown.push((b, segs(&r)));
     }
     for (b, c) in &shown {
-        call(&agent, &url, "POST", &format!("/api/sessions/{id}/judge"), Some(json!({"bar": b, "segment": c[0], "verdict": "like"})));
+        call(
+            &agent,
+            &url,
+            "POST",
+            &format!("/api/sessions/{id}/judge"),
+            Some(json!({"bar": b, "segment": c[0], "verdict": "like"})),
+        );
         let (code, ms, r) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/more"), Some(json!({ "bar": b })));
         assert_eq!(code, 200, "more {b}: {r}");
         server.push(r["server_ms"].as_f64().unwrap_or(f64::NAN));
         client.push(ms);
     }
     let n = server.len();
-    rows.push(Row { group: "serve", what: format!("a bar's 6 candidates with previews, server time p95 (p50 {:.1} ms), {n} clicks, {secs:.0} s song", quantile(server.clone(), 0.5)), value: quantile(server, 0.95), unit: "ms", target: "< 150 ms".into() });
-    rows.push(Row { group: "serve", what: format!("the same, at the client (loopback, read and its ids decoded) p95 (p50 {:.1} ms)", quantile(client.clone(), 0.5)), value: quantile(client, 0.95), unit: "ms", target: String::new() });
+    rows.push(Row {
+        group: "serve",
+        what: format!(
+            "a bar's 6 candidates with previews, server time p95 (p50 {:.1} ms), {n} clicks, {secs:.0} s song",
+            quantile(server.clone(), 0.5)
+        ),
+        value: quantile(server, 0.95),
+        unit: "ms",
+        target: "< 150 ms".into(),
+    });
+    rows.push(Row {
+        group: "serve",
+        what: format!(
+            "the same, at the client (loopback, read and its ids decoded) p95 (p50 {:.1} ms)",
+            quantile(client.clone(), 0.5)
+        ),
+        value: quantile(client, 0.95),
+        unit: "ms",
+        target: String::new(),
+    });
     // Re-synthesis: fix a candidate on each of 20 bars, one after another (more fixed each time).
     let (mut server, mut dance) = (Vec::new(), Vec::new());
     for (b, c) in shown.iter().step_by(2) {
-        let (code, _, r) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/fix"), Some(json!({"bar": b, "segment": c[1]})));
+        let (code, _, r) =
+            call(&agent, &url, "POST", &format!("/api/sessions/{id}/fix"), Some(json!({"bar": b, "segment": c[1]})));
         assert_eq!(code, 200, "fix {b}: {r}");
         server.push(r["server_ms"].as_f64().unwrap_or(f64::NAN));
         let (_, ms, _) = call(&agent, &url, "GET", &format!("/api/sessions/{id}/dance"), None);
         dance.push(ms);
     }
     let n = server.len();
-    rows.push(Row { group: "serve", what: format!("re-synthesis after a fix, {secs:.0} s song ({bars} bars), server time p95 (p50 {:.1} ms), {n} fixes", quantile(server.clone(), 0.5)), value: quantile(server, 0.95), unit: "ms", target: "< 300 ms".into() });
-    rows.push(Row { group: "serve", what: format!("the whole dance's poses to the client (read, not decoded) p95 (p50 {:.1} ms)", quantile(dance.clone(), 0.5)), value: quantile(dance, 0.95), unit: "ms", target: String::new() });
+    rows.push(Row {
+        group: "serve",
+        what: format!(
+            "re-synthesis after a fix, {secs:.0} s song ({bars} bars), server time p95 (p50 {:.1} ms), {n} fixes",
+            quantile(server.clone(), 0.5)
+        ),
+        value: quantile(server, 0.95),
+        unit: "ms",
+        target: "< 300 ms".into(),
+    });
+    rows.push(Row {
+        group: "serve",
+        what: format!(
+            "the whole dance's poses to the client (read, not decoded) p95 (p50 {:.1} ms)",
+            quantile(dance.clone(), 0.5)
+        ),
+        value: quantile(dance, 0.95),
+        unit: "ms",
+        target: String::new(),
+    });
     // Load: 50 clients at once, 100 requests each, as a page makes them: a session, then per bar
     // its candidates, two verdicts and the timeline, a feedback round every 3rd bar; in the
     // second mix also a fix and the new dance every 8th bar. The clients start together (all
     // make the same kind of request at the same moment: the worst case), or one every 20 ms
     // over the first second (a ramp, as load tests start); against the server that queues
     // requests for the cores and against one that runs them all at once.
-    for (server_name, url) in [(format!("queued, {} at once (two per core, the default)", 2 * cores), url.clone()), (format!("queued, {cores} at once"), one_url.clone()), ("all at once".to_string(), shared_url.clone())] {
-    for ramp in [false, true] {
-    for fix_every in [None, Some(8usize)] {
-    if !server_name.contains("default") && ramp {
-        continue;
-    }
-    let clients = 50;
-    let t0 = Instant::now();
-    let results: Vec<(Vec<f64>, usize, Vec<(&'static str, f64, f64)>)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..clients)
-            .map(|c| {
-                let call = &call;
-                let segs = &segs;
-                let url = url.clone();
-                scope.spawn(move || {
-                    if ramp {
-                        std::thread::sleep(std::time::Duration::from_millis(20 * c as u64));
-                    }
-                    let agent: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
-                    let mut lat = Vec::new();
-                    let mut errors = 0;
-                    // (request, when it started in s from the load's start, ms)
-                    let mut by = Vec::new();
-                    let mut note = |kind: &'static str, code: u16, ms: f64, lat: &mut Vec<f64>| {
-                        lat.push(ms);
-                        by.push((kind, t0.elapsed().as_secs_f64() - ms / 1e3, ms));
-                        if code != 200 {
-                            errors += 1;
-                        }
-                    };
-                    let (code, ms, st) = call(&agent, &url, "POST", "/api/sessions", None);
-                    note("session", code, ms, &mut lat);
-                    let id = st["session"].as_str().unwrap_or("none").to_string();
-                    let mut k = 0usize;
-                    while lat.len() < 100 {
-                        let b = (c * 7 + k * 3) % bars;
-                        let (code, ms, r) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/open"), Some(json!({ "bar": b })));
-                        note("open", code, ms, &mut lat);
-                        let cs = segs(&r);
-                        for (i, v) in ["like", "reject"].iter().enumerate() {
-                            if lat.len() < 100 && cs.len() > i {
-                                let (code, ms, _) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/judge"), Some(json!({"bar": b, "segment": cs[i], "verdict": v})));
-                                note("judge", code, ms, &mut lat);
-                            }
-                        }
-                        if lat.len() < 100 {
-                            let (code, ms, _) = call(&agent, &url, "GET", &format!("/api/sessions/{id}"), None);
-                            note("timeline", code, ms, &mut lat);
-                        }
-                        if k % 3 == 2 && lat.len() < 100 {
-                            let (code, ms, _) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/more"), Some(json!({ "bar": b })));
-                            note("more", code, ms, &mut lat);
-                        }
-                        if fix_every.is_some_and(|f| k % f == f - 1) && lat.len() < 99 && !cs.is_empty() {
-                            let (code, ms, _) = call(&agent, &url, "POST", &format!("/api/sessions/{id}/fix"), Some(json!({"bar": b, "segment": cs[0]})));
-                            note("fix", code, ms, &mut lat);
-                            let (code, ms, _) = call(&agent, &url, "GET", &format!("/api/sessions/{id}/dance"), None);
-                            note("dance", code, ms, &mut lat);
-                        }
-                        k += 1;
-                    }
-                    (lat, errors, by)
-                })
-            })
-            .collect();
-        handles.into_iter().map(|h| h.join().expect("client")).collect()
-    });
-    let wall = t0.elapsed().as_secs_f64();
-    let all: Vec<f64> = results.iter().flat_map(|(l, _, _)| l.iter().copied()).collect();
-    let errors: usize = results.iter().map(|(_, e, _)| e).sum();
-    // Which requests make the tail, and when.
-    let by: Vec<(&str, f64, f64)> = results.iter().flat_map(|(_, _, b)| b.iter().copied()).collect();
-    let mut kinds: Vec<&str> = by.iter().map(|b| b.0).collect();
-    kinds.sort();
-    kinds.dedup();
-    let per: Vec<String> = kinds.iter().map(|k| {
-        let v: Vec<f64> = by.iter().filter(|b| b.0 == *k).map(|b| b.2).collect();
-        format!("{k} p99 {:.0} ms (n {})", quantile(v.clone(), 0.99), v.len())
-    }).collect();
-    let mut slow = by.clone();
-    slow.sort_by(|a, b| b.2.total_cmp(&a.2));
-    let slow: Vec<String> = slow.iter().take(8).map(|(k, at, ms)| format!("{k} at {at:.2} s: {ms:.0} ms")).collect();
-    rows.push(Row { group: "serve", what: format!("  by request: {}; slowest: {}", per.join(", "), slow.join(", ")), value: f64::NAN, unit: "", target: String::new() });
-    let total = all.len();
-    rows.push(Row { group: "serve", what: format!("{clients} clients x 100 requests, {}, {}, server {server_name}: p99 latency (p50 {:.1} ms, max {:.0} ms; {total} requests in {wall:.1} s, {errors} errors)", if ramp { "started over 1 s" } else { "started together" }, if fix_every.is_some() { "with a fix and its dance every 8th bar" } else { "candidates, verdicts, rounds, timeline" }, quantile(all.clone(), 0.5), quantile(all.clone(), 1.0)), value: quantile(all, 0.99), unit: "ms", target: "< 200 ms, no error".into() });
-    }
-    }
+    for (server_name, url) in [
+        (format!("queued, {} at once (two per core, the default)", 2 * cores), url.clone()),
+        (format!("queued, {cores} at once"), one_url.clone()),
+        ("all at once".to_string(), shared_url.clone()),
+    ] {
+        for ramp in [false, true] {
+            for fix_every in [None, Some(8usize)] {
+                if !server_name.contains("default") && ramp {
+                    continue;
+                }
+                let clients = 50;
+                let t0 = Instant::now();
+                let results: Vec<(Vec<f64>, usize, Vec<(&'static str, f64, f64)>)> = std::thread::scope(|scope| {
+                    let handles: Vec<_> = (0..clients)
+                        .map(|c| {
+                            let call = &call;
+                            let segs = &segs;
+                            let url = url.clone();
+                            scope.spawn(move || {
+                                if ramp {
+                                    std::thread::sleep(std::time::Duration::from_millis(20 * c as u64));
+                                }
+                                let agent: ureq::Agent =
+                                    ureq::Agent::config_builder().http_status_as_error(false).build().into();
+                                let mut lat = Vec::new();
+                                let mut errors = 0;
+                                // (request, when it started in s from the load's start, ms)
+                                let mut by = Vec::new();
+                                let mut note = |kind: &'static str, code: u16, ms: f64, lat: &mut Vec<f64>| {
+                                    lat.push(ms);
+                                    by.push((kind, t0.elapsed().as_secs_f64() - ms / 1e3, ms));
+                                    if code != 200 {
+                                        errors += 1;
+                                    }
+                                };
+                                let (code, ms, st) = call(&agent, &url, "POST", "/api/sessions", None);
+                                note("session", code, ms, &mut lat);
+                                let id = st["session"].as_str().unwrap_or("none").to_string();
+                                let mut k = 0usize;
+                                while lat.len() < 100 {
+                                    let b = (c * 7 + k * 3) % bars;
+                                    let (code, ms, r) = call(
+                                        &agent,
+                                        &url,
+                                        "POST",
+                                        &format!("/api/sessions/{id}/open"),
+                                        Some(json!({ "bar": b })),
+                                    );
+                                    note("open", code, ms, &mut lat);
+                                    let cs = segs(&r);
+                                    for (i, v) in ["like", "reject"].iter().enumerate() {
+                                        if lat.len() < 100 && cs.len() > i {
+                                            let (code, ms, _) = call(
+                                                &agent,
+                                                &url,
+                                                "POST",
+                                                &format!("/api/sessions/{id}/judge"),
+                                                Some(json!({"bar": b, "segment": cs[i], "verdict": v})),
+                                            );
+                                            note("judge", code, ms, &mut lat);
+                                        }
+                                    }
+                                    if lat.len() < 100 {
+                                        let (code, ms, _) =
+                                            call(&agent, &url, "GET", &format!("/api/sessions/{id}"), None);
+                                        note("timeline", code, ms, &mut lat);
+                                    }
+                                    if k % 3 == 2 && lat.len() < 100 {
+                                        let (code, ms, _) = call(
+                                            &agent,
+                                            &url,
+                                            "POST",
+                                            &format!("/api/sessions/{id}/more"),
+                                            Some(json!({ "bar": b })),
+                                        );
+                                        note("more", code, ms, &mut lat);
+                                    }
+                                    if fix_every.is_some_and(|f| k % f == f - 1) && lat.len() < 99 && !cs.is_empty() {
+                                        let (code, ms, _) = call(
+                                            &agent,
+                                            &url,
+                                            "POST",
+                                            &format!("/api/sessions/{id}/fix"),
+                                            Some(json!({"bar": b, "segment": cs[0]})),
+                                        );
+                                        note("fix", code, ms, &mut lat);
+                                        let (code, ms, _) =
+                                            call(&agent, &url, "GET", &format!("/api/sessions/{id}/dance"), None);
+                                        note("dance", code, ms, &mut lat);
+                                    }
+                                    k += 1;
+                                }
+                                (lat, errors, by)
+                            })
+                        })
+                        .collect();
+                    handles.into_iter().map(|h| h.join().expect("client")).collect()
+                });
+                let wall = t0.elapsed().as_secs_f64();
+                let all: Vec<f64> = results.iter().flat_map(|(l, _, _)| l.iter().copied()).collect();
+                let errors: usize = results.iter().map(|(_, e, _)| e).sum();
+                // Which requests make the tail, and when.
+                let by: Vec<(&str, f64, f64)> = results.iter().flat_map(|(_, _, b)| b.iter().copied()).collect();
+                let mut kinds: Vec<&str> = by.iter().map(|b| b.0).collect();
+                kinds.sort();
+                kinds.dedup();
+                let per: Vec<String> = kinds
+                    .iter()
+                    .map(|k| {
+                        let v: Vec<f64> = by.iter().filter(|b| b.0 == *k).map(|b| b.2).collect();
+                        format!("{k} p99 {:.0} ms (n {})", quantile(v.clone(), 0.99), v.len())
+                    })
+                    .collect();
+                let mut slow = by.clone();
+                slow.sort_by(|a, b| b.2.total_cmp(&a.2));
+                let slow: Vec<String> =
+                    slow.iter().take(8).map(|(k, at, ms)| format!("{k} at {at:.2} s: {ms:.0} ms")).collect();
+                rows.push(Row {
+                    group: "serve",
+                    what: format!("  by request: {}; slowest: {}", per.join(", "), slow.join(", ")),
+                    value: f64::NAN,
+                    unit: "",
+                    target: String::new(),
+                });
+                let total = all.len();
+                rows.push(Row { group: "serve", what: format!("{clients} clients x 100 requests, {}, {}, server {server_name}: p99 latency (p50 {:.1} ms, max {:.0} ms; {total} requests in {wall:.1} s, {errors} errors)", if ramp { "started over 1 s" } else { "started together" }, if fix_every.is_some() { "with a fix and its dance every 8th bar" } else { "candidates, verdicts, rounds, timeline" }, quantile(all.clone(), 0.5), quantile(all.clone(), 1.0)), value: quantile(all, 0.99), unit: "ms", target: "< 200 ms, no error".into() });
+            }
+        }
     }
 }
 
@@ -479,7 +795,8 @@ fn main() {
     if want("music") {
         bench_music(&mut rows);
     }
-    let big = if want("features") || want("search") || want("synth") { Some(bench_features(&mut rows, &db)) } else { None };
+    let big =
+        if want("features") || want("search") || want("synth") { Some(bench_features(&mut rows, &db)) } else { None };
     if let Some(big) = &big {
         if want("search") {
             bench_search(&mut rows, &db, big);
@@ -496,11 +813,24 @@ fn main() {
     }
     println!("\n| group | measurement | value | target |\n|---|---|---|---|");
     for r in &rows {
-        let v = if r.value.is_nan() { String::new() } else if r.value >= 100.0 { format!("{:.0} {}", r.value, r.unit) } else { format!("{:.3} {}", r.value, r.unit) };
+        let v = if r.value.is_nan() {
+            String::new()
+        } else if r.value >= 100.0 {
+            format!("{:.0} {}", r.value, r.unit)
+        } else {
+            format!("{:.3} {}", r.value, r.unit)
+        };
         println!("| {} | {} | {} | {} |", r.group, r.what, v, r.target);
     }
     let json: Vec<serde_json::Value> = rows.iter().map(|r| serde_json::json!({"group": r.group, "what": r.what, "value": r.value, "unit": r.unit, "target": r.target})).collect();
-    let host = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())).unwrap_or_default();
+    let host = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_default();
     let doc = serde_json::json!({"cpu": host, "threads": rayon::current_num_threads(), "data": if shared().is_some() { "../shared" } else { "bundled" }, "rows": json});
     let out = root().join("target/bench-pipeline.json");
     let _ = choreo::util::write_atomic(&out, serde_json::to_string_pretty(&doc).unwrap_or_default().as_bytes());

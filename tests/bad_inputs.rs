@@ -7,28 +7,39 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-
 fn choreo(cache: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_choreo")).args(args).env("CHOREO_CACHE_DIR", cache).env_remove("RUST_LOG").output().expect("the binary runs")
+    Command::new(env!("CARGO_BIN_EXE_choreo"))
+        .args(args)
+        .env("CHOREO_CACHE_DIR", cache)
+        .env_remove("RUST_LOG")
+        .output()
+        .expect("the binary runs")
 }
 
 /// Runs and expects an error (exit 2, no panic); returns stderr.
 fn fails(cache: &Path, args: &[&str]) -> String {
     let o = choreo(cache, args);
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert_eq!(o.status.code(), Some(2), "choreo {args:?}: exit status {} (errors exit 2, a panic 101):\n{err}", o.status);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "choreo {args:?}: exit status {} (errors exit 2, a panic 101):\n{err}",
+        o.status
+    );
     assert!(!err.contains("panicked") && !err.contains("memory allocation"), "choreo {args:?} crashed:\n{err}");
     err
 }
 
 /// A shipped take's text with `frames` frames kept and its frame time replaced.
 fn take(frames: usize, frame_time: &str) -> String {
-    let mut gz = flate2::read::GzDecoder::new(std::fs::File::open(common::sample_motion().join("60_01_scaled.bvh.gz")).unwrap());
+    let mut gz =
+        flate2::read::GzDecoder::new(std::fs::File::open(common::sample_motion().join("60_01_scaled.bvh.gz")).unwrap());
     let mut text = String::new();
     gz.read_to_string(&mut text).unwrap();
     let (head, motion) = text.split_once("MOTION").unwrap();
     let lines: Vec<&str> = motion.lines().filter(|l| !l.trim().is_empty()).collect();
-    let data: Vec<&str> = lines.iter().skip_while(|l| !l.trim_start().starts_with("Frame Time")).skip(1).take(frames).copied().collect();
+    let data: Vec<&str> =
+        lines.iter().skip_while(|l| !l.trim_start().starts_with("Frame Time")).skip(1).take(frames).copied().collect();
     format!("{head}MOTION\nFrames: {frames}\nFrame Time: {frame_time}\n{}\n", data.join("\n"))
 }
 
@@ -47,7 +58,17 @@ fn a_folder_without_a_segment_is_an_error_that_says_why_for_each_file() {
     let motion = tmp.path().join("motion");
     write(&motion, "one_frame.bvh", &take(1, "0.0166667"));
     write(&motion, "slow.bvh", &take(400, "1e9"));
-    let err = fails(tmp.path(), &["db", "build", "--motion", motion.to_str().unwrap(), "--out", tmp.path().join("x.choreodb").to_str().unwrap()]);
+    let err = fails(
+        tmp.path(),
+        &[
+            "db",
+            "build",
+            "--motion",
+            motion.to_str().unwrap(),
+            "--out",
+            tmp.path().join("x.choreodb").to_str().unwrap(),
+        ],
+    );
     assert!(err.contains("one_frame.bvh") && err.contains("slow.bvh"), "{err}");
     assert!(err.contains("frame time 1000000000 s") && err.contains("0.001-0.5 s"), "{err}");
     assert!(!tmp.path().join("x.choreodb").exists(), "an empty database was written");
@@ -86,7 +107,10 @@ fn an_absurd_frame_time_is_named_before_anything_is_allocated() {
     let err = fails(tmp.path(), &["metrics", one_s.to_str().unwrap()]);
     assert!(err.contains("one_second.bvh") && err.contains("frame time 1 s"), "{err}");
     for h in ["-1", "NaN"] {
-        let err = fails(tmp.path(), &["render", good.to_str().unwrap(), &format!("--height-m={h}"), "--out", out.to_str().unwrap()]);
+        let err = fails(
+            tmp.path(),
+            &["render", good.to_str().unwrap(), &format!("--height-m={h}"), "--out", out.to_str().unwrap()],
+        );
         assert!(err.contains("--height-m") && err.contains(h), "{err}");
     }
 }
@@ -98,10 +122,23 @@ fn an_absurd_frame_time_is_named_before_anything_is_allocated() {
 fn zero_rounds_and_a_zero_gamma_are_named_errors() {
     let tmp = tempfile::tempdir().unwrap();
     let db = tmp.path().join("s.choreodb");
-    let o = choreo(tmp.path(), &["db", "build", "--motion", common::sample_motion().to_str().unwrap(), "--out", db.to_str().unwrap()]);
+    let o = choreo(
+        tmp.path(),
+        &["db", "build", "--motion", common::sample_motion().to_str().unwrap(), "--out", db.to_str().unwrap()],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let music = common::vibe_ace();
-    let base = ["search", "--db", db.to_str().unwrap(), "--music", music.to_str().unwrap(), "--part", "3", "--policy", "target"];
+    let base = [
+        "search",
+        "--db",
+        db.to_str().unwrap(),
+        "--music",
+        music.to_str().unwrap(),
+        "--part",
+        "3",
+        "--policy",
+        "target",
+    ];
     let mut args: Vec<&str> = base.to_vec();
     args.extend(["--rounds", "0"]);
     let err = fails(tmp.path(), &args);
@@ -111,7 +148,11 @@ fn zero_rounds_and_a_zero_gamma_are_named_errors() {
     args.extend(base);
     let err = fails(tmp.path(), &args);
     assert!(err.contains("search.rounds must be at least 1"), "{err}");
-    let cfg = write(tmp.path(), "g.toml", "[search]\ntau = { kind = \"exponential\", start = 0.9, gamma = 0.0, min = 0.05 }\n");
+    let cfg = write(
+        tmp.path(),
+        "g.toml",
+        "[search]\ntau = { kind = \"exponential\", start = 0.9, gamma = 0.0, min = 0.05 }\n",
+    );
     let mut args = vec!["--config", cfg.to_str().unwrap()];
     args.extend(base);
     let err = fails(tmp.path(), &args);

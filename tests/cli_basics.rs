@@ -36,7 +36,12 @@ fn fails(cache: &Path, args: &[&str]) -> String {
     let o = choreo(cache, args);
     let err = text(&o.stderr);
     assert!(!o.status.success(), "choreo {args:?} should fail; stdout:\n{}", text(&o.stdout));
-    assert_eq!(o.status.code(), Some(2), "choreo {args:?}: exit status {} (errors exit 2; a panic gives 101):\n{err}", o.status);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "choreo {args:?}: exit status {} (errors exit 2; a panic gives 101):\n{err}",
+        o.status
+    );
     assert!(!err.contains("panicked"), "choreo {args:?} panicked:\n{err}");
     assert!(err.contains("error"), "choreo {args:?}: no error message:\n{err}");
     err
@@ -86,7 +91,11 @@ fn help_for_every_command_exits_zero_and_describes_it() {
     let mut all = Vec::new();
     walk(&<choreo::cli::Cli as clap::CommandFactory>::command(), vec![], &mut all);
     for cmd in &all {
-        assert!(cases.iter().any(|(c, _)| c.iter().map(|s| s.to_string()).collect::<Vec<_>>() == *cmd), "`choreo {}` is not covered by this test", cmd.join(" "));
+        assert!(
+            cases.iter().any(|(c, _)| c.iter().map(|s| s.to_string()).collect::<Vec<_>>() == *cmd),
+            "`choreo {}` is not covered by this test",
+            cmd.join(" ")
+        );
     }
     assert!(all.len() >= cases.len());
     for (cmd, phrase) in cases {
@@ -97,7 +106,11 @@ fn help_for_every_command_exits_zero_and_describes_it() {
         args.push("--help");
         let help = squash(&ok(tmp.path(), &args));
         assert!(help.contains(phrase), "`choreo {}` --help lacks {phrase:?}:\n{help}", cmd.join(" "));
-        assert!(help.contains(&format!("Usage: choreo {}", cmd.join(" "))), "`choreo {}` --help:\n{help}", cmd.join(" "));
+        assert!(
+            help.contains(&format!("Usage: choreo {}", cmd.join(" "))),
+            "`choreo {}` --help:\n{help}",
+            cmd.join(" ")
+        );
     }
     // The version.
     let v = ok(tmp.path(), &["--version"]);
@@ -113,7 +126,8 @@ fn db_build_and_inspect_print_json() {
     let cache = tmp.path().join("cache");
     let db = tmp.path().join("sample.choreodb");
     let motion = common::repo("data/motion/cmu-salsa-sample");
-    let out = ok(&cache, &["db", "build", "--motion", motion.to_str().unwrap(), "--json", "--out", db.to_str().unwrap()]);
+    let out =
+        ok(&cache, &["db", "build", "--motion", motion.to_str().unwrap(), "--json", "--out", db.to_str().unwrap()]);
     let j: Value = serde_json::from_str(&out).unwrap_or_else(|e| panic!("not JSON ({e}):\n{out}"));
     assert!(db.is_file());
     assert_eq!(j["cache_hit"], Value::Bool(false));
@@ -135,7 +149,11 @@ fn db_build_and_inspect_print_json() {
     assert_eq!(segments, total, "segments is the sum over files");
     assert_eq!(j["skipped"], Value::Array(vec![]));
     // A second run is a cache hit with the same numbers.
-    let again: Value = serde_json::from_str(&ok(&cache, &["db", "build", "--motion", motion.to_str().unwrap(), "--json", "--out", db.to_str().unwrap()])).unwrap();
+    let again: Value = serde_json::from_str(&ok(
+        &cache,
+        &["db", "build", "--motion", motion.to_str().unwrap(), "--json", "--out", db.to_str().unwrap()],
+    ))
+    .unwrap();
     assert_eq!(again["cache_hit"], Value::Bool(true));
     assert_eq!(again["files"], j["files"]);
 
@@ -174,7 +192,8 @@ fn music_analyze_prints_json_and_plots() {
     assert!(!cache.join("music").exists(), "--no-cache must not write the cache");
 
     // With the cache: written, then the same answer.
-    let cached: Value = serde_json::from_str(&ok(&cache, &["music", "analyze", track.to_str().unwrap(), "--json"])).unwrap();
+    let cached: Value =
+        serde_json::from_str(&ok(&cache, &["music", "analyze", track.to_str().unwrap(), "--json"])).unwrap();
     assert!(cache.join("music").is_dir());
     assert_eq!(cached["bars"], j["bars"]);
 
@@ -195,7 +214,19 @@ fn unknown_config_keys_are_named() {
     let err = fails(&cache, &["config", "show", bad.to_str().unwrap()]);
     assert!(err.contains("smoothing_seconds") && err.contains(&bad.display().to_string()), "{err}");
     let motion = common::repo("data/motion/cmu-salsa-sample");
-    let err = fails(&cache, &["--config", bad.to_str().unwrap(), "db", "build", "--motion", motion.to_str().unwrap(), "--out", tmp.path().join("x.db").to_str().unwrap()]);
+    let err = fails(
+        &cache,
+        &[
+            "--config",
+            bad.to_str().unwrap(),
+            "db",
+            "build",
+            "--motion",
+            motion.to_str().unwrap(),
+            "--out",
+            tmp.path().join("x.db").to_str().unwrap(),
+        ],
+    );
     assert!(err.contains("smoothing_seconds"), "{err}");
     let top = tmp.path().join("top.toml");
     std::fs::write(&top, "[musik]\ntempo = 1\n").unwrap();
@@ -204,7 +235,19 @@ fn unknown_config_keys_are_named() {
     // An unknown key in a dataset manifest, likewise.
     let manifest = tmp.path().join("manifest.toml");
     std::fs::write(&manifest, "[dataset]\nframe_tme_s = 0.01\n").unwrap();
-    let err = fails(&cache, &["db", "build", "--motion", motion.to_str().unwrap(), "--manifest", manifest.to_str().unwrap(), "--out", tmp.path().join("y.db").to_str().unwrap()]);
+    let err = fails(
+        &cache,
+        &[
+            "db",
+            "build",
+            "--motion",
+            motion.to_str().unwrap(),
+            "--manifest",
+            manifest.to_str().unwrap(),
+            "--out",
+            tmp.path().join("y.db").to_str().unwrap(),
+        ],
+    );
     assert!(err.contains("frame_tme_s") && err.contains(&manifest.display().to_string()), "{err}");
 }
 
@@ -241,7 +284,10 @@ fn missing_files_fail_cleanly_naming_the_path() {
     let err = fails(&cache, &["music", "analyze", gone.to_str().unwrap(), "--json", "--no-cache"]);
     assert!(err.contains(&gone.display().to_string()), "{err}");
     let gone_dir = tmp.path().join("no_such_motion");
-    let err = fails(&cache, &["db", "build", "--motion", gone_dir.to_str().unwrap(), "--out", tmp.path().join("x.db").to_str().unwrap()]);
+    let err = fails(
+        &cache,
+        &["db", "build", "--motion", gone_dir.to_str().unwrap(), "--out", tmp.path().join("x.db").to_str().unwrap()],
+    );
     assert!(err.contains(&gone_dir.display().to_string()), "{err}");
     let gone_db = tmp.path().join("no_such.choreodb");
     let err = fails(&cache, &["db", "inspect", gone_db.to_str().unwrap(), "--json"]);
@@ -281,7 +327,12 @@ fn config_show_resolves_every_shipped_file() {
         kinds.insert(kind.clone());
         let shown = tmp.path().join("shown.toml");
         std::fs::write(&shown, &out).unwrap();
-        assert_eq!(ok(&cache, &["config", "show", shown.to_str().unwrap()]), out, "{}: the printed form resolves to itself", f.display());
+        assert_eq!(
+            ok(&cache, &["config", "show", shown.to_str().unwrap()]),
+            out,
+            "{}: the printed form resolves to itself",
+            f.display()
+        );
         if kind.contains("experiment") {
             let a = choreo::experiment::ExperimentConfig::load(f).unwrap();
             let mut b = choreo::experiment::ExperimentConfig::load(&shown).unwrap();

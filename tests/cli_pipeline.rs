@@ -10,7 +10,11 @@ use std::process::Command;
 use serde_json::Value;
 
 fn choreo(cache: &Path, args: &[&str]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_choreo")).env("CHOREO_CACHE_DIR", cache).args(args).output().expect("the binary runs");
+    let o = Command::new(env!("CARGO_BIN_EXE_choreo"))
+        .env("CHOREO_CACHE_DIR", cache)
+        .args(args)
+        .output()
+        .expect("the binary runs");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "choreo {args:?} failed ({}):\n{err}", o.status);
     assert!(!err.contains("panicked"), "{err}");
@@ -26,7 +30,11 @@ fn ids(v: &Value) -> Vec<u64> {
 }
 
 fn ffprobe(path: &Path) -> String {
-    let out = Command::new("ffprobe").args(["-v", "error", "-show_entries", "stream=codec_type,width,height", "-of", "csv=p=0"]).arg(path).output().expect("ffprobe (install ffmpeg)");
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-show_entries", "stream=codec_type,width,height", "-of", "csv=p=0"])
+        .arg(path)
+        .output()
+        .expect("ffprobe (install ffmpeg)");
     assert!(out.status.success(), "{}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
@@ -42,7 +50,13 @@ fn search_synth_metrics_render_and_export_from_the_command_line() {
 
     // search: 4 rounds of 6 distinct candidates, never shown twice; the target user likes one
     // of each round's candidates and rejects the rest.
-    let s = json(&choreo(&cache, &["search", "--db", &db, "--music", &music, "--part", "3", "--policy", "target", "--rounds", "4", "--seed", "2", "--json"]));
+    let s = json(&choreo(
+        &cache,
+        &[
+            "search", "--db", &db, "--music", &music, "--part", "3", "--policy", "target", "--rounds", "4", "--seed",
+            "2", "--json",
+        ],
+    ));
     let rounds = s["rounds"].as_array().unwrap();
     assert_eq!(rounds.len(), 4);
     let mut seen = std::collections::BTreeSet::new();
@@ -59,7 +73,23 @@ fn search_synth_metrics_render_and_export_from_the_command_line() {
 
     // synth: the liked segment fixed on bar 3, every bar filled, the BVH and the table written.
     let (bvh, table) = (p("dance.bvh"), p("dance.csv"));
-    let d = json(&choreo(&cache, &["synth", "--db", &db, "--music", &music, "--fix", &format!("3={liked}"), "--out-bvh", &bvh, "--out-table", &table, "--json"]));
+    let d = json(&choreo(
+        &cache,
+        &[
+            "synth",
+            "--db",
+            &db,
+            "--music",
+            &music,
+            "--fix",
+            &format!("3={liked}"),
+            "--out-bvh",
+            &bvh,
+            "--out-table",
+            &table,
+            "--json",
+        ],
+    ));
     let bars = d["bars"].as_u64().unwrap() as usize;
     assert!(bars > 20, "{bars} bars");
     let assignments = d["assignments"].as_array().unwrap();
@@ -72,7 +102,10 @@ fn search_synth_metrics_render_and_export_from_the_command_line() {
     assert!(Path::new(&table).with_extension("parquet").is_file());
 
     // metrics reads the BVH written, against the music and the database.
-    let m = json(&choreo(&cache, &["metrics", &bvh, "--music", &music, "--start", &d["start_s"].to_string(), "--reference", &db, "--json"]));
+    let m = json(&choreo(
+        &cache,
+        &["metrics", &bvh, "--music", &music, "--start", &d["start_s"].to_string(), "--reference", &db, "--json"],
+    ));
     let frames = d["frames"].as_u64().unwrap();
     assert_eq!(m["frames"].as_u64(), Some(frames), "metrics reads the whole dance: {m}");
     assert!((m["fps"].as_f64().unwrap() - 60.0).abs() < 1e-3, "{m}");
@@ -81,21 +114,71 @@ fn search_synth_metrics_render_and_export_from_the_command_line() {
     // FID, KID and Div at one clip count for the dance and the database's own held-out clips.
     let eq = &m["distributions"]["equal"];
     let clips = eq["clips"].as_u64().unwrap();
-    assert!(clips >= 2 && eq["kinetic"]["clips"].as_u64() == Some(clips) && eq["database_kinetic"]["clips"].as_u64() == Some(clips), "{eq}");
+    assert!(
+        clips >= 2
+            && eq["kinetic"]["clips"].as_u64() == Some(clips)
+            && eq["database_kinetic"]["clips"].as_u64() == Some(clips),
+        "{eq}"
+    );
     for side in ["kinetic", "database_kinetic", "geometric", "database_geometric"] {
-        let (lo, mean, hi) = (eq[side]["fid"]["lo"].as_f64().unwrap(), eq[side]["fid"]["mean"].as_f64().unwrap(), eq[side]["fid"]["hi"].as_f64().unwrap());
+        let (lo, mean, hi) = (
+            eq[side]["fid"]["lo"].as_f64().unwrap(),
+            eq[side]["fid"]["mean"].as_f64().unwrap(),
+            eq[side]["fid"]["hi"].as_f64().unwrap(),
+        );
         assert!(lo <= mean && mean <= hi && eq[side]["kid"]["mean"].is_number(), "{side}: {eq}");
     }
 
     // render: the dance with its music (4 s, small).
     let mp4 = p("dance.mp4");
-    choreo(&cache, &["render", &bvh, "--music", &music, "--start", &d["start_s"].to_string(), "--duration", "4", "--size", "128x72", "--fps", "12", "--height-m", "0", "--out", &mp4]);
+    choreo(
+        &cache,
+        &[
+            "render",
+            &bvh,
+            "--music",
+            &music,
+            "--start",
+            &d["start_s"].to_string(),
+            "--duration",
+            "4",
+            "--size",
+            "128x72",
+            "--fps",
+            "12",
+            "--height-m",
+            "0",
+            "--out",
+            &mp4,
+        ],
+    );
     let streams = ffprobe(Path::new(&mp4));
     assert!(streams.contains("video,128,72") && streams.contains("audio"), "{streams}");
 
     // render-candidates: a search round's six candidates side by side.
     let grid = p("grid.mp4");
-    choreo(&cache, &["render-candidates", "--db", &db, "--music", &music, "--part", "3", "--policy", "target", "--round", "1", "--out", &grid, "--size", "192x108", "--fps", "6"]);
+    choreo(
+        &cache,
+        &[
+            "render-candidates",
+            "--db",
+            &db,
+            "--music",
+            &music,
+            "--part",
+            "3",
+            "--policy",
+            "target",
+            "--round",
+            "1",
+            "--out",
+            &grid,
+            "--size",
+            "192x108",
+            "--fps",
+            "6",
+        ],
+    );
     let streams = ffprobe(Path::new(&grid));
     assert!(streams.contains("video,192,108") && streams.contains("audio"), "{streams}");
 

@@ -44,7 +44,8 @@ fn check_passes_against_itself_and_fails_against_a_better_baseline() {
     let dropped = choreo(&["check", b.to_str().unwrap(), "--baseline", a.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&dropped.stdout);
     assert_eq!(dropped.status.code(), Some(1), "{text}");
-    let line = text.lines().find(|l| l.starts_with("mean_s_seg")).unwrap_or_else(|| panic!("no mean_s_seg line in\n{text}"));
+    let line =
+        text.lines().find(|l| l.starts_with("mean_s_seg")).unwrap_or_else(|| panic!("no mean_s_seg line in\n{text}"));
     assert!(line.contains("DROP"), "{text}");
     assert!(text.contains("FAIL: quality dropped in mean_s_seg"), "{text}");
 

@@ -6,7 +6,7 @@ mod common;
 
 use std::path::Path;
 
-use choreo::experiment::{run_experiment, ExperimentConfig, RunOptions};
+use choreo::experiment::{ExperimentConfig, RunOptions, run_experiment};
 
 const BASE: &str = r#"
 [experiment]
@@ -87,7 +87,8 @@ random_baseline = 5
     );
     let c = ExperimentConfig::parse(&text, Path::new("bad-inputs.toml")).unwrap();
     let out = tmp.path().join("out");
-    let s = run_experiment(&c, &RunOptions { out: Some(out.clone()), threads: Some(2), ..Default::default() }).expect("bad inputs are not fatal");
+    let s = run_experiment(&c, &RunOptions { out: Some(out.clone()), threads: Some(2), ..Default::default() })
+        .expect("bad inputs are not fatal");
     assert_eq!((s.runs_in_grid, s.executed, s.skipped_music), (2, 1, 1));
     assert!(s.failed.is_empty(), "{:?}", s.failed);
     let manifest = std::fs::read_to_string(out.join("manifest.json")).unwrap();

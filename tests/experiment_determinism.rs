@@ -6,9 +6,18 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use choreo::experiment::{run_experiment, ExperimentConfig, RunOptions, Shard};
+use choreo::experiment::{ExperimentConfig, RunOptions, Shard, run_experiment};
 
-const TABLES: [&str; 8] = ["runs.parquet", "runs.csv", "rounds.parquet", "rounds.csv", "junctions.parquet", "junctions.csv", "comparisons.parquet", "comparisons.csv"];
+const TABLES: [&str; 8] = [
+    "runs.parquet",
+    "runs.csv",
+    "rounds.parquet",
+    "rounds.csv",
+    "junctions.parquet",
+    "junctions.csv",
+    "comparisons.parquet",
+    "comparisons.csv",
+];
 
 /// A small sweep on the bundled data: 2 schedules x 2 rho x 1 user x 1 track x 2 seeds = 8
 /// runs, and the baselines on the same seeds: random 2, music_fit 2, no_feedback 2 x 2 x 2 = 8;
@@ -38,7 +47,13 @@ random_baseline = 20
 }
 
 fn run(config: &ExperimentConfig, out: &Path, threads: usize, shard: Shard) -> choreo::experiment::RunSummary {
-    let opts = RunOptions { out: Some(out.to_path_buf()), threads: Some(threads), shard, command: vec!["test".into()], skip_report: false };
+    let opts = RunOptions {
+        out: Some(out.to_path_buf()),
+        threads: Some(threads),
+        shard,
+        command: vec!["test".into()],
+        skip_report: false,
+    };
     let s = run_experiment(config, &opts).expect("the sweep runs");
     assert!(s.failed.is_empty(), "failed runs: {:?}", s.failed);
     s
@@ -71,7 +86,26 @@ fn one_and_two_threads_give_identical_tables() {
     // The tables hold what the issue asks for.
     let runs = choreo::report::tables::read_parquet(&one.join("runs.parquet")).unwrap();
     assert_eq!(runs.height(), 20);
-    for col in ["run", "run_id", "schedule", "schedule_of", "hit_5", "regret_5", "rho", "user", "music", "seed", "rounds_to_target", "final_diversity", "mean_s_seg", "random_mean_s_seg", "total_cost", "bas_music_to_motion", "bas_motion_to_music", "video"] {
+    for col in [
+        "run",
+        "run_id",
+        "schedule",
+        "schedule_of",
+        "hit_5",
+        "regret_5",
+        "rho",
+        "user",
+        "music",
+        "seed",
+        "rounds_to_target",
+        "final_diversity",
+        "mean_s_seg",
+        "random_mean_s_seg",
+        "total_cost",
+        "bas_music_to_motion",
+        "bas_motion_to_music",
+        "video",
+    ] {
         assert!(runs.column(col).is_ok(), "runs has no column {col}");
     }
     let rounds = choreo::report::tables::read_parquet(&one.join("rounds.parquet")).unwrap();
@@ -85,7 +119,16 @@ fn one_and_two_threads_give_identical_tables() {
     }
     assert!(comparisons.height() > 0);
     // Figures and the index exist.
-    for f in ["figures/fig4_diversity.png", "figures/fig4_diversity.svg", "figures/regret.png", "figures/rounds_to_target.png", "figures/junction_s_seg.png", "index.md", "manifest.json", "config.toml"] {
+    for f in [
+        "figures/fig4_diversity.png",
+        "figures/fig4_diversity.svg",
+        "figures/regret.png",
+        "figures/rounds_to_target.png",
+        "figures/junction_s_seg.png",
+        "index.md",
+        "manifest.json",
+        "config.toml",
+    ] {
         assert!(one.join(f).is_file(), "{f} missing");
     }
 }

@@ -5,7 +5,7 @@ mod common;
 
 use std::path::Path;
 
-use choreo::experiment::{run_experiment, ExperimentConfig, RunOptions};
+use choreo::experiment::{ExperimentConfig, RunOptions, run_experiment};
 
 /// Two runs of a tiny sweep; the first is rendered, at a size that renders in seconds.
 fn config(tmp: &Path) -> ExperimentConfig {
@@ -34,14 +34,24 @@ fn the_selected_run_gets_a_video_with_its_music() {
     let first = &choreo::experiment::grid::grid(&c)[0].id;
     assert!(v.contains(first.as_str()), "the video {v} is not the first run's ({first})");
     let video = out.join(v);
-    let probe = std::process::Command::new("ffprobe").args(["-v", "error", "-show_entries", "stream=codec_type,width,height", "-of", "csv=p=0"]).arg(&video).output().expect("ffprobe (install ffmpeg)");
+    let probe = std::process::Command::new("ffprobe")
+        .args(["-v", "error", "-show_entries", "stream=codec_type,width,height", "-of", "csv=p=0"])
+        .arg(&video)
+        .output()
+        .expect("ffprobe (install ffmpeg)");
     let streams = String::from_utf8_lossy(&probe.stdout);
-    assert!(probe.status.success() && streams.contains("video,64,48") && streams.contains("audio"), "{}: {streams}", video.display());
+    assert!(
+        probe.status.success() && streams.contains("video,64,48") && streams.contains("audio"),
+        "{}: {streams}",
+        video.display()
+    );
     let index = std::fs::read_to_string(out.join("index.md")).unwrap();
     assert!(index.contains(v.as_str()), "the index links the video");
     // Only the first run is selected; the other has no render record.
     let second = &choreo::experiment::grid::grid(&c)[1].id;
-    let rec: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("runs").join(second).join("done.json")).unwrap()).unwrap();
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("runs").join(second).join("done.json")).unwrap())
+            .unwrap();
     assert!(rec["render"].is_null());
 }
 
@@ -62,7 +72,8 @@ fn a_failed_render_is_recorded_and_the_results_kept() {
     assert_eq!(id, first);
     let index = std::fs::read_to_string(out.join("index.md")).unwrap();
     assert!(index.contains("rendering failed"), "{index}");
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["render"][0]["error"].as_str(), Some(err.as_str()));
     let runs = choreo::report::tables::read_parquet(&out.join("runs.parquet")).unwrap();
     assert_eq!(choreo::report::tables::column_str(&runs, "video").unwrap(), vec![String::new(), String::new()]);

@@ -74,7 +74,14 @@ fn gz(path: &Path, text: &str) {
 
 fn build(motion: &Path, db: &Path, database: choreo::motion::quality::DatabaseSettings) -> choreo::features::Database {
     let (manifest, manifest_path) = choreo::motion::database::resolve_manifest(motion, None).unwrap();
-    let inputs = choreo::motion::database::BuildInputs { motion_dir: motion.to_owned(), manifest, manifest_path, settings: Default::default(), database, independent: false };
+    let inputs = choreo::motion::database::BuildInputs {
+        motion_dir: motion.to_owned(),
+        manifest,
+        manifest_path,
+        settings: Default::default(),
+        database,
+        independent: false,
+    };
     choreo::features::build_or_load(&inputs, &Default::default(), db).unwrap_or_else(|e| panic!("{e}")).db
 }
 
@@ -83,7 +90,13 @@ fn a_planted_glitch_is_found_listed_and_kept_out_and_a_clean_database_is_barely_
     // The clean sample: fewer than 5 % flagged.
     let clean = common::sample_db();
     let share = clean.quality.glitches.len() as f64 / clean.segments.len() as f64;
-    println!("clean sample: {} of {} segments flagged, thresholds jitter {:.3}, jump {:.2} m/s", clean.quality.glitches.len(), clean.segments.len(), clean.quality.jitter_threshold, clean.quality.jump_threshold);
+    println!(
+        "clean sample: {} of {} segments flagged, thresholds jitter {:.3}, jump {:.2} m/s",
+        clean.quality.glitches.len(),
+        clean.segments.len(),
+        clean.quality.jitter_threshold,
+        clean.quality.jump_threshold
+    );
     assert!(share < 0.05, "{share}");
 
     // The same takes with a tremble planted in one forearm for 100 frames of one take.
@@ -94,38 +107,81 @@ fn a_planted_glitch_is_found_listed_and_kept_out_and_a_clean_database_is_barely_
         std::fs::copy(e.path(), motion.join(e.file_name())).unwrap();
     }
     let planted = 600..700;
-    gz(&motion.join("60_02_scaled.bvh.gz"), &plant_jitter(&take_text("60_02_scaled.bvh.gz"), "rForeArm", planted.clone(), 4.0));
+    gz(
+        &motion.join("60_02_scaled.bvh.gz"),
+        &plant_jitter(&take_text("60_02_scaled.bvh.gz"), "rForeArm", planted.clone(), 4.0),
+    );
     let db = build(&motion, &dir.path().join("planted.choreodb"), Default::default());
-    let hits: Vec<_> = db.quality.glitches.iter().filter(|g| g.file.contains("60_02") && g.start_frame < planted.end && g.end_frame > planted.start).collect();
+    let hits: Vec<_> = db
+        .quality
+        .glitches
+        .iter()
+        .filter(|g| g.file.contains("60_02") && g.start_frame < planted.end && g.end_frame > planted.start)
+        .collect();
     println!("planted: {:?}", hits);
     assert!(!hits.is_empty(), "the planted tremble is not flagged: {:?}", db.quality.glitches);
     assert!(hits.iter().all(|g| g.reason == choreo::motion::quality::GlitchReason::Jitter && g.robust_z > 3.5));
     // Nothing far from it in that take is flagged because of it.
     let before: usize = clean.quality.glitches.len();
-    assert!(db.quality.glitches.len() <= before + hits.len() + 1, "{} flagged against {before} clean", db.quality.glitches.len());
+    assert!(
+        db.quality.glitches.len() <= before + hits.len() + 1,
+        "{} flagged against {before} clean",
+        db.quality.glitches.len()
+    );
     // Kept out of candidates and synthesis; `choreo db inspect --json` lists it.
     let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap();
     for g in &hits {
         assert!(!allowed[g.segment] && db.is_excluded(g.segment));
     }
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_choreo")).args(["db", "inspect", "--json"]).arg(dir.path().join("planted.choreodb")).output().unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_choreo"))
+        .args(["db", "inspect", "--json"])
+        .arg(dir.path().join("planted.choreodb"))
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let json: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let listed = json["glitch_segments"].as_array().unwrap();
-    assert!(listed.iter().any(|g| g["file"].as_str().unwrap().contains("60_02") && g["reason"] == "jitter" && g["start_frame"].as_u64().unwrap() < planted.end as u64), "{listed:?}");
+    assert!(
+        listed.iter().any(|g| g["file"].as_str().unwrap().contains("60_02")
+            && g["reason"] == "jitter"
+            && g["start_frame"].as_u64().unwrap() < planted.end as u64),
+        "{listed:?}"
+    );
     for key in ["file", "start_frame", "end_frame", "reason", "score"] {
         assert!(listed.iter().all(|g| !g[key].is_null()), "{key}");
     }
     // exclude_glitches = false keeps every segment (today's behaviour before the flags).
-    let keep = build(&motion, &dir.path().join("kept.choreodb"), choreo::motion::quality::DatabaseSettings { exclude_glitches: false, ..Default::default() });
+    let keep = build(
+        &motion,
+        &dir.path().join("kept.choreodb"),
+        choreo::motion::quality::DatabaseSettings { exclude_glitches: false, ..Default::default() },
+    );
     assert_eq!(keep.quality.glitches.len(), db.quality.glitches.len());
     let allowed = choreo::synthesis::allowed_segments(&keep, &Default::default()).unwrap();
     assert!(hits.iter().all(|g| allowed[g.segment]));
 }
 
 /// The inputs of one session on the sample.
-fn inputs<'a>(settings: &'a choreo::search::SearchSettings, user: &'a UserSpec, pct: f64, seed: u64, arm: Arm, allowed: &'a [bool]) -> SessionInputs<'a> {
-    SessionInputs { settings, music_percentile: pct, user, seed, allowed: Some(allowed), arm, taste: None, part: None, music_hash: None, taste_seed: None }
+fn inputs<'a>(
+    settings: &'a choreo::search::SearchSettings,
+    user: &'a UserSpec,
+    pct: f64,
+    seed: u64,
+    arm: Arm,
+    allowed: &'a [bool],
+) -> SessionInputs<'a> {
+    SessionInputs {
+        settings,
+        music_percentile: pct,
+        user,
+        seed,
+        allowed: Some(allowed),
+        arm,
+        taste: None,
+        part: None,
+        music_hash: None,
+        taste_seed: None,
+    }
 }
 
 #[test]
@@ -135,17 +191,27 @@ fn the_music_matched_random_baseline_shows_what_the_search_would_in_music_fit_an
     let seeker = user("kind = \"target\"\ntarget = { kind = \"random\" }\nspace = \"kinetic\"\ntemperature = 0.3");
     let (mut worst_round, mut gaps, mut same) = (0.0f64, Vec::new(), 0usize);
     for rho in [0.3, 0.7] {
-        let settings = choreo::search::SearchSettings { rho: choreo::search::Schedule::Constant { value: rho }, rounds: 8, ..Default::default() };
+        let settings = choreo::search::SearchSettings {
+            rho: choreo::search::Schedule::Constant { value: rho },
+            rounds: 8,
+            ..Default::default()
+        };
         for (seed, pct) in [(1u64, 0.1), (2, 0.5), (3, 0.9), (4, 0.3)] {
-            let search = choreo::search::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::Search, &allowed)).unwrap();
-            let matched = choreo::search::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::RandomMusic, &allowed)).unwrap();
-            let random = choreo::search::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::Random, &allowed)).unwrap();
+            let search =
+                choreo::search::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::Search, &allowed)).unwrap();
+            let matched =
+                choreo::search::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::RandomMusic, &allowed))
+                    .unwrap();
+            let random =
+                choreo::search::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::Random, &allowed)).unwrap();
             assert_eq!(search.rounds.len(), matched.rounds.len());
             for (a, b) in search.rounds.iter().zip(&matched.rounds) {
                 worst_round = worst_round.max((a.mean_rel - b.mean_rel).abs());
                 same += a.candidates.iter().filter(|c| b.candidates.contains(c)).count();
             }
-            let mean = |s: &choreo::search::SessionResult| s.rounds.iter().map(|r| r.mean_rel).sum::<f64>() / s.rounds.len() as f64;
+            let mean = |s: &choreo::search::SessionResult| {
+                s.rounds.iter().map(|r| r.mean_rel).sum::<f64>() / s.rounds.len() as f64
+            };
             gaps.push((mean(&search) - mean(&matched), mean(&search) - mean(&random)));
             // The draw is its own: each segment shown once, only allowed ones.
             let shown: Vec<usize> = matched.rounds.iter().flat_map(|r| r.candidates.iter().copied()).collect();
@@ -156,7 +222,9 @@ fn the_music_matched_random_baseline_shows_what_the_search_would_in_music_fit_an
             assert!(shown.iter().all(|&s| allowed[s]));
         }
     }
-    println!("mean rel gaps (search - random_music, search - random): {gaps:?}; worst round {worst_round:.4}; shared candidates {same}");
+    println!(
+        "mean rel gaps (search - random_music, search - random): {gaps:?}; worst round {worst_round:.4}; shared candidates {same}"
+    );
     for (m, r) in &gaps {
         assert!(m.abs() <= 0.02, "random_music's mean rel is {m:+.4} off the search's");
         let _ = r;
@@ -185,18 +253,37 @@ fn a_drawn_taste_is_one_per_seed_reproducible_and_written_out() {
     // The decider uses it: the same taste seed gives the same utilities, whatever the session.
     let db = common::sample_db();
     let table = choreo::search::TasteTable::compute(db, &db.joint_map.clone().unwrap_or_default()).unwrap();
-    let cx = |seed, taste_seed| UserContext { taste: Some(&table), seed, taste_seed: Some(taste_seed), allowed: &[], music_rel: None };
+    let cx = |seed, taste_seed| UserContext {
+        taste: Some(&table),
+        seed,
+        taste_seed: Some(taste_seed),
+        allowed: &[],
+        music_rel: None,
+    };
     let allowed = all();
-    let z = |seed, ts| Decider::in_context(&u, db, &UserContext { allowed: &allowed, ..cx(seed, ts) }).unwrap().taste_at(0).unwrap().z.clone();
+    let z = |seed, ts| {
+        Decider::in_context(&u, db, &UserContext { allowed: &allowed, ..cx(seed, ts) })
+            .unwrap()
+            .taste_at(0)
+            .unwrap()
+            .z
+            .clone()
+    };
     assert_eq!(z(1, 11), z(2, 11));
     assert_ne!(z(1, 11), z(1, 12));
     // And the utility is the weighted sum of the properties it names.
-    let expected: Vec<f64> = (0..db.segments.len()).map(|m| a.iter().map(|(k, w)| w * table.z[choreo::search::TasteTable::property(k).unwrap()][m]).sum()).collect();
+    let expected: Vec<f64> = (0..db.segments.len())
+        .map(|m| a.iter().map(|(k, w)| w * table.z[choreo::search::TasteTable::property(k).unwrap()][m]).sum())
+        .collect();
     let d = Decider::in_context(&u, db, &UserContext { allowed: &allowed, ..cx(1, 11) }).unwrap();
     let raw = &d.taste_at(0).unwrap().raw;
     assert!(raw.iter().zip(&expected).all(|(x, y)| (x - y).abs() < 1e-9));
     // Bad draws are named.
-    for (bad, want) in [("draw = 0", "draw must lie"), ("draw = 7", "draw must lie"), ("draw = 2\nweights = { travel = 1.0 }", "either weights or draw")] {
+    for (bad, want) in [
+        ("draw = 0", "draw must lie"),
+        ("draw = 7", "draw must lie"),
+        ("draw = 2\nweights = { travel = 1.0 }", "either weights or draw"),
+    ] {
         let err = user(&format!("kind = \"style\"\n{bad}")).validate().unwrap_err().to_string();
         assert!(err.contains(want), "{err}");
     }
@@ -238,18 +325,31 @@ fn a_table_user_reads_utilities_made_outside_and_a_table_that_does_not_match_is_
     let lead: String = text.lines().filter(|l| !l.starts_with("61_")).map(|l| format!("{l}\n")).collect();
     let p = dir.path().join("lead.csv");
     std::fs::write(&p, lead).unwrap();
-    let err = match Decider::new(&user(&format!("kind = \"table\"\nutility = \"{}\"", p.display())), db, None, 0, &all()) {
-        Err(e) => e.to_string(),
-        Ok(_) => panic!("a table of half the takes was accepted"),
-    };
+    let err =
+        match Decider::new(&user(&format!("kind = \"table\"\nutility = \"{}\"", p.display())), db, None, 0, &all()) {
+            Err(e) => e.to_string(),
+            Ok(_) => panic!("a table of half the takes was accepted"),
+        };
     assert!(err.contains("lead.csv") && err.contains("61_0") && err.contains("90 %"), "{err}");
     // Rows too far from every segment start (every 200 frames) match too few.
-    let sparse: String = text.lines().filter(|l| l.starts_with("file") || l.split(',').nth(1).and_then(|f| f.parse::<usize>().ok()).is_some_and(|f| f % 198 == 0)).map(|l| format!("{l}\n")).collect();
+    let sparse: String = text
+        .lines()
+        .filter(|l| {
+            l.starts_with("file")
+                || l.split(',').nth(1).and_then(|f| f.parse::<usize>().ok()).is_some_and(|f| f % 198 == 0)
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
     let p = dir.path().join("sparse.csv");
     std::fs::write(&p, sparse).unwrap();
-    assert!(Decider::new(&user(&format!("kind = \"table\"\nutility = \"{}\"", p.display())), db, None, 0, &all()).is_err());
+    assert!(
+        Decider::new(&user(&format!("kind = \"table\"\nutility = \"{}\"", p.display())), db, None, 0, &all()).is_err()
+    );
     // A missing file is named.
-    let err = Decider::new(&user("kind = \"table\"\nutility = \"no/such.csv\""), db, None, 0, &all()).err().unwrap().to_string();
+    let err = Decider::new(&user("kind = \"table\"\nutility = \"no/such.csv\""), db, None, 0, &all())
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.contains("no/such.csv"), "{err}");
 }
 
@@ -257,7 +357,11 @@ fn a_table_user_reads_utilities_made_outside_and_a_table_that_does_not_match_is_
 fn each_decision_rule_likes_what_it_says_on_a_fixed_round() {
     let db = common::sample_db();
     let target = 40;
-    let spec = |extra: &str| user(&format!("kind = \"target\"\ntarget = {{ kind = \"segment\", id = {target} }}\nspace = \"kinetic\"\n{extra}"));
+    let spec = |extra: &str| {
+        user(&format!(
+            "kind = \"target\"\ntarget = {{ kind = \"segment\", id = {target} }}\nspace = \"kinetic\"\n{extra}"
+        ))
+    };
     let candidates: Vec<usize> = (0..6).map(|i| (11 + 29 * i) % db.segments.len()).collect();
     let z = Decider::new(&spec(""), db, None, 0, &all()).unwrap().taste_at(0).unwrap().z.clone();
     let best = *candidates.iter().max_by(|&&a, &&b| z[a].total_cmp(&z[b]).then(b.cmp(&a))).unwrap();
@@ -269,7 +373,16 @@ fn each_decision_rule_likes_what_it_says_on_a_fixed_round() {
         assert_eq!(rejected.len(), 5);
     }
     // probit with noise: reproducible per seed, mostly but not always the best.
-    let picks = |rule: &str| -> Vec<usize> { (0..300).map(|seed| Decider::new(&spec(&format!("decider = \"{rule}\"\ntemperature = 1.0")), db, None, seed, &all()).unwrap().decide(0, &candidates).0[0]).collect() };
+    let picks = |rule: &str| -> Vec<usize> {
+        (0..300)
+            .map(|seed| {
+                Decider::new(&spec(&format!("decider = \"{rule}\"\ntemperature = 1.0")), db, None, seed, &all())
+                    .unwrap()
+                    .decide(0, &candidates)
+                    .0[0]
+            })
+            .collect()
+    };
     let p = picks("probit");
     assert_eq!(p, picks("probit"));
     let share = p.iter().filter(|&&x| x == best).count() as f64 / p.len() as f64;
@@ -277,7 +390,8 @@ fn each_decision_rule_likes_what_it_says_on_a_fixed_round() {
     assert!(share > 0.3 && share < 0.98, "{share}");
     // satisfice: every candidate in the top `accept` share, and nothing else; maybe nothing.
     for accept in [0.05, 0.3, 0.6] {
-        let mut d = Decider::new(&spec(&format!("decider = \"satisfice\"\naccept = {accept}")), db, None, 0, &all()).unwrap();
+        let mut d =
+            Decider::new(&spec(&format!("decider = \"satisfice\"\naccept = {accept}")), db, None, 0, &all()).unwrap();
         let bar = d.taste_at(0).unwrap().quantile_from_top(accept);
         let (liked, rejected) = d.decide(0, &candidates);
         let want: Vec<usize> = candidates.iter().copied().filter(|&c| z[c] >= bar).collect();
@@ -357,10 +471,21 @@ utility = "{table}"
     let col = |df: &polars::prelude::DataFrame, c: &str| -> Vec<String> {
         match choreo::report::tables::column_str(df, c) {
             Ok(v) => v,
-            Err(_) => choreo::report::tables::column_f64(df, c).unwrap().iter().map(|x| if x.fract() == 0.0 { format!("{}", *x as i64) } else { format!("{x}") }).collect(),
+            Err(_) => choreo::report::tables::column_f64(df, c)
+                .unwrap()
+                .iter()
+                .map(|x| if x.fract() == 0.0 { format!("{}", *x as i64) } else { format!("{x}") })
+                .collect(),
         }
     };
-    let (user_c, seed_c, taste_c, unit_c, sched_c, fs_c) = (col(&runs, "user"), col(&runs, "seed"), col(&runs, "taste"), col(&runs, "taste_unit"), col(&runs, "schedule"), col(&runs, "feedback_space"));
+    let (user_c, seed_c, taste_c, unit_c, sched_c, fs_c) = (
+        col(&runs, "user"),
+        col(&runs, "seed"),
+        col(&runs, "taste"),
+        col(&runs, "taste_unit"),
+        col(&runs, "schedule"),
+        col(&runs, "feedback_space"),
+    );
     // One taste per (user, seed): the same on both tracks and every arm, another for another seed.
     let mut by_seed = std::collections::BTreeMap::new();
     for i in 0..runs.height() {
@@ -379,7 +504,15 @@ utility = "{table}"
     let distinct: std::collections::BTreeSet<&String> = by_seed.values().collect();
     assert!(distinct.len() >= 3, "{by_seed:?}");
     let cmp = read("comparisons.parquet");
-    let (metric, sched, user_, refc, pairs, clusters, diff) = (col(&cmp, "metric"), col(&cmp, "schedule"), col(&cmp, "user"), col(&cmp, "reference"), col(&cmp, "pairs"), col(&cmp, "clusters"), col(&cmp, "diff"));
+    let (metric, sched, user_, refc, pairs, clusters, diff) = (
+        col(&cmp, "metric"),
+        col(&cmp, "schedule"),
+        col(&cmp, "user"),
+        col(&cmp, "reference"),
+        col(&cmp, "pairs"),
+        col(&cmp, "clusters"),
+        col(&cmp, "diff"),
+    );
     let mut seen = 0;
     for i in 0..cmp.height() {
         if metric[i] != "hit@5" || refc[i] != "random_music" {
@@ -401,7 +534,10 @@ utility = "{table}"
         }
     }
     let index = std::fs::read_to_string(out.join("index.md")).unwrap();
-    assert!(index.contains("**even seeds**") && index.contains("**odd seeds**") && index.contains("chosen among 2 arms"), "{index}");
+    assert!(
+        index.contains("**even seeds**") && index.contains("**odd seeds**") && index.contains("chosen among 2 arms"),
+        "{index}"
+    );
     let selected = read("selected.parquet");
     assert!(selected.height() > 0);
     // Reported on the odd seeds only: half the pairs.

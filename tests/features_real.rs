@@ -12,8 +12,8 @@ use choreo::features::body::BodyFrames;
 use choreo::features::eigen::segment_matrix;
 use choreo::features::inspect::inspect;
 use choreo::motion::bvh::{bvh_text, read_bvh};
-use choreo::motion::database::{resolve_manifest, BuildInputs, MotionSettings};
-use choreo::motion::skeleton::{euler_angles_deg, local_transform, Channel, Pose};
+use choreo::motion::database::{BuildInputs, MotionSettings, resolve_manifest};
+use choreo::motion::skeleton::{Channel, Pose, euler_angles_deg, local_transform};
 use glam::{DQuat, DVec3};
 
 fn build(dir: &Path, manifest: Option<&Path>, db_path: &Path) -> choreo::features::Database {
@@ -96,15 +96,20 @@ fn stored_eigenpairs_are_those_of_the_segment_covariances() {
         let s = &db.segments[seg];
         assert_eq!(rows, s.end_frame - s.start_frame);
         let c = covariance(&x, rows, dim);
-        let apply = |v: &[f64]| -> Vec<f64> { (0..dim).map(|a| (0..dim).map(|b| c[a * dim + b] * v[b]).sum()).collect() };
+        let apply =
+            |v: &[f64]| -> Vec<f64> { (0..dim).map(|a| (0..dim).map(|b| c[a * dim + b] * v[b]).sum()).collect() };
         let values: Vec<f64> = (0..k).map(|i| t.eigen.values[seg * k + i] as f64).collect();
-        let vectors: Vec<Vec<f64>> = (0..k).map(|i| t.eigen.vector(seg, i).iter().map(|&v| v as f64).collect()).collect();
+        let vectors: Vec<Vec<f64>> =
+            (0..k).map(|i| t.eigen.vector(seg, i).iter().map(|&v| v as f64).collect()).collect();
         let scale = values[0];
         assert!(scale > 0.0, "segment {seg}: no variance");
         for i in 0..k {
             let cv = apply(&vectors[i]);
             let residual = cv.iter().zip(&vectors[i]).map(|(a, b)| (a - values[i] * b).powi(2)).sum::<f64>().sqrt();
-            assert!(residual <= 2e-3 * scale, "segment {seg} pair {i}: |C v - lambda v| = {residual:.2e} (lambda_0 {scale:.2e})");
+            assert!(
+                residual <= 2e-3 * scale,
+                "segment {seg} pair {i}: |C v - lambda v| = {residual:.2e} (lambda_0 {scale:.2e})"
+            );
             for j in 0..=i {
                 let dot: f64 = vectors[i].iter().zip(&vectors[j]).map(|(a, b)| a * b).sum();
                 let want = if i == j { 1.0 } else { 0.0 };
@@ -116,13 +121,17 @@ fn stored_eigenpairs_are_those_of_the_segment_covariances() {
         }
         let top = top_k_sum(&apply, dim, k);
         let stored: f64 = values.iter().sum();
-        assert!((stored - top).abs() <= 1e-3 * top, "segment {seg}: stored top-{k} sum {stored:.6e}, subspace iteration {top:.6e}");
+        assert!(
+            (stored - top).abs() <= 1e-3 * top,
+            "segment {seg}: stored top-{k} sum {stored:.6e}, subspace iteration {top:.6e}"
+        );
     }
 }
 
 /// The sample covariance (rows - 1), row-major `dim x dim`.
 fn covariance(x: &[f32], rows: usize, dim: usize) -> Vec<f64> {
-    let mean: Vec<f64> = (0..dim).map(|d| (0..rows).map(|r| x[r * dim + d] as f64).sum::<f64>() / rows as f64).collect();
+    let mean: Vec<f64> =
+        (0..dim).map(|d| (0..rows).map(|r| x[r * dim + d] as f64).sum::<f64>() / rows as f64).collect();
     let mut c = vec![0.0; dim * dim];
     for r in 0..rows {
         for a in 0..dim {
@@ -138,7 +147,8 @@ fn covariance(x: &[f32], rows: usize, dim: usize) -> Vec<f64> {
 /// The sum of the top `k` eigenvalues of a symmetric PSD operator, by orthogonal (subspace)
 /// iteration with Gram-Schmidt: the trace of V^T C V once V spans the top-k subspace.
 fn top_k_sum(apply: &dyn Fn(&[f64]) -> Vec<f64>, dim: usize, k: usize) -> f64 {
-    let mut v: Vec<Vec<f64>> = (0..k).map(|i| (0..dim).map(|d| (((i + 1) * (d + 3)) as f64 * 0.7).sin()).collect()).collect();
+    let mut v: Vec<Vec<f64>> =
+        (0..k).map(|i| (0..dim).map(|d| (((i + 1) * (d + 3)) as f64 * 0.7).sin()).collect()).collect();
     let mut trace = 0.0;
     for _ in 0..3000 {
         let mut w: Vec<Vec<f64>> = v.iter().map(|x| apply(x)).collect();
@@ -182,7 +192,11 @@ fn connectivity_lies_in_its_range_and_favours_true_successors() {
     let succ: Vec<f64> = (0..n).filter_map(|a| db.true_successor(a).map(|b| t.s_seg(a, b))).collect();
     assert!(succ.len() > 100);
     let succ_mean = succ.iter().sum::<f64>() / succ.len() as f64;
-    eprintln!("S_seg: min {:.3}, median {median:.3}, max {:.3}; true successors mean {succ_mean:.3}", all[0], all[all.len() - 1]);
+    eprintln!(
+        "S_seg: min {:.3}, median {median:.3}, max {:.3}; true successors mean {succ_mean:.3}",
+        all[0],
+        all[all.len() - 1]
+    );
     assert!(all[all.len() - 1] - all[0] > 0.5, "S_seg hardly varies");
     assert!(succ_mean > median, "true successors ({succ_mean}) should join better than the median pair ({median})");
 }
@@ -190,7 +204,12 @@ fn connectivity_lies_in_its_range_and_favours_true_successors() {
 #[test]
 fn true_successors_rank_high_on_the_bundled_database() {
     let r = inspect(bundled());
-    println!("bundled: successor median rank {:.1} over {} segments ({:.0}% in the top 5)", r.successor_median_rank, r.successors, 100.0 * r.successor_top5);
+    println!(
+        "bundled: successor median rank {:.1} over {} segments ({:.0}% in the top 5)",
+        r.successor_median_rank,
+        r.successors,
+        100.0 * r.successor_top5
+    );
     assert_eq!(r.segments, bundled().segments.len());
     assert!(r.successors > 100);
     assert!(r.successor_median_rank <= 5.0, "median rank {}", r.successor_median_rank);
@@ -207,7 +226,13 @@ fn true_successors_rank_high_on_the_full_salsa_database() {
     let db = build(&dir, Some(&common::repo("configs/datasets/cmu-salsa.toml")), &tmp.path().join("full.choreodb"));
     assert_eq!(db.takes.len(), 22);
     let r = inspect(&db);
-    println!("full salsa: successor median rank {:.1} over {} segments of {} ({:.0}% in the top 5)", r.successor_median_rank, r.successors, r.segments, 100.0 * r.successor_top5);
+    println!(
+        "full salsa: successor median rank {:.1} over {} segments of {} ({:.0}% in the top 5)",
+        r.successor_median_rank,
+        r.successors,
+        r.segments,
+        100.0 * r.successor_top5
+    );
     assert!(r.successors > 300);
     assert!(r.successor_median_rank <= 5.0, "median rank {}", r.successor_median_rank);
     assert_feedback_agrees_with_sim(&r, "full salsa");
@@ -215,7 +240,10 @@ fn true_successors_rank_high_on_the_full_salsa_database() {
 
 /// METHOD.md section 4: cos01 in the feedback space must rank segment pairs as Sim does.
 fn assert_feedback_agrees_with_sim(r: &choreo::features::inspect::InspectReport, what: &str) {
-    println!("{what}: Spearman(cos01, Sim) over {} pairs: {:?}", r.feedback_sim_pairs, r.feedback_sim_spearman_by_space);
+    println!(
+        "{what}: Spearman(cos01, Sim) over {} pairs: {:?}",
+        r.feedback_sim_pairs, r.feedback_sim_spearman_by_space
+    );
     assert_eq!(r.feedback_space, "eigen");
     assert!(r.feedback_sim_spearman >= 0.8, "{what}: {}", r.feedback_sim_spearman);
     // The signed, z-scored vectors used before did not (kept only as this comparison).
@@ -266,7 +294,8 @@ fn move_and_turn(skel: &choreo::motion::skeleton::Skeleton, channels: &[f32]) ->
     let nc = skel.num_channels;
     let root = &skel.joints[0];
     let ry = DQuat::from_rotation_y(YAW_DEG.to_radians());
-    let rot_axes: Vec<_> = root.channels.iter().filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None }).collect();
+    let rot_axes: Vec<_> =
+        root.channels.iter().filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None }).collect();
     assert_eq!(rot_axes.len(), 3);
     let offset = DVec3::from_array(root.offset);
     let mut out = channels.to_vec();
@@ -366,7 +395,12 @@ fn d_and_sim_ignore_where_and_how_fast_a_segment_is_danced() {
     assert!((root_o - root_m).length() > 1.0, "the moved copy's root is at {root_m}, the original's at {root_o}");
     assert_eq!(db.takes[o].positions.len(), source.positions.len());
     assert_eq!(db.takes[sl].frames, ((source.frames - 1) as f64 * SLOW).floor() as usize + 1);
-    assert!((db.takes[sl].tempo_bpm * SLOW - db.takes[o].tempo_bpm).abs() < 0.5, "slow {} vs {}", db.takes[sl].tempo_bpm, db.takes[o].tempo_bpm);
+    assert!(
+        (db.takes[sl].tempo_bpm * SLOW - db.takes[o].tempo_bpm).abs() < 0.5,
+        "slow {} vs {}",
+        db.takes[sl].tempo_bpm,
+        db.takes[o].tempo_bpm
+    );
     // The moved copy is the original, rigidly moved: every joint, every frame (f32 text precision).
     let ry = glam::Quat::from_rotation_y(YAW_DEG.to_radians() as f32);
     let scale = db.takes[mv].unit_scale as f32;
@@ -384,12 +418,14 @@ fn d_and_sim_ignore_where_and_how_fast_a_segment_is_danced() {
     let mut worst = 0.0f32;
     for m4 in (0..db.takes[o].frames).step_by(4 * 23) {
         for j in 0..nj {
-            worst = worst.max((db.takes[sl].frame_positions(m4 / 4 * 5)[j] - db.takes[o].frame_positions(m4)[j]).length());
+            worst =
+                worst.max((db.takes[sl].frame_positions(m4 / 4 * 5)[j] - db.takes[o].frame_positions(m4)[j]).length());
         }
     }
     assert!(worst < 1e-3, "slowed copy off the original by {worst} m at shared instants");
 
-    let segs_of = |take: usize| -> Vec<&choreo::motion::Segment> { db.segments.iter().filter(|s| s.take == take).collect() };
+    let segs_of =
+        |take: usize| -> Vec<&choreo::motion::Segment> { db.segments.iter().filter(|s| s.take == take).collect() };
     let (so, sm, ss) = (segs_of(o), segs_of(mv), segs_of(sl));
     assert!(so.len() >= 15, "{} segments", so.len());
     assert_eq!(so.len(), sm.len());
@@ -421,12 +457,25 @@ fn d_and_sim_ignore_where_and_how_fast_a_segment_is_danced() {
     let k = (0..so.len()).max_by(|&x, &y| m.dist(so[x].id, ss[x].id).total_cmp(&m.dist(so[y].id, ss[y].id))).unwrap();
     let (a, c) = (so[k].id, ss[k].id);
     let show = |seg: usize| (0..e.k).map(|i| format!("{:.4}", e.values[seg * e.k + i])).collect::<Vec<_>>().join(" ");
-    let dots = (0..e.k).map(|i| format!("{:.3}", e.vector(a, i).iter().zip(e.vector(c, i)).map(|(x, y)| x * y).sum::<f32>())).collect::<Vec<_>>().join(" ");
-    println!("worst slowed segment {k}: eigenvalues {} (original) vs {} (slowed); <u_i, u_i'> {dots}; weights {:?}", show(a), show(c), e.weights.iter().map(|w| (w * 1000.0).round() / 1000.0).collect::<Vec<_>>());
+    let dots = (0..e.k)
+        .map(|i| format!("{:.3}", e.vector(a, i).iter().zip(e.vector(c, i)).map(|(x, y)| x * y).sum::<f32>()))
+        .collect::<Vec<_>>()
+        .join(" ");
+    println!(
+        "worst slowed segment {k}: eigenvalues {} (original) vs {} (slowed); <u_i, u_i'> {dots}; weights {:?}",
+        show(a),
+        show(c),
+        e.weights.iter().map(|w| (w * 1000.0).round() / 1000.0).collect::<Vec<_>>()
+    );
     let other_mean = other_d.iter().sum::<f64>() / other_d.len() as f64;
-    println!("worst Sim {worst_sim:.5}, worst D {worst_d:.5}; D between different segments of the take: mean {other_mean:.3}");
+    println!(
+        "worst Sim {worst_sim:.5}, worst D {worst_d:.5}; D between different segments of the take: mean {other_mean:.3}"
+    );
     assert!(worst_sim > 0.99, "Sim of a segment and its moved or slowed copy fell to {worst_sim}");
     assert!(worst_d < 0.1, "D of a segment and its moved or slowed copy rose to {worst_d}");
     // And the measure still tells different segments apart.
-    assert!(other_mean > 3.0 * worst_d, "D between different segments ({other_mean}) is not well above copies' ({worst_d})");
+    assert!(
+        other_mean > 3.0 * worst_d,
+        "D between different segments ({other_mean}) is not well above copies' ({worst_d})"
+    );
 }

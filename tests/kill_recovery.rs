@@ -9,7 +9,6 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-
 fn config(dir: &Path) -> PathBuf {
     let text = common::experiment_toml(
         &dir.join("cache"),
@@ -23,13 +22,23 @@ fn config(dir: &Path) -> PathBuf {
 }
 
 fn run(config: &Path, out: &Path) {
-    let o = Command::new(env!("CARGO_BIN_EXE_choreo")).args(["run", config.to_str().unwrap(), "--out", out.to_str().unwrap(), "--threads", "1"]).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_choreo"))
+        .args(["run", config.to_str().unwrap(), "--out", out.to_str().unwrap(), "--threads", "1"])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 /// Temporaries of the video sink in `videos/`.
 fn temporaries(out: &Path) -> Vec<PathBuf> {
-    std::fs::read_dir(out.join("videos")).map(|d| d.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'))).collect()).unwrap_or_default()
+    std::fs::read_dir(out.join("videos"))
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 /// Processes whose command line mentions `needle` (Linux /proc).
@@ -55,11 +64,17 @@ fn a_run_killed_while_rendering_resumes_to_the_same_bytes() {
     run(&cfg, &whole);
 
     let killed = tmp.path().join("killed");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_choreo")).args(["run", cfg.to_str().unwrap(), "--out", killed.to_str().unwrap(), "--threads", "1"]).spawn().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_choreo"))
+        .args(["run", cfg.to_str().unwrap(), "--out", killed.to_str().unwrap(), "--threads", "1"])
+        .spawn()
+        .unwrap();
     let t0 = Instant::now();
     let mut seen = Vec::new();
     while t0.elapsed() < Duration::from_secs(120) {
-        seen = temporaries(&killed).into_iter().filter(|p| std::fs::metadata(p).map(|m| m.len() > 0).unwrap_or(false)).collect();
+        seen = temporaries(&killed)
+            .into_iter()
+            .filter(|p| std::fs::metadata(p).map(|m| m.len() > 0).unwrap_or(false))
+            .collect();
         if !seen.is_empty() || child.try_wait().unwrap().is_some() {
             break;
         }
@@ -74,7 +89,11 @@ fn a_run_killed_while_rendering_resumes_to_the_same_bytes() {
     while !processes_mentioning(&tmp_name).is_empty() && t0.elapsed() < Duration::from_secs(5) {
         std::thread::sleep(Duration::from_millis(50));
     }
-    assert!(processes_mentioning(&tmp_name).is_empty(), "ffmpeg outlived the killed run: {:?}", processes_mentioning(&tmp_name));
+    assert!(
+        processes_mentioning(&tmp_name).is_empty(),
+        "ffmpeg outlived the killed run: {:?}",
+        processes_mentioning(&tmp_name)
+    );
     assert!(seen[0].exists(), "the killed render left no temporary (the test did not kill it mid-render)");
 
     run(&cfg, &killed);
@@ -87,7 +106,8 @@ fn a_run_killed_while_rendering_resumes_to_the_same_bytes() {
         assert!(a.unwrap() == b.unwrap(), "{t} differs after the resumed run");
     }
     let video = |dir: &Path| {
-        let v: Vec<PathBuf> = std::fs::read_dir(dir.join("videos")).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).collect();
+        let v: Vec<PathBuf> =
+            std::fs::read_dir(dir.join("videos")).unwrap().filter_map(|e| e.ok()).map(|e| e.path()).collect();
         assert_eq!(v.len(), 1, "{v:?}");
         std::fs::read(&v[0]).unwrap()
     };

@@ -8,12 +8,17 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Command;
 
-use choreo::metrics::{self, evaluate, JointMap, MetricsSettings};
-use choreo::motion::skeleton::{forward_kinematics_points, forward_kinematics_with_end_sites, PointRef};
+use choreo::metrics::{self, JointMap, MetricsSettings, evaluate};
+use choreo::motion::skeleton::{PointRef, forward_kinematics_points, forward_kinematics_with_end_sites};
 use common::*;
 
 /// The kinetic feature clips of `n` random dances of the sample over a track.
-fn random_kinetic_clips(music: &choreo::music::MusicAnalysis, label: &str, n: usize, s: &MetricsSettings) -> Vec<Vec<f32>> {
+fn random_kinetic_clips(
+    music: &choreo::music::MusicAnalysis,
+    label: &str,
+    n: usize,
+    s: &MetricsSettings,
+) -> Vec<Vec<f32>> {
     let db = sample_db();
     let map = evaluate::joint_map(db, s);
     let mut clips = Vec::new();
@@ -25,17 +30,34 @@ fn random_kinetic_clips(music: &choreo::music::MusicAnalysis, label: &str, n: us
 }
 
 fn choreo(cache: &Path, args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_choreo")).arg("--cache-dir").arg(cache).args(args).output().expect("the binary runs")
+    Command::new(env!("CARGO_BIN_EXE_choreo"))
+        .arg("--cache-dir")
+        .arg(cache)
+        .args(args)
+        .output()
+        .expect("the binary runs")
 }
 
 #[test]
 fn metrics_json_has_every_measure_with_fps_and_clip_length() {
     let cache = tempfile::tempdir().unwrap();
     let bvh = sample_motion().join("60_01_scaled.bvh.gz");
-    let out = choreo(cache.path(), &["metrics", bvh.to_str().unwrap(), "--music", vibe_ace().to_str().unwrap(), "--json"]);
+    let out =
+        choreo(cache.path(), &["metrics", bvh.to_str().unwrap(), "--music", vibe_ace().to_str().unwrap(), "--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    for key in ["bas_motion_to_music", "bas_music_to_motion", "pfc", "foot_skating_ratio", "fps", "clip_s", "bas_sigma_s", "pfc_fps", "pfc_clip_s", "upstream_quirks"] {
+    for key in [
+        "bas_motion_to_music",
+        "bas_music_to_motion",
+        "pfc",
+        "foot_skating_ratio",
+        "fps",
+        "clip_s",
+        "bas_sigma_s",
+        "pfc_fps",
+        "pfc_clip_s",
+        "upstream_quirks",
+    ] {
         assert!(v.get(key).is_some(), "missing {key}");
     }
     // The manifest beside the file applies: 60 fps (the file says 120), 12 frames trimmed.
@@ -55,7 +77,10 @@ fn metrics_json_has_every_measure_with_fps_and_clip_length() {
     let out = choreo(cache.path(), &["metrics", bvh.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("sigma 0.050 s") && text.contains("at 30 fps") && text.contains("its own detected beats"), "{text}");
+    assert!(
+        text.contains("sigma 0.050 s") && text.contains("at 30 fps") && text.contains("its own detected beats"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -89,7 +114,10 @@ fn a_joint_map_that_does_not_fit_names_the_part() {
     let out = choreo(cache.path(), &["metrics", bvh.to_str().unwrap(), "--manifest", manifest.to_str().unwrap()]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("60_01_scaled.bvh.gz") && err.contains("l_toe (tried LeftToeBase)") && !err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("60_01_scaled.bvh.gz") && err.contains("l_toe (tried LeftToeBase)") && !err.contains("panicked"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -148,7 +176,12 @@ fn measures_table_covers_the_database_the_synthesized_and_random_dances() {
     // Set-level scores for every group, on the same reference; the database scored against
     // itself has the reference's own diversity.
     for g in ["database", "synthesized", "random"] {
-        let d = table.groups.iter().find(|x| x.group == g).and_then(|x| x.distributions.as_ref()).unwrap_or_else(|| panic!("no scores for {g}"));
+        let d = table
+            .groups
+            .iter()
+            .find(|x| x.group == g)
+            .and_then(|x| x.distributions.as_ref())
+            .unwrap_or_else(|| panic!("no scores for {g}"));
         let (k, geo) = (d.kinetic.as_ref().unwrap(), d.geometric.as_ref().unwrap());
         assert!(k.fid.is_finite() && k.fid >= 0.0 && geo.fid.is_finite() && k.div > 0.0 && geo.div > 0.0, "{g}: {d:?}");
         if g == "database" {
@@ -158,7 +191,10 @@ fn measures_table_covers_the_database_the_synthesized_and_random_dances() {
     let dir = tempfile::tempdir().unwrap();
     choreo::report::measures::write(&table, dir.path(), &s).unwrap();
     let md = std::fs::read_to_string(dir.path().join("measures.md")).unwrap();
-    assert!(md.contains("**database**") && md.contains("sigma 0.05 s") && md.contains("at 30 fps on 5 s clips"), "{md}");
+    assert!(
+        md.contains("**database**") && md.contains("sigma 0.05 s") && md.contains("at 30 fps on 5 s clips"),
+        "{md}"
+    );
     assert!(dir.path().join("measures.parquet").is_file());
 }
 
@@ -180,9 +216,13 @@ fn fid_and_div_on_real_clips_agree_with_an_independent_implementation() {
     let dim = reference.kinetic[0].len();
     let n_ref = reference.kinetic.len() as f64;
     let mu: Vec<f64> = (0..dim).map(|k| reference.kinetic.iter().map(|r| r[k] as f64).sum::<f64>() / n_ref).collect();
-    let sd: Vec<f64> = (0..dim).map(|k| (reference.kinetic.iter().map(|r| (r[k] as f64 - mu[k]).powi(2)).sum::<f64>() / n_ref).sqrt()).collect();
+    let sd: Vec<f64> = (0..dim)
+        .map(|k| (reference.kinetic.iter().map(|r| (r[k] as f64 - mu[k]).powi(2)).sum::<f64>() / n_ref).sqrt())
+        .collect();
     let z = |rows: &[Vec<f32>]| -> nalgebra::DMatrix<f64> {
-        nalgebra::DMatrix::from_fn(rows.len(), dim, |i, k| if sd[k] > 1e-6 { (rows[i][k] as f64 - mu[k]) / sd[k] } else { 0.0 })
+        nalgebra::DMatrix::from_fn(rows.len(), dim, |i, k| {
+            if sd[k] > 1e-6 { (rows[i][k] as f64 - mu[k]) / sd[k] } else { 0.0 }
+        })
     };
     let (a, b) = (z(&eval), z(&reference.kinetic));
     let stats = |m: &nalgebra::DMatrix<f64>| {
@@ -195,7 +235,12 @@ fn fid_and_div_on_real_clips_agree_with_an_independent_implementation() {
     let product = &ca * &cb;
     let cross: f64 = product.complex_eigenvalues().iter().map(|l| l.re.max(0.0).sqrt()).sum();
     let fid = ((&ma - &mb).norm_squared() + ca.trace() + cb.trace() - 2.0 * cross).max(0.0);
-    println!("FID_k of {} random-dance clips against {} database clips: library {:.6}, independent {fid:.6}", eval.len(), reference.kinetic.len(), lib.fid);
+    println!(
+        "FID_k of {} random-dance clips against {} database clips: library {:.6}, independent {fid:.6}",
+        eval.len(),
+        reference.kinetic.len(),
+        lib.fid
+    );
     assert!(fid > 1.0, "random dances are not the database: FID {fid}");
     assert!((lib.fid - fid).abs() <= 1e-6 * fid.max(1.0) + 1e-6, "library FID {} vs independent {fid}", lib.fid);
     let div = |m: &nalgebra::DMatrix<f64>| {
@@ -209,7 +254,14 @@ fn fid_and_div_on_real_clips_agree_with_an_independent_implementation() {
         }
         sum / pairs
     };
-    assert!((lib.div - div(&a)).abs() < 1e-9 * div(&a) && (lib.div_reference - div(&b)).abs() < 1e-9 * div(&b), "Div {} / {} vs {} / {}", lib.div, lib.div_reference, div(&a), div(&b));
+    assert!(
+        (lib.div - div(&a)).abs() < 1e-9 * div(&a) && (lib.div_reference - div(&b)).abs() < 1e-9 * div(&b),
+        "Div {} / {} vs {} / {}",
+        lib.div,
+        lib.div_reference,
+        div(&a),
+        div(&b)
+    );
 }
 
 /// At equal counts the estimate does not drift with the group's size: the same random dances'
@@ -234,7 +286,14 @@ fn scores_at_equal_counts_do_not_drift_with_the_group_size() {
     // KID is unbiased: at a quarter of the clips its draws' range still holds its value on all.
     let few = choreo::metrics::fid::score_at(&clips, &reference.kinetic, clips.len() / 4, 300, 3).unwrap();
     let all = choreo::metrics::fid::score_at(&clips, &reference.kinetic, clips.len(), 1, 4).unwrap();
-    assert!(few.kid.lo <= all.kid.mean && all.kid.mean <= few.kid.hi, "KID at {} clips {:?} vs at {} {:.4}", few.clips, few.kid, all.clips, all.kid.mean);
+    assert!(
+        few.kid.lo <= all.kid.mean && all.kid.mean <= few.kid.hi,
+        "KID at {} clips {:?} vs at {} {:.4}",
+        few.clips,
+        few.kid,
+        all.clips,
+        all.kid.mean
+    );
 }
 
 /// The measures table's groups are all scored at one clip count, with FID, KID and Div
@@ -247,13 +306,22 @@ fn the_measures_table_scores_every_group_at_one_count() {
     let mut music = BTreeMap::new();
     music.insert(vibe_ace(), ("vibe_ace".to_string(), analysis(&vibe_ace())));
     let table = choreo::metrics::measures::compute(db, &reference, &music, &Default::default(), &s, 1);
-    let counts: Vec<usize> = table.groups.iter().map(|g| g.kinetic_equal.as_ref().map(|e| e.clips).unwrap_or(0)).collect();
-    assert!(counts.len() == 3 && counts.iter().all(|&c| c == table.equal_clips && c >= 2), "{counts:?} vs {}", table.equal_clips);
+    let counts: Vec<usize> =
+        table.groups.iter().map(|g| g.kinetic_equal.as_ref().map(|e| e.clips).unwrap_or(0)).collect();
+    assert!(
+        counts.len() == 3 && counts.iter().all(|&c| c == table.equal_clips && c >= 2),
+        "{counts:?} vs {}",
+        table.equal_clips
+    );
     let smallest = table.groups.iter().filter_map(|g| g.kinetic_equal.as_ref()).map(|e| e.group_clips).min().unwrap();
     assert_eq!(table.equal_clips, (smallest / 2).max(2));
     for g in &table.groups {
         let e = g.kinetic_equal.as_ref().unwrap();
-        assert!(e.fid.lo <= e.fid.mean && e.fid.mean <= e.fid.hi && e.kid.mean.is_finite() && e.div.mean > 0.0, "{}: {e:?}", g.group);
+        assert!(
+            e.fid.lo <= e.fid.mean && e.fid.mean <= e.fid.hi && e.kid.mean.is_finite() && e.div.mean > 0.0,
+            "{}: {e:?}",
+            g.group
+        );
     }
     let md = choreo::report::measures::markdown(&table, &s);
     assert!(md.contains(&format!("{} of ", table.equal_clips)) && md.contains("KID_k"), "{md}");
@@ -280,5 +348,10 @@ fn junction_jumps_against_the_database_see_an_unblended_junction() {
         j.iter().filter(|&&x| x > reference.p99).count()
     };
     let (b, r) = (above(&blended), above(&raw));
-    assert!(r > b && r >= 3, "junctions above the p99 ({:.2} rad/s): blended {b}, unblended {r} of {}", reference.p99, plan.bars.len() - 1);
+    assert!(
+        r > b && r >= 3,
+        "junctions above the p99 ({:.2} rad/s): blended {b}, unblended {r} of {}",
+        reference.p99,
+        plan.bars.len() - 1
+    );
 }

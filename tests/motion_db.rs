@@ -7,9 +7,9 @@ mod common;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use choreo::motion::bvh::{read_bvh, BvhFile};
-use choreo::motion::database::{resolve_manifest, BuildInputs, DatabaseError, MotionSettings};
-use choreo::motion::skeleton::{forward_kinematics, Axis, Channel, Skeleton, UpAxis};
+use choreo::motion::bvh::{BvhFile, read_bvh};
+use choreo::motion::database::{BuildInputs, DatabaseError, MotionSettings, resolve_manifest};
+use choreo::motion::skeleton::{Axis, Channel, Skeleton, UpAxis, forward_kinematics};
 
 fn sample_dir() -> PathBuf {
     common::repo("data/motion/cmu-salsa-sample")
@@ -47,7 +47,10 @@ fn bundled_text(name: &str) -> String {
 
 /// 1-based number of the first line that starts with `prefix` (after indentation).
 fn line_of(text: &str, prefix: &str) -> usize {
-    text.lines().position(|l| l.trim_start().starts_with(prefix)).map(|i| i + 1).unwrap_or_else(|| panic!("no line starting with {prefix:?}"))
+    text.lines()
+        .position(|l| l.trim_start().starts_with(prefix))
+        .map(|i| i + 1)
+        .unwrap_or_else(|| panic!("no line starting with {prefix:?}"))
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -75,7 +78,12 @@ fn read_err(path: &Path) -> String {
 #[test]
 fn bundled_sample_builds_with_banded_tempi_shared_partner_beats_and_sound_segments() {
     let tmp = tempfile::tempdir().unwrap();
-    let built = choreo::features::build_or_load(&inputs(&sample_dir(), None, false), &Default::default(), &tmp.path().join("sample.choreodb")).expect("the sample builds");
+    let built = choreo::features::build_or_load(
+        &inputs(&sample_dir(), None, false),
+        &Default::default(),
+        &tmp.path().join("sample.choreodb"),
+    )
+    .expect("the sample builds");
     assert!(!built.cache_hit, "a fresh path cannot be a cache hit");
     let db = built.db;
 
@@ -84,7 +92,19 @@ fn bundled_sample_builds_with_banded_tempi_shared_partner_beats_and_sound_segmen
     assert_eq!(db.takes.len(), 8, "{:?}", db.takes.iter().map(|t| &t.path).collect::<Vec<_>>());
     let mut names: Vec<&str> = db.takes.iter().map(|t| t.name()).collect();
     names.sort();
-    assert_eq!(names, ["60_01_scaled.bvh.gz", "60_02_scaled.bvh.gz", "60_03_scaled.bvh.gz", "60_04_scaled.bvh.gz", "61_01_scaled.bvh.gz", "61_02_scaled.bvh.gz", "61_03_scaled.bvh.gz", "61_04_scaled.bvh.gz"]);
+    assert_eq!(
+        names,
+        [
+            "60_01_scaled.bvh.gz",
+            "60_02_scaled.bvh.gz",
+            "60_03_scaled.bvh.gz",
+            "60_04_scaled.bvh.gz",
+            "61_01_scaled.bvh.gz",
+            "61_02_scaled.bvh.gz",
+            "61_03_scaled.bvh.gz",
+            "61_04_scaled.bvh.gz"
+        ]
+    );
 
     for t in &db.takes {
         // The manifest's facts are applied: 60 fps, 12 frames trimmed, 1.7 m tall.
@@ -100,10 +120,24 @@ fn bundled_sample_builds_with_banded_tempi_shared_partner_beats_and_sound_segmen
         let gaps: Vec<f64> = t.beats_s.windows(2).map(|w| w[1] - w[0]).collect();
         assert!(gaps.iter().all(|&g| g > 0.0), "{}: beats do not increase", t.path);
         let median = choreo::util::median(&gaps).unwrap();
-        assert!((60.0 / median - t.tempo_bpm).abs() / t.tempo_bpm < 0.1, "{}: median beat gap {median} s vs tempo {}", t.path, t.tempo_bpm);
+        assert!(
+            (60.0 / median - t.tempo_bpm).abs() / t.tempo_bpm < 0.1,
+            "{}: median beat gap {median} s vs tempo {}",
+            t.path,
+            t.tempo_bpm
+        );
         let duration = t.frames as f64 * t.frame_time_s;
-        assert!(t.beats_s[0] >= 0.0 && *t.beats_s.last().unwrap() <= duration, "{}: beats outside [0, {duration}]", t.path);
-        assert!(t.beats_s.len() as f64 > 0.7 * duration * t.tempo_bpm / 60.0, "{}: only {} beats in {duration} s", t.path, t.beats_s.len());
+        assert!(
+            t.beats_s[0] >= 0.0 && *t.beats_s.last().unwrap() <= duration,
+            "{}: beats outside [0, {duration}]",
+            t.path
+        );
+        assert!(
+            t.beats_s.len() as f64 > 0.7 * duration * t.tempo_bpm / 60.0,
+            "{}: only {} beats in {duration} s",
+            t.path,
+            t.beats_s.len()
+        );
         let role = t.role().unwrap_or_else(|| panic!("{} has no role", t.path));
         assert_eq!(role, if t.name().starts_with("60_") { "lead" } else { "follow" }, "{}", t.path);
     }
@@ -127,10 +161,19 @@ fn bundled_sample_builds_with_banded_tempi_shared_partner_beats_and_sound_segmen
         let t = &db.takes[s.take];
         assert_eq!(s.beats_s.len(), 5, "segment {k}");
         assert_eq!(s.beats_s[..], t.beats_s[s.first_beat..s.first_beat + 5], "segment {k}: its beats are the take's");
-        assert!(s.start_frame < s.end_frame && s.end_frame <= t.frames, "segment {k}: frames {}..{} of {}", s.start_frame, s.end_frame, t.frames);
+        assert!(
+            s.start_frame < s.end_frame && s.end_frame <= t.frames,
+            "segment {k}: frames {}..{} of {}",
+            s.start_frame,
+            s.end_frame,
+            t.frames
+        );
         assert_eq!(s.start_frame, (s.beats_s[0] / t.frame_time_s).round() as usize, "segment {k}");
         let span_s = (s.end_frame - s.start_frame) as f64 * t.frame_time_s;
-        assert!((span_s - (s.beats_s[4] - s.beats_s[0])).abs() <= 2.0 * t.frame_time_s, "segment {k}: {span_s} s of frames for 4 counts");
+        assert!(
+            (span_s - (s.beats_s[4] - s.beats_s[0])).abs() <= 2.0 * t.frame_time_s,
+            "segment {k}: {span_s} s of frames for 4 counts"
+        );
         assert!(s.mean_intensity.is_finite() && s.mean_intensity >= 0.0);
     }
     for (i, t) in db.takes.iter().enumerate() {
@@ -213,7 +256,13 @@ fn bundled_sample_second_build_is_a_cache_hit_and_a_changed_setting_rebuilds() {
 fn full_salsa_independent_tempi_in_band_and_partners_mostly_agree() {
     let Some((dir, manifest)) = full_salsa() else { return };
     let tmp = tempfile::tempdir().unwrap();
-    let db = choreo::features::build_or_load(&inputs(&dir, Some(&manifest), true), &Default::default(), &tmp.path().join("full.choreodb")).expect("the full set builds").db;
+    let db = choreo::features::build_or_load(
+        &inputs(&dir, Some(&manifest), true),
+        &Default::default(),
+        &tmp.path().join("full.choreodb"),
+    )
+    .expect("the full set builds")
+    .db;
     assert!(db.skipped.is_empty(), "skipped: {:?}", db.skipped);
     assert_eq!(db.takes.len(), 22);
     for t in &db.takes {
@@ -221,7 +270,8 @@ fn full_salsa_independent_tempi_in_band_and_partners_mostly_agree() {
         assert_eq!(t.beat_source, choreo::motion::beats::BeatSource::Detected);
         assert!((100.0..=220.0).contains(&t.tempo_bpm), "{}: tempo {} outside [100, 220]", t.path, t.tempo_bpm);
     }
-    let tempo = |name: String| db.takes.iter().find(|t| t.name() == name).unwrap_or_else(|| panic!("{name} missing")).tempo_bpm;
+    let tempo =
+        |name: String| db.takes.iter().find(|t| t.name() == name).unwrap_or_else(|| panic!("{name} missing")).tempo_bpm;
     let takes = ["01", "02", "03", "04", "05", "06", "07", "09", "10", "11", "12"];
     let mut agree = 0;
     println!("take   lead BPM  follow BPM  disagreement %");
@@ -315,14 +365,22 @@ fn forward_kinematics_matches_a_naive_matrix_computation() {
         let frame = &file.channels[f * nc..(f + 1) * nc];
         let want = naive_fk(skel, frame);
         // The frame must be a real, non-trivial pose: joints spread over > 0.5 units.
-        let spread = want.iter().map(|p| p[1]).fold(f64::MIN, f64::max) - want.iter().map(|p| p[1]).fold(f64::MAX, f64::min);
+        let spread =
+            want.iter().map(|p| p[1]).fold(f64::MIN, f64::max) - want.iter().map(|p| p[1]).fold(f64::MAX, f64::min);
         assert!(spread > 0.5, "frame {f}: vertical spread {spread}");
         for (j, w) in want.iter().enumerate() {
             let got = fk[f * nj + j];
             for k in 0..3 {
                 let e = (got[k] as f64 - w[k]).abs();
                 worst = worst.max(e);
-                assert!(e < 1e-5, "frame {f} joint {} ({}) axis {k}: fk {} vs naive {}", j, skel.joints[j].name, got[k], w[k]);
+                assert!(
+                    e < 1e-5,
+                    "frame {f} joint {} ({}) axis {k}: fk {} vs naive {}",
+                    j,
+                    skel.joints[j].name,
+                    got[k],
+                    w[k]
+                );
             }
         }
         // Single-frame FK gives the same as the frame inside the whole take.
@@ -389,10 +447,21 @@ fn wrong_frames_count_names_the_file_and_line() {
     let text = bundled_text("60_01_scaled.bvh.gz");
     let frames_line = line_of(&text, "Frames:");
     assert!(text.contains("Frames: 2242\n"));
-    for (count, says) in [(2300, "truncated or the count is wrong"), (2000, "the count is wrong"), (99_999_999_999usize, "")] {
-        let p = write(tmp.path(), &format!("frames_{count}.bvh"), &text.replace("Frames: 2242\n", &format!("Frames: {count}\n")));
+    for (count, says) in
+        [(2300, "truncated or the count is wrong"), (2000, "the count is wrong"), (99_999_999_999usize, "")]
+    {
+        let p = write(
+            tmp.path(),
+            &format!("frames_{count}.bvh"),
+            &text.replace("Frames: 2242\n", &format!("Frames: {count}\n")),
+        );
         let err = read_err(&p);
-        assert!(err.contains(&format!(":{frames_line}:")) && err.contains(&format!("Frames: {count}")) && err.contains(says), "{err}");
+        assert!(
+            err.contains(&format!(":{frames_line}:"))
+                && err.contains(&format!("Frames: {count}"))
+                && err.contains(says),
+            "{err}"
+        );
     }
     let p = write(tmp.path(), "frames_word.bvh", &text.replace("Frames: 2242\n", "Frames: many\n"));
     let err = read_err(&p);
@@ -421,7 +490,10 @@ fn nan_values_name_the_file_line_and_frame() {
             .collect();
         let p = write(tmp.path(), &format!("bad_{frame}.bvh"), &(lines.join("\n") + "\n"));
         let err = read_err(&p);
-        assert!(err.contains(&format!(":{line}:")) && err.contains(&format!("frame {frame}")), "{value} in frame {frame}: {err}");
+        assert!(
+            err.contains(&format!(":{line}:")) && err.contains(&format!("frame {frame}")),
+            "{value} in frame {frame}: {err}"
+        );
     }
 }
 
@@ -471,7 +543,9 @@ fn missing_file_is_an_error_naming_it() {
         database: Default::default(),
         independent: false,
     };
-    let err = choreo::features::build_or_load(&inp, &Default::default(), &tmp.path().join("x.choreodb")).err().expect("a missing folder is an error");
+    let err = choreo::features::build_or_load(&inp, &Default::default(), &tmp.path().join("x.choreodb"))
+        .err()
+        .expect("a missing folder is an error");
     assert!(matches!(err, DatabaseError::ListFolder { .. }), "{err}");
     assert!(err.to_string().contains(&missing_dir.display().to_string()), "{err}");
 }
@@ -483,7 +557,13 @@ fn empty_folder_is_a_database_error() {
     std::fs::create_dir(&dir).unwrap();
     // A stray non-BVH file does not count.
     std::fs::write(dir.join("notes.txt"), "no motion here").unwrap();
-    let err = choreo::features::build_or_load(&inputs(&dir, None, false), &Default::default(), &tmp.path().join("x.choreodb")).err().expect("an empty folder is an error");
+    let err = choreo::features::build_or_load(
+        &inputs(&dir, None, false),
+        &Default::default(),
+        &tmp.path().join("x.choreodb"),
+    )
+    .err()
+    .expect("an empty folder is an error");
     let msg = err.to_string();
     assert!(matches!(err, DatabaseError::NoFiles { .. }), "{msg}");
     assert!(msg.contains(&dir.display().to_string()) && msg.contains("no BVH files"), "{msg}");
@@ -506,7 +586,12 @@ fn one_broken_file_among_good_ones_is_skipped_and_reported() {
     let bad_gz = dir.join("60_04_badgz.bvh.gz");
     std::fs::write(&bad_gz, [0x1f, 0x8b, 8, 0, 1, 2, 3, 4, 5]).unwrap();
 
-    let built = choreo::features::build_or_load(&inputs(&dir, None, false), &Default::default(), &tmp.path().join("x.choreodb")).expect("good files build despite a broken one");
+    let built = choreo::features::build_or_load(
+        &inputs(&dir, None, false),
+        &Default::default(),
+        &tmp.path().join("x.choreodb"),
+    )
+    .expect("good files build despite a broken one");
     let db = built.db;
     let mut good: Vec<&str> = db.takes.iter().map(|t| t.path.as_str()).collect();
     good.sort();
@@ -519,7 +604,10 @@ fn one_broken_file_among_good_ones_is_skipped_and_reported() {
     let skipped: Vec<&str> = db.skipped.iter().map(|s| s.path.as_str()).collect();
     assert_eq!(skipped, ["60_02_broken.bvh", "60_03_garbage.bvh", "60_04_badgz.bvh.gz"], "{:?}", db.skipped);
     let e = &db.skipped[0].error;
-    assert!(e.contains(&broken.display().to_string()) && e.contains(&format!(":{frames_line}:")) && e.contains("truncated"), "{e}");
+    assert!(
+        e.contains(&broken.display().to_string()) && e.contains(&format!(":{frames_line}:")) && e.contains("truncated"),
+        "{e}"
+    );
     let e = &db.skipped[1].error;
     assert!(e.contains(&garbage.display().to_string()) && e.contains(":1:") && e.contains("HIERARCHY"), "{e}");
     let e = &db.skipped[2].error;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use choreo::music::decode::{load_mono, resample, write_wav_i16};
 use choreo::music::midi::dominant_bpm;
-use choreo::music::{analyze_file, bar_rms_mean, MusicAnalysis, MusicSettings};
+use choreo::music::{MusicAnalysis, MusicSettings, analyze_file, bar_rms_mean};
 use choreo::rhythm::beat_f_measure;
 
 const RATE: u32 = 22050;
@@ -39,7 +39,12 @@ fn reference(path: &Path) -> Reference {
     Reference {
         tempo_bpm: f(&v["tempo_bpm"]),
         beats_s: v["beat_times_s"].as_array().unwrap().iter().map(f).collect(),
-        bars: v["bar_rms_mean"].as_array().unwrap().iter().map(|b| (f(&b["start_s"]), f(&b["end_s"]), f(&b["rms_mean"]))).collect(),
+        bars: v["bar_rms_mean"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| (f(&b["start_s"]), f(&b["end_s"]), f(&b["rms_mean"])))
+            .collect(),
         duration_s: f(&v["duration_s"]),
     }
 }
@@ -87,7 +92,10 @@ fn compare(a: &MusicAnalysis, r: &Reference) -> Comparison {
 }
 
 fn print_table(rows: &[(String, Comparison)]) {
-    println!("{:<55} {:>8} {:>8} {:>7} {:>6} {:>5} {:>9}", "track", "ours", "librosa", "err %", "F", "bars", "RMS err %");
+    println!(
+        "{:<55} {:>8} {:>8} {:>7} {:>6} {:>5} {:>9}",
+        "track", "ours", "librosa", "err %", "F", "bars", "RMS err %"
+    );
     for (name, c) in rows {
         println!(
             "{name:<55} {:>8.2} {:>8.2} {:>7.2} {:>6.3} {:>5} {:>9.3}",
@@ -138,7 +146,8 @@ fn bundled_tracks_match_librosa_tempo_beats_and_bar_rms() {
 fn all_shipped_tracks_match_librosa() {
     let Some(dir) = shared_music() else { return };
     let mut rows = Vec::new();
-    let mut refs: Vec<PathBuf> = std::fs::read_dir(common::repo("../shared/reference/librosa")).unwrap().map(|e| e.unwrap().path()).collect();
+    let mut refs: Vec<PathBuf> =
+        std::fs::read_dir(common::repo("../shared/reference/librosa")).unwrap().map(|e| e.unwrap().path()).collect();
     refs.sort();
     for rp in refs {
         let name = rp.file_name().unwrap().to_string_lossy().trim_end_matches(".json").to_string();
@@ -146,7 +155,12 @@ fn all_shipped_tracks_match_librosa() {
         assert!(audio.is_file(), "{} has no audio at {}", rp.display(), audio.display());
         let a = analyze(&audio);
         let r = reference(&rp);
-        assert!((a.duration_s - r.duration_s).abs() < 0.05, "{name}: duration {} vs librosa {}", a.duration_s, r.duration_s);
+        assert!(
+            (a.duration_s - r.duration_s).abs() < 0.05,
+            "{name}: duration {} vs librosa {}",
+            a.duration_s,
+            r.duration_s
+        );
         rows.push((name, compare(&a, &r)));
     }
     print_table(&rows);
@@ -169,7 +183,9 @@ fn game_chart_songs_tempo_matches_the_chart() {
         let folder = dir.join("fretsonfire-songs-sectoid").join(song);
         let chart = dominant_bpm(&folder.join("notes.mid")).unwrap();
         let a = analyze(&folder.join("song.ogg"));
-        let r = reference(&common::repo(&format!("../shared/reference/librosa/fretsonfire-songs-sectoid__{song}__song.ogg.json")));
+        let r = reference(&common::repo(&format!(
+            "../shared/reference/librosa/fretsonfire-songs-sectoid__{song}__song.ogg.json"
+        )));
         let span = a.beats_s.last().unwrap() - a.beats_s[0];
         let beat_rate = 60.0 * (a.beats_s.len() - 1) as f64 / span;
         let err = (a.tempo_bpm - chart).abs() / chart;
@@ -180,9 +196,16 @@ fn game_chart_songs_tempo_matches_the_chart() {
             r.tempo_bpm,
             100.0 * (beat_rate - chart) / chart
         );
-        assert!((chart - if song == "war_of_freedom" { 140.0 } else { 150.0 }).abs() < 0.01, "{song}: chart tempo {chart}");
+        assert!(
+            (chart - if song == "war_of_freedom" { 140.0 } else { 150.0 }).abs() < 0.01,
+            "{song}: chart tempo {chart}"
+        );
         if err > 0.02 {
-            failures.push(format!("{song}: tempo {:.2} BPM is {:.2}% from the chart's {chart:.2}", a.tempo_bpm, 100.0 * err));
+            failures.push(format!(
+                "{song}: tempo {:.2} BPM is {:.2}% from the chart's {chart:.2}",
+                a.tempo_bpm,
+                100.0 * err
+            ));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("; "));
@@ -318,7 +341,12 @@ fn an_8_khz_mono_wav_keeps_tempo_and_beats() {
     assert!((a.duration_s - audio.samples.len() as f64 / RATE as f64).abs() < 0.01, "duration {}", a.duration_s);
     let r = reference(&common::repo(&format!("data/reference/{name}.json")));
     let f = beat_f_measure(&r.beats_s, &a.beats_s, 0.07, 5.0);
-    eprintln!("8 kHz: tempo {:.2} (librosa at full band: {:.2}), F {f:.3}, {} bars", a.tempo_bpm, r.tempo_bpm, a.bars.len());
+    eprintln!(
+        "8 kHz: tempo {:.2} (librosa at full band: {:.2}), F {f:.3}, {} bars",
+        a.tempo_bpm,
+        r.tempo_bpm,
+        a.bars.len()
+    );
     assert!((a.tempo_bpm - r.tempo_bpm).abs() / r.tempo_bpm <= 0.02, "tempo {}", a.tempo_bpm);
     assert!(f >= 0.9, "F {f:.3}");
     assert!(a.bars.len() >= 25, "{} bars", a.bars.len());
@@ -345,14 +373,23 @@ fn a_96_khz_six_channel_click_track_reads_at_120_bpm() {
     assert!((a.duration_s - 20.0).abs() < 0.01, "duration {}", a.duration_s);
     let f = beat_f_measure(&times, &a.beats_s, 0.07, 5.0);
     let beat_rate = 60.0 * (a.beats_s.len() - 1) as f64 / (a.beats_s.last().unwrap() - a.beats_s[0]);
-    eprintln!("96 kHz x 6: tempo {:.2}, {} beats, F {f:.3}, the beats' mean rate {beat_rate:.2} BPM", a.tempo_bpm, a.beats_s.len());
+    eprintln!(
+        "96 kHz x 6: tempo {:.2}, {} beats, F {f:.3}, the beats' mean rate {beat_rate:.2} BPM",
+        a.tempo_bpm,
+        a.beats_s.len()
+    );
     assert!(f >= 0.95, "beats on the clicks: F {f:.3}");
     assert!((beat_rate - 120.0).abs() / 120.0 <= 0.02, "the beats' mean rate {beat_rate}");
     // The mix is the channel mean: a click's peak level is mean(gains) * 0.8 at most.
     let peak = a.waveform_max.iter().cloned().fold(0.0f32, f32::max);
     assert!(peak > 0.2 && peak < 0.8 * 0.5 + 0.02, "peak {peak}");
     // The tempo itself, as the issue asks: within 2% of 120.
-    assert!((a.tempo_bpm - 120.0).abs() / 120.0 <= 0.02, "tempo {:.2} BPM is {:.2}% from the click track's 120", a.tempo_bpm, 100.0 * (a.tempo_bpm - 120.0).abs() / 120.0);
+    assert!(
+        (a.tempo_bpm - 120.0).abs() / 120.0 <= 0.02,
+        "tempo {:.2} BPM is {:.2}% from the click track's 120",
+        a.tempo_bpm,
+        100.0 * (a.tempo_bpm - 120.0).abs() / 120.0
+    );
 }
 
 /// The analysis cache: a hit returns what is stored (shown by planting a value), and any change
@@ -369,7 +406,11 @@ fn the_music_cache_is_used_and_invalidated_by_content_and_settings() {
     let plain = analyze_file(&track, &settings).unwrap();
     assert_eq!(first.beats_s, plain.beats_s);
     let entries = || -> Vec<std::path::PathBuf> {
-        let mut v: Vec<_> = std::fs::read_dir(cache.join("music")).unwrap().map(|e| e.unwrap().path()).filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.')).collect();
+        let mut v: Vec<_> = std::fs::read_dir(cache.join("music"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| !p.file_name().unwrap().to_string_lossy().starts_with('.'))
+            .collect();
         v.sort();
         v
     };
@@ -397,7 +438,10 @@ fn the_music_cache_is_used_and_invalidated_by_content_and_settings() {
     std::fs::write(&entry, b"not postcard").unwrap();
     let again = analyze_cached(&track, &settings, Some(&cache)).unwrap();
     assert_eq!(again.beats_s, plain.beats_s);
-    assert!(postcard::from_bytes::<MusicAnalysis>(&std::fs::read(&entry).unwrap()).is_ok(), "the damaged entry is rewritten");
+    assert!(
+        postcard::from_bytes::<MusicAnalysis>(&std::fs::read(&entry).unwrap()).is_ok(),
+        "the damaged entry is rewritten"
+    );
     // The same content elsewhere is a hit, reported under its own path.
     let copy = tmp.path().join("copy.ogg");
     std::fs::copy(common::vibe_ace(), &copy).unwrap();
@@ -426,7 +470,11 @@ fn the_overlapped_analysis_is_the_one_pass_analysis_bit_for_bit() {
         let name = t.display();
         assert_eq!(bits(&overlapped.onset), bits(&one_pass.onset), "{name}: onset");
         assert_eq!(bits(&overlapped.rms), bits(&one_pass.rms), "{name}: rms");
-        assert_eq!((bits(&overlapped.waveform_min), bits(&overlapped.waveform_max)), (bits(&one_pass.waveform_min), bits(&one_pass.waveform_max)), "{name}: envelope");
+        assert_eq!(
+            (bits(&overlapped.waveform_min), bits(&overlapped.waveform_max)),
+            (bits(&one_pass.waveform_min), bits(&one_pass.waveform_max)),
+            "{name}: envelope"
+        );
         assert_eq!(overlapped.beats_s, one_pass.beats_s, "{name}: beats");
         assert_eq!(overlapped.tempo_bpm.to_bits(), one_pass.tempo_bpm.to_bits(), "{name}: tempo");
         assert_eq!(overlapped.bars, one_pass.bars, "{name}: bars");
@@ -451,7 +499,10 @@ fn streaming_resampler_and_frames_match_one_pass() {
         let end = (pos + size).min(x.len());
         rs.push(&x[pos..end]).unwrap();
         let stable = rs.stable();
-        assert!(stable.iter().zip(&whole).all(|(a, b)| a.to_bits() == b.to_bits()), "piece {k}: a stable sample changed");
+        assert!(
+            stable.iter().zip(&whole).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "piece {k}: a stable sample changed"
+        );
         frames.push(stable);
         pos = end;
     }

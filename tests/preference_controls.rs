@@ -15,7 +15,7 @@ mod common;
 
 use std::path::Path;
 
-use choreo::experiment::{run_experiment, ExperimentConfig, RunOptions};
+use choreo::experiment::{ExperimentConfig, RunOptions, run_experiment};
 
 /// The comparisons table of a small controls experiment: schedule `exp` at rho 0.5 against
 /// `random`, for a noise user and a Sim-target user.
@@ -28,7 +28,12 @@ fn controls(out: &Path) -> polars::prelude::DataFrame {
             "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]",
         ),
         // The sample's 8 takes hold 156 segments (top 1 % = 2): 200 pairs.
-        None => (common::sample_motion(), String::new(), common::vibe_ace(), "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39]"),
+        None => (
+            common::sample_motion(),
+            String::new(),
+            common::vibe_ace(),
+            "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39]",
+        ),
     };
     let text = format!(
         r#"
@@ -69,7 +74,13 @@ space = "system"
         music = music.display(),
     );
     let config = ExperimentConfig::parse(&text, Path::new("controls.toml")).expect("the controls config parses");
-    let opts = RunOptions { out: Some(out.join("report")), threads: None, shard: Default::default(), command: vec!["test".into()], skip_report: false };
+    let opts = RunOptions {
+        out: Some(out.join("report")),
+        threads: None,
+        shard: Default::default(),
+        command: vec!["test".into()],
+        skip_report: false,
+    };
     let s = run_experiment(&config, &opts).expect("the controls run");
     assert!(s.failed.is_empty(), "{:?}", s.failed);
     choreo::report::tables::read_parquet(&out.join("report/comparisons.parquet")).expect("comparisons table")
@@ -77,9 +88,21 @@ space = "system"
 
 fn row(df: &polars::prelude::DataFrame, metric: &str, user: &str) -> (f64, f64, f64, f64) {
     use choreo::report::tables::{column_f64, column_str};
-    let (m, s, u, r) = (column_str(df, "metric").unwrap(), column_str(df, "schedule").unwrap(), column_str(df, "user").unwrap(), column_str(df, "reference").unwrap());
-    let (d, lo, hi, n) = (column_f64(df, "diff").unwrap(), column_f64(df, "lo").unwrap(), column_f64(df, "hi").unwrap(), column_f64(df, "pairs").unwrap());
-    let i = (0..m.len()).find(|&i| m[i] == metric && s[i] == "exp" && u[i] == user && r[i] == "random").unwrap_or_else(|| panic!("no {metric} row for {user}"));
+    let (m, s, u, r) = (
+        column_str(df, "metric").unwrap(),
+        column_str(df, "schedule").unwrap(),
+        column_str(df, "user").unwrap(),
+        column_str(df, "reference").unwrap(),
+    );
+    let (d, lo, hi, n) = (
+        column_f64(df, "diff").unwrap(),
+        column_f64(df, "lo").unwrap(),
+        column_f64(df, "hi").unwrap(),
+        column_f64(df, "pairs").unwrap(),
+    );
+    let i = (0..m.len())
+        .find(|&i| m[i] == metric && s[i] == "exp" && u[i] == user && r[i] == "random")
+        .unwrap_or_else(|| panic!("no {metric} row for {user}"));
     (d[i], lo[i], hi[i], n[i])
 }
 
@@ -97,13 +120,20 @@ fn a_user_without_taste_gains_nothing_and_one_who_wants_sim_gains_clearly() {
     let dir = tempfile::tempdir().unwrap();
     let df = controls(dir.path());
     // The database the run used, for the exact null.
-    let db_file = std::fs::read_dir(dir.path().join("cache/db")).unwrap().flatten().map(|e| e.path()).find(|p| p.extension().is_some_and(|x| x == "choreodb")).unwrap();
+    let db_file = std::fs::read_dir(dir.path().join("cache/db"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "choreodb"))
+        .unwrap();
     let db = choreo::features::read_database(&db_file).unwrap();
     let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap().iter().filter(|a| **a).count();
     let h0 = exact_null_hit5(allowed);
     let (d, lo, hi, n) = row(&df, "hit@5", "noise");
     let (search, random) = means(&df, "hit@5", "noise");
-    println!("noise user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs; exp {search:.3}, random {random:.3}, exact null {h0:.3} ({allowed} segments)");
+    println!(
+        "noise user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs; exp {search:.3}, random {random:.3}, exact null {h0:.3} ({allowed} segments)"
+    );
     assert!(n >= 60.0, "{n} pairs");
     // No gain shown: a noise user's gain would mean the search reads the hidden utility.
     assert!(lo <= 0.0, "the noise user gains over random: {d:+.3} [{lo:+.3}, {hi:+.3}]");
@@ -112,7 +142,11 @@ fn a_user_without_taste_gains_nothing_and_one_who_wants_sim_gains_clearly() {
     // which is what a change of the database once drew: -0.183 [-0.367, -0.017]).
     let se = (h0 * (1.0 - h0) / n).sqrt();
     for (arm, v) in [("exp", search), ("random", random)] {
-        assert!((v - h0).abs() <= 4.0 * se, "{arm}: hit@5 {v:.3} is not the exact null {h0:.3} (4 se = {:.3})", 4.0 * se);
+        assert!(
+            (v - h0).abs() <= 4.0 * se,
+            "{arm}: hit@5 {v:.3} is not the exact null {h0:.3} (4 se = {:.3})",
+            4.0 * se
+        );
     }
     let (d, lo, hi, n) = row(&df, "hit@5", "sim-target");
     println!("Sim-target user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs");
@@ -125,7 +159,12 @@ fn a_user_without_taste_gains_nothing_and_one_who_wants_sim_gains_clearly() {
 /// The arm's and the reference's means of a metric (exp against random).
 fn means(df: &polars::prelude::DataFrame, metric: &str, user: &str) -> (f64, f64) {
     use choreo::report::tables::{column_f64, column_str};
-    let (m, s, u, r) = (column_str(df, "metric").unwrap(), column_str(df, "schedule").unwrap(), column_str(df, "user").unwrap(), column_str(df, "reference").unwrap());
+    let (m, s, u, r) = (
+        column_str(df, "metric").unwrap(),
+        column_str(df, "schedule").unwrap(),
+        column_str(df, "user").unwrap(),
+        column_str(df, "reference").unwrap(),
+    );
     let (a, b) = (column_f64(df, "arm_mean").unwrap(), column_f64(df, "reference_mean").unwrap());
     let i = (0..m.len()).find(|&i| m[i] == metric && s[i] == "exp" && u[i] == user && r[i] == "random").unwrap();
     (a[i], b[i])
@@ -140,13 +179,17 @@ parts = [1]
 "#;
 
 fn parse_user(user: &str) -> Result<ExperimentConfig, String> {
-    ExperimentConfig::parse(&format!("{USERS}\n[[users]]\nname = \"u\"\n{user}\n"), Path::new("users.toml")).map_err(|e| e.to_string())
+    ExperimentConfig::parse(&format!("{USERS}\n[[users]]\nname = \"u\"\n{user}\n"), Path::new("users.toml"))
+        .map_err(|e| e.to_string())
 }
 
 #[test]
 fn users_with_bad_tastes_get_clear_errors() {
     let err = parse_user("kind = \"style\"\nweights = { arm_power = 1.0 }").unwrap_err();
-    assert!(err.contains("arm_power") && err.contains("arm_energy") && err.contains("turn_rate") && err.contains("travel"), "{err}");
+    assert!(
+        err.contains("arm_power") && err.contains("arm_energy") && err.contains("turn_rate") && err.contains("travel"),
+        "{err}"
+    );
     let err = parse_user("kind = \"target\"\ntarget = { kind = \"random\" }\ntemperature = -0.5").unwrap_err();
     assert!(err.contains("temperature") && err.contains("-0.5"), "{err}");
     for bad in ["1.5", "-0.1"] {

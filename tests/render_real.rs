@@ -13,7 +13,14 @@ fn take_clip(frames: std::ops::Range<usize>) -> Clip<'static> {
     let db = common::sample_db();
     let t = &db.takes[0];
     let actor = render::take_actor(db, 0, frames.clone(), None);
-    Clip { actors: vec![actor], start_s: 0.0, duration_s: frames.len() as f64 * t.frame_time_s, bars_s: vec![], beats_s: vec![], title: None }
+    Clip {
+        actors: vec![actor],
+        start_s: 0.0,
+        duration_s: frames.len() as f64 * t.frame_time_s,
+        bars_s: vec![],
+        beats_s: vec![],
+        title: None,
+    }
 }
 
 fn small() -> RenderSettings {
@@ -59,7 +66,13 @@ fn a_known_pose_matches_the_stored_reference() {
     let info = reader.next_frame(&mut want).unwrap();
     assert_eq!((info.width, info.height), (s.width, s.height));
     // Tolerances, not bytes: adapters round and rasterize slightly differently.
-    let diffs: Vec<u32> = img.iter().zip(&want).enumerate().filter(|(i, _)| i % 4 != 3).map(|(_, (a, b))| (*a as i32 - *b as i32).unsigned_abs()).collect();
+    let diffs: Vec<u32> = img
+        .iter()
+        .zip(&want)
+        .enumerate()
+        .filter(|(i, _)| i % 4 != 3)
+        .map(|(_, (a, b))| (*a as i32 - *b as i32).unsigned_abs())
+        .collect();
     let mean = diffs.iter().sum::<u32>() as f64 / diffs.len() as f64;
     let mut sorted = diffs.clone();
     sorted.sort_unstable();
@@ -87,7 +100,10 @@ fn the_dancer_stays_in_frame_on_every_frame_of_a_whole_take() {
                     for j in (0..a.points).filter(|&j| !a.hidden[j]) {
                         let p = a.positions[f * a.points + j];
                         let (x, y) = render::scene::project(&path, f, p, [0, 0, w, h]).expect("in front of the camera");
-                        assert!(x >= 0.0 && x <= w as f32 && y >= 0.0 && y <= h as f32, "take {take} {w}x{h} {camera:?}: point {j} at ({x:.0}, {y:.0}) leaves the frame at frame {f}");
+                        assert!(
+                            x >= 0.0 && x <= w as f32 && y >= 0.0 && y <= h as f32,
+                            "take {take} {w}x{h} {camera:?}: point {j} at ({x:.0}, {y:.0}) leaves the frame at frame {f}"
+                        );
                         lo = lo.min(y);
                         hi = hi.max(y);
                     }
@@ -95,7 +111,11 @@ fn the_dancer_stays_in_frame_on_every_frame_of_a_whole_take() {
                 }
                 // Large, too: in follow mode the dancer spans a good part of the frame height.
                 if camera == render::CameraMode::Follow && h < w {
-                    assert!(min_height > 0.35, "take {take}: the dancer is small ({:.0}% of the height)", 100.0 * min_height);
+                    assert!(
+                        min_height > 0.35,
+                        "take {take}: the dancer is small ({:.0}% of the height)",
+                        100.0 * min_height
+                    );
                 }
             }
         }
@@ -109,22 +129,29 @@ fn the_floor_is_visible_below_the_dancer() {
     let (img, _) = render::render_still(&clip, 0, &s).expect("render");
     let (w, h) = (s.width as usize, s.height as usize);
     // Bottom tenth of the image: floor tones with grid lines (light, but not flat).
-    let rows: Vec<f64> = (h * 9 / 10..h).flat_map(|y| (0..w).map(move |x| (y, x))).map(|(y, x)| luminance(&img[(y * w + x) * 4..])).collect();
+    let rows: Vec<f64> = (h * 9 / 10..h)
+        .flat_map(|y| (0..w).map(move |x| (y, x)))
+        .map(|(y, x)| luminance(&img[(y * w + x) * 4..]))
+        .collect();
     let mean = rows.iter().sum::<f64>() / rows.len() as f64;
     let sd = (rows.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / rows.len() as f64).sqrt();
     println!("floor rows: mean luminance {mean:.1}, sd {sd:.1}");
     assert!(mean > 120.0 && mean < 240.0, "the floor is not where it should be (mean {mean:.1})");
     assert!(sd > 4.0, "no grid visible on the floor (sd {sd:.1})");
     // And the dancer is there: a blue-ish figure in the middle third.
-    let blue = (0..h).flat_map(|y| (w / 3..2 * w / 3).map(move |x| (y, x))).filter(|&(y, x)| {
-        let p = &img[(y * w + x) * 4..];
-        p[2] as i32 > p[0] as i32 + 40
-    }).count();
+    let blue = (0..h)
+        .flat_map(|y| (w / 3..2 * w / 3).map(move |x| (y, x)))
+        .filter(|&(y, x)| {
+            let p = &img[(y * w + x) * 4..];
+            p[2] as i32 > p[0] as i32 + 40
+        })
+        .count();
     assert!(blue > 200, "no dancer pixels found ({blue})");
 }
 
 fn ffprobe(path: &Path, args: &[&str]) -> String {
-    let out = Command::new("ffprobe").args(["-v", "error"]).args(args).arg(path).output().expect("ffprobe (install ffmpeg)");
+    let out =
+        Command::new("ffprobe").args(["-v", "error"]).args(args).arg(path).output().expect("ffprobe (install ffmpeg)");
     assert!(out.status.success(), "ffprobe failed: {}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8_lossy(&out.stdout).trim().to_string()
 }
@@ -146,7 +173,12 @@ fn mp4_in_sync_with(music_path: std::path::PathBuf) {
     let music = common::analysis(&music_path);
     // Two bars of a dance starting at bar 3 of the song (not at 0: the audio must be cut there).
     let seg = 5;
-    let placements: Vec<_> = (3..5).map(|b| choreo::synthesis::assemble::Placement { segment: seg + b, bar_beats_s: music.bars[b].beats_s.clone() }).collect();
+    let placements: Vec<_> = (3..5)
+        .map(|b| choreo::synthesis::assemble::Placement {
+            segment: seg + b,
+            bar_beats_s: music.bars[b].beats_s.clone(),
+        })
+        .collect();
     let dance = choreo::synthesis::assemble::assemble(db, &placements, 60.0, 0.2).unwrap();
     let clip = render::dance_clip(&dance, &music, Some("sync test".into()));
     let dir = tempfile::tempdir().unwrap();
@@ -155,10 +187,25 @@ fn mp4_in_sync_with(music_path: std::path::PathBuf) {
     let report = render::render_clip(&clip, Some(&music_path), &out, &s).expect("render");
     let length = dance.frames as f64 * dance.frame_time_s;
     assert_eq!(report.frames, (length * 25.0).round() as usize);
-    let v = ffprobe(&out, &["-select_streams", "v:0", "-show_entries", "stream=codec_name,pix_fmt,r_frame_rate,nb_frames,duration", "-of", "default=nw=1"]);
-    let a = ffprobe(&out, &["-select_streams", "a:0", "-show_entries", "stream=codec_name,duration", "-of", "default=nw=1"]);
+    let v = ffprobe(
+        &out,
+        &[
+            "-select_streams",
+            "v:0",
+            "-show_entries",
+            "stream=codec_name,pix_fmt,r_frame_rate,nb_frames,duration",
+            "-of",
+            "default=nw=1",
+        ],
+    );
+    let a = ffprobe(
+        &out,
+        &["-select_streams", "a:0", "-show_entries", "stream=codec_name,duration", "-of", "default=nw=1"],
+    );
     println!("video: {v}\naudio: {a}");
-    let field = |s: &str, k: &str| s.lines().find_map(|l| l.strip_prefix(&format!("{k}="))).unwrap_or_else(|| panic!("no {k} in {s}")).to_string();
+    let field = |s: &str, k: &str| {
+        s.lines().find_map(|l| l.strip_prefix(&format!("{k}="))).unwrap_or_else(|| panic!("no {k} in {s}")).to_string()
+    };
     assert_eq!(field(&v, "codec_name"), "h264");
     assert_eq!(field(&v, "pix_fmt"), "yuv420p");
     assert_eq!(field(&v, "r_frame_rate"), "25/1");
@@ -180,14 +227,34 @@ fn the_mp4_keeps_the_rendered_colours() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("colours.mp4");
     render::render_clip(&clip, None, &out, &s).expect("mp4");
-    let v = ffprobe(&out, &["-select_streams", "v:0", "-show_entries", "stream=color_space,color_primaries,color_transfer,color_range", "-of", "default=nw=1"]);
+    let v = ffprobe(
+        &out,
+        &[
+            "-select_streams",
+            "v:0",
+            "-show_entries",
+            "stream=color_space,color_primaries,color_transfer,color_range",
+            "-of",
+            "default=nw=1",
+        ],
+    );
     for tag in ["color_space=bt709", "color_primaries=bt709", "color_transfer=bt709", "color_range=tv"] {
         assert!(v.lines().any(|l| l == tag), "{tag} missing in {v}");
     }
     let decoded = Command::new("ffmpeg")
         .args(["-v", "error", "-i"])
         .arg(&out)
-        .args(["-frames:v", "1", "-vf", "scale=in_color_matrix=bt709:in_range=tv:out_range=pc", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .args([
+            "-frames:v",
+            "1",
+            "-vf",
+            "scale=in_color_matrix=bt709:in_range=tv:out_range=pc",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-",
+        ])
         .output()
         .expect("ffmpeg");
     assert!(decoded.status.success(), "{}", String::from_utf8_lossy(&decoded.stderr));
@@ -217,23 +284,42 @@ fn the_mp4_keeps_the_rendered_colours() {
 fn flat_colours_survive_the_mp4_sink_by_its_own_tags() {
     use choreo::render::video::{FfmpegSink, FrameSink};
     let (w, h) = (128usize, 64usize);
-    let patches: [[u8; 3]; 8] = [[230, 40, 40], [40, 200, 60], [40, 60, 230], [240, 200, 40], [60, 110, 220], [200, 60, 200], [128, 128, 128], [20, 20, 20]];
+    let patches: [[u8; 3]; 8] = [
+        [230, 40, 40],
+        [40, 200, 60],
+        [40, 60, 230],
+        [240, 200, 40],
+        [60, 110, 220],
+        [200, 60, 200],
+        [128, 128, 128],
+        [20, 20, 20],
+    ];
     // 8 patches of 32 x 32 in 2 rows of 4; alpha 255 (a finished frame).
     let patch_of = |x: usize, y: usize| (y / 32) * 4 + x / 32;
-    let frame: Vec<u8> = (0..h).flat_map(|y| (0..w).flat_map(move |x| {
-        let [r, g, b] = patches[patch_of(x, y)];
-        [r, g, b, 255]
-    })).collect();
+    let frame: Vec<u8> = (0..h)
+        .flat_map(|y| {
+            (0..w).flat_map(move |x| {
+                let [r, g, b] = patches[patch_of(x, y)];
+                [r, g, b, 255]
+            })
+        })
+        .collect();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("patches.mp4");
     let s = RenderSettings { width: w as u32, height: h as u32, ..small() };
-    let mut sink: Box<dyn FrameSink> = Box::new(FfmpegSink::start(&out, w as u32, h as u32, 30.0, 10, None, &s).expect("ffmpeg"));
+    let mut sink: Box<dyn FrameSink> =
+        Box::new(FfmpegSink::start(&out, w as u32, h as u32, 30.0, 10, None, &s).expect("ffmpeg"));
     for _ in 0..10 {
         sink.push(&frame).unwrap();
     }
     sink.finish().unwrap();
     // No colour options: ffmpeg converts by the tags in the stream.
-    let decoded = Command::new("ffmpeg").args(["-v", "error", "-i"]).arg(&out).args(["-frames:v", "1", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"]).output().expect("ffmpeg");
+    let decoded = Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(&out)
+        .args(["-frames:v", "1", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .output()
+        .expect("ffmpeg");
     assert!(decoded.status.success(), "{}", String::from_utf8_lossy(&decoded.stderr));
     assert_eq!(decoded.stdout.len(), w * h * 3);
     for (i, want) in patches.iter().enumerate() {
@@ -266,13 +352,26 @@ fn gif_and_png_outputs() {
     assert_eq!(cs, 100, "15 frames at 15 fps last one second");
     let png_dir = dir.path().join("frames");
     let r = render::render_clip(&clip, None, &png_dir, &s).unwrap();
-    let files = std::fs::read_dir(&png_dir).unwrap().filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png")).count();
+    let files = std::fs::read_dir(&png_dir)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png"))
+        .count();
     assert_eq!(files, r.frames);
 }
 
 /// One PNG frame of a 2 x 3 grid of the six clips, with these labels and title (overlay on).
-fn grid_frame(clips: &[choreo::synthesis::Dance], music: &choreo::music::MusicAnalysis, labels: &[String], title: Option<&str>, s: &RenderSettings) -> Vec<u8> {
-    let cells: Vec<(Clip, String)> = clips.iter().zip(labels).map(|(d, l)| (render::dance_clip(d, music, title.map(String::from)), l.clone())).collect();
+fn grid_frame(
+    clips: &[choreo::synthesis::Dance],
+    music: &choreo::music::MusicAnalysis,
+    labels: &[String],
+    title: Option<&str>,
+    s: &RenderSettings,
+) -> Vec<u8> {
+    let cells: Vec<(Clip, String)> = clips
+        .iter()
+        .zip(labels)
+        .map(|(d, l)| (render::dance_clip(d, music, title.map(String::from)), l.clone()))
+        .collect();
     let dir = tempfile::tempdir().unwrap();
     render::render_grid(&cells, None, dir.path(), s).unwrap();
     let f = std::fs::File::open(dir.path().join("frame_00002.png")).unwrap();
@@ -294,7 +393,17 @@ fn the_grid_labels_each_cell_and_the_title_covers_none() {
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
     let bar = &music.bars[6];
-    let dances: Vec<_> = (0..6).map(|i| choreo::synthesis::assemble::assemble(db, &[choreo::synthesis::assemble::Placement { segment: 3 + 11 * i, bar_beats_s: bar.beats_s.clone() }], 60.0, 0.0).unwrap()).collect();
+    let dances: Vec<_> = (0..6)
+        .map(|i| {
+            choreo::synthesis::assemble::assemble(
+                db,
+                &[choreo::synthesis::assemble::Placement { segment: 3 + 11 * i, bar_beats_s: bar.beats_s.clone() }],
+                60.0,
+                0.0,
+            )
+            .unwrap()
+        })
+        .collect();
     let (w, h) = (480usize, 270usize);
     let s = RenderSettings { width: w as u32, height: h as u32, fps: 4.0, overlay: true, ..small() };
     let blank = vec![String::new(); 6];
@@ -306,7 +415,8 @@ fn the_grid_labels_each_cell_and_the_title_covers_none() {
     let (cw, ch) = (w / 3, h / 2);
     for cell in 0..6 {
         let (x0, y0) = (cell % 3 * cw, cell / 3 * ch);
-        let inside = (y0..y0 + ch).flat_map(|y| (x0..x0 + cw).map(move |x| y * w + x)).filter(|&i| with_labels[i]).count();
+        let inside =
+            (y0..y0 + ch).flat_map(|y| (x0..x0 + cw).map(move |x| y * w + x)).filter(|&i| with_labels[i]).count();
         assert!(inside > 100, "cell {} shows no label ({inside} pixels)", cell + 1);
     }
     assert!(with_title.iter().filter(|&&c| c).count() > 100, "the title is not drawn");
@@ -320,8 +430,22 @@ fn the_candidate_grid_shows_a_dancer_in_each_cell() {
     let music_path = common::vibe_ace();
     let music = common::analysis(&music_path);
     let bar = &music.bars[6];
-    let dances: Vec<_> = (0..6).map(|i| choreo::synthesis::assemble::assemble(db, &[choreo::synthesis::assemble::Placement { segment: 3 + 11 * i, bar_beats_s: bar.beats_s.clone() }], 60.0, 0.0).unwrap()).collect();
-    let clips: Vec<(Clip, String)> = dances.iter().enumerate().map(|(i, d)| (render::dance_clip(d, &music, None), format!("candidate {}", i + 1))).collect();
+    let dances: Vec<_> = (0..6)
+        .map(|i| {
+            choreo::synthesis::assemble::assemble(
+                db,
+                &[choreo::synthesis::assemble::Placement { segment: 3 + 11 * i, bar_beats_s: bar.beats_s.clone() }],
+                60.0,
+                0.0,
+            )
+            .unwrap()
+        })
+        .collect();
+    let clips: Vec<(Clip, String)> = dances
+        .iter()
+        .enumerate()
+        .map(|(i, d)| (render::dance_clip(d, &music, None), format!("candidate {}", i + 1)))
+        .collect();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("grid.mp4");
     let s = RenderSettings { width: 480, height: 270, ..small() };
@@ -338,10 +462,13 @@ fn the_candidate_grid_shows_a_dancer_in_each_cell() {
     reader.next_frame(&mut img).unwrap();
     for cell in 0..6u32 {
         let (cx, cy) = (cell % 3 * 160, cell / 3 * 135);
-        let blue = (cy..cy + 135).flat_map(|y| (cx..cx + 160).map(move |x| (y, x))).filter(|&(y, x)| {
-            let p = &img[((y * 480 + x) * 4) as usize..];
-            p[2] as i32 > p[0] as i32 + 40
-        }).count();
+        let blue = (cy..cy + 135)
+            .flat_map(|y| (cx..cx + 160).map(move |x| (y, x)))
+            .filter(|&(y, x)| {
+                let p = &img[((y * 480 + x) * 4) as usize..];
+                p[2] as i32 > p[0] as i32 + 40
+            })
+            .count();
         assert!(blue > 50, "cell {cell} shows no dancer ({blue} pixels)");
     }
 }
@@ -353,7 +480,8 @@ fn the_candidate_grid_shows_a_dancer_in_each_cell() {
 fn takes_and_dances_are_drawn_by_the_databases_joint_map_and_hidden_joints() {
     let mut db = common::sample_db().clone();
     let skel = db.skeletons[db.takes[0].skeleton].clone();
-    let index = |name: &str| skel.joints.iter().position(|j| j.name == name).unwrap_or_else(|| panic!("no joint {name}"));
+    let index =
+        |name: &str| skel.joints.iter().position(|j| j.name == name).unwrap_or_else(|| panic!("no joint {name}"));
     let default_feet = render::take_actor(&db, 0, 0..2, None).feet;
     assert!(default_feet.contains(&index("lFoot")) && !default_feet.contains(&index("lShin")), "{default_feet:?}");
     let mut map = db.joint_map.clone().unwrap_or_default();
@@ -362,11 +490,24 @@ fn takes_and_dances_are_drawn_by_the_databases_joint_map_and_hidden_joints() {
     db.motion.joint_map = Some(map);
     db.motion.hidden_joints = vec!["*Shldr".into()];
     let a = render::take_actor(&db, 0, 0..2, None);
-    assert!(a.feet.contains(&index("lShin")) && a.feet.contains(&index("rShin")), "the manifest's ankles are the feet: {:?}", a.feet);
-    assert!(a.hidden[index("lShldr")] && a.hidden[index("rShldr")] && !a.hidden[index("lHand")], "the database's hidden joints");
+    assert!(
+        a.feet.contains(&index("lShin")) && a.feet.contains(&index("rShin")),
+        "the manifest's ankles are the feet: {:?}",
+        a.feet
+    );
+    assert!(
+        a.hidden[index("lShldr")] && a.hidden[index("rShldr")] && !a.hidden[index("lHand")],
+        "the database's hidden joints"
+    );
     // A dance carries the figure of the database it was assembled from.
     let music = common::analysis(&common::vibe_ace());
-    let dance = choreo::synthesis::assemble::assemble(&db, &[choreo::synthesis::assemble::Placement { segment: 3, bar_beats_s: music.bars[2].beats_s.clone() }], 30.0, 0.0).unwrap();
+    let dance = choreo::synthesis::assemble::assemble(
+        &db,
+        &[choreo::synthesis::assemble::Placement { segment: 3, bar_beats_s: music.bars[2].beats_s.clone() }],
+        30.0,
+        0.0,
+    )
+    .unwrap();
     let d = render::dance_actor(&dance, None);
     assert_eq!((d.feet, d.hidden), (a.feet, a.hidden));
 }

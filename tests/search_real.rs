@@ -4,10 +4,19 @@
 mod common;
 
 use choreo::search::users::{Policy, ScriptedRound, TargetSpace, TargetSpec, UserSpec};
-use choreo::search::{run_session, Schedule, SearchSettings};
+use choreo::search::{Schedule, SearchSettings, run_session};
 
 fn seeker() -> UserSpec {
-    UserSpec::new("seeker", Policy::Target { target: TargetSpec::Random, space: TargetSpace::System, likes: 1, reject_rest: true, second_target: None })
+    UserSpec::new(
+        "seeker",
+        Policy::Target {
+            target: TargetSpec::Random,
+            space: TargetSpace::System,
+            likes: 1,
+            reject_rest: true,
+            second_target: None,
+        },
+    )
 }
 
 fn nobody_likes(rounds: usize) -> UserSpec {
@@ -58,7 +67,12 @@ fn tau_one_without_likes_is_greedy_max_min_distance() {
     let db = common::sample_db();
     let t = db.features();
     let m = t.measure();
-    let settings = SearchSettings { rounds: 2, rho: Schedule::Constant { value: 0.0 }, tau: Schedule::Constant { value: 1.0 }, ..Default::default() };
+    let settings = SearchSettings {
+        rounds: 2,
+        rho: Schedule::Constant { value: 0.0 },
+        tau: Schedule::Constant { value: 1.0 },
+        ..Default::default()
+    };
     let rounds = run_session(db, &settings, 0.5, &nobody_likes(2), 0, None).unwrap();
     let mut excluded = std::collections::BTreeSet::new();
     for r in &rounds {
@@ -71,7 +85,10 @@ fn tau_one_without_likes_is_greedy_max_min_distance() {
                 .iter()
                 .filter(|s| !picks.contains(s))
                 .map(|&s| (s, picks.iter().map(|&p| m.dist(s, p)).fold(f64::INFINITY, f64::min)))
-                .fold(None, |b: Option<(usize, f64)>, (s, d)| if b.is_none_or(|(_, bd)| d > bd) { Some((s, d)) } else { b });
+                .fold(
+                    None,
+                    |b: Option<(usize, f64)>, (s, d)| if b.is_none_or(|(_, bd)| d > bd) { Some((s, d)) } else { b },
+                );
             picks.push(best.unwrap().0);
         }
         assert_eq!(r.candidates, picks, "round {}", r.round);
@@ -86,7 +103,19 @@ fn the_same_seed_gives_the_same_rounds() {
     let a = run_session(db, &settings, 0.3, &seeker(), 11, None).unwrap();
     let b = run_session(db, &settings, 0.3, &seeker(), 11, None).unwrap();
     assert_eq!(a, b);
-    let noisy = UserSpec { temperature: 0.2, ..UserSpec::new("noisy", Policy::Target { target: TargetSpec::Random, space: TargetSpace::System, likes: 2, reject_rest: true, second_target: None }) };
+    let noisy = UserSpec {
+        temperature: 0.2,
+        ..UserSpec::new(
+            "noisy",
+            Policy::Target {
+                target: TargetSpec::Random,
+                space: TargetSpace::System,
+                likes: 2,
+                reject_rest: true,
+                second_target: None,
+            },
+        )
+    };
     let c = run_session(db, &settings, 0.3, &noisy, 5, None).unwrap();
     let d = run_session(db, &settings, 0.3, &noisy, 5, None).unwrap();
     assert_eq!(c, d);
@@ -110,7 +139,8 @@ fn mean_diversity(settings: &SearchSettings, seeds: u64) -> Vec<f64> {
 #[test]
 fn diversity_falls_as_tau_falls() {
     // The paper's Fig. 4: with a decreasing tau the candidates converge over the first rounds.
-    let falling = SearchSettings { rounds: 6, tau: Schedule::Linear { start: 1.0, end: 0.0, rounds: 3 }, ..Default::default() };
+    let falling =
+        SearchSettings { rounds: 6, tau: Schedule::Linear { start: 1.0, end: 0.0, rounds: 3 }, ..Default::default() };
     let d = mean_diversity(&falling, 12);
     println!("diversity per round (tau 1 -> 0 over 3 rounds): {d:.3?}");
     assert!(d[3] < d[0], "diversity at round 3 ({:.3}) is not below round 0 ({:.3})", d[3], d[0]);
@@ -127,7 +157,8 @@ fn rounds_to_target(settings: &SearchSettings, seeds: u64) -> f64 {
     let mut total = 0.0;
     for seed in 0..seeds {
         let rounds = run_session(db, settings, (seed as f64 * 0.61) % 1.0, &seeker(), 100 + seed, None).unwrap();
-        let found = rounds.iter().position(|r| r.target_found == Some(true)).map(|i| i + 1).unwrap_or(settings.rounds + 1);
+        let found =
+            rounds.iter().position(|r| r.target_found == Some(true)).map(|i| i + 1).unwrap_or(settings.rounds + 1);
         total += found as f64;
     }
     total / seeds as f64
@@ -140,7 +171,9 @@ fn feedback_finds_the_target_sooner_than_ignoring_it() {
     without.rocchio.disabled = true;
     let a = rounds_to_target(&with, 40);
     let b = rounds_to_target(&without, 40);
-    println!("mean rounds to target over 40 targets: with feedback {a:.2}, feedback ignored (rho = 1, no Rocchio) {b:.2}");
+    println!(
+        "mean rounds to target over 40 targets: with feedback {a:.2}, feedback ignored (rho = 1, no Rocchio) {b:.2}"
+    );
     assert!(a < b, "feedback ({a:.2} rounds) is not faster than no feedback ({b:.2})");
 }
 
@@ -189,7 +222,12 @@ fn the_greedy_step_maximises_eq_1_with_both_terms() {
     let t = db.features();
     let measure = t.measure();
     for normalize_sim in [false, true] {
-        let settings = SearchSettings { tau: Schedule::Constant { value: 0.6 }, rho: Schedule::Constant { value: 0.4 }, normalize_sim, ..Default::default() };
+        let settings = SearchSettings {
+            tau: Schedule::Constant { value: 0.6 },
+            rho: Schedule::Constant { value: 0.4 },
+            normalize_sim,
+            ..Default::default()
+        };
         let mut s = Session::new(t, &settings, 0.7);
         let r0 = s.propose();
         s.record(&r0, &[r0[3]], &[]);
@@ -202,11 +240,15 @@ fn the_greedy_step_maximises_eq_1_with_both_terms() {
         let d: Vec<f64> = pool.iter().map(|&m| if m == first { f64::NAN } else { measure.dist(m, first) }).collect();
         let dmax = d.iter().copied().filter(|x| x.is_finite()).fold(0.0, f64::max);
         let score = |i: usize| 0.4 * s.rel_feedback(pool[i]) + 0.6 * (0.6 * d[i] / dmax + 0.4 * s_tilde(i));
-        let best = (0..pool.len()).filter(|&i| pool[i] != first).max_by(|&x, &y| score(x).total_cmp(&score(y)).then(pool[y].cmp(&pool[x]))).unwrap();
+        let best = (0..pool.len())
+            .filter(|&i| pool[i] != first)
+            .max_by(|&x, &y| score(x).total_cmp(&score(y)).then(pool[y].cmp(&pool[x])))
+            .unwrap();
         assert_eq!(picks[1], pool[best], "normalize_sim {normalize_sim}");
         // And the first pick maximises rho rel' + (1 - rho)(1 - tau) S~ (no D~ yet).
         let score0 = |i: usize| 0.4 * s.rel_feedback(pool[i]) + 0.6 * 0.4 * s_tilde(i);
-        let best0 = (0..pool.len()).max_by(|&x, &y| score0(x).total_cmp(&score0(y)).then(pool[y].cmp(&pool[x]))).unwrap();
+        let best0 =
+            (0..pool.len()).max_by(|&x, &y| score0(x).total_cmp(&score0(y)).then(pool[y].cmp(&pool[x]))).unwrap();
         assert_eq!(first, pool[best0]);
     }
 }

@@ -8,8 +8,8 @@ mod common;
 
 use std::collections::BTreeSet;
 
-use common::server::{ok_json, raw, request, sample_db_file, Server};
-use serde_json::{json, Value};
+use common::server::{Server, ok_json, raw, request, sample_db_file};
+use serde_json::{Value, json};
 
 fn start() -> (Server, tempfile::TempDir) {
     let tmp = tempfile::tempdir().unwrap();
@@ -40,7 +40,13 @@ fn the_authoring_loop_through_the_api_matches_the_harness_session() {
     let (st, id) = new_session(u);
     let bars = st["bars"].as_array().unwrap().len();
     assert!(bars > 20, "Vibe Ace has its bars: {bars}");
-    assert!(st["bars"].as_array().unwrap().iter().all(|b| b["fixed"] == false && b["beats_s"].as_array().unwrap().len() == 5));
+    assert!(
+        st["bars"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|b| b["fixed"] == false && b["beats_s"].as_array().unwrap().len() == 5)
+    );
     let before = segments(&st);
     let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
 
@@ -94,7 +100,10 @@ fn the_authoring_loop_through_the_api_matches_the_harness_session() {
     let after = segments(&fixed);
     assert_eq!(after[4], seg);
     assert_eq!(fixed["bars"][4]["fixed"], true);
-    assert!(after.iter().enumerate().any(|(k, s)| k != 4 && *s != before[k]), "the other bars are re-synthesized around the fixed one");
+    assert!(
+        after.iter().enumerate().any(|(k, s)| k != 4 && *s != before[k]),
+        "the other bars are re-synthesized around the fixed one"
+    );
     assert!(fixed["version"].as_u64().unwrap() > st["version"].as_u64().unwrap());
     assert_eq!(fixed["bars"][4]["rounds"], 2);
 
@@ -109,7 +118,8 @@ fn the_authoring_loop_through_the_api_matches_the_harness_session() {
     let back = ok_json("POST", &api("open"), Some(json!({"bar": 4})));
     assert_eq!(back["round"], 0);
     assert_eq!(candidates(&back), c0);
-    let verdicts: Vec<&str> = back["candidates"].as_array().unwrap().iter().map(|c| c["verdict"].as_str().unwrap()).collect();
+    let verdicts: Vec<&str> =
+        back["candidates"].as_array().unwrap().iter().map(|c| c["verdict"].as_str().unwrap()).collect();
     assert_eq!(verdicts[2], "like");
     assert_eq!(verdicts[0], "reject");
     // Fix and free again: free gives the bar back.
@@ -120,11 +130,16 @@ fn the_authoring_loop_through_the_api_matches_the_harness_session() {
     // Exports: a BVH the project's own reader takes, and the log with every step.
     let (code, bvh) = request("GET", &api("export.bvh"), None);
     assert_eq!(code, 200);
-    let parsed = choreo::motion::bvh::parse_bvh(&bvh, std::path::Path::new("export.bvh")).expect("the exported BVH parses");
+    let parsed =
+        choreo::motion::bvh::parse_bvh(&bvh, std::path::Path::new("export.bvh")).expect("the exported BVH parses");
     assert!(parsed.frames > 1000, "{} frames", parsed.frames);
     let (code, log) = request("GET", &api("log.jsonl"), None);
     assert_eq!(code, 200);
-    let events: Vec<String> = String::from_utf8(log).unwrap().lines().map(|l| serde_json::from_str::<Value>(l).unwrap()["event"].as_str().unwrap().to_string()).collect();
+    let events: Vec<String> = String::from_utf8(log)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap()["event"].as_str().unwrap().to_string())
+        .collect();
     for e in ["start", "synthesis", "shown", "judge", "more", "fix", "undo", "free", "export"] {
         assert!(events.iter().any(|x| x == e), "the log has a {e} line: {events:?}");
     }
@@ -147,14 +162,22 @@ fn sessions_are_kept_apart() {
     assert_ne!(ia, ib);
     let r = ok_json("POST", &format!("{u}/api/sessions/{ia}/open"), Some(json!({"bar": 2})));
     let seg = candidates(&r)[0];
-    ok_json("POST", &format!("{u}/api/sessions/{ia}/judge"), Some(json!({"bar": 2, "segment": seg, "verdict": "like"})));
+    ok_json(
+        "POST",
+        &format!("{u}/api/sessions/{ia}/judge"),
+        Some(json!({"bar": 2, "segment": seg, "verdict": "like"})),
+    );
     ok_json("POST", &format!("{u}/api/sessions/{ia}/fix"), Some(json!({"bar": 2, "segment": seg})));
     // B sees none of it: no search on bar 2, nothing fixed, its dance unchanged, nothing to undo.
     let sb = ok_json("GET", &format!("{u}/api/sessions/{ib}"), None);
     assert_eq!(segments(&sb), segments(&b));
     assert!(sb["bars"].as_array().unwrap().iter().all(|x| x["fixed"] == false && x["rounds"] == 0));
     assert_eq!(sb["can_undo"], false);
-    let (code, _) = request("POST", &format!("{u}/api/sessions/{ib}/judge"), Some(&json!({"bar": 2, "segment": seg, "verdict": "like"}).to_string()));
+    let (code, _) = request(
+        "POST",
+        &format!("{u}/api/sessions/{ib}/judge"),
+        Some(&json!({"bar": 2, "segment": seg, "verdict": "like"}).to_string()),
+    );
     assert_eq!(code, 409, "B has no search open on bar 2");
     // Each has its own log; A's log has the fix, B's does not.
     let la = std::fs::read_to_string(s.log_dir.join(format!("{ia}.jsonl"))).unwrap();
@@ -168,7 +191,8 @@ fn fails(method: &str, url: &str, body: Option<&str>, want: u16, says: &str) {
     let (code, bytes) = request(method, url, body);
     let text = String::from_utf8_lossy(&bytes);
     assert_eq!(code, want, "{method} {url} {body:?}: {text}");
-    let v: Value = serde_json::from_slice(&bytes).unwrap_or_else(|e| panic!("{method} {url}: the error is not JSON ({e}): {text}"));
+    let v: Value = serde_json::from_slice(&bytes)
+        .unwrap_or_else(|e| panic!("{method} {url}: the error is not JSON ({e}): {text}"));
     let msg = v["error"].as_str().unwrap_or_else(|| panic!("no error field: {v}"));
     assert!(msg.contains(says), "{method} {url} {body:?}: {msg:?} does not say {says:?}");
 }
@@ -221,15 +245,33 @@ fn bad_requests_get_a_4xx_with_a_json_error_and_the_server_stays_up() {
     // Bar and segment out of range; a segment that is not a candidate; a step out of order.
     fails("POST", &api("open"), Some(&format!(r#"{{"bar": {bars}}}"#)), 422, &format!("bar {bars} does not exist"));
     fails("POST", &api("open"), Some(r#"{"bar": 18446744073709551615}"#), 422, "does not exist");
-    fails("POST", &api("fix"), Some(&format!(r#"{{"bar": 1, "segment": {segs}}}"#)), 422, &format!("segment {segs} does not exist"));
+    fails(
+        "POST",
+        &api("fix"),
+        Some(&format!(r#"{{"bar": 1, "segment": {segs}}}"#)),
+        422,
+        &format!("segment {segs} does not exist"),
+    );
     fails("POST", &api("fix"), Some(&format!(r#"{{"bar": {bars}, "segment": 1}}"#)), 422, "does not exist");
     fails("POST", &api("judge"), Some(r#"{"bar": 3, "segment": 1, "verdict": "like"}"#), 409, "no search open");
     fails("POST", &api("more"), Some(r#"{"bar": 3}"#), 409, "no search open");
     let r = ok_json("POST", &api("open"), Some(json!({"bar": 3})));
     let shown: BTreeSet<u64> = candidates(&r).into_iter().collect();
     let other = (0..segs).find(|s| !shown.contains(s)).unwrap();
-    fails("POST", &api("judge"), Some(&format!(r#"{{"bar": 3, "segment": {other}, "verdict": "like"}}"#)), 422, "not one of bar 3's candidates");
-    fails("POST", &api("judge"), Some(&format!(r#"{{"bar": 3, "segment": {segs}, "verdict": "like"}}"#)), 422, "does not exist");
+    fails(
+        "POST",
+        &api("judge"),
+        Some(&format!(r#"{{"bar": 3, "segment": {other}, "verdict": "like"}}"#)),
+        422,
+        "not one of bar 3's candidates",
+    );
+    fails(
+        "POST",
+        &api("judge"),
+        Some(&format!(r#"{{"bar": 3, "segment": {segs}, "verdict": "like"}}"#)),
+        422,
+        "does not exist",
+    );
     fails("POST", &api("free"), Some(r#"{"bar": 3}"#), 409, "not fixed");
     // The session is intact after all of it: nothing was logged as a step but the open.
     let now = ok_json("GET", &format!("{u}/api/sessions/{id}"), None);
@@ -298,7 +340,8 @@ fn a_killed_server_loses_no_acknowledged_log_line() {
     // SIGKILL: no chance to flush anything.
     s.child.kill().unwrap();
     s.child.wait().unwrap();
-    let read = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).expect("the log reads after a kill");
+    let read = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl")))
+        .expect("the log reads after a kill");
     let judges = read.lines.iter().filter(|l| matches!(l.event, choreo::serve::log::Event::Judge { .. })).count();
     assert_eq!(judges, acknowledged, "every acknowledged judgement is on disk");
     let rounds = read.rounds();
@@ -315,7 +358,13 @@ fn the_dance_exports_as_an_mp4_with_its_music() {
     let tmp = tempfile::tempdir().unwrap();
     let config = tmp.path().join("small.toml");
     std::fs::write(&config, "[render]\nwidth = 96\nheight = 64\nfps = 12.0\nantialias = \"none\"\n").unwrap();
-    let s = Server::start_with(&sample_db_file(), &common::vibe_ace(), &tmp.path().join("logs"), &tmp.path().join("cache"), &["--config", config.to_str().unwrap()]);
+    let s = Server::start_with(
+        &sample_db_file(),
+        &common::vibe_ace(),
+        &tmp.path().join("logs"),
+        &tmp.path().join("cache"),
+        &["--config", config.to_str().unwrap()],
+    );
     let u = &s.url;
     let (st, id) = new_session(u);
     let bars = st["bars"].as_array().unwrap();
@@ -328,7 +377,11 @@ fn the_dance_exports_as_an_mp4_with_its_music() {
     let path = tmp.path().join("dance.mp4");
     std::fs::write(&path, &mp4).unwrap();
     let probe = |entries: &str| {
-        let out = std::process::Command::new("ffprobe").args(["-v", "error", "-show_entries", entries, "-of", "csv=p=0"]).arg(&path).output().expect("ffprobe (install ffmpeg)");
+        let out = std::process::Command::new("ffprobe")
+            .args(["-v", "error", "-show_entries", entries, "-of", "csv=p=0"])
+            .arg(&path)
+            .output()
+            .expect("ffprobe (install ffmpeg)");
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         String::from_utf8_lossy(&out.stdout).into_owned()
     };
@@ -336,9 +389,15 @@ fn the_dance_exports_as_an_mp4_with_its_music() {
     assert!(streams.lines().any(|l| l.starts_with("video,96,64")), "a 96x64 video: {streams}");
     assert!(streams.lines().any(|l| l.starts_with("audio")), "with the music: {streams}");
     let video_s: f64 = probe("format=duration").trim().parse().unwrap();
-    assert!((video_s - length_s).abs() < 1.0, "the video is as long as the dance: {video_s:.2} s against {length_s:.2} s");
+    assert!(
+        (video_s - length_s).abs() < 1.0,
+        "the video is as long as the dance: {video_s:.2} s against {length_s:.2} s"
+    );
     let log = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
-    assert!(log.lines.iter().any(|l| matches!(&l.event, choreo::serve::log::Event::Export { format } if format == "mp4")), "the export is logged");
+    assert!(
+        log.lines.iter().any(|l| matches!(&l.event, choreo::serve::log::Event::Export { format } if format == "mp4")),
+        "the export is logged"
+    );
 }
 
 /// An undo takes back its own step's lines in the log and nothing else: a bar opened after the
@@ -362,8 +421,10 @@ fn an_undo_takes_back_only_its_own_step_in_the_log() {
     ok_json("POST", &api("undo"), None);
     let log = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
     let rounds = log.rounds();
-    let got: Vec<(usize, usize, Vec<usize>, Vec<usize>)> = rounds.iter().map(|r| (r.bar, r.round.round, r.round.liked.clone(), r.round.rejected.clone())).collect();
-    let want = vec![(0, 0, vec![], vec![]), (1, 0, vec![bar1[3] as usize], vec![bar1[4] as usize]), (1, 1, vec![], vec![])];
+    let got: Vec<(usize, usize, Vec<usize>, Vec<usize>)> =
+        rounds.iter().map(|r| (r.bar, r.round.round, r.round.liked.clone(), r.round.rejected.clone())).collect();
+    let want =
+        vec![(0, 0, vec![], vec![]), (1, 0, vec![bar1[3] as usize], vec![bar1[4] as usize]), (1, 1, vec![], vec![])];
     assert_eq!(got, want, "the like on bar 0 is taken back; bar 1's round stands");
     assert!(rounds[1].closed_by_more);
     assert_eq!(rounds[2].round.candidates, next.iter().map(|&c| c as usize).collect::<Vec<_>>());
@@ -371,8 +432,16 @@ fn an_undo_takes_back_only_its_own_step_in_the_log() {
     // What the server shows agrees: bar 1 open on its second round, nothing fixed.
     let st = ok_json("GET", &format!("{u}/api/sessions/{id}"), None);
     assert!(st["bars"].as_array().unwrap().iter().all(|b| b["fixed"] == false));
-    let effective: Vec<String> = log.effective().iter().map(|l| serde_json::to_value(&l.event).unwrap()["event"].as_str().unwrap_or("?").to_string()).collect();
-    assert_eq!(effective.iter().filter(|e| **e == "synthesis").count(), 2, "the first synthesis and the undo's, not the fix's: {effective:?}");
+    let effective: Vec<String> = log
+        .effective()
+        .iter()
+        .map(|l| serde_json::to_value(&l.event).unwrap()["event"].as_str().unwrap_or("?").to_string())
+        .collect();
+    assert_eq!(
+        effective.iter().filter(|e| **e == "synthesis").count(),
+        2,
+        "the first synthesis and the undo's, not the fix's: {effective:?}"
+    );
 }
 
 /// A full server refuses a new session with a 503 while every session is in use, and makes way
@@ -382,7 +451,13 @@ fn an_undo_takes_back_only_its_own_step_in_the_log() {
 fn a_full_server_ends_the_longest_idle_session_and_keeps_its_log() {
     let tmp = tempfile::tempdir().unwrap();
     let logs = tmp.path().join("logs");
-    let s = Server::start_with(&sample_db_file(), &common::vibe_ace(), &logs, &tmp.path().join("cache"), &["--max-sessions", "2", "--evict-idle-s", "1.5"]);
+    let s = Server::start_with(
+        &sample_db_file(),
+        &common::vibe_ace(),
+        &logs,
+        &tmp.path().join("cache"),
+        &["--max-sessions", "2", "--evict-idle-s", "1.5"],
+    );
     let u = &s.url;
     let new = || ok_json("POST", &format!("{u}/api/sessions"), None)["session"].as_str().unwrap().to_string();
     let (a, b) = (new(), new());
@@ -423,8 +498,22 @@ fn a_replay_refuses_a_log_of_another_database_or_song() {
     let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap();
     let settings = choreo::search::SearchSettings { rounds: 2, ..Default::default() };
     let replay = |log: &std::path::Path, music_hash: &str| {
-        let user = choreo::search::users::UserSpec::new("person", choreo::search::users::Policy::Replay { log: log.to_path_buf() });
-        let inputs = choreo::search::SessionInputs { settings: &settings, music_percentile: pct[4], user: &user, seed: 0, allowed: Some(&allowed), arm: Default::default(), taste: None, part: Some(4), music_hash: Some(music_hash), taste_seed: None };
+        let user = choreo::search::users::UserSpec::new(
+            "person",
+            choreo::search::users::Policy::Replay { log: log.to_path_buf() },
+        );
+        let inputs = choreo::search::SessionInputs {
+            settings: &settings,
+            music_percentile: pct[4],
+            user: &user,
+            seed: 0,
+            allowed: Some(&allowed),
+            arm: Default::default(),
+            taste: None,
+            part: Some(4),
+            music_hash: Some(music_hash),
+            taste_seed: None,
+        };
         choreo::search::run_arm(&db, &inputs).map_err(|e| e.to_string())
     };
 
@@ -453,11 +542,13 @@ fn a_replay_refuses_a_log_of_another_database_or_song() {
 /// and the log holds exactly the steps taken.
 #[test]
 fn a_step_the_log_cannot_record_is_not_taken() {
-    use choreo::serve::log::{read_log, Event, LogWriter, Verdict};
+    use choreo::serve::log::{Event, LogWriter, Verdict, read_log};
     use choreo::serve::state::{Authoring, Song, Step};
     use choreo::serve::{logged_open, logged_step, logged_undo};
     let db = choreo::features::read_database(&sample_db_file()).unwrap();
-    let song: &'static Song = Box::leak(Box::new(Song::new(db, common::analysis(&common::vibe_ace()), Default::default(), Default::default()).unwrap()));
+    let song: &'static Song = Box::leak(Box::new(
+        Song::new(db, common::analysis(&common::vibe_ace()), Default::default(), Default::default()).unwrap(),
+    ));
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("session.jsonl");
     let mut log = LogWriter::create(&path).unwrap();
@@ -482,7 +573,8 @@ fn a_step_the_log_cannot_record_is_not_taken() {
         assert!(e.message().contains("/dev/full"), "{}", e.message());
     };
     let state = |a: &Authoring| {
-        let bars: Vec<_> = a.bars.iter().map(|(b, s)| (*b, s.closed.clone(), s.open.clone(), s.verdicts.clone())).collect();
+        let bars: Vec<_> =
+            a.bars.iter().map(|(b, s)| (*b, s.closed.clone(), s.open.clone(), s.verdicts.clone())).collect();
         (bars, a.fixed.clone(), a.plan.clone(), a.can_undo())
     };
 
@@ -495,7 +587,11 @@ fn a_step_the_log_cannot_record_is_not_taken() {
 
     // Each kind of step, on a full disk: refused, and nothing changed.
     let before = state(&auth);
-    for step in [Step::Judge { bar: 4, segment: c[1], verdict: Verdict::Reject }, Step::More { bar: 4 }, Step::Fix { bar: 4, segment: c[0] }] {
+    for step in [
+        Step::Judge { bar: 4, segment: c[1], verdict: Verdict::Reject },
+        Step::More { bar: 4 },
+        Step::Fix { bar: 4, segment: c[0] },
+    ] {
         failed(logged_step(&mut auth, &mut full, step.clone()).unwrap_err());
         assert!(state(&auth) == before, "{step:?} on a full disk left the session changed");
     }

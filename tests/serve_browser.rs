@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::server::{request, sample_db_file, Server};
-use serde_json::{json, Value};
+use common::server::{Server, request, sample_db_file};
+use serde_json::{Value, json};
 
 const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
 
@@ -42,9 +42,18 @@ fn free_port() -> u16 {
 impl Driver {
     fn start(chromium: &Path, chromedriver: &Path, profile: &Path) -> Driver {
         let port = free_port();
-        let child = Command::new(chromedriver).arg(format!("--port={port}")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("chromedriver");
+        let child = Command::new(chromedriver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("chromedriver");
         let base = format!("http://127.0.0.1:{port}");
-        let agent: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).timeout_global(Some(Duration::from_secs(120))).build().into();
+        let agent: ureq::Agent = ureq::Agent::config_builder()
+            .http_status_as_error(false)
+            .timeout_global(Some(Duration::from_secs(120)))
+            .build()
+            .into();
         let t0 = Instant::now();
         loop {
             if let Ok(r) = agent.get(&format!("{base}/status")).call() {
@@ -122,7 +131,10 @@ impl Driver {
                 return;
             }
             let errors = self.exec("return window.choreo ? window.choreo.errors : []");
-            assert!(errors.as_array().is_none_or(|e| e.is_empty()), "the page reported errors while waiting for {what}: {errors}");
+            assert!(
+                errors.as_array().is_none_or(|e| e.is_empty()),
+                "the page reported errors while waiting for {what}: {errors}"
+            );
             assert!(t0.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
             std::thread::sleep(Duration::from_millis(100));
         }
@@ -182,12 +194,17 @@ fn drawn_share(px: &[[u8; 3]]) -> f64 {
 }
 
 fn changed_share(a: &[[u8; 3]], b: &[[u8; 3]]) -> f64 {
-    a.iter().zip(b).filter(|(x, y)| (0..3).map(|i| (x[i] as i32 - y[i] as i32).abs()).sum::<i32>() > 30).count() as f64 / a.len() as f64
+    a.iter().zip(b).filter(|(x, y)| (0..3).map(|i| (x[i] as i32 - y[i] as i32).abs()).sum::<i32>() > 30).count() as f64
+        / a.len() as f64
 }
 
 fn find_browser() -> Option<(PathBuf, PathBuf)> {
-    let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome"].iter().map(PathBuf::from).find(|p| p.exists())?;
-    let driver = ["/usr/bin/chromedriver", "/usr/lib/chromium/chromedriver"].iter().map(PathBuf::from).find(|p| p.exists())?;
+    let chromium = ["/usr/bin/chromium", "/usr/bin/chromium-browser", "/usr/bin/google-chrome"]
+        .iter()
+        .map(PathBuf::from)
+        .find(|p| p.exists())?;
+    let driver =
+        ["/usr/bin/chromedriver", "/usr/lib/chromium/chromedriver"].iter().map(PathBuf::from).find(|p| p.exists())?;
     Some((chromium, driver))
 }
 
@@ -202,21 +219,36 @@ fn save_screenshot(name: &str, png: &[u8]) {
 }
 
 fn choreo(cache: &Path, args: &[&str]) -> String {
-    let out = Command::new(env!("CARGO_BIN_EXE_choreo")).arg("--cache-dir").arg(cache).args(args).output().expect("choreo");
-    assert!(out.status.success(), "choreo {args:?}: {}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_choreo")).arg("--cache-dir").arg(cache).args(args).output().expect("choreo");
+    assert!(
+        out.status.success(),
+        "choreo {args:?}: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     String::from_utf8(out.stdout).unwrap()
 }
 
-const IDLE: &str = "return !!(window.choreo && window.choreo.state && window.choreo.busy === 0 && window.choreo.version >= 0)";
+const IDLE: &str =
+    "return !!(window.choreo && window.choreo.state && window.choreo.busy === 0 && window.choreo.version >= 0)";
 
 fn bar_segments(d: &Driver) -> Vec<u64> {
-    d.exec("return Array.from(document.querySelectorAll('#timeline .bar')).map(b => +b.dataset.segment)").as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect()
+    d.exec("return Array.from(document.querySelectorAll('#timeline .bar')).map(b => +b.dataset.segment)")
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect()
 }
 
 #[test]
 fn a_person_authors_a_dance_in_headless_chromium() {
     let Some((chromium, chromedriver)) = find_browser() else {
-        assert!(std::env::var_os("CHOREO_REQUIRE_BROWSER").is_none(), "CHOREO_REQUIRE_BROWSER is set but Chromium or ChromeDriver is missing (apt-get install chromium chromium-driver)");
+        assert!(
+            std::env::var_os("CHOREO_REQUIRE_BROWSER").is_none(),
+            "CHOREO_REQUIRE_BROWSER is set but Chromium or ChromeDriver is missing (apt-get install chromium chromium-driver)"
+        );
         eprintln!("skipped: Chromium and ChromeDriver are not installed (apt-get install chromium chromium-driver)");
         return;
     };
@@ -234,10 +266,22 @@ fn a_person_authors_a_dance_in_headless_chromium() {
 
     // Click bar 4: its 6 candidates, previewed.
     d.click("#timeline .bar[data-bar='4']");
-    d.wait("bar 4's candidates", "return !!(window.choreo.round && window.choreo.round.bar === 4 && window.choreo.busy === 0)");
-    let round0: Vec<u64> = d.exec("return window.choreo.round.candidates.map(c => c.segment)").as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    d.wait(
+        "bar 4's candidates",
+        "return !!(window.choreo.round && window.choreo.round.bar === 4 && window.choreo.busy === 0)",
+    );
+    let round0: Vec<u64> = d
+        .exec("return window.choreo.round.candidates.map(c => c.segment)")
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
     assert_eq!(round0.len(), 6);
-    assert_eq!(d.exec("return Array.from(document.querySelectorAll('#grid .cell')).filter(c => !c.hidden).length"), json!(6));
+    assert_eq!(
+        d.exec("return Array.from(document.querySelectorAll('#grid .cell')).filter(c => !c.hidden).length"),
+        json!(6)
+    );
     std::thread::sleep(Duration::from_millis(500));
     // Screenshots of each preview 0.3 s apart (under half a bar: no aliasing by the loop),
     // until one differs from the first, at most 4 after it: a dancer may hold a pose for a
@@ -253,7 +297,11 @@ fn a_person_authors_a_dance_in_headless_chromium() {
             std::thread::sleep(Duration::from_millis(300));
             moved.push(changed_share(a, &pixels(&d.element_png(&css)).2));
         }
-        assert!(moved.last().is_some_and(|&m| m > 0.001), "preview {i}'s pose did not change over {} screenshots 0.3 s apart (changed shares {moved:.5?})", moved.len() + 1);
+        assert!(
+            moved.last().is_some_and(|&m| m > 0.001),
+            "preview {i}'s pose did not change over {} screenshots 0.3 s apart (changed shares {moved:.5?})",
+            moved.len() + 1
+        );
     }
     save_screenshot("candidates.png", &d.page_png());
 
@@ -264,7 +312,13 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     // exactly rounds 0 and 1 on bar 4).
     d.exec("document.getElementById('more').click(); document.getElementById('more').click(); return true");
     d.wait("round 2", "return !!(window.choreo.round && window.choreo.round.round === 1 && window.choreo.busy === 0)");
-    let round1: Vec<u64> = d.exec("return window.choreo.round.candidates.map(c => c.segment)").as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    let round1: Vec<u64> = d
+        .exec("return window.choreo.round.candidates.map(c => c.segment)")
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
     assert!(round1.iter().all(|c| !round0.contains(c)), "more shows new candidates: {round0:?} then {round1:?}");
 
     // Use one whose segment differs from what bar 4 had: fixed, and the other bars move.
@@ -275,15 +329,27 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     let after = bar_segments(&d);
     assert_eq!(after[4], round1[k]);
     assert_eq!(d.exec("return document.querySelectorAll('#timeline .bar.fixed').length"), json!(1));
-    assert!(after.iter().enumerate().any(|(b, s)| b != 4 && *s != before[b]), "the other bars change around the fixed one");
+    assert!(
+        after.iter().enumerate().any(|(b, s)| b != 4 && *s != before[b]),
+        "the other bars change around the fixed one"
+    );
     std::thread::sleep(Duration::from_millis(300));
     save_screenshot("authoring.png", &d.page_png());
 
     // A second bar, judged otherwise (reject the third, like the last): the replay must tell
     // the bars apart.
     d.click("#timeline .bar[data-bar='12']");
-    d.wait("bar 12's candidates", "return !!(window.choreo.round && window.choreo.round.bar === 12 && window.choreo.busy === 0)");
-    let bar12: Vec<u64> = d.exec("return window.choreo.round.candidates.map(c => c.segment)").as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    d.wait(
+        "bar 12's candidates",
+        "return !!(window.choreo.round && window.choreo.round.bar === 12 && window.choreo.busy === 0)",
+    );
+    let bar12: Vec<u64> = d
+        .exec("return window.choreo.round.candidates.map(c => c.segment)")
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
     d.click("#grid .cell[data-index='2'] .reject-btn");
     d.wait("the rejection", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='2']\").classList.contains('reject')");
     d.click("#grid .cell[data-index='5'] .like-btn");
@@ -304,9 +370,24 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     let bvh_path = tmp.path().join("dance.bvh");
     std::fs::write(&bvh_path, &bvh).unwrap();
     let start = d.exec("return window.choreo.state.bars[0].start_s").as_f64().unwrap();
-    let m: Value = serde_json::from_str(&choreo(&cache, &["metrics", bvh_path.to_str().unwrap(), "--music", common::vibe_ace().to_str().unwrap(), "--start", &start.to_string(), "--json"])).unwrap();
+    let m: Value = serde_json::from_str(&choreo(
+        &cache,
+        &[
+            "metrics",
+            bvh_path.to_str().unwrap(),
+            "--music",
+            common::vibe_ace().to_str().unwrap(),
+            "--start",
+            &start.to_string(),
+            "--json",
+        ],
+    ))
+    .unwrap();
     assert!(m["frames"].as_u64().unwrap() > 1000, "metrics reads the whole dance: {m}");
-    assert!(m["beat_alignment"].is_object() || m.get("beat_align").is_some() || m.to_string().contains("music_to_motion"), "metrics measured it: {m}");
+    assert!(
+        m["beat_alignment"].is_object() || m.get("beat_align").is_some() || m.to_string().contains("music_to_motion"),
+        "metrics measured it: {m}"
+    );
 
     // The session log replays in choreo run to the same rounds.
     let (code, log) = request("GET", &href("export-log"), None);
@@ -314,7 +395,11 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     let log_path = tmp.path().join("session.jsonl");
     std::fs::write(&log_path, &log).unwrap();
     let logged = choreo::serve::log::read_log(&log_path).unwrap().rounds();
-    assert_eq!(logged.iter().map(|r| (r.bar, r.round.round)).collect::<Vec<_>>(), vec![(4, 0), (4, 1), (12, 0)], "{logged:?}");
+    assert_eq!(
+        logged.iter().map(|r| (r.bar, r.round.round)).collect::<Vec<_>>(),
+        vec![(4, 0), (4, 1), (12, 0)],
+        "{logged:?}"
+    );
     let config = tmp.path().join("replay.toml");
     std::fs::write(
         &config,
@@ -332,20 +417,41 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     let rounds = choreo::report::tables::read_parquet(&out.join("rounds.parquet")).unwrap();
     let col = |name: &str| -> Vec<Vec<usize>> {
         let c = rounds.column(name).unwrap().list().unwrap().clone();
-        c.series_iter().map(|s| s.map(|s| s.u32().unwrap().into_no_null_iter().map(|x| x as usize).collect()).unwrap_or_default()).collect()
+        c.series_iter()
+            .map(|s| s.map(|s| s.u32().unwrap().into_no_null_iter().map(|x| x as usize).collect()).unwrap_or_default())
+            .collect()
     };
-    let num = |name: &str| -> Vec<usize> { rounds.column(name).unwrap().u32().unwrap().into_no_null_iter().map(|x| x as usize).collect() };
+    let num = |name: &str| -> Vec<usize> {
+        rounds.column(name).unwrap().u32().unwrap().into_no_null_iter().map(|x| x as usize).collect()
+    };
     let (parts, round_no) = (num("part"), num("round"));
     let (cands, liked, rejected) = (col("candidates"), col("liked"), col("rejected"));
     assert_eq!(cands.len(), 4, "2 rounds on each of 2 bars");
     for l in &logged {
-        let r = (0..cands.len()).find(|&i| parts[i] == l.bar && round_no[i] == l.round.round).unwrap_or_else(|| panic!("the replay has no round {} on bar {}", l.round.round, l.bar));
-        assert_eq!(cands[r], l.round.candidates, "bar {} round {}: the replay shows what the person saw", l.bar, l.round.round);
-        assert_eq!(liked[r], l.round.liked, "bar {} round {}: the replay likes what the person liked", l.bar, l.round.round);
-        assert_eq!(rejected[r], l.round.rejected, "bar {} round {}: the replay rejects what the person rejected", l.bar, l.round.round);
+        let r = (0..cands.len())
+            .find(|&i| parts[i] == l.bar && round_no[i] == l.round.round)
+            .unwrap_or_else(|| panic!("the replay has no round {} on bar {}", l.round.round, l.bar));
+        assert_eq!(
+            cands[r], l.round.candidates,
+            "bar {} round {}: the replay shows what the person saw",
+            l.bar, l.round.round
+        );
+        assert_eq!(
+            liked[r], l.round.liked,
+            "bar {} round {}: the replay likes what the person liked",
+            l.bar, l.round.round
+        );
+        assert_eq!(
+            rejected[r], l.round.rejected,
+            "bar {} round {}: the replay rejects what the person rejected",
+            l.bar, l.round.round
+        );
     }
     assert_eq!(logged[0].round.liked, vec![round0[0] as usize]);
-    assert_eq!((logged[2].round.liked.clone(), logged[2].round.rejected.clone()), (vec![bar12[5] as usize], vec![bar12[2] as usize]));
+    assert_eq!(
+        (logged[2].round.liked.clone(), logged[2].round.rejected.clone()),
+        (vec![bar12[5] as usize], vec![bar12[2] as usize])
+    );
 
     // And the report shows the real session beside the simulated run.
     let said = choreo(&cache, &["report", out.to_str().unwrap(), "--sessions", log_path.to_str().unwrap()]);

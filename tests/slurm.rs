@@ -15,7 +15,18 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 /// Tables a sweep writes (merged).
-const TABLES: [&str; 10] = ["rounds.parquet", "runs.parquet", "junctions.parquet", "comparisons.parquet", "measures.parquet", "rounds.csv", "runs.csv", "junctions.csv", "comparisons.csv", "measures.csv"];
+const TABLES: [&str; 10] = [
+    "rounds.parquet",
+    "runs.parquet",
+    "junctions.parquet",
+    "comparisons.parquet",
+    "measures.parquet",
+    "rounds.csv",
+    "runs.csv",
+    "junctions.csv",
+    "comparisons.csv",
+    "measures.csv",
+];
 
 struct Cluster {
     dir: tempfile::TempDir,
@@ -34,7 +45,11 @@ fn have(bin: &str) -> bool {
 impl Cluster {
     /// Starts the daemons, or says why it cannot.
     fn start() -> Result<Cluster, String> {
-        let uid = Command::new("id").arg("-u").output().map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string()).unwrap_or_default();
+        let uid = Command::new("id")
+            .arg("-u")
+            .output()
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+            .unwrap_or_default();
         if uid != "0" {
             return Err(format!("not root (uid {uid}): slurmd must run as root"));
         }
@@ -51,13 +66,16 @@ impl Cluster {
         }
         // A key of our own, readable by root alone.
         let key = d.join("munge/munge.key");
-        let bytes: Vec<u8> = (0..1024u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8 ^ (std::process::id() as u8)).collect();
+        let bytes: Vec<u8> =
+            (0..1024u32).map(|i| (i.wrapping_mul(2654435761) >> 13) as u8 ^ (std::process::id() as u8)).collect();
         std::fs::write(&key, bytes).map_err(|e| e.to_string())?;
         use std::os::unix::fs::PermissionsExt;
         std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o400)).map_err(|e| e.to_string())?;
         std::fs::set_permissions(d.join("munge"), std::fs::Permissions::from_mode(0o700)).map_err(|e| e.to_string())?;
         let socket = d.join("munge/munge.sock");
-        let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map(|h| h.trim().to_string()).unwrap_or_else(|_| "localhost".into());
+        let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .map(|h| h.trim().to_string())
+            .unwrap_or_else(|_| "localhost".into());
         let cpus = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
         let p = |s: &str| d.join(s).display().to_string();
         let conf = d.join("slurm.conf");
@@ -82,10 +100,20 @@ impl Cluster {
         let mut cluster = Cluster { conf: conf.clone(), pid_files: vec![munged_pid], dir };
         let run = |cmd: &mut Command, what: &str| -> Result<(), String> {
             let o = cmd.output().map_err(|e| format!("{what}: {e}"))?;
-            if o.status.success() { Ok(()) } else { Err(format!("{what} failed: {}", String::from_utf8_lossy(&o.stderr))) }
+            if o.status.success() {
+                Ok(())
+            } else {
+                Err(format!("{what} failed: {}", String::from_utf8_lossy(&o.stderr)))
+            }
         };
         run(
-            Command::new("munged").arg(format!("--socket={}", socket.display())).arg(format!("--key-file={}", key.display())).arg(format!("--pid-file={}", p("munged.pid"))).arg(format!("--log-file={}", p("log/munged.log"))).arg(format!("--seed-file={}", p("munge/seed"))).arg("--force"),
+            Command::new("munged")
+                .arg(format!("--socket={}", socket.display()))
+                .arg(format!("--key-file={}", key.display()))
+                .arg(format!("--pid-file={}", p("munged.pid")))
+                .arg(format!("--log-file={}", p("log/munged.log")))
+                .arg(format!("--seed-file={}", p("munge/seed")))
+                .arg("--force"),
             "munged",
         )?;
         cluster.pid_files.push(d_path(&cluster, "slurmctld.pid"));
@@ -155,7 +183,21 @@ fn choreo(cluster: Option<&Cluster>, args: &[&str]) -> String {
 }
 
 fn submit(cluster: &Cluster, out: &Path, cache: &Path, cpus: &str) -> (String, String) {
-    let text = choreo(Some(cluster), &["slurm", "configs/quickstart.toml", "--tasks", "4", "--cpus-per-task", cpus, "--out", out.to_str().unwrap(), "--cache-dir", cache.to_str().unwrap()]);
+    let text = choreo(
+        Some(cluster),
+        &[
+            "slurm",
+            "configs/quickstart.toml",
+            "--tasks",
+            "4",
+            "--cpus-per-task",
+            cpus,
+            "--out",
+            out.to_str().unwrap(),
+            "--cache-dir",
+            cache.to_str().unwrap(),
+        ],
+    );
     let line = text.lines().find(|l| l.starts_with("array_job=")).unwrap_or_else(|| panic!("no job ids in:\n{text}"));
     let mut ids = line.split_whitespace().map(|kv| kv.split_once('=').unwrap().1.to_string());
     (ids.next().unwrap(), ids.next().unwrap())
@@ -165,7 +207,12 @@ fn submit(cluster: &Cluster, out: &Path, cache: &Path, cpus: &str) -> (String, S
 fn complete(log: &str) -> bool {
     log.lines().filter_map(|l| l.split_once(" runs merged")).any(|(head, _)| {
         let parts: Vec<&str> = head.split(" of ").collect();
-        parts.len() == 2 && parts[0].trim().parse::<usize>().ok().is_some_and(|a| a > 0 && Some(a) == parts[1].trim().parse::<usize>().ok())
+        parts.len() == 2
+            && parts[0]
+                .trim()
+                .parse::<usize>()
+                .ok()
+                .is_some_and(|a| a > 0 && Some(a) == parts[1].trim().parse::<usize>().ok())
     })
 }
 
@@ -182,7 +229,10 @@ fn a_slurm_array_gives_the_tables_of_a_single_run_and_resumes_after_scancel() {
     let cluster = match Cluster::start() {
         Ok(c) => c,
         Err(why) => {
-            assert!(std::env::var_os("CHOREO_REQUIRE_SLURM").is_none(), "CHOREO_REQUIRE_SLURM is set but Slurm cannot be started: {why}");
+            assert!(
+                std::env::var_os("CHOREO_REQUIRE_SLURM").is_none(),
+                "CHOREO_REQUIRE_SLURM is set but Slurm cannot be started: {why}"
+            );
             // Straight to the process's stderr, past the test harness's capture: a skip is seen.
             use std::io::Write;
             let _ = writeln!(std::io::stderr(), "SKIPPED tests/slurm.rs: Slurm cannot be started here: {why}");
@@ -193,12 +243,38 @@ fn a_slurm_array_gives_the_tables_of_a_single_run_and_resumes_after_scancel() {
     let cache = tmp.path().join("cache");
     let single = tmp.path().join("single");
     let t0 = Instant::now();
-    choreo(None, &["run", "configs/quickstart.toml", "--out", single.to_str().unwrap(), "--cache-dir", cache.to_str().unwrap(), "--threads", "2"]);
+    choreo(
+        None,
+        &[
+            "run",
+            "configs/quickstart.toml",
+            "--out",
+            single.to_str().unwrap(),
+            "--cache-dir",
+            cache.to_str().unwrap(),
+            "--threads",
+            "2",
+        ],
+    );
     let single_s = t0.elapsed().as_secs_f64();
 
     // The dry run prints both scripts and submits nothing.
-    let dry = choreo(Some(&cluster), &["slurm", "configs/quickstart.toml", "--tasks", "4", "--dry-run", "--out", tmp.path().join("dry").to_str().unwrap()]);
-    assert!(dry.contains("#SBATCH --array=0-3") && dry.contains("--shard slurm --no-report") && dry.contains("report"), "{dry}");
+    let dry = choreo(
+        Some(&cluster),
+        &[
+            "slurm",
+            "configs/quickstart.toml",
+            "--tasks",
+            "4",
+            "--dry-run",
+            "--out",
+            tmp.path().join("dry").to_str().unwrap(),
+        ],
+    );
+    assert!(
+        dry.contains("#SBATCH --array=0-3") && dry.contains("--shard slurm --no-report") && dry.contains("report"),
+        "{dry}"
+    );
     assert!(cluster.queue().is_empty() && !tmp.path().join("dry").exists());
 
     // 4 tasks and the report job: the same tables.
@@ -216,7 +292,9 @@ fn a_slurm_array_gives_the_tables_of_a_single_run_and_resumes_after_scancel() {
     }
     assert_same_tables(&single, &out);
     assert!(out.join("index.md").is_file() && out.join("videos").read_dir().unwrap().count() == 1);
-    eprintln!("quickstart: single machine {single_s:.1} s, 4-task Slurm array with its report job {cluster_s:.1} s (both on this machine)");
+    eprintln!(
+        "quickstart: single machine {single_s:.1} s, 4-task Slurm array with its report job {cluster_s:.1} s (both on this machine)"
+    );
 
     // A task cancelled: the report job lists what is missing; a second submission completes
     // it and skips what was done. The partition is down while the array is submitted and the
@@ -224,13 +302,19 @@ fn a_slurm_array_gives_the_tables_of_a_single_run_and_resumes_after_scancel() {
     // does its runs within about a second of starting, sooner than a cancel of a running task
     // reliably lands (CI once saw all 18 runs merged after such a cancel).
     let shard_runs = |log: &str| -> usize {
-        let field = log.lines().find_map(|l| l.split_once(" in shard 1/4: ")).map(|(head, _)| head.rsplit(", ").next().unwrap_or_default().split_whitespace().next().unwrap_or_default().to_string());
+        let field = log.lines().find_map(|l| l.split_once(" in shard 1/4: ")).map(|(head, _)| {
+            head.rsplit(", ").next().unwrap_or_default().split_whitespace().next().unwrap_or_default().to_string()
+        });
         field.and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no run count for shard 1 in:\n{log}"))
     };
     let task1_runs = shard_runs(&std::fs::read_to_string(tmp.path().join("cluster/slurm/task-1.log")).unwrap());
     assert!(task1_runs > 0, "shard 1 of the quickstart holds no runs");
     let partition = |state: &str| {
-        let o = cluster.cmd("scontrol").args(["update", "PartitionName=debug", &format!("State={state}")]).output().unwrap();
+        let o = cluster
+            .cmd("scontrol")
+            .args(["update", "PartitionName=debug", &format!("State={state}")])
+            .output()
+            .unwrap();
         assert!(o.status.success(), "scontrol update partition {state}: {}", String::from_utf8_lossy(&o.stderr));
     };
     partition("DOWN");

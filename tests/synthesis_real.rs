@@ -6,7 +6,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use choreo::synthesis::{self, edit::EditSession, SearchProblem, Slot, SynthesisSettings};
+use choreo::synthesis::{self, SearchProblem, Slot, SynthesisSettings, edit::EditSession};
 use rand::{Rng, SeedableRng};
 
 #[test]
@@ -45,7 +45,12 @@ fn dijkstra_and_the_dynamic_programme_agree() {
         let b = problem.dynamic_programme();
         match (a, b) {
             (Some(a), Some(b)) => {
-                assert!((a.cost - b.cost).abs() < 1e-9 * b.cost.max(1.0), "case {case}: Dijkstra {} vs DP {}", a.cost, b.cost);
+                assert!(
+                    (a.cost - b.cost).abs() < 1e-9 * b.cost.max(1.0),
+                    "case {case}: Dijkstra {} vs DP {}",
+                    a.cost,
+                    b.cost
+                );
                 assert!((problem.path_cost(&a.segments) - a.cost).abs() < 1e-9 * a.cost.max(1.0));
                 assert!((problem.path_cost(&b.segments) - b.cost).abs() < 1e-9 * b.cost.max(1.0));
             }
@@ -92,20 +97,40 @@ fn with_variety_controls_dijkstra_and_the_dynamic_programme_agree() {
                 } else {
                     // Whole takes' worth of segments, so that successors and returns are on offer.
                     let start = rng.random_range(0..n - 30);
-                    let mut c: Vec<usize> = (start..start + 30).chain((0..10).map(|_| rng.random_range(0..n))).collect();
+                    let mut c: Vec<usize> =
+                        (start..start + 30).chain((0..10).map(|_| rng.random_range(0..n))).collect();
                     c.sort_unstable();
                     c.dedup();
                     Slot::Free(c)
                 }
             })
             .collect();
-        let rules = VarietyRules::of(&db.motion, [0, 1, 2, 3][case % 4], [0.0, 0.3, 1.0][case % 3], [2, 4, 8][case % 3]).filter(|r| r.is_active());
+        let rules =
+            VarietyRules::of(&db.motion, [0, 1, 2, 3][case % 4], [0.0, 0.3, 1.0][case % 3], [2, 4, 8][case % 3])
+                .filter(|r| r.is_active());
         let Some(rules) = rules else { continue };
-        let problem = SearchProblem { tables: t, slots: slots.clone(), rel: None, rel_weight: 0.0, s_seg_floor: 1e-3, forbid_adjacent_repeat: case % 2 == 0, graph_k: [0, 8][case % 2], variety: Some(rules.clone()) };
+        let problem = SearchProblem {
+            tables: t,
+            slots: slots.clone(),
+            rel: None,
+            rel_weight: 0.0,
+            s_seg_floor: 1e-3,
+            forbid_adjacent_repeat: case % 2 == 0,
+            graph_k: [0, 8][case % 2],
+            variety: Some(rules.clone()),
+        };
         match (problem.dijkstra(), problem.dynamic_programme()) {
             (Some(a), Some(b)) => {
-                assert!((a.cost - b.cost).abs() < 1e-9 * b.cost.max(1.0), "case {case}: Dijkstra {} vs DP {}", a.cost, b.cost);
-                assert!((problem.path_cost(&a.segments) - a.cost).abs() < 1e-9 * a.cost.max(1.0), "case {case}: path cost");
+                assert!(
+                    (a.cost - b.cost).abs() < 1e-9 * b.cost.max(1.0),
+                    "case {case}: Dijkstra {} vs DP {}",
+                    a.cost,
+                    b.cost
+                );
+                assert!(
+                    (problem.path_cost(&a.segments) - a.cost).abs() < 1e-9 * a.cost.max(1.0),
+                    "case {case}: path cost"
+                );
                 for (i, s) in slots.iter().enumerate() {
                     if let Slot::Fixed(f) = s {
                         assert_eq!(a.segments[i], *f, "case {case}: fixed bar {i} moved");
@@ -116,24 +141,45 @@ fn with_variety_controls_dijkstra_and_the_dynamic_programme_agree() {
                     // No run longer than the cap, except one made of fixed bars alone.
                     let mut run = 1;
                     for i in 1..k {
-                        run = if db.segments[a.segments[i]].take == db.segments[a.segments[i - 1]].take { run + 1 } else { 1 };
+                        run = if db.segments[a.segments[i]].take == db.segments[a.segments[i - 1]].take {
+                            run + 1
+                        } else {
+                            1
+                        };
                         if run > rules.max_take_run {
-                            assert!(fixed_at[i] && fixed_at[i - 1], "case {case}: a run of {run} > {} ends at free bar {i}", rules.max_take_run);
+                            assert!(
+                                fixed_at[i] && fixed_at[i - 1],
+                                "case {case}: a run of {run} > {} ends at free bar {i}",
+                                rules.max_take_run
+                            );
                         }
                     }
                     let _ = Playback::of(&db.motion, &a.segments);
                 }
                 // The controls only remove edges or add cost: never cheaper than the plain optimum.
-                let plain = SearchProblem { variety: None, ..problem.clone() }.dynamic_programme().expect("the plain graph has every edge of the expanded one");
+                let plain = SearchProblem { variety: None, ..problem.clone() }
+                    .dynamic_programme()
+                    .expect("the plain graph has every edge of the expanded one");
                 assert!(a.cost >= plain.cost - 1e-9, "case {case}: {} below the plain optimum {}", a.cost, plain.cost);
                 // The penalty is counted as documented, and it lowers the returns it prices.
                 if rules.reuse_penalty > 0.0 {
                     let free_rules = choreo::synthesis::variety::VarietyRules { reuse_penalty: 0.0, ..rules.clone() };
-                    let free = SearchProblem { variety: Some(free_rules).filter(|r| r.is_active()), ..problem.clone() }.dynamic_programme().expect("fewer costs, same edges");
-                    let (rp, rf) = (returns(db, &a.segments, rules.reuse_window), returns(db, &free.segments, rules.reuse_window));
+                    let free = SearchProblem { variety: Some(free_rules).filter(|r| r.is_active()), ..problem.clone() }
+                        .dynamic_programme()
+                        .expect("fewer costs, same edges");
+                    let (rp, rf) =
+                        (returns(db, &a.segments, rules.reuse_window), returns(db, &free.segments, rules.reuse_window));
                     let base = problem.path_cost(&a.segments) - rules.reuse_penalty * rp as f64;
-                    let unpriced = SearchProblem { variety: Some(choreo::synthesis::variety::VarietyRules { reuse_penalty: 0.0, ..rules.clone() }).filter(|r| r.is_active()), ..problem.clone() };
-                    assert!((unpriced.path_cost(&a.segments) - base).abs() < 1e-9, "case {case}: the penalty counted is not {} x {rp} returns", rules.reuse_penalty);
+                    let unpriced = SearchProblem {
+                        variety: Some(choreo::synthesis::variety::VarietyRules { reuse_penalty: 0.0, ..rules.clone() })
+                            .filter(|r| r.is_active()),
+                        ..problem.clone()
+                    };
+                    assert!(
+                        (unpriced.path_cost(&a.segments) - base).abs() < 1e-9,
+                        "case {case}: the penalty counted is not {} x {rp} returns",
+                        rules.reuse_penalty
+                    );
                     returns_priced += rp;
                     returns_free += rf;
                     priced_cases += 1;
@@ -144,7 +190,10 @@ fn with_variety_controls_dijkstra_and_the_dynamic_programme_agree() {
         }
     }
     assert!(constrained >= 10, "only {constrained} capped cases were solved");
-    assert!(priced_cases >= 10 && returns_free > 0 && returns_priced < returns_free, "returns: {returns_priced} priced vs {returns_free} free over {priced_cases} cases");
+    assert!(
+        priced_cases >= 10 && returns_free > 0 && returns_priced < returns_free,
+        "returns: {returns_priced} priced vs {returns_free} free over {priced_cases} cases"
+    );
 }
 
 /// On a whole song, the cap holds and the penalty lowers the share of returns.
@@ -153,11 +202,15 @@ fn the_take_run_cap_and_the_reuse_penalty_change_the_dance_as_documented() {
     use choreo::synthesis::variety::Playback;
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
-    let plain = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { max_take_run: 0, ..Default::default() }).unwrap();
+    let plain =
+        synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { max_take_run: 0, ..Default::default() })
+            .unwrap();
     let seq = |p: &synthesis::Plan| p.bars.iter().map(|b| b.segment).collect::<Vec<_>>();
     let before = Playback::of(&db.motion, &seq(&plain));
     assert!(before.longest_take_run_bars > 2, "the plain optimum replays: {before:?}");
-    let capped = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { max_take_run: 2, ..Default::default() }).unwrap();
+    let capped =
+        synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { max_take_run: 2, ..Default::default() })
+            .unwrap();
     let after = Playback::of(&db.motion, &seq(&capped));
     assert!(after.longest_take_run_bars <= 2, "{after:?}");
     assert!(after.successor_share < before.successor_share, "{after:?} vs {before:?}");
@@ -171,8 +224,14 @@ fn the_pruned_graph_finds_the_full_graph_optimum_on_real_music() {
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
     let pruned = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings::default()).unwrap();
-    let full = synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { graph_k: 0, ..Default::default() }).unwrap();
-    assert!((pruned.total_cost - full.total_cost).abs() < 1e-9, "pruned {} vs full {}", pruned.total_cost, full.total_cost);
+    let full =
+        synthesis::plan(db, &music, &BTreeMap::new(), &SynthesisSettings { graph_k: 0, ..Default::default() }).unwrap();
+    assert!(
+        (pruned.total_cost - full.total_cost).abs() < 1e-9,
+        "pruned {} vs full {}",
+        pruned.total_cost,
+        full.total_cost
+    );
 }
 
 fn check_dance(db: &choreo::features::Database, music: &choreo::music::MusicAnalysis, name: &str) {
@@ -198,7 +257,12 @@ fn check_dance(db: &choreo::features::Database, music: &choreo::music::MusicAnal
         let s = b.s_seg.expect("every junction reports its S_seg");
         assert!((-1.0..=2.0 + 1e-6).contains(&s));
     }
-    assert!(plan.mean_s_seg > plan.random_mean_s_seg, "{name}: synthesized {:.3} vs random {:.3}", plan.mean_s_seg, plan.random_mean_s_seg);
+    assert!(
+        plan.mean_s_seg > plan.random_mean_s_seg,
+        "{name}: synthesized {:.3} vs random {:.3}",
+        plan.mean_s_seg,
+        plan.random_mean_s_seg
+    );
     println!("{name:50} bars {bars:3}  mean S_seg {:.3}  random {:.3}", plan.mean_s_seg, plan.random_mean_s_seg);
 }
 
@@ -218,7 +282,12 @@ fn whole_dances_on_every_shipped_track_with_the_salsa_database() {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let db = common::build_db(&shared.join("motion/cmu-salsa"), Some(&common::root().join("configs/datasets/cmu-salsa.toml")), dir.path(), false);
+    let db = common::build_db(
+        &shared.join("motion/cmu-salsa"),
+        Some(&common::root().join("configs/datasets/cmu-salsa.toml")),
+        dir.path(),
+        false,
+    );
     let tracks = common::music_tracks_under(&shared);
     assert_eq!(tracks.len(), 8);
     for t in tracks {
@@ -238,15 +307,35 @@ fn beats_land_on_the_music_and_junctions_do_not_jump() {
     let ba = &eval.beat_alignment;
     let rnd = eval.random_beat_alignment.as_ref().unwrap();
     let org = eval.original_beat_alignment.as_ref().unwrap();
-    println!("BAS (sigma {} s) music->motion / motion->music: synthesized {:.3} / {:.3}, random {:.3} / {:.3}, originals {:.3} / {:.3}", ba.sigma_s, ba.music_to_motion, ba.motion_to_music, rnd.music_to_motion, rnd.motion_to_music, org.music_to_motion, org.motion_to_music);
+    println!(
+        "BAS (sigma {} s) music->motion / motion->music: synthesized {:.3} / {:.3}, random {:.3} / {:.3}, originals {:.3} / {:.3}",
+        ba.sigma_s,
+        ba.music_to_motion,
+        ba.motion_to_music,
+        rnd.music_to_motion,
+        rnd.motion_to_music,
+        org.music_to_motion,
+        org.motion_to_music
+    );
     let off = &eval.offbeat_beat_alignment;
     println!("BAS against the off-beats (control): {:.3} / {:.3}", off.music_to_motion, off.motion_to_music);
-    println!("count beats found again in the dance: F = {:.3} on the music's beats, {:.3} on its off-beats ({} beats)", eval.count_beat_f, eval.count_beat_f_offbeat, eval.count_beats);
+    println!(
+        "count beats found again in the dance: F = {:.3} on the music's beats, {:.3} on its off-beats ({} beats)",
+        eval.count_beat_f, eval.count_beat_f_offbeat, eval.count_beats
+    );
     // The dance's own counts, found again by the motion beat detector, fall on the music's beats
     // rather than between them.
-    assert!(eval.count_beat_f > eval.count_beat_f_offbeat + 0.2, "on-beat F {} vs off-beat F {}", eval.count_beat_f, eval.count_beat_f_offbeat);
+    assert!(
+        eval.count_beat_f > eval.count_beat_f_offbeat + 0.2,
+        "on-beat F {} vs off-beat F {}",
+        eval.count_beat_f,
+        eval.count_beat_f_offbeat
+    );
     let c = &eval.continuity;
-    println!("continuity: p99 accel around junctions {:.1} m/s^2 vs inside {:.1}; max speed {:.2} vs {:.2} m/s", c.junction_p99_accel_m_s2, c.inside_p99_accel_m_s2, c.junction_max_speed_m_s, c.inside_max_speed_m_s);
+    println!(
+        "continuity: p99 accel around junctions {:.1} m/s^2 vs inside {:.1}; max speed {:.2} vs {:.2} m/s",
+        c.junction_p99_accel_m_s2, c.inside_p99_accel_m_s2, c.junction_max_speed_m_s, c.inside_max_speed_m_s
+    );
     assert!(c.junction_max_speed_m_s <= 1.25 * c.inside_max_speed_m_s, "a speed spike at a junction");
     assert!(c.junction_p99_accel_m_s2 <= 2.0 * c.inside_p99_accel_m_s2, "an acceleration spike at junctions");
 }
@@ -263,7 +352,13 @@ fn the_exported_bvh_reads_back_to_the_same_dance() {
     assert_eq!(back.frames, dance.frames);
     assert!((back.frame_time_s - dance.frame_time_s).abs() < 1e-9);
     assert_eq!(back.skeleton.joints.len(), dance.skeleton.joints.len());
-    let p = choreo::motion::skeleton::forward_kinematics(&back.skeleton, &back.channels, back.frames, dance.unit_scale, dance.up_axis);
+    let p = choreo::motion::skeleton::forward_kinematics(
+        &back.skeleton,
+        &back.channels,
+        back.frames,
+        dance.unit_scale,
+        dance.up_axis,
+    );
     let worst = p.iter().zip(&dance.positions).map(|(a, b)| (*a - *b).length()).fold(0.0f32, f32::max);
     assert!(worst < 1e-4, "largest joint difference after the round trip: {worst} m");
 }
@@ -308,24 +403,46 @@ fn a_use_limit_is_respected() {
 /// allowed to.
 #[test]
 fn decoded_takes_give_the_same_dance_bit_for_bit() {
-    use choreo::synthesis::assemble::{assemble, assemble_with, DecodedTakes};
+    use choreo::synthesis::assemble::{DecodedTakes, assemble, assemble_with};
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
     let settings = choreo::synthesis::SynthesisSettings::default();
     let fixed = BTreeMap::from([(3usize, 0usize)]);
     let plan = choreo::synthesis::plan(db, &music, &fixed, &settings).unwrap();
     let placements = choreo::synthesis::placements(&plan, &music);
-    assert!(plan.bars.windows(2).any(|w| db.segments[w[0].segment].take != db.segments[w[1].segment].take), "the dance joins takes");
-    let bits = |d: &choreo::synthesis::assemble::Dance| (d.channels.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), d.positions.iter().flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).collect::<Vec<_>>(), d.frames);
+    assert!(
+        plan.bars.windows(2).any(|w| db.segments[w[0].segment].take != db.segments[w[1].segment].take),
+        "the dance joins takes"
+    );
+    let bits = |d: &choreo::synthesis::assemble::Dance| {
+        (
+            d.channels.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            d.positions.iter().flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).collect::<Vec<_>>(),
+            d.frames,
+        )
+    };
     let all = DecodedTakes::new(db, usize::MAX);
     let none = DecodedTakes::new(db, 0);
     for fps in [30.0, 60.0] {
         let plain = bits(&assemble(db, &placements, fps, settings.blend_window_s).unwrap());
-        assert_eq!(bits(&assemble_with(db, &placements, fps, settings.blend_window_s, Some(&all)).unwrap()), plain, "{fps} fps, cached");
-        assert_eq!(bits(&assemble_with(db, &placements, fps, settings.blend_window_s, Some(&none)).unwrap()), plain, "{fps} fps, over the budget");
+        assert_eq!(
+            bits(&assemble_with(db, &placements, fps, settings.blend_window_s, Some(&all)).unwrap()),
+            plain,
+            "{fps} fps, cached"
+        );
+        assert_eq!(
+            bits(&assemble_with(db, &placements, fps, settings.blend_window_s, Some(&none)).unwrap()),
+            plain,
+            "{fps} fps, over the budget"
+        );
         for p in placements.iter().take(5) {
             let one = std::slice::from_ref(p);
-            assert_eq!(bits(&assemble_with(db, one, fps, 0.0, Some(&all)).unwrap()), bits(&assemble(db, one, fps, 0.0).unwrap()), "a preview of segment {}", p.segment);
+            assert_eq!(
+                bits(&assemble_with(db, one, fps, 0.0, Some(&all)).unwrap()),
+                bits(&assemble(db, one, fps, 0.0).unwrap()),
+                "a preview of segment {}",
+                p.segment
+            );
         }
     }
     assert!(all.used_bytes() > 0 && none.used_bytes() == 0, "{} / {}", all.used_bytes(), none.used_bytes());
@@ -337,7 +454,7 @@ fn decoded_takes_give_the_same_dance_bit_for_bit() {
 #[test]
 fn the_pages_points_are_the_channel_dances_points() {
     use choreo::serve::poses;
-    use choreo::synthesis::assemble::{assemble_points, assemble_with, DecodedTakes};
+    use choreo::synthesis::assemble::{DecodedTakes, assemble_points, assemble_with};
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
     let settings = choreo::synthesis::SynthesisSettings::default();
@@ -347,21 +464,33 @@ fn the_pages_points_are_the_channel_dances_points() {
     for fps in [30.0, 24.0] {
         let dance = assemble_with(db, &placements, fps, settings.blend_window_s, Some(&decoded)).unwrap();
         let points = assemble_points(db, &placements, fps, settings.blend_window_s, Some(&decoded)).unwrap();
-        assert_eq!((points.frames, points.frame_time_s, points.start_s), (dance.frames, dance.frame_time_s, dance.start_s));
+        assert_eq!(
+            (points.frames, points.frame_time_s, points.start_s),
+            (dance.frames, dance.frame_time_s, dance.start_s)
+        );
         // The joints of the channel path's own positions, to within rounding.
         let nj = dance.skeleton.num_joints();
         let np = points.parents.len();
-        let worst = (0..dance.frames).flat_map(|f| (0..nj).map(move |j| (f, j))).map(|(f, j)| (points.positions[f * np + j] - dance.positions[f * nj + j]).length()).fold(0.0f32, f32::max);
+        let worst = (0..dance.frames)
+            .flat_map(|f| (0..nj).map(move |j| (f, j)))
+            .map(|(f, j)| (points.positions[f * np + j] - dance.positions[f * nj + j]).length())
+            .fold(0.0f32, f32::max);
         assert!(worst < 1e-5, "{fps} fps: joints differ by up to {worst} m");
         let (a, b) = (poses::of_dance(&dance), poses::of_points(&points));
-        assert_eq!((a.frames, a.points, &a.parents, &a.hidden, &a.feet, a.head), (b.frames, b.points, &b.parents, &b.hidden, &b.feet, b.head));
+        assert_eq!(
+            (a.frames, a.points, &a.parents, &a.hidden, &a.feet, a.head),
+            (b.frames, b.points, &b.parents, &b.hidden, &b.feet, b.head)
+        );
         // Limb radii come from the first frame's limb lengths: equal to within rounding.
         for (x, y) in a.radius.iter().chain(&a.joint_radius).zip(b.radius.iter().chain(&b.joint_radius)) {
             assert!((x - y).abs() < 1e-6, "{fps} fps: radius {x} vs {y}");
         }
         assert_eq!(a.positions.len(), b.positions.len());
         let off = a.positions.iter().zip(&b.positions).filter(|(x, y)| x != y).count();
-        assert!(a.positions.iter().zip(&b.positions).all(|(x, y)| (x - y).abs() <= 1), "{fps} fps: a point moved by more than 1 mm");
+        assert!(
+            a.positions.iter().zip(&b.positions).all(|(x, y)| (x - y).abs() <= 1),
+            "{fps} fps: a point moved by more than 1 mm"
+        );
         assert!(off * 1000 < a.positions.len(), "{fps} fps: {off} of {} coordinates differ", a.positions.len());
     }
 }
@@ -389,7 +518,16 @@ fn ranked_successors_give_the_layers_the_slot_selection_gives() {
         .collect();
     for graph_k in [1, 3, 48] {
         for forbid in [false, true] {
-            let problem = |tables| SearchProblem { tables, slots: slots.clone(), rel: None, rel_weight: 0.0, s_seg_floor: 1e-3, forbid_adjacent_repeat: forbid, graph_k, variety: None };
+            let problem = |tables| SearchProblem {
+                tables,
+                slots: slots.clone(),
+                rel: None,
+                rel_weight: 0.0,
+                s_seg_floor: 1e-3,
+                forbid_adjacent_repeat: forbid,
+                graph_k,
+                variety: None,
+            };
             let (a, b) = (problem(&plain).layer_lists(), problem(&ranked).layer_lists());
             assert_eq!(a.len(), b.len());
             for (k, (x, y)) in a.iter().zip(&b).enumerate() {

@@ -37,9 +37,21 @@ fn a_target_seeker_likes_the_candidate_nearest_its_target_in_its_space() {
     let target = 40;
     for (space, dist) in [
         ("system", Box::new(|m: usize| measure.dist(m, target)) as Box<dyn Fn(usize) -> f64>),
-        ("kinetic", Box::new(|m: usize| t.kinetic.row(m).iter().zip(t.kinetic.row(target)).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>().sqrt())),
+        (
+            "kinetic",
+            Box::new(|m: usize| {
+                t.kinetic
+                    .row(m)
+                    .iter()
+                    .zip(t.kinetic.row(target))
+                    .map(|(a, b)| ((a - b) as f64).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            }),
+        ),
     ] {
-        let u = user(&format!("kind = \"target\"\ntarget = {{ kind = \"segment\", id = {target} }}\nspace = \"{space}\""));
+        let u =
+            user(&format!("kind = \"target\"\ntarget = {{ kind = \"segment\", id = {target} }}\nspace = \"{space}\""));
         let mut d = Decider::new(&u, db, None, 1, &all()).unwrap();
         for k in 0..5 {
             let c = round(k);
@@ -165,7 +177,10 @@ fn segments_outside_the_allowed_set_have_no_utility() {
     let d = Decider::new(&user("kind = \"intensity\""), db, None, 0, &allowed).unwrap();
     let t = d.taste_at(0).unwrap();
     assert!(t.z.iter().zip(&allowed).all(|(z, a)| z.is_nan() != *a));
-    let best_allowed = (0..allowed.len()).filter(|&m| allowed[m]).map(|m| db.segments[m].mean_intensity).fold(f64::NEG_INFINITY, f64::max);
+    let best_allowed = (0..allowed.len())
+        .filter(|&m| allowed[m])
+        .map(|m| db.segments[m].mean_intensity)
+        .fold(f64::NEG_INFINITY, f64::max);
     let m = (0..allowed.len()).find(|&m| allowed[m] && db.segments[m].mean_intensity == best_allowed).unwrap();
     assert_eq!(t.z[m], t.best);
 }

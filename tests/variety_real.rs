@@ -6,7 +6,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use choreo::experiment::variety::{self, VarietyConfig, PLAYBACK, RANDOM};
+use choreo::experiment::variety::{self, PLAYBACK, RANDOM, VarietyConfig};
 use choreo::synthesis::{self, SynthesisSettings};
 
 fn config(cache: &std::path::Path) -> VarietyConfig {
@@ -42,8 +42,16 @@ fn the_variety_experiment_measures_its_points_against_the_database_played_back()
     // The database played back: mostly successors, long replays (longer than the cap allows).
     let playback = point(PLAYBACK);
     assert!(playback.measures["successor_share"].mean > 0.6, "playback: {:?}", playback.measures["successor_share"]);
-    assert!(playback.measures["longest_replay_bars"].mean > 2.0, "playback: {:?}", playback.measures["longest_replay_bars"]);
-    assert!(point("cap2").measures["longest_take_run_bars"].hi <= 2.0 + 1e-9, "{:?}", point("cap2").measures["longest_take_run_bars"]);
+    assert!(
+        playback.measures["longest_replay_bars"].mean > 2.0,
+        "playback: {:?}",
+        playback.measures["longest_replay_bars"]
+    );
+    assert!(
+        point("cap2").measures["longest_take_run_bars"].hi <= 2.0 + 1e-9,
+        "{:?}",
+        point("cap2").measures["longest_take_run_bars"]
+    );
 
     // Played back on this music (slower than the salsa: every warp above 1), the same segments
     // move less, and Div_k on the music falls below Div_k at their own tempo. (A take at its
@@ -52,13 +60,21 @@ fn the_variety_experiment_measures_its_points_against_the_database_played_back()
         assert!(d.warp_min > 1.0, "{} is not slower than the salsa (warp {:.2})", d.track, d.warp_min);
     }
     let (on_music, own) = (playback.measures["div_k"].mean, playback.measures["div_k_own_tempo"].mean);
-    eprintln!("playback: Div_k {on_music:.2} on the music, {own:.2} at its own tempo; the database {:.2}", result.database.div_k);
-    assert!(own > on_music, "playback: Div_k {on_music:.2} on the music, {own:.2} at its own tempo, the database {:.2}", result.database.div_k);
+    eprintln!(
+        "playback: Div_k {on_music:.2} on the music, {own:.2} at its own tempo; the database {:.2}",
+        result.database.div_k
+    );
+    assert!(
+        own > on_music,
+        "playback: Div_k {on_music:.2} on the music, {own:.2} at its own tempo, the database {:.2}",
+        result.database.div_k
+    );
 
     // The per-track table: a row per track, a column per point.
     let md = result.per_track_markdown();
     for t in &result.tracks {
-        let row = md.lines().find(|l| l.starts_with(&format!("| {t} |"))).unwrap_or_else(|| panic!("no row for {t}:\n{md}"));
+        let row =
+            md.lines().find(|l| l.starts_with(&format!("| {t} |"))).unwrap_or_else(|| panic!("no row for {t}:\n{md}"));
         assert_eq!(row.matches(" / ").count(), result.points.len(), "{row}");
     }
     assert!(result.markdown().contains("| playback |"));
@@ -89,7 +105,7 @@ fn own_tempo_placements_keep_every_segment_at_its_own_timing() {
 /// played 1.5 times slower are not.
 #[test]
 fn a_take_played_back_at_its_own_tempo_moves_as_the_take_does() {
-    use choreo::metrics::{clip_features, evaluate, geometric::BodyScale, MetricsSettings};
+    use choreo::metrics::{MetricsSettings, clip_features, evaluate, geometric::BodyScale};
     let tmp = tempfile::tempdir().unwrap();
     let db = common::build_db(&common::sample_motion(), None, tmp.path(), false);
     let metrics = MetricsSettings::default();
@@ -99,17 +115,32 @@ fn a_take_played_back_at_its_own_tempo_moves_as_the_take_does() {
         assert!(!kin.is_empty());
         (0..kin[0].len()).map(|j| kin.iter().map(|c| c[j] as f64).sum::<f64>() / kin.len() as f64).collect()
     };
-    let gap = |a: &[f64], b: &[f64]| -> f64 { a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt() / b.iter().map(|y| y * y).sum::<f64>().sqrt() };
+    let gap = |a: &[f64], b: &[f64]| -> f64 {
+        a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt() / b.iter().map(|y| y * y).sum::<f64>().sqrt()
+    };
     for take in 0..2 {
         let segments: Vec<usize> = (0..db.segments.len()).filter(|&s| db.segments[s].take == take).collect();
         assert!(segments.len() >= 4, "take {take} has {} segments", segments.len());
         let reference = mean_kinetic(&evaluate::take_body(&db, &db.takes[take], map).unwrap());
         let own = synthesis::own_tempo_placements(&db, &segments, 0.0);
-        let dance = |placements: &[synthesis::assemble::Placement]| mean_kinetic(&evaluate::dance_body(&synthesis::assemble::assemble(&db, placements, 60.0, 0.2).unwrap(), map).unwrap());
+        let dance = |placements: &[synthesis::assemble::Placement]| {
+            mean_kinetic(
+                &evaluate::dance_body(&synthesis::assemble::assemble(&db, placements, 60.0, 0.2).unwrap(), map)
+                    .unwrap(),
+            )
+        };
         let at_own = gap(&dance(&own), &reference);
-        let slower: Vec<synthesis::assemble::Placement> = own.iter().map(|p| synthesis::assemble::Placement { segment: p.segment, bar_beats_s: p.bar_beats_s.iter().map(|t| 1.5 * t).collect() }).collect();
+        let slower: Vec<synthesis::assemble::Placement> = own
+            .iter()
+            .map(|p| synthesis::assemble::Placement {
+                segment: p.segment,
+                bar_beats_s: p.bar_beats_s.iter().map(|t| 1.5 * t).collect(),
+            })
+            .collect();
         let at_slower = gap(&dance(&slower), &reference);
-        eprintln!("take {take}: kinetic features {at_own:.3} from the take's at its own tempo, {at_slower:.3} 1.5 times slower");
+        eprintln!(
+            "take {take}: kinetic features {at_own:.3} from the take's at its own tempo, {at_slower:.3} 1.5 times slower"
+        );
         assert!(at_own < 0.1, "take {take}: {at_own:.3} from the take's own features");
         assert!(at_slower > 0.3, "take {take}: 1.5 times slower only {at_slower:.3} from the take's");
     }
@@ -127,7 +158,12 @@ fn the_music_band_keeps_each_free_bar_near_its_loudness() {
     let fixed = BTreeMap::from([(3usize, 5usize)]);
     let fit = |settings: &SynthesisSettings| -> (f64, f64) {
         let plan = synthesis::plan(&db, &music, &fixed, settings).unwrap();
-        let gaps: Vec<f64> = plan.bars.iter().filter(|b| !b.fixed).map(|b| (db.features().intensity_percentile[b.segment] - loudness[b.bar]).abs()).collect();
+        let gaps: Vec<f64> = plan
+            .bars
+            .iter()
+            .filter(|b| !b.fixed)
+            .map(|b| (db.features().intensity_percentile[b.segment] - loudness[b.bar]).abs())
+            .collect();
         (gaps.iter().sum::<f64>() / gaps.len() as f64, gaps.iter().copied().fold(0.0, f64::max))
     };
     let share = 0.25;
@@ -139,7 +175,8 @@ fn the_music_band_keeps_each_free_bar_near_its_loudness() {
     assert!(banded_max <= share + step + 1e-9, "a free bar's segment lies {banded_max:.3} from its loudness");
     assert!(banded_mean < 0.5 * plain_mean, "band: mean gap {banded_mean:.3}, without: {plain_mean:.3}");
     // The fixed bar stays.
-    let plan = synthesis::plan(&db, &music, &fixed, &SynthesisSettings { music_band: share, ..Default::default() }).unwrap();
+    let plan =
+        synthesis::plan(&db, &music, &fixed, &SynthesisSettings { music_band: share, ..Default::default() }).unwrap();
     assert_eq!(plan.bars[3].segment, 5);
     assert!(SynthesisSettings { music_band: 0.0, ..Default::default() }.validate().is_err());
     assert!(SynthesisSettings { music_band: 1.5, ..Default::default() }.validate().is_err());

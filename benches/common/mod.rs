@@ -27,5 +27,12 @@ pub fn motion_dir() -> (PathBuf, Option<PathBuf>) {
 /// Default build inputs for a motion folder.
 pub fn build_inputs(motion: &Path, manifest: Option<&Path>) -> BuildInputs {
     let (m, mp) = database::resolve_manifest(motion, manifest).expect("manifest");
-    BuildInputs { motion_dir: motion.to_owned(), manifest: m, manifest_path: mp, settings: Default::default(), database: Default::default(), independent: false }
+    BuildInputs {
+        motion_dir: motion.to_owned(),
+        manifest: m,
+        manifest_path: mp,
+        settings: Default::default(),
+        database: Default::default(),
+        independent: false,
+    }
 }

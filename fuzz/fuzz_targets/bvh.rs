@@ -7,6 +7,12 @@ fuzz_target!(|data: &[u8]| {
         // What the database does next with a parsed file: forward kinematics of a few frames.
         let frames = b.frames.min(4);
         let nc = b.skeleton.num_channels;
-        let _ = choreo::motion::skeleton::forward_kinematics(&b.skeleton, &b.channels[..frames * nc], frames, 0.01, Default::default());
+        let _ = choreo::motion::skeleton::forward_kinematics(
+            &b.skeleton,
+            &b.channels[..frames * nc],
+            frames,
+            0.01,
+            Default::default(),
+        );
     }
 });

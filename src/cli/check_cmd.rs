@@ -25,20 +25,32 @@ pub struct CheckArgs {
 fn runs_table(dir: &std::path::Path) -> Result<polars::prelude::DataFrame> {
     let p = dir.join("runs.parquet");
     if !p.is_file() {
-        anyhow::bail!("{} has no runs table: is it an experiment folder with finished runs? (`choreo report {}` rebuilds it)", dir.display(), dir.display());
+        anyhow::bail!(
+            "{} has no runs table: is it an experiment folder with finished runs? (`choreo report {}` rebuilds it)",
+            dir.display(),
+            dir.display()
+        );
     }
     tables::read_parquet(&p)
 }
 
 pub fn run(args: CheckArgs) -> Result<ExitCode> {
-    let config = load_folder_config(&args.dir).with_context(|| "the tolerances come from the checked folder's config.toml [check]".to_string())?;
+    let config = load_folder_config(&args.dir)
+        .with_context(|| "the tolerances come from the checked folder's config.toml [check]".to_string())?;
     let current = runs_table(&args.dir)?;
     let baseline = runs_table(&args.baseline)?;
     let report = check::compare(&baseline, &current, &config.check);
     if args.json {
         super::print_json(&report)?;
     } else {
-        print!("{}", check::render_text(&report, &crate::util::display_path(&args.baseline), &crate::util::display_path(&args.dir)));
+        print!(
+            "{}",
+            check::render_text(
+                &report,
+                &crate::util::display_path(&args.baseline),
+                &crate::util::display_path(&args.dir)
+            )
+        );
     }
     Ok(if report.passed() { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

@@ -23,7 +23,8 @@ impl AnyConfig {
     /// Reads `path` as whichever kind of file it is, resolved and validated.
     pub fn load(path: &Path) -> Result<AnyConfig, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_owned(), source })?;
-        let top: toml::Table = toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
+        let top: toml::Table =
+            toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
         let has = |k: &str| top.contains_key(k);
         use crate::util::toml_file::parse;
         Ok(if has("experiment") {
@@ -61,4 +62,3 @@ impl AnyConfig {
         }
     }
 }
-

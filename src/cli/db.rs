@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::Subcommand;
 use serde::Serialize;
 
-use super::{load_config, print_json, GlobalArgs};
+use super::{GlobalArgs, load_config, print_json};
 use crate::motion::database::{self, BuildInputs, MotionDatabase};
 
 #[derive(Debug, Subcommand)]
@@ -87,7 +87,12 @@ struct BuildSummary {
     timings_s: std::collections::BTreeMap<String, f64>,
 }
 
-fn summary(db: &MotionDatabase, path: &Path, cache_hit: bool, manifest: &crate::motion::manifest::Manifest) -> BuildSummary {
+fn summary(
+    db: &MotionDatabase,
+    path: &Path,
+    cache_hit: bool,
+    manifest: &crate::motion::manifest::Manifest,
+) -> BuildSummary {
     let files = db
         .takes
         .iter()
@@ -114,7 +119,11 @@ fn summary(db: &MotionDatabase, path: &Path, cache_hit: bool, manifest: &crate::
         .map(|g| {
             let tempi: Vec<f64> = g.iter().map(|&i| db.takes[i].tempo_bpm).collect();
             let (a, b) = (tempi[0], tempi[1]);
-            PairRow { files: g.iter().map(|&i| paths[i].clone()).collect(), tempo_bpm: tempi.clone(), disagreement: (a - b).abs() / (0.5 * (a + b)) }
+            PairRow {
+                files: g.iter().map(|&i| paths[i].clone()).collect(),
+                tempo_bpm: tempi.clone(),
+                disagreement: (a - b).abs() / (0.5 * (a + b)),
+            }
         })
         .collect();
     BuildSummary {
@@ -135,7 +144,10 @@ fn print_table(s: &BuildSummary) {
     if s.cache_hit {
         println!("  (loaded from cache: inputs and settings unchanged)");
     }
-    println!("{:<28} {:>7} {:>9} {:>8} {:>6} {:>5}  {:<7} {}", "file", "frames", "fps", "tempo", "beats", "segs", "role", "beats from");
+    println!(
+        "{:<28} {:>7} {:>9} {:>8} {:>6} {:>5}  {:<7} {}",
+        "file", "frames", "fps", "tempo", "beats", "segs", "role", "beats from"
+    );
     for f in &s.files {
         println!(
             "{:<28} {:>7} {:>9.3} {:>8.2} {:>6} {:>5}  {:<7} {:?}",
@@ -154,7 +166,13 @@ fn print_table(s: &BuildSummary) {
         let agree = s.partner_tempo_agreement.iter().filter(|p| p.disagreement <= 0.04).count();
         println!("partner tempo agreement (within 4%): {agree} of {} groups", s.partner_tempo_agreement.len());
         for p in &s.partner_tempo_agreement {
-            println!("  {:<50} {:>7.2} vs {:>7.2}  {:>5.1}%", p.files.join(" + "), p.tempo_bpm[0], p.tempo_bpm[1], 100.0 * p.disagreement);
+            println!(
+                "  {:<50} {:>7.2} vs {:>7.2}  {:>5.1}%",
+                p.files.join(" + "),
+                p.tempo_bpm[0],
+                p.tempo_bpm[1],
+                100.0 * p.disagreement
+            );
         }
     }
     for m in &s.missing_partners {
@@ -179,7 +197,8 @@ pub fn run(cmd: DbCommand, global: &GlobalArgs) -> Result<()> {
                 independent,
             };
             let path = out.unwrap_or_else(|| default_db_path(&config.paths.cache_dir, &motion, independent));
-            let built = crate::features::build_or_load(&inputs, &config.features, &path).with_context(|| format!("building the motion database from {}", motion.display()))?;
+            let built = crate::features::build_or_load(&inputs, &config.features, &path)
+                .with_context(|| format!("building the motion database from {}", motion.display()))?;
             let s = summary(&built.db, &path, built.cache_hit, &manifest);
             if json {
                 print_json(&s)?;

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::Subcommand;
 use serde::Serialize;
 
-use super::{load_config, print_json, GlobalArgs};
+use super::{GlobalArgs, load_config, print_json};
 use crate::music::{self, Bar};
 
 #[derive(Debug, Subcommand)]
@@ -47,9 +47,14 @@ pub fn run(cmd: MusicCommand, global: &GlobalArgs) -> Result<()> {
     match cmd {
         MusicCommand::Analyze { file, json, plot, no_cache } => {
             let cache = (!no_cache).then(|| config.paths.cache_dir.clone());
-            let a = music::cache::analyze_cached(&file, &config.music, cache.as_deref()).with_context(|| format!("analysing {}", file.display()))?;
+            let a = music::cache::analyze_cached(&file, &config.music, cache.as_deref())
+                .with_context(|| format!("analysing {}", file.display()))?;
             if a.bars.is_empty() {
-                tracing::warn!("{}: fewer than {} beats were found: no full bar", file.display(), config.music.beats_per_bar + 1);
+                tracing::warn!(
+                    "{}: fewer than {} beats were found: no full bar",
+                    file.display(),
+                    config.music.beats_per_bar + 1
+                );
             }
             if let Some(png) = &plot {
                 crate::report::figures::music_plot(&a, png).with_context(|| format!("drawing {}", png.display()))?;
@@ -69,11 +74,29 @@ pub fn run(cmd: MusicCommand, global: &GlobalArgs) -> Result<()> {
                 })?;
             } else {
                 println!("{}", a.path);
-                println!("  duration   {:.2} s ({} Hz, {} channels{})", a.duration_s, a.source_rate_hz, a.source_channels, if a.truncated { ", truncated" } else { "" });
+                println!(
+                    "  duration   {:.2} s ({} Hz, {} channels{})",
+                    a.duration_s,
+                    a.source_rate_hz,
+                    a.source_channels,
+                    if a.truncated { ", truncated" } else { "" }
+                );
                 println!("  tempo      {:.2} BPM", a.tempo_bpm);
-                println!("  beats      {} (first at {:.3} s)", a.beats_s.len(), a.beats_s.first().copied().unwrap_or(0.0));
-                println!("  bars       {} of {} beats, downbeat phase {}", a.bars.len(), config.music.beats_per_bar, a.downbeat_phase);
-                if let (Some(lo), Some(hi)) = (a.bars.iter().map(|b| b.rms_mean).reduce(f64::min), a.bars.iter().map(|b| b.rms_mean).reduce(f64::max)) {
+                println!(
+                    "  beats      {} (first at {:.3} s)",
+                    a.beats_s.len(),
+                    a.beats_s.first().copied().unwrap_or(0.0)
+                );
+                println!(
+                    "  bars       {} of {} beats, downbeat phase {}",
+                    a.bars.len(),
+                    config.music.beats_per_bar,
+                    a.downbeat_phase
+                );
+                if let (Some(lo), Some(hi)) = (
+                    a.bars.iter().map(|b| b.rms_mean).reduce(f64::min),
+                    a.bars.iter().map(|b| b.rms_mean).reduce(f64::max),
+                ) {
                     println!("  bar RMS    {lo:.4} .. {hi:.4}");
                 }
                 if let Some(png) = plot {

@@ -3,10 +3,10 @@
 use crate::util::toml_file::InvalidSetting;
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use super::{load_config, GlobalArgs};
+use super::{GlobalArgs, load_config};
 use crate::motion::bvh;
 use crate::render::{self, Clip, RenderSettings};
 
@@ -28,8 +28,12 @@ pub struct VideoArgs {
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), InvalidSetting> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| InvalidSetting(format!("`{s}`: expected WxH, e.g. 640x360")))?;
-    Ok((w.trim().parse().map_err(|_| InvalidSetting(format!("`{w}` is not a width")))?, h.trim().parse().map_err(|_| InvalidSetting(format!("`{h}` is not a height")))?))
+    let (w, h) =
+        s.split_once(['x', 'X']).ok_or_else(|| InvalidSetting(format!("`{s}`: expected WxH, e.g. 640x360")))?;
+    Ok((
+        w.trim().parse().map_err(|_| InvalidSetting(format!("`{w}` is not a width")))?,
+        h.trim().parse().map_err(|_| InvalidSetting(format!("`{h}` is not a height")))?,
+    ))
 }
 
 impl VideoArgs {
@@ -88,7 +92,14 @@ pub struct RenderArgs {
     pub video: VideoArgs,
 }
 
-fn load_actor(path: &Path, frame_time: Option<f64>, trim: usize, height_m: f64, figure: &crate::motion::Figure, label: Option<String>) -> Result<render::Actor<'static>> {
+fn load_actor(
+    path: &Path,
+    frame_time: Option<f64>,
+    trim: usize,
+    height_m: f64,
+    figure: &crate::motion::Figure,
+    label: Option<String>,
+) -> Result<render::Actor<'static>> {
     let b = bvh::read_bvh(path)?;
     if trim >= b.frames {
         bail!("{}: trimming {trim} frames leaves none of its {}", path.display(), b.frames);
@@ -106,7 +117,11 @@ fn load_actor(path: &Path, frame_time: Option<f64>, trim: usize, height_m: f64, 
     let nc = b.skeleton.num_channels;
     let frames = b.frames - trim;
     let ft = frame_time.unwrap_or(b.frame_time_s);
-    crate::motion::check_frame_time(path, ft, if frame_time.is_some() { "from --frame-time" } else { "from the file" })?;
+    crate::motion::check_frame_time(
+        path,
+        ft,
+        if frame_time.is_some() { "from --frame-time" } else { "from the file" },
+    )?;
     Ok(render::channels_actor(&b.skeleton, &b.channels[trim * nc..], frames, ft, scale, up, figure, label))
 }
 
@@ -114,12 +129,16 @@ pub fn run_render(args: RenderArgs, global: &GlobalArgs) -> Result<()> {
     let config = load_config(global)?;
     let settings = args.video.apply(config.render.clone())?;
     // A lone BVH has no database: it is drawn by the config's joint map and hidden joints.
-    let figure = crate::motion::Figure { joint_map: config.metrics.joint_map.clone(), hidden_joints: config.motion.intensity.zero_weight_joints.clone() };
+    let figure = crate::motion::Figure {
+        joint_map: config.metrics.joint_map.clone(),
+        hidden_joints: config.motion.intensity.zero_weight_joints.clone(),
+    };
     let mut actors = vec![load_actor(&args.bvh, args.frame_time, args.trim, args.height_m, &figure, None)?];
     if let Some(p) = &args.partner {
         actors.push(load_actor(p, args.frame_time, args.trim, args.height_m, &figure, None)?);
     }
-    let mut duration_s = actors.iter().map(|a| (a.positions.len() / a.joints) as f64 * a.frame_time_s).fold(f64::INFINITY, f64::min);
+    let mut duration_s =
+        actors.iter().map(|a| (a.positions.len() / a.joints) as f64 * a.frame_time_s).fold(f64::INFINITY, f64::min);
     if let Some(d) = args.duration {
         if !(d > 0.0) {
             bail!("--duration must be positive");
@@ -128,7 +147,8 @@ pub fn run_render(args: RenderArgs, global: &GlobalArgs) -> Result<()> {
     }
     let (bars_s, beats_s) = match &args.music {
         Some(m) => {
-            let a = crate::music::cache::analyze_cached(m, &config.music, Some(&config.paths.cache_dir)).with_context(|| format!("analysing {}", m.display()))?;
+            let a = crate::music::cache::analyze_cached(m, &config.music, Some(&config.paths.cache_dir))
+                .with_context(|| format!("analysing {}", m.display()))?;
             (a.bars.iter().map(|b| b.start_s).collect(), a.beats_s.clone())
         }
         None => (vec![], vec![]),
@@ -136,7 +156,16 @@ pub fn run_render(args: RenderArgs, global: &GlobalArgs) -> Result<()> {
     let title = args.bvh.file_name().map(|n| n.to_string_lossy().into_owned());
     let clip = Clip { actors, start_s: args.start, duration_s, bars_s, beats_s, title };
     let report = render::render_clip(&clip, args.music.as_deref(), &args.out, &settings)?;
-    println!("rendered {} frames ({}x{} at {} fps) on {} in {:.2} s: {}", report.frames, report.width, report.height, report.fps, report.adapter, report.wall_s, report.path.display());
+    println!(
+        "rendered {} frames ({}x{} at {} fps) on {} in {:.2} s: {}",
+        report.frames,
+        report.width,
+        report.height,
+        report.fps,
+        report.adapter,
+        report.wall_s,
+        report.path.display()
+    );
     Ok(())
 }
 
@@ -192,7 +221,10 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
             let pct = crate::features::percentiles(&rms)[args.part];
             let allowed = crate::synthesis::allowed_segments(&db, &Default::default())?;
             let rounds = crate::search::run_session(&db, &s, pct, &policy, args.seed, Some(&allowed))?;
-            rounds.get(args.round).map(|r| r.candidates.clone()).with_context(|| format!("the session ended before round {}", args.round))?
+            rounds
+                .get(args.round)
+                .map(|r| r.candidates.clone())
+                .with_context(|| format!("the session ended before round {}", args.round))?
         }
         None => args.segments.clone(),
     };
@@ -214,11 +246,37 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
         .enumerate()
         .map(|(i, (d, &s))| {
             let take = db.segment_take(s);
-            let label = format!("{} | seg {s} | {} {}", i + 1, take.name().trim_end_matches(".gz").trim_end_matches(".bvh"), take.role().unwrap_or(""));
-            (render::dance_clip(d, &music, Some(format!("bar {} of {}", args.part + 1, args.music.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()))), label)
+            let label = format!(
+                "{} | seg {s} | {} {}",
+                i + 1,
+                take.name().trim_end_matches(".gz").trim_end_matches(".bvh"),
+                take.role().unwrap_or("")
+            );
+            (
+                render::dance_clip(
+                    d,
+                    &music,
+                    Some(format!(
+                        "bar {} of {}",
+                        args.part + 1,
+                        args.music.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+                    )),
+                ),
+                label,
+            )
         })
         .collect();
     let report = render::render_grid(&clips, Some(&args.music), &args.out, &settings)?;
-    println!("rendered {} candidates, {} frames ({}x{} at {} fps) on {} in {:.2} s: {}", segments.len(), report.frames, report.width, report.height, report.fps, report.adapter, report.wall_s, report.path.display());
+    println!(
+        "rendered {} candidates, {} frames ({}x{} at {} fps) on {} in {:.2} s: {}",
+        segments.len(),
+        report.frames,
+        report.width,
+        report.height,
+        report.fps,
+        report.adapter,
+        report.wall_s,
+        report.path.display()
+    );
     Ok(())
 }

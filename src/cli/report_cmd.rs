@@ -19,7 +19,14 @@ pub struct ReportArgs {
 pub fn run(args: ReportArgs) -> Result<()> {
     let config = crate::experiment::load_folder_config(&args.dir)?;
     let s = crate::report::experiment::build(&args.dir, &crate::experiment::report_plan(&config))?;
-    println!("{} of {} runs merged; {} tables, {} figures; {}", s.runs_done, s.runs_in_grid, s.tables.len(), s.figures.len(), crate::util::display_path(&s.index));
+    println!(
+        "{} of {} runs merged; {} tables, {} figures; {}",
+        s.runs_done,
+        s.runs_in_grid,
+        s.tables.len(),
+        s.figures.len(),
+        crate::util::display_path(&s.index)
+    );
     if !s.missing.is_empty() {
         println!("{} runs have no results yet (run the config again to do them):", s.missing.len());
         for id in &s.missing {
@@ -30,8 +37,14 @@ pub fn run(args: ReportArgs) -> Result<()> {
         let r = crate::report::sessions::write(&args.dir, &args.sessions)?;
         let mut index = std::fs::read_to_string(&s.index).with_context(|| format!("reading {}", s.index.display()))?;
         index.push_str(&r.markdown);
-        crate::util::write_atomic(&s.index, index.as_bytes()).with_context(|| format!("writing {}", s.index.display()))?;
-        println!("{} real sessions ({} rounds) beside the simulated runs; {} files", r.sessions, r.rounds, r.files.len());
+        crate::util::write_atomic(&s.index, index.as_bytes())
+            .with_context(|| format!("writing {}", s.index.display()))?;
+        println!(
+            "{} real sessions ({} rounds) beside the simulated runs; {} files",
+            r.sessions,
+            r.rounds,
+            r.files.len()
+        );
         for (p, e) in &r.skipped {
             println!("  skipped {}: {e}", p.display());
         }

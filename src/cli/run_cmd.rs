@@ -57,18 +57,33 @@ fn resolve_shard(arg: Option<ShardArg>) -> Result<Shard> {
 
 pub fn run(args: RunArgs, global: &GlobalArgs) -> Result<ExitCode> {
     if let Some(c) = &global.config {
-        anyhow::bail!("`choreo run` takes the experiment config as its argument; --config {} does not apply (put stage settings into the experiment config)", c.display());
+        anyhow::bail!(
+            "`choreo run` takes the experiment config as its argument; --config {} does not apply (put stage settings into the experiment config)",
+            c.display()
+        );
     }
     let mut config = ExperimentConfig::load(&args.experiment)?;
     if let Some(dir) = &global.cache_dir {
         config.stages.paths.cache_dir = dir.clone();
     }
-    let options = RunOptions { out: args.out, threads: args.threads.map(usize::from), shard: resolve_shard(args.shard)?, command: std::env::args().collect(), skip_report: args.no_report };
+    let options = RunOptions {
+        out: args.out,
+        threads: args.threads.map(usize::from),
+        shard: resolve_shard(args.shard)?,
+        command: std::env::args().collect(),
+        skip_report: args.no_report,
+    };
     let s = experiment::run_experiment(&config, &options)?;
     let out = crate::util::display_path(&s.out);
     println!(
         "{}: {} runs in the grid, {} in shard {}: {} run now, {} already done, {} skipped (music)",
-        config.experiment.name, s.runs_in_grid, s.runs_in_shard, options.shard, s.executed, s.skipped_done, s.skipped_music
+        config.experiment.name,
+        s.runs_in_grid,
+        s.runs_in_shard,
+        options.shard,
+        s.executed,
+        s.skipped_done,
+        s.skipped_music
     );
     if options.skip_report {
         println!("report not merged (--no-report): `choreo report {out}` merges every shard");

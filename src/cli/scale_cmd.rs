@@ -27,7 +27,8 @@ pub fn run(args: ScaleArgs, global: &GlobalArgs) -> Result<()> {
         config.stages.paths.cache_dir = d.clone();
     }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("reports").join(&config.scaling.name));
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+    let threads =
+        args.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
     let result = pool.install(|| scaling::run(&config))?;
     result.write(&out, &config)?;

@@ -2,11 +2,11 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::Serialize;
 
-use super::{load_config, print_json, GlobalArgs};
+use super::{GlobalArgs, load_config, print_json};
 use crate::search::{self, Round, UserSpec};
 
 #[derive(Debug, Args)]
@@ -54,7 +54,9 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
     }
     settings.validate().map_err(|e| anyhow::anyhow!("--rounds: {e}"))?;
     let policy = match (&args.policy, &args.policy_file) {
-        (Some(name), _) => UserSpec::builtin(name).with_context(|| format!("unknown policy {name:?}: use target, intensity, random or noise, or --policy-file"))?,
+        (Some(name), _) => UserSpec::builtin(name).with_context(|| {
+            format!("unknown policy {name:?}: use target, intensity, random or noise, or --policy-file")
+        })?,
         (None, Some(f)) => {
             let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
             {
@@ -76,10 +78,19 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
     let allowed = crate::synthesis::allowed_segments(&db, &Default::default())?;
     let rounds = search::run_session(&db, &settings, pct, &policy, args.seed, Some(&allowed))?;
     if args.json {
-        print_json(&SearchJson { part: args.part, music_percentile: pct, policy: &policy, seed: args.seed, rounds: &rounds })?;
+        print_json(&SearchJson {
+            part: args.part,
+            music_percentile: pct,
+            policy: &policy,
+            seed: args.seed,
+            rounds: &rounds,
+        })?;
     } else {
         println!("part {} of {} (RMS percentile {:.2}), {} rounds", args.part, args.music.display(), pct, rounds.len());
-        println!("{:>5} {:>5} {:>5} {:>9} {:>8} {:>4} {:>6}  {:<40} {:<16} {}", "round", "tau", "rho", "diversity", "mean rel", "hit", "regret", "candidates", "liked", "target");
+        println!(
+            "{:>5} {:>5} {:>5} {:>9} {:>8} {:>4} {:>6}  {:<40} {:<16} {}",
+            "round", "tau", "rho", "diversity", "mean rel", "hit", "regret", "candidates", "liked", "target"
+        );
         for r in &rounds {
             let c: Vec<String> = r.candidates.iter().map(|c| c.to_string()).collect();
             let l: Vec<String> = r.liked.iter().map(|c| c.to_string()).collect();
@@ -89,7 +100,19 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
             };
             let hit = r.hit.map(|h| if h { "yes" } else { "no" }).unwrap_or("");
             let regret = r.regret.map(|g| format!("{g:.3}")).unwrap_or_default();
-            println!("{:>5} {:>5.2} {:>5.2} {:>9.3} {:>8.3} {:>4} {:>6}  {:<40} {:<16} {}", r.round, r.tau, r.rho, r.diversity, r.mean_rel, hit, regret, c.join(" "), l.join(" "), t);
+            println!(
+                "{:>5} {:>5.2} {:>5.2} {:>9.3} {:>8.3} {:>4} {:>6}  {:<40} {:<16} {}",
+                r.round,
+                r.tau,
+                r.rho,
+                r.diversity,
+                r.mean_rel,
+                hit,
+                regret,
+                c.join(" "),
+                l.join(" "),
+                t
+            );
         }
     }
     Ok(())

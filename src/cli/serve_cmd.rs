@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use super::{load_config, GlobalArgs};
+use super::{GlobalArgs, load_config};
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
@@ -41,14 +41,25 @@ pub struct ServeArgs {
 pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
     let config = load_config(global)?;
     let db = crate::features::read_database(&args.db)?;
-    let music = crate::music::cache::analyze_cached(&args.music, &config.music, Some(&config.paths.cache_dir)).with_context(|| format!("analysing {}", args.music.display()))?;
+    let music = crate::music::cache::analyze_cached(&args.music, &config.music, Some(&config.paths.cache_dir))
+        .with_context(|| format!("analysing {}", args.music.display()))?;
     if music.bars.is_empty() {
         anyhow::bail!("{}: no bars were found in the music", args.music.display());
     }
-    let song = crate::serve::state::Song::new(db, music, config.search.clone(), config.synthesis.clone()).context("choosing the segments a dance may use")?;
-    let options = crate::serve::ServeOptions { host: args.host.clone(), port: args.port, log_dir: args.log_dir.clone(), max_sessions: args.max_sessions.max(1), workers: args.workers, evict_idle_s: args.evict_idle_s.max(0.0), render: config.render.clone() };
+    let song = crate::serve::state::Song::new(db, music, config.search.clone(), config.synthesis.clone())
+        .context("choosing the segments a dance may use")?;
+    let options = crate::serve::ServeOptions {
+        host: args.host.clone(),
+        port: args.port,
+        log_dir: args.log_dir.clone(),
+        max_sessions: args.max_sessions.max(1),
+        workers: args.workers,
+        evict_idle_s: args.evict_idle_s.max(0.0),
+        render: config.render.clone(),
+    };
     let app = crate::serve::App::new(song, &args.music, options)?;
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the server's runtime")?;
+    let rt =
+        tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the server's runtime")?;
     let log_dir = args.log_dir.clone();
     rt.block_on(crate::serve::serve(app, move |addr| {
         use std::io::Write;

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 
 use super::GlobalArgs;
-use crate::experiment::{self, slurm, ExperimentConfig};
+use crate::experiment::{self, ExperimentConfig, slurm};
 
 #[derive(Debug, Args)]
 pub struct SlurmArgs {
@@ -41,7 +41,10 @@ fn absolute(p: &Path) -> Result<PathBuf> {
 
 pub fn run(args: SlurmArgs, global: &GlobalArgs) -> Result<()> {
     if let Some(c) = &global.config {
-        anyhow::bail!("`choreo slurm` takes the experiment config as its argument; --config {} does not apply", c.display());
+        anyhow::bail!(
+            "`choreo slurm` takes the experiment config as its argument; --config {} does not apply",
+            c.display()
+        );
     }
     let mut config = ExperimentConfig::load(&args.experiment)?;
     if let Some(dir) = &global.cache_dir {
@@ -63,13 +66,24 @@ pub fn run(args: SlurmArgs, global: &GlobalArgs) -> Result<()> {
     };
     let scripts = slurm::scripts(&config, &options);
     if args.dry_run {
-        print!("# {}\n{}\n# {}\n{}", out.join("slurm/array.sbatch").display(), scripts.array, out.join("slurm/report.sbatch").display(), scripts.report);
+        print!(
+            "# {}\n{}\n# {}\n{}",
+            out.join("slurm/array.sbatch").display(),
+            scripts.array,
+            out.join("slurm/report.sbatch").display(),
+            scripts.report
+        );
         return Ok(());
     }
     // The folder and its config.toml before any task starts: the tasks then only read it.
     experiment::prepare_folder(&config, &out)?;
     let s = slurm::submit(&out, &scripts)?;
-    println!("{}: {runs} runs in {tasks} array tasks, job {} (scripts and logs in {})", config.experiment.name, s.array_job, crate::util::display_path(&s.scripts_dir));
+    println!(
+        "{}: {runs} runs in {tasks} array tasks, job {} (scripts and logs in {})",
+        config.experiment.name,
+        s.array_job,
+        crate::util::display_path(&s.scripts_dir)
+    );
     println!("report job {} (after the array, `choreo report {}`)", s.report_job, crate::util::display_path(&out));
     println!("array_job={} report_job={}", s.array_job, s.report_job);
     Ok(())

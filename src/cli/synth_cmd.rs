@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use super::{load_config, print_json, GlobalArgs};
+use super::{GlobalArgs, load_config, print_json};
 use crate::synthesis;
 
 #[derive(Debug, Args)]
@@ -49,14 +49,21 @@ pub fn run(args: SynthArgs, global: &GlobalArgs) -> Result<()> {
             anyhow::bail!("bar {bar} is fixed twice ({prev} and {seg})");
         }
     }
-    let (plan, dance) = synthesis::synthesize(&db, &music, &fixed, &config.synthesis).with_context(|| format!("synthesizing a dance for {}", args.music.display()))?;
-    let eval = crate::metrics::evaluate::evaluate_synthesis(&db, &music, &plan, &dance, &config.synthesis, &config.metrics);
+    let (plan, dance) = synthesis::synthesize(&db, &music, &fixed, &config.synthesis)
+        .with_context(|| format!("synthesizing a dance for {}", args.music.display()))?;
+    let eval =
+        crate::metrics::evaluate::evaluate_synthesis(&db, &music, &plan, &dance, &config.synthesis, &config.metrics);
     if let Some(p) = &args.out_bvh {
-        crate::motion::bvh::write_bvh(p, &dance.skeleton, dance.frame_time_s, &dance.channels).with_context(|| format!("writing {}", p.display()))?;
+        crate::motion::bvh::write_bvh(p, &dance.skeleton, dance.frame_time_s, &dance.channels)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     if let Some(p) = &args.out_table {
         let t = crate::report::runs::plan_table(&plan, &db);
-        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).map(|d| d.to_path_buf()).unwrap_or_else(|| PathBuf::from("."));
+        let dir = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .map(|d| d.to_path_buf())
+            .unwrap_or_else(|| PathBuf::from("."));
         let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "dance".into());
         t.write(&dir, &stem)?;
     }
@@ -64,14 +71,34 @@ pub fn run(args: SynthArgs, global: &GlobalArgs) -> Result<()> {
     if args.json {
         print_json(&out)?;
     } else {
-        println!("{} bars, {} frames at {:.1} fps ({:.2} s, from {:.3} s in the music)", plan.bars.len(), dance.frames, 1.0 / dance.frame_time_s, dance.frames as f64 * dance.frame_time_s, dance.start_s);
+        println!(
+            "{} bars, {} frames at {:.1} fps ({:.2} s, from {:.3} s in the music)",
+            plan.bars.len(),
+            dance.frames,
+            1.0 / dance.frame_time_s,
+            dance.frames as f64 * dance.frame_time_s,
+            dance.start_s
+        );
         println!("{:>4} {:>6} {:>5} {:>8}  {}", "bar", "segment", "fixed", "S_seg", "source");
         for b in &plan.bars {
-            println!("{:>4} {:>6} {:>5} {:>8}  {}", b.bar, b.segment, if b.fixed { "yes" } else { "" }, b.s_seg.map(|s| format!("{s:.3}")).unwrap_or_default(), b.source_file);
+            println!(
+                "{:>4} {:>6} {:>5} {:>8}  {}",
+                b.bar,
+                b.segment,
+                if b.fixed { "yes" } else { "" },
+                b.s_seg.map(|s| format!("{s:.3}")).unwrap_or_default(),
+                b.source_file
+            );
         }
-        println!("total cost {:.3}; mean junction S_seg {:.3} (random sequences: {:.3} over {})", plan.total_cost, plan.mean_s_seg, plan.random_mean_s_seg, plan.random_sequences);
+        println!(
+            "total cost {:.3}; mean junction S_seg {:.3} (random sequences: {:.3} over {})",
+            plan.total_cost, plan.mean_s_seg, plan.random_mean_s_seg, plan.random_sequences
+        );
         let ba = &eval.beat_alignment;
-        println!("beat align (sigma {:.3} s): music->motion {:.3}, motion->music {:.3}", ba.sigma_s, ba.music_to_motion, ba.motion_to_music);
+        println!(
+            "beat align (sigma {:.3} s): music->motion {:.3}, motion->music {:.3}",
+            ba.sigma_s, ba.music_to_motion, ba.motion_to_music
+        );
         if let Some(p) = &args.out_bvh {
             println!("wrote {}", p.display());
         }

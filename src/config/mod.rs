@@ -30,7 +30,11 @@ pub struct PathSettings {
 
 impl Default for PathSettings {
     fn default() -> Self {
-        Self { cache_dir: std::env::var_os("CHOREO_CACHE_DIR").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(".cache")) }
+        Self {
+            cache_dir: std::env::var_os("CHOREO_CACHE_DIR")
+                .map(PathBuf::from)
+                .unwrap_or_else(|| PathBuf::from(".cache")),
+        }
     }
 }
 
@@ -59,7 +63,8 @@ impl TomlFile for Config {
 
 impl Config {
     /// The stage tables, in file order.
-    pub const TABLES: [&'static str; 9] = ["paths", "motion", "database", "music", "features", "search", "synthesis", "render", "metrics"];
+    pub const TABLES: [&'static str; 9] =
+        ["paths", "motion", "database", "music", "features", "search", "synthesis", "render", "metrics"];
 
     /// Reads a config file. Unknown keys are errors that name the key and its line.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
@@ -153,7 +158,10 @@ pub fn deserialize_with_stages<'de, D: Deserializer<'de>, T: WithStages>(d: D) -
             } else {
                 let mut expected: Vec<&str> = T::OWN.to_vec();
                 expected.extend(Config::TABLES);
-                Err(de::Error::custom(format!("unknown field `{key}`, expected one of {}", expected.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", "))))
+                Err(de::Error::custom(format!(
+                    "unknown field `{key}`, expected one of {}",
+                    expected.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ")
+                )))
             }
         }
     }

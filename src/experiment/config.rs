@@ -77,7 +77,11 @@ impl WithStages for ExperimentConfig {
     const WHAT: &'static str = "an experiment config";
     const OWN: &'static [&'static str] = &["experiment", "users", "check"];
     type Own = OwnTables;
-    fn read_own<'de, A: serde::de::MapAccess<'de>>(own: &mut OwnTables, key: &str, map: &mut A) -> Result<(), A::Error> {
+    fn read_own<'de, A: serde::de::MapAccess<'de>>(
+        own: &mut OwnTables,
+        key: &str,
+        map: &mut A,
+    ) -> Result<(), A::Error> {
         match key {
             "experiment" => own.experiment = Some(map.next_value()?),
             "users" => own.users = map.next_value()?,
@@ -218,7 +222,6 @@ fn default_baselines() -> Vec<Baseline> {
     vec![Baseline::Random, Baseline::MusicFit, Baseline::NoFeedback]
 }
 
-
 fn default_bootstrap_draws() -> usize {
     2000
 }
@@ -312,7 +315,9 @@ impl<'de> Deserialize<'de> for RenderSelection {
                 match v {
                     "first" => Ok(RenderSelection::First),
                     "none" => Ok(RenderSelection::None),
-                    other => Err(E::custom(format!("render must be \"first\", \"none\" or a list of run ids, got {other:?}"))),
+                    other => Err(E::custom(format!(
+                        "render must be \"first\", \"none\" or a list of run ids, got {other:?}"
+                    ))),
                 }
             }
             fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<RenderSelection, A::Error> {
@@ -329,8 +334,14 @@ impl<'de> Deserialize<'de> for RenderSelection {
 
 /// A name usable in file names and run ids.
 fn check_name(what: &str, name: &str) -> Result<(), InvalidSetting> {
-    if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')) || name.starts_with('.') {
-        return Err(format!("{what} {name:?} must be non-empty and use only letters, digits, '-', '_' and '.' (not first)").into());
+    if name.is_empty()
+        || !name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+        || name.starts_with('.')
+    {
+        return Err(format!(
+            "{what} {name:?} must be non-empty and use only letters, digits, '-', '_' and '.' (not first)"
+        )
+        .into());
     }
     Ok(())
 }
@@ -353,14 +364,21 @@ impl ExperimentConfig {
         self.experiment.rounds = Some(rounds);
         self.stages.search.rounds = rounds;
         if self.experiment.schedules.is_empty() {
-            self.experiment.schedules.push(ScheduleSpec { name: "default".into(), tau: self.stages.search.tau.clone(), rho: None, normalize_sim: None, feedback_space: None });
+            self.experiment.schedules.push(ScheduleSpec {
+                name: "default".into(),
+                tau: self.stages.search.tau.clone(),
+                rho: None,
+                normalize_sim: None,
+                feedback_space: None,
+            });
         }
         if self.experiment.users.is_empty() {
             self.experiment.users = self.users.iter().map(|u| u.name.clone()).collect();
         }
         if self.experiment.references.is_none() {
             let run = &self.experiment.baselines;
-            self.experiment.references = Some([Baseline::Random, Baseline::NoFeedback].into_iter().filter(|b| run.contains(b)).collect());
+            self.experiment.references =
+                Some([Baseline::Random, Baseline::NoFeedback].into_iter().filter(|b| run.contains(b)).collect());
         }
         self
     }
@@ -416,17 +434,28 @@ impl ExperimentConfig {
         for n in &e.users {
             if !user_names.contains(n.as_str()) {
                 let have: Vec<&str> = user_names.iter().copied().collect();
-                return Err(format!("experiment.users: no [[users]] entry is named {n:?} (have: {})", have.join(", ")).into());
+                return Err(
+                    format!("experiment.users: no [[users]] entry is named {n:?} (have: {})", have.join(", ")).into()
+                );
             }
         }
         for s in &e.schedules {
             if ["random", "music_fit", "no_feedback", "random_music"].contains(&s.name.as_str()) {
-                return Err(format!("experiment.schedules: {:?} is the name of a baseline; name the schedule otherwise", s.name).into());
+                return Err(format!(
+                    "experiment.schedules: {:?} is the name of a baseline; name the schedule otherwise",
+                    s.name
+                )
+                .into());
             }
         }
         for r in e.references.iter().flatten() {
             if !e.baselines.contains(r) {
-                return Err(format!("experiment.references: {:?} is not among experiment.baselines ({:?})", r.name(), e.baselines.iter().map(|b| b.name()).collect::<Vec<_>>()).into());
+                return Err(format!(
+                    "experiment.references: {:?} is not among experiment.baselines ({:?})",
+                    r.name(),
+                    e.baselines.iter().map(|b| b.name()).collect::<Vec<_>>()
+                )
+                .into());
             }
         }
         if e.bootstrap_draws < 100 {
@@ -440,7 +469,11 @@ impl ExperimentConfig {
             let grid = super::grid::grid(self);
             for id in ids {
                 if !grid.iter().any(|r| r.matches_id(id)) {
-                    return Err(format!("experiment.render: no run has the id {id:?} (the first is {:?})", grid.first().map(|r| r.id.as_str()).unwrap_or("")).into());
+                    return Err(format!(
+                        "experiment.render: no run has the id {id:?} (the first is {:?})",
+                        grid.first().map(|r| r.id.as_str()).unwrap_or("")
+                    )
+                    .into());
                 }
             }
         }
@@ -500,12 +533,26 @@ target = { kind = "random" }
     #[test]
     fn render_selection_parses() {
         for (text, want) in [("\"none\"", RenderSelection::None), ("\"first\"", RenderSelection::First)] {
-            let c = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", &format!("parts = [1]\nrender = {text}")), Path::new("e.toml")).unwrap();
+            let c = ExperimentConfig::parse(
+                &MINIMAL.replace("parts = [1]", &format!("parts = [1]\nrender = {text}")),
+                Path::new("e.toml"),
+            )
+            .unwrap();
             assert_eq!(c.experiment.render, want);
         }
-        let err = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nrender = \"all\""), Path::new("e.toml")).unwrap_err().to_string();
+        let err = ExperimentConfig::parse(
+            &MINIMAL.replace("parts = [1]", "parts = [1]\nrender = \"all\""),
+            Path::new("e.toml"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("render must be"), "{err}");
-        let err = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nrender = [\"nope\"]"), Path::new("e.toml")).unwrap_err().to_string();
+        let err = ExperimentConfig::parse(
+            &MINIMAL.replace("parts = [1]", "parts = [1]\nrender = [\"nope\"]"),
+            Path::new("e.toml"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("nope"), "{err}");
     }
 
@@ -514,16 +561,27 @@ target = { kind = "random" }
     fn an_absurd_grid_is_refused_without_being_built() {
         let seeds: Vec<String> = (0..100_000).map(|s| s.to_string()).collect();
         let rho: Vec<String> = (0..101).map(|r| format!("{}", r as f64 / 100.0)).collect();
-        let text = MINIMAL.replace("parts = [1]", &format!("parts = [1]\nseeds = [{}]\nrho = [{}]\nbaselines = []", seeds.join(", "), rho.join(", ")));
+        let text = MINIMAL.replace(
+            "parts = [1]",
+            &format!("parts = [1]\nseeds = [{}]\nrho = [{}]\nbaselines = []", seeds.join(", "), rho.join(", ")),
+        );
         let err = ExperimentConfig::parse(&text, Path::new("e.toml")).unwrap_err().to_string();
         assert!(err.contains("10100000 runs") && err.contains("more than 10000000"), "{err}");
     }
 
     #[test]
     fn bad_references_are_named() {
-        let err = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nusers = [\"ghost\"]"), Path::new("e.toml")).unwrap_err().to_string();
+        let err = ExperimentConfig::parse(
+            &MINIMAL.replace("parts = [1]", "parts = [1]\nusers = [\"ghost\"]"),
+            Path::new("e.toml"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(err.contains("ghost") && err.contains("seeker"), "{err}");
-        let err = ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nrho = [1.5]"), Path::new("e.toml")).unwrap_err().to_string();
+        let err =
+            ExperimentConfig::parse(&MINIMAL.replace("parts = [1]", "parts = [1]\nrho = [1.5]"), Path::new("e.toml"))
+                .unwrap_err()
+                .to_string();
         assert!(err.contains("1.5"), "{err}");
     }
 }

@@ -75,7 +75,8 @@ pub fn music_labels(music: &[PathBuf]) -> Vec<String> {
     for (m, stem) in music.iter().zip(&stems) {
         // Files that share a name (every song.ogg of a game) are told apart by their folder.
         let shared = stems.iter().filter(|s| *s == stem).count() > 1;
-        let folder = m.parent().and_then(|p| p.file_name()).map(|n| sanitize(&n.to_string_lossy())).filter(|f| !f.is_empty());
+        let folder =
+            m.parent().and_then(|p| p.file_name()).map(|n| sanitize(&n.to_string_lossy())).filter(|f| !f.is_empty());
         let base = match (shared, folder) {
             (true, Some(f)) => format!("{f}_{stem}"),
             _ => stem.clone(),
@@ -118,7 +119,9 @@ pub const MAX_GRID_RUNS: u128 = 10_000_000;
 /// How many runs [`grid`] would make, counted without making them.
 pub fn grid_size(config: &ExperimentConfig) -> u128 {
     let e = &config.experiment;
-    let per = e.users.iter().filter(|n| config.users.iter().any(|u| &u.name == *n)).count() as u128 * e.music.len() as u128 * e.seeds.len() as u128;
+    let per = e.users.iter().filter(|n| config.users.iter().any(|u| &u.name == *n)).count() as u128
+        * e.music.len() as u128
+        * e.seeds.len() as u128;
     let rhos: u128 = e.schedules.iter().map(|s| rhos_of(config, s).len() as u128).sum();
     let mut total = rhos * per;
     for b in &e.baselines {
@@ -140,12 +143,26 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
     let labels = music_labels(&e.music);
     let users: Vec<&UserSpec> = e.users.iter().filter_map(|n| config.users.iter().find(|u| &u.name == n)).collect();
     let mut out: Vec<RunSpec> = Vec::new();
-    let push = |out: &mut Vec<RunSpec>, arm: Arm, schedule: &str, schedule_of: &str, id_schedule: &str, tau: &Schedule, rho_label: &str, rho: &Schedule, own: bool, normalize_sim: bool, feedback_space: Option<crate::features::FeedbackSpace>| {
+    let push = |out: &mut Vec<RunSpec>,
+                arm: Arm,
+                schedule: &str,
+                schedule_of: &str,
+                id_schedule: &str,
+                tau: &Schedule,
+                rho_label: &str,
+                rho: &Schedule,
+                own: bool,
+                normalize_sim: bool,
+                feedback_space: Option<crate::features::FeedbackSpace>| {
         for u in &users {
             for (m, label) in e.music.iter().zip(&labels) {
                 for &seed in &e.seeds {
                     let index = out.len();
-                    let id = format!("{index:04}-{id_schedule}-{}-{}-{label}-s{seed}", rho_id(rho_label, own), sanitize(&u.name));
+                    let id = format!(
+                        "{index:04}-{id_schedule}-{}-{}-{label}-s{seed}",
+                        rho_id(rho_label, own),
+                        sanitize(&u.name)
+                    );
                     out.push(RunSpec {
                         index,
                         id,
@@ -170,20 +187,58 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
     for s in &e.schedules {
         let norm = s.normalize_sim.unwrap_or(config.stages.search.normalize_sim);
         for (rho_label, rho, own) in &rhos_of(config, s) {
-            push(&mut out, Arm::Search, &s.name, &s.name, &sanitize(&s.name), &s.tau, rho_label, rho, *own, norm, s.feedback_space);
+            push(
+                &mut out,
+                Arm::Search,
+                &s.name,
+                &s.name,
+                &sanitize(&s.name),
+                &s.tau,
+                rho_label,
+                rho,
+                *own,
+                norm,
+                s.feedback_space,
+            );
         }
     }
     let none = Schedule::Constant { value: 0.0 };
     for b in &e.baselines {
         match b {
-            Baseline::Random => push(&mut out, Arm::Random, "random", "", "random", &none, "na", &none, false, false, None),
-            Baseline::MusicFit => push(&mut out, Arm::MusicFit, "music_fit", "", "music_fit", &none, "1", &Schedule::Constant { value: 1.0 }, false, false, None),
+            Baseline::Random => {
+                push(&mut out, Arm::Random, "random", "", "random", &none, "na", &none, false, false, None)
+            }
+            Baseline::MusicFit => push(
+                &mut out,
+                Arm::MusicFit,
+                "music_fit",
+                "",
+                "music_fit",
+                &none,
+                "1",
+                &Schedule::Constant { value: 1.0 },
+                false,
+                false,
+                None,
+            ),
             Baseline::RandomMusic => {
                 // One twin per schedule and rho: it matches that search's own candidates.
                 for s in &e.schedules {
                     let norm = s.normalize_sim.unwrap_or(config.stages.search.normalize_sim);
                     for (rho_label, rho, own) in &rhos_of(config, s) {
-                        push(&mut out, Arm::RandomMusic, "random_music", &s.name, &format!("random_music.{}", sanitize(&s.name)), &s.tau, rho_label, rho, *own, norm, s.feedback_space);
+                        push(
+                            &mut out,
+                            Arm::RandomMusic,
+                            "random_music",
+                            &s.name,
+                            &format!("random_music.{}", sanitize(&s.name)),
+                            &s.tau,
+                            rho_label,
+                            rho,
+                            *own,
+                            norm,
+                            s.feedback_space,
+                        );
                     }
                 }
             }
@@ -198,7 +253,19 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                             continue;
                         }
                         seen.push(key);
-                        push(&mut out, Arm::NoFeedback, "no_feedback", &s.name, &format!("no_feedback.{}", sanitize(&s.name)), &s.tau, rho_label, rho, *own, false, None);
+                        push(
+                            &mut out,
+                            Arm::NoFeedback,
+                            "no_feedback",
+                            &s.name,
+                            &format!("no_feedback.{}", sanitize(&s.name)),
+                            &s.tau,
+                            rho_label,
+                            rho,
+                            *own,
+                            false,
+                            None,
+                        );
                     }
                 }
             }
@@ -208,7 +275,6 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
 }
 
 pub use crate::report::layout::Shard;
-
 
 /// A 64-bit seed from labelled parts (BLAKE3, so that neighbouring inputs give unrelated seeds).
 pub fn derive_seed(parts: &[(&str, &[u8])]) -> u64 {
@@ -241,7 +307,11 @@ pub fn taste_seed(spec: &RunSpec) -> u64 {
 /// The seed of a run's synthesis baselines: from the configured synthesis seed and the run's
 /// seed (again the same for every schedule).
 pub fn synthesis_seed(spec: &RunSpec, configured: u64) -> u64 {
-    derive_seed(&[("synthesis", &configured.to_le_bytes()), ("seed", &spec.seed.to_le_bytes()), ("music", spec.music_label.as_bytes())])
+    derive_seed(&[
+        ("synthesis", &configured.to_le_bytes()),
+        ("seed", &spec.seed.to_le_bytes()),
+        ("music", spec.music_label.as_bytes()),
+    ])
 }
 
 #[cfg(test)]
@@ -259,10 +329,18 @@ mod tests {
 
     #[test]
     fn labels_are_short_and_unique() {
-        let l = music_labels(&[PathBuf::from("a/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"), PathBuf::from("a/Kevin_MacLeod_-_Vibe_Ace.ogg"), PathBuf::from("song.ogg")]);
+        let l = music_labels(&[
+            PathBuf::from("a/Kevin_MacLeod_-_Vibe_Ace.hq.ogg"),
+            PathBuf::from("a/Kevin_MacLeod_-_Vibe_Ace.ogg"),
+            PathBuf::from("song.ogg"),
+        ]);
         assert_eq!(l, vec!["a_kevin_macleod_vibe_ace", "a_kevin_macleod_vibe_ace-2", "song"]);
         // Songs that share a file name are told apart by their folder.
-        let l = music_labels(&[PathBuf::from("fof/metal_madness/song.ogg"), PathBuf::from("fof/war_of_freedom/song.ogg"), PathBuf::from("x/Nebula.ogg")]);
+        let l = music_labels(&[
+            PathBuf::from("fof/metal_madness/song.ogg"),
+            PathBuf::from("fof/war_of_freedom/song.ogg"),
+            PathBuf::from("x/Nebula.ogg"),
+        ]);
         assert_eq!(l, vec!["metal_madness_song", "war_of_freedom_song", "nebula"]);
         assert_eq!(sanitize("Hello World!"), "hello_world");
     }

@@ -32,9 +32,9 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use rayon::prelude::*;
 
+use crate::report::layout::{self, Invocation, RunRecord};
 pub use config::{ExperimentConfig, FixRule, RenderSelection, ScheduleSpec};
 pub use grid::{RunSpec, Shard};
-use crate::report::layout::{self, Invocation, RunRecord};
 
 use crate::motion::database::{self, BuildInputs};
 
@@ -83,7 +83,11 @@ pub fn selected_for_render(config: &ExperimentConfig, spec: &RunSpec) -> bool {
 
 /// The default database path for the experiment's motion folder (as `choreo db build` uses).
 pub fn db_path(config: &ExperimentConfig) -> PathBuf {
-    crate::motion::database::default_db_path(&config.stages.paths.cache_dir, &config.experiment.motion, config.experiment.independent)
+    crate::motion::database::default_db_path(
+        &config.stages.paths.cache_dir,
+        &config.experiment.motion,
+        config.experiment.independent,
+    )
 }
 
 fn timed<T>(timings: &mut BTreeMap<String, f64>, name: &str, f: impl FnOnce() -> T) -> T {
@@ -102,21 +106,33 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     // 1. The output folder, with the resolved config.
     let out = options.out.clone().unwrap_or_else(|| default_out(config));
     prepare_folder(config, &out)?;
-    let threads = options.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).thread_name(|i| format!("choreo-run-{i}")).build().context("starting the worker threads")?;
+    let threads =
+        options.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)).max(1);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("choreo-run-{i}"))
+        .build()
+        .context("starting the worker threads")?;
     let mut timings = BTreeMap::new();
 
     // 2. Inputs: the database and the music, inside the pool so that --threads holds everywhere;
     //    then what every run is measured against.
     let (db, db_info) = timed(&mut timings, "prepare.database", || pool.install(|| load_database(config)))?;
-    let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new()).context("choosing the segments a dance may use")?;
+    let allowed =
+        crate::synthesis::allowed_segments(&db, &BTreeMap::new()).context("choosing the segments a dance may use")?;
     let (music, music_info) = timed(&mut timings, "prepare.music", || pool.install(|| analyse_music(config)))?;
     let labels = grid::music_labels(&config.experiment.music);
-    let reference = timed(&mut timings, "metrics_reference", || crate::metrics::evaluate::Reference::of(&db, &config.stages.metrics));
-    let random_alignment = timed(&mut timings, "random_baseline", || pool.install(|| random_alignments(config, &db, &music, &labels)));
+    let reference = timed(&mut timings, "metrics_reference", || {
+        crate::metrics::evaluate::Reference::of(&db, &config.stages.metrics)
+    });
+    let random_alignment =
+        timed(&mut timings, "random_baseline", || pool.install(|| random_alignments(config, &db, &music, &labels)));
     let taste = if config.users.iter().any(|u| u.needs_taste_table()) {
         let map = crate::metrics::evaluate::joint_map(&db, &config.stages.metrics);
-        Some(timed(&mut timings, "taste_table", || pool.install(|| crate::search::TasteTable::compute(&db, map))).context("computing the segment properties the users judge by")?)
+        Some(
+            timed(&mut timings, "taste_table", || pool.install(|| crate::search::TasteTable::compute(&db, map)))
+                .context("computing the segment properties the users judge by")?,
+        )
     } else {
         None
     };
@@ -127,7 +143,16 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
             crate::search::taste_file::utilities(utility, &db).with_context(|| format!("user {:?}", u.name))?;
         }
     }
-    let shared = run::Shared { config, db: &db, allowed: &allowed, music: &music, out: &out, reference: &reference, random_alignment: &random_alignment, taste: taste.as_ref() };
+    let shared = run::Shared {
+        config,
+        db: &db,
+        allowed: &allowed,
+        music: &music,
+        out: &out,
+        reference: &reference,
+        random_alignment: &random_alignment,
+        taste: taste.as_ref(),
+    };
 
     // 3. The grid, this shard, and 4. what is left to do.
     let all = grid::grid(config);
@@ -139,9 +164,25 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
 
     // The field's measures over the data (database, synthesized, random), once per experiment.
     if config.experiment.measures_random > 0 && options.shard.contains(0) {
-        let tracks: BTreeMap<PathBuf, (String, crate::music::MusicAnalysis)> =
-            config.experiment.music.iter().zip(labels.iter()).filter_map(|(p, l)| music.get(p).map(|a| (p.clone(), (l.clone(), a.clone())))).collect();
-        let table = timed(&mut timings, "measures_table", || pool.install(|| crate::metrics::measures::compute(&db, &reference, &tracks, &config.stages.synthesis, &config.stages.metrics, config.experiment.measures_random)));
+        let tracks: BTreeMap<PathBuf, (String, crate::music::MusicAnalysis)> = config
+            .experiment
+            .music
+            .iter()
+            .zip(labels.iter())
+            .filter_map(|(p, l)| music.get(p).map(|a| (p.clone(), (l.clone(), a.clone()))))
+            .collect();
+        let table = timed(&mut timings, "measures_table", || {
+            pool.install(|| {
+                crate::metrics::measures::compute(
+                    &db,
+                    &reference,
+                    &tracks,
+                    &config.stages.synthesis,
+                    &config.stages.metrics,
+                    config.experiment.measures_random,
+                )
+            })
+        });
         crate::report::measures::write(&table, &out, &config.stages.metrics).context("writing the measures table")?;
     }
 
@@ -156,7 +197,10 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
             }
         }
     }
-    let failed: Vec<layout::FailedRun> = results.iter().filter_map(|(id, r)| r.as_ref().err().map(|e| layout::FailedRun { id: id.clone(), error: format!("{e:#}") })).collect();
+    let failed: Vec<layout::FailedRun> = results
+        .iter()
+        .filter_map(|(id, r)| r.as_ref().err().map(|e| layout::FailedRun { id: id.clone(), error: format!("{e:#}") }))
+        .collect();
     let executed = results.len() - failed.len();
     timings.insert("total".into(), t_all.elapsed().as_secs_f64());
 
@@ -179,9 +223,20 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
         failed: failed.clone(),
         timings_s: timings,
     };
-    let inv_path = layout::invocations_dir(&out).join(format!("shard{}of{}-{}-{}.json", options.shard.index, options.shard.count, (started * 1000.0) as u64, std::process::id()));
-    crate::util::write_atomic(&inv_path, serde_json::to_string_pretty(&inv)?.as_bytes()).with_context(|| format!("writing {}", inv_path.display()))?;
-    let report = if options.skip_report { Default::default() } else { crate::report::experiment::build(&out, &report_plan(config))? };
+    let inv_path = layout::invocations_dir(&out).join(format!(
+        "shard{}of{}-{}-{}.json",
+        options.shard.index,
+        options.shard.count,
+        (started * 1000.0) as u64,
+        std::process::id()
+    ));
+    crate::util::write_atomic(&inv_path, serde_json::to_string_pretty(&inv)?.as_bytes())
+        .with_context(|| format!("writing {}", inv_path.display()))?;
+    let report = if options.skip_report {
+        Default::default()
+    } else {
+        crate::report::experiment::build(&out, &report_plan(config))?
+    };
     Ok(RunSummary {
         out,
         runs_in_grid: all.len(),
@@ -203,7 +258,11 @@ pub fn prepare_folder(config: &ExperimentConfig, out: &Path) -> Result<()> {
     if !slurm::in_slurm_job() {
         let swept = layout::sweep_stale_temporaries(out);
         if !swept.is_empty() {
-            tracing::info!("removed {} temporaries left by an interrupted run (first: {})", swept.len(), swept[0].display());
+            tracing::info!(
+                "removed {} temporaries left by an interrupted run (first: {})",
+                swept.len(),
+                swept[0].display()
+            );
         }
     }
     let path = layout::config_path(out);
@@ -217,10 +276,19 @@ pub fn prepare_folder(config: &ExperimentConfig, out: &Path) -> Result<()> {
 /// Step 2: the database (built, or loaded from the cache) and its record.
 fn load_database(config: &ExperimentConfig) -> Result<(crate::features::Database, layout::DatabaseInfo)> {
     let e = &config.experiment;
-    let (manifest, manifest_path) = database::resolve_manifest(&e.motion, e.manifest.as_deref()).with_context(|| format!("reading the manifest for {}", e.motion.display()))?;
-    let inputs = BuildInputs { motion_dir: e.motion.clone(), manifest, manifest_path: manifest_path.clone(), settings: config.stages.motion.clone(), database: config.stages.database.clone(), independent: e.independent };
+    let (manifest, manifest_path) = database::resolve_manifest(&e.motion, e.manifest.as_deref())
+        .with_context(|| format!("reading the manifest for {}", e.motion.display()))?;
+    let inputs = BuildInputs {
+        motion_dir: e.motion.clone(),
+        manifest,
+        manifest_path: manifest_path.clone(),
+        settings: config.stages.motion.clone(),
+        database: config.stages.database.clone(),
+        independent: e.independent,
+    };
     let db_file = db_path(config);
-    let built = crate::features::build_or_load(&inputs, &config.stages.features, &db_file).with_context(|| format!("building the motion database from {}", e.motion.display()))?;
+    let built = crate::features::build_or_load(&inputs, &config.stages.features, &db_file)
+        .with_context(|| format!("building the motion database from {}", e.motion.display()))?;
     let db = built.db;
     let info = layout::DatabaseInfo {
         path: db_file.display().to_string(),
@@ -230,7 +298,11 @@ fn load_database(config: &ExperimentConfig) -> Result<(crate::features::Database
         manifest: manifest_path.map(|p| p.display().to_string()),
         segments: db.segments.len(),
         cache_hit: built.cache_hit,
-        files: db.inputs.iter().map(|s| layout::InputFile { path: s.path.clone(), content_hash: s.content_hash.clone() }).collect(),
+        files: db
+            .inputs
+            .iter()
+            .map(|s| layout::InputFile { path: s.path.clone(), content_hash: s.content_hash.clone() })
+            .collect(),
         skipped: db.skipped.clone(),
     };
     Ok((db, info))
@@ -238,14 +310,22 @@ fn load_database(config: &ExperimentConfig) -> Result<(crate::features::Database
 
 /// Step 2: every track analysed (or loaded from the cache); a track that fails is recorded and
 /// its runs skipped, and no track at all is an error.
-fn analyse_music(config: &ExperimentConfig) -> Result<(BTreeMap<PathBuf, crate::music::MusicAnalysis>, Vec<layout::MusicInfo>)> {
+fn analyse_music(
+    config: &ExperimentConfig,
+) -> Result<(BTreeMap<PathBuf, crate::music::MusicAnalysis>, Vec<layout::MusicInfo>)> {
     let e = &config.experiment;
     let labels = grid::music_labels(&e.music);
     let analysed: Vec<(PathBuf, String, Result<crate::music::MusicAnalysis, crate::music::MusicError>)> = e
         .music
         .par_iter()
         .zip(labels.par_iter())
-        .map(|(p, l)| (p.clone(), l.clone(), crate::music::cache::analyze_cached(p, &config.stages.music, Some(&config.stages.paths.cache_dir))))
+        .map(|(p, l)| {
+            (
+                p.clone(),
+                l.clone(),
+                crate::music::cache::analyze_cached(p, &config.stages.music, Some(&config.stages.paths.cache_dir)),
+            )
+        })
         .collect();
     let mut music = BTreeMap::new();
     let mut music_info = Vec::new();
@@ -263,14 +343,26 @@ fn analyse_music(config: &ExperimentConfig) -> Result<(BTreeMap<PathBuf, crate::
                 });
                 for &p in &e.parts {
                     if p >= a.bars.len() {
-                        tracing::warn!("{}: part {p} does not exist (the song has {} bars): skipped for this track", path.display(), a.bars.len());
+                        tracing::warn!(
+                            "{}: part {p} does not exist (the song has {} bars): skipped for this track",
+                            path.display(),
+                            a.bars.len()
+                        );
                     }
                 }
                 music.insert(path, a);
             }
             Err(err) => {
                 tracing::warn!("music skipped with its runs: {err}");
-                music_info.push(layout::MusicInfo { path: path.display().to_string(), label, content_hash: None, tempo_bpm: None, bars: None, duration_s: None, error: Some(err.to_string()) });
+                music_info.push(layout::MusicInfo {
+                    path: path.display().to_string(),
+                    label,
+                    content_hash: None,
+                    tempo_bpm: None,
+                    bars: None,
+                    duration_s: None,
+                    error: Some(err.to_string()),
+                });
             }
         }
     }
@@ -282,13 +374,31 @@ fn analyse_music(config: &ExperimentConfig) -> Result<(BTreeMap<PathBuf, crate::
 }
 
 /// Step 2: per track, the Beat Align Scores of random sequences (the runs' random baseline).
-fn random_alignments(config: &ExperimentConfig, db: &crate::features::Database, music: &BTreeMap<PathBuf, crate::music::MusicAnalysis>, labels: &[String]) -> BTreeMap<PathBuf, crate::metrics::BeatAlignment> {
+fn random_alignments(
+    config: &ExperimentConfig,
+    db: &crate::features::Database,
+    music: &BTreeMap<PathBuf, crate::music::MusicAnalysis>,
+    labels: &[String],
+) -> BTreeMap<PathBuf, crate::metrics::BeatAlignment> {
     config
         .experiment
         .music
         .par_iter()
         .zip(labels.par_iter())
-        .filter_map(|(p, l)| music.get(p).and_then(|a| crate::metrics::measures::random_alignment(db, l, a, &config.stages.synthesis, &config.stages.metrics)).map(|b| (p.clone(), b)))
+        .filter_map(|(p, l)| {
+            music
+                .get(p)
+                .and_then(|a| {
+                    crate::metrics::measures::random_alignment(
+                        db,
+                        l,
+                        a,
+                        &config.stages.synthesis,
+                        &config.stages.metrics,
+                    )
+                })
+                .map(|b| (p.clone(), b))
+        })
         .collect()
 }
 
@@ -327,7 +437,12 @@ fn pending_runs<'a>(shared: &run::Shared, in_shard: &[&'a RunSpec]) -> Pending<'
 /// Step 4: the runs, in parallel on the pool; their tables are written by one writer thread
 /// outside the pool (polars runs its own pool, and a rayon worker that waits on another pool
 /// steals work meanwhile, which would nest runs inside each other's writes). Sorted by run id.
-fn execute_runs(shared: &run::Shared, pending: &[(&RunSpec, bool)], pool: &rayon::ThreadPool, out: &Path) -> Vec<(String, Result<RunRecord>)> {
+fn execute_runs(
+    shared: &run::Shared,
+    pending: &[(&RunSpec, bool)],
+    pool: &rayon::ThreadPool,
+    out: &Path,
+) -> Vec<(String, Result<RunRecord>)> {
     let bar = crate::util::progress_bar(pending.len() as u64, "runs");
     let mut results: Vec<(String, Result<RunRecord>)> = std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::channel::<(String, Result<run::RunResult>)>();
@@ -377,7 +492,13 @@ pub fn report_plan(config: &ExperimentConfig) -> crate::report::experiment::Repo
         target_radius_d: config.stages.search.target_radius_d,
         runs: grid::grid(config)
             .into_iter()
-            .map(|r| crate::report::experiment::PlannedRun { id: r.id, schedule: r.schedule, schedule_of: r.schedule_of, rho_label: r.rho_label, searched: r.arm == crate::search::Arm::Search })
+            .map(|r| crate::report::experiment::PlannedRun {
+                id: r.id,
+                schedule: r.schedule,
+                schedule_of: r.schedule_of,
+                rho_label: r.rho_label,
+                searched: r.arm == crate::search::Arm::Search,
+            })
             .collect(),
     }
 }

@@ -16,9 +16,9 @@ use anyhow::Context;
 
 use super::config::{ExperimentConfig, FixRule};
 use super::grid::{self, RunSpec};
-use crate::report::layout::{self, RenderOutcome, RunRecord, SkippedPart};
 use crate::music::MusicAnalysis;
-use crate::report::runs::{junctions_table, rounds_table, runs_table, JunctionRow, RoundRow, RunRow};
+use crate::report::layout::{self, RenderOutcome, RunRecord, SkippedPart};
+use crate::report::runs::{JunctionRow, RoundRow, RunRow, junctions_table, rounds_table, runs_table};
 use crate::search::{self, Round};
 
 /// What every run shares: the resolved config, the database, the analysed music.
@@ -132,7 +132,10 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> anyhow::Result<
     let config = shared.config;
     let db = shared.db;
     let mut timings = BTreeMap::new();
-    let music = shared.music.get(&spec.music).ok_or_else(|| anyhow::anyhow!("{}: the music was not analysed", spec.music.display()))?;
+    let music = shared
+        .music
+        .get(&spec.music)
+        .ok_or_else(|| anyhow::anyhow!("{}: the music was not analysed", spec.music.display()))?;
 
     // 1. Search each part; fix what the user liked.
     let t0 = Instant::now();
@@ -149,7 +152,16 @@ pub fn compute(shared: &Shared, spec: &RunSpec, render: bool) -> anyhow::Result<
     // 3. Measure it.
     let t0 = Instant::now();
     let random = crate::metrics::evaluate::RandomBaseline::Given(shared.random_alignment.get(&spec.music));
-    let eval = crate::metrics::evaluate::evaluate_synthesis_with(db, shared.reference, music, &plan, &dance, &synth, &config.stages.metrics, random);
+    let eval = crate::metrics::evaluate::evaluate_synthesis_with(
+        db,
+        shared.reference,
+        music,
+        &plan,
+        &dance,
+        &synth,
+        &config.stages.metrics,
+        random,
+    );
     timings.insert("metrics".to_string(), t0.elapsed().as_secs_f64());
 
     // 4. Render it (a failure is recorded, never fatal).
@@ -308,16 +320,33 @@ fn round_rows(run: u32, part: usize, rounds: &[Round]) -> Vec<RoundRow> {
 }
 
 /// Renders a run's dance with its music into `videos/`; a failure is recorded in the outcome.
-pub fn render_video(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis, dance: &crate::synthesis::Dance) -> RenderOutcome {
+pub fn render_video(
+    shared: &Shared,
+    spec: &RunSpec,
+    music: &MusicAnalysis,
+    dance: &crate::synthesis::Dance,
+) -> RenderOutcome {
     let rel = layout::video_rel(&spec.id);
     let out = shared.out.join(&rel);
-    let title = format!("{} | tau {} | rho {} | {} | seed {}", spec.schedule, spec.tau.label(), spec.rho_label, spec.user, spec.seed);
-    let rendered = std::fs::create_dir_all(layout::videos_dir(shared.out)).map_err(|e| format!("{}: {e}", layout::videos_dir(shared.out).display())).and_then(|_| {
-        let clip = crate::render::dance_clip(dance, music, Some(title));
-        crate::render::render_clip(&clip, Some(&spec.music), &out, &shared.config.stages.render).map_err(|e| e.to_string())
-    });
+    let title = format!(
+        "{} | tau {} | rho {} | {} | seed {}",
+        spec.schedule,
+        spec.tau.label(),
+        spec.rho_label,
+        spec.user,
+        spec.seed
+    );
+    let rendered = std::fs::create_dir_all(layout::videos_dir(shared.out))
+        .map_err(|e| format!("{}: {e}", layout::videos_dir(shared.out).display()))
+        .and_then(|_| {
+            let clip = crate::render::dance_clip(dance, music, Some(title));
+            crate::render::render_clip(&clip, Some(&spec.music), &out, &shared.config.stages.render)
+                .map_err(|e| e.to_string())
+        });
     match rendered {
-        Ok(report) => RenderOutcome { video: Some(rel), error: None, adapter: Some(report.adapter), frames: Some(report.frames) },
+        Ok(report) => {
+            RenderOutcome { video: Some(rel), error: None, adapter: Some(report.adapter), frames: Some(report.frames) }
+        }
         Err(e) => {
             tracing::warn!("run {}: rendering failed (the results are kept): {e}", spec.id);
             RenderOutcome { video: None, error: Some(e), adapter: None, frames: None }
@@ -326,7 +355,13 @@ pub fn render_video(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis, danc
 }
 
 /// The junctions table's rows: one per bar of the dance.
-pub fn junction_rows(db: &crate::motion::MotionDatabase, run: u32, plan: &crate::synthesis::Plan, searched: &[usize], eval: &crate::metrics::evaluate::SynthesisEval) -> Vec<JunctionRow> {
+pub fn junction_rows(
+    db: &crate::motion::MotionDatabase,
+    run: u32,
+    plan: &crate::synthesis::Plan,
+    searched: &[usize],
+    eval: &crate::metrics::evaluate::SynthesisEval,
+) -> Vec<JunctionRow> {
     plan.bars
         .iter()
         .enumerate()
@@ -348,7 +383,14 @@ pub fn junction_rows(db: &crate::motion::MotionDatabase, run: u32, plan: &crate:
 }
 
 /// The runs table's row of a run.
-pub fn run_row(config: &ExperimentConfig, spec: &RunSpec, s: &Searched, plan: &crate::synthesis::Plan, eval: &crate::metrics::evaluate::SynthesisEval, render: Option<&RenderOutcome>) -> RunRow {
+pub fn run_row(
+    config: &ExperimentConfig,
+    spec: &RunSpec,
+    s: &Searched,
+    plan: &crate::synthesis::Plan,
+    eval: &crate::metrics::evaluate::SynthesisEval,
+    render: Option<&RenderOutcome>,
+) -> RunRow {
     let s_segs: Vec<f64> = plan.bars.iter().filter_map(|b| b.s_seg).collect();
     let mut warps: Vec<f64> = plan.bars.iter().map(|b| b.warp).collect();
     warps.sort_by(f64::total_cmp);
@@ -380,7 +422,9 @@ pub fn run_row(config: &ExperimentConfig, spec: &RunSpec, s: &Searched, plan: &c
         rounds_to_target: to_target.clone(),
         targets_found: found as u32,
         target_found_fraction: (s.has_target && !to_target.is_empty()).then(|| found as f64 / to_target.len() as f64),
-        mean_rounds_to_target: (s.has_target && !to_target.is_empty()).then(|| mean(&to_target.iter().map(|&x| if x.is_finite() { x } else { rounds_n + 1.0 }).collect::<Vec<_>>())),
+        mean_rounds_to_target: (s.has_target && !to_target.is_empty()).then(|| {
+            mean(&to_target.iter().map(|&x| if x.is_finite() { x } else { rounds_n + 1.0 }).collect::<Vec<_>>())
+        }),
         final_diversity: mean(&s.final_diversity),
         mean_diversity: mean(&s.all_diversity),
         final_best_target_d: (!s.final_best.is_empty()).then(|| mean(&s.final_best)),
@@ -422,12 +466,19 @@ pub fn run_row(config: &ExperimentConfig, spec: &RunSpec, s: &Searched, plan: &c
 pub fn write(out: &Path, mut result: RunResult) -> anyhow::Result<RunRecord> {
     let dir = layout::run_dir(out, &result.record.id);
     let t0 = Instant::now();
-    for (table, stem) in [(rounds_table(&result.rounds), "rounds"), (runs_table(std::slice::from_ref(&result.run)), "run"), (junctions_table(&result.junctions), "junctions")] {
+    for (table, stem) in [
+        (rounds_table(&result.rounds), "rounds"),
+        (runs_table(std::slice::from_ref(&result.run)), "run"),
+        (junctions_table(&result.junctions), "junctions"),
+    ] {
         let mut df = table.to_frame(false)?;
         let path = dir.join(format!("{stem}.parquet"));
         crate::report::tables::write_parquet(&mut df, &path)?;
         let bytes = std::fs::read(&path).map_err(|e| anyhow::anyhow!("reading back {}: {e}", path.display()))?;
-        result.record.files.insert(format!("runs/{}/{stem}.parquet", result.record.id), crate::util::content_hash(&bytes));
+        result
+            .record
+            .files
+            .insert(format!("runs/{}/{stem}.parquet", result.record.id), crate::util::content_hash(&bytes));
     }
     if let Some(video) = result.record.render.as_ref().and_then(|r| r.video.clone()) {
         let path = out.join(&video);
@@ -437,6 +488,7 @@ pub fn write(out: &Path, mut result: RunResult) -> anyhow::Result<RunRecord> {
     result.record.timings_s.insert("write".to_string(), t0.elapsed().as_secs_f64());
     let json = serde_json::to_string_pretty(&result.record)?;
     let done = layout::done_path(out, &result.record.id);
-    crate::util::write_atomic(&done, json.as_bytes()).map_err(|e| anyhow::anyhow!("writing {}: {e}", done.display()))?;
+    crate::util::write_atomic(&done, json.as_bytes())
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", done.display()))?;
     Ok(result.record)
 }

@@ -11,13 +11,13 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
-use crate::features::{synthetic, Connectivity};
+use crate::features::{Connectivity, synthetic};
 use crate::motion::database::{self, BuildInputs};
 use crate::music::MusicAnalysis;
+use crate::report::scaling_figures::{LogLogPanel, ScalingFigure, StageLine};
 use crate::report::tables::{Col, Table};
 use crate::util::alloc;
 use crate::util::stats::log_log_slope;
-use crate::report::scaling_figures::{LogLogPanel, ScalingFigure, StageLine};
 
 /// `[scaling]`: what is measured.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -89,7 +89,11 @@ impl crate::config::WithStages for ScalingConfig {
     const WHAT: &'static str = "a scaling config";
     const OWN: &'static [&'static str] = &["scaling"];
     type Own = Option<ScalingSection>;
-    fn read_own<'de, A: serde::de::MapAccess<'de>>(own: &mut Option<ScalingSection>, _key: &str, map: &mut A) -> Result<(), A::Error> {
+    fn read_own<'de, A: serde::de::MapAccess<'de>>(
+        own: &mut Option<ScalingSection>,
+        _key: &str,
+        map: &mut A,
+    ) -> Result<(), A::Error> {
         *own = Some(map.next_value()?);
         Ok(())
     }
@@ -186,12 +190,23 @@ pub struct ScalingResult {
 pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
     let s = &config.scaling;
     let (manifest, manifest_path) = database::resolve_manifest(&s.motion, s.manifest.as_deref())?;
-    let inputs = BuildInputs { motion_dir: s.motion.clone(), manifest, manifest_path, settings: config.stages.motion.clone(), database: config.stages.database.clone(), independent: false };
+    let inputs = BuildInputs {
+        motion_dir: s.motion.clone(),
+        manifest,
+        manifest_path,
+        settings: config.stages.motion.clone(),
+        database: config.stages.database.clone(),
+        independent: false,
+    };
     let db_file = database::default_db_path(&config.stages.paths.cache_dir, &s.motion, false);
-    let db = crate::features::build_or_load(&inputs, &config.stages.features, &db_file).with_context(|| format!("building the motion database from {}", s.motion.display()))?.db;
+    let db = crate::features::build_or_load(&inputs, &config.stages.features, &db_file)
+        .with_context(|| format!("building the motion database from {}", s.motion.display()))?
+        .db;
     let audio = crate::music::decode::load_mono(&s.music)?;
     let hash = crate::util::content_hash(s.music.display().to_string().as_bytes());
-    let analyse = |seconds: f64| crate::music::analyze_samples(&song_of(&audio, seconds), &s.music, hash.clone(), &config.stages.music);
+    let analyse = |seconds: f64| {
+        crate::music::analyze_samples(&song_of(&audio, seconds), &s.music, hash.clone(), &config.stages.music)
+    };
     let mut points = Vec::new();
     let mut push = |stage: &str, axis: &str, size: f64, seconds: f64, peak_mb: f64| {
         tracing::info!("{stage} at {axis} = {size}: {seconds:.4} s, peak {peak_mb:.1} MB");
@@ -205,11 +220,15 @@ pub fn run(config: &ScalingConfig) -> Result<ScalingResult> {
         let (music, t, m) = measure(r, || analyse(len));
         let music = music?;
         push("music_analysis", "song_s", len, t, m);
-        let (dance, t, m) = measure(r, || crate::synthesis::synthesize(&db, &music, &BTreeMap::new(), &config.stages.synthesis));
+        let (dance, t, m) =
+            measure(r, || crate::synthesis::synthesize(&db, &music, &BTreeMap::new(), &config.stages.synthesis));
         let (_, dance) = dance.with_context(|| format!("synthesizing {len} s"))?;
         push("synthesis", "song_s", len, t, m);
         let map = crate::metrics::evaluate::joint_map(&db, &config.stages.metrics);
-        let (measured, t, m) = measure(r, || crate::metrics::evaluate::dance_body(&dance, map).map(|b| crate::metrics::measure(&b, dance.start_s, &music.beats_s, "music", &config.stages.metrics)));
+        let (measured, t, m) = measure(r, || {
+            crate::metrics::evaluate::dance_body(&dance, map)
+                .map(|b| crate::metrics::measure(&b, dance.start_s, &music.beats_s, "music", &config.stages.metrics))
+        });
         measured.map_err(|e| anyhow::anyhow!("measuring the {len} s dance: {e}"))?;
         push("metrics", "song_s", len, t, m);
         songs.insert(len.to_bits(), music);
@@ -294,7 +313,11 @@ impl ScalingResult {
                 .into_iter()
                 .filter(|((a, _), _)| a == axis)
                 .map(|((_, stage), pts)| {
-                    let points: Vec<(f64, f64)> = pts.iter().map(|p| (p.size, if memory { p.peak_mb } else { p.seconds })).filter(|(_, y)| y.is_finite() && *y > 0.0).collect();
+                    let points: Vec<(f64, f64)> = pts
+                        .iter()
+                        .map(|p| (p.size, if memory { p.peak_mb } else { p.seconds }))
+                        .filter(|(_, y)| y.is_finite() && *y > 0.0)
+                        .collect();
                     StageLine { slope: log_log_slope(&points), stage, points }
                 })
                 .filter(|l| !l.points.is_empty())
@@ -306,12 +329,21 @@ impl ScalingResult {
                 lines,
             });
         }
-        ScalingFigure { title: if memory { "Peak memory of each stage".into() } else { "Time of each stage (log-log; slope in the legend)".into() }, panels }
+        ScalingFigure {
+            title: if memory {
+                "Peak memory of each stage".into()
+            } else {
+                "Time of each stage (log-log; slope in the legend)".into()
+            },
+            panels,
+        }
     }
 
     /// The summary table: per stage, its time at each size, the slope and the allowed slope.
     pub fn markdown(&self) -> String {
-        let mut md = String::from("| stage | against | sizes | seconds | peak MB | time slope | algorithm allows | memory slope |\n|---|---|---|---|---|---|---|---|\n");
+        let mut md = String::from(
+            "| stage | against | sizes | seconds | peak MB | time slope | algorithm allows | memory slope |\n|---|---|---|---|---|---|---|---|\n",
+        );
         for ((axis, stage), pts) in self.series() {
             let slope = log_log_slope(&pts.iter().map(|p| (p.size, p.seconds)).collect::<Vec<_>>());
             let mem = log_log_slope(&pts.iter().map(|p| (p.size, p.peak_mb)).collect::<Vec<_>>());

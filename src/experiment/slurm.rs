@@ -40,16 +40,23 @@ pub fn shard_from_env() -> Result<Option<Shard>, InvalidSetting> {
 /// [`shard_from_env`] over any lookup (for tests).
 pub fn shard_from(var: impl Fn(&str) -> Option<String>) -> Result<Option<Shard>, InvalidSetting> {
     let (Some(id), Some(count)) = (var("SLURM_ARRAY_TASK_ID"), var("SLURM_ARRAY_TASK_COUNT")) else { return Ok(None) };
-    let num = |name: &str, v: &str| v.trim().parse::<usize>().map_err(|_| InvalidSetting(format!("{name}={v:?} is not a task number")));
+    let num = |name: &str, v: &str| {
+        v.trim().parse::<usize>().map_err(|_| InvalidSetting(format!("{name}={v:?} is not a task number")))
+    };
     let id = num("SLURM_ARRAY_TASK_ID", &id)?;
     let count = num("SLURM_ARRAY_TASK_COUNT", &count)?;
     let min = match var("SLURM_ARRAY_TASK_MIN") {
         Some(m) => num("SLURM_ARRAY_TASK_MIN", &m)?,
         None => 0,
     };
-    let index = id.checked_sub(min).ok_or_else(|| InvalidSetting(format!("SLURM_ARRAY_TASK_ID {id} lies below SLURM_ARRAY_TASK_MIN {min}")))?;
+    let index = id
+        .checked_sub(min)
+        .ok_or_else(|| InvalidSetting(format!("SLURM_ARRAY_TASK_ID {id} lies below SLURM_ARRAY_TASK_MIN {min}")))?;
     if count == 0 || index >= count {
-        return Err(InvalidSetting(format!("array task {id} (from {min}) is not one of {count} tasks: submit the array as --array=0-{}", count.saturating_sub(1))));
+        return Err(InvalidSetting(format!(
+            "array task {id} (from {min}) is not one of {count} tasks: submit the array as --array=0-{}",
+            count.saturating_sub(1)
+        )));
     }
     Ok(Some(Shard { index, count }))
 }
@@ -125,7 +132,11 @@ pub fn scripts(config: &ExperimentConfig, o: &SlurmOptions) -> Scripts {
         o.cpus_per_task
     ));
     let mut report = head(&format!("{}-report", job_name(config)), false);
-    report.push_str(&format!("# Merges every finished run and lists the runs still missing.\nexec {} report {}\n", quote(&o.choreo), quote(&o.out)));
+    report.push_str(&format!(
+        "# Merges every finished run and lists the runs still missing.\nexec {} report {}\n",
+        quote(&o.choreo),
+        quote(&o.out)
+    ));
     Scripts { array, report }
 }
 
@@ -153,16 +164,25 @@ pub fn submit(out: &Path, scripts: &Scripts) -> Result<Submitted, SlurmError> {
     let dir = out.join("slurm");
     let write = |name: &str, text: &str| -> Result<PathBuf, SlurmError> {
         let p = dir.join(name);
-        crate::util::write_atomic(&p, text.as_bytes()).map_err(|source| SlurmError::Write { path: p.clone(), source })?;
+        crate::util::write_atomic(&p, text.as_bytes())
+            .map_err(|source| SlurmError::Write { path: p.clone(), source })?;
         Ok(p)
     };
     let array = write("array.sbatch", &scripts.array)?;
     let report = write("report.sbatch", &scripts.report)?;
     let sbatch = |args: &[&str], script: &Path| -> Result<String, SlurmError> {
-        let o = Command::new("sbatch").arg("--parsable").args(args).arg(script).output().map_err(|source| SlurmError::NoSbatch { source })?;
+        let o = Command::new("sbatch")
+            .arg("--parsable")
+            .args(args)
+            .arg(script)
+            .output()
+            .map_err(|source| SlurmError::NoSbatch { source })?;
         let stdout = String::from_utf8_lossy(&o.stdout).trim().to_string();
         if !o.status.success() || stdout.is_empty() {
-            return Err(SlurmError::Sbatch { script: script.display().to_string(), message: format!("{} {}", o.status, String::from_utf8_lossy(&o.stderr).trim()) });
+            return Err(SlurmError::Sbatch {
+                script: script.display().to_string(),
+                message: format!("{} {}", o.status, String::from_utf8_lossy(&o.stderr).trim()),
+            });
         }
         // `--parsable` prints `id` or `id;cluster`.
         Ok(stdout.split(';').next().unwrap_or(&stdout).to_string())
@@ -183,10 +203,22 @@ mod tests {
     #[test]
     fn the_array_task_is_the_shard() {
         assert_eq!(shard_from(env(&[])).unwrap(), None);
-        assert_eq!(shard_from(env(&[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "4")])).unwrap(), Some(Shard { index: 2, count: 4 }));
+        assert_eq!(
+            shard_from(env(&[("SLURM_ARRAY_TASK_ID", "2"), ("SLURM_ARRAY_TASK_COUNT", "4")])).unwrap(),
+            Some(Shard { index: 2, count: 4 })
+        );
         // An array submitted as --array=1-4: task 1 is the first slice.
-        assert_eq!(shard_from(env(&[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_MIN", "1"), ("SLURM_ARRAY_TASK_COUNT", "4")])).unwrap(), Some(Shard { index: 0, count: 4 }));
-        let err = shard_from(env(&[("SLURM_ARRAY_TASK_ID", "7"), ("SLURM_ARRAY_TASK_COUNT", "4")])).unwrap_err().to_string();
+        assert_eq!(
+            shard_from(env(&[
+                ("SLURM_ARRAY_TASK_ID", "1"),
+                ("SLURM_ARRAY_TASK_MIN", "1"),
+                ("SLURM_ARRAY_TASK_COUNT", "4")
+            ]))
+            .unwrap(),
+            Some(Shard { index: 0, count: 4 })
+        );
+        let err =
+            shard_from(env(&[("SLURM_ARRAY_TASK_ID", "7"), ("SLURM_ARRAY_TASK_COUNT", "4")])).unwrap_err().to_string();
         assert!(err.contains("not one of 4"), "{err}");
         assert!(shard_from(env(&[("SLURM_ARRAY_TASK_ID", "x"), ("SLURM_ARRAY_TASK_COUNT", "4")])).is_err());
     }

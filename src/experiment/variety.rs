@@ -27,8 +27,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::motion::database::{self, BuildInputs};
 use crate::report::tables::{Col, Table};
-use crate::synthesis::{self, variety::Playback, Slot, SynthesisSettings};
-use crate::util::stats::{bootstrap_mean, Interval};
+use crate::synthesis::{self, Slot, SynthesisSettings, variety::Playback};
+use crate::util::stats::{Interval, bootstrap_mean};
 
 /// `[variety]`: what is swept.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -108,7 +108,11 @@ impl crate::config::WithStages for VarietyConfig {
     const WHAT: &'static str = "a variety config";
     const OWN: &'static [&'static str] = &["variety"];
     type Own = Option<VarietySection>;
-    fn read_own<'de, A: serde::de::MapAccess<'de>>(own: &mut Option<VarietySection>, _key: &str, map: &mut A) -> Result<(), A::Error> {
+    fn read_own<'de, A: serde::de::MapAccess<'de>>(
+        own: &mut Option<VarietySection>,
+        _key: &str,
+        map: &mut A,
+    ) -> Result<(), A::Error> {
         *own = Some(map.next_value()?);
         Ok(())
     }
@@ -135,7 +139,9 @@ impl crate::config::TomlFile for VarietyConfig {
             return Err(format!("variety.points: `{b}` is a baseline's name").into());
         }
         for p in &v.points {
-            self.settings_of(p).validate().map_err(|e| crate::config::InvalidSetting::from(format!("variety point `{}`: {e}", p.name)))?;
+            self.settings_of(p)
+                .validate()
+                .map_err(|e| crate::config::InvalidSetting::from(format!("variety point `{}`: {e}", p.name)))?;
         }
         self.stages.validate()?;
         Ok(self)
@@ -246,7 +252,10 @@ pub struct VarietyResult {
 pub const MEASURES: [(&str, &str); 11] = [
     ("mean_s_seg", "mean junction S_seg (naturalness; higher is smoother)"),
     ("div_k", "Div_k of the seed's dances pooled (variety of movement), as danced on the music"),
-    ("div_k_own_tempo", "Div_k of the same segment sequences danced at the database's own tempo (no time warp): what the search chose, compared like with like with the database's clips"),
+    (
+        "div_k_own_tempo",
+        "Div_k of the same segment sequences danced at the database's own tempo (no time warp): what the search chose, compared like with like with the database's clips",
+    ),
     ("successor_share", "share of junctions that are the database played back"),
     ("longest_replay_bars", "longest stretch replayed from one take, bars"),
     ("longest_take_run_bars", "longest run of bars from one take"),
@@ -276,9 +285,18 @@ pub fn fixed_bars(bars: usize, allowed: &[usize], n: usize, seed: u64, track: &s
 pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
     let v = &config.variety;
     let (manifest, manifest_path) = database::resolve_manifest(&v.motion, v.manifest.as_deref())?;
-    let inputs = BuildInputs { motion_dir: v.motion.clone(), manifest, manifest_path, settings: config.stages.motion.clone(), database: config.stages.database.clone(), independent: false };
+    let inputs = BuildInputs {
+        motion_dir: v.motion.clone(),
+        manifest,
+        manifest_path,
+        settings: config.stages.motion.clone(),
+        database: config.stages.database.clone(),
+        independent: false,
+    };
     let db_file = database::default_db_path(&config.stages.paths.cache_dir, &v.motion, false);
-    let db = crate::features::build_or_load(&inputs, &config.stages.features, &db_file).with_context(|| format!("building the motion database from {}", v.motion.display()))?.db;
+    let db = crate::features::build_or_load(&inputs, &config.stages.features, &db_file)
+        .with_context(|| format!("building the motion database from {}", v.motion.display()))?
+        .db;
     let metrics = &config.stages.metrics;
     let reference = crate::metrics::evaluate::Reference::of(&db, metrics);
     let labels = super::grid::music_labels(&v.music);
@@ -319,19 +337,39 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
             let point = p.name().to_string();
             let what = || format!("{point} on {label}, seed {seed}");
             let plan = match p {
-                Group::Point(_) => synthesis::plan(&db, music, &fixed, &synth).map_err(|e| format!("{}: {e}", what()))?,
+                Group::Point(_) => {
+                    synthesis::plan(&db, music, &fixed, &synth).map_err(|e| format!("{}: {e}", what()))?
+                }
                 Group::Random => random_plan(&db, music, &fixed, &allowed, &synth, seed),
                 Group::Playback => playback_plan(&db, music, &fixed, &allowed, seed),
             };
-            let dance = synthesis::assemble::assemble(&db, &synthesis::placements(&plan, music), synth.output_fps, synth.blend_window_s).map_err(|e| format!("{}: {e}", what()))?;
+            let dance = synthesis::assemble::assemble(
+                &db,
+                &synthesis::placements(&plan, music),
+                synth.output_fps,
+                synth.blend_window_s,
+            )
+            .map_err(|e| format!("{}: {e}", what()))?;
             let body = crate::metrics::evaluate::dance_body(&dance, map).map_err(|e| format!("{}: {e}", what()))?;
-            let (m, kin, _) = crate::metrics::measure_with_clips(&body, dance.start_s, &music.beats_s, "music", metrics);
+            let (m, kin, _) =
+                crate::metrics::measure_with_clips(&body, dance.start_s, &music.beats_s, "music", metrics);
             // The same segments at the database's own tempo: the search's choice without the
             // music's time warp, whose slower playing lowers every kinetic feature.
             let segments: Vec<usize> = plan.bars.iter().map(|b| b.segment).collect();
-            let own = synthesis::assemble::assemble(&db, &synthesis::own_tempo_placements(&db, &segments, dance.start_s), synth.output_fps, synth.blend_window_s).map_err(|e| format!("{}: {e}", what()))?;
+            let own = synthesis::assemble::assemble(
+                &db,
+                &synthesis::own_tempo_placements(&db, &segments, dance.start_s),
+                synth.output_fps,
+                synth.blend_window_s,
+            )
+            .map_err(|e| format!("{}: {e}", what()))?;
             let own = crate::metrics::evaluate::dance_body(&own, map).map_err(|e| format!("{}: {e}", what()))?;
-            let (kin_own, _) = crate::metrics::clip_features(&own, &crate::metrics::geometric::BodyScale::of(&own), metrics.clip_s, metrics.upstream_quirks);
+            let (kin_own, _) = crate::metrics::clip_features(
+                &own,
+                &crate::metrics::geometric::BodyScale::of(&own),
+                metrics.clip_s,
+                metrics.upstream_quirks,
+            );
             let jumps = crate::metrics::junctions::dance_junction_jumps(&dance, metrics.jump_setting());
             let mut warps: Vec<f64> = plan.bars.iter().map(|b| b.warp).collect();
             warps.sort_by(f64::total_cmp);
@@ -341,7 +379,11 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
                 seed,
                 mean_s_seg: plan.mean_s_seg,
                 playback: plan.playback.clone(),
-                junction_jump_share: if jumps.is_empty() { f64::NAN } else { jumps.iter().filter(|&&j| j > reference.jumps.p99).count() as f64 / jumps.len() as f64 },
+                junction_jump_share: if jumps.is_empty() {
+                    f64::NAN
+                } else {
+                    jumps.iter().filter(|&&j| j > reference.jumps.p99).count() as f64 / jumps.len() as f64
+                },
                 foot_skating_ratio: m.foot_skating_ratio,
                 bas_music_to_motion: m.bas_music_to_motion,
                 bas_motion_to_music: m.bas_motion_to_music,
@@ -362,7 +404,12 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
     }
 
     // The database for scale: Div_k of all its clips, its takes' skating.
-    let takes_skating: Vec<f64> = db.takes.iter().filter_map(|t| crate::metrics::evaluate::take_body(&db, t, map).ok()).map(|b| crate::metrics::foot::foot_skating(&b, &metrics.skating).ratio).collect();
+    let takes_skating: Vec<f64> = db
+        .takes
+        .iter()
+        .filter_map(|t| crate::metrics::evaluate::take_body(&db, t, map).ok())
+        .map(|b| crate::metrics::foot::foot_skating(&b, &metrics.skating).ratio)
+        .collect();
     let z = |rows: &[Vec<f32>]| -> Vec<Vec<f64>> { crate::metrics::fid::z_scored(rows, &reference.kinetic).0 };
     let database = DatabaseRow {
         div_k: crate::metrics::fid::diversity(&z(&reference.kinetic)),
@@ -374,7 +421,8 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
         takes: db.takes.len(),
     };
 
-    let names: Vec<String> = v.points.iter().map(|p| p.name.clone()).chain([RANDOM.to_string(), PLAYBACK.to_string()]).collect();
+    let names: Vec<String> =
+        v.points.iter().map(|p| p.name.clone()).chain([RANDOM.to_string(), PLAYBACK.to_string()]).collect();
     let points = names
         .iter()
         .enumerate()
@@ -392,14 +440,23 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
                     })
                     .collect()
             };
-            let mean_of = |g: fn(&DanceRow) -> f64| move |ds: &[&DanceRow]| crate::util::mean(&ds.iter().map(|d| g(d)).filter(|x| x.is_finite()).collect::<Vec<_>>()).unwrap_or(f64::NAN);
+            let mean_of = |g: fn(&DanceRow) -> f64| {
+                move |ds: &[&DanceRow]| {
+                    crate::util::mean(&ds.iter().map(|d| g(d)).filter(|x| x.is_finite()).collect::<Vec<_>>())
+                        .unwrap_or(f64::NAN)
+                }
+            };
             let seed = 0x5A11 ^ pi as u64;
             let iv = |vals: Vec<f64>| bootstrap_mean(&vals, v.bootstrap_draws, seed);
             measures.insert("mean_s_seg", iv(per_seed(&mean_of(|d| d.mean_s_seg))));
             measures.insert("successor_share", iv(per_seed(&mean_of(|d| d.playback.successor_share))));
             measures.insert("longest_replay_bars", iv(per_seed(&mean_of(|d| d.playback.longest_replay_bars as f64))));
-            measures.insert("longest_take_run_bars", iv(per_seed(&mean_of(|d| d.playback.longest_take_run_bars as f64))));
-            measures.insert("distinct_segment_share", iv(per_seed(&mean_of(|d| d.playback.segments_used as f64 / (d.playback.junctions + 1) as f64))));
+            measures
+                .insert("longest_take_run_bars", iv(per_seed(&mean_of(|d| d.playback.longest_take_run_bars as f64))));
+            measures.insert(
+                "distinct_segment_share",
+                iv(per_seed(&mean_of(|d| d.playback.segments_used as f64 / (d.playback.junctions + 1) as f64))),
+            );
             measures.insert("junction_jump_share", iv(per_seed(&mean_of(|d| d.junction_jump_share))));
             measures.insert("foot_skating_ratio", iv(per_seed(&mean_of(|d| d.foot_skating_ratio))));
             measures.insert("bas_music_to_motion", iv(per_seed(&mean_of(|d| d.bas_music_to_motion))));
@@ -412,7 +469,13 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
             };
             measures.insert("div_k", pooled_div(|d| &d.kinetic_clips));
             measures.insert("div_k_own_tempo", pooled_div(|d| &d.kinetic_clips_own_tempo));
-            PointRow { point: name.clone(), max_take_run: s.max_take_run, reuse_penalty: s.reuse_penalty, reuse_window: s.reuse_window, measures }
+            PointRow {
+                point: name.clone(),
+                max_take_run: s.max_take_run,
+                reuse_penalty: s.reuse_penalty,
+                reuse_window: s.reuse_window,
+                measures,
+            }
         })
         .collect();
     Ok(VarietyResult { dances, points, database, tracks: tracks.into_iter().map(|t| t.0).collect(), skipped })
@@ -421,22 +484,53 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
 /// The database played back on the music, as a plan: from a random allowed segment, every bar
 /// the next allowed segment in database order (a take's bars in turn, then the next take's),
 /// the fixed bars kept (the playback goes on beneath them).
-fn playback_plan(db: &crate::features::Database, music: &crate::music::MusicAnalysis, fixed: &BTreeMap<usize, usize>, allowed: &[usize], seed: u64) -> synthesis::Plan {
+fn playback_plan(
+    db: &crate::features::Database,
+    music: &crate::music::MusicAnalysis,
+    fixed: &BTreeMap<usize, usize>,
+    allowed: &[usize],
+    seed: u64,
+) -> synthesis::Plan {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x9_1A7_BAC);
     let start = rng.random_range(0..allowed.len());
-    let seq: Vec<usize> = (0..music.bars.len()).map(|b| fixed.get(&b).copied().unwrap_or(allowed[(start + b) % allowed.len()])).collect();
+    let seq: Vec<usize> =
+        (0..music.bars.len()).map(|b| fixed.get(&b).copied().unwrap_or(allowed[(start + b) % allowed.len()])).collect();
     sequence_plan(db, music, fixed, &seq)
 }
 
 /// A baseline's sequence as a plan (no search: no cost, no random baseline of its own).
-fn sequence_plan(db: &crate::features::Database, music: &crate::music::MusicAnalysis, fixed: &BTreeMap<usize, usize>, seq: &[usize]) -> synthesis::Plan {
+fn sequence_plan(
+    db: &crate::features::Database,
+    music: &crate::music::MusicAnalysis,
+    fixed: &BTreeMap<usize, usize>,
+    seq: &[usize],
+) -> synthesis::Plan {
     let bars = (0..seq.len()).map(|k| synthesis::BarAssignment::new(db, music, fixed, seq, k, 0.0)).collect();
-    synthesis::Plan { bars, total_cost: f64::NAN, mean_s_seg: synthesis::mean_junction_s_seg(db, seq), random_mean_s_seg: f64::NAN, random_sequences: 0, playback: Playback::of(db, seq) }
+    synthesis::Plan {
+        bars,
+        total_cost: f64::NAN,
+        mean_s_seg: synthesis::mean_junction_s_seg(db, seq),
+        random_mean_s_seg: f64::NAN,
+        random_sequences: 0,
+        playback: Playback::of(db, seq),
+    }
 }
 
 /// A random sequence over the bars, the fixed bars kept, as a plan.
-fn random_plan(db: &crate::features::Database, music: &crate::music::MusicAnalysis, fixed: &BTreeMap<usize, usize>, allowed: &[usize], synth: &SynthesisSettings, seed: u64) -> synthesis::Plan {
-    let slots: Vec<Slot> = (0..music.bars.len()).map(|b| match fixed.get(&b) { Some(&s) => Slot::Fixed(s), None => Slot::Free(allowed.to_vec()) }).collect();
+fn random_plan(
+    db: &crate::features::Database,
+    music: &crate::music::MusicAnalysis,
+    fixed: &BTreeMap<usize, usize>,
+    allowed: &[usize],
+    synth: &SynthesisSettings,
+    seed: u64,
+) -> synthesis::Plan {
+    let slots: Vec<Slot> = (0..music.bars.len())
+        .map(|b| match fixed.get(&b) {
+            Some(&s) => Slot::Fixed(s),
+            None => Slot::Free(allowed.to_vec()),
+        })
+        .collect();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x0BAD_5EED);
     let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
     sequence_plan(db, music, fixed, &seq)
@@ -477,7 +571,9 @@ impl VarietyResult {
             .col("reuse_penalty", Col::F64(p.iter().map(|r| r.reuse_penalty).collect()))
             .col("reuse_window", Col::U32(p.iter().map(|r| r.reuse_window as u32).collect()));
         for (m, _) in MEASURES {
-            let get = |r: &PointRow| r.measures.get(m).copied().unwrap_or(Interval { mean: f64::NAN, lo: f64::NAN, hi: f64::NAN, n: 0 });
+            let get = |r: &PointRow| {
+                r.measures.get(m).copied().unwrap_or(Interval { mean: f64::NAN, lo: f64::NAN, hi: f64::NAN, n: 0 })
+            };
             t = t
                 .col(m, Col::F64(p.iter().map(|r| get(r).mean).collect()))
                 .col(&format!("{m}_lo"), Col::F64(p.iter().map(|r| get(r).lo).collect()))
@@ -497,7 +593,11 @@ impl VarietyResult {
         md.push_str(&"---|".repeat(MEASURES.len()));
         md.push('\n');
         for p in &self.points {
-            let controls = if [RANDOM, PLAYBACK].contains(&p.point.as_str()) { "– | – | –".to_string() } else { format!("{} | {} | {}", p.max_take_run, p.reuse_penalty, p.reuse_window) };
+            let controls = if [RANDOM, PLAYBACK].contains(&p.point.as_str()) {
+                "– | – | –".to_string()
+            } else {
+                format!("{} | {} | {}", p.max_take_run, p.reuse_penalty, p.reuse_window)
+            };
             md.push_str(&format!("| {} | {controls} |", p.point));
             for (m, _) in MEASURES {
                 let i = p.measures[m];
@@ -517,7 +617,9 @@ impl VarietyResult {
     /// Per track and point: the mean share of successor junctions over seeds and the median
     /// longest replay (bars), so that "on every track" can be read off.
     pub fn per_track_markdown(&self) -> String {
-        let mut md = String::from("Per track: share of successor junctions (mean over seeds) / longest replay in bars (median over seeds).\n\n| track |");
+        let mut md = String::from(
+            "Per track: share of successor junctions (mean over seeds) / longest replay in bars (median over seeds).\n\n| track |",
+        );
         for p in &self.points {
             md.push_str(&format!(" {} |", p.point));
         }
@@ -528,8 +630,11 @@ impl VarietyResult {
             md.push_str(&format!("| {t} |"));
             for p in &self.points {
                 let ds: Vec<&DanceRow> = self.dances.iter().filter(|d| &d.track == t && d.point == p.point).collect();
-                let share = crate::util::mean(&ds.iter().map(|d| d.playback.successor_share).collect::<Vec<_>>()).unwrap_or(f64::NAN);
-                let replay = crate::util::median(&ds.iter().map(|d| d.playback.longest_replay_bars as f64).collect::<Vec<_>>()).unwrap_or(f64::NAN);
+                let share = crate::util::mean(&ds.iter().map(|d| d.playback.successor_share).collect::<Vec<_>>())
+                    .unwrap_or(f64::NAN);
+                let replay =
+                    crate::util::median(&ds.iter().map(|d| d.playback.longest_replay_bars as f64).collect::<Vec<_>>())
+                        .unwrap_or(f64::NAN);
                 md.push_str(&format!(" {share:.2} / {replay} |"));
             }
             md.push('\n');
@@ -547,7 +652,8 @@ impl VarietyResult {
         let figures = out.join("figures");
         std::fs::create_dir_all(&figures).with_context(|| format!("creating {}", figures.display()))?;
         let png = figures.join("variety_pareto.png");
-        crate::report::figures::save(&self.figure(), &png).map_err(|e| anyhow::anyhow!("drawing {}: {e}", png.display()))?;
+        crate::report::figures::save(&self.figure(), &png)
+            .map_err(|e| anyhow::anyhow!("drawing {}: {e}", png.display()))?;
         written.push(png);
         let v = &config.variety;
         let mut md = format!(
@@ -589,14 +695,30 @@ impl VarietyResult {
         let panel = |y: &str, y_desc: &str, reference: Option<(String, f64)>| ParetoPanel {
             x_desc: "mean junction S_seg (naturalness)".into(),
             y_desc: y_desc.into(),
-            points: self.points.iter().map(|p| ParetoPoint { label: p.point.clone(), x: p.measures["mean_s_seg"], y: p.measures[y] }).collect(),
+            points: self
+                .points
+                .iter()
+                .map(|p| ParetoPoint { label: p.point.clone(), x: p.measures["mean_s_seg"], y: p.measures[y] })
+                .collect(),
             reference,
         };
         ParetoFigure {
-            title: format!("Variety against naturalness ({} tracks x {} seeds; 95 % intervals over seeds)", self.tracks.len(), self.points.first().map(|p| p.measures["mean_s_seg"].n).unwrap_or(0)),
+            title: format!(
+                "Variety against naturalness ({} tracks x {} seeds; 95 % intervals over seeds)",
+                self.tracks.len(),
+                self.points.first().map(|p| p.measures["mean_s_seg"].n).unwrap_or(0)
+            ),
             panels: vec![
-                panel("div_k", "Div_k (pooled clips of a seed's dances)", Some((format!("database {:.2}", self.database.div_k), self.database.div_k))),
-                panel("div_k_own_tempo", "Div_k at the database's own tempo (no time warp)", Some((format!("database {:.2}", self.database.div_k), self.database.div_k))),
+                panel(
+                    "div_k",
+                    "Div_k (pooled clips of a seed's dances)",
+                    Some((format!("database {:.2}", self.database.div_k), self.database.div_k)),
+                ),
+                panel(
+                    "div_k_own_tempo",
+                    "Div_k at the database's own tempo (no time warp)",
+                    Some((format!("database {:.2}", self.database.div_k), self.database.div_k)),
+                ),
                 panel("successor_share", "share of successor junctions (playback)", None),
             ],
         }

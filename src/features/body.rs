@@ -5,10 +5,10 @@
 
 use glam::{DQuat, DVec3, Vec3};
 
-use super::connectivity::LinkStates;
 use super::FeatureSettings;
-use crate::motion::skeleton::local_transform;
+use super::connectivity::LinkStates;
 use crate::motion::MotionDatabase;
+use crate::motion::skeleton::local_transform;
 
 /// A link (bone) between two body joints.
 #[derive(Clone, Debug)]
@@ -43,7 +43,11 @@ impl BodyFrames {
             .skip(1)
             .filter(|(j, joint)| {
                 db.alpha[0][*j] > 0.0
-                    && db.skeletons.iter().zip(&db.alpha).all(|(s, a)| s.joint_index(&joint.name).is_some_and(|k| a[k] > 0.0 && k != 0))
+                    && db
+                        .skeletons
+                        .iter()
+                        .zip(&db.alpha)
+                        .all(|(s, a)| s.joint_index(&joint.name).is_some_and(|k| a[k] > 0.0 && k != 0))
             })
             .map(|(_, joint)| joint.name.clone())
             .collect();
@@ -57,7 +61,8 @@ impl BodyFrames {
             })
             .collect();
         // Links: each feature joint to its nearest body ancestor, in the first skeleton.
-        let body_of_skel: Vec<Option<usize>> = (0..first.num_joints()).map(|j| body_index[0].iter().position(|&b| b == j)).collect();
+        let body_of_skel: Vec<Option<usize>> =
+            (0..first.num_joints()).map(|j| body_index[0].iter().position(|&b| b == j)).collect();
         let mut links = Vec::new();
         for (b, &sj) in body_index[0].iter().enumerate().skip(1) {
             let mut p = first.joints[sj].parent;
@@ -65,7 +70,13 @@ impl BodyFrames {
                 if let Some(pb) = body_of_skel[pj] {
                     let child_name = first.joints[sj].name.clone();
                     let beta = settings.link_weights.get(&child_name).copied().unwrap_or(settings.default_link_weight);
-                    links.push(Link { parent: pb, child: b, parent_name: first.joints[pj].name.clone(), child_name, beta });
+                    links.push(Link {
+                        parent: pb,
+                        child: b,
+                        parent_name: first.joints[pj].name.clone(),
+                        child_name,
+                        beta,
+                    });
                     break;
                 }
                 p = first.joints[pj].parent;

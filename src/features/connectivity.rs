@@ -178,7 +178,15 @@ pub const BLOCK_COLS: usize = 1024;
 
 /// Rows `first..first + rows` of the table, row-major into `out` (`rows * starts.n` values);
 /// `mv` is scratch of the same length. Bit-identical to [`s_seg_row`] for each row.
-pub fn s_seg_rows(ends: &LinkStates, first: usize, rows: usize, starts: &LinkStates, eps: f32, out: &mut [f32], mv: &mut [f32]) {
+pub fn s_seg_rows(
+    ends: &LinkStates,
+    first: usize,
+    rows: usize,
+    starts: &LinkStates,
+    eps: f32,
+    out: &mut [f32],
+    mv: &mut [f32],
+) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
@@ -198,18 +206,42 @@ pub fn s_seg_rows(ends: &LinkStates, first: usize, rows: usize, starts: &LinkSta
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
-unsafe fn s_seg_rows_avx512(ends: &LinkStates, first: usize, rows: usize, starts: &LinkStates, eps: f32, out: &mut [f32], mv: &mut [f32]) {
+unsafe fn s_seg_rows_avx512(
+    ends: &LinkStates,
+    first: usize,
+    rows: usize,
+    starts: &LinkStates,
+    eps: f32,
+    out: &mut [f32],
+    mv: &mut [f32],
+) {
     s_seg_rows_portable(ends, first, rows, starts, eps, out, mv)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn s_seg_rows_avx2(ends: &LinkStates, first: usize, rows: usize, starts: &LinkStates, eps: f32, out: &mut [f32], mv: &mut [f32]) {
+unsafe fn s_seg_rows_avx2(
+    ends: &LinkStates,
+    first: usize,
+    rows: usize,
+    starts: &LinkStates,
+    eps: f32,
+    out: &mut [f32],
+    mv: &mut [f32],
+) {
     s_seg_rows_portable(ends, first, rows, starts, eps, out, mv)
 }
 
 #[inline(always)]
-fn s_seg_rows_portable(ends: &LinkStates, first: usize, rows: usize, starts: &LinkStates, eps: f32, out: &mut [f32], mv: &mut [f32]) {
+fn s_seg_rows_portable(
+    ends: &LinkStates,
+    first: usize,
+    rows: usize,
+    starts: &LinkStates,
+    eps: f32,
+    out: &mut [f32],
+    mv: &mut [f32],
+) {
     let n = starts.n;
     let out = &mut out[..rows * n];
     let mv = &mut mv[..rows * n];
@@ -334,7 +366,9 @@ impl Connectivity {
     pub fn row(&self, a: usize) -> Vec<(usize, f32)> {
         match self {
             Connectivity::Dense { n, values } => (0..*n).map(|b| (b, values[a * n + b])).collect(),
-            Connectivity::Sparse { k, index, values, .. } => (a * k..(a + 1) * k).map(|i| (index[i] as usize, values[i])).collect(),
+            Connectivity::Sparse { k, index, values, .. } => {
+                (a * k..(a + 1) * k).map(|i| (index[i] as usize, values[i])).collect()
+            }
         }
     }
 }
@@ -365,8 +399,16 @@ mod tests {
         let total = (links * (links + 1) / 2) as f32;
         let mut s = LinkStates::new(n, (1..=links).map(|l| l as f32 / total).collect());
         for k in 0..n {
-            let v: Vec<Vec3> = (0..links).map(|_| Vec3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3))).collect();
-            let w: Vec<Vec3> = (0..links).map(|_| Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))).collect();
+            let v: Vec<Vec3> = (0..links)
+                .map(|_| {
+                    Vec3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3))
+                })
+                .collect();
+            let w: Vec<Vec3> = (0..links)
+                .map(|_| {
+                    Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+                })
+                .collect();
             s.set(k, &v, &w);
         }
         s

@@ -163,7 +163,14 @@ impl EigenTable {
                 vectors.extend(v.iter().map(|&a| a as f32));
             }
         }
-        EigenTable { k, dim, values: PodVec(values), vectors: PodVec(vectors), weights, explained: explained / n.max(1) as f64 }
+        EigenTable {
+            k,
+            dim,
+            values: PodVec(values),
+            vectors: PodVec(vectors),
+            weights,
+            explained: explained / n.max(1) as f64,
+        }
     }
 
     pub fn len(&self) -> usize {

@@ -5,7 +5,6 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-
 /// A histogram over fixed-width bins.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Histogram {
@@ -39,7 +38,12 @@ pub struct Stats {
 
 impl Stats {
     pub fn of(v: &[f64]) -> Stats {
-        Stats { n: v.len(), mean: crate::util::mean(v).unwrap_or(f64::NAN), median: crate::util::median(v).unwrap_or(f64::NAN), std: crate::util::std_dev(v) }
+        Stats {
+            n: v.len(),
+            mean: crate::util::mean(v).unwrap_or(f64::NAN),
+            median: crate::util::median(v).unwrap_or(f64::NAN),
+            std: crate::util::std_dev(v),
+        }
     }
 }
 
@@ -104,15 +108,32 @@ pub fn feedback_agreement(t: &crate::features::FeatureTables) -> (BTreeMap<Strin
     let pairs: Vec<(usize, usize)> = (0..n).flat_map(|a| (a + 1..n).map(move |b| (a, b))).step_by(step).collect();
     let measure = t.measure();
     let sim: Vec<f64> = pairs.par_iter().map(|&(a, b)| measure.sim(a, b)).collect();
-    let eig: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(t.eigen.projector_kernel(a, b), t.eigen.projector_kernel(a, a), t.eigen.projector_kernel(b, b))).collect();
+    let eig: Vec<f64> = pairs
+        .par_iter()
+        .map(|&(a, b)| {
+            crate::features::cos01_of(
+                t.eigen.projector_kernel(a, b),
+                t.eigen.projector_kernel(a, a),
+                t.eigen.projector_kernel(b, b),
+            )
+        })
+        .collect();
     let k = &t.kinetic;
-    let kin: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(k.dot(a, b), k.dot(a, a), k.dot(b, b))).collect();
+    let kin: Vec<f64> =
+        pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(k.dot(a, b), k.dot(a, a), k.dot(b, b))).collect();
     let dot = |x: &[f32], y: &[f32]| x.iter().zip(y).map(|(&p, &q)| p as f64 * q as f64).sum::<f64>();
     let (old, d) = t.eigen.signed_zscored_vectors();
     let row = |s: usize| &old[s * d..(s + 1) * d];
-    let signed: Vec<f64> = pairs.par_iter().map(|&(a, b)| crate::features::cos01_of(dot(row(a), row(b)), dot(row(a), row(a)), dot(row(b), row(b)))).collect();
+    let signed: Vec<f64> = pairs
+        .par_iter()
+        .map(|&(a, b)| crate::features::cos01_of(dot(row(a), row(b)), dot(row(a), row(a)), dot(row(b), row(b))))
+        .collect();
     let spear = |x: &[f64]| crate::util::stats::spearman(x, &sim);
-    let out = BTreeMap::from([("eigen".to_string(), spear(&eig)), ("kinetic".to_string(), spear(&kin)), ("eigen_signed_zscored".to_string(), spear(&signed))]);
+    let out = BTreeMap::from([
+        ("eigen".to_string(), spear(&eig)),
+        ("kinetic".to_string(), spear(&kin)),
+        ("eigen_signed_zscored".to_string(), spear(&signed)),
+    ]);
     (out, pairs.len())
 }
 
@@ -181,11 +202,19 @@ pub fn inspect(db: &crate::features::Database) -> InspectReport {
         measure: measure.name().to_string(),
         eigen_k: t.eigen.k,
         eigen_explained: t.eigen.explained,
-        connectivity: if t.connectivity.is_dense() { "dense".into() } else { format!("sparse top-{}", t.settings.sparse_k) },
+        connectivity: if t.connectivity.is_dense() {
+            "dense".into()
+        } else {
+            format!("sparse top-{}", t.settings.sparse_k)
+        },
         s_seg: Stats::of(&all),
         s_seg_histogram: Histogram::new(-1.0, 2.0, 30, all.iter().copied()),
         successor_median_rank: crate::util::median(&ranks).unwrap_or(f64::NAN),
-        successor_top5: if ranks.is_empty() { f64::NAN } else { ranks.iter().filter(|&&r| r <= 5.0).count() as f64 / ranks.len() as f64 },
+        successor_top5: if ranks.is_empty() {
+            f64::NAN
+        } else {
+            ranks.iter().filter(|&&r| r <= 5.0).count() as f64 / ranks.len() as f64
+        },
         successor_ranks: Stats::of(&ranks),
         successors: ranks.len(),
         d_between_roles: (!between.is_empty()).then(|| Stats::of(&between)),
@@ -204,17 +233,43 @@ pub fn render_text(r: &InspectReport) -> String {
         r.glitch_segments.len(),
         r.segments,
         100.0 * r.glitch_segments.len() as f64 / r.segments.max(1) as f64,
-        if r.exclude_glitches { "excluded from candidates, synthesis and tastes" } else { "kept: exclude_glitches = false" },
+        if r.exclude_glitches {
+            "excluded from candidates, synthesis and tastes"
+        } else {
+            "kept: exclude_glitches = false"
+        },
         r.jitter_median,
         r.glitch_robust_z,
         r.glitch_jitter_threshold,
         r.glitch_jump_threshold
     );
     for g in &r.glitch_segments {
-        let _ = writeln!(s, "  segment {:>5}  {}  frames {}-{}  {} {:.3} (z {:.1})", g.segment, g.file, g.start_frame, g.end_frame, g.reason.name(), g.score, g.robust_z);
+        let _ = writeln!(
+            s,
+            "  segment {:>5}  {}  frames {}-{}  {} {:.3} (z {:.1})",
+            g.segment,
+            g.file,
+            g.start_frame,
+            g.end_frame,
+            g.reason.name(),
+            g.score,
+            g.robust_z
+        );
     }
-    let _ = writeln!(s, "features: {} joints, {} links, measure {}, top {} eigenpairs explain {:.1}% of the variance", r.feature_joints, r.links, r.measure, r.eigen_k, 100.0 * r.eigen_explained);
-    let _ = writeln!(s, "connectivity: {}; S_seg over {} pairs: mean {:.3}, median {:.3}, sd {:.3}", r.connectivity, r.s_seg.n, r.s_seg.mean, r.s_seg.median, r.s_seg.std);
+    let _ = writeln!(
+        s,
+        "features: {} joints, {} links, measure {}, top {} eigenpairs explain {:.1}% of the variance",
+        r.feature_joints,
+        r.links,
+        r.measure,
+        r.eigen_k,
+        100.0 * r.eigen_explained
+    );
+    let _ = writeln!(
+        s,
+        "connectivity: {}; S_seg over {} pairs: mean {:.3}, median {:.3}, sd {:.3}",
+        r.connectivity, r.s_seg.n, r.s_seg.mean, r.s_seg.median, r.s_seg.std
+    );
     let max = r.s_seg_histogram.counts.iter().copied().max().unwrap_or(1).max(1);
     let w = (r.s_seg_histogram.hi - r.s_seg_histogram.lo) / r.s_seg_histogram.counts.len() as f64;
     for (i, &c) in r.s_seg_histogram.counts.iter().enumerate() {
@@ -233,10 +288,26 @@ pub fn render_text(r: &InspectReport) -> String {
         r.successor_ranks.mean,
         100.0 * r.successor_top5
     );
-    let others: Vec<String> = r.feedback_sim_spearman_by_space.iter().filter(|(k, _)| **k != r.feedback_space).map(|(k, v)| format!("{k} {v:.3}")).collect();
-    let _ = writeln!(s, "feedback space {}: Spearman of cos01 against Sim {:.3} over {} pairs ({})", r.feedback_space, r.feedback_sim_spearman, r.feedback_sim_pairs, others.join(", "));
+    let others: Vec<String> = r
+        .feedback_sim_spearman_by_space
+        .iter()
+        .filter(|(k, _)| **k != r.feedback_space)
+        .map(|(k, v)| format!("{k} {v:.3}"))
+        .collect();
+    let _ = writeln!(
+        s,
+        "feedback space {}: Spearman of cos01 against Sim {:.3} over {} pairs ({})",
+        r.feedback_space,
+        r.feedback_sim_spearman,
+        r.feedback_sim_pairs,
+        others.join(", ")
+    );
     if let (Some(b), Some(w)) = (&r.d_between_roles, &r.d_within_role) {
-        let _ = writeln!(s, "D between roles: mean {:.3} (n {}); within a role: mean {:.3} (n {})", b.mean, b.n, w.mean, w.n);
+        let _ = writeln!(
+            s,
+            "D between roles: mean {:.3} (n {}); within a role: mean {:.3} (n {})",
+            b.mean, b.n, w.mean, w.n
+        );
     }
     s
 }

@@ -156,7 +156,8 @@ mod tests {
         // One joint moving at 2 m/s horizontally and 1 m/s vertically: the public code's
         // "energies" are squared speeds (no 1/2), so KE_h = 4, KE_v = 1; no acceleration.
         let dt = 0.01;
-        let pts: Vec<Vec3> = (0..20).map(|f| Vec3::new(2.0 * f as f32 * dt as f32, 1.0 * f as f32 * dt as f32, 0.0)).collect();
+        let pts: Vec<Vec3> =
+            (0..20).map(|f| Vec3::new(2.0 * f as f32 * dt as f32, 1.0 * f as f32 * dt as f32, 0.0)).collect();
         let k = kinetic_features(&pts, 1, dt);
         assert!((k[0] - 4.0).abs() < 1e-3 && (k[1] - 1.0).abs() < 1e-3 && k[2].abs() < 1e-2, "{k:?}");
     }

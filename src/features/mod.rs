@@ -26,8 +26,8 @@ use serde::{Deserialize, Serialize};
 
 use std::path::Path;
 
-use crate::motion::database::{self as motion_db, BuildInputs, DatabaseError};
 use crate::motion::MotionDatabase;
+use crate::motion::database::{self as motion_db, BuildInputs, DatabaseError};
 
 pub use connectivity::{Connectivity, LinkStates};
 pub use measure::{EigenMeasure, KineticMeasure, MeasureKind, SegmentMeasure};
@@ -135,7 +135,9 @@ impl FeatureTables {
                 ranked.par_chunks_mut(n.max(1)).enumerate().for_each(|(a, row)| {
                     let v = &values[a * n..(a + 1) * n];
                     row.iter_mut().enumerate().for_each(|(b, r)| *r = b as u32);
-                    row.sort_unstable_by(|x, y| (v[*y as usize] as f64).total_cmp(&(v[*x as usize] as f64)).then(x.cmp(y)));
+                    row.sort_unstable_by(|x, y| {
+                        (v[*y as usize] as f64).total_cmp(&(v[*x as usize] as f64)).then(x.cmp(y))
+                    });
                 });
                 Some(ranked)
             })
@@ -170,7 +172,9 @@ impl FeatureTables {
     pub fn s_seg(&self, a: usize, b: usize) -> f64 {
         match self.connectivity.get(a, b) {
             Some(v) => v as f64,
-            None => connectivity::s_seg_pair(&self.ends, a, &self.starts, b, self.settings.move_epsilon_m as f32) as f64,
+            None => {
+                connectivity::s_seg_pair(&self.ends, a, &self.starts, b, self.settings.move_epsilon_m as f32) as f64
+            }
         }
     }
 }
@@ -231,7 +235,11 @@ pub struct Built {
 /// and `settings`, else builds and stores them ([`motion_db::build_or_load_with`]).
 pub fn build_or_load(inputs: &BuildInputs, settings: &FeatureSettings, db_path: &Path) -> Result<Built, DatabaseError> {
     let derive = |db: &MotionDatabase| compute_tables(db, settings);
-    let derived = motion_db::Derived { name: "features", settings_key: serde_json::to_string(settings).unwrap_or_default(), derive: &derive };
+    let derived = motion_db::Derived {
+        name: "features",
+        settings_key: serde_json::to_string(settings).unwrap_or_default(),
+        derive: &derive,
+    };
     let b = motion_db::build_or_load_with(inputs, db_path, &derived)?;
     Ok(Built { db: Database { motion: b.db, features: b.derived }, cache_hit: b.cache_hit })
 }

@@ -23,7 +23,10 @@ pub fn synthetic_tables(t: &FeatureTables, n: usize, seed: u64) -> FeatureTables
             let (v, w): (Vec<Vec3>, Vec<Vec3>) = (0..links)
                 .map(|l| {
                     let (v, w) = from.get(src, l);
-                    (v + Vec3::new(noise(0.01), noise(0.01), noise(0.01)), w + Vec3::new(noise(0.05), noise(0.05), noise(0.05)))
+                    (
+                        v + Vec3::new(noise(0.01), noise(0.01), noise(0.01)),
+                        w + Vec3::new(noise(0.05), noise(0.05), noise(0.05)),
+                    )
                 })
                 .unzip();
             to.set(k, &v, &w);
@@ -47,7 +50,9 @@ pub fn synthetic_tables(t: &FeatureTables, n: usize, seed: u64) -> FeatureTables
         pairs.push((values, vectors, total));
     }
     let eigen = super::eigen::EigenTable::from_pairs(pairs, k, dim);
-    let kin_raw: Vec<f32> = (0..n).flat_map(|s| t.kinetic.raw[(s % real) * t.kinetic.dim..(s % real + 1) * t.kinetic.dim].to_vec()).collect();
+    let kin_raw: Vec<f32> = (0..n)
+        .flat_map(|s| t.kinetic.raw[(s % real) * t.kinetic.dim..(s % real + 1) * t.kinetic.dim].to_vec())
+        .collect();
     let kinetic = super::kinetic::KineticTable::from_raw(kin_raw, t.kinetic.dim);
     let intensity: Vec<f64> = (0..n).map(|s| t.intensity_percentile[s % real] + noise(0.01) as f64).collect();
     FeatureTables {
@@ -65,7 +70,6 @@ pub fn synthetic_tables(t: &FeatureTables, n: usize, seed: u64) -> FeatureTables
     }
 }
 
-
 /// The database with `n` segments: segment `k` is a copy of real segment `k % real` with the
 /// features of [`synthetic_tables`]; the connectivity is left empty (compute it with
 /// [`Connectivity::sparse`] or [`Connectivity::dense`]).
@@ -73,6 +77,10 @@ pub fn synthetic_database(db: &super::Database, n: usize, seed: u64) -> super::D
     let real = db.segments.len();
     let features = synthetic_tables(db.features(), n, seed);
     let segments = (0..n).map(|k| crate::motion::Segment { id: k, ..db.segments[k % real].clone() }).collect();
-    let motion = MotionDatabase { segments, name: format!("{} x{:.1} (synthetic)", db.name, n as f64 / real.max(1) as f64), ..db.motion.clone() };
+    let motion = MotionDatabase {
+        segments,
+        name: format!("{} x{:.1} (synthetic)", db.name, n as f64 / real.max(1) as f64),
+        ..db.motion.clone()
+    };
     super::Database { motion, features }
 }

@@ -50,7 +50,8 @@ fn joint_speed(positions: &[Vec3], joints: usize, mean: bool, leading_zero: bool
         v.push(0.0);
     }
     for f in 1..frames {
-        let s: f64 = (0..joints).map(|j| (positions[f * joints + j] - positions[(f - 1) * joints + j]).length() as f64).sum();
+        let s: f64 =
+            (0..joints).map(|j| (positions[f * joints + j] - positions[(f - 1) * joints + j]).length() as f64).sum();
         v.push(if mean { s / joints as f64 } else { s });
     }
     v
@@ -86,7 +87,9 @@ pub fn gaussian_reflect(x: &[f64], sigma: f64) -> Vec<f64> {
         }
         i as usize
     };
-    (0..n).map(|i| kernel.iter().enumerate().map(|(k, w)| w * x[reflect(i + k as i64 - r)]).sum::<f64>() / total).collect()
+    (0..n)
+        .map(|i| kernel.iter().enumerate().map(|(k, w)| w * x[reflect(i + k as i64 - r)]).sum::<f64>() / total)
+        .collect()
 }
 
 /// FACT's motion beats (seconds from frame 0): strict minima of the summed joint speed over
@@ -131,7 +134,14 @@ pub struct BeatAlignSettings {
 
 /// Beat Align Scores of a motion (`frames x joints` positions, frame 0 at music time `start_s`)
 /// against music beats (music time); beats outside the motion's span are left out.
-pub fn beat_alignment(positions: &[Vec3], joints: usize, frame_time_s: f64, start_s: f64, beats_s: &[f64], s: &BeatAlignSettings) -> BeatAlignment {
+pub fn beat_alignment(
+    positions: &[Vec3],
+    joints: usize,
+    frame_time_s: f64,
+    start_s: f64,
+    beats_s: &[f64],
+    s: &BeatAlignSettings,
+) -> BeatAlignment {
     let frames = positions.len() / joints.max(1);
     let end_s = start_s + frames as f64 * frame_time_s;
     let shift = |v: Vec<f64>| v.into_iter().map(|t| t + start_s).collect::<Vec<f64>>();

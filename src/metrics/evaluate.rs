@@ -5,10 +5,13 @@
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use super::{body_beat_alignment, clip_features, continuity, fid, geometric::BodyScale, Body, BeatAlignment, Continuity, DanceMeasures, JointMap, MetricsSettings};
+use super::{
+    BeatAlignment, Body, Continuity, DanceMeasures, JointMap, MetricsSettings, body_beat_alignment, clip_features,
+    continuity, fid, geometric::BodyScale,
+};
 use crate::motion::{MotionDatabase, Take};
 use crate::music::MusicAnalysis;
-use crate::synthesis::{self, assemble, Dance, Plan, SynthesisSettings};
+use crate::synthesis::{self, Dance, Plan, SynthesisSettings, assemble};
 
 /// Feature-distribution scores with their setting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -93,12 +96,29 @@ pub fn joint_map<'a>(db: &'a MotionDatabase, settings: &'a MetricsSettings) -> &
 
 /// A take as the measures read it.
 pub fn take_body(db: &MotionDatabase, take: &Take, map: &JointMap) -> Result<Body, crate::motion::MotionError> {
-    Body::from_channels(&db.skeletons[take.skeleton], &take.channels, take.frames, take.frame_time_s, take.unit_scale, take.up_axis, map).map_err(|e| crate::motion::MotionError::File { path: take.path.clone().into(), message: e.to_string() })
+    Body::from_channels(
+        &db.skeletons[take.skeleton],
+        &take.channels,
+        take.frames,
+        take.frame_time_s,
+        take.unit_scale,
+        take.up_axis,
+        map,
+    )
+    .map_err(|e| crate::motion::MotionError::File { path: take.path.clone().into(), message: e.to_string() })
 }
 
 /// A synthesized dance as the measures read it.
 pub fn dance_body(dance: &Dance, map: &JointMap) -> Result<Body, crate::motion::MotionError> {
-    Body::from_channels(&dance.skeleton, &dance.channels, dance.frames, dance.frame_time_s, dance.unit_scale, dance.up_axis, map)
+    Body::from_channels(
+        &dance.skeleton,
+        &dance.channels,
+        dance.frames,
+        dance.frame_time_s,
+        dance.unit_scale,
+        dance.up_axis,
+        map,
+    )
 }
 
 /// What a dance is compared with, computed once per database: the takes' own beat alignment
@@ -134,11 +154,25 @@ impl Reference {
             tracing::warn!("measures: {} takes left out of the reference: {}", skipped.len(), skipped.join("; "));
         }
         let jumps = super::junctions::JumpReference::of(db, settings.jump_setting());
-        Reference { original_alignment: mean_alignment(&aligned), kinetic, geometric, takes: db.takes.len() - skipped.len(), name: db.name.clone(), skipped, jumps }
+        Reference {
+            original_alignment: mean_alignment(&aligned),
+            kinetic,
+            geometric,
+            takes: db.takes.len() - skipped.len(),
+            name: db.name.clone(),
+            skipped,
+            jumps,
+        }
     }
 
     /// FID and Div of feature clips against this reference.
-    pub fn score(&self, kinetic: &[Vec<f32>], geometric: &[Vec<f32>], fps: f64, settings: &MetricsSettings) -> Option<DistributionScores> {
+    pub fn score(
+        &self,
+        kinetic: &[Vec<f32>],
+        geometric: &[Vec<f32>],
+        fps: f64,
+        settings: &MetricsSettings,
+    ) -> Option<DistributionScores> {
         // FID needs a covariance on both sides: at least two clips each.
         if kinetic.len() < 2 || self.kinetic.len() < 2 {
             return None;
@@ -146,7 +180,13 @@ impl Reference {
         Some(DistributionScores {
             clip_s: settings.clip_s,
             fps,
-            reference: format!("{} takes of {} ({} clips of {} s)", self.takes, self.name, self.kinetic.len(), settings.clip_s),
+            reference: format!(
+                "{} takes of {} ({} clips of {} s)",
+                self.takes,
+                self.name,
+                self.kinetic.len(),
+                settings.clip_s
+            ),
             upstream_quirks: settings.upstream_quirks,
             kinetic: fid::score(kinetic, &self.kinetic),
             geometric: if geometric.is_empty() { None } else { fid::score(geometric, &self.geometric) },
@@ -156,7 +196,13 @@ impl Reference {
 
     /// The clips' FID, KID and Div at equal counts with the database's own (see
     /// [`super::measures::equal_count`]), `settings.subsamples` draws each, seeded.
-    pub fn score_equal(&self, kinetic: &[Vec<f32>], geometric: &[Vec<f32>], settings: &MetricsSettings, seed: u64) -> EqualCounts {
+    pub fn score_equal(
+        &self,
+        kinetic: &[Vec<f32>],
+        geometric: &[Vec<f32>],
+        settings: &MetricsSettings,
+        seed: u64,
+    ) -> EqualCounts {
         let clips = super::measures::equal_count(&[kinetic.len(), self.kinetic.len()], settings);
         let r = settings.subsamples;
         EqualCounts {
@@ -180,13 +226,38 @@ pub enum RandomBaseline<'a> {
 }
 
 /// Measures a synthesized dance.
-pub fn evaluate_synthesis(db: &MotionDatabase, music: &MusicAnalysis, plan: &Plan, dance: &Dance, synth: &SynthesisSettings, settings: &MetricsSettings) -> SynthesisEval {
-    evaluate_synthesis_with(db, &Reference::of(db, settings), music, plan, dance, synth, settings, RandomBaseline::Assemble)
+pub fn evaluate_synthesis(
+    db: &MotionDatabase,
+    music: &MusicAnalysis,
+    plan: &Plan,
+    dance: &Dance,
+    synth: &SynthesisSettings,
+    settings: &MetricsSettings,
+) -> SynthesisEval {
+    evaluate_synthesis_with(
+        db,
+        &Reference::of(db, settings),
+        music,
+        plan,
+        dance,
+        synth,
+        settings,
+        RandomBaseline::Assemble,
+    )
 }
 
 /// [`evaluate_synthesis`] with the database's reference computed beforehand (for sweeps).
 #[allow(clippy::too_many_arguments)]
-pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music: &MusicAnalysis, plan: &Plan, dance: &Dance, synth: &SynthesisSettings, settings: &MetricsSettings, random: RandomBaseline) -> SynthesisEval {
+pub fn evaluate_synthesis_with(
+    db: &MotionDatabase,
+    reference: &Reference,
+    music: &MusicAnalysis,
+    plan: &Plan,
+    dance: &Dance,
+    synth: &SynthesisSettings,
+    settings: &MetricsSettings,
+    random: RandomBaseline,
+) -> SynthesisEval {
     let map = joint_map(db, settings);
     let body = dance_body(dance, map).map_err(|e| tracing::warn!("measures: {e}")).ok();
     let measures = body.as_ref().map(|b| {
@@ -194,8 +265,16 @@ pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music
         m.distributions = reference.score(&k, &g, 1.0 / dance.frame_time_s, settings);
         m
     });
-    let align = |d: &Dance, beats: &[f64]| dance_body(d, map).ok().map(|b| body_beat_alignment(&b, d.start_s, beats, settings));
-    let empty = BeatAlignment { music_to_motion: 0.0, motion_to_music: 0.0, sigma_s: settings.bas_sigma_s, music_beats: 0, motion_beats: 0, motion_beats_bailando: 0 };
+    let align =
+        |d: &Dance, beats: &[f64]| dance_body(d, map).ok().map(|b| body_beat_alignment(&b, d.start_s, beats, settings));
+    let empty = BeatAlignment {
+        music_to_motion: 0.0,
+        motion_to_music: 0.0,
+        sigma_s: settings.bas_sigma_s,
+        music_beats: 0,
+        motion_beats: 0,
+        motion_beats_bailando: 0,
+    };
     let ba = measures.as_ref().map(DanceMeasures::beat_alignment).unwrap_or_else(|| empty.clone());
     let off = offbeats(&music.beats_s);
     let offbeat_ba = body.as_ref().map(|b| body_beat_alignment(b, dance.start_s, &off, settings)).unwrap_or(empty);
@@ -203,15 +282,28 @@ pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music
         RandomBaseline::Given(b) => b.cloned(),
         RandomBaseline::Assemble => {
             // Random sequences over the same bars (fixed bars kept), assembled the same way.
-            let fixed: std::collections::BTreeMap<usize, usize> = plan.bars.iter().filter(|b| b.fixed).map(|b| (b.bar, b.segment)).collect();
+            let fixed: std::collections::BTreeMap<usize, usize> =
+                plan.bars.iter().filter(|b| b.fixed).map(|b| (b.bar, b.segment)).collect();
             synthesis::allowed_segments(db, &fixed).ok().and_then(|allowed| {
                 let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
-                let slots: Vec<synthesis::Slot> = (0..plan.bars.len()).map(|b| match fixed.get(&b) { Some(&s) => synthesis::Slot::Fixed(s), None => synthesis::Slot::Free(free.clone()) }).collect();
+                let slots: Vec<synthesis::Slot> = (0..plan.bars.len())
+                    .map(|b| match fixed.get(&b) {
+                        Some(&s) => synthesis::Slot::Fixed(s),
+                        None => synthesis::Slot::Free(free.clone()),
+                    })
+                    .collect();
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(synth.seed ^ 0xBA5);
                 let v: Vec<BeatAlignment> = (0..settings.random_baselines)
                     .filter_map(|_| {
                         let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
-                        let pl: Vec<assemble::Placement> = seq.iter().enumerate().map(|(k, &s)| assemble::Placement { segment: s, bar_beats_s: music.bars[plan.bars[k].bar].beats_s.clone() }).collect();
+                        let pl: Vec<assemble::Placement> = seq
+                            .iter()
+                            .enumerate()
+                            .map(|(k, &s)| assemble::Placement {
+                                segment: s,
+                                bar_beats_s: music.bars[plan.bars[k].bar].beats_s.clone(),
+                            })
+                            .collect();
                         let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s).ok()?;
                         align(&d, &music.beats_s)
                     })
@@ -231,12 +323,22 @@ pub fn evaluate_synthesis_with(db: &MotionDatabase, reference: &Reference, music
         beat_alignment: ba,
         random_beat_alignment: random_ba,
         original_beat_alignment: reference.original_alignment.clone(),
-        continuity: continuity(&dance.positions, dance.skeleton.num_joints(), dance.frame_time_s, &dance.junction_frames, window),
+        continuity: continuity(
+            &dance.positions,
+            dance.skeleton.num_joints(),
+            dance.frame_time_s,
+            &dance.junction_frames,
+            window,
+        ),
         physical_foot_contact: measures.as_ref().map(|m| m.pfc),
         foot_skating_ratio: measures.as_ref().map(|m| m.foot_skating_ratio),
         distributions: measures.as_ref().and_then(|m| m.distributions.clone()),
         measures,
-        junction_jump_share: if junction_jumps.is_empty() { f64::NAN } else { junction_jumps.iter().filter(|&&j| j > reference.jumps.p99).count() as f64 / junction_jumps.len() as f64 },
+        junction_jump_share: if junction_jumps.is_empty() {
+            f64::NAN
+        } else {
+            junction_jumps.iter().filter(|&&j| j > reference.jumps.p99).count() as f64 / junction_jumps.len() as f64
+        },
         junction_jumps,
         jump_reference: reference.jumps.clone(),
     }
@@ -254,7 +356,12 @@ pub fn count_beats_vs_music(dance: &Dance, music: &MusicAnalysis) -> (f64, f64, 
     if !(music.tempo_bpm > 0.0) {
         return (0.0, 0.0, 0);
     }
-    let dancer = crate::motion::beats::Dancer { skeleton: &dance.skeleton, positions: &dance.positions, frames: dance.frames, intensity: &[] };
+    let dancer = crate::motion::beats::Dancer {
+        skeleton: &dance.skeleton,
+        positions: &dance.positions,
+        frames: dance.frames,
+        intensity: &[],
+    };
     match crate::motion::beats::detect_at_tempo(&[dancer], dance.frame_time_s, music.tempo_bpm, &Default::default()) {
         Ok(r) => {
             let est: Vec<f64> = r.beats_s.iter().map(|t| t + dance.start_s).collect();
@@ -262,7 +369,11 @@ pub fn count_beats_vs_music(dance: &Dance, music: &MusicAnalysis) -> (f64, f64, 
             let inside = |v: &[f64]| v.iter().copied().filter(|&t| t >= dance.start_s && t < end).collect::<Vec<_>>();
             let on = inside(&music.beats_s);
             let off = inside(&offbeats(&music.beats_s));
-            (crate::rhythm::beat_f_measure(&on, &est, 0.07, 0.0), crate::rhythm::beat_f_measure(&off, &est, 0.07, 0.0), est.len())
+            (
+                crate::rhythm::beat_f_measure(&on, &est, 0.07, 0.0),
+                crate::rhythm::beat_f_measure(&off, &est, 0.07, 0.0),
+                est.len(),
+            )
         }
         Err(_) => (0.0, 0.0, 0),
     }
@@ -301,7 +412,11 @@ impl<'a> SynthJson<'a> {
             frame_time_s: dance.frame_time_s,
             start_s: dance.start_s,
             duration_s: dance.frames as f64 * dance.frame_time_s,
-            junctions: plan.bars.iter().filter_map(|b| b.s_seg.map(|s| JunctionJson { bar: b.bar, segment: b.segment, s_seg: s })).collect(),
+            junctions: plan
+                .bars
+                .iter()
+                .filter_map(|b| b.s_seg.map(|s| JunctionJson { bar: b.bar, segment: b.segment, s_seg: s }))
+                .collect(),
             mean_s_seg: plan.mean_s_seg,
             random_mean_s_seg: plan.random_mean_s_seg,
             random_sequences: plan.random_sequences,

@@ -81,7 +81,13 @@ pub fn score(eval: &[Vec<f32>], reference: &[Vec<f32>]) -> Option<FeatureScores>
         return None;
     }
     let (a, b) = z_scored(eval, reference);
-    Some(FeatureScores { fid: frechet_distance(&a, &b), div: diversity(&a), div_reference: diversity(&b), clips: a.len(), reference_clips: b.len() })
+    Some(FeatureScores {
+        fid: frechet_distance(&a, &b),
+        div: diversity(&a),
+        div_reference: diversity(&b),
+        clips: a.len(),
+        reference_clips: b.len(),
+    })
 }
 
 /// The unbiased estimate of the squared MMD with KID's kernel `k(x, y) = (x.y / d + 1)^3`
@@ -172,13 +178,23 @@ pub fn z_scored(eval: &[Vec<f32>], reference: &[Vec<f32>]) -> (Vec<Vec<f64>>, Ve
             var[k] += (r[k] as f64 - mu[k]).powi(2) / n;
         }
     }
-    let norm = |rows: &[Vec<f32>]| -> Vec<Vec<f64>> { rows.iter().map(|r| (0..d).map(|k| if var[k] > 1e-12 { (r[k] as f64 - mu[k]) / var[k].sqrt() } else { 0.0 }).collect()).collect() };
+    let norm = |rows: &[Vec<f32>]| -> Vec<Vec<f64>> {
+        rows.iter()
+            .map(|r| (0..d).map(|k| if var[k] > 1e-12 { (r[k] as f64 - mu[k]) / var[k].sqrt() } else { 0.0 }).collect())
+            .collect()
+    };
     (norm(eval), norm(reference))
 }
 
 /// [`EqualCountScores`] of `eval` against `reference` (None when either has fewer than 2 clips
 /// or `clips` is below 2 or above the group's count). Deterministic for a seed.
-pub fn score_at(eval: &[Vec<f32>], reference: &[Vec<f32>], clips: usize, subsamples: usize, seed: u64) -> Option<EqualCountScores> {
+pub fn score_at(
+    eval: &[Vec<f32>],
+    reference: &[Vec<f32>],
+    clips: usize,
+    subsamples: usize,
+    seed: u64,
+) -> Option<EqualCountScores> {
     score_draws(eval, reference, clips, subsamples, seed, false)
 }
 
@@ -192,8 +208,15 @@ pub fn score_held_out(reference: &[Vec<f32>], clips: usize, subsamples: usize, s
     score_draws(reference, reference, clips, subsamples, seed, true)
 }
 
-fn score_draws(eval: &[Vec<f32>], reference: &[Vec<f32>], clips: usize, subsamples: usize, seed: u64, held_out: bool) -> Option<EqualCountScores> {
-    use rand::{seq::SliceRandom, SeedableRng};
+fn score_draws(
+    eval: &[Vec<f32>],
+    reference: &[Vec<f32>],
+    clips: usize,
+    subsamples: usize,
+    seed: u64,
+    held_out: bool,
+) -> Option<EqualCountScores> {
+    use rand::{SeedableRng, seq::SliceRandom};
     if eval.len() < 2 || reference.len() < 2 || clips < 2 || clips > eval.len() {
         return None;
     }
@@ -216,7 +239,15 @@ fn score_draws(eval: &[Vec<f32>], reference: &[Vec<f32>], clips: usize, subsampl
         div.push(diversity(&sub));
     }
     let reference_clips = if held_out { b.len() - clips } else { b.len() };
-    Some(EqualCountScores { fid: Spread::of(&fid), kid: Spread::of(&kid), div: Spread::of(&div), clips, subsamples: subsamples.max(1), group_clips: a.len(), reference_clips })
+    Some(EqualCountScores {
+        fid: Spread::of(&fid),
+        kid: Spread::of(&kid),
+        div: Spread::of(&div),
+        clips,
+        subsamples: subsamples.max(1),
+        group_clips: a.len(),
+        reference_clips,
+    })
 }
 
 #[cfg(test)]
@@ -229,7 +260,9 @@ mod tests {
         // falls as the sample grows.
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let mut draw = |n: usize| -> Vec<Vec<f64>> { (0..n).map(|_| (0..4).map(|_| rng.random::<f64>() * 2.0 - 1.0).collect()).collect() };
+        let mut draw = |n: usize| -> Vec<Vec<f64>> {
+            (0..n).map(|_| (0..4).map(|_| rng.random::<f64>() * 2.0 - 1.0).collect()).collect()
+        };
         let reference = draw(400);
         let (mut kid_small, mut fid_small, mut fid_large) = (0.0, 0.0, 0.0);
         for _ in 0..40 {

@@ -43,7 +43,9 @@ pub fn pfc_clip(body: &Body) -> f64 {
         let d = body.at(f + 2, j) - body.at(f + 1, j);
         (d.x * d.x + d.z * d.z).sqrt() as f64
     };
-    let total: f64 = (0..n - 2).map(|f| hv(f, p.l_ankle).min(hv(f, p.l_toe)) * hv(f, p.r_ankle).min(hv(f, p.r_toe)) * root_a[f] / amax).sum();
+    let total: f64 = (0..n - 2)
+        .map(|f| hv(f, p.l_ankle).min(hv(f, p.l_toe)) * hv(f, p.r_ankle).min(hv(f, p.r_toe)) * root_a[f] / amax)
+        .sum();
     total / (n - 2) as f64
 }
 
@@ -118,7 +120,8 @@ pub fn foot_skating(body: &Body, s: &SkatingSettings) -> Skating {
     for (ankle, toe) in [(p.l_ankle, p.l_toe), (p.r_ankle, p.r_toe)] {
         let (mut contact, mut slide) = (0usize, 0usize);
         for f in 0..n.saturating_sub(1) {
-            let down = (body.at(f, ankle).y as f64) <= ground + s.ankle_height_m && (body.at(f, toe).y as f64) <= ground + s.toe_height_m;
+            let down = (body.at(f, ankle).y as f64) <= ground + s.ankle_height_m
+                && (body.at(f, toe).y as f64) <= ground + s.toe_height_m;
             if down {
                 contact += 1;
                 if hspeed(f, ankle) > s.slide_speed_m_s || hspeed(f, toe) > s.slide_speed_m_s {

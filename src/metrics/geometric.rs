@@ -27,10 +27,15 @@ impl BodyScale {
         let p = &body.parts;
         let step = (body.frames / 200).max(1);
         let median = |a: usize, b: usize| {
-            let v: Vec<f64> = (0..body.frames).step_by(step).map(|f| (body.at(f, a) - body.at(f, b)).length() as f64).collect();
+            let v: Vec<f64> =
+                (0..body.frames).step_by(step).map(|f| (body.at(f, a) - body.at(f, b)).length() as f64).collect();
             crate::util::median(&v).unwrap_or(0.0) as f32
         };
-        BodyScale { humerus: median(p.l_shoulder, p.l_elbow), shoulder_width: median(p.l_shoulder, p.r_shoulder), hip_width: median(p.l_hip, p.r_hip) }
+        BodyScale {
+            humerus: median(p.l_shoulder, p.l_elbow),
+            shoulder_width: median(p.l_shoulder, p.r_shoulder),
+            hip_width: median(p.l_hip, p.r_hip),
+        }
     }
 }
 

@@ -3,8 +3,8 @@
 
 use glam::Vec3;
 
-pub use crate::motion::joint_map::{point_names, JointMap, Parts, PARTS};
-use crate::motion::skeleton::{forward_kinematics_points, PointRef, Skeleton, UpAxis};
+pub use crate::motion::joint_map::{JointMap, PARTS, Parts, point_names};
+use crate::motion::skeleton::{PointRef, Skeleton, UpAxis, forward_kinematics_points};
 
 /// A motion as the measures read it: the joint map's 19 parts per frame ([`PARTS`] order),
 /// world metres, Y up.
@@ -21,11 +21,23 @@ pub struct Body {
 impl Body {
     /// Places the parts by forward kinematics from channel values (file units, degrees),
     /// walking only the joints they hang from.
-    pub fn from_channels(skeleton: &Skeleton, channels: &[f32], frames: usize, frame_time_s: f64, unit_scale: f64, up: UpAxis, map: &JointMap) -> Result<Body, crate::motion::MotionError> {
+    pub fn from_channels(
+        skeleton: &Skeleton,
+        channels: &[f32],
+        frames: usize,
+        frame_time_s: f64,
+        unit_scale: f64,
+        up: UpAxis,
+        map: &JointMap,
+    ) -> Result<Body, crate::motion::MotionError> {
         let found = map.resolve(skeleton)?;
         let nj = skeleton.num_joints();
         let ends: Vec<usize> = (0..nj).filter(|&j| skeleton.joints[j].end_site.is_some()).collect();
-        let refs: Vec<PointRef> = found.all().iter().map(|&p| if p < nj { PointRef::Joint(p) } else { PointRef::EndSite(ends[p - nj]) }).collect();
+        let refs: Vec<PointRef> = found
+            .all()
+            .iter()
+            .map(|&p| if p < nj { PointRef::Joint(p) } else { PointRef::EndSite(ends[p - nj]) })
+            .collect();
         let points = forward_kinematics_points(skeleton, channels, frames, unit_scale, up, &refs);
         Ok(Body { points, stride: PARTS.len(), frames, frame_time_s, parts: Parts::in_order() })
     }
@@ -43,7 +55,13 @@ impl Body {
 
     /// Frames `[start, end)` as a body of their own.
     pub fn slice(&self, start: usize, end: usize) -> Body {
-        Body { points: self.points[start * self.stride..end * self.stride].to_vec(), stride: self.stride, frames: end - start, frame_time_s: self.frame_time_s, parts: self.parts.clone() }
+        Body {
+            points: self.points[start * self.stride..end * self.stride].to_vec(),
+            stride: self.stride,
+            frames: end - start,
+            frame_time_s: self.frame_time_s,
+            parts: self.parts.clone(),
+        }
     }
 
     /// The same motion sampled at `fps` (linear interpolation between frames).

@@ -16,16 +16,29 @@
 use glam::{DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
-use crate::motion::skeleton::{Channel, Skeleton};
 use crate::motion::MotionDatabase;
+use crate::motion::skeleton::{Channel, Skeleton};
 
 /// Joints with a rotation channel.
 fn rotating(skeleton: &Skeleton) -> Vec<usize> {
-    skeleton.joints.iter().enumerate().filter(|(_, j)| j.channels.iter().any(|c| matches!(c, Channel::Rotation(_)))).map(|(i, _)| i).collect()
+    skeleton
+        .joints
+        .iter()
+        .enumerate()
+        .filter(|(_, j)| j.channels.iter().any(|c| matches!(c, Channel::Rotation(_))))
+        .map(|(i, _)| i)
+        .collect()
 }
 
 /// Local rotations of the given joints at `fps`, slerped between source frames.
-fn rotations_at(skeleton: &Skeleton, joints: &[usize], channels: &[f32], frames: usize, frame_time_s: f64, fps: f64) -> Vec<Vec<DQuat>> {
+fn rotations_at(
+    skeleton: &Skeleton,
+    joints: &[usize],
+    channels: &[f32],
+    frames: usize,
+    frame_time_s: f64,
+    fps: f64,
+) -> Vec<Vec<DQuat>> {
     let nc = skeleton.num_channels;
     if frames == 0 || nc == 0 {
         return Vec::new();
@@ -59,7 +72,13 @@ pub fn jumps(rotations: &[Vec<DQuat>], fps: f64) -> Vec<f64> {
     if n < 3 {
         return out;
     }
-    let omega = |f: usize| -> Vec<DVec3> { rotations[f].iter().zip(&rotations[f + 1]).map(|(a, b)| crate::motion::skeleton::rotation_vector(a.inverse() * *b) * fps).collect() };
+    let omega = |f: usize| -> Vec<DVec3> {
+        rotations[f]
+            .iter()
+            .zip(&rotations[f + 1])
+            .map(|(a, b)| crate::motion::skeleton::rotation_vector(a.inverse() * *b) * fps)
+            .collect()
+    };
     let mut prev = omega(0);
     for (f, o) in out.iter_mut().enumerate().take(n - 1).skip(1) {
         let w = omega(f);
@@ -145,7 +164,9 @@ mod tests {
         let steady: Vec<Vec<DQuat>> = (0..20).map(|f| vec![DQuat::from_rotation_y(0.05 * f as f64)]).collect();
         assert!(jumps(&steady, fps).iter().all(|&j| j < 1e-9));
         // Speed doubles at frame 10: |w| goes from 3 to 6 rad/s.
-        let change: Vec<Vec<DQuat>> = (0..20).map(|f| vec![DQuat::from_rotation_y(if f <= 10 { 0.05 * f as f64 } else { 0.5 + 0.1 * (f - 10) as f64 })]).collect();
+        let change: Vec<Vec<DQuat>> = (0..20)
+            .map(|f| vec![DQuat::from_rotation_y(if f <= 10 { 0.05 * f as f64 } else { 0.5 + 0.1 * (f - 10) as f64 })])
+            .collect();
         let j = jumps(&change, fps);
         assert!((j[10] - 3.0).abs() < 1e-6, "{}", j[10]);
         assert!(j.iter().enumerate().all(|(f, &v)| f == 10 || v < 1e-9));

@@ -10,7 +10,7 @@ use rand::SeedableRng;
 
 use crate::util::fnv1a;
 
-use super::{evaluate, DanceMeasures};
+use super::{DanceMeasures, evaluate};
 use crate::features::Database;
 use crate::metrics;
 use crate::motion::MotionDatabase;
@@ -65,12 +65,26 @@ pub fn equal_count(group_clips: &[usize], settings: &metrics::MetricsSettings) -
 
 /// Measures every take, a synthesized dance per track and `random_per_track` random sequences
 /// per track. Deterministic for a config and seed; failures of one item are listed, not fatal.
-pub fn compute(db: &Database, reference: &evaluate::Reference, music: &BTreeMap<PathBuf, (String, MusicAnalysis)>, synth: &synthesis::SynthesisSettings, settings: &metrics::MetricsSettings, random_per_track: usize) -> MeasuresTable {
+pub fn compute(
+    db: &Database,
+    reference: &evaluate::Reference,
+    music: &BTreeMap<PathBuf, (String, MusicAnalysis)>,
+    synth: &synthesis::SynthesisSettings,
+    settings: &metrics::MetricsSettings,
+    random_per_track: usize,
+) -> MeasuresTable {
     let map = evaluate::joint_map(db, settings);
     let mut rows = Vec::new();
     let mut skipped = reference.skipped.clone();
     let mut clips: BTreeMap<&str, (Vec<Vec<f32>>, Vec<Vec<f32>>)> = BTreeMap::new();
-    let mut add = |rows: &mut Vec<Row>, group: &'static str, source: String, track: String, body: &metrics::Body, start_s: f64, beats: &[f64], beats_source: &str| {
+    let mut add = |rows: &mut Vec<Row>,
+                   group: &'static str,
+                   source: String,
+                   track: String,
+                   body: &metrics::Body,
+                   start_s: f64,
+                   beats: &[f64],
+                   beats_source: &str| {
         let (m, k, g) = metrics::measure_with_clips(body, start_s, beats, beats_source, settings);
         let e = clips.entry(group).or_default();
         e.0.extend(k);
@@ -79,18 +93,34 @@ pub fn compute(db: &Database, reference: &evaluate::Reference, music: &BTreeMap<
     };
     for t in &db.takes {
         match evaluate::take_body(db, t, map) {
-            Ok(b) => add(&mut rows, "database", t.path.clone(), String::new(), &b, 0.0, &t.beats_s, "motion (the take's own beats)"),
+            Ok(b) => add(
+                &mut rows,
+                "database",
+                t.path.clone(),
+                String::new(),
+                &b,
+                0.0,
+                &t.beats_s,
+                "motion (the take's own beats)",
+            ),
             Err(e) => skipped.push(e.to_string()),
         }
     }
     for (label, a) in music.values() {
-        match synthesis::synthesize(db, a, &BTreeMap::new(), synth).map_err(MeasureError::from).and_then(|(_, d)| Ok(evaluate::dance_body(&d, map).map(|b| (d, b))?)) {
-            Ok((d, b)) => add(&mut rows, "synthesized", label.clone(), label.clone(), &b, d.start_s, &a.beats_s, "music"),
+        match synthesis::synthesize(db, a, &BTreeMap::new(), synth)
+            .map_err(MeasureError::from)
+            .and_then(|(_, d)| Ok(evaluate::dance_body(&d, map).map(|b| (d, b))?))
+        {
+            Ok((d, b)) => {
+                add(&mut rows, "synthesized", label.clone(), label.clone(), &b, d.start_s, &a.beats_s, "music")
+            }
             Err(e) => skipped.push(format!("synthesis for {label}: {e}")),
         }
         for (k, r) in random_dances(db, map, label, a, synth, random_per_track).into_iter().enumerate() {
             match r {
-                Ok((d, b)) => add(&mut rows, "random", format!("{label} #{k}"), label.clone(), &b, d.start_s, &a.beats_s, "music"),
+                Ok((d, b)) => {
+                    add(&mut rows, "random", format!("{label} #{k}"), label.clone(), &b, d.start_s, &a.beats_s, "music")
+                }
                 Err(e) => skipped.push(format!("random sequence {k} for {label}: {e}")),
             }
         }
@@ -107,8 +137,16 @@ pub fn compute(db: &Database, reference: &evaluate::Reference, music: &BTreeMap<
                 group: g.into(),
                 distributions: reference.score(k, geo, fps, settings),
                 // The database against its own held-out clips: no clip compared with itself.
-                kinetic_equal: if g == "database" { metrics::fid::score_held_out(&reference.kinetic, equal_clips, settings.subsamples, seed) } else { metrics::fid::score_at(k, &reference.kinetic, equal_clips, settings.subsamples, seed) },
-                geometric_equal: if g == "database" { metrics::fid::score_held_out(&reference.geometric, equal_clips, settings.subsamples, seed ^ 1) } else { metrics::fid::score_at(geo, &reference.geometric, equal_clips, settings.subsamples, seed ^ 1) },
+                kinetic_equal: if g == "database" {
+                    metrics::fid::score_held_out(&reference.kinetic, equal_clips, settings.subsamples, seed)
+                } else {
+                    metrics::fid::score_at(k, &reference.kinetic, equal_clips, settings.subsamples, seed)
+                },
+                geometric_equal: if g == "database" {
+                    metrics::fid::score_held_out(&reference.geometric, equal_clips, settings.subsamples, seed ^ 1)
+                } else {
+                    metrics::fid::score_at(geo, &reference.geometric, equal_clips, settings.subsamples, seed ^ 1)
+                },
             })
         })
         .collect();
@@ -118,7 +156,14 @@ pub fn compute(db: &Database, reference: &evaluate::Reference, music: &BTreeMap<
 /// `n` random segment sequences over every bar of a track (no segment repeated on adjacent
 /// bars when the synthesis forbids it), assembled like a synthesized dance; seeded by the
 /// synthesis seed and the track's label.
-pub fn random_dances(db: &MotionDatabase, map: &metrics::JointMap, label: &str, music: &MusicAnalysis, synth: &synthesis::SynthesisSettings, n: usize) -> Vec<Result<(synthesis::Dance, metrics::Body), MeasureError>> {
+pub fn random_dances(
+    db: &MotionDatabase,
+    map: &metrics::JointMap,
+    label: &str,
+    music: &MusicAnalysis,
+    synth: &synthesis::SynthesisSettings,
+    n: usize,
+) -> Vec<Result<(synthesis::Dance, metrics::Body), MeasureError>> {
     let allowed = match synthesis::allowed_segments(db, &BTreeMap::new()) {
         Ok(a) => a,
         Err(e) => return vec![Err(e.into())],
@@ -129,7 +174,11 @@ pub fn random_dances(db: &MotionDatabase, map: &metrics::JointMap, label: &str, 
     (0..n)
         .map(|_| {
             let seq = synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
-            let pl: Vec<assemble::Placement> = seq.iter().enumerate().map(|(i, &s)| assemble::Placement { segment: s, bar_beats_s: music.bars[i].beats_s.clone() }).collect();
+            let pl: Vec<assemble::Placement> = seq
+                .iter()
+                .enumerate()
+                .map(|(i, &s)| assemble::Placement { segment: s, bar_beats_s: music.bars[i].beats_s.clone() })
+                .collect();
             let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s)?;
             let b = evaluate::dance_body(&d, map)?;
             Ok((d, b))
@@ -138,7 +187,13 @@ pub fn random_dances(db: &MotionDatabase, map: &metrics::JointMap, label: &str, 
 }
 
 /// The mean Beat Align Scores of a track's random dances (the runs' random baseline).
-pub fn random_alignment(db: &MotionDatabase, label: &str, music: &MusicAnalysis, synth: &synthesis::SynthesisSettings, settings: &metrics::MetricsSettings) -> Option<metrics::BeatAlignment> {
+pub fn random_alignment(
+    db: &MotionDatabase,
+    label: &str,
+    music: &MusicAnalysis,
+    synth: &synthesis::SynthesisSettings,
+    settings: &metrics::MetricsSettings,
+) -> Option<metrics::BeatAlignment> {
     let map = evaluate::joint_map(db, settings);
     let v: Vec<metrics::BeatAlignment> = random_dances(db, map, label, music, synth, settings.random_baselines)
         .into_iter()
@@ -147,5 +202,3 @@ pub fn random_alignment(db: &MotionDatabase, label: &str, music: &MusicAnalysis,
         .collect();
     evaluate::mean_alignment(&v)
 }
-
-

@@ -29,7 +29,7 @@ pub mod measures;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-pub use beat_align::{align_score, beat_alignment, BeatAlignSettings, BeatAlignment};
+pub use beat_align::{BeatAlignSettings, BeatAlignment, align_score, beat_alignment};
 pub use foot::{Pfc, Skating, SkatingSettings};
 pub use joints::{Body, JointMap, Parts};
 
@@ -102,9 +102,16 @@ impl MetricsSettings {
             return Err(format!("metrics.jump_fps must lie in (0, 1000], got {}", self.jump_fps).into());
         }
         if !(self.jump_window_s >= 0.0 && self.jump_window_s.is_finite()) {
-            return Err(format!("metrics.jump_window_s must be a finite number >= 0, got {}", self.jump_window_s).into());
+            return Err(
+                format!("metrics.jump_window_s must be a finite number >= 0, got {}", self.jump_window_s).into()
+            );
         }
-        for (name, v) in [("metrics.bas_sigma_s", self.bas_sigma_s), ("metrics.pfc_fps", self.pfc_fps), ("metrics.pfc_clip_s", self.pfc_clip_s), ("metrics.clip_s", self.clip_s)] {
+        for (name, v) in [
+            ("metrics.bas_sigma_s", self.bas_sigma_s),
+            ("metrics.pfc_fps", self.pfc_fps),
+            ("metrics.pfc_clip_s", self.pfc_clip_s),
+            ("metrics.clip_s", self.clip_s),
+        ] {
             if !(v > 0.0 && v.is_finite()) {
                 return Err(format!("{name} must be positive, got {v}").into());
             }
@@ -128,20 +135,37 @@ impl MetricsSettings {
     }
 
     pub fn beat_align(&self) -> BeatAlignSettings {
-        BeatAlignSettings { sigma_s: self.bas_sigma_s, fact_extrema_order_s: self.fact_extrema_order_s, bailando_smoothing_s: self.bailando_smoothing_s }
+        BeatAlignSettings {
+            sigma_s: self.bas_sigma_s,
+            fact_extrema_order_s: self.fact_extrema_order_s,
+            bailando_smoothing_s: self.bailando_smoothing_s,
+        }
     }
 }
 
 /// Beat Align Scores of a body (frame 0 at music time `start_s`) against beats (music time).
 pub fn body_beat_alignment(body: &Body, start_s: f64, beats_s: &[f64], settings: &MetricsSettings) -> BeatAlignment {
-    beat_alignment(&body.part_positions(), joints::PARTS.len(), body.frame_time_s, start_s, beats_s, &settings.beat_align())
+    beat_alignment(
+        &body.part_positions(),
+        joints::PARTS.len(),
+        body.frame_time_s,
+        start_s,
+        beats_s,
+        &settings.beat_align(),
+    )
 }
 
 /// Kinetic (57 = 19 parts x 3) and geometric (32) features of consecutive clips of `clip_s`
 /// (a motion shorter than one clip is one clip).
-pub fn clip_features(body: &Body, scale: &geometric::BodyScale, clip_s: f64, quirks: bool) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
+pub fn clip_features(
+    body: &Body,
+    scale: &geometric::BodyScale,
+    clip_s: f64,
+    quirks: bool,
+) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
     let len = ((clip_s / body.frame_time_s).round() as usize).max(3);
-    let mut spans: Vec<(usize, usize)> = (0..).map(|k| (k * len, (k + 1) * len)).take_while(|&(_, e)| e <= body.frames).collect();
+    let mut spans: Vec<(usize, usize)> =
+        (0..).map(|k| (k * len, (k + 1) * len)).take_while(|&(_, e)| e <= body.frames).collect();
     if spans.is_empty() && body.frames >= 3 {
         spans.push((0, body.frames));
     }
@@ -214,13 +238,25 @@ fn mean_rows(rows: &[Vec<f32>]) -> Vec<f32> {
 }
 
 /// Measures one dance against beats (music time; frame 0 at `start_s`).
-pub fn measure(body: &Body, start_s: f64, beats_s: &[f64], beats_source: &str, settings: &MetricsSettings) -> DanceMeasures {
+pub fn measure(
+    body: &Body,
+    start_s: f64,
+    beats_s: &[f64],
+    beats_source: &str,
+    settings: &MetricsSettings,
+) -> DanceMeasures {
     measure_with_clips(body, start_s, beats_s, beats_source, settings).0
 }
 
 /// [`measure`], and the kinetic and geometric features of each clip (for FID and Div against a
 /// reference, without computing them twice).
-pub fn measure_with_clips(body: &Body, start_s: f64, beats_s: &[f64], beats_source: &str, settings: &MetricsSettings) -> (DanceMeasures, Vec<Vec<f32>>, Vec<Vec<f32>>) {
+pub fn measure_with_clips(
+    body: &Body,
+    start_s: f64,
+    beats_s: &[f64],
+    beats_source: &str,
+    settings: &MetricsSettings,
+) -> (DanceMeasures, Vec<Vec<f32>>, Vec<Vec<f32>>) {
     let ba = body_beat_alignment(body, start_s, beats_s, settings);
     let pfc = foot::physical_foot_contact(body, settings.pfc_fps, settings.pfc_clip_s);
     let skating = foot::foot_skating(body, &settings.skating);
@@ -291,7 +327,13 @@ fn percentile(v: &mut [f64], p: f64) -> f64 {
 }
 
 /// Largest per-joint speed and acceleration per frame, split by distance to a junction.
-pub fn continuity(positions: &[Vec3], joints: usize, frame_time_s: f64, junction_frames: &[usize], window_frames: usize) -> Continuity {
+pub fn continuity(
+    positions: &[Vec3],
+    joints: usize,
+    frame_time_s: f64,
+    junction_frames: &[usize],
+    window_frames: usize,
+) -> Continuity {
     let frames = positions.len() / joints.max(1);
     let dt = frame_time_s as f32;
     let near = |f: usize| junction_frames.iter().any(|&j| f + window_frames >= j && f <= j + window_frames);
@@ -364,7 +406,10 @@ mod tests {
     /// per point (`(point, t) -> offset`).
     fn body(frames: usize, fps: f64, motion: impl Fn(usize, f64) -> Vec3) -> Body {
         let pose = standing();
-        let points = (0..frames).flat_map(|f| pose.iter().enumerate().map(move |(i, &p)| (i, f, p))).map(|(i, f, p)| p + motion(i, f as f64 / fps)).collect();
+        let points = (0..frames)
+            .flat_map(|f| pose.iter().enumerate().map(move |(i, &p)| (i, f, p)))
+            .map(|(i, f, p)| p + motion(i, f as f64 / fps))
+            .collect();
         Body { points, stride: 19, frames, frame_time_s: 1.0 / fps, parts: Parts::in_order() }
     }
 
@@ -393,7 +438,9 @@ mod tests {
     #[test]
     fn a_foot_sliding_at_a_known_speed() {
         // The left foot (ankle and toe) slides along x on the floor; the right stands.
-        let slide = |v: f32| move |i: usize, t: f64| if i == 15 || i == 17 { Vec3::new(v * t as f32, 0.0, 0.0) } else { Vec3::ZERO };
+        let slide = |v: f32| {
+            move |i: usize, t: f64| if i == 15 || i == 17 { Vec3::new(v * t as f32, 0.0, 0.0) } else { Vec3::ZERO }
+        };
         let s = MetricsSettings::default();
         let fast = foot::foot_skating(&body(300, 60.0, slide(0.5)), &s.skating);
         assert!((fast.ratio - 0.5).abs() < 1e-9, "left slides in every contact frame, right never: {fast:?}");
@@ -402,7 +449,11 @@ mod tests {
         // Its kinetic features: horizontal squared speed v^2, nothing vertical, no acceleration.
         let k = kinetic_of(&body(300, 60.0, slide(0.5)), false);
         let toe = 17 * 3;
-        assert!((k[toe] - 0.25).abs() < 1e-4 && k[toe + 1].abs() < 1e-9 && k[toe + 2].abs() < 1e-3, "{:?}", &k[toe..toe + 3]);
+        assert!(
+            (k[toe] - 0.25).abs() < 1e-4 && k[toe + 1].abs() < 1e-9 && k[toe + 2].abs() < 1e-3,
+            "{:?}",
+            &k[toe..toe + 3]
+        );
     }
 
     #[test]
@@ -431,7 +482,9 @@ mod tests {
     /// A bouncing body (every point together) turning around every half period, the first
     /// time at `phase_s`.
     fn bouncing(period_s: f64, phase_s: f64) -> Body {
-        body(1200, 60.0, move |_, t| Vec3::new(0.0, (0.05 * (2.0 * std::f64::consts::PI * (t - phase_s) / period_s).cos()) as f32, 0.0))
+        body(1200, 60.0, move |_, t| {
+            Vec3::new(0.0, (0.05 * (2.0 * std::f64::consts::PI * (t - phase_s) / period_s).cos()) as f32, 0.0)
+        })
     }
 
     #[test]
@@ -451,7 +504,12 @@ mod tests {
         // distance (beats are whole frames, so the shift is too).
         let late = body_beat_alignment(&bouncing(1.0, 0.05 - half), 0.0, &beats, &s);
         assert!((late.motion_to_music - score(0.05)).abs() < 0.01, "{} vs {}", late.motion_to_music, score(0.05));
-        assert!((late.music_to_motion - score(0.05 - 1.0 / 60.0)).abs() < 0.01, "{} vs {}", late.music_to_motion, score(0.05 - 1.0 / 60.0));
+        assert!(
+            (late.music_to_motion - score(0.05 - 1.0 / 60.0)).abs() < 0.01,
+            "{} vs {}",
+            late.music_to_motion,
+            score(0.05 - 1.0 / 60.0)
+        );
         // Half a beat late (on the off-beats): nothing.
         let off = body_beat_alignment(&bouncing(1.0, 0.25 - half), 0.0, &beats, &s);
         assert!(off.motion_to_music < 0.01 && off.music_to_motion < 0.01, "{off:?}");

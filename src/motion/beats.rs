@@ -64,7 +64,10 @@ impl Default for MotionBeatSettings {
     fn default() -> Self {
         Self {
             default_band_bpm: [90.0, 180.0],
-            foot_joints: ["*Foot*", "*foot*", "*Toe*", "*toe*", "*Ankle*", "*ankle*"].iter().map(|s| s.to_string()).collect(),
+            foot_joints: ["*Foot*", "*foot*", "*Toe*", "*toe*", "*Ankle*", "*ankle*"]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
             smoothing_s: 2.0 / 60.0,
             baseline_s: 1.0,
             novelty_rate_hz: 100.0,
@@ -128,7 +131,10 @@ pub fn gaussian_smooth(x: &[f64], sigma: f64) -> Vec<f64> {
     let total: f64 = kernel.iter().sum();
     let n = x.len() as i64;
     (0..n)
-        .map(|i| kernel.iter().enumerate().map(|(k, kv)| kv * x[(i + k as i64 - r).clamp(0, n - 1) as usize]).sum::<f64>() / total)
+        .map(|i| {
+            kernel.iter().enumerate().map(|(k, kv)| kv * x[(i + k as i64 - r).clamp(0, n - 1) as usize]).sum::<f64>()
+                / total
+        })
         .collect()
 }
 
@@ -189,13 +195,22 @@ pub fn novelty(d: &Dancer, frame_time_s: f64, settings: &MotionBeatSettings) -> 
     let mut speed = vec![0.0f64; frames];
     for &j in &feet {
         let smooth: Vec<[f64; 3]> = {
-            let axis = |k: usize| gaussian_smooth(&(0..frames).map(|f| d.positions[f * nj + j][k] as f64).collect::<Vec<_>>(), sigma);
+            let axis = |k: usize| {
+                gaussian_smooth(&(0..frames).map(|f| d.positions[f * nj + j][k] as f64).collect::<Vec<_>>(), sigma)
+            };
             let (x, y, z) = (axis(0), axis(1), axis(2));
             (0..frames).map(|f| [x[f], y[f], z[f]]).collect()
         };
         for f in 0..frames {
-            let (a, b, span) = if f == 0 { (0, 1.min(frames - 1), 1.0) } else if f + 1 == frames { (f - 1, f, 1.0) } else { (f - 1, f + 1, 2.0) };
-            let v: f64 = (0..3).map(|k| (smooth[b][k] - smooth[a][k]).powi(2)).sum::<f64>().sqrt() / (span * frame_time_s);
+            let (a, b, span) = if f == 0 {
+                (0, 1.min(frames - 1), 1.0)
+            } else if f + 1 == frames {
+                (f - 1, f, 1.0)
+            } else {
+                (f - 1, f + 1, 2.0)
+            };
+            let v: f64 =
+                (0..3).map(|k| (smooth[b][k] - smooth[a][k]).powi(2)).sum::<f64>().sqrt() / (span * frame_time_s);
             speed[f] += v;
         }
     }
@@ -207,21 +222,40 @@ pub fn novelty(d: &Dancer, frame_time_s: f64, settings: &MotionBeatSettings) -> 
 }
 
 /// Detects tempo and beats for one take or a group of partners (same frame time and world).
-pub fn detect(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], settings: &MotionBeatSettings) -> Result<BeatResult, super::MotionError> {
+pub fn detect(
+    dancers: &[Dancer],
+    frame_time_s: f64,
+    band_bpm: [f64; 2],
+    settings: &MotionBeatSettings,
+) -> Result<BeatResult, super::MotionError> {
     detect_with(dancers, frame_time_s, band_bpm, None, settings)
 }
 
 /// [`detect`] at a tempo known beforehand (a dance warped onto music of that tempo): only the
 /// beats' phase comes from the motion, and the tempogram is skipped.
-pub fn detect_at_tempo(dancers: &[Dancer], frame_time_s: f64, bpm: f64, settings: &MotionBeatSettings) -> Result<BeatResult, super::MotionError> {
+pub fn detect_at_tempo(
+    dancers: &[Dancer],
+    frame_time_s: f64,
+    bpm: f64,
+    settings: &MotionBeatSettings,
+) -> Result<BeatResult, super::MotionError> {
     detect_with(dancers, frame_time_s, [bpm, bpm], Some(bpm), settings)
 }
 
-fn detect_with(dancers: &[Dancer], frame_time_s: f64, band_bpm: [f64; 2], known_bpm: Option<f64>, settings: &MotionBeatSettings) -> Result<BeatResult, super::MotionError> {
+fn detect_with(
+    dancers: &[Dancer],
+    frame_time_s: f64,
+    band_bpm: [f64; 2],
+    known_bpm: Option<f64>,
+    settings: &MotionBeatSettings,
+) -> Result<BeatResult, super::MotionError> {
     let frames = dancers.iter().map(|d| d.frames).min().unwrap_or(0);
     let min_s = 2.0 * 4.0 * 60.0 / band_bpm[0];
     if (frames as f64) * frame_time_s < min_s {
-        return Err(super::MotionError::Beats(format!("too short for beat detection: {:.2} s (at least {min_s:.1} s, two bars at the slowest tempo)", frames as f64 * frame_time_s)));
+        return Err(super::MotionError::Beats(format!(
+            "too short for beat detection: {:.2} s (at least {min_s:.1} s, two bars at the slowest tempo)",
+            frames as f64 * frame_time_s
+        )));
     }
     let mut motion = vec![0.0f64; frames];
     let mut still = vec![0.0f64; frames];

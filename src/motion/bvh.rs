@@ -68,7 +68,10 @@ pub fn parse_bvh_bytes(raw: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
         .read_to_end(&mut out)
         .map_err(|source| BvhError::Gzip { path: path.to_owned(), source })?;
     if out.len() as u64 > MAX_DECOMPRESSED_BYTES {
-        return Err(BvhError::Gzip { path: path.to_owned(), source: std::io::Error::other(format!("decompresses to more than {} MiB", MAX_DECOMPRESSED_BYTES >> 20)) });
+        return Err(BvhError::Gzip {
+            path: path.to_owned(),
+            source: std::io::Error::other(format!("decompresses to more than {} MiB", MAX_DECOMPRESSED_BYTES >> 20)),
+        });
     }
     parse_bvh(&out, path)
 }
@@ -80,18 +83,27 @@ pub fn parse_bvh(bytes: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
     let scan = prescan(bytes).map_err(|(line, message)| syntax(line, message))?;
 
     if scan.frames == 0 {
-        return Err(BvhError::Invalid { path: path.to_owned(), message: "the file holds no frames (`Frames: 0`)".into() });
+        return Err(BvhError::Invalid {
+            path: path.to_owned(),
+            message: "the file holds no frames (`Frames: 0`)".into(),
+        });
     }
     // Count motion lines before handing over to bvh_anim, which allocates `Frames:` values.
     let motion = &bytes[scan.motion_start..];
-    let lines: Vec<&[u8]> = motion.split(|&b| b == b'\n').filter(|l| l.iter().any(|b| !b.is_ascii_whitespace())).collect();
+    let lines: Vec<&[u8]> =
+        motion.split(|&b| b == b'\n').filter(|l| l.iter().any(|b| !b.is_ascii_whitespace())).collect();
     for line in &lines {
         for token in line.split(|b| b.is_ascii_whitespace()).filter(|t| !t.is_empty()) {
-            check_number(token).map_err(|m| syntax(motion_line_number(bytes, scan.motion_start, line), m.to_string()))?;
+            check_number(token)
+                .map_err(|m| syntax(motion_line_number(bytes, scan.motion_start, line), m.to_string()))?;
         }
     }
     if lines.len() != scan.frames {
-        let what = if lines.len() < scan.frames { "the motion section is truncated or the count is wrong" } else { "the count is wrong" };
+        let what = if lines.len() < scan.frames {
+            "the motion section is truncated or the count is wrong"
+        } else {
+            "the count is wrong"
+        };
         return Err(syntax(
             scan.frames_line,
             format!("`Frames: {}` but the motion section holds {} lines: {what}", scan.frames, lines.len()),
@@ -114,7 +126,10 @@ pub fn parse_bvh(bytes: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
         Ok(Ok(bvh)) => bvh,
         Ok(Err(e)) => return Err(map_bvh_anim_error(e, path)),
         Err(_) => {
-            return Err(BvhError::Invalid { path: path.to_owned(), message: "the BVH parser could not read this file".into() });
+            return Err(BvhError::Invalid {
+                path: path.to_owned(),
+                message: "the BVH parser could not read this file".into(),
+            });
         }
     };
 
@@ -123,7 +138,10 @@ pub fn parse_bvh(bytes: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
         || skeleton.joints.iter().zip(&scan.joint_names).any(|(j, n)| &j.name != n)
         || skeleton.num_channels != scan.num_channels
     {
-        return Err(BvhError::Invalid { path: path.to_owned(), message: "the hierarchy could not be read consistently".into() });
+        return Err(BvhError::Invalid {
+            path: path.to_owned(),
+            message: "the hierarchy could not be read consistently".into(),
+        });
     }
     let mut channels = Vec::with_capacity(scan.frames * scan.num_channels);
     for frame in bvh.frames() {
@@ -144,7 +162,14 @@ pub fn parse_bvh(bytes: &[u8], path: &Path) -> Result<BvhFile, BvhError> {
             .find(|j| (j.first_channel..j.first_channel + j.channels.len()).contains(&(i % scan.num_channels)))
             .map(|j| j.name.as_str())
             .unwrap_or("?");
-        return Err(syntax(line_no, format!("value {} of frame {} (joint {joint}) is not a finite number", i % scan.num_channels + 1, frame + 1)));
+        return Err(syntax(
+            line_no,
+            format!(
+                "value {} of frame {} (joint {joint}) is not a finite number",
+                i % scan.num_channels + 1,
+                frame + 1
+            ),
+        ));
     }
     Ok(BvhFile { skeleton, frame_time_s: scan.frame_time_s, frames: scan.frames, channels })
 }
@@ -171,7 +196,10 @@ fn check_number(token: &[u8]) -> Result<(), BadNumber> {
     let mantissa = token.split(|&b| b == b'e' || b == b'E').next().unwrap_or(token);
     let digits: Vec<u8> = mantissa.iter().copied().filter(u8::is_ascii_digit).skip_while(|&d| d == b'0').collect();
     if digits.len() > MAX_SIGNIFICANT_DIGITS {
-        return Err(BadNumber::TooManyDigits { token: String::from_utf8_lossy(token).into_owned(), digits: digits.len() });
+        return Err(BadNumber::TooManyDigits {
+            token: String::from_utf8_lossy(token).into_owned(),
+            digits: digits.len(),
+        });
     }
     Ok(())
 }
@@ -187,7 +215,9 @@ fn map_bvh_anim_error(e: bvh_anim::errors::LoadError, path: &Path) -> BvhError {
     use bvh_anim::errors::{LoadErrorKind, LoadJointsError, LoadMotionError};
     let syntax = |line: usize, message: String| BvhError::Syntax { path: path.to_owned(), line: line + 1, message };
     match e.kind() {
-        LoadErrorKind::Joints(LoadJointsError::ParseChannelError { line, .. }) => syntax(*line, "unknown channel name".into()),
+        LoadErrorKind::Joints(LoadJointsError::ParseChannelError { line, .. }) => {
+            syntax(*line, "unknown channel name".into())
+        }
         LoadErrorKind::Joints(j) => BvhError::Invalid { path: path.to_owned(), message: format!("hierarchy: {j}") },
         LoadErrorKind::Motion(LoadMotionError::ParseMotionSection { channel_index, line, .. }) => {
             syntax(*line, format!("value {} is not a number", channel_index + 1))
@@ -205,7 +235,10 @@ fn convert_skeleton(bvh: &bvh_anim::Bvh, path: &Path) -> Result<Skeleton, BvhErr
         let parent = data.parent_index();
         if let Some(p) = parent {
             if p >= joints.len() {
-                return Err(BvhError::Invalid { path: path.to_owned(), message: format!("joint {name} comes before its parent") });
+                return Err(BvhError::Invalid {
+                    path: path.to_owned(),
+                    message: format!("joint {name} comes before its parent"),
+                });
             }
         }
         let mut channels = Vec::new();
@@ -224,7 +257,10 @@ fn convert_skeleton(bvh: &bvh_anim::Bvh, path: &Path) -> Result<Skeleton, BvhErr
         }
         let first_channel = first_channel.unwrap_or(num_channels);
         if first_channel != num_channels {
-            return Err(BvhError::Invalid { path: path.to_owned(), message: format!("joint {name}: channels out of order") });
+            return Err(BvhError::Invalid {
+                path: path.to_owned(),
+                message: format!("joint {name}: channels out of order"),
+            });
         }
         num_channels += channels.len();
         let o = data.offset();
@@ -333,7 +369,10 @@ fn prescan(bytes: &[u8]) -> Result<Prescan, (usize, String)> {
                         return Err((line_no, format!("CHANNELS says {n} but lists {}", names.len())));
                     }
                     for name in names {
-                        if !matches!(*name, "Xposition" | "Yposition" | "Zposition" | "Xrotation" | "Yrotation" | "Zrotation") {
+                        if !matches!(
+                            *name,
+                            "Xposition" | "Yposition" | "Zposition" | "Xrotation" | "Yrotation" | "Zrotation"
+                        ) {
                             return Err((line_no, format!("unknown channel name `{name}`")));
                         }
                     }
@@ -380,7 +419,8 @@ fn prescan(bytes: &[u8]) -> Result<Prescan, (usize, String)> {
                 let rest = text.trim();
                 let value = rest.strip_prefix("Frames:").map(str::trim).filter(|_| tokens.len() == 2 || rest.len() > 7);
                 let value = value.ok_or((line_no, format!("expected `Frames: N`, found `{rest}`")))?;
-                frames = value.parse().map_err(|_| (line_no, format!("`Frames:` count `{value}` is not a whole number")))?;
+                frames =
+                    value.parse().map_err(|_| (line_no, format!("`Frames:` count `{value}` is not a whole number")))?;
                 frames_line = line_no;
                 expect = Expect::FrameTime;
             }
@@ -389,14 +429,22 @@ fn prescan(bytes: &[u8]) -> Result<Prescan, (usize, String)> {
                     return Err((line_no, format!("expected `Frame Time: seconds`, found `{}`", text.trim())));
                 }
                 check_number(tokens[2].as_bytes()).map_err(|m| (line_no, format!("frame time: {m}")))?;
-                let t: f64 = tokens[2].parse().map_err(|_| (line_no, format!("frame time `{}` is not a number", tokens[2])))?;
+                let t: f64 =
+                    tokens[2].parse().map_err(|_| (line_no, format!("frame time `{}` is not a number", tokens[2])))?;
                 if !(t.is_finite() && t > 0.0) {
                     return Err((line_no, format!("frame time {t} must be a positive number of seconds")));
                 }
                 if joint_names.len() > 100_000 || num_channels == 0 {
                     return Err((line_no, "the hierarchy declares no channels".into()));
                 }
-                return Ok(Prescan { joint_names, num_channels, frames, frames_line, frame_time_s: t, motion_start: pos });
+                return Ok(Prescan {
+                    joint_names,
+                    num_channels,
+                    frames,
+                    frames_line,
+                    frame_time_s: t,
+                    motion_start: pos,
+                });
             }
         }
     }
@@ -521,7 +569,10 @@ mod tests {
 
     #[test]
     fn unknown_channel_is_rejected_with_line() {
-        let err = parse(&SMALL.replace("Zrotation Xrotation Yrotation\n\t\tEnd", "Zrotation Wrotation Yrotation\n\t\tEnd")).unwrap_err().to_string();
+        let err =
+            parse(&SMALL.replace("Zrotation Xrotation Yrotation\n\t\tEnd", "Zrotation Wrotation Yrotation\n\t\tEnd"))
+                .unwrap_err()
+                .to_string();
         assert!(err.contains("test.bvh:9") && err.contains("Wrotation"), "{err}");
     }
 

@@ -24,9 +24,9 @@ use rayon::prelude::*;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use super::MotionError;
 use super::beats::{self, BeatSource, MotionBeatSettings};
 use super::bvh;
-use super::MotionError;
 use super::intensity::{self, IntensitySettings};
 use super::manifest::{self, Manifest};
 use super::skeleton::{self, Skeleton, UpAxis};
@@ -254,7 +254,10 @@ pub struct BuildInputs {
 
 /// Finds the manifest for a motion folder: the given file, else `manifest.toml` in the folder,
 /// else an empty manifest.
-pub fn resolve_manifest(motion_dir: &Path, manifest: Option<&Path>) -> Result<(Manifest, Option<PathBuf>), DatabaseError> {
+pub fn resolve_manifest(
+    motion_dir: &Path,
+    manifest: Option<&Path>,
+) -> Result<(Manifest, Option<PathBuf>), DatabaseError> {
     if let Some(p) = manifest {
         return Ok((Manifest::load(p)?, Some(p.to_owned())));
     }
@@ -268,7 +271,12 @@ pub fn resolve_manifest(motion_dir: &Path, manifest: Option<&Path>) -> Result<(M
 fn stamp(path: &Path, rel: &str, previous: Option<&InputStamp>) -> std::io::Result<(InputStamp, Option<Vec<u8>>)> {
     let meta = std::fs::metadata(path)?;
     let size = meta.len();
-    let mtime_ns = meta.modified().ok().and_then(|m| m.duration_since(std::time::UNIX_EPOCH).ok()).map(|d| d.as_nanos()).unwrap_or(0);
+    let mtime_ns = meta
+        .modified()
+        .ok()
+        .and_then(|m| m.duration_since(std::time::UNIX_EPOCH).ok())
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
     if let Some(prev) = previous {
         if prev.size == size && prev.mtime_ns == mtime_ns && prev.path == rel {
             return Ok((prev.clone(), None));
@@ -288,7 +296,12 @@ pub struct Derived<'a, T> {
 }
 
 /// The cache key: format version, every input's content hash, the manifest and all settings.
-fn build_key(stamps: &[InputStamp], inputs: &BuildInputs, sidecars: &[(String, String)], derived: (&str, &str)) -> String {
+fn build_key(
+    stamps: &[InputStamp],
+    inputs: &BuildInputs,
+    sidecars: &[(String, String)],
+    derived: (&str, &str),
+) -> String {
     let mut h = crate::util::KeyHasher::new();
     h.add("format", &FORMAT_VERSION.to_le_bytes());
     for s in stamps {
@@ -317,7 +330,11 @@ pub struct Built<T> {
 
 /// Loads the database and its derived tables at `db_path` if they are current for `inputs` and
 /// `derived`'s settings, else builds both and stores them.
-pub fn build_or_load_with<T: Serialize + DeserializeOwned>(inputs: &BuildInputs, db_path: &Path, derived: &Derived<T>) -> Result<Built<T>, DatabaseError> {
+pub fn build_or_load_with<T: Serialize + DeserializeOwned>(
+    inputs: &BuildInputs,
+    db_path: &Path,
+    derived: &Derived<T>,
+) -> Result<Built<T>, DatabaseError> {
     let t0 = Instant::now();
     let files = list_bvh_files(&inputs.motion_dir)?;
     if files.is_empty() {
@@ -336,7 +353,12 @@ pub fn build_or_load_with<T: Serialize + DeserializeOwned>(inputs: &BuildInputs,
             }
             Err(e) => {
                 unreadable.push(Skipped { path: rel.clone(), error: format!("{}: cannot read: {e}", abs.display()) });
-                stamps.push(InputStamp { path: rel.clone(), size: 0, mtime_ns: 0, content_hash: format!("unreadable: {e}") });
+                stamps.push(InputStamp {
+                    path: rel.clone(),
+                    size: 0,
+                    mtime_ns: 0,
+                    content_hash: format!("unreadable: {e}"),
+                });
                 contents.push(None);
             }
         }
@@ -345,7 +367,11 @@ pub fn build_or_load_with<T: Serialize + DeserializeOwned>(inputs: &BuildInputs,
     let key = build_key(&stamps, inputs, &sidecars, (derived.name, &derived.settings_key));
     if let Ok((db, tables)) = read_db::<T>(db_path) {
         if db.key == key && db.format_version == FORMAT_VERSION {
-            tracing::info!("motion database cache hit: {} ({:.0} ms)", db_path.display(), t0.elapsed().as_secs_f64() * 1e3);
+            tracing::info!(
+                "motion database cache hit: {} ({:.0} ms)",
+                db_path.display(),
+                t0.elapsed().as_secs_f64() * 1e3
+            );
             return Ok(Built { db, derived: tables, cache_hit: true });
         }
         tracing::info!("motion database {} is stale: rebuilding", db_path.display());
@@ -366,7 +392,8 @@ fn sidecar_hashes(inputs: &BuildInputs, files: &[(PathBuf, String)]) -> Vec<(Str
     for (abs, rel) in files {
         if let Some(p) = inputs.manifest.settings_for(rel).beats_file {
             let full = abs.parent().map(|d| d.join(&p)).unwrap_or(p);
-            let hash = std::fs::read(&full).map(|b| crate::util::content_hash(&b)).unwrap_or_else(|e| format!("missing: {e}"));
+            let hash =
+                std::fs::read(&full).map(|b| crate::util::content_hash(&b)).unwrap_or_else(|e| format!("missing: {e}"));
             out.push((full.display().to_string(), hash));
         }
     }
@@ -391,12 +418,19 @@ struct Imported {
 
 /// File units to metres for a file: from the manifest's `height_m` (the rest pose scaled to that
 /// height) or its `unit_scale` (default 1).
-pub fn unit_scale_of(settings: &manifest::FileSettings, skeleton: &skeleton::Skeleton, path: &Path) -> Result<f64, MotionError> {
+pub fn unit_scale_of(
+    settings: &manifest::FileSettings,
+    skeleton: &skeleton::Skeleton,
+    path: &Path,
+) -> Result<f64, MotionError> {
     match settings.height_m {
         Some(h) => {
             let rest = skeleton.rest_height(settings.up_axis.unwrap_or_default());
             if rest <= 0.0 {
-                return Err(MotionError::File { path: path.to_owned(), message: format!("the rest pose has no height, cannot scale to height_m = {h}") });
+                return Err(MotionError::File {
+                    path: path.to_owned(),
+                    message: format!("the rest pose has no height, cannot scale to height_m = {h}"),
+                });
             }
             Ok(h / rest)
         }
@@ -404,17 +438,30 @@ pub fn unit_scale_of(settings: &manifest::FileSettings, skeleton: &skeleton::Ske
     }
 }
 
-fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str, manifest: &Manifest) -> Result<Imported, MotionError> {
+fn import_one(
+    abs: &Path,
+    rel: &str,
+    bytes: Option<Vec<u8>>,
+    content_hash: &str,
+    manifest: &Manifest,
+) -> Result<Imported, MotionError> {
     let file = match bytes {
         Some(b) => bvh::parse_bvh_bytes(&b, abs),
         None => bvh::read_bvh(abs),
     }?;
     let settings = manifest.settings_for(rel);
     let frame_time_s = settings.frame_time_s.unwrap_or(file.frame_time_s);
-    super::check_frame_time(abs, frame_time_s, if settings.frame_time_s.is_some() { "from the manifest" } else { "from the file" })?;
+    super::check_frame_time(
+        abs,
+        frame_time_s,
+        if settings.frame_time_s.is_some() { "from the manifest" } else { "from the file" },
+    )?;
     let trim = settings.trim_start_frames.unwrap_or(0);
     if trim >= file.frames {
-        return Err(MotionError::File { path: abs.to_owned(), message: format!("trimming {trim} frames leaves none of its {}", file.frames) });
+        return Err(MotionError::File {
+            path: abs.to_owned(),
+            message: format!("trimming {trim} frames leaves none of its {}", file.frames),
+        });
     }
     let up = settings.up_axis.unwrap_or_default();
     let unit_scale = unit_scale_of(&settings, &file.skeleton, abs)?;
@@ -443,7 +490,13 @@ fn import_one(abs: &Path, rel: &str, bytes: Option<Vec<u8>>, content_hash: &str,
 /// ([`import_all`]), deduplicate skeletons and weigh their joints ([`skeletons_of`]), intensity
 /// W(f), partner groups ([`partner_groups`]), beats ([`find_beats`]), then takes and segments
 /// ([`takes_and_segments`]).
-fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputStamp>, contents: Vec<Option<Vec<u8>>>, key: String) -> Result<MotionDatabase, DatabaseError> {
+fn build(
+    inputs: &BuildInputs,
+    files: &[(PathBuf, String)],
+    stamps: Vec<InputStamp>,
+    contents: Vec<Option<Vec<u8>>>,
+    key: String,
+) -> Result<MotionDatabase, DatabaseError> {
     let mut timings = BTreeMap::new();
     let t = Instant::now();
     let (imported, mut skipped) = import_all(inputs, files, &stamps, contents);
@@ -462,7 +515,14 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
     let intensities: Vec<Vec<f32>> = imported
         .par_iter()
         .enumerate()
-        .map(|(i, imp)| intensity::intensity(&imp.positions, imp.bvh.skeleton.num_joints(), imp.frame_time_s, &skeletons.alpha[skeletons.of_take[i]]))
+        .map(|(i, imp)| {
+            intensity::intensity(
+                &imp.positions,
+                imp.bvh.skeleton.num_joints(),
+                imp.frame_time_s,
+                &skeletons.alpha[skeletons.of_take[i]],
+            )
+        })
         .collect();
     timings.insert("intensity".to_string(), t.elapsed().as_secs_f64());
 
@@ -472,26 +532,40 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
     timings.insert("beats".to_string(), t.elapsed().as_secs_f64());
 
     let t = Instant::now();
-    let (takes, segments) = takes_and_segments(inputs, imported, intensities, beat_results, &skeletons.of_take, &partners.partners, &mut skipped);
+    let (takes, segments) = takes_and_segments(
+        inputs,
+        imported,
+        intensities,
+        beat_results,
+        &skeletons.of_take,
+        &partners.partners,
+        &mut skipped,
+    );
     timings.insert("segments".to_string(), t.elapsed().as_secs_f64());
     let t = Instant::now();
-    let quality = super::quality::assess(&takes, &segments, |i| skeletons.alpha[takes[i].skeleton].clone(), &inputs.database);
+    let quality =
+        super::quality::assess(&takes, &segments, |i| skeletons.alpha[takes[i].skeleton].clone(), &inputs.database);
     timings.insert("quality".to_string(), t.elapsed().as_secs_f64());
     skipped.sort_by(|a, b| a.path.cmp(&b.path));
     if segments.is_empty() {
         let need = inputs.settings.segment.counts + 1;
         let mut reasons: Vec<String> = skipped.iter().map(|s| format!("  {}: skipped: {}", s.path, s.error)).collect();
-        reasons.extend(takes.iter().map(|t| format!("  {}: {} beats in {} frames ({:.1} s), a segment needs {need} beats", t.path, t.beats_s.len(), t.frames, t.frames as f64 * t.frame_time_s)));
+        reasons.extend(takes.iter().map(|t| {
+            format!(
+                "  {}: {} beats in {} frames ({:.1} s), a segment needs {need} beats",
+                t.path,
+                t.beats_s.len(),
+                t.frames,
+                t.frames as f64 * t.frame_time_s
+            )
+        }));
         reasons.sort();
         return Err(DatabaseError::NoSegments { path: inputs.motion_dir.clone(), reasons });
     }
 
-    let name = inputs
-        .manifest
-        .dataset
-        .name
-        .clone()
-        .unwrap_or_else(|| inputs.motion_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "motion".into()));
+    let name = inputs.manifest.dataset.name.clone().unwrap_or_else(|| {
+        inputs.motion_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "motion".into())
+    });
     Ok(MotionDatabase {
         format_version: FORMAT_VERSION,
         key,
@@ -513,7 +587,12 @@ fn build(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: Vec<InputSta
 
 /// Step 1: every file read, its manifest settings applied and its joints placed (in parallel);
 /// the files that cannot be used, each with why.
-fn import_all(inputs: &BuildInputs, files: &[(PathBuf, String)], stamps: &[InputStamp], contents: Vec<Option<Vec<u8>>>) -> (Vec<Imported>, Vec<Skipped>) {
+fn import_all(
+    inputs: &BuildInputs,
+    files: &[(PathBuf, String)],
+    stamps: &[InputStamp],
+    contents: Vec<Option<Vec<u8>>>,
+) -> (Vec<Imported>, Vec<Skipped>) {
     let bar = crate::util::progress_bar(files.len() as u64, "import");
     let jobs: Vec<_> = files.iter().zip(stamps.iter()).zip(contents).collect();
     let results: Vec<Result<Imported, MotionError>> = jobs
@@ -596,15 +675,26 @@ fn partner_groups(inputs: &BuildInputs, imported: &[Imported]) -> Partners {
     if inputs.independent {
         groups.clear();
     }
-    let mut p = Partners { partners: vec![Vec::new(); imported.len()], group_of: vec![None; imported.len()], groups: Vec::new(), missing };
+    let mut p = Partners {
+        partners: vec![Vec::new(); imported.len()],
+        group_of: vec![None; imported.len()],
+        groups: Vec::new(),
+        missing,
+    };
     for g in groups {
         let ft = imported[g[0]].frame_time_s;
         if g.iter().any(|&i| (imported[i].frame_time_s - ft).abs() > 1e-9) {
-            tracing::warn!("partners {:?} have different frame times: estimating their beats separately", g.iter().map(|&i| &rels[i]).collect::<Vec<_>>());
+            tracing::warn!(
+                "partners {:?} have different frame times: estimating their beats separately",
+                g.iter().map(|&i| &rels[i]).collect::<Vec<_>>()
+            );
             continue;
         }
         if g.iter().any(|&i| p.group_of[i].is_some()) {
-            tracing::warn!("a file is in two partner groups: {:?}; keeping the first", g.iter().map(|&i| &rels[i]).collect::<Vec<_>>());
+            tracing::warn!(
+                "a file is in two partner groups: {:?}; keeping the first",
+                g.iter().map(|&i| &rels[i]).collect::<Vec<_>>()
+            );
             continue;
         }
         for &i in &g {
@@ -623,15 +713,30 @@ fn band_of(inputs: &BuildInputs, imp: &Imported) -> [f64; 2] {
 
 /// Step 5: beats of every file: sidecar files first, then partner groups (one grid for the
 /// group), then single takes (in parallel).
-fn find_beats(inputs: &BuildInputs, imported: &[Imported], intensities: &[Vec<f32>], partners: &Partners) -> Vec<Option<Result<beats::BeatResult, MotionError>>> {
-    let mut beat_results: Vec<Option<Result<beats::BeatResult, MotionError>>> = (0..imported.len()).map(|_| None).collect();
+fn find_beats(
+    inputs: &BuildInputs,
+    imported: &[Imported],
+    intensities: &[Vec<f32>],
+    partners: &Partners,
+) -> Vec<Option<Result<beats::BeatResult, MotionError>>> {
+    let mut beat_results: Vec<Option<Result<beats::BeatResult, MotionError>>> =
+        (0..imported.len()).map(|_| None).collect();
     for (i, imp) in imported.iter().enumerate() {
         if let Some(p) = &imp.beats_file {
-            beat_results[i] = Some(manifest::read_beats_file(p).and_then(|b| beats::from_sidecar(b, imp.frames, imp.frame_time_s)).map_err(|e| MotionError::File { path: imp.rel.clone().into(), message: e.to_string() }));
+            beat_results[i] = Some(
+                manifest::read_beats_file(p)
+                    .and_then(|b| beats::from_sidecar(b, imp.frames, imp.frame_time_s))
+                    .map_err(|e| MotionError::File { path: imp.rel.clone().into(), message: e.to_string() }),
+            );
         }
     }
     let units: Vec<Vec<usize>> = {
-        let mut u: Vec<Vec<usize>> = partners.groups.iter().map(|g| g.iter().cloned().filter(|&i| beat_results[i].is_none()).collect::<Vec<_>>()).filter(|g: &Vec<usize>| !g.is_empty()).collect();
+        let mut u: Vec<Vec<usize>> = partners
+            .groups
+            .iter()
+            .map(|g| g.iter().cloned().filter(|&i| beat_results[i].is_none()).collect::<Vec<_>>())
+            .filter(|g: &Vec<usize>| !g.is_empty())
+            .collect();
         for i in 0..imported.len() {
             if partners.group_of[i].is_none() && beat_results[i].is_none() {
                 u.push(vec![i]);
@@ -653,7 +758,8 @@ fn find_beats(inputs: &BuildInputs, imported: &[Imported], intensities: &[Vec<f3
                 })
                 .collect();
             let imp = &imported[unit[0]];
-            let r = beats::detect(&dancers, imp.frame_time_s, band_of(inputs, imp), &inputs.settings.beats).map_err(|e| MotionError::File { path: imp.rel.clone().into(), message: e.to_string() });
+            let r = beats::detect(&dancers, imp.frame_time_s, band_of(inputs, imp), &inputs.settings.beats)
+                .map_err(|e| MotionError::File { path: imp.rel.clone().into(), message: e.to_string() });
             (unit, r)
         })
         .collect();
@@ -766,8 +872,10 @@ struct Header {
 /// (the database, then the tables).
 pub fn write_db<T: Serialize>(path: &Path, db: &MotionDatabase, derived: &T) -> Result<(), DatabaseError> {
     let header = Header { format_version: db.format_version, key: db.key.clone(), inputs: db.inputs.clone() };
-    let h = postcard::to_allocvec(&header).map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
-    let body = postcard::to_allocvec(&(db, derived)).map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
+    let h = postcard::to_allocvec(&header)
+        .map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
+    let body = postcard::to_allocvec(&(db, derived))
+        .map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
     let mut bytes = Vec::with_capacity(16 + h.len() + body.len());
     bytes.extend_from_slice(MAGIC);
     bytes.extend_from_slice(&(h.len() as u64).to_le_bytes());
@@ -807,16 +915,25 @@ fn read_header_stamps(path: &Path) -> Option<Vec<InputStamp>> {
 
 /// Reads a database file written by [`write_db`]: the database and its derived tables.
 pub fn read_db<T: DeserializeOwned>(path: &Path) -> Result<(MotionDatabase, T), DatabaseError> {
-    let bytes = std::fs::read(path).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: e.to_string() })?;
-    let (h, body) = split_file(&bytes).ok_or_else(|| DatabaseError::ReadDb { path: path.to_owned(), message: "not a choreo motion database".into() })?;
-    let header: Header = postcard::from_bytes(h).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: format!("bad header: {e}") })?;
+    let bytes =
+        std::fs::read(path).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: e.to_string() })?;
+    let (h, body) = split_file(&bytes).ok_or_else(|| DatabaseError::ReadDb {
+        path: path.to_owned(),
+        message: "not a choreo motion database".into(),
+    })?;
+    let header: Header = postcard::from_bytes(h)
+        .map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: format!("bad header: {e}") })?;
     if header.format_version != FORMAT_VERSION {
         return Err(DatabaseError::ReadDb {
             path: path.to_owned(),
-            message: format!("format version {} (this build reads {FORMAT_VERSION}): rebuild it with `choreo db build`", header.format_version),
+            message: format!(
+                "format version {} (this build reads {FORMAT_VERSION}): rebuild it with `choreo db build`",
+                header.format_version
+            ),
         });
     }
-    postcard::from_bytes(body).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: format!("damaged body: {e}") })
+    postcard::from_bytes(body)
+        .map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: format!("damaged body: {e}") })
 }
 
 impl MotionDatabase {
@@ -845,7 +962,10 @@ impl MotionDatabase {
     /// How its skeletons are drawn: the manifest's joint map (else the default one) and the
     /// hidden joints it was built with.
     pub fn figure(&self) -> super::Figure {
-        super::Figure { joint_map: self.joint_map.clone().unwrap_or_default(), hidden_joints: self.hidden_joints.clone() }
+        super::Figure {
+            joint_map: self.joint_map.clone().unwrap_or_default(),
+            hidden_joints: self.hidden_joints.clone(),
+        }
     }
     pub fn segment_take(&self, seg: usize) -> &Take {
         &self.takes[self.segments[seg].take]

@@ -28,10 +28,12 @@ impl Default for IntensitySettings {
     fn default() -> Self {
         Self {
             joint_weights: BTreeMap::new(),
-            zero_weight_joints: ["*Thumb*", "*Index*", "*Mid1", "*Mid2", "*Mid3", "*Ring*", "*Pinky*", "*Finger*", "*Eye*", "*eye*"]
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
+            zero_weight_joints: [
+                "*Thumb*", "*Index*", "*Mid1", "*Mid2", "*Mid3", "*Ring*", "*Pinky*", "*Finger*", "*Eye*", "*eye*",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
             moving_joint_weight: 1.0,
         }
     }
@@ -101,7 +103,8 @@ mod tests {
     fn constant_velocity_gives_exact_speed() {
         // Two joints: one moving at 2 m/s along x, one still.
         let dt = 0.01;
-        let positions: Vec<Vec3> = (0..10).flat_map(|f| [Vec3::new(2.0 * f as f32 * dt as f32, 0.0, 0.0), Vec3::ONE]).collect();
+        let positions: Vec<Vec3> =
+            (0..10).flat_map(|f| [Vec3::new(2.0 * f as f32 * dt as f32, 0.0, 0.0), Vec3::ONE]).collect();
         let w = intensity(&positions, 2, dt, &[1.5, 1.0]);
         for v in w {
             assert!((v - 3.0).abs() < 1e-4, "{v}");

@@ -64,15 +64,51 @@ impl Default for JointMap {
             r_knee: names(&["rShin", "RightLeg", "mixamorig:RightLeg", "R_Knee", "right_knee"]),
             l_ankle: names(&["lFoot", "LeftFoot", "mixamorig:LeftFoot", "L_Ankle", "left_ankle"]),
             r_ankle: names(&["rFoot", "RightFoot", "mixamorig:RightFoot", "R_Ankle", "right_ankle"]),
-            l_toe: names(&["lToe", "LeftToeBase", "LeftToe", "mixamorig:LeftToeBase", "L_Foot", "left_foot", "lFoot.end", "LeftFoot.end"]),
-            r_toe: names(&["rToe", "RightToeBase", "RightToe", "mixamorig:RightToeBase", "R_Foot", "right_foot", "rFoot.end", "RightFoot.end"]),
+            l_toe: names(&[
+                "lToe",
+                "LeftToeBase",
+                "LeftToe",
+                "mixamorig:LeftToeBase",
+                "L_Foot",
+                "left_foot",
+                "lFoot.end",
+                "LeftFoot.end",
+            ]),
+            r_toe: names(&[
+                "rToe",
+                "RightToeBase",
+                "RightToe",
+                "mixamorig:RightToeBase",
+                "R_Foot",
+                "right_foot",
+                "rFoot.end",
+                "RightFoot.end",
+            ]),
         }
     }
 }
 
 /// The parts the measures use, in this order (kinetic features follow it).
 pub const PARTS: [&str; 19] = [
-    "root", "belly", "chest", "neck", "head", "l_shoulder", "r_shoulder", "l_elbow", "r_elbow", "l_wrist", "r_wrist", "l_hip", "r_hip", "l_knee", "r_knee", "l_ankle", "r_ankle", "l_toe", "r_toe",
+    "root",
+    "belly",
+    "chest",
+    "neck",
+    "head",
+    "l_shoulder",
+    "r_shoulder",
+    "l_elbow",
+    "r_elbow",
+    "l_wrist",
+    "r_wrist",
+    "l_hip",
+    "r_hip",
+    "l_knee",
+    "r_knee",
+    "l_ankle",
+    "r_ankle",
+    "l_toe",
+    "r_toe",
 ];
 
 /// Point indices of every part in a [`Body`]'s points.
@@ -128,8 +164,25 @@ impl Parts {
     /// The parts' point indices in [`PARTS`] order.
     pub fn all(&self) -> [usize; 19] {
         [
-            self.root, self.belly, self.chest, self.neck, self.head, self.l_shoulder, self.r_shoulder, self.l_elbow, self.r_elbow, self.l_wrist, self.r_wrist, self.l_hip, self.r_hip, self.l_knee,
-            self.r_knee, self.l_ankle, self.r_ankle, self.l_toe, self.r_toe,
+            self.root,
+            self.belly,
+            self.chest,
+            self.neck,
+            self.head,
+            self.l_shoulder,
+            self.r_shoulder,
+            self.l_elbow,
+            self.r_elbow,
+            self.l_wrist,
+            self.r_wrist,
+            self.l_hip,
+            self.r_hip,
+            self.l_knee,
+            self.r_knee,
+            self.l_ankle,
+            self.r_ankle,
+            self.l_toe,
+            self.r_toe,
         ]
     }
 }
@@ -147,13 +200,14 @@ impl JointMap {
     pub fn resolve(&self, skeleton: &Skeleton) -> Result<Parts, super::MotionError> {
         let points = point_names(skeleton);
         let mut missing = Vec::new();
-        let mut find = |part: &str, cands: &[String]| match cands.iter().find_map(|c| points.iter().position(|p| p == c)) {
-            Some(i) => i,
-            None => {
-                missing.push(format!("{part} (tried {})", cands.join(", ")));
-                0
-            }
-        };
+        let mut find =
+            |part: &str, cands: &[String]| match cands.iter().find_map(|c| points.iter().position(|p| p == c)) {
+                Some(i) => i,
+                None => {
+                    missing.push(format!("{part} (tried {})", cands.join(", ")));
+                    0
+                }
+            };
         let parts = Parts {
             root: find("root", &self.root),
             belly: find("belly", &self.belly),
@@ -175,11 +229,7 @@ impl JointMap {
             l_toe: find("l_toe", &self.l_toe),
             r_toe: find("r_toe", &self.r_toe),
         };
-        if missing.is_empty() {
-            Ok(parts)
-        } else {
-            Err(super::MotionError::JointMap { missing })
-        }
+        if missing.is_empty() { Ok(parts) } else { Err(super::MotionError::JointMap { missing }) }
     }
 }
 
@@ -195,6 +245,9 @@ pub struct Figure {
 
 impl Default for Figure {
     fn default() -> Self {
-        Figure { joint_map: JointMap::default(), hidden_joints: super::intensity::IntensitySettings::default().zero_weight_joints }
+        Figure {
+            joint_map: JointMap::default(),
+            hidden_joints: super::intensity::IntensitySettings::default().zero_weight_joints,
+        }
     }
 }

@@ -114,7 +114,6 @@ pub struct Manifest {
     pub joint_map: Option<crate::motion::JointMap>,
 }
 
-
 impl crate::util::toml_file::TomlFile for Manifest {
     fn resolve(self) -> Result<Manifest, InvalidSetting> {
         self.validate()?;
@@ -151,7 +150,9 @@ impl Manifest {
             }
             if let Some([lo, hi]) = s.tempo_hint_bpm {
                 if !(lo > 0.0 && hi > lo && hi.is_finite()) {
-                    return Err(format!("{whom}: tempo_hint_bpm must be [lo, hi] with 0 < lo < hi, got [{lo}, {hi}]").into());
+                    return Err(
+                        format!("{whom}: tempo_hint_bpm must be [lo, hi] with 0 < lo < hi, got [{lo}, {hi}]").into()
+                    );
                 }
             }
             Ok(())
@@ -198,7 +199,9 @@ impl Manifest {
         for p in &self.partners {
             let mut g = Vec::new();
             for f in &p.files {
-                let found = rel_paths.iter().position(|r| r == f || r.rsplit('/').next() == Some(f.as_str()) || strip_bvh_ext(r) == f.as_str());
+                let found = rel_paths
+                    .iter()
+                    .position(|r| r == f || r.rsplit('/').next() == Some(f.as_str()) || strip_bvh_ext(r) == f.as_str());
                 match found {
                     Some(i) => g.push(i),
                     None => missing.push(f.clone()),
@@ -250,7 +253,10 @@ pub fn glob_match(pattern: &str, text: &str) -> bool {
 /// Reads a sidecar beats file: one time in seconds a line, `#` starts a comment.
 pub fn read_beats_file(path: &Path) -> Result<Vec<f64>, super::MotionError> {
     let bad = |line: usize, message: String| super::MotionError::FileLine { path: path.to_owned(), line, message };
-    let text = std::fs::read_to_string(path).map_err(|e| super::MotionError::File { path: path.to_owned(), message: format!("cannot read beats file: {e}") })?;
+    let text = std::fs::read_to_string(path).map_err(|e| super::MotionError::File {
+        path: path.to_owned(),
+        message: format!("cannot read beats file: {e}"),
+    })?;
     let mut beats = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let content = line.split('#').next().unwrap_or("").trim();
@@ -315,7 +321,8 @@ mod tests {
     fn unknown_keys_are_named() {
         let err = Manifest::parse("[dataset]\nframe_tme_s = 1\n", Path::new("m.toml")).unwrap_err().to_string();
         assert!(err.contains("frame_tme_s") && err.contains("m.toml"), "{err}");
-        let err = Manifest::parse("[dataset]\ntempo_hint_bpm = [200, 100]\n", Path::new("m.toml")).unwrap_err().to_string();
+        let err =
+            Manifest::parse("[dataset]\ntempo_hint_bpm = [200, 100]\n", Path::new("m.toml")).unwrap_err().to_string();
         assert!(err.contains("tempo_hint_bpm"), "{err}");
     }
 

@@ -57,7 +57,9 @@ impl DatabaseSettings {
             return Err(format!("database.lag_s must lie in [0.01, 1] s, got {}", self.lag_s).into());
         }
         if !(self.speed_floor_m_s.is_finite() && (0.0..=10.0).contains(&self.speed_floor_m_s)) {
-            return Err(format!("database.speed_floor_m_s must lie in [0, 10] m/s, got {}", self.speed_floor_m_s).into());
+            return Err(
+                format!("database.speed_floor_m_s must lie in [0, 10] m/s, got {}", self.speed_floor_m_s).into()
+            );
         }
         Ok(())
     }
@@ -167,10 +169,16 @@ fn log_median_sd(values: &[f64]) -> Option<(f64, f64)> {
 }
 
 /// Scores every segment and flags the outliers of the database's own distribution.
-pub fn assess(takes: &[Take], segments: &[Segment], alpha_of_take: impl Fn(usize) -> Vec<f64> + Sync, settings: &DatabaseSettings) -> QualityReport {
+pub fn assess(
+    takes: &[Take],
+    segments: &[Segment],
+    alpha_of_take: impl Fn(usize) -> Vec<f64> + Sync,
+    settings: &DatabaseSettings,
+) -> QualityReport {
     use rayon::prelude::*;
     let alphas: Vec<Vec<f64>> = (0..takes.len()).map(&alpha_of_take).collect();
-    let scores: Vec<SegmentQuality> = segments.par_iter().map(|s| segment_quality(&takes[s.take], s, &alphas[s.take], settings)).collect();
+    let scores: Vec<SegmentQuality> =
+        segments.par_iter().map(|s| segment_quality(&takes[s.take], s, &alphas[s.take], settings)).collect();
     let jitter: Vec<f64> = scores.iter().map(|q| q.jitter).collect();
     let jump: Vec<f64> = scores.iter().map(|q| q.jump).collect();
     let z = settings.robust_z;
@@ -186,7 +194,8 @@ pub fn assess(takes: &[Take], segments: &[Segment], alpha_of_take: impl Fn(usize
         if zj <= z && zm <= z {
             continue;
         }
-        let (reason, score, robust_z) = if zj >= zm { (GlitchReason::Jitter, q.jitter, zj) } else { (GlitchReason::Jump, q.jump, zm) };
+        let (reason, score, robust_z) =
+            if zj >= zm { (GlitchReason::Jitter, q.jitter, zj) } else { (GlitchReason::Jump, q.jump, zm) };
         let seg = &segments[s];
         let take = &takes[seg.take];
         glitches.push(Glitch {

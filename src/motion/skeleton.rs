@@ -155,7 +155,11 @@ impl Skeleton {
             &short[..n]
         } else {
             // More than three rotation channels (rare): the general decomposition.
-            let rot_axes: Vec<Axis> = joint.channels.iter().filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None }).collect();
+            let rot_axes: Vec<Axis> = joint
+                .channels
+                .iter()
+                .filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None })
+                .collect();
             long = euler_angles_deg(pose.rotations[j], &rot_axes);
             &long
         };
@@ -233,10 +237,7 @@ impl Skeleton {
                 }
             }
         }
-        self.joints
-            .iter()
-            .map(|j| (j.first_channel..j.first_channel + j.channels.len()).any(|c| varies[c]))
-            .collect()
+        self.joints.iter().map(|j| (j.first_channel..j.first_channel + j.channels.len()).any(|c| varies[c])).collect()
     }
 }
 
@@ -352,13 +353,28 @@ fn tait_bryan(q: DQuat, a: Axis, b: Axis, c: Axis) -> (f64, f64, f64) {
 
 /// Walks frames of channel values and calls `visit` with every joint's world position and
 /// rotation (metres, Y up) for each frame.
-fn for_each_world_pose(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis, visit: impl FnMut(&[DVec3], &[DQuat])) {
+fn for_each_world_pose(
+    skeleton: &Skeleton,
+    channels: &[f32],
+    frames: usize,
+    unit_scale: f64,
+    up: UpAxis,
+    visit: impl FnMut(&[DVec3], &[DQuat]),
+) {
     for_each_world_pose_of(skeleton, channels, frames, unit_scale, up, None, visit)
 }
 
 /// [`for_each_world_pose`] for the joints `needed` marks only (with all their ancestors marked
 /// too); the others keep stale values.
-fn for_each_world_pose_of(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis, needed: Option<&[bool]>, mut visit: impl FnMut(&[DVec3], &[DQuat])) {
+fn for_each_world_pose_of(
+    skeleton: &Skeleton,
+    channels: &[f32],
+    frames: usize,
+    unit_scale: f64,
+    up: UpAxis,
+    needed: Option<&[bool]>,
+    mut visit: impl FnMut(&[DVec3], &[DQuat]),
+) {
     let nj = skeleton.joints.len();
     let nc = skeleton.num_channels;
     let base = up.to_y_up();
@@ -391,9 +407,17 @@ fn for_each_world_pose_of(skeleton: &Skeleton, channels: &[f32], frames: usize, 
 ///
 /// `channels` holds `frames * skeleton.num_channels` values. The output holds
 /// `frames * skeleton.num_joints()` positions, frame-major.
-pub fn forward_kinematics(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis) -> Vec<Vec3> {
+pub fn forward_kinematics(
+    skeleton: &Skeleton,
+    channels: &[f32],
+    frames: usize,
+    unit_scale: f64,
+    up: UpAxis,
+) -> Vec<Vec3> {
     let mut out = Vec::with_capacity(frames * skeleton.joints.len());
-    for_each_world_pose(skeleton, channels, frames, unit_scale, up, |pos, _| out.extend(pos.iter().map(|p| p.as_vec3())));
+    for_each_world_pose(skeleton, channels, frames, unit_scale, up, |pos, _| {
+        out.extend(pos.iter().map(|p| p.as_vec3()))
+    });
     out
 }
 
@@ -406,7 +430,14 @@ pub enum PointRef {
 
 /// Forward kinematics of a few points only (joints or end sites), walking just the joints they
 /// hang from: `frames * points.len()` positions, metres, Y up, frame-major.
-pub fn forward_kinematics_points(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis, points: &[PointRef]) -> Vec<Vec3> {
+pub fn forward_kinematics_points(
+    skeleton: &Skeleton,
+    channels: &[f32],
+    frames: usize,
+    unit_scale: f64,
+    up: UpAxis,
+    points: &[PointRef],
+) -> Vec<Vec3> {
     let mut needed = vec![false; skeleton.joints.len()];
     for p in points {
         let mut j = Some(match *p {
@@ -423,7 +454,9 @@ pub fn forward_kinematics_points(skeleton: &Skeleton, channels: &[f32], frames: 
     let ends: Vec<DVec3> = points
         .iter()
         .map(|p| match *p {
-            PointRef::EndSite(j) => skeleton.joints[j].end_site.map(|e| DVec3::from_array(e) * unit_scale).unwrap_or(DVec3::ZERO),
+            PointRef::EndSite(j) => {
+                skeleton.joints[j].end_site.map(|e| DVec3::from_array(e) * unit_scale).unwrap_or(DVec3::ZERO)
+            }
             PointRef::Joint(_) => DVec3::ZERO,
         })
         .collect();
@@ -440,8 +473,19 @@ pub fn forward_kinematics_points(skeleton: &Skeleton, channels: &[f32], frames: 
 /// Forward kinematics that also places every `End Site` (toes, head top, finger tips) as an
 /// extra point after the joints. Returns positions (`frames * points`, metres, Y up) and the
 /// parent of each point (end sites hang from their joint).
-pub fn forward_kinematics_with_end_sites(skeleton: &Skeleton, channels: &[f32], frames: usize, unit_scale: f64, up: UpAxis) -> (Vec<Vec3>, Vec<Option<usize>>) {
-    let ends: Vec<(usize, DVec3)> = skeleton.joints.iter().enumerate().filter_map(|(j, joint)| joint.end_site.map(|e| (j, DVec3::from_array(e) * unit_scale))).collect();
+pub fn forward_kinematics_with_end_sites(
+    skeleton: &Skeleton,
+    channels: &[f32],
+    frames: usize,
+    unit_scale: f64,
+    up: UpAxis,
+) -> (Vec<Vec3>, Vec<Option<usize>>) {
+    let ends: Vec<(usize, DVec3)> = skeleton
+        .joints
+        .iter()
+        .enumerate()
+        .filter_map(|(j, joint)| joint.end_site.map(|e| (j, DVec3::from_array(e) * unit_scale)))
+        .collect();
     let mut out = Vec::with_capacity(frames * (skeleton.joints.len() + ends.len()));
     for_each_world_pose(skeleton, channels, frames, unit_scale, up, |pos, rot| {
         out.extend(pos.iter().map(|p| p.as_vec3()));
@@ -490,13 +534,22 @@ pub struct PoseKinematics<'s> {
 
 impl<'s> PoseKinematics<'s> {
     pub fn new(skeleton: &'s Skeleton, unit_scale: f64, up: UpAxis) -> PoseKinematics<'s> {
-        let distinct = |axes: &[Axis]| axes.len() == 3 && axes[0] != axes[1] && axes[1] != axes[2] && axes[0] != axes[2];
+        let distinct =
+            |axes: &[Axis]| axes.len() == 3 && axes[0] != axes[1] && axes[1] != axes[2] && axes[0] != axes[2];
         let read = skeleton
             .joints
             .iter()
             .map(|j| {
-                let rot: Vec<Axis> = j.channels.iter().filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None }).collect();
-                let pos: Vec<Axis> = j.channels.iter().filter_map(|c| if let Channel::Position(a) = c { Some(*a) } else { None }).collect();
+                let rot: Vec<Axis> = j
+                    .channels
+                    .iter()
+                    .filter_map(|c| if let Channel::Rotation(a) = c { Some(*a) } else { None })
+                    .collect();
+                let pos: Vec<Axis> = j
+                    .channels
+                    .iter()
+                    .filter_map(|c| if let Channel::Position(a) = c { Some(*a) } else { None })
+                    .collect();
                 match (distinct(&rot), pos.len()) {
                     (true, 0) => PoseRead::Rotation,
                     (true, 3) if distinct(&pos) => PoseRead::RotationAndTranslation,
@@ -504,9 +557,23 @@ impl<'s> PoseKinematics<'s> {
                 }
             })
             .collect();
-        let ends = skeleton.joints.iter().enumerate().filter_map(|(j, joint)| joint.end_site.map(|e| (j, DVec3::from_array(e) * unit_scale))).collect();
+        let ends = skeleton
+            .joints
+            .iter()
+            .enumerate()
+            .filter_map(|(j, joint)| joint.end_site.map(|e| (j, DVec3::from_array(e) * unit_scale)))
+            .collect();
         let nj = skeleton.joints.len();
-        PoseKinematics { skeleton, unit_scale, base: up.to_y_up(), read, ends, world_pos: vec![DVec3::ZERO; nj], world_rot: vec![DQuat::IDENTITY; nj], values: Vec::new() }
+        PoseKinematics {
+            skeleton,
+            unit_scale,
+            base: up.to_y_up(),
+            read,
+            ends,
+            world_pos: vec![DVec3::ZERO; nj],
+            world_rot: vec![DQuat::IDENTITY; nj],
+            values: Vec::new(),
+        }
     }
 
     /// Points per pose: joints, then end sites.
@@ -591,7 +658,14 @@ mod tests {
                     "root",
                     None,
                     [0.0, 0.0, 0.0],
-                    vec![Position(Axis::X), Position(Axis::Y), Position(Axis::Z), Rotation(Axis::Z), Rotation(Axis::X), Rotation(Axis::Y)],
+                    vec![
+                        Position(Axis::X),
+                        Position(Axis::Y),
+                        Position(Axis::Z),
+                        Rotation(Axis::Z),
+                        Rotation(Axis::X),
+                        Rotation(Axis::Y),
+                    ],
                     0,
                 ),
                 joint("a", Some(0), [0.0, 1.0, 0.0], vec![Rotation(Axis::Z), Rotation(Axis::X), Rotation(Axis::Y)], 6),

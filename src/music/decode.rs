@@ -63,7 +63,13 @@ pub struct MonoAudio {
 pub fn decode_file(path: &Path) -> Result<DecodedAudio, DecodeError> {
     let mut mono: Vec<f32> = Vec::new();
     let end = decode_stream(path, &mut mono)?;
-    Ok(DecodedAudio { sample_rate_hz: end.sample_rate_hz, channels: end.channels, mono, truncated: end.truncated, skipped_packets: end.skipped_packets })
+    Ok(DecodedAudio {
+        sample_rate_hz: end.sample_rate_hz,
+        channels: end.channels,
+        mono,
+        truncated: end.truncated,
+        skipped_packets: end.skipped_packets,
+    })
 }
 
 /// How a decoded stream ended.
@@ -112,7 +118,10 @@ pub fn decode_stream(path: &Path, sink: &mut dyn MonoSink) -> Result<StreamEnd, 
         .codec_params
         .as_ref()
         .and_then(|p| p.audio())
-        .ok_or_else(|| DecodeError::Unsupported { path: path.to_owned(), message: "the audio track has no codec parameters".into() })?
+        .ok_or_else(|| DecodeError::Unsupported {
+            path: path.to_owned(),
+            message: "the audio track has no codec parameters".into(),
+        })?
         .clone();
     // An MP3 without a LAME/Info tag has no encoder delay to remove, and its length is only an
     // estimate: gapless trimming would cut real audio at the end.
@@ -270,7 +279,17 @@ impl StreamResampler {
         let rs = FftFixedIn::<f32>::new(si, so, chunk, sub, 1).map_err(|e| ResampleError(e.to_string()))?;
         let delay = rs.output_delay();
         let buf = rs.output_buffer_allocate(true);
-        Ok(StreamResampler { rs, chunk, pending: Vec::with_capacity(2 * chunk), buf, out: Vec::new(), skip: delay, consumed: 0, rate_in: si, rate_out: so })
+        Ok(StreamResampler {
+            rs,
+            chunk,
+            pending: Vec::with_capacity(2 * chunk),
+            buf,
+            out: Vec::new(),
+            skip: delay,
+            consumed: 0,
+            rate_in: si,
+            rate_out: so,
+        })
     }
 
     /// Feeds input samples; every whole block is resampled now.
@@ -302,7 +321,8 @@ impl StreamResampler {
 
     fn block(&mut self, block: &[f32]) -> Result<(), ResampleError> {
         let input: [&[f32]; 1] = [block];
-        let (_, written) = self.rs.process_into_buffer(&input[..], &mut self.buf, None).map_err(|e| ResampleError(e.to_string()))?;
+        let (_, written) =
+            self.rs.process_into_buffer(&input[..], &mut self.buf, None).map_err(|e| ResampleError(e.to_string()))?;
         let y = std::mem::take(&mut self.buf);
         self.emit(&y[0][..written]);
         self.buf = y;
@@ -350,7 +370,12 @@ pub fn load_mono(path: &Path) -> Result<MonoAudio, DecodeError> {
     let t1 = std::time::Instant::now();
     let samples = resample(&decoded.mono, decoded.sample_rate_hz, ANALYSIS_RATE_HZ)
         .map_err(|e| DecodeError::Decode { path: path.to_owned(), message: e.to_string() })?;
-    tracing::debug!("{}: decode {:.1} ms, resample {:.1} ms", path.display(), (t1 - t0).as_secs_f64() * 1e3, t1.elapsed().as_secs_f64() * 1e3);
+    tracing::debug!(
+        "{}: decode {:.1} ms, resample {:.1} ms",
+        path.display(),
+        (t1 - t0).as_secs_f64() * 1e3,
+        t1.elapsed().as_secs_f64() * 1e3
+    );
     if samples.iter().any(|v| !v.is_finite()) {
         return Err(DecodeError::Decode { path: path.to_owned(), message: "decoded samples are not finite".into() });
     }
@@ -372,7 +397,11 @@ const BATCH: usize = 65536;
 /// growing prefix of the result), so that the analysis runs while the file is still being
 /// decoded. The channel holds at most 8 batches (bounded memory). The result is [`load_mono`]'s,
 /// bit for bit.
-pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut dyn FnMut(&[f32])) -> Result<MonoAudio, DecodeError> {
+pub fn load_mono_overlapped(
+    path: &Path,
+    first: &mut dyn FnMut(),
+    progress: &mut dyn FnMut(&[f32]),
+) -> Result<MonoAudio, DecodeError> {
     struct ChannelSink {
         tx: std::sync::mpsc::SyncSender<(u32, Vec<f32>)>,
         batch: Vec<f32>,
@@ -409,13 +438,22 @@ pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut
             .name("choreo-decode".into())
             .spawn_scoped(scope, move || {
                 let t0 = std::time::Instant::now();
-                let mut sink = ChannelSink { tx, batch: Vec::with_capacity(BATCH), rate: 0, sending: std::time::Duration::ZERO };
+                let mut sink =
+                    ChannelSink { tx, batch: Vec::with_capacity(BATCH), rate: 0, sending: std::time::Duration::ZERO };
                 let end = decode_stream(path, &mut sink);
                 sink.flush();
-                tracing::debug!("{}: decoder thread {:.1} ms, of which sending {:.1} ms (a full channel, or waking the analysis)", path.display(), t0.elapsed().as_secs_f64() * 1e3, sink.sending.as_secs_f64() * 1e3);
+                tracing::debug!(
+                    "{}: decoder thread {:.1} ms, of which sending {:.1} ms (a full channel, or waking the analysis)",
+                    path.display(),
+                    t0.elapsed().as_secs_f64() * 1e3,
+                    sink.sending.as_secs_f64() * 1e3
+                );
                 end
             })
-            .map_err(|e| DecodeError::Decode { path: path.to_owned(), message: format!("cannot start the decoding thread: {e}") })?;
+            .map_err(|e| DecodeError::Decode {
+                path: path.to_owned(),
+                message: format!("cannot start the decoding thread: {e}"),
+            })?;
         // While the decoder starts: whatever the caller needs done before the samples arrive.
         first();
         let mut stage: Option<Stage> = None;
@@ -472,10 +510,24 @@ pub fn load_mono_overlapped(path: &Path, first: &mut dyn FnMut(), progress: &mut
             None => return Err(DecodeError::Empty { path: path.to_owned() }),
         };
         if !(finite && samples[checked.min(samples.len())..].iter().all(|v| v.is_finite())) {
-            return Err(DecodeError::Decode { path: path.to_owned(), message: "decoded samples are not finite".into() });
+            return Err(DecodeError::Decode {
+                path: path.to_owned(),
+                message: "decoded samples are not finite".into(),
+            });
         }
-        tracing::debug!("{}: waited for the decoder {:.1} ms; resampler tail after the last packet {:.1} ms", path.display(), waited.as_secs_f64() * 1e3, t_end.elapsed().as_secs_f64() * 1e3);
-        Ok(MonoAudio { samples, sample_rate_hz: ANALYSIS_RATE_HZ, source_rate_hz: end.sample_rate_hz, source_channels: end.channels, truncated: end.truncated })
+        tracing::debug!(
+            "{}: waited for the decoder {:.1} ms; resampler tail after the last packet {:.1} ms",
+            path.display(),
+            waited.as_secs_f64() * 1e3,
+            t_end.elapsed().as_secs_f64() * 1e3
+        );
+        Ok(MonoAudio {
+            samples,
+            sample_rate_hz: ANALYSIS_RATE_HZ,
+            source_rate_hz: end.sample_rate_hz,
+            source_channels: end.channels,
+            truncated: end.truncated,
+        })
     })
 }
 
@@ -551,7 +603,8 @@ mod tests {
     #[test]
     fn resampler_passes_a_tone_at_unit_gain() {
         let rate = 44100;
-        let x: Vec<f32> = (0..rate).map(|i| (2.0 * std::f64::consts::PI * 1000.0 * i as f64 / rate as f64).sin() as f32).collect();
+        let x: Vec<f32> =
+            (0..rate).map(|i| (2.0 * std::f64::consts::PI * 1000.0 * i as f64 / rate as f64).sin() as f32).collect();
         let y = resample(&x, rate, 22050).unwrap();
         let mid = &y[2000..20000];
         let rms = (mid.iter().map(|v| (*v as f64).powi(2)).sum::<f64>() / mid.len() as f64).sqrt();

@@ -54,9 +54,8 @@ pub fn mel_filterbank(rate_hz: u32, n_fft: usize, n_mels: usize) -> Vec<MelFilte
     let fftfreqs: Vec<f64> = (0..n_bins).map(|k| k as f64 * sr / n_fft as f64).collect();
     let min_mel = hz_to_mel(0.0);
     let max_mel = hz_to_mel(sr / 2.0);
-    let mel_f: Vec<f64> = (0..n_mels + 2)
-        .map(|i| mel_to_hz(min_mel + (max_mel - min_mel) * i as f64 / (n_mels + 1) as f64))
-        .collect();
+    let mel_f: Vec<f64> =
+        (0..n_mels + 2).map(|i| mel_to_hz(min_mel + (max_mel - min_mel) * i as f64 / (n_mels + 1) as f64)).collect();
     (0..n_mels)
         .map(|i| {
             let fdiff_lo = mel_f[i + 1] - mel_f[i];
@@ -72,7 +71,11 @@ pub fn mel_filterbank(rate_hz: u32, n_fft: usize, n_mels: usize) -> Vec<MelFilte
                 .collect();
             let start = w.iter().position(|&v| v > 0.0).unwrap_or(0);
             let end = w.iter().rposition(|&v| v > 0.0).map(|e| e + 1).unwrap_or(start);
-            MelFilter { start_bin: start, weights: w[start..end].iter().map(|&v| v as f32).collect(), centre_hz: mel_f[i + 1] }
+            MelFilter {
+                start_bin: start,
+                weights: w[start..end].iter().map(|&v| v as f32).collect(),
+                centre_hz: mel_f[i + 1],
+            }
         })
         .collect()
 }
@@ -130,11 +133,28 @@ impl FrameStream {
     pub fn new(rate_hz: u32) -> FrameStream {
         let mels = mel_filterbank(rate_hz, N_FFT, N_MELS);
         let low_bands: Vec<usize> = (0..N_MELS).filter(|&m| mels[m].centre_hz < LOW_FREQ_HZ).collect();
-        let window: Vec<f32> = (0..N_FFT).map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / N_FFT as f64).cos()) as f32).collect();
+        let window: Vec<f32> = (0..N_FFT)
+            .map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / N_FFT as f64).cos()) as f32)
+            .collect();
         let mut planner = RealFftPlanner::<f32>::new();
         let fft = planner.plan_fft_forward(N_FFT);
         let (input, spec, scratch) = (fft.make_input_vec(), fft.make_output_vec(), fft.make_scratch_vec());
-        FrameStream { mels, low_bands, window, fft, input, spec, scratch, power: vec![0.0f32; N_FFT / 2 + 1], mel_db: Vec::new(), global_max: f32::NEG_INFINITY, next: 0, block_sums: Vec::new(), env_min: Vec::new(), env_max: Vec::new() }
+        FrameStream {
+            mels,
+            low_bands,
+            window,
+            fft,
+            input,
+            spec,
+            scratch,
+            power: vec![0.0f32; N_FFT / 2 + 1],
+            mel_db: Vec::new(),
+            global_max: f32::NEG_INFINITY,
+            next: 0,
+            block_sums: Vec::new(),
+            env_min: Vec::new(),
+            env_max: Vec::new(),
+        }
     }
 
     /// Computes every frame whose window lies inside `y` (the samples so far).
@@ -227,7 +247,13 @@ impl FrameStream {
             onset[t] = s / N_MELS as f32;
         }
         let low_db: Vec<f32> = (0..n_frames)
-            .map(|t| if low_bands.is_empty() { 0.0 } else { low_bands.iter().map(|&m| clip(mel_db[t * N_MELS + m])).sum::<f32>() / low_bands.len() as f32 })
+            .map(|t| {
+                if low_bands.is_empty() {
+                    0.0
+                } else {
+                    low_bands.iter().map(|&m| clip(mel_db[t * N_MELS + m])).sum::<f32>() / low_bands.len() as f32
+                }
+            })
             .collect();
         FrameFeatures { onset, rms, low_db, waveform_min, waveform_max }
     }
@@ -262,7 +288,9 @@ fn sq_at(y: &[f32], k: i64) -> f64 {
 /// Frame RMS from consecutive block sums: frame t is blocks `t .. t + frame_length / hop`.
 fn rms_from_block_sums(block_sums: &[f64], n_frames: usize, frame_length: usize, hop: usize) -> Vec<f32> {
     let per = frame_length / hop;
-    (0..n_frames).map(|t| ((block_sums[t..t + per].iter().sum::<f64>() / frame_length as f64).max(0.0)).sqrt() as f32).collect()
+    (0..n_frames)
+        .map(|t| ((block_sums[t..t + per].iter().sum::<f64>() / frame_length as f64).max(0.0)).sqrt() as f32)
+        .collect()
 }
 
 /// RMS of centred, zero-padded frames (librosa's `feature.rms(center=True, pad_mode='constant')`).

@@ -23,9 +23,13 @@ pub fn tempo_map_of(bytes: &[u8], path: &Path) -> Result<Vec<(u64, u32)>, MidiEr
     // fuzzing); no real rate is -128, so a header chunk with it, wherever midly may find one,
     // is refused here.
     if bytes.windows(13).any(|w| &w[..4] == b"MThd" && w[12] == 0x80) {
-        return Err(MidiError::NotMidi { path: path.to_owned(), message: "a header's SMPTE frame rate is -128".into() });
+        return Err(MidiError::NotMidi {
+            path: path.to_owned(),
+            message: "a header's SMPTE frame rate is -128".into(),
+        });
     }
-    let smf = midly::Smf::parse(bytes).map_err(|e| MidiError::NotMidi { path: path.to_owned(), message: e.to_string() })?;
+    let smf =
+        midly::Smf::parse(bytes).map_err(|e| MidiError::NotMidi { path: path.to_owned(), message: e.to_string() })?;
     let mut tempos = Vec::new();
     for track in &smf.tracks {
         let mut tick = 0u64;

@@ -42,7 +42,12 @@ pub struct MusicSettings {
 
 impl Default for MusicSettings {
     fn default() -> Self {
-        Self { tempo: TempoSettings::default(), beats: BeatSettings::default(), beats_per_bar: 4, downbeat: DownbeatRule::Energy }
+        Self {
+            tempo: TempoSettings::default(),
+            beats: BeatSettings::default(),
+            beats_per_bar: 4,
+            downbeat: DownbeatRule::Energy,
+        }
     }
 }
 
@@ -97,7 +102,12 @@ pub enum MusicError {
 pub fn analyze_file(path: &Path, settings: &MusicSettings) -> Result<MusicAnalysis, MusicError> {
     // The content hash is computed while the decoder starts on the other thread.
     let mut hash: Result<String, std::io::Error> = Ok(String::new());
-    let mut a = analyze_overlapped(path, &mut || hash = std::fs::read(path).map(|b| crate::util::content_hash(&b)), String::new(), settings)?;
+    let mut a = analyze_overlapped(
+        path,
+        &mut || hash = std::fs::read(path).map(|b| crate::util::content_hash(&b)),
+        String::new(),
+        settings,
+    )?;
     a.content_hash = hash.map_err(|source| decode::DecodeError::Io { path: path.to_owned(), source })?;
     Ok(a)
 }
@@ -106,7 +116,12 @@ pub fn analyze_file(path: &Path, settings: &MusicSettings) -> Result<MusicAnalys
 /// what has arrived ([`decode::load_mono_overlapped`], [`features::FrameStream`]): the analysis
 /// costs little more than the decoding. The result is [`analyze_samples`]'s on
 /// [`decode::load_mono`], bit for bit.
-fn analyze_overlapped(path: &Path, first: &mut dyn FnMut(), content_hash: String, settings: &MusicSettings) -> Result<MusicAnalysis, MusicError> {
+fn analyze_overlapped(
+    path: &Path,
+    first: &mut dyn FnMut(),
+    content_hash: String,
+    settings: &MusicSettings,
+) -> Result<MusicAnalysis, MusicError> {
     let t0 = std::time::Instant::now();
     let mut frames = features::FrameStream::new(decode::ANALYSIS_RATE_HZ);
     let audio = decode::load_mono_overlapped(path, first, &mut |so_far| frames.push(so_far))?;
@@ -115,12 +130,22 @@ fn analyze_overlapped(path: &Path, first: &mut dyn FnMut(), content_hash: String
     }
     let t1 = std::time::Instant::now();
     let f = frames.finish(&audio.samples);
-    tracing::debug!("{}: decoded and resampled {:.1} ms, frames finished {:.1} ms", path.display(), (t1 - t0).as_secs_f64() * 1e3, t1.elapsed().as_secs_f64() * 1e3);
+    tracing::debug!(
+        "{}: decoded and resampled {:.1} ms, frames finished {:.1} ms",
+        path.display(),
+        (t1 - t0).as_secs_f64() * 1e3,
+        t1.elapsed().as_secs_f64() * 1e3
+    );
     analyze_frames(&audio, f, path, content_hash, settings)
 }
 
 /// Analyses decoded mono audio at the analysis rate.
-pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: String, settings: &MusicSettings) -> Result<MusicAnalysis, MusicError> {
+pub fn analyze_samples(
+    audio: &decode::MonoAudio,
+    path: &Path,
+    content_hash: String,
+    settings: &MusicSettings,
+) -> Result<MusicAnalysis, MusicError> {
     let rate = audio.sample_rate_hz;
     let y = &audio.samples;
     if y.is_empty() {
@@ -131,7 +156,13 @@ pub fn analyze_samples(audio: &decode::MonoAudio, path: &Path, content_hash: Str
 }
 
 /// The analysis after the frame features: tempo, beats, downbeat, bars.
-fn analyze_frames(audio: &decode::MonoAudio, frames: features::FrameFeatures, path: &Path, content_hash: String, settings: &MusicSettings) -> Result<MusicAnalysis, MusicError> {
+fn analyze_frames(
+    audio: &decode::MonoAudio,
+    frames: features::FrameFeatures,
+    path: &Path,
+    content_hash: String,
+    settings: &MusicSettings,
+) -> Result<MusicAnalysis, MusicError> {
     let rate = audio.sample_rate_hz;
     let y = &audio.samples;
     let t1 = std::time::Instant::now();
@@ -155,7 +186,11 @@ fn analyze_frames(audio: &decode::MonoAudio, frames: features::FrameFeatures, pa
         DownbeatRule::Energy => downbeat_phase(&beat_frames, &frames.onset, &frames.low_db, per_bar),
     };
     let bars = make_bars(&beats_s, downbeat_phase, per_bar, &frames.rms, rate);
-    tracing::debug!("{}: bars and envelope done {:.1} ms after the frames", path.display(), t1.elapsed().as_secs_f64() * 1e3);
+    tracing::debug!(
+        "{}: bars and envelope done {:.1} ms after the frames",
+        path.display(),
+        t1.elapsed().as_secs_f64() * 1e3
+    );
     Ok(MusicAnalysis {
         path: path.display().to_string(),
         content_hash,
@@ -229,7 +264,12 @@ pub fn make_bars(beats_s: &[f64], phase: usize, per_bar: usize, rms: &[f32], rat
     while k + per_bar < beats_s.len() {
         let start_s = beats_s[k];
         let end_s = beats_s[k + per_bar];
-        bars.push(Bar { start_s, end_s, beats_s: beats_s[k..=k + per_bar].to_vec(), rms_mean: bar_rms_mean(rms, rate_hz, start_s, end_s) });
+        bars.push(Bar {
+            start_s,
+            end_s,
+            beats_s: beats_s[k..=k + per_bar].to_vec(),
+            rms_mean: bar_rms_mean(rms, rate_hz, start_s, end_s),
+        });
         k += per_bar;
     }
     bars
@@ -269,7 +309,11 @@ pub mod cache {
     }
 
     /// Analyses `path`, reading and writing the cache in `cache_dir` unless `cache_dir` is None.
-    pub fn analyze_cached(path: &Path, settings: &MusicSettings, cache_dir: Option<&Path>) -> Result<MusicAnalysis, MusicError> {
+    pub fn analyze_cached(
+        path: &Path,
+        settings: &MusicSettings,
+        cache_dir: Option<&Path>,
+    ) -> Result<MusicAnalysis, MusicError> {
         let Some(dir) = cache_dir else {
             return analyze_file(path, settings);
         };
@@ -328,15 +372,29 @@ mod tests {
             }
             if n == 0 { 0.0 } else { sum / n as f64 }
         };
-        let rms: Vec<f32> = (0..4000).map(|i| ((i as f32 * 0.37).sin() * 0.3 + 0.31) * (1.0 + i as f32 * 1e-4)).collect();
+        let rms: Vec<f32> =
+            (0..4000).map(|i| ((i as f32 * 0.37).sin() * 0.3 + 0.31) * (1.0 + i as f32 * 1e-4)).collect();
         let hop_s = features::HOP as f64 / 22050.0;
-        let mut cases = vec![(0.0, 1.0), (-1.0, 0.5), (90.0, 200.0), (200.0, 300.0), (3.0, 3.0), (5.0, 2.0), (hop_s, 2.0 * hop_s), (hop_s * 0.999, hop_s * 7.0)];
+        let mut cases = vec![
+            (0.0, 1.0),
+            (-1.0, 0.5),
+            (90.0, 200.0),
+            (200.0, 300.0),
+            (3.0, 3.0),
+            (5.0, 2.0),
+            (hop_s, 2.0 * hop_s),
+            (hop_s * 0.999, hop_s * 7.0),
+        ];
         for k in 0..200 {
             let start = k as f64 * 0.4313;
             cases.push((start, start + 1.7 + (k % 7) as f64 * 0.11));
         }
         for (start, end) in cases {
-            assert_eq!(bar_rms_mean(&rms, 22050, start, end).to_bits(), scan(&rms, 22050, start, end).to_bits(), "[{start}, {end})");
+            assert_eq!(
+                bar_rms_mean(&rms, 22050, start, end).to_bits(),
+                scan(&rms, 22050, start, end).to_bits(),
+                "[{start}, {end})"
+            );
         }
     }
 

@@ -82,7 +82,11 @@ impl Gpu {
         let mut errors = Vec::new();
         let mut found = None;
         'outer: for backends in order {
-            let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends, flags, ..wgpu::InstanceDescriptor::new_without_display_handle() });
+            let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+                backends,
+                flags,
+                ..wgpu::InstanceDescriptor::new_without_display_handle()
+            });
             for fallback in [false, true] {
                 let r = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
                     power_preference: wgpu::PowerPreference::HighPerformance,
@@ -196,17 +200,28 @@ impl SceneRenderer {
     pub fn new(gpu: Gpu, width: u32, height: u32, msaa: u32) -> Result<SceneRenderer, RenderError> {
         let device = &gpu.device;
         let samples = if msaa > 1 { 4 } else { 1 };
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("scene"), source: wgpu::ShaderSource::Wgsl(include_str!("shaders.wgsl").into()) });
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("shaders.wgsl").into()),
+        });
         let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("camera"),
             entries: &[wgpu::BindGroupLayoutEntry {
                 binding: 0,
                 visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer { ty: wgpu::BufferBindingType::Uniform, has_dynamic_offset: true, min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<CameraUniform>() as u64) },
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: true,
+                    min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<CameraUniform>() as u64),
+                },
                 count: None,
             }],
         });
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor { label: Some("scene"), bind_group_layouts: &[Some(&bind_layout)], immediate_size: 0 });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("scene"),
+            bind_group_layouts: &[Some(&bind_layout)],
+            immediate_size: 0,
+        });
         let depth = |write: bool| {
             Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
@@ -217,26 +232,48 @@ impl SceneRenderer {
             })
         };
         let ms = wgpu::MultisampleState { count: samples, mask: !0, alpha_to_coverage_enabled: false };
-        let target = |blend: Option<wgpu::BlendState>| [Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend, write_mask: wgpu::ColorWrites::ALL })];
+        let target = |blend: Option<wgpu::BlendState>| {
+            [Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend, write_mask: wgpu::ColorWrites::ALL })]
+        };
         let opaque = target(Some(wgpu::BlendState::REPLACE));
         // Shadows darken the floor's colour and leave its alpha (the geometry mask) alone.
         let darken = [Some(wgpu::ColorTargetState {
             format: COLOR_FORMAT,
             blend: Some(wgpu::BlendState {
-                color: wgpu::BlendComponent { src_factor: wgpu::BlendFactor::Zero, dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha, operation: wgpu::BlendOperation::Add },
+                color: wgpu::BlendComponent {
+                    src_factor: wgpu::BlendFactor::Zero,
+                    dst_factor: wgpu::BlendFactor::OneMinusSrcAlpha,
+                    operation: wgpu::BlendOperation::Add,
+                },
                 alpha: wgpu::BlendComponent::OVER,
             }),
             write_mask: wgpu::ColorWrites::COLOR,
         })];
-        let pipeline = |label: &str, vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], depth_state: Option<wgpu::DepthStencilState>, targets: &[Option<wgpu::ColorTargetState>], cull: Option<wgpu::Face>| {
+        let pipeline = |label: &str,
+                        vs: &str,
+                        fs: &str,
+                        buffers: &[Option<wgpu::VertexBufferLayout>],
+                        depth_state: Option<wgpu::DepthStencilState>,
+                        targets: &[Option<wgpu::ColorTargetState>],
+                        cull: Option<wgpu::Face>| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&layout),
-                vertex: wgpu::VertexState { module: &shader, entry_point: Some(vs), compilation_options: Default::default(), buffers },
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some(vs),
+                    compilation_options: Default::default(),
+                    buffers,
+                },
                 primitive: wgpu::PrimitiveState { cull_mode: cull, ..Default::default() },
                 depth_stencil: depth_state,
                 multisample: ms,
-                fragment: Some(wgpu::FragmentState { module: &shader, entry_point: Some(fs), compilation_options: Default::default(), targets }),
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets,
+                }),
                 multiview_mask: None,
                 cache: None,
             })
@@ -248,48 +285,106 @@ impl SceneRenderer {
             "shadow",
             "vs_shadow",
             "fs_shadow",
-            &[Some(wgpu::VertexBufferLayout { array_stride: std::mem::size_of::<ShadowInstance>() as u64, step_mode: wgpu::VertexStepMode::Instance, attributes: &shadow_attrs })],
+            &[Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<ShadowInstance>() as u64,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &shadow_attrs,
+            })],
             depth(false),
             &darken,
             None,
         );
         let v_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
-        let i_attrs = wgpu::vertex_attr_array![2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4];
+        let i_attrs =
+            wgpu::vertex_attr_array![2 => Float32x4, 3 => Float32x4, 4 => Float32x4, 5 => Float32x4, 6 => Float32x4];
         let body = pipeline(
             "body",
             "vs_body",
             "fs_body",
             &[
-                Some(wgpu::VertexBufferLayout { array_stride: std::mem::size_of::<Vertex>() as u64, step_mode: wgpu::VertexStepMode::Vertex, attributes: &v_attrs }),
-                Some(wgpu::VertexBufferLayout { array_stride: std::mem::size_of::<BodyInstance>() as u64, step_mode: wgpu::VertexStepMode::Instance, attributes: &i_attrs }),
+                Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<Vertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &v_attrs,
+                }),
+                Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<BodyInstance>() as u64,
+                    step_mode: wgpu::VertexStepMode::Instance,
+                    attributes: &i_attrs,
+                }),
             ],
             depth(true),
             &opaque,
             Some(wgpu::Face::Back),
         );
         let mesh = |(v, i): (Vec<Vertex>, Vec<u32>)| Mesh {
-            vertices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("mesh"), contents: bytemuck::cast_slice(&v), usage: wgpu::BufferUsages::VERTEX }),
-            indices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("mesh"), contents: bytemuck::cast_slice(&i), usage: wgpu::BufferUsages::INDEX }),
+            vertices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("mesh"),
+                contents: bytemuck::cast_slice(&v),
+                usage: wgpu::BufferUsages::VERTEX,
+            }),
+            indices: device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("mesh"),
+                contents: bytemuck::cast_slice(&i),
+                usage: wgpu::BufferUsages::INDEX,
+            }),
             count: i.len() as u32,
         };
         let cylinder = mesh(cylinder_mesh(16));
         let sphere = mesh(sphere_mesh(7, 12));
         let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
         let tex = |label: &str, format, samples, usage| {
-            device.create_texture(&wgpu::TextureDescriptor { label: Some(label), size, mip_level_count: 1, sample_count: samples, dimension: wgpu::TextureDimension::D2, format, usage, view_formats: &[] })
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
         };
-        let color = tex("color", COLOR_FORMAT, 1, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
+        let color =
+            tex("color", COLOR_FORMAT, 1, wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC);
         let color_view = color.create_view(&Default::default());
-        let msaa_view = (samples > 1).then(|| tex("msaa", COLOR_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default()));
-        let depth_view = tex("depth", DEPTH_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default());
+        let msaa_view = (samples > 1).then(|| {
+            tex("msaa", COLOR_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT).create_view(&Default::default())
+        });
+        let depth_view = tex("depth", DEPTH_FORMAT, samples, wgpu::TextureUsages::RENDER_ATTACHMENT)
+            .create_view(&Default::default());
         let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let ring = (0..RING)
             .map(|_| Slot {
-                buffer: device.create_buffer(&wgpu::BufferDescriptor { label: Some("readback"), size: (padded_row * height) as u64, usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ, mapped_at_creation: false }),
+                buffer: device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("readback"),
+                    size: (padded_row * height) as u64,
+                    usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                    mapped_at_creation: false,
+                }),
                 pending: None,
             })
             .collect();
-        Ok(SceneRenderer { gpu, width, height, samples, sky, floor, shadow, body, bind_layout, cylinder, sphere, color, color_view, msaa_view, depth_view, padded_row, ring, next: 0 })
+        Ok(SceneRenderer {
+            gpu,
+            width,
+            height,
+            samples,
+            sky,
+            floor,
+            shadow,
+            body,
+            bind_layout,
+            cylinder,
+            sphere,
+            color,
+            color_view,
+            msaa_view,
+            depth_view,
+            padded_row,
+            ring,
+            next: 0,
+        })
     }
 
     pub fn adapter_name(&self) -> &str {
@@ -319,13 +414,21 @@ impl SceneRenderer {
                 uniform_bytes[i * stride..i * stride + cam_size].copy_from_slice(bytemuck::bytes_of(c));
             }
         }
-        let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("cameras"), contents: &uniform_bytes, usage: wgpu::BufferUsages::UNIFORM });
+        let uniforms = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("cameras"),
+            contents: &uniform_bytes,
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("cameras"),
             layout: &self.bind_layout,
             entries: &[wgpu::BindGroupEntry {
                 binding: 0,
-                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer: &uniforms, offset: 0, size: wgpu::BufferSize::new(cam_size as u64) }),
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &uniforms,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(cam_size as u64),
+                }),
             }],
         });
         // All instances of all views in three buffers.
@@ -333,7 +436,13 @@ impl SceneRenderer {
         let sph: Vec<BodyInstance> = views.iter().flat_map(|v| v.spheres.iter().copied()).collect();
         let sha: Vec<ShadowInstance> = views.iter().flat_map(|v| v.shadows.iter().copied()).collect();
         let buf = |bytes: &[u8]| {
-            (!bytes.is_empty()).then(|| device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("instances"), contents: bytes, usage: wgpu::BufferUsages::VERTEX }))
+            (!bytes.is_empty()).then(|| {
+                device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("instances"),
+                    contents: bytes,
+                    usage: wgpu::BufferUsages::VERTEX,
+                })
+            })
         };
         let cyl_buf = buf(bytemuck::cast_slice(&cyl));
         let sph_buf = buf(bytemuck::cast_slice(&sph));
@@ -352,7 +461,10 @@ impl SceneRenderer {
                     view,
                     depth_slice: None,
                     resolve_target: resolve,
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.9, g: 0.9, b: 0.9, a: 0.0 }), store: if self.samples > 1 { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store } },
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r: 0.9, g: 0.9, b: 0.9, a: 0.0 }),
+                        store: if self.samples > 1 { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store },
+                    },
                 })],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &self.depth_view,
@@ -408,7 +520,11 @@ impl SceneRenderer {
             self.color.as_image_copy(),
             wgpu::TexelCopyBufferInfo {
                 buffer: &self.ring[slot].buffer,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(self.padded_row), rows_per_image: Some(self.height) },
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(self.height),
+                },
             },
             wgpu::Extent3d { width: self.width, height: self.height, depth_or_array_layers: 1 },
         );
@@ -426,11 +542,18 @@ impl SceneRenderer {
     /// ([`super::post`] uses it, then makes the frame opaque).
     pub fn read(&mut self, ticket: Ticket, out: &mut Vec<u8>) -> Result<(), RenderError> {
         let slot = &mut self.ring[ticket.0];
-        let (index, rx) = slot.pending.take().ok_or_else(|| RenderError::Device("internal: no frame in this slot".into()))?;
-        self.gpu.device.poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None }).map_err(|e| RenderError::Device(format!("waiting for the frame: {e}")))?;
-        rx.recv().map_err(|_| RenderError::Device("the readback never finished".into()))?.map_err(|e| RenderError::Device(format!("readback: {e}")))?;
+        let (index, rx) =
+            slot.pending.take().ok_or_else(|| RenderError::Device("internal: no frame in this slot".into()))?;
+        self.gpu
+            .device
+            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
+            .map_err(|e| RenderError::Device(format!("waiting for the frame: {e}")))?;
+        rx.recv()
+            .map_err(|_| RenderError::Device("the readback never finished".into()))?
+            .map_err(|e| RenderError::Device(format!("readback: {e}")))?;
         {
-            let data = slot.buffer.slice(..).get_mapped_range().map_err(|e| RenderError::Device(format!("readback: {e}")))?;
+            let data =
+                slot.buffer.slice(..).get_mapped_range().map_err(|e| RenderError::Device(format!("readback: {e}")))?;
             let row = (self.width * 4) as usize;
             out.clear();
             out.reserve(row * self.height as usize);

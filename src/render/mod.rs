@@ -84,7 +84,17 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        Self { width: 640, height: 360, fps: 30.0, camera: CameraMode::Follow, foot_contact: true, overlay: true, antialias: Antialias::Fxaa, crf: 20, preset: "superfast".into() }
+        Self {
+            width: 640,
+            height: 360,
+            fps: 30.0,
+            camera: CameraMode::Follow,
+            foot_contact: true,
+            overlay: true,
+            antialias: Antialias::Fxaa,
+            crf: 20,
+            preset: "superfast".into(),
+        }
     }
 }
 
@@ -158,7 +168,9 @@ pub struct RenderReport {
 /// Why rendering failed.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
-    #[error("no graphics adapter found: {0}. On a CPU machine install Mesa's Vulkan drivers (apt-get install mesa-vulkan-drivers) so that lavapipe is available")]
+    #[error(
+        "no graphics adapter found: {0}. On a CPU machine install Mesa's Vulkan drivers (apt-get install mesa-vulkan-drivers) so that lavapipe is available"
+    )]
     NoAdapter(String),
     #[error("graphics device: {0}")]
     Device(String),
@@ -172,9 +184,17 @@ pub enum RenderError {
 
 /// Hidden points (fingers, eyes, and end sites below them) and feet of a skeleton's points, by
 /// the figure's patterns and joint map.
-fn point_flags(skeleton: &crate::motion::skeleton::Skeleton, parents: &[Option<usize>], figure: &crate::motion::Figure) -> (Vec<bool>, Vec<usize>) {
+fn point_flags(
+    skeleton: &crate::motion::skeleton::Skeleton,
+    parents: &[Option<usize>],
+    figure: &crate::motion::Figure,
+) -> (Vec<bool>, Vec<usize>) {
     let nj = skeleton.num_joints();
-    let mut hidden: Vec<bool> = skeleton.joints.iter().map(|j| figure.hidden_joints.iter().any(|p| crate::motion::manifest::glob_match(p, &j.name))).collect();
+    let mut hidden: Vec<bool> = skeleton
+        .joints
+        .iter()
+        .map(|j| figure.hidden_joints.iter().any(|p| crate::motion::manifest::glob_match(p, &j.name)))
+        .collect();
     for p in parents.iter().skip(nj) {
         hidden.push(p.is_some_and(|pj| hidden[pj]));
     }
@@ -195,24 +215,55 @@ fn point_flags(skeleton: &crate::motion::skeleton::Skeleton, parents: &[Option<u
 
 /// An actor from a skeleton's channel values (joints and end sites placed by FK).
 #[allow(clippy::too_many_arguments)]
-pub fn channels_actor(skeleton: &crate::motion::skeleton::Skeleton, channels: &[f32], frames: usize, frame_time_s: f64, unit_scale: f64, up: crate::motion::skeleton::UpAxis, figure: &crate::motion::Figure, label: Option<String>) -> Actor<'static> {
-    let (positions, parents) = crate::motion::skeleton::forward_kinematics_with_end_sites(skeleton, channels, frames, unit_scale, up);
+pub fn channels_actor(
+    skeleton: &crate::motion::skeleton::Skeleton,
+    channels: &[f32],
+    frames: usize,
+    frame_time_s: f64,
+    unit_scale: f64,
+    up: crate::motion::skeleton::UpAxis,
+    figure: &crate::motion::Figure,
+    label: Option<String>,
+) -> Actor<'static> {
+    let (positions, parents) =
+        crate::motion::skeleton::forward_kinematics_with_end_sites(skeleton, channels, frames, unit_scale, up);
     points_actor(skeleton, positions, parents, frame_time_s, figure, label)
 }
 
 /// An actor from a skeleton's points already placed (joints, then end sites, per frame).
-pub fn points_actor<'a>(skeleton: &crate::motion::skeleton::Skeleton, positions: impl Into<Cow<'a, [glam::Vec3]>>, parents: Vec<Option<usize>>, frame_time_s: f64, figure: &crate::motion::Figure, label: Option<String>) -> Actor<'a> {
+pub fn points_actor<'a>(
+    skeleton: &crate::motion::skeleton::Skeleton,
+    positions: impl Into<Cow<'a, [glam::Vec3]>>,
+    parents: Vec<Option<usize>>,
+    frame_time_s: f64,
+    figure: &crate::motion::Figure,
+    label: Option<String>,
+) -> Actor<'a> {
     let (hidden, feet) = point_flags(skeleton, &parents, figure);
     Actor { joints: parents.len(), positions: positions.into(), parents, feet, hidden, frame_time_s, label }
 }
 
 /// The actor for a synthesized dance.
 pub fn dance_actor(dance: &crate::synthesis::Dance, label: Option<String>) -> Actor<'static> {
-    channels_actor(&dance.skeleton, &dance.channels, dance.frames, dance.frame_time_s, dance.unit_scale, dance.up_axis, &dance.figure, label)
+    channels_actor(
+        &dance.skeleton,
+        &dance.channels,
+        dance.frames,
+        dance.frame_time_s,
+        dance.unit_scale,
+        dance.up_axis,
+        &dance.figure,
+        label,
+    )
 }
 
 /// The actor for a database take (optionally a frame range of it).
-pub fn take_actor(db: &crate::motion::MotionDatabase, take: usize, frames: std::ops::Range<usize>, label: Option<String>) -> Actor<'static> {
+pub fn take_actor(
+    db: &crate::motion::MotionDatabase,
+    take: usize,
+    frames: std::ops::Range<usize>,
+    label: Option<String>,
+) -> Actor<'static> {
     let t = &db.takes[take];
     let skel = &db.skeletons[t.skeleton];
     let nc = skel.num_channels;
@@ -221,7 +272,11 @@ pub fn take_actor(db: &crate::motion::MotionDatabase, take: usize, frames: std::
 }
 
 /// The clip of a synthesized dance over its music (bars and beats for the counter).
-pub fn dance_clip<'a>(dance: &'a crate::synthesis::Dance, music: &crate::music::MusicAnalysis, title: Option<String>) -> Clip<'a> {
+pub fn dance_clip<'a>(
+    dance: &'a crate::synthesis::Dance,
+    music: &crate::music::MusicAnalysis,
+    title: Option<String>,
+) -> Clip<'a> {
     Clip {
         actors: vec![dance_actor(dance, None)],
         start_s: dance.start_s,
@@ -271,7 +326,16 @@ impl Overlay {
             let x = region[0] as f32 + s * 0.6;
             let y = (region[1] + region[3]) as f32 - s * 0.7;
             let lw = painter.width(label, s);
-            text::shade_rect(img, w, h, (x - s * 0.3) as i32, (y - s * 1.05) as i32, (x + lw + s * 0.3) as i32, (y + s * 0.35) as i32, 0.4);
+            text::shade_rect(
+                img,
+                w,
+                h,
+                (x - s * 0.3) as i32,
+                (y - s * 1.05) as i32,
+                (x + lw + s * 0.3) as i32,
+                (y + s * 0.35) as i32,
+                0.4,
+            );
             painter.draw(img, w, h, x, y, s, label, [255, 255, 255]);
         }
         if let Some(title) = &self.title {
@@ -279,7 +343,16 @@ impl Overlay {
             let tw = painter.width(title, s);
             let x = w as f32 - tw - s * 0.8;
             let y = if self.title_at_top { s * 1.6 } else { h as f32 - s * 0.8 };
-            text::shade_rect(img, w, h, (x - s * 0.3) as i32, (y - s * 1.05) as i32, (x + tw + s * 0.3) as i32, (y + s * 0.35) as i32, 0.35);
+            text::shade_rect(
+                img,
+                w,
+                h,
+                (x - s * 0.3) as i32,
+                (y - s * 1.05) as i32,
+                (x + tw + s * 0.3) as i32,
+                (y + s * 0.35) as i32,
+                0.35,
+            );
             painter.draw(img, w, h, x, y, s, title, [255, 255, 255]);
         }
     }
@@ -295,7 +368,11 @@ struct Finisher {
 
 impl Finisher {
     fn new(settings: &RenderSettings, overlay: Overlay) -> Finisher {
-        Finisher { post: post::Post::new(settings.width as usize, settings.height as usize, settings.fxaa()), painter: text::TextPainter::new(), overlay }
+        Finisher {
+            post: post::Post::new(settings.width as usize, settings.height as usize, settings.fxaa()),
+            painter: text::TextPainter::new(),
+            overlay,
+        }
     }
 
     fn apply(&mut self, f: usize, img: &mut Vec<u8>) {
@@ -313,7 +390,17 @@ struct Cell {
     viewport: [u32; 4],
 }
 
-fn open_sink(kind: OutputKind, out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio: Option<&AudioSpan>, settings: &RenderSettings, samples: &[Vec<u8>]) -> Result<Box<dyn FrameSink>, RenderError> {
+fn open_sink(
+    kind: OutputKind,
+    out: &Path,
+    width: u32,
+    height: u32,
+    fps: f64,
+    frames: usize,
+    audio: Option<&AudioSpan>,
+    settings: &RenderSettings,
+    samples: &[Vec<u8>],
+) -> Result<Box<dyn FrameSink>, RenderError> {
     Ok(match kind {
         OutputKind::Mp4 => Box::new(video::FfmpegSink::start(out, width, height, fps, frames, audio, settings)?),
         OutputKind::Gif => Box::new(video::GifSink::start(out, width, height, fps, samples)?),
@@ -324,14 +411,23 @@ fn open_sink(kind: OutputKind, out: &Path, width: u32, height: u32, fps: f64, fr
 
 /// Renders cells frame by frame into a sink: GPU frames in flight while the encoder thread
 /// draws overlays and encodes.
-fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<AudioSpan>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
+fn render_cells(
+    cells: &[Cell],
+    frames: usize,
+    overlay: Overlay,
+    audio: Option<AudioSpan>,
+    out: &Path,
+    settings: &RenderSettings,
+) -> Result<RenderReport, RenderError> {
     let t0 = Instant::now();
     let kind = video::check_output(out)?;
     let gpu = gpu::Gpu::new()?;
     let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa_samples())?;
     let adapter = renderer.adapter_name().to_string();
     let mut finisher = Finisher::new(settings, overlay);
-    let views = |f: usize| -> Vec<gpu::ViewDraw> { cells.iter().map(|c| scene::build_view(&c.actors, &c.path, f, c.viewport, settings.foot_contact)).collect() };
+    let views = |f: usize| -> Vec<gpu::ViewDraw> {
+        cells.iter().map(|c| scene::build_view(&c.actors, &c.path, f, c.viewport, settings.foot_contact)).collect()
+    };
     // A GIF needs its palette first: sample a few frames.
     let mut samples = Vec::new();
     if kind == OutputKind::Gif {
@@ -344,7 +440,17 @@ fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<A
             samples.push(img);
         }
     }
-    let sink = open_sink(kind, out, settings.width, settings.height, settings.fps, frames, audio.as_ref(), settings, &samples)?;
+    let sink = open_sink(
+        kind,
+        out,
+        settings.width,
+        settings.height,
+        settings.fps,
+        frames,
+        audio.as_ref(),
+        settings,
+        &samples,
+    )?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Vec<u8>)>(4);
     let (back_tx, back_rx) = std::sync::mpsc::channel::<Vec<u8>>();
     let encoder = std::thread::spawn(move || -> Result<PathBuf, RenderError> {
@@ -386,7 +492,15 @@ fn render_cells(cells: &[Cell], frames: usize, overlay: Overlay, audio: Option<A
     result?;
     let path = written?;
     let _ = send_err;
-    Ok(RenderReport { path, frames, fps: settings.fps, width: settings.width, height: settings.height, adapter, wall_s: t0.elapsed().as_secs_f64() })
+    Ok(RenderReport {
+        path,
+        frames,
+        fps: settings.fps,
+        width: settings.width,
+        height: settings.height,
+        adapter,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
 }
 
 fn frame_count(duration_s: f64, fps: f64) -> usize {
@@ -396,7 +510,12 @@ fn frame_count(duration_s: f64, fps: f64) -> usize {
 /// Renders a clip to `out`: `.mp4` (H.264 yuv420p + AAC of the music), `.gif`, or a folder of
 /// PNG frames (any other path). The video is `round(duration * fps)` frames long and its audio
 /// is the music from `clip.start_s` for exactly that long.
-pub fn render_clip(clip: &Clip, music: Option<&Path>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
+pub fn render_clip(
+    clip: &Clip,
+    music: Option<&Path>,
+    out: &Path,
+    settings: &RenderSettings,
+) -> Result<RenderReport, RenderError> {
     settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m.to_string() })?;
     if clip.actors.is_empty() {
         return Err(RenderError::Empty("no dancers".into()));
@@ -417,17 +536,30 @@ pub fn render_clip(clip: &Clip, music: Option<&Path>, out: &Path, settings: &Ren
         bars_s: clip.bars_s.clone(),
         beats_s: clip.beats_s.clone(),
         counter: settings.overlay,
-        labels: if labels.is_empty() || !settings.overlay { vec![] } else { vec![([0, 0, settings.width, settings.height], labels.join(" + "))] },
+        labels: if labels.is_empty() || !settings.overlay {
+            vec![]
+        } else {
+            vec![([0, 0, settings.width, settings.height], labels.join(" + "))]
+        },
         title: clip.title.clone().filter(|_| settings.overlay),
         title_at_top: false,
     };
-    let audio = music.map(|p| AudioSpan { path: p.to_owned(), start_s: clip.start_s, duration_s: frames as f64 / settings.fps });
+    let audio = music.map(|p| AudioSpan {
+        path: p.to_owned(),
+        start_s: clip.start_s,
+        duration_s: frames as f64 / settings.fps,
+    });
     render_cells(&cells, frames, overlay, audio, out, settings)
 }
 
 /// Renders up to 6 clips side by side (2 rows x 3 columns) over the same music, each labelled:
 /// the candidate preview of the paper's Fig. 2. All clips share the first clip's timing.
-pub fn render_grid(clips: &[(Clip, String)], music: Option<&Path>, out: &Path, settings: &RenderSettings) -> Result<RenderReport, RenderError> {
+pub fn render_grid(
+    clips: &[(Clip, String)],
+    music: Option<&Path>,
+    out: &Path,
+    settings: &RenderSettings,
+) -> Result<RenderReport, RenderError> {
     settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m.to_string() })?;
     let Some((first, _)) = clips.first() else { return Err(RenderError::Empty("no candidates".into())) };
     let frames = frame_count(first.duration_s, settings.fps);
@@ -456,7 +588,11 @@ pub fn render_grid(clips: &[(Clip, String)], music: Option<&Path>, out: &Path, s
         title: first.title.clone().filter(|_| settings.overlay),
         title_at_top: true,
     };
-    let audio = music.map(|p| AudioSpan { path: p.to_owned(), start_s: first.start_s, duration_s: frames as f64 / settings.fps });
+    let audio = music.map(|p| AudioSpan {
+        path: p.to_owned(),
+        start_s: first.start_s,
+        duration_s: frames as f64 / settings.fps,
+    });
     render_cells(&cells, frames, overlay, audio, out, settings)
 }
 
@@ -467,7 +603,13 @@ pub fn render_still(clip: &Clip, frame: usize, settings: &RenderSettings) -> Res
     let path = scene::camera_path(&actors, settings.width as f32 / settings.height as f32, settings.camera);
     let gpu = gpu::Gpu::new()?;
     let mut renderer = gpu::SceneRenderer::new(gpu, settings.width, settings.height, settings.msaa_samples())?;
-    let view = scene::build_view(&actors, &path, frame.min(frames - 1), [0, 0, settings.width, settings.height], settings.foot_contact);
+    let view = scene::build_view(
+        &actors,
+        &path,
+        frame.min(frames - 1),
+        [0, 0, settings.width, settings.height],
+        settings.foot_contact,
+    );
     let ticket = renderer.submit(&[view])?;
     let mut img = Vec::new();
     renderer.read(ticket, &mut img)?;
@@ -486,7 +628,12 @@ mod settings_tests {
         struct W {
             antialias: Antialias,
         }
-        for (name, want) in [("fxaa", Antialias::Fxaa), ("auto", Antialias::Fxaa), ("msaa4", Antialias::Msaa4), ("none", Antialias::None)] {
+        for (name, want) in [
+            ("fxaa", Antialias::Fxaa),
+            ("auto", Antialias::Fxaa),
+            ("msaa4", Antialias::Msaa4),
+            ("none", Antialias::None),
+        ] {
             assert_eq!(toml::from_str::<W>(&format!("antialias = \"{name}\"")).unwrap().antialias, want);
         }
         assert!(RenderSettings::default().fxaa() && RenderSettings::default().msaa_samples() == 1);

@@ -103,7 +103,8 @@ pub fn fxaa(src: &[u8], width: usize, height: usize, dst: &mut Vec<u8>, scratch:
     // The columns of row `y` within `reach` rows and columns of geometry, if any.
     let near = |y: usize, reach: usize| {
         let rows = y.saturating_sub(reach)..(y + reach + 1).min(h);
-        let (lo, hi) = spans[rows].iter().filter(|s| s.1 > s.0).fold((usize::MAX, 0), |(lo, hi), s| (lo.min(s.0), hi.max(s.1)));
+        let (lo, hi) =
+            spans[rows].iter().filter(|s| s.1 > s.0).fold((usize::MAX, 0), |(lo, hi), s| (lo.min(s.0), hi.max(s.1)));
         (lo < hi).then(|| (lo.saturating_sub(reach), (hi + reach).min(w)))
     };
     // Pixels within one of geometry are tested, and read lumas one further: those are the only
@@ -111,7 +112,9 @@ pub fn fxaa(src: &[u8], width: usize, height: usize, dst: &mut Vec<u8>, scratch:
     lumas.resize(w * h, 0.0);
     for y in 0..h {
         if let Some((lo, hi)) = near(y, 2) {
-            for (l, p) in lumas[y * w + lo..y * w + hi].iter_mut().zip(src[(y * w + lo) * 4..(y * w + hi) * 4].chunks_exact(4)) {
+            for (l, p) in
+                lumas[y * w + lo..y * w + hi].iter_mut().zip(src[(y * w + lo) * 4..(y * w + hi) * 4].chunks_exact(4))
+            {
                 *l = luma(p);
             }
         }
@@ -203,7 +206,11 @@ const BT709: Bt709 = {
 /// the even column, vertically the mean of the two rows.
 pub fn rgba_to_yuv420p(src: &[u8], width: usize, height: usize, out: &mut Vec<u8>) {
     let (w, h) = (width, height);
-    assert!(w % 2 == 0 && h % 2 == 0 && src.len() == w * h * 4, "yuv420p needs an even-sized RGBA frame, got {w}x{h} with {} bytes", src.len());
+    assert!(
+        w % 2 == 0 && h % 2 == 0 && src.len() == w * h * 4,
+        "yuv420p needs an even-sized RGBA frame, got {w}x{h} with {} bytes",
+        src.len()
+    );
     let (cw, ch) = (w / 2, h / 2);
     out.clear();
     out.resize(w * h + 2 * cw * ch, 0);
@@ -309,7 +316,8 @@ mod tests {
         let (want_a, want_b) = (fresh(&a), fresh(&b));
         assert_ne!(want_b, b, "FXAA changed nothing: the test would not see a leak");
         let mut post = Post::new(w, h, true);
-        for (round, (img, want)) in [(&a, &want_a), (&b, &want_b), (&a, &want_a), (&b, &want_b)].into_iter().enumerate() {
+        for (round, (img, want)) in [(&a, &want_a), (&b, &want_b), (&a, &want_a), (&b, &want_b)].into_iter().enumerate()
+        {
             let mut x = img.clone();
             post.apply(&mut x);
             assert!(x == *want, "frame {round}: the reused Post differs from a fresh one");

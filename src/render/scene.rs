@@ -76,7 +76,12 @@ pub fn prepare(actors: &[Actor], fps: f64, frames: usize) -> Vec<PreparedActor> 
         let n = a.positions.len() / a.joints.max(1);
         for f in 0..n {
             let p = &a.positions[f * a.joints..(f + 1) * a.joints];
-            let low = p.iter().enumerate().filter(|(j, _)| !a.hidden.get(*j).copied().unwrap_or(false)).map(|(_, v)| v.y).fold(f32::INFINITY, f32::min);
+            let low = p
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| !a.hidden.get(*j).copied().unwrap_or(false))
+                .map(|(_, v)| v.y)
+                .fold(f32::INFINITY, f32::min);
             if low.is_finite() {
                 lows.push(low);
             }
@@ -93,7 +98,9 @@ pub fn prepare(actors: &[Actor], fps: f64, frames: usize) -> Vec<PreparedActor> 
             for f in 0..frames {
                 let t = f as f64 / fps;
                 let s = ((t / a.frame_time_s).round() as usize).min(src_frames.saturating_sub(1));
-                positions.extend(a.positions[s * a.joints..(s + 1) * a.joints].iter().map(|p| *p - Vec3::new(0.0, floor_y, 0.0)));
+                positions.extend(
+                    a.positions[s * a.joints..(s + 1) * a.joints].iter().map(|p| *p - Vec3::new(0.0, floor_y, 0.0)),
+                );
             }
             // Limb thickness from the rest lengths: a tenth of the median limb, clamped.
             let mut radius = vec![0.04f32; a.joints];
@@ -111,7 +118,8 @@ pub fn prepare(actors: &[Actor], fps: f64, frames: usize) -> Vec<PreparedActor> 
             }
             // The head: the non-hidden point highest above the root in the first frame, among
             // those with no visible children.
-            let has_child: Vec<bool> = (0..a.joints).map(|j| (0..a.joints).any(|c| a.parents[c] == Some(j) && !a.hidden[c])).collect();
+            let has_child: Vec<bool> =
+                (0..a.joints).map(|j| (0..a.joints).any(|c| a.parents[c] == Some(j) && !a.hidden[c])).collect();
             let mut best = f32::NEG_INFINITY;
             for j in 0..a.joints {
                 if !a.hidden[j] && a.parents[j].is_some() && !has_child[j] {
@@ -317,7 +325,12 @@ fn cylinder_matrix(a: Vec3, b: Vec3, r: f32) -> Option<[[f32; 4]; 4]> {
     let helper = if y.x.abs() < 0.9 { Vec3::X } else { Vec3::Z };
     let x = y.cross(helper).normalize();
     let z = x.cross(y);
-    Some([[x.x * r, x.y * r, x.z * r, 0.0], [axis.x, axis.y, axis.z, 0.0], [z.x * r, z.y * r, z.z * r, 0.0], [a.x, a.y, a.z, 1.0]])
+    Some([
+        [x.x * r, x.y * r, x.z * r, 0.0],
+        [axis.x, axis.y, axis.z, 0.0],
+        [z.x * r, z.y * r, z.z * r, 0.0],
+        [a.x, a.y, a.z, 1.0],
+    ])
 }
 
 fn sphere_matrix(c: Vec3, r: f32) -> [[f32; 4]; 4] {
@@ -341,12 +354,22 @@ pub fn in_contact(a: &PreparedActor, f: usize, j: usize) -> bool {
 }
 
 /// The instances of one view at frame `f`.
-pub fn build_view(actors: &[PreparedActor], path: &CameraPath, f: usize, viewport: [u32; 4], foot_contact: bool) -> ViewDraw {
+pub fn build_view(
+    actors: &[PreparedActor],
+    path: &CameraPath,
+    f: usize,
+    viewport: [u32; 4],
+    foot_contact: bool,
+) -> ViewDraw {
     let mut v = ViewDraw { viewport, camera: Some(camera_uniform(path, f)), ..Default::default() };
     for a in actors {
         let base = f * a.points;
         let joint_color = |j: usize| {
-            let c = if foot_contact && a.feet[j] && in_contact(a, f, j) { CONTACT_COLOR } else { [a.color[0] * 1.12 + 0.04, a.color[1] * 1.12 + 0.04, a.color[2] * 1.12 + 0.04] };
+            let c = if foot_contact && a.feet[j] && in_contact(a, f, j) {
+                CONTACT_COLOR
+            } else {
+                [a.color[0] * 1.12 + 0.04, a.color[1] * 1.12 + 0.04, a.color[2] * 1.12 + 0.04]
+            };
             linear4([c[0].min(1.0), c[1].min(1.0), c[2].min(1.0)])
         };
         let limb = linear4(a.color);
@@ -363,7 +386,10 @@ pub fn build_view(actors: &[PreparedActor], path: &CameraPath, f: usize, viewpor
                         v.cylinders.push(BodyInstance { m, color: limb });
                     }
                     let h = 0.5 * (p.y + q.y).max(0.0);
-                    v.shadows.push(ShadowInstance { ends: [q.x, q.z, p.x, p.z], params: [r * 1.6 + 0.02, 0.42 * (-h / 0.9).exp(), 0.04 + 0.18 * h, 0.0] });
+                    v.shadows.push(ShadowInstance {
+                        ends: [q.x, q.z, p.x, p.z],
+                        params: [r * 1.6 + 0.02, 0.42 * (-h / 0.9).exp(), 0.04 + 0.18 * h, 0.0],
+                    });
                 }
             }
             let r = if Some(j) == a.head { 0.105 } else { a.joint_radius[j] };
@@ -376,7 +402,10 @@ pub fn build_view(actors: &[PreparedActor], path: &CameraPath, f: usize, viewpor
             };
             v.spheres.push(BodyInstance { m: sphere_matrix(c, r), color: joint_color(j) });
             if Some(j) == a.head {
-                v.shadows.push(ShadowInstance { ends: [c.x, c.z, c.x, c.z], params: [0.16, 0.3 * (-c.y / 0.9).exp(), 0.1 + 0.15 * c.y, 0.0] });
+                v.shadows.push(ShadowInstance {
+                    ends: [c.x, c.z, c.x, c.z],
+                    params: [0.16, 0.3 * (-c.y / 0.9).exp(), 0.1 + 0.15 * c.y, 0.0],
+                });
             }
         }
     }

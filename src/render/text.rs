@@ -80,13 +80,32 @@ pub fn fill_disc(img: &mut [u8], width: u32, height: u32, cx: f32, cy: f32, r: f
 
 /// The bar/beat counter: "bar 12" and four dots, the current beat lit, at the top left of a
 /// region.
-pub fn draw_counter(p: &TextPainter, img: &mut [u8], width: u32, height: u32, region: [u32; 4], bar: usize, beat_in_bar: usize, beats_per_bar: usize, pulse: f32) {
+pub fn draw_counter(
+    p: &TextPainter,
+    img: &mut [u8],
+    width: u32,
+    height: u32,
+    region: [u32; 4],
+    bar: usize,
+    beat_in_bar: usize,
+    beats_per_bar: usize,
+    pulse: f32,
+) {
     let s = (region[3] as f32 / 22.0).clamp(11.0, 30.0);
     let x = region[0] as f32 + s * 0.8;
     let y = region[1] as f32 + s * 1.6;
     let label = format!("bar {}", bar + 1);
     let w = p.width(&label, s) + s * (1.2 + 1.1 * beats_per_bar as f32);
-    shade_rect(img, width, height, (x - s * 0.4) as i32, (y - s * 1.15) as i32, (x + w) as i32, (y + s * 0.45) as i32, 0.35);
+    shade_rect(
+        img,
+        width,
+        height,
+        (x - s * 0.4) as i32,
+        (y - s * 1.15) as i32,
+        (x + w) as i32,
+        (y + s * 0.45) as i32,
+        0.35,
+    );
     p.draw(img, width, height, x, y, s, &label, [255, 255, 255]);
     let mut cx = x + p.width(&label, s) + s * 0.9;
     for k in 0..beats_per_bar {

@@ -32,7 +32,9 @@ impl OutputKind {
             None => Ok(OutputKind::PngFrames),
             Some(other) => Err(RenderError::Output {
                 path: path.to_owned(),
-                message: format!("cannot write .{other}: use .mp4 (or .m4v, .mov) for a video with its music, .gif, or a name without an extension for a folder of PNG frames"),
+                message: format!(
+                    "cannot write .{other}: use .mp4 (or .m4v, .mov) for a video with its music, .gif, or a name without an extension for a folder of PNG frames"
+                ),
             }),
         }
     }
@@ -47,7 +49,11 @@ pub fn check_output(out: &Path) -> Result<OutputKind, RenderError> {
     }
     let err = |path: &Path, message: String| RenderError::Output { path: path.to_owned(), message };
     // The folder that will hold the file (for PNG frames, the output folder itself).
-    let folder = if kind == OutputKind::PngFrames { out.to_path_buf() } else { out.parent().map(Path::to_path_buf).unwrap_or_default() };
+    let folder = if kind == OutputKind::PngFrames {
+        out.to_path_buf()
+    } else {
+        out.parent().map(Path::to_path_buf).unwrap_or_default()
+    };
     let folder = if folder.as_os_str().is_empty() { PathBuf::from(".") } else { folder };
     // The nearest ancestor that exists must be a folder.
     let mut existing = folder.as_path();
@@ -66,7 +72,8 @@ pub fn check_output(out: &Path) -> Result<OutputKind, RenderError> {
     if kind != OutputKind::PngFrames && out.is_dir() {
         return Err(err(out, "is a folder; give a file name".into()));
     }
-    std::fs::create_dir_all(&folder).map_err(|e| err(out, format!("cannot create the folder {}: {e}", folder.display())))?;
+    std::fs::create_dir_all(&folder)
+        .map_err(|e| err(out, format!("cannot create the folder {}: {e}", folder.display())))?;
     let probe = folder.join(format!(".choreo-write-probe.{}", std::process::id()));
     std::fs::write(&probe, b"").map_err(|e| err(out, format!("cannot write into {}: {e}", folder.display())))?;
     let _ = std::fs::remove_file(&probe);
@@ -131,23 +138,38 @@ fn ffmpeg_reads(path: &Path) -> bool {
 
 /// Decodes the span of a music file with symphonia into a 16-bit mono WAV at the file's rate.
 fn write_span_wav(span: &AudioSpan, duration_s: f64, wav: &Path) -> Result<(), RenderError> {
-    let a = crate::music::decode::decode_file(&span.path).map_err(|e| RenderError::Ffmpeg(format!("the music for the video: {e}")))?;
+    let a = crate::music::decode::decode_file(&span.path)
+        .map_err(|e| RenderError::Ffmpeg(format!("the music for the video: {e}")))?;
     let rate = a.sample_rate_hz;
     let first = ((span.start_s.max(0.0) * rate as f64).round() as usize).min(a.mono.len());
     let n = (duration_s * rate as f64).round() as usize;
     let samples: Vec<f32> = (0..n).map(|i| a.mono.get(first + i).copied().unwrap_or(0.0)).collect();
-    crate::music::decode::write_wav_i16(wav, &samples, rate, 1).map_err(|e| RenderError::Output { path: wav.to_owned(), message: e.to_string() })
+    crate::music::decode::write_wav_i16(wav, &samples, rate, 1)
+        .map_err(|e| RenderError::Output { path: wav.to_owned(), message: e.to_string() })
 }
 
 /// The frame rate as ffmpeg reads it (a fraction for non-integers).
 fn rate_arg(fps: f64) -> String {
-    if (fps - fps.round()).abs() < 1e-9 { format!("{}", fps.round() as u64) } else { format!("{}/1000", (fps * 1000.0).round() as u64) }
+    if (fps - fps.round()).abs() < 1e-9 {
+        format!("{}", fps.round() as u64)
+    } else {
+        format!("{}/1000", (fps * 1000.0).round() as u64)
+    }
 }
 
 impl FfmpegSink {
-    pub fn start(out: &Path, width: u32, height: u32, fps: f64, frames: usize, audio: Option<&AudioSpan>, settings: &RenderSettings) -> Result<FfmpegSink, RenderError> {
+    pub fn start(
+        out: &Path,
+        width: u32,
+        height: u32,
+        fps: f64,
+        frames: usize,
+        audio: Option<&AudioSpan>,
+        settings: &RenderSettings,
+    ) -> Result<FfmpegSink, RenderError> {
         if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| RenderError::Output { path: out.to_owned(), message: e.to_string() })?;
+            std::fs::create_dir_all(dir)
+                .map_err(|e| RenderError::Output { path: out.to_owned(), message: e.to_string() })?;
         }
         let tmp = crate::util::temp_sibling(out).with_extension("mp4");
         let duration = frames as f64 / fps;
@@ -155,7 +177,18 @@ impl FfmpegSink {
         cmd.args(["-hide_banner", "-loglevel", "error", "-nostdin", "-y"]);
         // Frames arrive as yuv420p (see `push`): a quarter of the pipe's bytes of RGBA, and no
         // conversion inside ffmpeg.
-        cmd.args(["-f", "rawvideo", "-pix_fmt", "yuv420p", "-s", &format!("{width}x{height}"), "-framerate", &rate_arg(fps), "-i", "pipe:0"]);
+        cmd.args([
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "yuv420p",
+            "-s",
+            &format!("{width}x{height}"),
+            "-framerate",
+            &rate_arg(fps),
+            "-i",
+            "pipe:0",
+        ]);
         let mut wav = None;
         if let Some(a) = audio {
             let start_s = if ffmpeg_reads(&a.path) {
@@ -163,17 +196,34 @@ impl FfmpegSink {
                 a.start_s.max(0.0)
             } else {
                 let w = tmp.with_extension("wav");
-                tracing::warn!("{}: ffmpeg cannot read it; the video's music is decoded by symphonia instead (mono)", a.path.display());
+                tracing::warn!(
+                    "{}: ffmpeg cannot read it; the video's music is decoded by symphonia instead (mono)",
+                    a.path.display()
+                );
                 write_span_wav(a, duration, &w)?;
                 cmd.arg("-i").arg(&w);
                 wav = Some(w);
                 0.0
             };
             // Cut the music exactly (sample-accurate in the filter graph, not by seeking).
-            cmd.args(["-filter:a", &format!("atrim=start={start_s:.6}:duration={duration:.6},asetpts=PTS-STARTPTS,apad")]);
+            cmd.args([
+                "-filter:a",
+                &format!("atrim=start={start_s:.6}:duration={duration:.6},asetpts=PTS-STARTPTS,apad"),
+            ]);
             cmd.args(["-map", "0:v:0", "-map", "1:a:0", "-c:a", "aac", "-b:a", "160k"]);
         }
-        cmd.args(["-c:v", "libx264", "-preset", &settings.preset, "-crf", &settings.crf.to_string(), "-pix_fmt", "yuv420p", "-r", &rate_arg(fps)]);
+        cmd.args([
+            "-c:v",
+            "libx264",
+            "-preset",
+            &settings.preset,
+            "-crf",
+            &settings.crf.to_string(),
+            "-pix_fmt",
+            "yuv420p",
+            "-r",
+            &rate_arg(fps),
+        ]);
         // Say how the colours were encoded, so that players do not guess (BT.601 for SD).
         cmd.args(["-colorspace", "bt709", "-color_primaries", "bt709", "-color_trc", "bt709", "-color_range", "tv"]);
         cmd.args(["-t", &format!("{duration:.6}"), "-movflags", "+faststart", "-f", "mp4"]);
@@ -184,9 +234,19 @@ impl FfmpegSink {
             if let Some(w) = &wav {
                 let _ = std::fs::remove_file(w);
             }
-            RenderError::Ffmpeg(format!("cannot start ffmpeg ({e}); install it (apt-get install ffmpeg) or set CHOREO_FFMPEG"))
+            RenderError::Ffmpeg(format!(
+                "cannot start ffmpeg ({e}); install it (apt-get install ffmpeg) or set CHOREO_FFMPEG"
+            ))
         })?;
-        Ok(FfmpegSink { child: Some(child), width: width as usize, height: height as usize, yuv: Vec::new(), tmp, out: out.to_owned(), wav })
+        Ok(FfmpegSink {
+            child: Some(child),
+            width: width as usize,
+            height: height as usize,
+            yuv: Vec::new(),
+            tmp,
+            out: out.to_owned(),
+            wav,
+        })
     }
 }
 
@@ -207,7 +267,10 @@ impl FrameSink for FfmpegSink {
             self.child = None;
             let said = said.trim();
             self.clean_up();
-            return Err(RenderError::Ffmpeg(format!("writing a frame: {e}; ffmpeg said: {}", if said.is_empty() { "nothing" } else { &said })));
+            return Err(RenderError::Ffmpeg(format!(
+                "writing a frame: {e}; ffmpeg said: {}",
+                if said.is_empty() { "nothing" } else { &said }
+            )));
         }
         Ok(())
     }
@@ -222,9 +285,14 @@ impl FrameSink for FfmpegSink {
         let out = out?;
         if !out.status.success() {
             let _ = std::fs::remove_file(&self.tmp);
-            return Err(RenderError::Ffmpeg(format!("exited with {}: {}", out.status, String::from_utf8_lossy(&out.stderr).trim())));
+            return Err(RenderError::Ffmpeg(format!(
+                "exited with {}: {}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr).trim()
+            )));
         }
-        std::fs::rename(&self.tmp, &self.out).map_err(|e| RenderError::Output { path: self.out.clone(), message: e.to_string() })?;
+        std::fs::rename(&self.tmp, &self.out)
+            .map_err(|e| RenderError::Output { path: self.out.clone(), message: e.to_string() })?;
         Ok(self.out.clone())
     }
 }
@@ -319,28 +387,52 @@ impl GifSink {
         }
         let tmp = crate::util::temp_sibling(out).with_extension("gif");
         let file = std::fs::File::create(&tmp).map_err(|e| err(e.to_string()))?;
-        let mut encoder = gif::Encoder::new(std::io::BufWriter::new(file), width as u16, height as u16, &palette).map_err(|e| err(e.to_string()))?;
+        let mut encoder = gif::Encoder::new(std::io::BufWriter::new(file), width as u16, height as u16, &palette)
+            .map_err(|e| err(e.to_string()))?;
         encoder.set_repeat(gif::Repeat::Infinite).map_err(|e| err(e.to_string()))?;
-        Ok(GifSink { encoder, lut, width: width as u16, height: height as u16, fps, frames: 0, tmp, out: out.to_owned(), written_cs: 0 })
+        Ok(GifSink {
+            encoder,
+            lut,
+            width: width as u16,
+            height: height as u16,
+            fps,
+            frames: 0,
+            tmp,
+            out: out.to_owned(),
+            written_cs: 0,
+        })
     }
 }
 
 impl FrameSink for GifSink {
     fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
-        let indices: Vec<u8> = rgba.chunks_exact(4).map(|p| self.lut[(((p[0] as usize) >> 3) << 10) | (((p[1] as usize) >> 3) << 5) | ((p[2] as usize) >> 3)]).collect();
+        let indices: Vec<u8> = rgba
+            .chunks_exact(4)
+            .map(|p| self.lut[(((p[0] as usize) >> 3) << 10) | (((p[1] as usize) >> 3) << 5) | ((p[2] as usize) >> 3)])
+            .collect();
         self.frames += 1;
         let target_cs = (self.frames as f64 * 100.0 / self.fps).round() as u64;
         let delay = (target_cs - self.written_cs).max(1);
         self.written_cs += delay;
-        let frame = gif::Frame { width: self.width, height: self.height, delay: delay as u16, buffer: std::borrow::Cow::Owned(indices), ..Default::default() };
-        self.encoder.write_frame(&frame).map_err(|e| RenderError::Output { path: self.out.clone(), message: e.to_string() })
+        let frame = gif::Frame {
+            width: self.width,
+            height: self.height,
+            delay: delay as u16,
+            buffer: std::borrow::Cow::Owned(indices),
+            ..Default::default()
+        };
+        self.encoder
+            .write_frame(&frame)
+            .map_err(|e| RenderError::Output { path: self.out.clone(), message: e.to_string() })
     }
 
     fn finish(self: Box<Self>) -> Result<PathBuf, RenderError> {
         let out = self.out.clone();
         let tmp = self.tmp.clone();
-        let writer = self.encoder.into_inner().map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
-        let file = writer.into_inner().map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
+        let writer =
+            self.encoder.into_inner().map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
+        let file =
+            writer.into_inner().map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
         file.sync_data().map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
         std::fs::rename(&tmp, &out).map_err(|e| RenderError::Output { path: out.clone(), message: e.to_string() })?;
         Ok(out)
@@ -357,7 +449,8 @@ pub struct PngSink {
 
 impl PngSink {
     pub fn start(dir: &Path, width: u32, height: u32) -> Result<PngSink, RenderError> {
-        std::fs::create_dir_all(dir).map_err(|e| RenderError::Output { path: dir.to_owned(), message: e.to_string() })?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| RenderError::Output { path: dir.to_owned(), message: e.to_string() })?;
         Ok(PngSink { dir: dir.to_owned(), width, height, next: 0 })
     }
 }
@@ -381,7 +474,8 @@ impl FrameSink for PngSink {
     fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
         let path = self.dir.join(format!("frame_{:05}.png", self.next));
         self.next += 1;
-        let bytes = encode_png(rgba, self.width, self.height).map_err(|e| RenderError::Output { path: path.clone(), message: e.to_string() })?;
+        let bytes = encode_png(rgba, self.width, self.height)
+            .map_err(|e| RenderError::Output { path: path.clone(), message: e.to_string() })?;
         crate::util::write_atomic(&path, &bytes).map_err(|e| RenderError::Output { path, message: e.to_string() })
     }
 

@@ -244,8 +244,14 @@ fn num(v: f64) -> String {
 /// The check as a fixed-width table with a verdict line.
 pub fn render_text(r: &CheckReport, baseline: &str, current: &str) -> String {
     let mut s = String::new();
-    s.push_str(&format!("regression check: {current} ({} runs) against baseline {baseline} ({} runs)\n", r.current_runs, r.baseline_runs));
-    s.push_str(&format!("{:<24} {:>10} {:>10} {:>10}  {:<16} {}\n", "measure", "baseline", "current", "change", "tolerance", "status"));
+    s.push_str(&format!(
+        "regression check: {current} ({} runs) against baseline {baseline} ({} runs)\n",
+        r.current_runs, r.baseline_runs
+    ));
+    s.push_str(&format!(
+        "{:<24} {:>10} {:>10} {:>10}  {:<16} {}\n",
+        "measure", "baseline", "current", "change", "tolerance", "status"
+    ));
     for row in &r.rows {
         let change = if !row.change.is_finite() {
             "n/a".into()
@@ -254,7 +260,15 @@ pub fn render_text(r: &CheckReport, baseline: &str, current: &str) -> String {
         } else {
             format!("{:+.4}", row.change)
         };
-        s.push_str(&format!("{:<24} {:>10} {:>10} {:>10}  {:<16} {}\n", row.measure, num(row.baseline), num(row.current), change, row.tolerance, row.status.word()));
+        s.push_str(&format!(
+            "{:<24} {:>10} {:>10} {:>10}  {:<16} {}\n",
+            row.measure,
+            num(row.baseline),
+            num(row.current),
+            change,
+            row.tolerance,
+            row.status.word()
+        ));
     }
     let failed: Vec<&str> = r.rows.iter().filter(|x| x.status.failed()).map(|x| x.measure.as_str()).collect();
     if failed.is_empty() {
@@ -263,7 +277,10 @@ pub fn render_text(r: &CheckReport, baseline: &str, current: &str) -> String {
         s.push_str(&format!("FAIL: quality dropped in {}\n", failed.join(", ")));
     }
     if r.current_runs != r.baseline_runs {
-        s.push_str(&format!("note: the folders hold different numbers of runs ({} against {})\n", r.current_runs, r.baseline_runs));
+        s.push_str(&format!(
+            "note: the folders hold different numbers of runs ({} against {})\n",
+            r.current_runs, r.baseline_runs
+        ));
     }
     s
 }
@@ -274,7 +291,11 @@ mod tests {
     use crate::report::tables::{Col, Table};
 
     fn runs(s_seg: &[f64]) -> DataFrame {
-        Table::new().col("mean_s_seg", Col::F64(s_seg.to_vec())).col("bas_music_to_motion", Col::F64(vec![0.2; s_seg.len()])).to_frame(false).unwrap()
+        Table::new()
+            .col("mean_s_seg", Col::F64(s_seg.to_vec()))
+            .col("bas_music_to_motion", Col::F64(vec![0.2; s_seg.len()]))
+            .to_frame(false)
+            .unwrap()
     }
 
     #[test]
@@ -295,7 +316,13 @@ mod tests {
     #[test]
     fn a_fall_in_hit_rate_or_a_rise_in_regret_fails() {
         let s = CheckSettings::default();
-        let t = |hit: f64, regret: f64| Table::new().col("hit_5", Col::F64(vec![hit; 4])).col("regret_5", Col::F64(vec![regret; 4])).to_frame(false).unwrap();
+        let t = |hit: f64, regret: f64| {
+            Table::new()
+                .col("hit_5", Col::F64(vec![hit; 4]))
+                .col("regret_5", Col::F64(vec![regret; 4]))
+                .to_frame(false)
+                .unwrap()
+        };
         assert!(compare(&t(0.6, 0.5), &t(0.55, 0.6), &s).passed());
         let r = compare(&t(0.6, 0.5), &t(0.45, 0.5), &s);
         assert!(!r.passed() && r.rows.iter().any(|x| x.measure == "hit_5" && x.status == Status::Drop));

@@ -20,8 +20,8 @@ use anyhow::Result;
 use polars::prelude::DataFrame;
 use rayon::prelude::*;
 
-use super::tables::{column_f64, column_str, Col, Table};
-use crate::util::stats::{cluster_bootstrap_mean, Interval};
+use super::tables::{Col, Table, column_f64, column_str};
+use crate::util::stats::{Interval, cluster_bootstrap_mean};
 
 /// The metrics compared, in table order: name and what it reads.
 pub fn metric_names(last_round: usize) -> Vec<(String, Metric)> {
@@ -103,7 +103,11 @@ impl ArmKey {
 
 /// The label of an arm in tables and legends.
 pub fn arm_label(schedule: &str, schedule_of: &str) -> String {
-    if matches!(schedule, "no_feedback" | "random_music") && !schedule_of.is_empty() { format!("{schedule}({schedule_of})") } else { schedule.to_string() }
+    if matches!(schedule, "no_feedback" | "random_music") && !schedule_of.is_empty() {
+        format!("{schedule}({schedule_of})")
+    } else {
+        schedule.to_string()
+    }
 }
 
 /// The cluster of a session: what it shares its taste with (see [`SessionScores::cluster`]).
@@ -141,7 +145,13 @@ pub fn sessions(runs: &DataFrame, rounds: &DataFrame) -> Result<Sessions> {
     let mut users: Vec<String> = Vec::new();
     let mut of_run: BTreeMap<u32, (ArmKey, String, String, i64, String)> = BTreeMap::new();
     for i in 0..run.len() {
-        let key = ArmKey { label: arm_label(&sched[i], &of[i]), schedule: sched[i].clone(), tau: tau[i].clone(), rho: rho[i].clone(), normalize_sim: norm[i] == 1.0 };
+        let key = ArmKey {
+            label: arm_label(&sched[i], &of[i]),
+            schedule: sched[i].clone(),
+            tau: tau[i].clone(),
+            rho: rho[i].clone(),
+            normalize_sim: norm[i] == 1.0,
+        };
         if !arms.contains(&key) {
             arms.push(key.clone());
         }
@@ -162,7 +172,11 @@ pub fn sessions(runs: &DataFrame, rounds: &DataFrame) -> Result<Sessions> {
     for i in 0..r_run.len() {
         let Some((arm, u, m, s, unit)) = of_run.get(&(r_run[i] as u32)) else { continue };
         let part = r_part[i] as u32;
-        let e = by.entry((arm.clone(), u.clone())).or_default().entry((m.clone(), *s, part)).or_insert_with(|| SessionScores { cluster: cluster_of(unit, u, m, *s, part), ..Default::default() });
+        let e = by
+            .entry((arm.clone(), u.clone()))
+            .or_default()
+            .entry((m.clone(), *s, part))
+            .or_insert_with(|| SessionScores { cluster: cluster_of(unit, u, m, *s, part), ..Default::default() });
         e.hit.push(r_hit[i]);
         e.regret.push(r_regret[i]);
         e.regret_pct.push(r_pct[i]);
@@ -210,7 +224,9 @@ fn reference_of<'a>(arms: &'a [ArmKey], arm: &ArmKey, reference: &str) -> Option
         "raw_sim" => arms.iter().find(|a| !a.is_baseline() && !a.normalize_sim && a.tau == arm.tau && a.rho == arm.rho),
         "no_feedback" => arms.iter().find(|a| a.schedule == "no_feedback" && a.tau == arm.tau && a.rho == arm.rho),
         "random_music" if arm.is_baseline() => None,
-        "random_music" => arms.iter().find(|a| a.schedule == "random_music" && a.label == arm_label("random_music", &arm.label) && a.rho == arm.rho),
+        "random_music" => arms.iter().find(|a| {
+            a.schedule == "random_music" && a.label == arm_label("random_music", &arm.label) && a.rho == arm.rho
+        }),
         other => arms.iter().find(|a| a.schedule == other),
     }
 }
@@ -231,7 +247,13 @@ pub fn compare(s: &Sessions, references: &[String], last_round: usize, draws: us
 }
 
 /// The comparisons over the sessions whose seed `keep` accepts (a held-out half).
-pub fn compare_on(s: &Sessions, references: &[String], last_round: usize, draws: usize, keep: impl Fn(i64) -> bool + Sync) -> Vec<Comparison> {
+pub fn compare_on(
+    s: &Sessions,
+    references: &[String],
+    last_round: usize,
+    draws: usize,
+    keep: impl Fn(i64) -> bool + Sync,
+) -> Vec<Comparison> {
     let metrics = metric_names(last_round);
     let mut cells = Vec::new();
     for (mname, metric) in &metrics {
@@ -267,7 +289,13 @@ pub fn compare_on(s: &Sessions, references: &[String], last_round: usize, draws:
             if diffs.is_empty() {
                 return None;
             }
-            let seed = crate::util::KeyHasher::new().add("metric", mname.as_bytes()).add("arm", arm.label.as_bytes()).add("rho", arm.rho.as_bytes()).add("user", user.as_bytes()).add("reference", reference.as_bytes()).finish();
+            let seed = crate::util::KeyHasher::new()
+                .add("metric", mname.as_bytes())
+                .add("arm", arm.label.as_bytes())
+                .add("rho", arm.rho.as_bytes())
+                .add("user", user.as_bytes())
+                .add("reference", reference.as_bytes())
+                .finish();
             let seed = u64::from_str_radix(&seed[..16], 16).unwrap_or(0);
             let (Interval { mean, lo, hi, n }, clusters) = cluster_bootstrap_mean(&diffs, &cl, draws, seed);
             Some(Comparison {
@@ -341,27 +369,58 @@ pub struct Selected {
 /// For each user with a utility, the search arm (a schedule at a rho) with the lowest mean
 /// regret@5 on the even seeds (all seeds when `held_out` is false), and its comparisons with
 /// every reference on the odd seeds (all seeds).
-pub fn select_best(s: &Sessions, references: &[String], last_round: usize, draws: usize, held_out: bool) -> Vec<Selected> {
+pub fn select_best(
+    s: &Sessions,
+    references: &[String],
+    last_round: usize,
+    draws: usize,
+    held_out: bool,
+) -> Vec<Selected> {
     let choose = |seed: i64| !held_out || seed % 2 == 0;
     let report = |seed: i64| !held_out || seed % 2 != 0;
     let mut out = Vec::new();
     for u in &s.users {
-        let candidates: Vec<&ArmKey> = s.arms.iter().filter(|a| !a.is_baseline() && s.by.contains_key(&((*a).clone(), u.clone()))).collect();
+        let candidates: Vec<&ArmKey> =
+            s.arms.iter().filter(|a| !a.is_baseline() && s.by.contains_key(&((*a).clone(), u.clone()))).collect();
         let mean_of = |a: &ArmKey| {
-            let v: Vec<f64> = s.by[&(a.clone(), u.clone())].iter().filter(|(k, _)| choose(k.1)).map(|(_, x)| x.value(Metric::Regret(5))).filter(|x| x.is_finite()).collect();
+            let v: Vec<f64> = s.by[&(a.clone(), u.clone())]
+                .iter()
+                .filter(|(k, _)| choose(k.1))
+                .map(|(_, x)| x.value(Metric::Regret(5)))
+                .filter(|x| x.is_finite())
+                .collect();
             crate::util::mean(&v)
         };
-        let best = candidates.iter().filter_map(|a| mean_of(a).map(|m| (*a, m))).min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.label.cmp(&b.0.label)).then(a.0.rho.cmp(&b.0.rho)));
+        let best = candidates
+            .iter()
+            .filter_map(|a| mean_of(a).map(|m| (*a, m)))
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.label.cmp(&b.0.label)).then(a.0.rho.cmp(&b.0.rho)));
         let Some((arm, chosen_mean)) = best else { continue };
         // The comparisons of that arm alone, with its references, on the reporting seeds.
         let keep: Vec<ArmKey> = s.arms.iter().filter(|a| *a == arm || a.is_baseline()).cloned().collect();
         let sub = Sessions {
             arms: keep.clone(),
             users: vec![u.clone()],
-            by: s.by.iter().filter(|((a, uu), _)| uu == u && keep.contains(a)).map(|(k, v)| (k.clone(), v.clone())).collect(),
+            by: s
+                .by
+                .iter()
+                .filter(|((a, uu), _)| uu == u && keep.contains(a))
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect(),
         };
-        let rows: Vec<Comparison> = compare_on(&sub, references, last_round, draws, report).into_iter().filter(|c| c.schedule == arm.label && c.rho == arm.rho).collect();
-        out.push(Selected { user: u.clone(), arm: arm.label.clone(), rho: arm.rho.clone(), arms_compared: candidates.len(), chosen_mean, held_out, rows });
+        let rows: Vec<Comparison> = compare_on(&sub, references, last_round, draws, report)
+            .into_iter()
+            .filter(|c| c.schedule == arm.label && c.rho == arm.rho)
+            .collect();
+        out.push(Selected {
+            user: u.clone(),
+            arm: arm.label.clone(),
+            rho: arm.rho.clone(),
+            arms_compared: candidates.len(),
+            chosen_mean,
+            held_out,
+            rows,
+        });
     }
     out
 }
@@ -380,14 +439,17 @@ pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected
     md.push_str("so the interval counts independent tastes and tracks, not sessions. hit@5: something in the top 1 % of the database by the user's own utility shown in the first 5 rounds (higher is better); ");
     md.push_str("regret@5: best utility in the database minus the best shown by round 5, in the utility's z units (lower is better); regret_pct@5 (in the CSV): the percent of the database better than the best shown. Bold: the interval excludes 0. ");
     md.push_str("Every metric at rounds 1, 3, 5 and the last, the music fit shown (mean_rel) and final diversity are in [comparisons.csv](comparisons.csv).");
-    let half: Vec<(f64, usize, usize)> = rows.iter().filter(|c| c.metric == "hit@5").map(|c| (0.5 * (c.hi - c.lo), c.pairs, c.clusters)).collect();
+    let half: Vec<(f64, usize, usize)> =
+        rows.iter().filter(|c| c.metric == "hit@5").map(|c| (0.5 * (c.hi - c.lo), c.pairs, c.clusters)).collect();
     if let Some((w, n, _)) = half.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0)) {
         let fewest = half.iter().map(|h| h.1).min().unwrap_or(n);
         let fewest_clusters = half.iter().map(|h| h.2).min().unwrap_or(0);
         md.push_str(&format!(" The widest hit@5 interval has a half-width of {w:.3}; every cell has at least {fewest} pairs in at least {fewest_clusters} clusters."));
     }
     md.push_str("\n\n");
-    let get = |m: &str, arm: &str, rho: &str, user: &str, r: &str| rows.iter().find(|c| c.metric == m && c.schedule == arm && c.rho == rho && c.user == user && c.reference == r);
+    let get = |m: &str, arm: &str, rho: &str, user: &str, r: &str| {
+        rows.iter().find(|c| c.metric == m && c.schedule == arm && c.rho == rho && c.user == user && c.reference == r)
+    };
     let mut arms: Vec<(String, String)> = Vec::new();
     let mut users: Vec<String> = Vec::new();
     for c in rows {
@@ -419,12 +481,23 @@ pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected
         }
         md.push('\n');
         for u in &users {
-            let of_user: Vec<&Comparison> = rows.iter().filter(|c| &c.reference == r && &c.user == u && (c.metric == "hit@5" || c.metric == "regret@5")).collect();
+            let of_user: Vec<&Comparison> = rows
+                .iter()
+                .filter(|c| &c.reference == r && &c.user == u && (c.metric == "hit@5" || c.metric == "regret@5"))
+                .collect();
             if of_user.is_empty() {
                 continue;
             }
-            let better_ones: Vec<String> = of_user.iter().filter(|c| better(c)).map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c))).collect();
-            let worse_ones: Vec<String> = of_user.iter().filter(|c| worse(c)).map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c))).collect();
+            let better_ones: Vec<String> = of_user
+                .iter()
+                .filter(|c| better(c))
+                .map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c)))
+                .collect();
+            let worse_ones: Vec<String> = of_user
+                .iter()
+                .filter(|c| worse(c))
+                .map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c)))
+                .collect();
             let total = of_user.len();
             md.push_str(&format!("- User `{u}` against `{r}`: {} of the {total} differences computed are better with an interval that excludes 0", better_ones.len()));
             if better_ones.is_empty() {
@@ -437,7 +510,10 @@ pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected
             } else {
                 md.push_str(&format!(" Worse, excluding 0: {}.", worse_ones.join("; ")));
             }
-            md.push_str(&format!(" The other {} include 0: no difference shown.\n", total - better_ones.len() - worse_ones.len()));
+            md.push_str(&format!(
+                " The other {} include 0: no difference shown.\n",
+                total - better_ones.len() - worse_ones.len()
+            ));
         }
         if r == "random_music" {
             let rel: Vec<&Comparison> = rows.iter().filter(|c| &c.reference == r && c.metric == "mean_rel").collect();
@@ -450,7 +526,8 @@ pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected
         md.push('\n');
     }
     md.push_str(&answer_md(selected, references));
-    let raw: Vec<&Comparison> = rows.iter().filter(|c| c.reference == "raw_sim" && (c.metric == "hit@5" || c.metric == "regret@5")).collect();
+    let raw: Vec<&Comparison> =
+        rows.iter().filter(|c| c.reference == "raw_sim" && (c.metric == "hit@5" || c.metric == "regret@5")).collect();
     if !raw.is_empty() {
         let b = raw.iter().filter(|c| better(c)).count();
         let w = raw.iter().filter(|c| worse(c)).count();
@@ -472,7 +549,9 @@ fn answer_md(selected: &[Selected], references: &[String]) -> String {
     } else {
         md.push_str(&format!("Each user's best arm is the search arm with the lowest mean regret@5, chosen among {} arms and reported on the same seeds (`select_on = \"all_seeds\"`: the best of many arms looks better than it is; `even_seeds` chooses on one half and reports on the other).\n\n", first.arms_compared));
     }
-    md.push_str("| user | best arm | rho | against | hit@5 | regret@5 | regret_pct@5 |\n|---|---|---|---|---|---|---|\n");
+    md.push_str(
+        "| user | best arm | rho | against | hit@5 | regret@5 | regret_pct@5 |\n|---|---|---|---|---|---|---|\n",
+    );
     for sel in selected {
         for r in references {
             let get = |m: &str| sel.rows.iter().find(|c| c.metric == m && &c.reference == r);
@@ -485,16 +564,42 @@ fn answer_md(selected: &[Selected], references: &[String]) -> String {
                 Some(c) => format!("{} ({} / {})", fmt_diff(c), c.pairs, c.clusters),
                 None => "-".into(),
             };
-            md.push_str(&format!("| {} | {} | {} | {r} | {} | {} | {} |\n", sel.user, sel.arm, sel.rho, cell(h), cell(g), cell(p)));
+            md.push_str(&format!(
+                "| {} | {} | {} | {r} | {} | {} | {} |\n",
+                sel.user,
+                sel.arm,
+                sel.rho,
+                cell(h),
+                cell(g),
+                cell(p)
+            ));
         }
     }
     md.push('\n');
     for sel in selected {
         let of = |r: &str| sel.rows.iter().find(|c| c.metric == "regret@5" && c.reference == r);
-        let verdict = |c: &Comparison| if better(c) { "better: the interval excludes 0" } else if worse(c) { "worse: the interval excludes 0" } else { "no difference shown" };
-        let parts: Vec<String> = references.iter().filter_map(|r| of(r).map(|c| format!("against `{r}` {} ({})", fmt_diff(c), verdict(c)))).collect();
+        let verdict = |c: &Comparison| {
+            if better(c) {
+                "better: the interval excludes 0"
+            } else if worse(c) {
+                "worse: the interval excludes 0"
+            } else {
+                "no difference shown"
+            }
+        };
+        let parts: Vec<String> = references
+            .iter()
+            .filter_map(|r| of(r).map(|c| format!("against `{r}` {} ({})", fmt_diff(c), verdict(c))))
+            .collect();
         if !parts.is_empty() {
-            md.push_str(&format!("- `{}`: `{}` at rho {} (chosen at mean regret@5 {:.3}); regret@5 {}.\n", sel.user, sel.arm, sel.rho, sel.chosen_mean, parts.join("; ")));
+            md.push_str(&format!(
+                "- `{}`: `{}` at rho {} (chosen at mean regret@5 {:.3}); regret@5 {}.\n",
+                sel.user,
+                sel.arm,
+                sel.rho,
+                sel.chosen_mean,
+                parts.join("; ")
+            ));
         }
     }
     md.push('\n');
@@ -509,11 +614,26 @@ mod tests {
         let mut arms = Vec::new();
         let mut by: BTreeMap<(ArmKey, String), BTreeMap<(String, i64, u32), SessionScores>> = BTreeMap::new();
         for (k, (arm, user, v)) in values.iter().enumerate() {
-            let key = ArmKey { label: arm.to_string(), schedule: arm.to_string(), tau: "t".into(), rho: "0.5".into(), normalize_sim: false };
+            let key = ArmKey {
+                label: arm.to_string(),
+                schedule: arm.to_string(),
+                tau: "t".into(),
+                rho: "0.5".into(),
+                normalize_sim: false,
+            };
             if !arms.contains(&key) {
                 arms.push(key.clone());
             }
-            by.entry((key, user.to_string())).or_default().insert(("m".into(), (k % 50) as i64, 0), SessionScores { hit: vec![*v], regret: vec![1.0 - v], diversity: vec![0.5], cluster: (k % 50) as u64, ..Default::default() });
+            by.entry((key, user.to_string())).or_default().insert(
+                ("m".into(), (k % 50) as i64, 0),
+                SessionScores {
+                    hit: vec![*v],
+                    regret: vec![1.0 - v],
+                    diversity: vec![0.5],
+                    cluster: (k % 50) as u64,
+                    ..Default::default()
+                },
+            );
         }
         Sessions { arms, users: vec!["u".into()], by }
     }

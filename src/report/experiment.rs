@@ -11,9 +11,9 @@ use anyhow::{Context, Result};
 use polars::prelude::DataFrame;
 use serde::Serialize;
 
+use super::layout::{self, Invocation, RunRecord, SkippedPart};
 use super::sweep_figures::{Histograms, Line, LinePanel, LinePanels, Point, RoundsToTarget};
 use super::tables::{self, column_f64, column_str};
-use super::layout::{self, Invocation, RunRecord, SkippedPart};
 
 /// The merged tables of an experiment folder.
 pub struct Merged {
@@ -28,7 +28,8 @@ pub struct Merged {
 
 /// Reads every finished run of the grid and stacks its tables.
 pub fn merge(dir: &Path, grid: &[PlannedRun]) -> Result<Merged> {
-    let (mut rounds, mut runs, mut junctions, mut records, mut missing) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut rounds, mut runs, mut junctions, mut records, mut missing) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for spec in grid {
         let Some(rec) = RunRecord::read(dir, &spec.id) else {
             missing.push(spec.id.clone());
@@ -121,9 +122,16 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
     let grid = &plan.runs;
     let t0 = Instant::now();
     let mut merged = merge(dir, grid)?;
-    let mut summary = ReportSummary { runs_in_grid: grid.len(), runs_done: merged.records.len(), missing: merged.missing.clone(), ..Default::default() };
+    let mut summary = ReportSummary {
+        runs_in_grid: grid.len(),
+        runs_done: merged.records.len(),
+        missing: merged.missing.clone(),
+        ..Default::default()
+    };
     if merged.runs.height() > 0 {
-        for (df, stem) in [(&mut merged.rounds, "rounds"), (&mut merged.runs, "runs"), (&mut merged.junctions, "junctions")] {
+        for (df, stem) in
+            [(&mut merged.rounds, "rounds"), (&mut merged.runs, "runs"), (&mut merged.junctions, "junctions")]
+        {
             let pq = dir.join(format!("{stem}.parquet"));
             let csv = dir.join(format!("{stem}.csv"));
             tables::write_parquet(df, &pq)?;
@@ -142,7 +150,13 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
             let t = super::comparisons::table(&rows);
             summary.tables.extend(t.write(dir, "comparisons")?);
         }
-        let selected = super::comparisons::select_best(&sessions, &references, plan.rounds, plan.bootstrap_draws, plan.select_on_even_seeds);
+        let selected = super::comparisons::select_best(
+            &sessions,
+            &references,
+            plan.rounds,
+            plan.bootstrap_draws,
+            plan.select_on_even_seeds,
+        );
         let held: Vec<super::comparisons::Comparison> = selected.iter().flat_map(|s| s.rows.iter().cloned()).collect();
         if !held.is_empty() {
             summary.tables.extend(super::comparisons::table(&held).write(dir, "selected")?);
@@ -171,11 +185,19 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
     }
     let invocations = Invocation::read_all(dir);
     summary.index = dir.join("index.md");
-    let index = index_md(plan, &merged, &summary, &invocations, &super::comparisons::index_md(&comparisons, &references, &selected))?;
-    crate::util::write_atomic(&summary.index, index.as_bytes()).with_context(|| format!("writing {}", summary.index.display()))?;
+    let index = index_md(
+        plan,
+        &merged,
+        &summary,
+        &invocations,
+        &super::comparisons::index_md(&comparisons, &references, &selected),
+    )?;
+    crate::util::write_atomic(&summary.index, index.as_bytes())
+        .with_context(|| format!("writing {}", summary.index.display()))?;
     summary.manifest = dir.join("manifest.json");
     let manifest = manifest_json(plan, &merged, &summary, &invocations, timings);
-    crate::util::write_atomic(&summary.manifest, serde_json::to_string_pretty(&manifest)?.as_bytes()).with_context(|| format!("writing {}", summary.manifest.display()))?;
+    crate::util::write_atomic(&summary.manifest, serde_json::to_string_pretty(&manifest)?.as_bytes())
+        .with_context(|| format!("writing {}", summary.manifest.display()))?;
     Ok(summary)
 }
 
@@ -197,7 +219,9 @@ fn groups(plan: &ReportPlan, runs: &DataFrame) -> Result<Groups> {
     let sched = column_str(runs, "schedule")?;
     let of = column_str(runs, "schedule_of").unwrap_or_else(|_| sched.clone());
     let rho = column_str(runs, "rho")?;
-    let of_run = (0..run.len()).map(|i| (run[i] as u32, (super::comparisons::arm_label(&sched[i], &of[i]), rho[i].clone()))).collect();
+    let of_run = (0..run.len())
+        .map(|i| (run[i] as u32, (super::comparisons::arm_label(&sched[i], &of[i]), rho[i].clone())))
+        .collect();
     let mut schedules: Vec<String> = Vec::new();
     let mut rhos: Vec<String> = Vec::new();
     for spec in &plan.runs {
@@ -218,7 +242,11 @@ fn mean_sd(v: &[f64]) -> (f64, f64, usize) {
         return (f64::NAN, f64::NAN, 0);
     }
     let m = f.iter().sum::<f64>() / f.len() as f64;
-    let sd = if f.len() > 1 { (f.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (f.len() - 1) as f64).sqrt() } else { 0.0 };
+    let sd = if f.len() > 1 {
+        (f.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (f.len() - 1) as f64).sqrt()
+    } else {
+        0.0
+    };
     (m, sd, f.len())
 }
 
@@ -257,7 +285,12 @@ fn line_panels(title: &str, y_desc: &str, g: &Groups, data: &BTreeMap<(String, S
                 .iter()
                 .filter_map(|s| {
                     let own = data.get(&(s.clone(), rho.clone()));
-                    let free = || RHO_FREE.iter().find(|b| **b == s.as_str()).and_then(|_| data.iter().find(|((l, _), _)| l == s).map(|(_, v)| v));
+                    let free = || {
+                        RHO_FREE
+                            .iter()
+                            .find(|b| **b == s.as_str())
+                            .and_then(|_| data.iter().find(|((l, _), _)| l == s).map(|(_, v)| v))
+                    };
                     own.or_else(free).map(|pts| Line { label: s.clone(), points: pts.clone() })
                 })
                 .collect(),
@@ -281,7 +314,11 @@ fn regret_figure(plan: &ReportPlan, s: &super::comparisons::Sessions, g: &Groups
                 let Some(sessions) = s.by.get(&(arm.clone(), user.clone())) else { continue };
                 let points: Vec<Point> = (1..=plan.rounds)
                     .filter_map(|r| {
-                        let v: Vec<f64> = sessions.values().map(|x| x.value(super::comparisons::Metric::Regret(r))).filter(|x| x.is_finite()).collect();
+                        let v: Vec<f64> = sessions
+                            .values()
+                            .map(|x| x.value(super::comparisons::Metric::Regret(r)))
+                            .filter(|x| x.is_finite())
+                            .collect();
                         if v.is_empty() {
                             return None;
                         }
@@ -294,14 +331,27 @@ fn regret_figure(plan: &ReportPlan, s: &super::comparisons::Sessions, g: &Groups
                 }
             }
             if !lines.is_empty() {
-                panels.push(LinePanel { title: format!("{user}, rho = {rho}"), x_desc: "rounds shown (r)".into(), y_desc: "regret@r (z units of the user's utility)".into(), lines });
+                panels.push(LinePanel {
+                    title: format!("{user}, rho = {rho}"),
+                    x_desc: "rounds shown (r)".into(),
+                    y_desc: "regret@r (z units of the user's utility)".into(),
+                    lines,
+                });
             }
         }
     }
-    (!panels.is_empty()).then(|| LinePanels { title: "Regret by round in each user's own utility (mean over sessions, band: 95 % interval)".into(), panels })
+    (!panels.is_empty()).then(|| LinePanels {
+        title: "Regret by round in each user's own utility (mean over sessions, band: 95 % interval)".into(),
+        panels,
+    })
 }
 
-fn draw_figures(dir: &Path, plan: &ReportPlan, m: &Merged, sessions: Option<&super::comparisons::Sessions>) -> Result<(Vec<PathBuf>, Vec<String>)> {
+fn draw_figures(
+    dir: &Path,
+    plan: &ReportPlan,
+    m: &Merged,
+    sessions: Option<&super::comparisons::Sessions>,
+) -> Result<(Vec<PathBuf>, Vec<String>)> {
     let fig_dir = layout::figures_dir(dir);
     std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
     let g = groups(plan, &m.runs)?;
@@ -320,19 +370,33 @@ fn draw_figures(dir: &Path, plan: &ReportPlan, m: &Merged, sessions: Option<&sup
     // Fig. 4: diversity against round.
     let div = per_round(&g, &m.rounds, "diversity")?;
     let per_line = plan.runs.iter().filter(|r| r.searched).count() / grid_arm_count(plan).max(1);
-    let fig = line_panels(&format!("Fig. 4: diversity of the candidates by feedback round (mean +- sd over the {per_line} runs of each line)"), "mean pairwise D of the 6 candidates", &g, &div);
+    let fig = line_panels(
+        &format!(
+            "Fig. 4: diversity of the candidates by feedback round (mean +- sd over the {per_line} runs of each line)"
+        ),
+        "mean pairwise D of the 6 candidates",
+        &g,
+        &div,
+    );
     save("fig4_diversity", super::figures::save(&fig, &fig_dir.join("fig4_diversity.png")));
     if let Some(fig) = sessions.and_then(|s| regret_figure(plan, s, &g)) {
         save("regret", super::figures::save(&fig, &fig_dir.join("regret.png")));
     }
     let rel = per_round(&g, &m.rounds, "mean_rel")?;
-    let fig = line_panels("Music fit of the candidates by feedback round (mean +- sd over runs)", "mean rel(q, m)", &g, &rel);
+    let fig =
+        line_panels("Music fit of the candidates by feedback round (mean +- sd over runs)", "mean rel(q, m)", &g, &rel);
     save("mean_rel", super::figures::save(&fig, &fig_dir.join("mean_rel.png")));
     // Target seekers: best D and rounds to the target.
-    let has_target = column_f64(&m.runs, "mean_rounds_to_target").map(|v| v.iter().any(|x| x.is_finite())).unwrap_or(false);
+    let has_target =
+        column_f64(&m.runs, "mean_rounds_to_target").map(|v| v.iter().any(|x| x.is_finite())).unwrap_or(false);
     if has_target {
         let best = per_round(&g, &m.rounds, "best_target_d")?;
-        let fig = line_panels("Smallest D to the hidden target shown so far, by round (mean +- sd over runs)", "best D to target", &g, &best);
+        let fig = line_panels(
+            "Smallest D to the hidden target shown so far, by round (mean +- sd over runs)",
+            "best D to target",
+            &g,
+            &best,
+        );
         save("best_target_d", super::figures::save(&fig, &fig_dir.join("best_target_d.png")));
         let rtt = column_f64(&m.runs, "mean_rounds_to_target")?;
         let found = column_f64(&m.runs, "target_found_fraction")?;
@@ -342,7 +406,9 @@ fn draw_figures(dir: &Path, plan: &ReportPlan, m: &Merged, sessions: Option<&sup
             let mut rt = Vec::new();
             let mut fr = Vec::new();
             for rho in &g.rhos {
-                let idx: Vec<usize> = (0..run.len()).filter(|&i| g.of_run.get(&(run[i] as u32)) == Some(&(s.clone(), rho.clone()))).collect();
+                let idx: Vec<usize> = (0..run.len())
+                    .filter(|&i| g.of_run.get(&(run[i] as u32)) == Some(&(s.clone(), rho.clone())))
+                    .collect();
                 let (m1, sd1, n1) = mean_sd(&idx.iter().map(|&i| rtt[i]).collect::<Vec<_>>());
                 let (m2, _, n2) = mean_sd(&idx.iter().map(|&i| found[i]).collect::<Vec<_>>());
                 rt.push((n1 > 0).then_some((m1, sd1)));
@@ -350,13 +416,23 @@ fn draw_figures(dir: &Path, plan: &ReportPlan, m: &Merged, sessions: Option<&sup
             }
             schedules.push((s.clone(), rt, fr));
         }
-        let fig = RoundsToTarget { title: "Rounds until the hidden target is shown, per tau schedule and rho".into(), rho_labels: g.rhos.clone(), schedules, rounds: plan.rounds };
+        let fig = RoundsToTarget {
+            title: "Rounds until the hidden target is shown, per tau schedule and rho".into(),
+            rho_labels: g.rhos.clone(),
+            schedules,
+            rounds: plan.rounds,
+        };
         save("rounds_to_target", super::figures::save(&fig, &fig_dir.join("rounds_to_target.png")));
     }
     // Junction S_seg: free junctions, junctions touching a fixed bar, random-sequence means.
     let jr = column_f64(&m.junctions, "run")?;
     let js = column_f64(&m.junctions, "s_seg")?;
-    let jfixed: Vec<bool> = m.junctions.column("fixed").ok().and_then(|c| c.bool().ok().map(|b| b.iter().map(|x| x.unwrap_or(false)).collect())).unwrap_or_else(|| vec![false; jr.len()]);
+    let jfixed: Vec<bool> = m
+        .junctions
+        .column("fixed")
+        .ok()
+        .and_then(|c| c.bool().ok().map(|b| b.iter().map(|x| x.unwrap_or(false)).collect()))
+        .unwrap_or_else(|| vec![false; jr.len()]);
     let (mut free, mut touching) = (Vec::new(), Vec::new());
     for i in 1..jr.len() {
         if jr[i] != jr[i - 1] || !js[i].is_finite() {
@@ -371,7 +447,13 @@ fn draw_figures(dir: &Path, plan: &ReportPlan, m: &Merged, sessions: Option<&sup
     }
     let markers = vec![("random sequences over the same bars: mean junction S_seg per run".to_string(), random)];
     let n_runs = m.runs.height();
-    let fig = Histograms { title: format!("Junction S_seg of the synthesized dances ({n_runs} runs) against random sequences"), x_desc: "S_seg".into(), samples, markers, bins: 40 };
+    let fig = Histograms {
+        title: format!("Junction S_seg of the synthesized dances ({n_runs} runs) against random sequences"),
+        x_desc: "S_seg".into(),
+        samples,
+        markers,
+        bins: 40,
+    };
     save("junction_s_seg", super::figures::save(&fig, &fig_dir.join("junction_s_seg.png")));
     Ok((files, errors))
 }
@@ -384,7 +466,13 @@ fn fmt_ms(v: &[f64]) -> String {
     if n == 0 { "n/a".into() } else { format!("{m:.3} ± {sd:.3}") }
 }
 
-fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Invocation], comparisons_md: &str) -> Result<String> {
+fn index_md(
+    plan: &ReportPlan,
+    m: &Merged,
+    s: &ReportSummary,
+    invocations: &[Invocation],
+    comparisons_md: &str,
+) -> Result<String> {
     let mut md = String::new();
     md.push_str(&format!("# Experiment `{}`\n\n", plan.name));
     md.push_str(&format!(
@@ -401,7 +489,10 @@ fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Inv
         plan.fix
     ));
     if let Some(inv) = invocations.last() {
-        md.push_str(&format!("choreo {} (revision `{}`), database `{}` ({} segments), last run on {} with {} threads.\n\n", inv.crate_version, inv.git_revision, inv.database.name, inv.database.segments, inv.host, inv.threads));
+        md.push_str(&format!(
+            "choreo {} (revision `{}`), database `{}` ({} segments), last run on {} with {} threads.\n\n",
+            inv.crate_version, inv.git_revision, inv.database.name, inv.database.segments, inv.host, inv.threads
+        ));
     }
     if m.runs.height() > 0 {
         md.push_str("## Headline measures (mean ± sd over runs)\n\n");
@@ -409,7 +500,15 @@ fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Inv
         let g = groups(plan, &m.runs)?;
         let run = column_f64(&m.runs, "run")?;
         let col = |name: &str| column_f64(&m.runs, name).unwrap_or_else(|_| vec![f64::NAN; run.len()]);
-        let (div, rtt, found, sseg, rnd, b1, b2) = (col("final_diversity"), col("mean_rounds_to_target"), col("target_found_fraction"), col("mean_s_seg"), col("random_mean_s_seg"), col("bas_music_to_motion"), col("bas_motion_to_music"));
+        let (div, rtt, found, sseg, rnd, b1, b2) = (
+            col("final_diversity"),
+            col("mean_rounds_to_target"),
+            col("target_found_fraction"),
+            col("mean_s_seg"),
+            col("random_mean_s_seg"),
+            col("bas_music_to_motion"),
+            col("bas_motion_to_music"),
+        );
         let mut cells: Vec<(String, String)> = Vec::new();
         for sch in &g.schedules {
             for rho in g.rhos.iter().chain(["na".to_string(), "1".to_string()].iter()) {
@@ -421,7 +520,9 @@ fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Inv
         }
         for (sch, rho) in &cells {
             {
-                let idx: Vec<usize> = (0..run.len()).filter(|&i| g.of_run.get(&(run[i] as u32)) == Some(&(sch.clone(), rho.clone()))).collect();
+                let idx: Vec<usize> = (0..run.len())
+                    .filter(|&i| g.of_run.get(&(run[i] as u32)) == Some(&(sch.clone(), rho.clone())))
+                    .collect();
                 if idx.is_empty() {
                     continue;
                 }
@@ -479,8 +580,12 @@ fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Inv
     }
     md.push('\n');
     let skipped: Vec<&SkippedPart> = skipped_parts(m);
-    let skipped_music: Vec<(&str, &str)> = invocations.last().map(|i| i.music.iter().filter_map(|mi| mi.error.as_deref().map(|e| (mi.path.as_str(), e))).collect()).unwrap_or_default();
-    let failed: Vec<&layout::FailedRun> = invocations.iter().flat_map(|i| i.failed.iter()).filter(|f| s.missing.contains(&f.id)).collect();
+    let skipped_music: Vec<(&str, &str)> = invocations
+        .last()
+        .map(|i| i.music.iter().filter_map(|mi| mi.error.as_deref().map(|e| (mi.path.as_str(), e))).collect())
+        .unwrap_or_default();
+    let failed: Vec<&layout::FailedRun> =
+        invocations.iter().flat_map(|i| i.failed.iter()).filter(|f| s.missing.contains(&f.id)).collect();
     if !skipped.is_empty() || !skipped_music.is_empty() || !failed.is_empty() || !s.missing.is_empty() {
         md.push_str("## Skipped and missing\n\n");
         for p in skipped {
@@ -493,7 +598,11 @@ fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Inv
             md.push_str(&format!("- run `{}` failed: {}\n", f.id, f.error));
         }
         if !s.missing.is_empty() {
-            md.push_str(&format!("- {} runs have no results yet (first: `{}`); run `choreo run` again to resume\n", s.missing.len(), s.missing[0]));
+            md.push_str(&format!(
+                "- {} runs have no results yet (first: `{}`); run `choreo run` again to resume\n",
+                s.missing.len(),
+                s.missing[0]
+            ));
         }
         md.push('\n');
     }
@@ -508,7 +617,12 @@ fn index_md(plan: &ReportPlan, m: &Merged, s: &ReportSummary, invocations: &[Inv
 /// The final dances: how much is the database played back, how many junctions jump, how far
 /// the segments were warped (quantiles over runs of each run's value).
 fn synthesis_md(m: &Merged) -> String {
-    let col = |name: &str| column_f64(&m.runs, name).ok().map(|v| v.into_iter().filter(|x| x.is_finite()).collect::<Vec<f64>>()).filter(|v| !v.is_empty());
+    let col = |name: &str| {
+        column_f64(&m.runs, name)
+            .ok()
+            .map(|v| v.into_iter().filter(|x| x.is_finite()).collect::<Vec<f64>>())
+            .filter(|v| !v.is_empty())
+    };
     let q = |v: &[f64]| {
         let mut s = v.to_vec();
         s.sort_by(f64::total_cmp);
@@ -543,7 +657,8 @@ fn synthesis_md(m: &Merged) -> String {
 
 /// Distinct (schedule, rho) of the paper's search in the grid.
 fn grid_arm_count(plan: &ReportPlan) -> usize {
-    let mut v: Vec<(&str, &str)> = plan.runs.iter().filter(|r| r.searched).map(|r| (r.schedule.as_str(), r.rho_label.as_str())).collect();
+    let mut v: Vec<(&str, &str)> =
+        plan.runs.iter().filter(|r| r.searched).map(|r| (r.schedule.as_str(), r.rho_label.as_str())).collect();
     v.sort();
     v.dedup();
     v.len()
@@ -599,7 +714,13 @@ struct RenderEntry<'a> {
     render_s: Option<f64>,
 }
 
-fn manifest_json<'a>(plan: &'a ReportPlan, m: &'a Merged, s: &'a ReportSummary, invocations: &'a [Invocation], report_timings: BTreeMap<String, f64>) -> Manifest<'a> {
+fn manifest_json<'a>(
+    plan: &'a ReportPlan,
+    m: &'a Merged,
+    s: &'a ReportSummary,
+    invocations: &'a [Invocation],
+    report_timings: BTreeMap<String, f64>,
+) -> Manifest<'a> {
     let mut timings = BTreeMap::new();
     for r in &m.records {
         for (stage, t) in &r.timings_s {
@@ -628,7 +749,17 @@ fn manifest_json<'a>(plan: &'a ReportPlan, m: &'a Merged, s: &'a ReportSummary, 
         skipped_parts: skipped_parts(m),
         skipped_music: last.map(|i| i.music.iter().filter(|x| x.error.is_some()).collect()).unwrap_or_default(),
         failed_runs: invocations.iter().flat_map(|i| i.failed.iter()).filter(|f| s.missing.contains(&f.id)).collect(),
-        render: m.records.iter().filter_map(|r| r.render.as_ref().map(|o| RenderEntry { run: &r.id, outcome: o, render_s: r.timings_s.get("render").copied() })).collect(),
+        render: m
+            .records
+            .iter()
+            .filter_map(|r| {
+                r.render.as_ref().map(|o| RenderEntry {
+                    run: &r.id,
+                    outcome: o,
+                    render_s: r.timings_s.get("render").copied(),
+                })
+            })
+            .collect(),
         database: last.map(|i| &i.database),
         music: last.map(|i| i.music.iter().collect()).unwrap_or_default(),
         invocations,

@@ -76,13 +76,20 @@ impl Figure for MusicFigure<'_> {
         let a = self.analysis;
         root.fill(&WHITE)?;
         let name = Path::new(&a.path).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let title = format!("{name}: {:.1} BPM, {} beats, {} bars (downbeat phase {})", a.tempo_bpm, a.beats_s.len(), a.bars.len(), a.downbeat_phase);
+        let title = format!(
+            "{name}: {:.1} BPM, {} beats, {} bars (downbeat phase {})",
+            a.tempo_bpm,
+            a.beats_s.len(),
+            a.bars.len(),
+            a.downbeat_phase
+        );
         let root = root.titled(&title, ("sans-serif", 24))?;
         let (top, bottom) = root.split_vertically(root.dim_in_pixel().1 / 2);
         let t_end = a.duration_s.max(1e-3);
         let fr = a.frame_rate_hz;
         // Top: waveform envelope and RMS, bar spans shaded by their mean RMS.
-        let peak = a.waveform_max.iter().chain(a.waveform_min.iter()).fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6) as f64;
+        let peak =
+            a.waveform_max.iter().chain(a.waveform_min.iter()).fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6) as f64;
         let mut chart = ChartBuilder::on(&top)
             .margin(10)
             .x_label_area_size(30)
@@ -99,14 +106,27 @@ impl Figure for MusicFigure<'_> {
             PathElement::new(vec![(t, lo as f64), (t, hi as f64)], RGBColor(120, 120, 140).mix(0.6))
         }))?;
         chart
-            .draw_series(LineSeries::new(a.rms.iter().enumerate().map(|(i, &v)| (i as f64 / fr, v as f64)), RGBColor(200, 40, 40).stroke_width(2)))?
+            .draw_series(LineSeries::new(
+                a.rms.iter().enumerate().map(|(i, &v)| (i as f64 / fr, v as f64)),
+                RGBColor(200, 40, 40).stroke_width(2),
+            ))?
             .label("frame RMS")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(200, 40, 40).stroke_width(2)));
         chart
-            .draw_series(a.bars.iter().map(|b| PathElement::new(vec![(b.start_s, b.rms_mean), (b.end_s, b.rms_mean)], RGBColor(20, 20, 20).stroke_width(3))))?
+            .draw_series(a.bars.iter().map(|b| {
+                PathElement::new(
+                    vec![(b.start_s, b.rms_mean), (b.end_s, b.rms_mean)],
+                    RGBColor(20, 20, 20).stroke_width(3),
+                )
+            }))?
             .label("bar RMS mean")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(20, 20, 20).stroke_width(3)));
-        chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
         // Bottom: onset envelope, beats (thin) and bar lines (thick).
         let omax = a.onset.iter().cloned().fold(1e-6f32, f32::max) as f64 * 1.05;
         let mut chart = ChartBuilder::on(&bottom)
@@ -115,17 +135,29 @@ impl Figure for MusicFigure<'_> {
             .y_label_area_size(60)
             .build_cartesian_2d(0.0..t_end, 0.0..omax)?;
         chart.configure_mesh().disable_x_mesh().x_desc("time (s)").y_desc("onset strength").draw()?;
-        chart.draw_series(a.beats_s.iter().map(|&t| PathElement::new(vec![(t, 0.0), (t, omax)], RGBColor(60, 120, 220).mix(0.5))))?;
-        chart.draw_series(a.bars.iter().map(|b| PathElement::new(vec![(b.start_s, 0.0), (b.start_s, omax)], RGBColor(20, 60, 160).stroke_width(2))))?;
+        chart.draw_series(
+            a.beats_s.iter().map(|&t| PathElement::new(vec![(t, 0.0), (t, omax)], RGBColor(60, 120, 220).mix(0.5))),
+        )?;
+        chart.draw_series(a.bars.iter().map(|b| {
+            PathElement::new(vec![(b.start_s, 0.0), (b.start_s, omax)], RGBColor(20, 60, 160).stroke_width(2))
+        }))?;
         chart
-            .draw_series(LineSeries::new(a.onset.iter().enumerate().map(|(i, &v)| (i as f64 / fr, v as f64)), RGBColor(30, 30, 30)))?
+            .draw_series(LineSeries::new(
+                a.onset.iter().enumerate().map(|(i, &v)| (i as f64 / fr, v as f64)),
+                RGBColor(30, 30, 30),
+            ))?
             .label("onset envelope")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(30, 30, 30)));
         chart
             .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
             .label("beats (thin), bar starts (thick)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RGBColor(20, 60, 160).stroke_width(2)));
-        chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.85)).border_style(BLACK).draw()?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
         Ok(())
     }
 }

@@ -319,7 +319,8 @@ impl std::str::FromStr for Shard {
     type Err = InvalidSetting;
     /// `i/N` with `0 <= i < N`.
     fn from_str(s: &str) -> Result<Shard, InvalidSetting> {
-        let (i, n) = s.split_once('/').ok_or_else(|| InvalidSetting(format!("`{s}`: expected i/N, for example 0/4")))?;
+        let (i, n) =
+            s.split_once('/').ok_or_else(|| InvalidSetting(format!("`{s}`: expected i/N, for example 0/4")))?;
         let index: usize = i.trim().parse().map_err(|_| InvalidSetting(format!("`{i}` is not a shard number")))?;
         let count: usize = n.trim().parse().map_err(|_| InvalidSetting(format!("`{n}` is not a shard count")))?;
         if count == 0 || index >= count {
@@ -358,7 +359,14 @@ mod sweep_tests {
         }
         let removed = sweep_stale_temporaries(dir.path());
         if cfg!(target_os = "linux") {
-            assert_eq!(removed, vec![stale.clone(), dead.clone()].into_iter().collect::<std::collections::BTreeSet<_>>().into_iter().collect::<Vec<_>>());
+            assert_eq!(
+                removed,
+                vec![stale.clone(), dead.clone()]
+                    .into_iter()
+                    .collect::<std::collections::BTreeSet<_>>()
+                    .into_iter()
+                    .collect::<Vec<_>>()
+            );
             assert!(!dead.exists() && !stale.exists());
         }
         assert!(live.exists() && kept.exists());

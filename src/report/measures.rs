@@ -16,7 +16,8 @@ fn mean_sd(v: &[f64]) -> String {
         return "–".into();
     }
     let m = v.iter().sum::<f64>() / v.len() as f64;
-    let sd = if v.len() > 1 { (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt() } else { 0.0 };
+    let sd =
+        if v.len() > 1 { (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt() } else { 0.0 };
     format!("{m:.3} ± {sd:.3}")
 }
 
@@ -44,8 +45,14 @@ pub fn table(m: &MeasuresTable) -> Table {
         .col("pfc_clips", u(|m| m.pfc_clips))
         .col("foot_skating_ratio", f(|m| m.foot_skating_ratio))
         .col("feature_clips", u(|m| m.feature_clips))
-        .col("kinetic", Col::ListF64(r.iter().map(|x| x.measures.kinetic.iter().map(|&v| v as f64).collect()).collect()))
-        .col("geometric", Col::ListF64(r.iter().map(|x| x.measures.geometric.iter().map(|&v| v as f64).collect()).collect()))
+        .col(
+            "kinetic",
+            Col::ListF64(r.iter().map(|x| x.measures.kinetic.iter().map(|&v| v as f64).collect()).collect()),
+        )
+        .col(
+            "geometric",
+            Col::ListF64(r.iter().map(|x| x.measures.geometric.iter().map(|&v| v as f64).collect()).collect()),
+        )
         .col("upstream_quirks", Col::Bool(r.iter().map(|x| x.measures.upstream_quirks).collect()))
 }
 
@@ -56,7 +63,8 @@ pub fn markdown(m: &MeasuresTable, settings: &metrics::MetricsSettings) -> Strin
     // Each group's row, then (for more than one track) one row per track.
     let mut keys: Vec<(String, String)> = Vec::new();
     for g in ["database", "synthesized", "random"] {
-        let mut tracks: Vec<String> = m.rows.iter().filter(|r| r.group == g && !r.track.is_empty()).map(|r| r.track.clone()).collect();
+        let mut tracks: Vec<String> =
+            m.rows.iter().filter(|r| r.group == g && !r.track.is_empty()).map(|r| r.track.clone()).collect();
         tracks.dedup();
         if m.rows.iter().any(|r| r.group == g) {
             keys.push((g.to_string(), String::new()));
@@ -84,21 +92,44 @@ pub fn markdown(m: &MeasuresTable, settings: &metrics::MetricsSettings) -> Strin
     md.push_str("\n| group | FID_k | FID_g | Div_k | Div_g | clips | reference |\n|---|---|---|---|---|---|---|\n");
     for g in &m.groups {
         let Some(d) = &g.distributions else { continue };
-        let fid = |s: &Option<crate::metrics::fid::FeatureScores>| s.as_ref().map(|x| format!("{:.3}", x.fid)).unwrap_or_else(|| "–".into());
-        let div = |s: &Option<crate::metrics::fid::FeatureScores>| s.as_ref().map(|x| format!("{:.3} (ref {:.3})", x.div, x.div_reference)).unwrap_or_else(|| "–".into());
+        let fid = |s: &Option<crate::metrics::fid::FeatureScores>| {
+            s.as_ref().map(|x| format!("{:.3}", x.fid)).unwrap_or_else(|| "–".into())
+        };
+        let div = |s: &Option<crate::metrics::fid::FeatureScores>| {
+            s.as_ref().map(|x| format!("{:.3} (ref {:.3})", x.div, x.div_reference)).unwrap_or_else(|| "–".into())
+        };
         let clips = d.kinetic.as_ref().map(|k| k.clips).unwrap_or(0);
-        let (fk, fg) = if g.group == "database" { ("0 (the reference itself)".to_string(), "0 (the reference itself)".to_string()) } else { (fid(&d.kinetic), fid(&d.geometric)) };
-        md.push_str(&format!("| {} | {fk} | {fg} | {} | {} | {clips} | {} |\n", g.group, div(&d.kinetic), div(&d.geometric), d.reference));
+        let (fk, fg) = if g.group == "database" {
+            ("0 (the reference itself)".to_string(), "0 (the reference itself)".to_string())
+        } else {
+            (fid(&d.kinetic), fid(&d.geometric))
+        };
+        md.push_str(&format!(
+            "| {} | {fk} | {fg} | {} | {} | {clips} | {} |\n",
+            g.group,
+            div(&d.kinetic),
+            div(&d.geometric),
+            d.reference
+        ));
     }
     md.push_str(&format!(
         "\nAt equal counts: every group drawn {} times at {} clips without replacement (half the smallest group's clips unless `metrics.equal_clips` says otherwise), each draw scored against the whole reference; the mean and the 95 % range of the draws. \
          FID is biased upward at small counts (Chong and Forsyth 2020), so only numbers at one count compare; KID (cubic kernel, unbiased) does not drift with the count. The database's own row is its floor: real clips of the reference drawn at that count, each draw scored against the clips it left out (the reference column says how many).\n\n",
         settings.subsamples, m.equal_clips
     ));
-    md.push_str("| group | clips | FID_k | KID_k | Div_k | FID_g | KID_g | Div_g |\n|---|---|---|---|---|---|---|---|\n");
+    md.push_str(
+        "| group | clips | FID_k | KID_k | Div_k | FID_g | KID_g | Div_g |\n|---|---|---|---|---|---|---|---|\n",
+    );
     for g in &m.groups {
-        let cell = |s: &Option<crate::metrics::fid::EqualCountScores>, f: fn(&crate::metrics::fid::EqualCountScores) -> String| s.as_ref().map(f).unwrap_or_else(|| "–".into());
-        let group_clips = g.kinetic_equal.as_ref().map(|e| format!("{} of {}, against {}", e.clips, e.group_clips, e.reference_clips)).unwrap_or_else(|| "–".into());
+        let cell = |s: &Option<crate::metrics::fid::EqualCountScores>,
+                    f: fn(&crate::metrics::fid::EqualCountScores) -> String| {
+            s.as_ref().map(f).unwrap_or_else(|| "–".into())
+        };
+        let group_clips = g
+            .kinetic_equal
+            .as_ref()
+            .map(|e| format!("{} of {}, against {}", e.clips, e.group_clips, e.reference_clips))
+            .unwrap_or_else(|| "–".into());
         md.push_str(&format!(
             "| {} | {group_clips} | {} | {} | {} | {} | {} | {} |\n",
             g.group,

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 
 use super::sweep_figures::{Line, LinePanel, LinePanels, Point};
-use super::tables::{column_f64, column_str, read_parquet, Col, Table};
-use crate::serve::log::{read_log, Event, SessionLog};
+use super::tables::{Col, Table, column_f64, column_str, read_parquet};
+use crate::serve::log::{Event, SessionLog, read_log};
 use crate::util::stats::bootstrap_mean;
 
 /// What [`write`] read and wrote.
@@ -56,7 +56,8 @@ pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
     }
     summary.sessions = read.len();
     // The rounds table of the real sessions, in the harness's round fields.
-    let (mut session, mut bar, mut round, mut tau, mut rho, mut div, mut rel, mut secs, mut by_more) = (vec![], vec![], vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    let (mut session, mut bar, mut round, mut tau, mut rho, mut div, mut rel, mut secs, mut by_more) =
+        (vec![], vec![], vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut cands, mut liked, mut rejected) = (vec![], vec![], vec![]);
     let u32s = |v: &[usize]| v.iter().map(|&x| x as u32).collect::<Vec<u32>>();
     for l in &read {
@@ -100,19 +101,35 @@ pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
         let (mean, sd, n) = mean_sd(v);
         Point { x: x as f64, mean, sd, n }
     };
-    let mut lines = vec![Line { label: format!("real sessions ({} searches)", read.iter().map(|l| l.rounds().iter().map(|r| r.bar).collect::<std::collections::BTreeSet<_>>().len()).sum::<usize>()), points: real.iter().map(|(r, v)| point(*r, v)).collect() }];
+    let mut lines = vec![Line {
+        label: format!(
+            "real sessions ({} searches)",
+            read.iter()
+                .map(|l| l.rounds().iter().map(|r| r.bar).collect::<std::collections::BTreeSet<_>>().len())
+                .sum::<usize>()
+        ),
+        points: real.iter().map(|(r, v)| point(*r, v)).collect(),
+    }];
     let simulated = simulated_diversity(dir).unwrap_or_else(|e| {
         tracing::warn!("{}: no simulated rounds to draw beside the real ones: {e}", dir.display());
         BTreeMap::new()
     });
     for (label, by_round) in &simulated {
-        lines.push(Line { label: format!("simulated: {label}"), points: by_round.iter().map(|(r, v)| point(*r, v)).collect() });
+        lines.push(Line {
+            label: format!("simulated: {label}"),
+            points: by_round.iter().map(|(r, v)| point(*r, v)).collect(),
+        });
     }
     let fig_dir = crate::report::layout::figures_dir(dir);
     std::fs::create_dir_all(&fig_dir).with_context(|| format!("creating {}", fig_dir.display()))?;
     let fig = LinePanels {
         title: "Fig. 4 of real sessions beside the simulated runs (mean +- sd over searches)".into(),
-        panels: vec![LinePanel { title: "every schedule".into(), x_desc: "feedback round".into(), y_desc: "mean pairwise D of the 6 candidates".into(), lines }],
+        panels: vec![LinePanel {
+            title: "every schedule".into(),
+            x_desc: "feedback round".into(),
+            y_desc: "mean pairwise D of the 6 candidates".into(),
+            lines,
+        }],
     };
     let png = fig_dir.join("fig4_sessions.png");
     match super::figures::save(&fig, &png) {
@@ -160,7 +177,11 @@ pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
         likes += lk;
         rejects += rj;
         undos += ud;
-        let s_seg = l.effective().iter().rev().find_map(|x| if let Event::Synthesis { mean_s_seg, .. } = x.event { Some(mean_s_seg) } else { None });
+        let s_seg = l
+            .effective()
+            .iter()
+            .rev()
+            .find_map(|x| if let Event::Synthesis { mean_s_seg, .. } = x.event { Some(mean_s_seg) } else { None });
         let bars: std::collections::BTreeSet<usize> = rounds.iter().map(|r| r.bar).collect();
         md.push_str(&format!(
             "| `{}` | {} | {} | {lk} | {rj} | {ud} | {} | {} | {} | {:.1} |\n",
@@ -176,7 +197,10 @@ pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
     let closed: Vec<f64> = secs.iter().zip(&by_more).filter(|(_, m)| **m).map(|(s, _)| *s).collect();
     let mut sorted = closed.clone();
     sorted.sort_by(f64::total_cmp);
-    md.push_str(&format!("\nRounds per fixed bar: {}. Likes {likes}, rejects {rejects}, undos {undos}.\n", interval(&per_fixed)));
+    md.push_str(&format!(
+        "\nRounds per fixed bar: {}. Likes {likes}, rejects {rejects}, undos {undos}.\n",
+        interval(&per_fixed)
+    ));
     md.push_str(&format!(
         "Time per round (shown to `more`): {}; median {:.1} s, p25-p75 {:.1}-{:.1} s.\n",
         interval(&closed),
@@ -193,13 +217,31 @@ pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
 fn simulated_diversity(dir: &Path) -> Result<BTreeMap<String, BTreeMap<u32, Vec<f64>>>> {
     let rounds = read_parquet(&dir.join("rounds.parquet"))?;
     let runs = read_parquet(&dir.join("runs.parquet"))?;
-    let (run_id, sched, rho, user) = (column_f64(&runs, "run")?, column_str(&runs, "schedule")?, column_str(&runs, "rho")?, column_str(&runs, "user")?);
-    let label: BTreeMap<u32, String> = (0..run_id.len()).map(|i| (run_id[i] as u32, format!("{}, rho {}, {}", sched[i], rho[i], user[i]))).collect();
-    let (run, round, div) = (column_f64(&rounds, "run")?, column_f64(&rounds, "round")?, column_f64(&rounds, "diversity")?);
+    let (run_id, sched, rho, user) = (
+        column_f64(&runs, "run")?,
+        column_str(&runs, "schedule")?,
+        column_str(&runs, "rho")?,
+        column_str(&runs, "user")?,
+    );
+    let label: BTreeMap<u32, String> =
+        (0..run_id.len()).map(|i| (run_id[i] as u32, format!("{}, rho {}, {}", sched[i], rho[i], user[i]))).collect();
+    let (run, round, div) =
+        (column_f64(&rounds, "run")?, column_f64(&rounds, "round")?, column_f64(&rounds, "diversity")?);
     let mut acc: BTreeMap<String, BTreeMap<u32, BTreeMap<u32, Vec<f64>>>> = BTreeMap::new();
     for i in 0..run.len() {
         let Some(l) = label.get(&(run[i] as u32)) else { continue };
-        acc.entry(l.clone()).or_default().entry(round[i] as u32).or_default().entry(run[i] as u32).or_default().push(div[i]);
+        acc.entry(l.clone())
+            .or_default()
+            .entry(round[i] as u32)
+            .or_default()
+            .entry(run[i] as u32)
+            .or_default()
+            .push(div[i]);
     }
-    Ok(acc.into_iter().map(|(l, by_round)| (l, by_round.into_iter().map(|(r, by_run)| (r, by_run.values().map(|v| mean_sd(v).0).collect())).collect())).collect())
+    Ok(acc
+        .into_iter()
+        .map(|(l, by_round)| {
+            (l, by_round.into_iter().map(|(r, by_run)| (r, by_run.values().map(|v| mean_sd(v).0).collect())).collect())
+        })
+        .collect())
 }

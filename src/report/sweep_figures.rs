@@ -66,7 +66,8 @@ fn grid_shape(n: usize) -> (usize, usize) {
 }
 
 fn finite_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (lo, hi) = values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) =
+        values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
@@ -89,7 +90,12 @@ fn emptiest_corner(points: &[(f64, f64)], x: (f64, f64), y: (f64, f64)) -> Serie
             })
             .count()
     };
-    let corners = [(SeriesLabelPosition::UpperRight, 1.0, 1.0), (SeriesLabelPosition::LowerRight, 1.0, 0.0), (SeriesLabelPosition::UpperLeft, 0.0, 1.0), (SeriesLabelPosition::LowerLeft, 0.0, 0.0)];
+    let corners = [
+        (SeriesLabelPosition::UpperRight, 1.0, 1.0),
+        (SeriesLabelPosition::LowerRight, 1.0, 0.0),
+        (SeriesLabelPosition::UpperLeft, 0.0, 1.0),
+        (SeriesLabelPosition::LowerLeft, 0.0, 0.0),
+    ];
     let mut best = 0;
     let mut fewest = usize::MAX;
     for (i, (_, fx, fy)) in corners.iter().enumerate() {
@@ -148,21 +154,37 @@ where
         .x_label_area_size(40)
         .y_label_area_size(56)
         .build_cartesian_2d(x0..x1, y0..y1)?;
-    chart.configure_mesh().x_desc(p.x_desc.as_str()).y_desc(p.y_desc.as_str()).x_label_formatter(&whole).light_line_style(WHITE.mix(0.0)).draw()?;
+    chart
+        .configure_mesh()
+        .x_desc(p.x_desc.as_str())
+        .y_desc(p.y_desc.as_str())
+        .x_label_formatter(&whole)
+        .light_line_style(WHITE.mix(0.0))
+        .draw()?;
     for (i, line) in p.lines.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
         let good: Vec<&Point> = line.points.iter().filter(|q| q.mean.is_finite()).collect();
         if good.len() >= 2 {
-            let mut band: Vec<(f64, f64)> = good.iter().map(|q| (q.x, q.mean + if q.sd.is_finite() { q.sd } else { 0.0 })).collect();
+            let mut band: Vec<(f64, f64)> =
+                good.iter().map(|q| (q.x, q.mean + if q.sd.is_finite() { q.sd } else { 0.0 })).collect();
             band.extend(good.iter().rev().map(|q| (q.x, q.mean - if q.sd.is_finite() { q.sd } else { 0.0 })));
             chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.18).filled())))?;
         }
-        chart.draw_series(LineSeries::new(good.iter().map(|q| (q.x, q.mean)), c.stroke_width(3)))?.label(line.label.as_str()).legend(legend_line(c));
+        chart
+            .draw_series(LineSeries::new(good.iter().map(|q| (q.x, q.mean)), c.stroke_width(3)))?
+            .label(line.label.as_str())
+            .legend(legend_line(c));
         chart.draw_series(good.iter().map(|q| Circle::new((q.x, q.mean), 4, c.filled())))?;
     }
     if !p.lines.is_empty() {
         let pts: Vec<(f64, f64)> = pts().filter(|q| q.mean.is_finite()).map(|q| (q.x, q.mean)).collect();
-        chart.configure_series_labels().position(emptiest_corner(&pts, (x0, x1), (y0, y1))).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 14)).draw()?;
+        chart
+            .configure_series_labels()
+            .position(emptiest_corner(&pts, (x0, x1), (y0, y1)))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()?;
     }
     Ok(())
 }
@@ -197,7 +219,14 @@ impl RoundsToTarget {
         (xs, categorical, lo - pad, hi + pad)
     }
 
-    fn panel<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>, caption: &str, y_desc: &str, y_max: f64, values: &dyn Fn(usize) -> Vec<Option<(f64, f64)>>) -> Result<(), BoxErr>
+    fn panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        caption: &str,
+        y_desc: &str,
+        y_max: f64,
+        values: &dyn Fn(usize) -> Vec<Option<(f64, f64)>>,
+    ) -> Result<(), BoxErr>
     where
         DB::ErrorType: 'static,
     {
@@ -206,13 +235,28 @@ impl RoundsToTarget {
         let xs_fmt = xs.clone();
         let fmt = move |x: &f64| {
             if categorical {
-                xs_fmt.iter().position(|p| (p - x).abs() < 1e-6).and_then(|i| labels.get(i).cloned()).unwrap_or_default()
+                xs_fmt
+                    .iter()
+                    .position(|p| (p - x).abs() < 1e-6)
+                    .and_then(|i| labels.get(i).cloned())
+                    .unwrap_or_default()
             } else {
                 format!("{x:.2}")
             }
         };
-        let mut chart = ChartBuilder::on(area).caption(caption, ("sans-serif", 18)).margin(12).x_label_area_size(40).y_label_area_size(50).build_cartesian_2d(x0..x1, 0.0..y_max)?;
-        chart.configure_mesh().x_desc("rho").y_desc(y_desc).x_label_formatter(&fmt).light_line_style(WHITE.mix(0.0)).draw()?;
+        let mut chart = ChartBuilder::on(area)
+            .caption(caption, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(x0..x1, 0.0..y_max)?;
+        chart
+            .configure_mesh()
+            .x_desc("rho")
+            .y_desc(y_desc)
+            .x_label_formatter(&fmt)
+            .light_line_style(WHITE.mix(0.0))
+            .draw()?;
         let k = self.schedules.len().max(1) as f64;
         let step = 0.02 * (x1 - x0);
         let mut all_pts: Vec<(f64, f64)> = Vec::new();
@@ -220,14 +264,28 @@ impl RoundsToTarget {
             let c = COLOURS[i % COLOURS.len()];
             // Schedules side by side around each x, so that their error bars do not overlap.
             let dx = (i as f64 - (k - 1.0) / 2.0) * step;
-            let pts: Vec<(f64, f64, f64)> = values(i).iter().zip(&xs).filter_map(|(v, &x)| v.map(|(m, sd)| (x + dx, m, sd))).collect();
-            chart.draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), c.stroke_width(3)))?.label(name.as_str()).legend(legend_line(c));
+            let pts: Vec<(f64, f64, f64)> =
+                values(i).iter().zip(&xs).filter_map(|(v, &x)| v.map(|(m, sd)| (x + dx, m, sd))).collect();
+            chart
+                .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), c.stroke_width(3)))?
+                .label(name.as_str())
+                .legend(legend_line(c));
             // Error bars by hand (plotters' ErrorBar needs a feature this crate does not enable).
-            chart.draw_series(pts.iter().filter(|p| p.2 > 0.0).map(|p| PathElement::new(vec![(p.0, p.1 - p.2), (p.0, p.1 + p.2)], c.stroke_width(2))))?;
+            chart.draw_series(
+                pts.iter()
+                    .filter(|p| p.2 > 0.0)
+                    .map(|p| PathElement::new(vec![(p.0, p.1 - p.2), (p.0, p.1 + p.2)], c.stroke_width(2))),
+            )?;
             chart.draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 5, c.filled())))?;
             all_pts.extend(pts.iter().flat_map(|p| [(p.0, p.1), (p.0, p.1 + p.2), (p.0, p.1 - p.2)]));
         }
-        chart.configure_series_labels().position(emptiest_corner(&all_pts, (x0, x1), (0.0, y_max))).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 14)).draw()?;
+        chart
+            .configure_series_labels()
+            .position(emptiest_corner(&all_pts, (x0, x1), (0.0, y_max)))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()?;
         Ok(())
     }
 }
@@ -245,7 +303,13 @@ impl Figure for RoundsToTarget {
         let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
         let rounds = |i: usize| self.schedules[i].1.clone();
         let found = |i: usize| self.schedules[i].2.iter().map(|v| v.map(|f| (f, 0.0))).collect();
-        self.panel(&left, &format!("rounds to target (never found = {})", self.rounds + 1), "rounds (mean +- sd over runs)", self.rounds as f64 + 1.5, &rounds)?;
+        self.panel(
+            &left,
+            &format!("rounds to target (never found = {})", self.rounds + 1),
+            "rounds (mean +- sd over runs)",
+            self.rounds as f64 + 1.5,
+            &rounds,
+        )?;
         self.panel(&right, "share of parts whose target was found", "found (mean over runs)", 1.08, &found)?;
         Ok(())
     }
@@ -296,7 +360,12 @@ impl Figure for Histograms {
             .x_label_area_size(44)
             .y_label_area_size(60)
             .build_cartesian_2d(lo..hi, 0.0..ymax)?;
-        chart.configure_mesh().x_desc(self.x_desc.as_str()).y_desc("share of the sample").light_line_style(WHITE.mix(0.0)).draw()?;
+        chart
+            .configure_mesh()
+            .x_desc(self.x_desc.as_str())
+            .y_desc("share of the sample")
+            .light_line_style(WHITE.mix(0.0))
+            .draw()?;
         for (i, ((label, v), c_bins)) in self.samples.iter().zip(&counts).enumerate() {
             let c = COLOURS[i % COLOURS.len()];
             let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
@@ -311,7 +380,12 @@ impl Figure for Histograms {
             if mean.is_finite() {
                 let dashes: Vec<PathElement<(f64, f64)>> = (0..24)
                     .filter(|k| k % 2 == 0)
-                    .map(|k| PathElement::new(vec![(mean, ymax * k as f64 / 24.0), (mean, ymax * (k + 1) as f64 / 24.0)], c.stroke_width(2)))
+                    .map(|k| {
+                        PathElement::new(
+                            vec![(mean, ymax * k as f64 / 24.0), (mean, ymax * (k + 1) as f64 / 24.0)],
+                            c.stroke_width(2),
+                        )
+                    })
                     .collect();
                 chart.draw_series(dashes)?;
             }
@@ -320,18 +394,36 @@ impl Figure for Histograms {
             let c = COLOURS[(self.samples.len() + j) % COLOURS.len()];
             let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
             let Some(mean) = crate::util::mean(&finite) else { continue };
-            let sd = if finite.len() > 1 { (finite.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (finite.len() - 1) as f64).sqrt() } else { 0.0 };
+            let sd = if finite.len() > 1 {
+                (finite.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (finite.len() - 1) as f64).sqrt()
+            } else {
+                0.0
+            };
             chart
-                .draw_series(std::iter::once(Rectangle::new([(mean - sd, 0.0), (mean + sd, ymax)], c.mix(0.2).filled())))?
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(mean - sd, 0.0), (mean + sd, ymax)],
+                    c.mix(0.2).filled(),
+                )))?
                 .label(format!("{label} (n {}, mean {mean:.3} +- {sd:.3})", finite.len()))
                 .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 16, y + 6)], c.mix(0.6).filled()));
             let dashes: Vec<PathElement<(f64, f64)>> = (0..24)
                 .filter(|k| k % 2 == 0)
-                .map(|k| PathElement::new(vec![(mean, ymax * k as f64 / 24.0), (mean, ymax * (k + 1) as f64 / 24.0)], c.stroke_width(2)))
+                .map(|k| {
+                    PathElement::new(
+                        vec![(mean, ymax * k as f64 / 24.0), (mean, ymax * (k + 1) as f64 / 24.0)],
+                        c.stroke_width(2),
+                    )
+                })
                 .collect();
             chart.draw_series(dashes)?;
         }
-        chart.configure_series_labels().position(SeriesLabelPosition::UpperLeft).background_style(WHITE.mix(0.85)).border_style(BLACK).label_font(("sans-serif", 14)).draw()?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()?;
         Ok(())
     }
 }

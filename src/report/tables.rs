@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use polars::prelude::*;
 
-
 /// One column of a table.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Col {
@@ -51,8 +50,14 @@ impl Col {
             Col::Bool(v) => Column::new(n, v),
             Col::OptF64(v) => Column::new(n, v),
             Col::OptBool(v) => Column::new(n, v),
-            Col::ListF64(rows) if flatten_lists => Column::new(n, rows.iter().map(|r| join(&r.iter().map(|x| format!("{x}")).collect::<Vec<_>>())).collect::<Vec<_>>()),
-            Col::ListU32(rows) if flatten_lists => Column::new(n, rows.iter().map(|r| join(&r.iter().map(|x| x.to_string()).collect::<Vec<_>>())).collect::<Vec<_>>()),
+            Col::ListF64(rows) if flatten_lists => Column::new(
+                n,
+                rows.iter().map(|r| join(&r.iter().map(|x| format!("{x}")).collect::<Vec<_>>())).collect::<Vec<_>>(),
+            ),
+            Col::ListU32(rows) if flatten_lists => Column::new(
+                n,
+                rows.iter().map(|r| join(&r.iter().map(|x| x.to_string()).collect::<Vec<_>>())).collect::<Vec<_>>(),
+            ),
             Col::ListF64(rows) => {
                 let total = rows.iter().map(|r| r.len()).sum();
                 let mut b = ListPrimitiveChunkedBuilder::<Float64Type>::new(n, rows.len(), total, DataType::Float64);
@@ -118,15 +123,21 @@ impl Table {
 /// Writes a frame as Parquet (zstd), atomically.
 pub fn write_parquet(df: &mut DataFrame, path: &Path) -> Result<()> {
     crate::util::write_atomic_with(path, |w| {
-        ParquetWriter::new(w).with_compression(ParquetCompression::Zstd(None)).finish(df).map(|_| ()).map_err(std::io::Error::other)
+        ParquetWriter::new(w)
+            .with_compression(ParquetCompression::Zstd(None))
+            .finish(df)
+            .map(|_| ())
+            .map_err(std::io::Error::other)
     })
     .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Writes a frame as CSV with a header, atomically (list columns must be flattened first).
 pub fn write_csv(df: &mut DataFrame, path: &Path) -> Result<()> {
-    crate::util::write_atomic_with(path, |w| CsvWriter::new(w).include_header(true).finish(df).map_err(std::io::Error::other))
-        .with_context(|| format!("writing {}", path.display()))
+    crate::util::write_atomic_with(path, |w| {
+        CsvWriter::new(w).include_header(true).finish(df).map_err(std::io::Error::other)
+    })
+    .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Reads a Parquet file.
@@ -157,7 +168,10 @@ pub fn flatten_lists(df: &DataFrame) -> Result<DataFrame> {
             let strings: Vec<String> = ca
                 .series_iter()
                 .map(|o| {
-                    o.map(|s| (0..s.len()).filter_map(|i| s.get(i).ok()).map(|v| v.to_string()).collect::<Vec<_>>().join(";")).unwrap_or_default()
+                    o.map(|s| {
+                        (0..s.len()).filter_map(|i| s.get(i).ok()).map(|v| v.to_string()).collect::<Vec<_>>().join(";")
+                    })
+                    .unwrap_or_default()
                 })
                 .collect();
             cols.push(Column::new(c.name().clone(), strings));
@@ -188,7 +202,15 @@ pub fn export_database(db: &crate::features::Database, out: &Path) -> Result<Vec
         .col("take", Col::U32((0..db.takes.len() as u32).collect()))
         .col("file", Col::Str(db.takes.iter().map(|t| t.path.clone()).collect()))
         .col("role", Col::Str(db.takes.iter().map(|t| t.role().unwrap_or("").to_string()).collect()))
-        .col("labels", Col::Str(db.takes.iter().map(|t| t.labels.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(";")).collect()))
+        .col(
+            "labels",
+            Col::Str(
+                db.takes
+                    .iter()
+                    .map(|t| t.labels.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(";"))
+                    .collect(),
+            ),
+        )
         .col("frames", Col::U32(db.takes.iter().map(|t| t.frames as u32).collect()))
         .col("frame_time_s", Col::F64(db.takes.iter().map(|t| t.frame_time_s).collect()))
         .col("tempo_bpm", Col::F64(db.takes.iter().map(|t| t.tempo_bpm).collect()))
@@ -202,14 +224,39 @@ pub fn export_database(db: &crate::features::Database, out: &Path) -> Result<Vec
         .col("segment", Col::U32(segs.iter().map(|s| s.id as u32).collect()))
         .col("file", Col::Str(segs.iter().map(|s| db.takes[s.take].path.clone()).collect()))
         .col("role", Col::Str(segs.iter().map(|s| db.takes[s.take].role().unwrap_or("").to_string()).collect()))
-        .col("labels", Col::Str(segs.iter().map(|s| db.takes[s.take].labels.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(";")).collect()))
+        .col(
+            "labels",
+            Col::Str(
+                segs.iter()
+                    .map(|s| {
+                        db.takes[s.take].labels.iter().map(|(k, v)| format!("{k}={v}")).collect::<Vec<_>>().join(";")
+                    })
+                    .collect(),
+            ),
+        )
         .col("start_frame", Col::U32(segs.iter().map(|s| s.start_frame as u32).collect()))
         .col("end_frame", Col::U32(segs.iter().map(|s| s.end_frame as u32).collect()))
         .col("beats_s", Col::ListF64(segs.iter().map(|s| s.beats_s.clone()).collect()))
         .col("mean_intensity", Col::F64(segs.iter().map(|s| s.mean_intensity).collect()))
         .col("intensity_percentile", Col::F64(f.intensity_percentile.clone()))
-        .col("eigenvalues", Col::ListF64((0..segs.len()).map(|s| f.eigen.values[s * k..(s + 1) * k].iter().map(|&v| v as f64).collect()).collect()))
-        .col("kinetic", Col::ListF64((0..segs.len()).map(|s| f.kinetic.raw[s * f.kinetic.dim..(s + 1) * f.kinetic.dim].iter().map(|&v| v as f64).collect()).collect()))
+        .col(
+            "eigenvalues",
+            Col::ListF64(
+                (0..segs.len())
+                    .map(|s| f.eigen.values[s * k..(s + 1) * k].iter().map(|&v| v as f64).collect())
+                    .collect(),
+            ),
+        )
+        .col(
+            "kinetic",
+            Col::ListF64(
+                (0..segs.len())
+                    .map(|s| {
+                        f.kinetic.raw[s * f.kinetic.dim..(s + 1) * f.kinetic.dim].iter().map(|&v| v as f64).collect()
+                    })
+                    .collect(),
+            ),
+        )
         .col("successor", Col::OptF64((0..segs.len()).map(|s| db.true_successor(s).map(|x| x as f64)).collect()));
     files.extend(segments.write(out, "segments")?);
     // Pairwise: every stored S_seg, and D where the database is small enough for all pairs.
@@ -224,7 +271,8 @@ pub fn export_database(db: &crate::features::Database, out: &Path) -> Result<Vec
             d.push(if dense { Some(measure.dist(i, j)) } else { None });
         }
     }
-    let pairs = Table::new().col("from", Col::U32(a)).col("to", Col::U32(b)).col("s_seg", Col::F64(s)).col("d", Col::OptF64(d));
+    let pairs =
+        Table::new().col("from", Col::U32(a)).col("to", Col::U32(b)).col("s_seg", Col::F64(s)).col("d", Col::OptF64(d));
     files.extend(pairs.write(out, "pairs")?);
     Ok(files)
 }

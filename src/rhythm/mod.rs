@@ -143,7 +143,8 @@ struct Autocorrelation {
 impl Autocorrelation {
     fn new(win: usize) -> Autocorrelation {
         // Periodic Hann window (scipy `get_window('hann', win, fftbins=True)`).
-        let window: Vec<f32> = (0..win).map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / win as f64).cos()) as f32).collect();
+        let window: Vec<f32> =
+            (0..win).map(|i| (0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / win as f64).cos()) as f32).collect();
         let nfft = (2 * win - 1).next_power_of_two();
         let mut planner = RealFftPlanner::<f32>::new();
         let fwd = planner.plan_fft_forward(nfft);
@@ -193,12 +194,23 @@ impl Autocorrelation {
 ///
 /// `band`, if given, restricts the answer to `[lo, hi]` BPM (a tempo hint); the prior still
 /// weights the lags inside it.
-pub fn estimate_tempo(novelty: &[f64], frame_rate: f64, settings: &TempoSettings, band: Option<(f64, f64)>) -> TempoEstimate {
+pub fn estimate_tempo(
+    novelty: &[f64],
+    frame_rate: f64,
+    settings: &TempoSettings,
+    band: Option<(f64, f64)>,
+) -> TempoEstimate {
     estimate_tempo_on(novelty, frame_rate, settings, band, 1)
 }
 
 /// [`estimate_tempo`] with its tempogram on `threads` threads (1 or 2; the same result).
-pub fn estimate_tempo_on(novelty: &[f64], frame_rate: f64, settings: &TempoSettings, band: Option<(f64, f64)>, threads: usize) -> TempoEstimate {
+pub fn estimate_tempo_on(
+    novelty: &[f64],
+    frame_rate: f64,
+    settings: &TempoSettings,
+    band: Option<(f64, f64)>,
+    threads: usize,
+) -> TempoEstimate {
     let win = window_frames(settings.window_s, frame_rate);
     let tg = tempogram_mean_on(novelty, win, threads);
     let evidence = comb_evidence(&tg, &settings.comb);
@@ -223,7 +235,9 @@ pub fn comb_evidence(tg: &[f64], comb: &[usize]) -> Vec<f64> {
     if comb.is_empty() || comb == [1] {
         return tg.to_vec();
     }
-    (0..tg.len()).map(|l| comb.iter().map(|&k| tg.get(k * l).copied().unwrap_or(0.0)).sum::<f64>() / comb.len() as f64).collect()
+    (0..tg.len())
+        .map(|l| comb.iter().map(|&k| tg.get(k * l).copied().unwrap_or(0.0)).sum::<f64>() / comb.len() as f64)
+        .collect()
 }
 
 /// librosa's `log1p(1e6 * tg) + logprior`, with lags above `max_bpm` (and outside `band`) excluded.
@@ -232,9 +246,7 @@ pub fn tempo_scores(tg: &[f64], frame_rate: f64, settings: &TempoSettings, band:
         .enumerate()
         .map(|(k, &v)| {
             let bpm = lag_to_bpm(k, frame_rate);
-            let excluded = k == 0
-                || bpm >= settings.max_bpm
-                || band.is_some_and(|(lo, hi)| bpm < lo || bpm > hi);
+            let excluded = k == 0 || bpm >= settings.max_bpm || band.is_some_and(|(lo, hi)| bpm < lo || bpm > hi);
             if excluded {
                 f64::NEG_INFINITY
             } else {
@@ -353,7 +365,9 @@ fn beat_dp(local: &[f64], fpb: f64, tightness: f64) -> (Vec<i64>, Vec<f64>) {
     let start_off = round_half_even(fpb / 2.0) as i64;
     let end_off = (2.0 * fpb) as i64;
     // Penalties depend only on the gap, so tabulate them.
-    let penalty: Vec<f64> = (0..=end_off).map(|gap| if gap == 0 { 0.0 } else { tightness * ((gap as f64).ln() - ln_fpb).powi(2) }).collect();
+    let penalty: Vec<f64> = (0..=end_off)
+        .map(|gap| if gap == 0 { 0.0 } else { tightness * ((gap as f64).ln() - ln_fpb).powi(2) })
+        .collect();
     for i in 0..n {
         let mut best = f64::NEG_INFINITY;
         let mut loc_best = -1i64;
@@ -491,7 +505,10 @@ mod tests {
         let win = window_frames(8.0, fr);
         let one = tempogram_mean_on(&nov, win, 1);
         let two = tempogram_mean_on(&nov, win, 2);
-        assert_eq!(one.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), two.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+        assert_eq!(
+            one.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            two.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
         let settings = TempoSettings::default();
         assert_eq!(estimate_tempo_on(&nov, fr, &settings, None, 2), estimate_tempo(&nov, fr, &settings, None));
         // Short curves stay on one thread, and give the same again.
@@ -552,7 +569,8 @@ mod tests {
             }
             k += 1;
         }
-        let s = TempoSettings { comb: vec![1, 2, 4, 8], start_bpm: (100.0f64 * 220.0).sqrt(), ..TempoSettings::default() };
+        let s =
+            TempoSettings { comb: vec![1, 2, 4, 8], start_bpm: (100.0f64 * 220.0).sqrt(), ..TempoSettings::default() };
         let est = estimate_tempo(&nov, fr, &s, Some((100.0, 220.0)));
         assert!((est.bpm - 170.0).abs() / 170.0 < 0.03, "{}", est.bpm);
     }

@@ -11,8 +11,7 @@ use serde::{Deserialize, Serialize};
 pub use schedule::Schedule;
 pub use session::{Arm, PhiSpread, Round, Session};
 pub use taste::TasteTable;
-pub use users::{DecisionRule, Decider, Policy, TargetSpace, TargetSpec, TasteUnit, UserContext, UserSpec};
-
+pub use users::{Decider, DecisionRule, Policy, TargetSpace, TargetSpec, TasteUnit, UserContext, UserSpec};
 
 /// Rocchio weights: `q' = a q + b mean(liked) - c mean(rejected)`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -146,8 +145,30 @@ pub enum SearchError {
 
 /// Runs a whole session of the paper's search: `settings.rounds` rounds of propose, decide,
 /// record. The same inputs and seed give the same rounds.
-pub fn run_session(db: &crate::features::Database, settings: &SearchSettings, music_percentile: f64, user: &UserSpec, seed: u64, allowed: Option<&[bool]>) -> Result<Vec<Round>, SearchError> {
-    Ok(run_arm(db, &SessionInputs { settings, music_percentile, user, seed, allowed, arm: Arm::Search, taste: None, part: None, music_hash: None, taste_seed: None })?.rounds)
+pub fn run_session(
+    db: &crate::features::Database,
+    settings: &SearchSettings,
+    music_percentile: f64,
+    user: &UserSpec,
+    seed: u64,
+    allowed: Option<&[bool]>,
+) -> Result<Vec<Round>, SearchError> {
+    Ok(run_arm(
+        db,
+        &SessionInputs {
+            settings,
+            music_percentile,
+            user,
+            seed,
+            allowed,
+            arm: Arm::Search,
+            taste: None,
+            part: None,
+            music_hash: None,
+            taste_seed: None,
+        },
+    )?
+    .rounds)
 }
 
 /// What a session showed and what the user made of it.
@@ -229,7 +250,9 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
                 // The seeker's raw utility is minus its distance to the target.
                 let d = -shown.iter().map(|&c| x.raw[c]).fold(f64::NEG_INFINITY, f64::max);
                 let now = match t.space {
-                    TargetSpace::System => shown.iter().any(|c| t.segments.contains(c)) || d <= settings.target_radius_d,
+                    TargetSpace::System => {
+                        shown.iter().any(|c| t.segments.contains(c)) || d <= settings.target_radius_d
+                    }
                     _ => hit == Some(true),
                 };
                 found |= now;

@@ -54,7 +54,11 @@ impl Schedule {
     /// Checks the fields; the message names the field and the rule it breaks.
     pub fn validate(&self, name: &str) -> Result<(), crate::util::toml_file::InvalidSetting> {
         let in01 = |field: &str, v: f64| -> Result<(), crate::util::toml_file::InvalidSetting> {
-            if v.is_finite() && (0.0..=1.0).contains(&v) { Ok(()) } else { Err(format!("{name}.{field} must lie in [0, 1], got {v}").into()) }
+            if v.is_finite() && (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("{name}.{field} must lie in [0, 1], got {v}").into())
+            }
         };
         match self {
             Schedule::Constant { value } => in01("value", *value),
@@ -75,7 +79,11 @@ impl Schedule {
                 for (i, v) in values.iter().enumerate() {
                     in01(&format!("values[{i}]"), *v)?;
                 }
-                if *every == 0 { Err(format!("{name}.every must be at least 1 (rounds per value), got 0").into()) } else { Ok(()) }
+                if *every == 0 {
+                    Err(format!("{name}.every must be at least 1 (rounds per value), got 0").into())
+                } else {
+                    Ok(())
+                }
             }
         }
     }
@@ -114,14 +122,21 @@ mod tests {
     #[test]
     fn each_bad_field_is_named_with_its_rule() {
         for gamma in [0.0, f64::NAN, 1.5, -0.2] {
-            let e = Schedule::Exponential { start: 0.9, gamma, min: 0.05 }.validate("search.tau").unwrap_err().to_string();
+            let e =
+                Schedule::Exponential { start: 0.9, gamma, min: 0.05 }.validate("search.tau").unwrap_err().to_string();
             assert!(e.contains("search.tau.gamma") && e.contains("(0, 1]"), "{e}");
         }
         let e = Schedule::Linear { start: 1.2, end: 0.1, rounds: 3 }.validate("tau").unwrap_err().to_string();
         assert!(e.contains("tau.start") && e.contains("[0, 1]") && e.contains("1.2"), "{e}");
         let e = Schedule::Step { values: vec![0.5, f64::NAN], every: 1 }.validate("tau").unwrap_err().to_string();
         assert!(e.contains("tau.values[1]"), "{e}");
-        assert!(Schedule::Step { values: vec![0.5], every: 0 }.validate("tau").unwrap_err().to_string().contains("tau.every"));
+        assert!(
+            Schedule::Step { values: vec![0.5], every: 0 }
+                .validate("tau")
+                .unwrap_err()
+                .to_string()
+                .contains("tau.every")
+        );
         assert!(Schedule::Constant { value: f64::NAN }.validate("rho").unwrap_err().to_string().contains("rho.value"));
         assert!(Schedule::Exponential { start: 0.9, gamma: 1.0, min: 0.0 }.validate("tau").is_ok());
     }

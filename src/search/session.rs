@@ -174,7 +174,8 @@ impl<'a> Session<'a> {
     /// A session for the music part whose RMS percentile (among the song's bars) is
     /// `music_percentile`.
     pub fn new(tables: &'a FeatureTables, settings: &'a SearchSettings, music_percentile: f64) -> Session<'a> {
-        let rel = tables.intensity_percentile.iter().map(|&p| crate::features::rel(music_percentile, p)).collect::<Vec<_>>();
+        let rel =
+            tables.intensity_percentile.iter().map(|&p| crate::features::rel(music_percentile, p)).collect::<Vec<_>>();
         let n = rel.len();
         Session {
             tables,
@@ -248,7 +249,10 @@ impl<'a> Session<'a> {
 
     /// The query's squared norm, `sum_{s,t} alpha_s alpha_t K(s, t)`.
     fn query_norm2(&self) -> f64 {
-        self.query.iter().map(|(s, a)| self.query.iter().map(|(t, b)| a * b * self.kernel_rows[s][*t]).sum::<f64>()).sum()
+        self.query
+            .iter()
+            .map(|(s, a)| self.query.iter().map(|(t, b)| a * b * self.kernel_rows[s][*t]).sum::<f64>())
+            .sum()
     }
 
     /// Chooses the next round's candidates (does not record them as shown).
@@ -261,7 +265,9 @@ impl<'a> Session<'a> {
         let n = self.settings.candidates;
         let tau = self.settings.tau.at(self.round);
         let rho = self.rho();
-        let pool: Vec<usize> = (0..self.rel.len()).filter(|&m| self.allowed[m] && !(self.settings.exclude_shown && self.shown[m])).collect();
+        let pool: Vec<usize> = (0..self.rel.len())
+            .filter(|&m| self.allowed[m] && !(self.settings.exclude_shown && self.shown[m]))
+            .collect();
         if pool.is_empty() {
             return (Vec::new(), PhiSpread::default());
         }
@@ -288,7 +294,8 @@ impl<'a> Session<'a> {
         };
         if !liked.is_empty() && tau < 1.0 {
             if self.settings.normalize_sim {
-                let (lo, hi) = like_sim.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+                let (lo, hi) =
+                    like_sim.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
                 let span = hi - lo;
                 for v in like_sim.iter_mut() {
                     *v = if span > 1e-12 { (*v - lo) / span } else { 0.0 };
@@ -310,7 +317,8 @@ impl<'a> Session<'a> {
                 min_d.iter().zip(&taken).filter(|(_, t)| !**t).map(|(d, _)| *d).fold(0.0, f64::max).max(1e-12)
             };
             if step > 0 && track_d {
-                let mut d: Vec<f64> = min_d.iter().zip(&taken).filter(|(_, t)| !**t).map(|(d, _)| *d / d_scale).collect();
+                let mut d: Vec<f64> =
+                    min_d.iter().zip(&taken).filter(|(_, t)| !**t).map(|(d, _)| *d / d_scale).collect();
                 let (a, b) = p10_p90(&mut d);
                 div_p10 += a;
                 div_p90 += b;
@@ -360,7 +368,9 @@ impl<'a> Session<'a> {
     /// at least 3 segments), each drawn once. The pool is this session's own (its unseen
     /// segments), so the draw ignores feedback and taste; only the music fit is matched.
     pub fn propose_matching(&mut self, reference: &[usize]) -> Vec<usize> {
-        let mut pool: Vec<usize> = (0..self.rel.len()).filter(|&m| self.allowed[m] && !(self.settings.exclude_shown && self.shown[m])).collect();
+        let mut pool: Vec<usize> = (0..self.rel.len())
+            .filter(|&m| self.allowed[m] && !(self.settings.exclude_shown && self.shown[m]))
+            .collect();
         // By rel, ties by id: a rank order to draw near.
         pool.sort_by(|&a, &b| self.rel[a].total_cmp(&self.rel[b]).then(a.cmp(&b)));
         let half = ((pool.len() as f64 * MATCH_WINDOW).round() as usize).max(3);

@@ -21,7 +21,7 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::metrics::geometric::{geometric_features, BodyScale, GEOMETRIC_DIM};
+use crate::metrics::geometric::{BodyScale, GEOMETRIC_DIM, geometric_features};
 use crate::metrics::{Body, JointMap};
 use crate::motion::MotionDatabase;
 
@@ -81,7 +81,10 @@ fn properties(body: &Body, mean_intensity: f64) -> [f64; 6] {
     if n > 2 * k {
         for f in k..n - k {
             let (a, b) = (f - k, f + k);
-            foot += 0.5 * (horiz(body.at(b, p.l_ankle) - body.at(a, p.l_ankle)) + horiz(body.at(b, p.r_ankle) - body.at(a, p.r_ankle))) / span;
+            foot += 0.5
+                * (horiz(body.at(b, p.l_ankle) - body.at(a, p.l_ankle))
+                    + horiz(body.at(b, p.r_ankle) - body.at(a, p.r_ankle)))
+                / span;
             let sq = |j: usize| {
                 let (x, y) = (facing(b, j), facing(a, j));
                 ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)) / (span * span)

@@ -54,8 +54,11 @@ pub fn take_key(file: &str) -> String {
 /// The rows of a table by take key: (start frame, utility), sorted by frame.
 fn parse(path: &Path, text: &str) -> Result<BTreeMap<String, Vec<(i64, f64)>>, TasteFileError> {
     let err = |line: usize, message: String| TasteFileError::Line { path: path.to_owned(), line, message };
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let Some((hl, header)) = lines.next() else { return Err(err(1, "empty: a header `file,start_frame,utility` is needed".into())) };
+    let mut lines =
+        text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+    let Some((hl, header)) = lines.next() else {
+        return Err(err(1, "empty: a header `file,start_frame,utility` is needed".into()));
+    };
     let cols: Vec<&str> = header.split(',').map(str::trim).collect();
     let at = |name: &str| cols.iter().position(|c| *c == name);
     let (Some(cf), Some(cs), Some(cu)) = (at("file"), at("start_frame"), at("utility")) else {
@@ -71,7 +74,8 @@ fn parse(path: &Path, text: &str) -> Result<BTreeMap<String, Vec<(i64, f64)>>, T
         if file.is_empty() || file.chars().any(char::is_control) {
             return Err(err(ln, format!("file {file:?} must be a non-empty name without control characters")));
         }
-        let start: i64 = fields[cs].parse().map_err(|_| err(ln, format!("start_frame {:?} is not a whole number", fields[cs])))?;
+        let start: i64 =
+            fields[cs].parse().map_err(|_| err(ln, format!("start_frame {:?} is not a whole number", fields[cs])))?;
         if !(0..=100_000_000).contains(&start) {
             return Err(err(ln, format!("start_frame {start} must lie in 0..=100000000")));
         }
@@ -94,11 +98,16 @@ pub fn match_segments(path: &Path, text: &str, db: &MotionDatabase) -> Result<Ve
     for seg in &db.segments {
         let take = &db.takes[seg.take];
         let start = (seg.start_frame + take.trimmed_frames) as i64;
-        let count_frames = seg.beats_s.get(1).zip(seg.beats_s.first()).map_or(0.0, |(b, a)| (b - a) / take.frame_time_s.max(1e-9));
+        let count_frames =
+            seg.beats_s.get(1).zip(seg.beats_s.first()).map_or(0.0, |(b, a)| (b - a) / take.frame_time_s.max(1e-9));
         let half = 0.5 * count_frames;
         let found = rows.get(&take_key(&take.path)).and_then(|r| {
             let i = r.partition_point(|(f, _)| *f < start);
-            let near = [i.checked_sub(1), Some(i)].into_iter().flatten().filter_map(|k| r.get(k)).min_by_key(|(f, _)| (f - start).abs());
+            let near = [i.checked_sub(1), Some(i)]
+                .into_iter()
+                .flatten()
+                .filter_map(|k| r.get(k))
+                .min_by_key(|(f, _)| (f - start).abs());
             near.filter(|(f, _)| ((f - start).abs() as f64) <= half).map(|(_, u)| *u)
         });
         out.push(found);
@@ -106,11 +115,16 @@ pub fn match_segments(path: &Path, text: &str, db: &MotionDatabase) -> Result<Ve
     let matched: Vec<f64> = out.iter().flatten().copied().collect();
     let n = db.segments.len();
     if (matched.len() as f64) < MIN_MATCHED * n as f64 {
-        let unmatched: Vec<String> = out.iter().enumerate().filter(|(_, u)| u.is_none()).map(|(s, _)| {
-            let seg = &db.segments[s];
-            let take = &db.takes[seg.take];
-            format!("{} frame {}", take.path, seg.start_frame + take.trimmed_frames)
-        }).collect();
+        let unmatched: Vec<String> = out
+            .iter()
+            .enumerate()
+            .filter(|(_, u)| u.is_none())
+            .map(|(s, _)| {
+                let seg = &db.segments[s];
+                let take = &db.takes[seg.take];
+                format!("{} frame {}", take.path, seg.start_frame + take.trimmed_frames)
+            })
+            .collect();
         let shown: Vec<String> = if unmatched.len() > 12 {
             let mut v = unmatched[..12].to_vec();
             v.push(format!("and {} more", unmatched.len() - 12));
@@ -118,7 +132,12 @@ pub fn match_segments(path: &Path, text: &str, db: &MotionDatabase) -> Result<Ve
         } else {
             unmatched
         };
-        return Err(TasteFileError::TooFewMatched { path: path.to_owned(), matched: matched.len(), segments: n, unmatched: shown });
+        return Err(TasteFileError::TooFewMatched {
+            path: path.to_owned(),
+            matched: matched.len(),
+            segments: n,
+            unmatched: shown,
+        });
     }
     let median = crate::util::median(&matched).unwrap_or(0.0);
     Ok(out.into_iter().map(|u| u.unwrap_or(median)).collect())
@@ -135,7 +154,11 @@ pub fn utilities(path: &Path, db: &MotionDatabase) -> Result<Arc<Vec<f64>>, Tast
     if let Some(u) = cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key) {
         return Ok(u.clone());
     }
-    let text = String::from_utf8(bytes).map_err(|_| TasteFileError::Line { path: path.to_owned(), line: 1, message: "not UTF-8 text".into() })?;
+    let text = String::from_utf8(bytes).map_err(|_| TasteFileError::Line {
+        path: path.to_owned(),
+        line: 1,
+        message: "not UTF-8 text".into(),
+    })?;
     let u = Arc::new(match_segments(path, &text, db)?);
     cache.lock().unwrap_or_else(|e| e.into_inner()).insert(key, u.clone());
     Ok(u)

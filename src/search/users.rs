@@ -75,7 +75,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::taste::{TasteTable, PROPERTIES};
+use super::taste::{PROPERTIES, TasteTable};
 use crate::features::FeatureTables;
 use crate::motion::MotionDatabase;
 
@@ -298,13 +298,28 @@ impl TasteUnit {
 impl UserSpec {
     /// A user with default clicking habits.
     pub fn new(name: &str, policy: Policy) -> UserSpec {
-        UserSpec { name: name.to_string(), temperature: 0.0, random_clicks: 0.0, change_taste_after: None, decider: DecisionRule::Softmax, accept: default_accept(), music_weight: 0.0, policy }
+        UserSpec {
+            name: name.to_string(),
+            temperature: 0.0,
+            random_clicks: 0.0,
+            change_taste_after: None,
+            decider: DecisionRule::Softmax,
+            accept: default_accept(),
+            music_weight: 0.0,
+            policy,
+        }
     }
 
     /// The built-in users `target`, `intensity`, `random`, `noise`.
     pub fn builtin(name: &str) -> Option<UserSpec> {
         let policy = match name {
-            "target" => Policy::Target { target: TargetSpec::Random, space: TargetSpace::System, likes: 1, reject_rest: true, second_target: None },
+            "target" => Policy::Target {
+                target: TargetSpec::Random,
+                space: TargetSpace::System,
+                likes: 1,
+                reject_rest: true,
+                second_target: None,
+            },
             "intensity" => Policy::Intensity { likes: 1, reject_rest: true },
             "random" => Policy::Random { like_probability: 1.0 / 3.0, seed: 0 },
             "noise" => Policy::Noise { likes: 1, reject_rest: true },
@@ -321,9 +336,13 @@ impl UserSpec {
         if !(0.0..=1.0).contains(&self.random_clicks) {
             return Err(format!("random_clicks must lie in [0, 1], got {}", self.random_clicks).into());
         }
-        let check_weights = |field: &str, w: &BTreeMap<String, f64>| -> Result<(), crate::util::toml_file::InvalidSetting> {
+        let check_weights = |field: &str,
+                             w: &BTreeMap<String, f64>|
+         -> Result<(), crate::util::toml_file::InvalidSetting> {
             if w.is_empty() {
-                return Err(format!("{field} must name at least one property (known: {})", PROPERTIES.join(", ")).into());
+                return Err(
+                    format!("{field} must name at least one property (known: {})", PROPERTIES.join(", ")).into()
+                );
             }
             for (k, v) in w {
                 if TasteTable::property(k).is_none() {
@@ -339,16 +358,25 @@ impl UserSpec {
             return Err(format!("accept must lie in (0, 1], got {}", self.accept).into());
         }
         if !(self.music_weight.is_finite() && self.music_weight.abs() <= 100.0) {
-            return Err(format!("music_weight must be a finite number in [-100, 100], got {}", self.music_weight).into());
+            return Err(
+                format!("music_weight must be a finite number in [-100, 100], got {}", self.music_weight).into()
+            );
         }
         match &self.policy {
-            Policy::Random { like_probability, .. } if !(0.0..=1.0).contains(like_probability) => return Err(format!("like_probability must lie in [0, 1], got {like_probability}").into()),
+            Policy::Random { like_probability, .. } if !(0.0..=1.0).contains(like_probability) => {
+                return Err(format!("like_probability must lie in [0, 1], got {like_probability}").into());
+            }
             Policy::Style { weights, draw: Some(k), .. } => {
                 if !weights.is_empty() {
                     return Err("a style user takes either weights or draw, not both".into());
                 }
                 if *k == 0 || *k > PROPERTIES.len() {
-                    return Err(format!("draw must lie in 1..={} (the properties there are: {}), got {k}", PROPERTIES.len(), PROPERTIES.join(", ")).into());
+                    return Err(format!(
+                        "draw must lie in 1..={} (the properties there are: {}), got {k}",
+                        PROPERTIES.len(),
+                        PROPERTIES.join(", ")
+                    )
+                    .into());
                 }
                 if self.change_taste_after.is_some() {
                     return Err("change_taste_after is not supported with draw (a drawn taste is one per seed)".into());
@@ -369,8 +397,18 @@ impl UserSpec {
             if r == 0 {
                 return Err("change_taste_after must be at least 1 (round 0 is the first shown)".into());
             }
-            if matches!(self.policy, Policy::Intensity { .. } | Policy::Table { .. } | Policy::Random { .. } | Policy::Scripted { .. } | Policy::Replay { .. }) {
-                return Err("change_taste_after needs a user with a second taste: kind = \"target\", \"style\" or \"noise\"".into());
+            if matches!(
+                self.policy,
+                Policy::Intensity { .. }
+                    | Policy::Table { .. }
+                    | Policy::Random { .. }
+                    | Policy::Scripted { .. }
+                    | Policy::Replay { .. }
+            ) {
+                return Err(
+                    "change_taste_after needs a user with a second taste: kind = \"target\", \"style\" or \"noise\""
+                        .into(),
+                );
             }
         }
         Ok(())
@@ -386,7 +424,11 @@ impl UserSpec {
         match &self.policy {
             Policy::Style { draw: Some(_), .. } => TasteUnit::Seed,
             Policy::Style { .. } | Policy::Intensity { .. } | Policy::Table { .. } => TasteUnit::Fixed,
-            Policy::Target { target: TargetSpec::Segment { .. } | TargetSpec::Label { .. }, second_target: None, .. } => TasteUnit::Fixed,
+            Policy::Target {
+                target: TargetSpec::Segment { .. } | TargetSpec::Label { .. },
+                second_target: None,
+                ..
+            } => TasteUnit::Fixed,
             _ => TasteUnit::Session,
         }
     }
@@ -409,17 +451,28 @@ impl UserSpec {
     /// A readable account of the taste of a session with this taste seed, for the runs
     /// table's `taste` column.
     pub fn describe_taste(&self, taste_seed: u64) -> String {
-        let weights = |w: &BTreeMap<String, f64>| w.iter().map(|(k, v)| format!("{k} {v:+.2}")).collect::<Vec<_>>().join(", ");
+        let weights =
+            |w: &BTreeMap<String, f64>| w.iter().map(|(k, v)| format!("{k} {v:+.2}")).collect::<Vec<_>>().join(", ");
         let mut d = match &self.policy {
-            Policy::Style { draw: Some(k), .. } => format!("style {} (drawn for this seed)", weights(&Self::drawn_weights(*k, taste_seed))),
+            Policy::Style { draw: Some(k), .. } => {
+                format!("style {} (drawn for this seed)", weights(&Self::drawn_weights(*k, taste_seed)))
+            }
             Policy::Style { weights: w, .. } => format!("style {}", weights(w)),
-            Policy::Target { target: TargetSpec::Random, space, .. } => format!("a random target per session, judged by {}", space_name(*space)),
-            Policy::Target { target: TargetSpec::Segment { id }, space, .. } => format!("target segment {id}, judged by {}", space_name(*space)),
-            Policy::Target { target: TargetSpec::Label { key, value }, space, .. } => format!("targets labelled {key} = {value}, judged by {}", space_name(*space)),
+            Policy::Target { target: TargetSpec::Random, space, .. } => {
+                format!("a random target per session, judged by {}", space_name(*space))
+            }
+            Policy::Target { target: TargetSpec::Segment { id }, space, .. } => {
+                format!("target segment {id}, judged by {}", space_name(*space))
+            }
+            Policy::Target { target: TargetSpec::Label { key, value }, space, .. } => {
+                format!("targets labelled {key} = {value}, judged by {}", space_name(*space))
+            }
             Policy::Noise { .. } => "noise: a random utility per session".to_string(),
             Policy::Intensity { .. } => "intensity".to_string(),
             Policy::Table { utility, .. } => format!("table {}", utility.display()),
-            Policy::Random { like_probability, .. } => format!("no taste: likes each candidate with p {like_probability}"),
+            Policy::Random { like_probability, .. } => {
+                format!("no taste: likes each candidate with p {like_probability}")
+            }
             Policy::Scripted { .. } => "no taste: scripted".to_string(),
             Policy::Replay { log } => format!("no taste: replay of {}", log.display()),
         };
@@ -431,7 +484,6 @@ impl UserSpec {
         }
         d
     }
-
 }
 
 fn space_name(space: TargetSpace) -> &'static str {
@@ -459,10 +511,17 @@ impl Target {
                 let measure = tables.measure();
                 self.segments.iter().map(|&t| measure.dist(m, t)).fold(f64::INFINITY, f64::min)
             }
-            TargetSpace::Kinetic => self.segments.iter().map(|&t| euclid(tables.kinetic.row(m), tables.kinetic.row(t))).fold(f64::INFINITY, f64::min),
+            TargetSpace::Kinetic => self
+                .segments
+                .iter()
+                .map(|&t| euclid(tables.kinetic.row(m), tables.kinetic.row(t)))
+                .fold(f64::INFINITY, f64::min),
             TargetSpace::Geometric => {
                 let Some(taste) = taste else { return f64::NAN };
-                self.segments.iter().map(|&t| euclid(taste.geometric_row(m), taste.geometric_row(t))).fold(f64::INFINITY, f64::min)
+                self.segments
+                    .iter()
+                    .map(|&t| euclid(taste.geometric_row(m), taste.geometric_row(t)))
+                    .fold(f64::INFINITY, f64::min)
             }
         }
     }
@@ -494,7 +553,18 @@ fn z_allowed(v: &[f64], allowed: &[bool]) -> Vec<f64> {
     let n = vals.len().max(1) as f64;
     let m = vals.iter().sum::<f64>() / n;
     let sd = (vals.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt();
-    v.iter().zip(allowed).map(|(v, a)| if !*a { f64::NAN } else if sd > 1e-12 { (v - m) / sd } else { 0.0 }).collect()
+    v.iter()
+        .zip(allowed)
+        .map(|(v, a)| {
+            if !*a {
+                f64::NAN
+            } else if sd > 1e-12 {
+                (v - m) / sd
+            } else {
+                0.0
+            }
+        })
+        .collect()
 }
 
 impl Taste {
@@ -569,12 +639,22 @@ impl Decider {
     /// Resolves the user for one session. `seed` drives random targets, noise utilities and
     /// softmax and click noise; a random user's own seed is mixed in. `taste` is needed when
     /// [`UserSpec::needs_taste_table`] says so.
-    pub fn new(user: &UserSpec, db: &crate::features::Database, taste: Option<&TasteTable>, seed: u64, allowed: &[bool]) -> Result<Decider, super::SearchError> {
+    pub fn new(
+        user: &UserSpec,
+        db: &crate::features::Database,
+        taste: Option<&TasteTable>,
+        seed: u64,
+        allowed: &[bool],
+    ) -> Result<Decider, super::SearchError> {
         Decider::in_context(user, db, &UserContext { taste, seed, taste_seed: None, allowed, music_rel: None })
     }
 
     /// Resolves the user for one session in its context ([`UserContext`]).
-    pub fn in_context(user: &UserSpec, db: &crate::features::Database, cx: &UserContext) -> Result<Decider, super::SearchError> {
+    pub fn in_context(
+        user: &UserSpec,
+        db: &crate::features::Database,
+        cx: &UserContext,
+    ) -> Result<Decider, super::SearchError> {
         let (taste, seed, allowed) = (cx.taste, cx.seed, cx.allowed);
         user.validate()?;
         if user.needs_taste_table() && taste.is_none() {
@@ -591,7 +671,13 @@ impl Decider {
                 let raw = (0..n).map(|m| -t.distance(tables, taste, m)).collect();
                 tastes.push(Taste::new(0, raw, allowed, Some(t)));
                 if let Some(r) = second {
-                    let t = resolve_target(second_target.as_ref().unwrap_or(&TargetSpec::Random), db, &mut rng, allowed, *space)?;
+                    let t = resolve_target(
+                        second_target.as_ref().unwrap_or(&TargetSpec::Random),
+                        db,
+                        &mut rng,
+                        allowed,
+                        *space,
+                    )?;
                     let raw = (0..n).map(|m| -t.distance(tables, taste, m)).collect();
                     tastes.push(Taste::new(r, raw, allowed, Some(t)));
                 }
@@ -599,7 +685,11 @@ impl Decider {
             Policy::Style { weights, draw, second_weights, .. } => {
                 let table = taste.ok_or_else(|| super::SearchError::NeedsTaste { user: user.name.clone() })?;
                 let utility = |w: &BTreeMap<String, f64>| -> Vec<f64> {
-                    (0..n).map(|m| w.iter().map(|(k, v)| TasteTable::property(k).map_or(0.0, |p| v * table.z[p][m])).sum()).collect()
+                    (0..n)
+                        .map(|m| {
+                            w.iter().map(|(k, v)| TasteTable::property(k).map_or(0.0, |p| v * table.z[p][m])).sum()
+                        })
+                        .collect()
                 };
                 let drawn = draw.map(|k| UserSpec::drawn_weights(k, cx.taste_seed.unwrap_or(seed)));
                 tastes.push(Taste::new(0, utility(drawn.as_ref().unwrap_or(weights)), allowed, None));
@@ -615,25 +705,53 @@ impl Decider {
                     tastes.push(Taste::new(r, draw(), allowed, None));
                 }
             }
-            Policy::Intensity { .. } => tastes.push(Taste::new(0, db.segments.iter().map(|s| s.mean_intensity).collect(), allowed, None)),
+            Policy::Intensity { .. } => {
+                tastes.push(Taste::new(0, db.segments.iter().map(|s| s.mean_intensity).collect(), allowed, None))
+            }
             Policy::Table { utility, .. } => {
-                let u = super::taste_file::utilities(utility, db).map_err(|e| super::SearchError::Table(e.to_string()))?;
+                let u =
+                    super::taste_file::utilities(utility, db).map_err(|e| super::SearchError::Table(e.to_string()))?;
                 tastes.push(Taste::new(0, u.to_vec(), allowed, None));
             }
-            Policy::Random { seed: own, .. } => rng = ChaCha8Rng::seed_from_u64(seed ^ own.wrapping_mul(0x9E37_79B9_7F4A_7C15)),
+            Policy::Random { seed: own, .. } => {
+                rng = ChaCha8Rng::seed_from_u64(seed ^ own.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+            }
             Policy::Scripted { .. } => {}
             Policy::Replay { log } => {
                 let read = crate::serve::log::read_log(log).map_err(|e| super::SearchError::Replay(e.to_string()))?;
                 if read.start.segments != n {
-                    return Err(super::SearchError::Replay(format!("{}: the session ran on a database of {} segments ({}), this one has {n}", log.display(), read.start.segments, read.start.db_name)));
+                    return Err(super::SearchError::Replay(format!(
+                        "{}: the session ran on a database of {} segments ({}), this one has {n}",
+                        log.display(),
+                        read.start.segments,
+                        read.start.db_name
+                    )));
                 }
                 // A replay is by segment id: on another database (even one of the same size) the
                 // ids name other motion.
                 if read.start.db_key != db.key {
-                    return Err(super::SearchError::Replay(format!("{}: the session ran on another database ({}, key {}; this one is {}, key {}): a replay needs the same one", log.display(), read.start.db_name, read.start.db_key, db.name, db.key)));
+                    return Err(super::SearchError::Replay(format!(
+                        "{}: the session ran on another database ({}, key {}; this one is {}, key {}): a replay needs the same one",
+                        log.display(),
+                        read.start.db_name,
+                        read.start.db_key,
+                        db.name,
+                        db.key
+                    )));
                 }
-                let replay = read.rounds().into_iter().map(|r| ((r.bar, r.round.round), (r.round.candidates, r.round.liked, r.round.rejected))).collect();
-                return Ok(Decider { user: user.clone(), rng, part: None, replay, tastes, song: Some((read.start.music, read.start.music_hash)) });
+                let replay = read
+                    .rounds()
+                    .into_iter()
+                    .map(|r| ((r.bar, r.round.round), (r.round.candidates, r.round.liked, r.round.rejected)))
+                    .collect();
+                return Ok(Decider {
+                    user: user.clone(),
+                    rng,
+                    part: None,
+                    replay,
+                    tastes,
+                    song: Some((read.start.music, read.start.music_hash)),
+                });
             }
         }
         if let (Some(rel), true) = (cx.music_rel, user.music_weight != 0.0) {
@@ -651,9 +769,13 @@ impl Decider {
     /// Checks that a replayed log comes from a session on the song with this content hash
     /// (None: not checked): another song has other bars, and so other candidates.
     pub fn on_song(self, music_hash: Option<&str>) -> Result<Decider, super::SearchError> {
-        if let (Some(hash), Some((music, logged)), Policy::Replay { log }) = (music_hash, &self.song, &self.user.policy) {
+        if let (Some(hash), Some((music, logged)), Policy::Replay { log }) = (music_hash, &self.song, &self.user.policy)
+        {
             if logged != hash {
-                return Err(super::SearchError::Replay(format!("{}: the session ran on another song ({music}, content hash {logged}; this one's is {hash}): a replay needs the same one", log.display())));
+                return Err(super::SearchError::Replay(format!(
+                    "{}: the session ran on another song ({music}, content hash {logged}; this one's is {hash}): a replay needs the same one",
+                    log.display()
+                )));
             }
         }
         Ok(self)
@@ -678,9 +800,15 @@ impl Decider {
                 return split(candidates, &chosen, true);
             }
             Policy::Replay { log } => {
-                let Some((shown, liked, rejected)) = self.part.and_then(|p| self.replay.get(&(p, round))) else { return (vec![], vec![]) };
+                let Some((shown, liked, rejected)) = self.part.and_then(|p| self.replay.get(&(p, round))) else {
+                    return (vec![], vec![]);
+                };
                 if shown.as_slice() != candidates {
-                    tracing::warn!("{}: bar {:?} round {round}: the candidates differ from the session's ({candidates:?} against {shown:?}); only the logged segments shown again are judged", log.display(), self.part);
+                    tracing::warn!(
+                        "{}: bar {:?} round {round}: the candidates differ from the session's ({candidates:?} against {shown:?}); only the logged segments shown again are judged",
+                        log.display(),
+                        self.part
+                    );
                 }
                 let keep = |v: &[usize]| v.iter().copied().filter(|s| candidates.contains(s)).collect::<Vec<_>>();
                 return (keep(liked), keep(rejected));
@@ -765,14 +893,22 @@ fn softmax_pick(u: &[f64], temperature: f64, rng: &mut ChaCha8Rng) -> usize {
 
 fn split(candidates: &[usize], chosen: &[usize], reject_rest: bool) -> (Vec<usize>, Vec<usize>) {
     let liked: Vec<usize> = chosen.iter().map(|&i| candidates[i]).collect();
-    let rejected = if reject_rest { candidates.iter().copied().filter(|c| !liked.contains(c)).collect() } else { vec![] };
+    let rejected =
+        if reject_rest { candidates.iter().copied().filter(|c| !liked.contains(c)).collect() } else { vec![] };
     (liked, rejected)
 }
 
-fn resolve_target(spec: &TargetSpec, db: &MotionDatabase, rng: &mut ChaCha8Rng, allowed: &[bool], space: TargetSpace) -> Result<Target, super::SearchError> {
+fn resolve_target(
+    spec: &TargetSpec,
+    db: &MotionDatabase,
+    rng: &mut ChaCha8Rng,
+    allowed: &[bool],
+    space: TargetSpace,
+) -> Result<Target, super::SearchError> {
     match spec {
         TargetSpec::Random => {
-            let pool: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed.get(s).copied().unwrap_or(true)).collect();
+            let pool: Vec<usize> =
+                (0..db.segments.len()).filter(|&s| allowed.get(s).copied().unwrap_or(true)).collect();
             if pool.is_empty() {
                 return Err(super::SearchError::Target("no segment to draw a target from".into()));
             }
@@ -780,12 +916,16 @@ fn resolve_target(spec: &TargetSpec, db: &MotionDatabase, rng: &mut ChaCha8Rng, 
         }
         TargetSpec::Segment { id } => {
             if *id >= db.segments.len() {
-                return Err(super::SearchError::Target(format!("target segment {id} does not exist (the database has {})", db.segments.len())));
+                return Err(super::SearchError::Target(format!(
+                    "target segment {id} does not exist (the database has {})",
+                    db.segments.len()
+                )));
             }
             Ok(Target { segments: vec![*id], space })
         }
         TargetSpec::Label { key, value } => {
-            let segments: Vec<usize> = db.segments.iter().filter(|s| db.takes[s.take].labels.get(key) == Some(value)).map(|s| s.id).collect();
+            let segments: Vec<usize> =
+                db.segments.iter().filter(|s| db.takes[s.take].labels.get(key) == Some(value)).map(|s| s.id).collect();
             if segments.is_empty() {
                 return Err(super::SearchError::Target(format!("no segment carries the label {key} = {value:?}")));
             }

@@ -74,14 +74,38 @@ pub enum Event {
         #[serde(flatten)]
         round: Round,
     },
-    Judge { bar: usize, round: usize, segment: usize, verdict: Verdict },
-    More { bar: usize, round: usize, liked: Vec<usize>, rejected: Vec<usize> },
-    Fix { bar: usize, segment: usize },
-    Free { bar: usize },
-    Undo { undoes: u64 },
+    Judge {
+        bar: usize,
+        round: usize,
+        segment: usize,
+        verdict: Verdict,
+    },
+    More {
+        bar: usize,
+        round: usize,
+        liked: Vec<usize>,
+        rejected: Vec<usize>,
+    },
+    Fix {
+        bar: usize,
+        segment: usize,
+    },
+    Free {
+        bar: usize,
+    },
+    Undo {
+        undoes: u64,
+    },
     /// `fixed`: (bar, segment) pairs.
-    Synthesis { fixed: Vec<(usize, usize)>, mean_s_seg: f64, server_ms: f64, junctions: Vec<JunctionLine> },
-    Export { format: String },
+    Synthesis {
+        fixed: Vec<(usize, usize)>,
+        mean_s_seg: f64,
+        server_ms: f64,
+        junctions: Vec<JunctionLine>,
+    },
+    Export {
+        format: String,
+    },
 }
 
 /// A line as written: its place in the file, its time, and the event.
@@ -202,7 +226,9 @@ pub fn read_log(path: &Path) -> Result<SessionLog, LogError> {
         }
         match serde_json::from_str::<Line>(l) {
             Ok(line) => lines.push(line),
-            Err(e) if i + 1 == raw.len() && !text.ends_with('\n') => tracing::warn!("{}: line {}: an unfinished last line is dropped ({e})", path.display(), i + 1),
+            Err(e) if i + 1 == raw.len() && !text.ends_with('\n') => {
+                tracing::warn!("{}: line {}: an unfinished last line is dropped ({e})", path.display(), i + 1)
+            }
             Err(e) => return Err(LogError::Line { path: path.to_path_buf(), line: i + 1, message: e.to_string() }),
         }
     }
@@ -262,9 +288,15 @@ impl SessionLog {
         // Per bar: the open round, its verdicts in click order, when it was shown.
         let mut open: BTreeMap<usize, (Round, BTreeMap<usize, Verdict>, f64)> = BTreeMap::new();
         let mut out = Vec::new();
-        let close = |bar: usize, (mut round, verdicts, shown): (Round, BTreeMap<usize, Verdict>, f64), at: f64, by_more: bool, out: &mut Vec<LoggedRound>| {
-            round.liked = round.candidates.iter().copied().filter(|c| verdicts.get(c) == Some(&Verdict::Like)).collect();
-            round.rejected = round.candidates.iter().copied().filter(|c| verdicts.get(c) == Some(&Verdict::Reject)).collect();
+        let close = |bar: usize,
+                     (mut round, verdicts, shown): (Round, BTreeMap<usize, Verdict>, f64),
+                     at: f64,
+                     by_more: bool,
+                     out: &mut Vec<LoggedRound>| {
+            round.liked =
+                round.candidates.iter().copied().filter(|c| verdicts.get(c) == Some(&Verdict::Like)).collect();
+            round.rejected =
+                round.candidates.iter().copied().filter(|c| verdicts.get(c) == Some(&Verdict::Reject)).collect();
             out.push(LoggedRound { bar, round, seconds: (at - shown) / 1e3, closed_by_more: by_more });
         };
         for line in lines {

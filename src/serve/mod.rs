@@ -41,7 +41,7 @@ use std::time::Instant;
 
 use axum::body::Bytes;
 use axum::extract::{FromRequest, FromRequestParts, Path as UrlPath, Request, State};
-use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
@@ -55,10 +55,26 @@ const ASSETS: &[(&str, &[u8], &str)] = &[
     ("/", include_bytes!("../../assets/web/index.html"), "text/html; charset=utf-8"),
     ("/assets/app.js", include_bytes!("../../assets/web/app.js"), "text/javascript; charset=utf-8"),
     ("/assets/style.css", include_bytes!("../../assets/web/style.css"), "text/css; charset=utf-8"),
-    ("/assets/vendor/three/three.module.js", include_bytes!("../../assets/web/vendor/three/three.module.js"), "text/javascript; charset=utf-8"),
-    ("/assets/vendor/three/three.core.js", include_bytes!("../../assets/web/vendor/three/three.core.js"), "text/javascript; charset=utf-8"),
-    ("/assets/vendor/three/OrbitControls.js", include_bytes!("../../assets/web/vendor/three/OrbitControls.js"), "text/javascript; charset=utf-8"),
-    ("/assets/vendor/three/LICENSE", include_bytes!("../../assets/web/vendor/three/LICENSE"), "text/plain; charset=utf-8"),
+    (
+        "/assets/vendor/three/three.module.js",
+        include_bytes!("../../assets/web/vendor/three/three.module.js"),
+        "text/javascript; charset=utf-8",
+    ),
+    (
+        "/assets/vendor/three/three.core.js",
+        include_bytes!("../../assets/web/vendor/three/three.core.js"),
+        "text/javascript; charset=utf-8",
+    ),
+    (
+        "/assets/vendor/three/OrbitControls.js",
+        include_bytes!("../../assets/web/vendor/three/OrbitControls.js"),
+        "text/javascript; charset=utf-8",
+    ),
+    (
+        "/assets/vendor/three/LICENSE",
+        include_bytes!("../../assets/web/vendor/three/LICENSE"),
+        "text/plain; charset=utf-8",
+    ),
 ];
 
 /// How the server runs.
@@ -140,8 +156,15 @@ impl IntoResponse for ApiError {
 impl From<StepError> for ApiError {
     fn from(e: StepError) -> ApiError {
         let status = match e {
-            StepError::NoSuchBar { .. } | StepError::NoSuchSegment { .. } | StepError::NotAllowed { .. } | StepError::NotACandidate { .. } => StatusCode::UNPROCESSABLE_ENTITY,
-            StepError::NotOpen { .. } | StepError::NotFixed { .. } | StepError::Exhausted { .. } | StepError::NothingToUndo | StepError::Synthesis(_) => StatusCode::CONFLICT,
+            StepError::NoSuchBar { .. }
+            | StepError::NoSuchSegment { .. }
+            | StepError::NotAllowed { .. }
+            | StepError::NotACandidate { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            StepError::NotOpen { .. }
+            | StepError::NotFixed { .. }
+            | StepError::Exhausted { .. }
+            | StepError::NothingToUndo
+            | StepError::Synthesis(_) => StatusCode::CONFLICT,
         };
         ApiError::new(status, e.to_string())
     }
@@ -150,7 +173,10 @@ impl From<StepError> for ApiError {
 /// A log that cannot be written is the machine's failure, not the request's: 500, said plainly.
 fn log_failed(path: &Path, e: std::io::Error) -> ApiError {
     tracing::error!("{}: {e}", path.display());
-    ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the session log {} cannot be written: {e}", path.display()))
+    ApiError::new(
+        StatusCode::INTERNAL_SERVER_ERROR,
+        format!("the session log {} cannot be written: {e}", path.display()),
+    )
 }
 
 /// `Json` whose rejections are [`ApiError`]s (a JSON body that says what is wrong).
@@ -269,8 +295,10 @@ impl App {
     /// A server for one song over one database. Reads the music file once (it is served from
     /// memory).
     pub fn new(song: Song, music_path: &Path, options: ServeOptions) -> anyhow::Result<App> {
-        let music_bytes = Bytes::from(std::fs::read(music_path).map_err(|e| anyhow::anyhow!("{}: {e}", music_path.display()))?);
-        std::fs::create_dir_all(&options.log_dir).map_err(|e| anyhow::anyhow!("creating the log folder {}: {e}", options.log_dir.display()))?;
+        let music_bytes =
+            Bytes::from(std::fs::read(music_path).map_err(|e| anyhow::anyhow!("{}: {e}", music_path.display()))?);
+        std::fs::create_dir_all(&options.log_dir)
+            .map_err(|e| anyhow::anyhow!("creating the log folder {}: {e}", options.log_dir.display()))?;
         // The song lives as long as the process: sessions borrow it for their searches.
         let song: &'static Song = Box::leak(Box::new(song));
         let workers = match options.workers {
@@ -278,7 +306,14 @@ impl App {
             n => n,
         };
         let compute = Arc::new(tokio::sync::Semaphore::new(workers.min(tokio::sync::Semaphore::MAX_PERMITS)));
-        Ok(App(Arc::new(Inner { song, music_path: music_path.to_path_buf(), music_bytes, options, sessions: Mutex::new(HashMap::new()), compute })))
+        Ok(App(Arc::new(Inner {
+            song,
+            music_path: music_path.to_path_buf(),
+            music_bytes,
+            options,
+            sessions: Mutex::new(HashMap::new()),
+            compute,
+        })))
     }
 
     /// The routes.
@@ -372,7 +407,12 @@ fn make_room(sessions: &mut HashMap<String, (Shared, Instant)>, max: usize, idle
 }
 
 fn full(max: usize, idle: f64) -> ApiError {
-    ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server holds its most sessions ({max}), all used in the last {idle:.0} s; try again later (or start it with a larger --max-sessions)"))
+    ApiError::new(
+        StatusCode::SERVICE_UNAVAILABLE,
+        format!(
+            "the server holds its most sessions ({max}), all used in the last {idle:.0} s; try again later (or start it with a larger --max-sessions)"
+        ),
+    )
 }
 
 /// 128 random bits, hex.
@@ -383,7 +423,12 @@ fn new_session_id() -> String {
 }
 
 fn synthesis_event(auth: &Authoring, t0: Instant) -> Event {
-    Event::Synthesis { fixed: auth.fixed.iter().map(|(b, s)| (*b, *s)).collect(), mean_s_seg: auth.plan.mean_s_seg, server_ms: t0.elapsed().as_secs_f64() * 1e3, junctions: auth.junctions() }
+    Event::Synthesis {
+        fixed: auth.fixed.iter().map(|(b, s)| (*b, *s)).collect(),
+        mean_s_seg: auth.plan.mean_s_seg,
+        server_ms: t0.elapsed().as_secs_f64() * 1e3,
+        junctions: auth.junctions(),
+    }
 }
 
 fn ms(t0: Instant) -> f64 {
@@ -441,15 +486,31 @@ fn round_view(auth: &Authoring, bar: usize, t0: Instant) -> Result<RoundView, Ap
         .candidates
         .par_iter()
         .map(|&c| {
-            let placement = crate::synthesis::assemble::Placement { segment: c, bar_beats_s: music_bar.beats_s.clone() };
+            let placement =
+                crate::synthesis::assemble::Placement { segment: c, bar_beats_s: music_bar.beats_s.clone() };
             // At the page's rate, as the page's dance: the poses are sent at it anyway.
-            crate::synthesis::assemble::assemble_points(&song.db, &[placement], song.synthesis.output_fps.min(poses::PAGE_FPS), song.synthesis.blend_window_s, Some(&song.decoded)).map(|d| poses::of_points(&d)).map_err(|e| e.to_string())
+            crate::synthesis::assemble::assemble_points(
+                &song.db,
+                &[placement],
+                song.synthesis.output_fps.min(poses::PAGE_FPS),
+                song.synthesis.blend_window_s,
+                Some(&song.decoded),
+            )
+            .map(|d| poses::of_points(&d))
+            .map_err(|e| e.to_string())
         })
         .collect();
     let mut candidates = Vec::new();
     for (&c, p) in b.open.candidates.iter().zip(previews) {
-        let poses = p.map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("segment {c} cannot be previewed: {e}")))?;
-        candidates.push(CandidateView { segment: c, source: song.db.segment_take(c).path.clone(), verdict: b.verdicts.get(&c).copied().unwrap_or(Verdict::None), rel: b.open.mean_rel, poses });
+        let poses =
+            p.map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("segment {c} cannot be previewed: {e}")))?;
+        candidates.push(CandidateView {
+            segment: c,
+            source: song.db.segment_take(c).path.clone(),
+            verdict: b.verdicts.get(&c).copied().unwrap_or(Verdict::None),
+            rel: b.open.mean_rel,
+            poses,
+        });
     }
     for (cv, &c) in candidates.iter_mut().zip(&b.open.candidates) {
         cv.rel = crate::features::rel(song.percentile[bar], song.db.features().intensity_percentile[c]);
@@ -484,10 +545,19 @@ thread_local! {
 /// bar at the same moment (two runs): p99 0.54 and 0.38 s with two per core, 0.76 and 0.68 s
 /// with one (the cores idle while a request writes its log line or its answer), 0.69 and
 /// 0.86 s with all at once (each 30 ms re-synthesis stretched among the 49 others).
-async fn blocking<T: Send + 'static>(app: &App, f: impl FnOnce() -> Result<T, ApiError> + Send + 'static) -> Result<T, ApiError> {
+async fn blocking<T: Send + 'static>(
+    app: &App,
+    f: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
     // The permit goes with the work: a client that hangs up does not free its worker while
     // the work still runs.
-    let permit = app.0.compute.clone().acquire_owned().await.map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server is shutting down: {e}")))?;
+    let permit = app
+        .0
+        .compute
+        .clone()
+        .acquire_owned()
+        .await
+        .map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the server is shutting down: {e}")))?;
     tokio::task::spawn_blocking(move || {
         let _permit = permit;
         REQUEST_POOL.with(|pool| match pool {
@@ -500,11 +570,14 @@ async fn blocking<T: Send + 'static>(app: &App, f: impl FnOnce() -> Result<T, Ap
 }
 
 /// Runs `f` on a session, on the blocking pool.
-async fn with_session<T: Send + 'static>(app: App, id: String, f: impl FnOnce(&str, &mut Live) -> Result<T, ApiError> + Send + 'static) -> Result<T, ApiError> {
+async fn with_session<T: Send + 'static>(
+    app: App,
+    id: String,
+    f: impl FnOnce(&str, &mut Live) -> Result<T, ApiError> + Send + 'static,
+) -> Result<T, ApiError> {
     let live = app.session(&id)?;
     let mut guard = live.lock_owned().await;
-    blocking(&app, move || f(&id, &mut guard))
-    .await
+    blocking(&app, move || f(&id, &mut guard)).await
 }
 
 /// Applies a step, logs what it did (synced), and remembers it for undo: all or nothing. If
@@ -517,10 +590,13 @@ pub fn logged_step(auth: &mut Authoring, log: &mut LogWriter, step: Step) -> Res
     let events = auth.apply(&step)?;
     let synthesized = matches!(step, Step::Fix { .. } | Step::Free { .. });
     let mut first = None;
-    let written = events.into_iter().try_for_each(|e| log.append(e).map(|seq| {
-        first.get_or_insert(seq);
-    }));
-    let written = written.and_then(|()| if synthesized { log.append(synthesis_event(auth, t0)).map(drop) } else { Ok(()) });
+    let written = events.into_iter().try_for_each(|e| {
+        log.append(e).map(|seq| {
+            first.get_or_insert(seq);
+        })
+    });
+    let written =
+        written.and_then(|()| if synthesized { log.append(synthesis_event(auth, t0)).map(drop) } else { Ok(()) });
     match written {
         Ok(()) => {
             auth.push_step(step, first.expect("a step logs at least one line"));
@@ -538,7 +614,10 @@ pub fn logged_step(auth: &mut Authoring, log: &mut LogWriter, step: Step) -> Res
 fn put_back(rebuilt: Result<(), StepError>, failed: ApiError) -> ApiError {
     match rebuilt {
         Ok(()) => failed,
-        Err(r) => ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("{}; and the session could not be put back as it was: {r}", failed.message)),
+        Err(r) => ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("{}; and the session could not be put back as it was: {r}", failed.message),
+        ),
     }
 }
 
@@ -561,7 +640,9 @@ pub fn logged_undo(auth: &mut Authoring, log: &mut LogWriter) -> Result<(), ApiE
     let last = auth.last_step().cloned();
     let mark = log.mark();
     let undoes = auth.undo()?;
-    let written = log.append(Event::Undo { undoes }).and_then(|_| if auth.version != version { log.append(synthesis_event(auth, t0)).map(drop) } else { Ok(()) });
+    let written = log
+        .append(Event::Undo { undoes })
+        .and_then(|_| if auth.version != version { log.append(synthesis_event(auth, t0)).map(drop) } else { Ok(()) });
     if let Err(e) = written {
         take_back(log, mark);
         let failed = log_failed(log.path(), e);
@@ -589,7 +670,14 @@ async fn same_origin(req: Request, next: axum::middleware::Next) -> Response {
             let host = req.headers().get(header::HOST).and_then(|h| h.to_str().ok());
             let from = origin.to_str().ok().and_then(|o| o.split_once("://")).map(|(_, rest)| rest);
             if host.is_none() || from != host {
-                return ApiError::new(StatusCode::FORBIDDEN, format!("a request from another site ({}) may not change a session", String::from_utf8_lossy(origin.as_bytes()))).into_response();
+                return ApiError::new(
+                    StatusCode::FORBIDDEN,
+                    format!(
+                        "a request from another site ({}) may not change a session",
+                        String::from_utf8_lossy(origin.as_bytes())
+                    ),
+                )
+                .into_response();
             }
         }
     }
@@ -598,7 +686,9 @@ async fn same_origin(req: Request, next: axum::middleware::Next) -> Response {
 
 async fn asset(uri: axum::http::Uri) -> Response {
     match ASSETS.iter().find(|(p, _, _)| *p == uri.path()) {
-        Some((_, bytes, kind)) => ([(header::CONTENT_TYPE, *kind), (header::CACHE_CONTROL, "no-cache")], *bytes).into_response(),
+        Some((_, bytes, kind)) => {
+            ([(header::CONTENT_TYPE, *kind), (header::CACHE_CONTROL, "no-cache")], *bytes).into_response()
+        }
         None => not_found(uri).await.into_response(),
     }
 }
@@ -626,13 +716,24 @@ async fn music(State(app): State<App>, headers: HeaderMap) -> Response {
     let range = headers.get(header::RANGE).and_then(|v| v.to_str().ok()).and_then(|v| parse_range(v, n));
     match range {
         Some(Ok((a, b))) => {
-            let mut r = (StatusCode::PARTIAL_CONTENT, [(header::CONTENT_TYPE, kind), (header::ACCEPT_RANGES, "bytes")], bytes.slice(a..=b)).into_response();
-            r.headers_mut().insert(header::CONTENT_RANGE, HeaderValue::from_str(&format!("bytes {a}-{b}/{n}")).expect("ascii"));
+            let mut r = (
+                StatusCode::PARTIAL_CONTENT,
+                [(header::CONTENT_TYPE, kind), (header::ACCEPT_RANGES, "bytes")],
+                bytes.slice(a..=b),
+            )
+                .into_response();
+            r.headers_mut()
+                .insert(header::CONTENT_RANGE, HeaderValue::from_str(&format!("bytes {a}-{b}/{n}")).expect("ascii"));
             r
         }
         Some(Err(())) => {
-            let mut r = ApiError::new(StatusCode::RANGE_NOT_SATISFIABLE, format!("the range lies outside the file ({n} bytes)")).into_response();
-            r.headers_mut().insert(header::CONTENT_RANGE, HeaderValue::from_str(&format!("bytes */{n}")).expect("ascii"));
+            let mut r = ApiError::new(
+                StatusCode::RANGE_NOT_SATISFIABLE,
+                format!("the range lies outside the file ({n} bytes)"),
+            )
+            .into_response();
+            r.headers_mut()
+                .insert(header::CONTENT_RANGE, HeaderValue::from_str(&format!("bytes */{n}")).expect("ascii"));
             r
         }
         None => ([(header::CONTENT_TYPE, kind), (header::ACCEPT_RANGES, "bytes")], bytes.clone()).into_response(),
@@ -684,7 +785,12 @@ async fn session_dance(State(app): State<App>, SessionId(id): SessionId) -> Resu
                 let t0 = Instant::now();
                 let mut view = DanceView { version, poses: &live.auth.poses, server_ms: 0.0 };
                 view.server_ms = ms(t0);
-                let b = Bytes::from(serde_json::to_vec(&view).map_err(|e| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, format!("the dance cannot be written as JSON: {e}")))?);
+                let b = Bytes::from(serde_json::to_vec(&view).map_err(|e| {
+                    ApiError::new(
+                        StatusCode::INTERNAL_SERVER_ERROR,
+                        format!("the dance cannot be written as JSON: {e}"),
+                    )
+                })?);
                 live.dance_json = Some((version, b.clone()));
                 b
             }
@@ -694,7 +800,11 @@ async fn session_dance(State(app): State<App>, SessionId(id): SessionId) -> Resu
     .await
 }
 
-async fn open_bar(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
+async fn open_bar(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    ApiJson(body): ApiJson<BarBody>,
+) -> Result<Json<RoundView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
         logged_open(&mut live.auth, &mut live.log, body.bar)?;
@@ -713,17 +823,36 @@ struct JudgeView {
     server_ms: f64,
 }
 
-async fn judge(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<JudgeBody>) -> Result<Json<JudgeView>, ApiError> {
+async fn judge(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    ApiJson(body): ApiJson<JudgeBody>,
+) -> Result<Json<JudgeView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
-        logged_step(&mut live.auth, &mut live.log, Step::Judge { bar: body.bar, segment: body.segment, verdict: body.verdict })?;
+        logged_step(
+            &mut live.auth,
+            &mut live.log,
+            Step::Judge { bar: body.bar, segment: body.segment, verdict: body.verdict },
+        )?;
         let round = live.auth.bars[&body.bar].open.round;
-        Ok(Json(JudgeView { bar: body.bar, round, segment: body.segment, verdict: body.verdict, can_undo: live.auth.can_undo(), server_ms: ms(t0) }))
+        Ok(Json(JudgeView {
+            bar: body.bar,
+            round,
+            segment: body.segment,
+            verdict: body.verdict,
+            can_undo: live.auth.can_undo(),
+            server_ms: ms(t0),
+        }))
     })
     .await
 }
 
-async fn more(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<BarBody>) -> Result<Json<RoundView>, ApiError> {
+async fn more(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    ApiJson(body): ApiJson<BarBody>,
+) -> Result<Json<RoundView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
         logged_step(&mut live.auth, &mut live.log, Step::More { bar: body.bar })?;
@@ -732,7 +861,11 @@ async fn more(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): A
     .await
 }
 
-async fn fix(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<FixBody>) -> Result<Json<StateView>, ApiError> {
+async fn fix(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    ApiJson(body): ApiJson<FixBody>,
+) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
         logged_step(&mut live.auth, &mut live.log, Step::Fix { bar: body.bar, segment: body.segment })?;
@@ -741,7 +874,11 @@ async fn fix(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): Ap
     .await
 }
 
-async fn free(State(app): State<App>, SessionId(id): SessionId, ApiJson(body): ApiJson<BarBody>) -> Result<Json<StateView>, ApiError> {
+async fn free(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    ApiJson(body): ApiJson<BarBody>,
+) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
         logged_step(&mut live.auth, &mut live.log, Step::Free { bar: body.bar })?;
@@ -769,7 +906,11 @@ fn attachment(kind: &'static str, name: String, bytes: Vec<u8>) -> Response {
 
 async fn export_bvh(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
     with_session(app, id, |id, live| {
-        let d = live.auth.song().full_rate(&live.auth.plan).map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the dance cannot be assembled: {e}")))?;
+        let d = live
+            .auth
+            .song()
+            .full_rate(&live.auth.plan)
+            .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the dance cannot be assembled: {e}")))?;
         let text = crate::motion::bvh::bvh_text(&d.skeleton, d.frame_time_s, &d.channels);
         let path = live.log.path().to_path_buf();
         live.log.append(Event::Export { format: "bvh".into() }).map_err(|e| log_failed(&path, e))?;
@@ -783,12 +924,18 @@ async fn export_mp4(State(app): State<App>, SessionId(id): SessionId) -> Result<
     with_session(app, id, move |id, live| {
         let song = a.0.song;
         let out = a.0.options.log_dir.join(format!(".{id}-export.mp4"));
-        let dance = song.full_rate(&live.auth.plan).map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the dance cannot be assembled: {e}")))?;
+        let dance = song
+            .full_rate(&live.auth.plan)
+            .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the dance cannot be assembled: {e}")))?;
         let clip = crate::render::dance_clip(&dance, &song.music, Some(format!("choreo serve | {id}")));
         let rendered = crate::render::render_clip(&clip, Some(&a.0.music_path), &out, &a.0.options.render);
-        let bytes = rendered.map_err(|e| e.to_string()).and_then(|_| std::fs::read(&out).map_err(|e| format!("{}: {e}", out.display())));
+        let bytes = rendered
+            .map_err(|e| e.to_string())
+            .and_then(|_| std::fs::read(&out).map_err(|e| format!("{}: {e}", out.display())));
         let _ = std::fs::remove_file(&out);
-        let bytes = bytes.map_err(|e| ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the video cannot be rendered here: {e}")))?;
+        let bytes = bytes.map_err(|e| {
+            ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the video cannot be rendered here: {e}"))
+        })?;
         let path = live.log.path().to_path_buf();
         live.log.append(Event::Export { format: "mp4".into() }).map_err(|e| log_failed(&path, e))?;
         Ok(attachment("video/mp4", format!("choreo-{id}.mp4"), bytes))
@@ -808,7 +955,9 @@ async fn session_log(State(app): State<App>, SessionId(id): SessionId) -> Result
 /// Binds and serves until Ctrl-C; `on_bound` hears the address once it is listening.
 pub async fn serve(app: App, on_bound: impl FnOnce(std::net::SocketAddr)) -> anyhow::Result<()> {
     let o = &app.0.options;
-    let listener = tokio::net::TcpListener::bind((o.host.as_str(), o.port)).await.map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", o.host, o.port))?;
+    let listener = tokio::net::TcpListener::bind((o.host.as_str(), o.port))
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot listen on {}:{}: {e}", o.host, o.port))?;
     on_bound(listener.local_addr()?);
     axum::serve(listener, app.router())
         .with_graceful_shutdown(async {

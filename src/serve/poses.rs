@@ -4,8 +4,8 @@
 
 use serde::Serialize;
 
-use crate::synthesis::assemble::DancePoints;
 use crate::synthesis::Dance;
+use crate::synthesis::assemble::DancePoints;
 
 /// Frames per second of the poses sent to the page.
 pub const PAGE_FPS: f64 = 30.0;
@@ -41,13 +41,22 @@ pub fn of_dance(dance: &Dance) -> Poses {
 /// The poses of a dance's points ([`crate::synthesis::assemble::assemble_points`]): what the
 /// page draws, without channel values.
 pub fn of_points(dance: &DancePoints) -> Poses {
-    let actor = crate::render::points_actor(&dance.skeleton, &dance.positions[..], dance.parents.clone(), dance.frame_time_s, &dance.figure, None);
+    let actor = crate::render::points_actor(
+        &dance.skeleton,
+        &dance.positions[..],
+        dance.parents.clone(),
+        dance.frame_time_s,
+        &dance.figure,
+        None,
+    );
     of_actor(&actor, dance.frames as f64 * dance.frame_time_s, dance.start_s)
 }
 
 fn of_actor(actor: &crate::render::Actor, duration_s: f64, start_s: f64) -> Poses {
     let frames = ((duration_s * PAGE_FPS).floor() as usize).max(1);
-    let p = crate::render::scene::prepare(std::slice::from_ref(actor), PAGE_FPS, frames).pop().expect("one actor in, one out");
+    let p = crate::render::scene::prepare(std::slice::from_ref(actor), PAGE_FPS, frames)
+        .pop()
+        .expect("one actor in, one out");
     Poses {
         fps: PAGE_FPS,
         frames,

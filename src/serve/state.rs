@@ -10,10 +10,10 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use super::log::{Event, JunctionLine, Verdict};
+use super::poses::Poses;
 use crate::features::Database;
 use crate::music::MusicAnalysis;
 use crate::search::{Round, SearchSettings, Session};
-use super::poses::Poses;
 use crate::synthesis::{Dance, Plan, SynthesisSettings};
 
 /// What every session of one server shares: the database, the song, the settings.
@@ -37,25 +37,43 @@ pub struct Song {
 pub const DECODED_BUDGET_BYTES: usize = 512 << 20;
 
 impl Song {
-    pub fn new(db: Database, music: MusicAnalysis, search: SearchSettings, synthesis: SynthesisSettings) -> Result<Song, crate::synthesis::SynthesisError> {
+    pub fn new(
+        db: Database,
+        music: MusicAnalysis,
+        search: SearchSettings,
+        synthesis: SynthesisSettings,
+    ) -> Result<Song, crate::synthesis::SynthesisError> {
         let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new())?;
         let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
         let percentile = crate::features::percentiles(&rms);
         let decoded = crate::synthesis::assemble::DecodedTakes::new(&db, DECODED_BUDGET_BYTES);
         decoded.warm(&db);
-        tracing::info!("{}: source frames decoded once for every assembly: {:.0} MB", db.name, decoded.used_bytes() as f64 / 1e6);
+        tracing::info!(
+            "{}: source frames decoded once for every assembly: {:.0} MB",
+            db.name,
+            decoded.used_bytes() as f64 / 1e6
+        );
         let (plan, poses) = page_dance(&db, &music, &synthesis, &BTreeMap::new(), &decoded)?;
         Ok(Song { db, music, search, synthesis, allowed, percentile, initial: (plan, Arc::new(poses)), decoded })
     }
 
     /// The dance the page shows for the fixed bars ([`page_dance`]).
-    pub fn synthesize(&self, fixed: &BTreeMap<usize, usize>) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
+    pub fn synthesize(
+        &self,
+        fixed: &BTreeMap<usize, usize>,
+    ) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
         page_dance(&self.db, &self.music, &self.synthesis, fixed, &self.decoded)
     }
 
     /// A plan's dance at the output frame rate (`synthesis.output_fps`), for export.
     pub fn full_rate(&self, plan: &Plan) -> Result<Dance, crate::synthesis::SynthesisError> {
-        crate::synthesis::assemble::assemble_with(&self.db, &crate::synthesis::placements(plan, &self.music), self.synthesis.output_fps, self.synthesis.blend_window_s, Some(&self.decoded))
+        crate::synthesis::assemble::assemble_with(
+            &self.db,
+            &crate::synthesis::placements(plan, &self.music),
+            self.synthesis.output_fps,
+            self.synthesis.blend_window_s,
+            Some(&self.decoded),
+        )
     }
 }
 
@@ -63,9 +81,21 @@ impl Song {
 /// rate ([`super::poses::PAGE_FPS`], or the output rate where that is lower) straight to points
 /// ([`crate::synthesis::assemble::assemble_points`]): the motion the export assembles from the
 /// same plan at the output rate ([`Song::full_rate`]), in a fraction of the time.
-fn page_dance(db: &Database, music: &MusicAnalysis, settings: &SynthesisSettings, fixed: &BTreeMap<usize, usize>, decoded: &crate::synthesis::assemble::DecodedTakes) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
+fn page_dance(
+    db: &Database,
+    music: &MusicAnalysis,
+    settings: &SynthesisSettings,
+    fixed: &BTreeMap<usize, usize>,
+    decoded: &crate::synthesis::assemble::DecodedTakes,
+) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
     let plan = crate::synthesis::plan(db, music, fixed, settings)?;
-    let points = crate::synthesis::assemble::assemble_points(db, &crate::synthesis::placements(&plan, music), settings.output_fps.min(super::poses::PAGE_FPS), settings.blend_window_s, Some(decoded))?;
+    let points = crate::synthesis::assemble::assemble_points(
+        db,
+        &crate::synthesis::placements(&plan, music),
+        settings.output_fps.min(super::poses::PAGE_FPS),
+        settings.blend_window_s,
+        Some(decoded),
+    )?;
     Ok((plan, super::poses::of_points(&points)))
 }
 
@@ -132,7 +162,16 @@ impl Authoring {
     /// the same for every session, so synthesized once per server).
     pub fn new(song: &'static Song) -> Authoring {
         let (plan, poses) = song.initial.clone();
-        Authoring { song, opened: Vec::new(), bars: BTreeMap::new(), fixed: BTreeMap::new(), plan, poses, steps: Vec::new(), version: 0 }
+        Authoring {
+            song,
+            opened: Vec::new(),
+            bars: BTreeMap::new(),
+            fixed: BTreeMap::new(),
+            plan,
+            poses,
+            steps: Vec::new(),
+            version: 0,
+        }
     }
 
     pub fn song(&self) -> &'static Song {
@@ -168,7 +207,22 @@ impl Authoring {
         }
         let diversity = session.diversity(&candidates);
         let mean_rel = candidates.iter().map(|&c| session.rel()[c]).sum::<f64>() / candidates.len() as f64;
-        Ok(Round { round: r, tau: settings.tau.at(r), rho: session.rho(), candidates, liked: vec![], rejected: vec![], diversity, mean_rel, best_target_d: None, target_found: None, hit: None, regret: None, regret_pct: None, phi })
+        Ok(Round {
+            round: r,
+            tau: settings.tau.at(r),
+            rho: session.rho(),
+            candidates,
+            liked: vec![],
+            rejected: vec![],
+            diversity,
+            mean_rel,
+            best_target_d: None,
+            target_found: None,
+            hit: None,
+            regret: None,
+            regret_pct: None,
+            phi,
+        })
     }
 
     /// Opens the search on a bar (round 0 shown) if it is not open; returns the bar's search
@@ -217,8 +271,10 @@ impl Authoring {
         let settings = &song.search;
         let b = self.bar_search(bar)?;
         let mut closed = b.open.clone();
-        closed.liked = closed.candidates.iter().copied().filter(|c| b.verdicts.get(c) == Some(&Verdict::Like)).collect();
-        closed.rejected = closed.candidates.iter().copied().filter(|c| b.verdicts.get(c) == Some(&Verdict::Reject)).collect();
+        closed.liked =
+            closed.candidates.iter().copied().filter(|c| b.verdicts.get(c) == Some(&Verdict::Like)).collect();
+        closed.rejected =
+            closed.candidates.iter().copied().filter(|c| b.verdicts.get(c) == Some(&Verdict::Reject)).collect();
         b.session.record(&closed.candidates, &closed.liked, &closed.rejected);
         let next = match Self::propose(&mut b.session, settings, bar) {
             Ok(n) => n,

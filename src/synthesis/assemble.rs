@@ -15,8 +15,8 @@ use std::borrow::Cow;
 use glam::{DQuat, DVec3, Vec3};
 
 use crate::features::body::facing_yaw_of;
-use crate::motion::skeleton::{Pose, Skeleton};
 use crate::motion::MotionDatabase;
+use crate::motion::skeleton::{Pose, Skeleton};
 
 /// A segment placed on a bar of music.
 #[derive(Clone, Debug)]
@@ -55,7 +55,8 @@ pub fn warp_time(music_beats: &[f64], source_beats: &[f64], t: f64) -> f64 {
     if n < 2 {
         return source_beats.first().copied().unwrap_or(0.0) + (t - music_beats.first().copied().unwrap_or(0.0));
     }
-    let piece = if t < music_beats[0] { 0 } else { (music_beats[..n].partition_point(|&b| b <= t)).clamp(1, n - 1) - 1 };
+    let piece =
+        if t < music_beats[0] { 0 } else { (music_beats[..n].partition_point(|&b| b <= t)).clamp(1, n - 1) - 1 };
     let (m0, m1) = (music_beats[piece], music_beats[piece + 1]);
     let (s0, s1) = (source_beats[piece], source_beats[piece + 1]);
     let rate = if m1 > m0 { (s1 - s0) / (m1 - m0) } else { 1.0 };
@@ -74,7 +75,12 @@ pub fn sample_pose(db: &MotionDatabase, take: usize, t_s: f64) -> Pose {
 
 /// [`sample_pose`] with the source frames' poses from `frame` (a cache, in [`assemble`]).
 /// Source frames come borrowed where they are held decoded, so that sampling copies nothing.
-fn sample_pose_with<'a>(db: &MotionDatabase, take: usize, t_s: f64, frame: &mut dyn FnMut(usize) -> Cow<'a, Pose>) -> Pose {
+fn sample_pose_with<'a>(
+    db: &MotionDatabase,
+    take: usize,
+    t_s: f64,
+    frame: &mut dyn FnMut(usize) -> Cow<'a, Pose>,
+) -> Pose {
     let t = &db.takes[take];
     let f = (t_s / t.frame_time_s).clamp(0.0, (t.frames - 1) as f64);
     let f0 = f.floor() as usize;
@@ -169,7 +175,11 @@ pub struct DecodedTakes {
 impl DecodedTakes {
     /// An empty cache for `db`'s takes that holds at most `budget_bytes` of decoded poses.
     pub fn new(db: &MotionDatabase, budget_bytes: usize) -> DecodedTakes {
-        DecodedTakes { takes: (0..db.takes.len()).map(|_| std::sync::OnceLock::new()).collect(), budget_bytes, used_bytes: Default::default() }
+        DecodedTakes {
+            takes: (0..db.takes.len()).map(|_| std::sync::OnceLock::new()).collect(),
+            budget_bytes,
+            used_bytes: Default::default(),
+        }
     }
 
     /// Decodes every take now, in parallel, so that no assembly waits for a first decoding:
@@ -190,11 +200,13 @@ impl DecodedTakes {
     /// The take's decoded frames, or None when they would pass the budget.
     fn frames(&self, db: &MotionDatabase, take: usize) -> Option<&[Pose]> {
         use std::sync::atomic::Ordering::Relaxed;
-        self.takes.get(take)?
+        self.takes
+            .get(take)?
             .get_or_init(|| {
                 let t = &db.takes[take];
                 let skel = &db.skeletons[t.skeleton];
-                let per_frame = std::mem::size_of::<Pose>() + skel.num_joints() * (std::mem::size_of::<DVec3>() + std::mem::size_of::<DQuat>());
+                let per_frame = std::mem::size_of::<Pose>()
+                    + skel.num_joints() * (std::mem::size_of::<DVec3>() + std::mem::size_of::<DQuat>());
                 let bytes = t.frames * per_frame;
                 if self.used_bytes.fetch_add(bytes, Relaxed) + bytes > self.budget_bytes {
                     self.used_bytes.fetch_sub(bytes, Relaxed);
@@ -207,12 +219,23 @@ impl DecodedTakes {
 }
 
 /// Builds the dance for a sequence of placements. All segments must share one skeleton.
-pub fn assemble(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64) -> Result<Dance, super::SynthesisError> {
+pub fn assemble(
+    db: &MotionDatabase,
+    placements: &[Placement],
+    fps: f64,
+    blend_window_s: f64,
+) -> Result<Dance, super::SynthesisError> {
     assemble_with(db, placements, fps, blend_window_s, None)
 }
 
 /// [`assemble`], reading source frames from `decoded` where it holds them (the same dance).
-pub fn assemble_with(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64, decoded_takes: Option<&DecodedTakes>) -> Result<Dance, super::SynthesisError> {
+pub fn assemble_with(
+    db: &MotionDatabase,
+    placements: &[Placement],
+    fps: f64,
+    blend_window_s: f64,
+    decoded_takes: Option<&DecodedTakes>,
+) -> Result<Dance, super::SynthesisError> {
     let mut channels = Vec::new();
     let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, |skel, frames, pose| {
         if channels.is_empty() {
@@ -220,7 +243,8 @@ pub fn assemble_with(db: &MotionDatabase, placements: &[Placement], fps: f64, bl
         }
         skel.channels_from_pose(pose, &mut channels)
     })?;
-    let positions = crate::motion::skeleton::forward_kinematics(&a.skeleton, &channels, a.frames, a.unit_scale, a.up_axis);
+    let positions =
+        crate::motion::skeleton::forward_kinematics(&a.skeleton, &channels, a.frames, a.unit_scale, a.up_axis);
     Ok(Dance {
         skeleton: a.skeleton,
         frame_time_s: a.frame_time_s,
@@ -257,11 +281,18 @@ pub struct DancePoints {
 /// through channel values and back: what a viewer draws, in about half the time. The points
 /// are those of the dance's channels to within their rounding (angles held as f32 degrees):
 /// micrometres.
-pub fn assemble_points(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64, decoded_takes: Option<&DecodedTakes>) -> Result<DancePoints, super::SynthesisError> {
+pub fn assemble_points(
+    db: &MotionDatabase,
+    placements: &[Placement],
+    fps: f64,
+    blend_window_s: f64,
+    decoded_takes: Option<&DecodedTakes>,
+) -> Result<DancePoints, super::SynthesisError> {
     let mut positions = Vec::new();
     // The skeleton every placement shares (assemble_frames checks that they do).
     let first = placements.first().map(|p| &db.takes[db.segments[p.segment].take]);
-    let mut kin = first.map(|t| crate::motion::skeleton::PoseKinematics::new(&db.skeletons[t.skeleton], t.unit_scale, t.up_axis));
+    let mut kin =
+        first.map(|t| crate::motion::skeleton::PoseKinematics::new(&db.skeletons[t.skeleton], t.unit_scale, t.up_axis));
     let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, |_, frames, pose| {
         if let Some(k) = kin.as_mut() {
             if positions.is_empty() {
@@ -271,7 +302,15 @@ pub fn assemble_points(db: &MotionDatabase, placements: &[Placement], fps: f64, 
         }
     })?;
     let parents = crate::motion::skeleton::point_parents(&a.skeleton);
-    Ok(DancePoints { skeleton: a.skeleton, frame_time_s: a.frame_time_s, start_s: a.start_s, frames: a.frames, positions, parents, figure: db.figure() })
+    Ok(DancePoints {
+        skeleton: a.skeleton,
+        frame_time_s: a.frame_time_s,
+        start_s: a.start_s,
+        frames: a.frames,
+        positions,
+        parents,
+        figure: db.figure(),
+    })
 }
 
 /// What an assembly is, besides its frames.
@@ -287,7 +326,14 @@ struct Assembled {
 
 /// Steps 1 to 3 of the module docs: calls `emit(skeleton, frames, pose)` with every output
 /// frame's local pose, in order.
-fn assemble_frames(db: &MotionDatabase, placements: &[Placement], fps: f64, blend_window_s: f64, decoded_takes: Option<&DecodedTakes>, mut emit: impl FnMut(&Skeleton, usize, &Pose)) -> Result<Assembled, super::SynthesisError> {
+fn assemble_frames(
+    db: &MotionDatabase,
+    placements: &[Placement],
+    fps: f64,
+    blend_window_s: f64,
+    decoded_takes: Option<&DecodedTakes>,
+    mut emit: impl FnMut(&Skeleton, usize, &Pose),
+) -> Result<Assembled, super::SynthesisError> {
     if placements.is_empty() {
         return Err(super::SynthesisError::Assemble("nothing to assemble: no bars".into()));
     }
@@ -300,7 +346,10 @@ fn assemble_frames(db: &MotionDatabase, placements: &[Placement], fps: f64, blen
     let base = db.takes[take0].up_axis.to_y_up();
     let unit_scale = db.takes[take0].unit_scale;
     let start_s = placements[0].bar_beats_s[0];
-    let end_s = *placements.last().and_then(|p| p.bar_beats_s.last()).ok_or_else(|| super::SynthesisError::Assemble("a bar has no beats".into()))?;
+    let end_s = *placements
+        .last()
+        .and_then(|p| p.bar_beats_s.last())
+        .ok_or_else(|| super::SynthesisError::Assemble("a bar has no beats".into()))?;
     let frame_time_s = 1.0 / fps;
     let frames = ((end_s - start_s) * fps).round().max(1.0) as usize;
 
@@ -361,7 +410,11 @@ fn assemble_frames(db: &MotionDatabase, placements: &[Placement], fps: f64, blen
 
     // Half-window of each junction, kept inside both bars.
     let bar_len = |k: usize| placements[k].bar_beats_s.last().copied().unwrap_or(0.0) - placements[k].bar_beats_s[0];
-    let half: Vec<f64> = (0..placements.len()).map(|k| if k == 0 { 0.0 } else { (0.5 * blend_window_s).min(0.45 * bar_len(k - 1)).min(0.45 * bar_len(k)).max(0.0) }).collect();
+    let half: Vec<f64> = (0..placements.len())
+        .map(|k| {
+            if k == 0 { 0.0 } else { (0.5 * blend_window_s).min(0.45 * bar_len(k - 1)).min(0.45 * bar_len(k)).max(0.0) }
+        })
+        .collect();
     // Junction reference poses (the slerp midpoint of both sides at the junction).
     let refs: Vec<Vec<DQuat>> = (0..placements.len())
         .map(|k| {
@@ -395,7 +448,15 @@ fn assemble_frames(db: &MotionDatabase, placements: &[Placement], fps: f64, blen
     }
     let to_frame = |t: f64| (((t - start_s) * fps).round().max(0.0) as usize).min(frames.saturating_sub(1));
     let bar_frames: Vec<usize> = bar_starts.iter().map(|&t| to_frame(t)).collect();
-    Ok(Assembled { skeleton: skel, frame_time_s, start_s, frames, bar_frames, unit_scale, up_axis: db.takes[take0].up_axis })
+    Ok(Assembled {
+        skeleton: skel,
+        frame_time_s,
+        start_s,
+        frames,
+        bar_frames,
+        unit_scale,
+        up_axis: db.takes[take0].up_axis,
+    })
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use super::{plan, Plan, SynthesisError, SynthesisSettings};
+use super::{Plan, SynthesisError, SynthesisSettings, plan};
 use crate::music::MusicAnalysis;
 
 pub struct EditSession<'a> {

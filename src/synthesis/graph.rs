@@ -137,7 +137,12 @@ impl SearchProblem<'_> {
                     }
                 } else {
                     scratch.clear();
-                    scratch.extend(to.iter().enumerate().filter(|(_, b)| !(self.forbid_adjacent_repeat && a == **b)).map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
+                    scratch.extend(
+                        to.iter()
+                            .enumerate()
+                            .filter(|(_, b)| !(self.forbid_adjacent_repeat && a == **b))
+                            .map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))),
+                    );
                     let kk = self.graph_k.min(scratch.len());
                     if kk > 0 {
                         let cmp = |x: &(u32, f64), y: &(u32, f64)| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0));
@@ -170,8 +175,13 @@ impl SearchProblem<'_> {
         for k in 0..self.slots.len().saturating_sub(1) {
             let (from, to) = (self.candidates(k), self.candidates(k + 1));
             let both_free = matches!(self.slots[k], Slot::Free(_)) && matches!(self.slots[k + 1], Slot::Free(_));
-            let known = free.as_ref().filter(|(pk, _)| both_free && self.candidates(*pk) == from && self.candidates(*pk + 1) == to).map(|(_, l)| l.clone());
-            let lists = known.unwrap_or_else(|| LayerLists::new(self.successor_lists(from, to, matches!(self.slots[k + 1], Slot::Fixed(_)))));
+            let known = free
+                .as_ref()
+                .filter(|(pk, _)| both_free && self.candidates(*pk) == from && self.candidates(*pk + 1) == to)
+                .map(|(_, l)| l.clone());
+            let lists = known.unwrap_or_else(|| {
+                LayerLists::new(self.successor_lists(from, to, matches!(self.slots[k + 1], Slot::Fixed(_))))
+            });
             if both_free {
                 free = Some((k, lists.clone()));
             }
@@ -269,7 +279,12 @@ impl SearchProblem<'_> {
             best = next;
             back.push(bk);
         });
-        let (mut j, cost) = best.iter().enumerate().filter(|(_, v)| v.is_finite()).min_by(|a, b| a.1.total_cmp(b.1).then(a.0.cmp(&b.0))).map(|(j, &v)| (j, v))?;
+        let (mut j, cost) = best
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_finite())
+            .min_by(|a, b| a.1.total_cmp(b.1).then(a.0.cmp(&b.0)))
+            .map(|(j, &v)| (j, v))?;
         let mut idx = vec![0usize; k_slots];
         for k in (0..k_slots).rev() {
             idx[k] = j;
@@ -308,7 +323,8 @@ impl SearchProblem<'_> {
                 hist = match hist {
                     None => Some(r.start(b)),
                     Some(h) => {
-                        let both_fixed = matches!(self.slots[k - 1], Slot::Fixed(_)) && matches!(self.slots[k], Slot::Fixed(_));
+                        let both_fixed =
+                            matches!(self.slots[k - 1], Slot::Fixed(_)) && matches!(self.slots[k], Slot::Fixed(_));
                         match r.step(&h, b, both_fixed) {
                             Some((extra, next)) => {
                                 c += extra;
@@ -421,7 +437,12 @@ impl LayeredGraph<'_> {
         let k_slots = self.slots();
         let sink = self.off[k_slots] as u32;
         if n == 0 {
-            return p.candidates(0).iter().enumerate().map(|(j, &b)| LayeredEdge { s: 0, t: (self.off[0] + j) as u32, w: p.edge_cost(None, 0, b) }).collect();
+            return p
+                .candidates(0)
+                .iter()
+                .enumerate()
+                .map(|(j, &b)| LayeredEdge { s: 0, t: (self.off[0] + j) as u32, w: p.edge_cost(None, 0, b) })
+                .collect();
         }
         if n >= sink {
             return Vec::new();

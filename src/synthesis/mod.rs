@@ -62,7 +62,21 @@ pub struct SynthesisSettings {
 
 impl Default for SynthesisSettings {
     fn default() -> Self {
-        Self { output_fps: 60.0, blend_window_s: 0.2, forbid_adjacent_repeat: true, max_uses: 0, rel_weight: 0.0, s_seg_floor: 1e-3, random_baseline: 200, graph_k: 48, seed: 0, max_take_run: 3, reuse_penalty: 0.0, reuse_window: 8, music_band: 1.0 }
+        Self {
+            output_fps: 60.0,
+            blend_window_s: 0.2,
+            forbid_adjacent_repeat: true,
+            max_uses: 0,
+            rel_weight: 0.0,
+            s_seg_floor: 1e-3,
+            random_baseline: 200,
+            graph_k: 48,
+            seed: 0,
+            max_take_run: 3,
+            reuse_penalty: 0.0,
+            reuse_window: 8,
+            music_band: 1.0,
+        }
     }
 }
 
@@ -78,16 +92,32 @@ impl SynthesisSettings {
             return Err("synthesis.s_seg_floor must be positive".into());
         }
         if self.max_take_run > variety::MAX_BARS {
-            return Err(format!("synthesis.max_take_run must be at most {} (0 = no cap), got {}", variety::MAX_BARS, self.max_take_run).into());
+            return Err(format!(
+                "synthesis.max_take_run must be at most {} (0 = no cap), got {}",
+                variety::MAX_BARS,
+                self.max_take_run
+            )
+            .into());
         }
         if !(self.reuse_penalty >= 0.0 && self.reuse_penalty.is_finite()) {
-            return Err(format!("synthesis.reuse_penalty must be a finite number >= 0, got {}", self.reuse_penalty).into());
+            return Err(
+                format!("synthesis.reuse_penalty must be a finite number >= 0, got {}", self.reuse_penalty).into()
+            );
         }
         if !(self.music_band > 0.0 && self.music_band <= 1.0) {
-            return Err(format!("synthesis.music_band must lie in (0, 1] (a share of the segments), got {}", self.music_band).into());
+            return Err(format!(
+                "synthesis.music_band must lie in (0, 1] (a share of the segments), got {}",
+                self.music_band
+            )
+            .into());
         }
         if self.reuse_window > variety::MAX_BARS {
-            return Err(format!("synthesis.reuse_window must be at most {} bars, got {}", variety::MAX_BARS, self.reuse_window).into());
+            return Err(format!(
+                "synthesis.reuse_window must be at most {} bars, got {}",
+                variety::MAX_BARS,
+                self.reuse_window
+            )
+            .into());
         }
         Ok(())
     }
@@ -134,7 +164,14 @@ pub struct BarAssignment {
 impl BarAssignment {
     /// Bar `k` of `segments` on the music (its S_seg from the bar before, its warp), with the
     /// given edge cost.
-    pub fn new(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, segments: &[usize], k: usize, cost: f64) -> BarAssignment {
+    pub fn new(
+        db: &crate::features::Database,
+        music: &MusicAnalysis,
+        fixed: &BTreeMap<usize, usize>,
+        segments: &[usize],
+        k: usize,
+        cost: f64,
+    ) -> BarAssignment {
         let s = segments[k];
         let beats = &db.segments[s].beats_s;
         let bar = &music.bars[k];
@@ -202,7 +239,12 @@ pub fn allowed_segments(db: &MotionDatabase, fixed: &BTreeMap<usize, usize>) -> 
 
 /// Chooses a segment for every bar: fixed bars keep theirs, the rest minimise the sum of
 /// `1 / S_seg` (plus the optional music-fit term).
-pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<Plan, SynthesisError> {
+pub fn plan(
+    db: &crate::features::Database,
+    music: &MusicAnalysis,
+    fixed: &BTreeMap<usize, usize>,
+    settings: &SynthesisSettings,
+) -> Result<Plan, SynthesisError> {
     let bars = music.bars.len();
     if bars == 0 {
         return Err(SynthesisError::NoBars);
@@ -219,15 +261,20 @@ pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTree
     let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
     let tables = db.features();
     // Each bar's loudness percentile, where music fit (band or cost) reads it.
-    let loudness = (settings.music_band < 1.0 || settings.rel_weight > 0.0).then(|| crate::features::percentiles(&music.bars.iter().map(|b| b.rms_mean).collect::<Vec<f64>>()));
+    let loudness = (settings.music_band < 1.0 || settings.rel_weight > 0.0)
+        .then(|| crate::features::percentiles(&music.bars.iter().map(|b| b.rms_mean).collect::<Vec<f64>>()));
     let slots: Vec<Slot> = (0..bars)
         .map(|b| match (fixed.get(&b), &loudness) {
             (Some(&s), _) => Slot::Fixed(s),
-            (None, Some(q)) if settings.music_band < 1.0 => Slot::Free(music_band(tables, &free, q[b], settings.music_band)),
+            (None, Some(q)) if settings.music_band < 1.0 => {
+                Slot::Free(music_band(tables, &free, q[b], settings.music_band))
+            }
             (None, _) => Slot::Free(free.clone()),
         })
         .collect();
-    let rel = loudness.as_ref().filter(|_| settings.rel_weight > 0.0).map(|pm| pm.iter().map(|&q| tables.intensity_percentile.iter().map(|&p| crate::features::rel(q, p)).collect()).collect());
+    let rel = loudness.as_ref().filter(|_| settings.rel_weight > 0.0).map(|pm| {
+        pm.iter().map(|&q| tables.intensity_percentile.iter().map(|&p| crate::features::rel(q, p)).collect()).collect()
+    });
     let problem = SearchProblem {
         tables,
         slots: slots.clone(),
@@ -243,7 +290,16 @@ pub fn plan(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTree
         .segments
         .iter()
         .enumerate()
-        .map(|(k, &s)| BarAssignment::new(db, music, fixed, &path.segments, k, problem.edge_cost(k.checked_sub(1).map(|j| path.segments[j]), k, s)))
+        .map(|(k, &s)| {
+            BarAssignment::new(
+                db,
+                music,
+                fixed,
+                &path.segments,
+                k,
+                problem.edge_cost(k.checked_sub(1).map(|j| path.segments[j]), k, s),
+            )
+        })
         .collect();
     let mean_s_seg = mean_junction_s_seg(db, &path.segments);
     let (random_mean_s_seg, random_sequences) = random_baseline(db, &slots, settings);
@@ -305,7 +361,10 @@ pub fn random_sequence(slots: &[Slot], forbid_adjacent_repeat: bool, rng: &mut i
 
 /// The placements of a plan on its music.
 pub fn placements(plan: &Plan, music: &MusicAnalysis) -> Vec<assemble::Placement> {
-    plan.bars.iter().map(|b| assemble::Placement { segment: b.segment, bar_beats_s: music.bars[b.bar].beats_s.clone() }).collect()
+    plan.bars
+        .iter()
+        .map(|b| assemble::Placement { segment: b.segment, bar_beats_s: music.bars[b.bar].beats_s.clone() })
+        .collect()
 }
 
 /// The placements of a segment sequence at the database's own tempo: every segment on its own
@@ -326,7 +385,12 @@ pub fn own_tempo_placements(db: &MotionDatabase, segments: &[usize], start_s: f6
 }
 
 /// Plans and assembles a whole dance.
-pub fn synthesize(db: &crate::features::Database, music: &MusicAnalysis, fixed: &BTreeMap<usize, usize>, settings: &SynthesisSettings) -> Result<(Plan, Dance), SynthesisError> {
+pub fn synthesize(
+    db: &crate::features::Database,
+    music: &MusicAnalysis,
+    fixed: &BTreeMap<usize, usize>,
+    settings: &SynthesisSettings,
+) -> Result<(Plan, Dance), SynthesisError> {
     let p = plan(db, music, fixed, settings)?;
     let dance = assemble::assemble(db, &placements(&p, music), settings.output_fps, settings.blend_window_s)?;
     Ok((p, dance))

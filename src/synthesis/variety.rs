@@ -84,8 +84,18 @@ pub struct History {
 
 impl VarietyRules {
     /// The rules of the settings for a database, or None when they change nothing.
-    pub fn of(db: &MotionDatabase, max_take_run: usize, reuse_penalty: f64, reuse_window: usize) -> Option<VarietyRules> {
-        let r = VarietyRules { max_take_run, reuse_penalty, reuse_window, take_of: db.segments.iter().map(|s| s.take.min(NONE as usize - 1) as u16).collect() };
+    pub fn of(
+        db: &MotionDatabase,
+        max_take_run: usize,
+        reuse_penalty: f64,
+        reuse_window: usize,
+    ) -> Option<VarietyRules> {
+        let r = VarietyRules {
+            max_take_run,
+            reuse_penalty,
+            reuse_window,
+            take_of: db.segments.iter().map(|s| s.take.min(NONE as usize - 1) as u16).collect(),
+        };
         r.is_active().then_some(r)
     }
 
@@ -212,7 +222,11 @@ impl<'p> ExpandedGraph<'p> {
                 .candidates(0)
                 .iter()
                 .enumerate()
-                .map(|(j, &b)| StateEdge { s: n, t: State { k: 1, i: j as u32, hist: self.rules.start(b) }, w: p.edge_cost(None, 0, b) })
+                .map(|(j, &b)| StateEdge {
+                    s: n,
+                    t: State { k: 1, i: j as u32, hist: self.rules.start(b) },
+                    w: p.edge_cost(None, 0, b),
+                })
                 .collect();
         }
         if n.k > k_slots {
@@ -289,7 +303,11 @@ impl<'p> ExpandedGraph<'p> {
     }
 
     fn path_of(&self, states: &[State]) -> Vec<usize> {
-        states.iter().filter(|s| s.k >= 1 && s.k <= self.slots()).map(|s| self.problem.candidates((s.k - 1) as usize)[s.i as usize]).collect()
+        states
+            .iter()
+            .filter(|s| s.k >= 1 && s.k <= self.slots())
+            .map(|s| self.problem.candidates((s.k - 1) as usize)[s.i as usize])
+            .collect()
     }
 
     /// Dijkstra over the expanded graph, on costs reduced by the capped cost-to-go (petgraph's
@@ -302,7 +320,13 @@ impl<'p> ExpandedGraph<'p> {
         let sink = self.sink();
         let k_slots = self.slots();
         let runs = self.rules.max_take_run.max(1);
-        let potential = |n: State| if n.k >= 1 && n.k <= k_slots { g[(n.k - 1) as usize][n.i as usize * runs + (n.hist.run as usize).min(runs) - 1] } else { 0.0 };
+        let potential = |n: State| {
+            if n.k >= 1 && n.k <= k_slots {
+                g[(n.k - 1) as usize][n.i as usize * runs + (n.hist.run as usize).min(runs) - 1]
+            } else {
+                0.0
+            }
+        };
         let found = petgraph::algo::astar(self, Self::source(), |n| n == sink, |e| e.w, potential);
         tracing::debug!(expanded = self.expanded(), slots = k_slots, "variety search");
         let (cost, nodes) = found?;
@@ -330,7 +354,7 @@ impl<'p> ExpandedGraph<'p> {
             }
             layers.push(std::mem::replace(&mut current, next));
         }
-        let (&end, &(cost, _)) = current.iter().min_by(|a, b| a.1 .0.total_cmp(&b.1 .0).then(a.0.cmp(b.0)))?;
+        let (&end, &(cost, _)) = current.iter().min_by(|a, b| a.1.0.total_cmp(&b.1.0).then(a.0.cmp(b.0)))?;
         layers.push(current);
         let mut states = vec![end];
         while let Some(&s) = states.last().filter(|s| s.k > 1) {
@@ -417,7 +441,12 @@ pub struct Playback {
 impl Playback {
     pub fn of(db: &MotionDatabase, segments: &[usize]) -> Playback {
         let take = |s: usize| db.segments[s].take;
-        let mut p = Playback { junctions: segments.len().saturating_sub(1), longest_replay_bars: segments.len().min(1), longest_take_run_bars: segments.len().min(1), ..Default::default() };
+        let mut p = Playback {
+            junctions: segments.len().saturating_sub(1),
+            longest_replay_bars: segments.len().min(1),
+            longest_take_run_bars: segments.len().min(1),
+            ..Default::default()
+        };
         let (mut replay, mut run) = (1usize, 1usize);
         for w in segments.windows(2) {
             if db.true_successor(w[0]) == Some(w[1]) {

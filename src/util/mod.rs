@@ -83,10 +83,7 @@ pub fn temp_sibling(path: &Path) -> PathBuf {
     let unique = format!(
         ".{name}.{}.{}.tmp",
         std::process::id(),
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.subsec_nanos())
-            .unwrap_or(0)
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.subsec_nanos()).unwrap_or(0)
     );
     path.with_file_name(unique)
 }
@@ -182,11 +179,7 @@ pub fn median(values: &[f64]) -> Option<f64> {
 
 /// Mean of a slice; `None` when empty.
 pub fn mean(values: &[f64]) -> Option<f64> {
-    if values.is_empty() {
-        None
-    } else {
-        Some(values.iter().sum::<f64>() / values.len() as f64)
-    }
+    if values.is_empty() { None } else { Some(values.iter().sum::<f64>() / values.len() as f64) }
 }
 
 /// Sample standard deviation (n - 1); 0 for fewer than two values.

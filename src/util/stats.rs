@@ -143,7 +143,8 @@ pub fn cluster_bootstrap_mean(values: &[f64], clusters: &[u64], draws: usize, se
 
 /// Least-squares slope of log(y) against log(x).
 pub fn log_log_slope(points: &[(f64, f64)]) -> Option<f64> {
-    let p: Vec<(f64, f64)> = points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0 && y.is_finite()).map(|(x, y)| (x.ln(), y.ln())).collect();
+    let p: Vec<(f64, f64)> =
+        points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0 && y.is_finite()).map(|(x, y)| (x.ln(), y.ln())).collect();
     if p.len() < 2 {
         return None;
     }

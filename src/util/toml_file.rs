@@ -58,7 +58,8 @@ pub trait TomlFile: DeserializeOwned {
 
 /// Parses `text` as a `T`; `path` is only for messages.
 pub fn parse<T: TomlFile>(text: &str, path: &Path) -> Result<T, ConfigError> {
-    let raw: T = toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
+    let raw: T =
+        toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
     raw.resolve().map_err(|source| ConfigError::Invalid { path: path.to_owned(), source })
 }
 

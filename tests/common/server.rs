@@ -14,7 +14,16 @@ pub fn sample_db_file() -> PathBuf {
         let dir = tempfile::tempdir().expect("tempdir").keep();
         let out = dir.join("sample.choreodb");
         let st = Command::new(env!("CARGO_BIN_EXE_choreo"))
-            .args(["--cache-dir", dir.join("cache").to_str().unwrap(), "db", "build", "--motion", super::sample_motion().to_str().unwrap(), "--out", out.to_str().unwrap()])
+            .args([
+                "--cache-dir",
+                dir.join("cache").to_str().unwrap(),
+                "db",
+                "build",
+                "--motion",
+                super::sample_motion().to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
             .output()
             .expect("choreo db build");
         assert!(st.status.success(), "db build: {}", String::from_utf8_lossy(&st.stderr));
@@ -38,7 +47,19 @@ impl Server {
 
     pub fn start_with(db: &Path, music: &Path, log_dir: &Path, cache: &Path, extra: &[&str]) -> Server {
         let mut child = Command::new(env!("CARGO_BIN_EXE_choreo"))
-            .args(["--cache-dir", cache.to_str().unwrap(), "serve", "--db", db.to_str().unwrap(), "--music", music.to_str().unwrap(), "--port", "0", "--log-dir", log_dir.to_str().unwrap()])
+            .args([
+                "--cache-dir",
+                cache.to_str().unwrap(),
+                "serve",
+                "--db",
+                db.to_str().unwrap(),
+                "--music",
+                music.to_str().unwrap(),
+                "--port",
+                "0",
+                "--log-dir",
+                log_dir.to_str().unwrap(),
+            ])
             .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -46,7 +67,12 @@ impl Server {
             .expect("choreo serve");
         let mut line = String::new();
         BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).expect("the server's first line");
-        let url = line.split_whitespace().find(|w| w.starts_with("http://")).unwrap_or_else(|| panic!("no address in {line:?}")).trim_end_matches('/').to_string();
+        let url = line
+            .split_whitespace()
+            .find(|w| w.starts_with("http://"))
+            .unwrap_or_else(|| panic!("no address in {line:?}"))
+            .trim_end_matches('/')
+            .to_string();
         Server { child, url, log_dir: log_dir.to_path_buf() }
     }
 
@@ -86,7 +112,9 @@ pub fn request(method: &str, url: &str, body: Option<&str>) -> (u16, Vec<u8>) {
 pub fn ok_json(method: &str, url: &str, body: Option<Value>) -> Value {
     let text = body.map(|b| b.to_string());
     let (status, bytes) = request(method, url, text.as_deref());
-    let v: Value = serde_json::from_slice(&bytes).unwrap_or_else(|e| panic!("{method} {url}: not JSON ({e}): {}", String::from_utf8_lossy(&bytes[..bytes.len().min(300)])));
+    let v: Value = serde_json::from_slice(&bytes).unwrap_or_else(|e| {
+        panic!("{method} {url}: not JSON ({e}): {}", String::from_utf8_lossy(&bytes[..bytes.len().min(300)]))
+    });
     assert_eq!(status, 200, "{method} {url}: {v}");
     v
 }
