@@ -498,7 +498,24 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
                 })
                 .collect(),
         );
-        rows.push(Row { group: "serve", what: format!("its parts: search {:.1} ms, the page's dance at {page_fps} fps {:.1} ms, its poses {:.1} ms and their JSON {:.1} ms (the export's dance at {} fps with channels {:.1} ms)", t_plan * 1e3, points * 1e3, poses * 1e3, json * 1e3, settings.output_fps, full * 1e3), value: f64::NAN, unit: "", target: String::new() });
+        rows.push(Row {
+            group: "serve",
+            what: format!(
+                "its parts: search {:.1} ms, the page's dance at \
+            {page_fps} fps {:.1} ms, its poses {:.1} ms and their JSON {:.1} ms (the export's dance at {} fps \
+            with channels {:.1} \
+            ms)",
+                t_plan * 1e3,
+                points * 1e3,
+                poses * 1e3,
+                json * 1e3,
+                settings.output_fps,
+                full * 1e3
+            ),
+            value: f64::NAN,
+            unit: "",
+            target: String::new(),
+        });
     }
     // A server in this process on a free port: `workers` requests computed at once (0: one per
     // core, the rest queued first come, first served; many: all at once, shared by the OS).
@@ -554,7 +571,11 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
                     struct Candidate {
                         segment: u64,
                     }
-                    serde_json::from_slice::<Round>(&bytes).map_or(Value::Null, |r| json!({ "server_ms": r.server_ms, "candidates": r.candidates.iter().map(|c| json!({ "segment": c.segment })).collect::<Vec<_>>() }))
+                    serde_json::from_slice::<Round>(&bytes).map_or(Value::Null, |r| {
+                        let candidates: Vec<Value> =
+                            r.candidates.iter().map(|c| json!({ "segment": c.segment })).collect();
+                        json!({ "server_ms": r.server_ms, "candidates": candidates })
+                    })
                 } else {
                     serde_json::from_slice(&bytes).unwrap_or(Value::Null)
                 };
@@ -775,7 +796,25 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
                     target: String::new(),
                 });
                 let total = all.len();
-                rows.push(Row { group: "serve", what: format!("{clients} clients x 100 requests, {}, {}, server {server_name}: p99 latency (p50 {:.1} ms, max {:.0} ms; {total} requests in {wall:.1} s, {errors} errors)", if ramp { "started over 1 s" } else { "started together" }, if fix_every.is_some() { "with a fix and its dance every 8th bar" } else { "candidates, verdicts, rounds, timeline" }, quantile(all.clone(), 0.5), quantile(all.clone(), 1.0)), value: quantile(all, 0.99), unit: "ms", target: "< 200 ms, no error".into() });
+                rows.push(Row {
+                    group: "serve",
+                    what: format!(
+                        "{clients} clients x 100 requests, {}, {}, server \
+                    {server_name}: p99 latency (p50 {:.1} ms, max {:.0} ms; {total} requests in {wall:.1} s, \
+                    {errors} errors)",
+                        if ramp { "started over 1 s" } else { "started together" },
+                        if fix_every.is_some() {
+                            "with a fix and its dance every 8th bar"
+                        } else {
+                            "candidates, verdicts, rounds, timeline"
+                        },
+                        quantile(all.clone(), 0.5),
+                        quantile(all.clone(), 1.0)
+                    ),
+                    value: quantile(all, 0.99),
+                    unit: "ms",
+                    target: "< 200 ms, no error".into(),
+                });
             }
         }
     }
@@ -822,7 +861,10 @@ fn main() {
         };
         println!("| {} | {} | {} | {} |", r.group, r.what, v, r.target);
     }
-    let json: Vec<serde_json::Value> = rows.iter().map(|r| serde_json::json!({"group": r.group, "what": r.what, "value": r.value, "unit": r.unit, "target": r.target})).collect();
+    let json: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|r| serde_json::json!({"group": r.group, "what": r.what, "value": r.value, "unit": r.unit, "target": r.target}))
+        .collect();
     let host = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -831,7 +873,8 @@ fn main() {
                 .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
         })
         .unwrap_or_default();
-    let doc = serde_json::json!({"cpu": host, "threads": rayon::current_num_threads(), "data": if shared().is_some() { "../shared" } else { "bundled" }, "rows": json});
+    let data = if shared().is_some() { "../shared" } else { "bundled" };
+    let doc = serde_json::json!({"cpu": host, "threads": rayon::current_num_threads(), "data": data, "rows": json});
     let out = root().join("target/bench-pipeline.json");
     let _ = choreo::util::write_atomic(&out, serde_json::to_string_pretty(&doc).unwrap_or_default().as_bytes());
     println!("\nwritten to {}", out.display());

@@ -76,7 +76,8 @@ fn a_folder_without_a_segment_is_an_error_that_says_why_for_each_file() {
         tmp.path(),
         "e.toml",
         &format!(
-            "[experiment]\nname = \"empty\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [1]\nrender = \"none\"\n\n[[users]]\nname = \"u\"\nkind = \"noise\"\n",
+            "[experiment]\nname = \"empty\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [1]\nrender = \
+                \"none\"\n\n[[users]]\nname = \"u\"\nkind = \"noise\"\n",
             motion.display(),
             common::vibe_ace().display()
         ),
@@ -180,7 +181,8 @@ fn output_paths_are_checked_before_work_starts() {
         tmp.path(),
         "e.toml",
         &format!(
-            "[experiment]\nname = \"o\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [1]\nrender = \"none\"\n\n[[users]]\nname = \"u\"\nkind = \"noise\"\n",
+            "[experiment]\nname = \"o\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [1]\nrender = \
+                \"none\"\n\n[[users]]\nname = \"u\"\nkind = \"noise\"\n",
             common::sample_motion().display(),
             common::vibe_ace().display()
         ),

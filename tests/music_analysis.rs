@@ -264,7 +264,7 @@ fn truncated_ogg_analyses_the_first_part_or_says_which_file() {
     // A few bytes only: a clear error.
     let stub = tmp.path().join("stub.ogg");
     std::fs::write(&stub, &bytes[..200]).unwrap();
-    let msg = analyze_or_message(&stub).err().expect("200 bytes of Ogg hold no audio");
+    let msg = analyze_or_message(&stub).expect_err("200 bytes of Ogg hold no audio");
     assert!(msg.contains("stub.ogg"), "{msg}");
 }
 
@@ -273,15 +273,15 @@ fn a_text_file_named_ogg_is_a_clear_error() {
     let tmp = tempfile::tempdir().unwrap();
     let p = tmp.path().join("notes.ogg");
     std::fs::write(&p, "These are not the samples you are looking for.\n".repeat(100)).unwrap();
-    let msg = analyze_or_message(&p).err().expect("text is not audio");
+    let msg = analyze_or_message(&p).expect_err("text is not audio");
     assert!(msg.contains("not a recognised audio file") || msg.contains("decod"), "{msg}");
     // An empty file too.
     let e = tmp.path().join("empty.ogg");
     std::fs::write(&e, b"").unwrap();
-    analyze_or_message(&e).err().expect("an empty file is not audio");
+    analyze_or_message(&e).expect_err("an empty file is not audio");
     // And a missing one.
     let m = tmp.path().join("missing.ogg");
-    let msg = analyze_or_message(&m).err().expect("a missing file is an error");
+    let msg = analyze_or_message(&m).expect_err("a missing file is an error");
     assert!(msg.contains("cannot read"), "{msg}");
 }
 

@@ -32,7 +32,8 @@ fn controls(out: &Path) -> polars::prelude::DataFrame {
             common::sample_motion(),
             String::new(),
             common::vibe_ace(),
-            "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39]",
+            "[0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, \
+                27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39]",
         ),
     };
     let text = format!(
@@ -132,7 +133,8 @@ fn a_user_without_taste_gains_nothing_and_one_who_wants_sim_gains_clearly() {
     let (d, lo, hi, n) = row(&df, "hit@5", "noise");
     let (search, random) = means(&df, "hit@5", "noise");
     println!(
-        "noise user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs; exp {search:.3}, random {random:.3}, exact null {h0:.3} ({allowed} segments)"
+        "noise user, hit@5 exp - random: {d:+.3} [{lo:+.3}, {hi:+.3}] over {n} pairs; exp {search:.3}, random \
+            {random:.3}, exact null {h0:.3} ({allowed} segments)"
     );
     assert!(n >= 60.0, "{n} pairs");
     // No gain shown: a noise user's gain would mean the search reads the hidden utility.
@@ -201,7 +203,11 @@ fn users_with_bad_tastes_get_clear_errors() {
     let err = parse_user("kind = \"style\"\nweights = { travel = 1.0 }\nchange_taste_after = 3").unwrap_err();
     assert!(err.contains("second_weights"), "{err}");
     // The good ones parse, with their defaults.
-    let c = parse_user("kind = \"style\"\nweights = { travel = 1.0, turn_rate = -0.5 }\ntemperature = 0.2\nrandom_clicks = 0.1\nchange_taste_after = 3\nsecond_weights = { intensity = 1.0 }").unwrap();
+    let c = parse_user(
+        "kind = \"style\"\nweights = { travel = 1.0, turn_rate = -0.5 }\ntemperature = \
+        0.2\nrandom_clicks = 0.1\nchange_taste_after = 3\nsecond_weights = { intensity = 1.0 }",
+    )
+    .unwrap();
     assert_eq!(c.users[0].change_taste_after, Some(3));
     assert!(parse_user("kind = \"target\"\ntarget = { kind = \"random\" }\nspace = \"geometric\"").is_ok());
 }

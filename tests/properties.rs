@@ -22,7 +22,13 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
 
     #[test]
-    fn dijkstra_finds_the_dp_optimum(slots in prop::collection::vec(slot(), 1..10), graph_k in prop::sample::select(vec![0usize, 3, 48]), forbid in any::<bool>(), weighted in any::<bool>(), rel_seed in any::<u64>()) {
+    fn dijkstra_finds_the_dp_optimum(
+        slots in prop::collection::vec(slot(), 1..10),
+        graph_k in prop::sample::select(vec![0usize, 3, 48]),
+        forbid in any::<bool>(),
+        weighted in any::<bool>(),
+        rel_seed in any::<u64>(),
+    ) {
         use choreo::synthesis::{SearchProblem, Slot};
         use rand::{Rng, SeedableRng};
         let db = common::sample_db();
@@ -43,7 +49,16 @@ proptest! {
             .collect();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(rel_seed);
         let rel = Some((0..slots.len()).map(|_| (0..n).map(|_| rng.random::<f64>()).collect()).collect());
-        let problem = SearchProblem { tables: t, slots, rel, rel_weight: if weighted { 0.5 } else { 0.0 }, s_seg_floor: 1e-3, forbid_adjacent_repeat: forbid, graph_k, variety: None };
+        let problem = SearchProblem {
+            tables: t,
+            slots,
+            rel,
+            rel_weight: if weighted { 0.5 } else { 0.0 },
+            s_seg_floor: 1e-3,
+            forbid_adjacent_repeat: forbid,
+            graph_k,
+            variety: None,
+        };
         match (problem.dijkstra(), problem.dynamic_programme()) {
             (Some(a), Some(b)) => {
                 prop_assert!((a.cost - b.cost).abs() <= 1e-9 * b.cost.max(1.0), "Dijkstra {} vs DP {}", a.cost, b.cost);
@@ -76,7 +91,14 @@ proptest! {
     /// Every valid schedule gives values in [0, 1] at every round; linear and exponential ones
     /// never rise when they start above where they end.
     #[test]
-    fn schedules_stay_in_range(start in 0.0f64..=1.0, end in 0.0f64..=1.0, gamma in 0.01f64..=1.0, rounds in 0usize..20, values in prop::collection::vec(0.0f64..=1.0, 1..6), every in 1usize..5) {
+    fn schedules_stay_in_range(
+        start in 0.0f64..=1.0,
+        end in 0.0f64..=1.0,
+        gamma in 0.01f64..=1.0,
+        rounds in 0usize..20,
+        values in prop::collection::vec(0.0f64..=1.0, 1..6),
+        every in 1usize..5,
+    ) {
         let all = [
             Schedule::Constant { value: start },
             Schedule::Linear { start, end, rounds },

@@ -307,7 +307,7 @@ fn no_path_reaches_a_file_outside_the_page() {
         "/music/../Cargo.toml",
         "/music%2f..%2fCargo.toml",
         &format!("/api/sessions/{id}/../../../Cargo.toml"),
-        &format!("/api/sessions/..%2f..%2f..%2fCargo.toml/log.jsonl"),
+        "/api/sessions/..%2f..%2f..%2fCargo.toml/log.jsonl",
         &format!("/api/sessions/{id}%2f..%2f..%2fCargo.toml/log.jsonl"),
         "/api/sessions/..%2f..%2f..%2f..%2fetc%2fpasswd/log.jsonl",
     ] {

@@ -351,9 +351,17 @@ fn a_person_authors_a_dance_in_headless_chromium() {
         .map(|v| v.as_u64().unwrap())
         .collect();
     d.click("#grid .cell[data-index='2'] .reject-btn");
-    d.wait("the rejection", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='2']\").classList.contains('reject')");
+    d.wait(
+        "the rejection",
+        "return window.choreo.busy === 0 && document.querySelector(\"#grid \
+        .cell[data-index='2']\").classList.contains('reject')",
+    );
     d.click("#grid .cell[data-index='5'] .like-btn");
-    d.wait("the like on bar 12", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='5']\").classList.contains('like')");
+    d.wait(
+        "the like on bar 12",
+        "return window.choreo.busy === 0 && document.querySelector(\"#grid \
+        .cell[data-index='5']\").classList.contains('like')",
+    );
 
     // A reload of the page goes on with the same session: the fixed bar is still fixed.
     let session = d.exec("return window.choreo.session");
@@ -404,7 +412,9 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     std::fs::write(
         &config,
         format!(
-            "[paths]\ncache_dir = \"{}\"\n\n[experiment]\nname = \"replay\"\nmotion = \"{}\"\nmusic = [\"{}\"]\nparts = [4, 12]\nrounds = 2\nbaselines = []\nrender = \"none\"\nmeasures_random = 0\n\n[[users]]\nname = \"person\"\nkind = \"replay\"\nlog = \"{}\"\n",
+            "[paths]\ncache_dir = \"{}\"\n\n[experiment]\nname = \"replay\"\nmotion = \"{}\"\nmusic = \
+                [\"{}\"]\nparts = [4, 12]\nrounds = 2\nbaselines = []\nrender = \"none\"\nmeasures_random = \
+                0\n\n[[users]]\nname = \"person\"\nkind = \"replay\"\nlog = \"{}\"\n",
             cache.display(),
             common::sample_motion().display(),
             common::vibe_ace().display(),

@@ -80,11 +80,15 @@ impl Cluster {
         let p = |s: &str| d.join(s).display().to_string();
         let conf = d.join("slurm.conf");
         let text = format!(
-            "ClusterName=choreo-test\nSlurmctldHost={host}(127.0.0.1)\nSlurmUser=root\nSlurmdUser=root\nAuthType=auth/munge\nAuthInfo=socket={socket}\nCredType=cred/munge\n\
-             StateSaveLocation={state}\nSlurmdSpoolDir={spool}\nSlurmctldPidFile={ctld_pid}\nSlurmdPidFile={d_pid}\nSlurmctldLogFile={ctld_log}\nSlurmdLogFile={d_log}\n\
+            "ClusterName=choreo-test\nSlurmctldHost={host}(127.0.0.1)\nSlurmUser=root\nSlurmdUser=root\n\
+            AuthType=auth/munge\nAuthInfo=socket={socket}\nCredType=cred/munge\n\
+             StateSaveLocation={state}\nSlurmdSpoolDir={spool}\nSlurmctldPidFile={ctld_pid}\n\
+             SlurmdPidFile={d_pid}\nSlurmctldLogFile={ctld_log}\nSlurmdLogFile={d_log}\n\
              SlurmctldPort={p1}\nSlurmdPort={p2}\nProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\nJobAcctGatherType=jobacct_gather/none\n\
-             AccountingStorageType=accounting_storage/none\nJobCompType=jobcomp/none\nSchedulerType=sched/backfill\nSelectType=select/cons_tres\nSelectTypeParameters=CR_Core\n\
-             MpiDefault=none\nReturnToService=2\nNodeName={host} NodeAddr=127.0.0.1 CPUs={cpus} State=UNKNOWN\nPartitionName=debug Nodes={host} Default=YES MaxTime=INFINITE State=UP\n",
+             AccountingStorageType=accounting_storage/none\nJobCompType=jobcomp/none\n\
+             SchedulerType=sched/backfill\nSelectType=select/cons_tres\nSelectTypeParameters=CR_Core\n\
+             MpiDefault=none\nReturnToService=2\nNodeName={host} NodeAddr=127.0.0.1 CPUs={cpus} \
+             State=UNKNOWN\nPartitionName=debug Nodes={host} Default=YES MaxTime=INFINITE State=UP\n",
             socket = socket.display(),
             state = p("state"),
             spool = p("spool"),

@@ -11,8 +11,10 @@ use choreo::synthesis::{self, SynthesisSettings};
 
 fn config(cache: &std::path::Path) -> VarietyConfig {
     let toml = format!(
-        "[paths]\ncache_dir = \"{}\"\n\n[variety]\nname = \"variety-sample\"\nmotion = \"{}\"\nmusic = [\"{}\", \"{}\"]\nseeds = [0, 1, 2]\nfixed_bars = 2\nbootstrap_draws = 200\n\n\
-         [[variety.points]]\nname = \"off\"\n\n[[variety.points]]\nname = \"cap2\"\nmax_take_run = 2\n\n[[variety.points]]\nname = \"cap2+band\"\nmax_take_run = 2\nmusic_band = 0.3\n",
+        "[paths]\ncache_dir = \"{}\"\n\n[variety]\nname = \"variety-sample\"\nmotion = \"{}\"\nmusic = [\"{}\", \
+        \"{}\"]\nseeds = [0, 1, 2]\nfixed_bars = 2\nbootstrap_draws = 200\n\n\
+         [[variety.points]]\nname = \"off\"\n\n[[variety.points]]\nname = \"cap2\"\nmax_take_run = \
+             2\n\n[[variety.points]]\nname = \"cap2+band\"\nmax_take_run = 2\nmusic_band = 0.3\n",
         cache.display(),
         common::sample_motion().display(),
         common::vibe_ace().display(),

@@ -145,8 +145,8 @@ fn print_table(s: &BuildSummary) {
         println!("  (loaded from cache: inputs and settings unchanged)");
     }
     println!(
-        "{:<28} {:>7} {:>9} {:>8} {:>6} {:>5}  {:<7} {}",
-        "file", "frames", "fps", "tempo", "beats", "segs", "role", "beats from"
+        "{:<28} {:>7} {:>9} {:>8} {:>6} {:>5}  {:<7} beats from",
+        "file", "frames", "fps", "tempo", "beats", "segs", "role"
     );
     for f in &s.files {
         println!(

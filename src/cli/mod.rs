@@ -153,7 +153,10 @@ fn init_logging(verbose: u8) {
 }
 
 /// The exit codes, for `--help` and the README.
-pub const EXIT_CODES: &str = "Exit codes:\n  0  success\n  1  the command ran, and its verdict is a failure: `check` found a measure past its tolerance, or `run` finished with failed runs (the next `run` retries them)\n  2  an error: a bad command line, config, input file or path (the message names it); nothing was judged";
+pub const EXIT_CODES: &str = "Exit codes:\n  0  success\n  1  the command ran, and its verdict is a failure: \
+    `check` found a measure past its tolerance, or `run` finished with failed runs (the next `run` retries \
+    them)\n  2  an error: a bad command line, config, input file or path (the message names it); nothing was \
+    judged";
 
 /// The exit code of an error (see [`EXIT_CODES`]).
 pub const ERROR_EXIT: u8 = 2;

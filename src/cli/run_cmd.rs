@@ -50,7 +50,12 @@ impl std::str::FromStr for ShardArg {
 fn resolve_shard(arg: Option<ShardArg>) -> Result<Shard> {
     match arg {
         Some(ShardArg::Slice(s)) => Ok(s),
-        Some(ShardArg::Slurm) => experiment::slurm::shard_from_env()?.ok_or_else(|| anyhow::anyhow!("--shard slurm: not inside a Slurm array task (SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT are not set)")),
+        Some(ShardArg::Slurm) => experiment::slurm::shard_from_env()?.ok_or_else(|| {
+            anyhow::anyhow!(
+                "--shard slurm: not \
+            inside a Slurm array task (SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT are not set)"
+            )
+        }),
         None => Ok(experiment::slurm::shard_from_env()?.unwrap_or_default()),
     }
 }

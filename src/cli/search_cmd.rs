@@ -88,8 +88,8 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
     } else {
         println!("part {} of {} (RMS percentile {:.2}), {} rounds", args.part, args.music.display(), pct, rounds.len());
         println!(
-            "{:>5} {:>5} {:>5} {:>9} {:>8} {:>4} {:>6}  {:<40} {:<16} {}",
-            "round", "tau", "rho", "diversity", "mean rel", "hit", "regret", "candidates", "liked", "target"
+            "{:>5} {:>5} {:>5} {:>9} {:>8} {:>4} {:>6}  {:<40} {:<16} target",
+            "round", "tau", "rho", "diversity", "mean rel", "hit", "regret", "candidates", "liked"
         );
         for r in &rounds {
             let c: Vec<String> = r.candidates.iter().map(|c| c.to_string()).collect();

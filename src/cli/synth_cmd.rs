@@ -79,7 +79,7 @@ pub fn run(args: SynthArgs, global: &GlobalArgs) -> Result<()> {
             dance.frames as f64 * dance.frame_time_s,
             dance.start_s
         );
-        println!("{:>4} {:>6} {:>5} {:>8}  {}", "bar", "segment", "fixed", "S_seg", "source");
+        println!("{:>4} {:>6} {:>5} {:>8}  source", "bar", "segment", "fixed", "S_seg");
         for b in &plan.bars {
             println!(
                 "{:>4} {:>6} {:>5} {:>8}  {}",

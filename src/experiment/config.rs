@@ -463,7 +463,12 @@ impl ExperimentConfig {
         }
         let runs = super::grid::grid_size(self);
         if runs > super::grid::MAX_GRID_RUNS {
-            return Err(format!("the grid holds {runs} runs (schedules x rho x users x tracks x seeds, and the baselines): more than {}", super::grid::MAX_GRID_RUNS).into());
+            return Err(format!(
+                "the grid holds {runs} runs (schedules x rho x users x tracks x seeds, and the \
+                baselines): more than {}",
+                super::grid::MAX_GRID_RUNS
+            )
+            .into());
         }
         if let RenderSelection::Runs(ids) = &e.render {
             let grid = super::grid::grid(self);

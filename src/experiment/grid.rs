@@ -352,7 +352,8 @@ mod tests {
     fn seeds_are_pinned() {
         assert_eq!(derive_seed(&[("seed", &1u64.to_le_bytes())]), PINNED[0]);
         assert_eq!(derive_seed(&[("seed", &2u64.to_le_bytes())]), PINNED[1]);
-        let text = "[experiment]\nname = \"t\"\nmotion = \"m\"\nmusic = [\"music/Vibe Ace.ogg\"]\nseeds = [7]\nparts = [3]\nbaselines = []\n[[users]]\nname = \"seeker\"\nkind = \"noise\"\n";
+        let text = "[experiment]\nname = \"t\"\nmotion = \"m\"\nmusic = [\"music/Vibe Ace.ogg\"]\nseeds = \
+            [7]\nparts = [3]\nbaselines = []\n[[users]]\nname = \"seeker\"\nkind = \"noise\"\n";
         let config = crate::experiment::ExperimentConfig::parse(text, std::path::Path::new("t.toml")).unwrap();
         let spec = &grid(&config)[0];
         assert_eq!((spec.seed, spec.user.as_str(), spec.music_label.as_str()), (7, "seeker", "vibe_ace"));

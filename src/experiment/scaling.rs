@@ -377,7 +377,17 @@ impl ScalingResult {
             written.push(png);
         }
         let md = format!(
-            "# Scaling `{}`\n\nTime (median of {} repeats) and peak heap above the stage's start, against the database size (the {} real segments of `{}`, replicated with perturbed features) and the song length (`{}` looped), on {} threads. Slopes are least-squares fits on log-log axes; a stage flagged grows faster than its algorithm allows.\n\n{}\n![time](figures/scaling_time.png)\n\n![memory](figures/scaling_memory.png)\n\nThe points: [Parquet](scaling.parquet), [CSV](scaling.csv). Music analysis is timed on decoded samples (decoding is linear and apart); synthesis includes the search and the assembly; the synthesis search is Dijkstra up to 20 million edges and the exact layered DP beyond (both give the optimum; the DP is the cheaper, which shows as a drop in that curve); the database-size runs use a {} s song, the dense S_seg table up to {} segments and the top-{} form beyond (as the pipeline does), and a synthesis graph of {} out-edges per node.\n",
+            "# Scaling `{}`\n\nTime (median of {} repeats) and peak heap above the stage's start, against the \
+                database size (the {} real segments of `{}`, replicated with perturbed features) and the song \
+                length (`{}` looped), on {} threads. Slopes are least-squares fits on log-log axes; a stage \
+                flagged grows faster than its algorithm \
+                allows.\n\n{}\n![time](figures/scaling_time.png)\n\n![memory](figures/scaling_memory.png)\n\nThe \
+                points: [Parquet](scaling.parquet), [CSV](scaling.csv). Music analysis is timed on decoded \
+                samples (decoding is linear and apart); synthesis includes the search and the assembly; the \
+                synthesis search is Dijkstra up to 20 million edges and the exact layered DP beyond (both give \
+                the optimum; the DP is the cheaper, which shows as a drop in that curve); the database-size \
+                runs use a {} s song, the dense S_seg table up to {} segments and the top-{} form beyond (as \
+                the pipeline does), and a synthesis graph of {} out-edges per node.\n",
             config.scaling.name,
             config.scaling.repeats,
             self.real_segments,

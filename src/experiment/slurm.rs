@@ -123,7 +123,8 @@ pub fn scripts(config: &ExperimentConfig, o: &SlurmOptions) -> Scripts {
     };
     let mut array = head(&job_name(config), true);
     array.push_str(&format!(
-        "# Task $SLURM_ARRAY_TASK_ID runs the grid's runs whose index % {} == $SLURM_ARRAY_TASK_ID; finished runs are skipped.\nexec {} run {} --out {} --cache-dir {} --threads {} --shard slurm --no-report\n",
+        "# Task $SLURM_ARRAY_TASK_ID runs the grid's runs whose index % {} == $SLURM_ARRAY_TASK_ID; finished \
+            runs are skipped.\nexec {} run {} --out {} --cache-dir {} --threads {} --shard slurm --no-report\n",
         o.tasks,
         quote(&o.choreo),
         quote(&o.config),

@@ -254,7 +254,8 @@ pub const MEASURES: [(&str, &str); 11] = [
     ("div_k", "Div_k of the seed's dances pooled (variety of movement), as danced on the music"),
     (
         "div_k_own_tempo",
-        "Div_k of the same segment sequences danced at the database's own tempo (no time warp): what the search chose, compared like with like with the database's clips",
+        "Div_k of the same segment sequences danced at the database's own tempo (no time warp): what the search \
+            chose, compared like with like with the database's clips",
     ),
     ("successor_share", "share of junctions that are the database played back"),
     ("longest_replay_bars", "longest stretch replayed from one take, bars"),
@@ -608,8 +609,16 @@ impl VarietyResult {
         }
         let db = &self.database;
         md.push_str(&format!(
-            "| database ({} takes, {} segments) | | | | | {:.2} ({} clips) | {:.2} | | | | | 1 % by construction (p99 {:.1} rad/s over {} frames) | {:.3} | | |\n",
-            db.takes, db.segments, db.div_k, db.div_k_clips, db.div_k, db.jump_p99, db.jump_frames, db.foot_skating_ratio
+            "| database ({} takes, {} segments) | | | | | {:.2} ({} clips) | {:.2} | | | | | 1 % by \
+                construction (p99 {:.1} rad/s over {} frames) | {:.3} | | |\n",
+            db.takes,
+            db.segments,
+            db.div_k,
+            db.div_k_clips,
+            db.div_k,
+            db.jump_p99,
+            db.jump_frames,
+            db.foot_skating_ratio
         ));
         md
     }
@@ -657,9 +666,12 @@ impl VarietyResult {
         written.push(png);
         let v = &config.variety;
         let mut md = format!(
-            "# Variety against naturalness: `{}`\n\n{} dances: {} points (and two baselines: random sequences, and the database played back on the music) x {} tracks x {} seeds, {} fixed bars per (track, seed) drawn at random (the same at every point). \
+            "# Variety against naturalness: `{}`\n\n{} dances: {} points (and two baselines: random sequences, \
+            and the database played back on the music) x {} tracks x {} seeds, {} fixed bars per (track, seed) \
+            drawn at random (the same at every point). \
              Each value is the mean over seeds of the per-seed value over the tracks, with a 95 % bootstrap interval over the {} seeds ({} draws). \
-             The database (`{}`): Div_k of all its clips, its takes' mean foot skating, the p99 of its own angular-velocity jump at {} fps (window ±{} s).\n\n{}\n![Pareto](figures/variety_pareto.png)\n\n",
+             The database (`{}`): Div_k of all its clips, its takes' mean foot skating, the p99 of its own \
+             angular-velocity jump at {} fps (window ±{} s).\n\n{}\n![Pareto](figures/variety_pareto.png)\n\n",
             v.name,
             self.dances.len(),
             v.points.len(),
@@ -678,7 +690,11 @@ impl VarietyResult {
         for (m, what) in MEASURES {
             md.push_str(&format!("- `{m}`: {what}\n"));
         }
-        md.push_str(&format!("\nTracks: {}.\n\nThe dances: [Parquet](variety.parquet), [CSV](variety.csv); the points: [Parquet](variety_points.parquet), [CSV](variety_points.csv).\n", self.tracks.join(", ")));
+        md.push_str(&format!(
+            "\nTracks: {}.\n\nThe dances: [Parquet](variety.parquet), [CSV](variety.csv); the \
+            points: [Parquet](variety_points.parquet), [CSV](variety_points.csv).\n",
+            self.tracks.join(", ")
+        ));
         for s in &self.skipped {
             md.push_str(&format!("\n- skipped: {s}"));
         }

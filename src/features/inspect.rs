@@ -229,7 +229,8 @@ pub fn render_text(r: &InspectReport) -> String {
     let _ = writeln!(s, "database {}: {} takes, {} segments", r.name, r.takes, r.segments);
     let _ = writeln!(
         s,
-        "capture glitches: {} of {} segments flagged ({:.1}%; {}), median jitter ratio {:.3}; thresholds (modified z > {}): jitter ratio {:.3}, 1-frame joint speed {:.2} m/s",
+        "capture glitches: {} of {} segments flagged ({:.1}%; {}), median jitter ratio {:.3}; thresholds \
+            (modified z > {}): jitter ratio {:.3}, 1-frame joint speed {:.2} m/s",
         r.glitch_segments.len(),
         r.segments,
         100.0 * r.glitch_segments.len() as f64 / r.segments.max(1) as f64,

@@ -38,7 +38,7 @@ const WINDOW: i64 = 2;
 /// body stands: the public code first moves the first frame's root to the origin, so callers
 /// who want its numbers must do the same).
 pub fn kinetic_features_with(positions: &[Vec3], joints: usize, frame_time_s: f64, upstream_quirk: bool) -> Vec<f32> {
-    let frames = if joints == 0 { 0 } else { positions.len() / joints } as i64;
+    let frames = positions.len().checked_div(joints).unwrap_or(0) as i64;
     let mut out = vec![0.0f32; 3 * joints];
     if frames < 3 {
         return out;
@@ -113,7 +113,7 @@ impl KineticTable {
     }
 
     pub fn from_raw(raw: Vec<f32>, dim: usize) -> KineticTable {
-        let n = if dim == 0 { 0 } else { raw.len() / dim };
+        let n = raw.len().checked_div(dim).unwrap_or(0);
         let mut z = raw.clone();
         z_score_columns(&mut z, n, dim);
         let mut table = KineticTable { dim, raw: PodVec(raw), z: PodVec(z), scale: 1.0 };

@@ -44,7 +44,7 @@ pub fn align_score(from: &[f64], to: &[f64], sigma_s: f64) -> f64 {
 /// from the previous frame (frame 0 gets 0 when `leading_zero`, else the list starts at the
 /// step 0 -> 1), per frame (not per second: minima do not depend on the unit).
 fn joint_speed(positions: &[Vec3], joints: usize, mean: bool, leading_zero: bool) -> Vec<f64> {
-    let frames = if joints == 0 { 0 } else { positions.len() / joints };
+    let frames = positions.len().checked_div(joints).unwrap_or(0);
     let mut v = Vec::with_capacity(frames);
     if leading_zero && frames > 0 {
         v.push(0.0);

@@ -516,7 +516,10 @@ pub fn bvh_text(skeleton: &Skeleton, frame_time_s: f64, channels: &[f32]) -> Str
 mod tests {
     use super::*;
 
-    const SMALL: &str = "HIERARCHY\nROOT hip\n{\n\tOFFSET 0 0 0\n\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n\tJOINT knee\n\t{\n\t\tOFFSET 0 -1 0\n\t\tCHANNELS 3 Zrotation Xrotation Yrotation\n\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 -1 0\n\t\t}\n\t}\n}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n0 1 0 0 0 0 10 0 0\n0 1 0 0 0 0 20 0 0\n";
+    const SMALL: &str = "HIERARCHY\nROOT hip\n{\n\tOFFSET 0 0 0\n\tCHANNELS 6 Xposition Yposition Zposition \
+        Zrotation Xrotation Yrotation\n\tJOINT knee\n\t{\n\t\tOFFSET 0 -1 0\n\t\tCHANNELS 3 Zrotation Xrotation \
+        Yrotation\n\t\tEnd Site\n\t\t{\n\t\t\tOFFSET 0 -1 0\n\t\t}\n\t}\n}\nMOTION\nFrames: 2\nFrame Time: \
+        0.0333333\n0 1 0 0 0 0 10 0 0\n0 1 0 0 0 0 20 0 0\n";
 
     fn parse(text: &str) -> Result<BvhFile, BvhError> {
         parse_bvh(text.as_bytes(), Path::new("test.bvh"))

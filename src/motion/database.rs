@@ -102,7 +102,7 @@ pub struct Take {
 
 impl Take {
     pub fn joints(&self) -> usize {
-        if self.frames == 0 { 0 } else { self.positions.len() / self.frames }
+        self.positions.len().checked_div(self.frames).unwrap_or(0)
     }
     /// World positions of frame `f`.
     pub fn frame_positions(&self, f: usize) -> &[Vec3] {

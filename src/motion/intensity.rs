@@ -61,7 +61,7 @@ impl IntensitySettings {
 
 /// Speed of every joint at every frame (m/s), central differences (one-sided at the ends).
 pub fn joint_speeds(positions: &[Vec3], joints: usize, frame_time_s: f64) -> Vec<f32> {
-    let frames = if joints == 0 { 0 } else { positions.len() / joints };
+    let frames = positions.len().checked_div(joints).unwrap_or(0);
     let mut out = vec![0.0f32; frames * joints];
     if frames < 2 {
         return out;
@@ -86,7 +86,7 @@ pub fn joint_speeds(positions: &[Vec3], joints: usize, frame_time_s: f64) -> Vec
 /// W(f) for every frame.
 pub fn intensity(positions: &[Vec3], joints: usize, frame_time_s: f64, alpha: &[f64]) -> Vec<f32> {
     let speeds = joint_speeds(positions, joints, frame_time_s);
-    let frames = if joints == 0 { 0 } else { positions.len() / joints };
+    let frames = positions.len().checked_div(joints).unwrap_or(0);
     (0..frames)
         .map(|f| {
             let row = &speeds[f * joints..(f + 1) * joints];

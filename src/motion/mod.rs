@@ -30,10 +30,13 @@ pub const FRAME_TIME_RANGE_S: (f64, f64) = (1e-3, 0.5);
 /// there is one.
 #[derive(Clone, Debug, thiserror::Error)]
 pub enum MotionError {
-    #[error("{}: frame time {frame_time_s} s ({origin}) lies outside the plausible range {}-{} s (1000 to 2 frames a second); if it is wrong, set frame_time_s for this file in the dataset manifest (or --frame-time)", path.display(), FRAME_TIME_RANGE_S.0, FRAME_TIME_RANGE_S.1)]
+    #[error("{}: frame time {frame_time_s} s ({origin}) lies outside the plausible range {}-{} s (1000 to 2 \
+        frames a second); if it is wrong, set frame_time_s for this file in the dataset manifest (or \
+        --frame-time)", path.display(), FRAME_TIME_RANGE_S.0, FRAME_TIME_RANGE_S.1)]
     FrameTime { path: std::path::PathBuf, frame_time_s: f64, origin: String },
     /// Parts of the joint map the skeleton has none of (each with the names tried).
-    #[error("the joint map names no joint of this skeleton for: {}; set them under [joint_map] (joint names, or NAME.end for an end site)", missing.join("; "))]
+    #[error("the joint map names no joint of this skeleton for: {}; set them under [joint_map] (joint names, or \
+        NAME.end for an end site)", missing.join("; "))]
     JointMap { missing: Vec<String> },
     /// The beats of a take cannot be found or are unusable.
     #[error("{0}")]

@@ -736,7 +736,20 @@ mod tests {
         ) {
             use Channel::*;
             let mut joints = vec![
-                joint("root", None, [0.0, 90.0, 0.0], vec![Position(Axis::X), Position(Axis::Y), Position(Axis::Z), Rotation(Axis::Z), Rotation(Axis::X), Rotation(Axis::Y)], 0),
+                joint(
+                    "root",
+                    None,
+                    [0.0, 90.0, 0.0],
+                    vec![
+                        Position(Axis::X),
+                        Position(Axis::Y),
+                        Position(Axis::Z),
+                        Rotation(Axis::Z),
+                        Rotation(Axis::X),
+                        Rotation(Axis::Y),
+                    ],
+                    0,
+                ),
                 joint("spine", Some(0), [0.0, 10.0, 1.0], vec![Rotation(Axis::Z), Rotation(Axis::Y), Rotation(Axis::X)], 6),
                 joint("elbow", Some(1), [12.0, 0.0, 0.0], vec![Rotation(Axis::Y)], 9),
                 joint("wrist", Some(2), [10.0, 0.0, 0.0], vec![Rotation(Axis::X), Rotation(Axis::Z)], 10),

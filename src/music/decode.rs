@@ -429,7 +429,7 @@ pub fn load_mono_overlapped(
     }
     enum Stage {
         Same(Vec<f32>),
-        Resample(StreamResampler),
+        Resample(Box<StreamResampler>),
     }
     let bad = |e: ResampleError| DecodeError::Decode { path: path.to_owned(), message: e.to_string() };
     std::thread::scope(|scope| {
@@ -472,7 +472,7 @@ pub fn load_mono_overlapped(
                     Stage::Same(Vec::new())
                 } else {
                     match StreamResampler::new(rate, ANALYSIS_RATE_HZ) {
-                        Ok(r) => Stage::Resample(r),
+                        Ok(r) => Stage::Resample(Box::new(r)),
                         Err(e) => {
                             failed = Some(bad(e));
                             continue;
@@ -506,7 +506,7 @@ pub fn load_mono_overlapped(
         }
         let samples = match stage {
             Some(Stage::Same(v)) => v,
-            Some(Stage::Resample(r)) => r.finish().map_err(bad)?,
+            Some(Stage::Resample(r)) => (*r).finish().map_err(bad)?,
             None => return Err(DecodeError::Empty { path: path.to_owned() }),
         };
         if !(finite && samples[checked.min(samples.len())..].iter().all(|v| v.is_finite())) {

@@ -169,7 +169,8 @@ pub struct RenderReport {
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
     #[error(
-        "no graphics adapter found: {0}. On a CPU machine install Mesa's Vulkan drivers (apt-get install mesa-vulkan-drivers) so that lavapipe is available"
+        "no graphics adapter found: {0}. On a CPU machine install Mesa's Vulkan drivers (apt-get install \
+            mesa-vulkan-drivers) so that lavapipe is available"
     )]
     NoAdapter(String),
     #[error("graphics device: {0}")]

@@ -33,7 +33,8 @@ impl OutputKind {
             Some(other) => Err(RenderError::Output {
                 path: path.to_owned(),
                 message: format!(
-                    "cannot write .{other}: use .mp4 (or .m4v, .mov) for a video with its music, .gif, or a name without an extension for a folder of PNG frames"
+                    "cannot write .{other}: use .mp4 (or .m4v, .mov) for a video with its music, .gif, or a \
+                        name without an extension for a folder of PNG frames"
                 ),
             }),
         }

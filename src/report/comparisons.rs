@@ -34,9 +34,7 @@ pub fn metric_names(last_round: usize) -> Vec<(String, Metric)> {
         v.push((format!("regret@{r}"), Metric::Regret(r)));
     }
     v.push(("regret@last".to_string(), Metric::Regret(last_round)));
-    for r in [5] {
-        v.push((format!("regret_pct@{r}"), Metric::RegretPct(r)));
-    }
+    v.push(("regret_pct@5".to_string(), Metric::RegretPct(5)));
     v.push(("regret_pct@last".to_string(), Metric::RegretPct(last_round)));
     v.push(("mean_rel".to_string(), Metric::MeanRel));
     v.push(("final_diversity".to_string(), Metric::FinalDiversity));
@@ -434,17 +432,36 @@ pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected
         return md;
     }
     md.push_str("## Does the search find what each user wants? Paired comparisons\n\n");
-    md.push_str("Each cell: mean paired difference (arm minus reference) over (track, seed, part) sessions of the same user with the same hidden taste, ");
-    md.push_str("with its 95 % cluster-bootstrap interval and (pairs / clusters): sessions that share a taste and a track are one cluster, resampled together, ");
-    md.push_str("so the interval counts independent tastes and tracks, not sessions. hit@5: something in the top 1 % of the database by the user's own utility shown in the first 5 rounds (higher is better); ");
-    md.push_str("regret@5: best utility in the database minus the best shown by round 5, in the utility's z units (lower is better); regret_pct@5 (in the CSV): the percent of the database better than the best shown. Bold: the interval excludes 0. ");
-    md.push_str("Every metric at rounds 1, 3, 5 and the last, the music fit shown (mean_rel) and final diversity are in [comparisons.csv](comparisons.csv).");
+    md.push_str(
+        "Each cell: mean paired difference (arm minus reference) over (track, seed, part) sessions of \
+        the same user with the same hidden taste, ",
+    );
+    md.push_str(
+        "with its 95 % cluster-bootstrap interval and (pairs / clusters): sessions that share a taste \
+        and a track are one cluster, resampled together, ",
+    );
+    md.push_str(
+        "so the interval counts independent tastes and tracks, not sessions. hit@5: something in the \
+        top 1 % of the database by the user's own utility shown in the first 5 rounds (higher is better); ",
+    );
+    md.push_str(
+        "regret@5: best utility in the database minus the best shown by round 5, in the utility's z \
+        units (lower is better); regret_pct@5 (in the CSV): the percent of the database better than the best \
+        shown. Bold: the interval excludes 0. ",
+    );
+    md.push_str(
+        "Every metric at rounds 1, 3, 5 and the last, the music fit shown (mean_rel) and final \
+        diversity are in [comparisons.csv](comparisons.csv).",
+    );
     let half: Vec<(f64, usize, usize)> =
         rows.iter().filter(|c| c.metric == "hit@5").map(|c| (0.5 * (c.hi - c.lo), c.pairs, c.clusters)).collect();
     if let Some((w, n, _)) = half.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0)) {
         let fewest = half.iter().map(|h| h.1).min().unwrap_or(n);
         let fewest_clusters = half.iter().map(|h| h.2).min().unwrap_or(0);
-        md.push_str(&format!(" The widest hit@5 interval has a half-width of {w:.3}; every cell has at least {fewest} pairs in at least {fewest_clusters} clusters."));
+        md.push_str(&format!(
+            " The widest hit@5 interval has a half-width of {w:.3}; every cell has at least \
+            {fewest} pairs in at least {fewest_clusters} clusters."
+        ));
     }
     md.push_str("\n\n");
     let get = |m: &str, arm: &str, rho: &str, user: &str, r: &str| {
@@ -499,7 +516,11 @@ pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected
                 .map(|c| format!("{} of `{}` at rho {} ({})", c.metric, c.schedule, c.rho, fmt_diff(c)))
                 .collect();
             let total = of_user.len();
-            md.push_str(&format!("- User `{u}` against `{r}`: {} of the {total} differences computed are better with an interval that excludes 0", better_ones.len()));
+            md.push_str(&format!(
+                "- User `{u}` against `{r}`: {} of the {total} differences computed are better \
+                with an interval that excludes 0",
+                better_ones.len()
+            ));
             if better_ones.is_empty() {
                 md.push('.');
             } else {
@@ -520,7 +541,11 @@ pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected
             if !rel.is_empty() {
                 let lo = rel.iter().map(|c| c.diff).fold(f64::INFINITY, f64::min);
                 let hi = rel.iter().map(|c| c.diff).fold(f64::NEG_INFINITY, f64::max);
-                md.push_str(&format!("- The music fit is matched: the mean rel shown differs from its `random_music` twin's by {lo:+.4} to {hi:+.4} over the {} arm-user cells.\n", rel.len()));
+                md.push_str(&format!(
+                    "- The music fit is matched: the mean rel shown differs from its \
+                    `random_music` twin's by {lo:+.4} to {hi:+.4} over the {} arm-user cells.\n",
+                    rel.len()
+                ));
             }
         }
         md.push('\n');
@@ -532,7 +557,9 @@ pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected
         let b = raw.iter().filter(|c| better(c)).count();
         let w = raw.iter().filter(|c| worse(c)).count();
         md.push_str(&format!(
-            "- Max Sim normalised over the pool against raw (same tau, rho, user and sessions): {b} of {} hit@5 and regret@5 differences are better with an interval that excludes 0, {w} worse, the rest show no difference.\n",
+            "- Max Sim normalised over the pool against raw (same tau, rho, user and sessions): {b} of {} hit@5 \
+                and regret@5 differences are better with an interval that excludes 0, {w} worse, the rest show \
+                no difference.\n",
             raw.len()
         ));
     }
@@ -545,9 +572,19 @@ fn answer_md(selected: &[Selected], references: &[String]) -> String {
     let mut md = String::from("### The answer\n\n");
     let Some(first) = selected.first() else { return md };
     if first.held_out {
-        md.push_str(&format!("Each user's best arm is the search arm (a schedule at a rho) with the lowest mean regret@5 on the **even seeds**, chosen among {} arms; it is reported here on the **odd seeds** only, so that its interval is not flattered by the noise it was chosen for.\n\n", first.arms_compared));
+        md.push_str(&format!(
+            "Each user's best arm is the search arm (a schedule at a rho) with the lowest mean \
+            regret@5 on the **even seeds**, chosen among {} arms; it is reported here on the **odd seeds** \
+            only, so that its interval is not flattered by the noise it was chosen for.\n\n",
+            first.arms_compared
+        ));
     } else {
-        md.push_str(&format!("Each user's best arm is the search arm with the lowest mean regret@5, chosen among {} arms and reported on the same seeds (`select_on = \"all_seeds\"`: the best of many arms looks better than it is; `even_seeds` chooses on one half and reports on the other).\n\n", first.arms_compared));
+        md.push_str(&format!(
+            "Each user's best arm is the search arm with the lowest mean regret@5, chosen \
+            among {} arms and reported on the same seeds (`select_on = \"all_seeds\"`: the best of many arms \
+            looks better than it is; `even_seeds` chooses on one half and reports on the other).\n\n",
+            first.arms_compared
+        ));
     }
     md.push_str(
         "| user | best arm | rho | against | hit@5 | regret@5 | regret_pct@5 |\n|---|---|---|---|---|---|---|\n",

@@ -496,7 +496,10 @@ fn index_md(
     }
     if m.runs.height() > 0 {
         md.push_str("## Headline measures (mean ± sd over runs)\n\n");
-        md.push_str("| schedule | rho | runs | final diversity | rounds to target | target found | mean S_seg (random) | BAS music→motion | BAS motion→music |\n|---|---|---|---|---|---|---|---|---|\n");
+        md.push_str(
+            "| schedule | rho | runs | final diversity | rounds to target | target found | mean S_seg \
+            (random) | BAS music→motion | BAS motion→music |\n|---|---|---|---|---|---|---|---|---|\n",
+        );
         let g = groups(plan, &m.runs)?;
         let run = column_f64(&m.runs, "run")?;
         let col = |name: &str| column_f64(&m.runs, name).unwrap_or_else(|_| vec![f64::NAN; run.len()]);
@@ -542,7 +545,8 @@ fn index_md(
         }
         let sigma = column_f64(&m.runs, "bas_sigma_s").ok().and_then(|v| v.first().copied()).unwrap_or(f64::NAN);
         md.push_str(&format!(
-            "\nRounds to target: first round (1-based) whose candidates include the target or a segment within D {} of it; never found counts as {}. BAS with sigma {sigma} s. Schedules: {}.\n\n",
+            "\nRounds to target: first round (1-based) whose candidates include the target or a segment within \
+                D {} of it; never found counts as {}. BAS with sigma {sigma} s. Schedules: {}.\n\n",
             plan.target_radius_d,
             plan.rounds + 1,
             plan.schedules.iter().map(|(name, tau)| format!("`{name}` = {tau}")).collect::<Vec<_>>().join(", ")
@@ -610,7 +614,10 @@ fn index_md(
     for t in ["runs", "rounds", "junctions", "comparisons"] {
         md.push_str(&format!("- `{t}`: [Parquet]({t}.parquet), [CSV]({t}.csv)\n"));
     }
-    md.push_str("\nThe resolved configuration is [config.toml](config.toml); versions, seeds, inputs and timings are in [manifest.json](manifest.json).\n");
+    md.push_str(
+        "\nThe resolved configuration is [config.toml](config.toml); versions, seeds, inputs and \
+        timings are in [manifest.json](manifest.json).\n",
+    );
     Ok(md)
 }
 
@@ -651,7 +658,9 @@ fn synthesis_md(m: &Merged) -> String {
     }
     let p99 = column_f64(&m.junctions, "angular_jump_db_p99").ok().and_then(|v| v.first().copied()).unwrap_or(f64::NAN);
     format!(
-        "## The final dances: playback, junction jumps, time warps\n\n| per run | median | range | runs |\n|---|---|---|---|\n{md}\nThe database's own p99 of the angular-velocity jump: {p99:.2} rad/s. Per junction: `successor`, `warp`, `angular_jump` in the junctions table.\n\n"
+        "## The final dances: playback, junction jumps, time warps\n\n| per run | median | range | runs \
+            |\n|---|---|---|---|\n{md}\nThe database's own p99 of the angular-velocity jump: {p99:.2} rad/s. \
+            Per junction: `successor`, `warp`, `angular_jump` in the junctions table.\n\n"
     )
 }
 

@@ -59,7 +59,10 @@ pub fn table(m: &MeasuresTable) -> Table {
 /// The summary: mean ± sd per group (and per track), with what each was measured on.
 pub fn markdown(m: &MeasuresTable, settings: &metrics::MetricsSettings) -> String {
     let mut md = String::new();
-    md.push_str("| group | dances | fps | clip (s) | BAS motion→music (FACT) | BAS music→motion (Bailando) | PFC ×10⁴ | PFC clips | foot skating |\n|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str(
+        "| group | dances | fps | clip (s) | BAS motion→music (FACT) | BAS music→motion (Bailando) | \
+        PFC ×10⁴ | PFC clips | foot skating |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
     // Each group's row, then (for more than one track) one row per track.
     let mut keys: Vec<(String, String)> = Vec::new();
     for g in ["database", "synthesized", "random"] {
@@ -113,8 +116,12 @@ pub fn markdown(m: &MeasuresTable, settings: &metrics::MetricsSettings) -> Strin
         ));
     }
     md.push_str(&format!(
-        "\nAt equal counts: every group drawn {} times at {} clips without replacement (half the smallest group's clips unless `metrics.equal_clips` says otherwise), each draw scored against the whole reference; the mean and the 95 % range of the draws. \
-         FID is biased upward at small counts (Chong and Forsyth 2020), so only numbers at one count compare; KID (cubic kernel, unbiased) does not drift with the count. The database's own row is its floor: real clips of the reference drawn at that count, each draw scored against the clips it left out (the reference column says how many).\n\n",
+        "\nAt equal counts: every group drawn {} times at {} clips without replacement (half the smallest \
+        group's clips unless `metrics.equal_clips` says otherwise), each draw scored against the whole \
+        reference; the mean and the 95 % range of the draws. \
+         FID is biased upward at small counts (Chong and Forsyth 2020), so only numbers at one count compare; \
+         KID (cubic kernel, unbiased) does not drift with the count. The database's own row is its floor: real \
+         clips of the reference drawn at that count, each draw scored against the clips it left out (the reference column says how many).\n\n",
         settings.subsamples, m.equal_clips
     ));
     md.push_str(
@@ -142,8 +149,10 @@ pub fn markdown(m: &MeasuresTable, settings: &metrics::MetricsSettings) -> Strin
         ));
     }
     md.push_str(&format!(
-        "\nBAS: sigma {} s; FACT's motion beats are minima over ±{:.3} s of the summed speed of the joint map's 19 parts, Bailando's the local minima of their mean speed smoothed over {:.3} s. \
-         The database's takes are scored against their own detected beats, the other dances against the music's. PFC: EDGE's score ×10⁴ at {} fps on {} s clips. \
+        "\nBAS: sigma {} s; FACT's motion beats are minima over ±{:.3} s of the summed speed of the joint map's \
+        19 parts, Bailando's the local minima of their mean speed smoothed over {:.3} s. \
+         The database's takes are scored against their own detected beats, the other dances against the \
+         music's. PFC: EDGE's score ×10⁴ at {} fps on {} s clips. \
          Foot skating: contact when the ankle is within {} m and the toe within {} m of the ground, sliding above {} m/s. \
          FID/Div: {} s clips, kinetic (57) and geometric (32) features z-scored by the reference's statistics. Upstream quirks {}. \
          Random: {} sequences per track over every bar, assembled like the synthesized dance.\n",

@@ -45,8 +45,9 @@ pub struct RoundRow {
 
 /// The `rounds` table: run, part, round, tau, rho, diversity, mean_rel, candidates, liked,
 /// rejected, best_target_d, target_found, hit, regret, regret_pct (in the user's own utility,
-/// by this round; regret_pct: the percent of the database better than the best shown), and the p10/p90 over the pool of Phi's two terms (`phi_div_*`: D~, `phi_sim_*`:
-/// max Sim over L as it entered Phi).
+/// by this round; regret_pct: the percent of the database better than the best shown), and the
+/// p10/p90 over the pool of Phi's two terms (`phi_div_*`: D~, `phi_sim_*`: max Sim over L as it
+/// entered Phi).
 pub fn rounds_table(rows: &[RoundRow]) -> Table {
     Table::new()
         .col("run", Col::U32(rows.iter().map(|r| r.run).collect()))

@@ -139,7 +139,12 @@ pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
 
     // The section of the index.
     let mut md = String::from("\n## Real sessions (`choreo serve` logs)\n\n");
-    md.push_str(&format!("{} session logs read, {} rounds; table `sessions.parquet` (`.csv`): the harness's round fields with the session, the bar (`part`) and the seconds each round was on screen.\n\n", read.len(), summary.rounds));
+    md.push_str(&format!(
+        "{} session logs read, {} rounds; table `sessions.parquet` (`.csv`): the harness's \
+        round fields with the session, the bar (`part`) and the seconds each round was on screen.\n\n",
+        read.len(),
+        summary.rounds
+    ));
     for (p, e) in &summary.skipped {
         md.push_str(&format!("- skipped `{}`: {e}\n", p.display()));
     }
@@ -165,7 +170,10 @@ pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
     // Rounds per fixed bar, time per round.
     let mut per_fixed = Vec::new();
     let (mut likes, mut rejects, mut undos) = (0usize, 0usize, 0usize);
-    md.push_str("\n| session | bars searched | rounds | likes | rejects | undos | bars fixed | rounds per fixed bar | final mean junction S_seg | minutes |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str(
+        "\n| session | bars searched | rounds | likes | rejects | undos | bars fixed | rounds per fixed \
+        bar | final mean junction S_seg | minutes |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
     for l in &read {
         let rounds = l.rounds();
         let fixed = l.fixed_bars();

@@ -69,7 +69,11 @@ impl Schedule {
                 if gamma.is_finite() && *gamma > 0.0 && *gamma <= 1.0 {
                     Ok(())
                 } else {
-                    Err(format!("{name}.gamma must lie in (0, 1] (the value is multiplied by it each round, so it falls or stays), got {gamma}").into())
+                    Err(format!(
+                        "{name}.gamma must lie in (0, 1] (the value is multiplied by it each round, so \
+                        it falls or stays), got {gamma}"
+                    )
+                    .into())
                 }
             }
             Schedule::Step { values, every } => {

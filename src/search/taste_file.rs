@@ -39,7 +39,13 @@ pub enum TasteFileError {
     Read { path: PathBuf, source: std::io::Error },
     #[error("{}:{line}: {message}", path.display())]
     Line { path: PathBuf, line: usize, message: String },
-    #[error("{}: matches {matched} of {segments} segments ({:.1} %, at least {:.0} % needed); unmatched: {}", path.display(), 100.0 * *matched as f64 / (*segments).max(1) as f64, 100.0 * MIN_MATCHED, unmatched.join(", "))]
+    #[error(
+        "{}: matches {matched} of {segments} segments ({:.1} %, at least {:.0} % needed); unmatched: {}",
+        path.display(),
+        100.0 * *matched as f64 / (*segments).max(1) as f64,
+        100.0 * MIN_MATCHED,
+        unmatched.join(", ")
+    )]
     TooFewMatched { path: PathBuf, matched: usize, segments: usize, unmatched: Vec<String> },
 }
 

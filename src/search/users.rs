@@ -805,7 +805,8 @@ impl Decider {
                 };
                 if shown.as_slice() != candidates {
                     tracing::warn!(
-                        "{}: bar {:?} round {round}: the candidates differ from the session's ({candidates:?} against {shown:?}); only the logged segments shown again are judged",
+                        "{}: bar {:?} round {round}: the candidates differ from the session's ({candidates:?} \
+                            against {shown:?}); only the logged segments shown again are judged",
                         log.display(),
                         self.part
                     );

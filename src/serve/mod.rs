@@ -342,7 +342,16 @@ impl App {
 
     fn session(&self, id: &str) -> Result<Shared, ApiError> {
         let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
-        let (live, used) = sessions.get_mut(id).ok_or_else(|| ApiError::new(StatusCode::NOT_FOUND, format!("no session {id:?} (it may have ended with a restart of the server, or been left idle while the server was full: start a new one; its log is kept)")))?;
+        let (live, used) = sessions.get_mut(id).ok_or_else(|| {
+            ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!(
+                    "no session {id:?} \
+            (it may have ended with a restart of the server, or been left idle while the server was full: start \
+            a new one; its log is kept)"
+                ),
+            )
+        })?;
         *used = Instant::now();
         Ok(live.clone())
     }
@@ -536,7 +545,12 @@ thread_local! {
     /// iterators run on its own thread, so many requests at once share the cores through the
     /// OS scheduler instead of queueing behind each other in rayon's global pool (measured: a
     /// bar's candidates under 50 clients went from 1 s at p99 to milliseconds).
-    static REQUEST_POOL: Option<rayon::ThreadPool> = rayon::ThreadPoolBuilder::new().num_threads(1).use_current_thread().thread_name(|_| "choreo-serve".into()).build().ok();
+    static REQUEST_POOL: Option<rayon::ThreadPool> = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .use_current_thread()
+        .thread_name(|_| "choreo-serve".into())
+        .build()
+        .ok();
 }
 
 /// Runs `f` on tokio's blocking pool, with rayon confined to the calling thread, once a worker

@@ -329,7 +329,7 @@ pub fn mean_junction_s_seg(db: &crate::features::Database, segments: &[usize]) -
 /// Mean junction S_seg of random sequences over the same slots (fixed bars kept, no segment
 /// twice in a row when that is forbidden), with the settings' seed.
 pub fn random_baseline(db: &crate::features::Database, slots: &[Slot], settings: &SynthesisSettings) -> (f64, usize) {
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ 0x5EED_0F_BA5E);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ 0x005E_ED0F_BA5E);
     let n = settings.random_baseline.max(1);
     let mut means = Vec::with_capacity(n);
     for _ in 0..n {

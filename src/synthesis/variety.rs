@@ -133,7 +133,7 @@ impl VarietyRules {
         }
         // The take just left was last danced one bar before the entered one; the one left
         // before it, `age + 1` bars before.
-        let cost = if window > 0 && t == h.left && h.age as usize + 1 <= window { self.reuse_penalty } else { 0.0 };
+        let cost = if window > 0 && t == h.left && (h.age as usize) < window { self.reuse_penalty } else { 0.0 };
         let left = if window > 1 { h.take } else { NONE };
         Some((cost, History { take: t, run: 1, left, age: if left == NONE { 0 } else { 1 } }))
     }

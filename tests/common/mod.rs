@@ -27,7 +27,9 @@ pub fn repo_str(p: &str) -> String {
 /// of `experiment`, the user, then `tables` (more TOML: schedules, stage tables).
 pub fn experiment_toml(cache: &Path, name: &str, experiment: &str, tables: &str) -> String {
     format!(
-        "[paths]\ncache_dir = \"{}\"\n\n[experiment]\nname = \"{name}\"\nmotion = \"{}\"\nmusic = [\"{}\"]\n{}\n\n[[users]]\nname = \"seeker\"\nkind = \"target\"\ntarget = {{ kind = \"random\" }}\n\n{}\n",
+        "[paths]\ncache_dir = \"{}\"\n\n[experiment]\nname = \"{name}\"\nmotion = \"{}\"\nmusic = \
+            [\"{}\"]\n{}\n\n[[users]]\nname = \"seeker\"\nkind = \"target\"\ntarget = {{ kind = \"random\" \
+            }}\n\n{}\n",
         cache.display(),
         sample_motion().display(),
         vibe_ace().display(),
