@@ -29,6 +29,9 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 use crate::motion::MotionDatabase;
 
+/// The largest table read: 256 MiB, a row (about 30 bytes) for every frame of 40 hours at 60 fps.
+pub const MAX_TABLE_BYTES: u64 = 256 << 20;
+
 /// The least share of the database's segments a table must match.
 pub const MIN_MATCHED: f64 = 0.9;
 
@@ -154,6 +157,14 @@ type Cache = Mutex<BTreeMap<(PathBuf, String, String), Arc<Vec<f64>>>>;
 /// Every segment's utility from the table at `path`, read once per content and database.
 pub fn utilities(path: &Path, db: &MotionDatabase) -> Result<Arc<Vec<f64>>, TasteFileError> {
     static CACHE: OnceLock<Cache> = OnceLock::new();
+    let size = std::fs::metadata(path).map_err(|source| TasteFileError::Read { path: path.to_owned(), source })?.len();
+    if size > MAX_TABLE_BYTES {
+        return Err(TasteFileError::Line {
+            path: path.to_owned(),
+            line: 1,
+            message: format!("{size} bytes: a utility table may hold at most {MAX_TABLE_BYTES} bytes"),
+        });
+    }
     let bytes = std::fs::read(path).map_err(|source| TasteFileError::Read { path: path.to_owned(), source })?;
     let key = (path.to_owned(), crate::util::content_hash(&bytes), db.key.clone());
     let cache = CACHE.get_or_init(Default::default);
