@@ -466,6 +466,14 @@ utility = "{table}"
     let opts = choreo::experiment::RunOptions { out: Some(out.clone()), threads: Some(2), ..Default::default() };
     let summary = choreo::experiment::run_experiment(&config, &opts).unwrap();
     assert!(summary.failed.is_empty(), "{:?}", summary.failed);
+    // The same bytes on one thread: the twins' shadow searches, the drawn tastes and the
+    // cluster bootstrap depend on what they are, not on who runs them.
+    let one = dir.path().join("one");
+    let opts = choreo::experiment::RunOptions { out: Some(one.clone()), threads: Some(1), ..Default::default() };
+    assert!(choreo::experiment::run_experiment(&config, &opts).unwrap().failed.is_empty());
+    for table in ["runs.parquet", "rounds.parquet", "comparisons.parquet", "selected.parquet"] {
+        assert!(std::fs::read(out.join(table)).unwrap() == std::fs::read(one.join(table)).unwrap(), "{table} differs");
+    }
     let read = |name: &str| choreo::report::tables::read_parquet(&out.join(name)).unwrap();
     let runs = read("runs.parquet");
     let col = |df: &polars::prelude::DataFrame, c: &str| -> Vec<String> {
