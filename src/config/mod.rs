@@ -146,6 +146,43 @@ pub trait WithStages: Sized {
     fn assemble<E: de::Error>(stages: Config, own: Self::Own) -> Result<Self, E>;
 }
 
+/// `impl Deserialize` for a [`WithStages`] file: read through [`deserialize_with_stages`].
+macro_rules! impl_deserialize_with_stages {
+    ($config:ty) => {
+        impl<'de> serde::Deserialize<'de> for $config {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                $crate::config::deserialize_with_stages(d)
+            }
+        }
+    };
+}
+pub(crate) use impl_deserialize_with_stages;
+
+/// A config file of the stage tables and one table of its own, `[$field]` (required), kept in
+/// the field `$field` of type `$section` beside `stages`: its `Deserialize` and [`WithStages`].
+macro_rules! stages_and_one_table {
+    ($config:ident, $field:ident, $section:ty, $what:literal) => {
+        $crate::config::impl_deserialize_with_stages!($config);
+        impl $crate::config::WithStages for $config {
+            const WHAT: &'static str = $what;
+            const OWN: &'static [&'static str] = &[stringify!($field)];
+            type Own = Option<$section>;
+            fn read_own<'de, A: serde::de::MapAccess<'de>>(
+                own: &mut Option<$section>,
+                _key: &str,
+                map: &mut A,
+            ) -> Result<(), A::Error> {
+                *own = Some(map.next_value()?);
+                Ok(())
+            }
+            fn assemble<E: serde::de::Error>(stages: $crate::config::Config, own: Option<$section>) -> Result<Self, E> {
+                Ok($config { stages, $field: own.ok_or_else(|| E::missing_field(stringify!($field)))? })
+            }
+        }
+    };
+}
+pub(crate) use stages_and_one_table;
+
 /// Deserializes a [`WithStages`] file.
 pub fn deserialize_with_stages<'de, D: Deserializer<'de>, T: WithStages>(d: D) -> Result<T, D::Error> {
     struct Key<T>(std::marker::PhantomData<T>);

@@ -59,11 +59,7 @@ pub struct ExperimentConfig {
     pub check: CheckSettings,
 }
 
-impl<'de> Deserialize<'de> for ExperimentConfig {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        crate::config::deserialize_with_stages(d)
-    }
-}
+crate::config::impl_deserialize_with_stages!(ExperimentConfig);
 
 /// The tables of an experiment config besides the stage tables, while they are read.
 #[derive(Default)]

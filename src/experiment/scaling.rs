@@ -79,28 +79,7 @@ pub struct ScalingConfig {
     pub scaling: ScalingSection,
 }
 
-impl<'de> Deserialize<'de> for ScalingConfig {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        crate::config::deserialize_with_stages(d)
-    }
-}
-
-impl crate::config::WithStages for ScalingConfig {
-    const WHAT: &'static str = "a scaling config";
-    const OWN: &'static [&'static str] = &["scaling"];
-    type Own = Option<ScalingSection>;
-    fn read_own<'de, A: serde::de::MapAccess<'de>>(
-        own: &mut Option<ScalingSection>,
-        _key: &str,
-        map: &mut A,
-    ) -> Result<(), A::Error> {
-        *own = Some(map.next_value()?);
-        Ok(())
-    }
-    fn assemble<E: serde::de::Error>(stages: crate::config::Config, own: Option<ScalingSection>) -> Result<Self, E> {
-        Ok(ScalingConfig { stages, scaling: own.ok_or_else(|| E::missing_field("scaling"))? })
-    }
-}
+crate::config::stages_and_one_table!(ScalingConfig, scaling, ScalingSection, "a scaling config");
 
 impl crate::config::TomlFile for ScalingConfig {
     fn resolve(self) -> Result<Self, crate::config::InvalidSetting> {

@@ -98,28 +98,7 @@ pub struct VarietyConfig {
     pub variety: VarietySection,
 }
 
-impl<'de> Deserialize<'de> for VarietyConfig {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        crate::config::deserialize_with_stages(d)
-    }
-}
-
-impl crate::config::WithStages for VarietyConfig {
-    const WHAT: &'static str = "a variety config";
-    const OWN: &'static [&'static str] = &["variety"];
-    type Own = Option<VarietySection>;
-    fn read_own<'de, A: serde::de::MapAccess<'de>>(
-        own: &mut Option<VarietySection>,
-        _key: &str,
-        map: &mut A,
-    ) -> Result<(), A::Error> {
-        *own = Some(map.next_value()?);
-        Ok(())
-    }
-    fn assemble<E: serde::de::Error>(stages: crate::config::Config, own: Option<VarietySection>) -> Result<Self, E> {
-        Ok(VarietyConfig { stages, variety: own.ok_or_else(|| E::missing_field("variety"))? })
-    }
-}
+crate::config::stages_and_one_table!(VarietyConfig, variety, VarietySection, "a variety config");
 
 impl crate::config::TomlFile for VarietyConfig {
     fn resolve(self) -> Result<Self, crate::config::InvalidSetting> {
