@@ -225,9 +225,8 @@ fn the_music_matched_random_baseline_shows_what_the_search_would_in_music_fit_an
     println!(
         "mean rel gaps (search - random_music, search - random): {gaps:?}; worst round {worst_round:.4}; shared candidates {same}"
     );
-    for (m, r) in &gaps {
+    for (m, _) in &gaps {
         assert!(m.abs() <= 0.02, "random_music's mean rel is {m:+.4} off the search's");
-        let _ = r;
     }
     // Plain random is not matched (the search fits the music at rho 0.7 far better).
     assert!(gaps.iter().any(|(_, r)| *r > 0.1), "{gaps:?}");

@@ -340,6 +340,16 @@ fn fmt_diff(c: &Comparison) -> String {
     format!("{:+.3} [{:+.3}, {:+.3}]", c.diff, c.lo, c.hi)
 }
 
+/// A table cell: the difference with its interval and (pairs / clusters), bold when the
+/// interval excludes 0.
+fn cell(c: Option<&Comparison>) -> String {
+    match c {
+        Some(c) if c.excludes_zero() => format!("**{}** ({} / {})", fmt_diff(c), c.pairs, c.clusters),
+        Some(c) => format!("{} ({} / {})", fmt_diff(c), c.pairs, c.clusters),
+        None => "-".into(),
+    }
+}
+
 /// Whether a comparison's interval says the arm is better (hit up, regret down) or worse.
 fn better(c: &Comparison) -> bool {
     if c.metric.starts_with("hit") { c.lo > 0.0 } else { c.hi < 0.0 }
@@ -477,11 +487,6 @@ pub fn index_md(rows: &[Comparison], references: &[String], selected: &[Selected
             users.push(c.user.clone());
         }
     }
-    let cell = |c: Option<&Comparison>| match c {
-        Some(c) if c.excludes_zero() => format!("**{}** ({} / {})", fmt_diff(c), c.pairs, c.clusters),
-        Some(c) => format!("{} ({} / {})", fmt_diff(c), c.pairs, c.clusters),
-        None => "-".into(),
-    };
     for r in references {
         if !rows.iter().any(|c| &c.reference == r) {
             continue;
@@ -596,11 +601,6 @@ fn answer_md(selected: &[Selected], references: &[String]) -> String {
             if h.is_none() && g.is_none() {
                 continue;
             }
-            let cell = |c: Option<&Comparison>| match c {
-                Some(c) if c.excludes_zero() => format!("**{}** ({} / {})", fmt_diff(c), c.pairs, c.clusters),
-                Some(c) => format!("{} ({} / {})", fmt_diff(c), c.pairs, c.clusters),
-                None => "-".into(),
-            };
             md.push_str(&format!(
                 "| {} | {} | {} | {r} | {} | {} | {} |\n",
                 sel.user,

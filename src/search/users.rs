@@ -576,10 +576,10 @@ impl Taste {
     fn from_z(from_round: usize, raw: Vec<f64>, z: Vec<f64>, target: Option<Target>) -> Taste {
         let mut sorted: Vec<f64> = z.iter().copied().filter(|x| !x.is_nan()).collect();
         sorted.sort_by(|a, b| b.total_cmp(a));
-        let top = ((sorted.len() as f64 * 0.01).ceil() as usize).clamp(1, sorted.len().max(1));
         let best = sorted.first().copied().unwrap_or(f64::NAN);
-        let top_threshold = sorted.get(top - 1).copied().unwrap_or(f64::NAN);
-        Taste { from_round, raw, z, best, top_threshold, target, sorted }
+        let mut taste = Taste { from_round, raw, z, best, top_threshold: f64::NAN, target, sorted };
+        taste.top_threshold = taste.quantile_from_top(0.01);
+        taste
     }
 
     /// The taste with the bar's music fit mixed in: `z(taste) + w z(rel)`, z-scored again.
@@ -834,9 +834,8 @@ impl Decider {
             for g in good {
                 let at_random = clicks > 0.0 && self.rng.random::<f64>() < clicks;
                 let pick = if at_random { left[self.rng.random_range(0..left.len())] } else { g };
+                // A good candidate already taken by an earlier random click is not liked twice.
                 if let Some(j) = left.iter().position(|&x| x == pick) {
-                    chosen.push(left.remove(j));
-                } else if let Some(j) = left.iter().position(|&x| x == g) {
                     chosen.push(left.remove(j));
                 }
             }
