@@ -440,16 +440,16 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
     // The parts of a re-synthesis: the exact search, and the assembly at the page's rate.
     {
         let settings = choreo::synthesis::SynthesisSettings::default();
-        let fixed = BTreeMap::from([(bars / 3, 5usize)]);
+        let fixed = choreo::synthesis::fixed_bars([(bars / 3, 5usize)]);
         let t_plan = median(
             (0..5).map(|_| time(|| choreo::synthesis::plan(db, &music, &fixed, &settings).expect("plan")).1).collect(),
         );
         let p = choreo::synthesis::plan(db, &music, &fixed, &settings).expect("plan");
         // As the server does it: source frames decoded once; the page's dance straight to points.
-        let decoded = choreo::synthesis::assemble::DecodedTakes::new(db, choreo::serve::state::DECODED_BUDGET_BYTES);
+        let decoded = choreo::synthesis::assemble::DecodedTakes::new(db, choreo::session::DECODED_BUDGET_BYTES);
         decoded.warm(db);
         let placements = choreo::synthesis::placements(&p, &music);
-        let page_fps = choreo::serve::poses::PAGE_FPS;
+        let page_fps = choreo::render::poses::PAGE_FPS;
         let points = median(
             (0..5)
                 .map(|_| {
@@ -475,10 +475,10 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
             Some(&decoded),
         )
         .expect("assemble");
-        let poses = median((0..5).map(|_| time(|| choreo::serve::poses::of_points(&d)).1).collect());
+        let poses = median((0..5).map(|_| time(|| choreo::render::poses::of_points(&d)).1).collect());
         let json = median(
             (0..5)
-                .map(|_| time(|| serde_json::to_vec(&choreo::serve::poses::of_points(&d)).expect("json")).1)
+                .map(|_| time(|| serde_json::to_vec(&choreo::render::poses::of_points(&d)).expect("json")).1)
                 .collect(),
         ) - poses;
         let full = median(
@@ -520,7 +520,7 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
     // A server in this process on a free port: `workers` requests computed at once (0: one per
     // core, the rest queued first come, first served; many: all at once, shared by the OS).
     let start = |workers: usize, name: &str| -> String {
-        let song = choreo::serve::state::Song::new(db.clone(), music.clone(), Default::default(), Default::default())
+        let song = choreo::session::Song::new(db.clone(), music.clone(), Default::default(), Default::default())
             .expect("song");
         let options = choreo::serve::ServeOptions {
             host: "127.0.0.1".into(),

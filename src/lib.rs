@@ -14,19 +14,27 @@
 //!    pair, the connectivity S_seg; per bar and segment, the music fit rel.
 //! 4. **Search** ([`search`]): for one bar, rounds of 6 diverse candidates (paper Eq. 1 and 3)
 //!    refined by relevance feedback from a (simulated) user.
-//! 5. **Synthesis** ([`synthesis`]): every bar gets a segment; fixed bars keep theirs; the rest
+//! 5. **Session** ([`session`]): one person's (or simulated user's) authoring of one dance to
+//!    one song: each bar's rounds, the fixed segments, the plan, undo and redo, one
+//!    `step(action)` for every change, and its log (JSON lines) with the replay. The server
+//!    ([`serve`]) and the experiment's users both work through it.
+//! 6. **Synthesis** ([`synthesis`]): every bar gets a segment; fixed bars keep theirs; the rest
 //!    minimise the sum of 1/S_seg (Dijkstra); segments are time-warped onto the beats and
 //!    blended.
-//! 6. **Render** ([`render`]): headless wgpu frames, MP4 with the music, GIF, PNG, the
+//! 7. **Render** ([`render`]): headless wgpu frames, MP4 with the music, GIF, PNG, the
 //!    candidate grid.
-//! 7. **Metrics** ([`metrics`]): beat alignment, foot contact, skating, FID/diversity.
-//! 8. **Experiment** ([`experiment`]) and **Report** ([`report`]): config-driven sweeps of
-//!    simulated users, tables, figures and regression checks.
+//! 8. **Metrics** ([`metrics`]): beat alignment, foot contact, skating, FID/diversity.
+//! 9. **Experiment** ([`experiment`]) and **Report** ([`report`]): config-driven sweeps of
+//!    simulated users, tables, figures and regression checks; `choreo serve` ([`serve`]) is
+//!    the page a person authors on.
+//!
+//! Ids that are not interchangeable are types ([`ids`]: a segment, a bar, a take).
 
 pub mod cli;
 pub mod config;
 pub mod experiment;
 pub mod features;
+pub mod ids;
 pub mod metrics;
 pub mod motion;
 pub mod music;
@@ -35,5 +43,6 @@ pub mod report;
 pub mod rhythm;
 pub mod search;
 pub mod serve;
+pub mod session;
 pub mod synthesis;
 pub mod util;

@@ -8,7 +8,8 @@ mod common;
 use std::io::Write;
 use std::path::Path;
 
-use choreo::search::{Arm, Decider, SessionInputs, UserContext, UserSpec};
+use choreo::search::{Arm, Decider, UserContext, UserSpec};
+use choreo::session::simulate::SessionInputs;
 
 fn user(toml_text: &str) -> UserSpec {
     toml::from_str(toml_text).unwrap_or_else(|e| panic!("{e}\n{toml_text}"))
@@ -198,18 +199,22 @@ fn the_music_matched_random_baseline_shows_what_the_search_would_in_music_fit_an
         };
         for (seed, pct) in [(1u64, 0.1), (2, 0.5), (3, 0.9), (4, 0.3)] {
             let search =
-                choreo::search::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::Search, &allowed)).unwrap();
-            let matched =
-                choreo::search::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::RandomMusic, &allowed))
+                choreo::session::simulate::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::Search, &allowed))
                     .unwrap();
+            let matched = choreo::session::simulate::run_arm(
+                db,
+                &inputs(&settings, &seeker, pct, seed, Arm::RandomMusic, &allowed),
+            )
+            .unwrap();
             let random =
-                choreo::search::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::Random, &allowed)).unwrap();
+                choreo::session::simulate::run_arm(db, &inputs(&settings, &seeker, pct, seed, Arm::Random, &allowed))
+                    .unwrap();
             assert_eq!(search.rounds.len(), matched.rounds.len());
             for (a, b) in search.rounds.iter().zip(&matched.rounds) {
                 worst_round = worst_round.max((a.mean_rel - b.mean_rel).abs());
                 same += a.candidates.iter().filter(|c| b.candidates.contains(c)).count();
             }
-            let mean = |s: &choreo::search::SessionResult| {
+            let mean = |s: &choreo::session::simulate::SessionResult| {
                 s.rounds.iter().map(|r| r.mean_rel).sum::<f64>() / s.rounds.len() as f64
             };
             gaps.push((mean(&search) - mean(&matched), mean(&search) - mean(&random)));
@@ -258,6 +263,7 @@ fn a_drawn_taste_is_one_per_seed_reproducible_and_written_out() {
         taste_seed: Some(taste_seed),
         allowed: &[],
         music_rel: None,
+        replay: None,
     };
     let allowed = all();
     let z = |seed, ts| {

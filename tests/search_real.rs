@@ -4,7 +4,8 @@
 mod common;
 
 use choreo::search::users::{Policy, ScriptedRound, TargetSpace, TargetSpec, UserSpec};
-use choreo::search::{Schedule, SearchSettings, run_session};
+use choreo::search::{Schedule, SearchSettings};
+use choreo::session::simulate::run_session;
 
 fn seeker() -> UserSpec {
     UserSpec::new(

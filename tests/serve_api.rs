@@ -144,7 +144,7 @@ fn the_authoring_loop_through_the_api_matches_the_harness_session() {
         assert!(events.iter().any(|x| x == e), "the log has a {e} line: {events:?}");
     }
     // Read back, undos applied: round 0 of bar 4 with its like and reject, and the final state.
-    let read = choreo::serve::log::read_log(&s.log_dir.join(format!("{id}.jsonl"))).unwrap();
+    let read = choreo::session::log::read_log(&s.log_dir.join(format!("{id}.jsonl"))).unwrap();
     let rounds = read.rounds();
     assert_eq!(rounds.len(), 1, "the undone round is gone: {rounds:?}");
     assert_eq!(rounds[0].round.liked, vec![c0[2] as usize]);
@@ -340,9 +340,9 @@ fn a_killed_server_loses_no_acknowledged_log_line() {
     // SIGKILL: no chance to flush anything.
     s.child.kill().unwrap();
     s.child.wait().unwrap();
-    let read = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl")))
+    let read = choreo::session::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl")))
         .expect("the log reads after a kill");
-    let judges = read.lines.iter().filter(|l| matches!(l.event, choreo::serve::log::Event::Judge { .. })).count();
+    let judges = read.lines.iter().filter(|l| matches!(l.event, choreo::session::log::Event::Judge { .. })).count();
     assert_eq!(judges, acknowledged, "every acknowledged judgement is on disk");
     let rounds = read.rounds();
     assert_eq!(rounds.len(), 2, "the closed round and the one shown by more");
@@ -393,9 +393,9 @@ fn the_dance_exports_as_an_mp4_with_its_music() {
         (video_s - length_s).abs() < 1.0,
         "the video is as long as the dance: {video_s:.2} s against {length_s:.2} s"
     );
-    let log = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
+    let log = choreo::session::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
     assert!(
-        log.lines.iter().any(|l| matches!(&l.event, choreo::serve::log::Event::Export { format } if format == "mp4")),
+        log.lines.iter().any(|l| matches!(&l.event, choreo::session::log::Event::Export { format } if format == "mp4")),
         "the export is logged"
     );
 }
@@ -419,10 +419,12 @@ fn an_undo_takes_back_only_its_own_step_in_the_log() {
     // A fix and its undo: the fix's synthesis goes with it.
     ok_json("POST", &api("fix"), Some(json!({ "bar": 1, "segment": next[0] })));
     ok_json("POST", &api("undo"), None);
-    let log = choreo::serve::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
+    let log = choreo::session::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
     let rounds = log.rounds();
-    let got: Vec<(usize, usize, Vec<usize>, Vec<usize>)> =
-        rounds.iter().map(|r| (r.bar, r.round.round, r.round.liked.clone(), r.round.rejected.clone())).collect();
+    let got: Vec<(usize, usize, Vec<usize>, Vec<usize>)> = rounds
+        .iter()
+        .map(|r| (r.bar.index(), r.round.round, r.round.liked.clone(), r.round.rejected.clone()))
+        .collect();
     let want =
         vec![(0, 0, vec![], vec![]), (1, 0, vec![bar1[3] as usize], vec![bar1[4] as usize]), (1, 1, vec![], vec![])];
     assert_eq!(got, want, "the like on bar 0 is taken back; bar 1's round stands");
@@ -470,7 +472,7 @@ fn a_full_server_ends_the_longest_idle_session_and_keeps_its_log() {
     for id in [&a, &c] {
         ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 2 })));
     }
-    assert!(choreo::serve::log::read_log(&logs.join(format!("{b}.jsonl"))).is_ok(), "the ended session's log stays");
+    assert!(choreo::session::log::read_log(&logs.join(format!("{b}.jsonl"))).is_ok(), "the ended session's log stays");
     // Every session in use again: full.
     fails("POST", &format!("{u}/api/sessions"), None, 503, "most sessions");
 }
@@ -502,7 +504,7 @@ fn a_replay_refuses_a_log_of_another_database_or_song() {
             "person",
             choreo::search::users::Policy::Replay { log: log.to_path_buf() },
         );
-        let inputs = choreo::search::SessionInputs {
+        let inputs = choreo::session::simulate::SessionInputs {
             settings: &settings,
             music_percentile: pct[4],
             user: &user,
@@ -514,7 +516,7 @@ fn a_replay_refuses_a_log_of_another_database_or_song() {
             music_hash: Some(music_hash),
             taste_seed: None,
         };
-        choreo::search::run_arm(&db, &inputs).map_err(|e| e.to_string())
+        choreo::session::simulate::run_arm(&db, &inputs).map_err(|e| e.to_string())
     };
 
     let same = replay(&log, &music.content_hash).expect("the same database and song replay");
@@ -542,9 +544,9 @@ fn a_replay_refuses_a_log_of_another_database_or_song() {
 /// and the log holds exactly the steps taken.
 #[test]
 fn a_step_the_log_cannot_record_is_not_taken() {
-    use choreo::serve::log::{Event, LogWriter, Verdict, read_log};
-    use choreo::serve::state::{Authoring, Song, Step};
-    use choreo::serve::{logged_open, logged_step, logged_undo};
+    use choreo::ids::{BarIndex, SegmentId};
+    use choreo::session::log::{Event, LogWriter, Verdict, read_log};
+    use choreo::session::{Action, Authoring, Song, StepError};
     let db = choreo::features::read_database(&sample_db_file()).unwrap();
     let song: &'static Song = Box::leak(Box::new(
         Song::new(db, common::analysis(&common::vibe_ace()), Default::default(), Default::default()).unwrap(),
@@ -552,60 +554,63 @@ fn a_step_the_log_cannot_record_is_not_taken() {
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("session.jsonl");
     let mut log = LogWriter::create(&path).unwrap();
-    let start = choreo::serve::log::StartLine {
-        session: "test".into(),
-        db_name: song.db.name.clone(),
-        db_key: song.db.key.clone(),
-        segments: song.db.segments.len(),
-        music: common::vibe_ace().display().to_string(),
-        music_hash: song.music.content_hash.clone(),
-        bars: song.music.bars.len(),
-        search: song.search.clone(),
-        synthesis: song.synthesis.clone(),
-        version: "test".into(),
-    };
-    log.append(Event::Start(start)).unwrap();
     let full_path = std::path::Path::new("/dev/full");
     let mut full = LogWriter::on_file(full_path, std::fs::OpenOptions::new().write(true).open(full_path).unwrap());
-    let mut auth = Authoring::new(song);
-    let failed = |e: choreo::serve::ApiError| {
-        assert_eq!(e.status(), 500, "{}", e.message());
-        assert!(e.message().contains("/dev/full"), "{}", e.message());
+    let music = common::vibe_ace().display().to_string();
+    assert!(
+        Authoring::begin(song, "test", &music, &mut full).is_err(),
+        "a session whose log cannot start is not begun"
+    );
+    let mut auth = Authoring::begin(song, "test", &music, &mut log).unwrap();
+    let failed = |e: StepError| {
+        assert!(!e.is_request_error(), "{e}");
+        assert!(e.to_string().contains("/dev/full"), "{e}");
+        // The server answers it with a 500.
+        assert_eq!(choreo::serve::ApiError::from(e).status(), 500);
     };
     let state = |a: &Authoring| {
         let bars: Vec<_> =
             a.bars.iter().map(|(b, s)| (*b, s.closed.clone(), s.open.clone(), s.verdicts.clone())).collect();
-        (bars, a.fixed.clone(), a.plan.clone(), a.can_undo())
+        (bars, a.fixed.clone(), a.plan.clone(), a.can_undo(), a.can_redo())
     };
+    let bar = BarIndex(4);
 
     // A bar opened while the disk is full is not opened.
-    failed(logged_open(&mut auth, &mut full, 4).unwrap_err());
+    failed(auth.step(&mut full, Action::Open { bar }).unwrap_err());
     assert!(auth.bars.is_empty(), "the round shown was not logged, so it is not kept");
-    logged_open(&mut auth, &mut log, 4).unwrap();
-    let c = auth.bars[&4].open.candidates.clone();
-    logged_step(&mut auth, &mut log, Step::Judge { bar: 4, segment: c[0], verdict: Verdict::Like }).unwrap();
+    auth.step(&mut log, Action::Open { bar }).unwrap();
+    let c: Vec<SegmentId> = auth.bars[&bar].open.candidates.iter().map(|&c| SegmentId(c)).collect();
+    auth.step(&mut log, Action::Judge { bar, segment: c[0], verdict: Verdict::Like }).unwrap();
 
     // Each kind of step, on a full disk: refused, and nothing changed.
     let before = state(&auth);
-    for step in [
-        Step::Judge { bar: 4, segment: c[1], verdict: Verdict::Reject },
-        Step::More { bar: 4 },
-        Step::Fix { bar: 4, segment: c[0] },
+    for action in [
+        Action::Judge { bar, segment: c[1], verdict: Verdict::Reject },
+        Action::More { bar },
+        Action::Fix { bar, segment: c[0] },
     ] {
-        failed(logged_step(&mut auth, &mut full, step.clone()).unwrap_err());
-        assert!(state(&auth) == before, "{step:?} on a full disk left the session changed");
+        failed(auth.step(&mut full, action.clone()).unwrap_err());
+        assert!(state(&auth) == before, "{action:?} on a full disk left the session changed");
     }
     // The same steps where the log writes; then an undo refused on a full disk keeps the fix.
-    logged_step(&mut auth, &mut log, Step::More { bar: 4 }).unwrap();
-    let c1 = auth.bars[&4].open.candidates.clone();
-    logged_step(&mut auth, &mut log, Step::Fix { bar: 4, segment: c1[2] }).unwrap();
+    auth.step(&mut log, Action::More { bar }).unwrap();
+    let c1: Vec<SegmentId> = auth.bars[&bar].open.candidates.iter().map(|&c| SegmentId(c)).collect();
+    auth.step(&mut log, Action::Fix { bar, segment: c1[2] }).unwrap();
     let fixed = state(&auth);
-    assert_eq!(auth.fixed.get(&4), Some(&c1[2]));
-    failed(logged_undo(&mut auth, &mut full).unwrap_err());
+    assert_eq!(auth.fixed.get(&bar), Some(&c1[2]));
+    failed(auth.step(&mut full, Action::Undo).unwrap_err());
     assert!(state(&auth) == fixed, "an undo the log could not record took the fix back");
-    assert!(auth.plan.bars[4].fixed && auth.plan.bars[4].segment == c1[2], "the dance still has the fix");
-    logged_undo(&mut auth, &mut log).unwrap();
+    assert!(auth.plan.bars[4].fixed && auth.plan.bars[4].segment == c1[2].index(), "the dance still has the fix");
+    auth.step(&mut log, Action::Undo).unwrap();
     assert!(auth.fixed.is_empty());
+    // Redo takes the fix again; a redo the log cannot record is not taken either.
+    assert!(auth.can_redo());
+    let undone = state(&auth);
+    failed(auth.step(&mut full, Action::Redo).unwrap_err());
+    assert!(state(&auth) == undone, "a redo the log could not record changed the session");
+    auth.step(&mut log, Action::Redo).unwrap();
+    assert!(state(&auth) == fixed, "redo puts the session back as it was before the undo");
+    auth.step(&mut log, Action::Undo).unwrap();
 
     // The log: the steps taken, each once, nothing of the refused ones.
     let read = read_log(&path).unwrap_or_else(|e| panic!("{e}"));
@@ -623,6 +628,24 @@ fn a_step_the_log_cannot_record_is_not_taken() {
             _ => "other",
         })
         .collect();
-    assert_eq!(kinds, ["start", "shown", "judge", "more", "shown", "fix", "synthesis", "undo", "synthesis"]);
+    assert_eq!(
+        kinds,
+        [
+            "start",
+            "synthesis",
+            "shown",
+            "judge",
+            "more",
+            "shown",
+            "fix",
+            "synthesis",
+            "undo",
+            "synthesis",
+            "fix",
+            "synthesis",
+            "undo",
+            "synthesis"
+        ]
+    );
     assert!(read.lines.iter().enumerate().all(|(i, l)| l.seq == i as u64), "seqs run on without gaps");
 }

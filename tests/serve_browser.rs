@@ -402,9 +402,9 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     assert_eq!(code, 200);
     let log_path = tmp.path().join("session.jsonl");
     std::fs::write(&log_path, &log).unwrap();
-    let logged = choreo::serve::log::read_log(&log_path).unwrap().rounds();
+    let logged = choreo::session::log::read_log(&log_path).unwrap().rounds();
     assert_eq!(
-        logged.iter().map(|r| (r.bar, r.round.round)).collect::<Vec<_>>(),
+        logged.iter().map(|r| (r.bar.index(), r.round.round)).collect::<Vec<_>>(),
         vec![(4, 0), (4, 1), (12, 0)],
         "{logged:?}"
     );
@@ -439,7 +439,7 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     assert_eq!(cands.len(), 4, "2 rounds on each of 2 bars");
     for l in &logged {
         let r = (0..cands.len())
-            .find(|&i| parts[i] == l.bar && round_no[i] == l.round.round)
+            .find(|&i| parts[i] == l.bar.index() && round_no[i] == l.round.round)
             .unwrap_or_else(|| panic!("the replay has no round {} on bar {}", l.round.round, l.bar));
         assert_eq!(
             cands[r], l.round.candidates,

@@ -6,7 +6,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use choreo::synthesis::{self, SearchProblem, Slot, SynthesisSettings, edit::EditSession};
+use choreo::synthesis::{self, SearchProblem, Slot, SynthesisSettings};
 use rand::{Rng, SeedableRng};
 
 #[test]
@@ -238,12 +238,10 @@ fn check_dance(db: &choreo::features::Database, music: &choreo::music::MusicAnal
     let n = db.segments.len();
     let bars = music.bars.len();
     // Fix three bars to arbitrary segments.
-    let mut fixed = BTreeMap::new();
-    for (i, bar) in [0, bars / 2, bars - 1].into_iter().enumerate() {
-        fixed.insert(bar, (17 + 31 * i) % n);
-    }
+    let fixed: BTreeMap<usize, usize> =
+        [0, bars / 2, bars - 1].into_iter().enumerate().map(|(i, bar)| (bar, (17 + 31 * i) % n)).collect();
     let settings = SynthesisSettings::default();
-    let (plan, dance) = synthesis::synthesize(db, music, &fixed, &settings).unwrap();
+    let (plan, dance) = synthesis::synthesize(db, music, &synthesis::fixed_bars(fixed.clone()), &settings).unwrap();
     assert_eq!(plan.bars.len(), bars);
     for (&bar, &seg) in &fixed {
         assert_eq!(plan.bars[bar].segment, seg, "{name}: bar {bar} must hold segment {seg}");
@@ -364,27 +362,6 @@ fn the_exported_bvh_reads_back_to_the_same_dance() {
 }
 
 #[test]
-fn the_editing_loop_keeps_fixed_bars() {
-    let db = common::sample_db();
-    let music = common::analysis(&common::vibe_ace());
-    let mut s = EditSession::new(db, &music, SynthesisSettings::default());
-    s.assign(4, 10).unwrap();
-    let first = s.resynthesize().unwrap().clone();
-    assert_eq!(first.bars[4].segment, 10);
-    // Fix what synthesis put on bar 9, change bar 4, re-synthesize: bar 9 stays, bar 4 changes.
-    s.fix(9).unwrap();
-    let kept = first.bars[9].segment;
-    s.change(4, 20).unwrap();
-    let second = s.resynthesize().unwrap().clone();
-    assert_eq!(second.bars[4].segment, 20);
-    assert_eq!(second.bars[9].segment, kept);
-    s.unfix(4).unwrap();
-    assert!(!s.fixed().contains_key(&4));
-    assert!(s.assign(10_000, 1).is_err());
-    assert!(s.assign(1, 1_000_000).is_err());
-}
-
-#[test]
 fn a_use_limit_is_respected() {
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
@@ -407,7 +384,7 @@ fn decoded_takes_give_the_same_dance_bit_for_bit() {
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
     let settings = choreo::synthesis::SynthesisSettings::default();
-    let fixed = BTreeMap::from([(3usize, 0usize)]);
+    let fixed = choreo::synthesis::fixed_bars([(3usize, 0usize)]);
     let plan = choreo::synthesis::plan(db, &music, &fixed, &settings).unwrap();
     let placements = choreo::synthesis::placements(&plan, &music);
     assert!(
@@ -453,12 +430,12 @@ fn decoded_takes_give_the_same_dance_bit_for_bit() {
 /// unit) and nearly all exactly equal once rounded to it, blends across takes included.
 #[test]
 fn the_pages_points_are_the_channel_dances_points() {
-    use choreo::serve::poses;
+    use choreo::render::poses;
     use choreo::synthesis::assemble::{DecodedTakes, assemble_points, assemble_with};
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
     let settings = choreo::synthesis::SynthesisSettings::default();
-    let plan = choreo::synthesis::plan(db, &music, &BTreeMap::from([(3usize, 0usize)]), &settings).unwrap();
+    let plan = choreo::synthesis::plan(db, &music, &choreo::synthesis::fixed_bars([(3, 0)]), &settings).unwrap();
     let placements = choreo::synthesis::placements(&plan, &music);
     let decoded = DecodedTakes::new(db, usize::MAX);
     for fps in [30.0, 24.0] {

@@ -4,8 +4,6 @@
 
 mod common;
 
-use std::collections::BTreeMap;
-
 use choreo::experiment::variety::{self, PLAYBACK, RANDOM, VarietyConfig};
 use choreo::synthesis::{self, SynthesisSettings};
 
@@ -157,7 +155,7 @@ fn the_music_band_keeps_each_free_bar_near_its_loudness() {
     let db = common::build_db(&common::sample_motion(), None, tmp.path(), false);
     let music = choreo::music::analyze_file(&common::vibe_ace(), &Default::default()).unwrap();
     let loudness = choreo::features::percentiles(&music.bars.iter().map(|b| b.rms_mean).collect::<Vec<_>>());
-    let fixed = BTreeMap::from([(3usize, 5usize)]);
+    let fixed = choreo::synthesis::fixed_bars([(3, 5)]);
     let fit = |settings: &SynthesisSettings| -> (f64, f64) {
         let plan = synthesis::plan(&db, &music, &fixed, settings).unwrap();
         let gaps: Vec<f64> = plan

@@ -318,6 +318,7 @@ function renderTimeline() {
   head.id = 'playhead';
   tl.appendChild(head);
   $('undo').disabled = !s.can_undo;
+  $('redo').disabled = !s.can_redo;
   $('song').textContent = `${s.music} | ${s.tempo_bpm.toFixed(1)} BPM | ${s.bars.length} bars | ${s.db} (${s.segments} segments) | mean junction S_seg ${s.mean_s_seg.toFixed(3)}`;
 }
 
@@ -390,6 +391,7 @@ function showRound(r) {
   for (let i = r.candidates.length; i < 6; i++) cells[i].cell.hidden = true;
   if (app.state) app.state.can_undo = r.can_undo;
   $('undo').disabled = !r.can_undo;
+  if (r.can_redo !== undefined) $('redo').disabled = !r.can_redo;
   renderTimeline();
   status(`server ${r.server_ms.toFixed(0)} ms`);
 }
@@ -412,6 +414,7 @@ async function judge(c, v) {
   if (cand) cand.verdict = r.verdict;
   if (app.state) app.state.can_undo = r.can_undo;
   $('undo').disabled = !r.can_undo;
+  if (r.can_redo !== undefined) $('redo').disabled = !r.can_redo;
 }
 
 async function fix(c) {
@@ -436,6 +439,10 @@ $('close').addEventListener('click', () => {
 });
 $('undo').addEventListener('click', () => act(async () => {
   await setState(await api('POST', `/api/sessions/${app.session}/undo`));
+  if (app.round) await openBar(app.round.bar);
+}));
+$('redo').addEventListener('click', () => act(async () => {
+  await setState(await api('POST', `/api/sessions/${app.session}/redo`));
   if (app.round) await openBar(app.round.bar);
 }));
 $('play').addEventListener('click', () => (clock.playing && !clock.loop ? pause() : play(null)));
@@ -473,7 +480,8 @@ function frame() {
 async function start() {
   // A reload of the page goes on with its session (kept per tab); a new tab starts its own.
   let s = null;
-  const kept = sessionStorage.getItem('choreo-session');
+  // A session named in the address (a resumed one: `choreo serve --resume LOG`), else this tab's.
+  const kept = new URLSearchParams(location.search).get('session') || sessionStorage.getItem('choreo-session');
   if (kept) s = await fetch(`/api/sessions/${kept}`).then((r) => (r.ok ? r.json() : null)).catch(() => null);
   if (!s) s = await api('POST', '/api/sessions');
   sessionStorage.setItem('choreo-session', s.session);

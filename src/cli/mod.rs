@@ -13,6 +13,7 @@ mod scale_cmd;
 mod search_cmd;
 mod serve_cmd;
 mod slurm_cmd;
+mod study;
 mod synth_cmd;
 mod variety_cmd;
 
@@ -88,11 +89,11 @@ pub enum Command {
     /// The scaling experiment: time and peak memory of each stage against the database size
     /// (replicated up to 100,000 segments) and the song length (30 s to 10 minutes), with the
     /// log-log slope of each, under `reports/<name>/`.
-    Scale(scale_cmd::ScaleArgs),
+    Scale(study::StudyArgs),
     /// The variety experiment: synthesized dances over settings of the variety controls
     /// (take-run cap, reuse penalty) on every track and seed, with naturalness (junction S_seg)
     /// against variety (Div_k, successor junctions) as a Pareto figure under `reports/<name>/`.
-    Variety(variety_cmd::VarietyArgs),
+    Variety(study::StudyArgs),
     /// The authoring page: a local web application where a person builds a dance for a song
     /// (timeline, 6 candidates per bar with likes and rejections, fix and free, undo, export
     /// as BVH and MP4), each session logged as data for `choreo report --sessions`.
@@ -116,16 +117,25 @@ pub enum ConfigCommand {
     },
 }
 
-/// Loads the configuration named by `--config` (or the defaults) and applies global overrides.
-pub fn load_config(global: &GlobalArgs) -> Result<Config> {
-    let mut config = match &global.config {
-        Some(p) => Config::load(p)?,
-        None => Config::default(),
-    };
-    if let Some(dir) = &global.cache_dir {
-        config.paths.cache_dir = dir.clone();
+impl GlobalArgs {
+    /// What the command line sets over any config file it reads (applied before it resolves).
+    pub fn overrides(&self) -> crate::config::Overrides {
+        crate::config::Overrides { cache_dir: self.cache_dir.clone() }
     }
-    Ok(config)
+}
+
+/// Loads the configuration named by `--config` (or the defaults), the global overrides applied
+/// before it is resolved.
+pub fn load_config(global: &GlobalArgs) -> Result<Config> {
+    use crate::config::TomlFile;
+    Ok(match &global.config {
+        Some(p) => Config::load_with(p, &global.overrides())?,
+        None => {
+            let mut config = Config::default();
+            config.apply(&global.overrides());
+            config.resolve()?
+        }
+    })
 }
 
 /// Headless runs have no display: point the Wayland client at an empty runtime folder so that

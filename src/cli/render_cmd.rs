@@ -220,7 +220,7 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
             let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
             let pct = crate::features::percentiles(&rms)[args.part];
             let allowed = crate::synthesis::allowed_segments(&db, &Default::default())?;
-            let rounds = crate::search::run_session(&db, &s, pct, &policy, args.seed, Some(&allowed))?;
+            let rounds = crate::session::simulate::run_session(&db, &s, pct, &policy, args.seed, Some(&allowed))?;
             rounds
                 .get(args.round)
                 .map(|r| r.candidates.clone())

@@ -67,10 +67,7 @@ pub fn run(args: RunArgs, global: &GlobalArgs) -> Result<ExitCode> {
             c.display()
         );
     }
-    let mut config = ExperimentConfig::load(&args.experiment)?;
-    if let Some(dir) = &global.cache_dir {
-        config.stages.paths.cache_dir = dir.clone();
-    }
+    let config: ExperimentConfig = crate::util::toml_file::load_with(&args.experiment, &global.overrides())?;
     let options = RunOptions {
         out: args.out,
         threads: args.threads.map(usize::from),

@@ -7,7 +7,7 @@ use clap::Args;
 use serde::Serialize;
 
 use super::{GlobalArgs, load_config, print_json};
-use crate::search::{self, Round, UserSpec};
+use crate::search::{Round, UserSpec};
 
 #[derive(Debug, Args)]
 pub struct SearchArgs {
@@ -76,7 +76,7 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
     let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
     let pct = crate::features::percentiles(&rms)[args.part];
     let allowed = crate::synthesis::allowed_segments(&db, &Default::default())?;
-    let rounds = search::run_session(&db, &settings, pct, &policy, args.seed, Some(&allowed))?;
+    let rounds = crate::session::simulate::run_session(&db, &settings, pct, &policy, args.seed, Some(&allowed))?;
     if args.json {
         print_json(&SearchJson {
             part: args.part,

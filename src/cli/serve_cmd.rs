@@ -36,6 +36,11 @@ pub struct ServeArgs {
     /// one if it has been idle this many seconds (its log stays).
     #[arg(long, value_name = "SECONDS", default_value_t = 600.0)]
     pub evict_idle_s: f64,
+    /// Resume the session a log records (from --log-dir or elsewhere), exactly as it stood:
+    /// it goes on in the same log, and the page opens on it at `/?session=ID` (the address is
+    /// printed). The log must come from this database, song and settings.
+    #[arg(long, value_name = "LOG")]
+    pub resume: Option<PathBuf>,
 }
 
 pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
@@ -46,7 +51,7 @@ pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
     if music.bars.is_empty() {
         anyhow::bail!("{}: no bars were found in the music", args.music.display());
     }
-    let song = crate::serve::state::Song::new(db, music, config.search.clone(), config.synthesis.clone())
+    let song = crate::session::Song::new(db, music, config.search.clone(), config.synthesis.clone())
         .context("choosing the segments a dance may use")?;
     let options = crate::serve::ServeOptions {
         host: args.host.clone(),
@@ -58,12 +63,19 @@ pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
         render: config.render.clone(),
     };
     let app = crate::serve::App::new(song, &args.music, options)?;
+    let resumed = match &args.resume {
+        Some(log) => Some(app.resume(log)?),
+        None => None,
+    };
     let rt =
         tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the server's runtime")?;
     let log_dir = args.log_dir.clone();
     rt.block_on(crate::serve::serve(app, move |addr| {
         use std::io::Write;
         println!("choreo serve: http://{addr}/ (session logs in {}; Ctrl-C stops)", log_dir.display());
+        if let Some(id) = &resumed {
+            println!("resumed session {id}: http://{addr}/?session={id}");
+        }
         let _ = std::io::stdout().flush();
     }))
 }

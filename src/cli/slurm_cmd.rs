@@ -46,10 +46,7 @@ pub fn run(args: SlurmArgs, global: &GlobalArgs) -> Result<()> {
             c.display()
         );
     }
-    let mut config = ExperimentConfig::load(&args.experiment)?;
-    if let Some(dir) = &global.cache_dir {
-        config.stages.paths.cache_dir = dir.clone();
-    }
+    let config: ExperimentConfig = crate::util::toml_file::load_with(&args.experiment, &global.overrides())?;
     let runs = experiment::grid::grid(&config).len();
     let tasks = args.tasks.map(usize::from).unwrap_or(8).min(runs).max(1);
     let out = absolute(&args.out.clone().unwrap_or_else(|| experiment::default_out(&config)))?;

@@ -1,7 +1,6 @@
 //! `choreo synth`: a whole dance for a track, with some bars fixed.
 
 use crate::util::toml_file::InvalidSetting;
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
@@ -43,9 +42,9 @@ pub fn run(args: SynthArgs, global: &GlobalArgs) -> Result<()> {
     let config = load_config(global)?;
     let db = crate::features::read_database(&args.db)?;
     let music = crate::music::cache::analyze_cached(&args.music, &config.music, Some(&config.paths.cache_dir))?;
-    let mut fixed = BTreeMap::new();
-    for (bar, seg) in &args.fix {
-        if let Some(prev) = fixed.insert(*bar, *seg) {
+    let mut fixed = synthesis::FixedBars::new();
+    for &(bar, seg) in &args.fix {
+        if let Some(prev) = fixed.insert(bar.into(), seg.into()) {
             anyhow::bail!("bar {bar} is fixed twice ({prev} and {seg})");
         }
     }

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use serde::de::{self, DeserializeSeed, MapAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize};
 
-pub use crate::util::toml_file::{ConfigError, InvalidSetting, TomlFile};
+pub use crate::util::toml_file::{ConfigError, InvalidSetting, Overrides, TomlFile};
 
 use crate::features::FeatureSettings;
 use crate::motion::MotionSettings;
@@ -55,6 +55,12 @@ pub struct Config {
 }
 
 impl TomlFile for Config {
+    fn apply(&mut self, overrides: &Overrides) {
+        if let Some(dir) = &overrides.cache_dir {
+            self.paths.cache_dir = dir.clone();
+        }
+    }
+
     fn resolve(self) -> Result<Config, InvalidSetting> {
         self.validate()?;
         Ok(self)
@@ -69,6 +75,11 @@ impl Config {
     /// Reads a config file. Unknown keys are errors that name the key and its line.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         crate::util::toml_file::load(path)
+    }
+
+    /// Reads a config file with the command line's overrides applied before it is resolved.
+    pub fn load_with(path: &Path, overrides: &Overrides) -> Result<Config, ConfigError> {
+        crate::util::toml_file::load_with(path, overrides)
     }
 
     pub fn parse(text: &str, path: &Path) -> Result<Config, ConfigError> {

@@ -41,7 +41,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Config, ConfigError, InvalidSetting, TomlFile, WithStages};
+use crate::config::{Config, ConfigError, InvalidSetting, WithStages};
 use crate::report::check::CheckSettings;
 use crate::search::{Schedule, UserSpec};
 
@@ -88,14 +88,6 @@ impl WithStages for ExperimentConfig {
     fn assemble<E: serde::de::Error>(stages: Config, own: OwnTables) -> Result<Self, E> {
         let experiment = own.experiment.ok_or_else(|| E::missing_field("experiment"))?;
         Ok(ExperimentConfig { stages, experiment, users: own.users, check: own.check })
-    }
-}
-
-impl TomlFile for ExperimentConfig {
-    fn resolve(self) -> Result<Self, InvalidSetting> {
-        let resolved = ExperimentConfig::resolve(self);
-        resolved.validate()?;
-        Ok(resolved)
     }
 }
 
@@ -380,6 +372,7 @@ impl ExperimentConfig {
     }
 
     /// Checks what serde cannot: names, ranges, references between tables.
+    /// The checks of the config on its own (the grid's are [`super::grid::check`]'s).
     pub fn validate(&self) -> Result<(), InvalidSetting> {
         // Before the stage tables: `rounds` is copied into `search.rounds` when resolved.
         if self.experiment.rounds == Some(0) {
@@ -456,27 +449,6 @@ impl ExperimentConfig {
         }
         if e.bootstrap_draws < 100 {
             return Err(format!("experiment.bootstrap_draws must be at least 100, got {}", e.bootstrap_draws).into());
-        }
-        let runs = super::grid::grid_size(self);
-        if runs > super::grid::MAX_GRID_RUNS {
-            return Err(format!(
-                "the grid holds {runs} runs (schedules x rho x users x tracks x seeds, and the \
-                baselines): more than {}",
-                super::grid::MAX_GRID_RUNS
-            )
-            .into());
-        }
-        if let RenderSelection::Runs(ids) = &e.render {
-            let grid = super::grid::grid(self);
-            for id in ids {
-                if !grid.iter().any(|r| r.matches_id(id)) {
-                    return Err(format!(
-                        "experiment.render: no run has the id {id:?} (the first is {:?})",
-                        grid.first().map(|r| r.id.as_str()).unwrap_or("")
-                    )
-                    .into());
-                }
-            }
         }
         Ok(())
     }

@@ -314,6 +314,33 @@ pub fn synthesis_seed(spec: &RunSpec, configured: u64) -> u64 {
     ])
 }
 
+/// The checks that need the grid: its size under [`MAX_GRID_RUNS`], and every run named for a
+/// video in it.
+pub fn check(config: &ExperimentConfig) -> Result<(), crate::config::InvalidSetting> {
+    let runs = grid_size(config);
+    if runs > MAX_GRID_RUNS {
+        return Err(format!(
+            "the grid holds {runs} runs (schedules x rho x users x tracks x seeds, and the \
+                baselines): more than {}",
+            MAX_GRID_RUNS
+        )
+        .into());
+    }
+    if let super::config::RenderSelection::Runs(ids) = &config.experiment.render {
+        let grid = grid(config);
+        for id in ids {
+            if !grid.iter().any(|r| r.matches_id(id)) {
+                return Err(format!(
+                    "experiment.render: no run has the id {id:?} (the first is {:?})",
+                    grid.first().map(|r| r.id.as_str()).unwrap_or("")
+                )
+                .into());
+            }
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -38,6 +38,21 @@ pub use grid::{RunSpec, Shard};
 
 use crate::motion::database::{self, BuildInputs};
 
+/// An experiment config is resolved (the defaults that depend on other tables filled), then
+/// checked on its own and against its grid, once, when it is read.
+impl crate::util::toml_file::TomlFile for config::ExperimentConfig {
+    fn apply(&mut self, overrides: &crate::config::Overrides) {
+        crate::util::toml_file::TomlFile::apply(&mut self.stages, overrides);
+    }
+
+    fn resolve(self) -> Result<Self, crate::config::InvalidSetting> {
+        let resolved = config::ExperimentConfig::resolve(self);
+        resolved.validate()?;
+        grid::check(&resolved)?;
+        Ok(resolved)
+    }
+}
+
 /// How to run an experiment (the command line's part).
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {

@@ -97,7 +97,7 @@ pub fn search_settings(config: &ExperimentConfig, spec: &RunSpec) -> search::Sea
 }
 
 /// The segment fixed for a searched part under `rule`, if any.
-pub fn fixed_segment(session: &search::SessionResult, rule: FixRule) -> Option<usize> {
+pub fn fixed_segment(session: &crate::session::simulate::SessionResult, rule: FixRule) -> Option<usize> {
     let last_liked = || session.rounds.iter().rev().find_map(|r| r.liked.first().copied());
     match rule {
         FixRule::None => None,
@@ -198,7 +198,7 @@ pub struct Searched {
     pub parts: Vec<usize>,
     pub skipped: Vec<SkippedPart>,
     /// Bar -> segment fixed by the fix rule.
-    pub fixed: BTreeMap<usize, usize>,
+    pub fixed: crate::synthesis::FixedBars,
     /// Rounds until the target was shown (NaN: never), for sessions with a target.
     pub to_target: Vec<f64>,
     pub has_target: bool,
@@ -224,7 +224,7 @@ pub fn search_parts(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis) -> a
         round_rows: Vec::new(),
         parts: Vec::new(),
         skipped: Vec::new(),
-        fixed: BTreeMap::new(),
+        fixed: Default::default(),
         to_target: Vec::new(),
         has_target: false,
         final_diversity: Vec::new(),
@@ -242,7 +242,7 @@ pub fn search_parts(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis) -> a
             continue;
         }
         s.parts.push(part);
-        let inputs = search::SessionInputs {
+        let inputs = crate::session::simulate::SessionInputs {
             settings: &settings,
             music_percentile: pct[part],
             user: &spec.profile,
@@ -254,9 +254,10 @@ pub fn search_parts(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis) -> a
             music_hash: Some(&music.content_hash),
             taste_seed: Some(grid::taste_seed(spec)),
         };
-        let session = search::run_arm(shared.db, &inputs).with_context(|| format!("part {part}: search"))?;
+        let session =
+            crate::session::simulate::run_arm(shared.db, &inputs).with_context(|| format!("part {part}: search"))?;
         if let Some(seg) = fixed_segment(&session, config.experiment.fix) {
-            s.fixed.insert(part, seg);
+            s.fixed.insert(part.into(), seg.into());
         }
         s.score(&session.rounds, config.rounds());
         s.round_rows.extend(round_rows(run, part, &session.rounds));

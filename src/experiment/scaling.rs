@@ -82,6 +82,10 @@ pub struct ScalingConfig {
 crate::config::stages_and_one_table!(ScalingConfig, scaling, ScalingSection, "a scaling config");
 
 impl crate::config::TomlFile for ScalingConfig {
+    fn apply(&mut self, overrides: &crate::config::Overrides) {
+        crate::config::TomlFile::apply(&mut self.stages, overrides);
+    }
+
     fn resolve(self) -> Result<Self, crate::config::InvalidSetting> {
         if self.scaling.repeats == 0 {
             return Err("scaling.repeats must be at least 1".into());

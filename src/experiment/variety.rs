@@ -101,6 +101,10 @@ pub struct VarietyConfig {
 crate::config::stages_and_one_table!(VarietyConfig, variety, VarietySection, "a variety config");
 
 impl crate::config::TomlFile for VarietyConfig {
+    fn apply(&mut self, overrides: &crate::config::Overrides) {
+        crate::config::TomlFile::apply(&mut self.stages, overrides);
+    }
+
     fn resolve(self) -> Result<Self, crate::config::InvalidSetting> {
         let v = &self.variety;
         if v.points.is_empty() {
@@ -247,7 +251,7 @@ pub const MEASURES: [(&str, &str); 11] = [
 ];
 
 /// The fixed bars of a (track, seed): `n` distinct bars, each a random allowed segment.
-pub fn fixed_bars(bars: usize, allowed: &[usize], n: usize, seed: u64, track: &str) -> BTreeMap<usize, usize> {
+pub fn fixed_bars(bars: usize, allowed: &[usize], n: usize, seed: u64, track: &str) -> synthesis::FixedBars {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ crate::util::fnv1a(track));
     let mut out = BTreeMap::new();
     if allowed.is_empty() {
@@ -256,7 +260,7 @@ pub fn fixed_bars(bars: usize, allowed: &[usize], n: usize, seed: u64, track: &s
     while out.len() < n.min(bars) {
         let bar = rng.random_range(0..bars);
         let seg = allowed[rng.random_range(0..allowed.len())];
-        out.entry(bar).or_insert(seg);
+        out.entry(bar.into()).or_insert(seg.into());
     }
     out
 }
@@ -467,14 +471,15 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
 fn playback_plan(
     db: &crate::features::Database,
     music: &crate::music::MusicAnalysis,
-    fixed: &BTreeMap<usize, usize>,
+    fixed: &synthesis::FixedBars,
     allowed: &[usize],
     seed: u64,
 ) -> synthesis::Plan {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x9_1A7_BAC);
     let start = rng.random_range(0..allowed.len());
-    let seq: Vec<usize> =
-        (0..music.bars.len()).map(|b| fixed.get(&b).copied().unwrap_or(allowed[(start + b) % allowed.len()])).collect();
+    let seq: Vec<usize> = (0..music.bars.len())
+        .map(|b| fixed.get(&b.into()).map_or(allowed[(start + b) % allowed.len()], |s| s.index()))
+        .collect();
     sequence_plan(db, music, fixed, &seq)
 }
 
@@ -482,7 +487,7 @@ fn playback_plan(
 fn sequence_plan(
     db: &crate::features::Database,
     music: &crate::music::MusicAnalysis,
-    fixed: &BTreeMap<usize, usize>,
+    fixed: &synthesis::FixedBars,
     seq: &[usize],
 ) -> synthesis::Plan {
     let bars = (0..seq.len()).map(|k| synthesis::BarAssignment::new(db, music, fixed, seq, k, 0.0)).collect();
@@ -500,14 +505,14 @@ fn sequence_plan(
 fn random_plan(
     db: &crate::features::Database,
     music: &crate::music::MusicAnalysis,
-    fixed: &BTreeMap<usize, usize>,
+    fixed: &synthesis::FixedBars,
     allowed: &[usize],
     synth: &SynthesisSettings,
     seed: u64,
 ) -> synthesis::Plan {
     let slots: Vec<Slot> = (0..music.bars.len())
-        .map(|b| match fixed.get(&b) {
-            Some(&s) => Slot::Fixed(s),
+        .map(|b| match fixed.get(&b.into()) {
+            Some(&s) => Slot::Fixed(s.index()),
             None => Slot::Free(allowed.to_vec()),
         })
         .collect();

@@ -195,7 +195,7 @@ impl Reference {
     }
 
     /// The clips' FID, KID and Div at equal counts with the database's own (see
-    /// [`super::measures::equal_count`]), `settings.subsamples` draws each, seeded.
+    /// [`equal_count`]), `settings.subsamples` draws each, seeded.
     pub fn score_equal(
         &self,
         kinetic: &[Vec<f32>],
@@ -203,7 +203,7 @@ impl Reference {
         settings: &MetricsSettings,
         seed: u64,
     ) -> EqualCounts {
-        let clips = super::measures::equal_count(&[kinetic.len(), self.kinetic.len()], settings);
+        let clips = equal_count(&[kinetic.len(), self.kinetic.len()], settings);
         let r = settings.subsamples;
         EqualCounts {
             clips,
@@ -282,13 +282,12 @@ pub fn evaluate_synthesis_with(
         RandomBaseline::Given(b) => b.cloned(),
         RandomBaseline::Assemble => {
             // Random sequences over the same bars (fixed bars kept), assembled the same way.
-            let fixed: std::collections::BTreeMap<usize, usize> =
-                plan.bars.iter().filter(|b| b.fixed).map(|b| (b.bar, b.segment)).collect();
+            let fixed = synthesis::fixed_bars(plan.bars.iter().filter(|b| b.fixed).map(|b| (b.bar, b.segment)));
             synthesis::allowed_segments(db, &fixed).ok().and_then(|allowed| {
                 let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
                 let slots: Vec<synthesis::Slot> = (0..plan.bars.len())
-                    .map(|b| match fixed.get(&b) {
-                        Some(&s) => synthesis::Slot::Fixed(s),
+                    .map(|b| match fixed.get(&crate::ids::BarIndex(b)) {
+                        Some(&s) => synthesis::Slot::Fixed(s.index()),
                         None => synthesis::Slot::Free(free.clone()),
                     })
                     .collect();
@@ -425,4 +424,11 @@ impl<'a> SynthJson<'a> {
             eval,
         }
     }
+}
+
+/// The clips per subsample when groups of these clip counts are compared: the setting, or
+/// half the smallest group's (so that the smallest group too is drawn in many ways), at least 2.
+pub fn equal_count(group_clips: &[usize], settings: &super::MetricsSettings) -> usize {
+    let smallest = group_clips.iter().copied().min().unwrap_or(0);
+    if settings.equal_clips > 0 { settings.equal_clips.min(smallest) } else { (smallest / 2).max(2) }
 }

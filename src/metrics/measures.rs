@@ -52,15 +52,8 @@ pub struct MeasuresTable {
     pub groups: Vec<GroupScores>,
     pub random_per_track: usize,
     pub skipped: Vec<String>,
-    /// Clips per subsample at equal counts (see [`equal_count`]).
+    /// Clips per subsample at equal counts (see [`evaluate::equal_count`]).
     pub equal_clips: usize,
-}
-
-/// The clips per subsample when groups of these clip counts are compared: the setting, or
-/// half the smallest group's (so that the smallest group too is drawn in many ways), at least 2.
-pub fn equal_count(group_clips: &[usize], settings: &metrics::MetricsSettings) -> usize {
-    let smallest = group_clips.iter().copied().min().unwrap_or(0);
-    if settings.equal_clips > 0 { settings.equal_clips.min(smallest) } else { (smallest / 2).max(2) }
 }
 
 /// Measures every take, a synthesized dance per track and `random_per_track` random sequences
@@ -126,7 +119,7 @@ pub fn compute(
         }
     }
     let counts: Vec<usize> = clips.values().map(|c| c.0.len()).collect();
-    let equal_clips = equal_count(&counts, settings);
+    let equal_clips = evaluate::equal_count(&counts, settings);
     let groups = ["database", "synthesized", "random"]
         .iter()
         .filter_map(|&g| {

@@ -543,8 +543,12 @@ fn build(
     );
     timings.insert("segments".to_string(), t.elapsed().as_secs_f64());
     let t = Instant::now();
-    let quality =
-        super::quality::assess(&takes, &segments, |i| skeletons.alpha[takes[i].skeleton].clone(), &inputs.database);
+    let quality = super::quality::assess(
+        &take_frames(&takes),
+        &segment_frames(&segments),
+        |i| skeletons.alpha[takes[i].skeleton].clone(),
+        &inputs.database,
+    );
     timings.insert("quality".to_string(), t.elapsed().as_secs_f64());
     skipped.sort_by(|a, b| a.path.cmp(&b.path));
     if segments.is_empty() {
@@ -982,4 +986,27 @@ impl MotionDatabase {
         let s = &self.segments[seg];
         self.segments.get(seg + 1).filter(|n| n.take == s.take && n.start_frame == s.end_frame).map(|n| n.id)
     }
+}
+
+/// The takes as the capture-quality scores read them.
+fn take_frames(takes: &[Take]) -> Vec<super::quality::TakeFrames<'_>> {
+    takes
+        .iter()
+        .map(|t| super::quality::TakeFrames {
+            positions: &t.positions[..],
+            joints: t.joints(),
+            frames: t.frames,
+            frame_time_s: t.frame_time_s,
+            path: &t.path,
+            trimmed_frames: t.trimmed_frames,
+        })
+        .collect()
+}
+
+/// The segments as the capture-quality scores read them.
+fn segment_frames(segments: &[Segment]) -> Vec<super::quality::SegmentFrames> {
+    segments
+        .iter()
+        .map(|s| super::quality::SegmentFrames { take: s.take, start_frame: s.start_frame, end_frame: s.end_frame })
+        .collect()
 }

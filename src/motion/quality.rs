@@ -23,7 +23,26 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::database::{Segment, Take};
+/// What the scores read of a take (the database's [`super::database::Take`] lends it).
+pub struct TakeFrames<'a> {
+    /// Joint positions, frame-major (`frames * joints`), metres.
+    pub positions: &'a [glam::Vec3],
+    pub joints: usize,
+    pub frames: usize,
+    pub frame_time_s: f64,
+    /// The file, and the frames trimmed off its start (so that a glitch names the file's own
+    /// frame numbers).
+    pub path: &'a str,
+    pub trimmed_frames: usize,
+}
+
+/// What the scores read of a segment: its take and frames (in the take's numbering).
+#[derive(Clone, Copy, Debug)]
+pub struct SegmentFrames {
+    pub take: usize,
+    pub start_frame: usize,
+    pub end_frame: usize,
+}
 
 /// `[database]`: what the database does with its segments beyond cutting them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -122,8 +141,13 @@ pub struct QualityReport {
 }
 
 /// The scores of one segment of `take` (moving joints: `alpha[j] > 0`).
-pub fn segment_quality(take: &Take, seg: &Segment, alpha: &[f64], settings: &DatabaseSettings) -> SegmentQuality {
-    let joints = take.joints();
+pub fn segment_quality(
+    take: &TakeFrames,
+    seg: &SegmentFrames,
+    alpha: &[f64],
+    settings: &DatabaseSettings,
+) -> SegmentQuality {
+    let joints = take.joints;
     let dt = take.frame_time_s.max(1e-9);
     let lag = ((settings.lag_s / dt).round() as usize).max(2);
     let (start, end) = (seg.start_frame, seg.end_frame.min(take.frames));
@@ -170,8 +194,8 @@ fn log_median_sd(values: &[f64]) -> Option<(f64, f64)> {
 
 /// Scores every segment and flags the outliers of the database's own distribution.
 pub fn assess(
-    takes: &[Take],
-    segments: &[Segment],
+    takes: &[TakeFrames],
+    segments: &[SegmentFrames],
     alpha_of_take: impl Fn(usize) -> Vec<f64> + Sync,
     settings: &DatabaseSettings,
 ) -> QualityReport {
@@ -200,7 +224,7 @@ pub fn assess(
         let take = &takes[seg.take];
         glitches.push(Glitch {
             segment: s,
-            file: take.path.clone(),
+            file: take.path.to_string(),
             start_frame: seg.start_frame + take.trimmed_frames,
             end_frame: seg.end_frame + take.trimmed_frames,
             reason,

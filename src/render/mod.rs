@@ -12,6 +12,7 @@
 //!    and encoding overlap.
 
 pub mod gpu;
+pub mod poses;
 pub mod post;
 pub mod scene;
 pub mod text;

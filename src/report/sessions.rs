@@ -1,5 +1,5 @@
 //! Real sessions beside simulated ones (`choreo report DIR --sessions LOG...`): the logs of
-//! `choreo serve` read back ([`crate::serve::log`]), their rounds as a table in the harness's
+//! `choreo serve` read back ([`crate::session::log`]), their rounds as a table in the harness's
 //! round fields, Fig. 4 of the real sessions drawn with the experiment's simulated lines, rounds
 //! per fixed bar and time per round, each with its sample size and interval.
 
@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 
 use super::sweep_figures::{Line, LinePanel, LinePanels, Point};
 use super::tables::{Col, Table, column_f64, column_str, read_parquet};
-use crate::serve::log::{Event, SessionLog, read_log};
+use crate::session::log::{Event, SessionLog, read_log};
 use crate::util::stats::bootstrap_mean;
 
 /// What [`write`] read and wrote.
@@ -63,7 +63,7 @@ pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
     for l in &read {
         for r in l.rounds() {
             session.push(l.start.session.clone());
-            bar.push(r.bar as u32);
+            bar.push(r.bar.index() as u32);
             round.push(r.round.round as u32);
             tau.push(r.round.tau);
             rho.push(r.round.rho);
@@ -190,7 +190,7 @@ pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
             .iter()
             .rev()
             .find_map(|x| if let Event::Synthesis { mean_s_seg, .. } = x.event { Some(mean_s_seg) } else { None });
-        let bars: std::collections::BTreeSet<usize> = rounds.iter().map(|r| r.bar).collect();
+        let bars: std::collections::BTreeSet<usize> = rounds.iter().map(|r| r.bar.index()).collect();
         md.push_str(&format!(
             "| `{}` | {} | {} | {lk} | {rj} | {ud} | {} | {} | {} | {:.1} |\n",
             &l.start.session[..l.start.session.len().min(8)],

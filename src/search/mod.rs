@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 pub use schedule::Schedule;
 pub use session::{Arm, PhiSpread, Round, Session};
 pub use taste::TasteTable;
-pub use users::{Decider, DecisionRule, Policy, TargetSpace, TargetSpec, TasteUnit, UserContext, UserSpec};
+pub use users::{
+    Decider, DecisionRule, Policy, ReplayRounds, TargetSpace, TargetSpec, TasteUnit, UserContext, UserSpec,
+};
 
 /// Rocchio weights: `q' = a q + b mean(liked) - c mean(rejected)`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -98,29 +100,6 @@ impl SearchSettings {
     }
 }
 
-/// What one session needs besides the database.
-pub struct SessionInputs<'a> {
-    pub settings: &'a SearchSettings,
-    /// The part's RMS percentile among the song's bars.
-    pub music_percentile: f64,
-    pub user: &'a UserSpec,
-    pub seed: u64,
-    /// Segments that may be shown (None: all).
-    pub allowed: Option<&'a [bool]>,
-    pub arm: Arm,
-    /// Segment properties, for users that need them ([`UserSpec::needs_taste_table`]);
-    /// computed here when missing and needed.
-    pub taste: Option<&'a TasteTable>,
-    /// The bar searched (a replayed log is looked up by it).
-    pub part: Option<usize>,
-    /// The content hash of the song whose bar this is: a replayed log must come from a session
-    /// on the same song (its bars, and so its candidates, are the song's). None: not checked.
-    pub music_hash: Option<&'a str>,
-    /// The seed of a taste drawn per seed (`draw = K`), shared by every track and part of a
-    /// run's seed. None: the session's seed.
-    pub taste_seed: Option<u64>,
-}
-
 /// Why a session cannot run.
 #[derive(Debug, thiserror::Error)]
 pub enum SearchError {
@@ -141,151 +120,4 @@ pub enum SearchError {
     /// The bodies the taste table reads.
     #[error(transparent)]
     Motion(#[from] crate::motion::MotionError),
-}
-
-/// Runs a whole session of the paper's search: `settings.rounds` rounds of propose, decide,
-/// record. The same inputs and seed give the same rounds.
-pub fn run_session(
-    db: &crate::features::Database,
-    settings: &SearchSettings,
-    music_percentile: f64,
-    user: &UserSpec,
-    seed: u64,
-    allowed: Option<&[bool]>,
-) -> Result<Vec<Round>, SearchError> {
-    Ok(run_arm(
-        db,
-        &SessionInputs {
-            settings,
-            music_percentile,
-            user,
-            seed,
-            allowed,
-            arm: Arm::Search,
-            taste: None,
-            part: None,
-            music_hash: None,
-            taste_seed: None,
-        },
-    )?
-    .rounds)
-}
-
-/// What a session showed and what the user made of it.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SessionResult {
-    pub rounds: Vec<Round>,
-    /// The liked segment with the highest utility in the user's final taste (the first liked
-    /// on ties); None for users without a utility or with no like.
-    pub best_liked: Option<usize>,
-}
-
-/// Runs a whole session under any arm, scoring every round in the user's own utility.
-pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result<SessionResult, SearchError> {
-    let settings = inputs.settings;
-    let tables = db.features();
-    let all = vec![true; db.segments.len()];
-    let allowed = inputs.allowed.unwrap_or(&all);
-    let computed;
-    let taste = match inputs.taste {
-        Some(t) => Some(t),
-        None if inputs.user.needs_taste_table() => {
-            let map = db.joint_map.clone().unwrap_or_default();
-            computed = TasteTable::compute(db, &map)?;
-            Some(&computed)
-        }
-        None => None,
-    };
-    let mut session = Session::new(tables, settings, inputs.music_percentile).with_arm(inputs.arm, inputs.seed);
-    session.restrict(allowed);
-    let rel: Vec<f64> = session.rel().to_vec();
-    let cx = UserContext { taste, seed: inputs.seed, taste_seed: inputs.taste_seed, allowed, music_rel: Some(&rel) };
-    let mut decider = Decider::in_context(inputs.user, db, &cx)?.with_part(inputs.part).on_song(inputs.music_hash)?;
-    // The music-matched random baseline shows random segments whose music fit matches what
-    // the search shows: the search runs beside it, with a user of its own who judges the
-    // search's candidates exactly as in the search's own run.
-    let mut shadow = match inputs.arm {
-        Arm::RandomMusic => {
-            let mut s = Session::new(tables, settings, inputs.music_percentile);
-            s.restrict(allowed);
-            let d = Decider::in_context(inputs.user, db, &cx)?.with_part(inputs.part).on_song(inputs.music_hash)?;
-            Some((s, d))
-        }
-        _ => None,
-    };
-    let mut rounds = Vec::with_capacity(settings.rounds);
-    let mut shown: Vec<usize> = Vec::new();
-    let mut found = false;
-    let mut last_taste: Option<usize> = None;
-    for r in 0..settings.rounds {
-        let (candidates, phi) = match shadow.as_mut() {
-            Some((search, searcher)) => {
-                let (shown, phi) = search.propose_with_spread();
-                let (l, j) = searcher.decide(r, &shown);
-                search.record(&shown, &l, &j);
-                (session.propose_matching(&shown), phi)
-            }
-            None => session.propose_with_spread(),
-        };
-        if candidates.is_empty() {
-            break;
-        }
-        let (liked, rejected) = decider.decide(r, &candidates);
-        let diversity = session.diversity(&candidates);
-        let mean_rel = candidates.iter().map(|&c| session.rel()[c]).sum::<f64>() / candidates.len() as f64;
-        shown.extend(candidates.iter().copied());
-        // Scored in the user's own taste in force this round, over everything shown so far.
-        let taste_now = decider.taste_at(r);
-        let best_shown = taste_now.map(|t| shown.iter().map(|&c| t.z[c]).fold(f64::NEG_INFINITY, f64::max));
-        let hit = taste_now.zip(best_shown).map(|(t, b)| b >= t.top_threshold);
-        let regret = taste_now.zip(best_shown).map(|(t, b)| (t.best - b).max(0.0));
-        let regret_pct = taste_now.zip(best_shown).map(|(t, b)| 100.0 * t.share_above(b));
-        let (best, target_found) = match taste_now.and_then(|x| x.target.as_ref().map(|t| (x, t))) {
-            Some((x, t)) => {
-                // A new target (a change of taste) starts its own record.
-                if last_taste != Some(x.from_round) {
-                    last_taste = Some(x.from_round);
-                    found = false;
-                }
-                // The seeker's raw utility is minus its distance to the target.
-                let d = -shown.iter().map(|&c| x.raw[c]).fold(f64::NEG_INFINITY, f64::max);
-                let now = match t.space {
-                    TargetSpace::System => {
-                        shown.iter().any(|c| t.segments.contains(c)) || d <= settings.target_radius_d
-                    }
-                    _ => hit == Some(true),
-                };
-                found |= now;
-                (Some(d), Some(found))
-            }
-            None => (None, None),
-        };
-        rounds.push(Round {
-            round: r,
-            tau: settings.tau.at(r),
-            rho: session.rho(),
-            candidates: candidates.clone(),
-            liked: liked.clone(),
-            rejected: rejected.clone(),
-            diversity,
-            mean_rel,
-            best_target_d: best,
-            target_found,
-            hit,
-            regret,
-            regret_pct,
-            phi,
-        });
-        session.record(&candidates, &liked, &rejected);
-    }
-    let best_liked = decider.taste_at(rounds.len().saturating_sub(1)).and_then(|t| {
-        let mut best: Option<(usize, f64)> = None;
-        for l in rounds.iter().flat_map(|r| r.liked.iter().copied()) {
-            if best.is_none_or(|(_, b)| t.z[l] > b) {
-                best = Some((l, t.z[l]));
-            }
-        }
-        best.map(|(l, _)| l)
-    });
-    Ok(SessionResult { rounds, best_liked })
 }

@@ -619,6 +619,24 @@ pub struct UserContext<'a> {
     pub allowed: &'a [bool],
     /// rel of every segment to the bar searched, for `music_weight`.
     pub music_rel: Option<&'a [f64]>,
+    /// A replay user's logged rounds (the session module reads them from the log); None for
+    /// every other user.
+    pub replay: Option<&'a ReplayRounds>,
+}
+
+/// A logged session's rounds as a replay user plays them back, with what the session ran on
+/// (a replay is by segment id and bar: it needs the same database and song).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ReplayRounds {
+    /// The log it came from (for messages).
+    pub log: std::path::PathBuf,
+    pub db_name: String,
+    pub db_key: String,
+    pub segments: usize,
+    pub music: String,
+    pub music_hash: String,
+    /// (bar, round) -> (shown, liked, rejected).
+    pub rounds: BTreeMap<(usize, usize), (Vec<usize>, Vec<usize>, Vec<usize>)>,
 }
 
 /// A user in action: decides likes and rejections for each round, by its taste in force.
@@ -646,7 +664,11 @@ impl Decider {
         seed: u64,
         allowed: &[bool],
     ) -> Result<Decider, super::SearchError> {
-        Decider::in_context(user, db, &UserContext { taste, seed, taste_seed: None, allowed, music_rel: None })
+        Decider::in_context(
+            user,
+            db,
+            &UserContext { taste, seed, taste_seed: None, allowed, music_rel: None, replay: None },
+        )
     }
 
     /// Resolves the user for one session in its context ([`UserContext`]).
@@ -718,39 +740,37 @@ impl Decider {
             }
             Policy::Scripted { .. } => {}
             Policy::Replay { log } => {
-                let read = crate::serve::log::read_log(log).map_err(|e| super::SearchError::Replay(e.to_string()))?;
-                if read.start.segments != n {
+                let read = cx.replay.ok_or_else(|| {
+                    super::SearchError::Replay(format!("{}: the log's rounds were not read", log.display()))
+                })?;
+                if read.segments != n {
                     return Err(super::SearchError::Replay(format!(
                         "{}: the session ran on a database of {} segments ({}), this one has {n}",
                         log.display(),
-                        read.start.segments,
-                        read.start.db_name
+                        read.segments,
+                        read.db_name
                     )));
                 }
                 // A replay is by segment id: on another database (even one of the same size) the
                 // ids name other motion.
-                if read.start.db_key != db.key {
+                if read.db_key != db.key {
                     return Err(super::SearchError::Replay(format!(
                         "{}: the session ran on another database ({}, key {}; this one is {}, key {}): a replay needs the same one",
                         log.display(),
-                        read.start.db_name,
-                        read.start.db_key,
+                        read.db_name,
+                        read.db_key,
                         db.name,
                         db.key
                     )));
                 }
-                let replay = read
-                    .rounds()
-                    .into_iter()
-                    .map(|r| ((r.bar, r.round.round), (r.round.candidates, r.round.liked, r.round.rejected)))
-                    .collect();
+                let replay = read.rounds.clone();
                 return Ok(Decider {
                     user: user.clone(),
                     rng,
                     part: None,
                     replay,
                     tastes,
-                    song: Some((read.start.music, read.start.music_hash)),
+                    song: Some((read.music.clone(), read.music_hash.clone())),
                 });
             }
         }

@@ -1,8 +1,9 @@
 //! `choreo serve`: the paper's interactive system (Fig. 1 and 2) as a local web application.
 //!
-//! One server holds one database and one song ([`state::Song`]); each browser session has its
-//! own state ([`state::Authoring`], keyed by a random session id) and its own log
-//! ([`log`], JSON lines under the log folder). The page (`assets/web/`, three.js vendored beside
+//! One server holds one database and one song ([`Song`]); each browser session has its own
+//! authoring session ([`Authoring`], keyed by a random session id: the session module holds
+//! everything it is and does) and its own log ([`crate::session::log`], JSON lines under the
+//! log folder). The server only turns requests into [`Action`]s and sessions into views. The page (`assets/web/`, three.js vendored beside
 //! it) is embedded in the binary: nothing else is ever read from disk but the database and the
 //! music given on the command line, so no path a request names can reach another file.
 //!
@@ -14,13 +15,14 @@
 //! | `GET /music` | the song's file (byte ranges supported) |
 //! | `POST /api/sessions` | a new session: the song, the timeline and the first dance |
 //! | `GET /api/sessions/{id}` | the timeline: each bar's RMS, beats, state and segment |
-//! | `GET /api/sessions/{id}/dance` | the whole dance as poses ([`poses::Poses`]) |
+//! | `GET /api/sessions/{id}/dance` | the whole dance as poses ([`Poses`]) |
 //! | `POST /api/sessions/{id}/open` `{bar}` | the bar's open round: 6 candidates with previews |
 //! | `POST /api/sessions/{id}/judge` `{bar, segment, verdict}` | like, reject, or clear (`none`) |
 //! | `POST /api/sessions/{id}/more` `{bar}` | a feedback round: the next 6 candidates |
 //! | `POST /api/sessions/{id}/fix` `{bar, segment}` | fix a segment, re-synthesize the rest |
 //! | `POST /api/sessions/{id}/free` `{bar}` | give a bar back to synthesis |
 //! | `POST /api/sessions/{id}/undo` | take back the last step |
+//! | `POST /api/sessions/{id}/redo` | take the last step undone again |
 //! | `GET /api/sessions/{id}/export.bvh`, `export.mp4`, `log.jsonl` | take the work away |
 //!
 //! A request from another site (an `Origin` that is not this server) that would change a
@@ -29,10 +31,6 @@
 //! Responses carry `server_ms`, the time spent computing them (the figure the benchmark
 //! reports). The work runs on tokio's blocking pool, a session's requests one at a time and at
 //! most `--workers` at once, first come, first served ([`blocking`]).
-
-pub mod log;
-pub mod poses;
-pub mod state;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -47,8 +45,10 @@ use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 
-use log::{Event, LogWriter, StartLine, Verdict};
-use state::{Authoring, Song, Step, StepError};
+use crate::ids::{BarIndex, SegmentId};
+use crate::render::poses::{self, Poses};
+use crate::session::log::{Event, LogWriter, Verdict};
+use crate::session::{Action, Authoring, Song, StepError};
 
 /// The page and its libraries, embedded: (URL path, bytes, content type).
 const ASSETS: &[(&str, &[u8], &str)] = &[
@@ -164,7 +164,10 @@ impl From<StepError> for ApiError {
             | StepError::NotFixed { .. }
             | StepError::Exhausted { .. }
             | StepError::NothingToUndo
+            | StepError::NothingToRedo
             | StepError::Synthesis(_) => StatusCode::CONFLICT,
+            // A log that cannot be written is the machine's failure, not the request's.
+            StepError::Log { .. } => StatusCode::INTERNAL_SERVER_ERROR,
         };
         ApiError::new(status, e.to_string())
     }
@@ -212,33 +215,33 @@ impl<S: Send + Sync> FromRequestParts<S> for SessionId {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct BarBody {
-    bar: usize,
+    bar: BarIndex,
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct JudgeBody {
-    bar: usize,
-    segment: usize,
+    bar: BarIndex,
+    segment: SegmentId,
     verdict: Verdict,
 }
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct FixBody {
-    bar: usize,
-    segment: usize,
+    bar: BarIndex,
+    segment: SegmentId,
 }
 
 /// One bar on the timeline.
 #[derive(Serialize)]
 struct BarView {
-    bar: usize,
+    bar: BarIndex,
     start_s: f64,
     end_s: f64,
     rms: f64,
     beats_s: Vec<f64>,
-    segment: usize,
+    segment: SegmentId,
     fixed: bool,
     s_seg: Option<f64>,
     successor: Option<bool>,
@@ -253,6 +256,7 @@ struct StateView {
     session: String,
     version: u64,
     can_undo: bool,
+    can_redo: bool,
     music: String,
     duration_s: f64,
     tempo_bpm: f64,
@@ -266,27 +270,29 @@ struct StateView {
 /// One candidate in the 2 x 3 grid.
 #[derive(Serialize)]
 struct CandidateView {
-    segment: usize,
+    segment: SegmentId,
     source: String,
     verdict: Verdict,
     rel: f64,
-    poses: poses::Poses,
+    poses: Poses,
 }
 
 /// A bar's open round.
 #[derive(Serialize)]
 struct RoundView {
-    bar: usize,
+    bar: BarIndex,
     round: usize,
     tau: f64,
     rho: f64,
     diversity: f64,
     start_s: f64,
     end_s: f64,
-    fixed_segment: Option<usize>,
+    fixed_segment: Option<SegmentId>,
     rounds_closed: usize,
     /// Whether there is a step to take back (the page's undo button).
     can_undo: bool,
+    /// Whether there is an undone step to take again.
+    can_redo: bool,
     candidates: Vec<CandidateView>,
     server_ms: f64,
 }
@@ -331,6 +337,7 @@ impl App {
             .route("/api/sessions/{id}/fix", post(fix))
             .route("/api/sessions/{id}/free", post(free))
             .route("/api/sessions/{id}/undo", post(undo))
+            .route("/api/sessions/{id}/redo", post(redo))
             .route("/api/sessions/{id}/export.bvh", get(export_bvh))
             .route("/api/sessions/{id}/export.mp4", get(export_mp4))
             .route("/api/sessions/{id}/log.jsonl", get(session_log))
@@ -356,6 +363,23 @@ impl App {
         Ok(live.clone())
     }
 
+    /// Resumes the session a log records ([`Authoring::resume`]) under its own id; returns
+    /// the id.
+    pub fn resume(&self, log: &Path) -> anyhow::Result<String> {
+        let (auth, writer) = Authoring::resume(self.0.song, log)?;
+        let id = crate::session::log::read_log(log)?.start.session;
+        if id.is_empty() || id.len() > 64 || !id.chars().all(|c| c.is_ascii_alphanumeric()) {
+            anyhow::bail!("{}: the session id {id:?} is not one this server gives (letters and digits)", log.display());
+        }
+        let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
+        if sessions.contains_key(&id) {
+            anyhow::bail!("{}: session {id} is already being served", log.display());
+        }
+        let live = Live { auth, log: writer, dance_json: None };
+        sessions.insert(id.clone(), (Arc::new(tokio::sync::Mutex::new(live)), Instant::now()));
+        Ok(id)
+    }
+
     /// Starts a session: its log's start line, the first synthesis.
     fn start_session(&self, t0: Instant) -> Result<StateView, ApiError> {
         let song = self.0.song;
@@ -368,21 +392,7 @@ impl App {
         let id = new_session_id();
         let path = self.0.options.log_dir.join(format!("{id}.jsonl"));
         let mut log = LogWriter::create(&path).map_err(|e| log_failed(&path, e))?;
-        let auth = Authoring::new(song);
-        let start = StartLine {
-            session: id.clone(),
-            db_name: song.db.name.clone(),
-            db_key: song.db.key.clone(),
-            segments: song.db.segments.len(),
-            music: self.0.music_path.display().to_string(),
-            music_hash: song.music.content_hash.clone(),
-            bars: song.music.bars.len(),
-            search: song.search.clone(),
-            synthesis: song.synthesis.clone(),
-            version: env!("CARGO_PKG_VERSION").to_string(),
-        };
-        log.append(Event::Start(start)).map_err(|e| log_failed(&path, e))?;
-        log.append(synthesis_event(&auth, t0)).map_err(|e| log_failed(&path, e))?;
+        let auth = Authoring::begin(song, &id, &self.0.music_path.display().to_string(), &mut log)?;
         let view = state_view(&id, &auth, t0);
         // Checked again with the insert, under one lock: sessions started at once cannot pass
         // the limit together.
@@ -431,15 +441,6 @@ fn new_session_id() -> String {
     format!("{:016x}{:016x}", r.random::<u64>(), r.random::<u64>())
 }
 
-fn synthesis_event(auth: &Authoring, t0: Instant) -> Event {
-    Event::Synthesis {
-        fixed: auth.fixed.iter().map(|(b, s)| (*b, *s)).collect(),
-        mean_s_seg: auth.plan.mean_s_seg,
-        server_ms: t0.elapsed().as_secs_f64() * 1e3,
-        junctions: auth.junctions(),
-    }
-}
-
 fn ms(t0: Instant) -> f64 {
     t0.elapsed().as_secs_f64() * 1e3
 }
@@ -454,8 +455,9 @@ fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
         .enumerate()
         .map(|(k, b)| {
             let j = &junctions[k];
+            let bar = BarIndex(k);
             BarView {
-                bar: k,
+                bar,
                 start_s: b.start_s,
                 end_s: b.end_s,
                 rms: b.rms_mean,
@@ -464,8 +466,8 @@ fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
                 fixed: j.fixed,
                 s_seg: j.s_seg,
                 successor: j.successor,
-                source: song.db.segment_take(j.segment).path.clone(),
-                rounds: auth.bars.get(&k).map_or(0, |s| s.closed.len() + 1),
+                source: song.db.segment_take(j.segment.index()).path.clone(),
+                rounds: auth.bars.get(&bar).map_or(0, |s| s.closed.len() + 1),
             }
         })
         .collect();
@@ -473,6 +475,7 @@ fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
         session: id.to_string(),
         version: auth.version,
         can_undo: auth.can_undo(),
+        can_redo: auth.can_redo(),
         music: Path::new(&song.music.path).file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
         duration_s: song.music.duration_s,
         tempo_bpm: song.music.tempo_bpm,
@@ -485,12 +488,12 @@ fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
 }
 
 /// The open round of a bar, with a preview of every candidate placed on the bar's beats.
-fn round_view(auth: &Authoring, bar: usize, t0: Instant) -> Result<RoundView, ApiError> {
+fn round_view(auth: &Authoring, bar: BarIndex, t0: Instant) -> Result<RoundView, ApiError> {
     use rayon::prelude::*;
     let song = auth.song();
     let b = auth.bars.get(&bar).ok_or(StepError::NotOpen { bar })?;
-    let music_bar = &song.music.bars[bar];
-    let previews: Vec<Result<poses::Poses, String>> = b
+    let music_bar = &song.music.bars[bar.index()];
+    let previews: Vec<Result<Poses, String>> = b
         .open
         .candidates
         .par_iter()
@@ -514,15 +517,15 @@ fn round_view(auth: &Authoring, bar: usize, t0: Instant) -> Result<RoundView, Ap
         let poses =
             p.map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("segment {c} cannot be previewed: {e}")))?;
         candidates.push(CandidateView {
-            segment: c,
+            segment: SegmentId(c),
             source: song.db.segment_take(c).path.clone(),
-            verdict: b.verdicts.get(&c).copied().unwrap_or(Verdict::None),
+            verdict: b.verdicts.get(&SegmentId(c)).copied().unwrap_or(Verdict::None),
             rel: b.open.mean_rel,
             poses,
         });
     }
     for (cv, &c) in candidates.iter_mut().zip(&b.open.candidates) {
-        cv.rel = crate::features::rel(song.percentile[bar], song.db.features().intensity_percentile[c]);
+        cv.rel = crate::features::rel(song.percentile[bar.index()], song.db.features().intensity_percentile[c]);
     }
     Ok(RoundView {
         bar,
@@ -535,6 +538,7 @@ fn round_view(auth: &Authoring, bar: usize, t0: Instant) -> Result<RoundView, Ap
         fixed_segment: auth.fixed.get(&bar).copied(),
         rounds_closed: b.closed.len(),
         can_undo: auth.can_undo(),
+        can_redo: auth.can_redo(),
         candidates,
         server_ms: ms(t0),
     })
@@ -592,87 +596,6 @@ async fn with_session<T: Send + 'static>(
     let live = app.session(&id)?;
     let mut guard = live.lock_owned().await;
     blocking(&app, move || f(&id, &mut guard)).await
-}
-
-/// Applies a step, logs what it did (synced), and remembers it for undo: all or nothing. If
-/// a line cannot be written, the step's lines already written are taken back out of the log
-/// and the step out of the session (rebuilt from the steps before it), so that the session
-/// stays what its log says; the client gets a 500 naming the log.
-pub fn logged_step(auth: &mut Authoring, log: &mut LogWriter, step: Step) -> Result<(), ApiError> {
-    let t0 = Instant::now();
-    let mark = log.mark();
-    let events = auth.apply(&step)?;
-    let synthesized = matches!(step, Step::Fix { .. } | Step::Free { .. });
-    let mut first = None;
-    let written = events.into_iter().try_for_each(|e| {
-        log.append(e).map(|seq| {
-            first.get_or_insert(seq);
-        })
-    });
-    let written =
-        written.and_then(|()| if synthesized { log.append(synthesis_event(auth, t0)).map(drop) } else { Ok(()) });
-    match written {
-        Ok(()) => {
-            auth.push_step(step, first.expect("a step logs at least one line"));
-            Ok(())
-        }
-        Err(e) => {
-            take_back(log, mark);
-            Err(put_back(auth.rebuild(synthesized), log_failed(log.path(), e)))
-        }
-    }
-}
-
-/// The error for a step its log could not record, saying so too if the session could not be
-/// rebuilt without it.
-fn put_back(rebuilt: Result<(), StepError>, failed: ApiError) -> ApiError {
-    match rebuilt {
-        Ok(()) => failed,
-        Err(r) => ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            format!("{}; and the session could not be put back as it was: {r}", failed.message),
-        ),
-    }
-}
-
-/// Opens a bar's search and logs the round shown; a round that cannot be logged is not kept.
-pub fn logged_open(auth: &mut Authoring, log: &mut LogWriter, bar: usize) -> Result<(), ApiError> {
-    if let Some(round) = auth.open(bar)? {
-        if let Err(e) = log.append(Event::Shown { bar, round }) {
-            auth.forget_open(bar);
-            return Err(log_failed(log.path(), e));
-        }
-    }
-    Ok(())
-}
-
-/// Undoes the last step and logs it, all or nothing: if the log cannot say so, the step is
-/// put back (and the log as it was).
-pub fn logged_undo(auth: &mut Authoring, log: &mut LogWriter) -> Result<(), ApiError> {
-    let t0 = Instant::now();
-    let version = auth.version;
-    let last = auth.last_step().cloned();
-    let mark = log.mark();
-    let undoes = auth.undo()?;
-    let written = log
-        .append(Event::Undo { undoes })
-        .and_then(|_| if auth.version != version { log.append(synthesis_event(auth, t0)).map(drop) } else { Ok(()) });
-    if let Err(e) = written {
-        take_back(log, mark);
-        let failed = log_failed(log.path(), e);
-        let Some((step, seq)) = last else { return Err(failed) };
-        let synthesized = matches!(step, Step::Fix { .. } | Step::Free { .. });
-        auth.push_step(step, seq);
-        return Err(put_back(auth.rebuild(synthesized), failed));
-    }
-    Ok(())
-}
-
-/// Takes a failed step's lines back out of its log (what cannot be is said in the server's log).
-fn take_back(log: &mut LogWriter, mark: log::Mark) {
-    if let Err(t) = log.rollback(mark) {
-        tracing::error!("{}: cannot take a failed step's lines back out: {t}", log.path().display());
-    }
 }
 
 /// Only the page itself may change a session: a request that says it comes from another
@@ -785,7 +708,7 @@ async fn session_state(State(app): State<App>, SessionId(id): SessionId) -> Resu
 #[derive(Serialize)]
 struct DanceView<'a> {
     version: u64,
-    poses: &'a poses::Poses,
+    poses: &'a Poses,
     /// Time to build this payload (it is kept and sent again until the dance changes).
     server_ms: f64,
 }
@@ -821,7 +744,7 @@ async fn open_bar(
 ) -> Result<Json<RoundView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
-        logged_open(&mut live.auth, &mut live.log, body.bar)?;
+        live.auth.step(&mut live.log, Action::Open { bar: body.bar })?;
         Ok(Json(round_view(&live.auth, body.bar, t0)?))
     })
     .await
@@ -829,9 +752,9 @@ async fn open_bar(
 
 #[derive(Serialize)]
 struct JudgeView {
-    bar: usize,
+    bar: BarIndex,
     round: usize,
-    segment: usize,
+    segment: SegmentId,
     verdict: Verdict,
     can_undo: bool,
     server_ms: f64,
@@ -844,11 +767,7 @@ async fn judge(
 ) -> Result<Json<JudgeView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
-        logged_step(
-            &mut live.auth,
-            &mut live.log,
-            Step::Judge { bar: body.bar, segment: body.segment, verdict: body.verdict },
-        )?;
+        live.auth.step(&mut live.log, Action::Judge { bar: body.bar, segment: body.segment, verdict: body.verdict })?;
         let round = live.auth.bars[&body.bar].open.round;
         Ok(Json(JudgeView {
             bar: body.bar,
@@ -869,7 +788,7 @@ async fn more(
 ) -> Result<Json<RoundView>, ApiError> {
     with_session(app, id, move |_, live| {
         let t0 = Instant::now();
-        logged_step(&mut live.auth, &mut live.log, Step::More { bar: body.bar })?;
+        live.auth.step(&mut live.log, Action::More { bar: body.bar })?;
         Ok(Json(round_view(&live.auth, body.bar, t0)?))
     })
     .await
@@ -882,7 +801,7 @@ async fn fix(
 ) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
-        logged_step(&mut live.auth, &mut live.log, Step::Fix { bar: body.bar, segment: body.segment })?;
+        live.auth.step(&mut live.log, Action::Fix { bar: body.bar, segment: body.segment })?;
         Ok(Json(state_view(id, &live.auth, t0)))
     })
     .await
@@ -895,7 +814,7 @@ async fn free(
 ) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
-        logged_step(&mut live.auth, &mut live.log, Step::Free { bar: body.bar })?;
+        live.auth.step(&mut live.log, Action::Free { bar: body.bar })?;
         Ok(Json(state_view(id, &live.auth, t0)))
     })
     .await
@@ -904,7 +823,16 @@ async fn free(
 async fn undo(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
-        logged_undo(&mut live.auth, &mut live.log)?;
+        live.auth.step(&mut live.log, Action::Undo)?;
+        Ok(Json(state_view(id, &live.auth, t0)))
+    })
+    .await
+}
+
+async fn redo(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
+    with_session(app, id, move |id, live| {
+        let t0 = Instant::now();
+        live.auth.step(&mut live.log, Action::Redo)?;
         Ok(Json(state_view(id, &live.auth, t0)))
     })
     .await

@@ -52,8 +52,9 @@ pub struct SearchProblem<'a> {
     /// Out-edges kept per node (0 = all).
     pub graph_k: usize,
     /// The variety controls (take-run cap, price of returning to a take), which move the
-    /// search onto the expanded graph of [`super::variety`]; None = the plain graph.
-    pub variety: Option<super::variety::VarietyRules>,
+    /// search onto the expanded graph of [`super::variety`] ([`super::solve`] picks it); None = the
+    /// plain graph.
+    pub variety: Option<super::rules::VarietyRules>,
 }
 
 /// The chosen sequence and its cost.
@@ -65,7 +66,7 @@ pub struct Path {
 
 impl SearchProblem<'_> {
     /// The variety controls, where they constrain or price anything.
-    fn active_variety(&self) -> Option<&super::variety::VarietyRules> {
+    pub(crate) fn active_variety(&self) -> Option<&super::rules::VarietyRules> {
         self.variety.as_ref().filter(|r| r.is_active())
     }
 
@@ -218,13 +219,10 @@ impl SearchProblem<'_> {
         out
     }
 
-    /// Dijkstra over the layered graph (petgraph's A* with a zero heuristic). The graph is not
-    /// materialised: petgraph walks a [`LayeredGraph`] view whose edges come from the shared
-    /// successor lists.
-    pub fn dijkstra(&self) -> Option<Path> {
-        if let Some(rules) = self.active_variety() {
-            return super::variety::ExpandedGraph::new(self, rules).dijkstra();
-        }
+    /// Dijkstra over the plain layered graph (petgraph's A* with a zero heuristic), the
+    /// variety controls left out. The graph is not materialised: petgraph walks a
+    /// [`LayeredGraph`] view whose edges come from the shared successor lists.
+    pub fn plain_dijkstra(&self) -> Option<Path> {
         let k_slots = self.slots.len();
         if k_slots == 0 {
             return Some(Path { segments: vec![], cost: 0.0 });
@@ -242,11 +240,8 @@ impl SearchProblem<'_> {
     }
 
     /// The exact dynamic programme over the same layers and edges (the oracle), one layer at a
-    /// time (memory: one back-pointer per node).
-    pub fn dynamic_programme(&self) -> Option<Path> {
-        if let Some(rules) = self.active_variety() {
-            return super::variety::ExpandedGraph::new(self, rules).dynamic_programme();
-        }
+    /// time (memory: one back-pointer per node), the variety controls left out.
+    pub fn plain_dynamic_programme(&self) -> Option<Path> {
         let k_slots = self.slots.len();
         if k_slots == 0 {
             return Some(Path { segments: vec![], cost: 0.0 });
@@ -300,17 +295,6 @@ impl SearchProblem<'_> {
         Some(Path { segments, cost })
     }
 
-    /// Dijkstra where the graph fits comfortably in memory; beyond `MAX_DIJKSTRA_EDGES` the
-    /// exact layer DP over the same graph (on a layered DAG both find the same optimum, which
-    /// the tests check).
-    pub fn shortest_path(&self) -> Option<Path> {
-        if self.active_variety().is_some() {
-            // The expanded graph is searched lazily; its full DP would enumerate every history.
-            return self.dijkstra();
-        }
-        if self.edge_estimate() <= MAX_DIJKSTRA_EDGES { self.dijkstra() } else { self.dynamic_programme() }
-    }
-
     /// The cost of a given sequence under this problem's edge costs and variety controls
     /// (infinite where the take-run cap forbids it).
     pub fn path_cost(&self, segments: &[usize]) -> f64 {
@@ -337,52 +321,6 @@ impl SearchProblem<'_> {
             }
         }
         c
-    }
-}
-
-/// Searches, then repairs the path until no segment is used more than `max_uses` times
-/// (0 = no limit). See the module doc: exact without the limit, a heuristic with it.
-pub fn solve(problem: &SearchProblem, max_uses: usize) -> Option<Path> {
-    if max_uses > 0 {
-        // The repair searches again with other slots each time: rank successors once.
-        problem.tables.ranked_successors();
-    }
-    let mut p = problem.clone();
-    loop {
-        let path = p.shortest_path()?;
-        if max_uses == 0 {
-            return Some(path);
-        }
-        let mut counts = std::collections::BTreeMap::<usize, Vec<usize>>::new();
-        for (k, &s) in path.segments.iter().enumerate() {
-            counts.entry(s).or_default().push(k);
-        }
-        let Some((&seg, slots)) = counts.iter().find(|(_, v)| v.len() > max_uses) else {
-            return Some(path);
-        };
-        // Keep the uses whose incoming edge is cheapest (fixed uses always stay).
-        let mut uses: Vec<(bool, f64, usize)> = slots
-            .iter()
-            .map(|&k| {
-                let fixed = matches!(p.slots[k], Slot::Fixed(_));
-                let prev = if k == 0 { None } else { Some(path.segments[k - 1]) };
-                (!fixed, p.edge_cost(prev, k, seg), k)
-            })
-            .collect();
-        uses.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
-        let mut removed = false;
-        for &(free, _, k) in uses.iter().skip(max_uses) {
-            if free {
-                if let Slot::Free(v) = &mut p.slots[k] {
-                    v.retain(|&s| s != seg);
-                    removed = true;
-                }
-            }
-        }
-        if !removed {
-            // Only fixed uses exceed the limit: the user asked for them.
-            return Some(path);
-        }
     }
 }
 

@@ -1,14 +1,18 @@
 //! Automatic synthesis of a whole dance (paper section 1.2; METHOD.md section 5).
 //!
 //! 1. [`plan`]: every bar of the music gets a segment; fixed bars keep the user's; the rest
-//!    minimise the sum of `1 / S_seg` over junctions ([`graph`]: Dijkstra, DP oracle).
+//!    minimise the sum of `1 / S_seg` over junctions ([`graph`]: Dijkstra, DP oracle; the
+//!    variety controls of [`rules`] on the expanded graph of [`variety`]; [`solve`] picks).
 //! 2. [`assemble::assemble`]: time-warp each segment onto its bar's beats, place the roots,
 //!    blend the junctions.
-//! 3. [`edit::EditSession`]: the paper's Fig. 1 loop (assign, fix, change, re-synthesize).
+//!
+//! The paper's Fig. 1 loop (fix, change, re-synthesize) is an authoring session's
+//! ([`crate::session::Authoring`]).
 
 pub mod assemble;
-pub mod edit;
 pub mod graph;
+pub mod rules;
+pub mod solve;
 pub mod variety;
 
 use std::collections::BTreeMap;
@@ -16,9 +20,19 @@ use std::collections::BTreeMap;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
+use crate::ids::{BarIndex, SegmentId};
 use crate::motion::MotionDatabase;
 use crate::music::MusicAnalysis;
 pub use assemble::Dance;
+
+/// The bars a person fixed, with the segment on each (a bar cannot be given where a segment
+/// is wanted).
+pub type FixedBars = BTreeMap<BarIndex, SegmentId>;
+
+/// Fixed bars from plain (bar, segment) pairs.
+pub fn fixed_bars(pairs: impl IntoIterator<Item = (usize, usize)>) -> FixedBars {
+    pairs.into_iter().map(|(b, s)| (BarIndex(b), SegmentId(s))).collect()
+}
 pub use graph::{Path, SearchProblem, Slot};
 
 /// Settings of synthesis (`[synthesis]`).
@@ -167,7 +181,7 @@ impl BarAssignment {
     pub fn new(
         db: &crate::features::Database,
         music: &MusicAnalysis,
-        fixed: &BTreeMap<usize, usize>,
+        fixed: &FixedBars,
         segments: &[usize],
         k: usize,
         cost: f64,
@@ -178,7 +192,7 @@ impl BarAssignment {
         BarAssignment {
             bar: k,
             segment: s,
-            fixed: fixed.contains_key(&k),
+            fixed: fixed.contains_key(&BarIndex(k)),
             source_file: db.segment_take(s).path.clone(),
             start_s: bar.start_s,
             end_s: bar.end_s,
@@ -206,18 +220,18 @@ pub struct Plan {
 
 /// Segments a dance may use: those with the fixed segments' skeleton (or the most common one),
 /// and the right number of counts.
-pub fn allowed_segments(db: &MotionDatabase, fixed: &BTreeMap<usize, usize>) -> Result<Vec<bool>, SynthesisError> {
+pub fn allowed_segments(db: &MotionDatabase, fixed: &FixedBars) -> Result<Vec<bool>, SynthesisError> {
     let n = db.segments.len();
-    for &s in fixed.values() {
+    for s in fixed.values().map(|s| s.index()) {
         if s >= n {
             return Err(SynthesisError::NoSuchSegment { segment: s, segments: n });
         }
     }
     let skel_of = |s: usize| db.takes[db.segments[s].take].skeleton;
-    let mut fixed_iter = fixed.values();
+    let mut fixed_iter = fixed.values().map(|s| s.index());
     let skeleton = match fixed_iter.next() {
-        Some(&first) => {
-            for &other in fixed_iter {
+        Some(first) => {
+            for other in fixed_iter {
                 if skel_of(other) != skel_of(first) {
                     return Err(SynthesisError::MixedSkeletons { a: first, b: other });
                 }
@@ -242,15 +256,15 @@ pub fn allowed_segments(db: &MotionDatabase, fixed: &BTreeMap<usize, usize>) -> 
 pub fn plan(
     db: &crate::features::Database,
     music: &MusicAnalysis,
-    fixed: &BTreeMap<usize, usize>,
+    fixed: &FixedBars,
     settings: &SynthesisSettings,
 ) -> Result<Plan, SynthesisError> {
     let bars = music.bars.len();
     if bars == 0 {
         return Err(SynthesisError::NoBars);
     }
-    if let Some((&bar, _)) = fixed.iter().find(|(b, _)| **b >= bars) {
-        return Err(SynthesisError::NoSuchBar { bar, bars });
+    if let Some((&bar, _)) = fixed.iter().find(|(b, _)| b.index() >= bars) {
+        return Err(SynthesisError::NoSuchBar { bar: bar.index(), bars });
     }
     let counts = db.segments.first().map(|s| s.beats_s.len() - 1).unwrap_or(0);
     let bar_beats = music.bars[0].beats_s.len() - 1;
@@ -264,8 +278,8 @@ pub fn plan(
     let loudness = (settings.music_band < 1.0 || settings.rel_weight > 0.0)
         .then(|| crate::features::percentiles(&music.bars.iter().map(|b| b.rms_mean).collect::<Vec<f64>>()));
     let slots: Vec<Slot> = (0..bars)
-        .map(|b| match (fixed.get(&b), &loudness) {
-            (Some(&s), _) => Slot::Fixed(s),
+        .map(|b| match (fixed.get(&BarIndex(b)), &loudness) {
+            (Some(&s), _) => Slot::Fixed(s.index()),
             (None, Some(q)) if settings.music_band < 1.0 => {
                 Slot::Free(music_band(tables, &free, q[b], settings.music_band))
             }
@@ -285,7 +299,7 @@ pub fn plan(
         graph_k: settings.graph_k,
         variety: variety::VarietyRules::of(db, settings.max_take_run, settings.reuse_penalty, settings.reuse_window),
     };
-    let path = graph::solve(&problem, settings.max_uses).ok_or(SynthesisError::NoPath)?;
+    let path = solve::solve(&problem, settings.max_uses).ok_or(SynthesisError::NoPath)?;
     let assignments: Vec<BarAssignment> = path
         .segments
         .iter()
@@ -388,7 +402,7 @@ pub fn own_tempo_placements(db: &MotionDatabase, segments: &[usize], start_s: f6
 pub fn synthesize(
     db: &crate::features::Database,
     music: &MusicAnalysis,
-    fixed: &BTreeMap<usize, usize>,
+    fixed: &FixedBars,
     settings: &SynthesisSettings,
 ) -> Result<(Plan, Dance), SynthesisError> {
     let p = plan(db, music, fixed, settings)?;

@@ -47,8 +47,21 @@ pub enum ConfigError {
     Invalid { path: PathBuf, source: InvalidSetting },
 }
 
+/// What the command line sets over a file (ripgrep's low-level arguments): applied to what
+/// the file says as parsed, before the whole is resolved and checked, once. Nothing changes a
+/// config after it is resolved.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Overrides {
+    /// `--cache-dir`: replaces `paths.cache_dir`.
+    pub cache_dir: Option<PathBuf>,
+}
+
 /// A type read from a TOML file: its checks beyond what serde can say.
 pub trait TomlFile: DeserializeOwned {
+    /// Applies the command line's overrides to the file as parsed (before [`TomlFile::resolve`]).
+    /// Types the command line cannot override keep the default, which does nothing.
+    fn apply(&mut self, _overrides: &Overrides) {}
+
     /// Checks (and, where a type fills defaults that depend on other tables, resolves) what was
     /// parsed.
     fn resolve(self) -> Result<Self, InvalidSetting> {
@@ -58,13 +71,24 @@ pub trait TomlFile: DeserializeOwned {
 
 /// Parses `text` as a `T`; `path` is only for messages.
 pub fn parse<T: TomlFile>(text: &str, path: &Path) -> Result<T, ConfigError> {
-    let raw: T =
+    parse_with(text, path, &Overrides::default())
+}
+
+/// Parses `text` raw, applies `overrides`, then resolves and checks the whole once.
+pub fn parse_with<T: TomlFile>(text: &str, path: &Path, overrides: &Overrides) -> Result<T, ConfigError> {
+    let mut raw: T =
         toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
+    raw.apply(overrides);
     raw.resolve().map_err(|source| ConfigError::Invalid { path: path.to_owned(), source })
 }
 
 /// Reads and parses a `T` from `path`.
 pub fn load<T: TomlFile>(path: &Path) -> Result<T, ConfigError> {
+    load_with(path, &Overrides::default())
+}
+
+/// Reads a `T` from `path` with the command line's `overrides` applied before it is resolved.
+pub fn load_with<T: TomlFile>(path: &Path, overrides: &Overrides) -> Result<T, ConfigError> {
     let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_owned(), source })?;
-    parse(&text, path)
+    parse_with(&text, path, overrides)
 }

@@ -2,7 +2,7 @@
 //! in the harness's own round and junction fields, so that a real session is data beside the
 //! simulated ones (`choreo report --sessions`) and can be replayed (`kind = "replay"`).
 //!
-//! Every line carries `seq` (0, 1, 2, ... in the file), `t_ms` (milliseconds since the session
+//! The start line carries the format ([`LOG_FORMAT`]). Every line carries `seq` (0, 1, 2, ... in the file), `t_ms` (milliseconds since the session
 //! started) and `event`:
 //! - `start`: the database, the music and the settings the session ran under;
 //! - `shown`: a round of candidates for a bar ([`crate::search::Round`]'s fields: round, tau,
@@ -11,7 +11,8 @@
 //! - `more`: the bar's open round closed with its likes and rejections (relevance feedback),
 //!   the next round is shown (a `shown` line follows);
 //! - `fix` and `free`: a segment fixed on a bar, a bar given back to synthesis;
-//! - `undo`: the last step (judge, more, fix or free) taken back; `undoes` is its `seq`;
+//! - `undo`: the last step (judge, more, fix or free) taken back; `undoes` is its `seq` (a
+//!   redo is the step again, with lines of its own);
 //! - `synthesis`: the dance after a change, per bar (the junctions table's fields) and its mean
 //!   junction S_seg and server time;
 //! - `export`: a BVH or MP4 taken away.
@@ -25,6 +26,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::ids::{BarIndex, SegmentId};
 use crate::search::Round;
 
 /// A like or a reject, or neither (a verdict taken back by clicking again).
@@ -39,8 +41,8 @@ pub enum Verdict {
 /// One bar of the dance as synthesis left it (the junctions table's fields).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JunctionLine {
-    pub bar: usize,
-    pub segment: usize,
+    pub bar: BarIndex,
+    pub segment: SegmentId,
     pub fixed: bool,
     pub s_seg: Option<f64>,
     pub cost: f64,
@@ -49,9 +51,20 @@ pub struct JunctionLine {
     pub warp: f64,
 }
 
+/// The log format this build writes: 2 since the start line carries it (a log without it is
+/// format 1, the same lines). A log of a newer format is refused by name.
+pub const LOG_FORMAT: u32 = 2;
+
+fn format_one() -> u32 {
+    1
+}
+
 /// What the session ran on: enough to rebuild it, and to refuse a replay on other inputs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StartLine {
+    /// The log's format ([`LOG_FORMAT`]).
+    #[serde(default = "format_one")]
+    pub format: u32,
     pub session: String,
     pub db_name: String,
     pub db_key: String,
@@ -70,35 +83,35 @@ pub struct StartLine {
 pub enum Event {
     Start(StartLine),
     Shown {
-        bar: usize,
+        bar: BarIndex,
         #[serde(flatten)]
         round: Round,
     },
     Judge {
-        bar: usize,
+        bar: BarIndex,
         round: usize,
-        segment: usize,
+        segment: SegmentId,
         verdict: Verdict,
     },
     More {
-        bar: usize,
+        bar: BarIndex,
         round: usize,
         liked: Vec<usize>,
         rejected: Vec<usize>,
     },
     Fix {
-        bar: usize,
-        segment: usize,
+        bar: BarIndex,
+        segment: SegmentId,
     },
     Free {
-        bar: usize,
+        bar: BarIndex,
     },
     Undo {
         undoes: u64,
     },
     /// `fixed`: (bar, segment) pairs.
     Synthesis {
-        fixed: Vec<(usize, usize)>,
+        fixed: Vec<(BarIndex, SegmentId)>,
         mean_s_seg: f64,
         server_ms: f64,
         junctions: Vec<JunctionLine>,
@@ -145,6 +158,33 @@ impl LogWriter {
     /// `/dev/full`, whose every write fails as on a full disk).
     pub fn on_file(path: &Path, file: std::fs::File) -> LogWriter {
         LogWriter { path: path.to_path_buf(), file, next_seq: 0, len: 0, started: std::time::Instant::now() }
+    }
+
+    /// Opens an existing log to go on writing it (a resumed session): the next line gets
+    /// `next_seq`, and its time runs on from `last_t_ms`. The file is cut back to `len`, the
+    /// end of its last whole line (a torn line was never acknowledged).
+    pub fn reopen(path: &Path, next_seq: u64, len: u64, last_t_ms: f64) -> std::io::Result<LogWriter> {
+        use std::io::Read;
+        use std::io::Seek;
+        let mut file = std::fs::OpenOptions::new().read(true).write(true).open(path)?;
+        file.set_len(len)?;
+        let mut len = len;
+        if len > 0 {
+            // A last line that parsed but was never ended (a hand-edited log) is ended.
+            let mut last = [0u8];
+            file.seek(std::io::SeekFrom::Start(len - 1))?;
+            file.read_exact(&mut last)?;
+            if last[0] != b'\n' {
+                file.seek(std::io::SeekFrom::Start(len))?;
+                file.write_all(b"\n")?;
+                len += 1;
+            }
+        }
+        file.seek(std::io::SeekFrom::Start(len))?;
+        file.sync_data()?;
+        let back = std::time::Duration::from_secs_f64((last_t_ms / 1e3).max(0.0));
+        let started = std::time::Instant::now().checked_sub(back).unwrap_or_else(std::time::Instant::now);
+        Ok(LogWriter { path: path.to_path_buf(), file, next_seq, len, started })
     }
 
     /// Where the log stands now.
@@ -204,6 +244,8 @@ pub enum LogError {
     Line { path: PathBuf, line: usize, message: String },
     #[error("{}: the log has no start line", path.display())]
     NoStart { path: PathBuf },
+    #[error("{}: the log is of format {format}, newer than this choreo reads ({}): use a newer choreo", path.display(), LOG_FORMAT)]
+    Newer { path: PathBuf, format: u32 },
 }
 
 /// A whole session log, read back.
@@ -212,38 +254,57 @@ pub struct SessionLog {
     pub path: PathBuf,
     pub start: StartLine,
     pub lines: Vec<Line>,
+    /// Bytes of the whole lines (where a resumed session goes on writing).
+    pub whole_len: u64,
 }
 
 /// Reads a session log. A torn last line (a server killed mid-write, never acknowledged) is
 /// dropped with a warning; any other bad line is an error naming the file and line.
 pub fn read_log(path: &Path) -> Result<SessionLog, LogError> {
     let text = std::fs::read_to_string(path).map_err(|source| LogError::Io { path: path.to_path_buf(), source })?;
-    let raw: Vec<&str> = text.lines().collect();
     let mut lines = Vec::new();
-    for (i, l) in raw.iter().enumerate() {
+    let mut whole_len = 0u64;
+    let mut rest = text.as_str();
+    let mut number = 0;
+    while !rest.is_empty() {
+        number += 1;
+        let (l, torn) = match rest.find('\n') {
+            Some(i) => (&rest[..i], false),
+            None => (rest, true),
+        };
+        rest = if torn { "" } else { &rest[l.len() + 1..] };
         if l.trim().is_empty() {
+            whole_len += if torn { 0 } else { l.len() as u64 + 1 };
             continue;
         }
         match serde_json::from_str::<Line>(l) {
-            Ok(line) => lines.push(line),
-            Err(e) if i + 1 == raw.len() && !text.ends_with('\n') => {
-                tracing::warn!("{}: line {}: an unfinished last line is dropped ({e})", path.display(), i + 1)
+            Ok(line) => {
+                lines.push(line);
+                whole_len += l.len() as u64 + u64::from(!torn);
             }
-            Err(e) => return Err(LogError::Line { path: path.to_path_buf(), line: i + 1, message: e.to_string() }),
+            Err(e) if torn => {
+                tracing::warn!("{}: line {number}: an unfinished last line is dropped ({e})", path.display())
+            }
+            Err(e) => {
+                return Err(LogError::Line { path: path.to_path_buf(), line: number, message: e.to_string() });
+            }
         }
     }
     let start = match lines.first().map(|l| &l.event) {
         Some(Event::Start(s)) => s.clone(),
         _ => return Err(LogError::NoStart { path: path.to_path_buf() }),
     };
-    Ok(SessionLog { path: path.to_path_buf(), start, lines })
+    if start.format > LOG_FORMAT {
+        return Err(LogError::Newer { path: path.to_path_buf(), format: start.format });
+    }
+    Ok(SessionLog { path: path.to_path_buf(), start, lines, whole_len })
 }
 
 /// One round of a real session as it finally stood (undone steps taken out): what was shown,
 /// what was liked and rejected, and how long the person looked at it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct LoggedRound {
-    pub bar: usize,
+    pub bar: BarIndex,
     pub round: Round,
     /// From the round's showing to its closing (`more`, a `fix` on its bar, or the last line).
     pub seconds: f64,
@@ -286,9 +347,9 @@ impl SessionLog {
         let lines = self.effective();
         let end_ms = self.lines.last().map_or(0.0, |l| l.t_ms);
         // Per bar: the open round, its verdicts in click order, when it was shown.
-        let mut open: BTreeMap<usize, (Round, BTreeMap<usize, Verdict>, f64)> = BTreeMap::new();
+        let mut open: BTreeMap<BarIndex, (Round, BTreeMap<usize, Verdict>, f64)> = BTreeMap::new();
         let mut out = Vec::new();
-        let close = |bar: usize,
+        let close = |bar: BarIndex,
                      (mut round, verdicts, shown): (Round, BTreeMap<usize, Verdict>, f64),
                      at: f64,
                      by_more: bool,
@@ -306,7 +367,7 @@ impl SessionLog {
                 }
                 Event::Judge { bar, segment, verdict, .. } => {
                     if let Some((_, v, _)) = open.get_mut(bar) {
-                        v.insert(*segment, *verdict);
+                        v.insert(segment.index(), *verdict);
                     }
                 }
                 Event::More { bar, .. } => {
@@ -326,7 +387,7 @@ impl SessionLog {
 
     /// The bars fixed at the end, and for each the rounds it took (of its bar's search; 0 when
     /// fixed without a search).
-    pub fn fixed_bars(&self) -> BTreeMap<usize, (usize, usize)> {
+    pub fn fixed_bars(&self) -> BTreeMap<BarIndex, (SegmentId, usize)> {
         let mut fixed = BTreeMap::new();
         for line in self.effective() {
             match line.event {

@@ -1,4 +1,4 @@
-//! What the page draws: a dancer's points per frame, in millimetres, with the renderer's own
+//! Poses for drawing, in one place: a dancer's points per frame, in millimetres, with the renderer's own
 //! figure (limbs, radii, feet, head, colour) from [`crate::render::scene::prepare`], so that the
 //! browser's capsule body looks like the videos'. Poses, never pixels.
 

@@ -1,0 +1,729 @@
+//! One authoring session: the state of one person (or simulated user) authoring one dance to
+//! one song, the paper's Fig. 1 loop. The server ([`crate::serve`]) holds one per browser, the
+//! experiment's simulated users run theirs through [`simulate`], and the report reads the logs
+//! both leave ([`log`]).
+//!
+//! How it works:
+//!
+//! 1. A [`Song`] is what every session on one song shares: the database, the analysed music,
+//!    the settings, and the dance with nothing fixed (synthesized once).
+//! 2. An [`Authoring`] is one person's session on it: the bars whose search is open, each bar's
+//!    rounds ([`BarSearch`]: the rounds closed with their likes and rejections, the open one with
+//!    its verdicts), the fixed segments, the synthesized plan and its poses.
+//! 3. Every change goes through one function, [`Authoring::step`]: an [`Action`] in, an
+//!    [`Outcome`] out, its log lines written and synced before it returns (all or nothing: a
+//!    step whose lines cannot all be written is not taken).
+//! 4. Undo takes back the last step by rebuilding the state from the steps before it (the
+//!    search's determinism makes this exact: the same steps show the same rounds); redo takes
+//!    the step again, as a new step with lines of its own.
+//! 5. The log ([`log`]: JSON lines, versioned) is the session as data: the report reads its
+//!    rounds, a replay user ([`replay`]) plays its verdicts back, and `--resume` rebuilds the
+//!    session from it ([`Authoring::resume`]).
+
+pub mod log;
+pub mod replay;
+mod round;
+pub mod simulate;
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use crate::features::Database;
+use crate::ids::{BarIndex, SegmentId};
+use crate::music::MusicAnalysis;
+use crate::render::poses::{self, Poses};
+use crate::search::{Round, SearchSettings, Session};
+use crate::synthesis::{Dance, Plan, SynthesisSettings};
+use log::{Event, JunctionLine, LogWriter, Verdict};
+
+pub use round::shown_round;
+
+/// What every session of one song shares: the database, the song, the settings.
+pub struct Song {
+    pub db: Database,
+    pub music: MusicAnalysis,
+    pub search: SearchSettings,
+    pub synthesis: SynthesisSettings,
+    /// Segments the search may show and synthesis may use (one skeleton).
+    pub allowed: Vec<bool>,
+    /// Each bar's RMS percentile among the song's bars (the music fit's query).
+    pub percentile: Vec<f64>,
+    /// The dance with nothing fixed, where every session starts (synthesized once).
+    initial: (Plan, Arc<Poses>),
+    /// The database's source frames decoded once for every assembly of every session.
+    pub decoded: crate::synthesis::assemble::DecodedTakes,
+}
+
+/// At most this much memory for [`Song::decoded`] (the full CMU salsa set takes about 100 MB;
+/// takes past the budget are decoded at each assembly, as without the cache).
+pub const DECODED_BUDGET_BYTES: usize = 512 << 20;
+
+impl Song {
+    pub fn new(
+        db: Database,
+        music: MusicAnalysis,
+        search: SearchSettings,
+        synthesis: SynthesisSettings,
+    ) -> Result<Song, crate::synthesis::SynthesisError> {
+        let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new())?;
+        let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
+        let percentile = crate::features::percentiles(&rms);
+        let decoded = crate::synthesis::assemble::DecodedTakes::new(&db, DECODED_BUDGET_BYTES);
+        decoded.warm(&db);
+        tracing::info!(
+            "{}: source frames decoded once for every assembly: {:.0} MB",
+            db.name,
+            decoded.used_bytes() as f64 / 1e6
+        );
+        let (plan, poses) = page_dance(&db, &music, &synthesis, &BTreeMap::new(), &decoded)?;
+        Ok(Song { db, music, search, synthesis, allowed, percentile, initial: (plan, Arc::new(poses)), decoded })
+    }
+
+    /// The dance the page shows for the fixed bars ([`page_dance`]).
+    pub fn synthesize(
+        &self,
+        fixed: &BTreeMap<BarIndex, SegmentId>,
+    ) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
+        page_dance(&self.db, &self.music, &self.synthesis, fixed, &self.decoded)
+    }
+
+    /// A plan's dance at the output frame rate (`synthesis.output_fps`), for export.
+    pub fn full_rate(&self, plan: &Plan) -> Result<Dance, crate::synthesis::SynthesisError> {
+        crate::synthesis::assemble::assemble_with(
+            &self.db,
+            &crate::synthesis::placements(plan, &self.music),
+            self.synthesis.output_fps,
+            self.synthesis.blend_window_s,
+            Some(&self.decoded),
+        )
+    }
+
+    /// A new bar search on this song ([`BarSearch`]: round 0 not yet shown).
+    fn bar_session(&'static self, bar: BarIndex) -> Session<'static> {
+        let mut session = Session::new(self.db.features(), &self.search, self.percentile[bar.index()]);
+        session.restrict(&self.allowed);
+        session
+    }
+}
+
+/// The plan for the fixed bars and the poses the page draws, assembled at the page's frame
+/// rate ([`poses::PAGE_FPS`], or the output rate where that is lower) straight to points
+/// ([`crate::synthesis::assemble::assemble_points`]): the motion the export assembles from the
+/// same plan at the output rate ([`Song::full_rate`]), in a fraction of the time.
+fn page_dance(
+    db: &Database,
+    music: &MusicAnalysis,
+    settings: &SynthesisSettings,
+    fixed: &crate::synthesis::FixedBars,
+    decoded: &crate::synthesis::assemble::DecodedTakes,
+) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
+    let plan = crate::synthesis::plan(db, music, fixed, settings)?;
+    let points = crate::synthesis::assemble::assemble_points(
+        db,
+        &crate::synthesis::placements(&plan, music),
+        settings.output_fps.min(poses::PAGE_FPS),
+        settings.blend_window_s,
+        Some(decoded),
+    )?;
+    Ok((plan, poses::of_points(&points)))
+}
+
+/// A step that cannot be carried out, in words a person can act on (the server answers 4xx),
+/// or a log that cannot be written (the machine's failure: 500).
+#[derive(Debug, thiserror::Error)]
+pub enum StepError {
+    #[error("bar {bar} does not exist (the song has {bars} bars, 0 to {})", bars.saturating_sub(1))]
+    NoSuchBar { bar: BarIndex, bars: usize },
+    #[error("segment {segment} does not exist (the database has {segments} segments, 0 to {})", segments.saturating_sub(1))]
+    NoSuchSegment { segment: SegmentId, segments: usize },
+    #[error("segment {segment} cannot be used in this dance (another skeleton or count)")]
+    NotAllowed { segment: SegmentId },
+    #[error("bar {bar} has no search open: ask for its candidates first")]
+    NotOpen { bar: BarIndex },
+    #[error("segment {segment} is not one of bar {bar}'s candidates in round {round}")]
+    NotACandidate { bar: BarIndex, round: usize, segment: SegmentId },
+    #[error("bar {bar} is not fixed")]
+    NotFixed { bar: BarIndex },
+    #[error("bar {bar}: every segment has been shown; no more candidates")]
+    Exhausted { bar: BarIndex },
+    #[error("nothing to undo")]
+    NothingToUndo,
+    #[error("nothing to redo")]
+    NothingToRedo,
+    #[error("synthesis failed: {0}")]
+    Synthesis(String),
+    /// The step's log lines could not be written: the step was not taken (and, where
+    /// `not_put_back` says why, the session could not be rebuilt as it was either).
+    #[error("the session log {} cannot be written: {source}{}", path.display(),
+        not_put_back.as_ref().map(|r| format!("; and the session could not be put back as it was: {r}")).unwrap_or_default())]
+    Log {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+        not_put_back: Option<String>,
+    },
+}
+
+impl StepError {
+    /// Whether the request was at fault (4xx) rather than the machine (a log, 500).
+    pub fn is_request_error(&self) -> bool {
+        !matches!(self, StepError::Log { .. })
+    }
+}
+
+/// Why a session cannot be resumed from its log.
+#[derive(Debug, thiserror::Error)]
+pub enum ResumeError {
+    #[error(transparent)]
+    Log(#[from] log::LogError),
+    #[error("{}: cannot reopen the log to go on: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: cannot resume this session here: {what}", path.display())]
+    Other { path: PathBuf, what: String },
+}
+
+/// What a person can do to a session: every change goes through [`Authoring::step`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum Action {
+    /// Open a bar's search (round 0 shown); opening is not a step undo takes back.
+    Open { bar: BarIndex },
+    /// Like, reject or clear a verdict on a candidate of the bar's open round.
+    Judge { bar: BarIndex, segment: SegmentId, verdict: Verdict },
+    /// Close the bar's open round with its verdicts (relevance feedback) and show the next.
+    More { bar: BarIndex },
+    /// Fix a segment on a bar and synthesize the free bars again.
+    Fix { bar: BarIndex, segment: SegmentId },
+    /// Give a fixed bar back to synthesis.
+    Free { bar: BarIndex },
+    /// Take back the last step.
+    Undo,
+    /// Take the last step undone again.
+    Redo,
+}
+
+/// A step a person took (what undo takes back and redo takes again).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Step {
+    Judge { bar: BarIndex, segment: SegmentId, verdict: Verdict },
+    More { bar: BarIndex },
+    Fix { bar: BarIndex, segment: SegmentId },
+    Free { bar: BarIndex },
+}
+
+impl Step {
+    fn synthesizes(&self) -> bool {
+        matches!(self, Step::Fix { .. } | Step::Free { .. })
+    }
+}
+
+/// What a step did: the seqs of the log lines it wrote, and whether the dance changed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Outcome {
+    pub lines: Vec<u64>,
+    pub dance_changed: bool,
+}
+
+/// The search on one bar: the rounds closed so far and the open one.
+pub struct BarSearch {
+    session: Session<'static>,
+    pub closed: Vec<Round>,
+    /// The round on screen (liked and rejected empty: its verdicts are below).
+    pub open: Round,
+    /// Verdicts on the open round's candidates, by segment.
+    pub verdicts: BTreeMap<SegmentId, Verdict>,
+}
+
+impl BarSearch {
+    /// The bar's search with round 0 shown.
+    fn new(song: &'static Song, bar: BarIndex) -> Result<BarSearch, StepError> {
+        let mut session = song.bar_session(bar);
+        let open = propose(&mut session, &song.search, bar)?;
+        Ok(BarSearch { session, closed: Vec::new(), open, verdicts: BTreeMap::new() })
+    }
+
+    /// The open round's candidates with the given verdict.
+    fn with_verdict(&self, verdict: Verdict) -> Vec<usize> {
+        self.open.candidates.iter().copied().filter(|&c| self.verdicts.get(&SegmentId(c)) == Some(&verdict)).collect()
+    }
+}
+
+/// Proposes a bar's next round with the harness's session and fills its shown fields.
+fn propose(session: &mut Session<'static>, settings: &SearchSettings, bar: BarIndex) -> Result<Round, StepError> {
+    let r = session.round();
+    let (candidates, phi) = session.propose_with_spread();
+    if candidates.is_empty() {
+        return Err(StepError::Exhausted { bar });
+    }
+    Ok(shown_round(session, settings, r, candidates, phi))
+}
+
+/// One person's session.
+pub struct Authoring {
+    song: &'static Song,
+    /// Bars whose search has been opened, in order (opening is not a step: it stays).
+    opened: Vec<BarIndex>,
+    pub bars: BTreeMap<BarIndex, BarSearch>,
+    pub fixed: BTreeMap<BarIndex, SegmentId>,
+    pub plan: Plan,
+    /// The plan's dance as the page draws it.
+    pub poses: Arc<Poses>,
+    /// The steps taken (with the seq of the log line that recorded each).
+    steps: Vec<(Step, u64)>,
+    /// The steps undone since the last new step, latest last (what redo takes again).
+    undone: Vec<Step>,
+    /// Bumped at every change of the dance.
+    pub version: u64,
+}
+
+impl Authoring {
+    /// A session on the song: the whole dance synthesized with nothing fixed (Fig. 1 step 2;
+    /// the same for every session, so synthesized once per song).
+    pub fn new(song: &'static Song) -> Authoring {
+        let (plan, poses) = song.initial.clone();
+        Authoring {
+            song,
+            opened: Vec::new(),
+            bars: BTreeMap::new(),
+            fixed: BTreeMap::new(),
+            plan,
+            poses,
+            steps: Vec::new(),
+            undone: Vec::new(),
+            version: 0,
+        }
+    }
+
+    /// A new session whose log starts at `log`: its start line (what it runs on: the
+    /// database's and the song's content hashes, the settings) and the first dance's line.
+    pub fn begin(song: &'static Song, id: &str, music: &str, log: &mut LogWriter) -> Result<Authoring, StepError> {
+        let t0 = std::time::Instant::now();
+        let auth = Authoring::new(song);
+        let start = log::StartLine {
+            format: log::LOG_FORMAT,
+            session: id.to_string(),
+            db_name: song.db.name.clone(),
+            db_key: song.db.key.clone(),
+            segments: song.db.segments.len(),
+            music: music.to_string(),
+            music_hash: song.music.content_hash.clone(),
+            bars: song.music.bars.len(),
+            search: song.search.clone(),
+            synthesis: song.synthesis.clone(),
+            version: env!("CARGO_PKG_VERSION").to_string(),
+        };
+        let path = log.path().to_path_buf();
+        let failed = |source| StepError::Log { path, source, not_put_back: None };
+        let synthesis = auth.synthesis_event(t0);
+        log.append(Event::Start(start)).and_then(|_| log.append(synthesis)).map_err(failed)?;
+        Ok(auth)
+    }
+
+    /// The session a log records, rebuilt exactly as it stood (every step and undo in the
+    /// log's order; the search's determinism shows the same rounds), with its log reopened to
+    /// go on. A log of another database, song or settings is refused (its ids and rounds would
+    /// mean something else), as is one whose rounds this song does not show again.
+    pub fn resume(song: &'static Song, path: &std::path::Path) -> Result<(Authoring, LogWriter), ResumeError> {
+        let read = log::read_log(path)?;
+        let st = &read.start;
+        let refuse = |what: String| ResumeError::Other { path: path.to_path_buf(), what };
+        if st.db_key != song.db.key || st.segments != song.db.segments.len() {
+            return Err(refuse(format!(
+                "the session ran on another database ({}, key {}; this server has {}, key {})",
+                st.db_name, st.db_key, song.db.name, song.db.key
+            )));
+        }
+        if st.music_hash != song.music.content_hash {
+            return Err(refuse(format!(
+                "the session ran on another song ({}, content hash {}; this server's is {})",
+                st.music, st.music_hash, song.music.content_hash
+            )));
+        }
+        if st.search != song.search || st.synthesis != song.synthesis {
+            return Err(refuse("the session ran under other search or synthesis settings".into()));
+        }
+        let mut auth = Authoring::new(song);
+        for line in &read.lines {
+            let at = |e: StepError| refuse(format!("line {} (seq {}): {e}", line.seq + 1, line.seq));
+            let step = match &line.event {
+                Event::Shown { bar, round } if !auth.bars.contains_key(bar) => {
+                    auth.open(*bar).map_err(at)?;
+                    if auth.bars[bar].open.candidates != round.candidates {
+                        return Err(refuse(format!("bar {bar}: the log's round 0 is not what this session shows")));
+                    }
+                    continue;
+                }
+                Event::Judge { bar, segment, verdict, .. } => {
+                    Step::Judge { bar: *bar, segment: *segment, verdict: *verdict }
+                }
+                Event::More { bar, .. } => Step::More { bar: *bar },
+                Event::Fix { bar, segment } => Step::Fix { bar: *bar, segment: *segment },
+                Event::Free { bar } => Step::Free { bar: *bar },
+                Event::Undo { undoes } => {
+                    let Some((last, seq)) = auth.steps.pop() else {
+                        return Err(at(StepError::NothingToUndo));
+                    };
+                    if seq != *undoes {
+                        return Err(refuse(format!(
+                            "seq {}: undoes seq {undoes}, but the last step is seq {seq}",
+                            line.seq
+                        )));
+                    }
+                    auth.undone.push(last);
+                    auth.rebuild(false).map_err(at)?;
+                    continue;
+                }
+                _ => continue,
+            };
+            // A step the same as the last one undone is taken as its redo.
+            let redo = auth.undone.last() == Some(&step);
+            match step {
+                // The dance is synthesized once, at the end.
+                Step::Fix { bar, segment } => {
+                    auth.check_bar(bar).and_then(|()| auth.check_segment(segment)).map_err(at)?;
+                    auth.fixed.insert(bar, segment);
+                }
+                Step::Free { bar } => {
+                    auth.fixed.remove(&bar).ok_or(StepError::NotFixed { bar }).map_err(at)?;
+                }
+                ref s => {
+                    auth.apply(s).map_err(at)?;
+                }
+            }
+            auth.steps.push((step, line.seq));
+            if redo {
+                auth.undone.pop();
+            } else {
+                auth.undone.clear();
+            }
+        }
+        if !auth.fixed.is_empty() {
+            auth.resynthesize().map_err(|e| refuse(e.to_string()))?;
+        }
+        let (next_seq, last_t_ms) = read.lines.last().map_or((0, 0.0), |l| (l.seq + 1, l.t_ms));
+        let writer = LogWriter::reopen(path, next_seq, read.whole_len, last_t_ms)
+            .map_err(|source| ResumeError::Io { path: path.to_path_buf(), source })?;
+        Ok((auth, writer))
+    }
+
+    pub fn song(&self) -> &'static Song {
+        self.song
+    }
+
+    pub fn can_undo(&self) -> bool {
+        !self.steps.is_empty()
+    }
+
+    pub fn can_redo(&self) -> bool {
+        !self.undone.is_empty()
+    }
+
+    /// The one way a session changes: carries out `action`, writes its log lines (each synced)
+    /// and returns what it did, all or nothing. If a line cannot be written, the lines already
+    /// written are taken back out of the log and the step out of the session (rebuilt from the
+    /// steps before it), so the session stays what its log says.
+    pub fn step(&mut self, log: &mut LogWriter, action: Action) -> Result<Outcome, StepError> {
+        match action {
+            Action::Open { bar } => self.logged_open(log, bar),
+            Action::Judge { bar, segment, verdict } => {
+                self.logged_step(log, Step::Judge { bar, segment, verdict }, true)
+            }
+            Action::More { bar } => self.logged_step(log, Step::More { bar }, true),
+            Action::Fix { bar, segment } => self.logged_step(log, Step::Fix { bar, segment }, true),
+            Action::Free { bar } => self.logged_step(log, Step::Free { bar }, true),
+            Action::Undo => self.logged_undo(log),
+            Action::Redo => {
+                let step = self.undone.last().cloned().ok_or(StepError::NothingToRedo)?;
+                let outcome = self.logged_step(log, step, false)?;
+                self.undone.pop();
+                Ok(outcome)
+            }
+        }
+    }
+
+    fn check_bar(&self, bar: BarIndex) -> Result<(), StepError> {
+        let bars = self.song.music.bars.len();
+        if bar.index() >= bars { Err(StepError::NoSuchBar { bar, bars }) } else { Ok(()) }
+    }
+
+    fn check_segment(&self, segment: SegmentId) -> Result<(), StepError> {
+        let segments = self.song.db.segments.len();
+        if segment.index() >= segments {
+            return Err(StepError::NoSuchSegment { segment, segments });
+        }
+        if !self.song.allowed[segment.index()] {
+            return Err(StepError::NotAllowed { segment });
+        }
+        Ok(())
+    }
+
+    /// Opens the search on a bar (round 0 shown) if it is not open; returns the round newly
+    /// shown, if any (for the log).
+    fn open(&mut self, bar: BarIndex) -> Result<Option<Round>, StepError> {
+        self.check_bar(bar)?;
+        if self.bars.contains_key(&bar) {
+            return Ok(None);
+        }
+        let search = BarSearch::new(self.song, bar)?;
+        let open = search.open.clone();
+        self.bars.insert(bar, search);
+        self.opened.push(bar);
+        Ok(Some(open))
+    }
+
+    fn bar_search(&mut self, bar: BarIndex) -> Result<&mut BarSearch, StepError> {
+        self.check_bar(bar)?;
+        self.bars.get_mut(&bar).ok_or(StepError::NotOpen { bar })
+    }
+
+    /// A like, reject or cleared verdict on a candidate of the bar's open round. Returns the
+    /// round it applies to.
+    fn judge(&mut self, bar: BarIndex, segment: SegmentId, verdict: Verdict) -> Result<usize, StepError> {
+        let segments = self.song.db.segments.len();
+        if segment.index() >= segments {
+            return Err(StepError::NoSuchSegment { segment, segments });
+        }
+        let b = self.bar_search(bar)?;
+        if !b.open.candidates.contains(&segment.index()) {
+            return Err(StepError::NotACandidate { bar, round: b.open.round, segment });
+        }
+        match verdict {
+            Verdict::None => b.verdicts.remove(&segment),
+            v => b.verdicts.insert(segment, v),
+        };
+        Ok(b.open.round)
+    }
+
+    /// Closes the bar's open round with its verdicts (relevance feedback) and shows the next;
+    /// returns the closed round (with its likes and rejections) and the new one.
+    fn more(&mut self, bar: BarIndex) -> Result<(Round, Round), StepError> {
+        let song = self.song;
+        let settings = &song.search;
+        let b = self.bar_search(bar)?;
+        let mut closed = b.open.clone();
+        closed.liked = b.with_verdict(Verdict::Like);
+        closed.rejected = b.with_verdict(Verdict::Reject);
+        b.session.record(&closed.candidates, &closed.liked, &closed.rejected);
+        let next = match propose(&mut b.session, settings, bar) {
+            Ok(n) => n,
+            Err(e) => {
+                // Undo the record by rebuilding this bar's session from its closed rounds.
+                let mut s = song.bar_session(bar);
+                for r in &b.closed {
+                    s.record(&r.candidates, &r.liked, &r.rejected);
+                }
+                b.session = s;
+                return Err(e);
+            }
+        };
+        b.closed.push(closed.clone());
+        b.open = next.clone();
+        b.verdicts.clear();
+        Ok((closed, next))
+    }
+
+    /// Fixes a segment on a bar and synthesizes the free bars again (Fig. 1 steps 1, 4, 5).
+    fn fix(&mut self, bar: BarIndex, segment: SegmentId) -> Result<(), StepError> {
+        self.check_bar(bar)?;
+        self.check_segment(segment)?;
+        let before = self.fixed.insert(bar, segment);
+        if let Err(e) = self.resynthesize() {
+            match before {
+                Some(s) => self.fixed.insert(bar, s),
+                None => self.fixed.remove(&bar),
+            };
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// Gives a fixed bar back to synthesis and synthesizes again.
+    fn free(&mut self, bar: BarIndex) -> Result<(), StepError> {
+        self.check_bar(bar)?;
+        let Some(seg) = self.fixed.remove(&bar) else { return Err(StepError::NotFixed { bar }) };
+        if let Err(e) = self.resynthesize() {
+            self.fixed.insert(bar, seg);
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// Synthesizes the free bars around the fixed ones.
+    fn resynthesize(&mut self) -> Result<(), StepError> {
+        let song = self.song;
+        let (plan, poses) = song.synthesize(&self.fixed).map_err(|e| StepError::Synthesis(e.to_string()))?;
+        self.plan = plan;
+        self.poses = Arc::new(poses);
+        self.version += 1;
+        Ok(())
+    }
+
+    /// Applies a step (already checked, or taken from a valid history); returns its events.
+    fn apply(&mut self, step: &Step) -> Result<Vec<Event>, StepError> {
+        let mut events = Vec::new();
+        match *step {
+            Step::Judge { bar, segment, verdict } => {
+                let round = self.judge(bar, segment, verdict)?;
+                events.push(Event::Judge { bar, round, segment, verdict });
+            }
+            Step::More { bar } => {
+                let (closed, next) = self.more(bar)?;
+                events.push(Event::More { bar, round: closed.round, liked: closed.liked, rejected: closed.rejected });
+                events.push(Event::Shown { bar, round: next });
+            }
+            Step::Fix { bar, segment } => {
+                self.fix(bar, segment)?;
+                events.push(Event::Fix { bar, segment });
+            }
+            Step::Free { bar } => {
+                self.free(bar)?;
+                events.push(Event::Free { bar });
+            }
+        }
+        Ok(events)
+    }
+
+    /// The `synthesis` line after a change of the dance.
+    fn synthesis_event(&self, t0: std::time::Instant) -> Event {
+        Event::Synthesis {
+            fixed: self.fixed.iter().map(|(b, s)| (*b, *s)).collect(),
+            mean_s_seg: self.plan.mean_s_seg,
+            server_ms: t0.elapsed().as_secs_f64() * 1e3,
+            junctions: self.junctions(),
+        }
+    }
+
+    /// Applies a step, logs what it did (synced), and remembers it for undo: all or nothing.
+    /// A new step (`fresh`) forgets what redo could take again.
+    fn logged_step(&mut self, log: &mut LogWriter, step: Step, fresh: bool) -> Result<Outcome, StepError> {
+        let t0 = std::time::Instant::now();
+        let mark = log.mark();
+        let events = self.apply(&step)?;
+        let synthesized = step.synthesizes();
+        let mut lines = Vec::new();
+        let written = events.into_iter().try_for_each(|e| log.append(e).map(|seq| lines.push(seq)));
+        let written = written.and_then(|()| {
+            if synthesized { log.append(self.synthesis_event(t0)).map(|seq| lines.push(seq)) } else { Ok(()) }
+        });
+        match written {
+            Ok(()) => {
+                self.steps.push((step, lines[0]));
+                if fresh {
+                    self.undone.clear();
+                }
+                Ok(Outcome { lines, dance_changed: synthesized })
+            }
+            Err(e) => {
+                take_back(log, mark);
+                Err(self.log_failed(log, e, synthesized))
+            }
+        }
+    }
+
+    /// The error for a step its log could not record, once the session is rebuilt without it.
+    fn log_failed(&mut self, log: &LogWriter, source: std::io::Error, synthesize: bool) -> StepError {
+        tracing::error!("{}: {source}", log.path().display());
+        let not_put_back = self.rebuild(synthesize).err().map(|r| r.to_string());
+        StepError::Log { path: log.path().to_path_buf(), source, not_put_back }
+    }
+
+    /// Opens a bar's search and logs the round shown; a round that cannot be logged is not kept.
+    fn logged_open(&mut self, log: &mut LogWriter, bar: BarIndex) -> Result<Outcome, StepError> {
+        let Some(round) = self.open(bar)? else { return Ok(Outcome::default()) };
+        match log.append(Event::Shown { bar, round }) {
+            Ok(seq) => Ok(Outcome { lines: vec![seq], dance_changed: false }),
+            Err(source) => {
+                // No step can concern a bar not yet open, and a fix lives in `fixed`, not in
+                // the bar's search: forgetting the bar puts the session back as it was.
+                self.bars.remove(&bar);
+                self.opened.retain(|&b| b != bar);
+                tracing::error!("{}: {source}", log.path().display());
+                Err(StepError::Log { path: log.path().to_path_buf(), source, not_put_back: None })
+            }
+        }
+    }
+
+    /// Undoes the last step and logs it, all or nothing: if the log cannot say so, the step is
+    /// put back (and the log as it was).
+    fn logged_undo(&mut self, log: &mut LogWriter) -> Result<Outcome, StepError> {
+        let t0 = std::time::Instant::now();
+        let version = self.version;
+        let mark = log.mark();
+        let Some((last, seq)) = self.steps.pop() else { return Err(StepError::NothingToUndo) };
+        self.rebuild(last.synthesizes())?;
+        let mut lines = Vec::new();
+        let written = log.append(Event::Undo { undoes: seq }).map(|s| lines.push(s)).and_then(|()| {
+            if self.version != version { log.append(self.synthesis_event(t0)).map(|s| lines.push(s)) } else { Ok(()) }
+        });
+        if let Err(e) = written {
+            take_back(log, mark);
+            let synthesize = last.synthesizes();
+            self.steps.push((last, seq));
+            return Err(self.log_failed(log, e, synthesize));
+        }
+        self.undone.push(last);
+        Ok(Outcome { lines, dance_changed: self.version != version })
+    }
+
+    /// Rebuilds the state from the steps kept: every opened bar's first round, then every
+    /// step in order, and one synthesis at the end if `synthesize` (the search's determinism
+    /// makes this exact). What undo does, and what takes back a step its log could not record.
+    fn rebuild(&mut self, synthesize: bool) -> Result<(), StepError> {
+        let song = self.song;
+        let mut bars = BTreeMap::new();
+        for &bar in &self.opened {
+            bars.insert(bar, BarSearch::new(song, bar)?);
+        }
+        self.bars = bars;
+        self.fixed.clear();
+        let steps = std::mem::take(&mut self.steps);
+        for (step, _) in &steps {
+            match *step {
+                Step::Fix { bar, segment } => {
+                    self.fixed.insert(bar, segment);
+                }
+                Step::Free { bar } => {
+                    self.fixed.remove(&bar);
+                }
+                ref s => {
+                    self.apply(s)?;
+                }
+            }
+        }
+        self.steps = steps;
+        if synthesize {
+            self.resynthesize()?;
+        }
+        Ok(())
+    }
+
+    /// The dance per bar, in the junctions table's fields.
+    pub fn junctions(&self) -> Vec<JunctionLine> {
+        let db = &self.song.db;
+        self.plan
+            .bars
+            .iter()
+            .enumerate()
+            .map(|(k, b)| JunctionLine {
+                bar: BarIndex(b.bar),
+                segment: SegmentId(b.segment),
+                fixed: b.fixed,
+                s_seg: b.s_seg,
+                cost: b.cost,
+                successor: (k > 0).then(|| db.true_successor(self.plan.bars[k - 1].segment) == Some(b.segment)),
+                warp: b.warp,
+            })
+            .collect()
+    }
+}
+
+/// Takes a failed step's lines back out of its log (what cannot be is said in the server's log).
+fn take_back(log: &mut LogWriter, mark: log::Mark) {
+    if let Err(t) = log.rollback(mark) {
+        tracing::error!("{}: cannot take a failed step's lines back out: {t}", log.path().display());
+    }
+}

@@ -1,0 +1,168 @@
+//! The authoring session (`choreo::session`) on the bundled data, driven through its one
+//! `step`: the paper's Fig. 1 editing loop (fixed bars never move), undo and redo, and a
+//! session resumed from its log exactly as it stood.
+
+mod common;
+
+use choreo::ids::{BarIndex, SegmentId};
+use choreo::session::log::{LogWriter, Verdict};
+use choreo::session::{Action, Authoring, Song, StepError};
+
+fn song() -> &'static Song {
+    let db = choreo::features::read_database(&common::server::sample_db_file()).unwrap();
+    Box::leak(Box::new(
+        Song::new(db, common::analysis(&common::vibe_ace()), Default::default(), Default::default()).unwrap(),
+    ))
+}
+
+fn begin(song: &'static Song, dir: &std::path::Path) -> (Authoring, LogWriter, std::path::PathBuf) {
+    let path = dir.join("s0123456789abcdef.jsonl");
+    let mut log = LogWriter::create(&path).unwrap();
+    let auth = Authoring::begin(song, "s0123456789abcdef", "vibe-ace", &mut log).unwrap();
+    (auth, log, path)
+}
+
+/// Allowed segments, the first few (the dance may use them).
+fn allowed(song: &Song, n: usize) -> Vec<SegmentId> {
+    song.allowed.iter().enumerate().filter(|(_, a)| **a).map(|(i, _)| SegmentId(i)).take(n).collect()
+}
+
+/// Everything a session is, for comparing two.
+fn state(a: &Authoring) -> impl PartialEq + std::fmt::Debug + use<> {
+    let bars: Vec<_> = a.bars.iter().map(|(b, s)| (*b, s.closed.clone(), s.open.clone(), s.verdicts.clone())).collect();
+    (bars, a.fixed.clone(), a.plan.clone(), a.can_undo())
+}
+
+#[test]
+fn the_editing_loop_keeps_fixed_bars() {
+    let song = song();
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut s, mut log, _) = begin(song, tmp.path());
+    let seg = allowed(song, 40);
+    let (four, nine) = (BarIndex(4), BarIndex(9));
+    s.step(&mut log, Action::Fix { bar: four, segment: seg[10] }).unwrap();
+    assert_eq!(s.plan.bars[4].segment, seg[10].index());
+    // Keep what synthesis put on bar 9, change bar 4: bar 9 stays, bar 4 changes.
+    let kept = SegmentId(s.plan.bars[9].segment);
+    s.step(&mut log, Action::Fix { bar: nine, segment: kept }).unwrap();
+    s.step(&mut log, Action::Fix { bar: four, segment: seg[20] }).unwrap();
+    assert_eq!(s.plan.bars[4].segment, seg[20].index());
+    assert_eq!(s.plan.bars[9].segment, kept.index());
+    assert!(s.plan.bars[4].fixed && s.plan.bars[9].fixed);
+    s.step(&mut log, Action::Free { bar: four }).unwrap();
+    assert!(!s.fixed.contains_key(&four) && !s.plan.bars[4].fixed);
+    assert_eq!(s.plan.bars[9].segment, kept.index(), "a fixed bar never moves");
+    // Bad ids are refused by name and change nothing.
+    let before = state(&s);
+    let e = s.step(&mut log, Action::Fix { bar: BarIndex(10_000), segment: seg[1] }).unwrap_err();
+    assert!(matches!(e, StepError::NoSuchBar { .. }) && e.is_request_error(), "{e}");
+    let e = s.step(&mut log, Action::Fix { bar: four, segment: SegmentId(1_000_000) }).unwrap_err();
+    assert!(matches!(e, StepError::NoSuchSegment { .. }), "{e}");
+    assert!(matches!(s.step(&mut log, Action::Free { bar: four }), Err(StepError::NotFixed { .. })));
+    assert!(matches!(s.step(&mut log, Action::More { bar: four }), Err(StepError::NotOpen { .. })));
+    assert!(state(&s) == before);
+}
+
+#[test]
+fn undo_and_redo_walk_the_steps_back_and_forth() {
+    let song = song();
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut s, mut log, _) = begin(song, tmp.path());
+    let bar = BarIndex(3);
+    s.step(&mut log, Action::Open { bar }).unwrap();
+    let c: Vec<SegmentId> = s.bars[&bar].open.candidates.iter().map(|&c| SegmentId(c)).collect();
+    let mut states = vec![state(&s)];
+    for action in [
+        Action::Judge { bar, segment: c[0], verdict: Verdict::Like },
+        Action::Judge { bar, segment: c[1], verdict: Verdict::Reject },
+        Action::More { bar },
+        Action::Fix { bar, segment: c[0] },
+    ] {
+        s.step(&mut log, action).unwrap();
+        states.push(state(&s));
+    }
+    assert!(!s.can_redo());
+    for k in (0..4).rev() {
+        s.step(&mut log, Action::Undo).unwrap();
+        assert!(state(&s) == states[k], "undo {k}");
+        assert!(s.can_redo());
+    }
+    assert!(matches!(s.step(&mut log, Action::Undo), Err(StepError::NothingToUndo)));
+    for k in 1..=4 {
+        s.step(&mut log, Action::Redo).unwrap();
+        assert!(state(&s) == states[k], "redo {k}");
+    }
+    assert!(matches!(s.step(&mut log, Action::Redo), Err(StepError::NothingToRedo)));
+    // A new step after an undo forgets what redo could take again.
+    s.step(&mut log, Action::Undo).unwrap();
+    s.step(&mut log, Action::Free { bar: BarIndex(0) }).unwrap_err();
+    s.step(
+        &mut log,
+        Action::Judge { bar, segment: SegmentId(s.bars[&bar].open.candidates[2]), verdict: Verdict::Like },
+    )
+    .unwrap();
+    assert!(!s.can_redo());
+}
+
+#[test]
+fn a_session_resumed_from_its_log_is_what_it_was() {
+    let song = song();
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut s, mut log, path) = begin(song, tmp.path());
+    let (a, b) = (BarIndex(2), BarIndex(7));
+    s.step(&mut log, Action::Open { bar: a }).unwrap();
+    let c: Vec<SegmentId> = s.bars[&a].open.candidates.iter().map(|&c| SegmentId(c)).collect();
+    s.step(&mut log, Action::Judge { bar: a, segment: c[2], verdict: Verdict::Like }).unwrap();
+    s.step(&mut log, Action::Judge { bar: a, segment: c[4], verdict: Verdict::Reject }).unwrap();
+    s.step(&mut log, Action::More { bar: a }).unwrap();
+    s.step(
+        &mut log,
+        Action::Judge { bar: a, segment: SegmentId(s.bars[&a].open.candidates[1]), verdict: Verdict::Like },
+    )
+    .unwrap();
+    s.step(&mut log, Action::Fix { bar: a, segment: c[2] }).unwrap();
+    s.step(&mut log, Action::Open { bar: b }).unwrap();
+    let d = SegmentId(s.bars[&b].open.candidates[0]);
+    s.step(&mut log, Action::Fix { bar: b, segment: d }).unwrap();
+    s.step(&mut log, Action::Undo).unwrap();
+    s.step(&mut log, Action::Undo).unwrap();
+    s.step(&mut log, Action::Redo).unwrap();
+    let was = (state(&s), s.can_redo());
+    drop(log);
+
+    let (mut r, mut log) = Authoring::resume(song, &path).unwrap_or_else(|e| panic!("{e}"));
+    assert!((state(&r), r.can_redo()) == was, "the resumed session is the session as it stood, redo included");
+    // It goes on in the same log, seqs running on; the next redo is the same on both.
+    r.step(&mut log, Action::Redo).unwrap();
+    let read = choreo::session::log::read_log(&path).unwrap();
+    assert!(read.lines.iter().enumerate().all(|(i, l)| l.seq == i as u64), "seqs run on without gaps");
+    assert_eq!(r.fixed.get(&b), Some(&d));
+    // And a resume of that log is the same again.
+    drop(log);
+    let (again, _) = Authoring::resume(song, &path).unwrap();
+    assert!(state(&again) == state(&r));
+}
+
+#[test]
+fn a_log_of_another_song_or_a_torn_log_is_handled() {
+    let song = song();
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut s, mut log, path) = begin(song, tmp.path());
+    s.step(&mut log, Action::Fix { bar: BarIndex(1), segment: allowed(song, 3)[2] }).unwrap();
+    drop(log);
+    // Another song's hash: refused, naming the log and the reason.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let other = tmp.path().join("other.jsonl");
+    std::fs::write(&other, text.replacen(&song.music.content_hash, "0000", 1)).unwrap();
+    let e = Authoring::resume(song, &other).err().expect("another song is refused").to_string();
+    assert!(e.contains("another song") && e.contains("other.jsonl"), "{e}");
+    // A torn last line (a server killed mid-write) is dropped; the session goes on after it.
+    let torn = tmp.path().join("torn.jsonl");
+    std::fs::write(&torn, format!("{text}{{\"seq\": 99, \"t_ms\"")).unwrap();
+    let (r, mut log) = Authoring::resume(song, &torn).unwrap();
+    assert_eq!(r.fixed.len(), 1);
+    let mut r = r;
+    r.step(&mut log, Action::Free { bar: BarIndex(1) }).unwrap();
+    let read = choreo::session::log::read_log(&torn).unwrap();
+    assert!(read.lines.iter().enumerate().all(|(i, l)| l.seq == i as u64));
+}
