@@ -1,24 +1,11 @@
-#!/usr/bin/env python3
-"""A taste computed outside choreo: a utility for every window of every take, from raw BVH.
+"""Shared by the taste scripts: a small BVH reader and forward kinematics (Python's standard
+library only; nothing of choreo's features, beats or segments), and the CSV every taste writes.
 
-Reads each BVH file (plain or .gz) with its own small parser and forward kinematics (Python's
-standard library only; nothing of choreo's features, beats or segments), and writes a CSV with
-the columns file,start_frame,utility that a user `kind = "table"` reads. A row is written every
-`--step` frames; its utility describes the `--window` frames from that start (84 frames is
-about 4 counts of salsa at 60 fps). choreo matches each of its segments to the row of its take
-nearest its first frame, within half a count, so the rows need no knowledge of the segments.
-
-Tastes (both non-monotone: the best lies inside the range, not at an edge):
-  hands-at-shoulders  minus the mean height difference between each wrist and its shoulder
-                      (a choreographer who wants the arms held at shoulder height);
-  medium-footwork     minus the distance of the window's mean horizontal ankle speed from the
-                      median over every window of every file (footwork neither slow nor fast).
-
-  scripts/taste-table.py --taste hands-at-shoulders ../shared/data/motion/cmu-salsa/*.bvh \
-      > data/tastes/hands-at-shoulders.csv
-
-Joint names default to the CMU salsa skeleton's (lHand, rHand, lShldr, rShldr, lFoot, rFoot);
-change them with --joints.
+A taste script computes a utility for every window of every take from raw joint positions and
+writes `file,start_frame,utility` rows, one every `--step` frames, each describing the
+`--window` frames from its start (84 frames is about 4 counts of salsa at 60 fps). choreo
+matches each of its segments to the row of its take nearest its first frame, within half a
+count (`kind = "table"` users), so the rows need no knowledge of the segments.
 """
 
 import argparse
@@ -125,42 +112,53 @@ def positions(joints, frames, stride, values, wanted):
     return out
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--taste", required=True, choices=["hands-at-shoulders", "medium-footwork"])
+
+CMU = {"lHand": "lHand", "rHand": "rHand", "lShldr": "lShldr", "rShldr": "rShldr", "lFoot": "lFoot", "rFoot": "rFoot", "hip": "hip", "head": "head"}
+
+
+def arguments(doc):
+    """The options every taste script takes."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--window", type=int, default=84)
     ap.add_argument("--step", type=int, default=6)
-    ap.add_argument("--joints", default="lHand,rHand,lShldr,rShldr,lFoot,rFoot")
     ap.add_argument("files", nargs="+")
-    a = ap.parse_args()
-    names = a.joints.split(",")
-    rows = []
-    for path in sorted(a.files):
+    return ap
+
+
+def takes(files, names):
+    """Per file (sorted by name): its base name, frame count and the named joints' positions."""
+    for path in sorted(files):
         joints, frames, stride, values = parse_bvh(read_text(path))
         index = {jt["name"]: k for k, jt in enumerate(joints) if jt["name"]}
         missing = [n for n in names if n not in index]
         if missing:
             sys.exit(f"{path}: no joint named {', '.join(missing)}")
-        lw, rw, ls, rs, lf, rf = (index[n] for n in names)
-        p = positions(joints, frames, stride, values, [lw, rw, ls, rs, lf, rf])
-        for start in range(0, max(frames - a.window, 0) + 1, a.step):
-            w = range(start, start + a.window)
-            if a.taste == "hands-at-shoulders":
-                d = [0.5 * (abs(p[lw][f][1] - p[ls][f][1]) + abs(p[rw][f][1] - p[rs][f][1])) for f in w]
-                rows.append([os.path.basename(path), start, -statistics.fmean(d)])
-            else:
-                sp = [0.5 * (math.hypot(p[lf][f + 1][0] - p[lf][f][0], p[lf][f + 1][2] - p[lf][f][2]) + math.hypot(p[rf][f + 1][0] - p[rf][f][0], p[rf][f + 1][2] - p[rf][f][2])) for f in range(start, start + a.window - 1)]
-                rows.append([os.path.basename(path), start, statistics.fmean(sp)])
-    if a.taste == "medium-footwork":
-        mid = statistics.median(r[2] for r in rows)
-        for r in rows:
-            r[2] = -abs(r[2] - mid)
-    out = sys.stdout
-    out.write(f"# {a.taste}: made by scripts/taste-table.py --window {a.window} --step {a.step} from raw BVH positions\n")
+        p = positions(joints, frames, stride, values, [index[n] for n in names])
+        yield os.path.basename(path), frames, {n: p[index[n]] for n in names}
+
+
+def windows(frames, window, step):
+    return range(0, max(frames - window, 0) + 1, step)
+
+
+def inside(rows, share):
+    """Makes a taste non-monotone: minus the distance from the value at quantile `share` of
+    every row (the best lies inside the range, not at an edge)."""
+    values = sorted(r[2] for r in rows)
+    at = share * (len(values) - 1)  # the quantile, interpolated (share 0.5: the median)
+    lo, hi = math.floor(at), math.ceil(at)
+    target = values[lo] + (values[hi] - values[lo]) * (at - lo)
+    for r in rows:
+        r[2] = -abs(r[2] - target)
+
+
+def write(name, a, rows, out=sys.stdout):
+    script = os.path.basename(sys.argv[0])
+    out.write(f"# {name}: made by scripts/tastes/{script} --window {a.window} --step {a.step} from raw BVH positions\n")
     out.write("file,start_frame,utility\n")
     for f, s, u in rows:
         out.write(f"{f},{s},{u:.6g}\n")
 
 
-if __name__ == "__main__":
-    main()
+def horizontal(a, b):
+    return math.hypot(a[0] - b[0], a[2] - b[2])
