@@ -285,6 +285,60 @@ fn bench_search(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &Feat
             target: "".into(),
         });
     }
+    // The learned feedback: one round (the model's update on a round's choices, then the next
+    // 6 candidates) at round 3 of a session, beside Rocchio's above.
+    let allowed = choreo::synthesis::allowed_segments(db, &Default::default()).expect("allowed");
+    let bank = choreo::search::bank::bank_for(db, &allowed).expect("bank");
+    let big_bank = std::sync::Arc::new(synthetic_bank(&bank, big.intensity_percentile.len(), 1));
+    let settings = SearchSettings { feedback: choreo::search::FeedbackKind::Learned, ..Default::default() };
+    for (name, tables, bank) in [("salsa", db.features(), bank.clone()), ("20,000 synthetic", big, big_bank)] {
+        let n = tables.intensity_percentile.len();
+        let reps = if n > 5000 { 20 } else { 100 };
+        let mut per_round = Vec::new();
+        for r in 0..reps {
+            let mut s = Session::new(tables, &settings, (r as f64 * 0.13) % 1.0).with_learner(bank.clone());
+            for _ in 0..3 {
+                let c = s.propose();
+                s.record(&c, &c[..1], &c[4..]);
+            }
+            let c = s.propose();
+            let (_, dt) = time(|| {
+                s.record(&c, &c[..1], &c[4..]);
+                s.propose()
+            });
+            per_round.push(dt);
+        }
+        rows.push(Row {
+            group: "search",
+            what: format!("learned: update and next round of 6, {name} ({n} segments, bank of {})", bank.dim),
+            value: median(per_round) * 1e3,
+            unit: "ms",
+            target: if n > 5000 { "< 50 ms".into() } else { "< 5 ms".into() },
+        });
+    }
+}
+
+/// A bank of `n` segments: the real bank's rows, tiled, each with a little noise (as the
+/// synthetic feature tables tile the real ones).
+fn synthetic_bank(real: &choreo::search::bank::FeatureBank, n: usize, seed: u64) -> choreo::search::bank::FeatureBank {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let d = real.dim;
+    let mut scores = Vec::with_capacity(n * d);
+    for k in 0..n {
+        for &v in real.row(k % real.segments) {
+            scores.push(v + (rng.random::<f64>() - 0.5) * 0.2);
+        }
+    }
+    choreo::search::bank::FeatureBank {
+        segments: n,
+        dim: d,
+        scores,
+        sd: real.sd.clone(),
+        columns: Vec::new(),
+        z: Vec::new(),
+        explained: real.explained,
+    }
 }
 
 fn bench_synth(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &FeatureTables, dir: &Path) {

@@ -367,6 +367,11 @@ function showRound(r) {
   $('candidates-panel').hidden = false;
   $('round-title').textContent = `Bar ${r.bar}, round ${r.round + 1} (tau ${r.tau.toFixed(2)}, rho ${r.rho.toFixed(2)}, mean D ${r.diversity.toFixed(2)})`;
   $('free').disabled = r.fixed_segment == null;
+  // With the learned feedback, what it has learned so far, in words.
+  const words = (r.learned || []).map((l) => `${l.weight > 0 ? 'more' : 'less'} ${l.feature}`);
+  $('learned').textContent = r.feedback === 'learned'
+    ? (words.length ? `Learned so far: ${words.join(', ')}` : 'Learning from your likes and rejections')
+    : '';
   r.candidates.forEach((cand, i) => {
     const c = cells[i];
     c.segment = cand.segment;

@@ -240,6 +240,10 @@ pub struct ScheduleSpec {
     /// `search.feedback_space`, else `features.feedback_space`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub feedback_space: Option<crate::features::FeedbackSpace>,
+    /// How this schedule's feedback moves the search (`"rocchio"`, `"learned"`). Default:
+    /// `search.feedback`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feedback: Option<crate::search::FeedbackKind>,
 }
 
 /// What is fixed on the searched bars before the rest of the dance is synthesized.
@@ -358,6 +362,7 @@ impl ExperimentConfig {
                 rho: None,
                 normalize_sim: None,
                 feedback_space: None,
+                feedback: None,
             });
         }
         if self.experiment.users.is_empty() {

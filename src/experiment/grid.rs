@@ -34,6 +34,9 @@ pub struct RunSpec {
     /// The schedule's own feedback space, when it sets one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub feedback_space: Option<crate::features::FeedbackSpace>,
+    /// The schedule's own feedback kind, when it sets one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feedback: Option<crate::search::FeedbackKind>,
     pub music: PathBuf,
     /// The track's short name (sanitized file stem, unique within the experiment).
     pub music_label: String,
@@ -153,7 +156,10 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                 rho: &Schedule,
                 own: bool,
                 normalize_sim: bool,
-                feedback_space: Option<crate::features::FeedbackSpace>| {
+                (feedback_space, feedback): (
+        Option<crate::features::FeedbackSpace>,
+        Option<crate::search::FeedbackKind>,
+    )| {
         for u in &users {
             for (m, label) in e.music.iter().zip(&labels) {
                 for &seed in &e.seeds {
@@ -176,6 +182,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                         schedule_of: schedule_of.to_string(),
                         normalize_sim,
                         feedback_space,
+                        feedback,
                         music: m.clone(),
                         music_label: label.clone(),
                         seed,
@@ -198,7 +205,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                 rho,
                 *own,
                 norm,
-                s.feedback_space,
+                (s.feedback_space, s.feedback),
             );
         }
     }
@@ -206,7 +213,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
     for b in &e.baselines {
         match b {
             Baseline::Random => {
-                push(&mut out, Arm::Random, "random", "", "random", &none, "na", &none, false, false, None)
+                push(&mut out, Arm::Random, "random", "", "random", &none, "na", &none, false, false, (None, None))
             }
             Baseline::MusicFit => push(
                 &mut out,
@@ -219,7 +226,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                 &Schedule::Constant { value: 1.0 },
                 false,
                 false,
-                None,
+                (None, None),
             ),
             Baseline::RandomMusic => {
                 // One twin per schedule and rho: it matches that search's own candidates.
@@ -237,18 +244,20 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                             rho,
                             *own,
                             norm,
-                            s.feedback_space,
+                            (s.feedback_space, s.feedback),
                         );
                     }
                 }
             }
             Baseline::NoFeedback => {
                 // Without feedback L stays empty, so normalize_sim cannot matter: one run per
-                // distinct (tau, rho).
-                let mut seen: Vec<(String, String)> = Vec::new();
+                // distinct (tau, rho) and feedback kind (each kind's twin shows what its arm
+                // shows with the likes ignored).
+                let mut seen: Vec<(String, String, crate::search::FeedbackKind)> = Vec::new();
                 for s in &e.schedules {
+                    let kind = s.feedback.unwrap_or(config.stages.search.feedback);
                     for (rho_label, rho, own) in &rhos_of(config, s) {
-                        let key = (s.tau.label(), rho_label.clone());
+                        let key = (s.tau.label(), rho_label.clone(), kind);
                         if seen.contains(&key) {
                             continue;
                         }
@@ -264,7 +273,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                             rho,
                             *own,
                             false,
-                            None,
+                            (None, s.feedback),
                         );
                     }
                 }

@@ -93,6 +93,9 @@ pub fn search_settings(config: &ExperimentConfig, spec: &RunSpec) -> search::Sea
     if spec.feedback_space.is_some() {
         s.feedback_space = spec.feedback_space;
     }
+    if let Some(kind) = spec.feedback {
+        s.feedback = kind;
+    }
     s
 }
 
@@ -260,7 +263,7 @@ pub fn search_parts(shared: &Shared, spec: &RunSpec, music: &MusicAnalysis) -> a
             s.fixed.insert(part.into(), seg.into());
         }
         s.score(&session.rounds, config.rounds());
-        s.round_rows.extend(round_rows(run, part, &session.rounds));
+        s.round_rows.extend(round_rows(run, part, &session.rounds, &feedback_name(spec, &settings)));
     }
     Ok(s)
 }
@@ -292,7 +295,7 @@ impl Searched {
 }
 
 /// The rounds table's rows of one session.
-fn round_rows(run: u32, part: usize, rounds: &[Round]) -> Vec<RoundRow> {
+fn round_rows(run: u32, part: usize, rounds: &[Round], feedback: &str) -> Vec<RoundRow> {
     let u32s = |v: &[usize]| v.iter().map(|&x| x as u32).collect::<Vec<u32>>();
     rounds
         .iter()
@@ -316,8 +319,19 @@ fn round_rows(run: u32, part: usize, rounds: &[Round]) -> Vec<RoundRow> {
             phi_div_p90: r.phi.div_p90,
             phi_sim_p10: r.phi.sim_p10,
             phi_sim_p90: r.phi.sim_p90,
+            feedback: feedback.to_string(),
         })
         .collect()
+}
+
+/// The feedback kind a run's search uses (`rocchio`, `learned`): its own for the search, the
+/// kind of the arm it mirrors for `no_feedback` and `random_music`, empty for the baselines
+/// that use none (`random`, `music_fit`).
+fn feedback_name(spec: &RunSpec, settings: &search::SearchSettings) -> String {
+    match spec.arm {
+        search::Arm::Random | search::Arm::MusicFit => String::new(),
+        _ => settings.feedback.name().to_string(),
+    }
 }
 
 /// Renders a run's dance with its music into `videos/`; a failure is recorded in the outcome.
@@ -407,6 +421,7 @@ pub fn run_row(
         schedule_of: spec.schedule_of.clone(),
         normalize_sim: spec.normalize_sim,
         feedback_space: search_settings(config, spec).feedback_space.map(|f| f.name().to_string()).unwrap_or_default(),
+        feedback: feedback_name(spec, &search_settings(config, spec)),
         taste: spec.profile.describe_taste(grid::taste_seed(spec)),
         taste_unit: spec.profile.taste_unit().name().to_string(),
         decider: spec.profile.decider.name().to_string(),

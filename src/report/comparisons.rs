@@ -91,6 +91,9 @@ pub struct ArmKey {
     pub rho: String,
     /// Whether max Sim was normalised over the pool.
     pub normalize_sim: bool,
+    /// The feedback kind (`rocchio`, `learned`; empty for baselines without one, and in
+    /// tables written before the learned feedback).
+    pub feedback: String,
 }
 
 impl ArmKey {
@@ -137,6 +140,7 @@ pub fn sessions(runs: &DataFrame, rounds: &DataFrame) -> Result<Sessions> {
     let music = column_str(runs, "music")?;
     let seed = column_f64(runs, "seed")?;
     let norm = column_f64(runs, "normalize_sim").unwrap_or_else(|_| vec![0.0; run.len()]);
+    let feedback = column_str(runs, "feedback").unwrap_or_else(|_| vec![String::new(); run.len()]);
     // Tables written before tastes were clustered: every session its own unit.
     let unit = column_str(runs, "taste_unit").unwrap_or_else(|_| vec!["session".to_string(); run.len()]);
     let mut arms: Vec<ArmKey> = Vec::new();
@@ -149,6 +153,7 @@ pub fn sessions(runs: &DataFrame, rounds: &DataFrame) -> Result<Sessions> {
             tau: tau[i].clone(),
             rho: rho[i].clone(),
             normalize_sim: norm[i] == 1.0,
+            feedback: feedback[i].clone(),
         };
         if !arms.contains(&key) {
             arms.push(key.clone());
@@ -220,7 +225,18 @@ fn reference_of<'a>(arms: &'a [ArmKey], arm: &ArmKey, reference: &str) -> Option
         "no_feedback" | "raw_sim" if arm.is_baseline() => None,
         "raw_sim" if !arm.normalize_sim => None,
         "raw_sim" => arms.iter().find(|a| !a.is_baseline() && !a.normalize_sim && a.tau == arm.tau && a.rho == arm.rho),
-        "no_feedback" => arms.iter().find(|a| a.schedule == "no_feedback" && a.tau == arm.tau && a.rho == arm.rho),
+        // The arm's own twin where it has one (a twin per feedback kind), else the one of its
+        // tau and rho (twins are made once per distinct tau and rho).
+        "no_feedback" => arms
+            .iter()
+            .find(|a| {
+                a.schedule == "no_feedback" && a.label == arm_label("no_feedback", &arm.label) && a.rho == arm.rho
+            })
+            .or_else(|| {
+                arms.iter().find(|a| {
+                    a.schedule == "no_feedback" && a.tau == arm.tau && a.rho == arm.rho && a.feedback == arm.feedback
+                })
+            }),
         "random_music" if arm.is_baseline() => None,
         "random_music" => arms.iter().find(|a| {
             a.schedule == "random_music" && a.label == arm_label("random_music", &arm.label) && a.rho == arm.rho
@@ -657,6 +673,7 @@ mod tests {
                 tau: "t".into(),
                 rho: "0.5".into(),
                 normalize_sim: false,
+                feedback: String::new(),
             };
             if !arms.contains(&key) {
                 arms.push(key.clone());

@@ -142,7 +142,7 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
     timings.insert("report.merge".to_string(), t0.elapsed().as_secs_f64());
     let t0 = Instant::now();
     let mut references: Vec<String> = plan.references.clone();
-    let (sessions, comparisons, selected) = if merged.runs.height() > 0 {
+    let (sessions, comparisons, selected, feedback_md) = if merged.runs.height() > 0 {
         let sessions = super::comparisons::sessions(&merged.runs, &merged.rounds)?;
         references = super::comparisons::references_for(&sessions, &references);
         let rows = super::comparisons::compare(&sessions, &references, plan.rounds, plan.bootstrap_draws);
@@ -161,9 +161,16 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
         if !held.is_empty() {
             summary.tables.extend(super::comparisons::table(&held).write(dir, "selected")?);
         }
-        (Some(sessions), rows, selected)
+        let users = tables::column_str(&merged.runs, "user")?;
+        let tastes = tables::column_str(&merged.runs, "taste").unwrap_or_else(|_| vec![String::new(); users.len()]);
+        let tastes: BTreeMap<String, String> = users.into_iter().zip(tastes).collect();
+        let feedback = super::feedback::summary(&sessions, &tastes, plan.bootstrap_draws, plan.select_on_even_seeds);
+        if !feedback.is_empty() {
+            summary.tables.extend(super::feedback::table(&feedback).write(dir, "feedback")?);
+        }
+        (Some(sessions), rows, selected, super::feedback::index_md(&feedback, plan.select_on_even_seeds))
     } else {
-        (None, Vec::new(), Vec::new())
+        (None, Vec::new(), Vec::new(), String::new())
     };
     timings.insert("report.comparisons".to_string(), t0.elapsed().as_secs_f64());
     let t0 = Instant::now();
@@ -190,7 +197,7 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
         &merged,
         &summary,
         &invocations,
-        &super::comparisons::index_md(&comparisons, &references, &selected),
+        &(super::comparisons::index_md(&comparisons, &references, &selected) + &feedback_md),
     )?;
     crate::util::write_atomic(&summary.index, index.as_bytes())
         .with_context(|| format!("writing {}", summary.index.display()))?;

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use crate::util::toml_file::InvalidSetting;
 
 /// Version of the records below; a change makes old runs rerun.
-pub const RECORD_VERSION: u32 = 3;
+pub const RECORD_VERSION: u32 = 4;
 
 pub fn config_path(dir: &Path) -> PathBuf {
     dir.join("config.toml")

@@ -9,6 +9,7 @@
 pub mod check;
 pub mod comparisons;
 pub mod experiment;
+pub mod feedback;
 pub mod figures;
 pub mod layout;
 pub mod measures;

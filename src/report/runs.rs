@@ -41,13 +41,16 @@ pub struct RoundRow {
     pub phi_div_p90: f64,
     pub phi_sim_p10: f64,
     pub phi_sim_p90: f64,
+    /// The feedback kind of the run (`rocchio`, `learned`; empty for `random`, `music_fit`).
+    pub feedback: String,
 }
 
 /// The `rounds` table: run, part, round, tau, rho, diversity, mean_rel, candidates, liked,
 /// rejected, best_target_d, target_found, hit, regret, regret_pct (in the user's own utility,
 /// by this round; regret_pct: the percent of the database better than the best shown), and the
 /// p10/p90 over the pool of Phi's two terms (`phi_div_*`: D~, `phi_sim_*`: max Sim over L as it
-/// entered Phi).
+/// entered Phi; for the learned feedback, its UCB as it entered Phi), and the run's feedback
+/// kind.
 pub fn rounds_table(rows: &[RoundRow]) -> Table {
     Table::new()
         .col("run", Col::U32(rows.iter().map(|r| r.run).collect()))
@@ -69,6 +72,7 @@ pub fn rounds_table(rows: &[RoundRow]) -> Table {
         .col("phi_div_p90", Col::F64(rows.iter().map(|r| r.phi_div_p90).collect()))
         .col("phi_sim_p10", Col::F64(rows.iter().map(|r| r.phi_sim_p10).collect()))
         .col("phi_sim_p90", Col::F64(rows.iter().map(|r| r.phi_sim_p90).collect()))
+        .col("feedback", Col::Str(rows.iter().map(|r| r.feedback.clone()).collect()))
 }
 
 /// One bar of one run's synthesized dance (a row of the `junctions` table): the segment it got
@@ -127,6 +131,8 @@ pub struct RunRow {
     pub normalize_sim: bool,
     /// The schedule's feedback space (`eigen`, `kinetic`; empty: the features' default).
     pub feedback_space: String,
+    /// How feedback moved the search (`rocchio`, `learned`; empty for `random`, `music_fit`).
+    pub feedback: String,
     /// The user's taste in words (a drawn style's weights, a target's space, a table), how it
     /// varies between sessions (`fixed`, `seed`, `session`: what the comparisons cluster by),
     /// and its decision rule.
@@ -212,6 +218,7 @@ pub fn runs_table(rows: &[RunRow]) -> Table {
         .col("schedule_of", s(|r| &r.schedule_of))
         .col("normalize_sim", Col::Bool(rows.iter().map(|r| r.normalize_sim).collect()))
         .col("feedback_space", s(|r| &r.feedback_space))
+        .col("feedback", s(|r| &r.feedback))
         .col("taste", s(|r| &r.taste))
         .col("taste_unit", s(|r| &r.taste_unit))
         .col("decider", s(|r| &r.decider))

@@ -1,5 +1,7 @@
 //! Candidate search with relevance feedback (paper section 1.1, Eq. 1 and 3; METHOD.md section 4).
 
+pub mod bank;
+pub mod learned;
 pub mod schedule;
 pub mod session;
 pub mod taste;
@@ -64,6 +66,35 @@ pub struct SearchSettings {
     /// Default: `features.feedback_space`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub feedback_space: Option<crate::features::FeedbackSpace>,
+    /// How likes and rejections move the search: `"rocchio"` (the paper's query and Sim to the
+    /// liked segments) or `"learned"` (a Gaussian-process preference model over the feature
+    /// bank, [`learned`]). Default `"rocchio"`.
+    #[serde(skip_serializing_if = "FeedbackKind::is_rocchio")]
+    pub feedback: FeedbackKind,
+}
+
+/// How feedback moves the search (`search.feedback`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FeedbackKind {
+    /// The paper's: Rocchio's query blended into rel, max Sim to the liked segments in Phi.
+    #[default]
+    Rocchio,
+    /// A preference model learned from the choices ([`learned`]).
+    Learned,
+}
+
+impl FeedbackKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            FeedbackKind::Rocchio => "rocchio",
+            FeedbackKind::Learned => "learned",
+        }
+    }
+
+    fn is_rocchio(&self) -> bool {
+        *self == FeedbackKind::Rocchio
+    }
 }
 
 impl Default for SearchSettings {
@@ -79,6 +110,7 @@ impl Default for SearchSettings {
             target_radius_d: 0.15,
             normalize_sim: true,
             feedback_space: None,
+            feedback: FeedbackKind::Rocchio,
         }
     }
 }

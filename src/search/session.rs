@@ -43,6 +43,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::SearchSettings;
+use super::bank::FeatureBank;
+use super::learned::Learner;
 use crate::features::FeatureTables;
 
 /// Which candidate rule a session follows: the paper's search, or a baseline.
@@ -142,8 +144,13 @@ pub struct Session<'a> {
     self_kernel: Vec<f64>,
     round: usize,
     arm: Arm,
+    /// The session's seed (the random baseline's draws, the learner's).
+    seed: u64,
     /// Draws the random baseline's candidates.
     rng: ChaCha8Rng,
+    /// The learned feedback ([`super::learned`]), when the settings ask for it: the bank, the
+    /// music fit z-scored over the database, and the learner.
+    learned: Option<(std::sync::Arc<FeatureBank>, Vec<f64>, Learner)>,
 }
 
 /// Half the window of the music-matched random draw, as a share of the pool.
@@ -190,13 +197,37 @@ impl<'a> Session<'a> {
             self_kernel: Vec::new(),
             round: 0,
             arm: Arm::Search,
+            seed: 0,
             rng: ChaCha8Rng::seed_from_u64(0),
+            learned: None,
         }
+    }
+
+    /// Learns the user's taste over `bank` ([`super::learned`]) in place of Rocchio's query and
+    /// Sim to the liked segments (what `search.feedback = "learned"` asks for). Call it after
+    /// [`Session::with_arm`]: the learner's draws are seeded by the session's seed.
+    pub fn with_learner(mut self, bank: std::sync::Arc<FeatureBank>) -> Session<'a> {
+        let rel_z = super::bank::zscore_all(&self.rel);
+        self.learned = Some((bank, rel_z, Learner::new(self.seed)));
+        self
+    }
+
+    /// What the learner has learned so far, in plain words (empty without a learner or a
+    /// choice): see [`Learner::explain`].
+    pub fn learned_so_far(&self, top: usize) -> Vec<(String, f64)> {
+        let pool: Vec<usize> = (0..self.rel.len()).filter(|&m| self.allowed[m]).collect();
+        self.learner().map(|(b, r, l)| l.explain(b, r, &pool, top)).unwrap_or_default()
+    }
+
+    /// The learner, when this session learns.
+    pub fn learner(&self) -> Option<(&FeatureBank, &[f64], &Learner)> {
+        self.learned.as_ref().map(|(b, r, l)| (&**b, &r[..], l))
     }
 
     /// Follows a baseline's rule instead; `seed` drives the random baseline.
     pub fn with_arm(mut self, arm: Arm, seed: u64) -> Session<'a> {
         self.arm = arm;
+        self.seed = seed;
         self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7261_6E64_6F6D_0001);
         self
     }
@@ -228,7 +259,11 @@ impl<'a> Session<'a> {
     /// rel'(m): music fit blended with the feedback query once there is one (`qq` is the
     /// query's squared norm).
     fn rel_prime(&self, m: usize, qq: f64) -> f64 {
-        if self.query.is_empty() || self.settings.rocchio.disabled || !self.arm.uses_feedback() {
+        if self.query.is_empty()
+            || self.settings.rocchio.disabled
+            || !self.arm.uses_feedback()
+            || self.learned.is_some()
+        {
             return self.rel[m];
         }
         let lambda = self.settings.feedback_lambda;
@@ -287,6 +322,16 @@ impl<'a> Session<'a> {
         let qq = if self.query.is_empty() { 0.0 } else { self.query_norm2() };
         let rel_p: Vec<f64> = pool.par_iter().map(|&m| self.rel_prime(m, qq)).collect();
         let liked: &[usize] = if self.arm.uses_feedback() { &self.liked } else { &[] };
+        let learns = matches!(self.arm, Arm::Search | Arm::NoFeedback);
+        if let Some((bank, rel_z, learner)) = self.learned.as_mut().filter(|_| learns) {
+            // The learned preference term: a taste drawn from the posterior (the prior alone
+            // for the no-feedback twin, which never observes), on [0, 1] over the pool.
+            let draw = if tau >= 1.0 { vec![0.0; pool.len()] } else { learner.thompson(bank, rel_z, &pool) };
+            if tau < 1.0 {
+                (spread.sim_p10, spread.sim_p90) = p10_p90(&mut draw.clone());
+            }
+            return self.greedy(&pool, &rel_p, &draw, n, tau, rho, spread);
+        }
         let mut like_sim: Vec<f64> = if liked.is_empty() || tau >= 1.0 {
             vec![0.0; pool.len()]
         } else {
@@ -303,6 +348,24 @@ impl<'a> Session<'a> {
             }
             (spread.sim_p10, spread.sim_p90) = p10_p90(&mut like_sim.clone());
         }
+        self.greedy(&pool, &rel_p, &like_sim, n, tau, rho, spread)
+    }
+
+    /// Eq. 1 and 3, greedily: each pick maximises `rho rel' + (1 - rho) (tau D~ + (1 - tau)
+    /// pref)`, `pref` the preference term of each pool member (S~, or the learned UCB).
+    #[allow(clippy::too_many_arguments)]
+    fn greedy(
+        &self,
+        pool: &[usize],
+        rel_p: &[f64],
+        like_sim: &[f64],
+        n: usize,
+        tau: f64,
+        rho: f64,
+        mut spread: PhiSpread,
+    ) -> (Vec<usize>, PhiSpread) {
+        let measure = self.tables.measure();
+        let measure = measure.as_ref();
         let mut min_d = vec![f64::INFINITY; pool.len()];
         let mut taken = vec![false; pool.len()];
         let mut picks = Vec::with_capacity(n);
@@ -415,6 +478,11 @@ impl<'a> Session<'a> {
         }
         let rejected: Vec<usize> = rejected.iter().copied().filter(|r| !liked.contains(r)).collect();
         self.rejected.extend(rejected.iter().copied());
+        if let Some((bank, rel_z, learner)) = self.learned.as_mut() {
+            learner.observe(candidates, liked, &rejected);
+            learner.fit(bank, rel_z);
+            return;
+        }
         if self.settings.rocchio.disabled || (liked.is_empty() && rejected.is_empty()) {
             return;
         }

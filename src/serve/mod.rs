@@ -277,6 +277,13 @@ struct CandidateView {
     poses: Poses,
 }
 
+/// One description the learned taste follows.
+#[derive(Serialize)]
+struct LearnedView {
+    feature: String,
+    weight: f64,
+}
+
 /// A bar's open round.
 #[derive(Serialize)]
 struct RoundView {
@@ -293,6 +300,11 @@ struct RoundView {
     can_undo: bool,
     /// Whether there is an undone step to take again.
     can_redo: bool,
+    /// How feedback moves this search (`rocchio`, `learned`).
+    feedback: &'static str,
+    /// With the learned feedback: what it has learned so far, the strongest descriptions of
+    /// the segments it follows (correlation with the learned taste, -1 to 1).
+    learned: Vec<LearnedView>,
     candidates: Vec<CandidateView>,
     server_ms: f64,
 }
@@ -539,6 +551,8 @@ fn round_view(auth: &Authoring, bar: BarIndex, t0: Instant) -> Result<RoundView,
         rounds_closed: b.closed.len(),
         can_undo: auth.can_undo(),
         can_redo: auth.can_redo(),
+        feedback: song.search.feedback.name(),
+        learned: b.learned_so_far().into_iter().map(|(feature, weight)| LearnedView { feature, weight }).collect(),
         candidates,
         server_ms: ms(t0),
     })

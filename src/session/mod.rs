@@ -53,6 +53,18 @@ pub struct Song {
     initial: (Plan, Arc<Poses>),
     /// The database's source frames decoded once for every assembly of every session.
     pub decoded: crate::synthesis::assemble::DecodedTakes,
+    /// The feature bank the learned feedback learns over (`search.feedback = "learned"`).
+    pub bank: Option<Arc<crate::search::bank::FeatureBank>>,
+}
+
+/// Why a song's shared state cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum SongError {
+    #[error(transparent)]
+    Synthesis(#[from] crate::synthesis::SynthesisError),
+    /// The learned feedback's feature bank.
+    #[error("the feature bank: {0}")]
+    Bank(#[from] crate::search::SearchError),
 }
 
 /// At most this much memory for [`Song::decoded`] (the full CMU salsa set takes about 100 MB;
@@ -65,7 +77,7 @@ impl Song {
         music: MusicAnalysis,
         search: SearchSettings,
         synthesis: SynthesisSettings,
-    ) -> Result<Song, crate::synthesis::SynthesisError> {
+    ) -> Result<Song, SongError> {
         let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new())?;
         let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
         let percentile = crate::features::percentiles(&rms);
@@ -77,7 +89,12 @@ impl Song {
             decoded.used_bytes() as f64 / 1e6
         );
         let (plan, poses) = page_dance(&db, &music, &synthesis, &BTreeMap::new(), &decoded)?;
-        Ok(Song { db, music, search, synthesis, allowed, percentile, initial: (plan, Arc::new(poses)), decoded })
+        let bank = match search.feedback {
+            crate::search::FeedbackKind::Learned => Some(crate::search::bank::bank_for(&db, &allowed)?),
+            crate::search::FeedbackKind::Rocchio => None,
+        };
+        let initial = (plan, Arc::new(poses));
+        Ok(Song { db, music, search, synthesis, allowed, percentile, initial, decoded, bank })
     }
 
     /// The dance the page shows for the fixed bars ([`page_dance`]).
@@ -102,6 +119,9 @@ impl Song {
     /// A new bar search on this song ([`BarSearch`]: round 0 not yet shown).
     fn bar_session(&'static self, bar: BarIndex) -> Session<'static> {
         let mut session = Session::new(self.db.features(), &self.search, self.percentile[bar.index()]);
+        if let Some(bank) = &self.bank {
+            session = session.with_learner(bank.clone());
+        }
         session.restrict(&self.allowed);
         session
     }
@@ -244,6 +264,12 @@ impl BarSearch {
         let mut session = song.bar_session(bar);
         let open = propose(&mut session, &song.search, bar)?;
         Ok(BarSearch { session, closed: Vec::new(), open, verdicts: BTreeMap::new() })
+    }
+
+    /// What the learned feedback has learned on this bar so far, in plain words with the
+    /// correlation of each (empty for Rocchio or before any choice).
+    pub fn learned_so_far(&self) -> Vec<(String, f64)> {
+        self.session.learned_so_far(3)
     }
 
     /// The open round's candidates with the given verdict.

@@ -4,7 +4,8 @@
 //! as the page's are ([`super::shown_round`]).
 
 use crate::search::{
-    Arm, Decider, Policy, Round, SearchError, SearchSettings, Session, TargetSpace, TasteTable, UserContext, UserSpec,
+    Arm, Decider, FeedbackKind, Policy, Round, SearchError, SearchSettings, Session, TargetSpace, TasteTable,
+    UserContext, UserSpec,
 };
 
 use super::shown_round;
@@ -85,7 +86,13 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
         }
         None => None,
     };
-    let mut session = Session::new(tables, settings, inputs.music_percentile).with_arm(inputs.arm, inputs.seed);
+    // The learned feedback's bank (built once per process and database).
+    let bank = match settings.feedback {
+        FeedbackKind::Learned => Some(crate::search::bank::bank_for(db, allowed)?),
+        FeedbackKind::Rocchio => None,
+    };
+    let mut session =
+        learning(&bank, Session::new(tables, settings, inputs.music_percentile).with_arm(inputs.arm, inputs.seed));
     session.restrict(allowed);
     let rel: Vec<f64> = session.rel().to_vec();
     let replay = match &inputs.user.policy {
@@ -106,7 +113,11 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
     // search's candidates exactly as in the search's own run.
     let mut shadow = match inputs.arm {
         Arm::RandomMusic => {
-            let mut s = Session::new(tables, settings, inputs.music_percentile);
+            // The search's own arm and seed: its learner draws as in the search's own run.
+            let mut s = learning(
+                &bank,
+                Session::new(tables, settings, inputs.music_percentile).with_arm(Arm::Search, inputs.seed),
+            );
             s.restrict(allowed);
             let d = Decider::in_context(inputs.user, db, &cx)?.with_part(inputs.part).on_song(inputs.music_hash)?;
             Some((s, d))
@@ -176,4 +187,12 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
         best.map(|(l, _)| l)
     });
     Ok(SessionResult { rounds, best_liked })
+}
+
+/// The session learning over `bank` when there is one ([`crate::search::learned`]).
+fn learning<'t>(bank: &Option<std::sync::Arc<crate::search::bank::FeatureBank>>, s: Session<'t>) -> Session<'t> {
+    match bank {
+        Some(b) => s.with_learner(b.clone()),
+        None => s,
+    }
 }

@@ -1,0 +1,382 @@
+//! A search that learns what the user likes from the likes and rejections themselves: a
+//! Bayesian preference model over the feature bank ([`super::bank`]), after Chu and
+//! Ghahramani (2005) and Brochu, de Freitas and Ghosh (2007), with candidates by Thompson
+//! sampling (as PicHunter, Cox et al. 2000, shows what the posterior says may be the target).
+//!
+//! How it works:
+//!
+//! 1. **Choices.** Each closed round is a set of choices among its candidates: a liked
+//!    candidate is preferred to each rejected one (weight 1), and, more weakly, to each one left
+//!    unmarked (weight 1/2); an unmarked one is preferred to each rejected one (weight 1/2). A
+//!    round with neither likes nor rejections says nothing.
+//! 2. **Likelihood.** Bradley-Terry: `P(a preferred to b) = sigmoid(f(a) - f(b))`; the
+//!    log-likelihood is the weighted sum over the choices.
+//! 3. **The taste.** `f(x) = sum_j a_j x_j + b_j (x_j^2 - 1) / sqrt(2)` over a segment's
+//!    coordinates `x` (its bank scores, each scaled to unit variance over the database, and the
+//!    bar's music fit, z-scored): a Gaussian process whose kernel is linear plus diagonal
+//!    quadratic. The quadratic terms let a taste have its best inside the database (arms at
+//!    shoulder height, footwork neither slow nor fast: `sum_j b_j (x_j - c_j)^2` with the
+//!    centre anywhere), and the linear ones let it want the most of something.
+//! 4. **Prior, by empirical Bayes.** `a_j ~ N(0, s^2 / p)`, `b_j ~ N(0, q s^2 / p)` (`p`
+//!    coordinates), with the scale `s` in {1/2, 1, 2, 4} and the quadratic share `q` in
+//!    {0, 1/2, 1} chosen each round by the Laplace approximation of the evidence: the data set
+//!    the prior, not a constant, and a monotone taste is free to switch the quadratic terms off.
+//! 5. **Posterior.** Laplace: the mode `f^` of the latent at the judged segments by Newton's
+//!    method, the Hessian `W` of the negative log-likelihood there; in weight space the mean
+//!    `Lambda Phi' K^-1 f^` and covariance `(Lambda^-1 + Phi' W Phi)^-1` (a few dozen
+//!    dimensions: exact to sample).
+//! 6. **Candidates.** Each round draws one taste from the posterior (Thompson sampling,
+//!    seeded: the same session shows the same rounds) and stretches it onto [0, 1] over the
+//!    pool; it takes the place of the paper's preference term `S~` in Eq. 3:
+//!    `Phi = tau D~ + (1 - tau) f~`, and Eq. 1 is unchanged (rho still weighs the music fit,
+//!    tau still trades variety). A draw explores where the posterior is unsure and exploits
+//!    where it is sure, with no constant to set.
+//!
+//! Before any choice the draw is from the prior: the first round shows music fit and variety
+//! with a random preference, and the learned arm's `no_feedback` twin (its likes ignored) shows
+//! what the prior alone does, round after round.
+
+use nalgebra::{DMatrix, DVector};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use super::bank::FeatureBank;
+
+/// Choices' weights: liked over rejected, liked over unmarked, unmarked over rejected.
+pub const WEIGHT_STRONG: f64 = 1.0;
+pub const WEIGHT_WEAK: f64 = 0.5;
+/// Prior scales and quadratic shares the evidence chooses among.
+pub const SCALES: [f64; 4] = [0.5, 1.0, 2.0, 4.0];
+pub const QUADRATIC: [f64; 3] = [0.0, 0.5, 1.0];
+
+/// A weighted choice between two judged segments (indices into [`Learner`]'s items).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Choice {
+    winner: usize,
+    loser: usize,
+    weight: f64,
+}
+
+/// The posterior in weight space under the prior the evidence chose.
+#[derive(Clone, Debug)]
+struct Fit {
+    scale: f64,
+    quadratic: f64,
+    mean: DVector<f64>,
+    /// Lower Cholesky factor of the weights' covariance.
+    cov_l: DMatrix<f64>,
+    evidence: f64,
+}
+
+/// The learner of one search session.
+#[derive(Clone, Debug)]
+pub struct Learner {
+    /// The judged segments that enter a choice, in order of first appearance.
+    items: Vec<usize>,
+    choices: Vec<Choice>,
+    fit: Option<Fit>,
+    /// Draws the Thompson samples.
+    rng: ChaCha8Rng,
+    /// A prior fixed in advance (scale, quadratic share) instead of the evidence's choice.
+    fixed_prior: Option<(f64, f64)>,
+}
+
+/// The coordinates the taste is a function of: the bank's scores scaled to unit variance and
+/// the bar's music fit.
+pub fn coordinates(bank: &FeatureBank, rel_z: &[f64], m: usize, out: &mut Vec<f64>) {
+    out.clear();
+    out.extend(bank.row(m).iter().zip(&bank.sd).map(|(x, s)| if *s > 1e-12 { x / s } else { 0.0 }));
+    out.push(rel_z[m]);
+}
+
+/// The taste's features of a segment: its coordinates and their centred squares.
+pub fn features(bank: &FeatureBank, rel_z: &[f64], m: usize, out: &mut Vec<f64>) {
+    coordinates(bank, rel_z, m, out);
+    let p = out.len();
+    for j in 0..p {
+        let x = out[j];
+        out.push((x * x - 1.0) / std::f64::consts::SQRT_2);
+    }
+}
+
+/// The prior variances of the weights: `s^2 / p` linear, `q s^2 / p` quadratic.
+pub fn prior_variances(p: usize, scale: f64, quadratic: f64) -> Vec<f64> {
+    let v = scale * scale / p as f64;
+    (0..2 * p).map(|j| if j < p { v } else { quadratic * v }).collect()
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// `ln sigmoid(x)`, stable for large |x|.
+fn ln_sigmoid(x: f64) -> f64 {
+    if x >= 0.0 { -(-x).exp().ln_1p() } else { x - x.exp().ln_1p() }
+}
+
+/// One standard normal draw (Box-Muller).
+fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
+    use rand::Rng;
+    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+impl Learner {
+    /// A learner whose Thompson draws are seeded by `seed`.
+    pub fn new(seed: u64) -> Learner {
+        Learner {
+            items: Vec::new(),
+            choices: Vec::new(),
+            fit: None,
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x6C65_6172_6E65_6421),
+            fixed_prior: None,
+        }
+    }
+
+    /// The same learner with its prior fixed (no empirical Bayes): what a check of the
+    /// posterior's calibration under a known prior needs.
+    pub fn with_fixed_prior(mut self, scale: f64, quadratic: f64) -> Learner {
+        self.fixed_prior = Some((scale, quadratic));
+        self
+    }
+
+    /// How many choices the learner has seen.
+    pub fn choices(&self) -> usize {
+        self.choices.len()
+    }
+
+    fn item(&mut self, m: usize) -> usize {
+        match self.items.iter().position(|&i| i == m) {
+            Some(i) => i,
+            None => {
+                self.items.push(m);
+                self.items.len() - 1
+            }
+        }
+    }
+
+    /// Records a closed round's choices (nothing for a round without likes or rejections).
+    pub fn observe(&mut self, candidates: &[usize], liked: &[usize], rejected: &[usize]) {
+        let rejected: Vec<usize> = rejected.iter().copied().filter(|r| !liked.contains(r)).collect();
+        let unmarked: Vec<usize> =
+            candidates.iter().copied().filter(|c| !liked.contains(c) && !rejected.contains(c)).collect();
+        let add = |a: usize, b: usize, weight: f64, this: &mut Learner| {
+            let (winner, loser) = (this.item(a), this.item(b));
+            this.choices.push(Choice { winner, loser, weight });
+        };
+        for &l in liked {
+            for &r in &rejected {
+                add(l, r, WEIGHT_STRONG, self);
+            }
+            for &u in &unmarked {
+                add(l, u, WEIGHT_WEAK, self);
+            }
+        }
+        for &u in &unmarked {
+            for &r in &rejected {
+                add(u, r, WEIGHT_WEAK, self);
+            }
+        }
+    }
+
+    /// Fits the posterior to the choices so far, the prior chosen by the evidence.
+    pub fn fit(&mut self, bank: &FeatureBank, rel_z: &[f64]) {
+        if self.choices.is_empty() {
+            self.fit = None;
+            return;
+        }
+        let n = self.items.len();
+        let mut buf = Vec::new();
+        let rows: Vec<Vec<f64>> = self
+            .items
+            .iter()
+            .map(|&m| {
+                features(bank, rel_z, m, &mut buf);
+                buf.clone()
+            })
+            .collect();
+        let dim = rows[0].len();
+        let phi = DMatrix::from_fn(n, dim, |i, j| rows[i][j]);
+        let mut best: Option<Fit> = None;
+        let grid: Vec<(f64, f64)> = match self.fixed_prior {
+            Some(p) => vec![p],
+            None => SCALES.iter().flat_map(|&s| QUADRATIC.iter().map(move |&q| (s, q))).collect(),
+        };
+        for (s, q) in grid {
+            {
+                let lambda = prior_variances(dim / 2, s, q);
+                if let Some(f) = self.laplace(&phi, &lambda, s, q) {
+                    // Strictly greater: ties go to the first (smaller, more linear) prior.
+                    if best.as_ref().is_none_or(|b| f.evidence > b.evidence) {
+                        best = Some(f);
+                    }
+                }
+            }
+        }
+        self.fit = best;
+    }
+
+    /// The Laplace approximation under one prior: the mode, the weights' posterior and the
+    /// approximate log evidence. None if a matrix is not positive definite.
+    fn laplace(&self, phi: &DMatrix<f64>, lambda: &[f64], scale: f64, quadratic: f64) -> Option<Fit> {
+        let n = phi.nrows();
+        let lam = DMatrix::from_diagonal(&DVector::from_column_slice(lambda));
+        let k = phi * &lam * phi.transpose() + DMatrix::identity(n, n) * 1e-8;
+        let k_chol = k.clone().cholesky()?;
+        let k_inv = k_chol.inverse();
+        let hessian = |f: &DVector<f64>, w: &mut DMatrix<f64>, g: &mut DVector<f64>| -> f64 {
+            w.fill(0.0);
+            g.fill(0.0);
+            let mut loglik = 0.0;
+            for c in &self.choices {
+                let z = f[c.winner] - f[c.loser];
+                let p = sigmoid(z);
+                loglik += c.weight * ln_sigmoid(z);
+                g[c.winner] += c.weight * (1.0 - p);
+                g[c.loser] -= c.weight * (1.0 - p);
+                let h = c.weight * p * (1.0 - p);
+                w[(c.winner, c.winner)] += h;
+                w[(c.loser, c.loser)] += h;
+                w[(c.winner, c.loser)] -= h;
+                w[(c.loser, c.winner)] -= h;
+            }
+            loglik
+        };
+        let mut f = DVector::<f64>::zeros(n);
+        let mut w = DMatrix::<f64>::zeros(n, n);
+        let mut g = DVector::<f64>::zeros(n);
+        for _ in 0..50 {
+            hessian(&f, &mut w, &mut g);
+            let next = (&k_inv + &w).cholesky()?.solve(&(&w * &f + &g));
+            let step = (&next - &f).amax();
+            f = next;
+            if step < 1e-8 {
+                break;
+            }
+        }
+        let loglik = hessian(&f, &mut w, &mut g);
+        let a_chol = (&k_inv + &w).cholesky()?;
+        let alpha = &k_inv * &f;
+        // ln|I + K W| = ln|K| + ln|K^-1 + W|.
+        let ln_det = |l: &DMatrix<f64>| 2.0 * (0..l.nrows()).map(|i| l[(i, i)].ln()).sum::<f64>();
+        let evidence = loglik - 0.5 * f.dot(&alpha) - 0.5 * (ln_det(&k_chol.l()) + ln_det(&a_chol.l()));
+        // Weight space: mean Lambda Phi' alpha, covariance (Lambda^-1 + Phi' W Phi)^-1; a
+        // weight whose prior variance is 0 stays 0.
+        let mean = &lam * phi.transpose() * &alpha;
+        let dim = lambda.len();
+        let live: Vec<usize> = (0..dim).filter(|&j| lambda[j] > 0.0).collect();
+        let phi_live = DMatrix::from_fn(n, live.len(), |i, j| phi[(i, live[j])]);
+        let prec = DMatrix::from_diagonal(&DVector::from_iterator(live.len(), live.iter().map(|&j| 1.0 / lambda[j])))
+            + phi_live.transpose() * &w * &phi_live;
+        let cov_live = prec.cholesky()?.inverse();
+        let l_live = cov_live.cholesky()?.l();
+        let mut cov_l = DMatrix::<f64>::zeros(dim, dim);
+        for (a, &i) in live.iter().enumerate() {
+            for (b, &j) in live.iter().enumerate() {
+                cov_l[(i, j)] = l_live[(a, b)];
+            }
+        }
+        Some(Fit { scale, quadratic, mean, cov_l, evidence })
+    }
+
+    /// The posterior mean and sd of the taste at each of `segments` (0 and the prior's sd
+    /// before any choice is fitted).
+    pub fn posterior(&self, bank: &FeatureBank, rel_z: &[f64], segments: &[usize]) -> Vec<(f64, f64)> {
+        let mut buf = Vec::new();
+        segments
+            .iter()
+            .map(|&m| {
+                features(bank, rel_z, m, &mut buf);
+                match &self.fit {
+                    Some(fit) => {
+                        let x = DVector::from_column_slice(&buf);
+                        let sd = (fit.cov_l.transpose() * &x).norm();
+                        (fit.mean.dot(&x), sd)
+                    }
+                    None => (0.0, f64::NAN),
+                }
+            })
+            .collect()
+    }
+
+    /// One taste drawn from the posterior (from the prior before any choice, at scale 1 with
+    /// the quadratic terms half on, the middle of the evidence's grid), evaluated on `pool`
+    /// and stretched onto [0, 1] over it.
+    pub fn thompson(&mut self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize]) -> Vec<f64> {
+        let p = bank.dim + 1;
+        let z = DVector::from_iterator(2 * p, (0..2 * p).map(|_| standard_normal(&mut self.rng)));
+        let w = match &self.fit {
+            Some(fit) => &fit.mean + &fit.cov_l * z,
+            None => DVector::from_iterator(
+                2 * p,
+                prior_variances(p, 1.0, 0.5).iter().zip(z.iter()).map(|(v, z)| v.sqrt() * z),
+            ),
+        };
+        use rayon::prelude::*;
+        let values: Vec<f64> = pool
+            .par_iter()
+            .map_init(Vec::new, |buf, &m| {
+                features(bank, rel_z, m, buf);
+                buf.iter().zip(w.iter()).map(|(x, w)| x * w).sum()
+            })
+            .collect();
+        let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let span = hi - lo;
+        values.iter().map(|v| if span > 1e-12 { (v - lo) / span } else { 0.0 }).collect()
+    }
+
+    /// The prior the evidence chose: (scale, quadratic share), once fitted.
+    pub fn prior(&self) -> Option<(f64, f64)> {
+        self.fit.as_ref().map(|f| (f.scale, f.quadratic))
+    }
+
+    /// What the learner has learned so far, in the bank's named descriptions: the correlation
+    /// over `pool` between the posterior mean and each description (and the bar's music fit),
+    /// the `top` strongest by size, in plain words. Empty before any choice.
+    pub fn explain(&self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize], top: usize) -> Vec<(String, f64)> {
+        if self.fit.is_none() || pool.len() < 3 {
+            return Vec::new();
+        }
+        let mean: Vec<f64> = self.posterior(bank, rel_z, pool).into_iter().map(|(m, _)| m).collect();
+        let mut named: Vec<(String, f64)> = bank
+            .columns
+            .iter()
+            .zip(&bank.z)
+            .map(|(c, z)| (plain_name(c), corr(&mean, &pool.iter().map(|&m| z[m]).collect::<Vec<_>>())))
+            .chain([("fit to the music".to_string(), corr(&mean, &pool.iter().map(|&m| rel_z[m]).collect::<Vec<_>>()))])
+            .filter(|(_, r)| r.is_finite())
+            .collect();
+        named.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()).then(a.0.cmp(&b.0)));
+        named.truncate(top);
+        named
+    }
+}
+
+/// A bank column in words a choreographer reads.
+pub fn plain_name(column: &str) -> String {
+    match column {
+        "intensity" => "intensity".into(),
+        "foot_speed" => "foot speed".into(),
+        "arm_energy" => "arm energy".into(),
+        "vertical_bounce" => "bounce".into(),
+        "turn_rate" => "turning".into(),
+        "travel" => "travel across the floor".into(),
+        "intensity_percentile" => "overall intensity".into(),
+        "role_lead" => "the lead's part".into(),
+        c => c.replace('_', " "),
+    }
+}
+
+/// Pearson correlation (NaN where either side is constant).
+fn corr(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut c, mut va, mut vb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        c += (x - ma) * (y - mb);
+        va += (x - ma) * (x - ma);
+        vb += (y - mb) * (y - mb);
+    }
+    c / (va * vb).sqrt()
+}

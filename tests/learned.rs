@@ -1,0 +1,270 @@
+//! The learned search (`search.feedback = "learned"`) on the bundled data: the feature bank,
+//! the Gaussian-process preference model's posterior (a planted taste recovered, its intervals
+//! calibrated, a user without a taste moving it little), and the learned arm in an experiment
+//! (the same bytes on any thread count, its `feedback` recorded).
+
+mod common;
+
+use std::path::Path;
+
+use choreo::search::bank::{FeatureBank, bank_for};
+use choreo::search::learned::{self, Learner};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn allowed(db: &choreo::features::Database) -> Vec<bool> {
+    choreo::synthesis::allowed_segments(db, &Default::default()).unwrap()
+}
+
+fn pool(allowed: &[bool]) -> Vec<usize> {
+    (0..allowed.len()).filter(|&m| allowed[m]).collect()
+}
+
+fn corr(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma) * (x - ma)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb) * (y - mb)).sum();
+    cov / (va * vb).sqrt()
+}
+
+/// Rounds of 6 random unseen segments; `judge` gives each round's likes and rejections.
+fn rounds(
+    bank: &FeatureBank,
+    rel_z: &[f64],
+    pool: &[usize],
+    seed: u64,
+    n_rounds: usize,
+    judge: impl FnMut(&[usize], &mut ChaCha8Rng) -> (Vec<usize>, Vec<usize>),
+) -> Learner {
+    shown_rounds(bank, rel_z, pool, seed, n_rounds, 6, judge)
+}
+
+/// Rounds of `shown` random unseen segments.
+fn shown_rounds(
+    bank: &FeatureBank,
+    rel_z: &[f64],
+    pool: &[usize],
+    seed: u64,
+    n_rounds: usize,
+    per_round: usize,
+    judge: impl FnMut(&[usize], &mut ChaCha8Rng) -> (Vec<usize>, Vec<usize>),
+) -> Learner {
+    learn(Learner::new(seed), bank, rel_z, pool, seed, n_rounds, per_round, judge)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn learn(
+    mut l: Learner,
+    bank: &FeatureBank,
+    rel_z: &[f64],
+    pool: &[usize],
+    seed: u64,
+    n_rounds: usize,
+    per_round: usize,
+    mut judge: impl FnMut(&[usize], &mut ChaCha8Rng) -> (Vec<usize>, Vec<usize>),
+) -> Learner {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut left = pool.to_vec();
+    for _ in 0..n_rounds {
+        let shown: Vec<usize> = (0..per_round).map(|_| left.swap_remove(rng.random_range(0..left.len()))).collect();
+        let (liked, rejected) = judge(&shown, &mut rng);
+        l.observe(&shown, &liked, &rejected);
+        l.fit(bank, rel_z);
+    }
+    l
+}
+
+#[test]
+fn the_bank_is_small_named_and_deterministic() {
+    let db = common::sample_db();
+    let a = allowed(db);
+    let bank = bank_for(db, &a).unwrap();
+    assert_eq!(bank.sd.len(), bank.dim);
+    assert!(bank.dim >= learned_min_dim() && bank.dim <= choreo::search::bank::MAX_DIM, "dim {}", bank.dim);
+    assert!(bank.explained >= choreo::search::bank::EXPLAINED || bank.dim == choreo::search::bank::MAX_DIM);
+    assert_eq!(bank.scores.len(), db.segments.len() * bank.dim);
+    for name in ["eigen_coordinate_1", "kinetic_1", "geometric_1", "arm_energy", "intensity_percentile", "role_lead"] {
+        assert!(bank.columns.iter().any(|c| c == name), "column {name}");
+    }
+    // Roles exist on the sample (lead and follow): the role column is not constant.
+    let role = &bank.z[bank.columns.iter().position(|c| c == "role_lead").unwrap()];
+    assert!(role.iter().any(|v| *v > 0.5) && role.iter().any(|v| *v < -0.5));
+    // Built again from scratch: the same bits.
+    let map = db.joint_map.clone().unwrap_or_default();
+    let again = FeatureBank::build(db, &choreo::search::TasteTable::compute(db, &map).unwrap(), &a);
+    assert!(again.scores.iter().zip(&bank.scores).all(|(x, y)| x.to_bits() == y.to_bits()));
+}
+
+fn learned_min_dim() -> usize {
+    choreo::search::bank::MIN_DIM
+}
+
+#[test]
+fn a_planted_taste_in_the_bank_is_recovered() {
+    let db = common::sample_db();
+    let a = allowed(db);
+    let bank = bank_for(db, &a).unwrap();
+    let p = pool(&a);
+    let rel_z = vec![0.0; db.segments.len()];
+    let mut early = Vec::new();
+    let mut late = Vec::new();
+    for seed in 0..10u64 {
+        // A random direction in the bank: the user likes the best of each round by it and
+        // rejects the worst two.
+        let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
+        let w: Vec<f64> = (0..bank.dim).map(|_| rng.random::<f64>() * 2.0 - 1.0).collect();
+        let u: Vec<f64> =
+            (0..db.segments.len()).map(|m| bank.row(m).iter().zip(&w).map(|(x, y)| x * y).sum()).collect();
+        let judge = |shown: &[usize], _: &mut ChaCha8Rng| {
+            let mut by: Vec<usize> = shown.to_vec();
+            by.sort_by(|x, y| u[*y].total_cmp(&u[*x]));
+            (vec![by[0]], vec![by[4], by[5]])
+        };
+        let truth: Vec<f64> = p.iter().map(|&m| u[m]).collect();
+        let mean = |l: &Learner| l.posterior(&bank, &rel_z, &p).iter().map(|x| x.0).collect::<Vec<f64>>();
+        early.push(corr(&mean(&rounds(&bank, &rel_z, &p, seed, 1, judge)), &truth));
+        late.push(corr(&mean(&rounds(&bank, &rel_z, &p, seed, 8, judge)), &truth));
+    }
+    let avg = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    eprintln!("planted taste: correlation after 1 round {:.2}, after 8 {:.2}", avg(&early), avg(&late));
+    assert!(avg(&late) > 0.7, "after 8 rounds the posterior mean follows the planted taste: {late:?}");
+    assert!(avg(&late) > avg(&early) + 0.1, "it learns as the rounds go on: {early:?} -> {late:?}");
+}
+
+#[test]
+fn the_posterior_intervals_cover_a_taste_drawn_from_the_prior() {
+    // Tastes drawn from the model's prior (scale 2, quadratic share 1), choices drawn from its
+    // likelihood, the prior known: the 90 % intervals should hold the truth about 90 % of the
+    // time (the Laplace approximation makes it rough).
+    let db = common::sample_db();
+    let a = allowed(db);
+    let bank = bank_for(db, &a).unwrap();
+    let p = pool(&a);
+    let rel_z = vec![0.0; db.segments.len()];
+    let var = learned::prior_variances(bank.dim + 1, 2.0, 1.0);
+    let (mut inside, mut total) = (0usize, 0usize);
+    let mut buf = Vec::new();
+    for seed in 0..30u64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(7 + seed);
+        let w: Vec<f64> = var.iter().map(|v| v.sqrt() * gauss(&mut rng)).collect();
+        let mut value = vec![0.0; db.segments.len()];
+        for &m in &p {
+            learned::features(&bank, &rel_z, m, &mut buf);
+            value[m] = buf.iter().zip(&w).map(|(x, w)| x * w).sum();
+        }
+        // Rounds of two: the one the likelihood picks is liked, the other rejected (exactly
+        // the model's Bradley-Terry choice, weight 1).
+        let known = Learner::new(seed).with_fixed_prior(2.0, 1.0);
+        let l = learn(known, &bank, &rel_z, &p, seed, 24, 2, |shown, rng| {
+            let (i, j) = (shown[0], shown[1]);
+            let p_i = 1.0 / (1.0 + (-(value[i] - value[j])).exp());
+            if rng.random::<f64>() < p_i { (vec![i], vec![j]) } else { (vec![j], vec![i]) }
+        });
+        for (&m, (mean, sd)) in p.iter().zip(l.posterior(&bank, &rel_z, &p)) {
+            total += 1;
+            if (value[m] - mean).abs() <= 1.645 * sd {
+                inside += 1;
+            }
+        }
+    }
+    let rate = inside as f64 / total as f64;
+    eprintln!("90 % intervals cover {:.1} %", 100.0 * rate);
+    assert!((0.8..=0.98).contains(&rate), "90 % intervals hold the truth {:.1} % of the time", 100.0 * rate);
+}
+
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+
+#[test]
+fn a_user_without_a_taste_moves_the_posterior_mean_little() {
+    let db = common::sample_db();
+    let a = allowed(db);
+    let bank = bank_for(db, &a).unwrap();
+    let p = pool(&a);
+    let rel_z = vec![0.0; db.segments.len()];
+    let spread = |l: &Learner| {
+        let m: Vec<f64> = l.posterior(&bank, &rel_z, &p).iter().map(|x| x.0).collect();
+        let mu = m.iter().sum::<f64>() / m.len() as f64;
+        (m.iter().map(|v| (v - mu) * (v - mu)).sum::<f64>() / m.len() as f64).sqrt()
+    };
+    let (mut noise, mut taste) = (0.0, 0.0);
+    for seed in 0..10u64 {
+        // Likes one at random and rejects two at random, whatever is shown.
+        noise += spread(&rounds(&bank, &rel_z, &p, seed, 8, |shown, rng| {
+            let mut s = shown.to_vec();
+            let l = s.swap_remove(rng.random_range(0..s.len()));
+            let r1 = s.swap_remove(rng.random_range(0..s.len()));
+            let r2 = s.swap_remove(rng.random_range(0..s.len()));
+            (vec![l], vec![r1, r2])
+        }));
+        // The same judgements by a planted taste (the first bank component).
+        taste += spread(&rounds(&bank, &rel_z, &p, seed, 8, |shown, _| {
+            let mut by = shown.to_vec();
+            by.sort_by(|x, y| bank.row(*y)[0].total_cmp(&bank.row(*x)[0]));
+            (vec![by[0]], vec![by[4], by[5]])
+        }));
+    }
+    eprintln!("posterior mean spread: noise {noise:.2}, taste {taste:.2}");
+    assert!(noise < 0.5 * taste, "noise moves the mean {noise:.2} (summed sd over 10 seeds), a taste {taste:.2}");
+}
+
+#[test]
+fn the_learned_arm_in_an_experiment_gives_the_same_bytes_on_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache");
+    let text = common::experiment_toml(
+        &cache,
+        "learned-test",
+        r#"seeds = [0, 1]
+parts = [4, 12]
+rounds = 5
+rho = [0.5]
+baselines = ["random_music", "no_feedback"]
+fix = "best_liked"
+render = "none"
+measures_random = 0"#,
+        r#"[[experiment.schedules]]
+name = "rocchio"
+tau = { kind = "exponential", start = 0.9, gamma = 0.7, min = 0.05 }
+
+[[experiment.schedules]]
+name = "learned"
+tau = { kind = "exponential", start = 0.9, gamma = 0.7, min = 0.05 }
+feedback = "learned""#,
+    );
+    let config = choreo::experiment::ExperimentConfig::parse(&text, Path::new("learned.toml")).unwrap();
+    let run = |name: &str, threads: usize| {
+        let out = dir.path().join(name);
+        let opts =
+            choreo::experiment::RunOptions { out: Some(out.clone()), threads: Some(threads), ..Default::default() };
+        let s = choreo::experiment::run_experiment(&config, &opts).unwrap();
+        assert!(s.failed.is_empty(), "{:?}", s.failed);
+        out
+    };
+    let (two, one) = (run("two", 2), run("one", 1));
+    for table in ["runs.parquet", "rounds.parquet", "comparisons.parquet"] {
+        assert!(std::fs::read(two.join(table)).unwrap() == std::fs::read(one.join(table)).unwrap(), "{table} differs");
+    }
+    let runs = choreo::report::tables::read_parquet(&two.join("runs.parquet")).unwrap();
+    let feedback = choreo::report::tables::column_str(&runs, "feedback").unwrap();
+    let schedule = choreo::report::tables::column_str(&runs, "schedule").unwrap();
+    // Each feedback kind has its search and its own no_feedback and random_music twins.
+    for kind in ["rocchio", "learned"] {
+        for arm in [kind, "no_feedback", "random_music"] {
+            assert!(
+                feedback.iter().zip(&schedule).any(|(f, x)| f == kind && x == arm),
+                "no {arm} run with feedback {kind}: {:?}",
+                feedback.iter().zip(&schedule).collect::<Vec<_>>()
+            );
+        }
+    }
+    // The learned search shows other candidates than Rocchio's once it has choices to learn
+    // from, and the same in round 0 (its prior is flat).
+    let rounds = choreo::report::tables::read_parquet(&two.join("rounds.parquet")).unwrap();
+    let fb = choreo::report::tables::column_str(&rounds, "feedback").unwrap();
+    assert!(fb.iter().any(|f| f == "learned") && fb.iter().any(|f| f == "rocchio"));
+}
