@@ -1,7 +1,7 @@
-//! Ids as types: a segment of the database, a bar of the song and a take are three different
-//! numbers, and a function that takes `(BarIndex, SegmentId)` cannot be called the wrong way
-//! round. Each is a plain index underneath (the position in its table, from 0); JSON and the
-//! tables keep plain numbers (`#[serde(transparent)]`). The conversions live here and nowhere
+//! Ids as types: a segment of the database and a bar of the song are different numbers, and a
+//! function that takes `(BarIndex, SegmentId)` cannot be called the wrong way round. Each is a
+//! plain index underneath (the position in its table, from 0); JSON and the tables keep plain
+//! numbers (`#[serde(transparent)]`). The conversions live here and nowhere
 //! else: `SegmentId::from(usize)` where an index becomes an id, `id.index()` where an id indexes
 //! a table.
 
@@ -51,21 +51,6 @@ index_id!(
     BarIndex,
     "bar"
 );
-index_id!(
-    /// A take of the database: its position in `MotionDatabase::takes`.
-    TakeId,
-    "take"
-);
-
-/// Ids from plain indices (a table's column as the session's ids).
-pub fn segments(indices: &[usize]) -> Vec<SegmentId> {
-    indices.iter().copied().map(SegmentId).collect()
-}
-
-/// Plain indices from ids (the session's ids as a table's column).
-pub fn indices(ids: &[SegmentId]) -> Vec<usize> {
-    ids.iter().map(|s| s.0).collect()
-}
 
 #[cfg(test)]
 mod tests {
@@ -76,7 +61,6 @@ mod tests {
         let s = SegmentId(17);
         assert_eq!(serde_json::to_string(&s).unwrap(), "17");
         assert_eq!(serde_json::from_str::<BarIndex>("4").unwrap(), BarIndex(4));
-        assert_eq!(indices(&segments(&[3, 1, 2])), vec![3, 1, 2]);
         assert_eq!(SegmentId::from(5).index(), 5);
         assert_eq!(format!("{} {}", BarIndex::WHAT, BarIndex(2)), "bar 2");
     }

@@ -166,7 +166,7 @@ pub fn build(dir: &Path, plan: &ReportPlan) -> Result<ReportSummary> {
         let tastes: BTreeMap<String, String> = users.into_iter().zip(tastes).collect();
         let feedback = super::feedback::summary(&sessions, &tastes, plan.bootstrap_draws, plan.select_on_even_seeds);
         if !feedback.is_empty() {
-            summary.tables.extend(super::feedback::table(&feedback).write(dir, "feedback")?);
+            summary.tables.extend(super::comparisons::table(&feedback).write(dir, "feedback")?);
         }
         (Some(sessions), rows, selected, super::feedback::index_md(&feedback, plan.select_on_even_seeds))
     } else {

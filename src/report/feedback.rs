@@ -1,6 +1,6 @@
 //! Learned against Rocchio: when an experiment's search arms use both feedback kinds, the
-//! questions of a learned search answered in one table (`feedback`) and one section of
-//! index.md.
+//! questions of a learned search answered in one table (`feedback`, the comparisons table's
+//! columns, `user` naming the users pooled) and one section of index.md.
 //!
 //! How it is decided (held out when the experiment selects on even seeds):
 //!
@@ -18,27 +18,8 @@
 
 use std::collections::BTreeMap;
 
-use super::comparisons::{ArmKey, Metric, Sessions};
-use super::tables::{Col, Table};
+use super::comparisons::{ArmKey, Comparison, Metric, Sessions};
 use crate::util::stats::{Interval, cluster_bootstrap_mean};
-
-/// One row of the `feedback` table.
-#[derive(Clone, Debug, PartialEq)]
-pub struct FeedbackRow {
-    /// The users pooled (`outside tastes`) or the one user.
-    pub users: String,
-    pub metric: String,
-    /// The arm (`learned` at its rho) and what it is compared with.
-    pub arm: String,
-    pub reference: String,
-    pub diff: f64,
-    pub lo: f64,
-    pub hi: f64,
-    pub pairs: usize,
-    pub clusters: usize,
-    pub arm_mean: f64,
-    pub reference_mean: f64,
-}
 
 /// The search arm of each feedback kind chosen on the choosing seeds (lowest mean regret@5
 /// pooled over `users`).
@@ -70,7 +51,7 @@ fn paired(
     metric: (&str, Metric),
     report: &dyn Fn(i64) -> bool,
     draws: usize,
-) -> Option<FeedbackRow> {
+) -> Option<Comparison> {
     let (mut d, mut av, mut bv, mut cl) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for u in users {
         let (Some(a), Some(b)) = (s.by.get(&(arm.clone(), u.clone())), s.by.get(&(reference.clone(), u.clone())))
@@ -101,10 +82,12 @@ fn paired(
         .finish();
     let seed = u64::from_str_radix(&seed[..16], 16).unwrap_or(0);
     let (Interval { mean, lo, hi, n }, clusters) = cluster_bootstrap_mean(&d, &cl, draws, seed);
-    Some(FeedbackRow {
-        users: label.to_string(),
+    Some(Comparison {
         metric: metric.0.to_string(),
-        arm: format!("{} (rho {})", arm.label, arm.rho),
+        schedule: arm.label.clone(),
+        tau: arm.tau.clone(),
+        rho: arm.rho.clone(),
+        user: label.to_string(),
         reference: format!("{} (rho {})", reference.label, reference.rho),
         diff: mean,
         lo,
@@ -124,7 +107,7 @@ fn twin<'a>(s: &'a Sessions, arm: &ArmKey, baseline: &str) -> Option<&'a ArmKey>
 
 /// The rows, when the experiment has search arms of both kinds (empty otherwise). `tastes`:
 /// each user's taste as the runs table describes it.
-pub fn summary(s: &Sessions, tastes: &BTreeMap<String, String>, draws: usize, held_out: bool) -> Vec<FeedbackRow> {
+pub fn summary(s: &Sessions, tastes: &BTreeMap<String, String>, draws: usize, held_out: bool) -> Vec<Comparison> {
     let choose = move |seed: i64| !held_out || seed % 2 == 0;
     let report = move |seed: i64| !held_out || seed % 2 != 0;
     let outside: Vec<String> =
@@ -137,7 +120,7 @@ pub fn summary(s: &Sessions, tastes: &BTreeMap<String, String>, draws: usize, he
     let metrics = [("hit@5", Metric::Hit(5)), ("regret@5", Metric::Regret(5))];
     let mut rows = Vec::new();
     let compare =
-        |rows: &mut Vec<FeedbackRow>, users: &[String], label: &str, arm: &ArmKey, reference: Option<&ArmKey>| {
+        |rows: &mut Vec<Comparison>, users: &[String], label: &str, arm: &ArmKey, reference: Option<&ArmKey>| {
             if let Some(r) = reference {
                 for m in metrics {
                     rows.extend(paired(s, users, label, arm, r, m, &report, draws));
@@ -166,26 +149,8 @@ pub fn summary(s: &Sessions, tastes: &BTreeMap<String, String>, draws: usize, he
     rows
 }
 
-/// The `feedback` table.
-pub fn table(rows: &[FeedbackRow]) -> Table {
-    let s = |g: fn(&FeedbackRow) -> &str| Col::Str(rows.iter().map(|r| g(r).to_string()).collect());
-    let f = |g: fn(&FeedbackRow) -> f64| Col::F64(rows.iter().map(g).collect());
-    Table::new()
-        .col("users", s(|r| &r.users))
-        .col("metric", s(|r| &r.metric))
-        .col("arm", s(|r| &r.arm))
-        .col("reference", s(|r| &r.reference))
-        .col("diff", f(|r| r.diff))
-        .col("lo", f(|r| r.lo))
-        .col("hi", f(|r| r.hi))
-        .col("pairs", Col::U32(rows.iter().map(|r| r.pairs as u32).collect()))
-        .col("clusters", Col::U32(rows.iter().map(|r| r.clusters as u32).collect()))
-        .col("arm_mean", f(|r| r.arm_mean))
-        .col("reference_mean", f(|r| r.reference_mean))
-}
-
 /// The index.md section (empty without rows).
-pub fn index_md(rows: &[FeedbackRow], held_out: bool) -> String {
+pub fn index_md(rows: &[Comparison], held_out: bool) -> String {
     if rows.is_empty() {
         return String::new();
     }
@@ -199,12 +164,13 @@ pub fn index_md(rows: &[FeedbackRow], held_out: bool) -> String {
     out.push_str("| users | metric | arm | against | difference [95 %] | pairs / clusters | arm | reference |\n");
     out.push_str("|---|---|---|---|---|---|---|---|\n");
     for r in rows {
-        let strong = if r.lo > 0.0 || r.hi < 0.0 { "**" } else { "" };
+        let strong = if r.excludes_zero() { "**" } else { "" };
         out.push_str(&format!(
-            "| {} | {} | {} | {} | {strong}{:+.3} [{:+.3}, {:+.3}]{strong} | {} / {} | {:.3} | {:.3} |\n",
-            r.users,
+            "| {} | {} | {} (rho {}) | {} | {strong}{:+.3} [{:+.3}, {:+.3}]{strong} | {} / {} | {:.3} | {:.3} |\n",
+            r.user,
             r.metric,
-            r.arm,
+            r.schedule,
+            r.rho,
             r.reference,
             r.diff,
             r.lo,

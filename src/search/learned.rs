@@ -60,8 +60,6 @@ struct Choice {
 /// The posterior in weight space under the prior the evidence chose.
 #[derive(Clone, Debug)]
 struct Fit {
-    scale: f64,
-    quadratic: f64,
     mean: DVector<f64>,
     /// Lower Cholesky factor of the weights' covariance.
     cov_l: DMatrix<f64>,
@@ -206,7 +204,7 @@ impl Learner {
         for (s, q) in grid {
             {
                 let lambda = prior_variances(dim / 2, s, q);
-                if let Some(f) = self.laplace(&phi, &lambda, s, q) {
+                if let Some(f) = self.laplace(&phi, &lambda) {
                     // Strictly greater: ties go to the first (smaller, more linear) prior.
                     if best.as_ref().is_none_or(|b| f.evidence > b.evidence) {
                         best = Some(f);
@@ -219,7 +217,7 @@ impl Learner {
 
     /// The Laplace approximation under one prior: the mode, the weights' posterior and the
     /// approximate log evidence. None if a matrix is not positive definite.
-    fn laplace(&self, phi: &DMatrix<f64>, lambda: &[f64], scale: f64, quadratic: f64) -> Option<Fit> {
+    fn laplace(&self, phi: &DMatrix<f64>, lambda: &[f64]) -> Option<Fit> {
         let n = phi.nrows();
         let lam = DMatrix::from_diagonal(&DVector::from_column_slice(lambda));
         let k = phi * &lam * phi.transpose() + DMatrix::identity(n, n) * 1e-8;
@@ -277,7 +275,7 @@ impl Learner {
                 cov_l[(i, j)] = l_live[(a, b)];
             }
         }
-        Some(Fit { scale, quadratic, mean, cov_l, evidence })
+        Some(Fit { mean, cov_l, evidence })
     }
 
     /// The posterior mean and sd of the taste at each of `segments` (0 and the prior's sd
@@ -324,11 +322,6 @@ impl Learner {
         let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
         let span = hi - lo;
         values.iter().map(|v| if span > 1e-12 { (v - lo) / span } else { 0.0 }).collect()
-    }
-
-    /// The prior the evidence chose: (scale, quadratic share), once fitted.
-    pub fn prior(&self) -> Option<(f64, f64)> {
-        self.fit.as_ref().map(|f| (f.scale, f.quadratic))
     }
 
     /// What the learner has learned so far, in the bank's named descriptions: the correlation
