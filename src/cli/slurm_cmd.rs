@@ -61,14 +61,15 @@ pub fn run(args: SlurmArgs, global: &GlobalArgs) -> Result<()> {
         cache_dir: absolute(&config.stages.paths.cache_dir)?,
         workdir: std::env::current_dir().context("the current folder")?,
     };
-    let scripts = slurm::scripts(&config, &options);
+    let scripts = slurm::scripts(&config, &options)?;
     if args.dry_run {
         print!(
-            "# {}\n{}\n# {}\n{}",
+            "# {}\n{}\n# {}\n{}\n# submitted with (the report job waits for the array):\n{}",
             out.join("slurm/array.sbatch").display(),
             scripts.array,
             out.join("slurm/report.sbatch").display(),
-            scripts.report
+            scripts.report,
+            slurm::sbatch_lines(&out)
         );
         return Ok(());
     }

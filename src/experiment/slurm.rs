@@ -90,15 +90,122 @@ pub struct Scripts {
 
 /// Single-quoted for the shell.
 fn quote(p: &Path) -> String {
-    format!("'{}'", p.display().to_string().replace('\'', r"'\''"))
+    quote_str(&p.display().to_string())
+}
+
+fn quote_str(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// A value that goes into a script: no control characters (a newline would start a line of
+/// its own), and not empty.
+fn check_text(what: &str, value: &str) -> Result<(), InvalidSetting> {
+    if value.is_empty() {
+        return Err(InvalidSetting(format!("{what} is empty")));
+    }
+    if let Some(c) = value.chars().find(|c| c.is_control()) {
+        return Err(InvalidSetting(format!(
+            "{what} {value:?} holds the control character {c:?}: not allowed in a script"
+        )));
+    }
+    Ok(())
+}
+
+/// A path written on an `#SBATCH` line, which sbatch splits at white space and quotes: none
+/// of those, nor control characters.
+fn check_directive_path(what: &str, p: &Path) -> Result<(), InvalidSetting> {
+    let s = p.display().to_string();
+    check_text(what, &s)?;
+    if let Some(c) = s.chars().find(|c| c.is_whitespace() || matches!(c, '"' | '\'' | '\\')) {
+        return Err(InvalidSetting(format!(
+            "{what} {s:?} holds {c:?}, which an #SBATCH line cannot carry: choose a folder without white space or quotes"
+        )));
+    }
+    Ok(())
+}
+
+/// Slurm's partition names: one or more, comma-separated, of letters, digits, '_', '-', '.'.
+pub fn check_partition(p: &str) -> Result<(), InvalidSetting> {
+    check_text("--partition", p)?;
+    let ok = p.len() <= 256
+        && p.split(',')
+            .all(|n| !n.is_empty() && n.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')));
+    if !ok {
+        return Err(InvalidSetting(format!(
+            "--partition {p:?} is not a Slurm partition list (names of letters, digits, '_', '-' and '.', separated by commas)"
+        )));
+    }
+    Ok(())
+}
+
+/// Slurm's time formats: `M`, `M:S`, `H:M:S`, `D-H`, `D-H:M`, `D-H:M:S`, or `INFINITE` /
+/// `UNLIMITED`.
+pub fn check_time(t: &str) -> Result<(), InvalidSetting> {
+    check_text("--time", t)?;
+    let num = |s: &str| !s.is_empty() && s.len() <= 6 && s.chars().all(|c| c.is_ascii_digit());
+    let ok = matches!(t, "INFINITE" | "UNLIMITED" | "infinite" | "unlimited")
+        || match t.split_once('-') {
+            Some((days, rest)) => num(days) && rest.split(':').count() <= 3 && rest.split(':').all(num),
+            None => t.split(':').count() <= 3 && t.split(':').all(num),
+        };
+    if !ok {
+        return Err(InvalidSetting(format!(
+            "--time {t:?} is not a Slurm time limit (minutes, M:S, H:M:S, D-H, D-H:M, D-H:M:S or UNLIMITED)"
+        )));
+    }
+    Ok(())
+}
+
+impl SlurmOptions {
+    /// Every value the scripts carry, checked before a script is written.
+    pub fn check(&self) -> Result<(), InvalidSetting> {
+        if let Some(p) = &self.partition {
+            check_partition(p)?;
+        }
+        if let Some(t) = &self.time {
+            check_time(t)?;
+        }
+        check_directive_path("the output folder", &self.out)?;
+        check_directive_path("the working folder", &self.workdir)?;
+        check_text("the choreo binary", &self.choreo.display().to_string())?;
+        check_text("the experiment config", &self.config.display().to_string())?;
+        check_text("the cache folder", &self.cache_dir.display().to_string())?;
+        Ok(())
+    }
+}
+
+/// The `sbatch` arguments of the array job and of the report job (which waits for the array:
+/// `array_job` is its id, or a placeholder in a dry run).
+pub fn sbatch_args(out: &Path, array_job: &str) -> [Vec<String>; 2] {
+    let dir = out.join("slurm");
+    let script = |n: &str| dir.join(n).display().to_string();
+    [
+        vec!["--parsable".into(), script("array.sbatch")],
+        vec!["--parsable".into(), format!("--dependency=afterany:{array_job}"), script("report.sbatch")],
+    ]
+}
+
+/// The two `sbatch` command lines as a shell would take them (what a dry run prints).
+pub fn sbatch_lines(out: &Path) -> String {
+    sbatch_args(out, "$ARRAY_JOB")
+        .iter()
+        .enumerate()
+        .map(|(i, a)| {
+            let line = a.iter().map(|x| if x.starts_with("--") { x.clone() } else { quote_str(x) }).collect::<Vec<_>>();
+            let line = format!("sbatch {}", line.join(" "));
+            if i == 0 { format!("ARRAY_JOB=$({line})\n") } else { format!("{line}\n") }
+        })
+        .collect()
 }
 
 fn job_name(config: &ExperimentConfig) -> String {
     format!("choreo-{}", config.experiment.name)
 }
 
-/// The array and report scripts of an experiment.
-pub fn scripts(config: &ExperimentConfig, o: &SlurmOptions) -> Scripts {
+/// The array and report scripts of an experiment; every value in them checked first
+/// ([`SlurmOptions::check`]) and every path shell-quoted.
+pub fn scripts(config: &ExperimentConfig, o: &SlurmOptions) -> Result<Scripts, InvalidSetting> {
+    o.check()?;
     let logs = o.out.join("slurm");
     let head = |name: &str, array: bool| {
         let mut s = String::from("#!/bin/bash\n");
@@ -138,7 +245,7 @@ pub fn scripts(config: &ExperimentConfig, o: &SlurmOptions) -> Scripts {
         quote(&o.choreo),
         quote(&o.out)
     ));
-    Scripts { array, report }
+    Ok(Scripts { array, report })
 }
 
 /// Why a submission failed.
@@ -171,13 +278,8 @@ pub fn submit(out: &Path, scripts: &Scripts) -> Result<Submitted, SlurmError> {
     };
     let array = write("array.sbatch", &scripts.array)?;
     let report = write("report.sbatch", &scripts.report)?;
-    let sbatch = |args: &[&str], script: &Path| -> Result<String, SlurmError> {
-        let o = Command::new("sbatch")
-            .arg("--parsable")
-            .args(args)
-            .arg(script)
-            .output()
-            .map_err(|source| SlurmError::NoSbatch { source })?;
+    let sbatch = |args: &[String], script: &Path| -> Result<String, SlurmError> {
+        let o = Command::new("sbatch").args(args).output().map_err(|source| SlurmError::NoSbatch { source })?;
         let stdout = String::from_utf8_lossy(&o.stdout).trim().to_string();
         if !o.status.success() || stdout.is_empty() {
             return Err(SlurmError::Sbatch {
@@ -188,8 +290,10 @@ pub fn submit(out: &Path, scripts: &Scripts) -> Result<Submitted, SlurmError> {
         // `--parsable` prints `id` or `id;cluster`.
         Ok(stdout.split(';').next().unwrap_or(&stdout).to_string())
     };
-    let array_job = sbatch(&[], &array)?;
-    let report_job = sbatch(&[&format!("--dependency=afterany:{array_job}")], &report)?;
+    let [array_args, _] = sbatch_args(out, "");
+    let array_job = sbatch(&array_args, &array)?;
+    let [_, report_args] = sbatch_args(out, &array_job);
+    let report_job = sbatch(&report_args, &report)?;
     Ok(Submitted { array_job, report_job, scripts_dir: dir })
 }
 
