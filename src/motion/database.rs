@@ -861,81 +861,49 @@ pub fn cut_segments(take: &Take, take_index: usize, settings: &SegmentSettings, 
     }
 }
 
-/// Magic bytes at the start of a database file.
-const MAGIC: &[u8; 8] = b"CHOREODB";
+/// What a database file is, in the one binary container ([`crate::util::framed`]).
+const FILE: crate::util::framed::Kind =
+    crate::util::framed::Kind { magic: b"CHOREODB", what: "choreo motion database", format: FORMAT_VERSION };
 
 /// The small header stored before the body, so that a cache check does not read the body.
 #[derive(Serialize, Deserialize)]
 struct Header {
-    format_version: u32,
     key: String,
     inputs: Vec<InputStamp>,
 }
 
-/// Writes the database and its derived tables atomically: magic, header length, header, body
-/// (the database, then the tables).
+/// Writes the database and its derived tables atomically, in the checksummed container: the
+/// header (key and input stamps), then the body (the database, then the tables).
 pub fn write_db<T: Serialize>(path: &Path, db: &MotionDatabase, derived: &T) -> Result<(), DatabaseError> {
-    let header = Header { format_version: db.format_version, key: db.key.clone(), inputs: db.inputs.clone() };
+    let header = Header { key: db.key.clone(), inputs: db.inputs.clone() };
     let h = postcard::to_allocvec(&header)
         .map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
     let body = postcard::to_allocvec(&(db, derived))
         .map_err(|e| DatabaseError::WriteDb { path: path.to_owned(), source: std::io::Error::other(e) })?;
-    let mut bytes = Vec::with_capacity(16 + h.len() + body.len());
-    bytes.extend_from_slice(MAGIC);
-    bytes.extend_from_slice(&(h.len() as u64).to_le_bytes());
-    bytes.extend_from_slice(&h);
-    bytes.extend_from_slice(&body);
+    let bytes = crate::util::framed::write(FILE, &h, &body);
     crate::util::write_atomic(path, &bytes).map_err(|source| DatabaseError::WriteDb { path: path.to_owned(), source })
 }
 
-fn split_file(bytes: &[u8]) -> Option<(&[u8], &[u8])> {
-    if bytes.len() < 16 || &bytes[..8] != MAGIC {
-        return None;
-    }
-    let hl = u64::from_le_bytes(bytes[8..16].try_into().ok()?) as usize;
-    if bytes.len() < 16 + hl {
-        return None;
-    }
-    Some((&bytes[16..16 + hl], &bytes[16 + hl..]))
-}
-
 fn read_header_stamps(path: &Path) -> Option<Vec<InputStamp>> {
-    use std::io::Read;
-    let mut f = std::fs::File::open(path).ok()?;
-    let mut head = [0u8; 16];
-    f.read_exact(&mut head).ok()?;
-    if &head[..8] != MAGIC {
-        return None;
-    }
-    let hl = u64::from_le_bytes(head[8..16].try_into().ok()?) as usize;
-    if hl > 64 << 20 {
-        return None;
-    }
-    let mut h = vec![0u8; hl];
-    f.read_exact(&mut h).ok()?;
-    let header: Header = postcard::from_bytes(&h).ok()?;
-    (header.format_version == FORMAT_VERSION).then_some(header.inputs)
+    let h = crate::util::framed::read_header(FILE, path).ok()?;
+    postcard::from_bytes::<Header>(&h).ok().map(|h| h.inputs)
 }
 
-/// Reads a database file written by [`write_db`]: the database and its derived tables.
+/// Reads a database file written by [`write_db`]: the database and its derived tables. A file
+/// that is truncated, damaged (its checksums), of another format or not a database at all is
+/// a [`DatabaseError::ReadDb`] naming it.
 pub fn read_db<T: DeserializeOwned>(path: &Path) -> Result<(MotionDatabase, T), DatabaseError> {
     let bytes =
         std::fs::read(path).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: e.to_string() })?;
-    let (h, body) = split_file(&bytes).ok_or_else(|| DatabaseError::ReadDb {
+    let (h, body) = crate::util::framed::read(FILE, &bytes).map_err(|e| DatabaseError::ReadDb {
         path: path.to_owned(),
-        message: "not a choreo motion database".into(),
+        message: match e {
+            crate::util::framed::FrameError::NotThisKind { .. } => e.to_string(),
+            _ => format!("{e}: rebuild it with `choreo db build`"),
+        },
     })?;
-    let header: Header = postcard::from_bytes(h)
+    postcard::from_bytes::<Header>(h)
         .map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: format!("bad header: {e}") })?;
-    if header.format_version != FORMAT_VERSION {
-        return Err(DatabaseError::ReadDb {
-            path: path.to_owned(),
-            message: format!(
-                "format version {} (this build reads {FORMAT_VERSION}): rebuild it with `choreo db build`",
-                header.format_version
-            ),
-        });
-    }
     postcard::from_bytes(body)
         .map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: format!("damaged body: {e}") })
 }

@@ -300,6 +300,10 @@ pub mod cache {
 
     const FORMAT_VERSION: u32 = 2;
 
+    /// A cache file: the analysis, postcard, in the checksummed container.
+    const CACHE_FILE: crate::util::framed::Kind =
+        crate::util::framed::Kind { magic: b"CHOREOMU", what: "choreo music analysis cache", format: FORMAT_VERSION };
+
     pub fn key(content_hash: &str, settings: &MusicSettings) -> String {
         let mut h = crate::util::KeyHasher::new();
         h.add("version", &FORMAT_VERSION.to_le_bytes());
@@ -322,7 +326,12 @@ pub mod cache {
         drop(bytes);
         let file = dir.join("music").join(format!("{}.postcard", &key(&content, settings)[..32]));
         if let Ok(stored) = std::fs::read(&file) {
-            if let Ok(mut a) = postcard::from_bytes::<MusicAnalysis>(&stored) {
+            // A damaged, truncated or older cache file is analysed again and rewritten.
+            let body = crate::util::framed::read(CACHE_FILE, &stored).map(|(_, body)| body);
+            if let Ok(mut a) = body
+                .map_err(|e| e.to_string())
+                .and_then(|b| postcard::from_bytes::<MusicAnalysis>(b).map_err(|e| e.to_string()))
+            {
                 if a.content_hash == content {
                     a.path = path.display().to_string();
                     tracing::debug!("music cache hit for {}", path.display());
@@ -332,6 +341,7 @@ pub mod cache {
         }
         let a = analyze_overlapped(path, &mut || {}, content, settings)?;
         if let Ok(bytes) = postcard::to_allocvec(&a) {
+            let bytes = crate::util::framed::write(CACHE_FILE, &[], &bytes);
             if let Err(e) = crate::util::write_atomic(&file, &bytes) {
                 tracing::warn!("cannot write the music cache {}: {e}", file.display());
             }

@@ -4,6 +4,7 @@
 //! nothing a run writes is ever half-written.
 
 pub mod alloc;
+pub mod framed;
 pub mod pod;
 pub mod stats;
 pub mod toml_file;
