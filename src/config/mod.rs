@@ -122,11 +122,46 @@ impl Config {
         if self.features.sparse_k == 0 {
             return Err("features.sparse_k must be at least 1".into());
         }
+        self.check_ranges()?;
         self.database.validate()?;
         self.search.validate()?;
         self.synthesis.validate()?;
         self.render.validate()?;
         self.metrics.validate()?;
+        Ok(())
+    }
+
+    /// The numeric settings no stage checks itself, each against the range a user could mean:
+    /// what lies outside would allocate without bound, never end or give garbage silently.
+    fn check_ranges(&self) -> Result<(), InvalidSetting> {
+        use crate::util::toml_file::{in_range, in_range_above};
+        let m = &self.motion;
+        for (k, w) in &m.intensity.joint_weights {
+            in_range(&format!("motion.intensity.joint_weights.{k}"), *w, 0.0, 100.0)?;
+        }
+        in_range("motion.intensity.moving_joint_weight", m.intensity.moving_joint_weight, 0.0, 100.0)?;
+        let b = m.beats.default_band_bpm;
+        in_range("motion.beats.default_band_bpm[0]", b[0], 20.0, 400.0)?;
+        in_range("motion.beats.default_band_bpm[1]", b[1], 20.0, 400.0)?;
+        in_range("motion.beats.smoothing_s", m.beats.smoothing_s, 0.0, 0.5)?;
+        in_range_above("motion.beats.baseline_s", m.beats.baseline_s, 0.0, 10.0)?;
+        in_range("motion.beats.novelty_rate_hz", m.beats.novelty_rate_hz, 10.0, 1000.0)?;
+        m.beats.tempo.check("motion.beats.tempo")?;
+        m.beats.tracker.check("motion.beats.tracker")?;
+        in_range("motion.segment.counts", m.segment.counts, 1, 64)?;
+        in_range("motion.segment.hop_counts", m.segment.hop_counts, 1, 64)?;
+        self.music.tempo.check("music.tempo")?;
+        self.music.beats.check("music.beats")?;
+        in_range("music.beats_per_bar", self.music.beats_per_bar, 1, 16)?;
+        let f = &self.features;
+        in_range("features.eigen_k", f.eigen_k, 1, 64)?;
+        for (k, w) in &f.link_weights {
+            in_range(&format!("features.link_weights.{k}"), *w, 0.0, 100.0)?;
+        }
+        in_range("features.default_link_weight", f.default_link_weight, 0.0, 100.0)?;
+        in_range("features.move_epsilon_m", f.move_epsilon_m, 0.0, 0.1)?;
+        in_range("features.dense_limit", f.dense_limit, 0, 20_000)?;
+        in_range("features.sparse_k", f.sparse_k, 1, 1024)?;
         Ok(())
     }
 

@@ -380,8 +380,8 @@ impl ExperimentConfig {
     /// The checks of the config on its own (the grid's are [`super::grid::check`]'s).
     pub fn validate(&self) -> Result<(), InvalidSetting> {
         // Before the stage tables: `rounds` is copied into `search.rounds` when resolved.
-        if self.experiment.rounds == Some(0) {
-            return Err("experiment.rounds must be at least 1".into());
+        if let Some(r) = self.experiment.rounds {
+            crate::util::toml_file::in_range("experiment.rounds", r, 1, 1000)?;
         }
         self.stages.validate()?;
         let e = &self.experiment;
@@ -452,8 +452,14 @@ impl ExperimentConfig {
                 .into());
             }
         }
-        if e.bootstrap_draws < 100 {
-            return Err(format!("experiment.bootstrap_draws must be at least 100, got {}", e.bootstrap_draws).into());
+        use crate::util::toml_file::in_range;
+        in_range("experiment.bootstrap_draws", e.bootstrap_draws, 100, 100_000)?;
+        in_range("experiment.measures_random", e.measures_random, 0, 100)?;
+        if e.parts.len() > 1000 {
+            return Err(format!("experiment.parts lists {} bars: at most 1000", e.parts.len()).into());
+        }
+        for (i, &p) in e.parts.iter().enumerate() {
+            in_range(&format!("experiment.parts[{i}]"), p, 0, 9999)?;
         }
         Ok(())
     }

@@ -87,9 +87,20 @@ impl crate::config::TomlFile for ScalingConfig {
     }
 
     fn resolve(self) -> Result<Self, crate::config::InvalidSetting> {
-        if self.scaling.repeats == 0 {
-            return Err("scaling.repeats must be at least 1".into());
+        use crate::util::toml_file::in_range;
+        let s = &self.scaling;
+        in_range("scaling.repeats", s.repeats, 1, 100)?;
+        if s.segments.len() > 20 || s.song_s.len() > 20 {
+            return Err("scaling.segments and scaling.song_s list at most 20 sizes each".into());
         }
+        for (i, &n) in s.segments.iter().enumerate() {
+            in_range(&format!("scaling.segments[{i}]"), n, 1, 1_000_000)?;
+        }
+        for (i, &t) in s.song_s.iter().enumerate() {
+            in_range(&format!("scaling.song_s[{i}]"), t, 1.0, 3600.0)?;
+        }
+        in_range("scaling.song_for_segments_s", s.song_for_segments_s, 1.0, 3600.0)?;
+        in_range("scaling.dense_max_segments", s.dense_max_segments, 0, 20_000)?;
         self.stages.validate()?;
         Ok(self)
     }

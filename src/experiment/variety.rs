@@ -121,6 +121,7 @@ impl crate::config::TomlFile for VarietyConfig {
         if let Some(b) = [RANDOM, PLAYBACK].into_iter().find(|b| names.contains(b)) {
             return Err(format!("variety.points: `{b}` is a baseline's name").into());
         }
+        crate::util::toml_file::in_range("variety.bootstrap_draws", v.bootstrap_draws, 100, 100_000)?;
         for p in &v.points {
             self.settings_of(p)
                 .validate()

@@ -127,6 +127,23 @@ impl MetricsSettings {
                 return Err(format!("{name} must be 0 or more, got {v}").into());
             }
         }
+        use crate::util::toml_file::in_range;
+        in_range("metrics.jump_window_s", self.jump_window_s, 0.0, 2.0)?;
+        in_range("metrics.bas_sigma_s", self.bas_sigma_s, 0.0, 1.0)?;
+        in_range("metrics.fact_extrema_order_s", self.fact_extrema_order_s, 0.0, 1.0)?;
+        in_range("metrics.bailando_smoothing_s", self.bailando_smoothing_s, 0.0, 1.0)?;
+        in_range("metrics.pfc_fps", self.pfc_fps, 1.0, 240.0)?;
+        in_range("metrics.pfc_clip_s", self.pfc_clip_s, 0.5, 60.0)?;
+        in_range("metrics.clip_s", self.clip_s, 0.5, 60.0)?;
+        in_range("metrics.random_baselines", self.random_baselines, 0, 100)?;
+        in_range("metrics.equal_clips", self.equal_clips, 0, 100_000)?;
+        in_range("metrics.subsamples", self.subsamples, 1, 10_000)?;
+        in_range("metrics.skating.ankle_height_m", self.skating.ankle_height_m, 0.0, 1.0)?;
+        in_range("metrics.skating.toe_height_m", self.skating.toe_height_m, 0.0, 1.0)?;
+        in_range("metrics.skating.slide_speed_m_s", self.skating.slide_speed_m_s, 0.0, 10.0)?;
+        if let Some(g) = self.skating.ground_m {
+            in_range("metrics.skating.ground_m", g, -10.0, 10.0)?;
+        }
         Ok(())
     }
 

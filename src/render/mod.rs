@@ -107,7 +107,7 @@ impl RenderSettings {
         if !(self.fps > 0.0 && self.fps <= 240.0) {
             return Err(format!("render.fps must lie in (0, 240], got {}", self.fps).into());
         }
-
+        crate::util::toml_file::in_range("render.crf", self.crf, 0, 51)?;
         if self.width % 2 == 1 || self.height % 2 == 1 {
             return Err(format!("render size {}x{} must be even (H.264 yuv420p)", self.width, self.height).into());
         }

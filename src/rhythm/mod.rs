@@ -272,6 +272,31 @@ pub fn argmax(values: &[f64]) -> Option<usize> {
 }
 
 /// Settings of the dynamic-programming beat tracker.
+impl TempoSettings {
+    /// Each setting in range; `at` names the table (`music.tempo`).
+    pub fn check(&self, at: &str) -> Result<(), crate::util::toml_file::InvalidSetting> {
+        use crate::util::toml_file::{InvalidSetting, in_range, in_range_above};
+        in_range(&format!("{at}.start_bpm"), self.start_bpm, 30.0, 300.0)?;
+        in_range_above(&format!("{at}.std_octaves"), self.std_octaves, 0.0, 4.0)?;
+        in_range(&format!("{at}.window_s"), self.window_s, 1.0, 60.0)?;
+        in_range(&format!("{at}.max_bpm"), self.max_bpm, 60.0, 1000.0)?;
+        if self.comb.is_empty() || self.comb.len() > 8 {
+            return Err(InvalidSetting(format!("{at}.comb must list 1 to 8 multiples, got {}", self.comb.len())));
+        }
+        for (i, &k) in self.comb.iter().enumerate() {
+            in_range(&format!("{at}.comb[{i}]"), k, 1, 16)?;
+        }
+        Ok(())
+    }
+}
+
+impl BeatSettings {
+    /// Each setting in range; `at` names the table (`music.beats`).
+    pub fn check(&self, at: &str) -> Result<(), crate::util::toml_file::InvalidSetting> {
+        crate::util::toml_file::in_range(&format!("{at}.tightness"), self.tightness, 0.0, 10_000.0)
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BeatSettings {

@@ -126,6 +126,13 @@ impl SearchSettings {
         if !(0.0..=1.0).contains(&self.feedback_lambda) {
             return Err(format!("search.feedback_lambda must lie in [0, 1], got {}", self.feedback_lambda).into());
         }
+        use crate::util::toml_file::in_range;
+        in_range("search.candidates", self.candidates, 1, 100)?;
+        in_range("search.rounds", self.rounds, 1, 1000)?;
+        in_range("search.rocchio.a", self.rocchio.a, 0.0, 10.0)?;
+        in_range("search.rocchio.b", self.rocchio.b, 0.0, 10.0)?;
+        in_range("search.rocchio.c", self.rocchio.c, 0.0, 10.0)?;
+        in_range("search.target_radius_d", self.target_radius_d, 0.0, 10.0)?;
         self.rho.validate("search.rho")?;
         self.tau.validate("search.tau")?;
         Ok(())

@@ -105,6 +105,14 @@ impl SynthesisSettings {
         if !(self.s_seg_floor > 0.0) {
             return Err("synthesis.s_seg_floor must be positive".into());
         }
+        use crate::util::toml_file::in_range;
+        in_range("synthesis.blend_window_s", self.blend_window_s, 0.0, 2.0)?;
+        in_range("synthesis.s_seg_floor", self.s_seg_floor, 1e-9, 1.0)?;
+        in_range("synthesis.max_uses", self.max_uses, 0, 10_000)?;
+        in_range("synthesis.rel_weight", self.rel_weight, 0.0, 100.0)?;
+        in_range("synthesis.random_baseline", self.random_baseline, 1, 10_000)?;
+        in_range("synthesis.graph_k", self.graph_k, 0, 4096)?;
+        in_range("synthesis.reuse_penalty", self.reuse_penalty, 0.0, 1e6)?;
         if self.max_take_run > variety::MAX_BARS {
             return Err(format!(
                 "synthesis.max_take_run must be at most {} (0 = no cap), got {}",

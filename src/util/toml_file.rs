@@ -34,6 +34,35 @@ impl From<&str> for InvalidSetting {
     }
 }
 
+/// `name` = `v` lies in `[lo, hi]` (NaN never does): else an error naming the field and the range.
+pub fn in_range<T: PartialOrd + std::fmt::Display>(name: &str, v: T, lo: T, hi: T) -> Result<(), InvalidSetting> {
+    if lo <= v && v <= hi {
+        return Ok(());
+    }
+    Err(InvalidSetting(format!("{name} must lie in [{lo}, {hi}], got {v}")))
+}
+
+/// `name` = `v` lies in `(lo, hi]`: above `lo`, at most `hi` (NaN never does).
+pub fn in_range_above(name: &str, v: f64, lo: f64, hi: f64) -> Result<(), InvalidSetting> {
+    if lo < v && v <= hi {
+        return Ok(());
+    }
+    Err(InvalidSetting(format!("{name} must lie in ({lo}, {hi}], got {v}")))
+}
+
+/// The first float in `value` that is not finite (TOML allows `inf` and `nan`), by its
+/// dotted path: no setting anywhere takes one.
+fn non_finite(value: &toml::Value, path: &str) -> Option<(String, f64)> {
+    match value {
+        toml::Value::Float(f) if !f.is_finite() => Some((path.to_string(), *f)),
+        toml::Value::Array(a) => a.iter().enumerate().find_map(|(i, v)| non_finite(v, &format!("{path}[{i}]"))),
+        toml::Value::Table(t) => {
+            t.iter().find_map(|(k, v)| non_finite(v, &if path.is_empty() { k.clone() } else { format!("{path}.{k}") }))
+        }
+        _ => None,
+    }
+}
+
 /// A TOML file that cannot be used, naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -78,6 +107,14 @@ pub fn parse<T: TomlFile>(text: &str, path: &Path) -> Result<T, ConfigError> {
 pub fn parse_with<T: TomlFile>(text: &str, path: &Path, overrides: &Overrides) -> Result<T, ConfigError> {
     let mut raw: T =
         toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_owned(), message: e.to_string() })?;
+    if let Ok(table) = text.parse::<toml::Table>() {
+        if let Some((field, v)) = non_finite(&toml::Value::Table(table), "") {
+            return Err(ConfigError::Invalid {
+                path: path.to_owned(),
+                source: InvalidSetting(format!("{field} = {v}: every number in a config must be finite")),
+            });
+        }
+    }
     raw.apply(overrides);
     raw.resolve().map_err(|source| ConfigError::Invalid { path: path.to_owned(), source })
 }
