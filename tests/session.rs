@@ -166,3 +166,47 @@ fn a_log_of_another_song_or_a_torn_log_is_handled() {
     let read = choreo::session::log::read_log(&torn).unwrap();
     assert!(read.lines.iter().enumerate().all(|(i, l)| l.seq == i as u64));
 }
+
+/// Regression (issue 32.3): `choreo report --sessions` merged logs made on other databases and
+/// songs. A log records its database's key and its song's content hash; the report skips (and
+/// lists) a log of another one, and `--resume` refuses it by name.
+#[test]
+fn logs_of_another_database_or_song_are_skipped_by_the_report_and_refused_by_resume() {
+    let song = song();
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut s, mut log, good) = begin(song, tmp.path());
+    s.step(&mut log, Action::Open { bar: BarIndex(4) }).unwrap();
+    drop(log);
+    let text = std::fs::read_to_string(&good).unwrap();
+    let (first, rest) = text.split_once('\n').unwrap();
+    let start: serde_json::Value = serde_json::from_str(first).unwrap();
+    let forged = |field: &str, name: &str| {
+        let mut st = start.clone();
+        st[field] = serde_json::json!("0000000000000000000000000000000000000000000000000000000000000000");
+        let p = tmp.path().join(name);
+        std::fs::write(&p, format!("{st}\n{rest}")).unwrap();
+        p
+    };
+    let other_db = forged("db_key", "other-db.jsonl");
+    let other_song = forged("music_hash", "other-song.jsonl");
+    // An experiment folder made on this database and song.
+    let dir = tmp.path().join("experiment");
+    std::fs::create_dir_all(&dir).unwrap();
+    let manifest = serde_json::json!({
+        "database": {"key": song.db.key},
+        "music": [{"content_hash": song.music.content_hash}],
+    });
+    std::fs::write(dir.join("manifest.json"), manifest.to_string()).unwrap();
+    let made_on = choreo::report::sessions::MadeOn::of_folder(&dir).unwrap();
+    let r =
+        choreo::report::sessions::write(&dir, &[good.clone(), other_db.clone(), other_song.clone()], &made_on).unwrap();
+    assert_eq!(r.sessions, 1, "only the log of this database and song is merged");
+    assert_eq!(r.skipped.len(), 2, "{:?}", r.skipped);
+    assert!(r.skipped[0].0 == other_db && r.skipped[0].1.contains("another database"), "{:?}", r.skipped);
+    assert!(r.skipped[1].0 == other_song && r.skipped[1].1.contains("song"), "{:?}", r.skipped);
+    assert!(r.markdown.contains("other-db.jsonl") && r.markdown.contains("other-song.jsonl"), "{}", r.markdown);
+    for (p, says) in [(&other_db, "another database"), (&other_song, "song")] {
+        let e = Authoring::resume(song, p).err().expect("a log of another database or song is refused").to_string();
+        assert!(e.contains(p.file_name().unwrap().to_str().unwrap()) && e.contains(says), "{e}");
+    }
+}

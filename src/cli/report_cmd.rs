@@ -34,7 +34,8 @@ pub fn run(args: ReportArgs) -> Result<()> {
         }
     }
     if !args.sessions.is_empty() {
-        let r = crate::report::sessions::write(&args.dir, &args.sessions)?;
+        let made_on = crate::report::sessions::MadeOn::of_folder(&args.dir)?;
+        let r = crate::report::sessions::write(&args.dir, &args.sessions, &made_on)?;
         let mut index = std::fs::read_to_string(&s.index).with_context(|| format!("reading {}", s.index.display()))?;
         index.push_str(&r.markdown);
         crate::util::write_atomic(&s.index, index.as_bytes())
@@ -49,7 +50,10 @@ pub fn run(args: ReportArgs) -> Result<()> {
             println!("  skipped {}: {e}", p.display());
         }
         if r.sessions == 0 {
-            anyhow::bail!("none of the {} session logs could be read", args.sessions.len());
+            anyhow::bail!(
+                "none of the {} session logs could be read or was made on this experiment's database and songs",
+                args.sessions.len()
+            );
         }
     }
     Ok(())

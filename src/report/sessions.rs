@@ -40,14 +40,73 @@ fn interval(v: &[f64]) -> String {
     if i.n == 0 { "no data (n = 0)".into() } else { format!("{:.3} [{:.3}, {:.3}] (n = {})", i.mean, i.lo, i.hi, i.n) }
 }
 
-/// Reads the logs (a bad one is skipped and reported), writes `sessions.parquet`/`.csv` and
-/// `figures/fig4_sessions.png` under `dir`, and returns the index section.
-pub fn write(dir: &Path, logs: &[PathBuf]) -> Result<SessionsSummary> {
+/// What a session log must have been made on to be merged into an experiment's report: the
+/// experiment's database (its key, a hash over every input file's content and the settings)
+/// and one of its songs (a content hash), as its `manifest.json` records them.
+#[derive(Clone, Debug, Default)]
+pub struct MadeOn {
+    pub db_key: Option<String>,
+    pub music_hashes: Vec<String>,
+}
+
+impl MadeOn {
+    /// From an experiment folder's `manifest.json`.
+    pub fn of_folder(dir: &Path) -> Result<MadeOn> {
+        let p = dir.join("manifest.json");
+        let text = std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", p.display()))?;
+        Ok(MadeOn {
+            db_key: v["database"]["key"].as_str().map(str::to_string),
+            music_hashes: v["music"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|m| m["content_hash"].as_str().map(str::to_string)).collect())
+                .unwrap_or_default(),
+        })
+    }
+
+    /// Why `log` was not made on these, if it was not.
+    pub fn refuses(&self, log: &SessionLog) -> Option<String> {
+        let st = &log.start;
+        if let Some(k) = &self.db_key {
+            if &st.db_key != k {
+                return Some(format!(
+                    "made on another database ({}, key {}; the experiment's is {})",
+                    st.db_name,
+                    short(&st.db_key),
+                    short(k)
+                ));
+            }
+        }
+        if !self.music_hashes.iter().any(|h| h == &st.music_hash) {
+            return Some(format!(
+                "made on a song that is not one of the experiment's ({}, content {})",
+                st.music,
+                short(&st.music_hash)
+            ));
+        }
+        None
+    }
+}
+
+fn short(h: &str) -> &str {
+    &h[..h.len().min(12)]
+}
+
+/// Reads the logs (a bad one, or one made on another database or song than `made_on` says, is
+/// skipped and reported), writes `sessions.parquet`/`.csv` and `figures/fig4_sessions.png`
+/// under `dir`, and returns the index section.
+pub fn write(dir: &Path, logs: &[PathBuf], made_on: &MadeOn) -> Result<SessionsSummary> {
     let mut summary = SessionsSummary::default();
     let mut read: Vec<SessionLog> = Vec::new();
     for p in logs {
         match read_log(p) {
-            Ok(l) => read.push(l),
+            Ok(l) => match made_on.refuses(&l) {
+                None => read.push(l),
+                Some(why) => {
+                    tracing::warn!("skipped {}: {why}", p.display());
+                    summary.skipped.push((p.clone(), why));
+                }
+            },
             Err(e) => {
                 tracing::warn!("skipped: {e}");
                 summary.skipped.push((p.clone(), e.to_string()));
