@@ -583,6 +583,7 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
             max_sessions: 4096,
             workers,
             evict_idle_s: 600.0,
+            allow_hosts: Vec::new(),
             render: Default::default(),
         };
         let app = choreo::serve::App::new(song, &track, options).expect("app");

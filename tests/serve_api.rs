@@ -468,13 +468,115 @@ fn a_full_server_ends_the_longest_idle_session_and_keeps_its_log() {
     // a is used again; b stays idle, and makes way.
     ok_json("GET", &format!("{u}/api/sessions/{a}"), None);
     let c = new();
-    fails("GET", &format!("{u}/api/sessions/{b}"), None, 404, "no session");
+    // The ended session answers 410 with how to resume it (issue 32.8), not a bare 404.
+    fails("GET", &format!("{u}/api/sessions/{b}"), None, 410, &format!("{b}/resume"));
     for id in [&a, &c] {
         ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 2 })));
     }
     assert!(choreo::session::log::read_log(&logs.join(format!("{b}.jsonl"))).is_ok(), "the ended session's log stays");
-    // Every session in use again: full.
+    // Every session in use again: full, and b cannot come back yet.
     fails("POST", &format!("{u}/api/sessions"), None, 503, "most sessions");
+    fails("POST", &format!("{u}/api/sessions/{b}/resume"), None, 503, "most sessions");
+    // Once a is idle, b comes back from its log in a's place, as it stood.
+    std::thread::sleep(std::time::Duration::from_millis(1700));
+    ok_json("GET", &format!("{u}/api/sessions/{c}"), None);
+    let back = ok_json("POST", &format!("{u}/api/sessions/{b}/resume"), None);
+    assert_eq!(back["session"], json!(b));
+    ok_json("POST", &format!("{u}/api/sessions/{b}/open"), Some(json!({ "bar": 3 })));
+    fails("GET", &format!("{u}/api/sessions/{a}"), None, 410, "resume");
+    // Ids that are not the server's are not paths.
+    fails("POST", &format!("{u}/api/sessions/..%2F..%2Fetc/resume"), None, 404, "");
+    fails("POST", &format!("{u}/api/sessions/0123456789abcdef0123456789abcdef/resume"), None, 404, "no log");
+}
+
+/// Regression (issue 32.8): a session with a request in flight was ended to make room (the
+/// one named least recently, though its export was still running). Eviction takes only
+/// sessions no request holds.
+#[test]
+fn a_session_with_a_request_in_flight_is_never_ended() {
+    let tmp = tempfile::tempdir().unwrap();
+    let logs = tmp.path().join("logs");
+    let s = Server::start_with(
+        &sample_db_file(),
+        &common::vibe_ace(),
+        &logs,
+        &tmp.path().join("cache"),
+        &["--max-sessions", "2", "--evict-idle-s", "0"],
+    );
+    let u = s.url.clone();
+    let new = |u: &str| ok_json("POST", &format!("{u}/api/sessions"), None)["session"].as_str().unwrap().to_string();
+    let (a, b) = (new(&u), new(&u));
+    // a's export runs (seconds); b is named after it started, so a is the least recently named.
+    let export = {
+        let (u, a) = (u.clone(), a.clone());
+        std::thread::spawn(move || request("GET", &format!("{u}/api/sessions/{a}/export.mp4"), None))
+    };
+    std::thread::sleep(std::time::Duration::from_millis(400));
+    ok_json("GET", &format!("{u}/api/sessions/{b}"), None);
+    let c = new(&u);
+    let (code, mp4) = export.join().unwrap();
+    assert_eq!(code, 200, "the export finishes: {}", String::from_utf8_lossy(&mp4[..mp4.len().min(300)]));
+    ok_json("GET", &format!("{u}/api/sessions/{a}"), None);
+    fails("GET", &format!("{u}/api/sessions/{b}"), None, 410, "resume");
+    ok_json("GET", &format!("{u}/api/sessions/{c}"), None);
+}
+
+/// Regression (issue 32.5): a request with a foreign `Host` was answered, so a page whose name
+/// is rebound by DNS to this machine could drive the server as its own origin. Only
+/// localhost, loopback addresses, the bound address and `--allow-host` names are answered.
+#[test]
+fn a_foreign_host_is_refused_against_dns_rebinding() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = Server::start_with(
+        &sample_db_file(),
+        &common::vibe_ace(),
+        &tmp.path().join("logs"),
+        &tmp.path().join("cache"),
+        &["--allow-host", "Studio.local"],
+    );
+    let addr = s.addr();
+    let port = addr.rsplit_once(':').unwrap().1.to_string();
+    let send = |head: &str| -> (u16, String) {
+        use std::io::{Read, Write};
+        let mut c = std::net::TcpStream::connect(&addr).unwrap();
+        write!(c, "{head}Connection: close\r\nContent-Length: 0\r\n\r\n").unwrap();
+        let mut out = String::new();
+        let _ = c.read_to_string(&mut out);
+        let code = out.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
+        (code, out)
+    };
+    for host in [
+        format!("evil.example:{port}"),
+        "evil.example".into(),
+        format!("localhost.evil.example:{port}"),
+        format!("127.0.0.1:{port}:1"),
+    ] {
+        let (code, out) = send(&format!("GET / HTTP/1.1\r\nHost: {host}\r\n"));
+        assert_eq!(code, 403, "Host {host}: {out}");
+        assert!(out.contains("does not answer the host") && out.contains("--allow-host"), "{out}");
+        // The rebinding attack proper: the foreign page's own origin, on a state change.
+        let (code, out) = send(&format!("POST /api/sessions HTTP/1.1\r\nHost: {host}\r\nOrigin: http://{host}\r\n"));
+        assert_eq!(code, 403, "POST with Host {host}: {out}");
+    }
+    let (code, out) = send("GET / HTTP/1.0\r\n");
+    assert_eq!(code, 403, "no Host: {out}");
+    for host in [
+        format!("localhost:{port}"),
+        format!("127.0.0.1:{port}"),
+        format!("[::1]:{port}"),
+        format!("studio.LOCAL:{port}"),
+        "LocalHost".into(),
+    ] {
+        let (code, out) = send(&format!("GET / HTTP/1.1\r\nHost: {host}\r\n"));
+        assert_eq!(code, 200, "Host {host}: {out}");
+    }
+    // The page's own origin may change a session; another origin may not, even to an allowed host.
+    let (code, out) =
+        send(&format!("POST /api/sessions HTTP/1.1\r\nHost: localhost:{port}\r\nOrigin: http://localhost:{port}\r\n"));
+    assert_eq!(code, 200, "{out}");
+    let (code, out) =
+        send(&format!("POST /api/sessions HTTP/1.1\r\nHost: localhost:{port}\r\nOrigin: http://evil.example\r\n"));
+    assert_eq!(code, 403, "{out}");
 }
 
 /// A replay is by segment id and by bar: a log replays only on the database and the song its

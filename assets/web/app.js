@@ -26,11 +26,27 @@ async function api(method, path, body) {
   try {
     const r = await fetch(path, { method, headers: body ? { 'content-type': 'application/json' } : {}, body: body ? JSON.stringify(body) : undefined });
     const json = await r.json().catch(() => ({ error: `${r.status} ${r.statusText}` }));
-    if (!r.ok) throw new Error(json.error || `${r.status}`);
+    if (!r.ok) {
+      const e = new Error(json.error || `${r.status}`);
+      e.status = r.status;
+      throw e;
+    }
     return json;
   } catch (e) {
     app.errors.push(String(e.message || e));
     status(String(e.message || e), true);
+    // A session ended to make room while the server was full comes back from its log.
+    if (e.status === 410 && app.session) {
+      const b = document.createElement('button');
+      b.id = 'resume';
+      b.textContent = 'Resume this session';
+      b.setAttribute('aria-label', 'Resume this session from its log');
+      b.addEventListener('click', () => act(async () => {
+        await setState(await api('POST', `/api/sessions/${app.session}/resume`));
+        status('Resumed from its log.');
+      }));
+      $('status').appendChild(b);
+    }
     throw e;
   } finally {
     app.busy--;
@@ -488,6 +504,10 @@ async function start() {
   // A session named in the address (a resumed one: `choreo serve --resume LOG`), else this tab's.
   const kept = new URLSearchParams(location.search).get('session') || sessionStorage.getItem('choreo-session');
   if (kept) s = await fetch(`/api/sessions/${kept}`).then((r) => (r.ok ? r.json() : null)).catch(() => null);
+  // Ended to make room, or from before a restart of the server: back from its log if it can be.
+  if (kept && !s) {
+    s = await fetch(`/api/sessions/${kept}/resume`, { method: 'POST' }).then((r) => (r.ok ? r.json() : null)).catch(() => null);
+  }
   if (!s) s = await api('POST', '/api/sessions');
   sessionStorage.setItem('choreo-session', s.session);
   app.session = s.session;

@@ -36,6 +36,11 @@ pub struct ServeArgs {
     /// one if it has been idle this many seconds (its log stays).
     #[arg(long, value_name = "SECONDS", default_value_t = 600.0)]
     pub evict_idle_s: f64,
+    /// A host name the server answers beside localhost, loopback addresses and the address it
+    /// listens on (repeatable): the name the page is opened at, e.g. behind a proxy. Any other
+    /// `Host` is refused (a defence against DNS rebinding).
+    #[arg(long, value_name = "NAME")]
+    pub allow_host: Vec<String>,
     /// Resume the session a log records (from --log-dir or elsewhere), exactly as it stood:
     /// it goes on in the same log, and the page opens on it at `/?session=ID` (the address is
     /// printed). The log must come from this database, song and settings.
@@ -44,6 +49,20 @@ pub struct ServeArgs {
 }
 
 pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
+    for name in &args.allow_host {
+        let ok = !name.is_empty()
+            && name.len() <= 253
+            && name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '.'));
+        if !ok {
+            anyhow::bail!(
+                "--allow-host {:?} is not a host name (letters, digits, '-' and '.')",
+                crate::util::shown(name, 80)
+            );
+        }
+    }
+    if !(args.evict_idle_s.is_finite() && args.evict_idle_s >= 0.0) {
+        anyhow::bail!("--evict-idle-s must be a finite number of seconds >= 0, got {}", args.evict_idle_s);
+    }
     let config = load_config(global)?;
     let db = crate::features::read_database(&args.db)?;
     let music = crate::music::cache::analyze_cached(&args.music, &config.music, Some(&config.paths.cache_dir))
@@ -59,7 +78,8 @@ pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
         log_dir: args.log_dir.clone(),
         max_sessions: args.max_sessions.max(1),
         workers: args.workers,
-        evict_idle_s: args.evict_idle_s.max(0.0),
+        evict_idle_s: args.evict_idle_s,
+        allow_hosts: args.allow_host.iter().map(|h| h.to_ascii_lowercase()).collect(),
         render: config.render.clone(),
     };
     let app = crate::serve::App::new(song, &args.music, options)?;

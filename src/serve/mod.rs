@@ -24,9 +24,10 @@
 //! | `POST /api/sessions/{id}/undo` | take back the last step |
 //! | `POST /api/sessions/{id}/redo` | take the last step undone again |
 //! | `GET /api/sessions/{id}/export.bvh`, `export.mp4`, `log.jsonl` | take the work away |
+//! | `POST /api/sessions/{id}/resume` | bring back a session of the log folder (one ended to make room: 410) |
 //!
-//! A request from another site (an `Origin` that is not this server) that would change a
-//! session is refused (403). Every answer that changed the session is sent only after its log
+//! A request whose `Host` is not this server (DNS rebinding), or from another site (an
+//! `Origin` that is not this server) that would change a session, is refused (403). Every answer that changed the session is sent only after its log
 //! lines are on disk.
 //! Responses carry `server_ms`, the time spent computing them (the figure the benchmark
 //! reports). The work runs on tokio's blocking pool, a session's requests one at a time and at
@@ -93,6 +94,9 @@ pub struct ServeOptions {
     /// At the session limit, the session idle the longest ends to make way for a new one if it
     /// has been idle this long (seconds; its log stays).
     pub evict_idle_s: f64,
+    /// Host names answered beside `localhost`, loopback addresses and the bound address
+    /// (`--allow-host`), lowercase.
+    pub allow_hosts: Vec<String>,
     pub render: crate::render::RenderSettings,
 }
 
@@ -115,6 +119,9 @@ struct Inner {
     options: ServeOptions,
     /// Each session, and when a request last named it.
     sessions: Mutex<HashMap<String, (Shared, Instant)>>,
+    /// Sessions ended to make room, by id: their log, and when they ended (answered 410 with
+    /// how to resume them).
+    ended: Mutex<HashMap<String, (PathBuf, Instant)>>,
     /// A permit per worker ([`ServeOptions::workers`]) for the work of a request
     /// ([`blocking`]): fair, so requests are served in the order they came.
     compute: Arc<tokio::sync::Semaphore>,
@@ -330,6 +337,7 @@ impl App {
             music_bytes,
             options,
             sessions: Mutex::new(HashMap::new()),
+            ended: Mutex::new(HashMap::new()),
             compute,
         })))
     }
@@ -355,24 +363,89 @@ impl App {
             .route("/api/sessions/{id}/log.jsonl", get(session_log))
             .fallback(not_found)
             .method_not_allowed_fallback(method_not_allowed)
-            .layer(axum::middleware::from_fn(same_origin))
+            .route("/api/sessions/{id}/resume", post(resume_session))
+            .layer(axum::middleware::from_fn_with_state(self.clone(), guard))
             .with_state(self.clone())
     }
 
     fn session(&self, id: &str) -> Result<Shared, ApiError> {
         let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
-        let (live, used) = sessions.get_mut(id).ok_or_else(|| {
-            ApiError::new(
-                StatusCode::NOT_FOUND,
-                format!(
-                    "no session {id:?} \
-            (it may have ended with a restart of the server, or been left idle while the server was full: start \
-            a new one; its log is kept)"
-                ),
-            )
-        })?;
+        let Some((live, used)) = sessions.get_mut(id) else {
+            drop(sessions);
+            return Err(self.gone_or_unknown(id));
+        };
         *used = Instant::now();
         Ok(live.clone())
+    }
+
+    /// Marks a session used now (after a request on it ends, so that a long request counts
+    /// as use until its end).
+    fn touch(&self, id: &str) {
+        let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some((_, used)) = sessions.get_mut(id) {
+            *used = Instant::now();
+        }
+    }
+
+    /// 410 for a session ended to make room (with how to resume it), else 404.
+    fn gone_or_unknown(&self, id: &str) -> ApiError {
+        let ended = self.0.ended.lock().unwrap_or_else(|p| p.into_inner());
+        match ended.get(id) {
+            Some((log, when)) => ApiError::new(
+                StatusCode::GONE,
+                format!(
+                    "session {id} was ended {:.0} s ago to make room while the server was full; its log is kept \
+                    at {}: resume it with POST /api/sessions/{id}/resume (the page's Resume button), or start the \
+                    server with --resume {}",
+                    when.elapsed().as_secs_f64(),
+                    log.display(),
+                    log.display()
+                ),
+            ),
+            None => ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!(
+                    "no session {:?} (it may have ended with a restart of the server: resume it from its log with \
+                    choreo serve --resume LOG, or start a new one)",
+                    crate::util::shown(id, 80)
+                ),
+            ),
+        }
+    }
+
+    /// Resumes a session of this server's log folder by id (one ended to make room, or one
+    /// from before a restart), if there is room; returns its state.
+    fn resume_by_id(&self, id: &str, t0: Instant) -> Result<StateView, ApiError> {
+        if let Ok(live) = self.session(id) {
+            let live = live.try_lock().map_err(|_| {
+                ApiError::new(StatusCode::CONFLICT, format!("session {id} is busy with a request; try again"))
+            })?;
+            return Ok(state_view(id, &live.auth, t0));
+        }
+        if !is_session_id(id) {
+            return Err(ApiError::new(StatusCode::NOT_FOUND, "no session by that id (ids are letters and digits)"));
+        }
+        let path = self.0.options.log_dir.join(format!("{id}.jsonl"));
+        if !path.is_file() {
+            return Err(ApiError::new(StatusCode::NOT_FOUND, format!("no session {id} and no log of it")));
+        }
+        let (auth, writer) = Authoring::resume(self.0.song, &path)
+            .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("session {id} cannot be resumed: {e}")))?;
+        let view = state_view(id, &auth, t0);
+        let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
+        if sessions.contains_key(id) {
+            return Ok(view);
+        }
+        if !self.make_room(&mut sessions) {
+            return Err(full(self.0.options.max_sessions, self.0.options.evict_idle_s));
+        }
+        sessions.insert(
+            id.to_string(),
+            (Arc::new(tokio::sync::Mutex::new(Live { auth, log: writer, dance_json: None })), Instant::now()),
+        );
+        drop(sessions);
+        self.0.ended.lock().unwrap_or_else(|p| p.into_inner()).remove(id);
+        Ok(view)
     }
 
     /// Resumes the session a log records ([`Authoring::resume`]) under its own id; returns
@@ -380,7 +453,7 @@ impl App {
     pub fn resume(&self, log: &Path) -> anyhow::Result<String> {
         let (auth, writer) = Authoring::resume(self.0.song, log)?;
         let id = crate::session::log::read_log(log)?.start.session;
-        if id.is_empty() || id.len() > 64 || !id.chars().all(|c| c.is_ascii_alphanumeric()) {
+        if !is_session_id(&id) {
             anyhow::bail!("{}: the session id {id:?} is not one this server gives (letters and digits)", log.display());
         }
         let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
@@ -397,7 +470,7 @@ impl App {
         let song = self.0.song;
         {
             let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
-            if !make_room(&mut sessions, self.0.options.max_sessions, self.0.options.evict_idle_s) {
+            if !self.make_room(&mut sessions) {
                 return Err(full(self.0.options.max_sessions, self.0.options.evict_idle_s));
             }
         }
@@ -409,7 +482,7 @@ impl App {
         // Checked again with the insert, under one lock: sessions started at once cannot pass
         // the limit together.
         let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
-        if !make_room(&mut sessions, self.0.options.max_sessions, self.0.options.evict_idle_s) {
+        if !self.make_room(&mut sessions) {
             drop(sessions);
             let _ = std::fs::remove_file(&path);
             return Err(full(self.0.options.max_sessions, self.0.options.evict_idle_s));
@@ -419,22 +492,44 @@ impl App {
     }
 }
 
-/// Whether a new session fits: at the limit, the session idle the longest goes if it has been
-/// idle for `idle` (its log stays on disk; a page that comes back to it is told to start
-/// anew). Sessions in use are never ended.
-fn make_room(sessions: &mut HashMap<String, (Shared, Instant)>, max: usize, idle: f64) -> bool {
-    if sessions.len() < max {
-        return true;
-    }
-    let oldest = sessions.iter().min_by_key(|(_, (_, used))| *used).map(|(id, (_, used))| (id.clone(), used.elapsed()));
-    match oldest {
-        Some((id, was)) if was.as_secs_f64() >= idle => {
-            tracing::info!("session {id} ends after {:.0} s idle: the server is full", was.as_secs_f64());
-            sessions.remove(&id);
-            true
+impl App {
+    /// Whether a new session fits: at the limit, the session idle the longest goes if it has
+    /// been idle for `--evict-idle-s` and no request holds it (its log stays on disk, and a
+    /// page that comes back to it is answered 410 with how to resume it). A session with a
+    /// request in flight, or used within the idle limit, is never ended.
+    fn make_room(&self, sessions: &mut HashMap<String, (Shared, Instant)>) -> bool {
+        let (max, idle) = (self.0.options.max_sessions, self.0.options.evict_idle_s);
+        if sessions.len() < max {
+            return true;
         }
-        _ => false,
+        // The map holds one reference; a request on the session holds another.
+        let oldest = sessions
+            .iter()
+            .filter(|(_, (live, _))| Arc::strong_count(live) == 1)
+            .min_by_key(|(_, (_, used))| *used)
+            .map(|(id, (_, used))| (id.clone(), used.elapsed()));
+        match oldest {
+            Some((id, was)) if was.as_secs_f64() >= idle => {
+                tracing::info!("session {id} ends after {:.0} s idle: the server is full", was.as_secs_f64());
+                sessions.remove(&id);
+                let mut ended = self.0.ended.lock().unwrap_or_else(|p| p.into_inner());
+                if ended.len() >= MAX_ENDED {
+                    ended.clear();
+                }
+                ended.insert(id.clone(), (self.0.options.log_dir.join(format!("{id}.jsonl")), Instant::now()));
+                true
+            }
+            _ => false,
+        }
     }
+}
+
+/// Ended sessions remembered for their 410 (past this, the oldest are forgotten: 404).
+const MAX_ENDED: usize = 100_000;
+
+/// Whether `id` is a session id this server gives: letters and digits, at most 64.
+fn is_session_id(id: &str) -> bool {
+    !id.is_empty() && id.len() <= 64 && id.chars().all(|c| c.is_ascii_alphanumeric())
 }
 
 fn full(max: usize, idle: f64) -> ApiError {
@@ -609,23 +704,76 @@ async fn with_session<T: Send + 'static>(
 ) -> Result<T, ApiError> {
     let live = app.session(&id)?;
     let mut guard = live.lock_owned().await;
-    blocking(&app, move || f(&id, &mut guard)).await
+    let (a, key) = (app.clone(), id.clone());
+    let r = blocking(&app, move || f(&id, &mut guard)).await;
+    a.touch(&key);
+    r
 }
 
-/// Only the page itself may change a session: a request that says it comes from another
-/// site (its `Origin` is not this server) and would change something is refused, so no web
-/// page open in the same browser can start sessions or judge in a person's name.
-async fn same_origin(req: Request, next: axum::middleware::Next) -> Response {
-    if req.method() != axum::http::Method::GET && req.method() != axum::http::Method::HEAD {
+/// Whether a `Host` header names this server: `localhost`, a loopback address, the address it
+/// is bound to (any address when bound to all of them), or a name given with `--allow-host`.
+/// An IP address cannot be rebound by DNS; a name can, so names are listed (OWASP's DNS
+/// rebinding defence).
+fn host_allowed(host: &str, options: &ServeOptions) -> bool {
+    let host = host.trim().to_ascii_lowercase();
+    // The name without its port: `[::1]:8080`, `127.0.0.1:8080`, `localhost`.
+    let name = match host.strip_prefix('[') {
+        Some(rest) => match rest.split_once(']') {
+            Some((ip, port)) if port.is_empty() || port.strip_prefix(':').is_some_and(is_port) => ip.to_string(),
+            _ => return false,
+        },
+        None => match host.rsplit_once(':') {
+            Some((n, port)) if is_port(port) => n.to_string(),
+            Some(_) => return false,
+            None => host.clone(),
+        },
+    };
+    if name.is_empty() {
+        return false;
+    }
+    let bound = options.host.trim_start_matches('[').trim_end_matches(']').to_ascii_lowercase();
+    if let Ok(ip) = name.parse::<std::net::IpAddr>() {
+        let bound_ip = bound.parse::<std::net::IpAddr>().ok();
+        return ip.is_loopback() || bound_ip == Some(ip) || bound_ip.is_some_and(|b| b.is_unspecified());
+    }
+    name == "localhost" || name == bound || options.allow_hosts.iter().any(|a| a == &name)
+}
+
+fn is_port(p: &str) -> bool {
+    !p.is_empty() && p.len() <= 5 && p.chars().all(|c| c.is_ascii_digit())
+}
+
+/// Every request: its `Host` must name this server ([`host_allowed`]: a page of another site
+/// that rebinds its name to this machine is refused), and a request that would change
+/// something and says it comes from a page (`Origin`) must come from this server's own page,
+/// so no web page open in the same browser can start sessions or judge in a person's name.
+async fn guard(State(app): State<App>, req: Request, next: axum::middleware::Next) -> Response {
+    let host = req.headers().get(header::HOST).and_then(|h| h.to_str().ok());
+    let Some(host) = host.filter(|h| host_allowed(h, &app.0.options)) else {
+        let said = req.headers().get(header::HOST).map(|h| String::from_utf8_lossy(h.as_bytes()).into_owned());
+        return ApiError::new(
+            StatusCode::FORBIDDEN,
+            match said {
+                Some(h) => format!(
+                    "this server does not answer the host {:?}: open it at localhost or its own address, or start it \
+                    with --allow-host NAME",
+                    crate::util::shown(&h, 80)
+                ),
+                None => "a request must name its host (the Host header)".to_string(),
+            },
+        )
+        .into_response();
+    };
+    let safe = matches!(*req.method(), axum::http::Method::GET | axum::http::Method::HEAD);
+    if !safe {
         if let Some(origin) = req.headers().get(header::ORIGIN) {
-            let host = req.headers().get(header::HOST).and_then(|h| h.to_str().ok());
             let from = origin.to_str().ok().and_then(|o| o.split_once("://")).map(|(_, rest)| rest);
-            if host.is_none() || from != host {
+            if from.is_none_or(|f| !f.eq_ignore_ascii_case(host)) {
                 return ApiError::new(
                     StatusCode::FORBIDDEN,
                     format!(
                         "a request from another site ({}) may not change a session",
-                        String::from_utf8_lossy(origin.as_bytes())
+                        crate::util::shown(&String::from_utf8_lossy(origin.as_bytes()), 80)
                     ),
                 )
                 .into_response();
@@ -713,6 +861,11 @@ fn parse_range(v: &str, n: usize) -> Option<Result<(usize, usize), ()>> {
 async fn create_session(State(app): State<App>) -> Result<Json<StateView>, ApiError> {
     let a = app.clone();
     blocking(&app, move || a.start_session(Instant::now()).map(Json)).await
+}
+
+async fn resume_session(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
+    let a = app.clone();
+    blocking(&app, move || a.resume_by_id(&id, Instant::now()).map(Json)).await
 }
 
 async fn session_state(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {

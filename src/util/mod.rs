@@ -100,6 +100,28 @@ pub fn content_hash(bytes: &[u8]) -> String {
     blake3::hash(bytes).to_hex().to_string()
 }
 
+/// `s` as it is safe to print in a message or a page: control characters, bidirectional
+/// overrides and invisible characters escaped (`\u{202e}`), cut to `max` characters with `…`.
+pub fn shown(s: &str, max: usize) -> String {
+    let odd = |c: char| {
+        c.is_control()
+            || matches!(c, '\u{200b}'..='\u{200f}' | '\u{202a}'..='\u{202e}' | '\u{2066}'..='\u{2069}' | '\u{feff}')
+    };
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i == max {
+            out.push('…');
+            break;
+        }
+        if odd(c) {
+            out.extend(c.escape_unicode());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 /// An incremental content hasher, for keys made of several inputs and settings.
 #[derive(Default)]
 pub struct KeyHasher(blake3::Hasher);
