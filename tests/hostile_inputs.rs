@@ -171,3 +171,26 @@ fn a_non_finite_or_absurd_setting_is_named_with_its_range() {
     let err = fails(&cache, &["run", exp.to_str().unwrap(), "--out", tmp.path().join("o").to_str().unwrap()]);
     assert!(err.contains("experiment.rounds must lie in [1, 1000]"), "{err}");
 }
+
+/// Regression (issue 32.6): a grid near the size cap took 7.6 GB before its first run. A grid
+/// is counted and its memory estimated before it is expanded, refused over `--max-runs` (or
+/// `experiment.max_runs`) with the numbers, and a shard keeps only its own runs.
+#[test]
+fn a_huge_grid_is_refused_with_its_size_before_it_is_expanded() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cache = tmp.path().join("cache");
+    let text = std::fs::read_to_string(common::repo("configs/quickstart.toml")).unwrap();
+    let seeds: Vec<String> = (0..200_000).map(|s| s.to_string()).collect();
+    let big = tmp.path().join("big.toml");
+    std::fs::write(&big, text.replace("seeds = [0, 1, 2]", &format!("seeds = [{}]", seeds.join(", ")))).unwrap();
+    let out = tmp.path().join("out");
+    let t0 = std::time::Instant::now();
+    let err = fails(&cache, &["run", big.to_str().unwrap(), "--out", out.to_str().unwrap(), "--max-runs", "100000"]);
+    assert!(err.contains("the grid holds 1200000 runs") && err.contains("the 100000 allowed"), "{err}");
+    assert!(err.contains("GB of run specs") && err.contains("--max-runs"), "{err}");
+    assert!(t0.elapsed().as_secs() < 30, "refused before anything is built");
+    // The default is a million: this one (1.2 million) is refused without the flag too.
+    let err = fails(&cache, &["run", big.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert!(err.contains("the 1000000 allowed"), "{err}");
+    assert!(!out.exists(), "nothing is written for a refused grid");
+}

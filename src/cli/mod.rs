@@ -51,6 +51,10 @@ pub struct GlobalArgs {
     /// Folder for caches (overrides the config's `paths.cache_dir`).
     #[arg(long, global = true, value_name = "DIR")]
     pub cache_dir: Option<PathBuf>,
+    /// The most runs an experiment's grid may hold (overrides `experiment.max_runs`; default
+    /// 1,000,000): a larger grid is refused before anything runs, with its size and memory.
+    #[arg(long, global = true, value_name = "N")]
+    pub max_runs: Option<u64>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -120,7 +124,7 @@ pub enum ConfigCommand {
 impl GlobalArgs {
     /// What the command line sets over any config file it reads (applied before it resolves).
     pub fn overrides(&self) -> crate::config::Overrides {
-        crate::config::Overrides { cache_dir: self.cache_dir.clone() }
+        crate::config::Overrides { cache_dir: self.cache_dir.clone(), max_runs: self.max_runs }
     }
 }
 

@@ -47,7 +47,8 @@ pub fn run(args: SlurmArgs, global: &GlobalArgs) -> Result<()> {
         );
     }
     let config: ExperimentConfig = crate::util::toml_file::load_with(&args.experiment, &global.overrides())?;
-    let runs = experiment::grid::grid(&config).len();
+    let mut runs = 0usize;
+    experiment::grid::for_each_run(&config, |_| runs += 1);
     let tasks = args.tasks.map(usize::from).unwrap_or(8).min(runs).max(1);
     let out = absolute(&args.out.clone().unwrap_or_else(|| experiment::default_out(&config)))?;
     let options = slurm::SlurmOptions {

@@ -156,6 +156,9 @@ pub struct ExperimentSection {
     /// Default: those of `["random", "no_feedback"]` that are run.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub references: Option<Vec<Baseline>>,
+    /// The most runs the grid may hold (`--max-runs` sets it too). Default 1,000,000.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_runs: Option<u64>,
     /// Bootstrap resamples of each interval. Default 2000.
     #[serde(default = "default_bootstrap_draws")]
     pub bootstrap_draws: usize,
@@ -550,7 +553,8 @@ target = { kind = "random" }
             &format!("parts = [1]\nseeds = [{}]\nrho = [{}]\nbaselines = []", seeds.join(", "), rho.join(", ")),
         );
         let err = ExperimentConfig::parse(&text, Path::new("e.toml")).unwrap_err().to_string();
-        assert!(err.contains("10100000 runs") && err.contains("more than 10000000"), "{err}");
+        assert!(err.contains("10100000 runs") && err.contains("more than the 1000000 allowed"), "{err}");
+        assert!(err.contains("GB of run specs"), "{err}");
     }
 
     #[test]

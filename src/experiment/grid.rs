@@ -115,9 +115,22 @@ fn rhos_of(config: &ExperimentConfig, s: &super::config::ScheduleSpec) -> Vec<(S
     }
 }
 
-/// The most runs one experiment's grid may hold (far beyond any real sweep; a config past it
-/// is a mistake, and enumerating it would hang).
-pub const MAX_GRID_RUNS: u128 = 10_000_000;
+/// The most runs one experiment's grid may hold unless `experiment.max_runs` (or `--max-runs`)
+/// says more: far beyond any real sweep (the largest shipped has about 5,000), and a million
+/// runs' specs already take about a gigabyte before the first run starts.
+pub const MAX_GRID_RUNS: u64 = 1_000_000;
+
+/// The memory a grid's run specs take at once at most (where the grid is listed whole: the
+/// report's plan, `experiment.render`'s ids), bytes; past it a grid is refused with the numbers.
+pub const MAX_GRID_BYTES: u128 = 4 << 30;
+
+/// About how many bytes one run's spec takes (its struct, its id and labels, its copy of the
+/// user), from the largest user.
+fn bytes_per_run(config: &ExperimentConfig) -> u128 {
+    let user = config.users.iter().map(|u| serde_json::to_string(u).map_or(256, |t| t.len())).max().unwrap_or(0);
+    let names = config.experiment.schedules.iter().map(|s| s.name.len()).max().unwrap_or(0) * 3;
+    (std::mem::size_of::<RunSpec>() + 160 + names + 2 * user) as u128
+}
 
 /// How many runs [`grid`] would make, counted without making them.
 pub fn grid_size(config: &ExperimentConfig) -> u128 {
@@ -142,11 +155,39 @@ pub fn grid_size(config: &ExperimentConfig) -> u128 {
 /// Pure: the same config gives the same runs and ids, and adding baselines leaves the
 /// schedules' indices as they were.
 pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
+    let mut all = Vec::new();
+    for_each_run(config, |r| all.push(r));
+    all
+}
+
+/// The runs of [`grid`] one at a time, none kept: a caller that needs only some (a shard's)
+/// holds only those.
+pub fn for_each_run(config: &ExperimentConfig, mut f: impl FnMut(RunSpec)) {
+    let mut out = Sink { n: 0, f: &mut f };
+    expand(config, &mut out);
+}
+
+/// Where [`expand`] puts each run, counting them.
+struct Sink<'a> {
+    n: usize,
+    f: &'a mut dyn FnMut(RunSpec),
+}
+
+impl Sink<'_> {
+    fn len(&self) -> usize {
+        self.n
+    }
+    fn push(&mut self, r: RunSpec) {
+        self.n += 1;
+        (self.f)(r)
+    }
+}
+
+fn expand(config: &ExperimentConfig, out: &mut Sink<'_>) {
     let e = &config.experiment;
     let labels = music_labels(&e.music);
     let users: Vec<&UserSpec> = e.users.iter().filter_map(|n| config.users.iter().find(|u| &u.name == n)).collect();
-    let mut out: Vec<RunSpec> = Vec::new();
-    let push = |out: &mut Vec<RunSpec>,
+    let push = |out: &mut Sink<'_>,
                 arm: Arm,
                 schedule: &str,
                 schedule_of: &str,
@@ -195,7 +236,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
         let norm = s.normalize_sim.unwrap_or(config.stages.search.normalize_sim);
         for (rho_label, rho, own) in &rhos_of(config, s) {
             push(
-                &mut out,
+                out,
                 Arm::Search,
                 &s.name,
                 &s.name,
@@ -213,10 +254,10 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
     for b in &e.baselines {
         match b {
             Baseline::Random => {
-                push(&mut out, Arm::Random, "random", "", "random", &none, "na", &none, false, false, (None, None))
+                push(out, Arm::Random, "random", "", "random", &none, "na", &none, false, false, (None, None))
             }
             Baseline::MusicFit => push(
-                &mut out,
+                out,
                 Arm::MusicFit,
                 "music_fit",
                 "",
@@ -234,7 +275,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                     let norm = s.normalize_sim.unwrap_or(config.stages.search.normalize_sim);
                     for (rho_label, rho, own) in &rhos_of(config, s) {
                         push(
-                            &mut out,
+                            out,
                             Arm::RandomMusic,
                             "random_music",
                             &s.name,
@@ -263,7 +304,7 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
                         }
                         seen.push(key);
                         push(
-                            &mut out,
+                            out,
                             Arm::NoFeedback,
                             "no_feedback",
                             &s.name,
@@ -280,7 +321,6 @@ pub fn grid(config: &ExperimentConfig) -> Vec<RunSpec> {
             }
         }
     }
-    out
 }
 
 pub use crate::report::layout::Shard;
@@ -326,25 +366,43 @@ pub fn synthesis_seed(spec: &RunSpec, configured: u64) -> u64 {
 /// The checks that need the grid: its size under [`MAX_GRID_RUNS`], and every run named for a
 /// video in it.
 pub fn check(config: &ExperimentConfig) -> Result<(), crate::config::InvalidSetting> {
+    // Counted and estimated before a single run is made.
     let runs = grid_size(config);
-    if runs > MAX_GRID_RUNS {
+    let max = config.experiment.max_runs.unwrap_or(MAX_GRID_RUNS);
+    let bytes = runs.saturating_mul(bytes_per_run(config));
+    let gb = |b: u128| b as f64 / (1u128 << 30) as f64;
+    if runs > max as u128 {
         return Err(format!(
-            "the grid holds {runs} runs (schedules x rho x users x tracks x seeds, and the \
-                baselines): more than {}",
-            MAX_GRID_RUNS
+            "the grid holds {runs} runs (schedules x rho x users x tracks x seeds, and the baselines; \
+            about {:.1} GB of run specs): more than the {max} allowed; make it smaller, split it into \
+            several experiments, or raise experiment.max_runs (--max-runs)",
+            gb(bytes)
+        )
+        .into());
+    }
+    if bytes > MAX_GRID_BYTES {
+        return Err(format!(
+            "the grid's {runs} runs would take about {:.1} GB to list (about {} bytes each, most of it each \
+            run's copy of its user): more than {:.0} GB; make the users or the grid smaller",
+            gb(bytes),
+            bytes / runs.max(1),
+            gb(MAX_GRID_BYTES)
         )
         .into());
     }
     if let super::config::RenderSelection::Runs(ids) = &config.experiment.render {
-        let grid = grid(config);
-        for id in ids {
-            if !grid.iter().any(|r| r.matches_id(id)) {
-                return Err(format!(
-                    "experiment.render: no run has the id {id:?} (the first is {:?})",
-                    grid.first().map(|r| r.id.as_str()).unwrap_or("")
-                )
-                .into());
+        let mut found = vec![false; ids.len()];
+        let mut first = String::new();
+        for_each_run(config, |r| {
+            if r.index == 0 {
+                first = r.id.clone();
             }
+            for (f, id) in found.iter_mut().zip(ids) {
+                *f |= r.matches_id(id);
+            }
+        });
+        if let Some((id, _)) = ids.iter().zip(&found).find(|(_, f)| !**f) {
+            return Err(format!("experiment.render: no run has the id {id:?} (the first is {first:?})").into());
         }
     }
     Ok(())

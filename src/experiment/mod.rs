@@ -43,6 +43,9 @@ use crate::motion::database::{self, BuildInputs};
 impl crate::util::toml_file::TomlFile for config::ExperimentConfig {
     fn apply(&mut self, overrides: &crate::config::Overrides) {
         crate::util::toml_file::TomlFile::apply(&mut self.stages, overrides);
+        if let Some(m) = overrides.max_runs {
+            self.experiment.max_runs = Some(m);
+        }
     }
 
     fn resolve(self) -> Result<Self, crate::config::InvalidSetting> {
@@ -170,8 +173,16 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     };
 
     // 3. The grid, this shard, and 4. what is left to do.
-    let all = grid::grid(config);
-    let in_shard: Vec<&RunSpec> = all.iter().filter(|r| options.shard.contains(r.index)).collect();
+    // Only this shard's runs are kept (a Slurm task of a large grid holds its slice alone).
+    let mut mine: Vec<RunSpec> = Vec::new();
+    let mut runs_in_grid = 0usize;
+    grid::for_each_run(config, |r| {
+        runs_in_grid += 1;
+        if options.shard.contains(r.index) {
+            mine.push(r);
+        }
+    });
+    let in_shard: Vec<&RunSpec> = mine.iter().collect();
     let todo = pending_runs(&shared, &in_shard);
     if todo.skipped_done > 0 {
         tracing::info!("{} runs already done: skipped", todo.skipped_done);
@@ -254,7 +265,7 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     };
     Ok(RunSummary {
         out,
-        runs_in_grid: all.len(),
+        runs_in_grid,
         runs_in_shard: in_shard.len(),
         skipped_done: todo.skipped_done,
         executed,
@@ -505,16 +516,19 @@ pub fn report_plan(config: &ExperimentConfig) -> crate::report::experiment::Repo
         bootstrap_draws: e.bootstrap_draws,
         select_on_even_seeds: e.select_on == config::SelectOn::EvenSeeds,
         target_radius_d: config.stages.search.target_radius_d,
-        runs: grid::grid(config)
-            .into_iter()
-            .map(|r| crate::report::experiment::PlannedRun {
-                id: r.id,
-                schedule: r.schedule,
-                schedule_of: r.schedule_of,
-                rho_label: r.rho_label,
-                searched: r.arm == crate::search::Arm::Search,
-            })
-            .collect(),
+        runs: {
+            let mut runs = Vec::new();
+            grid::for_each_run(config, |r| {
+                runs.push(crate::report::experiment::PlannedRun {
+                    id: r.id,
+                    schedule: r.schedule,
+                    schedule_of: r.schedule_of,
+                    rho_label: r.rho_label,
+                    searched: r.arm == crate::search::Arm::Search,
+                })
+            });
+            runs
+        },
     }
 }
 

@@ -83,6 +83,8 @@ pub enum ConfigError {
 pub struct Overrides {
     /// `--cache-dir`: replaces `paths.cache_dir`.
     pub cache_dir: Option<PathBuf>,
+    /// `--max-runs`: replaces an experiment's `experiment.max_runs`.
+    pub max_runs: Option<u64>,
 }
 
 /// A type read from a TOML file: its checks beyond what serde can say.
