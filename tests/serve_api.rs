@@ -751,3 +751,32 @@ fn a_step_the_log_cannot_record_is_not_taken() {
     );
     assert!(read.lines.iter().enumerate().all(|(i, l)| l.seq == i as u64), "seqs run on without gaps");
 }
+
+/// Regression (issue 32.9, the probe's lesser findings): huge but valid numbers, numbers past
+/// any integer, unknown ids and odd Unicode in a path each get a clear 4xx with a JSON error,
+/// the odd characters escaped where the error repeats them, and the server stays up.
+#[test]
+fn huge_numbers_unknown_ids_and_odd_unicode_get_a_clear_4xx() {
+    let (s, _tmp) = start();
+    let u = &s.url;
+    let (_, id) = new_session(u);
+    let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
+    let max = u64::MAX.to_string();
+    fails("POST", &api("open"), Some(&format!(r#"{{"bar": {max}}}"#)), 422, &format!("bar {max}"));
+    fails("POST", &api("open"), Some(r#"{"bar": 184467440737095516160}"#), 422, "bar");
+    fails("POST", &api("open"), Some(r#"{"bar": 1e300}"#), 422, "bar");
+    fails("POST", &api("open"), Some(r#"{"bar": 4.5}"#), 422, "bar");
+    fails("POST", &api("fix"), Some(&format!(r#"{{"bar": 4, "segment": {max}}}"#)), 422, "segment");
+    ok_json("POST", &api("open"), Some(json!({ "bar": 4 })));
+    let judge = format!(r#"{{"bar": 4, "segment": {max}, "verdict": "like"}}"#);
+    fails("POST", &api("judge"), Some(&judge), 422, "");
+    // An unknown session, by a long id and by one of invisible and right-to-left characters.
+    fails("GET", &format!("{u}/api/sessions/{}", "f".repeat(5000)), None, 404, "no session");
+    let (code, bytes) = request("GET", &format!("{u}/api/sessions/a%E2%80%AEb%E2%80%8Bc"), None);
+    let text = String::from_utf8_lossy(&bytes);
+    assert_eq!(code, 404, "{text}");
+    assert!(text.contains(r"\\u{202e}") && !text.contains('\u{202e}'), "escaped where it is repeated: {text}");
+    fails("POST", &format!("{u}/api/sessions/a%E2%80%AEb/resume"), None, 404, "");
+    // Still up and answering.
+    ok_json("GET", &format!("{u}/api/sessions/{id}"), None);
+}
