@@ -584,6 +584,8 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
             workers,
             evict_idle_s: 600.0,
             allow_hosts: Vec::new(),
+            export_queue: 4,
+            export_workers: 1,
             render: Default::default(),
         };
         let app = choreo::serve::App::new(song, &track, options).expect("app");
@@ -720,6 +722,73 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
         unit: "ms",
         target: String::new(),
     });
+    // Exports apart from the interactive path: a bar's candidates and a fix, one after another
+    // on a fresh session, idle and then while four MP4 exports (the queue's default capacity)
+    // wait and render; p99 at the client of each, against its idle p99 (target: within 2x).
+    let cycle = |agent: &ureq::Agent, sid: &str, k: usize| -> (f64, f64) {
+        let b = picks[k % picks.len()];
+        let (code, open_ms, r) =
+            call(agent, &url, "POST", &format!("/api/sessions/{sid}/open"), Some(json!({ "bar": b })));
+        assert_eq!(code, 200, "open {b}: {r}");
+        let c = segs(&r);
+        let (code, fix_ms, r) = call(
+            agent,
+            &url,
+            "POST",
+            &format!("/api/sessions/{sid}/fix"),
+            Some(json!({"bar": b, "segment": c[k % c.len()]})),
+        );
+        assert_eq!(code, 200, "fix {b}: {r}");
+        (open_ms, fix_ms)
+    };
+    let fresh =
+        || call(&agent, &url, "POST", "/api/sessions", None).2["session"].as_str().expect("session").to_string();
+    let idle_sid = fresh();
+    let idle: Vec<(f64, f64)> = (0..60).map(|k| cycle(&agent, &idle_sid, k)).collect();
+    let exporting: Vec<String> = (0..4).map(|_| fresh()).collect();
+    let jobs: Vec<(String, String)> = exporting
+        .iter()
+        .map(|sid| {
+            let (code, _, v) = call(&agent, &url, "POST", &format!("/api/sessions/{sid}/export.mp4"), None);
+            assert_eq!(code, 202, "export: {v}");
+            (sid.clone(), v["job"].as_str().expect("job").to_string())
+        })
+        .collect();
+    let busy_sid = fresh();
+    let mut busy = Vec::new();
+    let t_exports = Instant::now();
+    let all_done = |agent: &ureq::Agent| {
+        jobs.iter().all(|(sid, job)| {
+            let (_, _, v) = call(agent, &url, "GET", &format!("/api/sessions/{sid}/exports/{job}"), None);
+            v["state"] == "done" || v["state"] == "failed"
+        })
+    };
+    let mut k = 0;
+    while !all_done(&agent) {
+        if busy.len() < 200 {
+            busy.push(cycle(&agent, &busy_sid, k));
+            k += 1;
+        } else {
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+    }
+    let exports_s = t_exports.elapsed().as_secs_f64();
+    for (name, pick) in [("a bar's candidates", 0usize), ("a fix", 1)] {
+        let of = |v: &[(f64, f64)]| v.iter().map(|p| if pick == 0 { p.0 } else { p.1 }).collect::<Vec<f64>>();
+        let (idle_p99, busy_p99) = (quantile(of(&idle), 0.99), quantile(of(&busy), 0.99));
+        rows.push(Row {
+            group: "serve",
+            what: format!(
+                "{name} while 4 MP4 exports wait and render (their {exports_s:.0} s), client p99 over {} (idle p99 {idle_p99:.1} ms over {}: {:.2}x)",
+                busy.len(),
+                idle.len(),
+                busy_p99 / idle_p99
+            ),
+            value: busy_p99,
+            unit: "ms",
+            target: format!("< {:.0} ms (2x idle)", 2.0 * idle_p99),
+        });
+    }
     // Load: 50 clients at once, 100 requests each, as a page makes them: a session, then per bar
     // its candidates, two verdicts and the timeline, a feedback round every 3rd bar; in the
     // second mix also a fix and the new dance every 8th bar. The clients start together (all

@@ -780,3 +780,74 @@ fn huge_numbers_unknown_ids_and_odd_unicode_get_a_clear_4xx() {
     // Still up and answering.
     ok_json("GET", &format!("{u}/api/sessions/{id}"), None);
 }
+
+/// Regression (issue 32.4): four MP4 exports at once held every worker for about 35 s, so the
+/// page could not search or fix. Exports wait in a bounded queue worked by their own thread:
+/// each is answered at once with its place, the page is told how it stands, a request past
+/// the queue is refused (429), and searching and fixing go on while videos render.
+#[test]
+fn exports_wait_in_their_own_queue_and_the_page_stays_interactive() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("small.toml");
+    std::fs::write(&config, "[render]\nwidth = 96\nheight = 64\nfps = 12.0\nantialias = \"none\"\n").unwrap();
+    let s = Server::start_with(
+        &sample_db_file(),
+        &common::vibe_ace(),
+        &tmp.path().join("logs"),
+        &tmp.path().join("cache"),
+        &["--config", config.to_str().unwrap(), "--export-queue", "2", "--workers", "1"],
+    );
+    let u = &s.url;
+    let (_, id) = new_session(u);
+    let post = |p: &str| request("POST", &format!("{u}/api/sessions/{id}/{p}"), None);
+    let (code, first) = post("export.mp4");
+    assert_eq!(code, 202, "{}", String::from_utf8_lossy(&first));
+    let first: Value = serde_json::from_slice(&first).unwrap();
+    let (code, second) = post("export.mp4");
+    assert_eq!(code, 202, "{}", String::from_utf8_lossy(&second));
+    let second: Value = serde_json::from_slice(&second).unwrap();
+    assert_eq!(second["state"], "queued", "{second}");
+    assert_eq!(second["position"], 1, "next after the one rendering: {second}");
+    fails("POST", &format!("{u}/api/sessions/{id}/export.mp4"), None, 429, "export queue is full (2 videos");
+    // With the one interactive worker, a search and a fix are answered while the videos render.
+    let t0 = std::time::Instant::now();
+    let round = ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 3 })));
+    ok_json("POST", &format!("{u}/api/sessions/{id}/fix"), Some(json!({ "bar": 3, "segment": candidates(&round)[0] })));
+    let interactive_s = t0.elapsed().as_secs_f64();
+    let status =
+        |job: &Value| ok_json("GET", &format!("{u}/api/sessions/{id}/exports/{}", job["job"].as_str().unwrap()), None);
+    // The search and the fix did not wait for the videos: the second is not rendered yet.
+    let behind = status(&second);
+    assert!(behind["state"] == "queued" || behind["state"] == "running", "after {interactive_s:.1} s: {behind}");
+    let mut seen = BTreeSet::new();
+    let done = |job: &Value, seen: &mut BTreeSet<String>| loop {
+        let st = status(job);
+        seen.insert(st["state"].as_str().unwrap().to_string());
+        match st["state"].as_str().unwrap() {
+            "done" => break st,
+            "failed" => panic!("{st}"),
+            _ => std::thread::sleep(std::time::Duration::from_millis(100)),
+        }
+    };
+    let a = done(&first, &mut seen);
+    let b = done(&second, &mut seen);
+    assert!(seen.contains("running"), "the page is told the video renders: {seen:?}");
+    for job in [&a, &b] {
+        let (code, mp4) = request("GET", &format!("{u}{}", job["file"].as_str().unwrap()), None);
+        assert_eq!(code, 200);
+        assert_eq!(&mp4[4..8], b"ftyp", "an MP4 file");
+    }
+    // A job is the session's own: another session cannot see it.
+    let (_, other) = new_session(u);
+    fails(
+        "GET",
+        &format!("{u}/api/sessions/{other}/exports/{}", first["job"].as_str().unwrap()),
+        None,
+        404,
+        "no export",
+    );
+    // The log records both exports.
+    let log = choreo::session::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
+    let exports = log.lines.iter().filter(|l| matches!(l.event, choreo::session::log::Event::Export { .. })).count();
+    assert_eq!(exports, 2, "both exports are in the log");
+}

@@ -498,6 +498,37 @@ function frame() {
   requestAnimationFrame(frame);
 }
 
+// An MP4 export waits in the server's export queue, apart from the searching and fixing: the
+// page says where it stands (its place in the queue, then the share rendered) and downloads it
+// when it is done.
+let exporting = false;
+async function exportVideo() {
+  if (exporting) return;
+  exporting = true;
+  try {
+    let job = await api('POST', `/api/sessions/${app.session}/export.mp4`);
+    for (;;) {
+      if (job.state === 'queued') status(`Video: number ${job.position} in the export queue…`);
+      else if (job.state === 'running') status(`Video: rendering, ${Math.round(job.progress * 100)} %…`);
+      else if (job.state === 'failed') { status(`Video failed: ${job.error}`, true); return; }
+      if (job.state === 'done') break;
+      await new Promise((r) => setTimeout(r, 500));
+      job = await api('GET', `/api/sessions/${app.session}/exports/${job.job}`);
+    }
+    status('Video ready.');
+    const a = document.createElement('a');
+    a.href = job.file;
+    a.download = `choreo-${app.session}.mp4`;
+    document.body.appendChild(a);
+    a.click();
+    a.remove();
+  } catch (_) {
+    /* shown in the status line by api() */
+  } finally {
+    exporting = false;
+  }
+}
+
 async function start() {
   // A reload of the page goes on with its session (kept per tab); a new tab starts its own.
   let s = null;
@@ -513,6 +544,10 @@ async function start() {
   app.session = s.session;
   $('export-bvh').href = `/api/sessions/${s.session}/export.bvh`;
   $('export-mp4').href = `/api/sessions/${s.session}/export.mp4`;
+  $('export-mp4').addEventListener('click', (ev) => {
+    ev.preventDefault();
+    exportVideo();
+  });
   $('export-log').href = `/api/sessions/${s.session}/log.jsonl`;
   await setState(s);
   requestAnimationFrame(frame);

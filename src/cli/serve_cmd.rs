@@ -36,6 +36,12 @@ pub struct ServeArgs {
     /// one if it has been idle this many seconds (its log stays).
     #[arg(long, value_name = "SECONDS", default_value_t = 600.0)]
     pub evict_idle_s: f64,
+    /// MP4 exports waiting or rendering at once (past it an export is refused, 429).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub export_queue: u16,
+    /// Threads rendering exports, apart from the interactive workers (at a lower CPU priority).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=16))]
+    pub export_workers: u16,
     /// A host name the server answers beside localhost, loopback addresses and the address it
     /// listens on (repeatable): the name the page is opened at, e.g. behind a proxy. Any other
     /// `Host` is refused (a defence against DNS rebinding).
@@ -80,6 +86,8 @@ pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
         workers: args.workers,
         evict_idle_s: args.evict_idle_s,
         allow_hosts: args.allow_host.iter().map(|h| h.to_ascii_lowercase()).collect(),
+        export_queue: usize::from(args.export_queue),
+        export_workers: usize::from(args.export_workers),
         render: config.render.clone(),
     };
     let app = crate::serve::App::new(song, &args.music, options)?;

@@ -244,6 +244,12 @@ pub fn build_or_load(inputs: &BuildInputs, settings: &FeatureSettings, db_path: 
     Ok(Built { db: Database { motion: b.db, features: b.derived }, cache_hit: b.cache_hit })
 }
 
+/// A database file's bytes with its feature tables, decoded (`path` names it in messages).
+pub fn decode_database(bytes: &[u8], path: &Path) -> Result<Database, DatabaseError> {
+    let (motion, features) = motion_db::decode_db(bytes, path)?;
+    Ok(Database { motion, features })
+}
+
 /// Reads a database file with its feature tables.
 pub fn read_database(path: &Path) -> Result<Database, DatabaseError> {
     let (motion, features) = motion_db::read_db(path)?;

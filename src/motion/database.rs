@@ -895,7 +895,12 @@ fn read_header_stamps(path: &Path) -> Option<Vec<InputStamp>> {
 pub fn read_db<T: DeserializeOwned>(path: &Path) -> Result<(MotionDatabase, T), DatabaseError> {
     let bytes =
         std::fs::read(path).map_err(|e| DatabaseError::ReadDb { path: path.to_owned(), message: e.to_string() })?;
-    let (h, body) = crate::util::framed::read(FILE, &bytes).map_err(|e| DatabaseError::ReadDb {
+    decode_db(&bytes, path)
+}
+
+/// [`read_db`] of a file's bytes (`path` only names it in messages).
+pub fn decode_db<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<(MotionDatabase, T), DatabaseError> {
+    let (h, body) = crate::util::framed::read(FILE, bytes).map_err(|e| DatabaseError::ReadDb {
         path: path.to_owned(),
         message: match e {
             crate::util::framed::FrameError::NotThisKind { .. } => e.to_string(),

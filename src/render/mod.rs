@@ -420,6 +420,7 @@ fn render_cells(
     audio: Option<AudioSpan>,
     out: &Path,
     settings: &RenderSettings,
+    progress: &dyn Fn(f64),
 ) -> Result<RenderReport, RenderError> {
     let t0 = Instant::now();
     let kind = video::check_output(out)?;
@@ -478,6 +479,9 @@ fn render_cells(
                 }
             }
             in_flight.push_back((f, renderer.submit(&views(f))?));
+            if f % 16 == 0 {
+                progress(f as f64 / frames as f64);
+            }
         }
         while let Some((fi, ticket)) = in_flight.pop_front() {
             let mut img = back_rx.try_recv().unwrap_or_default();
@@ -518,6 +522,17 @@ pub fn render_clip(
     out: &Path,
     settings: &RenderSettings,
 ) -> Result<RenderReport, RenderError> {
+    render_clip_with_progress(clip, music, out, settings, &|_| {})
+}
+
+/// [`render_clip`], telling `progress` the share of frames drawn (0 to 1) as it goes.
+pub fn render_clip_with_progress(
+    clip: &Clip,
+    music: Option<&Path>,
+    out: &Path,
+    settings: &RenderSettings,
+    progress: &dyn Fn(f64),
+) -> Result<RenderReport, RenderError> {
     settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m.to_string() })?;
     if clip.actors.is_empty() {
         return Err(RenderError::Empty("no dancers".into()));
@@ -551,7 +566,7 @@ pub fn render_clip(
         start_s: clip.start_s,
         duration_s: frames as f64 / settings.fps,
     });
-    render_cells(&cells, frames, overlay, audio, out, settings)
+    render_cells(&cells, frames, overlay, audio, out, settings, progress)
 }
 
 /// Renders up to 6 clips side by side (2 rows x 3 columns) over the same music, each labelled:
@@ -595,7 +610,7 @@ pub fn render_grid(
         start_s: first.start_s,
         duration_s: frames as f64 / settings.fps,
     });
-    render_cells(&cells, frames, overlay, audio, out, settings)
+    render_cells(&cells, frames, overlay, audio, out, settings, &|_| {})
 }
 
 /// Renders one frame of a clip to RGBA (for image tests and previews).

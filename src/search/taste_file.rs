@@ -60,6 +60,12 @@ pub fn take_key(file: &str) -> String {
     name.to_string()
 }
 
+/// The rows of a utility table's text by take key (`path` names it in messages): what the
+/// fuzzer reads.
+pub fn parse_table(path: &Path, text: &str) -> Result<BTreeMap<String, Vec<(i64, f64)>>, TasteFileError> {
+    parse(path, text)
+}
+
 /// The rows of a table by take key: (start frame, utility), sorted by frame.
 fn parse(path: &Path, text: &str) -> Result<BTreeMap<String, Vec<(i64, f64)>>, TasteFileError> {
     let err = |line: usize, message: String| TasteFileError::Line { path: path.to_owned(), line, message };

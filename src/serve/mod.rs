@@ -23,7 +23,9 @@
 //! | `POST /api/sessions/{id}/free` `{bar}` | give a bar back to synthesis |
 //! | `POST /api/sessions/{id}/undo` | take back the last step |
 //! | `POST /api/sessions/{id}/redo` | take the last step undone again |
-//! | `GET /api/sessions/{id}/export.bvh`, `export.mp4`, `log.jsonl` | take the work away |
+//! | `GET /api/sessions/{id}/export.bvh`, `export.mp4`, `log.jsonl` | take the work away (`export.mp4` waits in the export queue) |
+//! | `POST /api/sessions/{id}/export.mp4` | queue an MP4 export: 202 with its job and place (429 when the queue is full) |
+//! | `GET /api/sessions/{id}/exports/{job}` (`/file`) | where the export stands (queued n-th, rendering x %, done), then its video |
 //! | `POST /api/sessions/{id}/resume` | bring back a session of the log folder (one ended to make room: 410) |
 //!
 //! A request whose `Host` is not this server (DNS rebinding), or from another site (an
@@ -45,6 +47,8 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
+
+mod exports;
 
 use crate::ids::{BarIndex, SegmentId};
 use crate::render::poses::{self, Poses};
@@ -97,6 +101,10 @@ pub struct ServeOptions {
     /// Host names answered beside `localhost`, loopback addresses and the bound address
     /// (`--allow-host`), lowercase.
     pub allow_hosts: Vec<String>,
+    /// Video exports waiting or rendering at once; past it an export is refused (429).
+    pub export_queue: usize,
+    /// Threads rendering exports, apart from the interactive workers.
+    pub export_workers: usize,
     pub render: crate::render::RenderSettings,
 }
 
@@ -122,6 +130,8 @@ struct Inner {
     /// Sessions ended to make room, by id: their log, and when they ended (answered 410 with
     /// how to resume them).
     ended: Mutex<HashMap<String, (PathBuf, Instant)>>,
+    /// The export queue and its own workers ([`exports`]).
+    exports: Arc<exports::Exports>,
     /// A permit per worker ([`ServeOptions::workers`]) for the work of a request
     /// ([`blocking`]): fair, so requests are served in the order they came.
     compute: Arc<tokio::sync::Semaphore>,
@@ -217,6 +227,29 @@ impl<S: Send + Sync> FromRequestParts<S> for SessionId {
             Err(r) => Err(ApiError::new(r.status(), r.body_text())),
         }
     }
+}
+
+/// The action a request's route (`open`, `judge`, `more`, `fix`, `free`, `undo`, `redo`) and JSON
+/// body ask for, read with the handlers' own body types: what the fuzzer drives the session
+/// with.
+pub fn action_of(route: &str, body: &[u8]) -> Result<Action, String> {
+    let e = |e: serde_json::Error| e.to_string();
+    Ok(match route {
+        "open" => Action::Open { bar: serde_json::from_slice::<BarBody>(body).map_err(e)?.bar },
+        "more" => Action::More { bar: serde_json::from_slice::<BarBody>(body).map_err(e)?.bar },
+        "free" => Action::Free { bar: serde_json::from_slice::<BarBody>(body).map_err(e)?.bar },
+        "judge" => {
+            let b: JudgeBody = serde_json::from_slice(body).map_err(e)?;
+            Action::Judge { bar: b.bar, segment: b.segment, verdict: b.verdict }
+        }
+        "fix" => {
+            let b: FixBody = serde_json::from_slice(body).map_err(e)?;
+            Action::Fix { bar: b.bar, segment: b.segment }
+        }
+        "undo" => Action::Undo,
+        "redo" => Action::Redo,
+        other => return Err(format!("no route {other:?}")),
+    })
 }
 
 #[derive(Deserialize)]
@@ -320,6 +353,8 @@ impl App {
     /// A server for one song over one database. Reads the music file once (it is served from
     /// memory).
     pub fn new(song: Song, music_path: &Path, options: ServeOptions) -> anyhow::Result<App> {
+        let (export_queue, export_workers) = (options.export_queue, options.export_workers);
+        sweep_dead_exports(&options.log_dir);
         let music_bytes =
             Bytes::from(std::fs::read(music_path).map_err(|e| anyhow::anyhow!("{}: {e}", music_path.display()))?);
         std::fs::create_dir_all(&options.log_dir)
@@ -338,6 +373,7 @@ impl App {
             options,
             sessions: Mutex::new(HashMap::new()),
             ended: Mutex::new(HashMap::new()),
+            exports: exports::Exports::start(export_queue, export_workers),
             compute,
         })))
     }
@@ -359,7 +395,9 @@ impl App {
             .route("/api/sessions/{id}/undo", post(undo))
             .route("/api/sessions/{id}/redo", post(redo))
             .route("/api/sessions/{id}/export.bvh", get(export_bvh))
-            .route("/api/sessions/{id}/export.mp4", get(export_mp4))
+            .route("/api/sessions/{id}/export.mp4", get(export_mp4).post(start_export))
+            .route("/api/sessions/{id}/exports/{job}", get(export_status))
+            .route("/api/sessions/{id}/exports/{job}/file", get(export_file))
             .route("/api/sessions/{id}/log.jsonl", get(session_log))
             .fallback(not_found)
             .method_not_allowed_fallback(method_not_allowed)
@@ -520,6 +558,24 @@ impl App {
                 true
             }
             _ => false,
+        }
+    }
+}
+
+/// Removes the temporaries of exports whose server is gone (`.<session>-export-<pid>-...`, and
+/// the encoder's own beside them): a server killed mid-export leaves them, and no other
+/// process will.
+fn sweep_dead_exports(log_dir: &Path) {
+    let Ok(dir) = std::fs::read_dir(log_dir) else { return };
+    for e in dir.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some((_, rest)) = name.split_once("-export-").filter(|_| name.starts_with('.')) else { continue };
+        let Some(pid) = rest.split('-').next().and_then(|p| p.parse::<u32>().ok()) else { continue };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            match std::fs::remove_file(e.path()) {
+                Ok(()) => tracing::info!("removed {}, left by a server that was killed mid-export", e.path().display()),
+                Err(err) => tracing::warn!("cannot remove {}: {err}", e.path().display()),
+            }
         }
     }
 }
@@ -1028,28 +1084,143 @@ async fn export_bvh(State(app): State<App>, SessionId(id): SessionId) -> Result<
     .await
 }
 
+impl App {
+    /// Queues an MP4 export of the session's dance as it stands now: its job and place.
+    fn submit_export(&self, id: &str, live: &Live) -> Result<(String, usize), ApiError> {
+        let plan = live.auth.plan.clone();
+        // The job holds the session while it waits and renders: a session with an export
+        // pending is in use and is not ended to make room.
+        let held = self.session(id)?;
+        let (app, session) = (self.clone(), id.to_string());
+        let work: exports::Work = Box::new(move |progress| {
+            let song = app.0.song;
+            let out = app.0.options.log_dir.join(format!(
+                ".{session}-export-{}-{:08x}.mp4",
+                std::process::id(),
+                rand::random::<u32>()
+            ));
+            let dance = song.full_rate(&plan).map_err(|e| format!("the dance cannot be assembled: {e}"))?;
+            let clip = crate::render::dance_clip(&dance, &song.music, Some(format!("choreo serve | {session}")));
+            crate::render::render_clip_with_progress(
+                &clip,
+                Some(&app.0.music_path),
+                &out,
+                &app.0.options.render,
+                progress,
+            )
+            .map_err(|e| {
+                let _ = std::fs::remove_file(&out);
+                format!("the video cannot be rendered here: {e}")
+            })?;
+            // The log records the export.
+            let mut live = held.blocking_lock();
+            if let Err(e) = live.log.append(Event::Export { format: "mp4".into() }) {
+                tracing::warn!("{}: cannot record the export: {e}", live.log.path().display());
+            }
+            Ok(out)
+        });
+        self.0.exports.submit(id, work).map_err(|f| {
+            ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                format!(
+                    "the export queue is full ({} videos waiting or rendering): try again when one is done",
+                    f.capacity
+                ),
+            )
+        })
+    }
+
+    /// Job `job` of session `id`: its state (404 for a job of another session).
+    fn export_view(&self, id: &str, job: &str) -> Result<ExportView, ApiError> {
+        match self.0.exports.status(job) {
+            Some((status, session)) if session == id => {
+                let file = (status == exports::Status::Done).then(|| format!("/api/sessions/{id}/exports/{job}/file"));
+                Ok(ExportView { job: job.to_string(), status, file, capacity: self.0.exports.capacity() })
+            }
+            _ => Err(ApiError::new(
+                StatusCode::NOT_FOUND,
+                format!("session {id} has no export {:?}", crate::util::shown(job, 40)),
+            )),
+        }
+    }
+}
+
+/// An export job as the page sees it.
+#[derive(Serialize)]
+struct ExportView {
+    job: String,
+    #[serde(flatten)]
+    status: exports::Status,
+    /// Where the video is, once done.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    file: Option<String>,
+    /// Jobs the queue holds at most.
+    capacity: usize,
+}
+
+/// Queues an export (202 with the job and its place; 429 when the queue is full).
+async fn start_export(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
+    let a = app.clone();
+    let view = with_session(app, id, move |id, live| {
+        let (job, _) = a.submit_export(id, live)?;
+        a.export_view(id, &job)
+    })
+    .await?;
+    Ok((StatusCode::ACCEPTED, Json(view)).into_response())
+}
+
+async fn export_status(
+    State(app): State<App>,
+    UrlPath((id, job)): UrlPath<(String, String)>,
+) -> Result<Json<ExportView>, ApiError> {
+    app.session(&id)?;
+    app.export_view(&id, &job).map(Json)
+}
+
+async fn export_file(
+    State(app): State<App>,
+    UrlPath((id, job)): UrlPath<(String, String)>,
+) -> Result<Response, ApiError> {
+    app.session(&id)?;
+    let view = app.export_view(&id, &job)?;
+    let Some(path) = app.0.exports.file(&job) else {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            format!("export {job} is not done yet ({})", view.status_word()),
+        ));
+    };
+    let bytes = tokio::fs::read(&path)
+        .await
+        .map_err(|e| ApiError::new(StatusCode::GONE, format!("export {job}'s file is gone ({e}): export again")))?;
+    Ok(attachment("video/mp4", format!("choreo-{id}.mp4"), bytes))
+}
+
+impl ExportView {
+    fn status_word(&self) -> String {
+        match &self.status {
+            exports::Status::Queued { position } => format!("number {position} in the queue"),
+            exports::Status::Running { progress } => format!("rendering, {:.0} %", progress * 100.0),
+            exports::Status::Done => "done".into(),
+            exports::Status::Failed { error } => format!("failed: {error}"),
+        }
+    }
+}
+
+/// The video in one request: queued like any export (so it never holds an interactive
+/// worker), answered once it is rendered.
 async fn export_mp4(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
     let a = app.clone();
-    with_session(app, id, move |id, live| {
-        let song = a.0.song;
-        let out = a.0.options.log_dir.join(format!(".{id}-export.mp4"));
-        let dance = song
-            .full_rate(&live.auth.plan)
-            .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the dance cannot be assembled: {e}")))?;
-        let clip = crate::render::dance_clip(&dance, &song.music, Some(format!("choreo serve | {id}")));
-        let rendered = crate::render::render_clip(&clip, Some(&a.0.music_path), &out, &a.0.options.render);
-        let bytes = rendered
-            .map_err(|e| e.to_string())
-            .and_then(|_| std::fs::read(&out).map_err(|e| format!("{}: {e}", out.display())));
-        let _ = std::fs::remove_file(&out);
-        let bytes = bytes.map_err(|e| {
-            ApiError::new(StatusCode::SERVICE_UNAVAILABLE, format!("the video cannot be rendered here: {e}"))
-        })?;
-        let path = live.log.path().to_path_buf();
-        live.log.append(Event::Export { format: "mp4".into() }).map_err(|e| log_failed(&path, e))?;
-        Ok(attachment("video/mp4", format!("choreo-{id}.mp4"), bytes))
-    })
-    .await
+    let job = with_session(app.clone(), id.clone(), move |id, live| a.submit_export(id, live).map(|(j, _)| j)).await?;
+    loop {
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+        let view = app.export_view(&id, &job)?;
+        match view.status {
+            exports::Status::Done => break,
+            exports::Status::Failed { error } => return Err(ApiError::new(StatusCode::SERVICE_UNAVAILABLE, error)),
+            _ => {}
+        }
+    }
+    export_file(State(app), UrlPath((id, job))).await
 }
 
 async fn session_log(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {

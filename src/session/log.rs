@@ -262,9 +262,14 @@ pub struct SessionLog {
 /// dropped with a warning; any other bad line is an error naming the file and line.
 pub fn read_log(path: &Path) -> Result<SessionLog, LogError> {
     let text = std::fs::read_to_string(path).map_err(|source| LogError::Io { path: path.to_path_buf(), source })?;
+    parse_log(&text, path)
+}
+
+/// [`read_log`] of a log's text (`path` only names it in messages).
+pub fn parse_log(text: &str, path: &Path) -> Result<SessionLog, LogError> {
     let mut lines = Vec::new();
     let mut whole_len = 0u64;
-    let mut rest = text.as_str();
+    let mut rest = text;
     let mut number = 0;
     while !rest.is_empty() {
         number += 1;
