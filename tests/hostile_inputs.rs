@@ -86,11 +86,13 @@ fn a_corrupt_database_header_is_a_clear_error_and_a_corrupt_cache_is_rebuilt() {
     };
     let n = good.len();
     for (name, f, says) in [
+        // Where the old layout kept its header length: the input that panicked.
         (
-            "huge-header.choreodb",
-            &(|b: &mut Vec<u8>| b[16..24].copy_from_slice(&[0xFF; 8])) as &dyn Fn(&mut Vec<u8>),
-            "truncated",
+            "old-offset.choreodb",
+            &(|b: &mut Vec<u8>| b[8..16].copy_from_slice(&[0xFF; 8])) as &dyn Fn(&mut Vec<u8>),
+            "another build",
         ),
+        ("huge-header.choreodb", &|b: &mut Vec<u8>| b[16..24].copy_from_slice(&[0xFF; 8]), "truncated"),
         ("huge-body.choreodb", &|b: &mut Vec<u8>| b[24..32].copy_from_slice(&[0xFF; 8]), "truncated"),
         ("cut.choreodb", &|b: &mut Vec<u8>| b.truncate(n / 2), "truncated"),
         ("flipped.choreodb", &|b: &mut Vec<u8>| b[n - 100] ^= 1, "checksum"),
