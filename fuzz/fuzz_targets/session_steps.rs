@@ -41,7 +41,9 @@ fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else { return };
     let song = song();
     let path = std::env::temp_dir().join(format!("choreo-fuzz-{}.jsonl", std::process::id()));
-    let Ok(mut log) = choreo::session::log::LogWriter::create(&path) else { return };
+    // A fresh log each time (created anew: `LogWriter::create` refuses an existing file).
+    let Ok(file) = std::fs::File::create(&path) else { return };
+    let mut log = choreo::session::log::LogWriter::on_file(&path, file);
     let Ok(mut s) = choreo::session::Authoring::begin(song, "fuzz", "vibe-ace", &mut log) else { return };
     for line in text.lines().take(64) {
         let (route, body) = line.split_once(' ').unwrap_or((line, ""));
