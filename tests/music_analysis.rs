@@ -417,9 +417,12 @@ fn the_music_cache_is_used_and_invalidated_by_content_and_settings() {
     assert_eq!(entries().len(), 1, "one entry per (content, settings)");
     // A hit reads the entry: plant a tempo and get it back.
     let entry = entries()[0].clone();
-    let mut planted: MusicAnalysis = postcard::from_bytes(&std::fs::read(&entry).unwrap()).unwrap();
+    let mut planted: MusicAnalysis = choreo::music::cache::decode_entry(&std::fs::read(&entry).unwrap()).unwrap();
     planted.tempo_bpm = 77.0;
+    // The bare postcard an older build wrote is not read: analysed again.
     std::fs::write(&entry, postcard::to_allocvec(&planted).unwrap()).unwrap();
+    assert_ne!(analyze_cached(&track, &settings, Some(&cache)).unwrap().tempo_bpm, 77.0, "an unframed entry was read");
+    std::fs::write(&entry, choreo::music::cache::encode_entry(&planted).unwrap()).unwrap();
     assert_eq!(analyze_cached(&track, &settings, Some(&cache)).unwrap().tempo_bpm, 77.0, "the cache was not read");
     // Other settings: another entry, a fresh analysis.
     let three = MusicSettings { beats_per_bar: 3, ..MusicSettings::default() };
@@ -439,7 +442,7 @@ fn the_music_cache_is_used_and_invalidated_by_content_and_settings() {
     let again = analyze_cached(&track, &settings, Some(&cache)).unwrap();
     assert_eq!(again.beats_s, plain.beats_s);
     assert!(
-        postcard::from_bytes::<MusicAnalysis>(&std::fs::read(&entry).unwrap()).is_ok(),
+        choreo::music::cache::decode_entry(&std::fs::read(&entry).unwrap()).is_ok(),
         "the damaged entry is rewritten"
     );
     // The same content elsewhere is a hit, reported under its own path.

@@ -312,6 +312,17 @@ pub mod cache {
         h.finish()
     }
 
+    /// A cache file's bytes: the analysis (postcard) in the checksummed container.
+    pub fn encode_entry(a: &MusicAnalysis) -> Result<Vec<u8>, postcard::Error> {
+        Ok(crate::util::framed::write(CACHE_FILE, &[], &postcard::to_allocvec(a)?))
+    }
+
+    /// The analysis a cache file holds; an error for a damaged, truncated or older file.
+    pub fn decode_entry(bytes: &[u8]) -> Result<MusicAnalysis, String> {
+        let (_, body) = crate::util::framed::read(CACHE_FILE, bytes).map_err(|e| e.to_string())?;
+        postcard::from_bytes(body).map_err(|e| e.to_string())
+    }
+
     /// Analyses `path`, reading and writing the cache in `cache_dir` unless `cache_dir` is None.
     pub fn analyze_cached(
         path: &Path,
@@ -327,11 +338,7 @@ pub mod cache {
         let file = dir.join("music").join(format!("{}.postcard", &key(&content, settings)[..32]));
         if let Ok(stored) = std::fs::read(&file) {
             // A damaged, truncated or older cache file is analysed again and rewritten.
-            let body = crate::util::framed::read(CACHE_FILE, &stored).map(|(_, body)| body);
-            if let Ok(mut a) = body
-                .map_err(|e| e.to_string())
-                .and_then(|b| postcard::from_bytes::<MusicAnalysis>(b).map_err(|e| e.to_string()))
-            {
+            if let Ok(mut a) = decode_entry(&stored) {
                 if a.content_hash == content {
                     a.path = path.display().to_string();
                     tracing::debug!("music cache hit for {}", path.display());
@@ -340,8 +347,7 @@ pub mod cache {
             }
         }
         let a = analyze_overlapped(path, &mut || {}, content, settings)?;
-        if let Ok(bytes) = postcard::to_allocvec(&a) {
-            let bytes = crate::util::framed::write(CACHE_FILE, &[], &bytes);
+        if let Ok(bytes) = encode_entry(&a) {
             if let Err(e) = crate::util::write_atomic(&file, &bytes) {
                 tracing::warn!("cannot write the music cache {}: {e}", file.display());
             }
