@@ -40,7 +40,10 @@ fn song() -> &'static choreo::session::Song {
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else { return };
     let song = song();
-    let path = std::env::temp_dir().join(format!("choreo-fuzz-{}.jsonl", std::process::id()));
+    // In memory where the machine has it: every log line is synced, and a disk's sync is slow.
+    let shm = std::path::Path::new("/dev/shm");
+    let dir = if shm.is_dir() { shm.to_path_buf() } else { std::env::temp_dir() };
+    let path = dir.join(format!("choreo-fuzz-{}.jsonl", std::process::id()));
     // A fresh log each time (created anew: `LogWriter::create` refuses an existing file).
     let Ok(file) = std::fs::File::create(&path) else { return };
     let mut log = choreo::session::log::LogWriter::on_file(&path, file);
