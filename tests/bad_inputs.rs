@@ -5,30 +5,8 @@ mod common;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn choreo(cache: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_choreo"))
-        .args(args)
-        .env("CHOREO_CACHE_DIR", cache)
-        .env_remove("RUST_LOG")
-        .output()
-        .expect("the binary runs")
-}
-
-/// Runs and expects an error (exit 2, no panic); returns stderr.
-fn fails(cache: &Path, args: &[&str]) -> String {
-    let o = choreo(cache, args);
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert_eq!(
-        o.status.code(),
-        Some(2),
-        "choreo {args:?}: exit status {} (errors exit 2, a panic 101):\n{err}",
-        o.status
-    );
-    assert!(!err.contains("panicked") && !err.contains("memory allocation"), "choreo {args:?} crashed:\n{err}");
-    err
-}
+use common::{choreo_cli as choreo, choreo_fails as fails};
 
 /// A shipped take's text with `frames` frames kept and its frame time replaced.
 fn take(frames: usize, frame_time: &str) -> String {

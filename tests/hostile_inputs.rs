@@ -3,33 +3,7 @@
 
 mod common;
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn choreo(cache: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_choreo"))
-        .args(args)
-        .current_dir(common::root())
-        .env("CHOREO_CACHE_DIR", cache)
-        .env_remove("RUST_LOG")
-        .output()
-        .expect("the binary runs")
-}
-
-/// Runs and expects an error (exit 2, no panic); returns stderr.
-fn fails(cache: &Path, args: &[&str]) -> String {
-    let o = choreo(cache, args);
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert_eq!(
-        o.status.code(),
-        Some(2),
-        "choreo {args:?}: exit status {} (errors exit 2, a panic 101):\n{err}\n{}",
-        o.status,
-        String::from_utf8_lossy(&o.stdout)
-    );
-    assert!(!err.contains("panicked") && !err.contains("memory allocation"), "choreo {args:?} crashed:\n{err}");
-    err
-}
+use common::{choreo_cli as choreo, choreo_fails as fails};
 
 /// Regression (issue 32.1): a newline in `--partition` (or `--time`) became a shell line of its
 /// own in the generated sbatch script.

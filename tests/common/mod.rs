@@ -103,3 +103,29 @@ pub fn sample_db() -> &'static choreo::features::Database {
 pub fn analysis(path: &Path) -> choreo::music::MusicAnalysis {
     choreo::music::analyze_file(path, &Default::default()).expect("analysis")
 }
+
+/// The `choreo` binary run from the project folder with `cache` as its cache folder.
+pub fn choreo_cli(cache: &Path, args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_choreo"))
+        .args(args)
+        .current_dir(root())
+        .env("CHOREO_CACHE_DIR", cache)
+        .env_remove("RUST_LOG")
+        .output()
+        .expect("the binary runs")
+}
+
+/// Runs [`choreo_cli`] and expects an error (exit 2, no panic); returns stderr.
+pub fn choreo_fails(cache: &Path, args: &[&str]) -> String {
+    let o = choreo_cli(cache, args);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "choreo {args:?}: exit status {} (errors exit 2, a panic 101):\n{err}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout)
+    );
+    assert!(!err.contains("panicked") && !err.contains("memory allocation"), "choreo {args:?} crashed:\n{err}");
+    err
+}
