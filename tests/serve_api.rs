@@ -803,6 +803,14 @@ fn exports_wait_in_their_own_queue_and_the_page_stays_interactive() {
     let (code, first) = post("export.mp4");
     assert_eq!(code, 202, "{}", String::from_utf8_lossy(&first));
     let first: Value = serde_json::from_slice(&first).unwrap();
+    // The worker takes the first job in its own time; wait until it has, so the second's place
+    // is known (on a loaded machine the worker may not have woken before the next request).
+    let job_url = |job: &Value| format!("{u}/api/sessions/{id}/exports/{}", job["job"].as_str().unwrap());
+    let waited = std::time::Instant::now();
+    while ok_json("GET", &job_url(&first), None)["state"] == "queued" {
+        assert!(waited.elapsed().as_secs() < 60, "the worker never took the first export");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
     let (code, second) = post("export.mp4");
     assert_eq!(code, 202, "{}", String::from_utf8_lossy(&second));
     let second: Value = serde_json::from_slice(&second).unwrap();
@@ -814,8 +822,7 @@ fn exports_wait_in_their_own_queue_and_the_page_stays_interactive() {
     let round = ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 3 })));
     ok_json("POST", &format!("{u}/api/sessions/{id}/fix"), Some(json!({ "bar": 3, "segment": candidates(&round)[0] })));
     let interactive_s = t0.elapsed().as_secs_f64();
-    let status =
-        |job: &Value| ok_json("GET", &format!("{u}/api/sessions/{id}/exports/{}", job["job"].as_str().unwrap()), None);
+    let status = |job: &Value| ok_json("GET", &job_url(job), None);
     // The search and the fix did not wait for the videos: the second is not rendered yet.
     let behind = status(&second);
     assert!(behind["state"] == "queued" || behind["state"] == "running", "after {interactive_s:.1} s: {behind}");
