@@ -287,7 +287,7 @@ fn bench_search(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &Feat
     }
     // The learned feedback: one round (the model's update on a round's choices, then the next
     // 6 candidates) at round 3 of a session, beside Rocchio's above.
-    let allowed = choreo::synthesis::allowed_segments(db, &Default::default()).expect("allowed");
+    let allowed = choreo::synthesis::allowed_segments(db, &Default::default(), Default::default()).expect("allowed");
     let bank = choreo::search::bank::bank_for(db, &allowed).expect("bank");
     let big_bank = std::sync::Arc::new(synthetic_bank(&bank, big.intensity_percentile.len(), 1));
     let settings = SearchSettings { feedback: choreo::search::FeedbackKind::Learned, ..Default::default() };

@@ -130,7 +130,7 @@ fn a_planted_glitch_is_found_listed_and_kept_out_and_a_clean_database_is_barely_
         db.quality.glitches.len()
     );
     // Kept out of candidates and synthesis; `choreo db inspect --json` lists it.
-    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap();
+    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default(), Default::default()).unwrap();
     for g in &hits {
         assert!(!allowed[g.segment] && db.is_excluded(g.segment));
     }
@@ -158,7 +158,7 @@ fn a_planted_glitch_is_found_listed_and_kept_out_and_a_clean_database_is_barely_
         choreo::motion::quality::DatabaseSettings { exclude_glitches: false, ..Default::default() },
     );
     assert_eq!(keep.quality.glitches.len(), db.quality.glitches.len());
-    let allowed = choreo::synthesis::allowed_segments(&keep, &Default::default()).unwrap();
+    let allowed = choreo::synthesis::allowed_segments(&keep, &Default::default(), Default::default()).unwrap();
     assert!(hits.iter().all(|g| allowed[g.segment]));
 }
 
@@ -188,7 +188,10 @@ fn inputs<'a>(
 #[test]
 fn the_music_matched_random_baseline_shows_what_the_search_would_in_music_fit_and_nothing_else() {
     let db = common::sample_db();
-    let allowed = choreo::synthesis::allowed_segments(db, &Default::default()).unwrap();
+    // Over both roles' segments (the whole sample): the gaps below are measured on that pool.
+    let allowed =
+        choreo::synthesis::allowed_segments(db, &Default::default(), choreo::synthesis::role::RoleSetting::Any)
+            .unwrap();
     let seeker = user("kind = \"target\"\ntarget = { kind = \"random\" }\nspace = \"kinetic\"\ntemperature = 0.3");
     let (mut worst_round, mut gaps, mut same) = (0.0f64, Vec::new(), 0usize);
     for rho in [0.3, 0.7] {

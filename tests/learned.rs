@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn allowed(db: &choreo::features::Database) -> Vec<bool> {
-    choreo::synthesis::allowed_segments(db, &Default::default()).unwrap()
+    choreo::synthesis::allowed_segments(db, &Default::default(), Default::default()).unwrap()
 }
 
 fn pool(allowed: &[bool]) -> Vec<usize> {
@@ -79,7 +79,9 @@ fn learn(
 #[test]
 fn the_bank_is_small_named_and_deterministic() {
     let db = common::sample_db();
-    let a = allowed(db);
+    // Over both roles' segments, so that the role column has something to tell apart.
+    let a = choreo::synthesis::allowed_segments(db, &Default::default(), choreo::synthesis::role::RoleSetting::Any)
+        .unwrap();
     let bank = bank_for(db, &a).unwrap();
     assert_eq!(bank.sd.len(), bank.dim);
     assert!(bank.dim >= learned_min_dim() && bank.dim <= choreo::search::bank::MAX_DIM, "dim {}", bank.dim);

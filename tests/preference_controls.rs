@@ -128,7 +128,11 @@ fn a_user_without_taste_gains_nothing_and_one_who_wants_sim_gains_clearly() {
         .find(|p| p.extension().is_some_and(|x| x == "choreodb"))
         .unwrap();
     let db = choreo::features::read_database(&db_file).unwrap();
-    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap().iter().filter(|a| **a).count();
+    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default(), Default::default())
+        .unwrap()
+        .iter()
+        .filter(|a| **a)
+        .count();
     let h0 = exact_null_hit5(allowed);
     let (d, lo, hi, n) = row(&df, "hit@5", "noise");
     let (search, random) = means(&df, "hit@5", "noise");

@@ -85,7 +85,7 @@ fn the_authoring_loop_through_the_api_matches_the_harness_session() {
     let settings = choreo::search::SearchSettings::default();
     let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
     let pct = choreo::features::percentiles(&rms);
-    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap();
+    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default(), Default::default()).unwrap();
     let mut session = choreo::search::Session::new(db.features(), &settings, pct[4]);
     session.restrict(&allowed);
     let h0: Vec<u64> = session.propose().iter().map(|&c| c as u64).collect();
@@ -599,7 +599,7 @@ fn a_replay_refuses_a_log_of_another_database_or_song() {
     let music = common::analysis(&common::vibe_ace());
     let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
     let pct = choreo::features::percentiles(&rms);
-    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default()).unwrap();
+    let allowed = choreo::synthesis::allowed_segments(&db, &Default::default(), Default::default()).unwrap();
     let settings = choreo::search::SearchSettings { rounds: 2, ..Default::default() };
     let replay = |log: &std::path::Path, music_hash: &str| {
         let user = choreo::search::users::UserSpec::new(

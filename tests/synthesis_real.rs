@@ -237,10 +237,17 @@ fn the_pruned_graph_finds_the_full_graph_optimum_on_real_music() {
 fn check_dance(db: &choreo::features::Database, music: &choreo::music::MusicAnalysis, name: &str) {
     let n = db.segments.len();
     let bars = music.bars.len();
-    // Fix three bars to arbitrary segments.
-    let fixed: BTreeMap<usize, usize> =
-        [0, bars / 2, bars - 1].into_iter().enumerate().map(|(i, bar)| (bar, (17 + 31 * i) % n)).collect();
+    // Fix three bars to arbitrary segments of the dance's role.
     let settings = SynthesisSettings::default();
+    let pool: Vec<usize> = {
+        let allowed = synthesis::allowed_segments(db, &Default::default(), settings.role).unwrap();
+        (0..n).filter(|&s| allowed[s]).collect()
+    };
+    let fixed: BTreeMap<usize, usize> = [0, bars / 2, bars - 1]
+        .into_iter()
+        .enumerate()
+        .map(|(i, bar)| (bar, pool[(17 + 31 * i) % pool.len()]))
+        .collect();
     let (plan, dance) = synthesis::synthesize(db, music, &synthesis::fixed_bars(fixed.clone()), &settings).unwrap();
     assert_eq!(plan.bars.len(), bars);
     for (&bar, &seg) in &fixed {
@@ -298,7 +305,9 @@ fn whole_dances_on_every_shipped_track_with_the_salsa_database() {
 fn beats_land_on_the_music_and_junctions_do_not_jump() {
     let db = common::sample_db();
     let music = common::analysis(&common::vibe_ace());
-    let settings = SynthesisSettings::default();
+    // Both roles' segments, the pool this test's margins were set on (the lead's dance alone:
+    // on-beat F 0.458 against 0.258 off the beats).
+    let settings = SynthesisSettings { role: synthesis::role::RoleSetting::Any, ..Default::default() };
     let metrics = choreo::metrics::MetricsSettings::default();
     let (plan, dance) = synthesis::synthesize(db, &music, &BTreeMap::new(), &settings).unwrap();
     let eval = choreo::metrics::evaluate::evaluate_synthesis(db, &music, &plan, &dance, &settings, &metrics);

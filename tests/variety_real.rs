@@ -167,8 +167,11 @@ fn the_music_band_keeps_each_free_bar_near_its_loudness() {
         (gaps.iter().sum::<f64>() / gaps.len() as f64, gaps.iter().copied().fold(0.0, f64::max))
     };
     let share = 0.25;
-    let (banded_mean, banded_max) = fit(&SynthesisSettings { music_band: share, ..Default::default() });
-    let (plain_mean, _) = fit(&SynthesisSettings::default());
+    // Over every segment of the sample (both roles), whose percentiles the band reads: the
+    // nearest quarter of them lies within a quarter of the range.
+    let any = choreo::synthesis::role::RoleSetting::Any;
+    let (banded_mean, banded_max) = fit(&SynthesisSettings { music_band: share, role: any, ..Default::default() });
+    let (plain_mean, _) = fit(&SynthesisSettings { role: any, ..Default::default() });
     // The nearest quarter of the segments lies within a quarter of the percentile range (one
     // segment's step of slack for ties at the band's edge).
     let step = 1.0 / (db.segments.len() - 1) as f64;

@@ -81,6 +81,9 @@ struct BuildSummary {
     cache_hit: bool,
     files: Vec<FileRow>,
     segments: usize,
+    /// Couple segments: both partners of a pair on the same counts (`[synthesis] role =
+    /// "couple"`).
+    couple_segments: usize,
     skipped: Vec<crate::motion::database::Skipped>,
     missing_partners: Vec<String>,
     partner_tempo_agreement: Vec<PairRow>,
@@ -132,6 +135,7 @@ fn summary(
         cache_hit,
         files,
         segments: db.segments.len(),
+        couple_segments: db.couple_segments(),
         skipped: db.skipped.clone(),
         missing_partners: db.missing_partners.clone(),
         partner_tempo_agreement,
@@ -161,7 +165,7 @@ fn print_table(s: &BuildSummary) {
             f.beat_source
         );
     }
-    println!("{} segments in {} files", s.segments, s.files.len());
+    println!("{} segments in {} files; {} couple segments", s.segments, s.files.len(), s.couple_segments);
     if !s.partner_tempo_agreement.is_empty() {
         let agree = s.partner_tempo_agreement.iter().filter(|p| p.disagreement <= 0.04).count();
         println!("partner tempo agreement (within 4%): {agree} of {} groups", s.partner_tempo_agreement.len());

@@ -64,7 +64,9 @@ impl VideoArgs {
 pub struct RenderArgs {
     /// The dance (BVH), e.g. from `choreo synth --out-bvh`.
     pub bvh: PathBuf,
-    /// A second dancer (the partner), drawn in another colour.
+    /// A second dancer (the partner, e.g. `couple.follow.bvh` beside `couple.lead.bvh`), drawn
+    /// in another colour in the same world, at the first dancer's scale (so that the pair
+    /// keeps its distances).
     #[arg(long, value_name = "BVH")]
     pub partner: Option<PathBuf>,
     /// The music to play under the dance.
@@ -92,14 +94,17 @@ pub struct RenderArgs {
     pub video: VideoArgs,
 }
 
+/// A BVH file as an actor, scaled to `height_m` (or by `scale`, where given: a partner drawn at
+/// its leader's scale); returns the scale used too.
 fn load_actor(
     path: &Path,
     frame_time: Option<f64>,
     trim: usize,
     height_m: f64,
+    scale: Option<f64>,
     figure: &crate::motion::Figure,
     label: Option<String>,
-) -> Result<render::Actor<'static>> {
+) -> Result<(render::Actor<'static>, f64)> {
     let b = bvh::read_bvh(path)?;
     if trim >= b.frames {
         bail!("{}: trimming {trim} frames leaves none of its {}", path.display(), b.frames);
@@ -108,7 +113,9 @@ fn load_actor(
         bail!("--height-m must be a finite number of metres >= 0 (0 keeps the file's units), got {height_m}");
     }
     let up = crate::motion::skeleton::UpAxis::Y;
-    let scale = if height_m > 0.0 {
+    let scale = if let Some(s) = scale {
+        s
+    } else if height_m > 0.0 {
         let h = b.skeleton.rest_height(up);
         if h > 0.0 { height_m / h } else { 1.0 }
     } else {
@@ -122,7 +129,7 @@ fn load_actor(
         ft,
         if frame_time.is_some() { "from --frame-time" } else { "from the file" },
     )?;
-    Ok(render::channels_actor(&b.skeleton, &b.channels[trim * nc..], frames, ft, scale, up, figure, label))
+    Ok((render::channels_actor(&b.skeleton, &b.channels[trim * nc..], frames, ft, scale, up, figure, label), scale))
 }
 
 pub fn run_render(args: RenderArgs, global: &GlobalArgs) -> Result<()> {
@@ -133,9 +140,10 @@ pub fn run_render(args: RenderArgs, global: &GlobalArgs) -> Result<()> {
         joint_map: config.metrics.joint_map.clone(),
         hidden_joints: config.motion.intensity.zero_weight_joints.clone(),
     };
-    let mut actors = vec![load_actor(&args.bvh, args.frame_time, args.trim, args.height_m, &figure, None)?];
+    let (first, scale) = load_actor(&args.bvh, args.frame_time, args.trim, args.height_m, None, &figure, None)?;
+    let mut actors = vec![first];
     if let Some(p) = &args.partner {
-        actors.push(load_actor(p, args.frame_time, args.trim, args.height_m, &figure, None)?);
+        actors.push(load_actor(p, args.frame_time, args.trim, args.height_m, Some(scale), &figure, None)?.0);
     }
     let mut duration_s =
         actors.iter().map(|a| (a.positions.len() / a.joints) as f64 * a.frame_time_s).fold(f64::INFINITY, f64::min);
@@ -219,7 +227,7 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
             s.rounds = args.round + 1;
             let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
             let pct = crate::features::percentiles(&rms)[args.part];
-            let allowed = crate::synthesis::allowed_segments(&db, &Default::default())?;
+            let allowed = crate::synthesis::allowed_segments(&db, &Default::default(), config.synthesis.role)?;
             let rounds = crate::session::simulate::run_session(&db, &s, pct, &policy, args.seed, Some(&allowed))?;
             rounds
                 .get(args.round)

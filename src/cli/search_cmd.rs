@@ -75,7 +75,7 @@ pub fn run(args: SearchArgs, global: &GlobalArgs) -> Result<()> {
     }
     let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
     let pct = crate::features::percentiles(&rms)[args.part];
-    let allowed = crate::synthesis::allowed_segments(&db, &Default::default())?;
+    let allowed = crate::synthesis::allowed_segments(&db, &Default::default(), config.synthesis.role)?;
     let rounds = crate::session::simulate::run_session(&db, &settings, pct, &policy, args.seed, Some(&allowed))?;
     if args.json {
         print_json(&SearchJson {

@@ -136,8 +136,8 @@ pub fn run_experiment(config: &ExperimentConfig, options: &RunOptions) -> Result
     // 2. Inputs: the database and the music, inside the pool so that --threads holds everywhere;
     //    then what every run is measured against.
     let (db, db_info) = timed(&mut timings, "prepare.database", || pool.install(|| load_database(config)))?;
-    let allowed =
-        crate::synthesis::allowed_segments(&db, &BTreeMap::new()).context("choosing the segments a dance may use")?;
+    let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new(), config.stages.synthesis.role)
+        .context("choosing the segments a dance may use")?;
     let (music, music_info) = timed(&mut timings, "prepare.music", || pool.install(|| analyse_music(config)))?;
     let labels = grid::music_labels(&config.experiment.music);
     let reference = timed(&mut timings, "metrics_reference", || {

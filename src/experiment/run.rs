@@ -463,6 +463,8 @@ pub fn run_row(
         longest_take_run_bars: plan.playback.longest_take_run_bars as u32,
         takes_used: plan.playback.takes_used as u32,
         segments_used: plan.playback.segments_used as u32,
+        role: plan.role.clone(),
+        role_switches: plan.playback.role_switches as u32,
         junction_jump_share: eval.junction_jump_share,
         warp_min: warps.first().copied().unwrap_or(f64::NAN),
         warp_median: crate::util::median(&warps).unwrap_or(f64::NAN),

@@ -297,7 +297,7 @@ pub fn run(config: &VarietyConfig) -> Result<VarietyResult> {
     if tracks.is_empty() {
         anyhow::bail!("no track of {} could be analysed: {}", v.name, skipped.join("; "));
     }
-    let allowed_mask = synthesis::allowed_segments(&db, &BTreeMap::new())?;
+    let allowed_mask = synthesis::allowed_segments(&db, &BTreeMap::new(), config.stages.synthesis.role)?;
     let allowed: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed_mask[s]).collect();
     let map = crate::metrics::evaluate::joint_map(&db, metrics);
 
@@ -491,14 +491,16 @@ fn sequence_plan(
     fixed: &synthesis::FixedBars,
     seq: &[usize],
 ) -> synthesis::Plan {
-    let bars = (0..seq.len()).map(|k| synthesis::BarAssignment::new(db, music, fixed, seq, k, 0.0)).collect();
+    let bars =
+        (0..seq.len()).map(|k| synthesis::BarAssignment::new(db, db.features(), music, fixed, seq, k, 0.0)).collect();
     synthesis::Plan {
         bars,
         total_cost: f64::NAN,
-        mean_s_seg: synthesis::mean_junction_s_seg(db, seq),
+        mean_s_seg: synthesis::mean_junction_s_seg(db.features(), seq),
         random_mean_s_seg: f64::NAN,
         random_sequences: 0,
         playback: Playback::of(db, seq),
+        role: String::new(),
     }
 }
 

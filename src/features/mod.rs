@@ -14,6 +14,7 @@
 
 pub mod body;
 pub mod connectivity;
+pub mod couple;
 pub mod eigen;
 pub mod inspect;
 pub mod kinetic;
@@ -119,9 +120,21 @@ pub struct FeatureTables {
     /// ([`FeatureTables::ranked_successors`]); not stored.
     #[serde(skip)]
     pub(crate) ranked: std::sync::OnceLock<Option<Vec<u32>>>,
+    /// The couple's tables ([`couple::couple_tables`]), computed on first use; not stored.
+    #[serde(skip)]
+    pub(crate) couple: std::sync::OnceLock<Result<std::sync::Arc<FeatureTables>, String>>,
 }
 
 impl FeatureTables {
+    /// These tables with S_seg replaced by the couple's connectivity over couple segments
+    /// ([`couple::couple_tables`]; `db` is the database they were computed for), computed once.
+    pub fn couple(&self, db: &MotionDatabase) -> Result<&FeatureTables, String> {
+        self.couple
+            .get_or_init(|| couple::couple_tables(db, self).map(std::sync::Arc::new))
+            .as_deref()
+            .map_err(Clone::clone)
+    }
+
     /// On a dense table: for each segment `a`, every segment ordered by `S_seg(a, b)` as an
     /// f64, best first, ties by id (`n * n` ids, row-major), computed once on first call (as
     /// much memory again as the table). None on a sparse table.
@@ -281,6 +294,7 @@ pub fn compute_tables(db: &MotionDatabase, settings: &FeatureSettings) -> Featur
         measure: settings.measure,
         settings: settings.clone(),
         ranked: Default::default(),
+        couple: Default::default(),
     }
 }
 

@@ -67,6 +67,7 @@ pub fn synthetic_tables(t: &FeatureTables, n: usize, seed: u64) -> FeatureTables
         measure: t.measure,
         settings: t.settings.clone(),
         ranked: Default::default(),
+        couple: Default::default(),
     }
 }
 

@@ -283,7 +283,7 @@ pub fn evaluate_synthesis_with(
         RandomBaseline::Assemble => {
             // Random sequences over the same bars (fixed bars kept), assembled the same way.
             let fixed = synthesis::fixed_bars(plan.bars.iter().filter(|b| b.fixed).map(|b| (b.bar, b.segment)));
-            synthesis::allowed_segments(db, &fixed).ok().and_then(|allowed| {
+            synthesis::allowed_segments(db, &fixed, synth.role).ok().and_then(|allowed| {
                 let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
                 let slots: Vec<synthesis::Slot> = (0..plan.bars.len())
                     .map(|b| match fixed.get(&crate::ids::BarIndex(b)) {
@@ -399,8 +399,14 @@ pub struct SynthJson<'a> {
     pub random_mean_s_seg: f64,
     pub random_sequences: usize,
     pub total_cost: f64,
+    /// The role the dance kept and its role switches ([`synthesis::role`]).
+    pub role: &'a str,
+    pub role_switches: usize,
     pub assignments: &'a [synthesis::BarAssignment],
     pub eval: &'a SynthesisEval,
+    /// A couple dance's couple measures ([`super::couple`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub couple: Option<&'a super::couple::CoupleReport>,
 }
 
 impl<'a> SynthJson<'a> {
@@ -420,8 +426,11 @@ impl<'a> SynthJson<'a> {
             random_mean_s_seg: plan.random_mean_s_seg,
             random_sequences: plan.random_sequences,
             total_cost: plan.total_cost,
+            role: &plan.role,
+            role_switches: plan.playback.role_switches,
             assignments: &plan.bars,
             eval,
+            couple: None,
         }
     }
 }
@@ -431,4 +440,65 @@ impl<'a> SynthJson<'a> {
 pub fn equal_count(group_clips: &[usize], settings: &super::MetricsSettings) -> usize {
     let smallest = group_clips.iter().copied().min().unwrap_or(0);
     if settings.equal_clips > 0 { settings.equal_clips.min(smallest) } else { (smallest / 2).max(2) }
+}
+
+/// The database's captured couples as bodies: for each pair of partner takes (leader first,
+/// [`crate::motion::MotionDatabase::couple_partners`]), both whole takes.
+pub fn captured_couples(db: &MotionDatabase, map: &JointMap) -> Result<Vec<(Body, Body)>, crate::motion::MotionError> {
+    let partners = db.couple_partners();
+    let mut pairs: Vec<(usize, usize)> = partners
+        .iter()
+        .enumerate()
+        .filter_map(|(s, p)| p.map(|q| (db.segments[s].take, db.segments[q].take)))
+        .collect();
+    pairs.dedup();
+    pairs.into_iter().map(|(a, b)| Ok((take_body(db, &db.takes[a], map)?, take_body(db, &db.takes[b], map)?))).collect()
+}
+
+/// The couple report of a couple plan on its music: both partners' dances assembled
+/// ([`crate::synthesis::couple_dances`]) and measured, beside a random couple sequence and
+/// the captured couples. Also returns the two dances (leader, follower).
+pub fn couple_report(
+    db: &crate::features::Database,
+    music: &crate::music::MusicAnalysis,
+    plan: &crate::synthesis::Plan,
+    synth: &crate::synthesis::SynthesisSettings,
+    settings: &MetricsSettings,
+) -> Result<(super::couple::CoupleReport, crate::synthesis::Dance, crate::synthesis::Dance), String> {
+    let map = joint_map(db, settings);
+    let body = |d: &crate::synthesis::Dance| dance_body(d, map).map_err(|e| e.to_string());
+    let captured = super::couple::couple_reference(&captured_couples(db, map).map_err(|e| e.to_string())?);
+    let measure = |plan: &crate::synthesis::Plan| {
+        let (lead, follow) = crate::synthesis::couple_dances(db, music, plan, synth).map_err(|e| e.to_string())?;
+        let m = super::couple::couple_measures(
+            &body(&lead)?,
+            &body(&follow)?,
+            &lead.junction_frames,
+            lead.start_s,
+            &music.beats_s,
+            &captured,
+            settings,
+        );
+        Ok::<_, String>((m, lead, follow))
+    };
+    let (dance, lead, follow) = measure(plan)?;
+    // A random couple sequence over the same bars, fixed bars kept.
+    let fixed = crate::synthesis::fixed_bars(plan.bars.iter().filter(|b| b.fixed).map(|b| (b.bar, b.segment)));
+    let allowed = crate::synthesis::allowed_segments(db, &fixed, synth.role).map_err(|e| e.to_string())?;
+    let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
+    let slots: Vec<crate::synthesis::Slot> = plan
+        .bars
+        .iter()
+        .map(|b| {
+            if b.fixed { crate::synthesis::Slot::Fixed(b.segment) } else { crate::synthesis::Slot::Free(free.clone()) }
+        })
+        .collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(synth.seed ^ 0xC0_0F1E);
+    let seq = crate::synthesis::random_sequence(&slots, synth.forbid_adjacent_repeat, &mut rng);
+    let mut random_plan = plan.clone();
+    for (b, &s) in random_plan.bars.iter_mut().zip(&seq) {
+        b.segment = s;
+    }
+    let (random, _, _) = measure(&random_plan)?;
+    Ok((super::couple::CoupleReport { dance, random, captured }, lead, follow))
 }

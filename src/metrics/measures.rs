@@ -157,7 +157,7 @@ pub fn random_dances(
     synth: &synthesis::SynthesisSettings,
     n: usize,
 ) -> Vec<Result<(synthesis::Dance, metrics::Body), MeasureError>> {
-    let allowed = match synthesis::allowed_segments(db, &BTreeMap::new()) {
+    let allowed = match synthesis::allowed_segments(db, &BTreeMap::new(), synth.role) {
         Ok(a) => a,
         Err(e) => return vec![Err(e.into())],
     };

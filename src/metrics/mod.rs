@@ -18,6 +18,7 @@
 //! geometric velocities); it is off by default and printed beside every number.
 
 pub mod beat_align;
+pub mod couple;
 pub mod evaluate;
 pub mod fid;
 pub mod foot;

@@ -954,6 +954,55 @@ impl MotionDatabase {
         let j = t.joints();
         &t.positions[s.start_frame * j..s.end_frame * j]
     }
+    /// For each segment, its partner's segment of the same counts when it leads a couple
+    /// segment; None otherwise.
+    ///
+    /// A pair is two takes declared partners (`[[partners]]`; one beat grid for both, so their
+    /// segments are cut on the same beats). The leader is the take labelled `lead` (or, where
+    /// the labels do not tell, the one first in the database) and its partner the pair's other
+    /// take. A couple segment needs both pieces: the partner's segment with the same first
+    /// beat, covering the same frames on the same beat times. Takes in groups of more than
+    /// two, or without a partner, lead none.
+    pub fn couple_partners(&self) -> Vec<Option<usize>> {
+        let mut out = vec![None; self.segments.len()];
+        let mut by_beat: Vec<BTreeMap<usize, usize>> = vec![BTreeMap::new(); self.takes.len()];
+        for s in &self.segments {
+            by_beat[s.take].insert(s.first_beat, s.id);
+        }
+        for (t, take) in self.takes.iter().enumerate() {
+            let [p] = take.partners[..] else { continue };
+            if self.takes[p].partners[..] != [t] || !self.leads(t, p) {
+                continue;
+            }
+            for (&beat, &s) in &by_beat[t] {
+                let Some(&q) = by_beat[p].get(&beat) else { continue };
+                let (a, b) = (&self.segments[s], &self.segments[q]);
+                if a.start_frame == b.start_frame && a.end_frame == b.end_frame && a.beats_s == b.beats_s {
+                    out[s] = Some(q);
+                }
+            }
+        }
+        out
+    }
+
+    /// Couple segments in the database ([`Self::couple_partners`]).
+    pub fn couple_segments(&self) -> usize {
+        self.couple_partners().iter().filter(|p| p.is_some()).count()
+    }
+
+    /// Whether take `t` leads its pair with take `p`: by their role labels, else by order.
+    fn leads(&self, t: usize, p: usize) -> bool {
+        const LEAD: &str = "lead";
+        const FOLLOW: &str = "follow";
+        match (self.takes[t].role(), self.takes[p].role()) {
+            (Some(LEAD), Some(r)) if r != LEAD => true,
+            (Some(r), Some(LEAD)) if r != LEAD => false,
+            (Some(FOLLOW), Some(r)) if r != FOLLOW => false,
+            (Some(r), Some(FOLLOW)) if r != FOLLOW => true,
+            _ => t < p,
+        }
+    }
+
     /// The successor of a segment in its take (the next segment starting where it ends), if any.
     pub fn true_successor(&self, seg: usize) -> Option<usize> {
         let s = &self.segments[seg];

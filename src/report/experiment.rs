@@ -648,6 +648,7 @@ fn synthesis_md(m: &Merged) -> String {
         ("longest_replay_bars", "longest stretch replayed unchanged from one take, bars"),
         ("longest_take_run_bars", "longest run of bars from one take"),
         ("segments_used", "distinct segments in the dance"),
+        ("role_switches", "role switches between adjacent bars (0 unless synthesis.role = \"any\")"),
         ("junction_jump_share", "share of junctions above the database's p99 angular-velocity jump"),
         ("warp_min", "smallest time warp of a placed segment (music bar / its own 4 counts)"),
         ("warp_median", "median time warp"),

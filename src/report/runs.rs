@@ -12,11 +12,17 @@ pub fn plan_table(plan: &Plan, db: &MotionDatabase) -> Table {
         .col("segment", Col::U32(b.iter().map(|x| x.segment as u32).collect()))
         .col("fixed", Col::Bool(b.iter().map(|x| x.fixed).collect()))
         .col("source_file", Col::Str(b.iter().map(|x| x.source_file.clone()).collect()))
-        .col("role", Col::Str(b.iter().map(|x| db.segment_take(x.segment).role().unwrap_or("").to_string()).collect()))
+        .col("role", Col::Str(b.iter().map(|x| bar_role(plan, db, x.segment)).collect()))
         .col("start_s", Col::F64(b.iter().map(|x| x.start_s).collect()))
         .col("end_s", Col::F64(b.iter().map(|x| x.end_s).collect()))
         .col("s_seg", Col::OptF64(b.iter().map(|x| x.s_seg).collect()))
         .col("cost", Col::F64(b.iter().map(|x| x.cost).collect()))
+}
+
+/// The role a plan's bar shows: `couple` in a couple dance (its segment names the pair by the
+/// leader's piece), else the segment's take's role label.
+fn bar_role(plan: &Plan, db: &MotionDatabase, segment: usize) -> String {
+    if plan.role == "couple" { plan.role.clone() } else { db.segment_take(segment).role().unwrap_or("").to_string() }
 }
 
 /// One feedback round of one part of one run (a row of the `rounds` table).
@@ -196,6 +202,10 @@ pub struct RunRow {
     pub longest_take_run_bars: u32,
     pub takes_used: u32,
     pub segments_used: u32,
+    /// The role the dance kept (`lead`, `follow`, `any`, `couple`) and its role switches
+    /// between adjacent bars (0 wanted for every role but `any`).
+    pub role: String,
+    pub role_switches: u32,
     /// Share of junctions whose angular-velocity jump is above the database's 99th percentile.
     pub junction_jump_share: f64,
     /// The placed segments' time warps: smallest, median, largest.
@@ -270,6 +280,8 @@ pub fn runs_table(rows: &[RunRow]) -> Table {
         .col("longest_replay_bars", Col::U32(rows.iter().map(|r| r.longest_replay_bars).collect()))
         .col("longest_take_run_bars", Col::U32(rows.iter().map(|r| r.longest_take_run_bars).collect()))
         .col("takes_used", Col::U32(rows.iter().map(|r| r.takes_used).collect()))
+        .col("role", Col::Str(rows.iter().map(|r| r.role.clone()).collect()))
+        .col("role_switches", Col::U32(rows.iter().map(|r| r.role_switches).collect()))
         .col("segments_used", Col::U32(rows.iter().map(|r| r.segments_used).collect()))
         .col("junction_jump_share", f(|r| r.junction_jump_share))
         .col("warp_min", f(|r| r.warp_min))

@@ -78,7 +78,7 @@ impl Song {
         search: SearchSettings,
         synthesis: SynthesisSettings,
     ) -> Result<Song, SongError> {
-        let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new())?;
+        let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new(), synthesis.role)?;
         let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
         let percentile = crate::features::percentiles(&rms);
         let decoded = crate::synthesis::assemble::DecodedTakes::new(&db, DECODED_BUDGET_BYTES);

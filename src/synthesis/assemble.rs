@@ -236,8 +236,58 @@ pub fn assemble_with(
     blend_window_s: f64,
     decoded_takes: Option<&DecodedTakes>,
 ) -> Result<Dance, super::SynthesisError> {
+    Ok(dance_with(db, placements, fps, blend_window_s, decoded_takes, None)?.0)
+}
+
+/// A couple's dance: the leader's from `placements`, the follower's from each placement's
+/// partner segment (`partner[segment]`, [`super::role::couples::leaders`]) on the same bar
+/// beats. Both are time-warped alike (a couple segment's pieces share their beats), and the
+/// follower's segments are moved and turned by the leader's root placement, so that within
+/// each bar the pair keeps its relative transform from the capture; the follower's junctions
+/// are blended like the leader's. Returns (leader, follower), with the same frames.
+pub fn assemble_couple(
+    db: &MotionDatabase,
+    placements: &[Placement],
+    partner: &[Option<usize>],
+    fps: f64,
+    blend_window_s: f64,
+    decoded_takes: Option<&DecodedTakes>,
+) -> Result<(Dance, Dance), super::SynthesisError> {
+    let follow = follower_placements(placements, partner)?;
+    let (lead, aligns) = dance_with(db, placements, fps, blend_window_s, decoded_takes, None)?;
+    let (follow, _) = dance_with(db, &follow, fps, blend_window_s, decoded_takes, Some(&aligns))?;
+    Ok((lead, follow))
+}
+
+/// The follower's placements of a couple dance: each placement's partner segment on the same
+/// bar beats.
+pub fn follower_placements(
+    placements: &[Placement],
+    partner: &[Option<usize>],
+) -> Result<Vec<Placement>, super::SynthesisError> {
+    placements
+        .iter()
+        .map(|p| match partner.get(p.segment).copied().flatten() {
+            Some(q) => Ok(Placement { segment: q, bar_beats_s: p.bar_beats_s.clone() }),
+            None => Err(super::SynthesisError::Assemble(format!(
+                "segment {} does not lead a couple segment: no partner to dance with",
+                p.segment
+            ))),
+        })
+        .collect()
+}
+
+/// [`assemble_with`] with its root placements, or with those `aligns` gives (a follower's).
+fn dance_with(
+    db: &MotionDatabase,
+    placements: &[Placement],
+    fps: f64,
+    blend_window_s: f64,
+    decoded_takes: Option<&DecodedTakes>,
+    aligns: Option<&[Align]>,
+) -> Result<(Dance, Vec<Align>), super::SynthesisError> {
     let mut channels = Vec::new();
-    let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, |skel, frames, pose| {
+    let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, aligns, |skel, frames, pose| {
         if channels.is_empty() {
             channels.reserve(frames * skel.num_channels);
         }
@@ -245,7 +295,7 @@ pub fn assemble_with(
     })?;
     let positions =
         crate::motion::skeleton::forward_kinematics(&a.skeleton, &channels, a.frames, a.unit_scale, a.up_axis);
-    Ok(Dance {
+    let dance = Dance {
         skeleton: a.skeleton,
         frame_time_s: a.frame_time_s,
         start_s: a.start_s,
@@ -257,7 +307,8 @@ pub fn assemble_with(
         unit_scale: a.unit_scale,
         up_axis: a.up_axis,
         figure: db.figure(),
-    })
+    };
+    Ok((dance, a.aligns))
 }
 
 /// A dance's points for drawing: every joint and then every end site per frame (metres, Y
@@ -293,7 +344,7 @@ pub fn assemble_points(
     let first = placements.first().map(|p| &db.takes[db.segments[p.segment].take]);
     let mut kin =
         first.map(|t| crate::motion::skeleton::PoseKinematics::new(&db.skeletons[t.skeleton], t.unit_scale, t.up_axis));
-    let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, |_, frames, pose| {
+    let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, None, |_, frames, pose| {
         if let Some(k) = kin.as_mut() {
             if positions.is_empty() {
                 positions.reserve(frames * k.points());
@@ -322,18 +373,25 @@ struct Assembled {
     bar_frames: Vec<usize>,
     unit_scale: f64,
     up_axis: crate::motion::skeleton::UpAxis,
+    /// Each placement's root placement.
+    aligns: Vec<Align>,
 }
 
 /// Steps 1 to 3 of the module docs: calls `emit(skeleton, frames, pose)` with every output
-/// frame's local pose, in order.
+/// frame's local pose, in order. `given` replaces step 2's root placements (one per
+/// placement: a follower moves as its leader).
 fn assemble_frames(
     db: &MotionDatabase,
     placements: &[Placement],
     fps: f64,
     blend_window_s: f64,
     decoded_takes: Option<&DecodedTakes>,
+    given: Option<&[Align]>,
     mut emit: impl FnMut(&Skeleton, usize, &Pose),
 ) -> Result<Assembled, super::SynthesisError> {
+    if given.is_some_and(|g| g.len() != placements.len()) {
+        return Err(super::SynthesisError::Assemble("one root placement per bar is needed".into()));
+    }
     if placements.is_empty() {
         return Err(super::SynthesisError::Assemble("nothing to assemble: no bars".into()));
     }
@@ -385,8 +443,8 @@ fn assemble_frames(
 
     // Alignment of each placement: start where (and facing where) the previous one is at the
     // junction. The first starts at the origin, facing as in its source.
-    let mut aligns: Vec<Align> = Vec::with_capacity(placements.len());
-    for k in 0..placements.len() {
+    let mut aligns: Vec<Align> = given.map(<[Align]>::to_vec).unwrap_or_default();
+    for k in aligns.len()..placements.len() {
         let t_j = placements[k].bar_beats_s[0];
         let (p_src, yaw_src) = root_world(base, &raw_pose(k, t_j));
         let (target, target_yaw) = if k == 0 {
@@ -456,6 +514,7 @@ fn assemble_frames(
         bar_frames,
         unit_scale,
         up_axis: db.takes[take0].up_axis,
+        aligns,
     })
 }
 

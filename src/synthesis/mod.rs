@@ -11,6 +11,7 @@
 
 pub mod assemble;
 pub mod graph;
+pub mod role;
 pub mod rules;
 pub mod solve;
 pub mod variety;
@@ -72,6 +73,10 @@ pub struct SynthesisSettings {
     /// that the dance's intensity follows the music's (1 = every segment, the paper's).
     /// See [`variety`]. Default 1.
     pub music_band: f64,
+    /// Which dancer the dance is made of: `auto` (the first fixed segment's role, else
+    /// `lead`), `lead`, `follow`, `any` (roles mixed) or `couple` (both partners). See
+    /// [`role`]. Default `auto`.
+    pub role: role::RoleSetting,
 }
 
 impl Default for SynthesisSettings {
@@ -90,6 +95,7 @@ impl Default for SynthesisSettings {
             reuse_penalty: 0.0,
             reuse_window: 8,
             music_band: 1.0,
+            role: role::RoleSetting::Auto,
         }
     }
 }
@@ -158,10 +164,22 @@ pub enum SynthesisError {
     CountMismatch { segment_counts: usize, bar_beats: usize },
     #[error("fixed segments {a} and {b} come from different skeletons: a dance needs one")]
     MixedSkeletons { a: usize, b: usize },
+    #[error("the database has no segment of role {role:?} (synthesis.role names a take's role label)")]
+    NoSuchRole { role: String },
+    #[error(
+        "bar {bar} holds segment {segment}, of role {its:?}, but the dance is {role:?} (synthesis.role = \"{setting}\"); \
+         fix a {role} segment there, or set synthesis.role = \"any\" to mix roles"
+    )]
+    RoleMismatch { bar: usize, segment: usize, its: String, role: String, setting: &'static str },
+    #[error("bar {bar} holds segment {segment}, which does not lead a couple segment (synthesis.role = \"couple\")")]
+    NotACouple { bar: usize, segment: usize },
     #[error("no sequence satisfies the constraints (is every free bar left with a candidate?)")]
     NoPath,
     #[error("{0}")]
     Assemble(String),
+    /// The couple's junction table cannot be built.
+    #[error("{0}")]
+    Couples(String),
 }
 
 /// What went where.
@@ -187,7 +205,8 @@ impl BarAssignment {
     /// Bar `k` of `segments` on the music (its S_seg from the bar before, its warp), with the
     /// given edge cost.
     pub fn new(
-        db: &crate::features::Database,
+        db: &MotionDatabase,
+        tables: &crate::features::FeatureTables,
         music: &MusicAnalysis,
         fixed: &FixedBars,
         segments: &[usize],
@@ -204,7 +223,7 @@ impl BarAssignment {
             source_file: db.segment_take(s).path.clone(),
             start_s: bar.start_s,
             end_s: bar.end_s,
-            s_seg: k.checked_sub(1).map(|j| db.features().s_seg(segments[j], s)),
+            s_seg: k.checked_sub(1).map(|j| tables.s_seg(segments[j], s)),
             cost,
             warp: (bar.end_s - bar.start_s) / (beats[beats.len() - 1] - beats[0]),
         }
@@ -224,17 +243,35 @@ pub struct Plan {
     /// How much of the sequence is the database played back.
     #[serde(default)]
     pub playback: variety::Playback,
+    /// The role the dance keeps (`lead`, `follow`, `any`, `couple`; [`role`]).
+    #[serde(default)]
+    pub role: String,
 }
 
-/// Segments a dance may use: those with the fixed segments' skeleton (or the most common one),
-/// and the right number of counts.
-pub fn allowed_segments(db: &MotionDatabase, fixed: &FixedBars) -> Result<Vec<bool>, SynthesisError> {
+/// Segments a dance may use: those of the dance's role ([`role::dance_role`]), with the fixed
+/// segments' skeleton (or the most common one), and the right number of counts.
+pub fn allowed_segments(
+    db: &MotionDatabase,
+    fixed: &FixedBars,
+    role: role::RoleSetting,
+) -> Result<Vec<bool>, SynthesisError> {
+    Ok(allowed_for(db, fixed, role)?.0)
+}
+
+/// [`allowed_segments`] and the role it resolved.
+pub fn allowed_for(
+    db: &MotionDatabase,
+    fixed: &FixedBars,
+    role: role::RoleSetting,
+) -> Result<(Vec<bool>, role::DanceRole), SynthesisError> {
     let n = db.segments.len();
     for s in fixed.values().map(|s| s.index()) {
         if s >= n {
             return Err(SynthesisError::NoSuchSegment { segment: s, segments: n });
         }
     }
+    let dance_role = role::dance_role(db, fixed, role)?;
+    let of_role = role::role_mask(db, &dance_role);
     let skel_of = |s: usize| db.takes[db.segments[s].take].skeleton;
     let mut fixed_iter = fixed.values().map(|s| s.index());
     let skeleton = match fixed_iter.next() {
@@ -248,15 +285,18 @@ pub fn allowed_segments(db: &MotionDatabase, fixed: &FixedBars) -> Result<Vec<bo
         }
         None => {
             let mut counts = vec![0usize; db.skeletons.len()];
-            for s in 0..n {
+            for s in (0..n).filter(|&s| of_role[s]) {
                 counts[skel_of(s)] += 1;
             }
             counts.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map(|(i, _)| i).unwrap_or(0)
         }
     };
     // Segments flagged for capture glitches stay out (fixed bars keep what they hold).
+    // A couple segment is out when either piece is.
     let excluded = db.excluded_mask();
-    Ok((0..n).map(|s| skel_of(s) == skeleton && !excluded[s]).collect())
+    let partner = matches!(dance_role, role::DanceRole::Couple).then(|| db.couple_partners());
+    let out = |s: usize| excluded[s] || partner.as_ref().and_then(|p| p[s]).is_some_and(|q| excluded[q]);
+    Ok(((0..n).map(|s| of_role[s] && skel_of(s) == skeleton && !out(s)).collect(), dance_role))
 }
 
 /// Chooses a segment for every bar: fixed bars keep theirs, the rest minimise the sum of
@@ -279,9 +319,9 @@ pub fn plan(
     if counts != bar_beats {
         return Err(SynthesisError::CountMismatch { segment_counts: counts, bar_beats });
     }
-    let allowed = allowed_segments(db, fixed)?;
+    let (allowed, dance_role) = allowed_for(db, fixed, settings.role)?;
     let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
-    let tables = db.features();
+    let tables = junction_tables(db, &dance_role)?;
     // Each bar's loudness percentile, where music fit (band or cost) reads it.
     let loudness = (settings.music_band < 1.0 || settings.rel_weight > 0.0)
         .then(|| crate::features::percentiles(&music.bars.iter().map(|b| b.rms_mean).collect::<Vec<f64>>()));
@@ -315,6 +355,7 @@ pub fn plan(
         .map(|(k, &s)| {
             BarAssignment::new(
                 db,
+                tables,
                 music,
                 fixed,
                 &path.segments,
@@ -323,10 +364,18 @@ pub fn plan(
             )
         })
         .collect();
-    let mean_s_seg = mean_junction_s_seg(db, &path.segments);
-    let (random_mean_s_seg, random_sequences) = random_baseline(db, &slots, settings);
+    let mean_s_seg = mean_junction_s_seg(tables, &path.segments);
+    let (random_mean_s_seg, random_sequences) = random_baseline(tables, &slots, settings);
     let playback = variety::Playback::of(db, &path.segments);
-    Ok(Plan { bars: assignments, total_cost: path.cost, mean_s_seg, random_mean_s_seg, random_sequences, playback })
+    Ok(Plan {
+        bars: assignments,
+        total_cost: path.cost,
+        mean_s_seg,
+        random_mean_s_seg,
+        random_sequences,
+        playback,
+        role: dance_role.name().to_string(),
+    })
 }
 
 /// The segments of `free` (ascending ids) a bar of loudness percentile `q` may take under
@@ -341,21 +390,36 @@ pub fn music_band(tables: &crate::features::FeatureTables, free: &[usize], q: f6
     band
 }
 
-/// Mean S_seg over the junctions of a sequence (0 for fewer than two bars).
-pub fn mean_junction_s_seg(db: &crate::features::Database, segments: &[usize]) -> f64 {
-    let tables = db.features();
+/// The tables whose S_seg prices a dance's junctions: the database's, or for a couple dance
+/// the couple's ([`crate::features::couple`]).
+pub fn junction_tables<'a>(
+    db: &'a crate::features::Database,
+    role: &role::DanceRole,
+) -> Result<&'a crate::features::FeatureTables, SynthesisError> {
+    match role {
+        role::DanceRole::Couple => db.features().couple(db).map_err(SynthesisError::Couples),
+        _ => Ok(db.features()),
+    }
+}
+
+/// Mean S_seg (from `tables`) over the junctions of a sequence (0 for fewer than two bars).
+pub fn mean_junction_s_seg(tables: &crate::features::FeatureTables, segments: &[usize]) -> f64 {
     let v: Vec<f64> = segments.windows(2).map(|w| tables.s_seg(w[0], w[1])).collect();
     crate::util::mean(&v).unwrap_or(0.0)
 }
 
 /// Mean junction S_seg of random sequences over the same slots (fixed bars kept, no segment
 /// twice in a row when that is forbidden), with the settings' seed.
-pub fn random_baseline(db: &crate::features::Database, slots: &[Slot], settings: &SynthesisSettings) -> (f64, usize) {
+pub fn random_baseline(
+    tables: &crate::features::FeatureTables,
+    slots: &[Slot],
+    settings: &SynthesisSettings,
+) -> (f64, usize) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ 0x005E_ED0F_BA5E);
     let n = settings.random_baseline.max(1);
     let mut means = Vec::with_capacity(n);
     for _ in 0..n {
-        means.push(mean_junction_s_seg(db, &random_sequence(slots, settings.forbid_adjacent_repeat, &mut rng)));
+        means.push(mean_junction_s_seg(tables, &random_sequence(slots, settings.forbid_adjacent_repeat, &mut rng)));
     }
     (crate::util::mean(&means).unwrap_or(0.0), n)
 }
@@ -404,6 +468,24 @@ pub fn own_tempo_placements(db: &MotionDatabase, segments: &[usize], start_s: f6
             assemble::Placement { segment: s, bar_beats_s }
         })
         .collect()
+}
+
+/// A couple plan's two dances, leader's and follower's, on the same frames
+/// ([`assemble::assemble_couple`]).
+pub fn couple_dances(
+    db: &MotionDatabase,
+    music: &MusicAnalysis,
+    plan: &Plan,
+    settings: &SynthesisSettings,
+) -> Result<(Dance, Dance), SynthesisError> {
+    assemble::assemble_couple(
+        db,
+        &placements(plan, music),
+        &db.couple_partners(),
+        settings.output_fps,
+        settings.blend_window_s,
+        None,
+    )
 }
 
 /// Plans and assembles a whole dance.

@@ -354,6 +354,10 @@ pub struct Playback {
     /// Distinct segments used (a dance that loops over a few transitions uses few).
     #[serde(default)]
     pub segments_used: usize,
+    /// Times the sequence changes role between adjacent bars ([`super::role::role_switches`]:
+    /// 0 for a dance that keeps one role).
+    #[serde(default)]
+    pub role_switches: usize,
 }
 
 impl Playback {
@@ -386,6 +390,7 @@ impl Playback {
         segs.sort_unstable();
         segs.dedup();
         p.segments_used = segs.len();
+        p.role_switches = super::role::role_switches(db, segments);
         p
     }
 }
