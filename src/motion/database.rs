@@ -63,6 +63,11 @@ impl Default for SegmentSettings {
     }
 }
 
+/// The `role` label of a leader's take (the manifest's `labels = { role = "lead" }`).
+pub const LEAD: &str = "lead";
+/// The `role` label of a follower's take.
+pub const FOLLOW: &str = "follow";
+
 /// One take (one BVH file) after import.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Take {
@@ -992,8 +997,6 @@ impl MotionDatabase {
 
     /// Whether take `t` leads its pair with take `p`: by their role labels, else by order.
     fn leads(&self, t: usize, p: usize) -> bool {
-        const LEAD: &str = "lead";
-        const FOLLOW: &str = "follow";
         match (self.takes[t].role(), self.takes[p].role()) {
             (Some(LEAD), Some(r)) if r != LEAD => true,
             (Some(r), Some(LEAD)) if r != LEAD => false,

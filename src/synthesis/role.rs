@@ -50,10 +50,7 @@ impl RoleSetting {
     }
 }
 
-/// The role label the leader of a couple carries (the other partner follows).
-pub const LEAD: &str = "lead";
-/// The follower's role label.
-pub const FOLLOW: &str = "follow";
+use crate::motion::database::LEAD;
 
 /// What a dance is made of, once the setting is resolved against the database and the fixed
 /// bars.
