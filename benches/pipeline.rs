@@ -574,8 +574,17 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
     // A server in this process on a free port: `workers` requests computed at once (0: one per
     // core, the rest queued first come, first served; many: all at once, shared by the OS).
     let start = |workers: usize, name: &str| -> String {
-        let song = choreo::session::Song::new(db.clone(), music.clone(), Default::default(), Default::default())
-            .expect("song");
+        let library =
+            choreo::session::Library::new(db.clone(), Default::default(), Default::default()).expect("library");
+        let songs = choreo::serve::songs::Songs::open(
+            std::sync::Arc::new(library),
+            &track,
+            Default::default(),
+            None,
+            dir.join("serve-songs").join(name),
+            0,
+        )
+        .expect("songs");
         let options = choreo::serve::ServeOptions {
             host: "127.0.0.1".into(),
             port: 0,
@@ -588,7 +597,7 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
             export_workers: 1,
             render: Default::default(),
         };
-        let app = choreo::serve::App::new(song, &track, options).expect("app");
+        let app = choreo::serve::App::new(songs, options).expect("app");
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().expect("runtime");

@@ -51,23 +51,52 @@ fn the_authoring_loop_through_the_api_matches_the_harness_session() {
     let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
 
     // The dance as poses: every frame has every point.
-    let d = ok_json("GET", &api("dance"), None);
-    let p = &d["poses"];
+    let (code, json_bytes) = request("GET", &api("dance.json"), None);
+    assert_eq!(code, 200);
+    let d: Value = serde_json::from_slice(&json_bytes).unwrap();
+    let p = &d["dancers"][0];
+    assert_eq!(d["dancers"].as_array().unwrap().len(), 1, "one dancer (role auto)");
     let (frames, points) = (p["frames"].as_u64().unwrap(), p["points"].as_u64().unwrap());
     assert_eq!(p["positions"].as_array().unwrap().len() as u64, frames * points * 3);
     assert!(frames as f64 / p["fps"].as_f64().unwrap() > 50.0, "the whole song is danced");
+    // The page's payload: the same visible points to the millimetre, in at most a quarter of
+    // the JSON's bytes.
+    let (code, bin) = request("GET", &api("dance"), None);
+    assert_eq!(code, 200);
+    assert!(bin.len() * 4 <= json_bytes.len(), "binary {} bytes against JSON {} bytes", bin.len(), json_bytes.len());
+    let back = choreo::render::poses::decode(&bin).expect("the payload reads back");
+    assert_eq!(back.len(), 1);
+    assert_eq!((back[0].frames as u64, back[0].points as u64), (frames, points));
+    let json_pos: Vec<i64> = p["positions"].as_array().unwrap().iter().map(|v| v.as_i64().unwrap()).collect();
+    let hidden: Vec<bool> = p["hidden"].as_array().unwrap().iter().map(|v| v.as_bool().unwrap()).collect();
+    let mut compared = 0;
+    for f in 0..frames as usize {
+        for j in (0..points as usize).filter(|&j| !hidden[j]) {
+            for c in 0..3 {
+                let k = (f * points as usize + j) * 3 + c;
+                assert!((back[0].positions[k] as i64 - json_pos[k]).abs() <= 1, "frame {f} point {j}");
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 1000);
 
     // Round 0 of bar 4: 6 previews placed on the bar's beats.
     let r0 = ok_json("POST", &api("open"), Some(json!({"bar": 4})));
     let c0 = candidates(&r0);
     assert_eq!(c0.len(), 6);
     let bar_len = r0["end_s"].as_f64().unwrap() - r0["start_s"].as_f64().unwrap();
-    for c in r0["candidates"].as_array().unwrap() {
-        let p = &c["poses"];
-        let secs = p["frames"].as_f64().unwrap() / p["fps"].as_f64().unwrap();
+    assert_eq!(r0["dancers_per_candidate"], 1);
+    let (code, bin) = request("GET", &api("previews?bar=4"), None);
+    assert_eq!(code, 200);
+    let previews = choreo::render::poses::decode(&bin).expect("the previews read back");
+    assert_eq!(previews.len(), 6, "one dancer per candidate");
+    for p in &previews {
+        let secs = p.frames as f64 / p.fps;
         assert!((secs - bar_len).abs() < 0.1, "a preview lasts its bar: {secs} against {bar_len}");
-        assert!((p["start_s"].as_f64().unwrap() - r0["start_s"].as_f64().unwrap()).abs() < 0.05);
+        assert!((p.start_s - r0["start_s"].as_f64().unwrap()).abs() < 0.05);
     }
+    fails("GET", &api("previews?bar=5"), None, 409, "no search open");
     // Opening again shows the same round (no new round).
     assert_eq!(candidates(&ok_json("POST", &api("open"), Some(json!({"bar": 4})))), c0);
 
@@ -280,9 +309,9 @@ fn bad_requests_get_a_4xx_with_a_json_error_and_the_server_stays_up() {
     fails("POST", &api("undo"), None, 409, "nothing to undo");
     // Byte ranges of the music; one past the end is refused.
     let n = std::fs::metadata(common::vibe_ace()).unwrap().len();
-    let (code, whole) = request("GET", &format!("{u}/music"), None);
+    let (code, whole) = request("GET", &api("music"), None);
     assert_eq!((code, whole.len() as u64), (200, n));
-    let (code, body) = raw(&s.addr(), &format!("GET /music HTTP/1.1\r\nRange: bytes={}-", n + 5));
+    let (code, body) = raw(&s.addr(), &format!("GET /api/sessions/{id}/music HTTP/1.1\r\nRange: bytes={}-", n + 5));
     assert_eq!(code, 416, "{body}");
 }
 
@@ -352,7 +381,8 @@ fn a_killed_server_loses_no_acknowledged_log_line() {
 }
 
 /// The MP4 export is the project's renderer on the session's current dance, with the music:
-/// a video of the configured size, an audio stream, as long as the dance, and a log line.
+/// a video of the configured size, an audio stream, as long as the whole song (its intro and
+/// its ending too, not only the danced bars), and a log line.
 #[test]
 fn the_dance_exports_as_an_mp4_with_its_music() {
     let tmp = tempfile::tempdir().unwrap();
@@ -368,7 +398,9 @@ fn the_dance_exports_as_an_mp4_with_its_music() {
     let u = &s.url;
     let (st, id) = new_session(u);
     let bars = st["bars"].as_array().unwrap();
-    let length_s = bars.last().unwrap()["end_s"].as_f64().unwrap() - bars[0]["start_s"].as_f64().unwrap();
+    let danced_s = bars.last().unwrap()["end_s"].as_f64().unwrap() - bars[0]["start_s"].as_f64().unwrap();
+    let length_s = st["duration_s"].as_f64().unwrap();
+    assert!(length_s - danced_s > 2.0, "the song runs past its bars: {length_s:.2} s against {danced_s:.2} s");
     let round = ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 3 })));
     ok_json("POST", &format!("{u}/api/sessions/{id}/fix"), Some(json!({ "bar": 3, "segment": candidates(&round)[2] })));
     let (code, mp4) = request("GET", &format!("{u}/api/sessions/{id}/export.mp4"), None);
@@ -390,8 +422,8 @@ fn the_dance_exports_as_an_mp4_with_its_music() {
     assert!(streams.lines().any(|l| l.starts_with("audio")), "with the music: {streams}");
     let video_s: f64 = probe("format=duration").trim().parse().unwrap();
     assert!(
-        (video_s - length_s).abs() < 1.0,
-        "the video is as long as the dance: {video_s:.2} s against {length_s:.2} s"
+        (video_s - length_s).abs() < 0.2,
+        "the video is as long as the song: {video_s:.2} s against {length_s:.2} s"
     );
     let log = choreo::session::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
     assert!(
@@ -651,7 +683,7 @@ fn a_step_the_log_cannot_record_is_not_taken() {
     use choreo::session::{Action, Authoring, Song, StepError};
     let db = choreo::features::read_database(&sample_db_file()).unwrap();
     let song: &'static Song = Box::leak(Box::new(
-        Song::new(db, common::analysis(&common::vibe_ace()), Default::default(), Default::default()).unwrap(),
+        Song::standalone(db, common::analysis(&common::vibe_ace()), Default::default(), Default::default()).unwrap(),
     ));
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("session.jsonl");
@@ -857,4 +889,65 @@ fn exports_wait_in_their_own_queue_and_the_page_stays_interactive() {
     let log = choreo::session::log::read_log(&tmp.path().join("logs").join(format!("{id}.jsonl"))).unwrap();
     let exports = log.lines.iter().filter(|l| matches!(l.event, choreo::session::log::Event::Export { .. })).count();
     assert_eq!(exports, 2, "both exports are in the log");
+}
+
+/// `--music DIR`: the page chooses among the folder's songs, and a song uploaded from the page
+/// is decoded before it is accepted: a file that is not audio is refused with its name, one too
+/// large is refused, a real one becomes a song a session dances to, is kept in the log folder
+/// and offered again after a restart, where its session resumes.
+#[test]
+fn songs_from_a_folder_and_from_uploads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("songs");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(common::vibe_ace(), dir.join("a-vibe-ace.ogg")).unwrap();
+    std::fs::write(dir.join("notes.txt"), "not a song").unwrap();
+    let logs = tmp.path().join("logs");
+    let start =
+        || Server::start_with(&sample_db_file(), &dir, &logs, &tmp.path().join("cache"), &["--upload-limit-mb", "3"]);
+    let s = start();
+    let u = &s.url;
+    let list = ok_json("GET", &format!("{u}/api/songs"), None);
+    let songs = list["songs"].as_array().unwrap();
+    assert_eq!(songs.len(), 1, "only the audio file: {list}");
+    assert_eq!(songs[0]["name"], "a-vibe-ace.ogg");
+    assert_eq!(list["upload_limit"], 3_000_000);
+
+    // Not audio, by name and by content; too large.
+    fails("POST", &format!("{u}/api/songs?name=notes.txt"), Some("hello"), 422, "notes.txt: not an audio file name");
+    fails("POST", &format!("{u}/api/songs?name=fake.mp3"), Some("hello, not a song"), 422, "fake.mp3: not audio");
+    let big = "x".repeat(3_000_001);
+    fails("POST", &format!("{u}/api/songs?name=big.ogg"), Some(&big), 413, "more than this server accepts");
+    fails("POST", &format!("{u}/api/sessions"), Some(r#"{"song": "nope"}"#), 404, "no song");
+    assert_eq!(ok_json("GET", &format!("{u}/api/songs"), None)["songs"].as_array().unwrap().len(), 1);
+
+    // A real upload (the other sample track).
+    let bytes = std::fs::read(common::caribbean()).unwrap();
+    let resp = common::server::agent().post(&format!("{u}/api/songs?name=My%20Song.ogg")).send(&bytes[..]).unwrap();
+    assert_eq!(resp.status().as_u16(), 201);
+    let up: Value = serde_json::from_slice(&resp.into_body().read_to_vec().unwrap()).unwrap();
+    assert_eq!(up["name"], "My Song.ogg");
+    assert_eq!(up["uploaded"], true);
+    let song = up["id"].as_str().unwrap().to_string();
+    let st = ok_json("POST", &format!("{u}/api/sessions"), Some(json!({ "song": song })));
+    assert_eq!(st["song"], song.as_str());
+    let id = st["session"].as_str().unwrap().to_string();
+    let first = ok_json("POST", &format!("{u}/api/sessions"), None);
+    assert_ne!(first["song"], song.as_str(), "the first song by default");
+    assert_ne!(first["bars"].as_array().unwrap().len(), st["bars"].as_array().unwrap().len());
+    let (code, music) = request("GET", &format!("{u}/api/sessions/{id}/music"), None);
+    assert_eq!((code, music.len()), (200, bytes.len()), "the session plays its own song");
+    let r = ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 2 })));
+    ok_json("POST", &format!("{u}/api/sessions/{id}/fix"), Some(json!({ "bar": 2, "segment": candidates(&r)[1] })));
+    let before = ok_json("GET", &format!("{u}/api/sessions/{id}"), None);
+    drop(s);
+
+    // After a restart the upload is offered again and its session resumes as it was.
+    let s = start();
+    let u = &s.url;
+    let list = ok_json("GET", &format!("{u}/api/songs"), None);
+    assert!(list["songs"].as_array().unwrap().iter().any(|x| x["id"] == song.as_str()), "{list}");
+    let back = ok_json("POST", &format!("{u}/api/sessions/{id}/resume"), None);
+    assert_eq!(back["song"], song.as_str());
+    assert_eq!(segments(&back), segments(&before));
 }

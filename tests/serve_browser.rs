@@ -1,9 +1,12 @@
 //! The authoring page in a real browser: headless Chromium (Debian's `chromium`, driven through
-//! `chromedriver` over the W3C WebDriver protocol) opens `choreo serve` on the bundled data,
-//! clicks a bar, sees 6 previews drawn (not blank) and moving, likes one, asks for more, fixes
-//! one, sees the timeline mark the bar fixed and other bars change, exports a BVH that
-//! `choreo metrics` reads, and the session log replays in `choreo run` to the same rounds
-//! (and `choreo report --sessions` shows it beside the simulated runs).
+//! `chromedriver` over the W3C WebDriver protocol) opens `choreo serve` on a folder of the
+//! bundled songs, and a person authors a dance by keyboard only: chooses a song, opens a bar,
+//! likes, rejects and shortlists candidates over rounds, fixes one, repeats a phrase, undoes and
+//! redoes, makes a video; after every step the dancer's bounding box on screen lies inside the
+//! view. The page holds one WebGL context (one canvas for the dance and all six previews), is
+//! drawn at 1280x720 and 800x900, exports a BVH that `choreo metrics` reads, its log replays in
+//! `choreo run` to the same rounds (and `choreo report --sessions` shows it), and a session
+//! resumed on a restarted server is the one that was left.
 //!
 //! `.ci/run` installs Chromium and ChromeDriver; where they are missing this test says it is
 //! skipped, unless `CHOREO_REQUIRE_BROWSER` is set (CI sets it), where it fails. With
@@ -118,11 +121,6 @@ impl Driver {
         v[ELEMENT].as_str().unwrap_or_else(|| panic!("no element {css}: {v}")).to_string()
     }
 
-    fn click(&self, css: &str) {
-        let e = self.find(css);
-        self.call("POST", &self.s(&format!("/element/{e}/click")), None);
-    }
-
     /// Waits until the script returns true (the page's requests done).
     fn wait(&self, what: &str, script: &str) {
         let t0 = Instant::now();
@@ -138,6 +136,61 @@ impl Driver {
             assert!(t0.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
             std::thread::sleep(Duration::from_millis(100));
         }
+    }
+
+    /// Presses keys as a person would (W3C key actions on the focused element): each entry is
+    /// a key, with Shift held where it starts with `+` (`"+3"`: Shift and 3).
+    fn keys(&self, keys: &[&str]) {
+        let mut actions = Vec::new();
+        for k in keys {
+            let (shift, k) = match k.strip_prefix('+') {
+                Some(rest) if !rest.is_empty() => (true, rest),
+                _ => (false, *k),
+            };
+            let k = match k {
+                "Right" => "\u{E014}",
+                "Left" => "\u{E012}",
+                "Enter" => "\u{E007}",
+                "Escape" => "\u{E00C}",
+                "Home" => "\u{E011}",
+                other => other,
+            };
+            if shift {
+                actions.push(json!({"type": "keyDown", "value": "\u{E008}"}));
+            }
+            actions.push(json!({"type": "keyDown", "value": k}));
+            actions.push(json!({"type": "keyUp", "value": k}));
+            if shift {
+                actions.push(json!({"type": "keyUp", "value": "\u{E008}"}));
+            }
+        }
+        self.call(
+            "POST",
+            &self.s("/actions"),
+            Some(json!({"actions": [{"type": "key", "id": "keyboard", "actions": actions}]})),
+        );
+    }
+
+    /// Keys sent to one element (focusing it first, as Tab would).
+    fn keys_to(&self, css: &str, text: &str) {
+        let e = self.find(css);
+        self.call("POST", &self.s(&format!("/element/{e}/value")), Some(json!({ "text": text })));
+    }
+
+    /// Sizes the window so that the page's viewport is `w` x `h` CSS pixels.
+    fn viewport(&self, w: i64, h: i64) {
+        for _ in 0..4 {
+            let inner = self.exec("return [innerWidth, innerHeight]");
+            let (iw, ih) = (inner[0].as_i64().unwrap(), inner[1].as_i64().unwrap());
+            if (iw, ih) == (w, h) {
+                return;
+            }
+            let r = self.call("GET", &self.s("/window/rect"), None);
+            let (ow, oh) = (r["width"].as_i64().unwrap(), r["height"].as_i64().unwrap());
+            self.call("POST", &self.s("/window/rect"), Some(json!({"width": ow + w - iw, "height": oh + h - ih})));
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        panic!("the viewport cannot be made {w}x{h}: {}", self.exec("return [innerWidth, innerHeight]"));
     }
 
     fn element_png(&self, css: &str) -> Vec<u8> {
@@ -254,40 +307,85 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     };
     let tmp = tempfile::tempdir().unwrap();
     let cache = tmp.path().join("cache");
-    let server = Server::start(&sample_db_file(), &common::vibe_ace(), &tmp.path().join("logs"), &cache);
+    // A folder of songs (Vibe Ace first by name), and small videos for the export.
+    let songs = tmp.path().join("songs");
+    std::fs::create_dir_all(&songs).unwrap();
+    std::fs::copy(common::vibe_ace(), songs.join("1-vibe-ace.ogg")).unwrap();
+    std::fs::copy(common::caribbean(), songs.join("2-caribbean.ogg")).unwrap();
+    let config = tmp.path().join("small.toml");
+    std::fs::write(&config, "[render]\nwidth = 96\nheight = 64\nfps = 12.0\nantialias = \"none\"\n").unwrap();
+    let logs = tmp.path().join("logs");
+    let start_server =
+        || Server::start_with(&sample_db_file(), &songs, &logs, &cache, &["--config", config.to_str().unwrap()]);
+    let server = start_server();
     let d = Driver::start(&chromium, &chromedriver, &tmp.path().join("profile"));
     d.goto(&format!("{}/", server.url));
+    d.viewport(1280, 720);
     d.wait("the first dance", IDLE);
-    let before = bar_segments(&d);
-    assert!(before.len() > 20, "the timeline shows the song's bars: {}", before.len());
-    assert_eq!(d.exec("return document.querySelectorAll('#timeline .bar.fixed').length"), json!(0));
+    // One WebGL context: one canvas draws the dance and every preview.
+    assert_eq!(d.exec("return document.querySelectorAll('canvas').length"), json!(1), "one canvas on the page");
+    let in_view = |what: &str| {
+        // The frame loop frames the dancer on the frame after a step.
+        std::thread::sleep(Duration::from_millis(250));
+        let b = d.exec("return window.choreo.danceBox()");
+        let f = |k: &str| b[k].as_f64().unwrap_or(f64::NAN);
+        assert!(
+            f("x0") >= 0.0 && f("y0") >= 0.0 && f("x1") <= f("width") && f("y1") <= f("height") && f("x1") > f("x0"),
+            "after {what}, the dancer's box on screen {b} lies outside the view"
+        );
+    };
+    in_view("the first dance");
     let dance = pixels(&d.element_png("#dance"));
     assert!(drawn_share(&dance.2) > 0.01, "the dance view draws a dancer");
 
-    // Click bar 4: its 6 candidates, previewed.
-    d.click("#timeline .bar[data-bar='4']");
+    // Choose a song by keyboard: a new session on it; then back to the first.
+    let song_of = || d.exec("return window.choreo.state.song");
+    let first_song = song_of();
+    let first_session = d.exec("return window.choreo.session");
+    d.keys_to("#song-select", "\u{E015}");
+    d.wait("the second song", "return window.choreo.busy === 0 && window.choreo.state.song !== window.choreo.songs[0].id && window.choreo.version === window.choreo.state.version");
+    assert_ne!(d.exec("return window.choreo.session"), first_session, "a new song starts a new session");
+    in_view("choosing a song");
+    d.keys_to("#song-select", "\u{E013}");
+    d.wait("the first song again", "return window.choreo.busy === 0 && window.choreo.state.song === window.choreo.songs[0].id && window.choreo.version === window.choreo.state.version");
+    assert_eq!(song_of(), first_song);
+    let before = bar_segments(&d);
+    assert!(before.len() > 20, "the timeline shows the song's bars: {}", before.len());
+    assert_eq!(d.exec("return document.querySelectorAll('#timeline .bar.fixed').length"), json!(0));
+    assert_eq!(
+        d.exec("return document.querySelectorAll('#timeline .bar[aria-label] .num').length"),
+        json!(before.len()),
+        "every bar is labelled and numbered"
+    );
+
+    // To bar 5 (index 4) by arrows, Enter: its 6 candidates, previewed in the one canvas.
+    d.keys_to("#timeline .bar[data-bar='0']", "\u{E014}\u{E014}\u{E014}\u{E014}\u{E007}");
     d.wait(
         "bar 4's candidates",
         "return !!(window.choreo.round && window.choreo.round.bar === 4 && window.choreo.busy === 0)",
     );
-    let round0: Vec<u64> = d
-        .exec("return window.choreo.round.candidates.map(c => c.segment)")
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
+    in_view("opening a bar");
+    let segs = |d: &Driver| -> Vec<u64> {
+        d.exec("return window.choreo.round.candidates.map(c => c.segment)")
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_u64().unwrap())
+            .collect()
+    };
+    let round0 = segs(&d);
     assert_eq!(round0.len(), 6);
     assert_eq!(
         d.exec("return Array.from(document.querySelectorAll('#grid .cell')).filter(c => !c.hidden).length"),
         json!(6)
     );
+    assert_eq!(d.exec("return document.querySelectorAll('canvas').length"), json!(1), "still one canvas");
     std::thread::sleep(Duration::from_millis(500));
     // Screenshots of each preview 0.3 s apart (under half a bar: no aliasing by the loop),
     // until one differs from the first, at most 4 after it: a dancer may hold a pose for a
-    // moment (CI once saw a preview unchanged over one 0.3 s step), not for 1.2 s.
+    // moment, not for 1.2 s.
     for i in 0..6 {
-        let css = format!("#grid .cell[data-index='{i}'] canvas");
+        let css = format!("#grid .cell[data-index='{i}'] .preview");
         let (w, h, a) = &pixels(&d.element_png(&css));
         assert!(*w > 50 && *h > 50, "preview {i} is {w}x{h}");
         let drawn = drawn_share(a);
@@ -303,27 +401,44 @@ fn a_person_authors_a_dance_in_headless_chromium() {
             moved.len() + 1
         );
     }
+    // The frame rate with the six previews playing (software GL here; the README's number).
+    std::thread::sleep(Duration::from_millis(2500));
+    let fps = d.exec("return window.choreo.fps").as_f64().unwrap();
+    eprintln!("page frame rate at 1280x720 with 6 previews: {fps:.1} fps");
     save_screenshot("candidates.png", &d.page_png());
 
-    // Like the first, ask for more: round 2 with new candidates.
-    d.click("#grid .cell[data-index='0'] .like-btn");
+    // 1: like the first; S: keep it on the shortlist; M (twice at once: one round): round 2.
+    d.keys(&["1"]);
     d.wait("the like", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='0']\").classList.contains('like')");
-    // Clicked twice at once (a double click): one feedback round, not two (the log below has
-    // exactly rounds 0 and 1 on bar 4).
+    d.keys(&["s"]);
+    d.wait(
+        "the shortlist",
+        &format!(
+            "return window.choreo.busy === 0 && JSON.stringify(window.choreo.state.bars[4].shortlist) === '[{}]'",
+            round0[0]
+        ),
+    );
     d.exec("document.getElementById('more').click(); document.getElementById('more').click(); return true");
     d.wait("round 2", "return !!(window.choreo.round && window.choreo.round.round === 1 && window.choreo.busy === 0)");
-    let round1: Vec<u64> = d
-        .exec("return window.choreo.round.candidates.map(c => c.segment)")
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
+    let round1 = segs(&d);
     assert!(round1.iter().all(|c| !round0.contains(c)), "more shows new candidates: {round0:?} then {round1:?}");
-
-    // Use one whose segment differs from what bar 4 had: fixed, and the other bars move.
-    let k = round1.iter().position(|c| *c != before[4]).unwrap();
-    d.click(&format!("#grid .cell[data-index='{k}'] .use-btn"));
+    assert_eq!(
+        d.exec(&format!("return !!document.querySelector('#shortlist .chip[data-segment=\"{}\"]')", round0[0])),
+        json!(true),
+        "the shortlist stays across rounds"
+    );
+    assert!(
+        d.exec("return document.querySelector(\"#timeline .bar[data-bar='4']\").classList.contains('kept')")
+            == json!(true),
+        "the timeline marks a bar with a shortlist"
+    );
+    // Shift+3: reject the third; then like and fix (F) one whose segment differs from bar 4's.
+    d.keys(&["+3"]);
+    d.wait("the rejection", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='2']\").classList.contains('reject')");
+    let k = (0..6).find(|&k| k != 2 && round1[k] != before[4]).unwrap();
+    d.keys(&[&(k + 1).to_string()]);
+    d.wait("the like in round 2", &format!("return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='{k}']\").classList.contains('like')"));
+    d.keys(&["f"]);
     d.wait("the fix", "return window.choreo.busy === 0 && document.querySelector(\"#timeline .bar[data-bar='4']\").classList.contains('fixed')");
     d.wait("the new dance", "return window.choreo.busy === 0 && window.choreo.version === window.choreo.state.version && window.choreo.version > 0");
     let after = bar_segments(&d);
@@ -333,43 +448,80 @@ fn a_person_authors_a_dance_in_headless_chromium() {
         after.iter().enumerate().any(|(b, s)| b != 4 && *s != before[b]),
         "the other bars change around the fixed one"
     );
-    std::thread::sleep(Duration::from_millis(300));
+    in_view("a fix");
     save_screenshot("authoring.png", &d.page_png());
 
-    // A second bar, judged otherwise (reject the third, like the last): the replay must tell
-    // the bars apart.
-    d.click("#timeline .bar[data-bar='12']");
+    // Repeat a phrase: bars 5-6 (Shift+Right), C, to bar 13, V: bars 13-14 dance them again.
+    d.keys_to("#timeline .bar[data-bar='4']", "\u{E011}");
+    d.keys(&["Right", "Right", "Right", "Right", "+Right", "c"]);
+    d.keys(&["Right"; 8]);
+    assert_eq!(d.exec("return window.choreo.selected"), json!(12));
+    d.keys(&["v"]);
+    d.wait("the repeat", "return window.choreo.busy === 0 && document.querySelector(\"#timeline .bar[data-bar='13']\").classList.contains('fixed') && window.choreo.version === window.choreo.state.version");
+    let repeated = bar_segments(&d);
+    assert_eq!((repeated[12], repeated[13]), (repeated[4], repeated[5]), "the phrase is danced again");
+    assert_eq!(repeated[4], round1[k]);
+    in_view("a repeat");
+    // Z: the whole repeat taken back at once; Shift+Z: again.
+    d.keys(&["z"]);
+    d.wait("the undo", "return window.choreo.busy === 0 && window.choreo.version === window.choreo.state.version && document.querySelectorAll('#timeline .bar.fixed').length === 1");
+    in_view("an undo");
+    d.keys(&["+z"]);
+    d.wait("the redo", "return window.choreo.busy === 0 && window.choreo.version === window.choreo.state.version && document.querySelectorAll('#timeline .bar.fixed').length === 3");
+    assert_eq!(bar_segments(&d), repeated);
+    in_view("a redo");
+
+    // A second bar (Enter on the selected bar 13, index 12), judged otherwise (Shift+3 rejects
+    // the third, 6 likes the last): the replay must tell the bars apart.
+    d.keys(&["Enter"]);
     d.wait(
         "bar 12's candidates",
         "return !!(window.choreo.round && window.choreo.round.bar === 12 && window.choreo.busy === 0)",
     );
-    let bar12: Vec<u64> = d
-        .exec("return window.choreo.round.candidates.map(c => c.segment)")
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
-    d.click("#grid .cell[data-index='2'] .reject-btn");
-    d.wait(
-        "the rejection",
-        "return window.choreo.busy === 0 && document.querySelector(\"#grid \
-        .cell[data-index='2']\").classList.contains('reject')",
-    );
-    d.click("#grid .cell[data-index='5'] .like-btn");
-    d.wait(
-        "the like on bar 12",
-        "return window.choreo.busy === 0 && document.querySelector(\"#grid \
-        .cell[data-index='5']\").classList.contains('like')",
-    );
+    let bar12 = segs(&d);
+    d.keys(&["+3"]);
+    d.wait("the rejection on bar 12", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='2']\").classList.contains('reject')");
+    d.keys(&["6"]);
+    d.wait("the like on bar 12", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='5']\").classList.contains('like')");
 
-    // A reload of the page goes on with the same session: the fixed bar is still fixed.
+    // ?: the keys; Esc closes them.
+    d.keys(&["?"]);
+    assert_eq!(d.exec("return !document.getElementById('help').hidden"), json!(true));
+    d.keys(&["Escape"]);
+    assert_eq!(d.exec("return document.getElementById('help').hidden"), json!(true));
+
+    // E: a video of the whole song, from the export queue.
+    d.keys(&["e"]);
+    let t0 = Instant::now();
+    while d.exec("return window.choreo.exportJob ? window.choreo.exportJob.state : 'none'") != json!("done") {
+        assert!(
+            t0.elapsed() < Duration::from_secs(300),
+            "the video is not done: {}",
+            d.exec("return window.choreo.exportJob")
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    let file = d.exec("return location.origin + window.choreo.exportJob.file").as_str().unwrap().to_string();
+    let (code, mp4) = request("GET", &file, None);
+    assert_eq!(code, 200);
+    assert_eq!(&mp4[4..8], b"ftyp", "an MP4 file");
+    in_view("an export");
+
+    // The page at 800x900: the dancer in view, the previews drawn.
+    d.viewport(800, 900);
+    std::thread::sleep(Duration::from_millis(500));
+    in_view("a narrow window");
+    save_screenshot("authoring-800x900.png", &d.page_png());
+    d.viewport(1280, 720);
+
+    // A reload of the page goes on with the same session: the fixed bars are still fixed.
     let session = d.exec("return window.choreo.session");
     d.goto(&format!("{}/", server.url));
     d.wait("the reloaded page", IDLE);
     assert_eq!(d.exec("return window.choreo.session"), session, "the reload keeps its session");
-    assert_eq!(d.exec("return document.querySelectorAll('#timeline .bar.fixed').length"), json!(1));
-    assert_eq!(bar_segments(&d), after);
+    assert_eq!(d.exec("return document.querySelectorAll('#timeline .bar.fixed').length"), json!(3));
+    assert_eq!(bar_segments(&d), repeated);
+    let kept = d.exec("return window.choreo.state.bars.map(b => b.shortlist)");
 
     // Export the BVH: choreo metrics reads it.
     let href = |id: &str| d.exec(&format!("return document.getElementById('{id}').href")).as_str().unwrap().to_string();
@@ -470,4 +622,19 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     assert!(index.contains("## Real sessions"), "{index}");
     assert!(out.join("figures/fig4_sessions.png").is_file());
     assert!(out.join("sessions.csv").is_file());
+
+    // A session resumed on a restarted server (from its log) is the one that was left: its
+    // song, its dance, its fixed bars and its shortlists.
+    let fixed = d.exec("return window.choreo.state.bars.map(b => b.fixed)");
+    let song = d.exec("return window.choreo.state.song");
+    drop(server);
+    let server = start_server();
+    d.goto(&format!("{}/?session={}", server.url, session.as_str().unwrap()));
+    d.wait("the resumed session", IDLE);
+    assert_eq!(d.exec("return window.choreo.session"), session);
+    assert_eq!(d.exec("return window.choreo.state.song"), song);
+    assert_eq!(bar_segments(&d), repeated);
+    assert_eq!(d.exec("return window.choreo.state.bars.map(b => b.fixed)"), fixed);
+    assert_eq!(d.exec("return window.choreo.state.bars.map(b => b.shortlist)"), kept);
+    in_view("a resume");
 }

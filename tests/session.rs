@@ -11,7 +11,7 @@ use choreo::session::{Action, Authoring, Song, StepError};
 fn song() -> &'static Song {
     let db = choreo::features::read_database(&common::server::sample_db_file()).unwrap();
     Box::leak(Box::new(
-        Song::new(db, common::analysis(&common::vibe_ace()), Default::default(), Default::default()).unwrap(),
+        Song::standalone(db, common::analysis(&common::vibe_ace()), Default::default(), Default::default()).unwrap(),
     ))
 }
 
@@ -24,13 +24,13 @@ fn begin(song: &'static Song, dir: &std::path::Path) -> (Authoring, LogWriter, s
 
 /// Allowed segments, the first few (the dance may use them).
 fn allowed(song: &Song, n: usize) -> Vec<SegmentId> {
-    song.allowed.iter().enumerate().filter(|(_, a)| **a).map(|(i, _)| SegmentId(i)).take(n).collect()
+    song.library.allowed.iter().enumerate().filter(|(_, a)| **a).map(|(i, _)| SegmentId(i)).take(n).collect()
 }
 
 /// Everything a session is, for comparing two.
 fn state(a: &Authoring) -> impl PartialEq + std::fmt::Debug + use<> {
     let bars: Vec<_> = a.bars.iter().map(|(b, s)| (*b, s.closed.clone(), s.open.clone(), s.verdicts.clone())).collect();
-    (bars, a.fixed.clone(), a.plan.clone(), a.can_undo())
+    (bars, a.fixed.clone(), a.shortlist.clone(), a.plan.clone(), a.can_undo())
 }
 
 #[test]
@@ -193,7 +193,7 @@ fn logs_of_another_database_or_song_are_skipped_by_the_report_and_refused_by_res
     let dir = tmp.path().join("experiment");
     std::fs::create_dir_all(&dir).unwrap();
     let manifest = serde_json::json!({
-        "database": {"key": song.db.key},
+        "database": {"key": song.library.db.key},
         "music": [{"content_hash": song.music.content_hash}],
     });
     std::fs::write(dir.join("manifest.json"), manifest.to_string()).unwrap();
@@ -209,4 +209,52 @@ fn logs_of_another_database_or_song_are_skipped_by_the_report_and_refused_by_res
         let e = Authoring::resume(song, p).err().expect("a log of another database or song is refused").to_string();
         assert!(e.contains(p.file_name().unwrap().to_str().unwrap()) && e.contains(says), "{e}");
     }
+}
+
+/// A shortlist survives rounds, undo takes a star back, a repeat fixes the target bars with the
+/// source bars' segments as one step (one undo takes it all back), and a session resumed from
+/// its log has the same shortlist and repeats.
+#[test]
+fn shortlists_and_repeats_are_steps_of_the_session() {
+    let song = song();
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut s, mut log, path) = begin(song, tmp.path());
+    let four = BarIndex(4);
+    s.step(&mut log, Action::Open { bar: four }).unwrap();
+    let c = s.bars[&four].open.candidates.clone();
+    s.step(&mut log, Action::Shortlist { bar: four, segment: SegmentId(c[1]), keep: true }).unwrap();
+    s.step(&mut log, Action::More { bar: four }).unwrap();
+    assert_eq!(s.shortlist[&four], vec![SegmentId(c[1])], "kept across rounds");
+    let e = s.step(&mut log, Action::Shortlist { bar: four, segment: SegmentId(c[1]), keep: true }).unwrap_err();
+    assert!(matches!(e, StepError::Shortlisted { .. }), "{e}");
+    s.step(&mut log, Action::Shortlist { bar: four, segment: SegmentId(c[3]), keep: true }).unwrap();
+    s.step(&mut log, Action::Undo).unwrap();
+    assert_eq!(s.shortlist[&four], vec![SegmentId(c[1])], "undo takes the last star back");
+    // Fix from the shortlist (a segment no longer among the open round's candidates).
+    s.step(&mut log, Action::Fix { bar: four, segment: SegmentId(c[1]) }).unwrap();
+    assert_eq!(s.plan.bars[4].segment, c[1]);
+
+    // Bars 4-7 danced again at 12-15: the sources' segments, fixed, as one step.
+    let sources: Vec<usize> = (4..8).map(|k| s.plan.bars[k].segment).collect();
+    let before = s.fixed.clone();
+    s.step(&mut log, Action::Repeat { from: four, to: BarIndex(12), bars: 4 }).unwrap();
+    assert_eq!((12..16).map(|k| s.plan.bars[k].segment).collect::<Vec<_>>(), sources);
+    assert!((12..16).all(|k| s.plan.bars[k].fixed));
+    assert_eq!(s.plan.bars[4].segment, c[1], "the source stays");
+    let e = s.step(&mut log, Action::Repeat { from: four, to: BarIndex(s.plan.bars.len() - 2), bars: 4 }).unwrap_err();
+    assert!(matches!(e, StepError::BadRepeat { .. }), "{e}");
+    s.step(&mut log, Action::Undo).unwrap();
+    assert_eq!(s.fixed, before, "one undo takes the whole repeat back");
+    s.step(&mut log, Action::Redo).unwrap();
+    assert_eq!((12..16).map(|k| s.plan.bars[k].segment).collect::<Vec<_>>(), sources);
+
+    // Resumed from its log: the same session.
+    let want = state(&s);
+    drop(log);
+    let (back, _) = Authoring::resume(song, &path).unwrap();
+    assert!(state(&back) == want, "the resumed session is the one that was left");
+    let read = choreo::session::log::read_log(&path).unwrap();
+    assert_eq!(read.start.format, choreo::session::log::LOG_FORMAT);
+    let fixed = read.fixed_bars();
+    assert_eq!((12..16).map(|k| fixed[&BarIndex(k)].0.index()).collect::<Vec<_>>(), sources);
 }

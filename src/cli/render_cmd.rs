@@ -240,13 +240,22 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
         bail!("give 1 to 6 candidates (--segments a,b,c or --policy NAME), got {}", segments.len());
     }
     let bar = &music.bars[args.part];
+    // With `role = "couple"` each cell draws both partners of the couple segment.
+    let couple = config.synthesis.role == crate::synthesis::role::RoleSetting::Couple;
+    let partners = if couple { db.couple_partners() } else { Vec::new() };
     let mut dances = Vec::new();
     for &s in &segments {
         if s >= db.segments.len() {
             bail!("segment {s} does not exist: the database has {}", db.segments.len());
         }
-        let placement = crate::synthesis::assemble::Placement { segment: s, bar_beats_s: bar.beats_s.clone() };
-        dances.push(crate::synthesis::assemble::assemble(&db, &[placement], config.synthesis.output_fps, 0.0)?);
+        let placement = [crate::synthesis::assemble::Placement { segment: s, bar_beats_s: bar.beats_s.clone() }];
+        let fps = config.synthesis.output_fps;
+        dances.push(if couple {
+            let (a, b) = crate::synthesis::assemble::assemble_couple(&db, &placement, &partners, fps, 0.0, None)?;
+            vec![a, b]
+        } else {
+            vec![crate::synthesis::assemble::assemble(&db, &placement, fps, 0.0)?]
+        });
     }
     let clips: Vec<(Clip, String)> = dances
         .iter()
@@ -258,11 +267,11 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
                 "{} | seg {s} | {} {}",
                 i + 1,
                 take.name().trim_end_matches(".gz").trim_end_matches(".bvh"),
-                take.role().unwrap_or("")
+                if couple { "couple" } else { take.role().unwrap_or("") }
             );
             (
-                render::dance_clip(
-                    d,
+                render::dancers_clip(
+                    &d.iter().collect::<Vec<_>>(),
                     &music,
                     Some(format!(
                         "bar {} of {}",

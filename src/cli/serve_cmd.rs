@@ -12,9 +12,14 @@ pub struct ServeArgs {
     /// The motion database (from `choreo db build`).
     #[arg(long, value_name = "DB")]
     pub db: PathBuf,
-    /// The song to dance to.
-    #[arg(long, value_name = "FILE")]
+    /// The song to dance to, or a folder of songs to choose from on the page (its audio
+    /// files: wav, mp3, ogg, flac, m4a). Songs uploaded from the page are kept in the log
+    /// folder's `songs/` and offered again after a restart.
+    #[arg(long, value_name = "FILE|DIR")]
     pub music: PathBuf,
+    /// The largest song the page may upload, in megabytes (0: no uploads).
+    #[arg(long, value_name = "MB", default_value_t = 64)]
+    pub upload_limit_mb: u32,
     /// The address to listen on (loopback by default: the page is for the person at this
     /// machine).
     #[arg(long, default_value = "127.0.0.1")]
@@ -71,13 +76,16 @@ pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
     }
     let config = load_config(global)?;
     let db = crate::features::read_database(&args.db)?;
-    let music = crate::music::cache::analyze_cached(&args.music, &config.music, Some(&config.paths.cache_dir))
-        .with_context(|| format!("analysing {}", args.music.display()))?;
-    if music.bars.is_empty() {
-        anyhow::bail!("{}: no bars were found in the music", args.music.display());
-    }
-    let song = crate::session::Song::new(db, music, config.search.clone(), config.synthesis.clone())
+    let library = crate::session::Library::new(db, config.search.clone(), config.synthesis.clone())
         .context("choosing the segments a dance may use")?;
+    let songs = crate::serve::songs::Songs::open(
+        std::sync::Arc::new(library),
+        &args.music,
+        config.music.clone(),
+        Some(config.paths.cache_dir.clone()),
+        args.log_dir.join("songs"),
+        args.upload_limit_mb as usize * 1_000_000,
+    )?;
     let options = crate::serve::ServeOptions {
         host: args.host.clone(),
         port: args.port,
@@ -90,7 +98,7 @@ pub fn run(args: ServeArgs, global: &GlobalArgs) -> Result<()> {
         export_workers: usize::from(args.export_workers),
         render: config.render.clone(),
     };
-    let app = crate::serve::App::new(song, &args.music, options)?;
+    let app = crate::serve::App::new(songs, options)?;
     let resumed = match &args.resume {
         Some(log) => Some(app.resume(log)?),
         None => None,

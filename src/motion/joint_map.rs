@@ -194,6 +194,31 @@ pub fn point_names(skeleton: &Skeleton) -> Vec<String> {
     v
 }
 
+/// Which side of the body each point is on (`parents` as [`super::skeleton::point_parents`]
+/// gives them): -1 for the left arm and leg (the left shoulder or hip of the map and every point
+/// below it), 1 for the right, 0 for the rest; every point 0 where the map does not resolve.
+pub fn point_sides(skeleton: &Skeleton, parents: &[Option<usize>], map: &JointMap) -> Vec<i8> {
+    let mut side = vec![0i8; parents.len()];
+    let Ok(parts) = map.resolve(skeleton) else { return side };
+    for (j, s) in side.iter_mut().enumerate() {
+        // Up the chain to the root (at most one step per point: no cycle can hold it).
+        let mut p = Some(j);
+        for _ in 0..parents.len() {
+            let Some(q) = p else { break };
+            if q == parts.l_shoulder || q == parts.l_hip {
+                *s = -1;
+                break;
+            }
+            if q == parts.r_shoulder || q == parts.r_hip {
+                *s = 1;
+                break;
+            }
+            p = parents.get(q).copied().flatten();
+        }
+    }
+    side
+}
+
 impl JointMap {
     /// Resolves every part in a skeleton; the error names each part none of whose candidates
     /// the skeleton has.

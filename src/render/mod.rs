@@ -279,10 +279,67 @@ pub fn dance_clip<'a>(
     music: &crate::music::MusicAnalysis,
     title: Option<String>,
 ) -> Clip<'a> {
+    dancers_clip(&[dance], music, title)
+}
+
+/// [`dance_clip`] for dancers with the same frames (a couple: leader, follower), drawn in one
+/// scene, each in its own colour.
+pub fn dancers_clip<'a>(
+    dancers: &[&'a crate::synthesis::Dance],
+    music: &crate::music::MusicAnalysis,
+    title: Option<String>,
+) -> Clip<'a> {
+    let dance = dancers[0];
     Clip {
-        actors: vec![dance_actor(dance, None)],
+        actors: dancers.iter().map(|d| dance_actor(d, None)).collect(),
         start_s: dance.start_s,
         duration_s: dance.frames as f64 * dance.frame_time_s,
+        bars_s: music.bars.iter().map(|b| b.start_s).collect(),
+        beats_s: music.beats_s.clone(),
+        title,
+    }
+}
+
+/// A clip of the whole song, from its first sample to its last, for one dancer or a couple
+/// (dances with the same frames): each dancer holds its first pose before the dance starts and
+/// its last after it ends, so the video carries the song's intro and ending with the music.
+pub fn whole_song_clip(
+    dances: &[&crate::synthesis::Dance],
+    music: &crate::music::MusicAnalysis,
+    title: Option<String>,
+) -> Clip<'static> {
+    let Some(first) = dances.first() else {
+        return Clip { actors: vec![], start_s: 0.0, duration_s: 0.0, bars_s: vec![], beats_s: vec![], title };
+    };
+    let ft = first.frame_time_s;
+    // Whole frames before the dance: the clip starts less than a frame after the song does.
+    let before = (first.start_s.max(0.0) / ft).floor() as usize;
+    let start_s = first.start_s - before as f64 * ft;
+    let danced_end = first.start_s + first.frames as f64 * ft;
+    let after = ((music.duration_s - danced_end).max(0.0) / ft).ceil() as usize;
+    let actors = dances
+        .iter()
+        .map(|d| {
+            let a = dance_actor(d, None);
+            let j = a.joints;
+            let frames = a.positions.len() / j.max(1);
+            let mut held = Vec::with_capacity((frames + before + after) * j);
+            if frames > 0 {
+                for _ in 0..before {
+                    held.extend_from_slice(&a.positions[..j]);
+                }
+                held.extend_from_slice(&a.positions);
+                for _ in 0..after {
+                    held.extend_from_slice(&a.positions[(frames - 1) * j..]);
+                }
+            }
+            Actor { positions: Cow::Owned(held), ..a }
+        })
+        .collect();
+    Clip {
+        actors,
+        start_s,
+        duration_s: (music.duration_s - start_s).max(ft),
         bars_s: music.bars.iter().map(|b| b.start_s).collect(),
         beats_s: music.beats_s.clone(),
         title,

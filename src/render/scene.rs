@@ -7,7 +7,7 @@ use super::gpu::{BodyInstance, CameraUniform, ShadowInstance, ViewDraw};
 use super::{Actor, CameraMode};
 
 /// Colours per actor (lead, follow, then a palette).
-const ACTOR_COLORS: [[f32; 3]; 6] = [
+pub const ACTOR_COLORS: [[f32; 3]; 6] = [
     [0.22, 0.42, 0.72],
     [0.86, 0.42, 0.33],
     [0.30, 0.62, 0.40],

@@ -1,26 +1,35 @@
 //! `choreo serve`: the paper's interactive system (Fig. 1 and 2) as a local web application.
 //!
-//! One server holds one database and one song ([`Song`]); each browser session has its own
-//! authoring session ([`Authoring`], keyed by a random session id: the session module holds
-//! everything it is and does) and its own log ([`crate::session::log`], JSON lines under the
-//! log folder). The server only turns requests into [`Action`]s and sessions into views. The page (`assets/web/`, three.js vendored beside
-//! it) is embedded in the binary: nothing else is ever read from disk but the database and the
-//! music given on the command line, so no path a request names can reach another file.
+//! One server holds one database ([`crate::session::Library`]) and its songs ([`songs`]: the
+//! `--music` file or folder, and songs uploaded from the page); each browser session has its
+//! own authoring session ([`Authoring`], keyed by a random session id: the session module holds
+//! everything it is and does) on one song, and its own log ([`crate::session::log`], JSON lines
+//! under the log folder). The server only turns requests into [`Action`]s and sessions into
+//! views. The page (`assets/web/`, three.js vendored beside it) is embedded in the binary:
+//! nothing else is ever read from disk but the database, the music given on the command line
+//! and the uploads the server itself stored (under names it chose), so no path a request names
+//! can reach another file.
 //!
 //! The API (JSON; every error is a 4xx with `{"error": "..."}` that says what is wrong):
 //!
 //! | method and path | what |
 //! |---|---|
 //! | `GET /` and `/assets/...` | the page and its scripts |
-//! | `GET /music` | the song's file (byte ranges supported) |
-//! | `POST /api/sessions` | a new session: the song, the timeline and the first dance |
+//! | `GET /api/songs` | the songs offered (`--music` FILE or DIR, and uploads) and the upload limit |
+//! | `POST /api/songs?name=FILE` (the file as the body) | upload a song: decoded and analysed before it is accepted (201; 413 too large; 422 not audio) |
+//! | `POST /api/sessions` (`{song}` optional) | a new session on a song (the first by default): the timeline and the first dance |
 //! | `GET /api/sessions/{id}` | the timeline: each bar's RMS, beats, state and segment |
-//! | `GET /api/sessions/{id}/dance` | the whole dance as poses ([`Poses`]) |
-//! | `POST /api/sessions/{id}/open` `{bar}` | the bar's open round: 6 candidates with previews |
+//! | `GET /api/sessions/{id}/music` | the session's song (byte ranges supported) |
+//! | `GET /api/sessions/{id}/dance` | the whole dance, binary ([`poses::encode`]: one dancer, or a couple's two) |
+//! | `GET /api/sessions/{id}/dance.json` | the same as JSON (millimetres, every point) |
+//! | `POST /api/sessions/{id}/open` `{bar}` | the bar's open round: its 6 candidates |
+//! | `GET /api/sessions/{id}/previews?bar=K` | the open round's previews, binary, the candidates in order (kept per segment and bar) |
 //! | `POST /api/sessions/{id}/judge` `{bar, segment, verdict}` | like, reject, or clear (`none`) |
 //! | `POST /api/sessions/{id}/more` `{bar}` | a feedback round: the next 6 candidates |
 //! | `POST /api/sessions/{id}/fix` `{bar, segment}` | fix a segment, re-synthesize the rest |
 //! | `POST /api/sessions/{id}/free` `{bar}` | give a bar back to synthesis |
+//! | `POST /api/sessions/{id}/shortlist` `{bar, segment, keep}` | keep a segment on the bar's shortlist, or take it off |
+//! | `POST /api/sessions/{id}/repeat` `{from, to, bars}` | copy bars onto others (each fixed with its source's segment), re-synthesize the rest |
 //! | `POST /api/sessions/{id}/undo` | take back the last step |
 //! | `POST /api/sessions/{id}/redo` | take the last step undone again |
 //! | `GET /api/sessions/{id}/export.bvh`, `export.mp4`, `log.jsonl` | take the work away (`export.mp4` waits in the export queue) |
@@ -49,11 +58,12 @@ use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
 
 mod exports;
+pub mod songs;
 
 use crate::ids::{BarIndex, SegmentId};
 use crate::render::poses::{self, Poses};
 use crate::session::log::{Event, LogWriter, Verdict};
-use crate::session::{Action, Authoring, Song, StepError};
+use crate::session::{Action, Authoring, StepError};
 
 /// The page and its libraries, embedded: (URL path, bytes, content type).
 const ASSETS: &[(&str, &[u8], &str)] = &[
@@ -112,8 +122,8 @@ pub struct ServeOptions {
 struct Live {
     auth: Authoring,
     log: LogWriter,
-    /// The dance's poses as sent, for the version they show (built once per change).
-    dance_json: Option<(u64, Bytes)>,
+    /// The dance's payload as sent, for the version it shows (built once per change).
+    dance_bytes: Option<(u64, Bytes)>,
 }
 
 /// A session as the server holds it: locked (in the order requests came) before a request
@@ -121,9 +131,8 @@ struct Live {
 type Shared = Arc<tokio::sync::Mutex<Live>>;
 
 struct Inner {
-    song: &'static Song,
-    music_path: PathBuf,
-    music_bytes: Bytes,
+    /// The songs offered: `--music` and the uploads ([`songs`]).
+    songs: songs::Songs,
     options: ServeOptions,
     /// Each session, and when a request last named it.
     sessions: Mutex<HashMap<String, (Shared, Instant)>>,
@@ -176,12 +185,14 @@ impl From<StepError> for ApiError {
             StepError::NoSuchBar { .. }
             | StepError::NoSuchSegment { .. }
             | StepError::NotAllowed { .. }
-            | StepError::NotACandidate { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            | StepError::NotACandidate { .. }
+            | StepError::BadRepeat { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             StepError::NotOpen { .. }
             | StepError::NotFixed { .. }
             | StepError::Exhausted { .. }
             | StepError::NothingToUndo
             | StepError::NothingToRedo
+            | StepError::Shortlisted { .. }
             | StepError::Synthesis(_) => StatusCode::CONFLICT,
             // A log that cannot be written is the machine's failure, not the request's.
             StepError::Log { .. } => StatusCode::INTERNAL_SERVER_ERROR,
@@ -229,7 +240,7 @@ impl<S: Send + Sync> FromRequestParts<S> for SessionId {
     }
 }
 
-/// The action a request's route (`open`, `judge`, `more`, `fix`, `free`, `undo`, `redo`) and JSON
+/// The action a request's route (`open`, `judge`, `more`, `fix`, `free`, `shortlist`, `repeat`, `undo`, `redo`) and JSON
 /// body ask for, read with the handlers' own body types: what the fuzzer drives the session
 /// with.
 pub fn action_of(route: &str, body: &[u8]) -> Result<Action, String> {
@@ -245,6 +256,14 @@ pub fn action_of(route: &str, body: &[u8]) -> Result<Action, String> {
         "fix" => {
             let b: FixBody = serde_json::from_slice(body).map_err(e)?;
             Action::Fix { bar: b.bar, segment: b.segment }
+        }
+        "shortlist" => {
+            let b: ShortlistBody = serde_json::from_slice(body).map_err(e)?;
+            Action::Shortlist { bar: b.bar, segment: b.segment, keep: b.keep }
+        }
+        "repeat" => {
+            let b: RepeatBody = serde_json::from_slice(body).map_err(e)?;
+            Action::Repeat { from: b.from, to: b.to, bars: b.bars }
         }
         "undo" => Action::Undo,
         "redo" => Action::Redo,
@@ -273,6 +292,22 @@ struct FixBody {
     segment: SegmentId,
 }
 
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ShortlistBody {
+    bar: BarIndex,
+    segment: SegmentId,
+    keep: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RepeatBody {
+    from: BarIndex,
+    to: BarIndex,
+    bars: usize,
+}
+
 /// One bar on the timeline.
 #[derive(Serialize)]
 struct BarView {
@@ -288,6 +323,8 @@ struct BarView {
     source: String,
     /// Rounds shown on this bar so far (0: never searched).
     rounds: usize,
+    /// The bar's shortlist, in the order kept.
+    shortlist: Vec<SegmentId>,
 }
 
 /// The timeline and what the session can do next.
@@ -297,6 +334,8 @@ struct StateView {
     version: u64,
     can_undo: bool,
     can_redo: bool,
+    /// The song's id ([`songs`]) and file name.
+    song: String,
     music: String,
     duration_s: f64,
     tempo_bpm: f64,
@@ -314,7 +353,6 @@ struct CandidateView {
     source: String,
     verdict: Verdict,
     rel: f64,
-    poses: Poses,
 }
 
 /// One description the learned taste follows.
@@ -346,30 +384,27 @@ struct RoundView {
     /// the segments it follows (correlation with the learned taste, -1 to 1).
     learned: Vec<LearnedView>,
     candidates: Vec<CandidateView>,
+    /// Dancers in each candidate's preview (`GET previews?bar=`): 2 for a couple dance.
+    dancers_per_candidate: usize,
     server_ms: f64,
 }
 
 impl App {
-    /// A server for one song over one database. Reads the music file once (it is served from
-    /// memory).
-    pub fn new(song: Song, music_path: &Path, options: ServeOptions) -> anyhow::Result<App> {
+    /// A server for its songs over one database. The first song that can be danced to is
+    /// built now (the default of a new session), so that a server with none fails at start.
+    pub fn new(songs: songs::Songs, options: ServeOptions) -> anyhow::Result<App> {
         let (export_queue, export_workers) = (options.export_queue, options.export_workers);
         sweep_dead_exports(&options.log_dir);
-        let music_bytes =
-            Bytes::from(std::fs::read(music_path).map_err(|e| anyhow::anyhow!("{}: {e}", music_path.display()))?);
         std::fs::create_dir_all(&options.log_dir)
             .map_err(|e| anyhow::anyhow!("creating the log folder {}: {e}", options.log_dir.display()))?;
-        // The song lives as long as the process: sessions borrow it for their searches.
-        let song: &'static Song = Box::leak(Box::new(song));
+        songs.first().map_err(|e| anyhow::anyhow!(e))?;
         let workers = match options.workers {
             0 => 2 * std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,
         };
         let compute = Arc::new(tokio::sync::Semaphore::new(workers.min(tokio::sync::Semaphore::MAX_PERMITS)));
         Ok(App(Arc::new(Inner {
-            song,
-            music_path: music_path.to_path_buf(),
-            music_bytes,
+            songs,
             options,
             sessions: Mutex::new(HashMap::new()),
             ended: Mutex::new(HashMap::new()),
@@ -383,15 +418,20 @@ impl App {
         Router::new()
             .route("/", get(asset))
             .route("/assets/{*path}", get(asset))
-            .route("/music", get(music))
+            .route("/api/songs", get(list_songs).post(upload_song).layer(axum::extract::DefaultBodyLimit::disable()))
             .route("/api/sessions", post(create_session))
+            .route("/api/sessions/{id}/music", get(session_music))
             .route("/api/sessions/{id}", get(session_state))
             .route("/api/sessions/{id}/dance", get(session_dance))
+            .route("/api/sessions/{id}/dance.json", get(session_dance_json))
+            .route("/api/sessions/{id}/previews", get(session_previews))
             .route("/api/sessions/{id}/open", post(open_bar))
             .route("/api/sessions/{id}/judge", post(judge))
             .route("/api/sessions/{id}/more", post(more))
             .route("/api/sessions/{id}/fix", post(fix))
             .route("/api/sessions/{id}/free", post(free))
+            .route("/api/sessions/{id}/shortlist", post(shortlist))
+            .route("/api/sessions/{id}/repeat", post(repeat))
             .route("/api/sessions/{id}/undo", post(undo))
             .route("/api/sessions/{id}/redo", post(redo))
             .route("/api/sessions/{id}/export.bvh", get(export_bvh))
@@ -467,7 +507,10 @@ impl App {
         if !path.is_file() {
             return Err(ApiError::new(StatusCode::NOT_FOUND, format!("no session {id} and no log of it")));
         }
-        let (auth, writer) = Authoring::resume(self.0.song, &path)
+        let song = self
+            .song_of_log(&path)
+            .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("session {id} cannot be resumed: {e}")))?;
+        let (auth, writer) = Authoring::resume(song, &path)
             .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("session {id} cannot be resumed: {e}")))?;
         let view = state_view(id, &auth, t0);
         let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
@@ -479,7 +522,7 @@ impl App {
         }
         sessions.insert(
             id.to_string(),
-            (Arc::new(tokio::sync::Mutex::new(Live { auth, log: writer, dance_json: None })), Instant::now()),
+            (Arc::new(tokio::sync::Mutex::new(Live { auth, log: writer, dance_bytes: None })), Instant::now()),
         );
         drop(sessions);
         self.0.ended.lock().unwrap_or_else(|p| p.into_inner()).remove(id);
@@ -489,7 +532,8 @@ impl App {
     /// Resumes the session a log records ([`Authoring::resume`]) under its own id; returns
     /// the id.
     pub fn resume(&self, log: &Path) -> anyhow::Result<String> {
-        let (auth, writer) = Authoring::resume(self.0.song, log)?;
+        let song = self.song_of_log(log).map_err(|e| anyhow::anyhow!("{}: {e}", log.display()))?;
+        let (auth, writer) = Authoring::resume(song, log)?;
         let id = crate::session::log::read_log(log)?.start.session;
         if !is_session_id(&id) {
             anyhow::bail!("{}: the session id {id:?} is not one this server gives (letters and digits)", log.display());
@@ -498,14 +542,43 @@ impl App {
         if sessions.contains_key(&id) {
             anyhow::bail!("{}: session {id} is already being served", log.display());
         }
-        let live = Live { auth, log: writer, dance_json: None };
+        let live = Live { auth, log: writer, dance_bytes: None };
         sessions.insert(id.clone(), (Arc::new(tokio::sync::Mutex::new(live)), Instant::now()));
         Ok(id)
     }
 
-    /// Starts a session: its log's start line, the first synthesis.
-    fn start_session(&self, t0: Instant) -> Result<StateView, ApiError> {
-        let song = self.0.song;
+    /// The song a session's log ran on (by the content hash its start line records).
+    fn song_of_log(&self, log: &Path) -> Result<&'static crate::session::Song, String> {
+        let start = crate::session::log::read_log(log).map_err(|e| e.to_string())?.start;
+        let entry = self.0.songs.find(&start.music_hash).ok_or_else(|| {
+            format!(
+                "the session ran on a song this server does not offer ({}, content hash {}): start it with --music \
+                naming that file or its folder",
+                crate::util::shown(&start.music, 120),
+                start.music_hash
+            )
+        })?;
+        self.0.songs.song(&entry)
+    }
+
+    /// Starts a session on a song (by id; the first by default): its log's start line, the
+    /// first synthesis.
+    fn start_session(&self, song_id: Option<&str>, t0: Instant) -> Result<StateView, ApiError> {
+        let (entry, song) = match song_id {
+            Some(id) => {
+                let e = self.0.songs.find(id).ok_or_else(|| {
+                    ApiError::new(
+                        StatusCode::NOT_FOUND,
+                        format!("no song {:?} on this server (GET /api/songs lists them)", crate::util::shown(id, 40)),
+                    )
+                })?;
+                let s = self.0.songs.song(&e).map_err(|w| {
+                    ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("{} cannot be danced to: {w}", e.name))
+                })?;
+                (e, s)
+            }
+            None => self.0.songs.first().map_err(|w| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, w))?,
+        };
         {
             let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
             if !self.make_room(&mut sessions) {
@@ -515,7 +588,7 @@ impl App {
         let id = new_session_id();
         let path = self.0.options.log_dir.join(format!("{id}.jsonl"));
         let mut log = LogWriter::create(&path).map_err(|e| log_failed(&path, e))?;
-        let auth = Authoring::begin(song, &id, &self.0.music_path.display().to_string(), &mut log)?;
+        let auth = Authoring::begin(song, &id, &entry.path.display().to_string(), &mut log)?;
         let view = state_view(&id, &auth, t0);
         // Checked again with the insert, under one lock: sessions started at once cannot pass
         // the limit together.
@@ -525,7 +598,7 @@ impl App {
             let _ = std::fs::remove_file(&path);
             return Err(full(self.0.options.max_sessions, self.0.options.evict_idle_s));
         }
-        sessions.insert(id, (Arc::new(tokio::sync::Mutex::new(Live { auth, log, dance_json: None })), Instant::now()));
+        sessions.insert(id, (Arc::new(tokio::sync::Mutex::new(Live { auth, log, dance_bytes: None })), Instant::now()));
         Ok(view)
     }
 }
@@ -629,8 +702,9 @@ fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
                 fixed: j.fixed,
                 s_seg: j.s_seg,
                 successor: j.successor,
-                source: song.db.segment_take(j.segment.index()).path.clone(),
+                source: song.library.db.segment_take(j.segment.index()).path.clone(),
                 rounds: auth.bars.get(&bar).map_or(0, |s| s.closed.len() + 1),
+                shortlist: auth.shortlist.get(&bar).cloned().unwrap_or_default(),
             }
         })
         .collect();
@@ -639,11 +713,12 @@ fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
         version: auth.version,
         can_undo: auth.can_undo(),
         can_redo: auth.can_redo(),
+        song: song.music.content_hash.chars().take(16).collect(),
         music: Path::new(&song.music.path).file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
         duration_s: song.music.duration_s,
         tempo_bpm: song.music.tempo_bpm,
-        db: song.db.name.clone(),
-        segments: song.db.segments.len(),
+        db: song.library.db.name.clone(),
+        segments: song.library.db.segments.len(),
         mean_s_seg: auth.plan.mean_s_seg,
         bars,
         server_ms: ms(t0),
@@ -652,43 +727,31 @@ fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
 
 /// The open round of a bar, with a preview of every candidate placed on the bar's beats.
 fn round_view(auth: &Authoring, bar: BarIndex, t0: Instant) -> Result<RoundView, ApiError> {
-    use rayon::prelude::*;
     let song = auth.song();
     let b = auth.bars.get(&bar).ok_or(StepError::NotOpen { bar })?;
     let music_bar = &song.music.bars[bar.index()];
-    let previews: Vec<Result<Poses, String>> = b
-        .open
-        .candidates
-        .par_iter()
-        .map(|&c| {
-            let placement =
-                crate::synthesis::assemble::Placement { segment: c, bar_beats_s: music_bar.beats_s.clone() };
-            // At the page's rate, as the page's dance: the poses are sent at it anyway.
-            crate::synthesis::assemble::assemble_points(
-                &song.db,
-                &[placement],
-                song.synthesis.output_fps.min(poses::PAGE_FPS),
-                song.synthesis.blend_window_s,
-                Some(&song.decoded),
-            )
-            .map(|d| poses::of_points(&d))
-            .map_err(|e| e.to_string())
-        })
-        .collect();
+    // The previews are built now (in parallel, kept by the song) so that the page's
+    // `previews` request finds them ready.
+    {
+        use rayon::prelude::*;
+        b.open
+            .candidates
+            .par_iter()
+            .map(|&c| song.preview(bar, SegmentId(c)).map(|_| ()))
+            .collect::<Result<Vec<()>, _>>()
+            .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("a candidate cannot be previewed: {e}")))?;
+    }
     let mut candidates = Vec::new();
-    for (&c, p) in b.open.candidates.iter().zip(previews) {
-        let poses =
-            p.map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("segment {c} cannot be previewed: {e}")))?;
+    for &c in &b.open.candidates {
         candidates.push(CandidateView {
             segment: SegmentId(c),
-            source: song.db.segment_take(c).path.clone(),
+            source: song.library.db.segment_take(c).path.clone(),
             verdict: b.verdicts.get(&SegmentId(c)).copied().unwrap_or(Verdict::None),
             rel: b.open.mean_rel,
-            poses,
         });
     }
     for (cv, &c) in candidates.iter_mut().zip(&b.open.candidates) {
-        cv.rel = crate::features::rel(song.percentile[bar.index()], song.db.features().intensity_percentile[c]);
+        cv.rel = crate::features::rel(song.percentile[bar.index()], song.library.db.features().intensity_percentile[c]);
     }
     Ok(RoundView {
         bar,
@@ -702,9 +765,14 @@ fn round_view(auth: &Authoring, bar: BarIndex, t0: Instant) -> Result<RoundView,
         rounds_closed: b.closed.len(),
         can_undo: auth.can_undo(),
         can_redo: auth.can_redo(),
-        feedback: song.search.feedback.name(),
+        feedback: song.library.search.feedback.name(),
         learned: b.learned_so_far().into_iter().map(|(feature, weight)| LearnedView { feature, weight }).collect(),
         candidates,
+        dancers_per_candidate: if song.library.synthesis.role == crate::synthesis::role::RoleSetting::Couple {
+            2
+        } else {
+            1
+        },
         server_ms: ms(t0),
     })
 }
@@ -857,16 +925,21 @@ async fn method_not_allowed(method: axum::http::Method, uri: axum::http::Uri) ->
 }
 
 /// The music file, whole or one byte range (the page's audio element seeks with ranges).
-async fn music(State(app): State<App>, headers: HeaderMap) -> Response {
-    let bytes = &app.0.music_bytes;
-    let kind = match app.0.music_path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
-        Some("ogg" | "oga") => "audio/ogg",
-        Some("mp3") => "audio/mpeg",
-        Some("wav") => "audio/wav",
-        Some("flac") => "audio/flac",
-        Some("m4a" | "mp4" | "aac") => "audio/mp4",
-        _ => "application/octet-stream",
+/// The session's song, for the page's player (byte ranges supported).
+async fn session_music(State(app): State<App>, SessionId(id): SessionId, headers: HeaderMap) -> Response {
+    let hash = match app.session(&id) {
+        Ok(live) => live.lock().await.auth.song().music.content_hash.clone(),
+        Err(e) => return e.into_response(),
     };
+    let Some(entry) = app.0.songs.find(&hash) else {
+        return ApiError::new(StatusCode::GONE, "the session's song is no longer offered").into_response();
+    };
+    let bytes = match entry.bytes() {
+        Ok(b) => b,
+        Err(e) => return ApiError::new(StatusCode::GONE, format!("the song cannot be read: {e}")).into_response(),
+    };
+    let bytes = &bytes;
+    let kind = entry.content_type();
     let n = bytes.len();
     let range = headers.get(header::RANGE).and_then(|v| v.to_str().ok()).and_then(|v| parse_range(v, n));
     match range {
@@ -914,9 +987,84 @@ fn parse_range(v: &str, n: usize) -> Option<Result<(usize, usize), ()>> {
     Some(if a <= b && b < n { Ok((a, b)) } else { Err(()) })
 }
 
-async fn create_session(State(app): State<App>) -> Result<Json<StateView>, ApiError> {
+/// `POST /api/sessions` with no body (the first song) or `{"song": ID}`.
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct NewSessionBody {
+    song: Option<String>,
+}
+
+async fn create_session(State(app): State<App>, body: Bytes) -> Result<Json<StateView>, ApiError> {
+    let body: NewSessionBody = if body.iter().all(|b| b.is_ascii_whitespace()) {
+        NewSessionBody::default()
+    } else {
+        serde_json::from_slice(&body)
+            .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("the new session's body: {e}")))?
+    };
     let a = app.clone();
-    blocking(&app, move || a.start_session(Instant::now()).map(Json)).await
+    blocking(&app, move || a.start_session(body.song.as_deref(), Instant::now()).map(Json)).await
+}
+
+/// One song on the page's list.
+#[derive(Serialize)]
+struct SongView {
+    id: String,
+    name: String,
+    uploaded: bool,
+}
+
+#[derive(Serialize)]
+struct SongsView {
+    songs: Vec<SongView>,
+    /// The largest upload accepted, bytes.
+    upload_limit: usize,
+    extensions: &'static [&'static str],
+}
+
+fn song_view(e: &songs::Entry) -> SongView {
+    SongView { id: e.id.clone(), name: e.name.clone(), uploaded: e.uploaded }
+}
+
+async fn list_songs(State(app): State<App>) -> Json<SongsView> {
+    let s = &app.0.songs;
+    Json(SongsView {
+        songs: s.list().iter().map(|e| song_view(e)).collect(),
+        upload_limit: s.upload_limit,
+        extensions: songs::AUDIO_EXTENSIONS,
+    })
+}
+
+/// `POST /api/songs?name=FILE` with the file as the body: decoded and analysed before it is
+/// accepted (201 with the song; 413 past the size limit; 422 for what is not audio).
+async fn upload_song(
+    State(app): State<App>,
+    axum::extract::Query(q): axum::extract::Query<HashMap<String, String>>,
+    body: axum::body::Body,
+) -> Result<Response, ApiError> {
+    let name = q.get("name").cloned().unwrap_or_default();
+    let limit = app.0.songs.upload_limit;
+    let bytes = axum::body::to_bytes(body, limit + 1).await.map_err(|_| {
+        ApiError::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            songs::UploadError::TooLarge { name: crate::util::shown(&name, 120), size: limit + 1, limit }.to_string(),
+        )
+    })?;
+    let a = app.clone();
+    let e = blocking(&app, move || {
+        a.0.songs.upload(&name, &bytes).map_err(|e| {
+            let status = match e {
+                songs::UploadError::TooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+                songs::UploadError::NotAudioName { .. } | songs::UploadError::NotAudio { .. } => {
+                    StatusCode::UNPROCESSABLE_ENTITY
+                }
+                songs::UploadError::Full(_) => StatusCode::INSUFFICIENT_STORAGE,
+                songs::UploadError::Io(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            };
+            ApiError::new(status, e.to_string())
+        })
+    })
+    .await?;
+    Ok((StatusCode::CREATED, Json(song_view(&e))).into_response())
 }
 
 async fn resume_session(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
@@ -931,31 +1079,58 @@ async fn session_state(State(app): State<App>, SessionId(id): SessionId) -> Resu
 #[derive(Serialize)]
 struct DanceView<'a> {
     version: u64,
-    poses: &'a Poses,
-    /// Time to build this payload (it is kept and sent again until the dance changes).
-    server_ms: f64,
+    /// One dancer, or a couple's leader and follower.
+    dancers: &'a [Poses],
 }
 
+/// The whole dance as the page draws it, in the compact binary payload ([`poses::encode`];
+/// the version in the `x-choreo-version` header), built once per change of the dance.
 async fn session_dance(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
     with_session(app, id, |_, live| {
         let version = live.auth.version;
-        let bytes = match &live.dance_json {
+        let bytes = match &live.dance_bytes {
             Some((v, b)) if *v == version => b.clone(),
             _ => {
-                let t0 = Instant::now();
-                let mut view = DanceView { version, poses: &live.auth.poses, server_ms: 0.0 };
-                view.server_ms = ms(t0);
-                let b = Bytes::from(serde_json::to_vec(&view).map_err(|e| {
-                    ApiError::new(
-                        StatusCode::INTERNAL_SERVER_ERROR,
-                        format!("the dance cannot be written as JSON: {e}"),
-                    )
-                })?);
-                live.dance_json = Some((version, b.clone()));
+                let b = Bytes::from(poses::encode(&live.auth.poses));
+                live.dance_bytes = Some((version, b.clone()));
                 b
             }
         };
-        Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
+        let mut r = ([(header::CONTENT_TYPE, "application/octet-stream")], bytes).into_response();
+        r.headers_mut().insert("x-choreo-version", HeaderValue::from(version));
+        Ok(r)
+    })
+    .await
+}
+
+/// The same dance as JSON (millimetres, every point): for tools and for reading by eye.
+async fn session_dance_json(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
+    with_session(app, id, |_, live| {
+        let view = DanceView { version: live.auth.version, dancers: &live.auth.poses };
+        Ok(Json(view).into_response())
+    })
+    .await
+}
+
+/// `?bar=K`: the previews of the bar's open round, its candidates in order, each with its
+/// dancers (`dancers_per_candidate` in the round), in the binary payload ([`poses::encode`]).
+async fn session_previews(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    axum::extract::Query(q): axum::extract::Query<BarBody>,
+) -> Result<Response, ApiError> {
+    with_session(app, id, move |_, live| {
+        let auth = &live.auth;
+        let b = auth.bars.get(&q.bar).ok_or(StepError::NotOpen { bar: q.bar })?;
+        let song = auth.song();
+        let mut all = Vec::new();
+        for &c in &b.open.candidates {
+            let p = song
+                .preview(q.bar, SegmentId(c))
+                .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("segment {c} cannot be previewed: {e}")))?;
+            all.extend(p.iter().cloned());
+        }
+        Ok(([(header::CONTENT_TYPE, "application/octet-stream")], poses::encode(&all)).into_response())
     })
     .await
 }
@@ -1043,6 +1218,32 @@ async fn free(
     .await
 }
 
+async fn shortlist(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    ApiJson(body): ApiJson<ShortlistBody>,
+) -> Result<Json<StateView>, ApiError> {
+    with_session(app, id, move |id, live| {
+        let t0 = Instant::now();
+        live.auth.step(&mut live.log, Action::Shortlist { bar: body.bar, segment: body.segment, keep: body.keep })?;
+        Ok(Json(state_view(id, &live.auth, t0)))
+    })
+    .await
+}
+
+async fn repeat(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    ApiJson(body): ApiJson<RepeatBody>,
+) -> Result<Json<StateView>, ApiError> {
+    with_session(app, id, move |id, live| {
+        let t0 = Instant::now();
+        live.auth.step(&mut live.log, Action::Repeat { from: body.from, to: body.to, bars: body.bars })?;
+        Ok(Json(state_view(id, &live.auth, t0)))
+    })
+    .await
+}
+
 async fn undo(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
@@ -1088,22 +1289,27 @@ impl App {
     /// Queues an MP4 export of the session's dance as it stands now: its job and place.
     fn submit_export(&self, id: &str, live: &Live) -> Result<(String, usize), ApiError> {
         let plan = live.auth.plan.clone();
+        let song = live.auth.song();
         // The job holds the session while it waits and renders: a session with an export
         // pending is in use and is not ended to make room.
         let held = self.session(id)?;
         let (app, session) = (self.clone(), id.to_string());
         let work: exports::Work = Box::new(move |progress| {
-            let song = app.0.song;
             let out = app.0.options.log_dir.join(format!(
                 ".{session}-export-{}-{:08x}.mp4",
                 std::process::id(),
                 rand::random::<u32>()
             ));
-            let dance = song.full_rate(&plan).map_err(|e| format!("the dance cannot be assembled: {e}"))?;
-            let clip = crate::render::dance_clip(&dance, &song.music, Some(format!("choreo serve | {session}")));
+            let dancers = song.full_rate_dancers(&plan).map_err(|e| format!("the dance cannot be assembled: {e}"))?;
+            // The whole song, intro and ending too, the dancers holding a pose outside the bars.
+            let clip = crate::render::whole_song_clip(
+                &dancers.iter().collect::<Vec<_>>(),
+                &song.music,
+                Some(format!("choreo serve | {session}")),
+            );
             crate::render::render_clip_with_progress(
                 &clip,
-                Some(&app.0.music_path),
+                Some(Path::new(&song.music.path)),
                 &out,
                 &app.0.options.render,
                 progress,

@@ -11,8 +11,11 @@
 //! - `more`: the bar's open round closed with its likes and rejections (relevance feedback),
 //!   the next round is shown (a `shown` line follows);
 //! - `fix` and `free`: a segment fixed on a bar, a bar given back to synthesis;
-//! - `undo`: the last step (judge, more, fix or free) taken back; `undoes` is its `seq` (a
-//!   redo is the step again, with lines of its own);
+//! - `shortlist` (format 3): a segment kept on a bar's shortlist (`keep`), or taken off it;
+//! - `repeat` (format 3): bars copied to another place, each target bar fixed with the segment
+//!   its source bar had (`segments`, in order from `to`);
+//! - `undo`: the last step (judge, more, fix, free, shortlist or repeat) taken back; `undoes`
+//!   is its `seq` (a redo is the step again, with lines of its own);
 //! - `synthesis`: the dance after a change, per bar (the junctions table's fields) and its mean
 //!   junction S_seg and server time;
 //! - `export`: a BVH or MP4 taken away.
@@ -52,8 +55,9 @@ pub struct JunctionLine {
 }
 
 /// The log format this build writes: 2 since the start line carries it (a log without it is
-/// format 1, the same lines). A log of a newer format is refused by name.
-pub const LOG_FORMAT: u32 = 2;
+/// format 1, the same lines); 3 adds `shortlist` and `repeat` lines. A log of a newer format
+/// is refused by name.
+pub const LOG_FORMAT: u32 = 3;
 
 fn format_one() -> u32 {
     1
@@ -105,6 +109,16 @@ pub enum Event {
     },
     Free {
         bar: BarIndex,
+    },
+    Shortlist {
+        bar: BarIndex,
+        segment: SegmentId,
+        keep: bool,
+    },
+    Repeat {
+        from: BarIndex,
+        to: BarIndex,
+        segments: Vec<SegmentId>,
     },
     Undo {
         undoes: u64,
@@ -333,7 +347,9 @@ impl SessionLog {
                     let at = self.lines[..i].iter().position(|l| l.seq == step.seq).map(|j| j + 1);
                     let brought = at.and_then(|j| self.lines.get(j)).filter(|next| match (&step.event, &next.event) {
                         (Event::More { bar, .. }, Event::Shown { bar: b, .. }) => bar == b,
-                        (Event::Fix { .. } | Event::Free { .. }, Event::Synthesis { .. }) => true,
+                        (Event::Fix { .. } | Event::Free { .. } | Event::Repeat { .. }, Event::Synthesis { .. }) => {
+                            true
+                        }
                         _ => false,
                     });
                     if let Some(b) = brought {
@@ -401,6 +417,11 @@ impl SessionLog {
                 }
                 Event::Free { bar } => {
                     fixed.remove(&bar);
+                }
+                Event::Repeat { to, ref segments, .. } => {
+                    for (k, &s) in segments.iter().enumerate() {
+                        fixed.insert(BarIndex(to.index() + k), s);
+                    }
                 }
                 _ => {}
             }

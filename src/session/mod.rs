@@ -39,23 +39,37 @@ use log::{Event, JunctionLine, LogWriter, Verdict};
 
 pub use round::shown_round;
 
-/// What every session of one song shares: the database, the song, the settings.
-pub struct Song {
+/// What every song of one server shares: the database, the settings, the segments a dance may
+/// use, the decoded source frames and the learned feedback's feature bank. Built once; a server
+/// with a folder of songs (or uploads) makes each [`Song`] on the one library.
+pub struct Library {
     pub db: Database,
-    pub music: MusicAnalysis,
     pub search: SearchSettings,
     pub synthesis: SynthesisSettings,
-    /// Segments the search may show and synthesis may use (one skeleton).
+    /// Segments the search may show and synthesis may use (one skeleton, the dance's role).
     pub allowed: Vec<bool>,
-    /// Each bar's RMS percentile among the song's bars (the music fit's query).
-    pub percentile: Vec<f64>,
-    /// The dance with nothing fixed, where every session starts (synthesized once).
-    initial: (Plan, Arc<Poses>),
     /// The database's source frames decoded once for every assembly of every session.
     pub decoded: crate::synthesis::assemble::DecodedTakes,
     /// The feature bank the learned feedback learns over (`search.feedback = "learned"`).
     pub bank: Option<Arc<crate::search::bank::FeatureBank>>,
 }
+
+/// What every session of one song shares: the library, the analysed music, and the dance with
+/// nothing fixed (synthesized once).
+pub struct Song {
+    pub library: Arc<Library>,
+    pub music: MusicAnalysis,
+    /// Each bar's RMS percentile among the song's bars (the music fit's query).
+    pub percentile: Vec<f64>,
+    /// The dance with nothing fixed, where every session starts (synthesized once).
+    initial: (Plan, Arc<Vec<Poses>>),
+    /// Candidate previews (a segment on a bar's beats, each dancer), built once for every
+    /// session ([`Song::preview`]).
+    previews: std::sync::Mutex<std::collections::HashMap<(SegmentId, BarIndex), Arc<Vec<Poses>>>>,
+}
+
+/// Previews a song keeps at most (past it the cache starts again: a few MB).
+const PREVIEWS_KEPT: usize = 2048;
 
 /// Why a song's shared state cannot be built.
 #[derive(Debug, thiserror::Error)]
@@ -67,20 +81,13 @@ pub enum SongError {
     Bank(#[from] crate::search::SearchError),
 }
 
-/// At most this much memory for [`Song::decoded`] (the full CMU salsa set takes about 100 MB;
+/// At most this much memory for [`Library::decoded`] (the full CMU salsa set takes about 100 MB;
 /// takes past the budget are decoded at each assembly, as without the cache).
 pub const DECODED_BUDGET_BYTES: usize = 512 << 20;
 
-impl Song {
-    pub fn new(
-        db: Database,
-        music: MusicAnalysis,
-        search: SearchSettings,
-        synthesis: SynthesisSettings,
-    ) -> Result<Song, SongError> {
+impl Library {
+    pub fn new(db: Database, search: SearchSettings, synthesis: SynthesisSettings) -> Result<Library, SongError> {
         let allowed = crate::synthesis::allowed_segments(&db, &BTreeMap::new(), synthesis.role)?;
-        let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
-        let percentile = crate::features::percentiles(&rms);
         let decoded = crate::synthesis::assemble::DecodedTakes::new(&db, DECODED_BUDGET_BYTES);
         decoded.warm(&db);
         tracing::info!(
@@ -88,65 +95,159 @@ impl Song {
             db.name,
             decoded.used_bytes() as f64 / 1e6
         );
-        let (plan, poses) = page_dance(&db, &music, &synthesis, &BTreeMap::new(), &decoded)?;
         let bank = match search.feedback {
             crate::search::FeedbackKind::Learned => Some(crate::search::bank::bank_for(&db, &allowed)?),
             crate::search::FeedbackKind::Rocchio => None,
         };
+        Ok(Library { db, search, synthesis, allowed, decoded, bank })
+    }
+}
+
+impl Song {
+    /// A song on a library: its bars' percentiles and its dance with nothing fixed.
+    pub fn new(library: Arc<Library>, music: MusicAnalysis) -> Result<Song, SongError> {
+        let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
+        let percentile = crate::features::percentiles(&rms);
+        let l = &library;
+        let (plan, poses) = page_dance(&l.db, &music, &l.synthesis, &BTreeMap::new(), &l.decoded)?;
         let initial = (plan, Arc::new(poses));
-        Ok(Song { db, music, search, synthesis, allowed, percentile, initial, decoded, bank })
+        Ok(Song { library, music, percentile, initial, previews: Default::default() })
+    }
+
+    /// A song on a library of its own (one song, as `choreo serve --music FILE` and the tests).
+    pub fn standalone(
+        db: Database,
+        music: MusicAnalysis,
+        search: SearchSettings,
+        synthesis: SynthesisSettings,
+    ) -> Result<Song, SongError> {
+        Song::new(Arc::new(Library::new(db, search, synthesis)?), music)
+    }
+
+    /// A candidate's preview: the segment alone on the bar's beats at the page's rate, as the
+    /// page's dance is drawn (both partners of a couple segment in a couple dance). Kept for
+    /// every session of the song.
+    pub fn preview(
+        &self,
+        bar: BarIndex,
+        segment: SegmentId,
+    ) -> Result<Arc<Vec<Poses>>, crate::synthesis::SynthesisError> {
+        let key = (segment, bar);
+        if let Some(p) = self.previews.lock().unwrap_or_else(|p| p.into_inner()).get(&key) {
+            return Ok(p.clone());
+        }
+        let l = &self.library;
+        let placements = [crate::synthesis::assemble::Placement {
+            segment: segment.index(),
+            bar_beats_s: self.music.bars[bar.index()].beats_s.clone(),
+        }];
+        let fps = l.synthesis.output_fps.min(poses::PAGE_FPS);
+        let dancers = if l.synthesis.role == crate::synthesis::role::RoleSetting::Couple {
+            let (a, b) = crate::synthesis::assemble::assemble_points_couple(
+                &l.db,
+                &placements,
+                &l.db.couple_partners(),
+                fps,
+                l.synthesis.blend_window_s,
+                Some(&l.decoded),
+            )?;
+            poses::of_couple(&a, &b)
+        } else {
+            let d = crate::synthesis::assemble::assemble_points(
+                &l.db,
+                &placements,
+                fps,
+                l.synthesis.blend_window_s,
+                Some(&l.decoded),
+            )?;
+            vec![poses::of_points(&d)]
+        };
+        let dancers = Arc::new(dancers);
+        let mut kept = self.previews.lock().unwrap_or_else(|p| p.into_inner());
+        if kept.len() >= PREVIEWS_KEPT {
+            kept.clear();
+        }
+        kept.insert(key, dancers.clone());
+        Ok(dancers)
     }
 
     /// The dance the page shows for the fixed bars ([`page_dance`]).
     pub fn synthesize(
         &self,
         fixed: &BTreeMap<BarIndex, SegmentId>,
-    ) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
-        page_dance(&self.db, &self.music, &self.synthesis, fixed, &self.decoded)
+    ) -> Result<(Plan, Vec<Poses>), crate::synthesis::SynthesisError> {
+        page_dance(&self.library.db, &self.music, &self.library.synthesis, fixed, &self.library.decoded)
     }
 
     /// A plan's dance at the output frame rate (`synthesis.output_fps`), for export.
     pub fn full_rate(&self, plan: &Plan) -> Result<Dance, crate::synthesis::SynthesisError> {
         crate::synthesis::assemble::assemble_with(
-            &self.db,
+            &self.library.db,
             &crate::synthesis::placements(plan, &self.music),
-            self.synthesis.output_fps,
-            self.synthesis.blend_window_s,
-            Some(&self.decoded),
+            self.library.synthesis.output_fps,
+            self.library.synthesis.blend_window_s,
+            Some(&self.library.decoded),
         )
+    }
+
+    /// A plan's dancers at the output frame rate, for export: the dance, or for a couple plan
+    /// (`role = "couple"`) the leader and the follower, with the same frames.
+    pub fn full_rate_dancers(&self, plan: &Plan) -> Result<Vec<Dance>, crate::synthesis::SynthesisError> {
+        if plan.role != crate::synthesis::role::DanceRole::Couple.name() {
+            return Ok(vec![self.full_rate(plan)?]);
+        }
+        let l = &self.library;
+        let (lead, follow) = crate::synthesis::assemble::assemble_couple(
+            &l.db,
+            &crate::synthesis::placements(plan, &self.music),
+            &l.db.couple_partners(),
+            l.synthesis.output_fps,
+            l.synthesis.blend_window_s,
+            Some(&l.decoded),
+        )?;
+        Ok(vec![lead, follow])
     }
 
     /// A new bar search on this song ([`BarSearch`]: round 0 not yet shown).
     fn bar_session(&'static self, bar: BarIndex) -> Session<'static> {
-        let mut session = Session::new(self.db.features(), &self.search, self.percentile[bar.index()]);
-        if let Some(bank) = &self.bank {
+        let mut session = Session::new(self.library.db.features(), &self.library.search, self.percentile[bar.index()]);
+        if let Some(bank) = &self.library.bank {
             session = session.with_learner(bank.clone());
         }
-        session.restrict(&self.allowed);
+        session.restrict(&self.library.allowed);
         session
     }
 }
 
-/// The plan for the fixed bars and the poses the page draws, assembled at the page's frame
-/// rate ([`poses::PAGE_FPS`], or the output rate where that is lower) straight to points
-/// ([`crate::synthesis::assemble::assemble_points`]): the motion the export assembles from the
-/// same plan at the output rate ([`Song::full_rate`]), in a fraction of the time.
+/// The plan for the fixed bars and the poses the page draws (one dancer, or a couple's two),
+/// assembled at the page's frame rate ([`poses::PAGE_FPS`], or the output rate where that is
+/// lower) straight to points ([`crate::synthesis::assemble::assemble_points`]): the motion the
+/// export assembles from the same plan at the output rate ([`Song::full_rate_dancers`]), in a
+/// fraction of the time.
 fn page_dance(
     db: &Database,
     music: &MusicAnalysis,
     settings: &SynthesisSettings,
     fixed: &crate::synthesis::FixedBars,
     decoded: &crate::synthesis::assemble::DecodedTakes,
-) -> Result<(Plan, Poses), crate::synthesis::SynthesisError> {
+) -> Result<(Plan, Vec<Poses>), crate::synthesis::SynthesisError> {
     let plan = crate::synthesis::plan(db, music, fixed, settings)?;
-    let points = crate::synthesis::assemble::assemble_points(
-        db,
-        &crate::synthesis::placements(&plan, music),
-        settings.output_fps.min(poses::PAGE_FPS),
-        settings.blend_window_s,
-        Some(decoded),
-    )?;
-    Ok((plan, poses::of_points(&points)))
+    let placements = crate::synthesis::placements(&plan, music);
+    let fps = settings.output_fps.min(poses::PAGE_FPS);
+    if plan.role == crate::synthesis::role::DanceRole::Couple.name() {
+        let (a, b) = crate::synthesis::assemble::assemble_points_couple(
+            db,
+            &placements,
+            &db.couple_partners(),
+            fps,
+            settings.blend_window_s,
+            Some(decoded),
+        )?;
+        return Ok((plan, poses::of_couple(&a, &b)));
+    }
+    let points =
+        crate::synthesis::assemble::assemble_points(db, &placements, fps, settings.blend_window_s, Some(decoded))?;
+    Ok((plan, vec![poses::of_points(&points)]))
 }
 
 /// A step that cannot be carried out, in words a person can act on (the server answers 4xx),
@@ -165,6 +266,10 @@ pub enum StepError {
     NotACandidate { bar: BarIndex, round: usize, segment: SegmentId },
     #[error("bar {bar} is not fixed")]
     NotFixed { bar: BarIndex },
+    #[error("cannot repeat {bars} bars from bar {from} at bar {to}: the song has {of} bars")]
+    BadRepeat { from: BarIndex, to: BarIndex, bars: usize, of: usize },
+    #[error("segment {segment} is already {} bar {bar}'s shortlist", if *keep { "on" } else { "off" })]
+    Shortlisted { bar: BarIndex, segment: SegmentId, keep: bool },
     #[error("bar {bar}: every segment has been shown; no more candidates")]
     Exhausted { bar: BarIndex },
     #[error("nothing to undo")]
@@ -220,6 +325,12 @@ pub enum Action {
     Fix { bar: BarIndex, segment: SegmentId },
     /// Give a fixed bar back to synthesis.
     Free { bar: BarIndex },
+    /// Keep a segment on a bar's shortlist (`keep`), or take it off: the bar keeps it across
+    /// rounds, and a person fixes from it.
+    Shortlist { bar: BarIndex, segment: SegmentId, keep: bool },
+    /// Copy `bars` bars from `from` onto `to` (a phrase danced again): each target bar is fixed
+    /// with the segment its source bar has now, and the free bars are synthesized again.
+    Repeat { from: BarIndex, to: BarIndex, bars: usize },
     /// Take back the last step.
     Undo,
     /// Take the last step undone again.
@@ -229,15 +340,38 @@ pub enum Action {
 /// A step a person took (what undo takes back and redo takes again).
 #[derive(Clone, Debug, PartialEq)]
 pub enum Step {
-    Judge { bar: BarIndex, segment: SegmentId, verdict: Verdict },
-    More { bar: BarIndex },
-    Fix { bar: BarIndex, segment: SegmentId },
-    Free { bar: BarIndex },
+    Judge {
+        bar: BarIndex,
+        segment: SegmentId,
+        verdict: Verdict,
+    },
+    More {
+        bar: BarIndex,
+    },
+    Fix {
+        bar: BarIndex,
+        segment: SegmentId,
+    },
+    Free {
+        bar: BarIndex,
+    },
+    Shortlist {
+        bar: BarIndex,
+        segment: SegmentId,
+        keep: bool,
+    },
+    /// The segments as they stood at the source bars when the step was taken (so that taking
+    /// it again, or rebuilding it, fixes the same).
+    Repeat {
+        from: BarIndex,
+        to: BarIndex,
+        segments: Vec<SegmentId>,
+    },
 }
 
 impl Step {
     fn synthesizes(&self) -> bool {
-        matches!(self, Step::Fix { .. } | Step::Free { .. })
+        matches!(self, Step::Fix { .. } | Step::Free { .. } | Step::Repeat { .. })
     }
 }
 
@@ -262,7 +396,7 @@ impl BarSearch {
     /// The bar's search with round 0 shown.
     fn new(song: &'static Song, bar: BarIndex) -> Result<BarSearch, StepError> {
         let mut session = song.bar_session(bar);
-        let open = propose(&mut session, &song.search, bar)?;
+        let open = propose(&mut session, &song.library.search, bar)?;
         Ok(BarSearch { session, closed: Vec::new(), open, verdicts: BTreeMap::new() })
     }
 
@@ -295,9 +429,11 @@ pub struct Authoring {
     opened: Vec<BarIndex>,
     pub bars: BTreeMap<BarIndex, BarSearch>,
     pub fixed: BTreeMap<BarIndex, SegmentId>,
+    /// Each bar's shortlist, in the order its segments were kept.
+    pub shortlist: BTreeMap<BarIndex, Vec<SegmentId>>,
     pub plan: Plan,
-    /// The plan's dance as the page draws it.
-    pub poses: Arc<Poses>,
+    /// The plan's dancers as the page draws them (one, or a couple's two).
+    pub poses: Arc<Vec<Poses>>,
     /// The steps taken (with the seq of the log line that recorded each).
     steps: Vec<(Step, u64)>,
     /// The steps undone since the last new step, latest last (what redo takes again).
@@ -316,6 +452,7 @@ impl Authoring {
             opened: Vec::new(),
             bars: BTreeMap::new(),
             fixed: BTreeMap::new(),
+            shortlist: BTreeMap::new(),
             plan,
             poses,
             steps: Vec::new(),
@@ -332,14 +469,14 @@ impl Authoring {
         let start = log::StartLine {
             format: log::LOG_FORMAT,
             session: id.to_string(),
-            db_name: song.db.name.clone(),
-            db_key: song.db.key.clone(),
-            segments: song.db.segments.len(),
+            db_name: song.library.db.name.clone(),
+            db_key: song.library.db.key.clone(),
+            segments: song.library.db.segments.len(),
             music: music.to_string(),
             music_hash: song.music.content_hash.clone(),
             bars: song.music.bars.len(),
-            search: song.search.clone(),
-            synthesis: song.synthesis.clone(),
+            search: song.library.search.clone(),
+            synthesis: song.library.synthesis.clone(),
             version: env!("CARGO_PKG_VERSION").to_string(),
         };
         let path = log.path().to_path_buf();
@@ -357,10 +494,10 @@ impl Authoring {
         let read = log::read_log(path)?;
         let st = &read.start;
         let refuse = |what: String| ResumeError::Other { path: path.to_path_buf(), what };
-        if st.db_key != song.db.key || st.segments != song.db.segments.len() {
+        if st.db_key != song.library.db.key || st.segments != song.library.db.segments.len() {
             return Err(refuse(format!(
                 "the session ran on another database ({}, key {}; this server has {}, key {})",
-                st.db_name, st.db_key, song.db.name, song.db.key
+                st.db_name, st.db_key, song.library.db.name, song.library.db.key
             )));
         }
         if st.music_hash != song.music.content_hash {
@@ -369,7 +506,7 @@ impl Authoring {
                 st.music, st.music_hash, song.music.content_hash
             )));
         }
-        if st.search != song.search || st.synthesis != song.synthesis {
+        if st.search != song.library.search || st.synthesis != song.library.synthesis {
             return Err(refuse("the session ran under other search or synthesis settings".into()));
         }
         let mut auth = Authoring::new(song);
@@ -389,6 +526,12 @@ impl Authoring {
                 Event::More { bar, .. } => Step::More { bar: *bar },
                 Event::Fix { bar, segment } => Step::Fix { bar: *bar, segment: *segment },
                 Event::Free { bar } => Step::Free { bar: *bar },
+                Event::Shortlist { bar, segment, keep } => {
+                    Step::Shortlist { bar: *bar, segment: *segment, keep: *keep }
+                }
+                Event::Repeat { from, to, segments } => {
+                    Step::Repeat { from: *from, to: *to, segments: segments.clone() }
+                }
                 Event::Undo { undoes } => {
                     let Some((last, seq)) = auth.steps.pop() else {
                         return Err(at(StepError::NothingToUndo));
@@ -415,6 +558,15 @@ impl Authoring {
                 }
                 Step::Free { bar } => {
                     auth.fixed.remove(&bar).ok_or(StepError::NotFixed { bar }).map_err(at)?;
+                }
+                Step::Repeat { from, to, ref segments } => {
+                    auth.check_repeat(from, to, segments.len()).map_err(at)?;
+                    for &s in segments {
+                        auth.check_segment(s).map_err(at)?;
+                    }
+                    for (k, &s) in segments.iter().enumerate() {
+                        auth.fixed.insert(BarIndex(to.index() + k), s);
+                    }
                 }
                 ref s => {
                     auth.apply(s).map_err(at)?;
@@ -461,6 +613,15 @@ impl Authoring {
             Action::More { bar } => self.logged_step(log, Step::More { bar }, true),
             Action::Fix { bar, segment } => self.logged_step(log, Step::Fix { bar, segment }, true),
             Action::Free { bar } => self.logged_step(log, Step::Free { bar }, true),
+            Action::Shortlist { bar, segment, keep } => {
+                self.logged_step(log, Step::Shortlist { bar, segment, keep }, true)
+            }
+            Action::Repeat { from, to, bars } => {
+                self.check_repeat(from, to, bars)?;
+                let segments =
+                    (0..bars).map(|k| SegmentId(self.plan.bars[from.index() + k].segment)).collect::<Vec<_>>();
+                self.logged_step(log, Step::Repeat { from, to, segments }, true)
+            }
             Action::Undo => self.logged_undo(log),
             Action::Redo => {
                 let step = self.undone.last().cloned().ok_or(StepError::NothingToRedo)?;
@@ -471,17 +632,27 @@ impl Authoring {
         }
     }
 
+    /// Whether `bars` bars from `from` fit, and fit again at `to`.
+    fn check_repeat(&self, from: BarIndex, to: BarIndex, bars: usize) -> Result<(), StepError> {
+        let of = self.song.music.bars.len();
+        let fits = |b: BarIndex| b.index().checked_add(bars).is_some_and(|end| end <= of);
+        if bars == 0 || !fits(from) || !fits(to) {
+            return Err(StepError::BadRepeat { from, to, bars, of });
+        }
+        Ok(())
+    }
+
     fn check_bar(&self, bar: BarIndex) -> Result<(), StepError> {
         let bars = self.song.music.bars.len();
         if bar.index() >= bars { Err(StepError::NoSuchBar { bar, bars }) } else { Ok(()) }
     }
 
     fn check_segment(&self, segment: SegmentId) -> Result<(), StepError> {
-        let segments = self.song.db.segments.len();
+        let segments = self.song.library.db.segments.len();
         if segment.index() >= segments {
             return Err(StepError::NoSuchSegment { segment, segments });
         }
-        if !self.song.allowed[segment.index()] {
+        if !self.song.library.allowed[segment.index()] {
             return Err(StepError::NotAllowed { segment });
         }
         Ok(())
@@ -509,7 +680,7 @@ impl Authoring {
     /// A like, reject or cleared verdict on a candidate of the bar's open round. Returns the
     /// round it applies to.
     fn judge(&mut self, bar: BarIndex, segment: SegmentId, verdict: Verdict) -> Result<usize, StepError> {
-        let segments = self.song.db.segments.len();
+        let segments = self.song.library.db.segments.len();
         if segment.index() >= segments {
             return Err(StepError::NoSuchSegment { segment, segments });
         }
@@ -528,7 +699,7 @@ impl Authoring {
     /// returns the closed round (with its likes and rejections) and the new one.
     fn more(&mut self, bar: BarIndex) -> Result<(Round, Round), StepError> {
         let song = self.song;
-        let settings = &song.search;
+        let settings = &song.library.search;
         let b = self.bar_search(bar)?;
         let mut closed = b.open.clone();
         closed.liked = b.with_verdict(Verdict::Like);
@@ -562,6 +733,42 @@ impl Authoring {
                 Some(s) => self.fixed.insert(bar, s),
                 None => self.fixed.remove(&bar),
             };
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// Keeps a segment on a bar's shortlist, or takes it off.
+    fn keep(&mut self, bar: BarIndex, segment: SegmentId, keep: bool) -> Result<(), StepError> {
+        self.check_bar(bar)?;
+        self.check_segment(segment)?;
+        let list = self.shortlist.entry(bar).or_default();
+        let at = list.iter().position(|&s| s == segment);
+        match (keep, at) {
+            (true, None) => list.push(segment),
+            (false, Some(i)) => {
+                list.remove(i);
+            }
+            _ => return Err(StepError::Shortlisted { bar, segment, keep }),
+        }
+        if list.is_empty() {
+            self.shortlist.remove(&bar);
+        }
+        Ok(())
+    }
+
+    /// Fixes `segments` on the bars from `to` and synthesizes again (all or nothing).
+    fn repeat(&mut self, to: BarIndex, segments: &[SegmentId]) -> Result<(), StepError> {
+        for &s in segments {
+            self.check_segment(s)?;
+        }
+        let before = self.fixed.clone();
+        for (k, &s) in segments.iter().enumerate() {
+            self.check_bar(BarIndex(to.index() + k))?;
+            self.fixed.insert(BarIndex(to.index() + k), s);
+        }
+        if let Err(e) = self.resynthesize() {
+            self.fixed = before;
             return Err(e);
         }
         Ok(())
@@ -608,6 +815,14 @@ impl Authoring {
             Step::Free { bar } => {
                 self.free(bar)?;
                 events.push(Event::Free { bar });
+            }
+            Step::Shortlist { bar, segment, keep } => {
+                self.keep(bar, segment, keep)?;
+                events.push(Event::Shortlist { bar, segment, keep });
+            }
+            Step::Repeat { from, to, ref segments } => {
+                self.repeat(to, segments)?;
+                events.push(Event::Repeat { from, to, segments: segments.clone() });
             }
         }
         Ok(events)
@@ -706,6 +921,7 @@ impl Authoring {
         }
         self.bars = bars;
         self.fixed.clear();
+        self.shortlist.clear();
         let steps = std::mem::take(&mut self.steps);
         for (step, _) in &steps {
             match *step {
@@ -714,6 +930,11 @@ impl Authoring {
                 }
                 Step::Free { bar } => {
                     self.fixed.remove(&bar);
+                }
+                Step::Repeat { to, ref segments, .. } => {
+                    for (k, &s) in segments.iter().enumerate() {
+                        self.fixed.insert(BarIndex(to.index() + k), s);
+                    }
                 }
                 ref s => {
                     self.apply(s)?;
@@ -729,7 +950,7 @@ impl Authoring {
 
     /// The dance per bar, in the junctions table's fields.
     pub fn junctions(&self) -> Vec<JunctionLine> {
-        let db = &self.song.db;
+        let db = &self.song.library.db;
         self.plan
             .bars
             .iter()

@@ -339,12 +339,40 @@ pub fn assemble_points(
     blend_window_s: f64,
     decoded_takes: Option<&DecodedTakes>,
 ) -> Result<DancePoints, super::SynthesisError> {
+    Ok(points_with(db, placements, fps, blend_window_s, decoded_takes, None)?.0)
+}
+
+/// A couple's points ([`assemble_couple`]'s dancers, drawn as [`assemble_points`] draws one):
+/// (leader, follower), with the same frames.
+pub fn assemble_points_couple(
+    db: &MotionDatabase,
+    placements: &[Placement],
+    partner: &[Option<usize>],
+    fps: f64,
+    blend_window_s: f64,
+    decoded_takes: Option<&DecodedTakes>,
+) -> Result<(DancePoints, DancePoints), super::SynthesisError> {
+    let follow = follower_placements(placements, partner)?;
+    let (lead, aligns) = points_with(db, placements, fps, blend_window_s, decoded_takes, None)?;
+    let (follow, _) = points_with(db, &follow, fps, blend_window_s, decoded_takes, Some(&aligns))?;
+    Ok((lead, follow))
+}
+
+/// [`assemble_points`] with its root placements, or with those `aligns` gives (a follower's).
+fn points_with(
+    db: &MotionDatabase,
+    placements: &[Placement],
+    fps: f64,
+    blend_window_s: f64,
+    decoded_takes: Option<&DecodedTakes>,
+    aligns: Option<&[Align]>,
+) -> Result<(DancePoints, Vec<Align>), super::SynthesisError> {
     let mut positions = Vec::new();
     // The skeleton every placement shares (assemble_frames checks that they do).
     let first = placements.first().map(|p| &db.takes[db.segments[p.segment].take]);
     let mut kin =
         first.map(|t| crate::motion::skeleton::PoseKinematics::new(&db.skeletons[t.skeleton], t.unit_scale, t.up_axis));
-    let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, None, |_, frames, pose| {
+    let a = assemble_frames(db, placements, fps, blend_window_s, decoded_takes, aligns, |_, frames, pose| {
         if let Some(k) = kin.as_mut() {
             if positions.is_empty() {
                 positions.reserve(frames * k.points());
@@ -353,7 +381,7 @@ pub fn assemble_points(
         }
     })?;
     let parents = crate::motion::skeleton::point_parents(&a.skeleton);
-    Ok(DancePoints {
+    let points = DancePoints {
         skeleton: a.skeleton,
         frame_time_s: a.frame_time_s,
         start_s: a.start_s,
@@ -361,7 +389,8 @@ pub fn assemble_points(
         positions,
         parents,
         figure: db.figure(),
-    })
+    };
+    Ok((points, a.aligns))
 }
 
 /// What an assembly is, besides its frames.
