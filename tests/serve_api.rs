@@ -940,6 +940,27 @@ fn songs_from_a_folder_and_from_uploads() {
     let r = ok_json("POST", &format!("{u}/api/sessions/{id}/open"), Some(json!({ "bar": 2 })));
     ok_json("POST", &format!("{u}/api/sessions/{id}/fix"), Some(json!({ "bar": 2, "segment": candidates(&r)[1] })));
     let before = ok_json("GET", &format!("{u}/api/sessions/{id}"), None);
+    // A corrected beat grid: double the tempo, the downbeat a beat later. Twice the bars, a
+    // grid view that says so, and a resume on it; a grid no song can have is refused.
+    let g = json!({ "song": song, "grid": { "tempo_factor": 2.0, "downbeat_shift": 1 } });
+    let doubled = ok_json("POST", &format!("{u}/api/sessions"), Some(g));
+    let (n1, n2) = (st["bars"].as_array().unwrap().len(), doubled["bars"].as_array().unwrap().len());
+    assert!(n2.abs_diff(2 * n1) <= 2, "double tempo: {n1} bars became {n2}");
+    let grid_id = doubled["session"].as_str().unwrap().to_string();
+    let view = ok_json("GET", &format!("{u}/api/sessions/{grid_id}/grid"), None);
+    assert_eq!(view["correction"]["tempo_factor"], 2.0);
+    assert_eq!(view["corrected"]["bars_s"].as_array().unwrap().len(), n2);
+    let ratio = view["corrected"]["tempo_bpm"].as_f64().unwrap() / view["detected"]["tempo_bpm"].as_f64().unwrap();
+    assert!((ratio - 2.0).abs() < 0.05, "{ratio}");
+    assert!(view["proposal"]["tempo_factor"].is_number(), "{view}");
+    assert!(!view["waveform_max"].as_array().unwrap().is_empty());
+    fails(
+        "POST",
+        &format!("{u}/api/sessions"),
+        Some(&json!({ "song": song, "grid": { "tempo_factor": 3.0 } }).to_string()),
+        422,
+        "tempo_factor",
+    );
     drop(s);
 
     // After a restart the upload is offered again and its session resumes as it was.
@@ -950,4 +971,7 @@ fn songs_from_a_folder_and_from_uploads() {
     let back = ok_json("POST", &format!("{u}/api/sessions/{id}/resume"), None);
     assert_eq!(back["song"], song.as_str());
     assert_eq!(segments(&back), segments(&before));
+    let back = ok_json("POST", &format!("{u}/api/sessions/{grid_id}/resume"), None);
+    assert_eq!(back["bars"].as_array().unwrap().len(), n2, "resumed on its corrected grid");
+    assert_eq!(back["grid"]["downbeat_shift"], 1);
 }

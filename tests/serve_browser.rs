@@ -153,6 +153,7 @@ impl Driver {
                 "Enter" => "\u{E007}",
                 "Escape" => "\u{E00C}",
                 "Home" => "\u{E011}",
+                "Tab" => "\u{E004}",
                 other => other,
             };
             if shift {
@@ -322,8 +323,11 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     d.goto(&format!("{}/", server.url));
     d.viewport(1280, 720);
     d.wait("the first dance", IDLE);
-    // One WebGL context: one canvas draws the dance and every preview.
-    assert_eq!(d.exec("return document.querySelectorAll('canvas').length"), json!(1), "one canvas on the page");
+    // One WebGL context: one canvas draws the dance and every preview (a canvas holding a WebGL
+    // context has no 2D one; the beat grid's waveform is the only other canvas, a 2D one).
+    const WEBGL_CANVASES: &str =
+        "return Array.from(document.querySelectorAll('canvas')).filter(c => c.getContext('2d') === null).length";
+    assert_eq!(d.exec(WEBGL_CANVASES), json!(1), "one WebGL context on the page");
     let in_view = |what: &str| {
         // The frame loop frames the dancer on the frame after a step.
         std::thread::sleep(Duration::from_millis(250));
@@ -346,6 +350,27 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     d.wait("the second song", "return window.choreo.busy === 0 && window.choreo.state.song !== window.choreo.songs[0].id && window.choreo.version === window.choreo.state.version");
     assert_ne!(d.exec("return window.choreo.session"), first_session, "a new song starts a new session");
     in_view("choosing a song");
+    // Correct its beat grid by keyboard (G, then the panel's buttons): double the tempo, apply.
+    let bars_detected = d.exec("return window.choreo.state.bars.length").as_u64().unwrap();
+    let tempo_detected = d.exec("return window.choreo.state.tempo_bpm").as_f64().unwrap();
+    // Tab away from the song list, then G.
+    d.keys(&["Tab", "g"]);
+    d.wait(
+        "the beat grid",
+        "return window.choreo.busy === 0 && !!window.choreo.grid && !document.getElementById('grid-panel').hidden",
+    );
+    d.keys_to("#grid-double", "\u{E007}");
+    assert_eq!(d.exec("return window.choreo.pending.tempo_factor === 2"), json!(true));
+    save_screenshot("beat-grid.png", &d.page_png());
+    d.keys_to("#grid-apply", "\u{E007}");
+    d.wait("the corrected grid's session", "return window.choreo.busy === 0 && window.choreo.state.grid.tempo_factor === 2 && window.choreo.version === window.choreo.state.version");
+    let bars_doubled = d.exec("return window.choreo.state.bars.length").as_u64().unwrap();
+    let tempo_doubled = d.exec("return window.choreo.state.tempo_bpm").as_f64().unwrap();
+    assert!(
+        bars_doubled.abs_diff(2 * bars_detected) <= 2 && (tempo_doubled / tempo_detected - 2.0).abs() < 0.05,
+        "double tempo: {bars_detected} bars at {tempo_detected:.1} BPM became {bars_doubled} at {tempo_doubled:.1}"
+    );
+    in_view("correcting the grid");
     d.keys_to("#song-select", "\u{E013}");
     d.wait("the first song again", "return window.choreo.busy === 0 && window.choreo.state.song === window.choreo.songs[0].id && window.choreo.version === window.choreo.state.version");
     assert_eq!(song_of(), first_song);
@@ -379,7 +404,8 @@ fn a_person_authors_a_dance_in_headless_chromium() {
         d.exec("return Array.from(document.querySelectorAll('#grid .cell')).filter(c => !c.hidden).length"),
         json!(6)
     );
-    assert_eq!(d.exec("return document.querySelectorAll('canvas').length"), json!(1), "still one canvas");
+    assert_eq!(d.exec(WEBGL_CANVASES), json!(1), "still one WebGL context with six previews");
+    assert_eq!(d.exec("return document.querySelectorAll('#grid canvas').length"), json!(0));
     std::thread::sleep(Duration::from_millis(500));
     // Screenshots of each preview 0.3 s apart (under half a bar: no aliasing by the loop),
     // until one differs from the first, at most 4 after it: a dancer may hold a pose for a

@@ -921,6 +921,10 @@ document.addEventListener('keydown', (e) => {
     setZoom(app.zoom / 2);
   } else if (key === 'e') {
     exportVideo();
+  } else if (key === 'g') {
+    act(() => toggleGrid());
+  } else if (key === 't' && !$('grid-panel').hidden) {
+    tap();
   } else if (key === '?') {
     toggleHelp(true);
   } else if (e.key === 'Escape') {
@@ -997,6 +1001,117 @@ async function exportVideo() {
   }
 }
 
+// ---------------------------------------------------------------- the beat grid
+
+// The corrected beats and bar starts, as the server computes them (src/music/grid.rs): drawn
+// while the person corrects, before a new session dances to them.
+function correctedGrid(g, c) {
+  const det = g.detected.beats_s;
+  let beats = det.slice();
+  let phase = Math.max(0, det.indexOf(g.detected.bars_s[0]));
+  if (c.tap_bpm && det.length) {
+    const step = 60 / c.tap_bpm, n = Math.max(0, Math.floor((g.duration_s - det[0]) / step));
+    beats = Array.from({ length: n + 1 }, (_, k) => det[0] + k * step);
+    phase = 0;
+  }
+  if (c.tempo_factor === 0.5) {
+    beats = beats.filter((_, i) => i % 2 === 0);
+    phase = Math.floor(phase / 2);
+  } else if (c.tempo_factor === 2) {
+    const twice = [];
+    for (let i = 0; i + 1 < beats.length; i++) twice.push(beats[i], (beats[i] + beats[i + 1]) / 2);
+    if (beats.length) twice.push(beats[beats.length - 1]);
+    beats = twice;
+    phase *= 2;
+  }
+  const before = beats.length;
+  beats = beats.map((t) => t + c.offset_s).filter((t) => t >= 0 && t <= g.duration_s);
+  const dropped = c.offset_s < 0 ? before - beats.length : 0;
+  const per = g.beats_per_bar;
+  phase = mod(phase - dropped + c.downbeat_shift, per);
+  const bars = [];
+  for (let k = phase; k + per < beats.length; k += per) bars.push(beats[k]);
+  const n = beats.length;
+  const bpm = n >= 8 ? (60 * (n - 1)) / (beats[n - 1] - beats[0]) : g.detected.tempo_bpm * c.tempo_factor;
+  return { beats, bars, bpm };
+}
+
+function drawGrid() {
+  const g = app.grid, c = app.pending;
+  if (!g) return;
+  const cv = $('wave'), ctx = cv.getContext('2d');
+  cv.width = cv.clientWidth;
+  const W = cv.width, H = cv.height, x = (t) => (t / g.duration_s) * W;
+  ctx.clearRect(0, 0, W, H);
+  ctx.fillStyle = '#9aa7bd';
+  const n = g.waveform_min.length;
+  for (let i = 0; i < n; i++) {
+    const a = H / 2 - g.waveform_max[i] * (H / 2), b = H / 2 - g.waveform_min[i] * (H / 2);
+    ctx.fillRect(x(i * g.waveform_step_s), a, Math.max(1, W / n), Math.max(1, b - a));
+  }
+  const grid = correctedGrid(g, c);
+  ctx.fillStyle = 'rgba(29,35,48,0.35)';
+  for (const t of grid.beats) ctx.fillRect(x(t), 0, 1, H);
+  ctx.fillStyle = '#d9703a';
+  for (const t of grid.bars) ctx.fillRect(x(t) - 1, 0, 2, H);
+  const changes = [];
+  if (c.tap_bpm) changes.push(`tapped ${c.tap_bpm.toFixed(1)}`);
+  if (c.tempo_factor !== 1) changes.push(c.tempo_factor === 2 ? 'double tempo' : 'half tempo');
+  if (c.downbeat_shift) changes.push(`downbeat ${c.downbeat_shift > 0 ? '+' : ''}${c.downbeat_shift} beat${Math.abs(c.downbeat_shift) > 1 ? 's' : ''}`);
+  if (c.offset_s) changes.push(`nudged ${Math.round(c.offset_s * 1000)} ms`);
+  const p = g.proposal;
+  const proposal = p ? ` The dances in the database run ${p.low_bpm.toFixed(0)}-${p.high_bpm.toFixed(0)} beats a minute; proposed: ${p.tempo_factor === 1 ? 'the tempo as it is' : p.tempo_factor === 2 ? 'double tempo' : 'half tempo'}.` : '';
+  $('grid-info').textContent = `${grid.bpm.toFixed(1)} beats a minute, ${grid.bars.length} bars${changes.length ? ` (${changes.join(', ')})` : ' (as detected)'}.${proposal}`;
+  app.gridPreview = grid;
+}
+
+async function toggleGrid(show) {
+  const on = show ?? $('grid-panel').hidden;
+  $('grid-panel').hidden = !on;
+  $('grid-btn').setAttribute('aria-expanded', String(on));
+  if (!on) return;
+  app.grid = await api('GET', `/api/sessions/${app.session}/grid`);
+  app.pending = { ...app.grid.correction };
+  app.taps = [];
+  drawGrid();
+  $('grid-half').focus();
+}
+
+function correct(f) {
+  if (!app.pending) return;
+  f(app.pending);
+  drawGrid();
+}
+$('grid-btn').addEventListener('click', () => act(() => toggleGrid()));
+$('grid-half').addEventListener('click', () => correct((c) => { c.tempo_factor = c.tempo_factor === 2 ? 1 : 0.5; }));
+$('grid-double').addEventListener('click', () => correct((c) => { c.tempo_factor = c.tempo_factor === 0.5 ? 1 : 2; }));
+$('grid-earlier').addEventListener('click', () => correct((c) => { c.downbeat_shift = Math.max(-16, c.downbeat_shift - 1); }));
+$('grid-later').addEventListener('click', () => correct((c) => { c.downbeat_shift = Math.min(16, c.downbeat_shift + 1); }));
+$('grid-nudge-minus').addEventListener('click', () => correct((c) => { c.offset_s = Math.max(-1, Math.round((c.offset_s - 0.01) * 1000) / 1000); }));
+$('grid-nudge-plus').addEventListener('click', () => correct((c) => { c.offset_s = Math.min(1, Math.round((c.offset_s + 0.01) * 1000) / 1000); }));
+$('grid-reset').addEventListener('click', () => correct((c) => Object.assign(c, { tempo_factor: 1, downbeat_shift: 0, offset_s: 0, tap_bpm: null })));
+$('grid-propose').addEventListener('click', () => correct((c) => { if (app.grid.proposal) c.tempo_factor = app.grid.proposal.tempo_factor; }));
+// Tap tempo: the median gap of the last taps (a gap over 2 s starts again).
+function tap() {
+  const now = performance.now() / 1000;
+  if (app.taps.length && now - app.taps[app.taps.length - 1] > 2) app.taps = [];
+  app.taps.push(now);
+  if (app.taps.length >= 4) {
+    const gaps = app.taps.slice(1).map((t, i) => t - app.taps[i]).sort((a, b) => a - b);
+    const bpm = 60 / gaps[Math.floor(gaps.length / 2)];
+    if (bpm >= 30 && bpm <= 300) correct((c) => { c.tap_bpm = Math.round(bpm * 10) / 10; });
+  } else {
+    $('grid-info').textContent = `Tap ${4 - app.taps.length} more time${app.taps.length === 3 ? '' : 's'} with the beat…`;
+  }
+}
+$('grid-tap').addEventListener('click', tap);
+$('grid-apply').addEventListener('click', () => act(async () => {
+  const grid = { ...app.pending };
+  await newSession(app.state.song, grid);
+  toggleGrid(false);
+  status(`A new session on the corrected grid: ${app.state.tempo_bpm.toFixed(1)} beats a minute, ${app.state.bars.length} bars.`);
+}));
+
 // ---------------------------------------------------------------- songs and sessions
 
 async function loadSongs(current) {
@@ -1032,8 +1147,8 @@ async function useSession(s) {
 }
 
 // A new song starts a new session (the old one stays in its log).
-async function newSession(song) {
-  await useSession(await api('POST', '/api/sessions', song ? { song } : undefined));
+async function newSession(song, grid) {
+  await useSession(await api('POST', '/api/sessions', song ? (grid ? { song, grid } : { song }) : undefined));
   status(`A new session on ${$('song-select').selectedOptions[0]?.textContent ?? 'the song'}.`);
 }
 

@@ -8,6 +8,7 @@
 
 pub mod decode;
 pub mod features;
+pub mod grid;
 pub mod midi;
 
 use std::path::{Path, PathBuf};

@@ -17,9 +17,10 @@
 //! | `GET /` and `/assets/...` | the page and its scripts |
 //! | `GET /api/songs` | the songs offered (`--music` FILE or DIR, and uploads) and the upload limit |
 //! | `POST /api/songs?name=FILE` (the file as the body) | upload a song: decoded and analysed before it is accepted (201; 413 too large; 422 not audio) |
-//! | `POST /api/sessions` (`{song}` optional) | a new session on a song (the first by default): the timeline and the first dance |
+//! | `POST /api/sessions` (`{song, grid}` optional) | a new session on a song (the first by default), on its detected or a corrected beat grid: the timeline and the first dance |
 //! | `GET /api/sessions/{id}` | the timeline: each bar's RMS, beats, state and segment |
 //! | `GET /api/sessions/{id}/music` | the session's song (byte ranges supported) |
+//! | `GET /api/sessions/{id}/grid` | its beat grid: detected, the correction, corrected, a proposed metrical level, the waveform |
 //! | `GET /api/sessions/{id}/dance` | the whole dance, binary ([`poses::encode`]: one dancer, or a couple's two) |
 //! | `GET /api/sessions/{id}/dance.json` | the same as JSON (millimetres, every point) |
 //! | `POST /api/sessions/{id}/open` `{bar}` | the bar's open round: its 6 candidates |
@@ -336,6 +337,8 @@ struct StateView {
     can_redo: bool,
     /// The song's id ([`songs`]) and file name.
     song: String,
+    /// The beat grid's correction (none: as detected).
+    grid: crate::music::grid::GridCorrection,
     music: String,
     duration_s: f64,
     tempo_bpm: f64,
@@ -421,6 +424,7 @@ impl App {
             .route("/api/songs", get(list_songs).post(upload_song).layer(axum::extract::DefaultBodyLimit::disable()))
             .route("/api/sessions", post(create_session))
             .route("/api/sessions/{id}/music", get(session_music))
+            .route("/api/sessions/{id}/grid", get(session_grid))
             .route("/api/sessions/{id}", get(session_state))
             .route("/api/sessions/{id}/dance", get(session_dance))
             .route("/api/sessions/{id}/dance.json", get(session_dance_json))
@@ -558,12 +562,17 @@ impl App {
                 start.music_hash
             )
         })?;
-        self.0.songs.song(&entry)
+        self.0.songs.song_on(&entry, &start.grid)
     }
 
     /// Starts a session on a song (by id; the first by default): its log's start line, the
     /// first synthesis.
-    fn start_session(&self, song_id: Option<&str>, t0: Instant) -> Result<StateView, ApiError> {
+    fn start_session(
+        &self,
+        song_id: Option<&str>,
+        grid: crate::music::grid::GridCorrection,
+        t0: Instant,
+    ) -> Result<StateView, ApiError> {
         let (entry, song) = match song_id {
             Some(id) => {
                 let e = self.0.songs.find(id).ok_or_else(|| {
@@ -578,6 +587,14 @@ impl App {
                 (e, s)
             }
             None => self.0.songs.first().map_err(|w| ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, w))?,
+        };
+        let song = if grid.is_identity() {
+            song
+        } else {
+            self.0
+                .songs
+                .song_on(&entry, &grid)
+                .map_err(|w| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("the corrected beat grid: {w}")))?
         };
         {
             let mut sessions = self.0.sessions.lock().unwrap_or_else(|p| p.into_inner());
@@ -714,6 +731,7 @@ fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
         can_undo: auth.can_undo(),
         can_redo: auth.can_redo(),
         song: song.music.content_hash.chars().take(16).collect(),
+        grid: song.grid.clone(),
         music: Path::new(&song.music.path).file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
         duration_s: song.music.duration_s,
         tempo_bpm: song.music.tempo_bpm,
@@ -925,6 +943,64 @@ async fn method_not_allowed(method: axum::http::Method, uri: axum::http::Uri) ->
 }
 
 /// The music file, whole or one byte range (the page's audio element seeks with ranges).
+/// A beat grid as the page draws it.
+#[derive(Serialize)]
+struct GridLine {
+    tempo_bpm: f64,
+    beats_s: Vec<f64>,
+    /// Where each bar starts.
+    bars_s: Vec<f64>,
+}
+
+#[derive(Serialize)]
+struct GridView {
+    duration_s: f64,
+    beats_per_bar: usize,
+    detected: GridLine,
+    correction: crate::music::grid::GridCorrection,
+    corrected: GridLine,
+    /// The metrical level that suits the database's takes ([`crate::music::grid::propose`]).
+    proposal: Option<crate::music::grid::Proposal>,
+    /// The waveform's envelope: (min, max) per step of `waveform_step_s`.
+    waveform_step_s: f64,
+    waveform_min: Vec<f32>,
+    waveform_max: Vec<f32>,
+}
+
+/// The session's beat grid: the detected one, its correction, the corrected one, the
+/// proposal of a metrical level and the waveform to draw them on.
+async fn session_grid(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<GridView>, ApiError> {
+    let song = app.session(&id)?.lock().await.auth.song();
+    let entry = app
+        .0
+        .songs
+        .find(&song.music.content_hash)
+        .ok_or_else(|| ApiError::new(StatusCode::GONE, "the session's song is no longer offered"))?;
+    let detected = app.0.songs.song(&entry).map_err(|e| ApiError::new(StatusCode::GONE, e))?;
+    let line = |m: &crate::music::MusicAnalysis| GridLine {
+        tempo_bpm: m.tempo_bpm,
+        beats_s: m.beats_s.clone(),
+        bars_s: m.bars.iter().map(|b| b.start_s).collect(),
+    };
+    // At most 4000 steps of envelope: enough for a page wide waveform.
+    let m = &detected.music;
+    let every = m.waveform_min.len().div_ceil(4000).max(1);
+    let fold = |v: &[f32], f: fn(f32, f32) -> f32, init: f32| -> Vec<f32> {
+        v.chunks(every).map(|c| c.iter().copied().fold(init, f)).collect()
+    };
+    Ok(Json(GridView {
+        duration_s: m.duration_s,
+        beats_per_bar: song.music.bars.first().map_or(4, |b| b.beats_s.len().saturating_sub(1).max(1)),
+        detected: line(m),
+        correction: song.grid.clone(),
+        corrected: line(&song.music),
+        proposal: crate::music::grid::propose(m.tempo_bpm, &app.0.songs.take_tempi()),
+        waveform_step_s: every as f64 / m.frame_rate_hz,
+        waveform_min: fold(&m.waveform_min, f32::min, f32::INFINITY),
+        waveform_max: fold(&m.waveform_max, f32::max, f32::NEG_INFINITY),
+    }))
+}
+
 /// The session's song, for the page's player (byte ranges supported).
 async fn session_music(State(app): State<App>, SessionId(id): SessionId, headers: HeaderMap) -> Response {
     let hash = match app.session(&id) {
@@ -992,6 +1068,8 @@ fn parse_range(v: &str, n: usize) -> Option<Result<(usize, usize), ()>> {
 #[serde(deny_unknown_fields)]
 struct NewSessionBody {
     song: Option<String>,
+    /// The beat grid as the person corrected it ([`crate::music::grid`]).
+    grid: Option<crate::music::grid::GridCorrection>,
 }
 
 async fn create_session(State(app): State<App>, body: Bytes) -> Result<Json<StateView>, ApiError> {
@@ -1002,7 +1080,10 @@ async fn create_session(State(app): State<App>, body: Bytes) -> Result<Json<Stat
             .map_err(|e| ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, format!("the new session's body: {e}")))?
     };
     let a = app.clone();
-    blocking(&app, move || a.start_session(body.song.as_deref(), Instant::now()).map(Json)).await
+    blocking(&app, move || {
+        a.start_session(body.song.as_deref(), body.grid.unwrap_or_default(), Instant::now()).map(Json)
+    })
+    .await
 }
 
 /// One song on the page's list.

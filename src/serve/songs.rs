@@ -15,6 +15,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use axum::body::Bytes;
 
 use crate::music::MusicSettings;
+use crate::music::grid::GridCorrection;
 use crate::session::{Library, Song};
 
 /// The file name endings read as audio in a folder and accepted in an upload.
@@ -34,12 +35,26 @@ pub struct Entry {
     bytes: OnceLock<Result<Bytes, String>>,
     /// The song, built once; an error says why this file cannot be danced to.
     song: OnceLock<Result<&'static Song, String>>,
+    /// The song on each corrected grid asked for, built once each (at most [`GRIDS_KEPT`]).
+    grids: Mutex<Vec<(GridCorrection, &'static Song)>>,
 }
+
+/// Corrected grids built per song at most (each is a song: its analysis and first dance).
+pub const GRIDS_KEPT: usize = 32;
 
 impl Entry {
     fn new(path: PathBuf, bytes: &[u8], name: String, uploaded: bool) -> Entry {
         let hash = crate::util::content_hash(bytes);
-        Entry { id: hash[..16].to_string(), hash, name, path, uploaded, bytes: OnceLock::new(), song: OnceLock::new() }
+        Entry {
+            id: hash[..16].to_string(),
+            hash,
+            name,
+            path,
+            uploaded,
+            bytes: OnceLock::new(),
+            song: OnceLock::new(),
+            grids: Mutex::new(Vec::new()),
+        }
     }
 
     /// The file's bytes.
@@ -199,6 +214,38 @@ impl Songs {
                 built
             })
             .clone()
+    }
+
+    /// The entry's song on a beat grid (the detected one, or as corrected), built once.
+    pub fn song_on(&self, e: &Entry, grid: &GridCorrection) -> Result<&'static Song, String> {
+        let base = self.song(e)?;
+        if grid.is_identity() {
+            return Ok(base);
+        }
+        grid.validate()?;
+        let mut kept = e.grids.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some((_, s)) = kept.iter().find(|(g, _)| g == grid) {
+            return Ok(s);
+        }
+        if kept.len() >= GRIDS_KEPT {
+            return Err(format!(
+                "{}: {GRIDS_KEPT} corrected grids are held for this song already; restart the server to try more",
+                e.name
+            ));
+        }
+        let song = Song::with_grid(self.library.clone(), &base.music, grid.clone(), self.music.beats_per_bar)
+            .map_err(|err| format!("{}: {err}", e.name))?;
+        if song.music.bars.is_empty() {
+            return Err(format!("{}: the corrected grid has no whole bar", e.name));
+        }
+        let song: &'static Song = Box::leak(Box::new(song));
+        kept.push((grid.clone(), song));
+        Ok(song)
+    }
+
+    /// The take tempi of the library's database (for the grid's proposal).
+    pub fn take_tempi(&self) -> Vec<f64> {
+        self.library.db.takes.iter().map(|t| t.tempo_bpm).collect()
     }
 
     fn build(&self, path: &Path) -> Result<&'static Song, String> {

@@ -75,6 +75,9 @@ pub struct StartLine {
     pub segments: usize,
     pub music: String,
     pub music_hash: String,
+    /// The beat grid as the person corrected it (none: as detected).
+    #[serde(default, skip_serializing_if = "crate::music::grid::GridCorrection::is_identity")]
+    pub grid: crate::music::grid::GridCorrection,
     pub bars: usize,
     pub search: crate::search::SearchSettings,
     pub synthesis: crate::synthesis::SynthesisSettings,
@@ -85,7 +88,7 @@ pub struct StartLine {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
-    Start(StartLine),
+    Start(Box<StartLine>),
     Shown {
         bar: BarIndex,
         #[serde(flatten)]
@@ -310,7 +313,7 @@ pub fn parse_log(text: &str, path: &Path) -> Result<SessionLog, LogError> {
         }
     }
     let start = match lines.first().map(|l| &l.event) {
-        Some(Event::Start(s)) => s.clone(),
+        Some(Event::Start(s)) => (**s).clone(),
         _ => return Err(LogError::NoStart { path: path.to_path_buf() }),
     };
     if start.format > LOG_FORMAT {

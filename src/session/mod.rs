@@ -58,7 +58,10 @@ pub struct Library {
 /// nothing fixed (synthesized once).
 pub struct Song {
     pub library: Arc<Library>,
+    /// The analysis the dance is made on: the detected grid, or as `grid` corrects it.
     pub music: MusicAnalysis,
+    /// The person's correction of the detected beat grid (none by default).
+    pub grid: crate::music::grid::GridCorrection,
     /// Each bar's RMS percentile among the song's bars (the music fit's query).
     pub percentile: Vec<f64>,
     /// The dance with nothing fixed, where every session starts (synthesized once).
@@ -111,7 +114,21 @@ impl Song {
         let l = &library;
         let (plan, poses) = page_dance(&l.db, &music, &l.synthesis, &BTreeMap::new(), &l.decoded)?;
         let initial = (plan, Arc::new(poses));
-        Ok(Song { library, music, percentile, initial, previews: Default::default() })
+        Ok(Song { library, music, grid: Default::default(), percentile, initial, previews: Default::default() })
+    }
+
+    /// The song on a corrected beat grid ([`crate::music::grid::apply`]): its own bars and its
+    /// own dance with nothing fixed, the same audio.
+    pub fn with_grid(
+        library: Arc<Library>,
+        detected: &MusicAnalysis,
+        grid: crate::music::grid::GridCorrection,
+        beats_per_bar: usize,
+    ) -> Result<Song, SongError> {
+        let music = crate::music::grid::apply(detected, &grid, beats_per_bar);
+        let mut song = Song::new(library, music)?;
+        song.grid = grid;
+        Ok(song)
     }
 
     /// A song on a library of its own (one song, as `choreo serve --music FILE` and the tests).
@@ -474,6 +491,7 @@ impl Authoring {
             segments: song.library.db.segments.len(),
             music: music.to_string(),
             music_hash: song.music.content_hash.clone(),
+            grid: song.grid.clone(),
             bars: song.music.bars.len(),
             search: song.library.search.clone(),
             synthesis: song.library.synthesis.clone(),
@@ -482,7 +500,7 @@ impl Authoring {
         let path = log.path().to_path_buf();
         let failed = |source| StepError::Log { path, source, not_put_back: None };
         let synthesis = auth.synthesis_event(t0);
-        log.append(Event::Start(start)).and_then(|_| log.append(synthesis)).map_err(failed)?;
+        log.append(Event::Start(Box::new(start))).and_then(|_| log.append(synthesis)).map_err(failed)?;
         Ok(auth)
     }
 
@@ -504,6 +522,13 @@ impl Authoring {
             return Err(refuse(format!(
                 "the session ran on another song ({}, content hash {}; this server's is {})",
                 st.music, st.music_hash, song.music.content_hash
+            )));
+        }
+        if st.grid != song.grid {
+            return Err(refuse(format!(
+                "the session ran on another beat grid ({:?}; this song's is {:?})",
+                st.grid.key(),
+                song.grid.key()
             )));
         }
         if st.search != song.library.search || st.synthesis != song.library.synthesis {
