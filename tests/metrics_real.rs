@@ -196,6 +196,17 @@ fn measures_table_covers_the_database_the_synthesized_and_random_dances() {
         "{md}"
     );
     assert!(dir.path().join("measures.parquet").is_file());
+    // The sample's takes come in couples: a couple dance per track, measured beside a random
+    // couple sequence and the captured couples, in the table and in measures.md.
+    assert_eq!(table.couples.len(), 1, "one couple dance for the one track");
+    let (track, c) = &table.couples[0];
+    assert_eq!(track, "vibe_ace");
+    assert!(c.dance.frames > 1000 && c.random.frames == c.dance.frames, "{c:?}");
+    assert!(c.dance.distance_p50_m > 0.2 && c.dance.distance_p50_m < 3.0, "{c:?}");
+    assert!(c.captured.pairs > 0, "{c:?}");
+    assert!(md.contains("### Couples") && md.contains("| vibe_ace |"), "{md}");
+    let couples = std::fs::read_to_string(dir.path().join("couples.csv")).unwrap();
+    assert!(couples.lines().count() == 3 && couples.contains("interpenetration_share"), "{couples}");
 }
 
 /// FID on real clips (random dances of the sample against the database's own clips) agrees

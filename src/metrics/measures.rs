@@ -49,6 +49,10 @@ pub struct GroupScores {
 
 pub struct MeasuresTable {
     pub rows: Vec<Row>,
+    /// Per track, a couple dance (`role = "couple"`, no bar fixed) beside a random couple
+    /// sequence and the captured couples ([`super::couple::CoupleReport`]); empty where the
+    /// database has no couple segments.
+    pub couples: Vec<(String, super::couple::CoupleReport)>,
     pub groups: Vec<GroupScores>,
     pub random_per_track: usize,
     pub skipped: Vec<String>,
@@ -118,6 +122,20 @@ pub fn compute(
             }
         }
     }
+    // The couple measures, where the database has couples: each track's couple dance.
+    let mut couples = Vec::new();
+    if db.couple_partners().iter().any(|p| p.is_some()) {
+        let couple = synthesis::SynthesisSettings { role: synthesis::role::RoleSetting::Couple, ..synth.clone() };
+        for (label, a) in music.values() {
+            let report = synthesis::plan(db, a, &BTreeMap::new(), &couple)
+                .map_err(|e| e.to_string())
+                .and_then(|plan| evaluate::couple_report(db, a, &plan, &couple, settings));
+            match report {
+                Ok((r, _, _)) => couples.push((label.clone(), r)),
+                Err(e) => skipped.push(format!("couple dance for {label}: {e}")),
+            }
+        }
+    }
     let counts: Vec<usize> = clips.values().map(|c| c.0.len()).collect();
     let equal_clips = evaluate::equal_count(&counts, settings);
     let groups = ["database", "synthesized", "random"]
@@ -143,7 +161,7 @@ pub fn compute(
             })
         })
         .collect();
-    MeasuresTable { rows, groups, random_per_track, skipped, equal_clips }
+    MeasuresTable { rows, couples, groups, random_per_track, skipped, equal_clips }
 }
 
 /// `n` random segment sequences over every bar of a track (no segment repeated on adjacent

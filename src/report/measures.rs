@@ -174,9 +174,91 @@ pub fn markdown(m: &MeasuresTable, settings: &metrics::MetricsSettings) -> Strin
     md
 }
 
-/// Writes `measures.parquet`, `measures.csv` and `measures.md` into `dir`, atomically.
+/// The couple measures: one row per track and group (`couple`: the synthesized couple dance,
+/// `random`: a random couple sequence over the same bars); the captured couples' reference is
+/// in `measures.md`.
+pub fn couples_table(m: &MeasuresTable) -> Table {
+    type M = crate::metrics::couple::CoupleMeasures;
+    let mut rows: Vec<(&str, &str, &M)> = Vec::new();
+    for (track, r) in &m.couples {
+        rows.push(("couple", track, &r.dance));
+        rows.push(("random", track, &r.random));
+    }
+    let f = |g: fn(&M) -> f64| Col::F64(rows.iter().map(|r| g(r.2)).collect());
+    let opt = |g: fn(&M) -> Option<f64>| Col::F64(rows.iter().map(|r| g(r.2).unwrap_or(f64::NAN)).collect());
+    Table::new()
+        .col("group", Col::Str(rows.iter().map(|r| r.0.to_string()).collect()))
+        .col("track", Col::Str(rows.iter().map(|r| r.1.to_string()).collect()))
+        .col("frames", Col::U32(rows.iter().map(|r| r.2.frames as u32).collect()))
+        .col("distance_p05_m", f(|m| m.distance_p05_m))
+        .col("distance_p50_m", f(|m| m.distance_p50_m))
+        .col("distance_p95_m", f(|m| m.distance_p95_m))
+        .col("distance_outside_share", f(|m| m.distance_outside_share))
+        .col("interpenetration_share", f(|m| m.interpenetration_share))
+        .col("junction_rel_jump_mean_m", opt(|m| m.junction_rel_jump_mean_m))
+        .col("junction_rel_jump_share", opt(|m| m.junction_rel_jump_share))
+        .col("lead_bas_music_to_motion", f(|m| m.lead_beat_alignment.music_to_motion))
+        .col("follow_bas_music_to_motion", f(|m| m.follow_beat_alignment.music_to_motion))
+}
+
+/// The couple measures in words (a section of `measures.md`).
+fn couples_markdown(m: &MeasuresTable) -> String {
+    let Some((_, first)) = m.couples.first() else { return String::new() };
+    let c = &first.captured;
+    let mut md = format!(
+        "
+### Couples
+
+Each track danced by a couple (`role = \"couple\"`, no bar fixed) beside a random couple \
+        sequence over the same bars and the {} captured couples ({} frames): the partners' distance \
+        (median, and the share of frames outside the captured 1st-99th percentile, {:.2}-{:.2} m), the share \
+        of frames where the two bodies' capsules overlap (the captured couples' own: {:.1} %, the proxy's \
+        error on real pairs), the jump of the follower's pose relative to the leader's at junctions (mean, \
+        and the share above the captured couples' 99th percentile of the same window's change, {:.2} m), and \
+        each partner's beat alignment (Bailando's, music to motion). Rows in [couples.csv](couples.csv).\n\n\
+        | track | distance median (m) couple / random | outside range couple / random | overlap couple / random | \
+        junction jump (m) couple / random | above captured p99 couple / random | BAS leader / follower (random) |\n\
+        |---|---|---|---|---|---|---|\n",
+        c.pairs,
+        c.frames,
+        c.distance_p01_m,
+        c.distance_p99_m,
+        100.0 * c.interpenetration_share,
+        c.window_change_p99_m
+    );
+    let pct = |x: f64| format!("{:.1} %", 100.0 * x);
+    let o = |x: Option<f64>, f: &dyn Fn(f64) -> String| x.map(f).unwrap_or_else(|| "–".into());
+    for (track, r) in &m.couples {
+        let (a, b) = (&r.dance, &r.random);
+        md.push_str(&format!(
+            "| {track} | {:.2} / {:.2} | {} / {} | {} / {} | {} / {} | {} / {} | {:.3} / {:.3} ({:.3} / {:.3}) |\n",
+            a.distance_p50_m,
+            b.distance_p50_m,
+            pct(a.distance_outside_share),
+            pct(b.distance_outside_share),
+            pct(a.interpenetration_share),
+            pct(b.interpenetration_share),
+            o(a.junction_rel_jump_mean_m, &|x| format!("{x:.2}")),
+            o(b.junction_rel_jump_mean_m, &|x| format!("{x:.2}")),
+            o(a.junction_rel_jump_share, &pct),
+            o(b.junction_rel_jump_share, &pct),
+            a.lead_beat_alignment.music_to_motion,
+            a.follow_beat_alignment.music_to_motion,
+            b.lead_beat_alignment.music_to_motion,
+            b.follow_beat_alignment.music_to_motion,
+        ));
+    }
+    md
+}
+
+/// Writes `measures.parquet`, `measures.csv` and `measures.md` into `dir` (and, where the
+/// database has couples, `couples.parquet` and `couples.csv`), atomically.
 pub fn write(m: &MeasuresTable, dir: &Path, settings: &metrics::MetricsSettings) -> Result<()> {
     table(m).write(dir, "measures")?;
+    if !m.couples.is_empty() {
+        couples_table(m).write(dir, "couples")?;
+    }
     let p = dir.join("measures.md");
-    crate::util::write_atomic(&p, markdown(m, settings).as_bytes()).with_context(|| format!("writing {}", p.display()))
+    let md = markdown(m, settings) + &couples_markdown(m);
+    crate::util::write_atomic(&p, md.as_bytes()).with_context(|| format!("writing {}", p.display()))
 }
