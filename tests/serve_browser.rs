@@ -475,7 +475,6 @@ fn a_person_authors_a_dance_in_headless_chromium() {
         "the other bars change around the fixed one"
     );
     in_view("a fix");
-    save_screenshot("authoring.png", &d.page_png());
 
     // Repeat a phrase: bars 5-6 (Shift+Right), C, to bar 13, V: bars 13-14 dance them again.
     d.keys_to("#timeline .bar[data-bar='4']", "\u{E011}");
@@ -496,6 +495,7 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     d.wait("the redo", "return window.choreo.busy === 0 && window.choreo.version === window.choreo.state.version && document.querySelectorAll('#timeline .bar.fixed').length === 3");
     assert_eq!(bar_segments(&d), repeated);
     in_view("a redo");
+    save_screenshot("authoring.png", &d.page_png());
 
     // A second bar (Enter on the selected bar 13, index 12), judged otherwise (Shift+3 rejects
     // the third, 6 likes the last): the replay must tell the bars apart.

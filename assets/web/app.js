@@ -234,7 +234,9 @@ class Figure {
     this.poses = poses;
     this.scene = scene;
     const base = new THREE.Color().setRGB(...poses.color, THREE.SRGBColorSpace);
-    const tint = (j) => (poses.side[j] < 0 ? base.clone().lerp(LEFT, 0.6) : poses.side[j] > 0 ? base.clone().lerp(RIGHT, 0.6) : base);
+    this.left = base.clone().lerp(LEFT, 0.6);
+    this.right = base.clone().lerp(RIGHT, 0.6);
+    const tint = (j) => (poses.side[j] < 0 ? this.left : poses.side[j] > 0 ? this.right : base);
     this.joints = [];
     this.limbs = [];
     for (const j of poses.visible) {
@@ -462,6 +464,10 @@ async function loadDance() {
   dance.userMoved = false;
   reframe = true;
   const P = dancers[0];
+  // The legend shows the first dancer's own left and right colours.
+  const fig = dance.figures[0];
+  document.querySelector('.limb-legend .left').style.background = `#${fig.left.getHexString(THREE.SRGBColorSpace)}`;
+  document.querySelector('.limb-legend .right').style.background = `#${fig.right.getHexString(THREE.SRGBColorSpace)}`;
   $('dance-info').textContent = `${dancers.length === 2 ? 'a couple, ' : ''}${(P.frames / P.fps).toFixed(1)} s`;
 }
 

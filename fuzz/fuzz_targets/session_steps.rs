@@ -1,5 +1,6 @@
 //! The page's requests through the session's one `step`: each input line is `ROUTE BODY`
-//! (`open {"bar": 3}`, `judge {...}`, `fix {...}`, `more`, `free`, `undo`, `redo`), read with
+//! (`open {"bar": 3}`, `judge {...}`, `fix {...}`, `more`, `free`, `shortlist {...}`, `repeat {...}`,
+//! `undo`, `redo`), read with
 //! the server's own body types ([`choreo::serve::action_of`]) and stepped in order on a fresh
 //! session of the sample database and an 8-bar cut of Vibe Ace: any ids, any order. A step
 //! may be refused (a 4xx); none may panic, and after every step the plan has one segment per
@@ -33,7 +34,9 @@ fn song() -> &'static choreo::session::Song {
         )
         .expect("Vibe Ace");
         music.bars.truncate(8);
-        Box::leak(Box::new(choreo::session::Song::new(db, music, Default::default(), Default::default()).expect("song")))
+        Box::leak(Box::new(
+            choreo::session::Song::standalone(db, music, Default::default(), Default::default()).expect("song"),
+        ))
     })
 }
 
