@@ -287,6 +287,18 @@ fn choreo(cache: &Path, args: &[&str]) -> String {
 const IDLE: &str =
     "return !!(window.choreo && window.choreo.state && window.choreo.busy === 0 && window.choreo.version >= 0)";
 
+/// A script true once the page is idle, shows the dance its state names, and `cond` holds.
+fn settled(cond: &str) -> String {
+    format!("return window.choreo.busy === 0 && window.choreo.version === window.choreo.state.version && {cond}")
+}
+
+/// A script true once the page is idle and candidate `i`'s cell has `class`.
+fn cell_is(i: usize, class: &str) -> String {
+    format!(
+        "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='{i}']\").classList.contains('{class}')"
+    )
+}
+
 fn bar_segments(d: &Driver) -> Vec<u64> {
     d.exec("return Array.from(document.querySelectorAll('#timeline .bar')).map(b => +b.dataset.segment)")
         .as_array()
@@ -347,7 +359,7 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     let first_song = song_of();
     let first_session = d.exec("return window.choreo.session");
     d.keys_to("#song-select", "\u{E015}");
-    d.wait("the second song", "return window.choreo.busy === 0 && window.choreo.state.song !== window.choreo.songs[0].id && window.choreo.version === window.choreo.state.version");
+    d.wait("the second song", &settled("window.choreo.state.song !== window.choreo.songs[0].id"));
     assert_ne!(d.exec("return window.choreo.session"), first_session, "a new song starts a new session");
     in_view("choosing a song");
     // Correct its beat grid by keyboard (G, then the panel's buttons): double the tempo, apply.
@@ -363,7 +375,7 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     assert_eq!(d.exec("return window.choreo.pending.tempo_factor === 2"), json!(true));
     save_screenshot("beat-grid.png", &d.page_png());
     d.keys_to("#grid-apply", "\u{E007}");
-    d.wait("the corrected grid's session", "return window.choreo.busy === 0 && window.choreo.state.grid.tempo_factor === 2 && window.choreo.version === window.choreo.state.version");
+    d.wait("the corrected grid's session", &settled("window.choreo.state.grid.tempo_factor === 2"));
     let bars_doubled = d.exec("return window.choreo.state.bars.length").as_u64().unwrap();
     let tempo_doubled = d.exec("return window.choreo.state.tempo_bpm").as_f64().unwrap();
     assert!(
@@ -372,7 +384,7 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     );
     in_view("correcting the grid");
     d.keys_to("#song-select", "\u{E013}");
-    d.wait("the first song again", "return window.choreo.busy === 0 && window.choreo.state.song === window.choreo.songs[0].id && window.choreo.version === window.choreo.state.version");
+    d.wait("the first song again", &settled("window.choreo.state.song === window.choreo.songs[0].id"));
     assert_eq!(song_of(), first_song);
     let before = bar_segments(&d);
     assert!(before.len() > 20, "the timeline shows the song's bars: {}", before.len());
@@ -460,10 +472,10 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     );
     // Shift+3: reject the third; then like and fix (F) one whose segment differs from bar 4's.
     d.keys(&["+3"]);
-    d.wait("the rejection", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='2']\").classList.contains('reject')");
+    d.wait("the rejection", &cell_is(2, "reject"));
     let k = (0..6).find(|&k| k != 2 && round1[k] != before[4]).unwrap();
     d.keys(&[&(k + 1).to_string()]);
-    d.wait("the like in round 2", &format!("return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='{k}']\").classList.contains('like')"));
+    d.wait("the like in round 2", &cell_is(k, "like"));
     d.keys(&["f"]);
     d.wait("the fix", "return window.choreo.busy === 0 && document.querySelector(\"#timeline .bar[data-bar='4']\").classList.contains('fixed')");
     d.wait("the new dance", "return window.choreo.busy === 0 && window.choreo.version === window.choreo.state.version && window.choreo.version > 0");
@@ -482,17 +494,20 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     d.keys(&["Right"; 8]);
     assert_eq!(d.exec("return window.choreo.selected"), json!(12));
     d.keys(&["v"]);
-    d.wait("the repeat", "return window.choreo.busy === 0 && document.querySelector(\"#timeline .bar[data-bar='13']\").classList.contains('fixed') && window.choreo.version === window.choreo.state.version");
+    d.wait(
+        "the repeat",
+        &settled("document.querySelector(\"#timeline .bar[data-bar='13']\").classList.contains('fixed')"),
+    );
     let repeated = bar_segments(&d);
     assert_eq!((repeated[12], repeated[13]), (repeated[4], repeated[5]), "the phrase is danced again");
     assert_eq!(repeated[4], round1[k]);
     in_view("a repeat");
     // Z: the whole repeat taken back at once; Shift+Z: again.
     d.keys(&["z"]);
-    d.wait("the undo", "return window.choreo.busy === 0 && window.choreo.version === window.choreo.state.version && document.querySelectorAll('#timeline .bar.fixed').length === 1");
+    d.wait("the undo", &settled("document.querySelectorAll('#timeline .bar.fixed').length === 1"));
     in_view("an undo");
     d.keys(&["+z"]);
-    d.wait("the redo", "return window.choreo.busy === 0 && window.choreo.version === window.choreo.state.version && document.querySelectorAll('#timeline .bar.fixed').length === 3");
+    d.wait("the redo", &settled("document.querySelectorAll('#timeline .bar.fixed').length === 3"));
     assert_eq!(bar_segments(&d), repeated);
     in_view("a redo");
     save_screenshot("authoring.png", &d.page_png());
@@ -506,9 +521,9 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     );
     let bar12 = segs(&d);
     d.keys(&["+3"]);
-    d.wait("the rejection on bar 12", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='2']\").classList.contains('reject')");
+    d.wait("the rejection on bar 12", &cell_is(2, "reject"));
     d.keys(&["6"]);
-    d.wait("the like on bar 12", "return window.choreo.busy === 0 && document.querySelector(\"#grid .cell[data-index='5']\").classList.contains('like')");
+    d.wait("the like on bar 12", &cell_is(5, "like"));
 
     // ?: the keys; Esc closes them.
     d.keys(&["?"]);

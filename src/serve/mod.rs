@@ -16,8 +16,8 @@
 //! |---|---|
 //! | `GET /` and `/assets/...` | the page and its scripts |
 //! | `GET /api/songs` | the songs offered (`--music` FILE or DIR, and uploads) and the upload limit |
-//! | `POST /api/songs?name=FILE` (the file as the body) | upload a song: decoded and analysed before it is accepted (201; 413 too large; 422 not audio) |
-//! | `POST /api/sessions` (`{song, grid}` optional) | a new session on a song (the first by default), on its detected or a corrected beat grid: the timeline and the first dance |
+//! | `POST /api/songs?name=FILE` (the file as the body) | upload a song, decoded and analysed first (413 too large; 422 not audio) |
+//! | `POST /api/sessions` (`{song, grid}` optional) | a new session on a song (the first by default) and grid: its timeline |
 //! | `GET /api/sessions/{id}` | the timeline: each bar's RMS, beats, state and segment |
 //! | `GET /api/sessions/{id}/music` | the session's song (byte ranges supported) |
 //! | `GET /api/sessions/{id}/grid` | its beat grid: detected, the correction, corrected, a proposed metrical level, the waveform |
@@ -1124,6 +1124,9 @@ async fn upload_song(
 ) -> Result<Response, ApiError> {
     let name = q.get("name").cloned().unwrap_or_default();
     let limit = app.0.songs.upload_limit;
+    if limit == 0 {
+        return Err(ApiError::new(StatusCode::FORBIDDEN, songs::UploadError::Off.to_string()));
+    }
     let bytes = axum::body::to_bytes(body, limit + 1).await.map_err(|_| {
         ApiError::new(
             StatusCode::PAYLOAD_TOO_LARGE,
@@ -1139,6 +1142,7 @@ async fn upload_song(
                     StatusCode::UNPROCESSABLE_ENTITY
                 }
                 songs::UploadError::Full(_) => StatusCode::INSUFFICIENT_STORAGE,
+                songs::UploadError::Off => StatusCode::FORBIDDEN,
                 songs::UploadError::Io(_) => StatusCode::INTERNAL_SERVER_ERROR,
             };
             ApiError::new(status, e.to_string())

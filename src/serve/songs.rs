@@ -99,6 +99,8 @@ pub enum UploadError {
     NotAudio { name: String, why: String },
     #[error("the server holds its most uploaded songs ({0}); choose one of them, or restart it")]
     Full(usize),
+    #[error("this server takes no uploads (started with --upload-limit-mb 0)")]
+    Off,
     #[error("the upload cannot be stored: {0}")]
     Io(String),
 }
@@ -268,6 +270,9 @@ impl Songs {
     /// returned (the one already there for a file the server has).
     pub fn upload(&self, name: &str, body: &[u8]) -> Result<Arc<Entry>, UploadError> {
         let shown_name = crate::util::shown(name, 120);
+        if self.upload_limit == 0 {
+            return Err(UploadError::Off);
+        }
         if body.len() > self.upload_limit {
             return Err(UploadError::TooLarge { name: shown_name, size: body.len(), limit: self.upload_limit });
         }
