@@ -917,8 +917,30 @@ fn songs_from_a_folder_and_from_uploads() {
     fails("POST", &format!("{u}/api/songs?name=notes.txt"), Some("hello"), 422, "notes.txt: not an audio file name");
     fails("POST", &format!("{u}/api/songs?name=fake.mp3"), Some("hello, not a song"), 422, "fake.mp3: not audio");
     let big = "x".repeat(3_000_001);
-    fails("POST", &format!("{u}/api/songs?name=big.ogg"), Some(&big), 413, "more than this server accepts");
+    fails("POST", &format!("{u}/api/songs?name=big.ogg"), Some(&big), 413, "larger than this server accepts");
     fails("POST", &format!("{u}/api/sessions"), Some(r#"{"song": "nope"}"#), 404, "no song");
+    // WAV headers no decoder should trust: a rate of 0 (a division by zero in the resampler
+    // once: a 500), 1 Hz and 4 GHz (gigabytes to resample): refused by their rate, at once.
+    fn files(dir: &std::path::Path) -> usize {
+        std::fs::read_dir(dir)
+            .map_or(0, |d| d.filter_map(|e| e.ok()).map(|e| if e.path().is_dir() { files(&e.path()) } else { 1 }).sum())
+    }
+    let cached = || files(&tmp.path().join("cache"));
+    let cached_before = cached();
+    for rate in [0u32, 1, u32::MAX] {
+        let bytes = wav(rate, 20_000);
+        let (code, body) = post_bytes(&format!("{u}/api/songs?name=odd.wav"), &bytes);
+        let text = String::from_utf8_lossy(&body);
+        assert_eq!(code, 422, "rate {rate}: {text}");
+        assert!(text.contains("sample rate") && text.contains("odd.wav"), "rate {rate}: {text}");
+    }
+    // Silence decodes but has no beat: refused as such, and nothing of it is cached or kept.
+    let (code, body) = post_bytes(&format!("{u}/api/songs?name=quiet.wav"), &wav(8000, 80_000));
+    let text = String::from_utf8_lossy(&body).into_owned();
+    assert!(code == 422 && text.contains("quiet.wav: no bars"), "{code} {text}");
+    assert_eq!(cached(), cached_before, "a refused upload leaves no analysis behind");
+    let stored = std::fs::read_dir(logs.join("songs")).map_or(0, |d| d.count());
+    assert_eq!(stored, 0, "nothing of a refused upload is stored, not even a temporary");
     assert_eq!(ok_json("GET", &format!("{u}/api/songs"), None)["songs"].as_array().unwrap().len(), 1);
 
     // A real upload (the other sample track).
@@ -926,7 +948,12 @@ fn songs_from_a_folder_and_from_uploads() {
     let resp = common::server::agent().post(&format!("{u}/api/songs?name=My%20Song.ogg")).send(&bytes[..]).unwrap();
     assert_eq!(resp.status().as_u16(), 201);
     let up: Value = serde_json::from_slice(&resp.into_body().read_to_vec().unwrap()).unwrap();
-    assert_eq!(up["name"], "My Song.ogg");
+    assert_eq!(up["name"], "My_Song.ogg", "the name as stored");
+    // The same file again, under another (long) name: the song the server has, 200.
+    let long = format!("{}.ogg", "B".repeat(120));
+    let (code, again) = post_bytes(&format!("{u}/api/songs?name={long}"), &bytes);
+    assert_eq!(code, 200, "{}", String::from_utf8_lossy(&again));
+    assert_eq!(serde_json::from_slice::<Value>(&again).unwrap()["id"], up["id"]);
     assert_eq!(up["uploaded"], true);
     let song = up["id"].as_str().unwrap().to_string();
     let st = ok_json("POST", &format!("{u}/api/sessions"), Some(json!({ "song": song })));
@@ -961,6 +988,10 @@ fn songs_from_a_folder_and_from_uploads() {
         422,
         "tempo_factor",
     );
+    let most_negative = json!({ "song": song, "grid": { "downbeat_shift": i64::MIN } }).to_string();
+    fails("POST", &format!("{u}/api/sessions"), Some(&most_negative), 422, "downbeat_shift");
+    // A query that does not parse is answered in JSON like every other error.
+    fails("GET", &format!("{u}/api/sessions/{grid_id}/previews?bar=abc"), None, 400, "bar");
     drop(s);
 
     // After a restart the upload is offered again and its session resumes as it was.
@@ -974,4 +1005,31 @@ fn songs_from_a_folder_and_from_uploads() {
     let back = ok_json("POST", &format!("{u}/api/sessions/{grid_id}/resume"), None);
     assert_eq!(back["bars"].as_array().unwrap().len(), n2, "resumed on its corrected grid");
     assert_eq!(back["grid"]["downbeat_shift"], 1);
+}
+
+/// A mono 16-bit PCM WAV of `samples` zeros whose header says `rate` Hz.
+fn wav(rate: u32, samples: u32) -> Vec<u8> {
+    let data = samples * 2;
+    let mut v = Vec::new();
+    v.extend_from_slice(b"RIFF");
+    v.extend_from_slice(&(36 + data).to_le_bytes());
+    v.extend_from_slice(b"WAVEfmt ");
+    v.extend_from_slice(&16u32.to_le_bytes());
+    v.extend_from_slice(&1u16.to_le_bytes());
+    v.extend_from_slice(&1u16.to_le_bytes());
+    v.extend_from_slice(&rate.to_le_bytes());
+    v.extend_from_slice(&rate.wrapping_mul(2).to_le_bytes());
+    v.extend_from_slice(&2u16.to_le_bytes());
+    v.extend_from_slice(&16u16.to_le_bytes());
+    v.extend_from_slice(b"data");
+    v.extend_from_slice(&data.to_le_bytes());
+    v.resize(v.len() + data as usize, 0);
+    v
+}
+
+/// POSTs raw bytes; the status and the body.
+fn post_bytes(url: &str, bytes: &[u8]) -> (u16, Vec<u8>) {
+    let resp = common::server::agent().post(url).send(bytes).unwrap();
+    let code = resp.status().as_u16();
+    (code, resp.into_body().read_to_vec().unwrap())
 }

@@ -20,6 +20,10 @@ use symphonia::core::meta::MetadataOptions;
 /// The analysis sample rate (librosa's default).
 pub const ANALYSIS_RATE_HZ: u32 = 22050;
 
+/// The sample rates read (Hz): a header outside them is refused, not resampled (a rate of 0
+/// cannot be, and one of 4 GHz or 1 Hz would take gigabytes of memory to resample).
+pub const SOURCE_RATES_HZ: std::ops::RangeInclusive<u32> = 4_000..=384_000;
+
 /// Why an audio file could not be decoded.
 #[derive(Debug, thiserror::Error)]
 pub enum DecodeError {
@@ -175,6 +179,16 @@ pub fn decode_stream(path: &Path, sink: &mut dyn MonoSink) -> Result<StreamEnd, 
         }
         let rate = buf.spec().rate();
         let ch = buf.spec().channels().count();
+        if !SOURCE_RATES_HZ.contains(&rate) {
+            return Err(DecodeError::Unsupported {
+                path: path.to_owned(),
+                message: format!(
+                    "a sample rate of {rate} Hz (choreo reads {} to {} Hz)",
+                    SOURCE_RATES_HZ.start(),
+                    SOURCE_RATES_HZ.end()
+                ),
+            });
+        }
         if decoded_any && (rate != sample_rate_hz || ch != channels) {
             // A chained stream with a different format: stop at the change.
             break;
@@ -265,6 +279,9 @@ pub struct StreamResampler {
 
 impl StreamResampler {
     pub fn new(rate_in: u32, rate_out: u32) -> Result<StreamResampler, ResampleError> {
+        if rate_in == 0 || rate_out == 0 {
+            return Err(ResampleError(format!("cannot resample from {rate_in} Hz to {rate_out} Hz")));
+        }
         let (si, so) = (rate_in as usize, rate_out as usize);
         let g = gcd(si, so);
         let (min_in, min_out) = (si / g, so / g);

@@ -45,7 +45,7 @@ impl GridCorrection {
         if ![0.5, 1.0, 2.0].contains(&self.tempo_factor) {
             return Err(format!("tempo_factor must be 0.5, 1 or 2, not {}", self.tempo_factor));
         }
-        if self.downbeat_shift.abs() > 16 {
+        if self.downbeat_shift.unsigned_abs() > 16 {
             return Err(format!("downbeat_shift must be within 16 beats, not {}", self.downbeat_shift));
         }
         if !(self.offset_s.is_finite() && self.offset_s.abs() <= 1.0) {

@@ -922,7 +922,30 @@ async fn guard(State(app): State<App>, req: Request, next: axum::middleware::Nex
             }
         }
     }
-    next.run(req).await
+    json_errors(next.run(req).await).await
+}
+
+/// A 4xx that an extractor answered in plain text (a query or a path that does not parse, a
+/// body past its limit) said as every other error is: `{"error": ...}`.
+async fn json_errors(resp: Response) -> Response {
+    let json = resp
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("application/json"));
+    if !resp.status().is_client_error() || json {
+        return resp;
+    }
+    let (parts, body) = resp.into_parts();
+    let text = axum::body::to_bytes(body, 64 << 10).await.unwrap_or_default();
+    let message = crate::util::shown(String::from_utf8_lossy(&text).trim(), 400);
+    let mut out = ApiError::new(parts.status, message).into_response();
+    for name in [header::ALLOW, header::CONTENT_RANGE] {
+        if let Some(v) = parts.headers.get(&name) {
+            out.headers_mut().insert(name, v.clone());
+        }
+    }
+    out
 }
 
 async fn asset(uri: axum::http::Uri) -> Response {
@@ -1130,7 +1153,7 @@ async fn upload_song(
     let bytes = axum::body::to_bytes(body, limit + 1).await.map_err(|_| {
         ApiError::new(
             StatusCode::PAYLOAD_TOO_LARGE,
-            songs::UploadError::TooLarge { name: crate::util::shown(&name, 120), size: limit + 1, limit }.to_string(),
+            songs::UploadError::TooLarge { name: crate::util::shown(&name, 120), limit }.to_string(),
         )
     })?;
     let a = app.clone();
@@ -1138,10 +1161,10 @@ async fn upload_song(
         a.0.songs.upload(&name, &bytes).map_err(|e| {
             let status = match e {
                 songs::UploadError::TooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
-                songs::UploadError::NotAudioName { .. } | songs::UploadError::NotAudio { .. } => {
-                    StatusCode::UNPROCESSABLE_ENTITY
-                }
-                songs::UploadError::Full(_) => StatusCode::INSUFFICIENT_STORAGE,
+                songs::UploadError::NotAudioName { .. }
+                | songs::UploadError::NotAudio { .. }
+                | songs::UploadError::NoBars { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+                songs::UploadError::Full(_) => StatusCode::CONFLICT,
                 songs::UploadError::Off => StatusCode::FORBIDDEN,
                 songs::UploadError::Io(_) => StatusCode::INTERNAL_SERVER_ERROR,
             };
@@ -1149,7 +1172,9 @@ async fn upload_song(
         })
     })
     .await?;
-    Ok((StatusCode::CREATED, Json(song_view(&e))).into_response())
+    // 201 for a new song; 200 for a file the server already offers (nothing was stored).
+    let (e, created) = e;
+    Ok((if created { StatusCode::CREATED } else { StatusCode::OK }, Json(song_view(&e))).into_response())
 }
 
 async fn resume_session(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {

@@ -66,8 +66,11 @@ impl Entry {
             .clone()
     }
 
-    /// The audio type of the file, by its ending.
+    /// The audio type of the file: by its first bytes, else by its ending.
     pub fn content_type(&self) -> &'static str {
+        if let Some(t) = self.bytes().ok().and_then(|b| sniff(&b)) {
+            return t;
+        }
         match extension(&self.path).as_deref() {
             Some("ogg" | "oga") => "audio/ogg",
             Some("mp3") => "audio/mpeg",
@@ -91,13 +94,17 @@ fn is_audio(path: &Path) -> bool {
 /// Why an upload is refused (the page shows the sentence).
 #[derive(Debug, thiserror::Error)]
 pub enum UploadError {
-    #[error("{name}: the file is {size} bytes, more than this server accepts ({limit} bytes)")]
-    TooLarge { name: String, size: usize, limit: usize },
+    #[error("{name}: the file is larger than this server accepts ({limit} bytes)")]
+    TooLarge { name: String, limit: usize },
     #[error("{name}: not an audio file name (choreo reads {})", AUDIO_EXTENSIONS.join(", "))]
     NotAudioName { name: String },
     #[error("{name}: not audio choreo can read: {why}")]
     NotAudio { name: String, why: String },
-    #[error("the server holds its most uploaded songs ({0}); choose one of them, or restart it")]
+    #[error("{name}: no bars were found in the music (no steady beat to dance to)")]
+    NoBars { name: String },
+    #[error(
+        "the server holds its most uploaded songs ({0}); choose one of them (or remove some from the log folder's songs/)"
+    )]
     Full(usize),
     #[error("this server takes no uploads (started with --upload-limit-mb 0)")]
     Off,
@@ -268,30 +275,20 @@ impl Songs {
     /// Takes an uploaded file: refused past the size limit, for a name that is not audio, or
     /// for bytes that do not decode; else stored (atomically) and analysed, and its entry
     /// returned (the one already there for a file the server has).
-    pub fn upload(&self, name: &str, body: &[u8]) -> Result<Arc<Entry>, UploadError> {
+    pub fn upload(&self, name: &str, body: &[u8]) -> Result<(Arc<Entry>, bool), UploadError> {
         let shown_name = crate::util::shown(name, 120);
         if self.upload_limit == 0 {
             return Err(UploadError::Off);
         }
         if body.len() > self.upload_limit {
-            return Err(UploadError::TooLarge { name: shown_name, size: body.len(), limit: self.upload_limit });
+            return Err(UploadError::TooLarge { name: shown_name, limit: self.upload_limit });
         }
-        // Only the name's last component, in safe characters: it never names a path.
-        let base = Path::new(name).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let safe: String = base
-            .chars()
-            .map(|c| if c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-' | ' ') { c } else { '_' })
-            .take(100)
-            .collect();
-        let safe = safe.trim_start_matches('.').to_string();
-        if !is_audio(Path::new(&safe)) {
-            return Err(UploadError::NotAudioName { name: shown_name });
-        }
+        let safe = safe_name(name).ok_or_else(|| UploadError::NotAudioName { name: shown_name.clone() })?;
         let hash = crate::util::content_hash(body);
         if let Some(e) = self.find(&hash) {
-            return Ok(e);
+            return Ok((e, false));
         }
-        if self.list().iter().filter(|e| e.uploaded).count() >= self.max_uploads {
+        if self.uploads() >= self.max_uploads {
             return Err(UploadError::Full(self.max_uploads));
         }
         std::fs::create_dir_all(&self.upload_dir)
@@ -299,25 +296,77 @@ impl Songs {
         let path = self.upload_dir.join(format!("{}-{safe}", &hash[..16]));
         let ext = extension(Path::new(&safe)).unwrap_or_default();
         let tmp = self.upload_dir.join(format!(".upload-{}-{:08x}.{ext}", std::process::id(), rand::random::<u32>()));
+        // Removed however the analysis ends (an error, or a panic in a decoder).
+        struct Gone<'a>(&'a Path);
+        impl Drop for Gone<'_> {
+            fn drop(&mut self) {
+                let _ = std::fs::remove_file(self.0);
+            }
+        }
         std::fs::write(&tmp, body).map_err(|e| UploadError::Io(format!("{}: {e}", tmp.display())))?;
-        // Decoded and analysed before it is accepted.
-        let analysed = self.analyse(&tmp);
-        let _ = std::fs::remove_file(&tmp);
-        let mut song = analysed.map_err(|why| UploadError::NotAudio {
-            name: shown_name.clone(),
-            why: why.replace(&tmp.display().to_string(), "the file"),
-        })?;
+        let gone = Gone(&tmp);
+        // Decoded and analysed before it is accepted, and not cached: a refused upload leaves
+        // nothing behind.
+        let prefix = format!("{}: ", tmp.display());
+        let music = crate::music::analyze_file(&tmp, &self.music)
+            .map_err(|e| UploadError::NotAudio { name: shown_name.clone(), why: e.to_string().replace(&prefix, "") })?;
+        drop(gone);
+        if music.bars.is_empty() {
+            return Err(UploadError::NoBars { name: shown_name });
+        }
+        let mut song = Song::new(self.library.clone(), music)
+            .map_err(|e| UploadError::NotAudio { name: shown_name.clone(), why: e.to_string() })?;
+        // Counted again under the lock the entry goes in with: uploads at once cannot pass it.
+        let mut entries = self.entries.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(there) = entries.iter().find(|x| x.hash == hash) {
+            return Ok((there.clone(), false));
+        }
+        if entries.iter().filter(|e| e.uploaded).count() >= self.max_uploads {
+            return Err(UploadError::Full(self.max_uploads));
+        }
         crate::util::write_atomic(&path, body).map_err(|e| UploadError::Io(format!("{}: {e}", path.display())))?;
         song.music.path = path.display().to_string();
         let song: &'static Song = Box::leak(Box::new(song));
-        let e = Entry::new(path, body, shown_name, true);
+        let e = Entry::new(path, body, crate::util::shown(&safe, 120), true);
         let _ = e.song.set(Ok(song));
         let e = Arc::new(e);
-        let mut entries = self.entries.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some(there) = entries.iter().find(|x| x.hash == e.hash) {
-            return Ok(there.clone());
-        }
         entries.push(e.clone());
-        Ok(e)
+        Ok((e, true))
+    }
+
+    /// Uploaded songs held.
+    fn uploads(&self) -> usize {
+        self.list().iter().filter(|e| e.uploaded).count()
+    }
+}
+
+/// An upload's name as stored: its last component, in safe characters (letters, digits, `.`,
+/// `_`, `-`), its stem cut to 80 characters and its audio ending kept; None for a name that is
+/// not an audio file's.
+fn safe_name(name: &str) -> Option<String> {
+    let base = Path::new(name).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let clean: String =
+        base.chars().map(|c| if c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-') { c } else { '_' }).collect();
+    let (stem, ext) = clean.rsplit_once('.')?;
+    let ext = ext.to_ascii_lowercase();
+    let stem: String = stem.trim_start_matches(['.', '_']).chars().take(80).collect();
+    (AUDIO_EXTENSIONS.contains(&ext.as_str()) && !stem.is_empty()).then(|| format!("{stem}.{ext}"))
+}
+
+/// The audio type of a file by its first bytes (an ending may lie), where they say.
+pub fn sniff(bytes: &[u8]) -> Option<&'static str> {
+    let at = |i: usize, m: &[u8]| bytes.get(i..i + m.len()) == Some(m);
+    if at(0, b"OggS") {
+        Some("audio/ogg")
+    } else if at(0, b"RIFF") && at(8, b"WAVE") {
+        Some("audio/wav")
+    } else if at(0, b"fLaC") {
+        Some("audio/flac")
+    } else if at(4, b"ftyp") {
+        Some("audio/mp4")
+    } else if at(0, b"ID3") || (bytes.len() > 1 && bytes[0] == 0xff && bytes[1] & 0xe0 == 0xe0) {
+        Some("audio/mpeg")
+    } else {
+        None
     }
 }
