@@ -1033,3 +1033,49 @@ fn post_bytes(url: &str, bytes: &[u8]) -> (u16, Vec<u8>) {
     let code = resp.status().as_u16();
     (code, resp.into_body().read_to_vec().unwrap())
 }
+
+/// A server with `role = "couple"`: the page's dance and every preview carry both partners
+/// (on the same frames), and both export as BVH with the same frame count; a single dancer's
+/// session has no follower to export.
+#[test]
+fn a_couple_server_sends_and_exports_both_partners() {
+    let tmp = tempfile::tempdir().unwrap();
+    let config = tmp.path().join("couple.toml");
+    std::fs::write(&config, "[synthesis]\nrole = \"couple\"\n").unwrap();
+    let s = Server::start_with(
+        &sample_db_file(),
+        &common::vibe_ace(),
+        &tmp.path().join("logs"),
+        &tmp.path().join("cache"),
+        &["--config", config.to_str().unwrap()],
+    );
+    let u = &s.url;
+    let (_, id) = new_session(u);
+    let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");
+    let (code, bin) = request("GET", &api("dance"), None);
+    assert_eq!(code, 200);
+    let dancers = choreo::render::poses::decode(&bin).unwrap();
+    assert_eq!(dancers.len(), 2, "leader and follower");
+    assert_eq!(dancers[0].frames, dancers[1].frames);
+    assert_ne!(dancers[0].color, dancers[1].color, "each partner in its colour");
+    let r = ok_json("POST", &api("open"), Some(json!({"bar": 3})));
+    assert_eq!(r["dancers_per_candidate"], 2);
+    let (_, bin) = request("GET", &api("previews?bar=3"), None);
+    assert_eq!(choreo::render::poses::decode(&bin).unwrap().len(), 12, "both partners of 6 candidates");
+    let frames = |text: &[u8]| -> usize {
+        let t = String::from_utf8_lossy(text);
+        let line = t.lines().find(|l| l.starts_with("Frames:")).unwrap_or_else(|| panic!("no Frames: line"));
+        line.trim_start_matches("Frames:").trim().parse().unwrap()
+    };
+    let (c1, lead) = request("GET", &api("export.bvh"), None);
+    let (c2, follow) = request("GET", &api("export.follow.bvh"), None);
+    assert_eq!((c1, c2), (200, 200));
+    assert!(frames(&lead) > 1000 && frames(&lead) == frames(&follow), "the same frames");
+    assert_ne!(lead, follow);
+    drop(s);
+
+    // One dancer: no follower.
+    let s = Server::start(&sample_db_file(), &common::vibe_ace(), &tmp.path().join("logs1"), &tmp.path().join("cache"));
+    let (_, id) = new_session(&s.url);
+    fails("GET", &format!("{}/api/sessions/{id}/export.follow.bvh", s.url), None, 404, "one dancer");
+}

@@ -468,6 +468,7 @@ async function loadDance() {
   const fig = dance.figures[0];
   document.querySelector('.limb-legend .left').style.background = `#${fig.left.getHexString(THREE.SRGBColorSpace)}`;
   document.querySelector('.limb-legend .right').style.background = `#${fig.right.getHexString(THREE.SRGBColorSpace)}`;
+  $('export-follow').hidden = dancers.length < 2;
   $('dance-info').textContent = `${dancers.length === 2 ? 'a couple, ' : ''}${(P.frames / P.fps).toFixed(1)} s`;
 }
 
@@ -1143,6 +1144,7 @@ async function useSession(s) {
   $('candidates-panel').hidden = true;
   history.replaceState(null, '', `/?session=${s.session}`);
   $('export-bvh').href = `/api/sessions/${s.session}/export.bvh`;
+  $('export-follow').href = `/api/sessions/${s.session}/export.follow.bvh`;
   $('export-mp4').href = `/api/sessions/${s.session}/export.mp4`;
   $('export-log').href = `/api/sessions/${s.session}/log.jsonl`;
   pause();

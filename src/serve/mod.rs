@@ -34,6 +34,7 @@
 //! | `POST /api/sessions/{id}/undo` | take back the last step |
 //! | `POST /api/sessions/{id}/redo` | take the last step undone again |
 //! | `GET /api/sessions/{id}/export.bvh`, `export.mp4`, `log.jsonl` | take the work away (`export.mp4` waits in the export queue) |
+//! | `GET /api/sessions/{id}/export.follow.bvh` | a couple dance's follower (`export.bvh`: its leader), the same frames |
 //! | `POST /api/sessions/{id}/export.mp4` | queue an MP4 export: 202 with its job and place (429 when the queue is full) |
 //! | `GET /api/sessions/{id}/exports/{job}` (`/file`) | where the export stands (queued n-th, rendering x %, done), then its video |
 //! | `POST /api/sessions/{id}/resume` | bring back a session of the log folder (one ended to make room: 410) |
@@ -439,6 +440,7 @@ impl App {
             .route("/api/sessions/{id}/undo", post(undo))
             .route("/api/sessions/{id}/redo", post(redo))
             .route("/api/sessions/{id}/export.bvh", get(export_bvh))
+            .route("/api/sessions/{id}/export.follow.bvh", get(export_follow_bvh))
             .route("/api/sessions/{id}/export.mp4", get(export_mp4).post(start_export))
             .route("/api/sessions/{id}/exports/{job}", get(export_status))
             .route("/api/sessions/{id}/exports/{job}/file", get(export_file))
@@ -1381,16 +1383,35 @@ fn attachment(kind: &'static str, name: String, bytes: Vec<u8>) -> Response {
 }
 
 async fn export_bvh(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
-    with_session(app, id, |id, live| {
-        let d = live
+    export_dancer_bvh(app, id, 0).await
+}
+
+/// A couple dance's follower, with the leader's frames (`export.bvh` is the leader's).
+async fn export_follow_bvh(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
+    export_dancer_bvh(app, id, 1).await
+}
+
+/// Dancer `which` of the session's dance as BVH at the output rate (0: the dance, or a
+/// couple's leader; 1: a couple's follower).
+async fn export_dancer_bvh(app: App, id: String, which: usize) -> Result<Response, ApiError> {
+    with_session(app, id, move |id, live| {
+        let mut dancers = live
             .auth
             .song()
-            .full_rate(&live.auth.plan)
+            .full_rate_dancers(&live.auth.plan)
             .map_err(|e| ApiError::new(StatusCode::CONFLICT, format!("the dance cannot be assembled: {e}")))?;
+        if which >= dancers.len() {
+            return Err(ApiError::new(
+                StatusCode::NOT_FOUND,
+                "this dance has one dancer: its BVH is export.bvh (a follower is exported for role = \"couple\")",
+            ));
+        }
+        let d = dancers.swap_remove(which);
         let text = crate::motion::bvh::bvh_text(&d.skeleton, d.frame_time_s, &d.channels);
         let path = live.log.path().to_path_buf();
         live.log.append(Event::Export { format: "bvh".into() }).map_err(|e| log_failed(&path, e))?;
-        Ok(attachment("text/plain; charset=utf-8", format!("choreo-{id}.bvh"), text.into_bytes()))
+        let name = if which == 0 { format!("choreo-{id}.bvh") } else { format!("choreo-{id}.follow.bvh") };
+        Ok(attachment("text/plain; charset=utf-8", name, text.into_bytes()))
     })
     .await
 }
