@@ -323,7 +323,6 @@ const canvas = $('gl');
 const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, alpha: true });
 renderer.setPixelRatio(1);
 renderer.setClearColor(0x000000, 0);
-app.webglContexts = () => 1;
 
 // A region of the page (an element) with its own scene and camera, drawn by the one renderer.
 class View {

@@ -1195,8 +1195,8 @@ struct DanceView<'a> {
     dancers: &'a [Poses],
 }
 
-/// The whole dance as the page draws it, in the compact binary payload ([`poses::encode`];
-/// the version in the `x-choreo-version` header), built once per change of the dance.
+/// The whole dance as the page draws it, in the compact binary payload ([`poses::encode`]),
+/// built once per change of the dance (the page reads its version from the session's state).
 async fn session_dance(State(app): State<App>, SessionId(id): SessionId) -> Result<Response, ApiError> {
     with_session(app, id, |_, live| {
         let version = live.auth.version;
@@ -1208,9 +1208,7 @@ async fn session_dance(State(app): State<App>, SessionId(id): SessionId) -> Resu
                 b
             }
         };
-        let mut r = ([(header::CONTENT_TYPE, "application/octet-stream")], bytes).into_response();
-        r.headers_mut().insert("x-choreo-version", HeaderValue::from(version));
-        Ok(r)
+        Ok(([(header::CONTENT_TYPE, "application/octet-stream")], bytes).into_response())
     })
     .await
 }
