@@ -405,6 +405,7 @@ fn bench_synth(rows: &mut Vec<Row>, db: &choreo::features::Database, big: &Featu
         forbid_adjacent_repeat: true,
         graph_k: settings.graph_k,
         variety: None,
+        mirrored: Default::default(),
     };
     let (p, t20k) = time(|| problem.shortest_path().expect("path"));
     rows.push(Row {

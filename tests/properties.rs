@@ -58,6 +58,7 @@ proptest! {
             forbid_adjacent_repeat: forbid,
             graph_k,
             variety: None,
+            mirrored: Default::default(),
         };
         match (problem.dijkstra(), problem.dynamic_programme()) {
             (Some(a), Some(b)) => {

@@ -177,6 +177,7 @@ fn mp4_in_sync_with(music_path: std::path::PathBuf) {
         .map(|b| choreo::synthesis::assemble::Placement {
             segment: seg + b,
             bar_beats_s: music.bars[b].beats_s.clone(),
+            mirrored: false,
         })
         .collect();
     let dance = choreo::synthesis::assemble::assemble(db, &placements, 60.0, 0.2).unwrap();
@@ -397,7 +398,11 @@ fn the_grid_labels_each_cell_and_the_title_covers_none() {
         .map(|i| {
             choreo::synthesis::assemble::assemble(
                 db,
-                &[choreo::synthesis::assemble::Placement { segment: 3 + 11 * i, bar_beats_s: bar.beats_s.clone() }],
+                &[choreo::synthesis::assemble::Placement {
+                    segment: 3 + 11 * i,
+                    bar_beats_s: bar.beats_s.clone(),
+                    mirrored: false,
+                }],
                 60.0,
                 0.0,
             )
@@ -434,7 +439,11 @@ fn the_candidate_grid_shows_a_dancer_in_each_cell() {
         .map(|i| {
             choreo::synthesis::assemble::assemble(
                 db,
-                &[choreo::synthesis::assemble::Placement { segment: 3 + 11 * i, bar_beats_s: bar.beats_s.clone() }],
+                &[choreo::synthesis::assemble::Placement {
+                    segment: 3 + 11 * i,
+                    bar_beats_s: bar.beats_s.clone(),
+                    mirrored: false,
+                }],
                 60.0,
                 0.0,
             )
@@ -503,7 +512,11 @@ fn takes_and_dances_are_drawn_by_the_databases_joint_map_and_hidden_joints() {
     let music = common::analysis(&common::vibe_ace());
     let dance = choreo::synthesis::assemble::assemble(
         &db,
-        &[choreo::synthesis::assemble::Placement { segment: 3, bar_beats_s: music.bars[2].beats_s.clone() }],
+        &[choreo::synthesis::assemble::Placement {
+            segment: 3,
+            bar_beats_s: music.bars[2].beats_s.clone(),
+            mirrored: false,
+        }],
         30.0,
         0.0,
     )

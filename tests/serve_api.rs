@@ -1072,6 +1072,10 @@ fn a_couple_server_sends_and_exports_both_partners() {
     assert_eq!((c1, c2), (200, 200));
     assert!(frames(&lead) > 1000 && frames(&lead) == frames(&follow), "the same frames");
     assert_ne!(lead, follow);
+    // A couple is not mirrored: refused with the reason, the session as it was.
+    fails("POST", &api("mirror"), Some(r#"{"bar": 3}"#), 409, "couple dance cannot be mirrored");
+    let after = ok_json("GET", &format!("{u}/api/sessions/{id}"), None);
+    assert!(after["bars"].as_array().unwrap().iter().all(|b| b["mirrored"] == false && b["fixed"] == false));
     drop(s);
 
     // One dancer: no follower.

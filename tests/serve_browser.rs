@@ -510,6 +510,20 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     d.wait("the redo", &settled("document.querySelectorAll('#timeline .bar.fixed').length === 3"));
     assert_eq!(bar_segments(&d), repeated);
     in_view("a redo");
+    // R: the selected bar 13 (index 12) danced mirrored, the same segment; the dance changes.
+    assert_eq!(d.exec("return window.choreo.selected"), json!(12));
+    let version = d.exec("return window.choreo.version");
+    d.keys(&["r"]);
+    d.wait(
+        "the mirror",
+        &settled("document.querySelector(\"#timeline .bar[data-bar='12']\").classList.contains('mirrored')"),
+    );
+    assert_ne!(d.exec("return window.choreo.version"), version, "the dance is drawn again");
+    assert_eq!(bar_segments(&d)[12], repeated[12], "a mirror keeps the bar's segment");
+    assert_eq!(d.exec("return window.choreo.state.bars.filter(b => b.mirrored).map(b => b.bar)"), json!([12]));
+    assert_eq!(d.exec("return document.getElementById('mirror').getAttribute('aria-pressed')"), json!("true"));
+    let mirrored = bar_segments(&d);
+    in_view("a mirror");
     save_screenshot("authoring.png", &d.page_png());
 
     // A second bar (Enter on the selected bar 13, index 12), judged otherwise (Shift+3 rejects
@@ -561,7 +575,7 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     d.wait("the reloaded page", IDLE);
     assert_eq!(d.exec("return window.choreo.session"), session, "the reload keeps its session");
     assert_eq!(d.exec("return document.querySelectorAll('#timeline .bar.fixed').length"), json!(3));
-    assert_eq!(bar_segments(&d), repeated);
+    assert_eq!(bar_segments(&d), mirrored);
     let kept = d.exec("return window.choreo.state.bars.map(b => b.shortlist)");
 
     // Export the BVH: choreo metrics reads it.
@@ -665,8 +679,8 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     assert!(out.join("sessions.csv").is_file());
 
     // A session resumed on a restarted server (from its log) is the one that was left: its
-    // song, its dance, its fixed bars and its shortlists.
-    let fixed = d.exec("return window.choreo.state.bars.map(b => b.fixed)");
+    // song, its dance, its fixed and mirrored bars and its shortlists.
+    let fixed = d.exec("return window.choreo.state.bars.map(b => [b.fixed, b.mirrored])");
     let song = d.exec("return window.choreo.state.song");
     drop(server);
     let server = start_server();
@@ -674,8 +688,8 @@ fn a_person_authors_a_dance_in_headless_chromium() {
     d.wait("the resumed session", IDLE);
     assert_eq!(d.exec("return window.choreo.session"), session);
     assert_eq!(d.exec("return window.choreo.state.song"), song);
-    assert_eq!(bar_segments(&d), repeated);
-    assert_eq!(d.exec("return window.choreo.state.bars.map(b => b.fixed)"), fixed);
+    assert_eq!(bar_segments(&d), mirrored);
+    assert_eq!(d.exec("return window.choreo.state.bars.map(b => [b.fixed, b.mirrored])"), fixed);
     assert_eq!(d.exec("return window.choreo.state.bars.map(b => b.shortlist)"), kept);
     in_view("a resume");
 }

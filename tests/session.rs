@@ -30,7 +30,7 @@ fn allowed(song: &Song, n: usize) -> Vec<SegmentId> {
 /// Everything a session is, for comparing two.
 fn state(a: &Authoring) -> impl PartialEq + std::fmt::Debug + use<> {
     let bars: Vec<_> = a.bars.iter().map(|(b, s)| (*b, s.closed.clone(), s.open.clone(), s.verdicts.clone())).collect();
-    (bars, a.fixed.clone(), a.shortlist.clone(), a.plan.clone(), a.can_undo())
+    (bars, a.fixed.clone(), a.mirrored.clone(), a.shortlist.clone(), a.plan.clone(), a.can_undo())
 }
 
 #[test]
@@ -257,4 +257,49 @@ fn shortlists_and_repeats_are_steps_of_the_session() {
     assert_eq!(read.start.format, choreo::session::log::LOG_FORMAT);
     let fixed = read.fixed_bars();
     assert_eq!((12..16).map(|k| fixed[&BarIndex(k)].0.index()).collect::<Vec<_>>(), sources);
+}
+
+#[test]
+fn a_mirrored_bar_is_a_step_repeated_undone_and_resumed() {
+    let song = song();
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut s, mut log, path) = begin(song, tmp.path());
+    let (three, nine) = (BarIndex(3), BarIndex(9));
+    let plain = s.plan.clone();
+    let poses = s.poses.clone();
+    s.step(&mut log, Action::Mirror { bar: three }).unwrap();
+    assert!(s.mirrored.contains(&three) && s.plan.bars[3].mirrored && s.plan.bars[3].fixed);
+    assert_eq!(s.plan.bars[3].segment, plain.bars[3].segment, "the bar keeps its segment, mirrored");
+    assert!(s.poses[0].positions != poses[0].positions, "the dance changed");
+    // The junctions around the mirrored bar are scored from the mirrored motion.
+    assert_ne!(s.plan.bars[3].s_seg, plain.bars[3].s_seg);
+    // Copied with the phrase: bars 2-4 again at 8-10, the mirror with them.
+    s.step(&mut log, Action::Repeat { from: BarIndex(2), to: BarIndex(8), bars: 3 }).unwrap();
+    assert!(s.plan.bars[9].mirrored && !s.plan.bars[8].mirrored && !s.plan.bars[10].mirrored);
+    assert_eq!(s.plan.bars[9].segment, s.plan.bars[3].segment);
+    // Mirrored again: the mirror is off, the bar stays fixed.
+    s.step(&mut log, Action::Mirror { bar: nine }).unwrap();
+    assert!(!s.plan.bars[9].mirrored && s.plan.bars[9].fixed);
+    s.step(&mut log, Action::Undo).unwrap();
+    assert!(s.plan.bars[9].mirrored, "undo puts the mirror back");
+    // A fix puts a plain segment on; freeing a mirrored bar drops its mirror.
+    let other = allowed(song, 3).into_iter().find(|&g| g.index() != s.plan.bars[3].segment).unwrap();
+    s.step(&mut log, Action::Fix { bar: three, segment: other }).unwrap();
+    assert!(!s.mirrored.contains(&three));
+    s.step(&mut log, Action::Undo).unwrap();
+    assert!(s.mirrored.contains(&three));
+    s.step(&mut log, Action::Free { bar: nine }).unwrap();
+    assert!(!s.mirrored.contains(&nine) && !s.plan.bars[9].fixed);
+    s.step(&mut log, Action::Undo).unwrap();
+    let e = s.step(&mut log, Action::Mirror { bar: BarIndex(s.plan.bars.len()) }).unwrap_err();
+    assert!(matches!(e, StepError::NoSuchBar { .. }), "{e}");
+
+    let want = state(&s);
+    drop(log);
+    let (back, _) = Authoring::resume(song, &path).unwrap();
+    assert!(state(&back) == want, "the resumed session is the one that was left");
+    assert_eq!(back.mirrored, [three, nine].into_iter().collect());
+    let read = choreo::session::log::read_log(&path).unwrap();
+    let fixed = read.fixed_bars();
+    assert_eq!(fixed[&nine].0.index(), s.plan.bars[3].segment);
 }

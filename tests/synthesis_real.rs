@@ -40,6 +40,7 @@ fn dijkstra_and_the_dynamic_programme_agree() {
             forbid_adjacent_repeat: case % 2 == 0,
             graph_k: [0, 4, 48][case % 3],
             variety: None,
+            mirrored: Default::default(),
         };
         let a = problem.dijkstra();
         let b = problem.dynamic_programme();
@@ -118,6 +119,7 @@ fn with_variety_controls_dijkstra_and_the_dynamic_programme_agree() {
             forbid_adjacent_repeat: case % 2 == 0,
             graph_k: [0, 8][case % 2],
             variety: Some(rules.clone()),
+            mirrored: Default::default(),
         };
         match (problem.dijkstra(), problem.dynamic_programme()) {
             (Some(a), Some(b)) => {
@@ -513,6 +515,7 @@ fn ranked_successors_give_the_layers_the_slot_selection_gives() {
                 forbid_adjacent_repeat: forbid,
                 graph_k,
                 variety: None,
+                mirrored: Default::default(),
             };
             let (a, b) = (problem(&plain).layer_lists(), problem(&ranked).layer_lists());
             assert_eq!(a.len(), b.len());
@@ -522,4 +525,131 @@ fn ranked_successors_give_the_layers_the_slot_selection_gives() {
             assert_eq!(problem(&plain).dijkstra(), problem(&ranked).dijkstra());
         }
     }
+}
+
+/// Whether each joint hangs from bones that all mirror their counterparts' (offset X negated).
+fn mirror_symmetric(skel: &choreo::motion::skeleton::Skeleton, mirror: &choreo::motion::mirror::Mirror) -> Vec<bool> {
+    let own = |j: usize| {
+        let (a, b) = (skel.joints[j].offset, skel.joints[mirror.counterpart[j]].offset);
+        (a[0] + b[0]).abs() < 1e-6 && (a[1] - b[1]).abs() < 1e-6 && (a[2] - b[2]).abs() < 1e-6
+    };
+    (0..skel.num_joints())
+        .map(|j| {
+            let mut p = Some(j);
+            while let Some(q) = p {
+                if !own(q) {
+                    return false;
+                }
+                p = skel.joints[q].parent;
+            }
+            true
+        })
+        .collect()
+}
+
+/// The mirrored boundary computed from the mirrored poses is the original boundary of each
+/// link's counterpart, reflected in the facing frame's X (on the symmetric salsa skeleton: what
+/// a mirror must be), and two mirrored segments join about as the originals do.
+#[test]
+fn mirrored_boundaries_are_the_counterparts_reflected() {
+    use choreo::features::connectivity::s_seg_pair;
+    let db = common::sample_db();
+    let tables = db.features();
+    let frames = choreo::features::body::BodyFrames::new(db, &tables.settings);
+    let skel = &db.skeletons[0];
+    let mirror = choreo::motion::mirror::Mirror::of(skel, &db.figure().joint_map).unwrap();
+    // Each link's counterpart link, by the names of its ends.
+    let cp_name = |n: &str| skel.joints[mirror.counterpart[skel.joint_index(n).unwrap()]].name.clone();
+    let even = mirror_symmetric(skel, &mirror);
+    assert!(even.iter().filter(|e| !**e).count() <= 3, "only the head and the eyes are off the mirror");
+    let pair: Vec<usize> = tables
+        .links
+        .iter()
+        .map(|(p, c, _)| {
+            let (p, c) = (cp_name(p), cp_name(c));
+            tables.links.iter().position(|(q, d, _)| *q == p && *d == c).expect("counterpart link")
+        })
+        .collect();
+    assert!(pair.iter().enumerate().filter(|(l, m)| l != *m).count() >= 8, "the limbs' links pair across");
+    let eps = tables.settings.move_epsilon_m as f32;
+    let mut junctions = 0;
+    for (a, b) in [(3, 17), (20, 5), (40, 41)] {
+        let (end_a, start_a) = frames.mirrored_link_states(db, a, &mirror);
+        let (_, start_b) = frames.mirrored_link_states(db, b, &mirror);
+        for (l, &m) in pair.iter().enumerate() {
+            for (got, want) in
+                [(end_a.get(0, l).0, tables.ends.get(a, m).0), (start_a.get(0, l).0, tables.starts.get(a, m).0)]
+            {
+                let want = glam::Vec3::new(-want.x, want.y, want.z);
+                // Exact where the bones are the mirror of their counterparts; the head's
+                // offset is 1.9 mm off the middle line, which moves its link by millimetres.
+                let tol = if even[skel.joint_index(&tables.links[l].1).unwrap()] { 1e-4 } else { 1e-2 };
+                assert!((got - want).length() < tol, "segment {a}, link {l}: {got:?} against {want:?}");
+            }
+        }
+        let mirrored = s_seg_pair(&end_a, 0, &start_b, 0, eps);
+        let plain = tables.s_seg(a, b) as f32;
+        assert!((mirrored - plain).abs() < 0.05, "S_seg {mirrored} mirrored against {plain}");
+        // One side mirrored is another junction.
+        if (s_seg_pair(&end_a, 0, &tables.starts, b, eps) - plain).abs() > 0.05 {
+            junctions += 1;
+        }
+    }
+    assert!(junctions >= 2, "mirroring one side changed no junction");
+}
+
+/// A mirrored fixed bar: its junctions scored from the mirrored motion, the free bars the best
+/// joins to it, and the bar danced as the mirror image of the plain one.
+#[test]
+fn a_mirrored_bar_is_danced_mirrored_and_joined_to_its_mirror() {
+    use choreo::synthesis::mirrored::MirroredSlots;
+    let db = common::sample_db();
+    let music = common::analysis(&common::vibe_ace());
+    let settings = SynthesisSettings::default();
+    let seg = db.segments.len() / 3;
+    let fixed = synthesis::fixed_bars([(2, seg)]);
+    let mirrored: synthesis::MirroredBars = [choreo::ids::BarIndex(2)].into_iter().collect();
+    let p0 = synthesis::plan(db, &music, &fixed, &settings).unwrap();
+    let p1 = synthesis::plan_mirrored(db, &music, &fixed, &mirrored, &settings).unwrap();
+    assert!(p1.bars[2].mirrored && !p0.bars[2].mirrored && p1.bars.iter().filter(|b| b.mirrored).count() == 1);
+    // Optimal under the mirrored junctions, which its costs are.
+    let m = MirroredSlots::of(db, [(2, seg)]).unwrap();
+    let t = db.features();
+    let cost = |p: &synthesis::Plan| -> f64 {
+        let seq: Vec<usize> = p.bars.iter().map(|b| b.segment).collect();
+        seq.windows(2).enumerate().map(|(j, w)| 1.0 / m.s_seg(t, j + 1, w[0], w[1]).max(settings.s_seg_floor)).sum()
+    };
+    assert!((p1.total_cost - cost(&p1)).abs() < 1e-6, "{} against {}", p1.total_cost, cost(&p1));
+    assert!(cost(&p1) <= cost(&p0) + 1e-9, "the plain plan joins the mirror better: {} < {}", cost(&p0), cost(&p1));
+    let s_in = m.s_seg(t, 2, p1.bars[1].segment, seg);
+    assert_eq!(p1.bars[2].s_seg, Some(s_in));
+    assert_ne!(Some(t.s_seg(p1.bars[1].segment, seg)), p1.bars[2].s_seg, "scored from the table");
+
+    // Mid-bar, away from the blends: each joint-to-joint distance is that of the counterparts in
+    // the plain dance (a reflection keeps distances; the swap moves them across).
+    let dance = |p: &synthesis::Plan| {
+        synthesis::assemble::assemble(db, &synthesis::placements(p, &music), settings.output_fps, 0.0).unwrap()
+    };
+    let (d0, d1) = (dance(&p0), dance(&p1));
+    let skel = &d0.skeleton;
+    let mirror = choreo::motion::mirror::Mirror::of(skel, &db.figure().joint_map).unwrap();
+    let j = skel.num_joints();
+    let f = (d0.bar_frames[2] + d0.bar_frames[3]) / 2;
+    let at = |d: &synthesis::Dance, i: usize| d.positions[f * j + i];
+    let (mut worst, mut asym) = (0.0f32, 0.0f32);
+    // The joints whose bones mirror their counterparts' (all but the head and the eyes).
+    let even = mirror_symmetric(skel, &mirror);
+    for a in (0..j).filter(|&a| even[a]) {
+        for b in (0..j).filter(|&b| even[b]) {
+            let (ca, cb) = (mirror.counterpart[a], mirror.counterpart[b]);
+            let got = (at(&d1, a) - at(&d1, b)).length();
+            worst = worst.max((got - (at(&d0, ca) - at(&d0, cb)).length()).abs());
+            asym = asym.max((got - (at(&d0, a) - at(&d0, b)).length()).abs());
+        }
+    }
+    assert!(worst < 1e-3, "the mirrored bar is not the plain bar's mirror image: {worst} m off");
+    assert!(asym > 0.05, "the pose is symmetric, the test shows nothing: {asym} m");
+    // A couple is refused with a reason, as is a mirrored bar that is not fixed.
+    let free: synthesis::MirroredBars = [choreo::ids::BarIndex(3)].into_iter().collect();
+    assert!(synthesis::plan_mirrored(db, &music, &fixed, &free, &settings).is_err());
 }

@@ -135,6 +135,7 @@ fn a_take_played_back_at_its_own_tempo_moves_as_the_take_does() {
             .map(|p| synthesis::assemble::Placement {
                 segment: p.segment,
                 bar_beats_s: p.bar_beats_s.iter().map(|t| 1.5 * t).collect(),
+                mirrored: false,
             })
             .collect();
         let at_slower = gap(&dance(&slower), &reference);

@@ -17,7 +17,7 @@ audio.preload = 'auto';
 const app = (window.choreo = {
   session: null, state: null, round: null, busy: 0, errors: [], version: -1, danceFrame: 0,
   selected: 0, rangeEnd: null, zoom: 1, cursor: null, shortlist: {}, fps: 0, songs: [],
-  payloadBytes: 0,
+  payloadBytes: 0, couple: false,
 });
 
 function status(text, error = false) {
@@ -468,6 +468,9 @@ async function loadDance() {
   document.querySelector('.limb-legend .left').style.background = `#${fig.left.getHexString(THREE.SRGBColorSpace)}`;
   document.querySelector('.limb-legend .right').style.background = `#${fig.right.getHexString(THREE.SRGBColorSpace)}`;
   $('export-follow').hidden = dancers.length < 2;
+  app.couple = dancers.length === 2;
+  $('mirror').disabled = app.couple;
+  $('mirror').title = app.couple ? 'A couple is not mirrored: the partners\' hold would change hands' : MIRROR_TITLE;
   $('dance-info').textContent = `${dancers.length === 2 ? 'a couple, ' : ''}${(P.frames / P.fps).toFixed(1)} s`;
 }
 
@@ -483,7 +486,7 @@ function selectedRange() {
 
 function barLabel(b) {
   const kept = (app.shortlist[b.bar] || []).length;
-  const how = b.fixed ? 'fixed by you' : 'filled in by the system';
+  const how = (b.fixed ? 'fixed by you' : 'filled in by the system') + (b.mirrored ? ', mirrored' : '');
   const smooth = b.s_seg != null ? `, joins ${b.s_seg.toFixed(2)} smoothly` : '';
   return `Bar ${b.bar + 1}, ${b.start_s.toFixed(1)} s: ${how}${kept ? `, ${kept} on the shortlist` : ''}${b.rounds ? `, searched ${b.rounds} rounds` : ''}${smooth}`;
 }
@@ -501,6 +504,7 @@ function renderTimeline() {
     const el = document.createElement('button');
     const kept = (app.shortlist[b.bar] || []).length > 0;
     el.className = 'bar' + (b.fixed ? ' fixed' : ' filled') + (b.rounds > 0 ? ' searched' : '') + (kept ? ' kept' : '')
+      + (b.mirrored ? ' mirrored' : '')
       + (app.round && app.round.bar === b.bar ? ' open' : '') + (b.bar >= lo && b.bar <= hi ? ' selected' : '');
     el.dataset.bar = b.bar;
     el.dataset.segment = b.segment;
@@ -516,6 +520,7 @@ function renderTimeline() {
     const num = Object.assign(document.createElement('span'), { className: 'num', textContent: String(b.bar + 1) });
     el.appendChild(num);
     if (kept) el.appendChild(Object.assign(document.createElement('span'), { className: 'star', textContent: '\u2605' }));
+    if (b.mirrored) el.appendChild(Object.assign(document.createElement('span'), { className: 'mirror', textContent: '\u21c4' }));
     for (const t of b.beats_s.slice(0, -1)) {
       const tick = document.createElement('span');
       tick.className = 'beat';
@@ -534,6 +539,9 @@ function renderTimeline() {
     tl.appendChild(el);
   }
   renderRuler();
+  const sel = s.bars[app.selected];
+  $('mirror').setAttribute('aria-pressed', String(!!sel?.mirrored));
+  $('mirror').disabled = app.couple;
   $('undo').disabled = !s.can_undo;
   $('redo').disabled = !s.can_redo;
   $('song').textContent = `${s.tempo_bpm.toFixed(1)} beats a minute, ${s.bars.length} bars; ${s.db} (${s.segments} segments)`;
@@ -856,6 +864,17 @@ $('paste').addEventListener('click', () => act(async () => {
   selectBar(to, true);
   status(`Bars ${c.from + 1}-${c.from + c.bars} are danced again at ${to + 1}-${to + c.bars}.`);
 }));
+// Mirror the selected bar's move left-right (it becomes fixed; again: the mirror comes off). A
+// couple is not mirrored (the server says why).
+const MIRROR_TITLE = $('mirror').title;
+$('mirror').addEventListener('click', () => act(async () => {
+  const bar = app.selected;
+  await setState(await api('POST', `/api/sessions/${app.session}/mirror`, { bar }));
+  if (app.round) await openBar(app.round.bar, false);
+  selectBar(bar, true);
+  const on = app.state.bars[bar].mirrored;
+  status(`Bar ${bar + 1} is danced ${on ? 'mirrored, left and right swapped' : 'as it was captured'}; the bars around it were filled in again.`);
+}));
 $('zoom-in').addEventListener('click', () => setZoom(app.zoom * 2));
 $('zoom-out').addEventListener('click', () => setZoom(app.zoom / 2));
 $('timeline-scroll').addEventListener('wheel', (e) => {
@@ -917,6 +936,8 @@ document.addEventListener('keydown', (e) => {
     $('copy').click();
   } else if (key === 'v') {
     $('paste').click();
+  } else if (key === 'r' && !$('mirror').disabled) {
+    $('mirror').click();
   } else if (key === 'p') {
     $('play-from').click();
   } else if (key === 'l') {

@@ -1,10 +1,11 @@
 //! The page's requests through the session's one `step`: each input line is `ROUTE BODY`
 //! (`open {"bar": 3}`, `judge {...}`, `fix {...}`, `more`, `free`, `shortlist {...}`, `repeat {...}`,
-//! `undo`, `redo`), read with
+//! `mirror {...}`, `undo`, `redo`), read with
 //! the server's own body types ([`choreo::serve::action_of`]) and stepped in order on a fresh
 //! session of the sample database and an 8-bar cut of Vibe Ace: any ids, any order. A step
 //! may be refused (a 4xx); none may panic, and after every step the plan has one segment per
-//! bar, every fixed bar keeps its segment, and undo never fails after a step was taken.
+//! bar, every fixed bar keeps its segment, the mirrored bars are fixed and danced mirrored, and a
+//! refused step changes neither.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 use std::sync::OnceLock;
@@ -54,14 +55,19 @@ fuzz_target!(|data: &[u8]| {
     for line in text.lines().take(64) {
         let (route, body) = line.split_once(' ').unwrap_or((line, ""));
         let Ok(action) = choreo::serve::action_of(route, body.as_bytes()) else { continue };
-        let before = s.fixed.clone();
+        let before = (s.fixed.clone(), s.mirrored.clone());
         let took = s.step(&mut log, action.clone()).is_ok();
         assert_eq!(s.plan.bars.len(), song.music.bars.len(), "one segment per bar after {action:?}");
         for (bar, seg) in &s.fixed {
             assert_eq!(s.plan.bars[bar.index()].segment, seg.index(), "a fixed bar keeps its segment");
         }
+        for (k, b) in s.plan.bars.iter().enumerate() {
+            let bar = choreo::ids::BarIndex(k);
+            assert_eq!(b.mirrored, s.mirrored.contains(&bar), "bar {k} is danced mirrored as the session says");
+            assert!(!b.mirrored || s.fixed.contains_key(&bar), "a mirrored bar is fixed");
+        }
         if !took {
-            assert_eq!(before, s.fixed, "a refused step changes nothing");
+            assert_eq!(before, (s.fixed.clone(), s.mirrored.clone()), "a refused step changes nothing");
         }
     }
 });

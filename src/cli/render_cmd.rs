@@ -248,7 +248,8 @@ pub fn run_candidates(args: CandidatesArgs, global: &GlobalArgs) -> Result<()> {
         if s >= db.segments.len() {
             bail!("segment {s} does not exist: the database has {}", db.segments.len());
         }
-        let placement = [crate::synthesis::assemble::Placement { segment: s, bar_beats_s: bar.beats_s.clone() }];
+        let placement =
+            [crate::synthesis::assemble::Placement { segment: s, bar_beats_s: bar.beats_s.clone(), mirrored: false }];
         let fps = config.synthesis.output_fps;
         dances.push(if couple {
             let (a, b) = crate::synthesis::assemble::assemble_couple(&db, &placement, &partners, fps, 0.0, None)?;

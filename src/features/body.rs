@@ -106,15 +106,8 @@ impl BodyFrames {
 
     /// Body joint positions of one frame, root-relative, turned by `-yaw` about Y.
     pub fn normalised_positions(&self, db: &MotionDatabase, take: usize, frame: usize, yaw: f64, out: &mut Vec<Vec3>) {
-        out.clear();
         let t = &db.takes[take];
-        let idx = &self.body_index[t.skeleton];
-        let p = t.frame_positions(frame);
-        let root = p[idx[0]];
-        let rot = DQuat::from_rotation_y(-yaw).as_quat();
-        for &j in idx {
-            out.push(rot * (p[j] - root));
-        }
+        normalise(&self.body_index[t.skeleton], t.frame_positions(frame), yaw, out);
     }
 
     /// Link vectors of one frame in that frame's own facing frame.
@@ -132,18 +125,69 @@ impl BodyFrames {
         let mut starts = LinkStates::new(n, beta);
         let mut scratch = Vec::new();
         for (k, s) in db.segments.iter().enumerate() {
-            let last = s.end_frame - 1;
-            let v_last = self.link_vectors(db, s.take, last, &mut scratch);
-            let v_prev = self.link_vectors(db, s.take, last.saturating_sub(1).max(s.start_frame), &mut scratch);
-            let vel_end: Vec<Vec3> = v_last.iter().zip(&v_prev).map(|(a, b)| *a - *b).collect();
-            ends.set(k, &v_last, &vel_end);
-            let first = s.start_frame;
-            let v_first = self.link_vectors(db, s.take, first, &mut scratch);
-            let v_next = self.link_vectors(db, s.take, (first + 1).min(s.end_frame - 1), &mut scratch);
-            let vel_start: Vec<Vec3> = v_next.iter().zip(&v_first).map(|(a, b)| *a - *b).collect();
-            starts.set(k, &v_first, &vel_start);
+            let b = boundary(s, |f| self.link_vectors(db, s.take, f, &mut scratch));
+            ends.set(k, &b.0, &b.1);
+            starts.set(k, &b.2, &b.3);
         }
         (ends, starts)
+    }
+
+    /// The link states (end, start; one segment each) of segment `seg` danced mirrored
+    /// ([`crate::motion::mirror`]): from the mirrored poses' own joint positions and facing,
+    /// as [`BodyFrames::link_states`] finds the segment's.
+    pub fn mirrored_link_states(
+        &self,
+        db: &MotionDatabase,
+        seg: usize,
+        mirror: &crate::motion::mirror::Mirror,
+    ) -> (LinkStates, LinkStates) {
+        let s = &db.segments[seg];
+        let t = &db.takes[s.take];
+        let skel = &db.skeletons[t.skeleton];
+        let idx = &self.body_index[t.skeleton];
+        let mut scratch = Vec::new();
+        let b = boundary(s, |f| {
+            let pose = mirror.pose(skel, &skel.pose_from_channels(t.frame_channels(f, skel.num_channels)));
+            let mut ch = Vec::with_capacity(skel.num_channels);
+            skel.channels_from_pose(&pose, &mut ch);
+            let p = crate::motion::skeleton::forward_kinematics(skel, &ch, 1, t.unit_scale, t.up_axis);
+            let (_, r) = local_transform(&skel.joints[0], &ch);
+            normalise(idx, &p, facing_yaw_of(t.up_axis.to_y_up() * r), &mut scratch);
+            self.links.iter().map(|l| scratch[l.child] - scratch[l.parent]).collect()
+        });
+        let beta: Vec<f32> = self.links.iter().map(|l| l.beta as f32).collect();
+        let (mut ends, mut starts) = (LinkStates::new(1, beta.clone()), LinkStates::new(1, beta));
+        ends.set(0, &b.0, &b.1);
+        starts.set(0, &b.2, &b.3);
+        (ends, starts)
+    }
+}
+
+/// A segment's boundary: link vectors and velocities at its last frame, then at its first,
+/// from `vectors(frame)` (the link vectors of a frame of its take).
+fn boundary(
+    s: &crate::motion::Segment,
+    mut vectors: impl FnMut(usize) -> Vec<Vec3>,
+) -> (Vec<Vec3>, Vec<Vec3>, Vec<Vec3>, Vec<Vec3>) {
+    let last = s.end_frame - 1;
+    let v_last = vectors(last);
+    let v_prev = vectors(last.saturating_sub(1).max(s.start_frame));
+    let vel_end: Vec<Vec3> = v_last.iter().zip(&v_prev).map(|(a, b)| *a - *b).collect();
+    let first = s.start_frame;
+    let v_first = vectors(first);
+    let v_next = vectors((first + 1).min(s.end_frame - 1));
+    let vel_start: Vec<Vec3> = v_next.iter().zip(&v_first).map(|(a, b)| *a - *b).collect();
+    (v_last, vel_end, v_first, vel_start)
+}
+
+/// The body joints (`idx` into the frame's points `p`, root first) root-relative, turned by
+/// `-yaw` about Y, into `out`.
+fn normalise(idx: &[usize], p: &[Vec3], yaw: f64, out: &mut Vec<Vec3>) {
+    out.clear();
+    let root = p[idx[0]];
+    let rot = DQuat::from_rotation_y(-yaw).as_quat();
+    for &j in idx {
+        out.push(rot * (p[j] - root));
     }
 }
 

@@ -301,6 +301,7 @@ pub fn evaluate_synthesis_with(
                             .map(|(k, &s)| assemble::Placement {
                                 segment: s,
                                 bar_beats_s: music.bars[plan.bars[k].bar].beats_s.clone(),
+                                mirrored: plan.bars[k].mirrored,
                             })
                             .collect();
                         let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s).ok()?;

@@ -188,7 +188,11 @@ pub fn random_dances(
             let pl: Vec<assemble::Placement> = seq
                 .iter()
                 .enumerate()
-                .map(|(i, &s)| assemble::Placement { segment: s, bar_beats_s: music.bars[i].beats_s.clone() })
+                .map(|(i, &s)| assemble::Placement {
+                    segment: s,
+                    bar_beats_s: music.bars[i].beats_s.clone(),
+                    mirrored: false,
+                })
                 .collect();
             let d = assemble::assemble(db, &pl, synth.output_fps, synth.blend_window_s)?;
             let b = evaluate::dance_body(&d, map)?;

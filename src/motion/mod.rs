@@ -8,6 +8,7 @@
 //! 6. [`joint_map`]: which joint plays each named body part (set by a manifest, kept in the
 //!    database; the measures and the renderer read it).
 //! 7. [`database`]: everything together, segments of 4 counts, cached.
+//! 8. [`mirror`]: a motion mirrored left-right through the joint map.
 
 pub mod beats;
 pub mod bvh;
@@ -15,6 +16,7 @@ pub mod database;
 pub mod intensity;
 pub mod joint_map;
 pub mod manifest;
+pub mod mirror;
 pub mod quality;
 pub mod skeleton;
 

@@ -31,6 +31,7 @@
 //! | `POST /api/sessions/{id}/free` `{bar}` | give a bar back to synthesis |
 //! | `POST /api/sessions/{id}/shortlist` `{bar, segment, keep}` | keep a segment on the bar's shortlist, or take it off |
 //! | `POST /api/sessions/{id}/repeat` `{from, to, bars}` | copy bars onto others (each fixed with its source's segment), re-synthesize the rest |
+//! | `POST /api/sessions/{id}/mirror` `{bar}` | mirror the bar's segment left-right (again: take it off), re-synthesize the rest |
 //! | `POST /api/sessions/{id}/undo` | take back the last step |
 //! | `POST /api/sessions/{id}/redo` | take the last step undone again |
 //! | `GET /api/sessions/{id}/export.bvh`, `export.mp4`, `log.jsonl` | take the work away (`export.mp4` waits in the export queue) |
@@ -242,7 +243,8 @@ impl<S: Send + Sync> FromRequestParts<S> for SessionId {
     }
 }
 
-/// The action a request's route (`open`, `judge`, `more`, `fix`, `free`, `shortlist`, `repeat`, `undo`, `redo`) and JSON
+/// The action a request's route (`open`, `judge`, `more`, `fix`, `free`, `shortlist`, `repeat`, `mirror`, `undo`,
+/// `redo`) and JSON
 /// body ask for, read with the handlers' own body types: what the fuzzer drives the session
 /// with.
 pub fn action_of(route: &str, body: &[u8]) -> Result<Action, String> {
@@ -251,6 +253,7 @@ pub fn action_of(route: &str, body: &[u8]) -> Result<Action, String> {
         "open" => Action::Open { bar: serde_json::from_slice::<BarBody>(body).map_err(e)?.bar },
         "more" => Action::More { bar: serde_json::from_slice::<BarBody>(body).map_err(e)?.bar },
         "free" => Action::Free { bar: serde_json::from_slice::<BarBody>(body).map_err(e)?.bar },
+        "mirror" => Action::Mirror { bar: serde_json::from_slice::<BarBody>(body).map_err(e)?.bar },
         "judge" => {
             let b: JudgeBody = serde_json::from_slice(body).map_err(e)?;
             Action::Judge { bar: b.bar, segment: b.segment, verdict: b.verdict }
@@ -327,6 +330,8 @@ struct BarView {
     rounds: usize,
     /// The bar's shortlist, in the order kept.
     shortlist: Vec<SegmentId>,
+    /// Its segment danced mirrored left-right.
+    mirrored: bool,
 }
 
 /// The timeline and what the session can do next.
@@ -437,6 +442,7 @@ impl App {
             .route("/api/sessions/{id}/free", post(free))
             .route("/api/sessions/{id}/shortlist", post(shortlist))
             .route("/api/sessions/{id}/repeat", post(repeat))
+            .route("/api/sessions/{id}/mirror", post(mirror))
             .route("/api/sessions/{id}/undo", post(undo))
             .route("/api/sessions/{id}/redo", post(redo))
             .route("/api/sessions/{id}/export.bvh", get(export_bvh))
@@ -724,6 +730,7 @@ fn state_view(id: &str, auth: &Authoring, t0: Instant) -> StateView {
                 source: song.library.db.segment_take(j.segment.index()).path.clone(),
                 rounds: auth.bars.get(&bar).map_or(0, |s| s.closed.len() + 1),
                 shortlist: auth.shortlist.get(&bar).cloned().unwrap_or_default(),
+                mirrored: j.mirrored,
             }
         })
         .collect();
@@ -1349,6 +1356,19 @@ async fn repeat(
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
         live.auth.step(&mut live.log, Action::Repeat { from: body.from, to: body.to, bars: body.bars })?;
+        Ok(Json(state_view(id, &live.auth, t0)))
+    })
+    .await
+}
+
+async fn mirror(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    ApiJson(body): ApiJson<BarBody>,
+) -> Result<Json<StateView>, ApiError> {
+    with_session(app, id, move |id, live| {
+        let t0 = Instant::now();
+        live.auth.step(&mut live.log, Action::Mirror { bar: body.bar })?;
         Ok(Json(state_view(id, &live.auth, t0)))
     })
     .await

@@ -13,8 +13,10 @@
 //! - `fix` and `free`: a segment fixed on a bar, a bar given back to synthesis;
 //! - `shortlist` (format 3): a segment kept on a bar's shortlist (`keep`), or taken off it;
 //! - `repeat` (format 3): bars copied to another place, each target bar fixed with the segment
-//!   its source bar had (`segments`, in order from `to`);
-//! - `undo`: the last step (judge, more, fix, free, shortlist or repeat) taken back; `undoes`
+//!   its source bar had (`segments`, in order from `to`; format 4: `mirrored`, the target bars
+//!   danced mirrored because their source bars were);
+//! - `mirror` (format 4): a bar fixed with `segment`, danced mirrored left-right (`on`) or not;
+//! - `undo`: the last step (judge, more, fix, free, shortlist, repeat or mirror) taken back; `undoes`
 //!   is its `seq` (a redo is the step again, with lines of its own);
 //! - `synthesis`: the dance after a change, per bar (the junctions table's fields) and its mean
 //!   junction S_seg and server time;
@@ -52,12 +54,15 @@ pub struct JunctionLine {
     /// Whether the segment is the true successor of the previous bar's (played back).
     pub successor: Option<bool>,
     pub warp: f64,
+    /// Danced mirrored (format 4; absent when not).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mirrored: bool,
 }
 
 /// The log format this build writes: 2 since the start line carries it (a log without it is
-/// format 1, the same lines); 3 adds `shortlist` and `repeat` lines. A log of a newer format
-/// is refused by name.
-pub const LOG_FORMAT: u32 = 3;
+/// format 1, the same lines); 3 adds `shortlist` and `repeat` lines; 4 adds `mirror` lines and
+/// mirrored bars. A log of a newer format is refused by name.
+pub const LOG_FORMAT: u32 = 4;
 
 fn format_one() -> u32 {
     1
@@ -122,6 +127,13 @@ pub enum Event {
         from: BarIndex,
         to: BarIndex,
         segments: Vec<SegmentId>,
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        mirrored: Vec<BarIndex>,
+    },
+    Mirror {
+        bar: BarIndex,
+        segment: SegmentId,
+        on: bool,
     },
     Undo {
         undoes: u64,
@@ -350,9 +362,10 @@ impl SessionLog {
                     let at = self.lines[..i].iter().position(|l| l.seq == step.seq).map(|j| j + 1);
                     let brought = at.and_then(|j| self.lines.get(j)).filter(|next| match (&step.event, &next.event) {
                         (Event::More { bar, .. }, Event::Shown { bar: b, .. }) => bar == b,
-                        (Event::Fix { .. } | Event::Free { .. } | Event::Repeat { .. }, Event::Synthesis { .. }) => {
-                            true
-                        }
+                        (
+                            Event::Fix { .. } | Event::Free { .. } | Event::Repeat { .. } | Event::Mirror { .. },
+                            Event::Synthesis { .. },
+                        ) => true,
                         _ => false,
                     });
                     if let Some(b) = brought {
@@ -415,7 +428,7 @@ impl SessionLog {
         let mut fixed = BTreeMap::new();
         for line in self.effective() {
             match line.event {
-                Event::Fix { bar, segment } => {
+                Event::Fix { bar, segment } | Event::Mirror { bar, segment, .. } => {
                     fixed.insert(bar, segment);
                 }
                 Event::Free { bar } => {

@@ -112,7 +112,7 @@ impl Song {
         let rms: Vec<f64> = music.bars.iter().map(|b| b.rms_mean).collect();
         let percentile = crate::features::percentiles(&rms);
         let l = &library;
-        let (plan, poses) = page_dance(&l.db, &music, &l.synthesis, &BTreeMap::new(), &l.decoded)?;
+        let (plan, poses) = page_dance(&l.db, &music, &l.synthesis, &BTreeMap::new(), &Default::default(), &l.decoded)?;
         let initial = (plan, Arc::new(poses));
         Ok(Song { library, music, grid: Default::default(), percentile, initial, previews: Default::default() })
     }
@@ -157,6 +157,7 @@ impl Song {
         let placements = [crate::synthesis::assemble::Placement {
             segment: segment.index(),
             bar_beats_s: self.music.bars[bar.index()].beats_s.clone(),
+            mirrored: false,
         }];
         let fps = l.synthesis.output_fps.min(poses::PAGE_FPS);
         let dancers = if l.synthesis.role == crate::synthesis::role::RoleSetting::Couple {
@@ -188,12 +189,13 @@ impl Song {
         Ok(dancers)
     }
 
-    /// The dance the page shows for the fixed bars ([`page_dance`]).
+    /// The dance the page shows for the fixed bars, some mirrored ([`page_dance`]).
     pub fn synthesize(
         &self,
         fixed: &BTreeMap<BarIndex, SegmentId>,
+        mirrored: &crate::synthesis::MirroredBars,
     ) -> Result<(Plan, Vec<Poses>), crate::synthesis::SynthesisError> {
-        page_dance(&self.library.db, &self.music, &self.library.synthesis, fixed, &self.library.decoded)
+        page_dance(&self.library.db, &self.music, &self.library.synthesis, fixed, mirrored, &self.library.decoded)
     }
 
     /// A plan's dance at the output frame rate (`synthesis.output_fps`), for export.
@@ -246,9 +248,10 @@ fn page_dance(
     music: &MusicAnalysis,
     settings: &SynthesisSettings,
     fixed: &crate::synthesis::FixedBars,
+    mirrored: &crate::synthesis::MirroredBars,
     decoded: &crate::synthesis::assemble::DecodedTakes,
 ) -> Result<(Plan, Vec<Poses>), crate::synthesis::SynthesisError> {
-    let plan = crate::synthesis::plan(db, music, fixed, settings)?;
+    let plan = crate::synthesis::plan_mirrored(db, music, fixed, mirrored, settings)?;
     let placements = crate::synthesis::placements(&plan, music);
     let fps = settings.output_fps.min(poses::PAGE_FPS);
     if plan.role == crate::synthesis::role::DanceRole::Couple.name() {
@@ -346,8 +349,13 @@ pub enum Action {
     /// rounds, and a person fixes from it.
     Shortlist { bar: BarIndex, segment: SegmentId, keep: bool },
     /// Copy `bars` bars from `from` onto `to` (a phrase danced again): each target bar is fixed
-    /// with the segment its source bar has now, and the free bars are synthesized again.
+    /// with the segment its source bar has now (mirrored where it is), and the free bars are
+    /// synthesized again.
     Repeat { from: BarIndex, to: BarIndex, bars: usize },
+    /// Mirror the bar's segment left-right, or take the mirror off a mirrored bar: the bar is
+    /// fixed with the segment it has now, and the free bars are synthesized again around the
+    /// mirrored motion ([`crate::synthesis::mirrored`]).
+    Mirror { bar: BarIndex },
     /// Take back the last step.
     Undo,
     /// Take the last step undone again.
@@ -378,17 +386,26 @@ pub enum Step {
         keep: bool,
     },
     /// The segments as they stood at the source bars when the step was taken (so that taking
-    /// it again, or rebuilding it, fixes the same).
+    /// it again, or rebuilding it, fixes the same), and the target bars that are mirrored
+    /// because their source bars were.
     Repeat {
         from: BarIndex,
         to: BarIndex,
         segments: Vec<SegmentId>,
+        mirrored: Vec<BarIndex>,
+    },
+    /// The segment as it stood on the bar, mirrored (`on`) or not.
+    Mirror {
+        bar: BarIndex,
+        segment: SegmentId,
+        on: bool,
     },
 }
 
 impl Step {
+    /// Whether the step changes the fixed bars (and so the dance).
     fn synthesizes(&self) -> bool {
-        matches!(self, Step::Fix { .. } | Step::Free { .. } | Step::Repeat { .. })
+        matches!(self, Step::Fix { .. } | Step::Free { .. } | Step::Repeat { .. } | Step::Mirror { .. })
     }
 }
 
@@ -446,6 +463,8 @@ pub struct Authoring {
     opened: Vec<BarIndex>,
     pub bars: BTreeMap<BarIndex, BarSearch>,
     pub fixed: BTreeMap<BarIndex, SegmentId>,
+    /// The fixed bars danced mirrored left-right.
+    pub mirrored: crate::synthesis::MirroredBars,
     /// Each bar's shortlist, in the order its segments were kept.
     pub shortlist: BTreeMap<BarIndex, Vec<SegmentId>>,
     pub plan: Plan,
@@ -469,6 +488,7 @@ impl Authoring {
             opened: Vec::new(),
             bars: BTreeMap::new(),
             fixed: BTreeMap::new(),
+            mirrored: Default::default(),
             shortlist: BTreeMap::new(),
             plan,
             poses,
@@ -554,9 +574,10 @@ impl Authoring {
                 Event::Shortlist { bar, segment, keep } => {
                     Step::Shortlist { bar: *bar, segment: *segment, keep: *keep }
                 }
-                Event::Repeat { from, to, segments } => {
-                    Step::Repeat { from: *from, to: *to, segments: segments.clone() }
+                Event::Repeat { from, to, segments, mirrored } => {
+                    Step::Repeat { from: *from, to: *to, segments: segments.clone(), mirrored: mirrored.clone() }
                 }
+                Event::Mirror { bar, segment, on } => Step::Mirror { bar: *bar, segment: *segment, on: *on },
                 Event::Undo { undoes } => {
                     let Some((last, seq)) = auth.steps.pop() else {
                         return Err(at(StepError::NothingToUndo));
@@ -575,27 +596,11 @@ impl Authoring {
             };
             // A step the same as the last one undone is taken as its redo.
             let redo = auth.undone.last() == Some(&step);
-            match step {
-                // The dance is synthesized once, at the end.
-                Step::Fix { bar, segment } => {
-                    auth.check_bar(bar).and_then(|()| auth.check_segment(segment)).map_err(at)?;
-                    auth.fixed.insert(bar, segment);
-                }
-                Step::Free { bar } => {
-                    auth.fixed.remove(&bar).ok_or(StepError::NotFixed { bar }).map_err(at)?;
-                }
-                Step::Repeat { from, to, ref segments } => {
-                    auth.check_repeat(from, to, segments.len()).map_err(at)?;
-                    for &s in segments {
-                        auth.check_segment(s).map_err(at)?;
-                    }
-                    for (k, &s) in segments.iter().enumerate() {
-                        auth.fixed.insert(BarIndex(to.index() + k), s);
-                    }
-                }
-                ref s => {
-                    auth.apply(s).map_err(at)?;
-                }
+            // The dance is synthesized once, at the end.
+            if step.synthesizes() {
+                auth.place(&step).map_err(at)?;
+            } else {
+                auth.apply(&step).map_err(at)?;
             }
             auth.steps.push((step, line.seq));
             if redo {
@@ -643,9 +648,16 @@ impl Authoring {
             }
             Action::Repeat { from, to, bars } => {
                 self.check_repeat(from, to, bars)?;
-                let segments =
-                    (0..bars).map(|k| SegmentId(self.plan.bars[from.index() + k].segment)).collect::<Vec<_>>();
-                self.logged_step(log, Step::Repeat { from, to, segments }, true)
+                let source = &self.plan.bars[from.index()..from.index() + bars];
+                let segments = source.iter().map(|b| SegmentId(b.segment)).collect::<Vec<_>>();
+                let mirrored = (0..bars).filter(|&k| source[k].mirrored).map(|k| BarIndex(to.index() + k)).collect();
+                self.logged_step(log, Step::Repeat { from, to, segments, mirrored }, true)
+            }
+            Action::Mirror { bar } => {
+                self.check_bar(bar)?;
+                let segment = SegmentId(self.plan.bars[bar.index()].segment);
+                let on = !self.mirrored.contains(&bar);
+                self.logged_step(log, Step::Mirror { bar, segment, on }, true)
             }
             Action::Undo => self.logged_undo(log),
             Action::Redo => {
@@ -748,19 +760,64 @@ impl Authoring {
         Ok((closed, next))
     }
 
-    /// Fixes a segment on a bar and synthesizes the free bars again (Fig. 1 steps 1, 4, 5).
-    fn fix(&mut self, bar: BarIndex, segment: SegmentId) -> Result<(), StepError> {
-        self.check_bar(bar)?;
-        self.check_segment(segment)?;
-        let before = self.fixed.insert(bar, segment);
-        if let Err(e) = self.resynthesize() {
-            match before {
-                Some(s) => self.fixed.insert(bar, s),
-                None => self.fixed.remove(&bar),
-            };
-            return Err(e);
+    /// Changes the fixed bars as a step that synthesizes says (fix, free, repeat, mirror),
+    /// checked, without synthesizing: what a step does to the bars, whether it is taken now,
+    /// again, or rebuilt from a log. A fixed bar's new segment is not mirrored unless the step
+    /// says so; a freed bar is not mirrored.
+    fn place(&mut self, step: &Step) -> Result<(), StepError> {
+        match *step {
+            Step::Fix { bar, segment } => {
+                self.check_bar(bar)?;
+                self.check_segment(segment)?;
+                self.fixed.insert(bar, segment);
+                self.mirrored.remove(&bar);
+            }
+            Step::Free { bar } => {
+                self.check_bar(bar)?;
+                self.fixed.remove(&bar).ok_or(StepError::NotFixed { bar })?;
+                self.mirrored.remove(&bar);
+            }
+            Step::Repeat { from, to, ref segments, ref mirrored } => {
+                let bars = segments.len();
+                self.check_repeat(from, to, bars)?;
+                if mirrored.iter().any(|b| b.index() < to.index() || b.index() >= to.index() + bars) {
+                    return Err(StepError::BadRepeat { from, to, bars, of: self.song.music.bars.len() });
+                }
+                for &s in segments {
+                    self.check_segment(s)?;
+                }
+                for (k, &s) in segments.iter().enumerate() {
+                    let bar = BarIndex(to.index() + k);
+                    self.fixed.insert(bar, s);
+                    match mirrored.contains(&bar) {
+                        true => self.mirrored.insert(bar),
+                        false => self.mirrored.remove(&bar),
+                    };
+                }
+            }
+            Step::Mirror { bar, segment, on } => {
+                self.check_bar(bar)?;
+                self.check_segment(segment)?;
+                self.fixed.insert(bar, segment);
+                match on {
+                    true => self.mirrored.insert(bar),
+                    false => self.mirrored.remove(&bar),
+                };
+            }
+            Step::Judge { .. } | Step::More { .. } | Step::Shortlist { .. } => {}
         }
         Ok(())
+    }
+
+    /// [`Authoring::place`], then the free bars synthesized again (Fig. 1 steps 1, 4, 5): all
+    /// or nothing.
+    fn placed(&mut self, step: &Step) -> Result<(), StepError> {
+        let before = (self.fixed.clone(), self.mirrored.clone());
+        let done = self.place(step).and_then(|()| self.resynthesize());
+        if done.is_err() {
+            (self.fixed, self.mirrored) = before;
+        }
+        done
     }
 
     /// Keeps a segment on a bar's shortlist, or takes it off.
@@ -782,38 +839,11 @@ impl Authoring {
         Ok(())
     }
 
-    /// Fixes `segments` on the bars from `to` and synthesizes again (all or nothing).
-    fn repeat(&mut self, to: BarIndex, segments: &[SegmentId]) -> Result<(), StepError> {
-        for &s in segments {
-            self.check_segment(s)?;
-        }
-        let before = self.fixed.clone();
-        for (k, &s) in segments.iter().enumerate() {
-            self.check_bar(BarIndex(to.index() + k))?;
-            self.fixed.insert(BarIndex(to.index() + k), s);
-        }
-        if let Err(e) = self.resynthesize() {
-            self.fixed = before;
-            return Err(e);
-        }
-        Ok(())
-    }
-
-    /// Gives a fixed bar back to synthesis and synthesizes again.
-    fn free(&mut self, bar: BarIndex) -> Result<(), StepError> {
-        self.check_bar(bar)?;
-        let Some(seg) = self.fixed.remove(&bar) else { return Err(StepError::NotFixed { bar }) };
-        if let Err(e) = self.resynthesize() {
-            self.fixed.insert(bar, seg);
-            return Err(e);
-        }
-        Ok(())
-    }
-
     /// Synthesizes the free bars around the fixed ones.
     fn resynthesize(&mut self) -> Result<(), StepError> {
         let song = self.song;
-        let (plan, poses) = song.synthesize(&self.fixed).map_err(|e| StepError::Synthesis(e.to_string()))?;
+        let (plan, poses) =
+            song.synthesize(&self.fixed, &self.mirrored).map_err(|e| StepError::Synthesis(e.to_string()))?;
         self.plan = plan;
         self.poses = Arc::new(poses);
         self.version += 1;
@@ -834,20 +864,24 @@ impl Authoring {
                 events.push(Event::Shown { bar, round: next });
             }
             Step::Fix { bar, segment } => {
-                self.fix(bar, segment)?;
+                self.placed(step)?;
                 events.push(Event::Fix { bar, segment });
             }
             Step::Free { bar } => {
-                self.free(bar)?;
+                self.placed(step)?;
                 events.push(Event::Free { bar });
             }
             Step::Shortlist { bar, segment, keep } => {
                 self.keep(bar, segment, keep)?;
                 events.push(Event::Shortlist { bar, segment, keep });
             }
-            Step::Repeat { from, to, ref segments } => {
-                self.repeat(to, segments)?;
-                events.push(Event::Repeat { from, to, segments: segments.clone() });
+            Step::Repeat { from, to, ref segments, ref mirrored } => {
+                self.placed(step)?;
+                events.push(Event::Repeat { from, to, segments: segments.clone(), mirrored: mirrored.clone() });
+            }
+            Step::Mirror { bar, segment, on } => {
+                self.placed(step)?;
+                events.push(Event::Mirror { bar, segment, on });
             }
         }
         Ok(events)
@@ -946,24 +980,14 @@ impl Authoring {
         }
         self.bars = bars;
         self.fixed.clear();
+        self.mirrored.clear();
         self.shortlist.clear();
         let steps = std::mem::take(&mut self.steps);
         for (step, _) in &steps {
-            match *step {
-                Step::Fix { bar, segment } => {
-                    self.fixed.insert(bar, segment);
-                }
-                Step::Free { bar } => {
-                    self.fixed.remove(&bar);
-                }
-                Step::Repeat { to, ref segments, .. } => {
-                    for (k, &s) in segments.iter().enumerate() {
-                        self.fixed.insert(BarIndex(to.index() + k), s);
-                    }
-                }
-                ref s => {
-                    self.apply(s)?;
-                }
+            if step.synthesizes() {
+                self.place(step)?;
+            } else {
+                self.apply(step)?;
             }
         }
         self.steps = steps;
@@ -988,6 +1012,7 @@ impl Authoring {
                 cost: b.cost,
                 successor: (k > 0).then(|| db.true_successor(self.plan.bars[k - 1].segment) == Some(b.segment)),
                 warp: b.warp,
+                mirrored: b.mirrored,
             })
             .collect()
     }

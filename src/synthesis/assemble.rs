@@ -24,6 +24,8 @@ pub struct Placement {
     pub segment: usize,
     /// The bar's beat times in music time, seconds (5 for 4 counts).
     pub bar_beats_s: Vec<f64>,
+    /// Danced mirrored left-right ([`crate::motion::mirror`]).
+    pub mirrored: bool,
 }
 
 /// A synthesized dance, in the source skeleton's units and channel layout.
@@ -268,7 +270,7 @@ pub fn follower_placements(
     placements
         .iter()
         .map(|p| match partner.get(p.segment).copied().flatten() {
-            Some(q) => Ok(Placement { segment: q, bar_beats_s: p.bar_beats_s.clone() }),
+            Some(q) => Ok(Placement { segment: q, bar_beats_s: p.bar_beats_s.clone(), mirrored: p.mirrored }),
             None => Err(super::SynthesisError::Assemble(format!(
                 "segment {} does not lead a couple segment: no partner to dance with",
                 p.segment
@@ -446,13 +448,20 @@ fn assemble_frames(
         warp_time(&p.bar_beats_s, &db.segments[p.segment].beats_s, t)
     };
     let take_of = |k: usize| db.segments[placements[k].segment].take;
+    let mirror = match placements.iter().any(|p| p.mirrored) {
+        true => Some(
+            crate::motion::mirror::Mirror::of(&skel, &db.figure().joint_map)
+                .map_err(|e| super::SynthesisError::Assemble(e.to_string()))?,
+        ),
+        false => None,
+    };
     // Consecutive output frames read the same source frames (and a blend reads two takes): the
     // last few decoded frames are kept, which halves the Euler-to-quaternion work.
     let decoded: std::cell::RefCell<std::collections::VecDeque<((usize, usize), Pose)>> = Default::default();
     let raw_pose = |k: usize, t: f64| {
         let take = take_of(k);
         let whole = decoded_takes.and_then(|c| c.frames(db, take));
-        sample_pose_with(db, take, src_time(k, t), &mut |f| {
+        let pose = sample_pose_with(db, take, src_time(k, t), &mut |f| {
             if let Some(frames) = whole {
                 return Cow::Borrowed(&frames[f]);
             }
@@ -467,7 +476,11 @@ fn assemble_frames(
             }
             cache.push_back(((take, f), p.clone()));
             Cow::Owned(p)
-        })
+        });
+        match &mirror {
+            Some(m) if placements[k].mirrored => m.pose(&skel, &pose),
+            _ => pose,
+        }
     };
 
     // Alignment of each placement: start where (and facing where) the previous one is at the

@@ -55,6 +55,9 @@ pub struct SearchProblem<'a> {
     /// search onto the expanded graph of [`super::variety`] ([`super::solve`] picks it); None = the
     /// plain graph.
     pub variety: Option<super::rules::VarietyRules>,
+    /// The fixed slots danced mirrored, whose junctions S_seg scores from the mirrored motion
+    /// ([`super::mirrored`]); empty: every junction from the table.
+    pub mirrored: super::mirrored::MirroredSlots,
 }
 
 /// The chosen sequence and its cost.
@@ -77,10 +80,23 @@ impl SearchProblem<'_> {
         }
     }
 
+    /// S_seg of the junction into slot `k` from segment `a` (slot `k - 1`) to `b`: the
+    /// table's, or the mirrored motion's where either slot is mirrored.
+    pub fn junction_s_seg(&self, k: usize, a: usize, b: usize) -> f64 {
+        if self.mirrored.is_empty() { self.tables.s_seg(a, b) } else { self.mirrored.s_seg(self.tables, k, a, b) }
+    }
+
+    /// Mean S_seg over the junctions of a sequence on these slots (0 for fewer than two).
+    pub fn mean_junction_s_seg(&self, segments: &[usize]) -> f64 {
+        let v: Vec<f64> =
+            segments.windows(2).enumerate().map(|(j, w)| self.junction_s_seg(j + 1, w[0], w[1])).collect();
+        crate::util::mean(&v).unwrap_or(0.0)
+    }
+
     /// Cost of entering segment `b` in slot `k` from `a` (None for the source).
     pub fn edge_cost(&self, a: Option<usize>, k: usize, b: usize) -> f64 {
         let mut c = match a {
-            Some(a) => 1.0 / self.tables.s_seg(a, b).max(self.s_seg_floor),
+            Some(a) => 1.0 / self.junction_s_seg(k, a, b).max(self.s_seg_floor),
             None => 0.0,
         };
         if self.rel_weight > 0.0 {
@@ -91,10 +107,11 @@ impl SearchProblem<'_> {
         c
     }
 
-    /// For each candidate of `from`, its successors among `to` with the S_seg part of the edge
-    /// cost, `1 / max(S_seg, eps)`, sorted by index in `to` (CSR order): every successor, or the
-    /// `graph_k` best by S_seg (the stored top-k when the table is sparse).
-    fn successor_lists(&self, from: &[usize], to: &[usize], to_fixed: bool) -> Vec<Vec<(u32, f64)>> {
+    /// For each candidate of `from` (slot `k`), its successors among `to` (slot `k + 1`) with
+    /// the S_seg part of the edge cost, `1 / max(S_seg, eps)`, sorted by index in `to` (CSR
+    /// order): every successor, or the `graph_k` best by S_seg (the stored top-k when the table
+    /// is sparse; from a mirrored slot, its own row).
+    fn successor_lists(&self, k: usize, from: &[usize], to: &[usize], to_fixed: bool) -> Vec<Vec<(u32, f64)>> {
         use rayon::prelude::*;
         let n_all = self.tables.connectivity.len();
         // Segment id -> index in the next slot (u32::MAX when absent).
@@ -102,20 +119,27 @@ impl SearchProblem<'_> {
         for (j, &b) in to.iter().enumerate() {
             pos[b] = j as u32;
         }
-        let sparse = !self.tables.connectivity.is_dense();
+        // A mirrored slot's row is not in the table: it is scored pair by pair.
+        let own_row = self.mirrored.contains(k);
+        let sparse = !own_row && !self.tables.connectivity.is_dense();
         let keep_all = self.graph_k == 0 || to_fixed || to.len() <= self.graph_k;
         // Where the search builds many layers (the use limit's repair), every successor ranked
         // once ([`FeatureTables::ranked_successors`]): walking a row until k of the next slot's
         // segments are found is the same selection as below when the slot lists its segments
         // in id order (the same total order: S_seg, then id).
-        let ranked = self.tables.ranked.get().and_then(|r| r.as_deref()).filter(|_| to.windows(2).all(|w| w[0] < w[1]));
+        let ranked = self
+            .tables
+            .ranked
+            .get()
+            .and_then(|r| r.as_deref())
+            .filter(|_| !own_row && to.windows(2).all(|w| w[0] < w[1]));
         // Each worker keeps one scratch row of the whole next slot (dense tables), so a list
         // holds only its k kept entries.
         from.par_iter()
             .map_init(Vec::new, |scratch: &mut Vec<(u32, f64)>, &a| {
                 let mut row: Vec<(u32, f64)> = Vec::new();
                 if keep_all {
-                    row.extend(to.iter().enumerate().map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))));
+                    row.extend(to.iter().enumerate().map(|(j, &b)| (j as u32, self.junction_s_seg(k + 1, a, b))));
                 } else if sparse {
                     // The stored top-k successors, best first: keep those allowed in the next slot.
                     for (b, v) in self.tables.connectivity.row(a) {
@@ -142,7 +166,7 @@ impl SearchProblem<'_> {
                         to.iter()
                             .enumerate()
                             .filter(|(_, b)| !(self.forbid_adjacent_repeat && a == **b))
-                            .map(|(j, &b)| (j as u32, self.tables.s_seg(a, b))),
+                            .map(|(j, &b)| (j as u32, self.junction_s_seg(k + 1, a, b))),
                     );
                     let kk = self.graph_k.min(scratch.len());
                     if kk > 0 {
@@ -181,7 +205,7 @@ impl SearchProblem<'_> {
                 .filter(|(pk, _)| both_free && self.candidates(*pk) == from && self.candidates(*pk + 1) == to)
                 .map(|(_, l)| l.clone());
             let lists = known.unwrap_or_else(|| {
-                LayerLists::new(self.successor_lists(from, to, matches!(self.slots[k + 1], Slot::Fixed(_))))
+                LayerLists::new(self.successor_lists(k, from, to, matches!(self.slots[k + 1], Slot::Fixed(_))))
             });
             if both_free {
                 free = Some((k, lists.clone()));

@@ -6,11 +6,15 @@
 //! 2. [`assemble::assemble`]: time-warp each segment onto its bar's beats, place the roots,
 //!    blend the junctions.
 //!
+//! A fixed bar may be danced mirrored left-right ([`plan_mirrored`]; [`mirrored`] scores its
+//! junctions from the mirrored motion).
+//!
 //! The paper's Fig. 1 loop (fix, change, re-synthesize) is an authoring session's
 //! ([`crate::session::Authoring`]).
 
 pub mod assemble;
 pub mod graph;
+pub mod mirrored;
 pub mod role;
 pub mod rules;
 pub mod solve;
@@ -34,6 +38,9 @@ pub type FixedBars = BTreeMap<BarIndex, SegmentId>;
 pub fn fixed_bars(pairs: impl IntoIterator<Item = (usize, usize)>) -> FixedBars {
     pairs.into_iter().map(|(b, s)| (BarIndex(b), SegmentId(s))).collect()
 }
+
+/// The fixed bars danced mirrored left-right ([`crate::motion::mirror`]).
+pub type MirroredBars = std::collections::BTreeSet<BarIndex>;
 pub use graph::{Path, SearchProblem, Slot};
 
 /// Settings of synthesis (`[synthesis]`).
@@ -180,6 +187,9 @@ pub enum SynthesisError {
     /// The couple's junction table cannot be built.
     #[error("{0}")]
     Couples(String),
+    /// A mirror that cannot be danced (a bar not fixed, a couple, a skeleton without sides).
+    #[error("{0}")]
+    Mirror(String),
 }
 
 /// What went where.
@@ -199,6 +209,9 @@ pub struct BarAssignment {
     /// four counts (above 1: played slower than danced).
     #[serde(default)]
     pub warp: f64,
+    /// Danced mirrored left-right (a fixed bar the person mirrored).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mirrored: bool,
 }
 
 impl BarAssignment {
@@ -226,6 +239,7 @@ impl BarAssignment {
             s_seg: k.checked_sub(1).map(|j| tables.s_seg(segments[j], s)),
             cost,
             warp: (bar.end_s - bar.start_s) / (beats[beats.len() - 1] - beats[0]),
+            mirrored: false,
         }
     }
 }
@@ -307,6 +321,19 @@ pub fn plan(
     fixed: &FixedBars,
     settings: &SynthesisSettings,
 ) -> Result<Plan, SynthesisError> {
+    plan_mirrored(db, music, fixed, &MirroredBars::new(), settings)
+}
+
+/// [`plan`] with some fixed bars danced mirrored: their junctions are scored from the mirrored
+/// motion ([`mirrored`]), so the free bars around them are those that join it best. A couple
+/// dance is not mirrored (the partners' hold would change hands).
+pub fn plan_mirrored(
+    db: &crate::features::Database,
+    music: &MusicAnalysis,
+    fixed: &FixedBars,
+    mirrored: &MirroredBars,
+    settings: &SynthesisSettings,
+) -> Result<Plan, SynthesisError> {
     let bars = music.bars.len();
     if bars == 0 {
         return Err(SynthesisError::NoBars);
@@ -319,7 +346,15 @@ pub fn plan(
     if counts != bar_beats {
         return Err(SynthesisError::CountMismatch { segment_counts: counts, bar_beats });
     }
+    if let Some(bar) = mirrored.iter().find(|b| !fixed.contains_key(b)) {
+        return Err(SynthesisError::Mirror(format!("bar {} is mirrored but not fixed", bar.index())));
+    }
     let (allowed, dance_role) = allowed_for(db, fixed, settings.role)?;
+    if !mirrored.is_empty() && matches!(dance_role, role::DanceRole::Couple) {
+        return Err(SynthesisError::Mirror(
+            "a couple dance cannot be mirrored (the partners' hold would change hands)".into(),
+        ));
+    }
     let free: Vec<usize> = (0..db.segments.len()).filter(|&s| allowed[s]).collect();
     let tables = junction_tables(db, &dance_role)?;
     // Each bar's loudness percentile, where music fit (band or cost) reads it.
@@ -339,13 +374,17 @@ pub fn plan(
     });
     let problem = SearchProblem {
         tables,
-        slots: slots.clone(),
+        slots,
         rel,
         rel_weight: settings.rel_weight,
         s_seg_floor: settings.s_seg_floor,
         forbid_adjacent_repeat: settings.forbid_adjacent_repeat,
         graph_k: settings.graph_k,
         variety: variety::VarietyRules::of(db, settings.max_take_run, settings.reuse_penalty, settings.reuse_window),
+        mirrored: match mirrored.is_empty() {
+            true => Default::default(),
+            false => mirrored::MirroredSlots::of(db, mirrored.iter().map(|b| (b.index(), fixed[b].index())))?,
+        },
     };
     let path = solve::solve(&problem, settings.max_uses).ok_or(SynthesisError::NoPath)?;
     let assignments: Vec<BarAssignment> = path
@@ -353,7 +392,7 @@ pub fn plan(
         .iter()
         .enumerate()
         .map(|(k, &s)| {
-            BarAssignment::new(
+            let mut a = BarAssignment::new(
                 db,
                 tables,
                 music,
@@ -361,11 +400,14 @@ pub fn plan(
                 &path.segments,
                 k,
                 problem.edge_cost(k.checked_sub(1).map(|j| path.segments[j]), k, s),
-            )
+            );
+            a.s_seg = k.checked_sub(1).map(|j| problem.junction_s_seg(k, path.segments[j], s));
+            a.mirrored = mirrored.contains(&BarIndex(k));
+            a
         })
         .collect();
-    let mean_s_seg = mean_junction_s_seg(tables, &path.segments);
-    let (random_mean_s_seg, random_sequences) = random_baseline(tables, &slots, settings);
+    let mean_s_seg = problem.mean_junction_s_seg(&path.segments);
+    let (random_mean_s_seg, random_sequences) = random_baseline(&problem, settings);
     let playback = variety::Playback::of(db, &path.segments);
     Ok(Plan {
         bars: assignments,
@@ -408,18 +450,15 @@ pub fn mean_junction_s_seg(tables: &crate::features::FeatureTables, segments: &[
     crate::util::mean(&v).unwrap_or(0.0)
 }
 
-/// Mean junction S_seg of random sequences over the same slots (fixed bars kept, no segment
-/// twice in a row when that is forbidden), with the settings' seed.
-pub fn random_baseline(
-    tables: &crate::features::FeatureTables,
-    slots: &[Slot],
-    settings: &SynthesisSettings,
-) -> (f64, usize) {
+/// Mean junction S_seg of random sequences over the problem's slots (fixed bars kept, mirrored
+/// ones mirrored, no segment twice in a row when that is forbidden), with the settings' seed.
+pub fn random_baseline(problem: &SearchProblem, settings: &SynthesisSettings) -> (f64, usize) {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed ^ 0x005E_ED0F_BA5E);
     let n = settings.random_baseline.max(1);
     let mut means = Vec::with_capacity(n);
     for _ in 0..n {
-        means.push(mean_junction_s_seg(tables, &random_sequence(slots, settings.forbid_adjacent_repeat, &mut rng)));
+        let seq = random_sequence(&problem.slots, settings.forbid_adjacent_repeat, &mut rng);
+        means.push(problem.mean_junction_s_seg(&seq));
     }
     (crate::util::mean(&means).unwrap_or(0.0), n)
 }
@@ -449,7 +488,11 @@ pub fn random_sequence(slots: &[Slot], forbid_adjacent_repeat: bool, rng: &mut i
 pub fn placements(plan: &Plan, music: &MusicAnalysis) -> Vec<assemble::Placement> {
     plan.bars
         .iter()
-        .map(|b| assemble::Placement { segment: b.segment, bar_beats_s: music.bars[b.bar].beats_s.clone() })
+        .map(|b| assemble::Placement {
+            segment: b.segment,
+            bar_beats_s: music.bars[b.bar].beats_s.clone(),
+            mirrored: b.mirrored,
+        })
         .collect()
 }
 
@@ -465,7 +508,7 @@ pub fn own_tempo_placements(db: &MotionDatabase, segments: &[usize], start_s: f6
             let beats = &db.segments[s].beats_s;
             let bar_beats_s: Vec<f64> = beats.iter().map(|b| t + (b - beats[0])).collect();
             t = bar_beats_s[bar_beats_s.len() - 1];
-            assemble::Placement { segment: s, bar_beats_s }
+            assemble::Placement { segment: s, bar_beats_s, mirrored: false }
         })
         .collect()
 }
