@@ -1309,87 +1309,63 @@ async fn more(
     .await
 }
 
-async fn fix(
-    State(app): State<App>,
-    SessionId(id): SessionId,
-    ApiJson(body): ApiJson<FixBody>,
-) -> Result<Json<StateView>, ApiError> {
+/// A step through the session's one `step` (fix, free, shortlist, repeat, mirror, undo, redo),
+/// answered with the timeline as it stands after it.
+async fn stepped(app: App, id: String, action: Action) -> Result<Json<StateView>, ApiError> {
     with_session(app, id, move |id, live| {
         let t0 = Instant::now();
-        live.auth.step(&mut live.log, Action::Fix { bar: body.bar, segment: body.segment })?;
+        live.auth.step(&mut live.log, action)?;
         Ok(Json(state_view(id, &live.auth, t0)))
     })
     .await
+}
+
+async fn fix(
+    State(app): State<App>,
+    SessionId(id): SessionId,
+    ApiJson(b): ApiJson<FixBody>,
+) -> Result<Json<StateView>, ApiError> {
+    stepped(app, id, Action::Fix { bar: b.bar, segment: b.segment }).await
 }
 
 async fn free(
     State(app): State<App>,
     SessionId(id): SessionId,
-    ApiJson(body): ApiJson<BarBody>,
+    ApiJson(b): ApiJson<BarBody>,
 ) -> Result<Json<StateView>, ApiError> {
-    with_session(app, id, move |id, live| {
-        let t0 = Instant::now();
-        live.auth.step(&mut live.log, Action::Free { bar: body.bar })?;
-        Ok(Json(state_view(id, &live.auth, t0)))
-    })
-    .await
+    stepped(app, id, Action::Free { bar: b.bar }).await
 }
 
 async fn shortlist(
     State(app): State<App>,
     SessionId(id): SessionId,
-    ApiJson(body): ApiJson<ShortlistBody>,
+    ApiJson(b): ApiJson<ShortlistBody>,
 ) -> Result<Json<StateView>, ApiError> {
-    with_session(app, id, move |id, live| {
-        let t0 = Instant::now();
-        live.auth.step(&mut live.log, Action::Shortlist { bar: body.bar, segment: body.segment, keep: body.keep })?;
-        Ok(Json(state_view(id, &live.auth, t0)))
-    })
-    .await
+    stepped(app, id, Action::Shortlist { bar: b.bar, segment: b.segment, keep: b.keep }).await
 }
 
 async fn repeat(
     State(app): State<App>,
     SessionId(id): SessionId,
-    ApiJson(body): ApiJson<RepeatBody>,
+    ApiJson(b): ApiJson<RepeatBody>,
 ) -> Result<Json<StateView>, ApiError> {
-    with_session(app, id, move |id, live| {
-        let t0 = Instant::now();
-        live.auth.step(&mut live.log, Action::Repeat { from: body.from, to: body.to, bars: body.bars })?;
-        Ok(Json(state_view(id, &live.auth, t0)))
-    })
-    .await
+    stepped(app, id, Action::Repeat { from: b.from, to: b.to, bars: b.bars }).await
 }
 
 async fn mirror(
     State(app): State<App>,
     SessionId(id): SessionId,
-    ApiJson(body): ApiJson<BarBody>,
+    ApiJson(b): ApiJson<BarBody>,
 ) -> Result<Json<StateView>, ApiError> {
-    with_session(app, id, move |id, live| {
-        let t0 = Instant::now();
-        live.auth.step(&mut live.log, Action::Mirror { bar: body.bar })?;
-        Ok(Json(state_view(id, &live.auth, t0)))
-    })
-    .await
+    stepped(app, id, Action::Mirror { bar: b.bar }).await
 }
 
 async fn undo(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
-    with_session(app, id, move |id, live| {
-        let t0 = Instant::now();
-        live.auth.step(&mut live.log, Action::Undo)?;
-        Ok(Json(state_view(id, &live.auth, t0)))
-    })
-    .await
+    stepped(app, id, Action::Undo).await
 }
 
 async fn redo(State(app): State<App>, SessionId(id): SessionId) -> Result<Json<StateView>, ApiError> {
-    with_session(app, id, move |id, live| {
-        let t0 = Instant::now();
-        live.auth.step(&mut live.log, Action::Redo)?;
-        Ok(Json(state_view(id, &live.auth, t0)))
-    })
-    .await
+    stepped(app, id, Action::Redo).await
 }
 
 fn attachment(kind: &'static str, name: String, bytes: Vec<u8>) -> Response {
