@@ -33,6 +33,11 @@ fn state(a: &Authoring) -> impl PartialEq + std::fmt::Debug + use<> {
     (bars, a.fixed.clone(), a.mirrored.clone(), a.shortlist.clone(), a.plan.clone(), a.can_undo())
 }
 
+/// [`state`] and what redo could take again: what a resumed session must also be.
+fn whole(a: &Authoring) -> impl PartialEq + std::fmt::Debug + use<> {
+    (state(a), a.can_redo())
+}
+
 #[test]
 fn the_editing_loop_keeps_fixed_bars() {
     let song = song();
@@ -249,10 +254,10 @@ fn shortlists_and_repeats_are_steps_of_the_session() {
     assert_eq!((12..16).map(|k| s.plan.bars[k].segment).collect::<Vec<_>>(), sources);
 
     // Resumed from its log: the same session.
-    let want = state(&s);
+    let want = whole(&s);
     drop(log);
     let (back, _) = Authoring::resume(song, &path).unwrap();
-    assert!(state(&back) == want, "the resumed session is the one that was left");
+    assert!(whole(&back) == want, "the resumed session is the one that was left");
     let read = choreo::session::log::read_log(&path).unwrap();
     assert_eq!(read.start.format, choreo::session::log::LOG_FORMAT);
     let fixed = read.fixed_bars();
@@ -294,12 +299,37 @@ fn a_mirrored_bar_is_a_step_repeated_undone_and_resumed() {
     let e = s.step(&mut log, Action::Mirror { bar: BarIndex(s.plan.bars.len()) }).unwrap_err();
     assert!(matches!(e, StepError::NoSuchBar { .. }), "{e}");
 
-    let want = state(&s);
+    let want = whole(&s);
     drop(log);
     let (back, _) = Authoring::resume(song, &path).unwrap();
-    assert!(state(&back) == want, "the resumed session is the one that was left");
+    assert!(whole(&back) == want, "the resumed session is the one that was left");
     assert_eq!(back.mirrored, [three, nine].into_iter().collect());
     let read = choreo::session::log::read_log(&path).unwrap();
     let fixed = read.fixed_bars();
     assert_eq!(fixed[&nine].0.index(), s.plan.bars[3].segment);
+}
+
+/// A new step that is the same as the last one undone (a mirror pressed again) is a new step,
+/// not its redo: it forgets what redo could take again, and so does the session resumed from
+/// its log (the log says which steps are redos).
+#[test]
+fn a_new_step_equal_to_an_undone_one_is_not_its_redo_after_a_resume() {
+    let song = song();
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut s, mut log, path) = begin(song, tmp.path());
+    let (three, five) = (BarIndex(3), BarIndex(5));
+    s.step(&mut log, Action::Mirror { bar: three }).unwrap();
+    s.step(&mut log, Action::Mirror { bar: five }).unwrap();
+    s.step(&mut log, Action::Undo).unwrap();
+    s.step(&mut log, Action::Undo).unwrap();
+    s.step(&mut log, Action::Mirror { bar: three }).unwrap();
+    assert!(!s.can_redo(), "a new step forgets the redos");
+    // And a real redo, after another undo, is one.
+    s.step(&mut log, Action::Undo).unwrap();
+    s.step(&mut log, Action::Redo).unwrap();
+    assert!(s.mirrored.contains(&three) && !s.can_redo());
+    let want = whole(&s);
+    drop(log);
+    let (back, _) = Authoring::resume(song, &path).unwrap();
+    assert!(whole(&back) == want, "the resumed session is the one that was left");
 }

@@ -649,6 +649,11 @@ fn a_mirrored_bar_is_danced_mirrored_and_joined_to_its_mirror() {
     }
     assert!(worst < 1e-3, "the mirrored bar is not the plain bar's mirror image: {worst} m off");
     assert!(asym > 0.05, "the pose is symmetric, the test shows nothing: {asym} m");
+    // A mirrored bar and its take's next segment unmirrored is not the take played back; both
+    // mirrored is (its mirror image).
+    let next = db.true_successor(seg).expect("a successor in the take");
+    let playback = |m: &[bool]| synthesis::variety::Playback::of_mirrored(db, &[seg, next], m).successor_junctions;
+    assert_eq!((playback(&[]), playback(&[true, false]), playback(&[true, true])), (1, 0, 1));
     // A couple is refused with a reason, as is a mirrored bar that is not fixed.
     let free: synthesis::MirroredBars = [choreo::ids::BarIndex(3)].into_iter().collect();
     assert!(synthesis::plan_mirrored(db, &music, &fixed, &free, &settings).is_err());

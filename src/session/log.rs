@@ -18,6 +18,9 @@
 //! - `mirror` (format 4): a bar fixed with `segment`, danced mirrored left-right (`on`) or not;
 //! - `undo`: the last step (judge, more, fix, free, shortlist, repeat or mirror) taken back; `undoes`
 //!   is its `seq` (a redo is the step again, with lines of its own);
+//! - `redo` (format 4): the step on the lines that follow is the last one undone, taken again
+//!   (before format 4 a step equal to the last undone one was taken for its redo, which a new
+//!   step that happens to be the same, a mirror pressed again, is not);
 //! - `synthesis`: the dance after a change, per bar (the junctions table's fields) and its mean
 //!   junction S_seg and server time;
 //! - `export`: a BVH or MP4 taken away.
@@ -138,6 +141,7 @@ pub enum Event {
     Undo {
         undoes: u64,
     },
+    Redo,
     /// `fixed`: (bar, segment) pairs.
     Synthesis {
         fixed: Vec<(BarIndex, SegmentId)>,

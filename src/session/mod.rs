@@ -555,6 +555,10 @@ impl Authoring {
             return Err(refuse("the session ran under other search or synthesis settings".into()));
         }
         let mut auth = Authoring::new(song);
+        // Format 4 says which step is a redo (a `redo` line before it); older logs are read as
+        // they were written: a step equal to the last one undone is its redo.
+        let marks_redos = st.format >= 4;
+        let mut redo_next = false;
         for line in &read.lines {
             let at = |e: StepError| refuse(format!("line {} (seq {}): {e}", line.seq + 1, line.seq));
             let step = match &line.event {
@@ -592,10 +596,19 @@ impl Authoring {
                     auth.rebuild(false).map_err(at)?;
                     continue;
                 }
+                Event::Redo => {
+                    redo_next = true;
+                    continue;
+                }
                 _ => continue,
             };
-            // A step the same as the last one undone is taken as its redo.
-            let redo = auth.undone.last() == Some(&step);
+            let redo = match marks_redos {
+                true => std::mem::take(&mut redo_next),
+                false => auth.undone.last() == Some(&step),
+            };
+            if redo && auth.undone.last() != Some(&step) {
+                return Err(refuse(format!("seq {}: a redo of a step that was not the last undone", line.seq)));
+            }
             // The dance is synthesized once, at the end.
             if step.synthesizes() {
                 auth.place(&step).map_err(at)?;
@@ -662,9 +675,23 @@ impl Authoring {
             Action::Undo => self.logged_undo(log),
             Action::Redo => {
                 let step = self.undone.last().cloned().ok_or(StepError::NothingToRedo)?;
-                let outcome = self.logged_step(log, step, false)?;
-                self.undone.pop();
-                Ok(outcome)
+                // A `redo` line, then the step's own: all or nothing.
+                let mark = log.mark();
+                let seq = log.append(Event::Redo).map_err(|source| {
+                    tracing::error!("{}: {source}", log.path().display());
+                    StepError::Log { path: log.path().to_path_buf(), source, not_put_back: None }
+                })?;
+                match self.logged_step(log, step, false) {
+                    Ok(mut outcome) => {
+                        outcome.lines.insert(0, seq);
+                        self.undone.pop();
+                        Ok(outcome)
+                    }
+                    Err(e) => {
+                        take_back(log, mark);
+                        Err(e)
+                    }
+                }
             }
         }
     }
@@ -954,7 +981,10 @@ impl Authoring {
         let version = self.version;
         let mark = log.mark();
         let Some((last, seq)) = self.steps.pop() else { return Err(StepError::NothingToUndo) };
-        self.rebuild(last.synthesizes())?;
+        if let Err(e) = self.rebuild(last.synthesizes()) {
+            self.steps.push((last, seq));
+            return Err(e);
+        }
         let mut lines = Vec::new();
         let written = log.append(Event::Undo { undoes: seq }).map(|s| lines.push(s)).and_then(|()| {
             if self.version != version { log.append(self.synthesis_event(t0)).map(|s| lines.push(s)) } else { Ok(()) }
@@ -983,14 +1013,13 @@ impl Authoring {
         self.mirrored.clear();
         self.shortlist.clear();
         let steps = std::mem::take(&mut self.steps);
-        for (step, _) in &steps {
-            if step.synthesizes() {
-                self.place(step)?;
-            } else {
-                self.apply(step)?;
-            }
-        }
+        let replayed = steps.iter().try_for_each(|(step, _)| match step.synthesizes() {
+            true => self.place(step),
+            false => self.apply(step).map(drop),
+        });
+        // The history stays whatever the replay met.
         self.steps = steps;
+        replayed?;
         if synthesize {
             self.resynthesize()?;
         }
@@ -1010,7 +1039,11 @@ impl Authoring {
                 fixed: b.fixed,
                 s_seg: b.s_seg,
                 cost: b.cost,
-                successor: (k > 0).then(|| db.true_successor(self.plan.bars[k - 1].segment) == Some(b.segment)),
+                // Played back: the previous bar's true successor, on the same side.
+                successor: (k > 0).then(|| {
+                    let a = &self.plan.bars[k - 1];
+                    db.true_successor(a.segment) == Some(b.segment) && a.mirrored == b.mirrored
+                }),
                 warp: b.warp,
                 mirrored: b.mirrored,
             })

@@ -27,6 +27,14 @@ impl MirroredSlots {
         slots: impl IntoIterator<Item = (usize, usize)>,
     ) -> Result<MirroredSlots, super::SynthesisError> {
         let frames = crate::features::body::BodyFrames::new(db, &db.features().settings);
+        let tables = db.features();
+        let same = frames.links.len() == tables.links.len()
+            && frames.links.iter().zip(&tables.links).all(|(l, (p, c, _))| l.parent_name == *p && l.child_name == *c);
+        if !same {
+            return Err(super::SynthesisError::Mirror(
+                "the database's feature tables name other links than its skeleton has: rebuild the database".into(),
+            ));
+        }
         let mut mirrors: BTreeMap<usize, crate::motion::mirror::Mirror> = BTreeMap::new();
         let mut states = BTreeMap::new();
         for (slot, segment) in slots {

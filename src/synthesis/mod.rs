@@ -408,7 +408,8 @@ pub fn plan_mirrored(
         .collect();
     let mean_s_seg = problem.mean_junction_s_seg(&path.segments);
     let (random_mean_s_seg, random_sequences) = random_baseline(&problem, settings);
-    let playback = variety::Playback::of(db, &path.segments);
+    let sides: Vec<bool> = (0..bars).map(|k| mirrored.contains(&BarIndex(k))).collect();
+    let playback = variety::Playback::of_mirrored(db, &path.segments, &sides);
     Ok(Plan {
         bars: assignments,
         total_cost: path.cost,

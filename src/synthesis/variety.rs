@@ -362,7 +362,16 @@ pub struct Playback {
 
 impl Playback {
     pub fn of(db: &MotionDatabase, segments: &[usize]) -> Playback {
+        Playback::of_mirrored(db, segments, &[])
+    }
+
+    /// [`Playback::of`] with the bars danced mirrored marked (`mirrored[k]`; missing: not): a
+    /// junction plays the take back, and a run stays in its take, only where both bars are
+    /// mirrored or neither is (a mirrored bar is another motion than its take's).
+    pub fn of_mirrored(db: &MotionDatabase, segments: &[usize], mirrored: &[bool]) -> Playback {
         let take = |s: usize| db.segments[s].take;
+        let same_side =
+            |k: usize| mirrored.get(k).copied().unwrap_or(false) == mirrored.get(k + 1).copied().unwrap_or(false);
         let mut p = Playback {
             junctions: segments.len().saturating_sub(1),
             longest_replay_bars: segments.len().min(1),
@@ -370,14 +379,14 @@ impl Playback {
             ..Default::default()
         };
         let (mut replay, mut run) = (1usize, 1usize);
-        for w in segments.windows(2) {
-            if db.true_successor(w[0]) == Some(w[1]) {
+        for (k, w) in segments.windows(2).enumerate() {
+            if db.true_successor(w[0]) == Some(w[1]) && same_side(k) {
                 p.successor_junctions += 1;
                 replay += 1;
             } else {
                 replay = 1;
             }
-            run = if take(w[0]) == take(w[1]) { run + 1 } else { 1 };
+            run = if take(w[0]) == take(w[1]) && same_side(k) { run + 1 } else { 1 };
             p.longest_replay_bars = p.longest_replay_bars.max(replay);
             p.longest_take_run_bars = p.longest_take_run_bars.max(run);
         }
