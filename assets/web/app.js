@@ -17,7 +17,8 @@ audio.preload = 'auto';
 const app = (window.choreo = {
   session: null, state: null, round: null, busy: 0, errors: [], version: -1, danceFrame: 0,
   selected: 0, rangeEnd: null, zoom: 1, cursor: null, shortlist: {}, fps: 0, songs: [],
-  payloadBytes: 0, couple: false,
+  // Whether the dance is a couple's (null until the first dance is drawn: no mirror before).
+  payloadBytes: 0, couple: null,
 });
 
 function status(text, error = false) {
@@ -541,7 +542,7 @@ function renderTimeline() {
   renderRuler();
   const sel = s.bars[app.selected];
   $('mirror').setAttribute('aria-pressed', String(!!sel?.mirrored));
-  $('mirror').disabled = app.couple;
+  $('mirror').disabled = app.couple !== false;
   $('undo').disabled = !s.can_undo;
   $('redo').disabled = !s.can_redo;
   $('song').textContent = `${s.tempo_bpm.toFixed(1)} beats a minute, ${s.bars.length} bars; ${s.db} (${s.segments} segments)`;

@@ -536,9 +536,7 @@ fn render_cells(
                 }
             }
             in_flight.push_back((f, renderer.submit(&views(f))?));
-            if f % 16 == 0 {
-                progress(f as f64 / frames as f64);
-            }
+            progress(f as f64 / frames as f64);
         }
         while let Some((fi, ticket)) = in_flight.pop_front() {
             let mut img = back_rx.try_recv().unwrap_or_default();

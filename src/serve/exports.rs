@@ -193,14 +193,22 @@ impl Exports {
     }
 }
 
-/// The export threads (and the renderer's and encoder's threads and processes they start)
-/// yield the CPU to the interactive requests: nice 10 on this thread.
+/// The export threads (and the renderer's and encoder's threads and processes they start,
+/// which inherit it) yield the CPU to the interactive requests: this thread runs under
+/// Linux's SCHED_IDLE policy, on a core only while no interactive thread wants it, and a
+/// request that wakes preempts it at once (nice 10 still left a candidates request waiting
+/// for the render's time slice: p99 3.8x idle with four exports queued). Where the policy
+/// cannot be set, nice 19.
 fn lower_priority() {
-    // SAFETY: setpriority on the calling thread (who = 0 under PRIO_PROCESS names the caller's
-    // thread on Linux); it has no memory effects.
+    // SAFETY: sched_setscheduler and setpriority on the calling thread (pid 0 and, under
+    // PRIO_PROCESS, its thread id name it on Linux), with a parameter that lives across the
+    // call; neither has memory effects.
     #[cfg(target_os = "linux")]
     unsafe {
-        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
-        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+        let param = libc::sched_param { sched_priority: 0 };
+        if libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) != 0 {
+            let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+            libc::setpriority(libc::PRIO_PROCESS, tid, 19);
+        }
     }
 }

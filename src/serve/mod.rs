@@ -147,6 +147,16 @@ struct Inner {
     /// A permit per worker ([`ServeOptions::workers`]) for the work of a request
     /// ([`blocking`]): fair, so requests are served in the order they came.
     compute: Arc<tokio::sync::Semaphore>,
+    /// How many permits `compute` holds: fewer available means a request is computing.
+    workers: usize,
+}
+
+impl Inner {
+    /// Whether an interactive request is computing now (what an export waits for between its
+    /// frames).
+    fn interactive_busy(&self) -> bool {
+        self.compute.available_permits() < self.workers
+    }
 }
 
 /// The server's shared state.
@@ -411,7 +421,8 @@ impl App {
             0 => 2 * std::thread::available_parallelism().map_or(1, |n| n.get()),
             n => n,
         };
-        let compute = Arc::new(tokio::sync::Semaphore::new(workers.min(tokio::sync::Semaphore::MAX_PERMITS)));
+        let workers = workers.min(tokio::sync::Semaphore::MAX_PERMITS);
+        let compute = Arc::new(tokio::sync::Semaphore::new(workers));
         Ok(App(Arc::new(Inner {
             songs,
             options,
@@ -419,6 +430,7 @@ impl App {
             ended: Mutex::new(HashMap::new()),
             exports: exports::Exports::start(export_queue, export_workers),
             compute,
+            workers,
         })))
     }
 
@@ -1432,12 +1444,22 @@ impl App {
                 &song.music,
                 Some(format!("choreo serve | {session}")),
             );
+            // Between frames the render waits while an interactive request computes (at most
+            // 50 ms at a time, so a busy server still finishes its exports): the page's
+            // requests then have the cores to themselves.
+            let paced = |p: f64| {
+                let t0 = Instant::now();
+                while app.0.interactive_busy() && t0.elapsed() < std::time::Duration::from_millis(50) {
+                    std::thread::sleep(std::time::Duration::from_micros(500));
+                }
+                progress(p)
+            };
             crate::render::render_clip_with_progress(
                 &clip,
                 Some(Path::new(&song.music.path)),
                 &out,
                 &app.0.options.render,
-                progress,
+                &paced,
             )
             .map_err(|e| {
                 let _ = std::fs::remove_file(&out);
