@@ -11,6 +11,9 @@ use std::collections::BTreeSet;
 use common::server::{Server, ok_json, raw, request, sample_db_file};
 use serde_json::{Value, json};
 
+/// A small, fast video for the export tests.
+const SMALL_VIDEO: &str = "[render]\nwidth = 96\nheight = 64\nfps = 12.0\nantialias = \"none\"\n";
+
 fn start() -> (Server, tempfile::TempDir) {
     let tmp = tempfile::tempdir().unwrap();
     let logs = tmp.path().join("logs");
@@ -386,15 +389,7 @@ fn a_killed_server_loses_no_acknowledged_log_line() {
 #[test]
 fn the_dance_exports_as_an_mp4_with_its_music() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = tmp.path().join("small.toml");
-    std::fs::write(&config, "[render]\nwidth = 96\nheight = 64\nfps = 12.0\nantialias = \"none\"\n").unwrap();
-    let s = Server::start_with(
-        &sample_db_file(),
-        &common::vibe_ace(),
-        &tmp.path().join("logs"),
-        &tmp.path().join("cache"),
-        &["--config", config.to_str().unwrap()],
-    );
+    let s = Server::on_sample(tmp.path(), Some(SMALL_VIDEO), &[]);
     let u = &s.url;
     let (st, id) = new_session(u);
     let bars = st["bars"].as_array().unwrap();
@@ -485,13 +480,7 @@ fn an_undo_takes_back_only_its_own_step_in_the_log() {
 fn a_full_server_ends_the_longest_idle_session_and_keeps_its_log() {
     let tmp = tempfile::tempdir().unwrap();
     let logs = tmp.path().join("logs");
-    let s = Server::start_with(
-        &sample_db_file(),
-        &common::vibe_ace(),
-        &logs,
-        &tmp.path().join("cache"),
-        &["--max-sessions", "2", "--evict-idle-s", "1.5"],
-    );
+    let s = Server::on_sample(tmp.path(), None, &["--max-sessions", "2", "--evict-idle-s", "1.5"]);
     let u = &s.url;
     let new = || ok_json("POST", &format!("{u}/api/sessions"), None)["session"].as_str().unwrap().to_string();
     let (a, b) = (new(), new());
@@ -527,14 +516,7 @@ fn a_full_server_ends_the_longest_idle_session_and_keeps_its_log() {
 #[test]
 fn a_session_with_a_request_in_flight_is_never_ended() {
     let tmp = tempfile::tempdir().unwrap();
-    let logs = tmp.path().join("logs");
-    let s = Server::start_with(
-        &sample_db_file(),
-        &common::vibe_ace(),
-        &logs,
-        &tmp.path().join("cache"),
-        &["--max-sessions", "2", "--evict-idle-s", "0"],
-    );
+    let s = Server::on_sample(tmp.path(), None, &["--max-sessions", "2", "--evict-idle-s", "0"]);
     let u = s.url.clone();
     let new = |u: &str| ok_json("POST", &format!("{u}/api/sessions"), None)["session"].as_str().unwrap().to_string();
     let (a, b) = (new(&u), new(&u));
@@ -559,13 +541,7 @@ fn a_session_with_a_request_in_flight_is_never_ended() {
 #[test]
 fn a_foreign_host_is_refused_against_dns_rebinding() {
     let tmp = tempfile::tempdir().unwrap();
-    let s = Server::start_with(
-        &sample_db_file(),
-        &common::vibe_ace(),
-        &tmp.path().join("logs"),
-        &tmp.path().join("cache"),
-        &["--allow-host", "Studio.local"],
-    );
+    let s = Server::on_sample(tmp.path(), None, &["--allow-host", "Studio.local"]);
     let addr = s.addr();
     let port = addr.rsplit_once(':').unwrap().1.to_string();
     let send = |head: &str| -> (u16, String) {
@@ -822,15 +798,7 @@ fn huge_numbers_unknown_ids_and_odd_unicode_get_a_clear_4xx() {
 #[test]
 fn exports_wait_in_their_own_queue_and_the_page_stays_interactive() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = tmp.path().join("small.toml");
-    std::fs::write(&config, "[render]\nwidth = 96\nheight = 64\nfps = 12.0\nantialias = \"none\"\n").unwrap();
-    let s = Server::start_with(
-        &sample_db_file(),
-        &common::vibe_ace(),
-        &tmp.path().join("logs"),
-        &tmp.path().join("cache"),
-        &["--config", config.to_str().unwrap(), "--export-queue", "2", "--workers", "1"],
-    );
+    let s = Server::on_sample(tmp.path(), Some(SMALL_VIDEO), &["--export-queue", "2", "--workers", "1"]);
     let u = &s.url;
     let (_, id) = new_session(u);
     let post = |p: &str| request("POST", &format!("{u}/api/sessions/{id}/{p}"), None);
@@ -1042,15 +1010,7 @@ fn post_bytes(url: &str, bytes: &[u8]) -> (u16, Vec<u8>) {
 #[test]
 fn a_couple_server_sends_and_exports_both_partners() {
     let tmp = tempfile::tempdir().unwrap();
-    let config = tmp.path().join("couple.toml");
-    std::fs::write(&config, "[synthesis]\nrole = \"couple\"\n").unwrap();
-    let s = Server::start_with(
-        &sample_db_file(),
-        &common::vibe_ace(),
-        &tmp.path().join("logs"),
-        &tmp.path().join("cache"),
-        &["--config", config.to_str().unwrap()],
-    );
+    let s = Server::on_sample(tmp.path(), Some("[synthesis]\nrole = \"couple\"\n"), &[]);
     let u = &s.url;
     let (_, id) = new_session(u);
     let api = |p: &str| format!("{u}/api/sessions/{id}/{p}");

@@ -40,6 +40,21 @@ pub struct Server {
 }
 
 impl Server {
+    /// A server on the sample database and Vibe Ace, its logs in `dir/logs` and its cache in
+    /// `dir/cache`, with `config` (TOML, written to `dir/config.toml`) where given, and `extra`
+    /// arguments.
+    pub fn on_sample(dir: &Path, config: Option<&str>, extra: &[&str]) -> Server {
+        let mut args: Vec<String> = Vec::new();
+        if let Some(toml) = config {
+            let path = dir.join("config.toml");
+            std::fs::write(&path, toml).expect("the test's config");
+            args.extend(["--config".to_string(), path.to_str().unwrap().to_string()]);
+        }
+        args.extend(extra.iter().map(|a| a.to_string()));
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        Self::start_with(&sample_db_file(), &super::vibe_ace(), &dir.join("logs"), &dir.join("cache"), &args)
+    }
+
     /// `choreo serve --port 0` on the database and music, logs under `log_dir`.
     pub fn start(db: &Path, music: &Path, log_dir: &Path, cache: &Path) -> Server {
         Self::start_with(db, music, log_dir, cache, &[])
