@@ -754,7 +754,10 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
     let fresh =
         || call(&agent, &url, "POST", "/api/sessions", None).2["session"].as_str().expect("session").to_string();
     let idle_sid = fresh();
-    let idle: Vec<(f64, f64)> = (0..60).map(|k| cycle(&agent, &idle_sid, k)).collect();
+    // As many idle cycles as loaded ones (a p99 over 60 samples is nearly their maximum, over
+    // 200 the second largest: the two quantiles are only comparable over equal counts).
+    const CYCLES: usize = 200;
+    let idle: Vec<(f64, f64)> = (0..CYCLES).map(|k| cycle(&agent, &idle_sid, k)).collect();
     let exporting: Vec<String> = (0..4).map(|_| fresh()).collect();
     let jobs: Vec<(String, String)> = exporting
         .iter()
@@ -775,7 +778,7 @@ fn bench_serve(rows: &mut Vec<Row>, db: &choreo::features::Database, dir: &Path)
     };
     let mut k = 0;
     while !all_done(&agent) {
-        if busy.len() < 200 {
+        if busy.len() < CYCLES {
             busy.push(cycle(&agent, &busy_sid, k));
             k += 1;
         } else {

@@ -524,3 +524,76 @@ fn takes_and_dances_are_drawn_by_the_databases_joint_map_and_hidden_joints() {
     let d = render::dance_actor(&dance, None);
     assert_eq!((d.feet, d.hidden), (a.feet, a.hidden));
 }
+
+/// The states of this process's ffmpeg children (`/proc/PID/stat`: R, S, T for stopped, ...).
+fn ffmpeg_children_states() -> Vec<char> {
+    let me = std::process::id().to_string();
+    let mut states = Vec::new();
+    for entry in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(stat) = std::fs::read_to_string(entry.path().join("stat")) else { continue };
+        // pid (comm) state ppid ...
+        let Some((head, rest)) = stat.rsplit_once(") ") else { continue };
+        let mut fields = rest.split_whitespace();
+        let (state, ppid) = (fields.next().and_then(|s| s.chars().next()), fields.next());
+        if head.ends_with("(ffmpeg") && ppid == Some(me.as_str()) {
+            states.extend(state);
+        }
+    }
+    states
+}
+
+#[test]
+#[cfg(target_os = "linux")]
+fn a_render_gives_way_while_told_and_then_finishes_whole() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::{Arc, Mutex};
+    let clip = take_clip(300..390);
+    let s = small();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("gives-way.mp4");
+    let busy = Arc::new(AtomicBool::new(false));
+    let flag = busy.clone();
+    let give_way = render::GiveWay {
+        busy: Arc::new(move || flag.load(Ordering::SeqCst)),
+        max_wait: std::time::Duration::from_secs(30),
+    };
+    // At the 20th frame the render is told to give way for 400 ms: a thread looks at ffmpeg
+    // meanwhile, then lets the render go on.
+    let drawn = Mutex::new(Vec::<(f64, std::time::Instant)>::new());
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let (to_watch, watch) = std::sync::mpsc::channel::<()>();
+    let watcher = {
+        let (busy, seen) = (busy.clone(), seen.clone());
+        std::thread::spawn(move || {
+            if watch.recv().is_ok() {
+                std::thread::sleep(std::time::Duration::from_millis(250));
+                *seen.lock().unwrap() = ffmpeg_children_states();
+                std::thread::sleep(std::time::Duration::from_millis(150));
+                busy.store(false, Ordering::SeqCst);
+            }
+        })
+    };
+    let progress = |p: f64| {
+        let mut d = drawn.lock().unwrap();
+        d.push((p, std::time::Instant::now()));
+        if d.len() == 20 {
+            busy.store(true, Ordering::SeqCst);
+            to_watch.send(()).unwrap();
+        }
+    };
+    let report = render::render_clip_with_progress(&clip, None, &out, &s, &progress, Some(give_way)).expect("mp4");
+    watcher.join().unwrap();
+    let d = drawn.lock().unwrap();
+    assert_eq!(d.len(), report.frames);
+    // No frame was drawn while the render was told to give way.
+    let gap = d[20].1.duration_since(d[19].1);
+    assert!(gap >= std::time::Duration::from_millis(350), "the render went on while told to give way: {gap:?}");
+    // Its encoder was stopped meanwhile (SIGSTOP), and the video is whole.
+    let seen = seen.lock().unwrap();
+    assert!(seen.contains(&'T'), "no stopped ffmpeg while the render gave way: states {seen:?}");
+    let frames = ffprobe(
+        &out,
+        &["-count_frames", "-select_streams", "v:0", "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0"],
+    );
+    assert_eq!(frames, report.frames.to_string());
+}

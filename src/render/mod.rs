@@ -478,6 +478,7 @@ fn render_cells(
     out: &Path,
     settings: &RenderSettings,
     progress: &dyn Fn(f64),
+    give_way: Option<GiveWay>,
 ) -> Result<RenderReport, RenderError> {
     let t0 = Instant::now();
     let kind = video::check_output(out)?;
@@ -513,9 +514,15 @@ fn render_cells(
     )?;
     let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Vec<u8>)>(4);
     let (back_tx, back_rx) = std::sync::mpsc::channel::<Vec<u8>>();
+    let encoder_give_way = give_way.clone();
     let encoder = std::thread::spawn(move || -> Result<PathBuf, RenderError> {
         let mut sink = sink;
         for (f, mut img) in rx {
+            if let Some(g) = encoder_give_way.as_ref().filter(|g| (g.busy)()) {
+                sink.pause(true);
+                g.wait();
+                sink.pause(false);
+            }
             finisher.apply(f, &mut img);
             sink.push(&img)?;
             let _ = back_tx.send(img);
@@ -534,6 +541,9 @@ fn render_cells(
                     send_err = Some(());
                     return Ok(());
                 }
+            }
+            if let Some(g) = &give_way {
+                g.wait();
             }
             in_flight.push_back((f, renderer.submit(&views(f))?));
             progress(f as f64 / frames as f64);
@@ -577,16 +587,43 @@ pub fn render_clip(
     out: &Path,
     settings: &RenderSettings,
 ) -> Result<RenderReport, RenderError> {
-    render_clip_with_progress(clip, music, out, settings, &|_| {})
+    render_clip_with_progress(clip, music, out, settings, &|_| {}, None)
 }
 
-/// [`render_clip`], telling `progress` the share of frames drawn (0 to 1) as it goes.
+/// What a background render gives way to: while `busy` says so, the render waits before its
+/// next frame, the encoder thread before its next, and the encoder process (ffmpeg) is
+/// stopped, each for at most `max_wait` at a time (so a render always finishes). What
+/// `choreo serve` passes for its exports: an interactive request then has the cores (and
+/// their caches) to itself.
+#[derive(Clone)]
+pub struct GiveWay {
+    pub busy: std::sync::Arc<dyn Fn() -> bool + Send + Sync>,
+    pub max_wait: std::time::Duration,
+}
+
+impl GiveWay {
+    /// Waits while `busy`, at most `max_wait`; whether it waited.
+    fn wait(&self) -> bool {
+        if !(self.busy)() {
+            return false;
+        }
+        let t0 = Instant::now();
+        while (self.busy)() && t0.elapsed() < self.max_wait {
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+        true
+    }
+}
+
+/// [`render_clip`], telling `progress` the share of frames drawn (0 to 1) as it goes, and
+/// giving way to other work where `give_way` says ([`GiveWay`]).
 pub fn render_clip_with_progress(
     clip: &Clip,
     music: Option<&Path>,
     out: &Path,
     settings: &RenderSettings,
     progress: &dyn Fn(f64),
+    give_way: Option<GiveWay>,
 ) -> Result<RenderReport, RenderError> {
     settings.validate().map_err(|m| RenderError::Output { path: out.to_owned(), message: m.to_string() })?;
     if clip.actors.is_empty() {
@@ -621,7 +658,7 @@ pub fn render_clip_with_progress(
         start_s: clip.start_s,
         duration_s: frames as f64 / settings.fps,
     });
-    render_cells(&cells, frames, overlay, audio, out, settings, progress)
+    render_cells(&cells, frames, overlay, audio, out, settings, progress, give_way)
 }
 
 /// Renders up to 6 clips side by side (2 rows x 3 columns) over the same music, each labelled:
@@ -665,7 +702,7 @@ pub fn render_grid(
         start_s: first.start_s,
         duration_s: frames as f64 / settings.fps,
     });
-    render_cells(&cells, frames, overlay, audio, out, settings, &|_| {})
+    render_cells(&cells, frames, overlay, audio, out, settings, &|_| {}, None)
 }
 
 /// Renders one frame of a clip to RGBA (for image tests and previews).

@@ -84,6 +84,9 @@ pub fn check_output(out: &Path) -> Result<OutputKind, RenderError> {
 /// A destination for frames.
 pub trait FrameSink: Send {
     fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError>;
+    /// Stops (`true`) or resumes (`false`) work the sink does apart from `push` (an encoder
+    /// process); a no-op for sinks without any.
+    fn pause(&mut self, _on: bool) {}
     /// Finishes and moves the result into place.
     fn finish(self: Box<Self>) -> Result<PathBuf, RenderError>;
 }
@@ -252,6 +255,21 @@ impl FfmpegSink {
 }
 
 impl FrameSink for FfmpegSink {
+    /// Stops ffmpeg (SIGSTOP) or lets it go on (SIGCONT) on Unix; elsewhere a no-op.
+    fn pause(&mut self, on: bool) {
+        #[cfg(unix)]
+        if let Some(child) = &self.child {
+            let Ok(pid) = libc::pid_t::try_from(child.id()) else { return };
+            // SAFETY: kill takes plain integers and touches no memory; the pid is the child's
+            // own, which cannot be reused while `child` is unreaped.
+            unsafe {
+                libc::kill(pid, if on { libc::SIGSTOP } else { libc::SIGCONT });
+            }
+        }
+        #[cfg(not(unix))]
+        let _ = on;
+    }
+
     fn push(&mut self, rgba: &[u8]) -> Result<(), RenderError> {
         super::post::rgba_to_yuv420p(rgba, self.width, self.height, &mut self.yuv);
         let child = self.child.as_mut().ok_or_else(|| RenderError::Ffmpeg("ffmpeg has exited".into()))?;

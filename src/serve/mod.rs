@@ -147,15 +147,42 @@ struct Inner {
     /// A permit per worker ([`ServeOptions::workers`]) for the work of a request
     /// ([`blocking`]): fair, so requests are served in the order they came.
     compute: Arc<tokio::sync::Semaphore>,
-    /// How many permits `compute` holds: fewer available means a request is computing.
-    workers: usize,
+    /// The page's requests being answered, and when the last was: what an export gives way to.
+    interactive: Arc<Interactive>,
 }
 
-impl Inner {
-    /// Whether an interactive request is computing now (what an export waits for between its
-    /// frames).
-    fn interactive_busy(&self) -> bool {
-        self.compute.available_permits() < self.workers
+/// The requests being answered now (from their arrival to their answer, but an export's status,
+/// its file and a request waiting for a video: [`guard`]) and when the last one ended. An export gives way while any is being
+/// answered and for [`Interactive::AFTER`] after the last: a click's requests come one after
+/// another, and a render resumed between them would contend with the next (its frames in
+/// flight and the encoder's go on for a few milliseconds after it is told to wait).
+struct Interactive {
+    answering: std::sync::atomic::AtomicUsize,
+    /// When the last request ended, in microseconds from `since`.
+    last_end_us: std::sync::atomic::AtomicU64,
+    since: Instant,
+}
+
+impl Interactive {
+    /// How long after the last request an export still waits.
+    const AFTER: std::time::Duration = std::time::Duration::from_millis(20);
+
+    fn new() -> Interactive {
+        Interactive { answering: Default::default(), last_end_us: Default::default(), since: Instant::now() }
+    }
+
+    fn now_us(&self) -> u64 {
+        u64::try_from(self.since.elapsed().as_micros()).unwrap_or(u64::MAX)
+    }
+
+    /// Whether a request is being answered, or one ended under [`Self::AFTER`] ago.
+    fn busy(&self) -> bool {
+        use std::sync::atomic::Ordering::SeqCst;
+        if self.answering.load(SeqCst) > 0 {
+            return true;
+        }
+        let last = self.last_end_us.load(SeqCst);
+        last > 0 && self.now_us().saturating_sub(last) < Self::AFTER.as_micros() as u64
     }
 }
 
@@ -430,7 +457,7 @@ impl App {
             ended: Mutex::new(HashMap::new()),
             exports: exports::Exports::start(export_queue, export_workers),
             compute,
-            workers,
+            interactive: Arc::new(Interactive::new()),
         })))
     }
 
@@ -943,7 +970,30 @@ async fn guard(State(app): State<App>, req: Request, next: axum::middleware::Nex
             }
         }
     }
+    // An export's status and file are not what it gives way to (the page polls the status
+    // while it waits), nor a request that waits for the video itself.
+    let path = req.uri().path();
+    let counted = !(path.contains("/exports/") || path.ends_with("/export.mp4"));
+    let _answering = counted.then(|| Answering::new(&app.0.interactive));
     json_errors(next.run(req).await).await
+}
+
+/// A request counted in [`Inner::interactive`] until it is answered (or dropped unanswered).
+struct Answering(Arc<Interactive>);
+
+impl Answering {
+    fn new(interactive: &Arc<Interactive>) -> Answering {
+        interactive.answering.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Answering(interactive.clone())
+    }
+}
+
+impl Drop for Answering {
+    fn drop(&mut self) {
+        use std::sync::atomic::Ordering::SeqCst;
+        self.0.last_end_us.store(self.0.now_us().max(1), SeqCst);
+        self.0.answering.fetch_sub(1, SeqCst);
+    }
 }
 
 /// A 4xx that an extractor answered in plain text (a query or a path that does not parse, a
@@ -1444,22 +1494,22 @@ impl App {
                 &song.music,
                 Some(format!("choreo serve | {session}")),
             );
-            // Between frames the render waits while an interactive request computes (at most
-            // 50 ms at a time, so a busy server still finishes its exports): the page's
-            // requests then have the cores to themselves.
-            let paced = |p: f64| {
-                let t0 = Instant::now();
-                while app.0.interactive_busy() && t0.elapsed() < std::time::Duration::from_millis(50) {
-                    std::thread::sleep(std::time::Duration::from_micros(500));
-                }
-                progress(p)
+            // The render gives way to the page's requests: while one is being answered (and just
+            // after), the render and its encoder wait between frames and ffmpeg is stopped, for
+            // at most half a second at a time, so that a server never left idle still finishes
+            // its exports (slowly: a frame each half second).
+            let interactive = app.0.interactive.clone();
+            let give_way = crate::render::GiveWay {
+                busy: Arc::new(move || interactive.busy()),
+                max_wait: std::time::Duration::from_millis(500),
             };
             crate::render::render_clip_with_progress(
                 &clip,
                 Some(Path::new(&song.music.path)),
                 &out,
                 &app.0.options.render,
-                &paced,
+                &progress,
+                Some(give_way),
             )
             .map_err(|e| {
                 let _ = std::fs::remove_file(&out);
@@ -1602,7 +1652,28 @@ pub async fn serve(app: App, on_bound: impl FnOnce(std::net::SocketAddr)) -> any
 
 #[cfg(test)]
 mod tests {
-    use super::parse_range;
+    use super::{Answering, Interactive, parse_range};
+    use std::sync::Arc;
+    use std::time::{Duration, Instant};
+
+    #[test]
+    fn an_export_gives_way_while_a_request_is_answered_and_just_after() {
+        let i = Arc::new(Interactive::new());
+        assert!(!i.busy(), "busy before any request");
+        let answering = [Answering::new(&i), Answering::new(&i)];
+        assert!(i.busy());
+        let [a, b] = answering;
+        drop(a);
+        assert!(i.busy(), "a request still being answered");
+        let t = Instant::now();
+        drop(b);
+        let just_after = i.busy();
+        if t.elapsed() < Interactive::AFTER {
+            assert!(just_after, "not busy just after the last request");
+        }
+        std::thread::sleep(Interactive::AFTER + Duration::from_millis(5));
+        assert!(!i.busy(), "still busy {:?} after the last request", Interactive::AFTER);
+    }
 
     #[test]
     fn ranges() {
