@@ -1,5 +1,6 @@
-//! Ids as types: a segment of the database and a bar of the song are different numbers, and a
-//! function that takes `(BarIndex, SegmentId)` cannot be called the wrong way round. Each is a
+//! Ids as types: a segment of the database, a take of it and a bar of the song are different
+//! numbers, and a function that takes `(BarIndex, SegmentId)` cannot be called the wrong way
+//! round. The takes are indexed by their id (`db.takes[segment.take]`). Each is a
 //! plain index underneath (the position in its table, from 0); JSON and the tables keep plain
 //! numbers (`#[serde(transparent)]`). The conversions live here and nowhere
 //! else: `SegmentId::from(usize)` where an index becomes an id, `id.index()` where an id indexes
@@ -51,6 +52,26 @@ index_id!(
     BarIndex,
     "bar"
 );
+
+index_id!(
+    /// A take (one captured file) of the database: its position in `MotionDatabase::takes`.
+    TakeId,
+    "take"
+);
+
+impl std::ops::Index<TakeId> for [crate::motion::Take] {
+    type Output = crate::motion::Take;
+    fn index(&self, id: TakeId) -> &crate::motion::Take {
+        &self[id.index()]
+    }
+}
+
+impl std::ops::Index<TakeId> for Vec<crate::motion::Take> {
+    type Output = crate::motion::Take;
+    fn index(&self, id: TakeId) -> &crate::motion::Take {
+        &self[id.index()]
+    }
+}
 
 #[cfg(test)]
 mod tests {

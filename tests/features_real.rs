@@ -424,8 +424,9 @@ fn d_and_sim_ignore_where_and_how_fast_a_segment_is_danced() {
     }
     assert!(worst < 1e-3, "slowed copy off the original by {worst} m at shared instants");
 
-    let segs_of =
-        |take: usize| -> Vec<&choreo::motion::Segment> { db.segments.iter().filter(|s| s.take == take).collect() };
+    let segs_of = |take: usize| -> Vec<&choreo::motion::Segment> {
+        db.segments.iter().filter(|s| s.take.index() == take).collect()
+    };
     let (so, sm, ss) = (segs_of(o), segs_of(mv), segs_of(sl));
     assert!(so.len() >= 15, "{} segments", so.len());
     assert_eq!(so.len(), sm.len());

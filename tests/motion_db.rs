@@ -146,7 +146,7 @@ fn bundled_sample_builds_with_banded_tempi_shared_partner_beats_and_sound_segmen
     for (i, t) in db.takes.iter().enumerate() {
         assert_eq!(t.partners.len(), 1, "{}: partners {:?}", t.path, t.partners);
         let p = &db.takes[t.partners[0]];
-        assert_eq!(p.partners, vec![i], "partnership is mutual");
+        assert_eq!(p.partners, vec![choreo::ids::TakeId(i)], "partnership is mutual");
         assert_eq!(&t.name()[2..], &p.name()[2..], "{} is partnered with {}", t.path, p.path);
         assert_ne!(t.role(), p.role());
         assert_eq!(t.beat_source, choreo::motion::beats::BeatSource::Partners, "{}", t.path);
@@ -177,7 +177,7 @@ fn bundled_sample_builds_with_banded_tempi_shared_partner_beats_and_sound_segmen
         assert!(s.mean_intensity.is_finite() && s.mean_intensity >= 0.0);
     }
     for (i, t) in db.takes.iter().enumerate() {
-        let segs: Vec<_> = db.segments.iter().filter(|s| s.take == i).collect();
+        let segs: Vec<_> = db.segments.iter().filter(|s| s.take.index() == i).collect();
         assert!(segs.len() >= 10, "{}: {} segments", t.path, segs.len());
         // Non-overlapping, 4 counts apart (the default hop).
         for w in segs.windows(2) {

@@ -119,7 +119,7 @@ fn a_take_played_back_at_its_own_tempo_moves_as_the_take_does() {
         a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt() / b.iter().map(|y| y * y).sum::<f64>().sqrt()
     };
     for take in 0..2 {
-        let segments: Vec<usize> = (0..db.segments.len()).filter(|&s| db.segments[s].take == take).collect();
+        let segments: Vec<usize> = (0..db.segments.len()).filter(|&s| db.segments[s].take.index() == take).collect();
         assert!(segments.len() >= 4, "take {take} has {} segments", segments.len());
         let reference = mean_kinetic(&evaluate::take_body(&db, &db.takes[take], map).unwrap());
         let own = synthesis::own_tempo_placements(&db, &segments, 0.0);

@@ -106,7 +106,7 @@ fn summary(
             frame_time_s: t.frame_time_s,
             tempo_bpm: t.tempo_bpm,
             beats: t.beats_s.len(),
-            segments: db.segments.iter().filter(|s| s.take == i).count(),
+            segments: db.segments.iter().filter(|s| s.take.index() == i).count(),
             role: t.role().map(str::to_string),
             labels: t.labels.clone(),
             beat_source: t.beat_source,

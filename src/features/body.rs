@@ -7,6 +7,7 @@ use glam::{DQuat, DVec3, Vec3};
 
 use super::FeatureSettings;
 use super::connectivity::LinkStates;
+use crate::ids::TakeId;
 use crate::motion::MotionDatabase;
 use crate::motion::skeleton::local_transform;
 
@@ -95,7 +96,7 @@ impl BodyFrames {
     }
 
     /// Yaw (radians) that turns the root's facing at `frame` of `take` onto +Z.
-    pub fn facing_yaw(db: &MotionDatabase, take: usize, frame: usize) -> f64 {
+    pub fn facing_yaw(db: &MotionDatabase, take: TakeId, frame: usize) -> f64 {
         let t = &db.takes[take];
         let skel = &db.skeletons[t.skeleton];
         let ch = t.frame_channels(frame, skel.num_channels);
@@ -105,13 +106,13 @@ impl BodyFrames {
     }
 
     /// Body joint positions of one frame, root-relative, turned by `-yaw` about Y.
-    pub fn normalised_positions(&self, db: &MotionDatabase, take: usize, frame: usize, yaw: f64, out: &mut Vec<Vec3>) {
+    pub fn normalised_positions(&self, db: &MotionDatabase, take: TakeId, frame: usize, yaw: f64, out: &mut Vec<Vec3>) {
         let t = &db.takes[take];
         normalise(&self.body_index[t.skeleton], t.frame_positions(frame), yaw, out);
     }
 
     /// Link vectors of one frame in that frame's own facing frame.
-    pub fn link_vectors(&self, db: &MotionDatabase, take: usize, frame: usize, scratch: &mut Vec<Vec3>) -> Vec<Vec3> {
+    pub fn link_vectors(&self, db: &MotionDatabase, take: TakeId, frame: usize, scratch: &mut Vec<Vec3>) -> Vec<Vec3> {
         let yaw = Self::facing_yaw(db, take, frame);
         self.normalised_positions(db, take, frame, yaw, scratch);
         self.links.iter().map(|l| scratch[l.child] - scratch[l.parent]).collect()

@@ -44,7 +44,7 @@ pub fn wrap(a: f64) -> f64 {
 }
 
 /// A root's world position (metres, Y up) and facing yaw at frame `f` of take `take`.
-pub fn root_state(db: &MotionDatabase, take: usize, f: usize) -> (DVec3, f64) {
+pub fn root_state(db: &MotionDatabase, take: crate::ids::TakeId, f: usize) -> (DVec3, f64) {
     let t = &db.takes[take];
     let skel = &db.skeletons[t.skeleton];
     let pose = skel.pose_from_channels(t.frame_channels(f, skel.num_channels));

@@ -447,7 +447,7 @@ pub fn equal_count(group_clips: &[usize], settings: &super::MetricsSettings) -> 
 /// [`crate::motion::MotionDatabase::couple_partners`]), both whole takes.
 pub fn captured_couples(db: &MotionDatabase, map: &JointMap) -> Result<Vec<(Body, Body)>, crate::motion::MotionError> {
     let partners = db.couple_partners();
-    let mut pairs: Vec<(usize, usize)> = partners
+    let mut pairs: Vec<(crate::ids::TakeId, crate::ids::TakeId)> = partners
         .iter()
         .enumerate()
         .filter_map(|(s, p)| p.map(|q| (db.segments[s].take, db.segments[q].take)))

@@ -30,6 +30,7 @@ use super::bvh;
 use super::intensity::{self, IntensitySettings};
 use super::manifest::{self, Manifest};
 use super::skeleton::{self, Skeleton, UpAxis};
+use crate::ids::TakeId;
 use crate::util::pod::PodVec;
 
 /// Bump when the stored layout or any computed quantity changes meaning.
@@ -100,7 +101,7 @@ pub struct Take {
     pub beats_s: Vec<f64>,
     pub beat_source: BeatSource,
     /// Other takes danced together with this one.
-    pub partners: Vec<usize>,
+    pub partners: Vec<crate::ids::TakeId>,
     /// The tempo band the detector searched, BPM.
     pub tempo_band_bpm: [f64; 2],
 }
@@ -130,7 +131,7 @@ impl Take {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Segment {
     pub id: usize,
-    pub take: usize,
+    pub take: crate::ids::TakeId,
     /// First frame (inclusive) and end frame (exclusive) within the take's kept frames.
     pub start_frame: usize,
     pub end_frame: usize,
@@ -827,7 +828,7 @@ fn takes_and_segments(
             tempo_bpm: result.tempo_bpm,
             beats_s: result.beats_s.clone(),
             beat_source: result.source,
-            partners: partners[i].clone(),
+            partners: partners[i].iter().copied().map(TakeId).collect(),
             tempo_band_bpm: band,
         };
         cut_segments(&take, take_index, &inputs.settings.segment, &mut segments);
@@ -835,7 +836,7 @@ fn takes_and_segments(
     }
     // Partner indices refer to imported order: map them to take indices.
     for take in &mut takes {
-        take.partners = take.partners.iter().filter_map(|&p| index_of[p]).collect();
+        take.partners = take.partners.iter().filter_map(|&p| index_of[p.index()].map(TakeId)).collect();
     }
     (takes, segments)
 }
@@ -854,7 +855,7 @@ pub fn cut_segments(take: &Take, take_index: usize, settings: &SegmentSettings, 
             let mean_intensity = w.iter().map(|&v| v as f64).sum::<f64>() / w.len() as f64;
             out.push(Segment {
                 id: out.len(),
-                take: take_index,
+                take: TakeId(take_index),
                 start_frame,
                 end_frame,
                 beats_s: b[k..=k + counts].to_vec(),
@@ -972,15 +973,16 @@ impl MotionDatabase {
         let mut out = vec![None; self.segments.len()];
         let mut by_beat: Vec<BTreeMap<usize, usize>> = vec![BTreeMap::new(); self.takes.len()];
         for s in &self.segments {
-            by_beat[s.take].insert(s.first_beat, s.id);
+            by_beat[s.take.index()].insert(s.first_beat, s.id);
         }
         for (t, take) in self.takes.iter().enumerate() {
+            let t = TakeId(t);
             let [p] = take.partners[..] else { continue };
             if self.takes[p].partners[..] != [t] || !self.leads(t, p) {
                 continue;
             }
-            for (&beat, &s) in &by_beat[t] {
-                let Some(&q) = by_beat[p].get(&beat) else { continue };
+            for (&beat, &s) in &by_beat[t.index()] {
+                let Some(&q) = by_beat[p.index()].get(&beat) else { continue };
                 let (a, b) = (&self.segments[s], &self.segments[q]);
                 if a.start_frame == b.start_frame && a.end_frame == b.end_frame && a.beats_s == b.beats_s {
                     out[s] = Some(q);
@@ -996,7 +998,7 @@ impl MotionDatabase {
     }
 
     /// Whether take `t` leads its pair with take `p`: by their role labels, else by order.
-    fn leads(&self, t: usize, p: usize) -> bool {
+    fn leads(&self, t: TakeId, p: TakeId) -> bool {
         match (self.takes[t].role(), self.takes[p].role()) {
             (Some(LEAD), Some(r)) if r != LEAD => true,
             (Some(r), Some(LEAD)) if r != LEAD => false,
@@ -1032,6 +1034,10 @@ fn take_frames(takes: &[Take]) -> Vec<super::quality::TakeFrames<'_>> {
 fn segment_frames(segments: &[Segment]) -> Vec<super::quality::SegmentFrames> {
     segments
         .iter()
-        .map(|s| super::quality::SegmentFrames { take: s.take, start_frame: s.start_frame, end_frame: s.end_frame })
+        .map(|s| super::quality::SegmentFrames {
+            take: s.take.index(),
+            start_frame: s.start_frame,
+            end_frame: s.end_frame,
+        })
         .collect()
 }

@@ -131,7 +131,7 @@ impl TasteTable {
             .segments
             .par_iter()
             .map(|s| {
-                let (body, scale) = &bodies[s.take];
+                let (body, scale) = &bodies[s.take.index()];
                 let clip = body.slice(s.start_frame, s.end_frame.min(body.frames));
                 let g = geometric_features(&clip, scale, false).unwrap_or_else(|| vec![0.0; GEOMETRIC_DIM]);
                 (properties(&clip, s.mean_intensity), g)

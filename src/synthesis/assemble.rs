@@ -15,6 +15,7 @@ use std::borrow::Cow;
 use glam::{DQuat, DVec3, Vec3};
 
 use crate::features::body::facing_yaw_of;
+use crate::ids::TakeId;
 use crate::motion::MotionDatabase;
 use crate::motion::skeleton::{Pose, Skeleton};
 
@@ -67,7 +68,7 @@ pub fn warp_time(music_beats: &[f64], source_beats: &[f64], t: f64) -> f64 {
 
 /// Samples a take's local pose at a source time (seconds from its first kept frame), clamped
 /// to the take: slerp for rotations, linear for translations.
-pub fn sample_pose(db: &MotionDatabase, take: usize, t_s: f64) -> Pose {
+pub fn sample_pose(db: &MotionDatabase, take: TakeId, t_s: f64) -> Pose {
     sample_pose_with(db, take, t_s, &mut |f| {
         let t = &db.takes[take];
         let skel = &db.skeletons[t.skeleton];
@@ -79,7 +80,7 @@ pub fn sample_pose(db: &MotionDatabase, take: usize, t_s: f64) -> Pose {
 /// Source frames come borrowed where they are held decoded, so that sampling copies nothing.
 fn sample_pose_with<'a>(
     db: &MotionDatabase,
-    take: usize,
+    take: TakeId,
     t_s: f64,
     frame: &mut dyn FnMut(usize) -> Cow<'a, Pose>,
 ) -> Pose {
@@ -190,7 +191,7 @@ impl DecodedTakes {
     pub fn warm(&self, db: &MotionDatabase) {
         use rayon::prelude::*;
         (0..self.takes.len()).into_par_iter().for_each(|take| {
-            self.frames(db, take);
+            self.frames(db, TakeId(take));
         });
     }
 
@@ -200,10 +201,10 @@ impl DecodedTakes {
     }
 
     /// The take's decoded frames, or None when they would pass the budget.
-    fn frames(&self, db: &MotionDatabase, take: usize) -> Option<&[Pose]> {
+    fn frames(&self, db: &MotionDatabase, take: TakeId) -> Option<&[Pose]> {
         use std::sync::atomic::Ordering::Relaxed;
         self.takes
-            .get(take)?
+            .get(take.index())?
             .get_or_init(|| {
                 let t = &db.takes[take];
                 let skel = &db.skeletons[t.skeleton];
@@ -457,7 +458,7 @@ fn assemble_frames(
     };
     // Consecutive output frames read the same source frames (and a blend reads two takes): the
     // last few decoded frames are kept, which halves the Euler-to-quaternion work.
-    let decoded: std::cell::RefCell<std::collections::VecDeque<((usize, usize), Pose)>> = Default::default();
+    let decoded: std::cell::RefCell<std::collections::VecDeque<((TakeId, usize), Pose)>> = Default::default();
     let raw_pose = |k: usize, t: f64| {
         let take = take_of(k);
         let whole = decoded_takes.and_then(|c| c.frames(db, take));

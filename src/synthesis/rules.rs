@@ -45,7 +45,7 @@ impl VarietyRules {
             max_take_run,
             reuse_penalty,
             reuse_window,
-            take_of: db.segments.iter().map(|s| s.take.min(NONE as usize - 1) as u16).collect(),
+            take_of: db.segments.iter().map(|s| s.take.index().min(NONE as usize - 1) as u16).collect(),
         };
         r.is_active().then_some(r)
     }

@@ -391,7 +391,7 @@ impl Playback {
             p.longest_take_run_bars = p.longest_take_run_bars.max(run);
         }
         p.successor_share = if p.junctions == 0 { f64::NAN } else { p.successor_junctions as f64 / p.junctions as f64 };
-        let mut takes: Vec<usize> = segments.iter().map(|&s| take(s)).collect();
+        let mut takes: Vec<crate::ids::TakeId> = segments.iter().map(|&s| take(s)).collect();
         takes.sort_unstable();
         takes.dedup();
         p.takes_used = takes.len();
