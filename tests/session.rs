@@ -333,3 +333,130 @@ fn a_new_step_equal_to_an_undone_one_is_not_its_redo_after_a_resume() {
     let (back, _) = Authoring::resume(song, &path).unwrap();
     assert!(whole(&back) == want, "the resumed session is the one that was left");
 }
+
+/// A simulated user and a person on the page step the same bar search
+/// (`choreo::session::bar::BarSearch`): a scripted user's verdicts, given on the page's session
+/// one click at a time, show the same rounds, under Rocchio and under the learned feedback.
+#[test]
+fn a_simulated_user_and_a_person_with_the_same_verdicts_see_the_same_rounds() {
+    use choreo::search::{Arm, FeedbackKind, SearchSettings, UserSpec};
+    use choreo::session::simulate::{SessionInputs, run_arm};
+    let db = || choreo::features::read_database(&common::server::sample_db_file()).unwrap();
+    // Likes and rejections by position among the round's candidates, in the round's order.
+    let script = [(vec![0, 3], vec![1]), (vec![2], vec![0, 5]), (vec![], vec![4]), (vec![1, 4], vec![])];
+    let rounds_json: Vec<serde_json::Value> =
+        script.iter().map(|(l, r)| serde_json::json!({ "like": l, "reject": r })).collect();
+    let user: UserSpec =
+        serde_json::from_value(serde_json::json!({ "name": "script", "kind": "scripted", "rounds": rounds_json }))
+            .unwrap();
+    for feedback in [FeedbackKind::Rocchio, FeedbackKind::Learned] {
+        let settings = SearchSettings { feedback, rounds: script.len(), ..Default::default() };
+        let song: &'static Song = Box::leak(Box::new(
+            Song::standalone(db(), common::analysis(&common::vibe_ace()), settings.clone(), Default::default())
+                .unwrap(),
+        ));
+        let bar = BarIndex(3);
+        let simulated = run_arm(
+            &song.library.db,
+            &SessionInputs {
+                settings: &settings,
+                music_percentile: song.percentile[bar.index()],
+                user: &user,
+                seed: 0,
+                allowed: Some(&song.library.allowed),
+                arm: Arm::Search,
+                taste: None,
+                part: None,
+                music_hash: None,
+                taste_seed: None,
+            },
+        )
+        .unwrap()
+        .rounds;
+        assert_eq!(simulated.len(), script.len());
+        let tmp = tempfile::tempdir().unwrap();
+        let (mut page, mut log, _) = begin(song, tmp.path());
+        page.step(&mut log, Action::Open { bar }).unwrap();
+        for (like, reject) in &script {
+            let candidates = page.bars[&bar].open.candidates.clone();
+            for (positions, verdict) in [(like, Verdict::Like), (reject, Verdict::Reject)] {
+                for &p in positions {
+                    let segment = SegmentId(candidates[p]);
+                    page.step(&mut log, Action::Judge { bar, segment, verdict }).unwrap();
+                }
+            }
+            page.step(&mut log, Action::More { bar }).unwrap();
+        }
+        let seen = |r: &choreo::search::Round| (r.round, r.candidates.clone(), r.liked.clone(), r.rejected.clone());
+        let on_page: Vec<_> = page.bars[&bar].closed.iter().map(seen).collect();
+        assert_eq!(on_page, simulated.iter().map(seen).collect::<Vec<_>>(), "{feedback:?}");
+        // Every round is judged as scripted, and the rounds differ (the feedback moved them).
+        assert!(simulated.iter().zip(&script).all(|(r, (l, _))| r.liked.len() == l.len()));
+        assert_ne!(simulated[0].candidates, simulated[1].candidates);
+    }
+}
+
+/// A bar whose every allowed segment has been shown closes no more rounds: the page's `More`
+/// is refused and changes nothing, and a simulated user's session ends on that round too.
+#[test]
+fn a_bar_with_nothing_left_to_show_refuses_more_and_ends_the_simulated_session() {
+    use choreo::search::{Arm, FeedbackKind, SearchSettings, UserSpec};
+    use choreo::session::simulate::{SessionInputs, run_arm};
+    // The learned feedback, so that what the bar has learned shows whether a refused round was
+    // taken in.
+    let settings = SearchSettings { rounds: 1000, feedback: FeedbackKind::Learned, ..Default::default() };
+    let db = choreo::features::read_database(&common::server::sample_db_file()).unwrap();
+    let song: &'static Song = Box::leak(Box::new(
+        Song::standalone(db, common::analysis(&common::vibe_ace()), settings.clone(), Default::default()).unwrap(),
+    ));
+    let bar = BarIndex(5);
+    let tmp = tempfile::tempdir().unwrap();
+    let (mut page, mut log, _) = begin(song, tmp.path());
+    page.step(&mut log, Action::Open { bar }).unwrap();
+    let refused = loop {
+        let candidates = page.bars[&bar].open.candidates.clone();
+        page.step(&mut log, Action::Judge { bar, segment: SegmentId(candidates[0]), verdict: Verdict::Like }).unwrap();
+        let before = (state(&page), page.bars[&bar].learned_so_far());
+        match page.step(&mut log, Action::More { bar }) {
+            Ok(_) => assert!(page.bars[&bar].closed.len() < 1000, "the search never ran out"),
+            Err(e) => {
+                assert_eq!(
+                    (state(&page), page.bars[&bar].learned_so_far()),
+                    before,
+                    "a refused More changed the session"
+                );
+                break e;
+            }
+        }
+    };
+    assert!(matches!(refused, StepError::Exhausted { bar: b } if b == bar), "{refused:?}");
+    let b = &page.bars[&bar];
+    let mut shown: Vec<usize> = b.closed.iter().chain([&b.open]).flat_map(|r| r.candidates.iter().copied()).collect();
+    let rounds = b.closed.len() + 1;
+    shown.sort_unstable();
+    let allowed: Vec<usize> = (0..song.library.allowed.len()).filter(|&s| song.library.allowed[s]).collect();
+    assert_eq!(shown, allowed, "every allowed segment shown once");
+    // A simulated user who likes the first candidate of each round sees as many rounds.
+    let user: UserSpec = serde_json::from_value(serde_json::json!({
+        "name": "first", "kind": "scripted", "rounds": vec![serde_json::json!({ "like": [0] }); 1000]
+    }))
+    .unwrap();
+    let simulated = run_arm(
+        &song.library.db,
+        &SessionInputs {
+            settings: &settings,
+            music_percentile: song.percentile[bar.index()],
+            user: &user,
+            seed: 0,
+            allowed: Some(&song.library.allowed),
+            arm: Arm::Search,
+            taste: None,
+            part: None,
+            music_hash: None,
+            taste_seed: None,
+        },
+    )
+    .unwrap();
+    assert_eq!(simulated.rounds.len(), rounds);
+    assert_eq!(simulated.rounds.last().unwrap().candidates, b.open.candidates);
+}

@@ -461,6 +461,13 @@ impl<'a> Session<'a> {
         picks
     }
 
+    /// Whether a segment is left to propose once `candidates` are recorded as shown (what a
+    /// proposal draws from: the allowed segments, the shown ones out where they are excluded).
+    pub fn any_left_after(&self, candidates: &[usize]) -> bool {
+        (0..self.rel.len())
+            .any(|m| self.allowed[m] && !(self.settings.exclude_shown && (self.shown[m] || candidates.contains(&m))))
+    }
+
     /// Records a shown round and the user's judgement; moves the query (Rocchio). Baselines
     /// record only what was shown.
     pub fn record(&mut self, candidates: &[usize], liked: &[usize], rejected: &[usize]) {

@@ -10,19 +10,22 @@
 //! 2. An [`Authoring`] is one person's session on it: the bars whose search is open, each bar's
 //!    rounds ([`BarSearch`]: the rounds closed with their likes and rejections, the open one with
 //!    its verdicts), the fixed segments, the synthesized plan and its poses.
-//! 3. Every change goes through one function, [`Authoring::step`]: an [`Action`] in, an
+//! 3. A bar's search ([`bar`]) is shown, judged and closed round by round in one place: a
+//!    person's `Judge` and `More` steps close it with their verdicts, a simulated user
+//!    ([`simulate`]) with its decider's, so that the same verdicts show the same rounds.
+//! 4. Every change goes through one function, [`Authoring::step`]: an [`Action`] in, an
 //!    [`Outcome`] out, its log lines written and synced before it returns (all or nothing: a
 //!    step whose lines cannot all be written is not taken).
-//! 4. Undo takes back the last step by rebuilding the state from the steps before it (the
+//! 5. Undo takes back the last step by rebuilding the state from the steps before it (the
 //!    search's determinism makes this exact: the same steps show the same rounds); redo takes
 //!    the step again, as a new step with lines of its own.
-//! 5. The log ([`log`]: JSON lines, versioned) is the session as data: the report reads its
+//! 6. The log ([`log`]: JSON lines, versioned) is the session as data: the report reads its
 //!    rounds, a replay user ([`replay`]) plays its verdicts back, and `--resume` rebuilds the
 //!    session from it ([`Authoring::resume`]).
 
+pub mod bar;
 pub mod log;
 pub mod replay;
-mod round;
 pub mod simulate;
 
 use std::collections::BTreeMap;
@@ -35,9 +38,8 @@ use crate::music::MusicAnalysis;
 use crate::render::poses::{self, Poses};
 use crate::search::{Round, SearchSettings, Session};
 use crate::synthesis::{Dance, Plan, SynthesisSettings};
+use bar::{BarSearch, Exhausted, Proposal};
 use log::{Event, JunctionLine, LogWriter, Verdict};
-
-pub use round::shown_round;
 
 /// What every song of one server shares: the database, the settings, the segments a dance may
 /// use, the decoded source frames and the learned feedback's feature bank. Built once; a server
@@ -416,44 +418,10 @@ pub struct Outcome {
     pub dance_changed: bool,
 }
 
-/// The search on one bar: the rounds closed so far and the open one.
-pub struct BarSearch {
-    session: Session<'static>,
-    pub closed: Vec<Round>,
-    /// The round on screen (liked and rejected empty: its verdicts are below).
-    pub open: Round,
-    /// Verdicts on the open round's candidates, by segment.
-    pub verdicts: BTreeMap<SegmentId, Verdict>,
-}
-
-impl BarSearch {
-    /// The bar's search with round 0 shown.
-    fn new(song: &'static Song, bar: BarIndex) -> Result<BarSearch, StepError> {
-        let mut session = song.bar_session(bar);
-        let open = propose(&mut session, &song.library.search, bar)?;
-        Ok(BarSearch { session, closed: Vec::new(), open, verdicts: BTreeMap::new() })
-    }
-
-    /// What the learned feedback has learned on this bar so far, in plain words with the
-    /// correlation of each (empty for Rocchio or before any choice).
-    pub fn learned_so_far(&self) -> Vec<(String, f64)> {
-        self.session.learned_so_far(3)
-    }
-
-    /// The open round's candidates with the given verdict.
-    fn with_verdict(&self, verdict: Verdict) -> Vec<usize> {
-        self.open.candidates.iter().copied().filter(|&c| self.verdicts.get(&SegmentId(c)) == Some(&verdict)).collect()
-    }
-}
-
-/// Proposes a bar's next round with the harness's session and fills its shown fields.
-fn propose(session: &mut Session<'static>, settings: &SearchSettings, bar: BarIndex) -> Result<Round, StepError> {
-    let r = session.round();
-    let (candidates, phi) = session.propose_with_spread();
-    if candidates.is_empty() {
-        return Err(StepError::Exhausted { bar });
-    }
-    Ok(shown_round(session, settings, r, candidates, phi))
+/// A bar's search on this song with round 0 shown (the song's session for the bar).
+fn bar_search_on(song: &'static Song, bar: BarIndex) -> Result<BarSearch<'static>, StepError> {
+    BarSearch::start(song.bar_session(bar), &song.library.search, Proposal::Own)
+        .map_err(|Exhausted| StepError::Exhausted { bar })
 }
 
 /// One person's session.
@@ -461,7 +429,7 @@ pub struct Authoring {
     song: &'static Song,
     /// Bars whose search has been opened, in order (opening is not a step: it stays).
     opened: Vec<BarIndex>,
-    pub bars: BTreeMap<BarIndex, BarSearch>,
+    pub bars: BTreeMap<BarIndex, BarSearch<'static>>,
     pub fixed: BTreeMap<BarIndex, SegmentId>,
     /// The fixed bars danced mirrored left-right.
     pub mirrored: crate::synthesis::MirroredBars,
@@ -729,14 +697,14 @@ impl Authoring {
         if self.bars.contains_key(&bar) {
             return Ok(None);
         }
-        let search = BarSearch::new(self.song, bar)?;
+        let search = bar_search_on(self.song, bar)?;
         let open = search.open.clone();
         self.bars.insert(bar, search);
         self.opened.push(bar);
         Ok(Some(open))
     }
 
-    fn bar_search(&mut self, bar: BarIndex) -> Result<&mut BarSearch, StepError> {
+    fn bar_search(&mut self, bar: BarIndex) -> Result<&mut BarSearch<'static>, StepError> {
         self.check_bar(bar)?;
         self.bars.get_mut(&bar).ok_or(StepError::NotOpen { bar })
     }
@@ -762,29 +730,12 @@ impl Authoring {
     /// Closes the bar's open round with its verdicts (relevance feedback) and shows the next;
     /// returns the closed round (with its likes and rejections) and the new one.
     fn more(&mut self, bar: BarIndex) -> Result<(Round, Round), StepError> {
-        let song = self.song;
-        let settings = &song.library.search;
+        let settings = &self.song.library.search;
         let b = self.bar_search(bar)?;
-        let mut closed = b.open.clone();
-        closed.liked = b.with_verdict(Verdict::Like);
-        closed.rejected = b.with_verdict(Verdict::Reject);
-        b.session.record(&closed.candidates, &closed.liked, &closed.rejected);
-        let next = match propose(&mut b.session, settings, bar) {
-            Ok(n) => n,
-            Err(e) => {
-                // Undo the record by rebuilding this bar's session from its closed rounds.
-                let mut s = song.bar_session(bar);
-                for r in &b.closed {
-                    s.record(&r.candidates, &r.liked, &r.rejected);
-                }
-                b.session = s;
-                return Err(e);
-            }
-        };
-        b.closed.push(closed.clone());
-        b.open = next.clone();
-        b.verdicts.clear();
-        Ok((closed, next))
+        let (liked, rejected) = (b.with_verdict(Verdict::Like), b.with_verdict(Verdict::Reject));
+        let closed =
+            b.close(settings, liked, rejected, Proposal::Own).map_err(|Exhausted| StepError::Exhausted { bar })?;
+        Ok((closed.clone(), b.open.clone()))
     }
 
     /// Changes the fixed bars as a step that synthesizes says (fix, free, repeat, mirror),
@@ -1006,7 +957,7 @@ impl Authoring {
         let song = self.song;
         let mut bars = BTreeMap::new();
         for &bar in &self.opened {
-            bars.insert(bar, BarSearch::new(song, bar)?);
+            bars.insert(bar, bar_search_on(song, bar)?);
         }
         self.bars = bars;
         self.fixed.clear();

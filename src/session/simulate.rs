@@ -1,14 +1,14 @@
 //! A simulated user's session on one bar: the paper's loop of propose, decide and record for
 //! `search.rounds` rounds, under any arm (the search, or a baseline), every round scored in the
-//! user's own taste. What the experiment's runs and `choreo search` drive; the rounds are built
-//! as the page's are ([`super::shown_round`]).
+//! user's own taste. What the experiment's runs and `choreo search` drive: the user steps a
+//! [`BarSearch`], the bar's search that a page's session steps with a person's verdicts.
 
 use crate::search::{
     Arm, Decider, FeedbackKind, Policy, Round, SearchError, SearchSettings, Session, TargetSpace, TasteTable,
     UserContext, UserSpec,
 };
 
-use super::shown_round;
+use super::bar::{BarSearch, Exhausted, Proposal};
 
 /// What one session needs besides the database.
 pub struct SessionInputs<'a> {
@@ -120,27 +120,28 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
             );
             s.restrict(allowed);
             let d = Decider::in_context(inputs.user, db, &cx)?.with_part(inputs.part).on_song(inputs.music_hash)?;
-            Some((s, d))
+            match BarSearch::start(s, settings, Proposal::Own) {
+                Ok(search) => Some((search, d)),
+                Err(Exhausted) => return Ok(SessionResult { rounds: vec![], best_liked: None }),
+            }
         }
         _ => None,
     };
-    let mut rounds = Vec::with_capacity(settings.rounds);
+    if settings.rounds == 0 {
+        return Ok(SessionResult { rounds: vec![], best_liked: None });
+    }
+    // The shadow's user judges each of its rounds as it is shown.
+    let mut judged = shadow.as_mut().map(|(search, searcher)| searcher.decide(0, &search.open.candidates));
+    let mut bar = match BarSearch::start(session, settings, next_from(&shadow)) {
+        Ok(bar) => bar,
+        Err(Exhausted) => return Ok(SessionResult { rounds: vec![], best_liked: None }),
+    };
     let mut shown: Vec<usize> = Vec::new();
     let mut found = false;
     let mut last_taste: Option<usize> = None;
-    for r in 0..settings.rounds {
-        let (candidates, phi) = match shadow.as_mut() {
-            Some((search, searcher)) => {
-                let (shown, phi) = search.propose_with_spread();
-                let (l, j) = searcher.decide(r, &shown);
-                search.record(&shown, &l, &j);
-                (session.propose_matching(&shown), phi)
-            }
-            None => session.propose_with_spread(),
-        };
-        if candidates.is_empty() {
-            break;
-        }
+    let mut r = 0;
+    let rounds = loop {
+        let candidates = bar.open.candidates.clone();
         let (liked, rejected) = decider.decide(r, &candidates);
         shown.extend(candidates.iter().copied());
         // Scored in the user's own taste in force this round, over everything shown so far.
@@ -169,14 +170,26 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
             }
             None => (None, None),
         };
-        let mut round = shown_round(&session, settings, r, candidates.clone(), phi);
-        round.liked = liked.clone();
-        round.rejected = rejected.clone();
+        let round = &mut bar.open;
         (round.best_target_d, round.target_found) = (best, target_found);
         (round.hit, round.regret, round.regret_pct) = (hit, regret, regret_pct);
-        rounds.push(round);
-        session.record(&candidates, &liked, &rejected);
-    }
+        r += 1;
+        if r == settings.rounds {
+            break bar.finish(liked, rejected);
+        }
+        // The shadow search closes its round with its user's verdicts and shows the next, which
+        // this session's next round matches.
+        if let Some((search, searcher)) = shadow.as_mut() {
+            let (l, j) = judged.take().unwrap_or_default();
+            if search.close(settings, l, j, Proposal::Own).is_err() {
+                break bar.finish(liked, rejected);
+            }
+            judged = Some(searcher.decide(r, &search.open.candidates));
+        }
+        if bar.close(settings, liked.clone(), rejected.clone(), next_from(&shadow)).is_err() {
+            break bar.finish(liked, rejected);
+        }
+    };
     let best_liked = decider.taste_at(rounds.len().saturating_sub(1)).and_then(|t| {
         let mut best: Option<(usize, f64)> = None;
         for l in rounds.iter().flat_map(|r| r.liked.iter().copied()) {
@@ -187,6 +200,15 @@ pub fn run_arm(db: &crate::features::Database, inputs: &SessionInputs) -> Result
         best.map(|(l, _)| l)
     });
     Ok(SessionResult { rounds, best_liked })
+}
+
+/// Where a session's next round comes from: its own proposal, or (the music-matched
+/// baseline) a match of the shadow search's round on screen.
+fn next_from<'r, D>(shadow: &'r Option<(BarSearch<'_>, D)>) -> Proposal<'r> {
+    match shadow {
+        Some((search, _)) => Proposal::Matching(&search.open),
+        None => Proposal::Own,
+    }
 }
 
 /// The session learning over `bank` when there is one ([`crate::search::learned`]).
