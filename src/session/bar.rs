@@ -73,11 +73,12 @@ impl<'t> BarSearch<'t> {
         let mut closed = self.open.clone();
         (closed.liked, closed.rejected) = (liked, rejected);
         self.session.record(&closed.candidates, &closed.liked, &closed.rejected);
+        // A segment is left to propose (checked above), so the proposal shows something.
         let next = propose(&mut self.session, settings, next)?;
         self.closed.push(closed);
         self.open = next;
         self.verdicts.clear();
-        Ok(self.closed.last().expect("just closed"))
+        self.closed.last().ok_or(Exhausted)
     }
 
     /// Closes the open round as the last of the search: recorded with `liked` and `rejected`,
@@ -87,11 +88,6 @@ impl<'t> BarSearch<'t> {
         (closed.liked, closed.rejected) = (liked, rejected);
         self.session.record(&closed.candidates, &closed.liked, &closed.rejected);
         self.closed.push(closed);
-        self.closed
-    }
-
-    /// The rounds closed, the search ended without closing the open one.
-    pub fn into_closed(self) -> Vec<Round> {
         self.closed
     }
 }
