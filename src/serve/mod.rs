@@ -970,12 +970,15 @@ async fn guard(State(app): State<App>, req: Request, next: axum::middleware::Nex
             }
         }
     }
-    // An export's status and file are not what it gives way to (the page polls the status
-    // while it waits), nor a request that waits for the video itself.
-    let path = req.uri().path();
-    let counted = !(path.contains("/exports/") || path.ends_with("/export.mp4"));
-    let _answering = counted.then(|| Answering::new(&app.0.interactive));
+    let _answering = an_export_gives_way_to(req.uri().path()).then(|| Answering::new(&app.0.interactive));
     json_errors(next.run(req).await).await
+}
+
+/// Whether an export gives way to a request for `path`: to every request but an export's status
+/// and file (the page polls the status while it waits) and a request that waits for the video
+/// itself (which the export would otherwise wait for in turn).
+fn an_export_gives_way_to(path: &str) -> bool {
+    !(path.contains("/exports/") || path.ends_with("/export.mp4"))
 }
 
 /// A request counted in [`Inner::interactive`] until it is answered (or dropped unanswered).
@@ -1652,9 +1655,21 @@ pub async fn serve(app: App, on_bound: impl FnOnce(std::net::SocketAddr)) -> any
 
 #[cfg(test)]
 mod tests {
-    use super::{Answering, Interactive, parse_range};
+    use super::{Answering, Interactive, an_export_gives_way_to, parse_range};
     use std::sync::Arc;
     use std::time::{Duration, Instant};
+
+    #[test]
+    fn an_export_does_not_give_way_to_its_status_or_to_a_request_waiting_for_its_video() {
+        for path in ["/api/sessions/s1/judge", "/api/sessions/s1/open", "/api/sessions/s1/dance", "/"] {
+            assert!(an_export_gives_way_to(path), "{path}");
+        }
+        // A plain GET of the video waits in the export queue: counted, the export would wait
+        // for it and it for the export (half a second a frame).
+        for path in ["/api/sessions/s1/exports/j1", "/api/sessions/s1/exports/j1/file", "/api/sessions/s1/export.mp4"] {
+            assert!(!an_export_gives_way_to(path), "{path}");
+        }
+    }
 
     #[test]
     fn an_export_gives_way_while_a_request_is_answered_and_just_after() {
