@@ -334,13 +334,36 @@ fn a_new_step_equal_to_an_undone_one_is_not_its_redo_after_a_resume() {
     assert!(whole(&back) == want, "the resumed session is the one that was left");
 }
 
+/// The rounds a simulated user sees on `bar` of `song` under the search, as the experiment runs
+/// it (seed 0, the song's allowed segments and the bar's music percentile).
+fn simulated_on(
+    song: &Song,
+    settings: &choreo::search::SearchSettings,
+    user: &choreo::search::UserSpec,
+    bar: BarIndex,
+) -> Vec<choreo::search::Round> {
+    use choreo::session::simulate::{SessionInputs, run_arm};
+    let inputs = SessionInputs {
+        settings,
+        music_percentile: song.percentile[bar.index()],
+        user,
+        seed: 0,
+        allowed: Some(&song.library.allowed),
+        arm: choreo::search::Arm::Search,
+        taste: None,
+        part: None,
+        music_hash: None,
+        taste_seed: None,
+    };
+    run_arm(&song.library.db, &inputs).unwrap().rounds
+}
+
 /// A simulated user and a person on the page step the same bar search
 /// (`choreo::session::bar::BarSearch`): a scripted user's verdicts, given on the page's session
 /// one click at a time, show the same rounds, under Rocchio and under the learned feedback.
 #[test]
 fn a_simulated_user_and_a_person_with_the_same_verdicts_see_the_same_rounds() {
-    use choreo::search::{Arm, FeedbackKind, SearchSettings, UserSpec};
-    use choreo::session::simulate::{SessionInputs, run_arm};
+    use choreo::search::{FeedbackKind, SearchSettings, UserSpec};
     let db = || choreo::features::read_database(&common::server::sample_db_file()).unwrap();
     // Likes and rejections by position among the round's candidates, in the round's order.
     let script = [(vec![0, 3], vec![1]), (vec![2], vec![0, 5]), (vec![], vec![4]), (vec![1, 4], vec![])];
@@ -356,23 +379,7 @@ fn a_simulated_user_and_a_person_with_the_same_verdicts_see_the_same_rounds() {
                 .unwrap(),
         ));
         let bar = BarIndex(3);
-        let simulated = run_arm(
-            &song.library.db,
-            &SessionInputs {
-                settings: &settings,
-                music_percentile: song.percentile[bar.index()],
-                user: &user,
-                seed: 0,
-                allowed: Some(&song.library.allowed),
-                arm: Arm::Search,
-                taste: None,
-                part: None,
-                music_hash: None,
-                taste_seed: None,
-            },
-        )
-        .unwrap()
-        .rounds;
+        let simulated = simulated_on(song, &settings, &user, bar);
         assert_eq!(simulated.len(), script.len());
         let tmp = tempfile::tempdir().unwrap();
         let (mut page, mut log, _) = begin(song, tmp.path());
@@ -400,8 +407,7 @@ fn a_simulated_user_and_a_person_with_the_same_verdicts_see_the_same_rounds() {
 /// is refused and changes nothing, and a simulated user's session ends on that round too.
 #[test]
 fn a_bar_with_nothing_left_to_show_refuses_more_and_ends_the_simulated_session() {
-    use choreo::search::{Arm, FeedbackKind, SearchSettings, UserSpec};
-    use choreo::session::simulate::{SessionInputs, run_arm};
+    use choreo::search::{FeedbackKind, SearchSettings, UserSpec};
     // The learned feedback, so that what the bar has learned shows whether a refused round was
     // taken in.
     let settings = SearchSettings { rounds: 1000, feedback: FeedbackKind::Learned, ..Default::default() };
@@ -441,22 +447,7 @@ fn a_bar_with_nothing_left_to_show_refuses_more_and_ends_the_simulated_session()
         "name": "first", "kind": "scripted", "rounds": vec![serde_json::json!({ "like": [0] }); 1000]
     }))
     .unwrap();
-    let simulated = run_arm(
-        &song.library.db,
-        &SessionInputs {
-            settings: &settings,
-            music_percentile: song.percentile[bar.index()],
-            user: &user,
-            seed: 0,
-            allowed: Some(&song.library.allowed),
-            arm: Arm::Search,
-            taste: None,
-            part: None,
-            music_hash: None,
-            taste_seed: None,
-        },
-    )
-    .unwrap();
-    assert_eq!(simulated.rounds.len(), rounds);
-    assert_eq!(simulated.rounds.last().unwrap().candidates, b.open.candidates);
+    let simulated = simulated_on(song, &settings, &user, bar);
+    assert_eq!(simulated.len(), rounds);
+    assert_eq!(simulated.last().unwrap().candidates, b.open.candidates);
 }

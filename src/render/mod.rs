@@ -602,16 +602,12 @@ pub struct GiveWay {
 }
 
 impl GiveWay {
-    /// Waits while `busy`, at most `max_wait`; whether it waited.
-    fn wait(&self) -> bool {
-        if !(self.busy)() {
-            return false;
-        }
+    /// Waits while `busy`, at most `max_wait`.
+    fn wait(&self) {
         let t0 = Instant::now();
         while (self.busy)() && t0.elapsed() < self.max_wait {
             std::thread::sleep(std::time::Duration::from_micros(200));
         }
-        true
     }
 }
 

@@ -151,11 +151,11 @@ struct Inner {
     interactive: Arc<Interactive>,
 }
 
-/// The requests being answered now (from their arrival to their answer, but an export's status,
-/// its file and a request waiting for a video: [`guard`]) and when the last one ended. An export gives way while any is being
-/// answered and for [`Interactive::AFTER`] after the last: a click's requests come one after
-/// another, and a render resumed between them would contend with the next (its frames in
-/// flight and the encoder's go on for a few milliseconds after it is told to wait).
+/// The requests being answered now, from their arrival to their answer (those an export gives
+/// way to: [`an_export_gives_way_to`]), and when the last one ended. An export gives way while
+/// any is being answered and for [`Interactive::AFTER`] after the last: a click's requests come
+/// one after another, and a render resumed between them would contend with the next (its frames
+/// in flight and the encoder's go on for a few milliseconds after it is told to wait).
 struct Interactive {
     answering: std::sync::atomic::AtomicUsize,
     /// When the last request ended, in microseconds from `since`.

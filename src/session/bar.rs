@@ -26,11 +26,11 @@ pub struct Exhausted;
 
 /// The search on one bar: the rounds closed so far and the open one.
 pub struct BarSearch<'t> {
-    pub(super) session: Session<'t>,
+    session: Session<'t>,
     pub closed: Vec<Round>,
     /// The round on screen (liked and rejected empty: its verdicts are below, or the caller's).
     pub open: Round,
-    /// A person's verdicts on the open round's candidates, by segment.
+    /// A person's verdicts on the open round's candidates, by segment ([`Self::judge`]).
     pub verdicts: BTreeMap<SegmentId, Verdict>,
 }
 
@@ -49,6 +49,19 @@ impl<'t> BarSearch<'t> {
     /// correlation of each (empty for Rocchio or before any choice).
     pub fn learned_so_far(&self) -> Vec<(String, f64)> {
         self.session.learned_so_far(3)
+    }
+
+    /// A person's like, reject or cleared verdict on a candidate of the open round; false (and
+    /// nothing changed) when the segment is not one of its candidates.
+    pub fn judge(&mut self, segment: SegmentId, verdict: Verdict) -> bool {
+        if !self.open.candidates.contains(&segment.index()) {
+            return false;
+        }
+        match verdict {
+            Verdict::None => self.verdicts.remove(&segment),
+            v => self.verdicts.insert(segment, v),
+        };
+        true
     }
 
     /// The open round's candidates with the given verdict, in the round's order.

@@ -717,14 +717,10 @@ impl Authoring {
             return Err(StepError::NoSuchSegment { segment, segments });
         }
         let b = self.bar_search(bar)?;
-        if !b.open.candidates.contains(&segment.index()) {
-            return Err(StepError::NotACandidate { bar, round: b.open.round, segment });
+        match b.judge(segment, verdict) {
+            true => Ok(b.open.round),
+            false => Err(StepError::NotACandidate { bar, round: b.open.round, segment }),
         }
-        match verdict {
-            Verdict::None => b.verdicts.remove(&segment),
-            v => b.verdicts.insert(segment, v),
-        };
-        Ok(b.open.round)
     }
 
     /// Closes the bar's open round with its verdicts (relevance feedback) and shows the next;
