@@ -330,6 +330,13 @@ fn synthetic_bank(real: &choreo::search::bank::FeatureBank, n: usize, seed: u64)
             scores.push(v + (rng.random::<f64>() - 0.5) * 0.2);
         }
     }
+    let r = real.system_dim;
+    let mut system = Vec::with_capacity(n * r);
+    for k in 0..n {
+        for &v in real.system_row(k % real.segments) {
+            system.push(v + (rng.random::<f64>() - 0.5) * 0.02);
+        }
+    }
     choreo::search::bank::FeatureBank {
         segments: n,
         dim: d,
@@ -338,6 +345,9 @@ fn synthetic_bank(real: &choreo::search::bank::FeatureBank, n: usize, seed: u64)
         columns: Vec::new(),
         z: Vec::new(),
         explained: real.explained,
+        system,
+        system_dim: r,
+        system_explained: real.system_explained,
     }
 }
 

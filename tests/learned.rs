@@ -51,7 +51,7 @@ fn shown_rounds(
     per_round: usize,
     judge: impl FnMut(&[usize], &mut ChaCha8Rng) -> (Vec<usize>, Vec<usize>),
 ) -> Learner {
-    learn(Learner::new(seed), bank, rel_z, pool, seed, n_rounds, per_round, judge)
+    learn(Learner::new(), bank, rel_z, pool, seed, n_rounds, per_round, judge)
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -137,7 +137,7 @@ fn a_planted_taste_in_the_bank_is_recovered() {
 
 #[test]
 fn the_posterior_intervals_cover_a_taste_drawn_from_the_prior() {
-    // Tastes drawn from the model's prior (scale 2, quadratic share 1), choices drawn from its
+    // Tastes drawn from the model's prior (scale 2, quadratic and system shares 1), choices drawn from its
     // likelihood, the prior known: the 90 % intervals should hold the truth about 90 % of the
     // time (the Laplace approximation makes it rough).
     let db = common::sample_db();
@@ -145,7 +145,7 @@ fn the_posterior_intervals_cover_a_taste_drawn_from_the_prior() {
     let bank = bank_for(db, &a).unwrap();
     let p = pool(&a);
     let rel_z = vec![0.0; db.segments.len()];
-    let var = learned::prior_variances(bank.dim + 1, 2.0, 1.0);
+    let var = learned::prior_variances(bank.dim + 1, bank.system_dim, 2.0, 1.0, 1.0);
     let (mut inside, mut total) = (0usize, 0usize);
     let mut buf = Vec::new();
     for seed in 0..30u64 {
@@ -158,7 +158,7 @@ fn the_posterior_intervals_cover_a_taste_drawn_from_the_prior() {
         }
         // Rounds of two: the one the likelihood picks is liked, the other rejected (exactly
         // the model's Bradley-Terry choice, weight 1).
-        let known = Learner::new(seed).with_fixed_prior(2.0, 1.0);
+        let known = Learner::new().with_fixed_prior(2.0, 1.0, 1.0);
         let l = learn(known, &bank, &rel_z, &p, seed, 24, 2, |shown, rng| {
             let (i, j) = (shown[0], shown[1]);
             let p_i = 1.0 / (1.0 + (-(value[i] - value[j])).exp());
@@ -264,9 +264,119 @@ feedback = "learned""#,
             );
         }
     }
-    // The learned search shows other candidates than Rocchio's once it has choices to learn
-    // from, and the same in round 0 (its prior is flat).
+    // The learned search shows the same round 0 as Rocchio's (nothing learned yet: music fit
+    // and variety choose) and other candidates once it has choices to learn from.
     let rounds = choreo::report::tables::read_parquet(&two.join("rounds.parquet")).unwrap();
     let fb = choreo::report::tables::column_str(&rounds, "feedback").unwrap();
     assert!(fb.iter().any(|f| f == "learned") && fb.iter().any(|f| f == "rocchio"));
+    let col = |name: &str| col_of(&rounds, name);
+    let (run_of, part, round, shown) = (col("run"), col("part"), col("round"), col("candidates"));
+    let run_ids = col_of(&runs, "run");
+    let (user, music, seed) = (col_of(&runs, "user"), col_of(&runs, "music"), col_of(&runs, "seed"));
+    // (user, music, seed, part, round) -> candidates, for each search arm.
+    let mut by: std::collections::BTreeMap<(String, String), std::collections::BTreeMap<String, String>> =
+        Default::default();
+    for i in 0..round.len() {
+        let r = run_ids.iter().position(|x| x == &run_of[i]).unwrap();
+        if schedule[r] != "rocchio" && schedule[r] != "learned" {
+            continue;
+        }
+        let key = format!("{} {} {} {} {}", user[r], music[r], seed[r], part[i], round[i]);
+        by.entry((schedule[r].clone(), round[i].clone())).or_default().insert(key, shown[i].clone());
+    }
+    let same = |r: &str| {
+        let (a, b) = (&by[&("rocchio".to_string(), r.to_string())], &by[&("learned".to_string(), r.to_string())]);
+        assert_eq!(a.len(), b.len());
+        a.iter().filter(|(k, v)| b.get(*k) == Some(v)).count() as f64 / a.len() as f64
+    };
+    assert_eq!(same("0"), 1.0, "round 0 is music fit and variety alone under either feedback");
+    assert!(same("2") < 0.5, "by round 2 the learned search shows its own candidates: {}", same("2"));
+}
+
+/// A column's values as text, whatever its type (the candidates are a list).
+fn col_of(df: &polars::prelude::DataFrame, name: &str) -> Vec<String> {
+    let c = df.column(name).unwrap();
+    (0..df.height()).map(|i| format!("{}", c.get(i).unwrap())).collect()
+}
+
+#[test]
+fn the_system_block_carries_the_systems_own_similarity() {
+    let db = common::sample_db();
+    let a = allowed(db);
+    let bank = bank_for(db, &a).unwrap();
+    let p = pool(&a);
+    let t = db.features();
+    assert!(bank.system_dim > 0 && bank.system_dim <= choreo::search::bank::SYSTEM_DIM);
+    assert_eq!(bank.system.len(), db.segments.len() * bank.system_dim);
+    // The block's dot products are the cosine-normalised feedback kernel, closely.
+    let (mut err, mut pairs) = (0.0, 0usize);
+    for &x in &p {
+        for &y in &p {
+            let k = t.feedback_kernel(x, y) / (t.feedback_kernel(x, x) * t.feedback_kernel(y, y)).sqrt();
+            let approx: f64 = bank.system_row(x).iter().zip(bank.system_row(y)).map(|(u, v)| u * v).sum();
+            err += (k - approx).abs();
+            pairs += 1;
+        }
+    }
+    let err = err / pairs as f64;
+    eprintln!(
+        "system block: {} coordinates, mean |error| {err:.4}, trace kept {:.3}",
+        bank.system_dim, bank.system_explained
+    );
+    assert!(err < 0.03, "the block approximates the kernel: mean error {err:.4}");
+    // Every segment's own kernel value is 1, so its squared norm is near 1: the same prior
+    // variance everywhere, not largest at the edges.
+    for &m in &p {
+        let n2: f64 = bank.system_row(m).iter().map(|v| v * v).sum();
+        assert!((0.5..=1.0 + 1e-9).contains(&n2), "segment {m}: |phi|^2 = {n2:.3}");
+    }
+}
+
+#[test]
+fn a_seeker_by_the_systems_own_similarity_is_learned_through_the_system_block() {
+    // A hidden segment sought by the system's D: the best of each random round is liked, the
+    // rest rejected. After 4 rounds the posterior mean's best 3 lie near the target, and
+    // nearer than with the system block switched off (the same prior otherwise).
+    let db = common::sample_db();
+    let a = allowed(db);
+    let bank = bank_for(db, &a).unwrap();
+    let p = pool(&a);
+    let rel_z = vec![0.0; db.segments.len()];
+    let measure = db.features().measure();
+    let (mut shipped, mut with, mut without) = (0.0, 0.0, 0.0);
+    let seeds = 24u64;
+    for seed in 0..seeds {
+        let target = p[(seed as usize * 37 + 5) % p.len()];
+        let u: Vec<f64> = (0..db.segments.len()).map(|m| -measure.dist(m, target)).collect();
+        let judge = |shown: &[usize], _: &mut ChaCha8Rng| {
+            let mut by = shown.to_vec();
+            by.sort_by(|x, y| u[*y].total_cmp(&u[*x]));
+            (vec![by[0]], by[1..].to_vec())
+        };
+        // The share of the pool nearer the target than the posterior mean's best 3, on average.
+        let score = |l: Learner| {
+            let l = learn(l, &bank, &rel_z, &p, seed, 4, 6, judge);
+            let mean = l.posterior(&bank, &rel_z, &p);
+            let mut order: Vec<usize> = (0..p.len()).collect();
+            order.sort_by(|x, y| mean[*y].0.total_cmp(&mean[*x].0));
+            order[..3]
+                .iter()
+                .map(|&i| p.iter().filter(|&&m| u[m] > u[p[i]]).count() as f64 / p.len() as f64)
+                .sum::<f64>()
+                / 3.0
+        };
+        shipped += score(Learner::new());
+        with += score(Learner::new().with_fixed_prior(2.0, 0.5, 1.0));
+        without += score(Learner::new().with_fixed_prior(2.0, 0.5, 0.0));
+    }
+    let n = seeds as f64;
+    let (shipped, with, without) = (shipped / n, with / n, without / n);
+    eprintln!(
+        "seeker: the mean's best 3 beaten by {:.1} % of the pool ({:.1} % under a fixed prior, {:.1} % with the system block off)",
+        100.0 * shipped,
+        100.0 * with,
+        100.0 * without
+    );
+    assert!(shipped < 0.12, "the best 3 by the posterior mean are near the target: {shipped:.3}");
+    assert!(with < 0.9 * without, "the system block is what finds it: {with:.3} against {without:.3} without");
 }

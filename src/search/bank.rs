@@ -28,6 +28,16 @@
 //! [`MIN_DIM`] and [`MAX_DIM`]. Scores keep their variance (no whitening), so distances in the
 //! bank are the weighted z-scores' distances, less what the dropped components held.
 //!
+//! Beside the reduced scores, the bank holds the **system block**: coordinates whose dot
+//! product is the system's own feedback kernel (the cosine-normalised `K` that Rocchio's query
+//! lives in, `K(m, m) = 1`), by the Nystroem method over up to [`SYSTEM_LANDMARKS`] segments
+//! spread evenly (Williams and Seeger 2001): `phi(m) = Lambda^-1/2 U' K(landmarks, m)`, the top
+//! [`SYSTEM_DIM`] eigenpairs of the landmarks' kernel matrix. A taste that is a closeness in
+//! the system's own similarity (a hidden segment sought by D) is linear in these coordinates,
+//! and since `|phi(m)|^2` is about `K(m, m) = 1` for every segment, a taste drawn on them has
+//! the same prior variance everywhere: unlike a linear or quadratic taste, it is not largest at
+//! the edges of the database.
+//!
 //! Deterministic: the same database gives the same bank, bit for bit. Built once per process
 //! and database ([`bank_for`], keyed by the database's content key).
 
@@ -50,6 +60,11 @@ pub const MIN_DIM: usize = 2;
 /// Most components kept.
 pub const MAX_DIM: usize = 16;
 
+/// Segments the system block's Nystroem map is built on (every allowed one up to this many).
+pub const SYSTEM_LANDMARKS: usize = 400;
+/// Most coordinates of the system block.
+pub const SYSTEM_DIM: usize = 32;
+
 /// The reduced bank: `segments x dim` scores, and what the columns were.
 #[derive(Clone, Debug)]
 pub struct FeatureBank {
@@ -65,12 +80,23 @@ pub struct FeatureBank {
     pub z: Vec<Vec<f64>>,
     /// The share of the weighted variance the kept components explain.
     pub explained: f64,
+    /// Coordinates of the system block (`segments x system_dim`, row-major): their dot product
+    /// approximates the system's normalised feedback kernel.
+    pub system: Vec<f64>,
+    pub system_dim: usize,
+    /// The share of the landmarks' kernel trace the system block keeps.
+    pub system_explained: f64,
 }
 
 impl FeatureBank {
     /// Segment `m`'s scores.
     pub fn row(&self, m: usize) -> &[f64] {
         &self.scores[m * self.dim..(m + 1) * self.dim]
+    }
+
+    /// Segment `m`'s coordinates in the system block.
+    pub fn system_row(&self, m: usize) -> &[f64] {
+        &self.system[m * self.system_dim..(m + 1) * self.system_dim]
     }
 
     /// Builds the bank of a database from its tables and the taste properties, over the
@@ -126,8 +152,69 @@ impl FeatureBank {
                 (v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / v.len().max(1) as f64).sqrt()
             })
             .collect();
-        FeatureBank { segments: n, dim, scores, sd, columns, z, explained }
+        let (system, system_dim, system_explained) = system_block(db, allowed);
+        FeatureBank { segments: n, dim, scores, sd, columns, z, explained, system, system_dim, system_explained }
     }
+}
+
+/// The system block: a Nystroem map of the cosine-normalised feedback kernel over landmarks
+/// spread evenly among the allowed segments. Returns the coordinates (`n x dim`), dim and the
+/// share of the landmarks' kernel trace kept.
+fn system_block(db: &Database, allowed: &[bool]) -> (Vec<f64>, usize, f64) {
+    use rayon::prelude::*;
+    let t = db.features();
+    let n = allowed.len();
+    let diag: Vec<f64> = (0..n).into_par_iter().map(|m| t.feedback_kernel(m, m)).collect();
+    nystroem(allowed, |a, b| {
+        let d = (diag[a] * diag[b]).sqrt();
+        if d > 1e-30 { t.feedback_kernel(a, b) / d } else { 0.0 }
+    })
+}
+
+/// A Nystroem map (Williams and Seeger 2001) of `kernel` over up to [`SYSTEM_LANDMARKS`]
+/// landmarks spread evenly among the allowed segments, its top [`SYSTEM_DIM`] eigenpairs:
+/// `phi(m) = Lambda^-1/2 U' K(landmarks, m)`. Returns the coordinates (`n x dim`), dim and the
+/// share of the landmarks' kernel trace kept.
+fn nystroem(allowed: &[bool], kernel: impl Fn(usize, usize) -> f64 + Sync) -> (Vec<f64>, usize, f64) {
+    use rayon::prelude::*;
+    let n = allowed.len();
+    let kept: Vec<usize> = (0..n).filter(|&m| allowed[m]).collect();
+    if kept.len() < 2 {
+        return (Vec::new(), 0, 0.0);
+    }
+    let stride = kept.len().div_ceil(SYSTEM_LANDMARKS);
+    let marks: Vec<usize> = kept.iter().copied().step_by(stride.max(1)).collect();
+    let l = marks.len();
+    let rows: Vec<Vec<f64>> = (0..n).into_par_iter().map(|m| marks.iter().map(|&k| kernel(m, k)).collect()).collect();
+    let kmm = nalgebra::DMatrix::from_fn(l, l, |i, j| 0.5 * (rows[marks[i]][j] + rows[marks[j]][i]));
+    let trace: f64 = (0..l).map(|i| kmm[(i, i)]).sum::<f64>().max(1e-12);
+    let eig = nalgebra::SymmetricEigen::new(kmm);
+    let top = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
+    let mut order: Vec<usize> = (0..l).filter(|&i| eig.eigenvalues[i] > 1e-9 * top.max(1e-30)).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]).then(a.cmp(&b)));
+    order.truncate(SYSTEM_DIM);
+    let dim = order.len();
+    let explained = order.iter().map(|&c| eig.eigenvalues[c]).sum::<f64>() / trace;
+    let vectors: Vec<Vec<f64>> = order
+        .iter()
+        .map(|&c| {
+            let mut v: Vec<f64> = (0..l).map(|i| eig.eigenvectors[(i, c)]).collect();
+            let big = v.iter().enumerate().fold(0, |b, (i, x)| if x.abs() > v[b].abs() { i } else { b });
+            if v[big] < 0.0 {
+                v.iter_mut().for_each(|x| *x = -*x);
+            }
+            let s = eig.eigenvalues[c].sqrt();
+            v.iter_mut().for_each(|x| *x /= s);
+            v
+        })
+        .collect();
+    let mut out = vec![0.0; n * dim];
+    out.par_chunks_mut(dim.max(1)).enumerate().for_each(|(m, row)| {
+        for (c, v) in vectors.iter().enumerate() {
+            row[c] = v.iter().zip(&rows[m]).map(|(a, b)| a * b).sum();
+        }
+    });
+    (out, dim, explained)
 }
 
 /// Landmark MDS of the system's D (de Silva and Tenenbaum 2004): classical MDS on the

@@ -1,7 +1,7 @@
 //! A search that learns what the user likes from the likes and rejections themselves: a
 //! Bayesian preference model over the feature bank ([`super::bank`]), after Chu and
-//! Ghahramani (2005) and Brochu, de Freitas and Ghosh (2007), with candidates by Thompson
-//! sampling (as PicHunter, Cox et al. 2000, shows what the posterior says may be the target).
+//! Ghahramani (2005) and Brochu, de Freitas and Ghosh (2007), with candidates by an upper
+//! confidence bound on the posterior.
 //!
 //! How it works:
 //!
@@ -11,43 +11,54 @@
 //!    round with neither likes nor rejections says nothing.
 //! 2. **Likelihood.** Bradley-Terry: `P(a preferred to b) = sigmoid(f(a) - f(b))`; the
 //!    log-likelihood is the weighted sum over the choices.
-//! 3. **The taste.** `f(x) = sum_j a_j x_j + b_j (x_j^2 - 1) / sqrt(2)` over a segment's
-//!    coordinates `x` (its bank scores, each scaled to unit variance over the database, and the
-//!    bar's music fit, z-scored): a Gaussian process whose kernel is linear plus diagonal
-//!    quadratic. The quadratic terms let a taste have its best inside the database (arms at
-//!    shoulder height, footwork neither slow nor fast: `sum_j b_j (x_j - c_j)^2` with the
-//!    centre anywhere), and the linear ones let it want the most of something.
+//! 3. **The taste**, a Gaussian process with a sum kernel, written in weight space:
+//!    `f(x) = sum_j a_j x_j + b_j (x_j^2 - 1) / sqrt(2) + sum_c g_c phi_c`. `x` are a
+//!    segment's coordinates (its bank scores, each scaled to unit variance over the database,
+//!    and the bar's music fit, z-scored); `phi` its coordinates in the bank's system block,
+//!    whose dot product is the system's own feedback kernel. The linear terms let a taste want
+//!    the most of something; the quadratic ones let it have its best inside the database (arms
+//!    at shoulder height, footwork neither slow nor fast: `sum_j b_j (x_j - c_j)^2` with the
+//!    centre anywhere); the system terms let it be a closeness in the system's similarity,
+//!    with the same prior variance at every segment (a stationary part: its uncertainty is not
+//!    largest at the edges of the database).
 //! 4. **Prior, by empirical Bayes.** `a_j ~ N(0, s^2 / p)`, `b_j ~ N(0, q s^2 / p)` (`p`
-//!    coordinates), with the scale `s` in {1/2, 1, 2, 4} and the quadratic share `q` in
-//!    {0, 1/2, 1} chosen each round by the Laplace approximation of the evidence: the data set
-//!    the prior, not a constant, and a monotone taste is free to switch the quadratic terms off.
+//!    coordinates), `g_c ~ N(0, t s^2)`, with the scale `s` in {1/2, 1, 2, 4}, the quadratic
+//!    share `q` in {0, 1/2, 1} and the system share `t` in {0, 1, 4} chosen each round by the
+//!    Laplace approximation of the evidence: the data set the prior, not a constant, and a
+//!    taste is free to switch a part off.
 //! 5. **Posterior.** Laplace: the mode `f^` of the latent at the judged segments by Newton's
 //!    method, the Hessian `W` of the negative log-likelihood there; in weight space the mean
 //!    `Lambda Phi' K^-1 f^` and covariance `(Lambda^-1 + Phi' W Phi)^-1` (a few dozen
-//!    dimensions: exact to sample).
-//! 6. **Candidates.** Each round draws one taste from the posterior (Thompson sampling,
-//!    seeded: the same session shows the same rounds) and stretches it onto [0, 1] over the
-//!    pool; it takes the place of the paper's preference term `S~` in Eq. 3:
+//!    dimensions: exact).
+//! 6. **Candidates.** Each round's preference term is the upper confidence bound
+//!    `mean + KAPPA sd` of the posterior taste at each pool member, stretched onto [0, 1] over
+//!    the pool; it takes the place of the paper's preference term `S~` in Eq. 3:
 //!    `Phi = tau D~ + (1 - tau) f~`, and Eq. 1 is unchanged (rho still weighs the music fit,
-//!    tau still trades variety). A draw explores where the posterior is unsure and exploits
-//!    where it is sure, with no constant to set.
+//!    tau still trades variety). The bound explores where the posterior is unsure and exploits
+//!    where it is sure; `KAPPA` is one sd, fixed in advance. Deterministic: no draws.
 //!
-//! Before any choice the draw is from the prior: the first round shows music fit and variety
-//! with a random preference, and the learned arm's `no_feedback` twin (its likes ignored) shows
-//! what the prior alone does, round after round.
+//! Before any choice the term is 0: the first round shows music fit and variety alone (as
+//! Rocchio's does before its first like), and the learned arm's `no_feedback` twin (its likes
+//! ignored) shows what the search does without learning, round after round.
+//!
+//! Two designs were measured and replaced (README): Thompson sampling with one draw a round,
+//! and the posterior probability of being among a draw's best 6 over 32 draws; both explored
+//! too far for a 5-round session (a drawn taste's best is often at the database's edge).
 
 use nalgebra::{DMatrix, DVector};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 
 use super::bank::FeatureBank;
 
 /// Choices' weights: liked over rejected, liked over unmarked, unmarked over rejected.
 pub const WEIGHT_STRONG: f64 = 1.0;
 pub const WEIGHT_WEAK: f64 = 0.5;
-/// Prior scales and quadratic shares the evidence chooses among.
+/// Prior scales, quadratic shares and system shares the evidence chooses among.
 pub const SCALES: [f64; 4] = [0.5, 1.0, 2.0, 4.0];
 pub const QUADRATIC: [f64; 3] = [0.0, 0.5, 1.0];
+pub const SYSTEM: [f64; 3] = [0.0, 1.0, 4.0];
+/// The upper confidence bound's width in posterior sds: one, fixed in advance (the 84 %
+/// quantile of the taste at a segment), not fitted to any user.
+pub const KAPPA: f64 = 1.0;
 
 /// A weighted choice between two judged segments (indices into [`Learner`]'s items).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -63,20 +74,20 @@ struct Fit {
     mean: DVector<f64>,
     /// Lower Cholesky factor of the weights' covariance.
     cov_l: DMatrix<f64>,
-    evidence: f64,
+    /// The prior the evidence chose: scale, quadratic share, system share.
+    prior: (f64, f64, f64),
 }
 
 /// The learner of one search session.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Learner {
     /// The judged segments that enter a choice, in order of first appearance.
     items: Vec<usize>,
     choices: Vec<Choice>,
     fit: Option<Fit>,
-    /// Draws the Thompson samples.
-    rng: ChaCha8Rng,
-    /// A prior fixed in advance (scale, quadratic share) instead of the evidence's choice.
-    fixed_prior: Option<(f64, f64)>,
+    /// A prior fixed in advance (scale, quadratic share, system share) instead of the
+    /// evidence's choice.
+    fixed_prior: Option<(f64, f64, f64)>,
 }
 
 /// The coordinates the taste is a function of: the bank's scores scaled to unit variance and
@@ -87,7 +98,8 @@ pub fn coordinates(bank: &FeatureBank, rel_z: &[f64], m: usize, out: &mut Vec<f6
     out.push(rel_z[m]);
 }
 
-/// The taste's features of a segment: its coordinates and their centred squares.
+/// The taste's features of a segment: its coordinates, their centred squares and its
+/// coordinates in the bank's system block.
 pub fn features(bank: &FeatureBank, rel_z: &[f64], m: usize, out: &mut Vec<f64>) {
     coordinates(bank, rel_z, m, out);
     let p = out.len();
@@ -95,12 +107,25 @@ pub fn features(bank: &FeatureBank, rel_z: &[f64], m: usize, out: &mut Vec<f64>)
         let x = out[j];
         out.push((x * x - 1.0) / std::f64::consts::SQRT_2);
     }
+    out.extend_from_slice(bank.system_row(m));
 }
 
-/// The prior variances of the weights: `s^2 / p` linear, `q s^2 / p` quadratic.
-pub fn prior_variances(p: usize, scale: f64, quadratic: f64) -> Vec<f64> {
+/// The prior variances of the weights over `p` coordinates and `r` system coordinates:
+/// `s^2 / p` linear, `q s^2 / p` quadratic, `t s^2` each system one (whose squares sum to
+/// about 1 for every segment, so that the system part's variance is about `t s^2`).
+pub fn prior_variances(p: usize, r: usize, scale: f64, quadratic: f64, system: f64) -> Vec<f64> {
     let v = scale * scale / p as f64;
-    (0..2 * p).map(|j| if j < p { v } else { quadratic * v }).collect()
+    (0..2 * p + r)
+        .map(|j| {
+            if j < p {
+                v
+            } else if j < 2 * p {
+                quadratic * v
+            } else {
+                system * scale * scale
+            }
+        })
+        .collect()
 }
 
 fn sigmoid(x: f64) -> f64 {
@@ -112,31 +137,22 @@ fn ln_sigmoid(x: f64) -> f64 {
     if x >= 0.0 { -(-x).exp().ln_1p() } else { x - x.exp().ln_1p() }
 }
 
-/// One standard normal draw (Box-Muller).
-fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
-    use rand::Rng;
-    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
-    let u2: f64 = rng.random();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
-
 impl Learner {
-    /// A learner whose Thompson draws are seeded by `seed`.
-    pub fn new(seed: u64) -> Learner {
-        Learner {
-            items: Vec::new(),
-            choices: Vec::new(),
-            fit: None,
-            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x6C65_6172_6E65_6421),
-            fixed_prior: None,
-        }
+    /// A learner that has seen no choice.
+    pub fn new() -> Learner {
+        Learner { items: Vec::new(), choices: Vec::new(), fit: None, fixed_prior: None }
     }
 
     /// The same learner with its prior fixed (no empirical Bayes): what a check of the
     /// posterior's calibration under a known prior needs.
-    pub fn with_fixed_prior(mut self, scale: f64, quadratic: f64) -> Learner {
-        self.fixed_prior = Some((scale, quadratic));
+    pub fn with_fixed_prior(mut self, scale: f64, quadratic: f64, system: f64) -> Learner {
+        self.fixed_prior = Some((scale, quadratic, system));
         self
+    }
+
+    /// The prior the evidence chose at the last fit (scale, quadratic share, system share).
+    pub fn chosen_prior(&self) -> Option<(f64, f64, f64)> {
+        self.fit.as_ref().map(|f| f.prior)
     }
 
     /// How many choices the learner has seen.
@@ -196,28 +212,34 @@ impl Learner {
             .collect();
         let dim = rows[0].len();
         let phi = DMatrix::from_fn(n, dim, |i, j| rows[i][j]);
-        let mut best: Option<Fit> = None;
-        let grid: Vec<(f64, f64)> = match self.fixed_prior {
+        let grid: Vec<(f64, f64, f64)> = match self.fixed_prior {
             Some(p) => vec![p],
-            None => SCALES.iter().flat_map(|&s| QUADRATIC.iter().map(move |&q| (s, q))).collect(),
+            None => SCALES
+                .iter()
+                .flat_map(|&s| QUADRATIC.iter().flat_map(move |&q| SYSTEM.iter().map(move |&t| (s, q, t))))
+                .collect(),
         };
-        for (s, q) in grid {
-            {
-                let lambda = prior_variances(dim / 2, s, q);
-                if let Some(f) = self.laplace(&phi, &lambda) {
-                    // Strictly greater: ties go to the first (smaller, more linear) prior.
-                    if best.as_ref().is_none_or(|b| f.evidence > b.evidence) {
-                        best = Some(f);
-                    }
-                }
-            }
-        }
-        self.fit = best;
+        let (p, r) = (bank.dim + 1, bank.system_dim);
+        debug_assert_eq!(dim, 2 * p + r);
+        // The evidence of every prior (in function space, cheap), then the weights' posterior
+        // under the best one (ties to the first, the smaller and simpler prior), or the next
+        // best where a matrix is not positive definite.
+        let mut modes: Vec<(usize, Vec<f64>, Mode)> = grid
+            .iter()
+            .enumerate()
+            .filter_map(|(i, &(s, q, t))| {
+                let lambda = prior_variances(p, r, s, q, t);
+                self.mode(&phi, &lambda).map(|m| (i, lambda, m))
+            })
+            .collect();
+        modes.sort_by(|a, b| b.2.evidence.total_cmp(&a.2.evidence).then(a.0.cmp(&b.0)));
+        self.fit = modes.into_iter().find_map(|(i, lambda, m)| weights(&phi, &lambda, m, grid[i]));
     }
 
-    /// The Laplace approximation under one prior: the mode, the weights' posterior and the
-    /// approximate log evidence. None if a matrix is not positive definite.
-    fn laplace(&self, phi: &DMatrix<f64>, lambda: &[f64]) -> Option<Fit> {
+    /// The Laplace approximation under one prior, in function space: the mode of the latent
+    /// at the judged items, the likelihood's Hessian there and the approximate log evidence.
+    /// None if a matrix is not positive definite.
+    fn mode(&self, phi: &DMatrix<f64>, lambda: &[f64]) -> Option<Mode> {
         let n = phi.nrows();
         let lam = DMatrix::from_diagonal(&DVector::from_column_slice(lambda));
         let k = phi * &lam * phi.transpose() + DMatrix::identity(n, n) * 1e-8;
@@ -259,23 +281,7 @@ impl Learner {
         // ln|I + K W| = ln|K| + ln|K^-1 + W|.
         let ln_det = |l: &DMatrix<f64>| 2.0 * (0..l.nrows()).map(|i| l[(i, i)].ln()).sum::<f64>();
         let evidence = loglik - 0.5 * f.dot(&alpha) - 0.5 * (ln_det(&k_chol.l()) + ln_det(&a_chol.l()));
-        // Weight space: mean Lambda Phi' alpha, covariance (Lambda^-1 + Phi' W Phi)^-1; a
-        // weight whose prior variance is 0 stays 0.
-        let mean = &lam * phi.transpose() * &alpha;
-        let dim = lambda.len();
-        let live: Vec<usize> = (0..dim).filter(|&j| lambda[j] > 0.0).collect();
-        let phi_live = DMatrix::from_fn(n, live.len(), |i, j| phi[(i, live[j])]);
-        let prec = DMatrix::from_diagonal(&DVector::from_iterator(live.len(), live.iter().map(|&j| 1.0 / lambda[j])))
-            + phi_live.transpose() * &w * &phi_live;
-        let cov_live = prec.cholesky()?.inverse();
-        let l_live = cov_live.cholesky()?.l();
-        let mut cov_l = DMatrix::<f64>::zeros(dim, dim);
-        for (a, &i) in live.iter().enumerate() {
-            for (b, &j) in live.iter().enumerate() {
-                cov_l[(i, j)] = l_live[(a, b)];
-            }
-        }
-        Some(Fit { mean, cov_l, evidence })
+        Some(Mode { alpha, w, evidence })
     }
 
     /// The posterior mean and sd of the taste at each of `segments` (0 and the prior's sd
@@ -298,25 +304,22 @@ impl Learner {
             .collect()
     }
 
-    /// One taste drawn from the posterior (from the prior before any choice, at scale 1 with
-    /// the quadratic terms half on, the middle of the evidence's grid), evaluated on `pool`
-    /// and stretched onto [0, 1] over it.
-    pub fn thompson(&mut self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize]) -> Vec<f64> {
-        let p = bank.dim + 1;
-        let z = DVector::from_iterator(2 * p, (0..2 * p).map(|_| standard_normal(&mut self.rng)));
-        let w = match &self.fit {
-            Some(fit) => &fit.mean + &fit.cov_l * z,
-            None => DVector::from_iterator(
-                2 * p,
-                prior_variances(p, 1.0, 0.5).iter().zip(z.iter()).map(|(v, z)| v.sqrt() * z),
-            ),
-        };
+    /// The preference term of each of `pool`: the upper confidence bound `mean + KAPPA sd` of
+    /// the posterior taste there, stretched onto [0, 1] over the pool; all 0 before any choice
+    /// (nothing is learned yet, so music fit and variety choose, as in the paper's first
+    /// round). A segment the posterior is sure about scores by its mean; one it is unsure
+    /// about scores higher by its sd, and since the system block's prior variance is the same
+    /// everywhere, uncertainty lies wherever the choices have not reached, not only at the
+    /// edges of the database.
+    pub fn upper_bound(&self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize]) -> Vec<f64> {
         use rayon::prelude::*;
+        let Some(fit) = &self.fit else { return vec![0.0; pool.len()] };
         let values: Vec<f64> = pool
             .par_iter()
             .map_init(Vec::new, |buf, &m| {
                 features(bank, rel_z, m, buf);
-                buf.iter().zip(w.iter()).map(|(x, w)| x * w).sum()
+                let x = DVector::from_column_slice(buf);
+                fit.mean.dot(&x) + KAPPA * fit.cov_l.tr_mul(&x).norm()
             })
             .collect();
         let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
@@ -344,6 +347,38 @@ impl Learner {
         named.truncate(top);
         named
     }
+}
+
+/// The latent's mode under one prior, as the weights' posterior needs it.
+struct Mode {
+    /// `K^-1 f^`.
+    alpha: DVector<f64>,
+    /// The likelihood's Hessian at the mode.
+    w: DMatrix<f64>,
+    evidence: f64,
+}
+
+/// The weights' posterior under a prior and its mode: mean `Lambda Phi' alpha`, covariance
+/// `(Lambda^-1 + Phi' W Phi)^-1`; a weight whose prior variance is 0 stays 0. None if a matrix
+/// is not positive definite.
+fn weights(phi: &DMatrix<f64>, lambda: &[f64], mode: Mode, prior: (f64, f64, f64)) -> Option<Fit> {
+    let n = phi.nrows();
+    let lam = DMatrix::from_diagonal(&DVector::from_column_slice(lambda));
+    let mean = &lam * phi.transpose() * &mode.alpha;
+    let dim = lambda.len();
+    let live: Vec<usize> = (0..dim).filter(|&j| lambda[j] > 0.0).collect();
+    let phi_live = DMatrix::from_fn(n, live.len(), |i, j| phi[(i, live[j])]);
+    let prec = DMatrix::from_diagonal(&DVector::from_iterator(live.len(), live.iter().map(|&j| 1.0 / lambda[j])))
+        + phi_live.transpose() * &mode.w * &phi_live;
+    let cov_live = prec.cholesky()?.inverse();
+    let l_live = cov_live.cholesky()?.l();
+    let mut cov_l = DMatrix::<f64>::zeros(dim, dim);
+    for (a, &i) in live.iter().enumerate() {
+        for (b, &j) in live.iter().enumerate() {
+            cov_l[(i, j)] = l_live[(a, b)];
+        }
+    }
+    Some(Fit { mean, cov_l, prior })
 }
 
 /// A bank column in words a choreographer reads.

@@ -208,7 +208,7 @@ impl<'a> Session<'a> {
     /// [`Session::with_arm`]: the learner's draws are seeded by the session's seed.
     pub fn with_learner(mut self, bank: std::sync::Arc<FeatureBank>) -> Session<'a> {
         let rel_z = super::bank::zscore_all(&self.rel);
-        self.learned = Some((bank, rel_z, Learner::new(self.seed)));
+        self.learned = Some((bank, rel_z, Learner::new()));
         self
     }
 
@@ -323,14 +323,15 @@ impl<'a> Session<'a> {
         let rel_p: Vec<f64> = pool.par_iter().map(|&m| self.rel_prime(m, qq)).collect();
         let liked: &[usize] = if self.arm.uses_feedback() { &self.liked } else { &[] };
         let learns = matches!(self.arm, Arm::Search | Arm::NoFeedback);
-        if let Some((bank, rel_z, learner)) = self.learned.as_mut().filter(|_| learns) {
-            // The learned preference term: a taste drawn from the posterior (the prior alone
-            // for the no-feedback twin, which never observes), on [0, 1] over the pool.
-            let draw = if tau >= 1.0 { vec![0.0; pool.len()] } else { learner.thompson(bank, rel_z, &pool) };
-            if tau < 1.0 {
-                (spread.sim_p10, spread.sim_p90) = p10_p90(&mut draw.clone());
+        if let Some((bank, rel_z, learner)) = self.learned.as_ref().filter(|_| learns) {
+            // The learned preference term: the posterior's upper confidence bound (0 until a
+            // choice is seen, so always for the no-feedback twin, which never observes), on
+            // [0, 1] over the pool.
+            let bound = if tau >= 1.0 { vec![0.0; pool.len()] } else { learner.upper_bound(bank, rel_z, &pool) };
+            if tau < 1.0 && learner.choices() > 0 {
+                (spread.sim_p10, spread.sim_p90) = p10_p90(&mut bound.clone());
             }
-            return self.greedy(&pool, &rel_p, &draw, n, tau, rho, spread);
+            return self.greedy(&pool, &rel_p, &bound, n, tau, rho, spread);
         }
         let mut like_sim: Vec<f64> = if liked.is_empty() || tau >= 1.0 {
             vec![0.0; pool.len()]
