@@ -8,8 +8,8 @@
 //!    regret@5 pooled over the outside-taste users (`kind = "table"`) on the even seeds.
 //! 2. On the odd seeds, pooled over the outside-taste users, hit@5 and regret@5 of the learned
 //!    arm against: `random_music` (its own twin), Rocchio (its chosen arm) and `no_feedback`
-//!    (its own twin: the prior alone). The interval bootstraps over clusters (a taste on a
-//!    track), as every comparison does.
+//!    (its own twin: the search without learning). The interval bootstraps over clusters (a
+//!    taste on a track), as every comparison does.
 //! 3. The same differences for each outside taste alone, and for the users who are not outside
 //!    tastes: a seeker by the system's D against Rocchio (what Rocchio is built for), the
 //!    noise user against `random` (a learner must not learn noise).
