@@ -34,9 +34,10 @@
 //! spread evenly (Williams and Seeger 2001): `phi(m) = Lambda^-1/2 U' K(landmarks, m)`, the top
 //! [`SYSTEM_DIM`] eigenpairs of the landmarks' kernel matrix. A taste that is a closeness in
 //! the system's own similarity (a hidden segment sought by D) is linear in these coordinates,
-//! and since `|phi(m)|^2` is about `K(m, m) = 1` for every segment, a taste drawn on them has
-//! the same prior variance everywhere: unlike a linear or quadratic taste, it is not largest at
-//! the edges of the database.
+//! and since `|phi(m)|^2` is at most about `K(m, m) = 1` (the share of it the kept components
+//! hold: 0.5 to 1 on the salsa set), a taste drawn on them has much the same prior variance
+//! everywhere: unlike a linear or quadratic taste, it is not largest at the edges of the
+//! database.
 //!
 //! Deterministic: the same database gives the same bank, bit for bit. Built once per process
 //! and database ([`bank_for`], keyed by the database's content key).

@@ -112,7 +112,8 @@ pub fn features(bank: &FeatureBank, rel_z: &[f64], m: usize, out: &mut Vec<f64>)
 
 /// The prior variances of the weights over `p` coordinates and `r` system coordinates:
 /// `s^2 / p` linear, `q s^2 / p` quadratic, `t s^2` each system one (whose squares sum to
-/// about 1 for every segment, so that the system part's variance is about `t s^2`).
+/// at most about 1 for every segment, the kernel's own value: the system part's variance is at
+/// most about `t s^2`, and much the same everywhere).
 pub fn prior_variances(p: usize, r: usize, scale: f64, quadratic: f64, system: f64) -> Vec<f64> {
     let v = scale * scale / p as f64;
     (0..2 * p + r)
