@@ -20,6 +20,14 @@ fn pool(allowed: &[bool]) -> Vec<usize> {
     (0..allowed.len()).filter(|&m| allowed[m]).collect()
 }
 
+/// The bundled sample, its bank over the segments a dance may use, that pool, and a music fit
+/// of 0 everywhere (the tests judge the taste alone).
+fn sample_bank() -> (&'static choreo::features::Database, std::sync::Arc<FeatureBank>, Vec<usize>, Vec<f64>) {
+    let db = common::sample_db();
+    let a = allowed(db);
+    (db, bank_for(db, &a).unwrap(), pool(&a), vec![0.0; db.segments.len()])
+}
+
 fn corr(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len() as f64;
     let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
@@ -105,11 +113,7 @@ fn learned_min_dim() -> usize {
 
 #[test]
 fn a_planted_taste_in_the_bank_is_recovered() {
-    let db = common::sample_db();
-    let a = allowed(db);
-    let bank = bank_for(db, &a).unwrap();
-    let p = pool(&a);
-    let rel_z = vec![0.0; db.segments.len()];
+    let (db, bank, p, rel_z) = sample_bank();
     let mut early = Vec::new();
     let mut late = Vec::new();
     for seed in 0..10u64 {
@@ -140,11 +144,7 @@ fn the_posterior_intervals_cover_a_taste_drawn_from_the_prior() {
     // Tastes drawn from the model's prior (scale 2, quadratic and system shares 1), choices drawn from its
     // likelihood, the prior known: the 90 % intervals should hold the truth about 90 % of the
     // time (the Laplace approximation makes it rough).
-    let db = common::sample_db();
-    let a = allowed(db);
-    let bank = bank_for(db, &a).unwrap();
-    let p = pool(&a);
-    let rel_z = vec![0.0; db.segments.len()];
+    let (db, bank, p, rel_z) = sample_bank();
     let var = learned::prior_variances(bank.dim + 1, bank.system_dim, 2.0, 1.0, 1.0);
     let (mut inside, mut total) = (0usize, 0usize);
     let mut buf = Vec::new();
@@ -183,11 +183,7 @@ fn gauss(rng: &mut ChaCha8Rng) -> f64 {
 
 #[test]
 fn a_user_without_a_taste_moves_the_posterior_mean_little() {
-    let db = common::sample_db();
-    let a = allowed(db);
-    let bank = bank_for(db, &a).unwrap();
-    let p = pool(&a);
-    let rel_z = vec![0.0; db.segments.len()];
+    let (_, bank, p, rel_z) = sample_bank();
     let spread = |l: &Learner| {
         let m: Vec<f64> = l.posterior(&bank, &rel_z, &p).iter().map(|x| x.0).collect();
         let mu = m.iter().sum::<f64>() / m.len() as f64;
@@ -301,10 +297,7 @@ fn col_of(df: &polars::prelude::DataFrame, name: &str) -> Vec<String> {
 
 #[test]
 fn the_system_block_carries_the_systems_own_similarity() {
-    let db = common::sample_db();
-    let a = allowed(db);
-    let bank = bank_for(db, &a).unwrap();
-    let p = pool(&a);
+    let (db, bank, p, _) = sample_bank();
     let t = db.features();
     assert!(bank.system_dim > 0 && bank.system_dim <= choreo::search::bank::SYSTEM_DIM);
     assert_eq!(bank.system.len(), db.segments.len() * bank.system_dim);
@@ -337,11 +330,7 @@ fn a_seeker_by_the_systems_own_similarity_is_learned_through_the_system_block() 
     // A hidden segment sought by the system's D: the best of each random round is liked, the
     // rest rejected. After 4 rounds the posterior mean's best 3 lie near the target, and
     // nearer than with the system block switched off (the same prior otherwise).
-    let db = common::sample_db();
-    let a = allowed(db);
-    let bank = bank_for(db, &a).unwrap();
-    let p = pool(&a);
-    let rel_z = vec![0.0; db.segments.len()];
+    let (db, bank, p, rel_z) = sample_bank();
     let measure = db.features().measure();
     let (mut shipped, mut with, mut without) = (0.0, 0.0, 0.0);
     let seeds = 24u64;

@@ -183,8 +183,7 @@ fn nystroem(allowed: &[bool], kernel: impl Fn(usize, usize) -> f64 + Sync) -> (V
     if kept.len() < 2 {
         return (Vec::new(), 0, 0.0);
     }
-    let stride = kept.len().div_ceil(SYSTEM_LANDMARKS);
-    let marks: Vec<usize> = kept.iter().copied().step_by(stride.max(1)).collect();
+    let marks = spread_evenly(&kept, SYSTEM_LANDMARKS);
     let l = marks.len();
     let rows: Vec<Vec<f64>> = (0..n).into_par_iter().map(|m| marks.iter().map(|&k| kernel(m, k)).collect()).collect();
     let kmm = nalgebra::DMatrix::from_fn(l, l, |i, j| 0.5 * (rows[marks[i]][j] + rows[marks[j]][i]));
@@ -199,11 +198,7 @@ fn nystroem(allowed: &[bool], kernel: impl Fn(usize, usize) -> f64 + Sync) -> (V
     let vectors: Vec<Vec<f64>> = order
         .iter()
         .map(|&c| {
-            let mut v: Vec<f64> = (0..l).map(|i| eig.eigenvectors[(i, c)]).collect();
-            let big = v.iter().enumerate().fold(0, |b, (i, x)| if x.abs() > v[b].abs() { i } else { b });
-            if v[big] < 0.0 {
-                v.iter_mut().for_each(|x| *x = -*x);
-            }
+            let mut v = sign_fixed(&eig.eigenvectors, c);
             let s = eig.eigenvalues[c].sqrt();
             v.iter_mut().for_each(|x| *x /= s);
             v
@@ -229,8 +224,7 @@ fn landmark_mds(db: &Database, allowed: &[bool]) -> Vec<Vec<f64>> {
     if kept.len() < 3 {
         return Vec::new();
     }
-    let stride = kept.len().div_ceil(MDS_LANDMARKS);
-    let marks: Vec<usize> = kept.iter().copied().step_by(stride.max(1)).collect();
+    let marks = spread_evenly(&kept, MDS_LANDMARKS);
     let l = marks.len();
     let measure = db.features().measure();
     let measure = measure.as_ref();
@@ -250,17 +244,30 @@ fn landmark_mds(db: &Database, allowed: &[bool]) -> Vec<Vec<f64>> {
         .iter()
         .map(|&c| {
             let lambda = eig.eigenvalues[c];
-            let mut v: Vec<f64> = (0..l).map(|i| eig.eigenvectors[(i, c)]).collect();
-            let big = v.iter().enumerate().fold(0, |b, (i, x)| if x.abs() > v[b].abs() { i } else { b });
-            if v[big] < 0.0 {
-                v.iter_mut().for_each(|x| *x = -*x);
-            }
+            let v = sign_fixed(&eig.eigenvectors, c);
             // x = -1/2 v' (d2 - column means) / sqrt(lambda)
             (0..n)
                 .map(|m| -0.5 * (0..l).map(|j| v[j] * (d2[m][j] - col_mean[j])).sum::<f64>() / lambda.sqrt())
                 .collect()
         })
         .collect()
+}
+
+/// Landmarks: every one of `kept` up to `most`, else `most` or fewer spread evenly (every
+/// k-th).
+fn spread_evenly(kept: &[usize], most: usize) -> Vec<usize> {
+    let stride = kept.len().div_ceil(most).max(1);
+    kept.iter().copied().step_by(stride).collect()
+}
+
+/// Column `c` of `vectors`, sign-fixed: its largest entry positive (ties to the first).
+fn sign_fixed(vectors: &nalgebra::DMatrix<f64>, c: usize) -> Vec<f64> {
+    let mut v: Vec<f64> = vectors.column(c).iter().copied().collect();
+    let big = v.iter().enumerate().fold(0, |b, (i, x)| if x.abs() > v[b].abs() { i } else { b });
+    if v[big] < 0.0 {
+        v.iter_mut().for_each(|x| *x = -*x);
+    }
+    v
 }
 
 /// z-scores of `values` over the allowed segments (0 where the column is constant there).
@@ -300,12 +307,7 @@ fn pca(columns: &[Vec<f64>], allowed: &[bool]) -> (Vec<f64>, usize, f64) {
     }
     let mut scores = vec![0.0; n * dim];
     for (j, &c) in order[..dim].iter().enumerate() {
-        let mut v: Vec<f64> = (0..p).map(|i| eig.eigenvectors[(i, c)]).collect();
-        // Sign-fixed: the largest loading positive (ties to the first).
-        let big = v.iter().enumerate().fold(0, |b, (i, x)| if x.abs() > v[b].abs() { i } else { b });
-        if v[big] < 0.0 {
-            v.iter_mut().for_each(|x| *x = -*x);
-        }
+        let v = sign_fixed(&eig.eigenvectors, c);
         for m in 0..n {
             scores[m * dim + j] = (0..p).map(|i| (columns[i][m] - means[i]) * v[i]).sum();
         }

@@ -74,8 +74,6 @@ struct Fit {
     mean: DVector<f64>,
     /// Lower Cholesky factor of the weights' covariance.
     cov_l: DMatrix<f64>,
-    /// The prior the evidence chose: scale, quadratic share, system share.
-    prior: (f64, f64, f64),
 }
 
 /// The learner of one search session.
@@ -151,16 +149,6 @@ impl Learner {
         self
     }
 
-    /// The prior the evidence chose at the last fit (scale, quadratic share, system share).
-    pub fn chosen_prior(&self) -> Option<(f64, f64, f64)> {
-        self.fit.as_ref().map(|f| f.prior)
-    }
-
-    /// How many choices the learner has seen.
-    pub fn choices(&self) -> usize {
-        self.choices.len()
-    }
-
     fn item(&mut self, m: usize) -> usize {
         match self.items.iter().position(|&i| i == m) {
             Some(i) => i,
@@ -234,7 +222,7 @@ impl Learner {
             })
             .collect();
         modes.sort_by(|a, b| b.2.evidence.total_cmp(&a.2.evidence).then(a.0.cmp(&b.0)));
-        self.fit = modes.into_iter().find_map(|(i, lambda, m)| weights(&phi, &lambda, m, grid[i]));
+        self.fit = modes.into_iter().find_map(|(_, lambda, m)| weights(&phi, &lambda, m));
     }
 
     /// The Laplace approximation under one prior, in function space: the mode of the latent
@@ -288,19 +276,14 @@ impl Learner {
     /// The posterior mean and sd of the taste at each of `segments` (0 and the prior's sd
     /// before any choice is fitted).
     pub fn posterior(&self, bank: &FeatureBank, rel_z: &[f64], segments: &[usize]) -> Vec<(f64, f64)> {
-        let mut buf = Vec::new();
+        use rayon::prelude::*;
+        let Some(fit) = &self.fit else { return vec![(0.0, f64::NAN); segments.len()] };
         segments
-            .iter()
-            .map(|&m| {
-                features(bank, rel_z, m, &mut buf);
-                match &self.fit {
-                    Some(fit) => {
-                        let x = DVector::from_column_slice(&buf);
-                        let sd = (fit.cov_l.transpose() * &x).norm();
-                        (fit.mean.dot(&x), sd)
-                    }
-                    None => (0.0, f64::NAN),
-                }
+            .par_iter()
+            .map_init(Vec::new, |buf, &m| {
+                features(bank, rel_z, m, buf);
+                let x = DVector::from_column_slice(buf);
+                (fit.mean.dot(&x), fit.cov_l.tr_mul(&x).norm())
             })
             .collect()
     }
@@ -313,19 +296,13 @@ impl Learner {
     /// everywhere, uncertainty lies wherever the choices have not reached, not only at the
     /// edges of the database.
     pub fn upper_bound(&self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize]) -> Vec<f64> {
-        use rayon::prelude::*;
-        let Some(fit) = &self.fit else { return vec![0.0; pool.len()] };
-        let values: Vec<f64> = pool
-            .par_iter()
-            .map_init(Vec::new, |buf, &m| {
-                features(bank, rel_z, m, buf);
-                let x = DVector::from_column_slice(buf);
-                fit.mean.dot(&x) + KAPPA * fit.cov_l.tr_mul(&x).norm()
-            })
-            .collect();
-        let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        let span = hi - lo;
-        values.iter().map(|v| if span > 1e-12 { (v - lo) / span } else { 0.0 }).collect()
+        if self.fit.is_none() {
+            return vec![0.0; pool.len()];
+        }
+        let mut bound: Vec<f64> =
+            self.posterior(bank, rel_z, pool).into_iter().map(|(mean, sd)| mean + KAPPA * sd).collect();
+        super::session::stretch_unit(&mut bound);
+        bound
     }
 
     /// What the learner has learned so far, in the bank's named descriptions: the correlation
@@ -362,7 +339,7 @@ struct Mode {
 /// The weights' posterior under a prior and its mode: mean `Lambda Phi' alpha`, covariance
 /// `(Lambda^-1 + Phi' W Phi)^-1`; a weight whose prior variance is 0 stays 0. None if a matrix
 /// is not positive definite.
-fn weights(phi: &DMatrix<f64>, lambda: &[f64], mode: Mode, prior: (f64, f64, f64)) -> Option<Fit> {
+fn weights(phi: &DMatrix<f64>, lambda: &[f64], mode: Mode) -> Option<Fit> {
     let n = phi.nrows();
     let lam = DMatrix::from_diagonal(&DVector::from_column_slice(lambda));
     let mean = &lam * phi.transpose() * &mode.alpha;
@@ -379,7 +356,7 @@ fn weights(phi: &DMatrix<f64>, lambda: &[f64], mode: Mode, prior: (f64, f64, f64
             cov_l[(i, j)] = l_live[(a, b)];
         }
     }
-    Some(Fit { mean, cov_l, prior })
+    Some(Fit { mean, cov_l })
 }
 
 /// A bank column in words a choreographer reads.

@@ -144,8 +144,6 @@ pub struct Session<'a> {
     self_kernel: Vec<f64>,
     round: usize,
     arm: Arm,
-    /// The session's seed (the random baseline's draws, the learner's).
-    seed: u64,
     /// Draws the random baseline's candidates.
     rng: ChaCha8Rng,
     /// The learned feedback ([`super::learned`]), when the settings ask for it: the bank, the
@@ -155,6 +153,16 @@ pub struct Session<'a> {
 
 /// Half the window of the music-matched random draw, as a share of the pool.
 pub const MATCH_WINDOW: f64 = 0.02;
+
+/// Stretches `values` onto [0, 1] by their least and largest (all 0 when they are equal): how a
+/// preference term is put on the same footing as the music fit and D~.
+pub fn stretch_unit(values: &mut [f64]) {
+    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let span = hi - lo;
+    for v in values.iter_mut() {
+        *v = if span > 1e-12 { (*v - lo) / span } else { 0.0 };
+    }
+}
 
 /// p10 and p90 of values (0, 0 when empty), by selection.
 fn p10_p90(v: &mut [f64]) -> (f64, f64) {
@@ -197,15 +205,13 @@ impl<'a> Session<'a> {
             self_kernel: Vec::new(),
             round: 0,
             arm: Arm::Search,
-            seed: 0,
             rng: ChaCha8Rng::seed_from_u64(0),
             learned: None,
         }
     }
 
     /// Learns the user's taste over `bank` ([`super::learned`]) in place of Rocchio's query and
-    /// Sim to the liked segments (what `search.feedback = "learned"` asks for). Call it after
-    /// [`Session::with_arm`]: the learner's draws are seeded by the session's seed.
+    /// Sim to the liked segments (what `search.feedback = "learned"` asks for).
     pub fn with_learner(mut self, bank: std::sync::Arc<FeatureBank>) -> Session<'a> {
         let rel_z = super::bank::zscore_all(&self.rel);
         self.learned = Some((bank, rel_z, Learner::new()));
@@ -227,7 +233,6 @@ impl<'a> Session<'a> {
     /// Follows a baseline's rule instead; `seed` drives the random baseline.
     pub fn with_arm(mut self, arm: Arm, seed: u64) -> Session<'a> {
         self.arm = arm;
-        self.seed = seed;
         self.rng = ChaCha8Rng::seed_from_u64(seed ^ 0x7261_6E64_6F6D_0001);
         self
     }
@@ -328,7 +333,7 @@ impl<'a> Session<'a> {
             // choice is seen, so always for the no-feedback twin, which never observes), on
             // [0, 1] over the pool.
             let bound = if tau >= 1.0 { vec![0.0; pool.len()] } else { learner.upper_bound(bank, rel_z, &pool) };
-            if tau < 1.0 && learner.choices() > 0 {
+            if tau < 1.0 {
                 (spread.sim_p10, spread.sim_p90) = p10_p90(&mut bound.clone());
             }
             return self.greedy(&pool, &rel_p, &bound, n, tau, rho, spread);
@@ -340,12 +345,7 @@ impl<'a> Session<'a> {
         };
         if !liked.is_empty() && tau < 1.0 {
             if self.settings.normalize_sim {
-                let (lo, hi) =
-                    like_sim.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-                let span = hi - lo;
-                for v in like_sim.iter_mut() {
-                    *v = if span > 1e-12 { (*v - lo) / span } else { 0.0 };
-                }
+                stretch_unit(&mut like_sim);
             }
             (spread.sim_p10, spread.sim_p90) = p10_p90(&mut like_sim.clone());
         }
