@@ -48,6 +48,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::bank::FeatureBank;
+use crate::util::stats::pearson;
 
 /// Choices' weights: liked over rejected, liked over unmarked, unmarked over rejected.
 pub const WEIGHT_STRONG: f64 = 1.0;
@@ -301,7 +302,7 @@ impl Learner {
         }
         let mut bound: Vec<f64> =
             self.posterior(bank, rel_z, pool).into_iter().map(|(mean, sd)| mean + KAPPA * sd).collect();
-        super::session::stretch_unit(&mut bound);
+        crate::util::stats::stretch_unit(&mut bound);
         bound
     }
 
@@ -317,8 +318,11 @@ impl Learner {
             .columns
             .iter()
             .zip(&bank.z)
-            .map(|(c, z)| (plain_name(c), corr(&mean, &pool.iter().map(|&m| z[m]).collect::<Vec<_>>())))
-            .chain([("fit to the music".to_string(), corr(&mean, &pool.iter().map(|&m| rel_z[m]).collect::<Vec<_>>()))])
+            .map(|(c, z)| (plain_name(c), pearson(&mean, &pool.iter().map(|&m| z[m]).collect::<Vec<_>>())))
+            .chain([(
+                "fit to the music".to_string(),
+                pearson(&mean, &pool.iter().map(|&m| rel_z[m]).collect::<Vec<_>>()),
+            )])
             .filter(|(_, r)| r.is_finite())
             .collect();
         named.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()).then(a.0.cmp(&b.0)));
@@ -372,17 +376,4 @@ pub fn plain_name(column: &str) -> String {
         "role_lead" => "the lead's part".into(),
         c => c.replace('_', " "),
     }
-}
-
-/// Pearson correlation (NaN where either side is constant).
-fn corr(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let (mut c, mut va, mut vb) = (0.0, 0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        c += (x - ma) * (y - mb);
-        va += (x - ma) * (x - ma);
-        vb += (y - mb) * (y - mb);
-    }
-    c / (va * vb).sqrt()
 }

@@ -154,16 +154,6 @@ pub struct Session<'a> {
 /// Half the window of the music-matched random draw, as a share of the pool.
 pub const MATCH_WINDOW: f64 = 0.02;
 
-/// Stretches `values` onto [0, 1] by their least and largest (all 0 when they are equal): how a
-/// preference term is put on the same footing as the music fit and D~.
-pub fn stretch_unit(values: &mut [f64]) {
-    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-    let span = hi - lo;
-    for v in values.iter_mut() {
-        *v = if span > 1e-12 { (*v - lo) / span } else { 0.0 };
-    }
-}
-
 /// p10 and p90 of values (0, 0 when empty), by selection.
 fn p10_p90(v: &mut [f64]) -> (f64, f64) {
     if v.is_empty() {
@@ -345,7 +335,7 @@ impl<'a> Session<'a> {
         };
         if !liked.is_empty() && tau < 1.0 {
             if self.settings.normalize_sim {
-                stretch_unit(&mut like_sim);
+                crate::util::stats::stretch_unit(&mut like_sim);
             }
             (spread.sim_p10, spread.sim_p90) = p10_p90(&mut like_sim.clone());
         }

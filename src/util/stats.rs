@@ -25,6 +25,16 @@ pub fn ranks(values: &[f64]) -> Vec<f64> {
     out
 }
 
+/// Stretches `values` onto [0, 1] by their least and largest (all 0 when they are equal): how
+/// the search puts a preference term on the same footing as the music fit and D~.
+pub fn stretch_unit(values: &mut [f64]) {
+    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let span = hi - lo;
+    for v in values.iter_mut() {
+        *v = if span > 1e-12 { (*v - lo) / span } else { 0.0 };
+    }
+}
+
 /// Pearson correlation; NaN when either side is constant or there are fewer than 2 values.
 pub fn pearson(x: &[f64], y: &[f64]) -> f64 {
     let n = x.len().min(y.len());
