@@ -330,13 +330,18 @@ fn synthetic_bank(real: &choreo::search::bank::FeatureBank, n: usize, seed: u64)
             scores.push(v + (rng.random::<f64>() - 0.5) * 0.2);
         }
     }
-    let r = real.system_dim;
-    let mut system = Vec::with_capacity(n * r);
-    for k in 0..n {
-        for &v in real.system_row(k % real.segments) {
-            system.push(v + (rng.random::<f64>() - 0.5) * 0.02);
+    let mut tile = |dim: usize, row: &dyn Fn(usize) -> Vec<f64>| {
+        let mut out = Vec::with_capacity(n * dim);
+        for k in 0..n {
+            for v in row(k % real.segments) {
+                out.push(v + (rng.random::<f64>() - 0.5) * 0.02);
+            }
         }
-    }
+        out
+    };
+    let (r, l) = (real.system_dim, real.local_dim);
+    let system = tile(r, &|m| real.system_row(m).to_vec());
+    let local = tile(l, &|m| real.local_row(m).to_vec());
     choreo::search::bank::FeatureBank {
         segments: n,
         dim: d,
@@ -348,6 +353,10 @@ fn synthetic_bank(real: &choreo::search::bank::FeatureBank, n: usize, seed: u64)
         system,
         system_dim: r,
         system_explained: real.system_explained,
+        local,
+        local_dim: l,
+        local_explained: real.local_explained,
+        local_length: real.local_length,
     }
 }
 

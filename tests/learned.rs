@@ -8,7 +8,7 @@ mod common;
 use std::path::Path;
 
 use choreo::search::bank::{FeatureBank, bank_for};
-use choreo::search::learned::{self, Learner};
+use choreo::search::learned::{self, Learner, Prior};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -145,7 +145,8 @@ fn the_posterior_intervals_cover_a_taste_drawn_from_the_prior() {
     // likelihood, the prior known: the 90 % intervals should hold the truth about 90 % of the
     // time (the Laplace approximation makes it rough).
     let (db, bank, p, rel_z) = sample_bank();
-    let var = learned::prior_variances(bank.dim + 1, bank.system_dim, 2.0, 1.0, 1.0);
+    let prior = Prior { scale: 2.0, linear: 1.0, local: 1.0, system: 1.0 };
+    let var = prior.variances(bank.dim + 1, bank.local_dim, bank.system_dim);
     let (mut inside, mut total) = (0usize, 0usize);
     let mut buf = Vec::new();
     for seed in 0..30u64 {
@@ -158,7 +159,7 @@ fn the_posterior_intervals_cover_a_taste_drawn_from_the_prior() {
         }
         // Rounds of two: the one the likelihood picks is liked, the other rejected (exactly
         // the model's Bradley-Terry choice, weight 1).
-        let known = Learner::new().with_fixed_prior(2.0, 1.0, 1.0);
+        let known = Learner::new().with_fixed_prior(prior);
         let l = learn(known, &bank, &rel_z, &p, seed, 24, 2, |shown, rng| {
             let (i, j) = (shown[0], shown[1]);
             let p_i = 1.0 / (1.0 + (-(value[i] - value[j])).exp());
@@ -328,8 +329,8 @@ fn the_system_block_carries_the_systems_own_similarity() {
 #[test]
 fn a_seeker_by_the_systems_own_similarity_is_learned_through_the_system_block() {
     // A hidden segment sought by the system's D: the best of each random round is liked, the
-    // rest rejected. After 4 rounds the posterior mean's best 3 lie near the target, and
-    // nearer than with the system block switched off (the same prior otherwise).
+    // rest rejected. After 4 rounds the posterior mean's best 3 lie near the target, and the
+    // system part alone finds it better than the linear part alone (the same scale).
     let (db, bank, p, rel_z) = sample_bank();
     let measure = db.features().measure();
     let (mut shipped, mut with, mut without) = (0.0, 0.0, 0.0);
@@ -337,35 +338,100 @@ fn a_seeker_by_the_systems_own_similarity_is_learned_through_the_system_block() 
     for seed in 0..seeds {
         let target = p[(seed as usize * 37 + 5) % p.len()];
         let u: Vec<f64> = (0..db.segments.len()).map(|m| -measure.dist(m, target)).collect();
-        let judge = |shown: &[usize], _: &mut ChaCha8Rng| {
-            let mut by = shown.to_vec();
-            by.sort_by(|x, y| u[*y].total_cmp(&u[*x]));
-            (vec![by[0]], by[1..].to_vec())
-        };
-        // The share of the pool nearer the target than the posterior mean's best 3, on average.
-        let score = |l: Learner| {
-            let l = learn(l, &bank, &rel_z, &p, seed, 4, 6, judge);
-            let mean = l.posterior(&bank, &rel_z, &p);
-            let mut order: Vec<usize> = (0..p.len()).collect();
-            order.sort_by(|x, y| mean[*y].0.total_cmp(&mean[*x].0));
-            order[..3]
-                .iter()
-                .map(|&i| p.iter().filter(|&&m| u[m] > u[p[i]]).count() as f64 / p.len() as f64)
-                .sum::<f64>()
-                / 3.0
-        };
+        let score = |l: Learner| best_3_beaten(l, &bank, &rel_z, &p, &u, seed);
         shipped += score(Learner::new());
-        with += score(Learner::new().with_fixed_prior(2.0, 0.5, 1.0));
-        without += score(Learner::new().with_fixed_prior(2.0, 0.5, 0.0));
+        with += score(Learner::new().with_fixed_prior(Prior { scale: 2.0, linear: 0.0, local: 0.0, system: 1.0 }));
+        without += score(Learner::new().with_fixed_prior(Prior { scale: 2.0, linear: 1.0, local: 0.0, system: 0.0 }));
     }
     let n = seeds as f64;
     let (shipped, with, without) = (shipped / n, with / n, without / n);
     eprintln!(
-        "seeker: the mean's best 3 beaten by {:.1} % of the pool ({:.1} % under a fixed prior, {:.1} % with the system block off)",
+        "seeker: the mean's best 3 beaten by {:.1} % of the pool ({:.1} % by the system part alone, {:.1} % by the linear part alone)",
         100.0 * shipped,
         100.0 * with,
         100.0 * without
     );
     assert!(shipped < 0.12, "the best 3 by the posterior mean are near the target: {shipped:.3}");
-    assert!(with < 0.9 * without, "the system block is what finds it: {with:.3} against {without:.3} without");
+    assert!(with < 0.9 * without, "the system block is what finds it: {with:.3} against {without:.3} linear");
+}
+
+/// The share of the pool better by `u` than the posterior mean's best 3 (on average over the
+/// 3) after 4 rounds of 6 random segments, the best of each liked and the rest rejected.
+fn best_3_beaten(l: Learner, bank: &FeatureBank, rel_z: &[f64], p: &[usize], u: &[f64], seed: u64) -> f64 {
+    let judge = |shown: &[usize], _: &mut ChaCha8Rng| {
+        let mut by = shown.to_vec();
+        by.sort_by(|x, y| u[*y].total_cmp(&u[*x]));
+        (vec![by[0]], by[1..].to_vec())
+    };
+    let l = learn(l, bank, rel_z, p, seed, 4, 6, judge);
+    let mean = l.posterior(bank, rel_z, p);
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by(|x, y| mean[*y].0.total_cmp(&mean[*x].0));
+    order[..3].iter().map(|&i| p.iter().filter(|&&m| u[m] > u[p[i]]).count() as f64 / p.len() as f64).sum::<f64>() / 3.0
+}
+
+#[test]
+fn the_local_block_carries_a_squared_exponential_kernel_over_the_bank() {
+    let (db, bank, p, _) = sample_bank();
+    assert!(bank.local_dim > 0 && bank.local_dim <= choreo::search::bank::LOCAL_DIM);
+    assert_eq!(bank.local.len(), db.segments.len() * bank.local_dim);
+    let unit = |m: usize| -> Vec<f64> { bank.row(m).iter().zip(&bank.sd).map(|(x, s)| x / s).collect() };
+    let d2 = |a: usize, b: usize| unit(a).iter().zip(unit(b)).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    // The length is the median distance: about half the pairs are nearer.
+    let pairs: Vec<(usize, usize)> =
+        p.iter().flat_map(|&x| p.iter().filter(move |&&y| y > x).map(move |&y| (x, y))).collect();
+    let l2 = bank.local_length * bank.local_length;
+    let nearer = pairs.iter().filter(|&&(x, y)| d2(x, y) < l2).count() as f64 / pairs.len() as f64;
+    assert!((0.35..=0.65).contains(&nearer), "the median heuristic: {nearer:.3} of the pairs nearer than the length");
+    let err = pairs
+        .iter()
+        .map(|&(x, y)| {
+            let k = (-d2(x, y) / (2.0 * l2)).exp();
+            let approx: f64 = bank.local_row(x).iter().zip(bank.local_row(y)).map(|(u, v)| u * v).sum();
+            (k - approx).abs()
+        })
+        .sum::<f64>()
+        / pairs.len() as f64;
+    eprintln!(
+        "local block: {} coordinates, length {:.3}, mean |error| {err:.4}, trace kept {:.3}",
+        bank.local_dim, bank.local_length, bank.local_explained
+    );
+    assert!(err < 0.05, "the block approximates the kernel: mean error {err:.4}");
+    for &m in &p {
+        let n2: f64 = bank.local_row(m).iter().map(|v| v * v).sum();
+        assert!((0.5..=1.0 + 1e-9).contains(&n2), "segment {m}: |psi|^2 = {n2:.3}");
+    }
+}
+
+#[test]
+fn a_taste_with_its_best_inside_the_database_is_learned_through_the_local_block() {
+    // Footwork neither slow nor fast: the utility is minus the squared z of the foot speed,
+    // its best at the database's mean. No linear taste can want it; the local block can: the
+    // local part alone finds it better than the linear part alone (the same scale), and the
+    // shipped learner, the evidence choosing, better still.
+    let (_, bank, p, rel_z) = sample_bank();
+    let c = bank.columns.iter().position(|c| c == "foot_speed").unwrap();
+    let u: Vec<f64> = bank.z[c].iter().map(|z| -z * z).collect();
+    let (mut shipped, mut with, mut without) = (0.0, 0.0, 0.0);
+    let seeds = 24u64;
+    for seed in 0..seeds {
+        let score = |l: Learner| best_3_beaten(l, &bank, &rel_z, &p, &u, seed);
+        shipped += score(Learner::new());
+        with += score(Learner::new().with_fixed_prior(Prior { scale: 2.0, linear: 0.0, local: 1.0, system: 0.0 }));
+        without += score(Learner::new().with_fixed_prior(Prior { scale: 2.0, linear: 1.0, local: 0.0, system: 0.0 }));
+    }
+    let n = seeds as f64;
+    let (shipped, with, without) = (shipped / n, with / n, without / n);
+    eprintln!(
+        "footwork neither slow nor fast: the mean's best 3 beaten by {:.1} % of the pool ({:.1} % by the local part alone, {:.1} % by \
+         the linear part alone)",
+        100.0 * shipped,
+        100.0 * with,
+        100.0 * without
+    );
+    assert!(shipped < 0.22, "the best 3 by the posterior mean are near the taste's best: {shipped:.3}");
+    assert!(
+        shipped < with && with < 0.85 * without,
+        "the local block is what finds it: {with:.3} against {without:.3} linear"
+    );
 }

@@ -28,16 +28,24 @@
 //! [`MIN_DIM`] and [`MAX_DIM`]. Scores keep their variance (no whitening), so distances in the
 //! bank are the weighted z-scores' distances, less what the dropped components held.
 //!
-//! Beside the reduced scores, the bank holds the **system block**: coordinates whose dot
-//! product is the system's own feedback kernel (the cosine-normalised `K` that Rocchio's query
-//! lives in, `K(m, m) = 1`), by the Nystroem method over up to [`SYSTEM_LANDMARKS`] segments
-//! spread evenly (Williams and Seeger 2001): `phi(m) = Lambda^-1/2 U' K(landmarks, m)`, the top
-//! [`SYSTEM_DIM`] eigenpairs of the landmarks' kernel matrix. A taste that is a closeness in
-//! the system's own similarity (a hidden segment sought by D) is linear in these coordinates,
-//! and since `|phi(m)|^2` is at most about `K(m, m) = 1` (the share of it the kept components
-//! hold: 0.5 to 1 on the salsa set), a taste drawn on them has much the same prior variance
-//! everywhere: unlike a linear or quadratic taste, it is not largest at the edges of the
-//! database.
+//! Beside the reduced scores, the bank holds two blocks of kernel coordinates, each a
+//! Nystroem map over up to [`SYSTEM_LANDMARKS`] segments spread evenly (Williams and Seeger
+//! 2001): `phi(m) = Lambda^-1/2 U' K(landmarks, m)`, the top eigenpairs of the landmarks'
+//! kernel matrix, so that `phi(a) . phi(b)` approximates `K(a, b)`:
+//!
+//! - the **system block** ([`SYSTEM_DIM`] coordinates): the system's own feedback kernel (the
+//!   cosine-normalised `K` that Rocchio's query lives in, `K(m, m) = 1`). A taste that is a
+//!   closeness in the system's own similarity (a hidden segment sought by D) is linear in
+//!   these coordinates;
+//! - the **local block** ([`LOCAL_DIM`] coordinates): a squared-exponential kernel over the
+//!   scores scaled to unit variance, `exp(-|x_a - x_b|^2 / (2 l^2))`, its length `l` the
+//!   median distance between the landmarks. A taste with its best anywhere, inside the
+//!   database too, is smooth in these coordinates.
+//!
+//! Since `|phi(m)|^2` is at most about `K(m, m) = 1` (the share of it the kept components
+//! hold: 0.5 to 1 for the system block on the salsa set, about 0.9 for the local one), a taste
+//! drawn on either block has much the same prior variance everywhere: unlike a linear or
+//! quadratic taste, it is not largest at the edges of the database.
 //!
 //! Deterministic: the same database gives the same bank, bit for bit. Built once per process
 //! and database ([`bank_for`], keyed by the database's content key).
@@ -61,10 +69,13 @@ pub const MIN_DIM: usize = 2;
 /// Most components kept.
 pub const MAX_DIM: usize = 16;
 
-/// Segments the system block's Nystroem map is built on (every allowed one up to this many).
+/// Segments the system and local blocks' Nystroem maps are built on (every allowed one up to
+/// this many).
 pub const SYSTEM_LANDMARKS: usize = 400;
 /// Most coordinates of the system block.
 pub const SYSTEM_DIM: usize = 32;
+/// Most coordinates of the local block.
+pub const LOCAL_DIM: usize = 32;
 
 /// The reduced bank: `segments x dim` scores, and what the columns were.
 #[derive(Clone, Debug)]
@@ -87,6 +98,14 @@ pub struct FeatureBank {
     pub system_dim: usize,
     /// The share of the landmarks' kernel trace the system block keeps.
     pub system_explained: f64,
+    /// Coordinates of the local block (`segments x local_dim`, row-major): their dot product
+    /// approximates a squared-exponential kernel over the bank's scores.
+    pub local: Vec<f64>,
+    pub local_dim: usize,
+    /// The share of the landmarks' kernel trace the local block keeps.
+    pub local_explained: f64,
+    /// The local kernel's length: the median distance between landmarks in the bank.
+    pub local_length: f64,
 }
 
 impl FeatureBank {
@@ -98,6 +117,11 @@ impl FeatureBank {
     /// Segment `m`'s coordinates in the system block.
     pub fn system_row(&self, m: usize) -> &[f64] {
         &self.system[m * self.system_dim..(m + 1) * self.system_dim]
+    }
+
+    /// Segment `m`'s coordinates in the local block.
+    pub fn local_row(&self, m: usize) -> &[f64] {
+        &self.local[m * self.local_dim..(m + 1) * self.local_dim]
     }
 
     /// Builds the bank of a database from its tables and the taste properties, over the
@@ -146,7 +170,7 @@ impl FeatureBank {
             }
         }
         let (scores, dim, explained) = pca(&weighted, allowed);
-        let sd = (0..dim)
+        let sd: Vec<f64> = (0..dim)
             .map(|j| {
                 let v: Vec<f64> = (0..n).filter(|&m| allowed[m]).map(|m| scores[m * dim + j]).collect();
                 let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
@@ -154,7 +178,23 @@ impl FeatureBank {
             })
             .collect();
         let (system, system_dim, system_explained) = system_block(db, allowed);
-        FeatureBank { segments: n, dim, scores, sd, columns, z, explained, system, system_dim, system_explained }
+        let (local, local_dim, local_explained, local_length) = local_block(&scores, &sd, allowed);
+        FeatureBank {
+            segments: n,
+            dim,
+            scores,
+            sd,
+            columns,
+            z,
+            explained,
+            system,
+            system_dim,
+            system_explained,
+            local,
+            local_dim,
+            local_explained,
+            local_length,
+        }
     }
 }
 
@@ -166,17 +206,42 @@ fn system_block(db: &Database, allowed: &[bool]) -> (Vec<f64>, usize, f64) {
     let t = db.features();
     let n = allowed.len();
     let diag: Vec<f64> = (0..n).into_par_iter().map(|m| t.feedback_kernel(m, m)).collect();
-    nystroem(allowed, |a, b| {
+    nystroem(allowed, SYSTEM_DIM, |a, b| {
         let d = (diag[a] * diag[b]).sqrt();
         if d > 1e-30 { t.feedback_kernel(a, b) / d } else { 0.0 }
     })
 }
 
+/// The local block: a Nystroem map of the squared-exponential kernel
+/// `exp(-|x_a - x_b|^2 / (2 l^2))` over the bank's scores scaled to unit variance (the
+/// coordinates a learned taste is a function of), its length `l` the median distance between
+/// the landmarks (the median heuristic: no constant to tune). Returns the coordinates, dim,
+/// the share of the landmarks' kernel trace kept and the length.
+fn local_block(scores: &[f64], sd: &[f64], allowed: &[bool]) -> (Vec<f64>, usize, f64, f64) {
+    let dim = sd.len();
+    let unit: Vec<f64> =
+        scores.iter().enumerate().map(|(i, x)| if sd[i % dim] > 1e-12 { x / sd[i % dim] } else { 0.0 }).collect();
+    let kept: Vec<usize> = (0..allowed.len()).filter(|&m| allowed[m]).collect();
+    let row = |m: usize| &unit[m * dim..(m + 1) * dim];
+    let d2 = |a: usize, b: usize| row(a).iter().zip(row(b)).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    let marks = spread_evenly(&kept, SYSTEM_LANDMARKS);
+    let mut dists: Vec<f64> =
+        marks.iter().enumerate().flat_map(|(i, &a)| marks[i + 1..].iter().map(move |&b| d2(a, b).sqrt())).collect();
+    if dists.is_empty() {
+        return (Vec::new(), 0, 0.0, 0.0);
+    }
+    dists.sort_by(f64::total_cmp);
+    let length = dists[dists.len() / 2].max(1e-9);
+    let (local, local_dim, explained) =
+        nystroem(allowed, LOCAL_DIM, |a, b| (-d2(a, b) / (2.0 * length * length)).exp());
+    (local, local_dim, explained, length)
+}
+
 /// A Nystroem map (Williams and Seeger 2001) of `kernel` over up to [`SYSTEM_LANDMARKS`]
-/// landmarks spread evenly among the allowed segments, its top [`SYSTEM_DIM`] eigenpairs:
+/// landmarks spread evenly among the allowed segments, its top `most` eigenpairs:
 /// `phi(m) = Lambda^-1/2 U' K(landmarks, m)`. Returns the coordinates (`n x dim`), dim and the
 /// share of the landmarks' kernel trace kept.
-fn nystroem(allowed: &[bool], kernel: impl Fn(usize, usize) -> f64 + Sync) -> (Vec<f64>, usize, f64) {
+fn nystroem(allowed: &[bool], most: usize, kernel: impl Fn(usize, usize) -> f64 + Sync) -> (Vec<f64>, usize, f64) {
     use rayon::prelude::*;
     let n = allowed.len();
     let kept: Vec<usize> = (0..n).filter(|&m| allowed[m]).collect();
@@ -192,7 +257,7 @@ fn nystroem(allowed: &[bool], kernel: impl Fn(usize, usize) -> f64 + Sync) -> (V
     let top = eig.eigenvalues.iter().cloned().fold(0.0, f64::max);
     let mut order: Vec<usize> = (0..l).filter(|&i| eig.eigenvalues[i] > 1e-9 * top.max(1e-30)).collect();
     order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]).then(a.cmp(&b)));
-    order.truncate(SYSTEM_DIM);
+    order.truncate(most);
     let dim = order.len();
     let explained = order.iter().map(|&c| eig.eigenvalues[c]).sum::<f64>() / trace;
     let vectors: Vec<Vec<f64>> = order

@@ -12,20 +12,23 @@
 //! 2. **Likelihood.** Bradley-Terry: `P(a preferred to b) = sigmoid(f(a) - f(b))`; the
 //!    log-likelihood is the weighted sum over the choices.
 //! 3. **The taste**, a Gaussian process with a sum kernel, written in weight space:
-//!    `f(x) = sum_j a_j x_j + b_j (x_j^2 - 1) / sqrt(2) + sum_c g_c phi_c`. `x` are a
-//!    segment's coordinates (its bank scores, each scaled to unit variance over the database,
-//!    and the bar's music fit, z-scored); `phi` its coordinates in the bank's system block,
-//!    whose dot product is the system's own feedback kernel. The linear terms let a taste want
-//!    the most of something; the quadratic ones let it have its best inside the database (arms
-//!    at shoulder height, footwork neither slow nor fast: `sum_j b_j (x_j - c_j)^2` with the
-//!    centre anywhere); the system terms let it be a closeness in the system's similarity,
-//!    with the same prior variance at every segment (a stationary part: its uncertainty is not
-//!    largest at the edges of the database).
-//! 4. **Prior, by empirical Bayes.** `a_j ~ N(0, s^2 / p)`, `b_j ~ N(0, q s^2 / p)` (`p`
-//!    coordinates), `g_c ~ N(0, t s^2)`, with the scale `s` in {1/2, 1, 2, 4}, the quadratic
-//!    share `q` in {0, 1/2, 1} and the system share `t` in {0, 1, 4} chosen each round by the
-//!    Laplace approximation of the evidence: the data set the prior, not a constant, and a
-//!    taste is free to switch a part off.
+//!    `f(x) = sum_j a_j x_j + sum_c b_c psi_c + sum_c g_c phi_c`. `x` are a segment's
+//!    coordinates (its bank scores, each scaled to unit variance over the database, and the
+//!    bar's music fit, z-scored); `psi` its coordinates in the bank's local block, whose dot
+//!    product is a squared-exponential kernel over the bank's scaled scores; `phi` its
+//!    coordinates in the bank's system block, whose dot product is the system's own feedback
+//!    kernel. The linear terms let a taste want the most of something; the local ones let it
+//!    have its best anywhere, inside the database too (arms at shoulder height, footwork
+//!    neither slow nor fast); the system ones let it be a closeness in the system's
+//!    similarity. The local and system parts are stationary: their prior variance is the same
+//!    at every segment, so their uncertainty lies wherever the choices have not reached, not
+//!    at the edges of the database.
+//! 4. **Prior, by empirical Bayes.** `a_j ~ N(0, s^2 / p)` (`p` coordinates),
+//!    `b_c ~ N(0, q s^2)`, `g_c ~ N(0, t s^2)`, with the scale `s` in {1/2, 1, 2, 4}, the
+//!    local share `q` in {0, 1, 4} and the system share `t` in {0, 1, 4} chosen each round by
+//!    the Laplace approximation of the evidence: the data set the prior, not a constant, and a
+//!    taste is free to switch a part off. The linear share is 1 in every prior: letting the
+//!    evidence switch it off too was measured worse on the development run (README).
 //! 5. **Posterior.** Laplace: the mode `f^` of the latent at the judged segments by Newton's
 //!    method, the Hessian `W` of the negative log-likelihood there; in weight space the mean
 //!    `Lambda Phi' K^-1 f^` and covariance `(Lambda^-1 + Phi' W Phi)^-1` (a few dozen
@@ -41,9 +44,11 @@
 //! Rocchio's does before its first like), and the learned arm's `no_feedback` twin (its likes
 //! ignored) shows what the search does without learning, round after round.
 //!
-//! Two designs were measured and replaced (README): Thompson sampling with one draw a round,
-//! and the posterior probability of being among a draw's best 6 over 32 draws; both explored
-//! too far for a 5-round session (a drawn taste's best is often at the database's edge).
+//! Designs measured and replaced (README): Thompson sampling with one draw a round, and the
+//! posterior probability of being among a draw's best 6 over 32 draws (both explored too far
+//! for a 5-round session: a drawn taste's best is often at the database's edge); and centred
+//! squares of the coordinates in place of the local block (a quadratic's prior variance grows
+//! with the fourth power of a coordinate, so the bound's exploration went to the edges).
 
 use nalgebra::{DMatrix, DVector};
 
@@ -53,9 +58,10 @@ use crate::util::stats::pearson;
 /// Choices' weights: liked over rejected, liked over unmarked, unmarked over rejected.
 pub const WEIGHT_STRONG: f64 = 1.0;
 pub const WEIGHT_WEAK: f64 = 0.5;
-/// Prior scales, quadratic shares and system shares the evidence chooses among.
+/// Prior scales, linear, local and system shares the evidence chooses among.
 pub const SCALES: [f64; 4] = [0.5, 1.0, 2.0, 4.0];
-pub const QUADRATIC: [f64; 3] = [0.0, 0.5, 1.0];
+pub const LINEAR: [f64; 1] = [1.0];
+pub const LOCAL: [f64; 3] = [0.0, 1.0, 4.0];
 pub const SYSTEM: [f64; 3] = [0.0, 1.0, 4.0];
 /// The upper confidence bound's width in posterior sds: one, fixed in advance (the 84 %
 /// quantile of the taste at a segment), not fitted to any user.
@@ -84,9 +90,8 @@ pub struct Learner {
     items: Vec<usize>,
     choices: Vec<Choice>,
     fit: Option<Fit>,
-    /// A prior fixed in advance (scale, quadratic share, system share) instead of the
-    /// evidence's choice.
-    fixed_prior: Option<(f64, f64, f64)>,
+    /// A prior fixed in advance instead of the evidence's choice.
+    fixed_prior: Option<Prior>,
 }
 
 /// The coordinates the taste is a function of: the bank's scores scaled to unit variance and
@@ -97,35 +102,59 @@ pub fn coordinates(bank: &FeatureBank, rel_z: &[f64], m: usize, out: &mut Vec<f6
     out.push(rel_z[m]);
 }
 
-/// The taste's features of a segment: its coordinates, their centred squares and its
-/// coordinates in the bank's system block.
+/// The taste's features of a segment: its coordinates, its coordinates in the bank's local
+/// block and its coordinates in the bank's system block.
 pub fn features(bank: &FeatureBank, rel_z: &[f64], m: usize, out: &mut Vec<f64>) {
     coordinates(bank, rel_z, m, out);
-    let p = out.len();
-    for j in 0..p {
-        let x = out[j];
-        out.push((x * x - 1.0) / std::f64::consts::SQRT_2);
-    }
+    out.extend_from_slice(bank.local_row(m));
     out.extend_from_slice(bank.system_row(m));
 }
 
-/// The prior variances of the weights over `p` coordinates and `r` system coordinates:
-/// `s^2 / p` linear, `q s^2 / p` quadratic, `t s^2` each system one (whose squares sum to
-/// at most about 1 for every segment, the kernel's own value: the system part's variance is at
-/// most about `t s^2`, and much the same everywhere).
-pub fn prior_variances(p: usize, r: usize, scale: f64, quadratic: f64, system: f64) -> Vec<f64> {
-    let v = scale * scale / p as f64;
-    (0..2 * p + r)
-        .map(|j| {
-            if j < p {
-                v
-            } else if j < 2 * p {
-                quadratic * v
-            } else {
-                system * scale * scale
+/// A prior on the taste's weights: its scale `s` and the shares of the linear, local and
+/// system parts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Prior {
+    pub scale: f64,
+    pub linear: f64,
+    pub local: f64,
+    pub system: f64,
+}
+
+impl Prior {
+    /// Every prior the evidence chooses among, simplest first (ties go to the first).
+    pub fn grid() -> Vec<Prior> {
+        let mut grid = Vec::new();
+        for &scale in &SCALES {
+            for &linear in &LINEAR {
+                for &local in &LOCAL {
+                    for &system in &SYSTEM {
+                        grid.push(Prior { scale, linear, local, system });
+                    }
+                }
             }
-        })
-        .collect()
+        }
+        grid
+    }
+
+    /// The prior variances of the weights over `p` coordinates, `l` local and `r` system
+    /// coordinates: `linear s^2 / p` each linear one, `local s^2` each local one and
+    /// `system s^2` each system one (the local and system coordinates' squares sum to at most
+    /// about 1 for every segment, their kernels' own value: those parts' variance is at most
+    /// about `local s^2` and `system s^2`, and much the same everywhere).
+    pub fn variances(&self, p: usize, l: usize, r: usize) -> Vec<f64> {
+        let v = self.scale * self.scale;
+        (0..p + l + r)
+            .map(|j| {
+                if j < p {
+                    self.linear * v / p as f64
+                } else if j < p + l {
+                    self.local * v
+                } else {
+                    self.system * v
+                }
+            })
+            .collect()
+    }
 }
 
 fn sigmoid(x: f64) -> f64 {
@@ -145,8 +174,8 @@ impl Learner {
 
     /// The same learner with its prior fixed (no empirical Bayes): what a check of the
     /// posterior's calibration under a known prior needs.
-    pub fn with_fixed_prior(mut self, scale: f64, quadratic: f64, system: f64) -> Learner {
-        self.fixed_prior = Some((scale, quadratic, system));
+    pub fn with_fixed_prior(mut self, prior: Prior) -> Learner {
+        self.fixed_prior = Some(prior);
         self
     }
 
@@ -202,23 +231,20 @@ impl Learner {
             .collect();
         let dim = rows[0].len();
         let phi = DMatrix::from_fn(n, dim, |i, j| rows[i][j]);
-        let grid: Vec<(f64, f64, f64)> = match self.fixed_prior {
+        let grid = match self.fixed_prior {
             Some(p) => vec![p],
-            None => SCALES
-                .iter()
-                .flat_map(|&s| QUADRATIC.iter().flat_map(move |&q| SYSTEM.iter().map(move |&t| (s, q, t))))
-                .collect(),
+            None => Prior::grid(),
         };
-        let (p, r) = (bank.dim + 1, bank.system_dim);
-        debug_assert_eq!(dim, 2 * p + r);
+        let (p, l, r) = (bank.dim + 1, bank.local_dim, bank.system_dim);
+        debug_assert_eq!(dim, p + l + r);
         // The evidence of every prior (in function space, cheap), then the weights' posterior
         // under the best one (ties to the first, the smaller and simpler prior), or the next
         // best where a matrix is not positive definite.
         let mut modes: Vec<(usize, Vec<f64>, Mode)> = grid
             .iter()
             .enumerate()
-            .filter_map(|(i, &(s, q, t))| {
-                let lambda = prior_variances(p, r, s, q, t);
+            .filter_map(|(i, prior)| {
+                let lambda = prior.variances(p, l, r);
                 self.mode(&phi, &lambda).map(|m| (i, lambda, m))
             })
             .collect();
@@ -293,9 +319,9 @@ impl Learner {
     /// the posterior taste there, stretched onto [0, 1] over the pool; all 0 before any choice
     /// (nothing is learned yet, so music fit and variety choose, as in the paper's first
     /// round). A segment the posterior is sure about scores by its mean; one it is unsure
-    /// about scores higher by its sd, and since the system block's prior variance is the same
-    /// everywhere, uncertainty lies wherever the choices have not reached, not only at the
-    /// edges of the database.
+    /// about scores higher by its sd, and since the local and system parts' prior variance is
+    /// the same everywhere, uncertainty lies wherever the choices have not reached, not only
+    /// at the edges of the database.
     pub fn upper_bound(&self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize]) -> Vec<f64> {
         if self.fit.is_none() {
             return vec![0.0; pool.len()];
