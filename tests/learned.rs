@@ -104,7 +104,10 @@ fn the_bank_is_small_named_and_deterministic() {
     // Built again from scratch: the same bits.
     let map = db.joint_map.clone().unwrap_or_default();
     let again = FeatureBank::build(db, &choreo::search::TasteTable::compute(db, &map).unwrap(), &a);
-    assert!(again.scores.iter().zip(&bank.scores).all(|(x, y)| x.to_bits() == y.to_bits()));
+    let same = |a: &[f64], b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+    assert!(same(&again.scores, &bank.scores), "the scores");
+    assert!(same(&again.system, &bank.system) && same(&again.local, &bank.local), "the kernel blocks");
+    assert_eq!(again.local_length.to_bits(), bank.local_length.to_bits());
 }
 
 fn learned_min_dim() -> usize {
@@ -141,7 +144,7 @@ fn a_planted_taste_in_the_bank_is_recovered() {
 
 #[test]
 fn the_posterior_intervals_cover_a_taste_drawn_from_the_prior() {
-    // Tastes drawn from the model's prior (scale 2, quadratic and system shares 1), choices drawn from its
+    // Tastes drawn from the model's prior (scale 2, linear, local and system shares 1), choices drawn from its
     // likelihood, the prior known: the 90 % intervals should hold the truth about 90 % of the
     // time (the Laplace approximation makes it rough).
     let (db, bank, p, rel_z) = sample_bank();
@@ -393,8 +396,11 @@ fn the_local_block_carries_a_squared_exponential_kernel_over_the_bank() {
         .sum::<f64>()
         / pairs.len() as f64;
     eprintln!(
-        "local block: {} coordinates, length {:.3}, mean |error| {err:.4}, trace kept {:.3}",
-        bank.local_dim, bank.local_length, bank.local_explained
+        "local block over a pool of {}: {} coordinates, length {:.3}, mean |error| {err:.4}, trace kept {:.3}",
+        p.len(),
+        bank.local_dim,
+        bank.local_length,
+        bank.local_explained
     );
     assert!(err < 0.05, "the block approximates the kernel: mean error {err:.4}");
     for &m in &p {

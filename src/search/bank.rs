@@ -43,9 +43,11 @@
 //!   database too, is smooth in these coordinates.
 //!
 //! Since `|phi(m)|^2` is at most about `K(m, m) = 1` (the share of it the kept components
-//! hold: 0.5 to 1 for the system block on the salsa set, about 0.9 for the local one), a taste
-//! drawn on either block has much the same prior variance everywhere: unlike a linear or
-//! quadratic taste, it is not largest at the edges of the database.
+//! hold, smaller for a segment far from every landmark: 0.5 to 1 for the system block on the
+//! salsa set; 98 % of the landmarks' trace for the local one on the sample), a taste drawn on
+//! either block has much the same prior variance everywhere: unlike a linear or quadratic
+//! taste, it is not largest at the edges of the database. Landmarks are every allowed segment
+//! up to [`SYSTEM_LANDMARKS`], else every k-th (432 allowed segments give 216).
 //!
 //! Deterministic: the same database gives the same bank, bit for bit. Built once per process
 //! and database ([`bank_for`], keyed by the database's content key).
@@ -214,8 +216,8 @@ fn system_block(db: &Database, allowed: &[bool]) -> (Vec<f64>, usize, f64) {
 
 /// The local block: a Nystroem map of the squared-exponential kernel
 /// `exp(-|x_a - x_b|^2 / (2 l^2))` over the bank's scores scaled to unit variance (the
-/// coordinates a learned taste is a function of), its length `l` the median distance between
-/// the landmarks (the median heuristic: no constant to tune). Returns the coordinates, dim,
+/// learned taste's coordinates but the bar's music fit), its length `l` the median distance
+/// between the landmarks (the median heuristic: no constant to tune). Returns the coordinates, dim,
 /// the share of the landmarks' kernel trace kept and the length.
 fn local_block(scores: &[f64], sd: &[f64], allowed: &[bool]) -> (Vec<f64>, usize, f64, f64) {
     let dim = sd.len();

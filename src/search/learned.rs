@@ -31,8 +31,8 @@
 //!    evidence switch it off too was measured worse on the development run (README).
 //! 5. **Posterior.** Laplace: the mode `f^` of the latent at the judged segments by Newton's
 //!    method, the Hessian `W` of the negative log-likelihood there; in weight space the mean
-//!    `Lambda Phi' K^-1 f^` and covariance `(Lambda^-1 + Phi' W Phi)^-1` (a few dozen
-//!    dimensions: exact).
+//!    `Lambda Phi' K^-1 f^` and covariance `(Lambda^-1 + Phi' W Phi)^-1` (81 dimensions on
+//!    the salsa set: exact).
 //! 6. **Candidates.** Each round's preference term is the upper confidence bound
 //!    `mean + KAPPA sd` of the posterior taste at each pool member, stretched onto [0, 1] over
 //!    the pool; it takes the place of the paper's preference term `S~` in Eq. 3:
