@@ -321,11 +321,15 @@ fn the_system_block_carries_the_systems_own_similarity() {
         bank.system_dim, bank.system_explained
     );
     assert!(err < 0.03, "the block approximates the kernel: mean error {err:.4}");
-    // Every segment's own kernel value is 1, so its squared norm is near 1: the same prior
-    // variance everywhere, not largest at the edges.
-    for &m in &p {
-        let n2: f64 = bank.system_row(m).iter().map(|v| v * v).sum();
-        assert!((0.5..=1.0 + 1e-9).contains(&n2), "segment {m}: |phi|^2 = {n2:.3}");
+    norms_near_one(&p, |m| bank.system_row(m));
+}
+
+/// Every segment's own kernel value is 1, so its squared norm in a kernel block is near 1 (at
+/// most 1, and at least 0.5): the same prior variance everywhere, not largest at the edges.
+fn norms_near_one<'a>(p: &[usize], row: impl Fn(usize) -> &'a [f64]) {
+    for &m in p {
+        let n2: f64 = row(m).iter().map(|v| v * v).sum();
+        assert!((0.5..=1.0 + 1e-9).contains(&n2), "segment {m}: squared norm {n2:.3}");
     }
 }
 
@@ -336,18 +340,12 @@ fn a_seeker_by_the_systems_own_similarity_is_learned_through_the_system_block() 
     // system part alone finds it better than the linear part alone (the same scale).
     let (db, bank, p, rel_z) = sample_bank();
     let measure = db.features().measure();
-    let (mut shipped, mut with, mut without) = (0.0, 0.0, 0.0);
-    let seeds = 24u64;
-    for seed in 0..seeds {
+    let utility = |seed: u64| {
         let target = p[(seed as usize * 37 + 5) % p.len()];
-        let u: Vec<f64> = (0..db.segments.len()).map(|m| -measure.dist(m, target)).collect();
-        let score = |l: Learner| best_3_beaten(l, &bank, &rel_z, &p, &u, seed);
-        shipped += score(Learner::new());
-        with += score(Learner::new().with_fixed_prior(Prior { scale: 2.0, linear: 0.0, local: 0.0, system: 1.0 }));
-        without += score(Learner::new().with_fixed_prior(Prior { scale: 2.0, linear: 1.0, local: 0.0, system: 0.0 }));
-    }
-    let n = seeds as f64;
-    let (shipped, with, without) = (shipped / n, with / n, without / n);
+        (0..db.segments.len()).map(|m| -measure.dist(m, target)).collect()
+    };
+    let system_alone = Prior { scale: 2.0, linear: 0.0, local: 0.0, system: 1.0 };
+    let (shipped, with, without) = shipped_and_alone(&bank, &rel_z, &p, utility, system_alone);
     eprintln!(
         "seeker: the mean's best 3 beaten by {:.1} % of the pool ({:.1} % by the system part alone, {:.1} % by the linear part alone)",
         100.0 * shipped,
@@ -356,6 +354,29 @@ fn a_seeker_by_the_systems_own_similarity_is_learned_through_the_system_block() 
     );
     assert!(shipped < 0.12, "the best 3 by the posterior mean are near the target: {shipped:.3}");
     assert!(with < 0.9 * without, "the system block is what finds it: {with:.3} against {without:.3} linear");
+}
+
+/// [`best_3_beaten`] averaged over 24 seeds (the utility may depend on the seed): for the
+/// shipped learner, under the prior `alone` and under the linear part alone at the same scale.
+fn shipped_and_alone(
+    bank: &FeatureBank,
+    rel_z: &[f64],
+    p: &[usize],
+    utility: impl Fn(u64) -> Vec<f64>,
+    alone: Prior,
+) -> (f64, f64, f64) {
+    let linear_alone = Prior { scale: alone.scale, linear: 1.0, local: 0.0, system: 0.0 };
+    let seeds = 24u64;
+    let (mut shipped, mut with, mut without) = (0.0, 0.0, 0.0);
+    for seed in 0..seeds {
+        let u = utility(seed);
+        let score = |l: Learner| best_3_beaten(l, bank, rel_z, p, &u, seed);
+        shipped += score(Learner::new());
+        with += score(Learner::new().with_fixed_prior(alone));
+        without += score(Learner::new().with_fixed_prior(linear_alone));
+    }
+    let n = seeds as f64;
+    (shipped / n, with / n, without / n)
 }
 
 /// The share of the pool better by `u` than the posterior mean's best 3 (on average over the
@@ -403,10 +424,7 @@ fn the_local_block_carries_a_squared_exponential_kernel_over_the_bank() {
         bank.local_explained
     );
     assert!(err < 0.05, "the block approximates the kernel: mean error {err:.4}");
-    for &m in &p {
-        let n2: f64 = bank.local_row(m).iter().map(|v| v * v).sum();
-        assert!((0.5..=1.0 + 1e-9).contains(&n2), "segment {m}: |psi|^2 = {n2:.3}");
-    }
+    norms_near_one(&p, |m| bank.local_row(m));
 }
 
 #[test]
@@ -418,16 +436,8 @@ fn a_taste_with_its_best_inside_the_database_is_learned_through_the_local_block(
     let (_, bank, p, rel_z) = sample_bank();
     let c = bank.columns.iter().position(|c| c == "foot_speed").unwrap();
     let u: Vec<f64> = bank.z[c].iter().map(|z| -z * z).collect();
-    let (mut shipped, mut with, mut without) = (0.0, 0.0, 0.0);
-    let seeds = 24u64;
-    for seed in 0..seeds {
-        let score = |l: Learner| best_3_beaten(l, &bank, &rel_z, &p, &u, seed);
-        shipped += score(Learner::new());
-        with += score(Learner::new().with_fixed_prior(Prior { scale: 2.0, linear: 0.0, local: 1.0, system: 0.0 }));
-        without += score(Learner::new().with_fixed_prior(Prior { scale: 2.0, linear: 1.0, local: 0.0, system: 0.0 }));
-    }
-    let n = seeds as f64;
-    let (shipped, with, without) = (shipped / n, with / n, without / n);
+    let local_alone = Prior { scale: 2.0, linear: 0.0, local: 1.0, system: 0.0 };
+    let (shipped, with, without) = shipped_and_alone(&bank, &rel_z, &p, |_| u.clone(), local_alone);
     eprintln!(
         "footwork neither slow nor fast: the mean's best 3 beaten by {:.1} % of the pool ({:.1} % by the local part alone, {:.1} % by \
          the linear part alone)",
