@@ -4,7 +4,7 @@
 mod common;
 
 use choreo::search::users::{Policy, ScriptedRound, TargetSpace, TargetSpec, UserSpec};
-use choreo::search::{Schedule, SearchSettings};
+use choreo::search::{Schedule, SearchSettings, TermScale};
 use choreo::session::simulate::run_session;
 
 fn seeker() -> UserSpec {
@@ -227,6 +227,7 @@ fn the_greedy_step_maximises_eq_1_with_both_terms() {
             tau: Schedule::Constant { value: 0.6 },
             rho: Schedule::Constant { value: 0.4 },
             normalize_sim,
+            terms: TermScale::Scaled,
             ..Default::default()
         };
         let mut s = Session::new(t, &settings, 0.7);
@@ -254,12 +255,69 @@ fn the_greedy_step_maximises_eq_1_with_both_terms() {
     }
 }
 
+/// Ranks onto [0, 1] by hand: the least 0, the largest 1, ties at their average rank; all 0
+/// when every value is the same.
+fn unit_ranks(v: &[f64]) -> Vec<f64> {
+    let n = v.len();
+    if v.iter().all(|x| *x == v[0]) {
+        return vec![0.0; n];
+    }
+    v.iter()
+        .map(|x| {
+            let below = v.iter().filter(|y| *y < x).count() as f64;
+            let same = v.iter().filter(|y| *y == x).count() as f64;
+            (below + (same - 1.0) / 2.0) / (n - 1) as f64
+        })
+        .collect()
+}
+
+/// The default scale (METHOD 4): rel', D~ and S~ each enter Eq. 1 and 3 by its rank over the
+/// pool (D~ at each step among the members still to choose from), recomputed here from D,
+/// Sim and rel' by counting.
+#[test]
+fn the_greedy_step_ranks_every_term_over_the_pool() {
+    use choreo::search::Session;
+    let db = common::sample_db();
+    let t = db.features();
+    let measure = t.measure();
+    let settings = SearchSettings {
+        tau: Schedule::Constant { value: 0.6 },
+        rho: Schedule::Constant { value: 0.4 },
+        ..Default::default()
+    };
+    assert_eq!(settings.terms, TermScale::Rank, "ranks are the default");
+    let mut s = Session::new(t, &settings, 0.7);
+    let r0 = s.propose();
+    s.record(&r0, &[r0[3]], &[r0[1]]);
+    let picks = s.propose();
+    let pool: Vec<usize> = (0..db.segments.len()).filter(|m| !r0.contains(m)).collect();
+    let rel = unit_ranks(&pool.iter().map(|&m| s.rel_feedback(m)).collect::<Vec<_>>());
+    let like = unit_ranks(&pool.iter().map(|&m| measure.sim(m, r0[3])).collect::<Vec<_>>());
+    let argmax = |score: &dyn Fn(usize) -> f64, open: &[usize]| {
+        *open.iter().max_by(|&&x, &&y| score(x).total_cmp(&score(y)).then(pool[y].cmp(&pool[x]))).unwrap()
+    };
+    let all: Vec<usize> = (0..pool.len()).collect();
+    let first = argmax(&|i| 0.4 * rel[i] + 0.6 * 0.4 * like[i], &all);
+    assert_eq!(picks[0], pool[first]);
+    let open: Vec<usize> = all.iter().copied().filter(|&i| i != first).collect();
+    let d = unit_ranks(&open.iter().map(|&i| measure.dist(pool[i], pool[first])).collect::<Vec<_>>());
+    let d_of = |i: usize| d[open.iter().position(|&o| o == i).unwrap()];
+    let second = argmax(&|i| 0.4 * rel[i] + 0.6 * (0.6 * d_of(i) + 0.4 * like[i]), &open);
+    assert_eq!(picks[1], pool[second]);
+    // The scaled rule picks otherwise here: the test tells the two apart.
+    let scaled = SearchSettings { terms: TermScale::Scaled, ..settings.clone() };
+    let mut s2 = Session::new(t, &scaled, 0.7);
+    let r0b = s2.propose();
+    s2.record(&r0b, &[r0b[3]], &[r0b[1]]);
+    assert_ne!(s2.propose(), picks, "ranks and scaled terms give the same round");
+}
+
 /// The spread of Phi's terms is recorded, and normalising max Sim stretches it onto [0, 1].
 #[test]
 fn phi_spread_is_recorded_and_normalisation_stretches_sim() {
     let db = common::sample_db();
     let spread = |normalize_sim: bool| {
-        let settings = SearchSettings { rounds: 4, normalize_sim, ..Default::default() };
+        let settings = SearchSettings { rounds: 4, normalize_sim, terms: TermScale::Scaled, ..Default::default() };
         let rounds = run_session(db, &settings, 0.5, &seeker(), 3, None).unwrap();
         assert_eq!(rounds[0].phi.sim_p90, 0.0, "nothing is liked before round 0");
         assert!(rounds[0].phi.div_p90 > rounds[0].phi.div_p10 && rounds[0].phi.div_p90 <= 1.0);
@@ -270,4 +328,13 @@ fn phi_spread_is_recorded_and_normalisation_stretches_sim() {
     let (raw, norm) = (spread(false), spread(true));
     println!("max Sim p90 - p10 over the pool at round 3: raw {raw:.3}, normalised {norm:.3}");
     assert!(norm > raw, "normalised {norm} vs raw {raw}");
+    // Ranked (the default), both terms spread alike over the pool: p10 and p90 near 0.1 and 0.9.
+    let settings = SearchSettings { rounds: 4, ..Default::default() };
+    let rounds = run_session(db, &settings, 0.5, &seeker(), 3, None).unwrap();
+    for r in &rounds[1..] {
+        let p = r.phi;
+        for (term, lo, hi) in [("D~", p.div_p10, p.div_p90), ("S~", p.sim_p10, p.sim_p90)] {
+            assert!((lo - 0.1).abs() < 0.03 && (hi - 0.9).abs() < 0.03, "round {}: {term} p10 {lo} p90 {hi}", r.round);
+        }
+    }
 }

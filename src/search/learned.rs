@@ -323,13 +323,18 @@ impl Learner {
     /// the same everywhere, uncertainty lies wherever the choices have not reached, not only
     /// at the edges of the database.
     pub fn upper_bound(&self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize]) -> Vec<f64> {
+        let mut bound = self.upper_bound_raw(bank, rel_z, pool);
+        crate::util::stats::stretch_unit(&mut bound);
+        bound
+    }
+
+    /// The bound `mean + KAPPA sd` at each of `pool`, in the taste's own units (all 0 before any
+    /// choice): what the search ranks over the pool under `search.terms = "rank"`.
+    pub fn upper_bound_raw(&self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize]) -> Vec<f64> {
         if self.fit.is_none() {
             return vec![0.0; pool.len()];
         }
-        let mut bound: Vec<f64> =
-            self.posterior(bank, rel_z, pool).into_iter().map(|(mean, sd)| mean + KAPPA * sd).collect();
-        crate::util::stats::stretch_unit(&mut bound);
-        bound
+        self.posterior(bank, rel_z, pool).into_iter().map(|(mean, sd)| mean + KAPPA * sd).collect()
     }
 
     /// What the learner has learned so far, in the bank's named descriptions: the correlation

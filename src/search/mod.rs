@@ -58,10 +58,17 @@ pub struct SearchSettings {
     /// A shown segment within this D of the target counts as finding it (target seekers in
     /// the system's space). Default 0.15.
     pub target_radius_d: f64,
-    /// Stretch max Sim over L onto [0, 1] over the pool (by its minimum and maximum), as D~
-    /// is, so that tau weighs two terms on one scale. Default true (see
-    /// [`session`] for the measurement behind it).
+    /// Under `terms = "scaled"`: stretch max Sim over L onto [0, 1] over the pool (by its
+    /// minimum and maximum), as D~ is, so that tau weighs two terms on one scale. Default true
+    /// (see [`session`] for the measurement behind it). Ranks ignore it.
     pub normalize_sim: bool,
+    /// How each term of Eq. 1 and 3 (rel', D~ and the preference term) is put on [0, 1] over
+    /// the pool: `"rank"` (each by its rank over the pool, D~ at each greedy step over the
+    /// members still to choose from, so that every term spreads alike and rho and tau mean
+    /// what they say; METHOD 4) or
+    /// `"scaled"` (rel' as it is, D~ divided by its largest value, S~ stretched by its least
+    /// and largest when `normalize_sim`: the numbers measured before). Default `"rank"`.
+    pub terms: TermScale,
     /// The space the Rocchio query lives in for this search: `"eigen"` or `"kinetic"`.
     /// Default: `features.feedback_space`.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -71,6 +78,17 @@ pub struct SearchSettings {
     /// bank, [`learned`]). Default `"rocchio"`.
     #[serde(skip_serializing_if = "FeedbackKind::is_rocchio")]
     pub feedback: FeedbackKind,
+}
+
+/// How the search puts the terms of Eq. 1 and 3 on one scale (`search.terms`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TermScale {
+    /// Each term by its rank over the pool, onto [0, 1].
+    #[default]
+    Rank,
+    /// rel' raw, D~ over its pool maximum, S~ stretched by its pool extremes (`normalize_sim`).
+    Scaled,
 }
 
 /// How feedback moves the search (`search.feedback`).
@@ -109,6 +127,7 @@ impl Default for SearchSettings {
             rocchio: RocchioSettings::default(),
             target_radius_d: 0.15,
             normalize_sim: true,
+            terms: TermScale::Rank,
             feedback_space: None,
             feedback: FeedbackKind::Rocchio,
         }

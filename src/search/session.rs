@@ -9,27 +9,30 @@
 //!    `<query, f(m)> = sum_s alpha_s K(s, m)` with the feedback kernel K
 //!    ([`FeatureTables::feedback_kernel`]), so the feature vectors are never materialised.
 //! 3. Greedy: `m_{n+1} = argmax rho rel'(m) + (1 - rho) Phi(m, S_n, L)`,
-//!    `Phi = tau min_{S_n} D~ + (1 - tau) S~`. D~ is the min-D of each pool member to
-//!    the picks so far, divided by its largest value over the pool (so the most distant member
-//!    gets 1; its smallest is near 0 already, as some pool member lies near a pick); the min
-//!    over an empty S_n and the max over an empty L are 0. S~ is max Sim over L, raw, or with
-//!    `normalize_sim` stretched by its pool minimum and maximum onto [0, 1] (max Sim of dance
-//!    segments lies in a narrow band far from 0, so dividing by the maximum alone would leave
-//!    it there). Ties go to the lower segment id.
+//!    `Phi = tau min_{S_n} D~ + (1 - tau) S~`. D~ is the min-D of each pool member to the picks
+//!    so far, S~ max Sim over L (or the learned preference term); the min over an empty S_n and
+//!    the max over an empty L are 0. Each term is put on [0, 1] over the pool (`search.terms`):
+//!    by default (`"rank"`, METHOD 4) each by its rank (ties share their average rank): rel' and
+//!    S~ over the round's pool, D~ at each greedy step over the members still to choose from, so
+//!    that every term spreads alike and rho and tau weigh what they say; `"scaled"`, the earlier
+//!    rule, leaves rel' as it is, divides D~ by its largest value over the pool and, with
+//!    `normalize_sim`, stretches S~ by its pool minimum and maximum (measured: D~ then spans
+//!    p10-p90 0.70-0.94 of the pool against S~'s 0.17-0.69, so tau did not weigh two terms on one
+//!    scale). Ties go to the lower segment id.
 //! 4. The user (a [`super::users::Decider`]) likes and rejects; L grows; the query moves.
 //!
 //! Each round also reports the spread over the pool (p10 and p90) of both terms of Phi as
 //! they entered the choice ([`PhiSpread`]), so that one can see whether tau weighs two terms
 //! on one scale.
 //!
-//! Why `normalize_sim` defaults to on (measured by `experiments/preference.toml` on the full
-//! salsa set, 432 segments, rounds 1-9): D~ spans p10-p90 = 0.70-0.94 of the pool, raw max Sim
-//! 0.23-0.55 and normalised max Sim 0.17-0.69, so normalising gives the preference term the
-//! wider spread that its weight (1 - tau) promises. Paired with the raw twin of each schedule
-//! (3 tau shapes x 3 rho x 3 users x 200 sessions, the report's `raw_sim` comparisons), 12 of
-//! 54 hit@5 and regret@5 differences favour normalising with 95 % intervals that exclude 0 and
-//! 1 favours raw; pooled over the 5,400 session pairs, hit@5 +0.019 [+0.011, +0.026] and
-//! regret@5 -0.11 [-0.15, -0.07] z. A small gain, but one whose interval excludes 0.
+//! Why `normalize_sim` defaults to on under `terms = "scaled"` (measured by
+//! `experiments/preference.toml` on the full salsa set, 432 segments, rounds 1-9): D~ spans p10-p90
+//! = 0.70-0.94 of the pool, raw max Sim 0.23-0.55 and normalised max Sim 0.17-0.69, so normalising
+//! gives the preference term the wider spread that its weight (1 - tau) promises. Paired with the
+//! raw twin of each schedule (3 tau shapes x 3 rho x 3 users x 200 sessions, the report's `raw_sim`
+//! comparisons), 12 of 54 hit@5 and regret@5 differences favour normalising with 95 % intervals
+//! that exclude 0 and 1 favours raw; pooled over the 5,400 session pairs, hit@5 +0.019 [+0.011,
+//! +0.026] and regret@5 -0.11 [-0.15, -0.07] z. A small gain, but one whose interval excludes 0.
 //!
 //! Baselines ([`Arm`]) use the same loop: `Random` shows uniformly random unseen segments,
 //! `MusicFit` ranks by rel alone (rho = 1, feedback ignored), `NoFeedback` runs the schedule
@@ -42,10 +45,11 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::SearchSettings;
 use super::bank::FeatureBank;
 use super::learned::Learner;
+use super::{SearchSettings, TermScale};
 use crate::features::FeatureTables;
+use crate::util::stats;
 
 /// Which candidate rule a session follows: the paper's search, or a baseline.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -315,14 +319,26 @@ impl<'a> Session<'a> {
         let mut spread = PhiSpread::default();
         // Per pool member: rel', the best Sim to a liked segment, and the running min D to picks.
         let qq = if self.query.is_empty() { 0.0 } else { self.query_norm2() };
-        let rel_p: Vec<f64> = pool.par_iter().map(|&m| self.rel_prime(m, qq)).collect();
+        let rank = self.settings.terms == TermScale::Rank;
+        let mut rel_p: Vec<f64> = pool.par_iter().map(|&m| self.rel_prime(m, qq)).collect();
+        if rank {
+            stats::rank_unit(&mut rel_p);
+        }
         let liked: &[usize] = if self.arm.uses_feedback() { &self.liked } else { &[] };
         let learns = matches!(self.arm, Arm::Search | Arm::NoFeedback);
         if let Some((bank, rel_z, learner)) = self.learned.as_ref().filter(|_| learns) {
             // The learned preference term: the posterior's upper confidence bound (0 until a
             // choice is seen, so always for the no-feedback twin, which never observes), on
             // [0, 1] over the pool.
-            let bound = if tau >= 1.0 { vec![0.0; pool.len()] } else { learner.upper_bound(bank, rel_z, &pool) };
+            let bound = match (tau >= 1.0, rank) {
+                (true, _) => vec![0.0; pool.len()],
+                (false, true) => {
+                    let mut b = learner.upper_bound_raw(bank, rel_z, &pool);
+                    stats::rank_unit(&mut b);
+                    b
+                }
+                (false, false) => learner.upper_bound(bank, rel_z, &pool),
+            };
             if tau < 1.0 {
                 (spread.sim_p10, spread.sim_p90) = p10_p90(&mut bound.clone());
             }
@@ -334,8 +350,10 @@ impl<'a> Session<'a> {
             pool.par_iter().map(|&m| liked.iter().map(|&l| measure.sim(m, l)).fold(0.0, f64::max)).collect()
         };
         if !liked.is_empty() && tau < 1.0 {
-            if self.settings.normalize_sim {
-                crate::util::stats::stretch_unit(&mut like_sim);
+            if rank {
+                stats::rank_unit(&mut like_sim);
+            } else if self.settings.normalize_sim {
+                stats::stretch_unit(&mut like_sim);
             }
             (spread.sim_p10, spread.sim_p90) = p10_p90(&mut like_sim.clone());
         }
@@ -363,16 +381,23 @@ impl<'a> Session<'a> {
         let (mut div_p10, mut div_p90, mut div_steps) = (0.0, 0.0, 0usize);
         // D~ matters only when Phi does and tau gives it weight.
         let track_d = rho < 1.0 && tau > 0.0;
+        let rank = self.settings.terms == TermScale::Rank;
+        let mut div_tilde = vec![0.0; pool.len()];
         for step in 0..n.min(pool.len()) {
-            // D~: min-D to the picks, scaled by its largest value over the pool.
-            let d_scale = if step == 0 || !track_d {
-                1.0
-            } else {
-                min_d.iter().zip(&taken).filter(|(_, t)| !**t).map(|(d, _)| *d).fold(0.0, f64::max).max(1e-12)
-            };
+            // D~ of the members still to choose from: min-D to the picks, by its rank among
+            // them or scaled by its largest value (`search.terms`).
             if step > 0 && track_d {
-                let mut d: Vec<f64> =
-                    min_d.iter().zip(&taken).filter(|(_, t)| !**t).map(|(d, _)| *d / d_scale).collect();
+                let open: Vec<usize> = (0..pool.len()).filter(|&i| !taken[i]).collect();
+                let mut d: Vec<f64> = open.iter().map(|&i| min_d[i]).collect();
+                if rank {
+                    stats::rank_unit(&mut d);
+                } else {
+                    let d_scale = d.iter().copied().fold(0.0, f64::max).max(1e-12);
+                    d.iter_mut().for_each(|v| *v /= d_scale);
+                }
+                for (&i, &v) in open.iter().zip(&d) {
+                    div_tilde[i] = v;
+                }
                 let (a, b) = p10_p90(&mut d);
                 div_p10 += a;
                 div_p90 += b;
@@ -383,7 +408,7 @@ impl<'a> Session<'a> {
                 if taken[i] {
                     continue;
                 }
-                let diversity = if step == 0 || !track_d { 0.0 } else { min_d[i] / d_scale };
+                let diversity = if step == 0 || !track_d { 0.0 } else { div_tilde[i] };
                 let phi = tau * diversity + (1.0 - tau) * like_sim[i];
                 let score = rho * rel_p[i] + (1.0 - rho) * phi;
                 // Strictly greater: pool is in ascending id order, so ties go to the lower id.

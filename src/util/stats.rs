@@ -25,6 +25,23 @@ pub fn ranks(values: &[f64]) -> Vec<f64> {
     out
 }
 
+/// Ranks `values` onto [0, 1] (the least 0, the largest 1, tied values sharing their average
+/// rank; all 0 when they are all equal or fewer than two, as an absent term is): how the search
+/// puts each term of Eq. 1 and 3 on one scale over the pool, so that rho and tau weigh terms
+/// that spread alike (METHOD 4).
+pub fn rank_unit(values: &mut [f64]) {
+    let n = values.len();
+    let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    if n < 2 || hi <= lo {
+        values.fill(0.0);
+        return;
+    }
+    let r = ranks(values);
+    for (v, r) in values.iter_mut().zip(r) {
+        *v = (r - 1.0) / (n - 1) as f64;
+    }
+}
+
 /// Stretches `values` onto [0, 1] by their least and largest (all 0 when they are equal): how
 /// the search puts a preference term on the same footing as the music fit and D~.
 pub fn stretch_unit(values: &mut [f64]) {
