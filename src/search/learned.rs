@@ -316,21 +316,14 @@ impl Learner {
     }
 
     /// The preference term of each of `pool`: the upper confidence bound `mean + KAPPA sd` of
-    /// the posterior taste there, stretched onto [0, 1] over the pool; all 0 before any choice
-    /// (nothing is learned yet, so music fit and variety choose, as in the paper's first
-    /// round). A segment the posterior is sure about scores by its mean; one it is unsure
-    /// about scores higher by its sd, and since the local and system parts' prior variance is
-    /// the same everywhere, uncertainty lies wherever the choices have not reached, not only
-    /// at the edges of the database.
+    /// the posterior taste there, in the taste's own units (the search puts it on [0, 1] over
+    /// the pool, as every term, by `search.terms`); all 0 before any choice (nothing is learned
+    /// yet, so music fit and variety choose, as in the paper's first round). A segment the
+    /// posterior is sure about scores by its mean; one it is unsure about scores higher by its
+    /// sd, and since the local and system parts' prior variance is the same everywhere,
+    /// uncertainty lies wherever the choices have not reached, not only at the edges of the
+    /// database.
     pub fn upper_bound(&self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize]) -> Vec<f64> {
-        let mut bound = self.upper_bound_raw(bank, rel_z, pool);
-        crate::util::stats::stretch_unit(&mut bound);
-        bound
-    }
-
-    /// The bound `mean + KAPPA sd` at each of `pool`, in the taste's own units (all 0 before any
-    /// choice): what the search ranks over the pool under `search.terms = "rank"`.
-    pub fn upper_bound_raw(&self, bank: &FeatureBank, rel_z: &[f64], pool: &[usize]) -> Vec<f64> {
         if self.fit.is_none() {
             return vec![0.0; pool.len()];
         }

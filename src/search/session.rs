@@ -330,14 +330,16 @@ impl<'a> Session<'a> {
             // The learned preference term: the posterior's upper confidence bound (0 until a
             // choice is seen, so always for the no-feedback twin, which never observes), on
             // [0, 1] over the pool.
-            let bound = match (tau >= 1.0, rank) {
-                (true, _) => vec![0.0; pool.len()],
-                (false, true) => {
-                    let mut b = learner.upper_bound_raw(bank, rel_z, &pool);
-                    stats::rank_unit(&mut b);
-                    b
+            let bound = if tau >= 1.0 {
+                vec![0.0; pool.len()]
+            } else {
+                let mut b = learner.upper_bound(bank, rel_z, &pool);
+                if rank {
+                    stats::rank_unit(&mut b)
+                } else {
+                    stats::stretch_unit(&mut b)
                 }
-                (false, false) => learner.upper_bound(bank, rel_z, &pool),
+                b
             };
             if tau < 1.0 {
                 (spread.sim_p10, spread.sim_p90) = p10_p90(&mut bound.clone());
