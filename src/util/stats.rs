@@ -3,21 +3,25 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::slice::ParallelSliceMut;
 
 /// Ranks from 1 (smallest); tied values share their average rank. NaN sorts last.
 pub fn ranks(values: &[f64]) -> Vec<f64> {
     let n = values.len();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
+    // (value, index) pairs sorted in place: contiguous, and a total order with no equal keys,
+    // so the unstable parallel sort gives the same order on any thread count (the search
+    // ranks a pool at every greedy step).
+    let mut order: Vec<(f64, usize)> = values.iter().copied().zip(0..).collect();
+    order.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let mut out = vec![0.0; n];
     let mut i = 0;
     while i < n {
         let mut j = i;
-        while j + 1 < n && values[order[j + 1]] == values[order[i]] {
+        while j + 1 < n && order[j + 1].0 == order[i].0 {
             j += 1;
         }
         let rank = (i + j) as f64 / 2.0 + 1.0;
-        for &o in &order[i..=j] {
+        for &(_, o) in &order[i..=j] {
             out[o] = rank;
         }
         i = j + 1;
